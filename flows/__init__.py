@@ -1,0 +1,1 @@
+"""Prefect flows and the ``skycast`` command line. Composition only: no science here."""

@@ -1,0 +1,55 @@
+"""Runtime defaults for flows: Prefect's temporary local server, analytics off, local Dask.
+
+Call :func:`configure_prefect` before importing ``prefect`` anywhere in a process that runs a flow.
+Scaling out means passing ``--dask-address tcp://scheduler:8786`` (an existing Dask scheduler) and
+an fsspec archive URL such as ``s3://bucket/archive.zarr``; no scheduler is started by skycast
+itself beyond a ``distributed.LocalCluster`` when no address is given.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def configure_prefect(home: str | os.PathLike | None = None) -> None:
+    """Set Prefect settings for a zero-setup local run unless the user already set them.
+
+    - no telemetry (``PREFECT_SERVER_ANALYTICS_ENABLED=false``),
+    - the temporary local server when no ``PREFECT_API_URL`` is configured,
+    - a project-local ``PREFECT_HOME`` so nothing is written to the user's home by default.
+    """
+    os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    os.environ.setdefault("PREFECT_SERVER_ALLOW_EPHEMERAL_MODE", "true")
+    os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
+    os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "WARNING")
+    os.environ.setdefault("PREFECT_UI_ENABLED", "false")
+    if home is None:
+        home = Path.cwd() / ".prefect"
+    os.environ.setdefault("PREFECT_HOME", str(home))
+
+
+def dask_task_runner(address: str | None = None, n_workers: int | None = None,
+                     memory_limit: str = "2GB"):
+    """A ``prefect_dask.DaskTaskRunner`` on an existing scheduler or a local cluster.
+
+    Parameters
+    ----------
+    address : str, optional
+        Address of an existing Dask scheduler (``tcp://host:8786``). None starts a
+        ``distributed.LocalCluster`` with one single-threaded worker per core.
+    n_workers : int, optional
+        Local workers (default: number of cores, at most 4).
+    memory_limit : str
+        Memory limit per local worker.
+    """
+    from prefect_dask import DaskTaskRunner
+
+    if address:
+        return DaskTaskRunner(address=address)
+    n = n_workers or min(4, os.cpu_count() or 1)
+    return DaskTaskRunner(
+        cluster_class="distributed.LocalCluster",
+        cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True,
+                        "memory_limit": memory_limit, "dashboard_address": None},
+    )

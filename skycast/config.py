@@ -1,0 +1,319 @@
+"""Validated configuration models (pydantic, ``extra="forbid"``).
+
+Every configuration a user writes (site, instrument, sensor network, forecast domain) is one of
+the models below. Unknown keys, wrong types and out-of-range values raise
+:class:`skycast.errors.ConfigError` naming the source and the field.
+
+Conventions (``CONVENTIONS.md``): angles in degrees, distances in metres, azimuth clockwise from
+true north, local frame east-north-up (ENU) metres with its origin at the site's reference camera.
+
+This module does no file I/O: :func:`parse_config` takes YAML *text* (or a mapping); reading the
+file is ``storage.configs.load_config``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections.abc import Mapping
+from typing import Any, Literal, TypeVar
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from skycast.errors import ConfigError
+
+__all__ = [
+    "SiteConfig",
+    "InstrumentConfig",
+    "StationConfig",
+    "SensorNetworkConfig",
+    "TargetPolygon",
+    "ForecastDomainConfig",
+    "CONFIG_KINDS",
+    "parse_config",
+    "config_hash",
+]
+
+_ID = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
+
+Projection = Literal["perspective", "stereographic", "equidistant", "equisolid", "orthographic"]
+"""The lens projections of the seed's eq. 3.8a-e (Urquhart 2014, section 3.3.1)."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, str_strip_whitespace=True)
+
+
+class SiteConfig(_Model):
+    """A measurement site.
+
+    A file holding only ``id``, ``latitude``, ``longitude`` and ``altitude`` is valid.
+    """
+
+    id: str = Field(pattern=_ID, description="Site identifier, used as the archive group name")
+    latitude: float = Field(ge=-90, le=90, description="Latitude [deg north]")
+    longitude: float = Field(ge=-180, le=180, description="Longitude [deg east]")
+    altitude: float = Field(ge=-500, le=9000, description="Altitude above sea level [m]")
+    camera_timezone: str = Field(
+        "UTC", description="IANA time zone (or 'UTC+08:00') of the camera clocks at this site"
+    )
+    name: str | None = None
+    description: str | None = None
+
+    @field_validator("camera_timezone")
+    @classmethod
+    def _tz(cls, v: str) -> str:
+        resolve_timezone(v)
+        return v
+
+
+def resolve_timezone(name: str):
+    """Return a ``tzinfo`` for an IANA name or a fixed offset such as ``UTC+08:00``.
+
+    Raises
+    ------
+    ValueError
+        If the name is neither.
+    """
+    import datetime as _dt
+
+    m = re.fullmatch(r"UTC([+-])(\d{1,2})(?::?(\d{2}))?", name)
+    if m:
+        sign = 1 if m.group(1) == "+" else -1
+        delta = _dt.timedelta(hours=int(m.group(2)), minutes=int(m.group(3) or 0))
+        return _dt.timezone(sign * delta, name)
+    try:
+        return ZoneInfo(name)
+    except (ZoneInfoNotFoundError, ValueError) as exc:
+        raise ValueError(f"unknown time zone {name!r}") from exc
+
+
+class InstrumentConfig(_Model):
+    """A sky camera (seed chapter 2).
+
+    ``kind`` is ``usi`` (a USI-like high-dynamic-range fisheye camera taking exposure brackets of
+    linear raw Bayer frames), ``tsi`` (a Total-Sky-Imager-like camera photographing a dome mirror,
+    with a shadowband; its image is mirrored) or ``generic`` (any camera delivering 8-bit
+    JPEG/PNG images or 8-bit JPEG exposure brackets).
+    """
+
+    id: str = Field(pattern=_ID)
+    site: str = Field(pattern=_ID, description="Id of the site the instrument stands at")
+    kind: Literal["usi", "tsi", "generic"] = "generic"
+    image_size: tuple[int, int] = Field(description="(width, height) of the stored image [px]")
+    projection: Projection = "equisolid"
+    bit_depth: Literal[8, 10, 12, 14, 16] = 8
+    bayer_pattern: Literal["RGGB", "BGGR", "GRBG", "GBRG"] | None = Field(
+        None, description="Colour filter array of raw frames; None for already-demosaiced images"
+    )
+    exposure_times_s: tuple[float, ...] = Field(
+        (), description="Exposure times of one bracket [s], shortest first; empty: single frames"
+    )
+    linear_window: tuple[float, float] = Field(
+        (0.10, 0.90), description="Valid fraction of full scale for the HDR composite (sec. 2.5.5)"
+    )
+    dark_reference: str | None = Field(None, description="Path/URI of the dark frame (eq. 2.3)")
+    flat_reference: str | None = Field(None, description="Path/URI of the flat/PRNU map (eq. 2.4)")
+    color_correction_matrix: tuple[
+        tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]
+    ] | None = Field(None, description="3x3 colour-correction matrix (sec. 2.5.8), rows = output")
+    obstruction_mask: str | None = Field(None, description="Path/URI of the static mask image")
+    circle_center_px: tuple[float, float] | None = Field(
+        None, description="(row, col) of the image circle centre [px]"
+    )
+    circle_radius_px: float | None = Field(None, gt=0, description="Radius of the 180 deg circle")
+    mirrored: bool = Field(False, description="The image is a mirror image (TSI dome mirror)")
+    position_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    time_source: Literal["filename", "exif"] = "filename"
+    filename_time_regex: str = Field(
+        r"(?P<ts>\d{4}-\d{2}-\d{2}[-_T]\d{2}[-_:]?\d{2}[-_:]?\d{2})",
+        description="Regex with a named group 'ts' that finds the timestamp in a file name",
+    )
+    filename_time_format: str | None = Field(
+        None, description="strptime format of group 'ts'; None: try common formats"
+    )
+    exposure_regex: str | None = Field(
+        None,
+        description="Regex with a named group 'exp' naming the bracket member in a file name "
+        "(e.g. low/med/high or an exposure in ms)",
+    )
+    exposure_labels: tuple[str, ...] = Field(
+        (), description="Bracket member labels matched by exposure_regex, in exposure_times_s order"
+    )
+    description: str | None = None
+
+    @field_validator("image_size")
+    @classmethod
+    def _size(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if min(v) < 8 or max(v) > 20000:
+            raise ValueError(f"image_size {v} out of range 8..20000 px")
+        return v
+
+    @field_validator("exposure_times_s")
+    @classmethod
+    def _exposures(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if any(t <= 0 for t in v):
+            raise ValueError("exposure times must be positive")
+        if list(v) != sorted(v):
+            raise ValueError("exposure times must be listed shortest first")
+        return v
+
+    @field_validator("linear_window")
+    @classmethod
+    def _window(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] < v[1] <= 1.0:
+            raise ValueError(f"linear_window {v} must satisfy 0 <= low < high <= 1")
+        return v
+
+    @field_validator("filename_time_regex", "exposure_regex")
+    @classmethod
+    def _regex(cls, v: str | None) -> str | None:
+        if v is not None:
+            try:
+                re.compile(v)
+            except re.error as exc:
+                raise ValueError(f"invalid regular expression: {exc}") from exc
+        return v
+
+    @model_validator(mode="after")
+    def _labels(self) -> InstrumentConfig:
+        if self.exposure_labels and len(self.exposure_labels) != len(self.exposure_times_s):
+            raise ValueError(
+                f"exposure_labels has {len(self.exposure_labels)} entries but exposure_times_s "
+                f"has {len(self.exposure_times_s)}"
+            )
+        if self.kind == "usi" and self.bayer_pattern is None:
+            raise ValueError("a 'usi' instrument delivers raw Bayer frames: set bayer_pattern")
+        return self
+
+    @property
+    def width(self) -> int:
+        return self.image_size[0]
+
+    @property
+    def height(self) -> int:
+        return self.image_size[1]
+
+    @property
+    def full_scale(self) -> int:
+        """Largest raw count, 2**bit_depth - 1."""
+        return (1 << self.bit_depth) - 1
+
+
+class StationConfig(_Model):
+    """One ground sensor (pyranometer, PV inverter, combiner box, ceilometer)."""
+
+    id: str = Field(pattern=_ID)
+    variable: str = Field(description="e.g. ghi, dni, dhi, poa, power, current, cloud_base_height")
+    units: str = Field(description="UDUNITS string, e.g. 'W m-2', 'W', 'A', 'm'")
+    latitude: float | None = Field(None, ge=-90, le=90)
+    longitude: float | None = Field(None, ge=-180, le=180)
+    altitude: float | None = None
+    position_enu_m: tuple[float, float, float] | None = None
+    source_column: str | None = Field(None, description="Column name in the source file")
+
+
+class SensorNetworkConfig(_Model):
+    """A network of ground sensors at one site."""
+
+    id: str = Field(pattern=_ID)
+    site: str = Field(pattern=_ID)
+    stations: tuple[StationConfig, ...] = Field(min_length=1)
+    description: str | None = None
+
+    @model_validator(mode="after")
+    def _unique(self) -> SensorNetworkConfig:
+        ids = [s.id for s in self.stations]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"duplicate station ids: {dup}")
+        return self
+
+
+class TargetPolygon(_Model):
+    """A forecast target area (a PV plant, a block of panels) as an ENU polygon [m]."""
+
+    id: str = Field(pattern=_ID)
+    vertices_enu_m: tuple[tuple[float, float], ...] = Field(min_length=3)
+    altitude_m: float = Field(0.0, description="Ground height above the reference camera [m]")
+    capacity_w: float | None = Field(None, gt=0)
+    tilt_deg: float = Field(0.0, ge=0, le=90)
+    azimuth_deg: float = Field(180.0, ge=0, lt=360)
+
+
+class ForecastDomainConfig(_Model):
+    """Where forecasts are made: a regular ENU grid and/or target polygons (seed ch. 6)."""
+
+    id: str = Field(pattern=_ID)
+    site: str = Field(pattern=_ID)
+    kind: Literal["grid", "targets"] = "grid"
+    origin_enu_m: tuple[float, float] = (-2000.0, -2000.0)
+    spacing_m: float = Field(25.0, gt=0)
+    shape: tuple[int, int] = Field((160, 160), description="(n_north, n_east) grid cells")
+    targets: tuple[TargetPolygon, ...] = ()
+
+    @model_validator(mode="after")
+    def _targets(self) -> ForecastDomainConfig:
+        if self.kind == "targets" and not self.targets:
+            raise ValueError("kind 'targets' needs at least one entry in targets")
+        return self
+
+
+CONFIG_KINDS: dict[str, type[_Model]] = {
+    "site": SiteConfig,
+    "instrument": InstrumentConfig,
+    "sensors": SensorNetworkConfig,
+    "domain": ForecastDomainConfig,
+}
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def _format_validation(exc: ValidationError, source: str) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"]) or "<root>"
+        if err["type"] == "extra_forbidden":
+            lines.append(f"unknown key '{loc}'")
+        else:
+            lines.append(f"field '{loc}': {err['msg']}")
+    return f"{source}: invalid configuration: " + "; ".join(lines)
+
+
+def parse_config(data: str | Mapping[str, Any], model: type[M], *, source: str = "<config>") -> M:
+    """Validate YAML text or a mapping against ``model``.
+
+    Parameters
+    ----------
+    data : str or mapping
+        YAML text or an already-parsed mapping.
+    model : type
+        One of the config models of this module (or any pydantic model).
+    source : str
+        Name of the file or origin, used in error messages.
+
+    Raises
+    ------
+    ConfigError
+        With the source and every offending field named (unknown keys included).
+    """
+    if isinstance(data, str):
+        try:
+            data = yaml.safe_load(data)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        return model.model_validate(dict(data))
+    except ValidationError as exc:
+        raise ConfigError(_format_validation(exc, source)) from None
+
+
+def config_hash(cfg: BaseModel) -> str:
+    """A stable short hash (sha256, 16 hex digits) of a config, for provenance attributes."""
+    blob = json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -1,0 +1,39 @@
+"""Read configuration files (YAML) from local paths or fsspec URLs and validate them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TypeVar
+
+import fsspec
+from pydantic import BaseModel
+
+from skycast.config import CONFIG_KINDS, parse_config
+from skycast.errors import ConfigError
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def read_text(url: str | Path) -> str:
+    """Read a text file from a local path or fsspec URL, raising ConfigError if absent."""
+    try:
+        with fsspec.open(str(url), "rt", encoding="utf-8") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise ConfigError(f"{url}: configuration file not found") from None
+
+
+def load_config(url: str | Path, model: type[M] | str) -> M:
+    """Load and validate one YAML config file.
+
+    Parameters
+    ----------
+    url : path or fsspec URL
+    model : a model class or a kind name (``site``, ``instrument``, ``sensors``, ``domain``)
+    """
+    if isinstance(model, str):
+        try:
+            model = CONFIG_KINDS[model]
+        except KeyError:
+            raise ConfigError(f"unknown config kind {model!r}; known: {sorted(CONFIG_KINDS)}") from None
+    return parse_config(read_text(url), model, source=str(url))

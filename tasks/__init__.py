@@ -1,0 +1,1 @@
+"""Prefect tasks: thin wrappers taking store URIs, site ids and time windows (never arrays)."""
