@@ -81,7 +81,6 @@ def _composite_numpy(frames, scale, lo, hi, dark, gain):
     acc = np.zeros(frames.shape[1:], np.float32)
     cnt = np.zeros(frames.shape[1:], np.uint8)
     fallback = np.empty(frames.shape[1:], np.float32)
-    have_unsat = np.zeros(frames.shape[1:], bool)
     for k in range(n):
         c = frames[k]
         val = (c.astype(np.float32) - dark[k]) * (np.float32(scale[k]) / gain[k])
@@ -92,7 +91,6 @@ def _composite_numpy(frames, scale, lo, hi, dark, gain):
         if k == 0:
             fallback[:] = val  # shortest exposure: the saturated-everywhere fallback
         np.copyto(fallback, val, where=unsat)  # later (longer) unsaturated exposures win
-        have_unsat |= unsat
     with np.errstate(invalid="ignore", divide="ignore"):
         hdr = np.where(cnt > 0, acc / np.maximum(cnt, 1), fallback).astype(np.float32)
     return hdr, cnt

@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy import sparse
 
 from skycast.errors import BadInputError
 from skycast.imaging._checks import check_exposure_times, check_ldr_bracket, check_window
@@ -99,31 +100,41 @@ def sample_pixels(images, *, n_samples: int = 256, seed: int = 0) -> np.ndarray:
 
 
 def _solve_channel(z: np.ndarray, log_t: np.ndarray, w: np.ndarray, smoothness: float) -> np.ndarray:
-    """Debevec-Malik gsolve for one channel: z (N, P) uint8 -> g (256,)."""
+    """Debevec-Malik gsolve for one channel: z (N, P) uint8 -> g (256,).
+
+    The sparse least-squares system of the paper's gsolve is solved through its normal
+    equations (unknowns: 256 values of g and N log radiances), with a 1e-9 ridge so that a
+    sample pixel without any weighted observation cannot make the system singular.
+    """
     n_pix, n_exp = z.shape
-    n_rows = n_pix * n_exp + 1 + (N_LEVELS - 2)
-    a = np.zeros((n_rows, N_LEVELS + n_pix))
-    b = np.zeros(n_rows)
-    k = 0
-    rows = np.arange(n_pix * n_exp)
+    n_unk = N_LEVELS + n_pix
     zz = z.ravel().astype(np.intp)
     ii = np.repeat(np.arange(n_pix), n_exp)
     jj = np.tile(np.arange(n_exp), n_pix)
     wij = w[zz]
-    a[rows, zz] = wij
-    a[rows, N_LEVELS + ii] = -wij
-    b[rows] = wij * log_t[jj]
-    k = rows.size
-    a[k, _MID] = 1.0  # g(128) = 0
-    k += 1
+    n_data = zz.size
     lam = float(smoothness)  # multiplies the rows, as in the paper's gsolve and in OpenCV
-    for zv in range(1, N_LEVELS - 1):
-        a[k, zv - 1] = lam * w[zv]
-        a[k, zv] = -2 * lam * w[zv]
-        a[k, zv + 1] = lam * w[zv]
-        k += 1
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    return sol[:N_LEVELS]
+    zs = np.arange(1, N_LEVELS - 1)
+    rows = np.concatenate([
+        np.arange(n_data), np.arange(n_data),  # data rows: g(Z) - ln E
+        [n_data],  # g(128) = 0
+        np.repeat(n_data + 1 + np.arange(zs.size), 3),  # smoothness rows
+    ])
+    cols = np.concatenate([
+        zz, N_LEVELS + ii, [_MID], np.stack([zs - 1, zs, zs + 1], axis=1).ravel(),
+    ])
+    vals = np.concatenate([
+        wij, -wij, [1.0],
+        (lam * w[zs][:, None] * np.array([1.0, -2.0, 1.0])[None]).ravel(),
+    ])
+    n_rows = n_data + 1 + zs.size
+    a = sparse.csr_matrix((vals, (rows, cols)), shape=(n_rows, n_unk))
+    b = np.zeros(n_rows)
+    b[:n_data] = wij * log_t[jj]
+    ata = (a.T @ a).toarray()
+    ata[np.diag_indices(n_unk)] += 1e-9
+    sol = np.linalg.solve(ata, a.T @ b)
+    return sol[:N_LEVELS] - sol[_MID]  # the ridge leaves g(128) ~1e-6 off zero: make it exact
 
 
 def recover_response(
