@@ -1,0 +1,55 @@
+# HOPE-Melpitz campaign pyranometer network (Macke et al. 2017, ACP 17, 4887), 1 Hz GHI.
+# Station ids and positions from the latlon key of hope_melpitz_1s.h5 (solarspatialtools demo data).
+id: hope-melpitz
+site: melpitz
+stations:
+  - {id: '2', variable: ghi, units: W m-2, latitude: 51.525642, longitude: 12.928891}
+  - {id: '7', variable: ghi, units: W m-2, latitude: 51.528961, longitude: 12.926434}
+  - {id: '14', variable: ghi, units: W m-2, latitude: 51.529629, longitude: 12.925875}
+  - {id: '16', variable: ghi, units: W m-2, latitude: 51.526104, longitude: 12.922277}
+  - {id: '18', variable: ghi, units: W m-2, latitude: 51.526894, longitude: 12.913507}
+  - {id: '22', variable: ghi, units: W m-2, latitude: 51.525047, longitude: 12.925407}
+  - {id: '23', variable: ghi, units: W m-2, latitude: 51.525570, longitude: 12.927663}
+  - {id: '28', variable: ghi, units: W m-2, latitude: 51.525997, longitude: 12.927191}
+  - {id: '29', variable: ghi, units: W m-2, latitude: 51.529957, longitude: 12.928041}
+  - {id: '32', variable: ghi, units: W m-2, latitude: 51.526428, longitude: 12.926399}
+  - {id: '35', variable: ghi, units: W m-2, latitude: 51.525455, longitude: 12.925676}
+  - {id: '37', variable: ghi, units: W m-2, latitude: 51.525177, longitude: 12.926233}
+  - {id: '38', variable: ghi, units: W m-2, latitude: 51.527107, longitude: 12.942073}
+  - {id: '40', variable: ghi, units: W m-2, latitude: 51.525661, longitude: 12.927199}
+  - {id: '42', variable: ghi, units: W m-2, latitude: 51.525314, longitude: 12.927197}
+  - {id: '43', variable: ghi, units: W m-2, latitude: 51.524937, longitude: 12.927209}
+  - {id: '48', variable: ghi, units: W m-2, latitude: 51.520126, longitude: 12.941039}
+  - {id: '49', variable: ghi, units: W m-2, latitude: 51.522015, longitude: 12.922861}
+  - {id: '51', variable: ghi, units: W m-2, latitude: 51.525612, longitude: 12.925361}
+  - {id: '53', variable: ghi, units: W m-2, latitude: 51.526005, longitude: 12.928772}
+  - {id: '54', variable: ghi, units: W m-2, latitude: 51.525097, longitude: 12.937340}
+  - {id: '56', variable: ghi, units: W m-2, latitude: 51.526546, longitude: 12.927910}
+  - {id: '58', variable: ghi, units: W m-2, latitude: 51.525707, longitude: 12.926749}
+  - {id: '60', variable: ghi, units: W m-2, latitude: 51.518589, longitude: 12.929081}
+  - {id: '63', variable: ghi, units: W m-2, latitude: 51.522655, longitude: 12.930733}
+  - {id: '65', variable: ghi, units: W m-2, latitude: 51.525658, longitude: 12.917927}
+  - {id: '66', variable: ghi, units: W m-2, latitude: 51.519825, longitude: 12.937282}
+  - {id: '67', variable: ghi, units: W m-2, latitude: 51.536148, longitude: 12.940540}
+  - {id: '68', variable: ghi, units: W m-2, latitude: 51.526333, longitude: 12.931345}
+  - {id: '69', variable: ghi, units: W m-2, latitude: 51.519955, longitude: 12.920242}
+  - {id: '70', variable: ghi, units: W m-2, latitude: 51.535019, longitude: 12.927734}
+  - {id: '71', variable: ghi, units: W m-2, latitude: 51.531250, longitude: 12.934965}
+  - {id: '73', variable: ghi, units: W m-2, latitude: 51.518749, longitude: 12.913434}
+  - {id: '74', variable: ghi, units: W m-2, latitude: 51.525993, longitude: 12.926365}
+  - {id: '75', variable: ghi, units: W m-2, latitude: 51.525978, longitude: 12.925563}
+  - {id: '77', variable: ghi, units: W m-2, latitude: 51.524689, longitude: 12.925388}
+  - {id: '78', variable: ghi, units: W m-2, latitude: 51.525669, longitude: 12.926150}
+  - {id: '79', variable: ghi, units: W m-2, latitude: 51.521690, longitude: 12.927432}
+  - {id: '80', variable: ghi, units: W m-2, latitude: 51.526566, longitude: 12.928548}
+  - {id: '81', variable: ghi, units: W m-2, latitude: 51.526390, longitude: 12.925627}
+  - {id: '85', variable: ghi, units: W m-2, latitude: 51.525455, longitude: 12.928129}
+  - {id: '86', variable: ghi, units: W m-2, latitude: 51.526485, longitude: 12.927163}
+  - {id: '87', variable: ghi, units: W m-2, latitude: 51.525986, longitude: 12.928032}
+  - {id: '88', variable: ghi, units: W m-2, latitude: 51.525204, longitude: 12.929043}
+  - {id: '89', variable: ghi, units: W m-2, latitude: 51.528713, longitude: 12.919992}
+  - {id: '90', variable: ghi, units: W m-2, latitude: 51.527706, longitude: 12.931943}
+  - {id: '92', variable: ghi, units: W m-2, latitude: 51.522675, longitude: 12.927277}
+  - {id: '95', variable: ghi, units: W m-2, latitude: 51.525066, longitude: 12.928178}
+  - {id: '96', variable: ghi, units: W m-2, latitude: 51.534142, longitude: 12.916696}
+  - {id: '100', variable: ghi, units: W m-2, latitude: 51.524815, longitude: 12.926318}
