@@ -1,0 +1,85 @@
+"""Ledger of finished chunks: which chunks of an archive array were written completely.
+
+A ledger is one int64 Zarr array beside the array it tracks, with one element per chunk along the
+tracked array's first (time) dimension and a chunk size of 1, so that parallel writers (Dask
+workers in different processes) never write the same ledger chunk. An element holds the UTC time
+the chunk was finished, in nanoseconds since 1970-01-01; 0 means "not (completely) written".
+
+Writers write the data chunk first and mark the ledger last. A run killed between the two leaves
+the element at 0: readers (``Archive.images(..., complete_only=True)``) ignore that chunk and a
+rerun writes it again. Overwriting a finished chunk re-marks it (idempotent).
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+import zarr
+
+__all__ = ["ChunkLedger"]
+
+
+class ChunkLedger:
+    """Finished-chunk records of one archive array.
+
+    Parameters
+    ----------
+    group : zarr.Group
+        The group that holds the ledger array.
+    name : str
+        Name of the ledger array inside ``group`` (default ``ledger``).
+    """
+
+    ATTRS = {
+        "long_name": "time this chunk was completely written (0: not written)",
+        "units": "ns",
+        "comment": "UTC nanoseconds since 1970-01-01 (kept as an integer, not a CF time)",
+        "skycast_role": "ledger",
+    }
+
+    def __init__(self, group: zarr.Group, name: str = "ledger"):
+        self.group = group
+        self.name = name
+        self.array = group[name]
+
+    @classmethod
+    def create(cls, group: zarr.Group, n: int, *, name: str = "ledger", dim: str = "time",
+               tracks: str = "") -> ChunkLedger:
+        """Create (or open, if present) a ledger of ``n`` chunks in ``group``."""
+        if name in group:
+            led = cls(group, name)
+            if led.array.shape[0] < n:
+                led.resize(n)
+            return led
+        arr = group.create_array(name, shape=(n,), chunks=(1,), dtype="int64", fill_value=0,
+                                 dimension_names=[dim])
+        arr.attrs.update({**cls.ATTRS, "tracks": tracks})
+        return cls(group, name)
+
+    def __len__(self) -> int:
+        return int(self.array.shape[0])
+
+    def resize(self, n: int) -> None:
+        """Grow the ledger to ``n`` chunks (new entries are 'not written')."""
+        self.array.resize((n,))
+
+    def mark(self, i: int, when_ns: int | None = None) -> None:
+        """Record chunk ``i`` as finished (now, or at ``when_ns``)."""
+        self.array[int(i)] = np.int64(when_ns if when_ns is not None else _time.time_ns())
+
+    def clear(self, i: int) -> None:
+        """Record chunk ``i`` as not written (before overwriting it)."""
+        self.array[int(i)] = np.int64(0)
+
+    def done(self, i: int) -> bool:
+        """Whether chunk ``i`` was finished."""
+        return bool(self.array[int(i)] > 0)
+
+    def done_mask(self) -> np.ndarray:
+        """Boolean array, one element per chunk: finished or not."""
+        return np.asarray(self.array[:]) > 0
+
+    def count(self) -> int:
+        """Number of finished chunks."""
+        return int(self.done_mask().sum())
