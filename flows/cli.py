@@ -30,6 +30,7 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
+__import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
 
 
 def main() -> None:  # console-script entry point

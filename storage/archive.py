@@ -50,8 +50,6 @@ TIME_ATTRS = {
 }
 _NAT = np.iinfo("int64").min
 
-warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part",
-                        category=UserWarning)
 
 
 def to_ns(times: Any) -> np.ndarray:
@@ -147,7 +145,9 @@ class Archive:
         """Rewrite the consolidated metadata of the whole archive."""
         if self.mode == "r":
             return
-        zarr.consolidate_metadata(self.store)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Consolidated metadata is currently not")
+            zarr.consolidate_metadata(self.store)
 
     def _group(self, path: str) -> zarr.Group:
         try:
@@ -503,10 +503,9 @@ class Archive:
         for c in ds.coords:  # variable-length strings (fixed-width ones have no v3 spec)
             if ds[c].dtype.kind == "U":
                 ds[c] = ds[c].astype(object)
+        ds = ds.load()
         for v in ds.data_vars:
-            ds[v].encoding = {}
-        chunks = {"time": min(ds.sizes["time"], 86400), "station": ds.sizes["station"]}
-        ds = ds.chunk(chunks)
+            ds[v].encoding = {"chunks": (min(ds.sizes["time"], 86400), ds.sizes["station"])}
         ds.to_zarr(self.store, group=path, mode="w", zarr_format=3, consolidated=False)
         for n in notes:
             self.quarantine(site, n.get("source", network), n.get("reason", ""), kind="sensors",

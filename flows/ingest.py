@@ -1,0 +1,91 @@
+"""Prefect ingest flows: sky images (one task per capture on a Dask cluster) and sensor files.
+
+Runs with no setup: :func:`flows.runtime.configure_prefect` selects Prefect's temporary local
+server with analytics off, and :func:`flows.runtime.dask_task_runner` starts a local
+``distributed.LocalCluster`` unless a scheduler address is given.
+
+Order of work (images): discovery and the cube template run once in the flow (so the time axis
+is extended by one process), captures run in parallel (each writes only its own chunks, then its
+ledger entry), and quarantine records and consolidated metadata are written at the end.
+"""
+
+from __future__ import annotations
+
+from flows.runtime import configure_prefect, dask_task_runner
+
+configure_prefect()
+
+from prefect import flow, unmapped  # noqa: E402
+
+from storage.configs import load_config  # noqa: E402
+from tasks.ingest import (  # noqa: E402
+    ingest_capture_task,
+    ingest_sensor_file_task,
+    plan_images,
+    record_results,
+)
+
+__all__ = ["ingest_images_flow", "ingest_sensors_flow", "run_ingest_images", "run_ingest_sensors"]
+
+
+@flow(name="ingest-images", log_prints=False)
+def ingest_images_flow(
+    archive: str,
+    site_config: str,
+    instrument_config: str,
+    source: str,
+    reduce: int = 1,
+    skip_bad: bool = False,
+    overwrite: bool = False,
+) -> dict:
+    """Ingest a folder of images or exposure brackets into the archive.
+
+    Returns the counts of captures ``written``, already ``done`` and ``bad`` (quarantined),
+    plus ``rejected`` (inputs quarantined at discovery).
+    """
+    site = load_config(site_config, "site")
+    inst = load_config(instrument_config, "instrument")
+    plan = plan_images(archive, site, inst, source, reduce=reduce, skip_bad=skip_bad)
+    futures = ingest_capture_task.map(
+        unmapped(archive), unmapped(site.id), unmapped(inst.model_dump_json()), plan.captures,
+        reduce=unmapped(reduce), overwrite=unmapped(overwrite))
+    results = [f.result() for f in futures]
+    counts = record_results(archive, site.id, results, skip_bad=skip_bad)
+    return {**counts, "rejected": len(plan.rejected)}
+
+
+@flow(name="ingest-sensors", log_prints=False)
+def ingest_sensors_flow(
+    archive: str,
+    paths: list[str],
+    site: str,
+    network: str,
+    format: str = "auto",  # noqa: A002
+    skip_bad: bool = False,
+    network_config: str | None = None,
+    options: dict | None = None,
+) -> list[dict]:
+    """Ingest sensor files one after another into ``/<site>/sensors/<network>``.
+
+    Files of one network are merged into one table, so they run in sequence.
+    """
+    net_json = load_config(network_config, "sensors").model_dump_json() if network_config else None
+    out = []
+    for p in paths:
+        fut = ingest_sensor_file_task.submit(archive, site, network, p, format=format,
+                                             skip_bad=skip_bad, network_json=net_json,
+                                             options=options)
+        out.append(fut.result())
+    return out
+
+
+def run_ingest_images(*args, dask_address: str | None = None, n_workers: int | None = None,
+                      **kwargs) -> dict:
+    """Run :func:`ingest_images_flow` on a Dask task runner (local cluster by default)."""
+    runner = dask_task_runner(dask_address, n_workers=n_workers)
+    return ingest_images_flow.with_options(task_runner=runner)(*args, **kwargs)
+
+
+def run_ingest_sensors(*args, **kwargs) -> list[dict]:
+    """Run :func:`ingest_sensors_flow` (no cluster needed: the files run in sequence)."""
+    return ingest_sensors_flow(*args, **kwargs)
