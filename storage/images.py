@@ -360,6 +360,12 @@ def read_image(
                 raise BadInputError(src, f"corrupt or truncated .npy file: {exc}") from None
             size = (arr.shape[1], arr.shape[0]) if arr.ndim >= 2 else (0, 0)
         else:
+            if p.suffix.lower() == ".png":
+                with open(p, "rb") as fh:
+                    fh.seek(max(0, p.stat().st_size - 12))
+                    if b"IEND" not in fh.read():
+                        raise BadInputError(src, "truncated or corrupt image file (PNG without "
+                                            "its IEND chunk)")
             arr, size = _pil_read(p, 1 if raw_expected else reduce)
     except BadInputError:
         raise
