@@ -31,6 +31,7 @@ def version() -> None:
 
 # --- sub-command registration (one line per module) -------------------------------------------
 __import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
+__import__("flows.cli_demo").cli_demo.register(app)  # demo (the main job)
 
 
 def main() -> None:  # console-script entry point

@@ -1,0 +1,114 @@
+"""The main job on the embedded defaults: ``skycast demo`` (README's first command).
+
+One Prefect flow on Prefect's temporary local server and a local Dask cluster:
+
+1. real data (when ``../shared/data`` or ``--data`` is present): the WAHRSIS stereo pair is
+   ingested as HDR (camera response recovered from each 8-bit JPEG bracket, seed chapter 2),
+   and the real sensor files (HOPE-Melpitz 1 Hz network, PV-plant combiner boxes, MIDC, SRML,
+   SURFRAD, ARM SIRS and TSI sky cover) become ``(time, station)`` tables;
+2. the archive summary (sites, time ranges, counts, gaps) and a report with figures are written
+   to ``--out``.
+
+Every stage reads and writes the archive by URI; nothing here holds science.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from flows.runtime import configure_prefect, dask_task_runner
+
+configure_prefect()
+
+from prefect import flow  # noqa: E402
+
+from flows.ingest import ingest_images_flow, ingest_sensors_flow  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs"
+
+
+@dataclass
+class SensorSource:
+    """One real sensor file of the demo and where it goes in the archive."""
+
+    relpath: str
+    format: str
+    site: str
+    network: str
+    config: str | None = None
+    options: dict = field(default_factory=dict)
+
+
+# Real recorded files shipped beside the project (see ../shared/data/README.md for sources).
+SENSOR_SOURCES: tuple[SensorSource, ...] = (
+    SensorSource("irradiance/hope-melpitz/hope_melpitz_1s.h5", "hope-melpitz", "melpitz",
+                 "hope-melpitz", "sensors/hope-melpitz.yaml"),
+    SensorSource("irradiance/pv-plant/sample_plant_1.h5", "pv-plant", "pv-plant-1", "pv-plant",
+                 "sensors/pv-plant.yaml"),
+    SensorSource("irradiance/pvlib-tests/midc_20181014.txt", "midc", "midc-bms", "midc"),
+    SensorSource("irradiance/pvlib-tests/SRML-day-EUPO1801.txt", "srml", "srml-eupo", "srml"),
+    SensorSource("irradiance/pvlib-tests/surfrad-slv16001.dat", "surfrad", "surfrad-slv",
+                 "surfrad"),
+    SensorSource("irradiance/arm/sgpsirsE13.b1.20190101.000000.cdf", "arm", "arm-sgp",
+                 "sirs-e13"),
+    SensorSource("irradiance/arm/enatsiskycoverC1.b1.20230307.082100.cdf", "arm", "arm-ena",
+                 "tsi-skycover"),
+)
+
+WAHRSIS = (("wahrsis3", "wahrsis-stereo/wahrsis3"), ("wahrsis4", "wahrsis-stereo/wahrsis4"))
+
+
+def default_data_dir() -> Path | None:
+    """``../shared/data`` beside the project, if it is there."""
+    cand = ROOT.parent / "shared" / "data"
+    return cand if cand.is_dir() else None
+
+
+@flow(name="skycast-demo", log_prints=False)
+def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int = 4) -> dict:
+    """Ingest the real data that is present into ``archive``; return what each stage did.
+
+    Image subflows map their per-capture tasks onto the Dask scheduler at ``dask_address``.
+    """
+    stages: dict[str, object] = {}
+    images_flow = ingest_images_flow.with_options(task_runner=dask_task_runner(dask_address))
+    if data_dir:
+        data = Path(data_dir)
+        for inst, rel in WAHRSIS:
+            folder = data / rel
+            if folder.is_dir():
+                t0 = time.perf_counter()
+                res = images_flow(archive, str(CONFIGS / "sites" / "wahrsis-ntu.yaml"),
+                                         str(CONFIGS / "instruments" / f"{inst}.yaml"),
+                                         str(folder), reduce=reduce)
+                stages[f"images/{inst}"] = {**res, "seconds": round(time.perf_counter() - t0, 1)}
+        for src in SENSOR_SOURCES:
+            path = data / src.relpath
+            if not path.is_file():
+                continue
+            t0 = time.perf_counter()
+            res = ingest_sensors_flow(
+                archive, [str(path)], src.site, src.network, format=src.format,
+                network_config=str(CONFIGS / src.config) if src.config else None, skip_bad=True,
+                options=src.options or None)
+            stages[f"sensors/{src.site}/{src.network}"] = {
+                "stations": res[0]["n_station"], "times": res[0]["n_time"],
+                "seconds": round(time.perf_counter() - t0, 1)}
+    return stages
+
+
+def run_demo(archive: str, data_dir: str | None, *, reduce: int = 4,
+             dask_address: str | None = None, n_workers: int | None = None) -> dict:
+    """Run :func:`demo_flow` on an existing Dask scheduler, or on one local cluster for all stages."""
+    if dask_address:
+        return demo_flow(archive, data_dir, dask_address, reduce=reduce)
+    from distributed import LocalCluster
+
+    n = n_workers or min(4, os.cpu_count() or 1)
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit="3GB",
+                      dashboard_address=None) as cluster:
+        return demo_flow(archive, data_dir, cluster.scheduler_address, reduce=reduce)
