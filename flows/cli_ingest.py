@@ -19,7 +19,7 @@ from skycast.errors import SkycastError
 ingest_app = typer.Typer(help="Ingest sky images and ground-sensor files into an archive.",
                          no_args_is_help=True)
 console = Console(width=None if Console().is_terminal else 150)
-err_console = Console(stderr=True)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 def _fail(exc: Exception) -> None:

@@ -11,6 +11,9 @@ ledger entry), and quarantine records and consolidated metadata are written at t
 
 from __future__ import annotations
 
+import os
+from contextlib import contextmanager
+
 from flows.runtime import configure_prefect, dask_task_runner
 
 configure_prefect()
@@ -79,11 +82,43 @@ def ingest_sensors_flow(
     return out
 
 
+@contextmanager
+def _shared_temporary_server():
+    """One temporary Prefect server for the flow and its Dask workers.
+
+    Without an API URL every process that runs a task (each Dask worker) would start its own
+    temporary server; starting one here and exporting ``PREFECT_API_URL`` lets the worker
+    processes (which inherit the environment) report to the same one.
+    """
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    if os.environ.get("PREFECT_API_URL") or PREFECT_API_URL.value():
+        yield
+        return
+    from prefect.server.api.server import SubprocessASGIServer
+
+    server = SubprocessASGIServer()
+    server.start()
+    os.environ["PREFECT_API_URL"] = server.api_url
+    try:
+        with temporary_settings({PREFECT_API_URL: server.api_url}):
+            yield
+    finally:
+        os.environ.pop("PREFECT_API_URL", None)
+        server.stop()
+
+
 def run_ingest_images(*args, dask_address: str | None = None, n_workers: int | None = None,
                       **kwargs) -> dict:
     """Run :func:`ingest_images_flow` on a Dask task runner (local cluster by default)."""
+    import logging
+
+    for name in ("distributed", "distributed.nanny", "distributed.scheduler",
+                 "distributed.core", "distributed.http.proxy", "prefect.task_runner.dask"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     runner = dask_task_runner(dask_address, n_workers=n_workers)
-    return ingest_images_flow.with_options(task_runner=runner)(*args, **kwargs)
+    with _shared_temporary_server():
+        return ingest_images_flow.with_options(task_runner=runner)(*args, **kwargs)
 
 
 def run_ingest_sensors(*args, **kwargs) -> list[dict]:

@@ -1,0 +1,138 @@
+"""The ``skycast ingest`` / ``skycast info`` commands, and an ingest run killed part-way."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from typer.testing import CliRunner
+
+from flows.cli import app
+from storage.archive import Archive
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SITE_YAML = "id: syn\nlatitude: 32.9\nlongitude: -117.2\naltitude: 100\ncamera_timezone: UTC+08:00\n"
+INST_YAML = (
+    "id: cam\nsite: syn\nimage_size: [240, 180]\n"
+    "filename_time_regex: '(?P<ts>\\d{8}_\\d{6})'\nfilename_time_format: '%Y%m%d_%H%M%S'\n"
+)
+
+
+def _setup(tmp_path: Path, n: int) -> tuple[Path, Path, Path, list[np.ndarray]]:
+    (tmp_path / "site.yaml").write_text(SITE_YAML)
+    (tmp_path / "inst.yaml").write_text(INST_YAML)
+    src = tmp_path / "imgs"
+    src.mkdir()
+    rng = np.random.default_rng(0)
+    arrays = []
+    for i in range(n):
+        a = rng.integers(0, 256, (180, 240, 3), dtype=np.uint8)
+        Image.fromarray(a).save(src / f"cam_20240601_{12 + i // 60:02d}{i % 60:02d}00.png",
+                                compress_level=0)
+        arrays.append(a)
+    return src, tmp_path / "site.yaml", tmp_path / "inst.yaml", arrays
+
+
+def _cmd(src, site, inst, url):
+    return [sys.executable, "-m", "flows.cli", "ingest", "images", str(src), "--archive", url,
+            "--site-config", str(site), "--instrument-config", str(inst)]
+
+
+def test_sigkill_part_way_then_resume(tmp_path):
+    n = 60
+    src, site, inst, arrays = _setup(tmp_path, n)
+    url = str(tmp_path / "a.zarr")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(_cmd(src, site, inst, url), cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.time() + 120
+    done = 0
+    while time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+        try:
+            done = Archive(url, "r").image_ledger("syn", "cam").count()
+        except Exception:  # noqa: BLE001 - archive not created yet
+            continue
+        if done >= 10:
+            proc.send_signal(signal.SIGKILL)
+            break
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL, proc.stdout.read().decode()[-2000:]
+    # the archive still opens and holds only complete images
+    a = Archive(url, "r")
+    ds = a.images("syn", "cam")
+    k = ds.sizes["time"]
+    assert 10 <= k < n
+    assert a.image_times("syn", "cam").size == n  # the template was complete before the kill
+    slots = np.flatnonzero(a.image_ledger("syn", "cam").done_mask())
+    for j, i in enumerate(slots):
+        np.testing.assert_array_equal(ds.image.isel(time=j).values, arrays[i])
+    # rerun completes it, skipping what the ledger holds, with no duplicates
+    out = subprocess.run(_cmd(src, site, inst, url), cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"{n - k} written, {k} already done, 0 quarantined" in out.stdout
+    a = Archive(url, "r")
+    ds = a.images("syn", "cam")
+    assert ds.sizes["time"] == n and a.image_times("syn", "cam").size == n
+    t = ds.time.values.astype("int64")
+    assert np.unique(t).size == n and (np.diff(t) > 0).all()
+    # camera clock UTC+08:00: first file 12:00:00 local -> 04:00:00 UTC
+    assert str(ds.time.values[0]).startswith("2024-06-01T04:00:00")
+    for i in (0, n // 2, n - 1):
+        np.testing.assert_array_equal(ds.image.isel(time=i).values, arrays[i])
+
+
+def test_cli_sensors_and_info(tmp_path, shared_data):
+    runner = CliRunner()
+    url = str(tmp_path / "s.zarr")
+    irr = shared_data / "irradiance"
+    r = runner.invoke(app, ["ingest", "sensors", str(irr / "hope-melpitz" / "hope_melpitz_1s.h5"),
+                            "-a", url, "--network-config",
+                            str(ROOT / "configs" / "sensors" / "hope-melpitz.yaml")])
+    assert r.exit_code == 0, r.output
+    assert "3601 times x 50 stations (ghi) -> melpitz/hope-melpitz" in r.output
+    r = runner.invoke(app, ["ingest", "sensors", str(irr / "pv-plant" / "sample_plant_1.h5"),
+                            "-a", url, "--site", "plant", "--network", "pv"])
+    assert r.exit_code == 2 and "NaN value in 'current'" in r.output
+    r = runner.invoke(app, ["ingest", "sensors", str(irr / "pv-plant" / "sample_plant_1.h5"),
+                            "-a", url, "--site", "plant", "--network", "pv", "--skip-bad"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["info", url])
+    assert r.exit_code == 0, r.output
+    assert "hope-melpitz" in r.output and "221 stations: current" in r.output
+    assert "quarantined plant" in r.output
+    r = runner.invoke(app, ["info", str(tmp_path / "missing.zarr")])
+    assert r.exit_code == 2 and "no skycast archive" in r.output
+
+
+def test_cli_bad_config_named(tmp_path):
+    src, site, inst, _ = _setup(tmp_path, 1)
+    inst.write_text(INST_YAML + "exposure_tmes_s: [0.1]\n")
+    r = CliRunner().invoke(app, ["ingest", "images", str(src), "-a", str(tmp_path / "a.zarr"),
+                                 "--site-config", str(site), "--instrument-config", str(inst)])
+    assert r.exit_code == 2
+    assert "inst.yaml" in r.output and "unknown key 'exposure_tmes_s'" in r.output
+
+
+@pytest.mark.slow
+def test_prefect_flow_on_local_dask(tmp_path):
+    """The Prefect flow on the temporary local server and a local Dask cluster (2 workers)."""
+    src, site, inst, arrays = _setup(tmp_path, 6)
+    url = str(tmp_path / "p.zarr")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PREFECT_HOME": str(tmp_path / "prefect")}
+    out = subprocess.run(_cmd(src, site, inst, url) + ["--engine", "prefect", "--workers", "2"],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-3000:]
+    assert "6 written, 0 already done, 0 quarantined" in out.stdout
+    ds = Archive(url, "r").images("syn", "cam")
+    assert ds.sizes["time"] == 6
+    np.testing.assert_array_equal(ds.image.isel(time=5).values, arrays[5])
