@@ -401,9 +401,46 @@ def read_image(
     return np.ascontiguousarray(arr)
 
 
+def exif_exposure_s(path: str | Path) -> float | None:
+    """EXIF ``ExposureTime`` [s] of a JPEG/TIFF, None when the file has none."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            v = im.getexif().get_ifd(0x8769).get(0x829A)
+    except Exception:  # noqa: BLE001 - unreadable files are reported by read_image
+        return None
+    try:
+        return float(v) if v is not None else None
+    except (TypeError, ValueError, ZeroDivisionError):
+        return None
+
+
+def check_exposures(capture: Capture, *, rtol: float = 0.05) -> None:
+    """Check EXIF exposure times of a bracket against the configured ones (mislabelled files).
+
+    Raises
+    ------
+    BadInputError
+        Naming the file whose EXIF ``ExposureTime`` differs by more than ``rtol``.
+    """
+    if not capture.is_bracket:
+        return
+    for f, t in zip(capture.files, capture.exposure_times_s, strict=True):
+        e = exif_exposure_s(f)
+        if e is not None and e > 0 and abs(e - t) > rtol * t:
+            raise BadInputError(str(f), f"EXIF exposure time {e:g} s differs from the "
+                                f"configured {t:g} s for this bracket member")
+
+
 def read_capture(capture: Capture, instrument: InstrumentConfig, *,
                  reduce: int = 1) -> list[np.ndarray]:
-    """Read every file of a capture (see :func:`read_image`); all must have the same shape."""
+    """Read every file of a capture (see :func:`read_image`); all must have the same shape.
+
+    Bracket members whose EXIF exposure time contradicts the configuration are bad input
+    (:func:`check_exposures`).
+    """
+    check_exposures(capture)
     frames = [read_image(f, instrument, reduce=reduce) for f in capture.files]
     shapes = {a.shape for a in frames}
     if len(shapes) > 1:

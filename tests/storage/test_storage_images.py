@@ -153,3 +153,21 @@ def test_read_raw_frames(tmp_path):
     (tmp_path / "t.npy").write_bytes((tmp_path / "r.npy").read_bytes()[:100])
     with pytest.raises(BadInputError, match="t.npy: corrupt or truncated"):
         read_image(tmp_path / "t.npy", RAW)
+
+
+def test_exif_exposure_mismatch_named(tmp_path):
+    from storage.images import Capture, check_exposures
+
+    files = []
+    for k, t in enumerate((0.001, 0.004, 0.5)):  # the last one contradicts the config (0.016)
+        arr = np.zeros((12, 16, 3), np.uint8)
+        ex = Image.Exif()
+        ex.get_ifd(0x8769)[0x829A] = t
+        p = tmp_path / f"c_20240101_120000_e{k}.jpg"
+        Image.fromarray(arr).save(p, exif=ex)
+        files.append(p)
+    cap = Capture(pd.Timestamp("2024-01-01", tz="UTC"), files, BRK.exposure_times_s)
+    with pytest.raises(BadInputError, match="_e2.jpg: EXIF exposure time 0.5 s differs from the "
+                       "configured 0.016 s"):
+        check_exposures(cap)
+    check_exposures(Capture(cap.time, files[:2] + files[:1], (0.001, 0.004, 0.001)))
