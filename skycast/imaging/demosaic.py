@@ -23,7 +23,11 @@ import numpy as np
 
 from skycast.errors import BadInputError
 from skycast.imaging._checks import check_pattern, check_rgb
+from skycast.imaging._kernels import HAVE_NUMBA
 from skycast.imaging.radiometry import cfa_channel_index
+
+if HAVE_NUMBA:
+    from skycast.imaging._kernels import bilinear_demosaic
 
 __all__ = ["demosaic", "mosaic", "OPENCV_BAYER_CODE"]
 
@@ -39,6 +43,10 @@ _K_G = np.array([[0, 1, 0], [1, 4, 1], [0, 1, 0]], np.float32) / 4
 _K_RB = np.array([[1, 2, 1], [2, 4, 2], [1, 2, 1]], np.float32) / 4
 
 
+def _tile(pattern: str) -> np.ndarray:
+    return cfa_channel_index((2, 2), pattern).astype(np.int64)
+
+
 @functools.lru_cache(maxsize=8)
 def _masks(shape: tuple[int, int], pattern: str) -> tuple[np.ndarray, ...]:
     """float32 0/1 masks of the R, G, B sites (cached: brackets of one camera share them)."""
@@ -49,7 +57,7 @@ def _masks(shape: tuple[int, int], pattern: str) -> tuple[np.ndarray, ...]:
     return masks
 
 
-def demosaic(cfa, pattern: str, *, method: str = "bilinear") -> np.ndarray:
+def demosaic(cfa, pattern: str, *, method: str = "bilinear", engine: str = "auto") -> np.ndarray:
     """Full-colour image from a Bayer CFA image by bilinear interpolation.
 
     Each missing colour value is the mean of the nearest same-colour neighbours: green from the
@@ -62,6 +70,9 @@ def demosaic(cfa, pattern: str, *, method: str = "bilinear") -> np.ndarray:
     cfa : (H, W) array, any real dtype [counts]
     pattern : {'RGGB', 'BGGR', 'GRBG', 'GBRG'}
     method : {'bilinear'}
+    engine : {'auto', 'numba', 'opencv'}
+        'numba' is one fused multi-threaded pass; 'opencv' convolves masked planes with
+        cv2.filter2D (the reference). They agree to float32 rounding.
 
     Returns
     -------
@@ -75,7 +86,17 @@ def demosaic(cfa, pattern: str, *, method: str = "bilinear") -> np.ndarray:
         raise BadInputError("demosaic", f"CFA image must be (H, W), got shape {x.shape}")
     if x.shape[0] < 2 or x.shape[1] < 2:
         raise BadInputError("demosaic", f"CFA image {x.shape} is smaller than one 2x2 tile")
-    x = x.astype(np.float32, copy=False)
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    if engine == "auto":
+        engine = "numba" if HAVE_NUMBA else "opencv"
+    if engine == "numba":
+        if not HAVE_NUMBA:  # pragma: no cover
+            raise BadInputError("demosaic", "engine='numba' needs numba installed")
+        out = np.empty((*x.shape, 3), np.float32)
+        bilinear_demosaic(x, _tile(p), out)
+        return out
+    if engine != "opencv":
+        raise BadInputError("demosaic", f"unknown engine {engine!r}; use 'auto', 'numba', 'opencv'")
     planes = []
     for c, m in enumerate(_masks(tuple(x.shape), p)):
         k = _K_G if c == 1 else _K_RB

@@ -1,7 +1,9 @@
 """Store HDR radiance as uint16 with a CF ``scale_factor`` (seed section 2.4.1).
 
 The USI stores each HDR composite losslessly as 16-bit integers: three 12-bit exposures scaled to
-the longest (ratio 16) reach at most ``4095 * 16 = 65520`` counts. :func:`to_uint16` generalises
+the longest (ratio 16) reach at most ``4095 * 16 = 65520`` counts (a few percent more after a
+flat-field division by gains below 1, or after a colour-correction matrix, so the default scale
+factor adapts to the image maximum). :func:`to_uint16` generalises
 this: ``stored = round(radiance / scale_factor)`` with ``radiance = stored * scale_factor``
 (the CF convention, so ``scale_factor`` can be written as a variable attribute).
 
@@ -21,6 +23,10 @@ from __future__ import annotations
 import numpy as np
 
 from skycast.errors import BadInputError
+from skycast.imaging._kernels import HAVE_NUMBA
+
+if HAVE_NUMBA:
+    from skycast.imaging._kernels import encode_uint16
 
 __all__ = ["FILL_VALUE", "MAX_CODE", "to_uint16", "from_uint16"]
 
@@ -30,7 +36,9 @@ MAX_CODE = 65534
 """Largest code used for data."""
 
 
-def to_uint16(radiance, *, scale_factor: float | None = None) -> tuple[np.ndarray, float]:
+def to_uint16(
+    radiance, *, scale_factor: float | None = None, engine: str = "auto"
+) -> tuple[np.ndarray, float]:
     """Encode radiance as uint16 codes and a scale factor.
 
     Parameters
@@ -51,12 +59,29 @@ def to_uint16(radiance, *, scale_factor: float | None = None) -> tuple[np.ndarra
     BadInputError
         On infinite values, a non-positive scale factor, or values that would overflow
         65534 codes with the given scale factor.
+
+    Notes
+    -----
+    ``engine`` picks the implementation: 'numba' (fused, multi-threaded), 'numpy' (the
+    reference) or 'auto'; both round half to even.
     """
     x = np.asarray(radiance, dtype=np.float32)
-    if np.isinf(x).any():
+    if engine == "auto":
+        engine = "numba" if HAVE_NUMBA else "numpy"
+    if engine not in ("numba", "numpy"):
+        raise BadInputError("to_uint16", f"unknown engine {engine!r}")
+    x2 = np.ascontiguousarray(x)
+    x2 = x2.reshape(x2.shape[0], -1) if x2.ndim >= 2 else x2.reshape(1, -1)
+    vmax = vmin = 0.0
+    if x2.size:
+        vmax, vmin = float(x2.max()), float(x2.min())  # fast path: no NaN
+        if np.isnan(vmax) or np.isnan(vmin):
+            vals = x2[~np.isnan(x2)]
+            vmax = float(vals.max()) if vals.size else 0.0
+            vmin = float(vals.min()) if vals.size else 0.0
+    if np.isinf(vmax) or np.isinf(vmin):
         raise BadInputError("to_uint16", "radiance holds infinite values")
-    finite = np.isfinite(x)
-    vmax = float(np.max(x, where=finite, initial=0.0))
+    vmax = max(vmax, 0.0)
     if scale_factor is None:
         scale_factor = vmax / MAX_CODE if vmax > 0 else 1.0
     scale_factor = float(scale_factor)
@@ -67,7 +92,13 @@ def to_uint16(radiance, *, scale_factor: float | None = None) -> tuple[np.ndarra
             "to_uint16",
             f"maximum {vmax:g} / scale_factor {scale_factor:g} exceeds {MAX_CODE} codes",
         )
-    codes = np.rint(np.clip(np.where(finite, x, 0) / np.float32(scale_factor), 0, MAX_CODE))
+    inv = 1.0 / scale_factor
+    if engine == "numba":
+        out = np.empty(x2.shape, np.uint16)
+        encode_uint16(x2, inv, float(MAX_CODE), np.uint16(FILL_VALUE), out)
+        return out.reshape(x.shape), scale_factor
+    finite = np.isfinite(x)
+    codes = np.rint(np.clip(np.where(finite, x, 0) * inv, 0, MAX_CODE))
     codes = codes.astype(np.uint16)
     codes[~finite] = FILL_VALUE
     return codes, scale_factor

@@ -98,7 +98,7 @@ def _composite_numpy(frames, scale, lo, hi, dark, gain):
 
 if _HAVE_NUMBA:
 
-    @numba.njit(parallel=True, cache=True, fastmath=False)
+    @numba.njit(parallel=True, cache=True, nogil=True)
     def _composite_kernel(frames, scale, lo, hi, dark, gain, hdr, cnt):  # pragma: no cover
         n, h, w = frames.shape
         for i in numba.prange(h):
