@@ -53,3 +53,13 @@ def test_bad_input():
         demosaic(np.zeros((4, 4, 3)), "RGGB")
     with pytest.raises(BadInputError, match="RGB"):
         mosaic(np.zeros((4, 4)), "RGGB")
+
+
+@pytest.mark.parametrize("pattern", PATTERNS)
+@pytest.mark.parametrize("shape", [(31, 46), (40, 52), (2, 2)])
+def test_numba_engine_matches_filter_kernels(pattern, shape):
+    rng = np.random.default_rng(4)
+    cfa = rng.uniform(0, 65000, shape).astype(np.float32)
+    a = demosaic(cfa, pattern, engine="numba")
+    b = demosaic(cfa, pattern, engine="opencv")
+    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-2)

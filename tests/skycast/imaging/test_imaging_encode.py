@@ -39,3 +39,16 @@ def test_errors():
         to_uint16(np.array([70000.0]), scale_factor=1.0)
     with pytest.raises(BadInputError, match="uint16"):
         from_uint16(np.array([1.0]), 1.0)
+
+
+def test_numba_and_numpy_engines_agree():
+    rng = np.random.default_rng(3)
+    x = rng.uniform(-10, 70000, (37, 41, 3)).astype(np.float32)
+    x[1, 2, 0] = np.nan
+    a, sa = to_uint16(x, engine="numba")
+    b, sb = to_uint16(x, engine="numpy")
+    assert sa == sb
+    assert np.abs(a.astype(int) - b.astype(int)).max() <= 1  # float32 vs float64 ties
+    assert a[1, 2, 0] == FILL_VALUE == b[1, 2, 0]
+    with pytest.raises(BadInputError, match="infinite"):
+        to_uint16(np.array([[np.nan, -np.inf]], np.float32), engine="numba")

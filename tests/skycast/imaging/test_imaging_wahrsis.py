@@ -60,38 +60,37 @@ def test_response_is_monotonic_and_consistent_with_exposure_times(merged):
 
 def test_merged_radiance_increases_with_each_exposures_pixel_value(merged):
     """Inside the sky circle, the median merged radiance of all pixels with code Z in exposure j
-    rises strictly with Z, for every exposure and channel, over every unsaturated code with at
-    least 100 pixels."""
+    rises strictly with Z, for every exposure and channel, over every unsaturated code (< 255)
+    above the JPEG black level (>= 3) with at least 100 pixels."""
     cam, cfg, imgs, inside, g, e = merged
     for j, im in enumerate(imgs):
         for c in range(3):
             z = im[..., c][inside]
             val = e[..., c][inside]
             counts = np.bincount(z, minlength=256)
-            codes = [v for v in range(255) if counts[v] >= 100]
+            codes = [v for v in range(3, 255) if counts[v] >= 100]
             med = np.array([np.median(val[z == v]) for v in codes])
             assert len(codes) > 100, (cam, j, c)
             assert np.all(np.diff(med) > 0), (cam, j, c, np.array(codes)[1:][np.diff(med) <= 0])
 
 
 def test_all_finite_and_sun_brightest(merged):
+    """The sun (in both fields of view: the largest region saturated in all channels even in
+    the shortest exposure) is finite and the brightest part of the merged image."""
     cam, cfg, imgs, inside, g, e = merged
     assert np.all(np.isfinite(e)) and np.all(e > 0)
     lum = e @ np.array([0.2126, 0.7152, 0.0722])
-    sat = np.all(imgs[0] == 255, axis=-1)  # saturated in the shortest exposure
+    sat = np.all(imgs[0] == 255, axis=-1)
     lab, n = ndimage.label(sat)
-    if cam == "wahrsis4":
-        # the sun is in wahrsis4's field of view: the largest region saturated even at 1/1250 s
-        assert n >= 1
-        sizes = ndimage.sum(sat, lab, range(1, n + 1))
-        sun = lab == (1 + int(np.argmax(sizes)))
-        assert inside[sun].all()
-        # finite, and the brightest: every sun pixel at least the sky's 99.9th percentile,
-        # and the image maximum lies in the sun
-        sky = inside & ~sun
-        assert lum[sun].min() >= np.percentile(lum[sky], 99.9)
-        assert sun.ravel()[np.argmax(lum)]
-        assert lum[sun].max() == pytest.approx(lum.max())
-    # saturated pixels (fallback) are finite lower bounds at the bracket's top
-    if n:
-        assert np.all(lum[sat] >= np.percentile(lum[inside & ~sat], 99.0))
+    assert n >= 1, cam
+    sizes = ndimage.sum(sat, lab, range(1, n + 1))
+    sun = lab == (1 + int(np.argmax(sizes)))
+    assert sun.sum() >= 50 and inside[sun].all(), cam
+    # compact: a disc-like blob, not a saturated strip along the horizon
+    rows, cols = np.nonzero(sun)
+    assert np.ptp(rows) < 40 and np.ptp(cols) < 40, cam
+    sky = inside & ~sun
+    assert lum[sun].min() >= np.percentile(lum[sky], 99.9), cam
+    assert sun.ravel()[np.argmax(lum)], cam
+    # every pixel saturated in the shortest exposure is a finite value at the bracket's top
+    assert np.all(lum[sat] >= np.percentile(lum[inside & ~sat], 99.0)), cam
