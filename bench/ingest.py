@@ -7,9 +7,12 @@ a column pattern, 1 % PRNU) and a saturated sun. Timed per image:
 1. ``process_raw_bracket``: dark subtraction, flat correction, HDR composite (sec. 2.5.5),
    bilinear demosaic;
 2. ``to_uint16`` (automatic scale factor, about 1 count per code);
-3. a chunk-aligned region write of one (1, 1748, 1748, 3) uint16 chunk into a Zarr v3 array
-   ``(time, y, x, band)`` (``--codec``, default blosc lz4 with byte shuffle), as the archive
-   stores images; the write of image i overlaps the processing of image i + 1.
+3. (with ``--preview``) a 512 px Reinhard preview;
+4. the archive write: ``storage.archive.Archive.write_image`` (one (1, 1748, 1748, 3) uint16
+   chunk of the site's image cube, scale factor, provenance, ledger mark; ``--writer archive``,
+   the default), or a bare chunk write into a Zarr v3 array with a chosen codec
+   (``--writer zarr --codec ...``) for codec comparisons. The write of image i overlaps the
+   processing of image i + 1.
 
 Runs with 1 worker process (numba using all cores) and with one single-threaded worker process
 per core, and prints JSON: images per second, per-stage milliseconds, peak resident memory per
@@ -17,8 +20,6 @@ worker, and the machine's load average (the timings are wall-clock and suffer fr
 load on the cores). The seed's camera computer managed 0.77 HDR images/s (sec. 2.4.1). Measures, fails
 nothing. ``--quick`` processes fewer images.
 
-The archive write uses zarr directly (one chunk per image, region writes), the layout of the
-project's image cube.
 """
 
 from __future__ import annotations
@@ -100,15 +101,15 @@ def _open_array(store: str, n_images: int, codec: str, create: bool = False):
     )
 
 
-def _worker(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier, results):
+def _worker(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, results):
     try:
-        results.put(_work(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier))
+        results.put(_work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier))
     except BaseException as exc:  # report instead of leaving the parent waiting
         barrier.abort()
         results.put({"worker": wid, "error": f"{type(exc).__name__}: {exc}"})
 
 
-def _work(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier):
+def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier):
     os.environ["NUMBA_NUM_THREADS"] = str(n_threads)
     import cv2
 
@@ -118,17 +119,32 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier):
     numba.set_num_threads(min(n_threads, numba.config.NUMBA_NUM_THREADS))
     from skycast.imaging.encode import to_uint16
     from skycast.imaging.pipeline import process_raw_bracket
+    from skycast.imaging.tonemap import preview
 
     brackets = [make_bracket(s) for s in range(n_brackets)]
-    arr = _open_array(store, n_images, codec)
+    times = _times(n_images)
+    if opts["writer"] == "archive":
+        from storage.archive import Archive
+
+        archive = Archive(store, "a")
+    else:
+        arr = _open_array(store, n_images, opts["codec"])
     # warm-up (numba compile / cache load) outside the timing
     f, d, g = brackets[0]
     process_raw_bracket(f, TIMES_S, bayer_pattern="RGGB", full_scale=FULL_SCALE, dark=d, flat=g)
     stages = {"process_ms": [], "encode_ms": [], "write_ms": []}
+    if opts["preview"]:
+        stages["preview_ms"] = []
 
-    def write(i, codes):
+    def write(i, codes, scale, prev):
         t0 = time.perf_counter()
-        arr[i] = codes  # one whole chunk: a chunk-aligned region write
+        if opts["writer"] == "archive":
+            archive.write_image(
+                SITE, INSTRUMENT, times[i], codes, scale_factor=scale, preview=prev,
+                provenance={"source_files": [f"synthetic-bracket-{i % n_brackets}"]},
+            )
+        else:
+            arr[i] = codes  # one whole chunk: a chunk-aligned region write
         stages["write_ms"].append((time.perf_counter() - t0) * 1e3)
 
     # write-behind: image i is compressed and written while image i + 1 is processed (numba
@@ -144,14 +160,18 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier):
             f, TIMES_S, bayer_pattern="RGGB", full_scale=FULL_SCALE, dark=d, flat=g
         )
         t1 = time.perf_counter()
-        codes, _ = to_uint16(rgb)
-        del rgb
+        codes, scale = to_uint16(rgb)
         t2 = time.perf_counter()
+        prev = None
+        if opts["preview"]:
+            prev = preview(rgb, size=(PREVIEW[1], PREVIEW[0]))
+            stages["preview_ms"].append((time.perf_counter() - t2) * 1e3)
+        del rgb
         stages["process_ms"].append((t1 - t0) * 1e3)
         stages["encode_ms"].append((t2 - t1) * 1e3)
         if pending is not None:
             pending.result()
-        pending = pool.submit(write, i, codes)
+        pending = pool.submit(write, i, codes, scale, prev)
     if pending is not None:
         pending.result()
     pool.shutdown()
@@ -168,8 +188,38 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, codec, barrier):
     }
 
 
-def run(n_workers, n_threads, n_images, n_brackets, store, codec) -> dict:
-    _open_array(store, n_images, codec, create=True)  # the template, created once
+SITE = "bench-site"
+INSTRUMENT = "usi-bench"
+PREVIEW = (512, 512)  # (height, width)
+
+
+def _times(n_images: int):
+    import pandas as pd
+
+    return list(pd.date_range("2013-05-23T22:00:00", periods=n_images, freq="30s", tz="UTC"))
+
+
+def _make_store(store: str, n_images: int, opts: dict) -> None:
+    """The template, created once before the workers start."""
+    if opts["writer"] == "zarr":
+        _open_array(store, n_images, opts["codec"], create=True)
+        return
+    from skycast.config import InstrumentConfig, SiteConfig
+    from storage.archive import Archive
+
+    archive = Archive(store, "w")
+    archive.ensure_site(SiteConfig(id=SITE, latitude=32.88, longitude=-117.23, altitude=120))
+    inst = InstrumentConfig(
+        id=INSTRUMENT, site=SITE, kind="usi", image_size=(SIZE, SIZE), bit_depth=12,
+        bayer_pattern="RGGB", exposure_times_s=TIMES_S,
+    )
+    archive.ensure_image_cube(SITE, inst, _times(n_images), height=SIZE, width=SIZE,
+                              preview_size=PREVIEW)
+    archive.consolidate()
+
+
+def run(n_workers, n_threads, n_images, n_brackets, store, opts) -> dict:
+    _make_store(store, n_images, opts)
     ctx = mp.get_context("spawn")
     barrier = ctx.Barrier(n_workers)
     results = ctx.Queue()
@@ -177,7 +227,7 @@ def run(n_workers, n_threads, n_images, n_brackets, store, codec) -> dict:
     procs = [
         ctx.Process(
             target=_worker,
-            args=(w, n_threads, chunks[w], store, n_images, n_brackets, codec, barrier, results),
+            args=(w, n_threads, chunks[w], store, n_images, n_brackets, opts, barrier, results),
         )
         for w in range(n_workers)
     ]
@@ -206,7 +256,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="few images (CI smoke run)")
     ap.add_argument("--images", type=int, default=None)
     ap.add_argument("--store", default=None, help="zarr store path (default: a temp dir)")
-    ap.add_argument("--codec", default="blosc-lz4-shuffle", choices=CODECS)
+    ap.add_argument("--writer", default="archive", choices=("archive", "zarr"))
+    ap.add_argument("--codec", default="zstd", choices=CODECS, help="with --writer zarr")
+    ap.add_argument("--preview", action="store_true", help="also make and store a preview")
     args = ap.parse_args(argv)
     n_images = args.images or (8 if args.quick else 48)
     n_brackets = 2 if args.quick else 4
@@ -216,7 +268,9 @@ def main(argv=None) -> int:
         "image": f"{SIZE}x{SIZE} RGGB, 3 x 12-bit exposures (t, 4t, 16t), dark + flat",
         "machine": {"cpus": cores, "python": platform.python_version(), "node": platform.node(),
                     "load_average_before": [round(v, 2) for v in os.getloadavg()]},
-        "codec": args.codec,
+        "writer": args.writer,
+        "codec": args.codec if args.writer == "zarr" else "archive default (zarr v3 zstd)",
+        "preview": args.preview,
         "target_images_per_s": 8.0,
         "target_rss_mb_per_worker": 1024,
         "seed_camera_computer_images_per_s": 0.77,
@@ -226,7 +280,8 @@ def main(argv=None) -> int:
         configs = [(1, cores)] + ([(cores, 1)] if cores > 1 else [])
         for n_workers, n_threads in configs:
             store = args.store or str(Path(tmp) / f"bench_{n_workers}w.zarr")
-            r = run(n_workers, n_threads, n_images, n_brackets, store, args.codec)
+            opts = {"writer": args.writer, "codec": args.codec, "preview": args.preview}
+            r = run(n_workers, n_threads, n_images, n_brackets, store, opts)
             r["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
             if "errors" in r:
                 out["runs"].append(r)
@@ -245,7 +300,7 @@ def main(argv=None) -> int:
     # per-image stage times of the 1-worker run (compute and write overlap, so the slower of
     # compute and write bounds the rate)
     one = ok[0]["per_worker"][0]
-    compute = one["process_min_ms"] + one["encode_min_ms"]
+    compute = one["process_min_ms"] + one["encode_min_ms"] + one.get("preview_min_ms", 0.0)
     out["uncontended_estimate_images_per_s"] = round(1e3 / max(compute, one["write_min_ms"]), 2)
     print(json.dumps(out, indent=2))
     return 0

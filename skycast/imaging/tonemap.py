@@ -52,7 +52,8 @@ def resize_for_preview(rgb, size) -> np.ndarray:
             raise BadInputError("preview", f"size {size!r} must be positive")
     if new == (w, h):
         return x
-    x = np.nan_to_num(x, nan=0.0)
+    if np.isnan(x.min()):  # fast check; NaN would spread through the area average
+        x = np.nan_to_num(x, nan=0.0)
     interp = cv2.INTER_AREA if new[0] <= w else cv2.INTER_LINEAR
     return cv2.resize(x, new, interpolation=interp)
 
