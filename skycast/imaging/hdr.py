@@ -187,7 +187,8 @@ def composite_linear(
             raise BadInputError("method", "method='numba' needs numba installed")
         hdr = np.empty((h, w), np.float32)
         cnt = np.empty((h, w), np.uint8)
-        _composite_kernel(frames, scale, frames.dtype.type(lo), frames.dtype.type(hi), d, g, hdr, cnt)
+        # limits as int64: a narrow frame dtype (uint8) must not wrap them
+        _composite_kernel(frames, scale, np.int64(lo), np.int64(hi), d, g, hdr, cnt)
         return hdr, cnt
     if method == "numpy":
         return _composite_numpy(frames, scale, lo, hi, d, g)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from imaging_synth import (
     BIAS,
     FULL_SCALE,
@@ -169,3 +171,32 @@ def test_bad_input_is_named(kwargs, match):
     times = kwargs.pop("times", TIMES_S)
     with pytest.raises(BadInputError, match=match):
         composite_linear(frames, times, full_scale=FULL_SCALE, **kwargs)
+
+
+def test_narrow_dtype_does_not_wrap_window_limits():
+    frames = np.stack([np.full((4, 4), v, np.uint8) for v in (100, 200, 250)])
+    for method in ("numpy", "numba"):
+        hdr, n = composite_linear(frames, (1, 2, 4), full_scale=4095, method=method)
+        # all below 409 counts: no valid exposure, the longest exposure's value is used
+        assert np.all(n == 0) and np.all(hdr == 250), method
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    t0=st.floats(1e-5, 1.0),
+    ratio=st.floats(1.5, 8.0),
+    level=st.floats(50.0, 3000.0),
+)
+def test_composite_depends_only_on_exposure_ratios(t0, ratio, level):
+    """Eq. 2.6 scales by t_ref / t: multiplying every exposure time by a constant changes
+    nothing, and a noise-free linear pixel comes out at its value in the longest exposure."""
+    t = np.array([t0, t0 * ratio, t0 * ratio**2])
+    signal = level * t / t[-1]
+    frames = np.rint(signal + 40).astype(np.uint16)[:, None, None] * np.ones((3, 2, 2), np.uint16)
+    a, na = composite_linear(frames, t, full_scale=FULL_SCALE, dark=40.0)
+    b, nb = composite_linear(frames, t * 7.3, full_scale=FULL_SCALE, dark=40.0)
+    np.testing.assert_allclose(a, b, rtol=1e-5)
+    np.testing.assert_array_equal(na, nb)
+    if np.all(na > 0):
+        # each valid exposure rounds to 0.5 count before scaling by at most ratio^2
+        assert np.all(np.abs(a - level) <= 0.5 * ratio**2 + 1e-3)
