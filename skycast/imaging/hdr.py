@@ -55,24 +55,26 @@ def window_counts(full_scale: float, window: Sequence[float] = (0.1, 0.9)) -> tu
     return int(math.floor(lo * full_scale + 1e-9)), int(math.ceil(hi * full_scale - 1e-9))
 
 
-def _prepare_ref(ref, n: int, shape: tuple[int, int], name: str, default: float) -> np.ndarray:
-    """Broadcast a scalar, (H, W) or (n, H, W) reference to an (n, H, W) float32 view."""
-    if ref is None:
-        arr = np.float32(default)
-    else:
-        arr = np.asarray(ref, dtype=np.float32)
+def _prepare_ref(ref, n: int, shape: tuple[int, int], name: str, default: float,
+                 *, positive: bool = False) -> np.ndarray:
+    """Validate a scalar, (H, W) or (n, H, W) reference, then broadcast it to (n, H, W).
+
+    The checks run on the reference itself, not on the broadcast view (n times fewer values).
+    """
+    arr = np.float32(default) if ref is None else np.asarray(ref, dtype=np.float32)
     if arr.ndim == 0:
         pass
     elif arr.shape == shape:
         arr = arr[None]
-    elif arr.shape == (n, *shape):
-        pass
-    else:
+    elif arr.shape != (n, *shape):
         raise BadInputError(
             name, f"shape {arr.shape} matches neither the frames {shape} nor ({n}, *{shape})"
         )
-    if not np.all(np.isfinite(arr)):
+    lo, hi = float(np.min(arr)), float(np.max(arr))
+    if not (np.isfinite(lo) and np.isfinite(hi)):
         raise BadInputError(name, "holds non-finite values")
+    if positive and lo <= 0:
+        raise BadInputError(name, "flat-field gains must be positive")
     return np.broadcast_to(arr, (n, *shape))
 
 
@@ -177,9 +179,7 @@ def composite_linear(
     n, h, w = frames.shape
     scale = (t[-1] / t).astype(np.float32)
     d = _prepare_ref(dark, n, (h, w), "dark", 0.0)
-    g = _prepare_ref(flat, n, (h, w), "flat", 1.0)
-    if np.any(g <= 0):
-        raise BadInputError("flat", "flat-field gains must be positive")
+    g = _prepare_ref(flat, n, (h, w), "flat", 1.0, positive=True)
     if method == "auto":
         method = "numba" if _HAVE_NUMBA else "numpy"
     if method == "numba":
