@@ -29,6 +29,7 @@ __all__ = [
     "fit_uniformity_coefficients",
     "apply_uniformity",
     "cfa_channel_index",
+    "balance_halves",
 ]
 
 
@@ -245,4 +246,50 @@ def apply_uniformity(signal, coeffs) -> np.ndarray:
     out = np.zeros_like(s) + b[-1]
     for m in range(b.shape[0] - 2, -1, -1):
         out = out * s + b[m]
+    return out.astype(np.float32)
+
+
+def balance_halves(image, *, split_col: int | None = None, order: int = 2,
+                   pattern: str | None = None) -> np.ndarray:
+    """Remove the gain imbalance between two A/D converters reading the sensor's halves.
+
+    Seed sec. 2.5.3: "a row-by-row adjustment was applied to remove the imbalance in output from
+    the A/D converters. A low-order fit of the row-by-row ratio of two columns on either side of
+    the border between image halves was used to adjust the left side of the image."
+
+    The ratio right/left of two columns next to the border (``split_col - 1`` and
+    ``split_col``; for a CFA ``split_col - 1`` and ``split_col + 1``, which have the same colour
+    in every row) is fitted per row with a polynomial of degree ``order`` in the row index; the left
+    half is multiplied by the fitted ratio.
+
+    Parameters
+    ----------
+    image : (H, W) dark-corrected signal [counts], a smooth scene (flat field or sky)
+    split_col : first column of the right half (default W // 2)
+    order : degree of the fit over rows
+    pattern : Bayer pattern if ``image`` is a CFA mosaic (compares same-colour columns)
+
+    Returns
+    -------
+    (H, W) float32 with the left half rescaled.
+    """
+    x = np.asarray(image, dtype=np.float64)
+    if x.ndim != 2:
+        raise BadInputError("balance_halves", f"need an (H, W) image, got shape {x.shape}")
+    h, w = x.shape
+    c = w // 2 if split_col is None else int(split_col)
+    left_col, right_col = c - 1, (c + 1 if pattern is not None else c)
+    if left_col < 0 or right_col >= w:
+        raise BadInputError("balance_halves", f"split column {c} leaves no columns to compare")
+    if pattern is not None:
+        check_pattern(pattern)
+    left, right = x[:, left_col], x[:, right_col]
+    ok = (left > 0) & (right > 0) & np.isfinite(left) & np.isfinite(right)
+    if ok.sum() <= order:
+        raise BadInputError("balance_halves", "too few rows with signal on both sides")
+    rows = np.arange(h)
+    coef = np.polyfit(rows[ok], right[ok] / left[ok], order)
+    ratio = np.polyval(coef, rows)
+    out = x.copy()
+    out[:, :c] *= ratio[:, None]
     return out.astype(np.float32)

@@ -9,6 +9,7 @@ from imaging_synth import READ_NOISE, dark_frames, fixed_pattern
 from skycast.errors import BadInputError
 from skycast.imaging.radiometry import (
     apply_uniformity,
+    balance_halves,
     cfa_channel_index,
     dark_subtract,
     fit_surface,
@@ -92,3 +93,23 @@ def test_bad_shapes_are_named():
         fit_uniformity_coefficients(np.ones((2, 3, 3)), np.ones((2, 3, 3)), order=2)
     with pytest.raises(BadInputError, match="unknown Bayer pattern"):
         cfa_channel_index((4, 4), "RGBG")
+
+
+@pytest.mark.parametrize("pattern", [None, "RGGB"])
+def test_balance_halves_removes_ad_converter_imbalance(pattern):
+    """Seed sec. 2.5.3: the left half read by the second A/D converter with a slowly varying
+    gain 3 % low is brought back in line from the columns next to the border."""
+    rng = np.random.default_rng(9)
+    h, w = 120, 160
+    rr, cc = np.mgrid[0:h, 0:w]
+    colour = 1.0 if pattern is None else np.array([0.6, 1.0, 0.8])[cfa_channel_index((h, w), pattern)]
+    truth = (2000 + 3 * cc + 2 * rr) * colour
+    imbalance = 0.97 + 0.0002 * rr[:, :1]  # per-row gain of the left converter
+    img = truth.astype(np.float64)
+    img[:, : w // 2] *= imbalance
+    img += rng.normal(0, 2, img.shape)
+    out = balance_halves(img, pattern=pattern, order=1)
+    left = slice(0, w // 2)
+    assert np.median(np.abs(img[:, left] / truth[:, left] - 1)) > 0.01
+    # residual: the smooth scene's own 3-count slope across the 3-column gap, ~0.2 %
+    assert np.median(np.abs(out[:, left] / truth[:, left] - 1)) < 0.004
