@@ -54,7 +54,7 @@ def hat_weights(window: Sequence[float] = (0.0, 1.0)) -> np.ndarray:
     return np.clip(w, 0.0, None)
 
 
-def sample_pixels(images, *, n_samples: int = 256, seed: int = 0) -> np.ndarray:
+def sample_pixels(images, *, n_samples: int = 256, seed: int = 0, mask=None) -> np.ndarray:
     """Choose pixel positions for the response fit, per channel, spread over pixel values.
 
     Pixels are stratified by their value in the middle exposure (up to an equal number per
@@ -67,6 +67,8 @@ def sample_pixels(images, *, n_samples: int = 256, seed: int = 0) -> np.ndarray:
     n_samples : number of pixels per channel; Debevec and Malik need
         ``n_samples * (n - 1) > 255``
     seed : random seed
+    mask : optional (H, W) bool, True where pixels may be sampled (e.g. the sky circle of a
+        fisheye, leaving out the black surround and obstructions)
 
     Returns
     -------
@@ -74,6 +76,10 @@ def sample_pixels(images, *, n_samples: int = 256, seed: int = 0) -> np.ndarray:
     """
     imgs = check_ldr_bracket(images)
     n, h, w, _ = imgs.shape
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (h, w):
+            raise BadInputError("mask", f"mask shape {mask.shape} does not match images {(h, w)}")
     if n_samples < 1 or n_samples > h * w:
         raise BadInputError("sample_pixels", f"n_samples {n_samples} not in 1..{h * w}")
     rng = np.random.default_rng(seed)
@@ -83,6 +89,8 @@ def sample_pixels(images, *, n_samples: int = 256, seed: int = 0) -> np.ndarray:
         z = mid[..., c].ravel()
         # skip pixels saturated or black in every exposure: they say nothing about g
         informative = np.any((imgs[..., c] > 0) & (imgs[..., c] < 255), axis=0).ravel()
+        if mask is not None:
+            informative &= mask.ravel()
         cand = np.flatnonzero(informative)
         if cand.size < n_samples:
             cand = np.arange(h * w)
@@ -145,6 +153,7 @@ def recover_response(
     n_samples: int = 256,
     window: Sequence[float] = (0.0, 1.0),
     seed: int = 0,
+    mask=None,
 ) -> np.ndarray:
     """Log inverse camera response g(Z) of an 8-bit bracket (Debevec and Malik 1997).
 
@@ -158,6 +167,7 @@ def recover_response(
     n_samples : pixels per channel used in the fit
     window : fractions of 255 outside which the hat weight is zero
     seed : seed of the pixel sampling
+    mask : optional (H, W) bool restricting the sampled pixels (see :func:`sample_pixels`)
 
     Returns
     -------
@@ -180,7 +190,7 @@ def recover_response(
     if smoothness <= 0:
         raise BadInputError("smoothness", f"must be positive, got {smoothness}")
     w = hat_weights(window)
-    idx = sample_pixels(imgs, n_samples=n_samples, seed=seed)
+    idx = sample_pixels(imgs, n_samples=n_samples, seed=seed, mask=mask)
     flat = imgs.reshape(imgs.shape[0], -1, 3)
     g = np.empty((N_LEVELS, 3))
     for c in range(3):

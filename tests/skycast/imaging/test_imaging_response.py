@@ -113,3 +113,17 @@ def test_bad_input():
         merge_radiance(ims, TIMES[::-1], np.zeros((256, 3)))
     with pytest.raises(BadInputError, match=r"\(256, 3\)"):
         merge_radiance(ims, TIMES, np.zeros((255, 3)))
+
+
+def test_sampling_mask(bracket):
+    _, imgs = bracket
+    from skycast.imaging.response import sample_pixels
+
+    mask = np.zeros(imgs[0].shape[:2], bool)
+    mask[50:150, 100:250] = True
+    idx = sample_pixels(imgs, n_samples=200, mask=mask)
+    assert mask.ravel()[idx].all()
+    g = recover_response(imgs, TIMES, mask=mask)
+    assert _band_errors(g, true_g(2.2))[2] < 0.1
+    with pytest.raises(BadInputError, match="mask shape"):
+        sample_pixels(imgs, mask=mask[:10])
