@@ -97,7 +97,8 @@ def _shared_temporary_server():
         return
     from prefect.server.api.server import SubprocessASGIServer
 
-    server = SubprocessASGIServer()
+    server = SubprocessASGIServer()  # the process-wide instance Prefect itself uses
+    was_running = server.running
     server.start()
     os.environ["PREFECT_API_URL"] = server.api_url
     try:
@@ -105,7 +106,8 @@ def _shared_temporary_server():
             yield
     finally:
         os.environ.pop("PREFECT_API_URL", None)
-        server.stop()
+        if not was_running:
+            server.stop()
 
 
 def run_ingest_images(*args, dask_address: str | None = None, n_workers: int | None = None,
