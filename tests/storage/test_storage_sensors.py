@@ -174,3 +174,25 @@ def test_missing_and_unknown_files(tmp_path):
         read_sensor_file(p)
     with pytest.raises(BadInputError, match="unknown sensor format"):
         read_sensor_file(p, format="grib")
+
+
+def test_csv_with_network_config(tmp_path):
+    from skycast.config import SensorNetworkConfig
+
+    net = SensorNetworkConfig.model_validate({
+        "id": "plant", "site": "s", "stations": [
+            {"id": "pyr1", "variable": "ghi", "units": "W m-2", "source_column": "GHI_1",
+             "latitude": 32.1, "longitude": -117.0, "position_enu_m": [10, 20, 0]},
+            {"id": "inv1", "variable": "power", "units": "W", "source_column": "P_inv1"}]})
+    p = _csv(tmp_path, "timestamp,GHI_1,P_inv1\n2020-06-01T12:00:00+02:00,800,5000\n"
+             "2020-06-01T12:01:00+02:00,810,5100\n")
+    ds = read_sensor_file(p, network=net)
+    assert pd.Timestamp(ds.time.values[0]) == pd.Timestamp("2020-06-01 10:00")  # offset honoured
+    assert list(ds.station.values) == ["pyr1", "inv1"]
+    assert float(ds.ghi.sel(station="pyr1")[1]) == 810 and np.isnan(ds.ghi.sel(station="inv1")).all()
+    assert ds.power.attrs["units"] == "W" and float(ds.power.sel(station="inv1")[0]) == 5000
+    assert float(ds.east_m.sel(station="pyr1")) == 10 and float(ds.latitude[0]) == 32.1
+    bad = net.model_copy(update={"stations": net.stations[:1] + (
+        net.stations[1].model_copy(update={"source_column": "P_missing"}),)})
+    with pytest.raises(BadInputError, match="column 'P_missing' of station inv1 not in the file"):
+        read_sensor_file(p, network=bad)

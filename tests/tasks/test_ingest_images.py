@@ -161,3 +161,29 @@ def test_single_frames_and_skip_bad(tmp_path):
     assert ds.sizes["time"] == 4
     np.testing.assert_array_equal(ds.image.values[:, 0, 0, 0], [0, 10, 20, 30])  # stored as is
     assert [r["kind"] for r in a.summary()] == ["images", "quarantine"]
+
+
+def test_late_images_quarantined_under_skip_bad(tmp_path):
+    inst = InstrumentConfig(id="g", site="syn", image_size=(16, 12),
+                            filename_time_regex=r"(?P<ts>\d{8}_\d{6})",
+                            filename_time_format="%Y%m%d_%H%M%S")
+    first, late = tmp_path / "a", tmp_path / "b"
+    first.mkdir()
+    late.mkdir()
+    _png(first / "g_20240601_120000.png", 1)
+    _png(first / "g_20240601_120200.png", 2)
+    _png(late / "g_20240601_120100.png", 3)  # arrives after 12:02 was stored
+    _png(late / "g_20240601_120300.png", 4)
+    url = str(tmp_path / "a.zarr")
+    for c in plan_images(url, SITE, inst, str(first)).captures:
+        ingest_capture(url, SITE.id, inst.model_dump_json(), c)
+    with pytest.raises(BadInputError, match="late image time"):
+        plan_images(url, SITE, inst, str(late))
+    plan = plan_images(url, SITE, inst, str(late), skip_bad=True)
+    assert [c["slot"] for c in plan.captures] == [2]
+    assert "late image 2024-06-01T12:01:00" in plan.rejected[0]["reason"]
+    for c in plan.captures:
+        ingest_capture(url, SITE.id, inst.model_dump_json(), c)
+    ds = Archive(url, "r").images(SITE.id, "g")
+    np.testing.assert_array_equal(ds.image.values[:, 0, 0, 0], [1, 2, 4])
+    assert any("late image" in q["reason"] for q in Archive(url, "r").quarantined(SITE.id))
