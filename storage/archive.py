@@ -550,31 +550,77 @@ class Archive:
             ds.to_zarr(self.store, group=path, mode="r+", region=region, zarr_format=3,
                        consolidated=False)
 
-    def write_product_template(self, site: str, name: str, template: xr.Dataset) -> None:
+    def write_product_template(self, site: str, name: str, template: xr.Dataset, *,
+                               ledger_dim: str = "time") -> None:
         """Create the product's arrays (metadata only, no chunk data) for later region writes.
 
-        ``template`` must be chunked (dask) the way region writes will be aligned.
+        ``template`` must be chunked (dask) the way region writes will be aligned. When it has
+        ``ledger_dim``, a ledger with one entry per chunk along that dimension is created
+        (``product_ledger``); region writes clear and then mark the entries they cover.
         """
         self._writable()
-        template.to_zarr(self.store, group=f"{site}/products/{name}", mode="w", compute=False,
-                         zarr_format=3, consolidated=False)
+        if site not in self.sites():
+            self.ensure_site(site)
+        path = f"{site}/products/{name}"
+        template.to_zarr(self.store, group=path, mode="w", compute=False, zarr_format=3,
+                         consolidated=False)
+        chunks = template.chunks.get(ledger_dim) if template.chunks else None
+        if chunks:
+            if len(set(chunks[:-1])) > 1:
+                raise ValueError(f"product {name}: chunks along {ledger_dim} must be uniform")
+            g = self._group(path)
+            ChunkLedger.create(g, len(chunks), name="ledger", dim=f"{ledger_dim}_chunk",
+                               tracks=ledger_dim)
+            g.attrs.update({"ledger_dim": ledger_dim, "ledger_chunk_size": int(chunks[0])})
         self.consolidate()
+
+    def _region_chunks(self, g: zarr.Group, region: dict | str | None, n: int) -> range:
+        dim = g.attrs.get("ledger_dim")
+        if not isinstance(region, dict) or dim not in region or "ledger" not in g:
+            return range(0)
+        sl = region[dim]
+        cs = int(g.attrs["ledger_chunk_size"])
+        start = sl.start or 0
+        stop = sl.stop if sl.stop is not None else n
+        if start % cs or (stop % cs and stop != n):
+            raise ValueError(f"region {dim}={sl} is not aligned with chunks of {cs}")
+        return range(start // cs, -(-stop // cs))
 
     def write_product(self, site: str, name: str, ds: xr.Dataset, *,
                       region: dict | str | None = None, provenance: dict | None = None) -> None:
         """Write a product dataset to ``/<site>/products/<name>``.
 
-        ``region=None`` (re)writes the whole product; a region (``{"time": slice(a, b)}`` or
-        ``"auto"``) writes chunk-aligned into an existing template (``write_product_template``),
-        so a rerun overwrites exactly those chunks.
+        ``region=None`` (re)writes the whole product; a region (``{"time": slice(a, b)}`` with
+        chunk-aligned bounds) writes into an existing template (``write_product_template``), so
+        a rerun overwrites exactly those chunks; the ledger entries of those chunks are cleared
+        before and marked after the write.
         """
         if site not in self.sites():
             self.ensure_site(site)
-        self._write_ds(f"{site}/products/{name}", ds, region, provenance)
+        path = f"{site}/products/{name}"
+        marks = range(0)
+        if region is not None and self._has(path):
+            g = self._group(path)
+            dim = g.attrs.get("ledger_dim")
+            n = int(self.root[f"{path}/{dim}"].shape[0]) if dim and dim in g else 0
+            marks = self._region_chunks(g, region, n)
+            led = ChunkLedger(g) if marks else None
+            for i in marks:
+                led.clear(i)
+        self._write_ds(path, ds, region, provenance)
+        if marks:
+            led = ChunkLedger(self._group(path))
+            for i in marks:
+                led.mark(i)
+
+    def product_ledger(self, site: str, name: str) -> ChunkLedger:
+        """The finished-chunk ledger of a product made from a template."""
+        return ChunkLedger(self._group(f"{site}/products/{name}"))
 
     def product(self, site: str, name: str) -> xr.Dataset:
-        """A stored product (lazy)."""
-        return self._open_xr(f"{site}/products/{name}")
+        """A stored product (lazy; the ledger, if any, is left out)."""
+        ds = self._open_xr(f"{site}/products/{name}")
+        return ds.drop_vars(["ledger"], errors="ignore")
 
     def products(self, site: str) -> list[str]:
         return self._members(site, "products")

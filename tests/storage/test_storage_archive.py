@@ -144,6 +144,11 @@ def test_products_regions_and_summary(url):
     a.write_product(SITE.id, "cloud_fraction", part, region={"time": slice(2, 4)})
     a.write_product(SITE.id, "cloud_fraction", part, region={"time": slice(2, 4)})
     got = a.product(SITE.id, "cloud_fraction").cloud_fraction.values
+    np.testing.assert_array_equal(a.product_ledger(SITE.id, "cloud_fraction").done_mask(),
+                                  [False, True, False])
+    assert "ledger" not in a.product(SITE.id, "cloud_fraction")
+    with pytest.raises(ValueError, match="not aligned"):
+        a.write_product(SITE.id, "cloud_fraction", part.isel(time=[0]), region={"time": slice(3, 4)})
     np.testing.assert_array_equal(np.isnan(got), [True, True, False, False, True, True])
     assert got[3] == 0.3
     a.write_calibration(SITE.id, "cam1", xr.Dataset({"f_px": ((), 100.0)}))
