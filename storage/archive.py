@@ -445,6 +445,27 @@ class Archive:
             ds = ds.isel(time=np.flatnonzero(done[: ds.sizes["time"]]))
         return ds
 
+    def radiance(self, site: str, instrument: str, time: Any) -> np.ndarray:
+        """One finished image decoded to float32 ``(H, W, bands)``: ``image * scale_factor``.
+
+        Code 65535 (``skycast.imaging.encode.FILL_VALUE``, a missing pixel) decodes to NaN.
+
+        Raises
+        ------
+        KeyError
+            If there is no finished image at ``time``.
+        """
+        path = self._img_path(site, instrument)
+        i = self._slot(site, instrument, time)
+        g = self._group(path)
+        if not ChunkLedger(g).done(i):
+            raise KeyError(f"{self.url}: image at {pd.Timestamp(to_ns(time)[0]).isoformat()}Z "
+                           f"in /{path} is not (completely) written")
+        codes = np.asarray(g["image"][i])
+        out = codes.astype(np.float32) * np.float32(g["scale_factor"][i])
+        out[codes == 65535] = np.nan
+        return out
+
     def previews(self, site: str, instrument: str, *, complete_only: bool = True) -> xr.Dataset:
         """The uint8 previews (lazy), restricted to finished images by default."""
         ds = self._open_xr(self._prev_path(site, instrument))

@@ -73,6 +73,13 @@ def test_write_read_idempotent_and_ledger(url):
     assert full.sizes["time"] == 4 and isinstance(full.image.data, type(ds.image.data))
     assert a.image_ledger(SITE.id, "cam1").count() == 2
     assert a.previews(SITE.id, "cam1").sizes["time"] == 2
+    codes = _img(9)
+    codes[0, 0, 0] = 65535
+    a.write_image(SITE.id, "cam1", T[1], codes, scale_factor=0.25)
+    rad = a.radiance(SITE.id, "cam1", T[1])
+    assert rad.dtype == np.float32 and np.isnan(rad[0, 0, 0]) and rad[1, 1, 1] == 2.25
+    with pytest.raises(KeyError, match="not .completely. written"):
+        a.radiance(SITE.id, "cam1", T[0])
 
 
 def test_time_axis_append_only(url):
