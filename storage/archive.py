@@ -49,6 +49,9 @@ TIME_ATTRS = {
     "timezone": "UTC",
 }
 _NAT = np.iinfo("int64").min
+TIME_CHUNK = 4096
+"""Chunk length of image-cube time coordinates: written by one process (the template), so they
+need not be chunked by image like the per-image arrays that parallel writers touch."""
 
 
 
@@ -287,7 +290,8 @@ class Archive:
                 "skycast_encoding": "radiance_uint16",
                 "band_names": ["R", "G", "B"][:bands] if bands == 3 else list(range(bands)),
             })
-            g.create_array("time", shape=(0,), chunks=(1,), dtype="int64", fill_value=_NAT,
+            g.create_array("time", shape=(0,), chunks=(TIME_CHUNK,), dtype="int64",
+                           fill_value=_NAT,
                            dimension_names=["time"]).attrs.update(TIME_ATTRS)
             g.create_array("scale_factor", shape=(0,), chunks=(1,), dtype="float64",
                            fill_value=np.nan, dimension_names=["time"]).attrs.update({
@@ -306,7 +310,8 @@ class Archive:
                             dtype="uint8", fill_value=0,
                             dimension_names=["time", "y", "x", "band"]).attrs.update({
                 "long_name": "tone-mapped 8-bit preview of the sky image", "units": "1"})
-            pg.create_array("time", shape=(0,), chunks=(1,), dtype="int64", fill_value=_NAT,
+            pg.create_array("time", shape=(0,), chunks=(TIME_CHUNK,), dtype="int64",
+                            fill_value=_NAT,
                             dimension_names=["time"]).attrs.update(TIME_ATTRS)
         g = self._group(path)
         shp = g["image"].shape
@@ -347,14 +352,18 @@ class Archive:
         return out
 
     def _slot(self, site: str, instrument: str, time: Any) -> int:
-        g = self._group(self._img_path(site, instrument))
+        path = self._img_path(site, instrument)
         t = to_ns(time)[0]
-        times = np.asarray(g["time"][:], dtype="int64")
-        i = int(np.searchsorted(times, t))
-        if i >= times.size or times[i] != t:
-            raise KeyError(f"{self.url}: no slot for {pd.Timestamp(int(t)).isoformat()}Z in "
-                           f"/{self._img_path(site, instrument)} (call ensure_image_cube first)")
-        return i
+        cache = self.__dict__.setdefault("_time_cache", {})
+        for attempt in (0, 1):  # the time axis only grows: re-read once on a miss
+            if attempt or path not in cache:
+                cache[path] = np.asarray(self._group(path)["time"][:], dtype="int64")
+            times = cache[path]
+            i = int(np.searchsorted(times, t))
+            if i < times.size and times[i] == t:
+                return i
+        raise KeyError(f"{self.url}: no slot for {pd.Timestamp(int(t)).isoformat()}Z in "
+                       f"/{path} (call ensure_image_cube first)")
 
     def write_image(
         self,

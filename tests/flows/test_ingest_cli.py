@@ -71,6 +71,7 @@ def test_sigkill_part_way_then_resume(tmp_path):
     ds = a.images("syn", "cam")
     k = ds.sizes["time"]
     assert 10 <= k < n
+    print(f"killed after {k} of {n} images")
     assert a.image_times("syn", "cam").size == n  # the template was complete before the kill
     slots = np.flatnonzero(a.image_ledger("syn", "cam").done_mask())
     for j, i in enumerate(slots):

@@ -182,3 +182,27 @@ def test_read_only_and_missing(tmp_path):
     assert ro.sites() == ["x"]
     with pytest.raises(SkycastError, match="read-only"):
         ro.ensure_site("y")
+
+
+def test_crash_between_data_and_ledger(url, monkeypatch):
+    """A write interrupted after the image chunk but before the ledger mark is not visible."""
+    from storage.ledger import ChunkLedger
+
+    a = Archive(url, "w")
+    a.ensure_site(SITE)
+    a.ensure_image_cube(SITE.id, INST, T[:2], height=8, width=10)
+    a.write_image(SITE.id, "cam1", T[0], _img(1))
+
+    def boom(self, i, when_ns=None):
+        raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(ChunkLedger, "mark", boom)
+    with pytest.raises(KeyboardInterrupt):
+        a.write_image(SITE.id, "cam1", T[1], _img(2))
+    with pytest.raises(KeyboardInterrupt):  # an interrupted overwrite of a finished image
+        a.write_image(SITE.id, "cam1", T[0], _img(3))
+    monkeypatch.undo()
+    assert not a.has_image(SITE.id, "cam1", T[1]) and not a.has_image(SITE.id, "cam1", T[0])
+    assert a.images(SITE.id, "cam1").sizes["time"] == 0
+    a.write_image(SITE.id, "cam1", T[1], _img(2))
+    np.testing.assert_array_equal(a.images(SITE.id, "cam1").image.values[:, 0, 0, 0], [2])
