@@ -31,6 +31,7 @@ import pandas as pd
 import xarray as xr
 import zarr
 from pydantic import BaseModel
+from zarr.codecs import BloscCodec
 from zarr.storage import FsspecStore, LocalStore
 
 from skycast import __version__
@@ -49,6 +50,10 @@ TIME_ATTRS = {
     "timezone": "UTC",
 }
 _NAT = np.iinfo("int64").min
+IMAGE_COMPRESSORS = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
+"""Codec of image and preview chunks: Blosc LZ4 with bit shuffle (a core Zarr v3 codec). On a
+noisy 1748x1748x3 uint16 HDR image it wrote in about 52 ms to 11.5 MB, against 84 ms and
+16.0 MB for zarr's default Zstd level 0 (2-core machine, see docs/ARCHIVE.md)."""
 TIME_CHUNK = 4096
 """Chunk length of image-cube time coordinates: written by one process (the template), so they
 need not be chunked by image like the per-image arrays that parallel writers touch."""
@@ -283,7 +288,7 @@ class Archive:
             g = self.root.require_group(path)
             g.attrs.update(attrs)
             g.create_array("image", shape=(0, height, width, bands), chunks=(1, height, width, bands),
-                           dtype="uint16", fill_value=0,
+                           dtype="uint16", fill_value=0, compressors=IMAGE_COMPRESSORS,
                            dimension_names=["time", "y", "x", "band"]).attrs.update({
                 "long_name": "sky image (HDR radiance = image * scale_factor, relative units)",
                 "units": "1",
@@ -307,7 +312,7 @@ class Archive:
             pg.attrs.update({"instrument_config_hash": attrs["instrument_config_hash"]})
             ph, pw = preview_size
             pg.create_array("preview", shape=(0, ph, pw, bands), chunks=(1, ph, pw, bands),
-                            dtype="uint8", fill_value=0,
+                            dtype="uint8", fill_value=0, compressors=IMAGE_COMPRESSORS,
                             dimension_names=["time", "y", "x", "band"]).attrs.update({
                 "long_name": "tone-mapped 8-bit preview of the sky image", "units": "1"})
             pg.create_array("time", shape=(0,), chunks=(TIME_CHUNK,), dtype="int64",
