@@ -45,6 +45,7 @@ def ingest_images(
     engine: str = typer.Option("local", help="local (this process) or prefect (flow + Dask)"),
     dask_address: str | None = typer.Option(None, help="Existing Dask scheduler (prefect)"),
     workers: int | None = typer.Option(None, help="Local Dask workers (prefect engine)"),
+    worker_memory: str = typer.Option("4GB", help="Memory limit per local Dask worker"),
 ) -> None:
     """Ingest JPEG/PNG frames or exposure brackets (timestamps from names or EXIF, to UTC)."""
     from flows.runtime import configure_prefect
@@ -61,7 +62,7 @@ def ingest_images(
             counts = run_ingest_images(archive, str(site_config), str(instrument_config),
                                        str(source), reduce=reduce, skip_bad=skip_bad,
                                        overwrite=overwrite, dask_address=dask_address,
-                                       n_workers=workers)
+                                       n_workers=workers, memory_limit=worker_memory)
         elif engine == "local":
             from tasks.ingest import ingest_capture, plan_images, record_results
 
@@ -83,6 +84,11 @@ def ingest_images(
             raise typer.BadParameter("engine must be 'local' or 'prefect'")
     except SkycastError as exc:
         _fail(exc)
+    except Exception as exc:  # noqa: BLE001 - e.g. distributed.KilledWorker from the cluster
+        if engine != "prefect":
+            raise
+        _fail(RuntimeError(f"ingest flow failed ({type(exc).__name__}): {exc}; the archive "
+                           "keeps every finished image, rerun to resume"))
     console.print(f"{inst.id}: {counts['written']} written, {counts['done']} already done, "
                   f"{counts['bad'] + counts['rejected']} quarantined")
 

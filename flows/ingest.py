@@ -111,14 +111,18 @@ def _shared_temporary_server():
 
 
 def run_ingest_images(*args, dask_address: str | None = None, n_workers: int | None = None,
-                      **kwargs) -> dict:
-    """Run :func:`ingest_images_flow` on a Dask task runner (local cluster by default)."""
+                      memory_limit: str = "4GB", **kwargs) -> dict:
+    """Run :func:`ingest_images_flow` on a Dask task runner (local cluster by default).
+
+    ``memory_limit`` is per local worker: a full-resolution 6000x4000 WAHRSIS JPEG bracket
+    needed about 2.1 GB resident (measured), so Dask's nanny would restart a 2 GB worker.
+    """
     import logging
 
     for name in ("distributed", "distributed.nanny", "distributed.scheduler",
                  "distributed.core", "distributed.http.proxy", "prefect.task_runner.dask"):
         logging.getLogger(name).setLevel(logging.WARNING)
-    runner = dask_task_runner(dask_address, n_workers=n_workers)
+    runner = dask_task_runner(dask_address, n_workers=n_workers, memory_limit=memory_limit)
     with _shared_temporary_server():
         return ingest_images_flow.with_options(task_runner=runner)(*args, **kwargs)
 
