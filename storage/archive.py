@@ -700,6 +700,28 @@ class Archive:
 
     # -- summary ---------------------------------------------------------------------------
 
+    def _dataset_row(self, site: str, kind: str, name: str) -> dict:
+        """Summary row of an xarray-written group (product, calibration)."""
+        row = {"site": site, "kind": kind, "name": name, "start": None, "end": None,
+               "count": None, "gaps": None, "detail": ""}
+        try:
+            ds = self._open_xr(f"{site}/{kind}/{name}")
+        except Exception as exc:  # noqa: BLE001 - a summary never fails on one odd group
+            row["detail"] = f"unreadable: {exc}"
+            return row
+        tdim = next((d for d in ("time", "issue_time") if d in ds.coords), None)
+        if tdim is not None and np.issubdtype(ds[tdim].dtype, np.datetime64):
+            t = ds[tdim].values
+            row.update(start=_first_last(t)[0], end=_first_last(t)[1], count=int(t.size),
+                       gaps=_gaps(t.astype("datetime64[ns]")))
+        vars_ = sorted(v for v in ds.data_vars if v != "ledger")
+        detail = ", ".join(vars_)
+        if "ledger" in ds:
+            done = int((ds["ledger"].values > 0).sum())
+            detail += f"; {done}/{ds['ledger'].size} chunks finished"
+        row["detail"] = detail
+        return row
+
     def summary(self) -> list[dict]:
         """One row per image cube, sensor network, product and quarantine list.
 
@@ -734,15 +756,19 @@ class Archive:
                     "count": int(t.size), "gaps": _gaps(t),
                     "detail": f"{nst} stations: {', '.join(vars_)}",
                 })
-            for prod in self.products(site):
-                rows.append({"site": site, "kind": "products", "name": prod, "start": None,
-                             "end": None, "count": None, "gaps": None, "detail": ""})
+            for kind in ("products", "calibrations"):
+                for name in self._members(site, kind):
+                    rows.append(self._dataset_row(site, kind, name))
             q = self.quarantined(site)
             if q:
                 rows.append({"site": site, "kind": "quarantine", "name": "", "start": None,
                              "end": None, "count": len(q), "gaps": None,
                              "detail": "; ".join(sorted({r["kind"] for r in q}))})
         return rows
+
+
+def _first_last(t: np.ndarray) -> tuple[Any, Any]:
+    return (pd.Timestamp(t[0]), pd.Timestamp(t[-1])) if t.size else (None, None)
 
 
 def open_archive(url: str, mode: str = "r", **kw: Any) -> Archive:

@@ -170,7 +170,10 @@ def test_products_regions_and_summary(url):
     img = rows[("images", "cam1")]
     assert img["count"] == 5 and img["gaps"] == 1 and img["start"] == T[0]
     assert rows[("quarantine", "")]["count"] == 1
-    assert ("products", "cloud_fraction") in rows
+    prod = rows[("products", "cloud_fraction")]
+    assert prod["count"] == 6 and prod["start"] == pd.Timestamp("2024-06-01")
+    assert prod["detail"] == "cloud_fraction; 1/3 chunks finished"
+    assert ("calibrations", "cam1") in rows
 
 
 def test_read_only_and_missing(tmp_path):
