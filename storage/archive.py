@@ -31,6 +31,7 @@ import pandas as pd
 import xarray as xr
 import zarr
 from pydantic import BaseModel
+from zarr.codecs import BloscCodec
 from zarr.storage import FsspecStore, LocalStore
 
 from skycast import __version__
@@ -49,6 +50,13 @@ TIME_ATTRS = {
     "timezone": "UTC",
 }
 _NAT = np.iinfo("int64").min
+IMAGE_COMPRESSORS = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
+"""Codec of image and preview chunks: Blosc LZ4 with bit shuffle (a core Zarr v3 codec). On a
+noisy 1748x1748x3 uint16 HDR image it wrote in about 52 ms to 11.5 MB, against 84 ms and
+16.0 MB for zarr's default Zstd level 0 (2-core machine, see docs/ARCHIVE.md)."""
+TIME_CHUNK = 4096
+"""Chunk length of image-cube time coordinates: written by one process (the template), so they
+need not be chunked by image like the per-image arrays that parallel writers touch."""
 
 
 
@@ -280,14 +288,15 @@ class Archive:
             g = self.root.require_group(path)
             g.attrs.update(attrs)
             g.create_array("image", shape=(0, height, width, bands), chunks=(1, height, width, bands),
-                           dtype="uint16", fill_value=0,
+                           dtype="uint16", fill_value=0, compressors=IMAGE_COMPRESSORS,
                            dimension_names=["time", "y", "x", "band"]).attrs.update({
                 "long_name": "sky image (HDR radiance = image * scale_factor, relative units)",
                 "units": "1",
                 "skycast_encoding": "radiance_uint16",
                 "band_names": ["R", "G", "B"][:bands] if bands == 3 else list(range(bands)),
             })
-            g.create_array("time", shape=(0,), chunks=(1,), dtype="int64", fill_value=_NAT,
+            g.create_array("time", shape=(0,), chunks=(TIME_CHUNK,), dtype="int64",
+                           fill_value=_NAT,
                            dimension_names=["time"]).attrs.update(TIME_ATTRS)
             g.create_array("scale_factor", shape=(0,), chunks=(1,), dtype="float64",
                            fill_value=np.nan, dimension_names=["time"]).attrs.update({
@@ -303,10 +312,11 @@ class Archive:
             pg.attrs.update({"instrument_config_hash": attrs["instrument_config_hash"]})
             ph, pw = preview_size
             pg.create_array("preview", shape=(0, ph, pw, bands), chunks=(1, ph, pw, bands),
-                            dtype="uint8", fill_value=0,
+                            dtype="uint8", fill_value=0, compressors=IMAGE_COMPRESSORS,
                             dimension_names=["time", "y", "x", "band"]).attrs.update({
                 "long_name": "tone-mapped 8-bit preview of the sky image", "units": "1"})
-            pg.create_array("time", shape=(0,), chunks=(1,), dtype="int64", fill_value=_NAT,
+            pg.create_array("time", shape=(0,), chunks=(TIME_CHUNK,), dtype="int64",
+                            fill_value=_NAT,
                             dimension_names=["time"]).attrs.update(TIME_ATTRS)
         g = self._group(path)
         shp = g["image"].shape
@@ -347,14 +357,18 @@ class Archive:
         return out
 
     def _slot(self, site: str, instrument: str, time: Any) -> int:
-        g = self._group(self._img_path(site, instrument))
+        path = self._img_path(site, instrument)
         t = to_ns(time)[0]
-        times = np.asarray(g["time"][:], dtype="int64")
-        i = int(np.searchsorted(times, t))
-        if i >= times.size or times[i] != t:
-            raise KeyError(f"{self.url}: no slot for {pd.Timestamp(int(t)).isoformat()}Z in "
-                           f"/{self._img_path(site, instrument)} (call ensure_image_cube first)")
-        return i
+        cache = self.__dict__.setdefault("_time_cache", {})
+        for attempt in (0, 1):  # the time axis only grows: re-read once on a miss
+            if attempt or path not in cache:
+                cache[path] = np.asarray(self._group(path)["time"][:], dtype="int64")
+            times = cache[path]
+            i = int(np.searchsorted(times, t))
+            if i < times.size and times[i] == t:
+                return i
+        raise KeyError(f"{self.url}: no slot for {pd.Timestamp(int(t)).isoformat()}Z in "
+                       f"/{path} (call ensure_image_cube first)")
 
     def write_image(
         self,
@@ -444,6 +458,27 @@ class Archive:
             done = self.image_ledger(site, instrument).done_mask()
             ds = ds.isel(time=np.flatnonzero(done[: ds.sizes["time"]]))
         return ds
+
+    def radiance(self, site: str, instrument: str, time: Any) -> np.ndarray:
+        """One finished image decoded to float32 ``(H, W, bands)``: ``image * scale_factor``.
+
+        Code 65535 (``skycast.imaging.encode.FILL_VALUE``, a missing pixel) decodes to NaN.
+
+        Raises
+        ------
+        KeyError
+            If there is no finished image at ``time``.
+        """
+        path = self._img_path(site, instrument)
+        i = self._slot(site, instrument, time)
+        g = self._group(path)
+        if not ChunkLedger(g).done(i):
+            raise KeyError(f"{self.url}: image at {pd.Timestamp(to_ns(time)[0]).isoformat()}Z "
+                           f"in /{path} is not (completely) written")
+        codes = np.asarray(g["image"][i])
+        out = codes.astype(np.float32) * np.float32(g["scale_factor"][i])
+        out[codes == 65535] = np.nan
+        return out
 
     def previews(self, site: str, instrument: str, *, complete_only: bool = True) -> xr.Dataset:
         """The uint8 previews (lazy), restricted to finished images by default."""
@@ -550,31 +585,77 @@ class Archive:
             ds.to_zarr(self.store, group=path, mode="r+", region=region, zarr_format=3,
                        consolidated=False)
 
-    def write_product_template(self, site: str, name: str, template: xr.Dataset) -> None:
+    def write_product_template(self, site: str, name: str, template: xr.Dataset, *,
+                               ledger_dim: str = "time") -> None:
         """Create the product's arrays (metadata only, no chunk data) for later region writes.
 
-        ``template`` must be chunked (dask) the way region writes will be aligned.
+        ``template`` must be chunked (dask) the way region writes will be aligned. When it has
+        ``ledger_dim``, a ledger with one entry per chunk along that dimension is created
+        (``product_ledger``); region writes clear and then mark the entries they cover.
         """
         self._writable()
-        template.to_zarr(self.store, group=f"{site}/products/{name}", mode="w", compute=False,
-                         zarr_format=3, consolidated=False)
+        if site not in self.sites():
+            self.ensure_site(site)
+        path = f"{site}/products/{name}"
+        template.to_zarr(self.store, group=path, mode="w", compute=False, zarr_format=3,
+                         consolidated=False)
+        chunks = template.chunks.get(ledger_dim) if template.chunks else None
+        if chunks:
+            if len(set(chunks[:-1])) > 1:
+                raise ValueError(f"product {name}: chunks along {ledger_dim} must be uniform")
+            g = self._group(path)
+            ChunkLedger.create(g, len(chunks), name="ledger", dim=f"{ledger_dim}_chunk",
+                               tracks=ledger_dim)
+            g.attrs.update({"ledger_dim": ledger_dim, "ledger_chunk_size": int(chunks[0])})
         self.consolidate()
+
+    def _region_chunks(self, g: zarr.Group, region: dict | str | None, n: int) -> range:
+        dim = g.attrs.get("ledger_dim")
+        if not isinstance(region, dict) or dim not in region or "ledger" not in g:
+            return range(0)
+        sl = region[dim]
+        cs = int(g.attrs["ledger_chunk_size"])
+        start = sl.start or 0
+        stop = sl.stop if sl.stop is not None else n
+        if start % cs or (stop % cs and stop != n):
+            raise ValueError(f"region {dim}={sl} is not aligned with chunks of {cs}")
+        return range(start // cs, -(-stop // cs))
 
     def write_product(self, site: str, name: str, ds: xr.Dataset, *,
                       region: dict | str | None = None, provenance: dict | None = None) -> None:
         """Write a product dataset to ``/<site>/products/<name>``.
 
-        ``region=None`` (re)writes the whole product; a region (``{"time": slice(a, b)}`` or
-        ``"auto"``) writes chunk-aligned into an existing template (``write_product_template``),
-        so a rerun overwrites exactly those chunks.
+        ``region=None`` (re)writes the whole product; a region (``{"time": slice(a, b)}`` with
+        chunk-aligned bounds) writes into an existing template (``write_product_template``), so
+        a rerun overwrites exactly those chunks; the ledger entries of those chunks are cleared
+        before and marked after the write.
         """
         if site not in self.sites():
             self.ensure_site(site)
-        self._write_ds(f"{site}/products/{name}", ds, region, provenance)
+        path = f"{site}/products/{name}"
+        marks = range(0)
+        if region is not None and self._has(path):
+            g = self._group(path)
+            dim = g.attrs.get("ledger_dim")
+            n = int(self.root[f"{path}/{dim}"].shape[0]) if dim and dim in g else 0
+            marks = self._region_chunks(g, region, n)
+            led = ChunkLedger(g) if marks else None
+            for i in marks:
+                led.clear(i)
+        self._write_ds(path, ds, region, provenance)
+        if marks:
+            led = ChunkLedger(self._group(path))
+            for i in marks:
+                led.mark(i)
+
+    def product_ledger(self, site: str, name: str) -> ChunkLedger:
+        """The finished-chunk ledger of a product made from a template."""
+        return ChunkLedger(self._group(f"{site}/products/{name}"))
 
     def product(self, site: str, name: str) -> xr.Dataset:
-        """A stored product (lazy)."""
-        return self._open_xr(f"{site}/products/{name}")
+        """A stored product (lazy; the ledger, if any, is left out)."""
+        ds = self._open_xr(f"{site}/products/{name}")
+        return ds.drop_vars(["ledger"], errors="ignore")
 
     def products(self, site: str) -> list[str]:
         return self._members(site, "products")
@@ -619,6 +700,28 @@ class Archive:
 
     # -- summary ---------------------------------------------------------------------------
 
+    def _dataset_row(self, site: str, kind: str, name: str) -> dict:
+        """Summary row of an xarray-written group (product, calibration)."""
+        row = {"site": site, "kind": kind, "name": name, "start": None, "end": None,
+               "count": None, "gaps": None, "detail": ""}
+        try:
+            ds = self._open_xr(f"{site}/{kind}/{name}")
+        except Exception as exc:  # noqa: BLE001 - a summary never fails on one odd group
+            row["detail"] = f"unreadable: {exc}"
+            return row
+        tdim = next((d for d in ("time", "issue_time") if d in ds.coords), None)
+        if tdim is not None and np.issubdtype(ds[tdim].dtype, np.datetime64):
+            t = ds[tdim].values
+            row.update(start=_first_last(t)[0], end=_first_last(t)[1], count=int(t.size),
+                       gaps=_gaps(t.astype("datetime64[ns]")))
+        vars_ = sorted(v for v in ds.data_vars if v != "ledger")
+        detail = ", ".join(vars_)
+        if "ledger" in ds:
+            done = int((ds["ledger"].values > 0).sum())
+            detail += f"; {done}/{ds['ledger'].size} chunks finished"
+        row["detail"] = detail
+        return row
+
     def summary(self) -> list[dict]:
         """One row per image cube, sensor network, product and quarantine list.
 
@@ -653,15 +756,19 @@ class Archive:
                     "count": int(t.size), "gaps": _gaps(t),
                     "detail": f"{nst} stations: {', '.join(vars_)}",
                 })
-            for prod in self.products(site):
-                rows.append({"site": site, "kind": "products", "name": prod, "start": None,
-                             "end": None, "count": None, "gaps": None, "detail": ""})
+            for kind in ("products", "calibrations"):
+                for name in self._members(site, kind):
+                    rows.append(self._dataset_row(site, kind, name))
             q = self.quarantined(site)
             if q:
                 rows.append({"site": site, "kind": "quarantine", "name": "", "start": None,
                              "end": None, "count": len(q), "gaps": None,
                              "detail": "; ".join(sorted({r["kind"] for r in q}))})
         return rows
+
+
+def _first_last(t: np.ndarray) -> tuple[Any, Any]:
+    return (pd.Timestamp(t[0]), pd.Timestamp(t[-1])) if t.size else (None, None)
 
 
 def open_archive(url: str, mode: str = "r", **kw: Any) -> Archive:

@@ -73,6 +73,13 @@ def test_write_read_idempotent_and_ledger(url):
     assert full.sizes["time"] == 4 and isinstance(full.image.data, type(ds.image.data))
     assert a.image_ledger(SITE.id, "cam1").count() == 2
     assert a.previews(SITE.id, "cam1").sizes["time"] == 2
+    codes = _img(9)
+    codes[0, 0, 0] = 65535
+    a.write_image(SITE.id, "cam1", T[1], codes, scale_factor=0.25)
+    rad = a.radiance(SITE.id, "cam1", T[1])
+    assert rad.dtype == np.float32 and np.isnan(rad[0, 0, 0]) and rad[1, 1, 1] == 2.25
+    with pytest.raises(KeyError, match="not .completely. written"):
+        a.radiance(SITE.id, "cam1", T[0])
 
 
 def test_time_axis_append_only(url):
@@ -144,6 +151,11 @@ def test_products_regions_and_summary(url):
     a.write_product(SITE.id, "cloud_fraction", part, region={"time": slice(2, 4)})
     a.write_product(SITE.id, "cloud_fraction", part, region={"time": slice(2, 4)})
     got = a.product(SITE.id, "cloud_fraction").cloud_fraction.values
+    np.testing.assert_array_equal(a.product_ledger(SITE.id, "cloud_fraction").done_mask(),
+                                  [False, True, False])
+    assert "ledger" not in a.product(SITE.id, "cloud_fraction")
+    with pytest.raises(ValueError, match="not aligned"):
+        a.write_product(SITE.id, "cloud_fraction", part.isel(time=[0]), region={"time": slice(3, 4)})
     np.testing.assert_array_equal(np.isnan(got), [True, True, False, False, True, True])
     assert got[3] == 0.3
     a.write_calibration(SITE.id, "cam1", xr.Dataset({"f_px": ((), 100.0)}))
@@ -158,7 +170,10 @@ def test_products_regions_and_summary(url):
     img = rows[("images", "cam1")]
     assert img["count"] == 5 and img["gaps"] == 1 and img["start"] == T[0]
     assert rows[("quarantine", "")]["count"] == 1
-    assert ("products", "cloud_fraction") in rows
+    prod = rows[("products", "cloud_fraction")]
+    assert prod["count"] == 6 and prod["start"] == pd.Timestamp("2024-06-01")
+    assert prod["detail"] == "cloud_fraction; 1/3 chunks finished"
+    assert ("calibrations", "cam1") in rows
 
 
 def test_read_only_and_missing(tmp_path):
@@ -170,3 +185,27 @@ def test_read_only_and_missing(tmp_path):
     assert ro.sites() == ["x"]
     with pytest.raises(SkycastError, match="read-only"):
         ro.ensure_site("y")
+
+
+def test_crash_between_data_and_ledger(url, monkeypatch):
+    """A write interrupted after the image chunk but before the ledger mark is not visible."""
+    from storage.ledger import ChunkLedger
+
+    a = Archive(url, "w")
+    a.ensure_site(SITE)
+    a.ensure_image_cube(SITE.id, INST, T[:2], height=8, width=10)
+    a.write_image(SITE.id, "cam1", T[0], _img(1))
+
+    def boom(self, i, when_ns=None):
+        raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(ChunkLedger, "mark", boom)
+    with pytest.raises(KeyboardInterrupt):
+        a.write_image(SITE.id, "cam1", T[1], _img(2))
+    with pytest.raises(KeyboardInterrupt):  # an interrupted overwrite of a finished image
+        a.write_image(SITE.id, "cam1", T[0], _img(3))
+    monkeypatch.undo()
+    assert not a.has_image(SITE.id, "cam1", T[1]) and not a.has_image(SITE.id, "cam1", T[0])
+    assert a.images(SITE.id, "cam1").sizes["time"] == 0
+    a.write_image(SITE.id, "cam1", T[1], _img(2))
+    np.testing.assert_array_equal(a.images(SITE.id, "cam1").image.values[:, 0, 0, 0], [2])
