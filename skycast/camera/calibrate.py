@@ -235,7 +235,8 @@ def dlt_rotation(rays_cam: np.ndarray, dirs_world: np.ndarray, *, normalize: boo
     sk[:, 2, 0], sk[:, 2, 1] = -an[:, 1], an[:, 0]
     A = np.einsum("nj,nik->nijk", bn, sk)  # (n, 3 rows, 3 d-index, 3 M-row)
     A = A.reshape(n * 3, 9)  # column index = j*3 + k : vec(M) column-major (M[k, j])
-    _, _, vt = np.linalg.svd(A, full_matrices=False)
+    # SVD of the triangular factor: same right singular vectors, far cheaper for n >> 9
+    _, _, vt = np.linalg.svd(np.linalg.qr(A, mode="r"))
     mvec = vt[-1]
     Mn = mvec.reshape(3, 3).T  # Mn[k, j]
     M = np.linalg.inv(Ta) @ Mn @ Tb
@@ -288,41 +289,97 @@ class _Problem:
             yh = yh + prof * (2.0 * p[0] * sn * c + p[1] * (1.0 + 2.0 * sn * sn))
         return ax * xh + s * yh + x0, ay * yh + y0
 
-    def penalties(self, beta: np.ndarray) -> np.ndarray:
-        ax, ay, s, x0, y0, w, k, p = self.unpack(beta)
-        n = self.x.size
-        out = []
-        alpha = 0.5 * (ax + ay)
-        if beta.size > 8:
-            # orthogonality of the residual polynomial to g_o over [0, theta_max]
-            out.append([self.weights["orthogonality"] * math.sqrt(n) * alpha
-                        * float(self.orth_I @ k)])
-            # monotonicity: d r_hat / d theta >= 0
-            th = np.linspace(0.0, self.theta_max, 46)
-            n_ = np.arange(2, 2 + N_RADIAL)
-            dr = g_derivative(th, self.projection) + (
-                (n_ * k)[None, :] * th[:, None] ** (n_ - 1)[None, :]).sum(axis=1)
-            out.append(self.weights["monotonicity"] * math.sqrt(n / th.size) * alpha
-                       * np.minimum(dr, 0.0))
-        # circularity of the theta_max ellipse around the principal point
+    def __post_init__(self) -> None:
+        th = np.linspace(0.0, self.theta_max, 46)
+        n_ = np.arange(2, 2 + N_RADIAL)
+        self._mono_gd = g_derivative(th, self.projection)
+        self._mono_T = n_[None, :] * th[:, None] ** (n_ - 1)[None, :]  # d r_hat/d theta / d k
         ph = np.linspace(-np.pi, np.pi, 24, endpoint=False)
-        rm = float(g_forward(np.array(self.theta_max), self.projection))
-        if beta.size > 8:
-            rm = rm + self.theta_max**2 * float(np.polynomial.polynomial.polyval(self.theta_max, k))
-        c, sn = np.cos(ph), np.sin(ph)
+        self._cc, self._cs = np.cos(ph), np.sin(ph)
+        self._gmax = float(g_forward(np.array(self.theta_max), self.projection))
+        self._tmax_n = self.theta_max ** n_
+
+    def _penalties(self, beta: np.ndarray, with_jac: bool):
+        """Constraint residuals of section 3.5.2 and (optionally) their Jacobian."""
+        ax, ay, s, x0, y0, w, k, p = self.unpack(beta)
+        npar = beta.size
+        n = self.x.size
+        rows, jrows = [], []
+        alpha = 0.5 * (ax + ay)
+        if npar > 8:
+            # orthogonality of the residual polynomial to g_o over [0, theta_max]
+            wo = self.weights["orthogonality"] * math.sqrt(n)
+            ik = float(self.orth_I @ k)
+            rows.append(np.array([wo * alpha * ik]))
+            if with_jac:
+                j = np.zeros((1, npar))
+                j[0, 0] = j[0, 1] = 0.5 * wo * ik
+                j[0, 8:16] = wo * alpha * self.orth_I
+                jrows.append(j)
+            # monotonicity: d r_hat / d theta >= 0
+            wm = self.weights["monotonicity"] * math.sqrt(n / self._mono_gd.size)
+            dr = self._mono_gd + self._mono_T @ k
+            neg = dr < 0
+            rows.append(wm * alpha * np.where(neg, dr, 0.0))
+            if with_jac:
+                j = np.zeros((dr.size, npar))
+                j[:, 0] = j[:, 1] = 0.5 * wm * np.where(neg, dr, 0.0)
+                j[:, 8:16] = wm * alpha * np.where(neg[:, None], self._mono_T, 0.0)
+                jrows.append(j)
+        # circularity of the theta_max ellipse around the principal point
+        wc = self.weights["circularity"] * math.sqrt(n / self._cc.size)
+        rm = self._gmax + (float(self._tmax_n @ k) if npar > 8 else 0.0)
+        c, sn = self._cc, self._cs
         xh, yh = rm * c, rm * sn
-        if beta.size > 16:
+        dxr, dyr = c, sn
+        if npar > 16:
             r2 = rm * rm
-            prof = r2 * (1.0 + p[2] * r2 + p[3] * r2 * r2)
-            xh = xh + prof * (p[0] * (1.0 + 2.0 * c * c) + 2.0 * p[1] * sn * c)
-            yh = yh + prof * (2.0 * p[0] * sn * c + p[1] * (1.0 + 2.0 * sn * sn))
-        rad = np.hypot(ax * xh + s * yh, ay * yh)
-        out.append(self.weights["circularity"] * math.sqrt(n / ph.size) * (rad - rad.mean()))
-        return np.concatenate([np.atleast_1d(np.asarray(o, float)) for o in out])
+            q = 1.0 + p[2] * r2 + p[3] * r2 * r2
+            prof = r2 * q
+            dprof = rm * (2.0 + 4.0 * p[2] * r2 + 6.0 * p[3] * r2 * r2)
+            A = p[0] * (1.0 + 2.0 * c * c) + 2.0 * p[1] * sn * c
+            B = 2.0 * p[0] * sn * c + p[1] * (1.0 + 2.0 * sn * sn)
+            xh, yh = xh + prof * A, yh + prof * B
+            dxr, dyr = c + dprof * A, sn + dprof * B
+        u, v = ax * xh + s * yh, ay * yh
+        rad = np.hypot(u, v)
+        rows.append(wc * (rad - rad.mean()))
+        if with_jac:
+            j = np.zeros((rad.size, npar))
+            j[:, 0] = u * xh / rad
+            j[:, 1] = v * yh / rad
+            j[:, 2] = u * yh / rad
+
+            def d_rad(dx, dy):
+                return (u * (ax * dx + s * dy) + v * ay * dy) / rad
+
+            if npar > 8:
+                j[:, 8:16] = d_rad(dxr, dyr)[:, None] * self._tmax_n[None, :]
+            if npar > 16:
+                parts = [(r2 * q * (1 + 2 * c * c), r2 * q * 2 * sn * c),
+                         (r2 * q * 2 * sn * c, r2 * q * (1 + 2 * sn * sn)),
+                         (r2 * r2 * A, r2 * r2 * B), (r2**3 * A, r2**3 * B)]
+                for i, (dx, dy) in enumerate(parts):
+                    j[:, 16 + i] = d_rad(dx, dy)
+            j = wc * (j - j.mean(axis=0))
+            jrows.append(j)
+        if npar > 16:
+            # p3, p4 are ratios of profile coefficients (J_m / J_1) and are not identified
+            # when p1 = p2 = 0: a weak ridge keeps them bounded
+            wr = self.weights["decenter_ridge"] * math.sqrt(n)
+            rows.append(wr * p[2:4])
+            if with_jac:
+                j = np.zeros((2, npar))
+                j[0, 18], j[1, 19] = wr, wr
+                jrows.append(j)
+        res = np.concatenate(rows)
+        return (res, np.vstack(jrows)) if with_jac else res
+
+    def penalties(self, beta: np.ndarray) -> np.ndarray:
+        return self._penalties(beta, False)
 
     def jacobian(self, beta: np.ndarray) -> np.ndarray:
-        """Analytic Jacobian of the pixel residuals (chain rule through eqs. 3.4-3.12);
-        the few penalty rows are differenced numerically."""
+        """Analytic Jacobian of the residuals (chain rule through eqs. 3.4-3.12)."""
         ax, ay, s, x0, y0, w, k, p = self.unpack(beta)
         npar = beta.size
         R = self.rotation(w)
@@ -404,14 +461,7 @@ class _Problem:
                 Jx[:, 16 + j] = ax * cols_x[j] + s * cols_y[j]
                 Jy[:, 16 + j] = ay * cols_y[j]
         del R
-        # penalty rows by forward differences (they do not depend on the data)
-        p0 = self.penalties(beta)
-        Jp = np.zeros((p0.size, npar))
-        for j in (0, 1, 2, *range(8, npar)):
-            h = 1e-7 * max(1.0, abs(beta[j]))
-            b2 = beta.copy()
-            b2[j] += h
-            Jp[:, j] = (self.penalties(b2) - p0) / h
+        _, Jp = self._penalties(beta, True)
         return np.vstack([J, Jp])
 
     def residuals(self, beta: np.ndarray) -> np.ndarray:
@@ -489,7 +539,7 @@ def _lm(pr: _Problem, beta0, max_nfev):
     from scipy.optimize import least_squares
 
     return least_squares(pr.residuals, beta0, jac=pr.jacobian, method="lm", x_scale="jac",
-                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10)
+                         max_nfev=max_nfev, xtol=1e-8, ftol=1e-8)
 
 
 def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisolid",
@@ -523,7 +573,8 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
     select : {"bic", "full"}
         Return the stage with the lowest BIC, or always the last stage (the seed).
     constraint_weights : dict, optional
-        Weights of the ``orthogonality``, ``circularity`` and ``monotonicity`` penalties.
+        Weights of the ``orthogonality``, ``circularity`` and ``monotonicity`` penalties and of
+        the weak ``decenter_ridge`` on p3, p4.
     reject_outliers : float, optional
         If given, points whose stage-1 residual exceeds this many robust standard deviations
         (1.4826 MAD, at least 1 px) are excluded from the later stages (clouds near the sun).
@@ -556,7 +607,8 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
     if radius_px is None:
         radius_px = min(W, H) / 2.0
     theta_max = math.radians(fov_deg)
-    weights = {"orthogonality": 10.0, "circularity": 1.0, "monotonicity": 10.0}
+    weights = {"orthogonality": 10.0, "circularity": 1.0, "monotonicity": 10.0,
+               "decenter_ridge": 0.01}
     weights.update(constraint_weights or {})
     D = world_directions(zen, az)
 
