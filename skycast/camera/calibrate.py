@@ -326,21 +326,13 @@ class _Problem:
                 j[:, 0] = j[:, 1] = 0.5 * wm * np.where(neg, dr, 0.0)
                 j[:, 8:16] = wm * alpha * np.where(neg[:, None], self._mono_T, 0.0)
                 jrows.append(j)
-        # circularity of the theta_max ellipse around the principal point
+        # circularity of the theta_max ellipse around the principal point: the affine image
+        # (K, eq. 3.4) of the ring r_hat(theta_max); decentering is left out, it is not part
+        # of the ellipse (section 3.5.2: the constraint targets a falsely large skew)
         wc = self.weights["circularity"] * math.sqrt(n / self._cc.size)
         rm = self._gmax + (float(self._tmax_n @ k) if npar > 8 else 0.0)
         c, sn = self._cc, self._cs
         xh, yh = rm * c, rm * sn
-        dxr, dyr = c, sn
-        if npar > 16:
-            r2 = rm * rm
-            q = 1.0 + p[2] * r2 + p[3] * r2 * r2
-            prof = r2 * q
-            dprof = rm * (2.0 + 4.0 * p[2] * r2 + 6.0 * p[3] * r2 * r2)
-            A = p[0] * (1.0 + 2.0 * c * c) + 2.0 * p[1] * sn * c
-            B = 2.0 * p[0] * sn * c + p[1] * (1.0 + 2.0 * sn * sn)
-            xh, yh = xh + prof * A, yh + prof * B
-            dxr, dyr = c + dprof * A, sn + dprof * B
         u, v = ax * xh + s * yh, ay * yh
         rad = np.hypot(u, v)
         rows.append(wc * (rad - rad.mean()))
@@ -349,18 +341,9 @@ class _Problem:
             j[:, 0] = u * xh / rad
             j[:, 1] = v * yh / rad
             j[:, 2] = u * yh / rad
-
-            def d_rad(dx, dy):
-                return (u * (ax * dx + s * dy) + v * ay * dy) / rad
-
             if npar > 8:
-                j[:, 8:16] = d_rad(dxr, dyr)[:, None] * self._tmax_n[None, :]
-            if npar > 16:
-                parts = [(r2 * q * (1 + 2 * c * c), r2 * q * 2 * sn * c),
-                         (r2 * q * 2 * sn * c, r2 * q * (1 + 2 * sn * sn)),
-                         (r2 * r2 * A, r2 * r2 * B), (r2**3 * A, r2**3 * B)]
-                for i, (dx, dy) in enumerate(parts):
-                    j[:, 16 + i] = d_rad(dx, dy)
+                d_rad = (u * (ax * c + s * sn) + v * ay * sn) / rad
+                j[:, 8:16] = d_rad[:, None] * self._tmax_n[None, :]
             j = wc * (j - j.mean(axis=0))
             jrows.append(j)
         if npar > 16:
@@ -640,6 +623,8 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         beta0, R0 = init_beta(center_px[0], center_px[1], radius_px * f)
         if beta0 is None:
             wrong_hand += 1
+            if f == 1.0:  # the nominal circle decides the handedness
+                break
             continue
         pr = problem(R0)
         sol = _lm(pr, beta0, max_nfev * 9)

@@ -102,13 +102,13 @@ def g_inverse(r: np.ndarray, projection: str) -> np.ndarray:
     r = np.asarray(r, dtype=float)
     with np.errstate(invalid="ignore"):
         if projection == "equisolid":
-            return 2.0 * np.arcsin(np.where(r <= 2.0, r, np.nan) / 2.0)
+            return 2.0 * np.arcsin(np.where(r <= 2.0 + 1e-9, np.minimum(r, 2.0), np.nan) / 2.0)
         if projection == "equidistant":
             return r * 1.0
         if projection == "stereographic":
             return 2.0 * np.arctan(r / 2.0)
         if projection == "orthographic":
-            return np.arcsin(np.where(r <= 1.0, r, np.nan))
+            return np.arcsin(np.where(r <= 1.0 + 1e-9, np.minimum(r, 1.0), np.nan))
         if projection == "perspective":
             return np.arctan(r)
     raise ConfigError(f"projection: unknown lens projection {projection!r}; known: {PROJECTIONS}")
@@ -413,7 +413,7 @@ class CameraModel:
         theta, phi = self.camera_angles(zenith_deg, azimuth_deg)
         xh, yh = forward_calibrated(theta, phi, self.projection, self.k_array, self.p_array)
         x, y = self._cam_to_pixel(xh, yh)
-        bad = ~(theta <= np.radians(self.fov_deg))
+        bad = ~(theta <= np.radians(self.fov_deg) + 1e-7)
         x = np.where(bad, np.nan, x)
         y = np.where(bad, np.nan, y)
         return x, y
@@ -474,7 +474,7 @@ class CameraModel:
         if refine and distorted:
             theta, phi = self._newton(xh, yh, theta, phi, max_iter)
         theta_max = np.radians(self.fov_deg)
-        ok = np.isfinite(theta) & (theta <= theta_max + 1e-9)
+        ok = np.isfinite(theta) & (theta <= theta_max + 1e-7)
         theta = np.where(ok, np.minimum(theta, theta_max), np.nan)
         c = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)],
                      axis=-1)

@@ -56,5 +56,5 @@ def solar_hour_angle(times, longitude: float) -> np.ndarray:
     from pvlib.solarposition import equation_of_time_spencer71, hour_angle
 
     idx = as_utc_index(times)
-    eot = equation_of_time_spencer71(idx.dayofyear.to_numpy())
+    eot = equation_of_time_spencer71(idx.day_of_year.to_numpy())
     return np.asarray(hour_angle(idx, longitude, eot), dtype=float)
