@@ -443,8 +443,12 @@ class CameraModel:
             # No backward fit yet: invert r_hat(theta) by interpolation on a fine grid.
             th = np.linspace(0.0, np.radians(self.fov_deg) * 1.05, 4001)
             rr = self.radial(th)
-            if np.all(np.diff(rr) > 0):
-                return np.interp(r_hat, rr, th, right=np.nan), np.arctan2(uy, ux)
+            inc = np.diff(rr) > 0
+            last = int(np.argmin(inc)) if not inc.all() else inc.size
+            if last > 10:  # the monotone part of r_hat(theta)
+                th, rr = th[: last + 1], rr[: last + 1]
+                t0 = np.interp(r_hat, rr, th)
+                return np.where(r_hat <= rr[-1] * 1.02, t0, np.nan), np.arctan2(uy, ux)
         return g_inverse(g, self.projection), np.arctan2(uy, ux)
 
     def backproject(self, x_px: np.ndarray, y_px: np.ndarray, *, refine: bool = True,
