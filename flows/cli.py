@@ -30,7 +30,8 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
-__import__("flows.cli_calibrate", fromlist=["register"]).register(app)
+__import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
+__import__("flows.cli_calibrate").cli_calibrate.register(app)  # calibrate, calibrate-track
 
 
 def main() -> None:  # console-script entry point
