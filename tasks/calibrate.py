@@ -1,0 +1,113 @@
+"""Prefect tasks of the calibration flows (thin wrappers around ``skycast.camera``)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from prefect import task
+
+
+@lru_cache(maxsize=4)
+def _truth_and_arc(image_w: int, image_h: int, date: str, step_s: float):
+    from skycast.camera.uncertainty import seed_case3_truth, synthetic_arc
+
+    truth = seed_case3_truth((image_w, image_h))
+    return truth, synthetic_arc(truth, date=date, step_s=step_s)
+
+
+def monte_carlo_chunk_fn(sigma_px: float, seed: int, first: int, n_trials: int, *,
+                         select: str = "bic", date: str = "2013-05-13",
+                         step_s: float = 30.0) -> dict[str, list[float]]:
+    """Trials ``first .. first + n_trials - 1`` of the section 3.6.3 experiment at one sigma.
+
+    Returns plain lists (one float per trial and field) so results travel between workers.
+    """
+    from skycast.camera.uncertainty import run_trials
+
+    truth, arc = _truth_and_arc(2048, 2048, date, step_s)
+    out = run_trials(truth, arc, sigma_px, seed, n_trials, first=first, select=select)
+    return {k: [float(x) for x in v] for k, v in out.items()}
+
+
+monte_carlo_chunk = task(monte_carlo_chunk_fn, name="calibration-monte-carlo-chunk")
+
+
+def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, end: str, *,
+                         kind: str = "hdr", min_confidence: float = 0.5
+                         ) -> list[dict[str, float | str]]:
+    """Detect the sun in every archived image of ``site/instrument`` in [start, end] (UTC).
+
+    Returns one record per accepted detection: ``time_utc`` (ISO), ``x_px``, ``y_px``,
+    ``confidence``.
+    """
+    import numpy as np
+    import pandas as pd
+
+    from skycast.camera.sun import detect_sun
+    from storage.archive import Archive
+
+    arc = Archive(archive, mode="r")
+    ds = arc.images(site, instrument)
+    t0 = pd.Timestamp(start, tz="UTC")
+    t1 = pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
+    tt = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    sel = np.flatnonzero((tt >= t0) & (tt < t1))
+    var = next(iter(ds.data_vars))
+    out = []
+    for i in sel:
+        img = np.asarray(ds[var].isel(time=int(i)).values, dtype=float)
+        det = detect_sun(img, kind=kind)
+        if det.ok and det.confidence >= min_confidence:
+            out.append({"time_utc": tt[i].isoformat(), "x_px": float(det.x_px),
+                        "y_px": float(det.y_px), "confidence": float(det.confidence)})
+    return out
+
+
+detect_sun_window = task(detect_sun_window_fn, name="calibration-detect-sun", retries=1)
+
+
+def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dict],
+                     *, projection: str, image_size: tuple[int, int], mirrored: bool,
+                     latitude: float, longitude: float, altitude: float, valid_from: str,
+                     source: str) -> dict:
+    """Fit the camera model to detections, check drift against the stored calibration,
+    store the new calibration and return its summary (no pixel arrays)."""
+    import warnings
+
+    import numpy as np
+    import pandas as pd
+
+    from skycast.camera.calibrate import DriftWarning, calibrate, drift_check
+    from skycast.camera.solar import sun_position
+    from skycast.errors import BadInputError
+    from storage.calibrations import list_calibrations, load_calibration, store_calibration
+
+    if len(records) < 12:
+        raise BadInputError(f"{archive}:{site}/{instrument}",
+                            f"only {len(records)} usable sun detections in {source}; need 12")
+    df = pd.DataFrame(records)
+    t = pd.DatetimeIndex(pd.to_datetime(df["time_utc"], utc=True))
+    zen, az = sun_position(t, latitude, longitude, altitude)
+    drift = None
+    if list_calibrations(archive, site, instrument):
+        old, entry = load_calibration(archive, site, instrument, at=t[-1])
+        ref = float(entry["metrics"].get("rmse_px") or np.nan)
+        if np.isfinite(ref):
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DriftWarning)
+                drift = drift_check(old, df["x_px"], df["y_px"], zen, az,
+                                    t.strftime("%Y-%m-%d"), reference_rmse_px=ref)
+            for w in caught:
+                warnings.warn(w.message, DriftWarning, stacklevel=2)
+    res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
+                    projection=projection, image_size=tuple(image_size), mirrored=mirrored,
+                    reject_outliers=5.0)
+    metrics = {"rmse_px": res.rmse_px, "mae_px": res.mae_px, "std_px": res.std_px,
+               "n_points": res.n_used, "stage": res.stage}
+    cid = store_calibration(archive, site, instrument, res.model, valid_from=valid_from,
+                            metrics=metrics, source=source)
+    return {"calibration_id": cid, **metrics, "drift": drift,
+            "model": res.model.to_dict()}
+
+
+fit_and_store = task(fit_and_store_fn, name="calibration-fit-and-store")

@@ -1,0 +1,145 @@
+"""Sun detection (seed appendix 3.1) on synthetic HDR / 8-bit / TSI-like skies and on WAHRSIS."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from skycast.camera.solar import sun_position
+from skycast.camera.sun import detect_sun
+from skycast.errors import BadInputError
+
+SUN = (201.3, 155.7)
+
+
+def _sky(h=400, w=400, sun=SUN, sun_peak=2000.0, r_sun=5.0, veil=0.0, clouds=()):
+    """Relative radiance: blue-sky gradient, a sun disc with aureole, optional veil/clouds."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    sky = 0.05 + 0.1 * yy / h
+    if sun is not None:
+        d = np.hypot(xx - sun[0], yy - sun[1])
+        sky = sky + sun_peak * np.clip(r_sun + 0.5 - d, 0.0, 1.0)  # disc with anti-aliased edge
+        sky = sky + 0.4 * np.exp(-d / 15.0)  # aureole
+        if veil:
+            # thin cloud: the direct beam is dimmed to 2 %, forward scattering brightens the
+            # circumsolar sky
+            sky = sky - 0.98 * sun_peak * np.clip(r_sun + 0.5 - d, 0.0, 1.0)
+            sky = sky + veil * np.exp(-(d / 60.0) ** 2)
+    for cx, cy, amp, s in clouds:
+        sky = sky + amp * np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * s * s))
+    return sky
+
+
+def _to_jpeg(rad, exposure=400.0, spikes=True, smear_col=None):
+    img = rad * exposure
+    if spikes and SUN is not None:
+        c, r = int(round(SUN[0])), int(round(SUN[1]))
+        img[r, c - 40:c + 41] += 600.0  # diffraction spikes (one pixel wide)
+        img[r - 40:r + 41, c] += 600.0
+    if smear_col is not None:
+        img[:, smear_col] += 60.0  # CCD smear column
+    img = np.clip(img, 0, 255).astype(np.uint8)
+    return np.repeat(img[:, :, None], 3, axis=2)
+
+
+def test_hdr_subpixel():
+    d = detect_sun(_sky(), kind="hdr")
+    assert d.ok, d.reason
+    assert abs(d.x_px - SUN[0]) < 0.1 and abs(d.y_px - SUN[1]) < 0.1
+    assert d.radius_px == pytest.approx(5.0, abs=1.5)
+
+
+def test_jpeg_with_spikes_and_smear():
+    d = detect_sun(_to_jpeg(_sky(), smear_col=int(round(SUN[0]))), kind="jpeg")
+    assert d.ok, d.reason
+    assert abs(d.x_px - SUN[0]) < 0.5 and abs(d.y_px - SUN[1]) < 0.5
+
+
+def test_veiled_sun_is_rejected():
+    veiled = _sky(veil=1.2)
+    d = detect_sun(_to_jpeg(veiled), kind="jpeg")
+    assert not d.ok and "veiled" in d.reason
+    d = detect_sun(veiled, kind="hdr", min_confidence=0.5)
+    assert not d.ok and "veiled" in d.reason
+
+
+def test_occluded_sun_is_rejected():
+    cloudy = _sky(sun=None, clouds=[(100, 300, 0.4, 30)])
+    d = detect_sun(_to_jpeg(cloudy, spikes=False), kind="jpeg")
+    assert not d.ok and "occluded" in d.reason
+
+
+def test_bright_cloud_elsewhere_does_not_win_with_search_window():
+    # a saturating cloud far from the sun; the expected position keeps the search on the sun
+    rad = _sky(clouds=[(330, 320, 3.0, 25)])
+    img = _to_jpeg(rad, spikes=False)
+    d = detect_sun(img, kind="jpeg", expected_xy=(205.0, 150.0), search_radius_px=40.0)
+    assert d.ok and abs(d.x_px - SUN[0]) < 0.5 and abs(d.y_px - SUN[1]) < 0.5
+
+
+def test_tsi_shadowband_mask():
+    """TSI-like image: mirrored, with a shadowband strip; masked band hiding the sun -> not ok."""
+    img = _to_jpeg(_sky(), spikes=False)[:, ::-1]  # a mirror image
+    sun_x = 399 - SUN[0]
+    yy, xx = np.mgrid[0:400, 0:400]
+    band = np.abs(xx - sun_x) < 12  # band through the sun
+    img_band = img.copy()
+    img_band[band] = 20
+    d = detect_sun(img_band, kind="tsi", mask=band)
+    assert not d.ok
+    other = np.abs(xx - 60) < 12  # band elsewhere
+    img_other = img.copy()
+    img_other[other] = 20
+    d = detect_sun(img_other, kind="tsi", mask=other)
+    assert d.ok and abs(d.x_px - sun_x) < 0.5 and abs(d.y_px - SUN[1]) < 0.5
+
+
+def test_bad_inputs():
+    with pytest.raises(BadInputError, match="kind"):
+        detect_sun(np.zeros((20, 20)), kind="raw")
+    with pytest.raises(BadInputError, match="8x8"):
+        detect_sun(np.zeros((4, 4)))
+    with pytest.raises(BadInputError, match="mask shape"):
+        detect_sun(np.zeros((20, 20)), mask=np.zeros((10, 10), bool))
+    assert not detect_sun(np.zeros((20, 20))).ok
+
+
+def wahrsis_published_sun_pixel(zenith_deg, azimuth_deg, R, t, center_rc, radius):
+    """The sun pixel predicted by the published WAHRSIS geometry (Savoy et al.): world frame
+    north-east-down, camera ray R^T (ray - t), equisolid r = radius / sin 45 * sin(theta / 2),
+    row = r sin(phi), column = r cos(phi) with phi = atan2(c0, c1)."""
+    alt = np.radians(90.0 - zenith_deg)
+    az = np.radians(azimuth_deg)
+    ray = np.array([np.cos(alt) * np.cos(az), np.cos(alt) * np.sin(az), -np.sin(alt)])
+    c = np.asarray(R).T @ (ray - np.asarray(t))
+    phi = np.arctan2(c[0], c[1])
+    theta = np.arccos(-c[2] / np.linalg.norm(c))
+    r = radius / np.sin(np.pi / 4) * np.sin(theta / 2)
+    return center_rc[1] + r * np.cos(phi), center_rc[0] + r * np.sin(phi), c / np.linalg.norm(c)
+
+
+@pytest.mark.data
+def test_wahrsis4_sun_against_published_geometry(shared_data):
+    """WAHRSIS 4 low exposure (BSD-3, Savoy et al., FSavoy/cloud-base-reconstruction)."""
+    import cv2
+    import yaml
+
+    d = shared_data / "wahrsis-stereo"
+    geo = yaml.safe_load((d / "geometry.yaml").read_text())
+    w4 = geo["imagers"]["wahrsis4"]
+    img = cv2.imread(str(d / "wahrsis4" / "2015-10-29-12-58-01-wahrsis4-low.jpg"))[:, :, ::-1]
+    det = detect_sun(img, kind="jpeg")
+    assert det.ok, det.reason
+    # the other two exposures saturate a halo and are rejected
+    med = cv2.imread(str(d / "wahrsis4" / "2015-10-29-12-58-01-wahrsis4-med.jpg"))[:, :, ::-1]
+    assert not detect_sun(med, kind="jpeg").ok
+    t = pd.DatetimeIndex([pd.Timestamp(geo["capture_time_local"], tz="Asia/Singapore")])
+    w3 = geo["imagers"]["wahrsis3"]
+    zen, az = sun_position(t, w3["latitude_deg"], w3["longitude_deg"], w3["altitude_m"])
+    x, y, c = wahrsis_published_sun_pixel(zen[0], az[0], w4["rotation_published"],
+                                          w4["translation_published"], w4["circle_center_px"],
+                                          w4["circle_radius_px"])
+    off = float(np.hypot(det.x_px - x, det.y_px - y))
+    # measured: 71 px (3.5 deg) between the detected sun and the published geometry's sun
+    assert 50.0 < off < 90.0
