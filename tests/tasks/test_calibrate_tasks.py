@@ -1,0 +1,84 @@
+"""Calibration tasks (undecorated functions) on a synthetic archive with a known camera:
+sun detection per window, fit, storage with validity start, drift warning after a bump."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from skycast.camera.calibrate import DriftWarning
+from skycast.camera.model import CameraModel
+from skycast.camera.solar import sun_position
+from skycast.config import InstrumentConfig
+from storage.archive import Archive
+from storage.calibrations import list_calibrations, load_calibration
+from tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, monte_carlo_chunk_fn
+
+SITE = dict(latitude=36.604043, longitude=-97.484856, altitude=318.0)
+W = H = 160
+
+
+def _render(model, zen, az):
+    """HDR-like uint16 image: sky background and a 3 px sun disc at the model's sun pixel."""
+    x, y = model.project(zen, az)
+    yy, xx = np.mgrid[0:H, 0:W].astype(float)
+    sky = 300.0 + 200.0 * yy / H
+    if np.isfinite(x):
+        d = np.hypot(xx - x, yy - y)
+        sky = sky + 60000.0 * np.clip(3.5 - d, 0, 1) + 2000.0 * np.exp(-d / 4.0)
+    img = np.clip(sky, 0, 65000).astype(np.uint16)
+    return np.repeat(img[:, :, None], 3, axis=2)
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    url = str(tmp_path_factory.mktemp("c") / "a.zarr")
+    truth = CameraModel.simple(image_size=(W, H), center_px=(80.3, 79.6), radius_px=70.0,
+                               rotation_deg=30.0, tilt_deg=2.0, tilt_azimuth_deg=200.0)
+    bumped = truth.replace(rotation_deg=31.5)
+    times = []
+    for day in ("2013-05-13", "2013-05-20"):
+        t = pd.date_range(f"{day} 11:30", f"{day} 23:30", freq="20min", tz="UTC")
+        times.append(t)
+    times = times[0].append(times[1])
+    inst = InstrumentConfig(id="cam", site="sgp", image_size=(W, H))
+    a = Archive(url, "a")
+    a.ensure_site("sgp")
+    a.ensure_image_cube("sgp", inst, times, height=H, width=W)
+    zen, az = sun_position(times, **SITE)
+    for t, z, s in zip(times, zen, az, strict=True):
+        model = bumped if t.strftime("%Y-%m-%d") == "2013-05-20" else truth
+        a.write_image("sgp", "cam", t, _render(model, z, s))
+    a.consolidate()
+    return url, truth
+
+
+def test_detect_fit_store_and_drift(archive):
+    url, truth = archive
+    recs = detect_sun_window_fn(url, "sgp", "cam", "2013-05-13", "2013-05-14")
+    assert len(recs) > 30
+    out = fit_and_store_fn(url, "sgp", "cam", recs, projection="equisolid",
+                           image_size=(W, H), mirrored=False, valid_from="2013-05-13T00:00:00Z",
+                           source="test", **SITE)
+    assert out["rmse_px"] < 0.3 and out["drift"] is None
+    model, entry = load_calibration(url, "sgp", "cam", at=pd.Timestamp("2013-05-15", tz="UTC"))
+    assert entry["id"] == "sgp/cam/2013-05-13T00:00:00Z" == out["calibration_id"]
+    assert model.rotation_deg == pytest.approx(truth.rotation_deg, abs=0.3)
+    assert model.x0_px == pytest.approx(truth.x0_px, abs=0.5)
+    # the camera was bumped by 1.5 deg before 2013-05-20: the drift check warns
+    recs2 = detect_sun_window_fn(url, "sgp", "cam", "2013-05-20", "2013-05-20")
+    with pytest.warns(DriftWarning):
+        out2 = fit_and_store_fn(url, "sgp", "cam", recs2, projection="equisolid",
+                                image_size=(W, H), mirrored=False,
+                                valid_from="2013-05-20T00:00:00Z", source="test", **SITE)
+    assert out2["drift"]["drift"]
+    assert len(list_calibrations(url, "sgp", "cam")) == 2
+    new, _ = load_calibration(url, "sgp", "cam", at=pd.Timestamp("2013-05-21", tz="UTC"))
+    assert new.rotation_deg == pytest.approx(31.5, abs=0.3)
+
+
+def test_monte_carlo_chunks_are_split_invariant():
+    a = monte_carlo_chunk_fn(5.2, 7, 0, 4)
+    b = monte_carlo_chunk_fn(5.2, 7, 2, 2)
+    assert a["true_rmse_px"][2:] == b["true_rmse_px"]
