@@ -118,7 +118,30 @@ def calibrate_cmd(
     sys.stdout.write(json.dumps(_clean(out)) + "\n")
 
 
+def calibrate_uncertainty(
+    sigmas: Annotated[str, typer.Option(help="Comma-separated noise levels [px]")]
+    = "0,0.5,0.75,1,2,3,4,5.2,6,8,10",
+    trials: Annotated[int, typer.Option(help="Trials per noise level")] = 1000,
+    out: Annotated[Path, typer.Option(help="Folder for the JSON summary and the figures")]
+    = Path("docs/figures"),
+    seed: Annotated[int, typer.Option(help="Random seed")] = 2014,
+    select: Annotated[str, typer.Option(help="Model stage choice: bic or full")] = "bic",
+    dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
+    workers: Annotated[int | None, typer.Option(help="Local Dask workers")] = None,
+) -> None:
+    """Monte Carlo uncertainty of the calibration (seed sec. 3.6.3, figures 3.4 and 3.5)."""
+    from flows.calibrate import run_monte_carlo
+
+    sig = [float(v) for v in sigmas.split(",") if v.strip()]
+    summ = run_monte_carlo(sig, n_trials=trials, seed=seed, select=select, out_dir=str(out),
+                           dask_address=dask_address, n_workers=workers)
+    rows = [{"sigma_px": s["sigma_px"], "mean_true_rmse_px": s["true_rmse_px"]["mean"],
+             "p5": s["true_rmse_px"]["p5"], "p95": s["true_rmse_px"]["p95"]} for s in summ]
+    sys.stdout.write(json.dumps(_clean(rows)) + "\n")
+
+
 def register(app: typer.Typer) -> None:
     """Add the calibration commands to the ``skycast`` application."""
     app.command("calibrate-track")(calibrate_track)
     app.command("calibrate")(calibrate_cmd)
+    app.command("calibrate-uncertainty")(calibrate_uncertainty)
