@@ -12,7 +12,8 @@ TSI-like (dome-mirror) images:
    radius, which removes diffraction spikes and the one-pixel-wide CCD smear columns of
    appendix 3.1;
 3. the position: intensity-weighted centroid of the region above the level (HDR) or centroid
-   of the saturated plateau (8-bit), sub-pixel, pixel centres at integers;
+   of the saturated plateau (8-bit, and HDR composites whose sun is clipped at the bracket's
+   largest radiance), sub-pixel, pixel centres at integers;
 4. the confidence: the product of a roundness score (axis ratio of the region's second
    moments), a contrast score (how much darker the sky is in an annulus at 3-6 sun radii than
    the sun level: a veiling cloud brightens the annulus), and a size score (a glare region far
@@ -146,8 +147,15 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     if not np.isfinite(peak) or peak <= 0:
         return SunDetection(nan, nan, 0.0, False, "image has no bright pixels")
 
+    clipped = kind != "hdr"
     if kind == "hdr":
-        level = 0.5 * peak
+        # HDR composites of brackets in which the sun saturates even the shortest exposure
+        # carry a flat plateau at the largest radiance: treat them like a saturated sun
+        vmax = float(np.max(np.where(valid, L, -np.inf)))
+        clipped = np.count_nonzero(L >= 0.995 * vmax) >= 4
+        level = 0.98 * vmax if clipped else 0.5 * peak
+        if clipped:
+            iy, ix = np.unravel_index(int(np.argmax(np.where(valid, L, -np.inf))), L.shape)
     else:
         if saturation is None:
             saturation = 0.98 * 255.0
@@ -201,7 +209,7 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
             area = float(comp.sum())
             r_eq = math.sqrt(area / math.pi)
     ys, xs = np.nonzero(comp)
-    if kind == "hdr":
+    if not clipped:
         w = L[ys, xs] - level
         w = np.where(w > 0, w, 0.0) + 1e-12
     else:
@@ -227,7 +235,7 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
         # 8-bit: the clear sky beside a saturated sun stays well below saturation; HDR: the
         # clear circumsolar sky is orders of magnitude darker than the sun disc, a veiling
         # cloud dims the disc and brightens the aureole
-        contrast = _ramp(ratio, 0.85, 0.5) if kind != "hdr" else _ramp(ratio, 0.05, 0.005)
+        contrast = _ramp(ratio, 0.85, 0.5) if clipped else _ramp(ratio, 0.05, 0.005)
     else:
         ratio = nan
         contrast = 0.5

@@ -19,12 +19,15 @@ def _sky(h=400, w=400, sun=SUN, sun_peak=2000.0, r_sun=5.0, veil=0.0, clouds=())
     sky = 0.05 + 0.1 * yy / h
     if sun is not None:
         d = np.hypot(xx - sun[0], yy - sun[1])
-        sky = sky + sun_peak * np.clip(r_sun + 0.5 - d, 0.0, 1.0)  # disc with anti-aliased edge
+        # limb-darkened disc (linear law, u = 0.6) with an anti-aliased edge
+        mu = np.sqrt(np.clip(1.0 - (d / r_sun) ** 2, 0.0, 1.0))
+        disc = sun_peak * (1.0 - 0.6 * (1.0 - mu)) * np.clip(r_sun + 0.5 - d, 0.0, 1.0)
+        sky = sky + disc
         sky = sky + 0.4 * np.exp(-d / 15.0)  # aureole
         if veil:
             # thin cloud: the direct beam is dimmed to 2 %, forward scattering brightens the
             # circumsolar sky
-            sky = sky - 0.98 * sun_peak * np.clip(r_sun + 0.5 - d, 0.0, 1.0)
+            sky = sky - 0.98 * disc
             sky = sky + veil * np.exp(-(d / 60.0) ** 2)
     for cx, cy, amp, s in clouds:
         sky = sky + amp * np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * s * s))
@@ -143,3 +146,24 @@ def test_wahrsis4_sun_against_published_geometry(shared_data):
     off = float(np.hypot(det.x_px - x, det.y_px - y))
     # measured: 71 px (3.5 deg) between the detected sun and the published geometry's sun
     assert 50.0 < off < 90.0
+
+
+@pytest.mark.data
+@pytest.mark.slow
+def test_wahrsis4_hdr_composite(shared_data):
+    """The sun in the HDR composite of the WAHRSIS 4 bracket (its plateau is clipped at the
+    bracket's largest radiance) agrees with the low-exposure detection."""
+    import cv2
+
+    from skycast.imaging.pipeline import process_jpeg_bracket
+
+    d = shared_data / "wahrsis-stereo" / "wahrsis4"
+    ims = [cv2.imread(str(d / f"2015-10-29-12-58-01-wahrsis4-{e}.jpg"))[:, :, ::-1]
+           for e in ("low", "med", "high")]
+    small = [cv2.resize(np.ascontiguousarray(i), (750, 500), interpolation=cv2.INTER_AREA)
+             for i in ims]
+    hdr = process_jpeg_bracket(small, [0.0008, 0.003125, 0.0125])
+    a = detect_sun(hdr, kind="hdr")
+    b = detect_sun(small[0], kind="jpeg")
+    assert a.ok and b.ok
+    assert abs(a.x_px - b.x_px) < 0.3 and abs(a.y_px - b.y_px) < 0.3
