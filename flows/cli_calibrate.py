@@ -33,7 +33,7 @@ def _clean(obj):
 
 def run_calibrate_track(track: Path, site: Path, *, projection: str, image_size: tuple[int, int],
                         mirrored: bool = False, select: str = "bic", stages: int = 3,
-                        reject_outliers: float | None = None, fov_deg: float = 90.0,
+                        reject_outliers: float | None = 5.0, fov_deg: float = 90.0,
                         center_px: tuple[float, float] | None = None,
                         radius_px: float | None = None) -> dict:
     """Read the track and site, fit, return the contract's JSON mapping."""
@@ -68,15 +68,17 @@ def calibrate_track(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object")] = False,
     select: Annotated[str, typer.Option(help="Model stage choice: bic or full")] = "bic",
     stages: Annotated[int, typer.Option(help="LM stages 1..3 (sec. 3.5.2)")] = 3,
-    reject_outliers: Annotated[float | None, typer.Option(
-        help="Drop points beyond this many robust sigmas after stage 1")] = None,
+    reject_outliers: Annotated[float, typer.Option(
+        help="Leave out points beyond this many robust sigmas after stage 1 (0: keep all)")]
+    = 5.0,
     fov_deg: Annotated[float, typer.Option(help="Largest camera field angle [deg]")] = 90.0,
 ) -> None:
     """Fit the camera model to a sun track and report the parameters and errors."""
     try:
         out = run_calibrate_track(track, site, projection=projection,
                                   image_size=tuple(image_size), mirrored=mirrored,
-                                  select=select, stages=stages, reject_outliers=reject_outliers,
+                                  select=select, stages=stages,
+                                  reject_outliers=reject_outliers or None,
                                   fov_deg=fov_deg)
     except SkycastError as exc:
         typer.echo(f"error: {exc}", err=True)

@@ -102,8 +102,9 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
     res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
                     projection=projection, image_size=tuple(image_size), mirrored=mirrored,
                     reject_outliers=5.0)
-    metrics = {"rmse_px": res.rmse_px, "mae_px": res.mae_px, "std_px": res.std_px,
-               "n_points": res.n_used, "stage": res.stage}
+    # the reference for later drift checks: the error on the points that entered the fit
+    metrics = {"rmse_px": res.rmse_used_px, "mae_px": res.mae_px, "std_px": res.std_px,
+               "rmse_all_px": res.rmse_px, "n_points": res.n_used, "stage": res.stage}
     cid = store_calibration(archive, site, instrument, res.model, valid_from=valid_from,
                             metrics=metrics, source=source)
     return {"calibration_id": cid, **metrics, "drift": drift,

@@ -15,9 +15,10 @@ Procedure (section 3.5):
    polynomial to g_o, circularity of the theta_max ellipse, monotonicity of r_hat) are added as
    penalty residuals.
 
-Beyond the seed: with ``select="bic"`` (the default) the stage whose model has the lowest
-Bayesian information criterion is returned, so a single noisy arc does not buy distortion terms
-it cannot support (the seed's full model keeps every stage; ``select="full"`` reproduces that).
+Beyond the seed: with ``select="bic"`` (the default) the stages are added one at a time while
+the Bayesian information criterion keeps falling, and the stage with the lowest BIC is returned,
+so a single noisy arc does not buy distortion terms it cannot support (the seed always keeps the
+last stage; ``select="full"`` reproduces that).
 
 References
 ----------
@@ -201,15 +202,17 @@ def _hartley(v: np.ndarray) -> np.ndarray:
     return np.diag([sc, sc, 1.0]) @ Q
 
 
-def dlt_rotation(rays_cam: np.ndarray, dirs_world: np.ndarray, *, normalize: bool = True
-                 ) -> np.ndarray:
+def dlt_rotation(rays_cam: np.ndarray, dirs_world: np.ndarray, *, normalize: bool = True,
+                 det: int | None = None) -> np.ndarray:
     """Rotation from the DLT of eq. 3.22 with t = 0 (sun at infinity), Hartley-normalised.
 
     Solves ``x_cam,i ~ M d_i`` from ``[x_cam,i]_x M d_i = 0`` stacked over i (two independent
     rows per point, Kronecker form of section 3.5.1.5), takes the right singular vector of the
     smallest singular value, undoes the normalisation, fixes the sign so the rays point the same
     way, and returns the nearest orthogonal matrix ``U V^T`` (Frobenius sense). The result may be
-    improper (det -1) when the image is a mirror image.
+    improper (det -1) when the image is a mirror image; ``det=+1`` or ``-1`` returns the nearest
+    orthogonal matrix of that determinant instead (a single day's arc is nearly planar and does
+    not fix the handedness reliably when the initial focal length is poor).
 
     Parameters
     ----------
@@ -243,6 +246,9 @@ def dlt_rotation(rays_cam: np.ndarray, dirs_world: np.ndarray, *, normalize: boo
     if np.sum(np.einsum("ij,nj->ni", M, b) * a) < 0:
         M = -M
     U, _, Vt = np.linalg.svd(M)
+    if det is not None:
+        d = float(np.sign(np.linalg.det(U @ Vt))) * float(det)
+        return U @ np.diag([1.0, 1.0, d]) @ Vt
     return U @ Vt
 
 
@@ -475,7 +481,10 @@ class CalibrationResult:
     model : CameraModel
         The selected model (backward model fitted).
     rmse_px, mae_px, std_px : float
-        Eq. 3.25 over the points used in the fit.
+        Eq. 3.25 over every input point (the displacements between ``predicted_*`` and the
+        input, rejected outliers included).
+    rmse_used_px : float
+        Eq. 3.25a over the points that entered the fit.
     n_points : int
         Number of input points; ``n_used`` of them entered the fit.
     predicted_x_px, predicted_y_px : ndarray
@@ -492,6 +501,7 @@ class CalibrationResult:
     rmse_px: float
     mae_px: float
     std_px: float
+    rmse_used_px: float
     n_points: int
     n_used: int
     predicted_x_px: np.ndarray
@@ -505,7 +515,7 @@ class CalibrationResult:
         m = self.model
         return {
             "rmse_px": self.rmse_px, "mae_px": self.mae_px, "std_px": self.std_px,
-            "n_points": self.n_points, "n_used": self.n_used,
+            "n_points": self.n_points, "n_used": self.n_used, "rmse_used_px": self.rmse_used_px,
             "predicted_x_px": [None if not np.isfinite(v) else float(v)
                                for v in self.predicted_x_px],
             "predicted_y_px": [None if not np.isfinite(v) else float(v)
@@ -530,7 +540,8 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
               center_px: tuple[float, float] | None = None, radius_px: float | None = None,
               fov_deg: float = 90.0, stages: int = 3, select: str = "bic",
               constraint_weights: dict[str, float] | None = None,
-              reject_outliers: float | None = None, fit_backward: bool = True,
+              reject_outliers: float | None = 5.0, fit_backward: bool = True,
+              max_tilt_deg: float = 45.0,
               max_nfev: int = 400) -> CalibrationResult:
     """Calibrate the camera model from sun pixels and sun directions (seed section 3.5).
 
@@ -554,15 +565,22 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
     stages : int
         Number of LM stages run (1, 2 or 3; section 3.5.2).
     select : {"bic", "full"}
-        Return the stage with the lowest BIC, or always the last stage (the seed).
+        Forward selection by BIC (stop adding stages once BIC stops falling, return the lowest),
+        or always run and return the last stage (the seed).
     constraint_weights : dict, optional
         Weights of the ``orthogonality``, ``circularity`` and ``monotonicity`` penalties and of
         the weak ``decenter_ridge`` on p3, p4.
-    reject_outliers : float, optional
-        If given, points whose stage-1 residual exceeds this many robust standard deviations
-        (1.4826 MAD, at least 1 px) are excluded from the later stages (clouds near the sun).
+    reject_outliers : float or None
+        Points whose stage-1 residual exceeds its median by this many robust standard deviations
+        (1.4826 MAD; the limit is at least 1 px) are left out of the fit (clouds near the sun).
+        Gaussian noise leaves nearly every point in (the default 5 drops one point in about
+        25,000); None keeps every point.
     fit_backward : bool
         Also fit the backward model (section 3.5.3).
+    max_tilt_deg : float
+        Stage-1 solutions whose optical axis is further than this from the zenith are refused
+        (a sky camera looks up; one day's arc also fits some mirrored cameras looking at the
+        horizon).
     max_nfev : int
         Function-evaluation limit per LM stage (times the number of parameters + 1).
 
@@ -598,47 +616,64 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
     used = ok.copy()
     g_max = float(g_forward(np.array(theta_max), projection))
 
-    def init_beta(cx, cy, rad):
-        """Eqs. 3.20-3.24 and the DLT for one trial image circle."""
+    def init_beta(cx, cy, rad, mirror):
+        """Eqs. 3.20-3.24 and the DLT for one trial image circle and handedness."""
         alpha = rad / g_max
         xh = (x[used] - cx) / alpha
         yh = (y[used] - cy) / alpha
         rays = _unit_rays(xh, yh, projection)
-        Rr = dlt_rotation(rays, D[used])
-        det = np.linalg.det(Rr)
-        if (det < 0) != mirrored:
-            return None, Rr
-        R0 = _MIRROR @ Rr if mirrored else Rr
+        Rr = dlt_rotation(rays, D[used], det=-1 if mirror else 1)
+        R0 = _MIRROR @ Rr if mirror else Rr
         return np.array([alpha, alpha, 0.0, cx, cy, 0.0, 0.0, 0.0]), R0
 
-    def problem(R0):
+    def problem(R0, mirror=mirrored):
         return _Problem(D=D[used], x=x[used], y=y[used], projection=projection,
-                        mirrored=mirrored, R0=R0, theta_max=theta_max,
+                        mirrored=mirror, R0=R0, theta_max=theta_max,
                         orth_I=_orth_integrals(projection, theta_max), weights=weights)
 
-    # Stage 1 from a few trial radii around the initial circle (robust to a poor Hough circle)
-    best = None
-    wrong_hand = 0
-    for f in (1.0, 0.85, 1.15, 0.7):
-        beta0, R0 = init_beta(center_px[0], center_px[1], radius_px * f)
-        if beta0 is None:
-            wrong_hand += 1
-            if f == 1.0:  # the nominal circle decides the handedness
+    def stage1(mirror):
+        """Stage 1 from a few trial radii around the initial circle (a poor circle is common
+        when only the frame size is known)."""
+        best = None
+        for f in (1.0, 0.85, 1.15, 0.7):
+            beta0, R0 = init_beta(center_px[0], center_px[1], radius_px * f, mirror)
+            pr = problem(R0, mirror)
+            b1 = _lm(pr, beta0, max_nfev * 9).x
+            if b1[0] < 0 and b1[1] < 0:
+                # both focal lengths negative: the same camera turned by 180 deg about its axis
+                b1 = b1.copy()
+                b1[[0, 1, 2]] *= -1.0
+                b1[[5, 6]] *= -1.0
+                pr = problem(np.diag([-1.0, -1.0, 1.0]) @ R0, mirror)
+            px, py = pr.predict(b1)
+            rm = error_metrics(px - pr.x, py - pr.y)["rmse_px"]
+            tilt = math.degrees(math.acos(float(np.clip(pr.rotation(b1[5:8])[2, 2], -1, 1))))
+            if b1[0] <= 0 or b1[1] <= 0 or tilt > max_tilt_deg:
+                # one negative focal length (the other handedness), or a camera looking at the
+                # horizon: a single day's arc admits such mirror-like solutions
+                rm = math.inf
+            if best is None or rm < best[0]:
+                best = (rm, b1, pr)
+            if rm < 0.01 * radius_px:
                 break
-            continue
-        pr = problem(R0)
-        sol = _lm(pr, beta0, max_nfev * 9)
-        px, py = pr.predict(sol.x)
-        rm = error_metrics(px - pr.x, py - pr.y)["rmse_px"]
-        if best is None or rm < best[0]:
-            best = (rm, sol.x, pr)
-        if rm < 0.05 * radius_px:
-            break
-    if best is None:
-        hint = "drop --mirrored" if mirrored else "pass --mirrored (a mirror image?)"
-        raise BadInputError(
-            "sun track", "the track has the opposite handedness of the declared camera: "
-            f"{hint}, or check that x is the column and y the row")
+        return best
+
+    best = stage1(mirrored)
+    if best[0] > 0.03 * radius_px:
+        # a poor fit: is the track of the other handedness (a mirror image, or x/y swapped)?
+        other = stage1(not mirrored)
+        if other[0] < 0.5 * best[0]:
+            hint = "drop --mirrored" if mirrored else "pass --mirrored (a mirror image?)"
+            raise BadInputError(
+                "sun track", f"the track has the opposite handedness of the declared camera "
+                f"(RMSE {other[0]:.3g} px, against "
+                f"{'no valid fit' if not math.isfinite(best[0]) else f'{best[0]:.3g} px'} as "
+                f"declared): {hint}, or check that x is the column and y the row")
+    if not math.isfinite(best[0]):
+        raise BadInputError("sun track", "stage 1 did not converge to an upward-looking camera "
+                            f"(positive focal lengths, tilt below {max_tilt_deg} deg); check "
+                            "--image-size, the projection and that x is the column and y the "
+                            "row")
     _, beta1, pr = best
 
     if reject_outliers is not None:
@@ -654,23 +689,27 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
             pr = dataclasses.replace(pr, D=D[used], x=x[used], y=y[used])
             beta1 = _lm(pr, beta1, max_nfev * 9).x
 
-    fits = [beta1]
-    if stages >= 2:
-        b2 = _lm(pr, np.r_[beta1, np.zeros(N_RADIAL)], max_nfev * 17).x
-        fits.append(b2)
-    if stages >= 3:
-        b3 = _lm(pr, np.r_[fits[-1], np.zeros(N_DECENTER)], max_nfev * 21).x
-        fits.append(b3)
-
     n_obs = 2 * int(used.sum())
     n_par = {1: 8, 2: 8 + N_RADIAL - 1, 3: 8 + N_RADIAL - 1 + N_DECENTER}  # -1: orthogonality
-    summary = []
-    for i, b in enumerate(fits, start=1):
+    summary: list[dict[str, Any]] = []
+
+    def record(i, b):
         px, py = pr.predict(b)
         m = error_metrics(px - pr.x, py - pr.y)
         sse = float(np.sum((px - pr.x) ** 2 + (py - pr.y) ** 2))
         bic = n_obs * math.log(max(sse, 1e-300) / n_obs) + n_par[i] * math.log(n_obs)
         summary.append({"stage": i, "rmse_px": m["rmse_px"], "bic": bic, "n_params": n_par[i]})
+
+    fits = [beta1]
+    record(1, beta1)
+    for st, extra, nf in ((2, N_RADIAL, 17), (3, N_DECENTER, 21)):
+        if stages < st:
+            break
+        if select == "bic" and len(summary) >= 2 and summary[-1]["bic"] >= summary[-2]["bic"]:
+            break  # forward selection: the previous stage did not pay for its parameters
+        b = _lm(pr, np.r_[fits[-1], np.zeros(extra)], max_nfev * nf).x
+        fits.append(b)
+        record(st, b)
     if select == "bic":
         stage = 1 + int(np.argmin([s["bic"] for s in summary]))
     else:
@@ -685,11 +724,11 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
     fin = np.isfinite(zen) & np.isfinite(az)
     px, py = pr.predict(beta, D[fin])
     pxa[fin], pya[fin] = px, py
-    m = error_metrics(pxa[used] - x[used], pya[used] - y[used])
-    if wrong_hand:
-        warnings.warn(f"{wrong_hand} initial circle(s) gave the opposite handedness", stacklevel=2)
+    m = error_metrics(pxa - x, pya - y)
+    mu = error_metrics(pxa[used] - x[used], pya[used] - y[used])
     return CalibrationResult(model=model, rmse_px=m["rmse_px"], mae_px=m["mae_px"],
-                             std_px=m["std_px"], n_points=n_in, n_used=int(used.sum()),
+                             std_px=m["std_px"], rmse_used_px=mu["rmse_px"], n_points=n_in,
+                             n_used=int(used.sum()),
                              predicted_x_px=pxa, predicted_y_px=pya, stage=stage,
                              stages=summary, used=used)
 

@@ -77,13 +77,14 @@ def synthetic_arc(truth: CameraModel, *, date: str = "2013-05-13", step_s: float
 
 
 def run_trials(truth: CameraModel, arc: dict[str, np.ndarray], sigma_px: float, seed: int,
-               n_trials: int, *, select: str = "bic", stages: int = 3,
+               n_trials: int, *, first: int = 0, select: str = "bic", stages: int = 3,
                center_px: tuple[float, float] | None = None,
                radius_px: float | None = None) -> dict[str, np.ndarray]:
     """Run ``n_trials`` calibrations at noise ``sigma_px`` (per coordinate) [px].
 
-    The random generator is ``numpy.random.default_rng([seed, trial])`` per trial, so any split
-    of the trials over workers gives the same numbers. The initial image circle defaults to
+    The random generator is ``numpy.random.default_rng([seed, trial])`` per trial (trials
+    ``first .. first + n_trials - 1``), so any split of the trials over workers gives the same
+    numbers. The initial image circle defaults to
     the true 90 deg ring (what a Hough transform of the synthetic image circle returns).
 
     Returns
@@ -97,7 +98,7 @@ def run_trials(truth: CameraModel, arc: dict[str, np.ndarray], sigma_px: float, 
     x, y = arc["x_px"], arc["y_px"]
     out = {k: np.full(n_trials, np.nan) for k in TRIAL_FIELDS}
     for i in range(n_trials):
-        rng = np.random.default_rng([int(seed), i])
+        rng = np.random.default_rng([int(seed), int(first) + i])
         xn = x + rng.normal(0.0, sigma_px, x.size)
         yn = y + rng.normal(0.0, sigma_px, x.size)
         with warnings.catch_warnings():

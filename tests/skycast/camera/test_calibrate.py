@@ -157,7 +157,8 @@ def test_outlier_rejection(truth, arc):
     y = arc["y_px"] + rng.normal(0, 0.5, arc["x_px"].size)
     bad = rng.choice(x.size, 60, replace=False)
     x[bad] += rng.uniform(30, 80, 60)  # clouds near the sun
-    plain = calibrate(x, y, arc["zenith_deg"], arc["azimuth_deg"], image_size=(2048, 2048))
+    plain = calibrate(x, y, arc["zenith_deg"], arc["azimuth_deg"], image_size=(2048, 2048),
+                      reject_outliers=None)
     robust = calibrate(x, y, arc["zenith_deg"], arc["azimuth_deg"], image_size=(2048, 2048),
                        reject_outliers=5.0)
     assert set(np.flatnonzero(~robust.used)) >= set(bad)
