@@ -1,7 +1,8 @@
 """Camera calibrations inside the archive, per site and instrument, with a validity start.
 
-Layout (Zarr v3, JSON attributes only): group ``calibrations/<site>/<instrument>`` whose
-``attrs["calibrations"]`` is a list of entries, oldest validity first::
+Layout (in :class:`storage.archive.Archive`): ``/<site>/calibrations/<instrument>``, a dataset on
+dimension ``valid_from`` whose ``attrs["calibrations"]`` is a JSON list of entries, oldest
+validity first::
 
     {"id": "<site>/<instrument>/<valid_from>", "valid_from": ISO-8601 UTC, "created": ISO UTC,
      "model": CameraModel.to_dict(), "metrics": {...}, "source": "..."}
@@ -14,6 +15,7 @@ of the calibration they used (:func:`calibration_id`). The same module reads sun
 from __future__ import annotations
 
 import datetime as dt
+import json
 from pathlib import Path
 from typing import Any
 
@@ -30,10 +32,8 @@ __all__ = [
     "list_calibrations",
     "load_calibration",
     "calibration_id",
+    "calibration_attrs",
 ]
-
-_GROUP = "calibrations"
-
 
 def read_sun_track(path: str | Path) -> pd.DataFrame:
     """Read a sun-track CSV with columns ``time_utc,x_px,y_px`` (extra columns are kept).
@@ -99,59 +99,91 @@ def calibration_id(site: str, instrument: str, valid_from) -> str:
     return f"{site}/{instrument}/{_utc(valid_from).strftime('%Y-%m-%dT%H:%M:%SZ')}"
 
 
-def _open(archive: str | Path, mode: str):
-    import zarr
+def _as_archive(archive, mode: str):
+    from storage.archive import Archive
 
+    if isinstance(archive, Archive):
+        return archive
+    return Archive(str(archive), mode=mode)
+
+
+def list_calibrations(archive, site: str, instrument: str) -> list[dict[str, Any]]:
+    """Stored calibration entries of one instrument (oldest validity first); empty if none.
+
+    ``archive`` is a :class:`storage.archive.Archive` or its URL.
+    """
+    arc = _as_archive(archive, "r")
     try:
-        return zarr.open_group(str(archive), mode=mode)
-    except (FileNotFoundError, zarr.errors.GroupNotFoundError):
-        raise BadInputError(str(archive), "archive not found") from None
+        ds = arc.calibration(site, instrument)
+    except KeyError:
+        return []
+    return list(json.loads(ds.attrs.get("calibrations", "[]")))
 
 
-def _entries(grp) -> list[dict[str, Any]]:
-    return list(grp.attrs.get("calibrations", []))
-
-
-def store_calibration(archive: str | Path, site: str, instrument: str, model: CameraModel, *,
+def store_calibration(archive, site: str, instrument: str, model: CameraModel, *,
                       valid_from, metrics: dict[str, Any] | None = None,
                       source: str = "") -> str:
-    """Store (or replace, same validity start) a calibration; returns its id.
+    """Store (or replace, same validity start) a calibration in the archive; returns its id.
+
+    The calibrations of an instrument live in ``/<site>/calibrations/<instrument>`` as a small
+    dataset on dimension ``valid_from`` (RMSE, MAE, STD, number of points, CF attributes) whose
+    ``attrs["calibrations"]`` holds every entry as JSON (model parameters included).
 
     Parameters
     ----------
-    archive : path or URL of the Zarr archive root (created if absent)
+    archive : Archive or URL (created if absent)
     site, instrument : ids
     model : CameraModel
     valid_from : tz-aware datetime; the calibration holds from then until the next one
-    metrics : JSON-safe metrics (rmse_px, ...), stored beside the model
-    source : free text (e.g. the sun-track file or time window used)
+    metrics : JSON-safe metrics (rmse_px, mae_px, std_px, n_points, ...)
+    source : free text (the sun-track file or time window used)
     """
-    import zarr
+    import xarray as xr
 
-    root = zarr.open_group(str(archive), mode="a")
-    grp = root.require_group(f"{_GROUP}/{site}/{instrument}")
+    arc = _as_archive(archive, "a")
     vf = _utc(valid_from)
     cid = calibration_id(site, instrument, vf)
     entry = {"id": cid, "valid_from": vf.isoformat(),
              "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-             "model": model.to_dict(), "metrics": dict(metrics or {}), "source": str(source)}
-    entries = [e for e in _entries(grp) if e["id"] != cid] + [entry]
+             "model": model.to_dict(), "metrics": _jsonable(metrics or {}),
+             "source": str(source)}
+    entries = [e for e in list_calibrations(arc, site, instrument) if e["id"] != cid] + [entry]
     entries.sort(key=lambda e: e["valid_from"])
-    grp.attrs["calibrations"] = entries
+    t = pd.DatetimeIndex([pd.Timestamp(e["valid_from"]) for e in entries]).tz_convert("UTC")
+    coords = {"valid_from": ("valid_from", t.tz_localize(None).to_numpy("datetime64[ns]"),
+                             {"long_name": "start of validity", "timezone": "UTC"})}
+    data = {}
+    for key, long in (("rmse_px", "root mean square sun-position error (eq. 3.25a)"),
+                      ("mae_px", "mean absolute sun-position error (eq. 3.25b)"),
+                      ("std_px", "standard deviation of the sun-position error (eq. 3.25c)")):
+        vals = [float(e["metrics"].get(key, np.nan) or np.nan) for e in entries]
+        data[key] = ("valid_from", np.asarray(vals), {"units": "pixel", "long_name": long})
+    data["n_points"] = ("valid_from", np.asarray(
+        [float(e["metrics"].get("n_points", np.nan) or np.nan) for e in entries]),
+        {"units": "1", "long_name": "sun positions used in the fit"})
+    ds = xr.Dataset(data, coords=coords,
+                    attrs={"calibrations": json.dumps(entries, sort_keys=True),
+                           "title": f"camera calibrations of {site}/{instrument}"})
+    arc.write_calibration(site, instrument, ds, provenance={"calibration_id": cid,
+                                                            "source": str(source)})
     return cid
 
 
-def list_calibrations(archive: str | Path, site: str, instrument: str) -> list[dict[str, Any]]:
-    """Stored calibration entries (oldest validity first); empty if none."""
-    root = _open(archive, "r")
-    try:
-        grp = root[f"{_GROUP}/{site}/{instrument}"]
-    except KeyError:
-        return []
-    return _entries(grp)
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
 
 
-def load_calibration(archive: str | Path, site: str, instrument: str, at=None
+def load_calibration(archive, site: str, instrument: str, at=None
                      ) -> tuple[CameraModel, dict[str, Any]]:
     """The calibration valid at time ``at`` (default: the latest) and its entry.
 
@@ -161,15 +193,34 @@ def load_calibration(archive: str | Path, site: str, instrument: str, at=None
         No calibration stored, or none valid at ``at`` (all start later).
     """
     entries = list_calibrations(archive, site, instrument)
+    url = getattr(archive, "url", str(archive))
     if not entries:
-        raise BadInputError(str(archive), f"no calibration stored for {site}/{instrument}")
+        raise BadInputError(url, f"no calibration stored for {site}/{instrument}")
     if at is None:
         entry = entries[-1]
     else:
         t = _utc(at)
         valid = [e for e in entries if pd.Timestamp(e["valid_from"]) <= t]
         if not valid:
-            raise BadInputError(str(archive), f"no calibration of {site}/{instrument} valid at "
+            raise BadInputError(url, f"no calibration of {site}/{instrument} valid at "
                                 f"{t.isoformat()} (first starts {entries[0]['valid_from']})")
         entry = valid[-1]
     return CameraModel.from_dict(entry["model"]), entry
+
+
+def calibration_attrs(entry: dict[str, Any]) -> dict[str, str]:
+    """Attributes a product stores to record the calibration it used.
+
+    Parameters
+    ----------
+    entry : dict
+        An entry from :func:`load_calibration` or :func:`list_calibrations`.
+
+    Returns
+    -------
+    dict with ``calibration_id``, ``calibration_valid_from`` and ``camera_model`` (JSON text of
+    the model's parameters), all strings so any Zarr / netCDF writer accepts them.
+    """
+    return {"calibration_id": str(entry["id"]),
+            "calibration_valid_from": str(entry["valid_from"]),
+            "camera_model": json.dumps(entry["model"], sort_keys=True)}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+import json
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from skycast.camera.model import CameraModel
 from skycast.errors import BadInputError
 from storage.archive import Archive
 from storage.calibrations import (
+    calibration_attrs,
     list_calibrations,
     load_calibration,
     read_sun_track,
@@ -32,6 +34,9 @@ def test_store_and_select_by_validity(tmp_path):
     assert id1 == "s/cam/2020-01-01T00:00:00Z" and id2.endswith("2021-01-01T00:00:00Z")
     got, entry = load_calibration(url, "s", "cam", at=dt.datetime(2020, 6, 1, tzinfo=UTC))
     assert got == m1 and entry["id"] == id1
+    attrs = calibration_attrs(entry)
+    assert attrs["calibration_id"] == id1
+    assert CameraModel.from_dict(json.loads(attrs["camera_model"])) == m1
     assert load_calibration(url, "s", "cam")[0] == m2
     # replacing the same validity start keeps one entry
     store_calibration(url, "s", "cam", m2, valid_from=dt.datetime(2020, 1, 1, tzinfo=UTC))
