@@ -30,6 +30,7 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
+__import__("flows.cli_siting", fromlist=["register"]).register(app)
 
 
 def main() -> None:  # console-script entry point

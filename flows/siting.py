@@ -1,0 +1,15 @@
+"""Prefect flow of the PV siting Pareto study (seed appendix A)."""
+
+from __future__ import annotations
+
+from prefect import flow
+
+from tasks.siting import siting_study
+
+
+@flow(name="siting")
+def siting_flow(config_path: str, out_dir: str, population: int | None = None,
+                generations: int | None = None, grid_check: bool | None = None) -> dict:
+    """Run the siting study a config describes and write its outputs into ``out_dir``."""
+    return siting_study(config_path, out_dir, population=population, generations=generations,
+                        grid_check=grid_check)

@@ -1,0 +1,1 @@
+"""PV siting Pareto study (seed appendix A): power, ramps, NSGA-II, scenarios."""

@@ -1,0 +1,165 @@
+"""Figures (A.5-A.7 equivalents), a JSON summary and an HTML page of a siting study.
+
+Everything here builds objects in memory (``matplotlib.figure.Figure``, dicts, an HTML string);
+``storage.siting_io.write_study_outputs`` writes them.
+"""
+
+from __future__ import annotations
+
+import html as _html
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["figures", "summary", "html"]
+
+
+def _fronts_figure(result) -> Figure:
+    fig = Figure(figsize=(7.5, 5.0))
+    ax = fig.add_subplot(1, 1, 1)
+    sc = None
+    for q, f in sorted(result.fronts.items()):
+        f = f.sorted()
+        ax.plot(f.energy_kwh, f.ramps_kw_per_s[:, 0], "-", lw=0.8, color="0.4")
+        sc = ax.scatter(f.energy_kwh, f.ramps_kw_per_s[:, 0], c=f.weight_std, cmap="viridis",
+                        vmin=0, vmax=np.sqrt(len(result.sites) - 1) / len(result.sites), s=14,
+                        zorder=3)
+        ax.annotate(f"P{q:g}", (f.energy_kwh[-1], f.ramps_kw_per_s[-1, 0]), fontsize=8,
+                    xytext=(4, 0), textcoords="offset points")
+    if result.grid:
+        g = result.grid["front"]
+        ax.plot(g.energy_kwh, g.ramps_kw_per_s[:, 0], "k:", lw=1.0,
+                label=f"exhaustive 1 % grid, P{result.grid['percentile']:g}")
+        ax.legend(loc="upper left", fontsize=8)
+    if sc is not None:
+        cb = fig.colorbar(sc, ax=ax)
+        cb.set_label("std of site weights (dark: even allocation)")
+    ax.set_xlabel("energy [kWh]")
+    ax.set_ylabel("aggregate ramp-rate percentile [kW/s]")
+    ax.set_title(f"Pareto fronts, {result.config.id} (cf. seed fig. A.5)")
+    fig.tight_layout()
+    return fig
+
+
+def _ramp_ratio_figure(result) -> Figure:
+    df = result.ramp_ratio
+    names = list(dict.fromkeys(df["scenario"])) if len(df) else []
+    fig = Figure(figsize=(7.5, 2.4 * max(1, len(names))))
+    for k, name in enumerate(names):
+        ax = fig.add_subplot(len(names), 1, k + 1)
+        sub = df[(df["scenario"] == name)]
+        periods = [p for p in dict.fromkeys(sub["period"]) if p != "all" or
+                   sub["period"].nunique() == 1]
+        x = np.arange(len(periods))
+        width = 0.8 / len(result.sites)
+        for j, s in enumerate(result.sites):
+            vals = [sub[(sub["period"] == p) & (sub["site"] == s)]["ramp_ratio"].mean()
+                    for p in periods]
+            ax.bar(x + (j - (len(result.sites) - 1) / 2) * width, vals, width, label=s)
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xticks(x, periods, fontsize=7, rotation=45 if len(periods) > 4 else 0)
+        ax.set_ylabel(r"$RR^{99}_j$")
+        ax.set_title(f"{name}", fontsize=9)
+        if k == 0:
+            ax.legend(fontsize=7, ncol=min(6, len(result.sites)))
+    fig.suptitle("Ramp ratio (eq. A.4), cf. seed fig. A.6", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _pdf_figure(result) -> Figure:
+    fig = Figure(figsize=(7.0, 4.5))
+    ax = fig.add_subplot(1, 1, 1)
+    for name, (c, p) in result.pdfs.items():
+        if c.size == 0:
+            continue
+        thick = name not in result.sites
+        m = p > 0
+        ax.plot(c[m], p[m], lw=2.0 if thick else 0.8, label=name)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("|ramp| above the scenario's 99th percentile [kW/s]")
+    ax.set_ylabel("probability per bin")
+    ax.set_title("Ramps above P99 (cf. seed fig. A.7)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def figures(result) -> dict[str, Figure]:
+    """The study's figures keyed by file name."""
+    return {"siting_fronts.png": _fronts_figure(result),
+            "siting_ramp_ratio.png": _ramp_ratio_figure(result),
+            "siting_ramp_pdf.png": _pdf_figure(result)}
+
+
+def summary(result) -> dict:
+    """Plain-JSON summary: front sizes, scenario table, seed finding, grid check, timings."""
+    out = {
+        "id": result.config.id,
+        "sites": result.sites,
+        "fronts": {f"p{q:g}": {"members": int(len(f.energy_kwh)), **f.info}
+                   for q, f in result.fronts.items()},
+        "scenarios": result.scenario_rows,
+        "seed_finding": result.seed_finding,
+        "timings_s": result.timings_s,
+    }
+    if result.grid:
+        out["grid_check"] = {"percentile": result.grid["percentile"],
+                             "grid_front_members": int(len(result.grid["front"].energy_kwh)),
+                             "max_abs_rel_ramp_diff": result.grid["max_abs_rel_diff"]}
+    return out
+
+
+def _table(rows: list[dict]) -> str:
+    if not rows:
+        return "<p>(none)</p>"
+    cols = list(rows[0])
+    head = "".join(f"<th>{_html.escape(c)}</th>" for c in cols)
+    body = []
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r[c]
+            cells.append(f"<td>{v:.4g}</td>" if isinstance(v, float) else
+                         f"<td>{_html.escape(str(v))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def html(result, summ: dict) -> str:
+    """One self-contained HTML page linking the PNG figures and CSV tables."""
+    sf = summ["seed_finding"]
+    fronts = "".join(f"<li><a href='pareto_p{q:g}.csv'>pareto_p{q:g}.csv</a> "
+                     f"({len(f.energy_kwh)} members)</li>" for q, f in sorted(result.fronts.items()))
+    grid = ""
+    if "grid_check" in summ:
+        g = summ["grid_check"]
+        grid = (f"<h2>Check against the exhaustive grid</h2><p>P{g['percentile']:g}: largest "
+                f"relative ramp difference of the NSGA-II front from the 1 % grid front at equal "
+                f"energy: {100 * g['max_abs_rel_ramp_diff']:.3f} %.</p>")
+    finding = (f"At P{sf['percentile']:g}, the front member with {100 * sf['energy_drop']:.2f} % "
+               f"less energy than the maximum has {100 * sf['ramp_reduction']:.1f} % lower ramps "
+               f"({sf['ramp_at_max_energy_kw_per_s']:.4g} to "
+               f"{sf['ramp_at_design_kw_per_s']:.4g} kW/s). Halving the ramp percentile costs "
+               f"{100 * sf['energy_drop_for_half_ramp']:.2f} % of energy. The seed reports about "
+               f"50 % lower 99.999th-percentile ramps for about 3 % less energy.")
+    return f"""<!doctype html>
+<html><head><meta charset="utf-8"><title>PV siting study {_html.escape(result.config.id)}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}
+table{{border-collapse:collapse;font-size:12px}}td,th{{border:1px solid #999;padding:2px 5px}}</style>
+</head><body>
+<h1>PV siting study: {_html.escape(result.config.id)}</h1>
+<p>Candidate sites: {", ".join(result.sites)}. Capacity {result.config.power.capacity_kw:g} kW,
+ramp interval {result.config.ramps.dt_s:g} s. Method: Urquhart (2014), appendix A (eqs. A.1-A.4),
+NSGA-II with population {result.config.study.population} and {result.config.study.generations}
+generations, exact ramp percentiles.</p>
+<h2>Pareto fronts (fig. A.5)</h2><img src="siting_fronts.png" width="750"><ul>{fronts}</ul>
+<h2>Seed finding</h2><p>{finding}</p>
+{grid}
+<h2>Scenarios (tables A.3-A.4)</h2>{_table(result.scenario_rows)}
+<h2>Ramp ratio (eq. A.4, fig. A.6)</h2><img src="siting_ramp_ratio.png" width="750">
+<p><a href="ramp_ratio.csv">ramp_ratio.csv</a></p>
+<h2>Ramps above the 99th percentile (fig. A.7)</h2><img src="siting_ramp_pdf.png" width="700">
+</body></html>
+"""
