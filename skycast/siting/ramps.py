@@ -210,17 +210,27 @@ class AggregateRamps:
     equals ``np.percentile(np.abs(R @ w), q)`` to floating-point rounding, with no sampling or
     binning, while touching only the upper tail of the data for each candidate.
 
+    Tighter bounds are kept for allocations without a dominant site: if every ``|w_j| <= c``,
+    then ``|sum_j w_j r_ij| <= c (s_1 + ... + s_m) + (1 - m c) s_(m+1)`` with ``s`` the sample's
+    ``|r_ij|`` sorted descending and ``m = floor(1 / c)``. One sorted copy is kept per cap
+    ``c`` in ``caps`` and each candidate uses the smallest cap above its largest weight, so
+    evenly spread allocations (whose large aggregate ramps are rare) scan far fewer samples.
+
     Parameters
     ----------
     ramps : array (n_ramps, n_sites)
         Site ramp rates at full capacity (any unit; results are in the same unit).
+    caps : tuple of float, optional
+        Weight caps of the bound levels, starting at 1 (default ``(1, 0.5, 0.35)``, keeping
+        those at least ``1 / n_sites``).
     dtype : numpy dtype
         Storage type of the sorted ramps (float32 halves memory for year-long 3 s records;
         the default float64 keeps results identical to numpy on the same data).
 
     Notes
     -----
-    Memory is about ``n_ramps * (n_sites + 2) * itemsize`` for the sorted copy and the bound.
+    Memory is about ``len(caps) * n_ramps * (n_sites + 2) * itemsize`` for the sorted copies
+    and their bounds.
     The inner selection is a compiled (numba, parallel over candidates) two-pass histogram
     select: pass one bins ``|sum_j w_j r_ij|`` on a square-root scale of ``[0, max M]``, pass
     two gathers the bins holding the two wanted order statistics and sorts only those, so the
@@ -229,27 +239,47 @@ class AggregateRamps:
     algorithm calls with similar weights generation after generation).
     """
 
-    def __init__(self, ramps: np.ndarray, *, dtype=np.float64):
+    def __init__(self, ramps: np.ndarray, *, dtype=np.float64,
+                 caps: tuple[float, ...] | None = None):
         r = np.asarray(ramps)
         if r.ndim != 2 or r.shape[0] < 2:
             raise BadInputError("ramps", f"expected (n_ramps >= 2, n_sites), got {r.shape}")
         if not np.all(np.isfinite(r)):
             raise BadInputError("ramps", "ramp rates must be finite (drop missing samples first)")
         self.n = int(r.shape[0])
-        self.n_sites = int(r.shape[1])
-        bound = np.max(np.abs(r), axis=1)
-        nz = np.flatnonzero(bound > 0)
-        order = nz[np.argsort(-bound[nz], kind="stable")]
-        self.sorted = np.ascontiguousarray(r[order], dtype=dtype)
-        self.bound_desc = bound[order].astype(np.float64)
-        self.n_nonzero = int(order.size)
-        # ascending copy of the bound for searchsorted
-        self._bound_asc = self.bound_desc[::-1].copy()
-        self._last_prefix: dict[float, int] = {}
+        self.n_sites = J = int(r.shape[1])
+        if caps is None:
+            caps = tuple(c for c in (1.0, 0.5, 0.35) if c >= 1.0 / J - 1e-12) or (1.0,)
+        if caps[0] != 1.0 or any(b >= a for a, b in zip(caps, caps[1:], strict=False)):
+            raise BadInputError("caps", f"caps must start at 1 and decrease, got {caps}")
+        mags = -np.sort(-np.abs(r), axis=1)  # |r_i| sorted descending per sample
+        self.caps = tuple(float(c) for c in caps)
+        self._levels = []
+        for c in self.caps:
+            m = int(np.floor(1.0 / c + 1e-12))
+            bound = c * mags[:, :m].sum(axis=1)
+            if m < J:
+                bound = bound + (1.0 - m * c) * mags[:, m]
+            nz = np.flatnonzero(bound > 0)
+            order = nz[np.argsort(-bound[nz], kind="stable")]
+            self._levels.append({
+                "sorted": np.ascontiguousarray(r[order], dtype=dtype),
+                "bound_desc": bound[order].astype(np.float64),
+                "bound_asc": bound[order][::-1].astype(np.float64).copy(),
+            })
+            if c == 1.0:
+                del bound
+        del mags
+        top = self._levels[0]
+        self.sorted = top["sorted"]
+        self.bound_desc = top["bound_desc"]
+        self.n_nonzero = int(self.bound_desc.size)
+        self._last_prefix: dict[tuple[float, int], int] = {}
 
-    def _count_at_least(self, t: np.ndarray) -> np.ndarray:
-        """Number of samples with bound ``M_i >= t`` (for each t)."""
-        return self.n_nonzero - np.searchsorted(self._bound_asc, t, side="left")
+    def _count_at_least(self, t: np.ndarray, level: int = 0) -> np.ndarray:
+        """Number of samples whose bound at ``level`` is ``>= t`` (for each t)."""
+        asc = self._levels[level]["bound_asc"]
+        return asc.size - np.searchsorted(asc, t, side="left")
 
     def site_percentile(self, q: float) -> np.ndarray:
         """``P_q(|r_j|)`` of each single site (the numerator of eq. A.4)."""
@@ -289,19 +319,32 @@ class AggregateRamps:
             for i in range(w.shape[0]):
                 out[i] = self._full(w[i], lo, hi, frac)
             return out[0] if single else out
-        prefix = min(self.n_nonzero, max(4 * k, 4096, self._last_prefix.get(float(q), 0)))
-        todo = np.arange(w.shape[0])
-        while todo.size:
-            v_lo, v_hi = _select_desc(self.sorted, np.ascontiguousarray(w[todo]), prefix,
-                                      d_lo, d_hi, self.bound_desc[0], 4096)
-            need = self._count_at_least(v_lo)
-            done = need <= prefix
-            out[todo[done]] = v_lo[done] + frac * (v_hi[done] - v_lo[done])
-            # v_lo was a k-th largest and v_hi a (k-1)-th largest: ascending lo <-> descending d_lo
-            todo = todo[~done]
-            if todo.size:
-                prefix = int(min(self.n_nonzero, max(need[~done].max(), int(prefix * 1.25))))
-        self._last_prefix[float(q)] = prefix
+        # each candidate uses the tightest bound its largest weight allows
+        wmax = np.abs(w).max(axis=1)
+        level_of = np.zeros(w.shape[0], dtype=int)
+        for lev, c in enumerate(self.caps):
+            level_of[wmax <= c + 1e-12] = lev
+        for lev in np.unique(level_of):
+            lv = self._levels[lev]
+            n_lev = lv["bound_desc"].size
+            ids = np.flatnonzero(level_of == lev)
+            if k > n_lev:  # fewer non-zero bounds than needed values: use the full data
+                for i in ids:
+                    out[i] = self._full(w[i], lo, hi, frac)
+                continue
+            key = (float(q), int(lev))
+            prefix = int(min(n_lev, max(4 * k, 4096, self._last_prefix.get(key, 0))))
+            todo = ids
+            while todo.size:
+                v_lo, v_hi = _select_desc(lv["sorted"], np.ascontiguousarray(w[todo]), prefix,
+                                          d_lo, d_hi, lv["bound_desc"][0], 4096)
+                need = self._count_at_least(v_lo, lev)
+                done = need <= prefix
+                out[todo[done]] = v_lo[done] + frac * (v_hi[done] - v_lo[done])
+                todo = todo[~done]
+                if todo.size:
+                    prefix = int(min(n_lev, max(need[~done].max(), int(prefix * 1.25))))
+            self._last_prefix[key] = prefix
         return out[0] if single else out
 
     def _full(self, w: np.ndarray, lo: int, hi: int, frac: float) -> float:

@@ -78,7 +78,7 @@ def site_power(sensors: xr.DataArray, cfg: SitingConfig) -> xr.DataArray:
     x = x.assign_coords(site=[s.id for s in cfg.sites])
     pw = cfg.power
     cap_w = pw.capacity_kw * 1000.0
-    variable = cfg.source.variable
+    variable = getattr(cfg.source, "variable", "ghi")
     if variable == "normalised_power":
         ref = pw.normalisation
         if ref is None:
@@ -206,15 +206,17 @@ def ramp_pdfs(
 def seed_finding(front: Front, *, energy_drop: float = 0.03) -> dict:
     """The seed's headline on one front: ramp reduction for a small energy loss (section A.4).
 
-    Compares the maximum-energy member with the member whose energy is closest to
-    ``(1 - energy_drop)`` times that maximum, and finds the smallest energy loss on the front
-    that halves the ramp percentile.
+    Compares the maximum-energy member with the smoothest member that keeps at least
+    ``(1 - energy_drop)`` of that energy, and finds the smallest energy loss on the front that
+    halves the ramp percentile. ``holds`` is True when the reduction is at least 45 % (the
+    seed: "more than 50 %" for 3 %).
     """
     f = front.sorted()
     i_max = int(np.argmax(f.energy_kwh))
     e0, r0 = f.energy_kwh[i_max], f.ramps_kw_per_s[i_max, 0]
     target = (1 - energy_drop) * e0
-    j = int(np.argmin(np.abs(f.energy_kwh - target)))
+    ok = np.flatnonzero(f.energy_kwh >= target * (1 - 1e-12))
+    j = int(ok[np.argmin(f.ramps_kw_per_s[ok, 0])])
     half = np.flatnonzero(f.ramps_kw_per_s[:, 0] <= 0.5 * r0)
     loss_for_half = float(1 - f.energy_kwh[half].max() / e0) if half.size else float("nan")
     return {

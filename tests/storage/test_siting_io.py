@@ -1,0 +1,69 @@
+"""Readers and writers of the siting study."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import xarray as xr
+
+from skycast.config import parse_config
+from skycast.errors import BadInputError
+from skycast.siting.config import SitingConfig
+from storage.siting_io import load_siting_config, read_sensors
+
+
+def _cfg(source: dict) -> SitingConfig:
+    return parse_config({"id": "t", "source": source, "ramps": {"dt_s": 1},
+                         "sites": [{"id": "a", "stations": ["s1"]},
+                                   {"id": "b", "stations": ["s2"]}]}, SitingConfig)
+
+
+def test_hope_melpitz_reader(shared_data):
+    path = shared_data / "irradiance/hope-melpitz/hope_melpitz_1s.h5"
+    x = read_sensors(_cfg({"kind": "sensor_file", "path": str(path), "format": "hope-melpitz"}))
+    assert x.dims == ("time", "station") and x.shape == (3601, 50)
+    assert x["time"].values[0] == np.datetime64("2013-09-08T09:15:00")
+    assert x.attrs["units"] == "W m-2" and x["time"].attrs["timezone"] == "UTC"
+    assert 30 < float(x.min()) and float(x.max()) < 1200
+    assert "east_m" in x.coords and np.isfinite(x["east_m"]).all()
+
+
+def test_missing_file_and_bad_windows_are_named(tmp_path, shared_data):
+    with pytest.raises(BadInputError, match="nope.h5"):
+        read_sensors(_cfg({"kind": "sensor_file", "path": str(tmp_path / "nope.h5"),
+                           "format": "hope-melpitz"}))
+    path = shared_data / "irradiance/pv-plant/sample_plant_1.h5"
+    with pytest.raises(BadInputError, match="data_z"):
+        read_sensors(_cfg({"kind": "sensor_file", "path": str(path), "format": "pv-plant",
+                           "windows": ["data_a", "data_z"]}))
+
+
+def test_archive_sensor_table(tmp_path):
+    t = pd.date_range("2013-09-08 09:15", periods=100, freq="1s").values
+    ds = xr.Dataset({"ghi": (("time", "station"), np.random.default_rng(0).uniform(
+        100, 900, (100, 2)), {"units": "W m-2"})}, coords={"time": t, "station": ["s1", "s2"]})
+    uri = tmp_path / "arch.zarr"
+    ds.to_zarr(uri, group="melpitz/sensors", mode="w")
+    cfg = _cfg({"kind": "archive", "uri": str(uri), "site": "melpitz",
+                "start": "2013-09-08T09:15:10Z", "end": "2013-09-08T09:15:59Z"})
+    x = read_sensors(cfg)
+    assert x.shape == (50, 2)
+    np.testing.assert_allclose(x.values, ds["ghi"].values[10:60])
+    with pytest.raises(BadInputError, match="no variable"):
+        read_sensors(_cfg({"kind": "archive", "uri": str(uri), "site": "melpitz",
+                           "variable_name": "dni"}))
+    with pytest.raises(BadInputError, match="sensor table"):
+        read_sensors(_cfg({"kind": "archive", "uri": str(uri), "site": "other"}))
+
+
+def test_relative_paths_resolve_from_the_config_folder(tmp_path, shared_data):
+    src = shared_data / "irradiance/hope-melpitz/hope_melpitz_1s.h5"
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "h.h5").symlink_to(src)
+    (tmp_path / "c").mkdir()
+    f = tmp_path / "c" / "s.yaml"
+    f.write_text("id: t\nsource: {kind: sensor_file, path: ../d/h.h5, format: hope-melpitz}\n"
+                 "sites: [{id: a, stations: ['2']}, {id: b, stations: ['7']}]\nramps: {dt_s: 1}\n")
+    cfg = load_siting_config(f)
+    assert cfg.source.path == str((tmp_path / "d" / "h.h5").resolve())
