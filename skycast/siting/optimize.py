@@ -342,8 +342,15 @@ def compare_fronts(front: Front, reference: Front, *, method: str = "attainment"
 
 
 def pick_opt(front: Front, energy_kwh: float) -> int:
-    """Index of the front member whose energy is closest to a design energy (OPT, table A.3)."""
-    return int(np.argmin(np.abs(front.energy_kwh - energy_kwh)))
+    """Index of the OPT allocation (table A.3) for a design energy.
+
+    The member with the smallest (first) ramp percentile among those with at least the design
+    energy; if no member reaches it, the member with the largest energy.
+    """
+    ok = np.flatnonzero(front.energy_kwh >= energy_kwh * (1 - 1e-12))
+    if ok.size == 0:
+        return int(np.argmax(front.energy_kwh))
+    return int(ok[np.argmin(front.ramps_kw_per_s[ok, 0])])
 
 
 def pick_min(front: Front, data: SitingData) -> int:

@@ -183,7 +183,8 @@ def ramp_pdfs(
     -------
     dict name -> (bin_centres_kw_per_s, probability)
         Probabilities of each bin, scaled to sum to one over ramps above the percentile;
-        logarithmic bins shared by all scenarios.
+        logarithmic bins shared by all scenarios, at most ``n_bins`` and about the square root
+        of the smallest tail sample.
     """
     mags = {}
     for name, w in scenarios.items():
@@ -194,6 +195,9 @@ def ramp_pdfs(
     if vals.size == 0:
         return {k: (np.empty(0), np.empty(0)) for k in mags}
     lo = max(vals.min(), 1e-9)
+    # no more bins than about the square root of the smallest tail sample
+    n_min = min(m.size for m in mags.values())
+    n_bins = int(np.clip(np.sqrt(max(n_min, 1)), 6, n_bins))
     edges = np.geomspace(lo, vals.max() * 1.0001, n_bins + 1)
     centres = np.sqrt(edges[:-1] * edges[1:])
     out = {}

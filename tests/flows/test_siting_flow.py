@@ -9,6 +9,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.data]
 
 def test_siting_flow_runs(tmp_path, shared_data, configs_dir, monkeypatch):
     monkeypatch.setenv("SKYCAST_SHARED_DATA", str(shared_data))
+    monkeypatch.setenv("PREFECT_HOME", str(tmp_path / "prefect-home"))
+    monkeypatch.setenv("PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS", "120")
     from prefect.testing.utilities import prefect_test_harness
 
     from flows.siting import siting_flow

@@ -81,3 +81,13 @@ def test_scenario_table_rows(toy):
     assert set(rows[1]) == {"scenario", "energy_kwh", "ramp_p99_kw_per_s",
                             "ramp_p99.99_kw_per_s", "w_A", "w_B", "w_C", "w_D"}
     assert rows[1]["ramp_p99.99_kw_per_s"] < rows[0]["ramp_p99.99_kw_per_s"]
+
+
+def test_pick_opt_takes_the_smoothest_member_keeping_the_design_energy():
+    from skycast.siting.optimize import Front, pick_opt
+
+    f = Front(np.full((4, 2), 0.5), np.array([90.0, 95.0, 97.5, 100.0]),
+              np.array([[10.0], [20.0], [30.0], [60.0]]), (99.0,), "test")
+    assert pick_opt(f, 97.0) == 2
+    assert pick_opt(f, 90.0) == 0
+    assert pick_opt(f, 101.0) == 3

@@ -84,3 +84,22 @@ def test_pv_plant_quadrants(shared_data, configs_dir, monkeypatch):
     gf, _, _ = grid_front(d, 99.0, steps=50)
     f = nsga2_front(d, (99.0,), population=60, generations=60, seed=3)
     assert np.nanmax(compare_fronts(f, gf)) <= 0.01
+
+
+def test_ten_spread_out_pyranometers(shared_data, configs_dir, monkeypatch):
+    monkeypatch.setenv("SKYCAST_SHARED_DATA", str(shared_data))
+    cfg = load_siting_config(configs_dir / "siting" / "hope-melpitz-10.yaml")
+    prep = prepare(site_power(read_sensors(cfg), cfg), cfg)
+    d = prep.data
+    eq = np.full(10, 0.1)
+    for q in (99.0, 99.9):
+        assert d.ramp(eq, q) < d.ramps.site_percentile(q).min()
+    f = nsga2_front(d, (99.9,), population=60, generations=40, seed=4)
+    np.testing.assert_allclose(f.weights.sum(axis=1), 1.0)
+    assert f.energy_kwh.max() == pytest.approx(d.site_energy_kwh.max(), rel=1e-9)
+    # spreading over ten sites at least halves the 99.9th percentile of the sunniest site
+    assert f.ramps_kw_per_s[:, 0].min() < 0.5 * f.ramps_kw_per_s[-1, 0]
+    from skycast.siting.ramps import ramp_ratio
+
+    _, rr = ramp_ratio(prep.ramps_kw_per_s, eq, 99.0)
+    assert np.all(rr > 1.0)
