@@ -18,23 +18,26 @@ def _fronts_figure(result) -> Figure:
     fig = Figure(figsize=(7.5, 5.0))
     ax = fig.add_subplot(1, 1, 1)
     sc = None
+    e_max = max(float(f.energy_kwh.max()) for f in result.fronts.values())
+    scale, unit = (1000.0, "MWh") if e_max > 1e4 else (1.0, "kWh")
     for q, f in sorted(result.fronts.items()):
         f = f.sorted()
-        ax.plot(f.energy_kwh, f.ramps_kw_per_s[:, 0], "-", lw=0.8, color="0.4")
-        sc = ax.scatter(f.energy_kwh, f.ramps_kw_per_s[:, 0], c=f.weight_std, cmap="viridis",
+        e = f.energy_kwh / scale
+        ax.plot(e, f.ramps_kw_per_s[:, 0], "-", lw=0.8, color="0.4")
+        sc = ax.scatter(e, f.ramps_kw_per_s[:, 0], c=f.weight_std, cmap="viridis",
                         vmin=0, vmax=np.sqrt(len(result.sites) - 1) / len(result.sites), s=14,
                         zorder=3)
-        ax.annotate(f"P{q:g}", (f.energy_kwh[-1], f.ramps_kw_per_s[-1, 0]), fontsize=8,
+        ax.annotate(f"P{q:g}", (e[-1], f.ramps_kw_per_s[-1, 0]), fontsize=8,
                     xytext=(4, 0), textcoords="offset points")
     if result.grid:
         g = result.grid["front"]
-        ax.plot(g.energy_kwh, g.ramps_kw_per_s[:, 0], "k:", lw=1.0,
+        ax.plot(g.energy_kwh / scale, g.ramps_kw_per_s[:, 0], "k:", lw=1.0, zorder=4,
                 label=f"exhaustive 1 % grid, P{result.grid['percentile']:g}")
         ax.legend(loc="upper left", fontsize=8)
     if sc is not None:
         cb = fig.colorbar(sc, ax=ax)
         cb.set_label("std of site weights (dark: even allocation)")
-    ax.set_xlabel("energy [kWh]")
+    ax.set_xlabel(f"energy [{unit}]")
     ax.set_ylabel("aggregate ramp-rate percentile [kW/s]")
     ax.set_title(f"Pareto fronts, {result.config.id} (cf. seed fig. A.5)")
     fig.tight_layout()
@@ -61,7 +64,8 @@ def _ramp_ratio_figure(result) -> Figure:
         ax.set_ylabel(r"$RR^{99}_j$")
         ax.set_title(f"{name}", fontsize=9)
         if k == 0:
-            ax.legend(fontsize=7, ncol=min(6, len(result.sites)))
+            ax.legend(fontsize=7, ncol=min(6, len(result.sites)), loc="lower right",
+                      framealpha=0.9)
     fig.suptitle("Ramp ratio (eq. A.4), cf. seed fig. A.6", fontsize=10)
     fig.tight_layout()
     return fig
@@ -107,7 +111,8 @@ def summary(result) -> dict:
     if result.grid:
         out["grid_check"] = {"percentile": result.grid["percentile"],
                              "grid_front_members": int(len(result.grid["front"].energy_kwh)),
-                             "max_abs_rel_ramp_diff": result.grid["max_abs_rel_diff"]}
+                             "nsga_worse_max": result.grid["nsga_worse_max"],
+                             "grid_better_max": result.grid["grid_better_max"]}
     return out
 
 
@@ -135,9 +140,12 @@ def html(result, summ: dict) -> str:
     grid = ""
     if "grid_check" in summ:
         g = summ["grid_check"]
-        grid = (f"<h2>Check against the exhaustive grid</h2><p>P{g['percentile']:g}: largest "
-                f"relative ramp difference of the NSGA-II front from the 1 % grid front at equal "
-                f"energy: {100 * g['max_abs_rel_ramp_diff']:.3f} %.</p>")
+        grid = (f"<h2>Check against the exhaustive grid</h2><p>P{g['percentile']:g}, "
+                f"{g['grid_front_members']} grid front members: the worst NSGA-II member has a "
+                f"{100 * g['nsga_worse_max']:.3f} % larger ramp than the best grid allocation "
+                f"with at least its energy; the best grid member is "
+                f"{100 * g['grid_better_max']:.3f} % below every NSGA-II member with at least "
+                f"its energy (negative: never below).</p>")
     finding = (f"At P{sf['percentile']:g}, the front member with {100 * sf['energy_drop']:.2f} % "
                f"less energy than the maximum has {100 * sf['ramp_reduction']:.1f} % lower ramps "
                f"({sf['ramp_at_max_energy_kw_per_s']:.4g} to "

@@ -325,7 +325,12 @@ def run_study(prep: Prepared, cfg: SitingConfig, *, progress=None) -> StudyResul
         gf, _, _ = grid_front(data, q, steps=st.grid_steps)
         timings[f"grid_p{q:g}"] = time.perf_counter() - t
         diff = compare_fronts(fronts[q], gf)
+        back = compare_fronts(gf, fronts[q])
         grid = {"percentile": q, "front": gf, "rel_diff": diff,
-                "max_abs_rel_diff": float(np.max(np.abs(diff)))}
+                # how much worse the worst NSGA-II member is than a grid allocation with at
+                # least its energy, and how much better the best grid member is than every
+                # NSGA-II member with at least its energy (both <= 0.01 is the acceptance)
+                "nsga_worse_max": float(np.nanmax(diff)),
+                "grid_better_max": float(-np.nanmin(back))}
     return StudyResult(cfg, list(data.sites), fronts, fronts_two, min_front, scen, rows, rr_df,
                        pdfs, finding, grid, timings)
