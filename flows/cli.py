@@ -33,6 +33,7 @@ def version() -> None:
 __import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
 __import__("flows.cli_demo").cli_demo.register(app)  # demo (the main job)
 __import__("flows.cli_calibrate").cli_calibrate.register(app)  # calibrate, calibrate-track
+__import__("flows.cli_siting", fromlist=["register"]).register(app)
 
 
 def main() -> None:  # console-script entry point
