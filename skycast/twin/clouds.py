@@ -1,0 +1,183 @@
+"""Cloud layers of the twin: spectrally synthesised k^-5/3 random fields.
+
+Liquid-water-path fields of stratocumulus follow a power spectrum close to k^-5/3 over
+0.1-100 km (Cahalan and Snider 1989). Each layer holds two independent periodic Gaussian fields
+A and B with that spectrum (flattened below the layer's outer scale); the layer's field at time t
+
+    g(x, y, t) = cos(phi) A(x - u t, y - v t) + sin(phi) B(x - u t, y - v t),
+    phi = (pi / 2) t / T_evol
+
+is again a unit-variance Gaussian field with the same spectrum, frozen-advected at (u, v) while
+its shape changes slowly (it is independent of the start after T_evol). Thresholding g at the
+(1 - cover) quantile of the normal distribution gives the wanted cover fraction at every time;
+the optical depth rises from 0 at the edge toward the core value,
+
+    tau = tau_core (1 - exp(-(g - g_thr) / w)),   g > g_thr,
+
+so edges are thin and cores thick (seed section 4.2.1: thin cloud between sky and thick cloud).
+
+References
+----------
+Cahalan, R. F. and Snider, J. B. (1989), Marine stratocumulus structure, Remote Sens. Environ.
+28, 95-107, doi:10.1016/0034-4257(89)90108-X.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import map_coordinates
+from scipy.special import ndtri
+
+from skycast.twin.scene import CloudLayer
+
+__all__ = [
+    "synthesize_field",
+    "LayerField",
+    "LayerSnapshot",
+    "cloud_transmissivity",
+]
+
+
+def synthesize_field(
+    n: int, spacing_m: float, outer_scale_m: float, *, slope: float = -5.0 / 3.0, seed: int = 0
+) -> np.ndarray:
+    """A periodic zero-mean unit-variance Gaussian random field with a power-law spectrum.
+
+    The isotropic 2-D power spectrum is ``(k^2 + k0^2)^((slope - 1) / 2)`` with
+    ``k0 = 1 / outer_scale_m``, so that the 1-D (radially integrated) spectrum falls as
+    ``k^slope`` above ``k0`` and is flat below it.
+
+    Parameters
+    ----------
+    n : int
+        Grid size; the field is (n, n).
+    spacing_m : float
+        Grid spacing [m].
+    outer_scale_m : float
+        Outer scale [m], the size of the largest cloud structures.
+    slope : float
+        Slope of the 1-D spectrum (-5/3 after Cahalan and Snider 1989).
+    seed : int
+        Seed of the random generator.
+
+    Returns
+    -------
+    ndarray, float32, shape (n, n)
+    """
+    rng = np.random.default_rng(seed)
+    white = rng.standard_normal((n, n))
+    spec = np.fft.rfft2(white)
+    ky = np.fft.fftfreq(n, d=spacing_m)[:, None]
+    kx = np.fft.rfftfreq(n, d=spacing_m)[None, :]
+    k0 = 1.0 / outer_scale_m
+    power = (kx**2 + ky**2 + k0**2) ** ((slope - 1.0) / 2.0)
+    power[0, 0] = 0.0
+    f = np.fft.irfft2(spec * np.sqrt(power), s=(n, n))
+    f -= f.mean()
+    f /= f.std()
+    return f.astype(np.float32)
+
+
+def cloud_transmissivity(tau: np.ndarray | float, *, asymmetry: float = 0.85) -> np.ndarray:
+    """Diffuse transmissivity of a conservatively scattering cloud (two-stream).
+
+    ``T = 1 / (1 + 3/4 (1 - g) tau)``; with g = 0.85 a cloud of tau = 12 transmits 0.43, the
+    modal cloudy clear-sky index of seed section 6.3.1 (figure 6.9, peak near 0.4-0.45).
+
+    References
+    ----------
+    Bohren, C. F. (1987), Multiple scattering of light and some of its observable consequences,
+    Am. J. Phys. 55, 524-533, doi:10.1119/1.15109.
+    """
+    return 1.0 / (1.0 + 0.75 * (1.0 - asymmetry) * np.asarray(tau))
+
+
+@dataclass(frozen=True)
+class LayerSnapshot:
+    """A layer at one time: optical depth on its periodic grid in the ground frame."""
+
+    layer: CloudLayer
+    time_s: float
+    tau: np.ndarray  # (n, n) float32, rows = north, cols = east
+    offset_m: tuple[float, float]  # (east, north) of grid origin at this time (advection)
+
+    @property
+    def cover_fraction(self) -> float:
+        """Fraction of the layer's area with tau > 0 at this time."""
+        return float(np.mean(self.tau > 0))
+
+    def sample(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
+        """Optical depth at ground-frame positions (bilinear, periodic) [1].
+
+        Parameters
+        ----------
+        east_m, north_m : ndarray
+            Positions on the layer plane in the site ENU frame [m], any (same) shape.
+        """
+        d = self.layer.grid_spacing_m
+        e = np.asarray(east_m, dtype=np.float64)
+        nn = np.asarray(north_m, dtype=np.float64)
+        col = (e - self.offset_m[0]) / d
+        row = (nn - self.offset_m[1]) / d
+        out = map_coordinates(
+            self.tau, [row.ravel(), col.ravel()], order=1, mode="grid-wrap", prefilter=False,
+            output=np.float32,
+        )
+        return out.reshape(e.shape)
+
+
+@dataclass
+class LayerField:
+    """The evolving field of one :class:`~skycast.twin.scene.CloudLayer`.
+
+    Parameters
+    ----------
+    layer : CloudLayer
+    scene_seed : int
+        Combined with ``layer.seed`` so that scenes differ.
+    """
+
+    layer: CloudLayer
+    scene_seed: int = 0
+    _a: np.ndarray = field(init=False, repr=False)
+    _b: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        lay = self.layer
+        base = np.random.SeedSequence([self.scene_seed, lay.seed, 5_3])
+        sa, sb = (int(s.generate_state(1)[0]) for s in base.spawn(2))
+        args = (lay.grid_size, lay.grid_spacing_m, lay.texture_scale_m)
+        self._a = synthesize_field(*args, seed=sa)
+        self._b = synthesize_field(*args, seed=sb)
+
+    @property
+    def threshold(self) -> float:
+        """Threshold of the unit Gaussian field that gives the layer's cover fraction."""
+        c = self.layer.cover_fraction
+        if c <= 0:
+            return np.inf
+        if c >= 1:
+            return -np.inf
+        return float(ndtri(1.0 - c))
+
+    def gaussian(self, time_s: float) -> np.ndarray:
+        """The unit-variance field g on the layer grid at ``time_s`` (seconds since t0)."""
+        phi = 0.5 * np.pi * time_s / self.layer.evolution_timescale_s
+        return (np.cos(phi) * self._a + np.sin(phi) * self._b).astype(np.float32)
+
+    def snapshot(self, time_s: float) -> LayerSnapshot:
+        """Optical depth of the layer at ``time_s`` seconds after the scene's reference time."""
+        lay = self.layer
+        thr = self.threshold
+        if np.isinf(thr) and thr > 0:
+            tau = np.zeros_like(self._a)
+        elif np.isinf(thr):
+            tau = np.full_like(self._a, lay.optical_depth)
+        else:
+            g = self.gaussian(time_s)
+            x = np.maximum(g - thr, 0.0) / lay.edge_width
+            tau = (lay.optical_depth * -np.expm1(-x)).astype(np.float32)
+        u, v = lay.velocity_ms
+        return LayerSnapshot(lay, float(time_s), tau, (u * time_s, v * time_s))

@@ -1,0 +1,122 @@
+"""The state of a twin scene at a given time: sun, clear-sky irradiance, cloud layers.
+
+:class:`TwinWorld` is built once per scene (it synthesises the cloud fields, which costs about
+0.1 s per layer at 1024^2) and then evaluated at any UTC time; everything is deterministic given
+the scene (its ``seed`` and the layer seeds), so days can be generated in parallel processes and
+still agree where they meet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from skycast.errors import BadInputError
+from skycast.twin.clouds import LayerField, LayerSnapshot
+from skycast.twin.scene import TwinScene
+
+__all__ = ["CLOUD_EPOCH", "SkyState", "TwinWorld", "utc_index"]
+
+CLOUD_EPOCH = pd.Timestamp("2020-01-01T00:00:00Z")
+"""Reference time of the cloud fields' advection and evolution (t = 0)."""
+
+
+def utc_index(times) -> pd.DatetimeIndex:
+    """A tz-aware UTC DatetimeIndex from timestamps; naive input is refused."""
+    idx = pd.DatetimeIndex(np.atleast_1d(pd.to_datetime(times)))
+    if idx.tz is None:
+        raise BadInputError("times", "timestamps must be timezone-aware (UTC)")
+    return idx.tz_convert("UTC")
+
+
+@dataclass(frozen=True)
+class SkyState:
+    """Everything the renderers need about one instant.
+
+    Attributes
+    ----------
+    time : pandas.Timestamp (UTC)
+    sun_zenith_deg, sun_azimuth_deg : float
+        Apparent solar position [deg] (pvlib SPA).
+    ghi, dni, dhi : float
+        Clear-sky irradiance [W m-2] (pvlib Ineichen-Perez, the scene's Linke turbidity).
+    layers : tuple of LayerSnapshot
+        Cloud layers, lowest base first.
+    """
+
+    time: pd.Timestamp
+    sun_zenith_deg: float
+    sun_azimuth_deg: float
+    ghi: float
+    dni: float
+    dhi: float
+    layers: tuple[LayerSnapshot, ...]
+
+    @property
+    def sun_up(self) -> bool:
+        return self.sun_zenith_deg < 90.0
+
+
+class TwinWorld:
+    """Cloud fields, sun and clear sky of one scene.
+
+    Parameters
+    ----------
+    scene : TwinScene
+    """
+
+    def __init__(self, scene: TwinScene):
+        self.scene = scene
+        layers = sorted(scene.layers, key=lambda lay: lay.base_height_m)
+        self.fields = tuple(LayerField(lay, scene.seed) for lay in layers)
+        import pvlib
+
+        s = scene.site
+        self.location = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude)
+
+    def solar_and_clearsky(self, times) -> pd.DataFrame:
+        """Apparent zenith/azimuth [deg] and clear-sky GHI/DNI/DHI [W m-2] at ``times``."""
+        idx = utc_index(times)
+        sp = self.location.get_solarposition(idx)
+        cs = self.location.get_clearsky(
+            idx, model="ineichen", linke_turbidity=self.scene.aerosol.linke_turbidity,
+            solar_position=sp,
+        )
+        out = pd.DataFrame(
+            {"sun_zenith_deg": sp["apparent_zenith"], "sun_azimuth_deg": sp["azimuth"]},
+            index=idx,
+        )
+        return out.join(cs[["ghi", "dni", "dhi"]])
+
+    def layer_snapshots(self, time) -> tuple[LayerSnapshot, ...]:
+        t_s = (pd.Timestamp(time) - CLOUD_EPOCH).total_seconds()
+        return tuple(f.snapshot(t_s) for f in self.fields)
+
+    def state(self, time, *, solar: pd.Series | None = None) -> SkyState:
+        """The :class:`SkyState` at one UTC time (``solar``: a precomputed row, optional)."""
+        t = utc_index([time])[0]
+        row = self.solar_and_clearsky([t]).iloc[0] if solar is None else solar
+        return SkyState(
+            time=t,
+            sun_zenith_deg=float(row["sun_zenith_deg"]),
+            sun_azimuth_deg=float(row["sun_azimuth_deg"]),
+            ghi=float(row["ghi"]),
+            dni=float(row["dni"]),
+            dhi=float(row["dhi"]),
+            layers=self.layer_snapshots(t),
+        )
+
+    def daylight_times(self, day) -> pd.DatetimeIndex:
+        """Scene cadence times of one UTC day within its window, sun above the minimum elevation."""
+        sc = self.scene
+        d0 = pd.Timestamp(day)
+        d0 = (d0.tz_localize("UTC") if d0.tz is None else d0.tz_convert("UTC")).normalize()
+        start = d0 + pd.Timedelta(hours=sc.start_hour_utc)
+        n = int(np.floor(sc.hours * 3600.0 / sc.cadence_s)) + 1
+        idx = start + pd.to_timedelta(np.arange(n) * sc.cadence_s, unit="s")
+        idx = idx[idx < d0 + pd.Timedelta(days=1) + pd.Timedelta(hours=sc.start_hour_utc)]
+        sp = self.location.get_solarposition(idx)
+        keep = (90.0 - sp["apparent_zenith"].to_numpy()) >= sc.min_sun_elevation_deg
+        return pd.DatetimeIndex(idx[keep])
