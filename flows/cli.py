@@ -30,6 +30,9 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
+from flows import cli_twin  # noqa: E402
+
+app.add_typer(cli_twin.app, name="twin")
 
 
 def main() -> None:  # console-script entry point

@@ -17,7 +17,7 @@ from skycast.errors import BadInputError
 from skycast.twin.clouds import LayerField, LayerSnapshot
 from skycast.twin.scene import TwinScene
 
-__all__ = ["CLOUD_EPOCH", "SkyState", "TwinWorld", "utc_index"]
+__all__ = ["CLOUD_EPOCH", "SkyState", "TwinWorld", "utc_index", "daylight_times"]
 
 CLOUD_EPOCH = pd.Timestamp("2020-01-01T00:00:00Z")
 """Reference time of the cloud fields' advection and evolution (t = 0)."""
@@ -109,14 +109,22 @@ class TwinWorld:
         )
 
     def daylight_times(self, day) -> pd.DatetimeIndex:
-        """Scene cadence times of one UTC day within its window, sun above the minimum elevation."""
-        sc = self.scene
-        d0 = pd.Timestamp(day)
-        d0 = (d0.tz_localize("UTC") if d0.tz is None else d0.tz_convert("UTC")).normalize()
-        start = d0 + pd.Timedelta(hours=sc.start_hour_utc)
-        n = int(np.floor(sc.hours * 3600.0 / sc.cadence_s)) + 1
-        idx = start + pd.to_timedelta(np.arange(n) * sc.cadence_s, unit="s")
-        idx = idx[idx < d0 + pd.Timedelta(days=1) + pd.Timedelta(hours=sc.start_hour_utc)]
-        sp = self.location.get_solarposition(idx)
-        keep = (90.0 - sp["apparent_zenith"].to_numpy()) >= sc.min_sun_elevation_deg
-        return pd.DatetimeIndex(idx[keep])
+        """Scene cadence times of one UTC day (see :func:`daylight_times`)."""
+        return daylight_times(self.scene, day)
+
+
+def daylight_times(scene: TwinScene, day) -> pd.DatetimeIndex:
+    """Scene cadence times of one UTC day within its window, sun above the minimum elevation."""
+    import pvlib
+
+    s = scene.site
+    loc = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude)
+    d0 = pd.Timestamp(day)
+    d0 = (d0.tz_localize("UTC") if d0.tz is None else d0.tz_convert("UTC")).normalize()
+    start = d0 + pd.Timedelta(hours=scene.start_hour_utc)
+    n = int(np.floor(scene.hours * 3600.0 / scene.cadence_s)) + 1
+    idx = start + pd.to_timedelta(np.arange(n) * scene.cadence_s, unit="s")
+    idx = idx[idx < start + pd.Timedelta(days=1)]
+    sp = loc.get_solarposition(idx)
+    keep = (90.0 - sp["apparent_zenith"].to_numpy()) >= scene.min_sun_elevation_deg
+    return pd.DatetimeIndex(idx[keep])

@@ -1,0 +1,46 @@
+"""``skycast twin``: generate synthetic sky-twin archives with ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+
+app = typer.Typer(help="Synthetic sky twin with ground truth (docs/TWIN.md).",
+                  no_args_is_help=True)
+
+
+@app.command("generate")
+def generate(
+    scene: str = typer.Argument(..., help="Scene YAML (e.g. configs/twin/demo.yaml)"),
+    start: str = typer.Option(..., "--start", help="First UTC day, YYYY-MM-DD"),
+    days: int = typer.Option(1, "--days", min=1, help="Number of days"),
+    out: str = typer.Option(..., "--out", help="Archive path or fsspec URL (created if absent)"),
+    engine: str = typer.Option("prefect", "--engine",
+                               help="prefect (Dask task runner) or local (this process)"),
+    dask_address: str = typer.Option(None, "--dask-address",
+                                     help="Existing Dask scheduler, e.g. tcp://host:8786"),
+    workers: int = typer.Option(None, "--workers", help="Local Dask workers (default: cores)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Re-render images already done"),
+) -> None:
+    """Render a scene's cameras, truth and sensor records into an archive."""
+    from skycast.errors import SkycastError
+    from tasks.twin import scene_path_checked
+
+    try:
+        path = scene_path_checked(scene)
+        if engine == "local":
+            from flows.twin import run_twin_generate_local
+
+            res = run_twin_generate_local(path, out, start, days, overwrite=overwrite)
+        elif engine == "prefect":
+            from flows.twin import run_twin_generate
+
+            res = run_twin_generate(path, out, start, days, dask_address=dask_address,
+                                    workers=workers, overwrite=overwrite)
+        else:
+            raise typer.BadParameter(f"--engine {engine!r}: use prefect or local")
+    except SkycastError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(json.dumps({"archive": out, **res}))

@@ -1,0 +1,278 @@
+"""Twin generation tasks: plan an archive, render blocks of images, write sensor records.
+
+The plain functions take an archive URL, a scene file path and ISO times (never arrays) and are
+what the Prefect tasks below wrap; ``skycast twin generate --engine local`` calls them directly.
+
+Archive layout written (same as for real data, ``docs/TWIN.md``):
+
+- ``/<site>/images/<camera>``: USI-like cameras as HDR composites of the rendered raw bracket,
+  merged by the same chain as real raw brackets (``skycast.imaging.pipeline.process_raw_bracket``
+  with the camera's dark and flat, then ``encode.to_uint16`` and a ``tonemap.preview``);
+  TSI-like cameras as the 8-bit JPEG image, codes 0-255 (``scale_factor`` 1);
+- ``/<site>/sensors/twin``: station GHI, plant power, ceilometer cloud base (time, station);
+- products ``truth_cloud_class/<camera>`` (time, y, x) uint8 and ``truth_sun_px/<camera>``
+  (time) x, y; ``truth_layers`` (time, layer); ``truth_ceilometer`` (time);
+  ``truth_camera/<camera>`` (the true camera model as JSON); ``truth_dark/<camera>`` and
+  ``truth_flat/<camera>`` (the fixed pattern, what a dark and flat calibration would measure).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import dask.array as da
+import numpy as np
+import pandas as pd
+import xarray as xr
+from prefect import task
+
+from skycast.config import config_hash
+from skycast.errors import ConfigError
+from skycast.twin.generate import render_frame, sensor_records
+from skycast.twin.render import fixed_pattern, prepare_camera
+from skycast.twin.scene import TwinScene, instrument_config, parse_scene
+from skycast.twin.truth import layer_table
+from skycast.twin.world import TwinWorld, daylight_times
+from storage.archive import Archive
+from storage.configs import read_text
+
+__all__ = [
+    "load_scene",
+    "scene_times",
+    "plan_twin",
+    "render_block",
+    "write_twin_sensors",
+    "plan_twin_task",
+    "render_block_task",
+    "write_twin_sensors_task",
+    "SENSOR_NETWORK",
+]
+
+SENSOR_NETWORK = "twin"
+PREVIEW_LONGEST = 512
+
+
+def load_scene(scene_path: str) -> TwinScene:
+    """Read and validate a scene YAML file (local path or fsspec URL)."""
+    return parse_scene(read_text(scene_path), source=str(scene_path))
+
+
+@functools.lru_cache(maxsize=4)
+def _world(scene_path: str, scene_hash: str) -> TwinWorld:
+    return TwinWorld(load_scene(scene_path))
+
+
+@functools.lru_cache(maxsize=16)
+def _camera(scene_path: str, scene_hash: str, camera_id: str):
+    scene = _world(scene_path, scene_hash).scene
+    cam = scene.camera(camera_id)
+    view = prepare_camera(cam)
+    fixed = fixed_pattern(cam, seed=scene.seed) if cam.kind == "usi" else None
+    return view, fixed
+
+
+def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
+    """All image/sensor times of ``days`` UTC days from ``start`` (scene window, daylight)."""
+    if days < 1:
+        raise ConfigError(f"days: must be at least 1, got {days}")
+    d0 = pd.Timestamp(start)
+    d0 = d0.tz_localize("UTC") if d0.tz is None else d0.tz_convert("UTC")
+    parts = [daylight_times(scene, d0 + pd.Timedelta(days=i)) for i in range(days)]
+    idx = parts[0].append(parts[1:]) if len(parts) > 1 else parts[0]
+    return pd.DatetimeIndex(idx).unique().sort_values()
+
+
+def _preview_shape(h: int, w: int) -> tuple[int, int]:
+    s = PREVIEW_LONGEST / max(h, w)
+    return max(1, round(h * s)), max(1, round(w * s))
+
+
+def _naive_ns(times: pd.DatetimeIndex) -> np.ndarray:
+    return times.tz_convert("UTC").tz_localize(None).to_numpy(dtype="datetime64[ns]")
+
+
+def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
+              block_size: int = 30) -> dict:
+    """Create the site, image cubes and truth templates; return the blocks of work.
+
+    Returns
+    -------
+    dict
+        ``scene_hash``, ``n_times``, ``blocks`` (list of ``{"camera": id, "times": [iso]}``),
+        ``days`` (list of ISO dates).
+    """
+    scene = load_scene(scene_path)
+    times = scene_times(scene, start, days)
+    shash = config_hash(scene)
+    arc = Archive(archive_url, "a")
+    arc.ensure_site(scene.site)
+    site = scene.site.id
+    for cam in scene.cameras:
+        inst = instrument_config(scene, cam)
+        w, h = cam.image_size
+        arc.ensure_image_cube(site, inst, times.tz_convert("UTC").tz_localize(None), height=h,
+                              width=w, preview_size=_preview_shape(h, w))
+        cube_t = arc.images(site, cam.id, complete_only=False)["time"].values
+        name = f"truth_cloud_class/{cam.id}"
+        have = name.split("/")[0] in arc.products(site) and _has_product(arc, site, name)
+        if not have or arc.product(site, name).sizes.get("time") != len(cube_t):
+            nt = len(cube_t)
+            tmpl = xr.Dataset(
+                {
+                    "cloud_class": (("time", "y", "x"), da.full((nt, h, w), 255, dtype="uint8",
+                                                               chunks=(1, h, w)), {
+                        "units": "1", "long_name": "true cloud class (0 clear, 1 thin, 2 thick, "
+                        "255 not sky)", "flag_values": [0, 1, 2, 255],
+                        "flag_meanings": "clear thin_cloud thick_cloud not_sky"}),
+                },
+                coords={"time": ("time", cube_t, {"timezone": "UTC"})},
+                attrs={"scene": scene.id, "scene_config_hash": shash, "camera": cam.id},
+            )
+            arc.write_product_template(site, name, tmpl)
+            sun = xr.Dataset(
+                {
+                    "sun_x": ("time", da.full((nt,), np.nan, chunks=(1,)), {
+                        "units": "px", "long_name": "true sun centre column (NaN: not in view)"}),
+                    "sun_y": ("time", da.full((nt,), np.nan, chunks=(1,)), {
+                        "units": "px", "long_name": "true sun centre row (NaN: not in view)"}),
+                },
+                coords={"time": ("time", cube_t, {"timezone": "UTC"})},
+                attrs={"scene": scene.id, "camera": cam.id},
+            )
+            arc.write_product_template(site, f"truth_sun_px/{cam.id}", sun)
+        view, fixed = _camera(scene_path, shash, cam.id)
+        arc.write_product(site, f"truth_camera/{cam.id}", xr.Dataset(attrs={
+            "camera_model": view.model.to_json(), "camera": cam.id,
+            "scene_config_hash": shash}))
+        if fixed is not None:
+            arc.write_product(site, f"truth_dark/{cam.id}", xr.Dataset({"dark": (
+                ("y", "x"), fixed[0], {"units": "counts", "long_name": "dark bias"})}))
+            arc.write_product(site, f"truth_flat/{cam.id}", xr.Dataset({"flat": (
+                ("y", "x"), fixed[1], {"units": "1", "long_name": "PRNU relative gain"})}))
+    iso = [t.isoformat() for t in times]
+    blocks = [{"camera": cam.id, "times": iso[i: i + block_size]}
+              for cam in scene.cameras for i in range(0, len(iso), block_size)]
+    arc.root.attrs.update({"twin_scene": json.loads(scene.model_dump_json())})
+    arc.consolidate()
+    return {"scene_hash": shash, "n_times": len(times), "blocks": blocks,
+            "days": sorted({t.date().isoformat() for t in times})}
+
+
+def _has_product(arc: Archive, site: str, name: str) -> bool:
+    try:
+        arc.product(site, name)
+    except KeyError:
+        return False
+    return True
+
+
+def render_block(archive_url: str, scene_path: str, camera_id: str, times: list[str], *,
+                 overwrite: bool = False) -> dict:
+    """Render, merge and write one camera's images and per-image truth for ``times``.
+
+    Returns ``{"camera", "written", "skipped"}``.
+    """
+    from skycast.imaging import encode, pipeline, tonemap
+
+    scene = load_scene(scene_path)
+    shash = config_hash(scene)
+    world = _world(scene_path, shash)
+    view, fixed = _camera(scene_path, shash, camera_id)
+    cam = view.camera
+    site = scene.site.id
+    arc = Archive(archive_url, "a")
+    idx = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+    sol = world.solar_and_clearsky(idx)
+    g = arc.root[f"{site}/previews/{camera_id}/preview"]
+    ph, pw = g.shape[1:3]
+    # slots and ledger read once per block (one small read per time chunk otherwise)
+    cube_t = arc.images(site, camera_id, complete_only=False)["time"].values
+    done = arc.image_ledger(site, camera_id).done_mask()
+    slots = np.searchsorted(cube_t, _naive_ns(idx))
+    written = skipped = 0
+    for t, slot in zip(idx, slots, strict=True):
+        slot = int(slot)
+        if slot >= len(cube_t) or cube_t[slot] != _naive_ns(pd.DatetimeIndex([t]))[0]:
+            raise KeyError(f"{archive_url}: no image slot for {t.isoformat()} of {camera_id}; "
+                           "run the plan first")
+        if not overwrite and done[slot]:
+            skipped += 1
+            continue
+        state = world.state(t, solar=sol.loc[t])
+        fr = render_frame(view, state, scene, fixed=fixed)
+        # chunk-aligned writes into the product templates made by plan_twin (one chunk each)
+        products = arc.root[f"{site}/products"]
+        products[f"truth_cloud_class/{camera_id}/cloud_class"][slot] = fr.cloud_class
+        products[f"truth_sun_px/{camera_id}/sun_x"][slot] = fr.sun_xy[0]
+        products[f"truth_sun_px/{camera_id}/sun_y"][slot] = fr.sun_xy[1]
+        if cam.kind == "usi":
+            rad = pipeline.process_raw_bracket(
+                np.stack(fr.raw), cam.exposure_times_s, bayer_pattern=cam.bayer_pattern,
+                full_scale=4095, dark=fixed[0], flat=fixed[1])
+            codes, scale = encode.to_uint16(rad)
+            prev = tonemap.preview(rad, size=(pw, ph))
+            method = "raw-hdr"
+        else:
+            import cv2
+
+            codes, scale = fr.raw.astype(np.uint16), 1.0
+            prev = cv2.resize(fr.raw, (pw, ph), interpolation=cv2.INTER_AREA)
+            method = "single-8bit"
+        if prev.shape[:2] != (ph, pw):
+            import cv2
+
+            prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
+        arc.write_image(site, camera_id, t.tz_localize(None), codes, scale_factor=scale,
+                        preview=prev, provenance={"source": "twin", "scene": scene.id,
+                                                  "scene_config_hash": shash, "method": method})
+        written += 1
+    return {"camera": camera_id, "written": written, "skipped": skipped}
+
+
+def write_twin_sensors(archive_url: str, scene_path: str, start: str, days: int) -> dict:
+    """Compute and write station/plant/ceilometer records and the layer truth, day by day."""
+    scene = load_scene(scene_path)
+    shash = config_hash(scene)
+    world = _world(scene_path, shash)
+    times = scene_times(scene, start, days)
+    site = scene.site.id
+    arc = Archive(archive_url, "a")
+    n = 0
+    parts_layers = []
+    for day in sorted({t.normalize() for t in times}):
+        tday = times[(times >= day) & (times < day + pd.Timedelta(days=1))]
+        if len(tday) == 0:
+            continue
+        ds = sensor_records(world, tday)
+        arc.write_sensors(site, SENSOR_NETWORK, ds, provenance={
+            "source": "twin", "scene": scene.id, "scene_config_hash": shash})
+        n += len(tday)
+        tabs = [layer_table(world.state(t)) for t in tday[:: max(1, len(tday) // 200)]]
+        if tabs:
+            tt = tday[:: max(1, len(tday) // 200)]
+            parts_layers.append(xr.concat(tabs, dim="time").assign_coords(
+                time=("time", _naive_ns(tt), {"timezone": "UTC"})))
+    if parts_layers and scene.layers:
+        lay = xr.concat(parts_layers, dim="time")
+        lay.attrs.update({"scene": scene.id, "scene_config_hash": shash})
+        arc.write_product(site, "truth_layers", lay)
+    if scene.ceilometers:
+        sens = arc.sensors(site, SENSOR_NETWORK)
+        ids = [c.id for c in scene.ceilometers]
+        ceil = sens[["cloud_base_height"]].sel(station=ids).load()
+        arc.write_product(site, "truth_ceilometer", ceil)
+    return {"times": n, "stations": len(scene.stations), "plants": len(scene.plants)}
+
+
+plan_twin_task = task(plan_twin, name="twin-plan", retries=1)
+render_block_task = task(render_block, name="twin-render-block", retries=2)
+write_twin_sensors_task = task(write_twin_sensors, name="twin-sensors", retries=1)
+
+
+def scene_path_checked(path: str) -> str:
+    """The scene path as a string, checking that a local file exists."""
+    if "://" not in str(path) and not Path(path).is_file():
+        raise ConfigError(f"{path}: scene file not found")
+    return str(path)
