@@ -67,6 +67,6 @@ def layer_table(state: SkyState) -> xr.Dataset:
             "optical_depth": ("layer", np.array([lay.optical_depth for lay in lays], float),
                               {"units": "1", "long_name": "optical depth of cloud cores"}),
         },
-        coords={"layer": ids},
+        coords={"layer": np.array(ids, dtype=object)},
     )
     return ds

@@ -1,0 +1,97 @@
+"""Scene validation and the k^-5/3 cloud fields (Cahalan and Snider 1989)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skycast.errors import ConfigError
+from skycast.twin.clouds import LayerField, cloud_transmissivity, synthesize_field
+from skycast.twin.scene import CloudLayer, instrument_config, parse_scene
+
+from .conftest import LAYER, SITE, make_scene
+
+
+@pytest.mark.parametrize("name", ["demo.yaml", "full.yaml"])
+def test_shipped_scenes_validate(configs_dir, name):
+    sc = parse_scene((configs_dir / "twin" / name).read_text(), source=name)
+    kinds = sorted(c.kind for c in sc.cameras)
+    assert kinds == ["tsi", "usi", "usi"]
+    usi = [c for c in sc.cameras if c.kind == "usi"]
+    baseline = np.hypot(*(np.subtract(usi[0].position_enu_m, usi[1].position_enu_m)[:2]))
+    assert 800 < baseline < 1200  # "two HDR cameras about 1 km apart"
+    assert len(sc.stations) == 6 and len(sc.plants) == 1
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ConfigError, match="unknown key 'cameras.0.focal'"):
+        parse_scene({"id": "x", "site": SITE, "cameras": [{"id": "a", "focal": 3}]},
+                    source="bad.yaml")
+
+
+def test_duplicate_ids_rejected():
+    with pytest.raises(ConfigError, match="duplicate cameras ids"):
+        parse_scene({"id": "x", "site": SITE, "cameras": [{"id": "a"}, {"id": "a"}]})
+
+
+def test_instrument_config_of_cameras():
+    sc = make_scene(cameras=[{"id": "u", "base_exposure_s": 0.003},
+                             {"id": "t", "kind": "tsi", "image_size": [640, 480]}])
+    u, t = (instrument_config(sc, c) for c in sc.cameras)
+    assert u.kind == "usi" and u.bit_depth == 12 and u.bayer_pattern == "RGGB"
+    assert u.exposure_times_s == pytest.approx((0.003, 0.012, 0.048))
+    assert t.kind == "tsi" and t.mirrored and t.image_size == (640, 480)
+
+
+def _radial_spectrum(f, d):
+    n = f.shape[0]
+    p = np.abs(np.fft.fft2(f)) ** 2
+    k = np.hypot(*np.meshgrid(np.fft.fftfreq(n, d), np.fft.fftfreq(n, d)))
+    kb = np.fft.fftfreq(n, d)[1] * np.arange(1, n // 2)
+    idx = np.digitize(k.ravel(), kb)
+    e = np.bincount(idx, weights=p.ravel(), minlength=len(kb) + 1)[1:len(kb)]
+    return kb[:-1] + 0.5 * (kb[1] - kb[0]), e
+
+
+def test_field_has_minus_five_thirds_spectrum():
+    d = 25.0
+    f = synthesize_field(512, d, 1e6, seed=1)
+    assert abs(f.mean()) < 1e-6 and f.std() == pytest.approx(1.0, rel=1e-5)
+    k, e = _radial_spectrum(f, d)
+    sel = (k > 8 / (512 * d)) & (k < 0.25 / d)
+    slope = np.polyfit(np.log(k[sel]), np.log(e[sel]), 1)[0]
+    assert slope == pytest.approx(-5 / 3, abs=0.15)
+
+
+@pytest.mark.parametrize("cover", [0.2, 0.5, 0.8])
+def test_cover_fraction_is_kept_over_time(cover):
+    lay = CloudLayer(**{**LAYER, "cover_fraction": cover, "texture_scale_m": 800.0})
+    fld = LayerField(lay)
+    for t in (0.0, 900.0, 4000.0):
+        assert fld.snapshot(t).cover_fraction == pytest.approx(cover, abs=0.06)
+
+
+def test_frozen_advection_at_layer_velocity():
+    lay = CloudLayer(**{**LAYER, "evolution_timescale_s": 1e12})
+    fld = LayerField(lay)
+    rng = np.random.default_rng(0)
+    e, n = rng.uniform(-3000, 3000, (2, 500))
+    dt = 120.0
+    u, v = lay.velocity_ms
+    a = fld.snapshot(1000.0).sample(e, n)
+    b = fld.snapshot(1000.0 + dt).sample(e + u * dt, n + v * dt)
+    np.testing.assert_allclose(a, b, atol=1e-3)
+    assert (a > 0).mean() > 0.2  # not trivially empty
+
+
+def test_shape_evolves_slowly():
+    fld = LayerField(CloudLayer(**{**LAYER, "evolution_timescale_s": 1200.0}))
+    g0, g1, g2 = (fld.gaussian(t).ravel() for t in (0.0, 60.0, 1200.0))
+    assert np.corrcoef(g0, g1)[0, 1] > 0.98
+    assert abs(np.corrcoef(g0, g2)[0, 1]) < 0.1
+
+
+def test_thick_cloud_transmissivity_matches_seed_cloudy_peak():
+    # seed 6.3.1 / fig. 6.9: modal cloudy clear-sky index about 0.4-0.45
+    assert 0.38 < float(cloud_transmissivity(14.0)) < 0.45
+    assert float(cloud_transmissivity(0.0)) == 1.0
