@@ -25,6 +25,7 @@ Cahalan, R. F. and Snider, J. B. (1989), Marine stratocumulus structure, Remote 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.ndimage import map_coordinates
@@ -108,23 +109,52 @@ class LayerSnapshot:
         """Fraction of the layer's area with tau > 0 at this time."""
         return float(np.mean(self.tau > 0))
 
-    def sample(self, east_m: np.ndarray, north_m: np.ndarray) -> np.ndarray:
+    @cached_property
+    def pyramid(self) -> list[np.ndarray]:
+        """Box-averaged copies of ``tau`` at 2x, 4x, ... the grid spacing (level 0: ``tau``)."""
+        levels = [self.tau]
+        a = self.tau
+        while a.shape[0] >= 32 and a.shape[0] % 2 == 0:
+            n = a.shape[0] // 2
+            a = a.reshape(n, 2, n, 2).mean(axis=(1, 3), dtype=np.float32)
+            levels.append(a)
+        return levels
+
+    def sample(self, east_m: np.ndarray, north_m: np.ndarray, *,
+               footprint_m: np.ndarray | None = None) -> np.ndarray:
         """Optical depth at ground-frame positions (bilinear, periodic) [1].
 
         Parameters
         ----------
         east_m, north_m : ndarray
             Positions on the layer plane in the site ENU frame [m], any (same) shape.
+        footprint_m : ndarray, optional
+            Size of the area each sample stands for [m] (e.g. a pixel's footprint on the
+            layer). Where it exceeds the grid spacing the value is taken from the box-averaged
+            level of :attr:`pyramid` whose spacing is closest below it (anti-aliasing toward
+            the horizon); None: point samples of the full-resolution field.
         """
         d = self.layer.grid_spacing_m
         e = np.asarray(east_m, dtype=np.float64)
         nn = np.asarray(north_m, dtype=np.float64)
-        col = (e - self.offset_m[0]) / d
-        row = (nn - self.offset_m[1]) / d
-        out = map_coordinates(
-            self.tau, [row.ravel(), col.ravel()], order=1, mode="grid-wrap", prefilter=False,
-            output=np.float32,
-        )
+        col = ((e - self.offset_m[0]) / d).ravel()
+        row = ((nn - self.offset_m[1]) / d).ravel()
+        if footprint_m is None:
+            lev = np.zeros(col.shape, dtype=np.int64)
+        else:
+            fp = np.broadcast_to(np.asarray(footprint_m, dtype=np.float64), e.shape).ravel()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lev = np.floor(np.log2(np.maximum(fp / d, 1.0)))
+            lev = np.clip(np.nan_to_num(lev), 0, len(self.pyramid) - 1).astype(np.int64)
+        out = np.empty(col.shape, dtype=np.float32)
+        for k in np.unique(lev):
+            m = lev == k
+            f = 2.0**k
+            # level-k cell centres sit at (2^k - 1) / 2 in level-0 index units
+            out[m] = map_coordinates(
+                self.pyramid[k], [(row[m] - (f - 1) / 2) / f, (col[m] - (f - 1) / 2) / f],
+                order=1, mode="grid-wrap", prefilter=False, output=np.float32,
+            )
         return out.reshape(e.shape)
 
 

@@ -24,12 +24,16 @@ from skycast.twin.render import (
     shadowband_mask,
     to_image,
     trace_radiance,
+    vignetting,
 )
 from skycast.twin.scene import TwinScene
 from skycast.twin.truth import class_raster, cloud_base_raster
 from skycast.twin.world import SkyState, TwinWorld
 
-__all__ = ["TwinFrame", "render_frame", "sensor_records", "frame_rng"]
+__all__ = ["TwinFrame", "render_frame", "sensor_records", "frame_rng", "PSF_SIGMA_PX"]
+
+PSF_SIGMA_PX = 0.7
+"""Standard deviation of the Gaussian lens point-spread function [px]."""
 
 
 @dataclass
@@ -95,6 +99,12 @@ def render_frame(view: CameraView, state: SkyState, scene: TwinScene, *,
     mu0 = max(np.cos(np.radians(state.sun_zenith_deg)), 0.02)
     add_stray_light(rgb, view, state, level=scene.aerosol.stray_light,
                     sun_transmission=float(np.exp(-sun_tau / mu0)))
+    # lens point-spread function: a Gaussian of 0.7 px (keeps demosaicing free of false colour
+    # at sharp cloud edges, as the optics of a real camera do)
+    import cv2
+
+    rgb = cv2.GaussianBlur(rgb, (0, 0), sigmaX=PSF_SIGMA_PX, borderType=cv2.BORDER_REFLECT)
+    rgb[~view.valid] = 0.0
     rng = frame_rng(scene, cam.id, state.time)
     band = None
     if cam.kind == "usi":
@@ -102,7 +112,8 @@ def render_frame(view: CameraView, state: SkyState, scene: TwinScene, *,
         raw = expose_usi(rgb, cam, rng=rng, dark=dark, prnu=prnu)
     else:
         band = shadowband_mask(view, state.sun_azimuth_deg)
-        raw = expose_tsi(rgb, cam, rng=rng, band=band, valid=view.valid)
+        raw = expose_tsi(rgb, cam, rng=rng, band=band, valid=view.valid,
+                         vignette=vignetting(cam))
     cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth, band=band)
     base = cloud_base_raster(view, tr)
     base[cls == 255] = np.nan

@@ -50,6 +50,7 @@ __all__ = [
     "add_stray_light",
     "shadowband_mask",
     "fixed_pattern",
+    "vignetting",
     "bayer_channels",
     "expose_usi",
     "expose_tsi",
@@ -177,12 +178,18 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
     n = zen.size
     taus = []
     layers = sorted(state.layers, key=lambda s: s.layer.base_height_m)
+    truth_taus = []
+    cz = np.maximum(np.cos(np.radians(np.minimum(zen, 89.5))), 1e-3)
     for snap in layers:
         e, nn = layer_intersections(view, snap.layer.base_height_m, zen, az)
-        taus.append(snap.sample(e, nn))
+        # footprint of a pixel on the layer: slant range x pixel angle, stretched radially
+        h = snap.layer.base_height_m - view.camera.position_enu_m[2]
+        fp = h * np.radians(view.deg_per_px) / cz**1.5
+        truth_taus.append(snap.sample(e, nn))  # truth: the cloud at the pixel centre's ray
+        taus.append(snap.sample(e, nn, footprint_m=fp))  # radiance: area average (no aliasing)
     tau_total = np.zeros(n, dtype=np.float32)
     lowest = np.full(n, np.nan, dtype=np.float32)
-    for snap, t in zip(layers[::-1], taus[::-1], strict=True):  # top first; lowest overrides
+    for snap, t in zip(layers[::-1], truth_taus[::-1], strict=True):  # lowest overrides
         tau_total += t
         lowest = np.where(t > 0, np.float32(snap.layer.base_height_m), lowest)
     mu0 = max(np.cos(np.radians(state.sun_zenith_deg)), 0.02)
@@ -212,7 +219,7 @@ def add_stray_light(rgb_img: np.ndarray, view: CameraView, state: SkyState, *,
                     level: float = 0.12, sun_transmission: float = 1.0) -> np.ndarray:
     """Veiling glare and sun ghosts (seed section 2.5.7), in place on an (h, w, 3) radiance image.
 
-    A veil of ``level / 2`` of the median radiance of the field of view everywhere in it, and two
+    A veil of ``level / 4`` of the median radiance of the field of view everywhere in it, and two
     Gaussian ghosts on the line through the sun and the principal point (at -0.5 and -1.0 times
     the sun's offset), each peaking at ``2 level`` of the median radiance, scaled by the sun's
     direct transmission.
@@ -221,7 +228,7 @@ def add_stray_light(rgb_img: np.ndarray, view: CameraView, state: SkyState, *,
         return rgb_img
     valid = view.valid
     mean = np.nan_to_num(np.nanmedian(rgb_img[valid], axis=0))
-    rgb_img[valid] += (0.5 * level * mean).astype(np.float32)
+    rgb_img[valid] += (0.25 * level * mean).astype(np.float32)
     sx, sy = view.sun_pixel(state)
     if not (np.isfinite(sx) and sun_transmission > 0.01):
         return rgb_img
@@ -255,21 +262,33 @@ def shadowband_mask(view: CameraView, sun_azimuth_deg: float, *,
     return view.valid & near & side
 
 
+def vignetting(cam: TwinCamera, *, strength: float = 0.3) -> np.ndarray:
+    """Relative illumination of the lens, ``1 - strength (r / R)^2``, (h, w) float32.
+
+    r is the distance from the principal point and R the radius of the 90 deg circle. The USI's
+    flat field (seed eq. 2.4) measures it with the PRNU and the ingest divides it out; the
+    TSI-like image keeps it (no flat correction), as real JPEG imagers do.
+    """
+    w, h = cam.image_size
+    x0, y0 = cam.principal_point
+    yy, xx = np.mgrid[0:h, 0:w]
+    r2 = ((xx - x0) ** 2 + (yy - y0) ** 2) / cam.horizon_radius_px**2
+    return np.maximum(1.0 - strength * r2, 0.2).astype(np.float32)
+
+
 def fixed_pattern(cam: TwinCamera, *, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Dark bias [counts] and PRNU [1] maps of a USI-like sensor, (h, w) float32 each.
+    """Dark bias [counts] and flat-field (PRNU x vignetting) [1] maps of a USI-like sensor.
 
     Bias 38 counts on the left A/D half and 42 on the right, column fixed pattern of 1.5 counts
-    and pixel pattern of 0.5 counts (1 sigma), clipped to 32-47; PRNU 1 % (1 sigma) with a 3 %
-    cos^4-like fall-off toward the corners. Deterministic per camera id and ``seed``.
+    and pixel pattern of 0.5 counts (1 sigma), clipped to 32-47; PRNU 1 % (1 sigma) times the
+    lens :func:`vignetting`. Deterministic per camera id and ``seed``; (h, w) float32 each.
     """
     w, h = cam.image_size
     rng = np.random.default_rng([seed, *cam.id.encode()])
     dark = np.where(np.arange(w) < w // 2, 38.0, 42.0)[None, :].repeat(h, 0)
     dark = dark + rng.normal(0.0, 1.5, (1, w)) + rng.normal(0.0, 0.5, (h, w))
     dark = np.clip(dark, 32.0, 47.0).astype(np.float32)
-    yy, xx = np.mgrid[0:h, 0:w]
-    r2 = ((xx - (w - 1) / 2) ** 2 + (yy - (h - 1) / 2) ** 2) / (0.5 * max(w, h)) ** 2
-    prnu = (1.0 - 0.03 * r2 / 2.0) * rng.normal(1.0, 0.01, (h, w))
+    prnu = vignetting(cam) * rng.normal(1.0, 0.01, (h, w))
     return dark, prnu.astype(np.float32)
 
 
@@ -311,17 +330,20 @@ def expose_usi(rgb_img: np.ndarray, cam: TwinCamera, *, rng: np.random.Generator
 
 
 def expose_tsi(rgb_img: np.ndarray, cam: TwinCamera, *, rng: np.random.Generator,
-               band: np.ndarray | None = None, valid: np.ndarray | None = None) -> np.ndarray:
+               band: np.ndarray | None = None, valid: np.ndarray | None = None,
+               vignette: np.ndarray | None = None) -> np.ndarray:
     """The TSI-like 8-bit RGB image (JPEG-compressed in memory), (h, w, 3) uint8.
 
     Linear radiance is scaled so that :data:`TSI_WHITE_RADIANCE` maps to full scale, limited to
-    a 48 dB range (radiance below 1/251 of white is black), encoded with a 1/2.2 gamma, with
+    a 48 dB range (radiance below 1/251 of white is black), times the lens vignetting, encoded with a 1/2.2 gamma, with
     1 % multiplicative and 0.5 count additive noise; the shadowband is painted dark grey and the
     area outside the mirror black; then JPEG at ``cam.jpeg_quality`` (OpenCV, in memory).
     """
     import cv2
 
     lin = np.nan_to_num(rgb_img, nan=0.0) / np.float32(TSI_WHITE_RADIANCE)
+    if vignette is not None:
+        lin *= vignette[..., None]
     lin *= 1.0 + 0.01 * rng.standard_normal(lin.shape, dtype=np.float32)
     floor = 10 ** (-TSI_DYNAMIC_RANGE_DB / 20.0)
     lin = np.where(lin < floor, 0.0, np.clip(lin, 0.0, 1.0))

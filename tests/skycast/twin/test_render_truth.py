@@ -143,9 +143,9 @@ def test_usi_noise_dark_and_hdr_merge(cumulus_scene):
     f2 = expose_usi(flat, cam, rng=np.random.default_rng(2), dark=dark, prnu=prnu)
     assert all(f.dtype == np.uint16 and f.max() <= 4095 for f in f1)
     t = cam.exposure_times_s[1]
-    e = 30.0 * USI_SENSITIVITY * t
+    e = 30.0 * USI_SENSITIVITY * t * prnu  # prnu: PRNU x vignetting (the flat field)
     var = np.var(f1[1].astype(float) - f2[1].astype(float)) / 2
-    expect = USI_GAIN_COUNTS_PER_E**2 * e + USI_READ_NOISE_COUNTS**2
+    expect = np.mean(USI_GAIN_COUNTS_PER_E**2 * e + USI_READ_NOISE_COUNTS**2)
     assert var == pytest.approx(expect, rel=0.1)  # shot + read noise
     hdr = process_raw_bracket(np.stack(f1), cam.exposure_times_s, bayer_pattern="RGGB",
                               full_scale=4095, dark=dark, flat=prnu)
