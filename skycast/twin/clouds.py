@@ -140,15 +140,19 @@ class LayerSnapshot:
         col = ((e - self.offset_m[0]) / d).ravel()
         row = ((nn - self.offset_m[1]) / d).ravel()
         if footprint_m is None:
-            lev = np.zeros(col.shape, dtype=np.int64)
+            out = map_coordinates(self.tau, [row, col], order=1, mode="grid-wrap",
+                                  prefilter=False, output=np.float32)
+            return out.reshape(e.shape)
         else:
             fp = np.broadcast_to(np.asarray(footprint_m, dtype=np.float64), e.shape).ravel()
             with np.errstate(divide="ignore", invalid="ignore"):
                 lev = np.floor(np.log2(np.maximum(fp / d, 1.0)))
             lev = np.clip(np.nan_to_num(lev), 0, len(self.pyramid) - 1).astype(np.int64)
         out = np.empty(col.shape, dtype=np.float32)
-        for k in np.unique(lev):
+        for k in range(int(lev.max()) + 1):
             m = lev == k
+            if not m.any():
+                continue
             f = 2.0**k
             # level-k cell centres sit at (2^k - 1) / 2 in level-0 index units
             out[m] = map_coordinates(

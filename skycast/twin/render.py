@@ -227,7 +227,8 @@ def add_stray_light(rgb_img: np.ndarray, view: CameraView, state: SkyState, *,
     if level <= 0:
         return rgb_img
     valid = view.valid
-    mean = np.nan_to_num(np.nanmedian(rgb_img[valid], axis=0))
+    sub = rgb_img[::4, ::4][valid[::4, ::4]]  # a 1-in-16 subsample is plenty for the median
+    mean = np.nan_to_num(np.nanmedian(sub, axis=0))
     rgb_img[valid] += (0.25 * level * mean).astype(np.float32)
     sx, sy = view.sun_pixel(state)
     if not (np.isfinite(sx) and sun_transmission > 0.01):
@@ -235,12 +236,17 @@ def add_stray_light(rgb_img: np.ndarray, view: CameraView, state: SkyState, *,
     x0, y0 = view.model.x0_px, view.model.y0_px
     h, w = view.shape
     sig = 0.04 * view.camera.horizon_radius_px
-    yy, xx = np.ogrid[0:h, 0:w]
+    amp = (2.0 * level * sun_transmission * mean).astype(np.float32)
     for k in (0.5, 1.0):
         gx, gy = x0 - k * (sx - x0), y0 - k * (sy - y0)
+        r0, r1 = max(int(gy - 4 * sig), 0), min(int(gy + 4 * sig) + 2, h)
+        c0, c1 = max(int(gx - 4 * sig), 0), min(int(gx + 4 * sig) + 2, w)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        yy, xx = np.ogrid[r0:r1, c0:c1]
         g = np.exp(-((xx - gx) ** 2 + (yy - gy) ** 2) / (2 * sig * sig)).astype(np.float32)
-        amp = (2.0 * level * sun_transmission * mean).astype(np.float32)
-        rgb_img += np.where(valid, 1.0, 0.0)[..., None] * g[..., None] * amp
+        g *= valid[r0:r1, c0:c1]
+        rgb_img[r0:r1, c0:c1] += g[..., None] * amp
     return rgb_img
 
 
