@@ -1,7 +1,7 @@
 """Prefect flow generating a multi-day twin archive in parallel with Dask.
 
 ``twin_generate`` plans the archive (site, image cubes, truth templates, static truth), then
-submits one render task per (camera, block of 30 images) to a ``DaskTaskRunner`` (a local
+submits one render task per block of 20 times (all cameras) to a ``DaskTaskRunner`` (a local
 cluster, or an existing scheduler with ``dask_address``), and finally writes the sensor records
 and layer truth. Every task writes its own chunk-aligned region, so a rerun only renders images
 the archive's ledger does not mark as done.
@@ -17,14 +17,14 @@ __all__ = ["twin_generate", "run_twin_generate", "run_twin_generate_local"]
 
 
 def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1, *,
-                            overwrite: bool = False, block_size: int = 30) -> dict:
+                            overwrite: bool = False, block_size: int = 20) -> dict:
     """The same work as the flow, in this process, without Prefect or Dask (for debugging)."""
     from tasks.twin import plan_twin, render_block, write_twin_sensors
 
     t0 = time.perf_counter()
     plan = plan_twin(archive_url, scene_path, start, days, block_size=block_size)
-    n = sum(render_block(archive_url, scene_path, b["camera"], b["times"],
-                         overwrite=overwrite)["written"] for b in plan["blocks"])
+    n = sum(render_block(archive_url, scene_path, b["times"], overwrite=overwrite)["written"]
+            for b in plan["blocks"])
     sens = write_twin_sensors(archive_url, scene_path, start, days)
     return {"times": plan["n_times"], "images_written": n, "blocks": len(plan["blocks"]),
             "sensor_times": sens["times"], "seconds": round(time.perf_counter() - t0, 1)}
@@ -37,10 +37,10 @@ def _flow():
 
     @flow(name="twin-generate", log_prints=False)
     def twin_generate(scene_path: str, archive_url: str, start: str, days: int = 1,
-                      overwrite: bool = False, block_size: int = 30) -> dict:
+                      overwrite: bool = False, block_size: int = 20) -> dict:
         t0 = time.perf_counter()
         plan = plan_twin_task(archive_url, scene_path, start, days, block_size=block_size)
-        futs = [render_block_task.submit(archive_url, scene_path, b["camera"], b["times"],
+        futs = [render_block_task.submit(archive_url, scene_path, b["times"],
                                          overwrite=overwrite) for b in plan["blocks"]]
         sens = write_twin_sensors_task.submit(archive_url, scene_path, start, days)
         results = [f.result() for f in futs]
@@ -59,7 +59,7 @@ def twin_generate(*args, **kwargs):  # pragma: no cover - thin accessor
 
 def run_twin_generate(scene_path: str, archive_url: str, start: str, days: int = 1, *,
                       dask_address: str | None = None, workers: int | None = None,
-                      overwrite: bool = False, block_size: int = 30) -> dict:
+                      overwrite: bool = False, block_size: int = 20) -> dict:
     """Run the flow on a Dask task runner (local cluster unless ``dask_address``)."""
     configure_prefect()
     fl = _flow().with_options(task_runner=dask_task_runner(dask_address, n_workers=workers))

@@ -94,13 +94,13 @@ def _naive_ns(times: pd.DatetimeIndex) -> np.ndarray:
 
 
 def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
-              block_size: int = 30) -> dict:
+              block_size: int = 20) -> dict:
     """Create the site, image cubes and truth templates; return the blocks of work.
 
     Returns
     -------
     dict
-        ``scene_hash``, ``n_times``, ``blocks`` (list of ``{"camera": id, "times": [iso]}``),
+        ``scene_hash``, ``n_times``, ``blocks`` (list of ``{"times": [iso]}``, all cameras),
         ``days`` (list of ISO dates).
     """
     scene = load_scene(scene_path)
@@ -152,8 +152,7 @@ def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
             arc.write_product(site, f"truth_flat/{cam.id}", xr.Dataset({"flat": (
                 ("y", "x"), fixed[1], {"units": "1", "long_name": "PRNU relative gain"})}))
     iso = [t.isoformat() for t in times]
-    blocks = [{"camera": cam.id, "times": iso[i: i + block_size]}
-              for cam in scene.cameras for i in range(0, len(iso), block_size)]
+    blocks = [{"times": iso[i: i + block_size]} for i in range(0, len(iso), block_size)]
     arc.root.attrs.update({"twin_scene": json.loads(scene.model_dump_json())})
     arc.consolidate()
     return {"scene_hash": shash, "n_times": len(times), "blocks": blocks,
@@ -168,67 +167,74 @@ def _has_product(arc: Archive, site: str, name: str) -> bool:
     return True
 
 
-def render_block(archive_url: str, scene_path: str, camera_id: str, times: list[str], *,
-                 overwrite: bool = False) -> dict:
-    """Render, merge and write one camera's images and per-image truth for ``times``.
+def render_block(archive_url: str, scene_path: str, times: list[str], *,
+                 cameras: list[str] | None = None, overwrite: bool = False) -> dict:
+    """Render, merge and write every camera's images and per-image truth for ``times``.
 
-    Returns ``{"camera", "written", "skipped"}``.
+    The sky state (sun, clear sky, cloud layers) is computed once per time and shared by the
+    cameras. Images the archive's ledger marks as done are skipped unless ``overwrite``.
+
+    Returns ``{"written", "skipped"}`` (counts of images).
     """
     from skycast.imaging import encode, pipeline, tonemap
 
     scene = load_scene(scene_path)
     shash = config_hash(scene)
     world = _world(scene_path, shash)
-    view, fixed = _camera(scene_path, shash, camera_id)
-    cam = view.camera
+    cams = cameras or [c.id for c in scene.cameras]
     site = scene.site.id
     arc = Archive(archive_url, "a")
     idx = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+    tns = _naive_ns(idx)
     sol = world.solar_and_clearsky(idx)
-    g = arc.root[f"{site}/previews/{camera_id}/preview"]
-    ph, pw = g.shape[1:3]
-    # slots and ledger read once per block (one small read per time chunk otherwise)
-    cube_t = arc.images(site, camera_id, complete_only=False)["time"].values
-    done = arc.image_ledger(site, camera_id).done_mask()
-    slots = np.searchsorted(cube_t, _naive_ns(idx))
+    products = arc.root[f"{site}/products"]
+    info = {}
+    for cid in cams:
+        # slots and ledger read once per block (one small read per time chunk otherwise)
+        cube_t = arc.images(site, cid, complete_only=False)["time"].values
+        slots = np.searchsorted(cube_t, tns)
+        bad = (slots >= len(cube_t)) | (cube_t[np.minimum(slots, len(cube_t) - 1)] != tns)
+        if bad.any():
+            raise KeyError(f"{archive_url}: no image slot for {idx[bad][0].isoformat()} of "
+                           f"{cid}; run the plan (plan_twin) first")
+        done = arc.image_ledger(site, cid).done_mask()
+        ph, pw = arc.root[f"{site}/previews/{cid}/preview"].shape[1:3]
+        info[cid] = (slots, done, (ph, pw), _camera(scene_path, shash, cid))
     written = skipped = 0
-    for t, slot in zip(idx, slots, strict=True):
-        slot = int(slot)
-        if slot >= len(cube_t) or cube_t[slot] != _naive_ns(pd.DatetimeIndex([t]))[0]:
-            raise KeyError(f"{archive_url}: no image slot for {t.isoformat()} of {camera_id}; "
-                           "run the plan first")
-        if not overwrite and done[slot]:
-            skipped += 1
+    for i, t in enumerate(idx):
+        todo = [c for c in cams if overwrite or not info[c][1][info[c][0][i]]]
+        skipped += len(cams) - len(todo)
+        if not todo:
             continue
         state = world.state(t, solar=sol.loc[t])
-        fr = render_frame(view, state, scene, fixed=fixed)
-        # chunk-aligned writes into the product templates made by plan_twin (one chunk each)
-        products = arc.root[f"{site}/products"]
-        products[f"truth_cloud_class/{camera_id}/cloud_class"][slot] = fr.cloud_class
-        products[f"truth_sun_px/{camera_id}/sun_x"][slot] = fr.sun_xy[0]
-        products[f"truth_sun_px/{camera_id}/sun_y"][slot] = fr.sun_xy[1]
-        if cam.kind == "usi":
-            rad = pipeline.process_raw_bracket(
-                np.stack(fr.raw), cam.exposure_times_s, bayer_pattern=cam.bayer_pattern,
-                full_scale=4095, dark=fixed[0], flat=fixed[1])
-            codes, scale = encode.to_uint16(rad)
-            prev = tonemap.preview(rad, size=(pw, ph))
-            method = "raw-hdr"
-        else:
-            import cv2
+        for cid in todo:
+            slots, _, (ph, pw), (view, fixed) = info[cid]
+            slot = int(slots[i])
+            cam = view.camera
+            fr = render_frame(view, state, scene, fixed=fixed)
+            # chunk-aligned writes into the product templates made by plan_twin
+            products[f"truth_cloud_class/{cid}/cloud_class"][slot] = fr.cloud_class
+            products[f"truth_sun_px/{cid}/sun_x"][slot] = fr.sun_xy[0]
+            products[f"truth_sun_px/{cid}/sun_y"][slot] = fr.sun_xy[1]
+            if cam.kind == "usi":
+                rad = pipeline.process_raw_bracket(
+                    np.stack(fr.raw), cam.exposure_times_s, bayer_pattern=cam.bayer_pattern,
+                    full_scale=4095, dark=fixed[0], flat=fixed[1])
+                codes, scale = encode.to_uint16(rad)
+                prev = tonemap.preview(rad, size=(pw, ph))
+                method = "raw-hdr"
+            else:
+                codes, scale, prev, method = fr.raw.astype(np.uint16), 1.0, fr.raw, "single-8bit"
+            if prev.shape[:2] != (ph, pw):
+                import cv2
 
-            codes, scale = fr.raw.astype(np.uint16), 1.0
-            prev = cv2.resize(fr.raw, (pw, ph), interpolation=cv2.INTER_AREA)
-            method = "single-8bit"
-        if prev.shape[:2] != (ph, pw):
-            import cv2
-
-            prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
-        arc.write_image(site, camera_id, t.tz_localize(None), codes, scale_factor=scale,
-                        preview=prev, provenance={"source": "twin", "scene": scene.id,
-                                                  "scene_config_hash": shash, "method": method})
-        written += 1
-    return {"camera": camera_id, "written": written, "skipped": skipped}
+                prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
+            arc.write_image(site, cid, t.tz_localize(None), codes, scale_factor=scale,
+                            preview=prev, provenance={"source": "twin", "scene": scene.id,
+                                                      "scene_config_hash": shash,
+                                                      "method": method})
+            written += 1
+    return {"written": written, "skipped": skipped}
 
 
 def write_twin_sensors(archive_url: str, scene_path: str, start: str, days: int) -> dict:
