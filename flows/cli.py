@@ -34,6 +34,9 @@ __import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors
 __import__("flows.cli_demo").cli_demo.register(app)  # demo (the main job)
 __import__("flows.cli_calibrate").cli_calibrate.register(app)  # calibrate, calibrate-track
 __import__("flows.cli_siting", fromlist=["register"]).register(app)
+from flows import cli_twin  # noqa: E402
+
+app.add_typer(cli_twin.app, name="twin")
 
 
 def main() -> None:  # console-script entry point
