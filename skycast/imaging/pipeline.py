@@ -50,7 +50,8 @@ def process_raw_bracket(
 
     Returns
     -------
-    (H, W, 3) float32 RGB: dark-corrected signal scaled to the longest exposure [counts],
+    (H, W, 3) float32 RGB: signal scaled to the longest exposure [counts], with the dark level
+    removed when ``dark`` is given (without it the bias is scaled along with the signal),
     proportional to scene radiance. Pixels without any exposure in the window take the
     fallbacks of :mod:`skycast.imaging.hdr`: the saturated sun gets the shortest exposure's
     scaled value (a finite lower bound, the brightest value in the image), pixels below the
