@@ -362,10 +362,16 @@ def read_image(
         else:
             if p.suffix.lower() == ".png":
                 with open(p, "rb") as fh:
+                    head = fh.read(26)
                     fh.seek(max(0, p.stat().st_size - 12))
                     if b"IEND" not in fh.read():
                         raise BadInputError(src, "truncated or corrupt image file (PNG without "
                                             "its IEND chunk)")
+                # IHDR bit depth (byte 24): Pillow reads 16-bit RGB PNGs as 8-bit RGB silently
+                if len(head) == 26 and head[12:16] == b"IHDR" and head[24] == 16 \
+                        and head[25] != 0 and not raw_expected:
+                    raise BadInputError(src, "wrong bit depth: 16-bit colour PNG, expected "
+                                        "8-bit RGB")
             arr, size = _pil_read(p, 1 if raw_expected else reduce)
     except BadInputError:
         raise

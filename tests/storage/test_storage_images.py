@@ -129,6 +129,12 @@ def test_read_image_bad_files(tmp_path):
     _rgb(big, w=20)
     with pytest.raises(BadInputError, match="big.png: wrong image size 20x12 px, expected 16x12"):
         read_image(big, GEN)
+    import cv2
+
+    rgb16 = tmp_path / "rgb16.png"
+    cv2.imwrite(str(rgb16), np.full((12, 16, 3), 40000, np.uint16))
+    with pytest.raises(BadInputError, match="rgb16.png: wrong bit depth: 16-bit colour PNG"):
+        read_image(rgb16, GEN)
     grey16 = tmp_path / "g16.png"
     Image.fromarray(np.full((12, 16), 1000, np.uint16)).save(grey16)
     with pytest.raises(BadInputError, match="g16.png: wrong bit depth"):
@@ -141,6 +147,8 @@ def test_read_raw_frames(tmp_path):
     np.testing.assert_array_equal(read_image(tmp_path / "r.npy", RAW), ok)
     Image.fromarray(ok).save(tmp_path / "r.png")
     np.testing.assert_array_equal(read_image(tmp_path / "r.png", RAW), ok)
+    Image.fromarray(ok).save(tmp_path / "r.tif")
+    np.testing.assert_array_equal(read_image(tmp_path / "r.tif", RAW), ok)
     np.save(tmp_path / "hi.npy", np.full((12, 16), 5000, np.uint16))
     with pytest.raises(BadInputError, match="value 5000 exceeds the 12-bit full scale 4095"):
         read_image(tmp_path / "hi.npy", RAW)
