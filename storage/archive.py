@@ -519,7 +519,8 @@ class Archive:
             sources = sorted(set(old.attrs.get("source_files", [])) | set(sources))
             merged = ds.combine_first(old)
             for v in merged.data_vars:
-                merged[v].attrs = {**old[v].attrs, **ds[v].attrs} if v in old else ds[v].attrs
+                merged[v].attrs = {**(old[v].attrs if v in old else {}),
+                                   **(ds[v].attrs if v in ds else {})}
             merged.attrs = {**old.attrs, **ds.attrs}
             ds = merged
         ds = ds.sortby("time")

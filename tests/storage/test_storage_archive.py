@@ -136,6 +136,15 @@ def test_sensors_merge_idempotent(url):
     assert float(got.ghi.sel(station="a", time=T[0])) == 1
     assert np.isnan(float(got.ghi.sel(station="c", time=T[0])))
     assert a.quarantined("s2")[0]["reason"] == "NaN value in 'ghi'"
+    d3 = d2.rename({"ghi": "dni"})  # a file with another variable only
+    d3.dni.attrs.update(units="W m-2", long_name="direct normal irradiance")
+    d3.attrs.pop("quarantine")
+    a.write_sensors("s2", "net", d3)
+    got = a.sensors("s2", "net")
+    assert set(got.data_vars) == {"ghi", "dni"} and got.ghi.attrs["units"] == "W m-2"
+    assert got.dni.attrs["long_name"] == "direct normal irradiance"
+    a.write_sensors("s2", "net", d1)  # and back: the table keeps both
+    assert set(a.sensors("s2", "net").data_vars) == {"ghi", "dni"}
 
 
 def test_products_regions_and_summary(url):
