@@ -19,6 +19,7 @@ Processing of one capture (seed chapter 2):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -96,20 +97,31 @@ def plan_images(
     return ImagePlan(caps, rejected, (h, w))
 
 
+@lru_cache(maxsize=8)
+def _reference(path: str) -> np.ndarray:
+    """Dark/flat references, read once per process."""
+    return read_reference(path)
+
+
 def _process(frames: list[np.ndarray], capture: Capture, inst: InstrumentConfig,
-             preview_shape: tuple[int, int]) -> tuple[np.ndarray, float, np.ndarray, str]:
+             preview_shape: tuple[int, int], image_shape: tuple[int, int],
+             ) -> tuple[np.ndarray, float, np.ndarray, str]:
     from skycast.imaging import encode, pipeline, tonemap
 
     times = capture.exposure_times_s
     raw = inst.kind == "usi" or inst.bayer_pattern is not None
     if raw:
-        dark = read_reference(inst.dark_reference) if inst.dark_reference else None
-        flat = read_reference(inst.flat_reference) if inst.flat_reference else None
+        dark = _reference(inst.dark_reference) if inst.dark_reference else None
+        flat = _reference(inst.flat_reference) if inst.flat_reference else None
         rad = pipeline.process_raw_bracket(
             np.stack(frames), times or (1.0,), bayer_pattern=inst.bayer_pattern,
             full_scale=inst.full_scale, window=inst.linear_window, dark=dark, flat=flat,
             ccm=inst.color_correction_matrix)
         method = "raw-hdr" if len(frames) > 1 else "raw-single"
+        if rad.shape[:2] != tuple(image_shape):  # --reduce: block-average after demosaicing
+            import cv2
+
+            rad = cv2.resize(rad, (image_shape[1], image_shape[0]), interpolation=cv2.INTER_AREA)
     elif len(frames) > 1:
         rad = pipeline.process_jpeg_bracket(frames, times)
         method = "jpeg-debevec-malik"
@@ -167,7 +179,8 @@ def ingest_capture(
     try:
         frames = read_capture(cap, inst, reduce=reduce)
         g = arc.root[f"{site_id}/previews/{inst.id}/preview"]
-        codes, scale, prev, method = _process(frames, cap, inst, tuple(g.shape[1:3]))
+        shape = tuple(arc.root[f"{site_id}/images/{inst.id}/image"].shape[1:3])
+        codes, scale, prev, method = _process(frames, cap, inst, tuple(g.shape[1:3]), shape)
     except BadInputError as exc:
         return {**base, "status": "bad", "source": exc.source, "reason": exc.reason}
     arc.write_image(site_id, inst.id, t, codes, scale_factor=scale, preview=prev, provenance={

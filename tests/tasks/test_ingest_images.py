@@ -126,6 +126,16 @@ def test_raw_bracket_recovers_known_radiance(tmp_path):
     inner = (slice(2, -2), slice(2, -2))  # bilinear demosaicing is exact for linear fields
     rel = np.abs(rad[inner] - truth[inner]) / truth[inner]
     assert rel.max() < 0.01, rel.max()
+    # --reduce 2: block average after demosaicing; a linear field's 2x2 mean is its centre value
+    url2 = str(tmp_path / "b.zarr")
+    plan = plan_images(url2, SITE, inst, str(tmp_path), reduce=2)
+    assert ingest_capture(url2, SITE.id, inst.model_dump_json(), plan.captures[0],
+                          reduce=2)["status"] == "written"
+    ds = Archive(url2, "r").images(SITE.id, "usi1")
+    rad2 = ds.image.values[0] * float(ds.scale_factor.values[0])
+    truth2 = truth.reshape(h // 2, 2, w // 2, 2, 3).mean(axis=(1, 3))
+    rel2 = np.abs(rad2[1:-1, 1:-1] - truth2[1:-1, 1:-1]) / truth2[1:-1, 1:-1]
+    assert rad2.shape == (h // 2, w // 2, 3) and rel2.max() < 0.01, rel2.max()
 
 
 def _png(path, v, w=16, h=12):
