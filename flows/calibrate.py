@@ -82,7 +82,8 @@ def calibrate_site_flow(archive: str, site: str, start: str, end: str,
     site : site id; its config is read from the archive (or ``configs/sites/<site>.yaml``)
     start, end : first and last UTC day (``YYYY-MM-DD``) of the calibration window
     instrument : instrument id (default: the only image cube of the site)
-    configs : folder holding ``instruments/<id>.yaml``
+    configs : folder holding ``instruments/<id>.yaml`` (used when the archive does not hold
+        the instrument config stored at ingestion)
     kind : sun detector (``hdr``, ``jpeg`` or ``tsi``)
     """
     import pandas as pd
@@ -104,7 +105,8 @@ def calibrate_site_flow(archive: str, site: str, start: str, end: str,
         raise BadInputError(archive, f"no images of {site}/{instrument} (have {insts})")
     site_cfg = arc.site_config(site) or load_config(Path(configs) / "sites" / f"{site}.yaml",
                                                     "site")
-    inst_cfg = load_config(Path(configs) / "instruments" / f"{instrument}.yaml", "instrument")
+    inst_cfg = arc.instrument_config(site, instrument) or load_config(
+        Path(configs) / "instruments" / f"{instrument}.yaml", "instrument")
     days = pd.date_range(pd.Timestamp(start), pd.Timestamp(end), freq="D")
     if len(days) == 0:
         raise BadInputError("--start/--end", f"empty window {start} .. {end}")

@@ -23,10 +23,13 @@ def demo(
     dask_address: str | None = typer.Option(None, "--dask-address",
                                             help="Existing Dask scheduler (default: local cluster)"),
     workers: int | None = typer.Option(None, "--workers", help="Local Dask workers"),
+    no_twin: bool = typer.Option(False, "--no-twin", help="Skip the synthetic twin stages"),
 ) -> None:
     """Run every pipeline stage that exists on the embedded defaults and print a report."""
     from flows.cli_ingest import info
-    from flows.demo import default_data_dir, run_demo
+    from flows.demo import DEMO_SITE, default_data_dir, run_demo
+    from tasks.report import preview_panel, station_ghi_figure, write_report
+    from tasks.twin import SENSOR_NETWORK
 
     data_dir = data if data is not None else default_data_dir()
     if data_dir is not None and not Path(data_dir).is_dir():
@@ -35,8 +38,9 @@ def demo(
     t0 = time.perf_counter()
     console.print(f"skycast demo -> archive [bold]{archive}[/], report [bold]{out}[/]"
                   f"{'' if data_dir else ' (no real data folder found)'}")
+    kw = {"scene": None} if no_twin else {}
     stages = run_demo(archive, str(data_dir) if data_dir else None, reduce=reduce,
-                      dask_address=dask_address, n_workers=workers)
+                      dask_address=dask_address, n_workers=workers, **kw)
     elapsed = time.perf_counter() - t0
     table = Table(title="demo stages")
     table.add_column("stage")
@@ -48,7 +52,14 @@ def demo(
     out.mkdir(parents=True, exist_ok=True)
     (out / "stages.json").write_text(json.dumps({"stages": stages, "seconds": elapsed},
                                                 indent=2, default=str))
-    console.print(f"demo finished in {elapsed:.0f} s; stages written to {out / 'stages.json'}")
+    figures = [f for f in (
+        preview_panel(archive, str(out / "previews.png")),
+        station_ghi_figure(archive, DEMO_SITE, SENSOR_NETWORK, str(out / "twin_ghi.png")),
+        station_ghi_figure(archive, "melpitz", "hope-melpitz", str(out / "hope_melpitz_ghi.png")),
+    ) if f]
+    report = write_report(archive, str(out), stages, figures, elapsed)
+    console.print(f"demo finished in {elapsed:.0f} s; report {report}, figures "
+                  f"{', '.join(Path(f).name for f in figures)}")
 
 
 def register(app: typer.Typer) -> None:

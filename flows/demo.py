@@ -2,11 +2,17 @@
 
 One Prefect flow on Prefect's temporary local server and a local Dask cluster:
 
-1. real data (when ``../shared/data`` or ``--data`` is present): the WAHRSIS stereo pair is
+1. the synthetic twin (``configs/twin/demo.yaml``): one site with two USI-like HDR cameras
+   about 1 km apart and a TSI-like camera, six pyranometers, a PV plant and a ceilometer, 90
+   minutes at 30 s, rendered in parallel on Dask into the archive with its ground truth; the
+   raw 12-bit brackets go through the same HDR chain as a real camera's (seed chapter 2);
+2. calibration (seed chapter 3) of every twin camera from its own images (sun detection, camera
+   model fit), compared with the twin's true camera model;
+3. real data (when ``../shared/data`` or ``--data`` is present): the WAHRSIS stereo pair is
    ingested as HDR (camera response recovered from each 8-bit JPEG bracket, seed chapter 2),
    and the real sensor files (HOPE-Melpitz 1 Hz network, PV-plant combiner boxes, MIDC, SRML,
    SURFRAD, ARM SIRS and TSI sky cover) become ``(time, station)`` tables;
-2. the archive summary (sites, time ranges, counts, gaps) and a report with figures are written
+4. the archive summary (sites, time ranges, counts, gaps) and a report with figures are written
    to ``--out``.
 
 Every stage reads and writes the archive by URI; nothing here holds science.
@@ -25,7 +31,9 @@ configure_prefect()
 
 from prefect import flow  # noqa: E402
 
+from flows.calibrate import calibrate_site_flow  # noqa: E402
 from flows.ingest import ingest_images_flow, ingest_sensors_flow  # noqa: E402
+from flows.twin import _flow as _twin_flow  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -68,13 +76,54 @@ def default_data_dir() -> Path | None:
     return cand if cand.is_dir() else None
 
 
-@flow(name="skycast-demo", log_prints=False)
-def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int = 4) -> dict:
-    """Ingest the real data that is present into ``archive``; return what each stage did.
+DEMO_SCENE = CONFIGS / "twin" / "demo.yaml"
+DEMO_DATE = "2014-05-13"
+DEMO_SITE = "twin-ucsd"  # the site id of configs/twin/demo.yaml
 
-    Image subflows map their per-capture tasks onto the Dask scheduler at ``dask_address``.
+
+def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict:
+    """Generate the twin archive, then calibrate every twin camera against its truth."""
+    from skycast.errors import SkycastError
+    from storage.configs import load_config
+    from tasks.report import calibration_vs_truth
+
+    runner = dask_task_runner(dask_address)
+    stages: dict[str, object] = {}
+    t0 = time.perf_counter()
+    stages["twin"] = _twin_flow().with_options(task_runner=runner)(scene, archive, date, 1)
+    stages["twin"]["seconds"] = round(time.perf_counter() - t0, 1)
+    sc = load_config(scene, _scene_model())
+    calib = calibrate_site_flow.with_options(task_runner=runner)
+    for cam in sc.cameras:
+        t0 = time.perf_counter()
+        name = f"calibrate/{cam.id}"
+        try:
+            res = calib(archive, sc.site.id, date, date, instrument=cam.id,
+                        kind="tsi" if cam.kind == "tsi" else "hdr")
+            stages[name] = {**calibration_vs_truth(archive, sc.site.id, cam.id),
+                            "model_stage": res.get("stage"),
+                            "seconds": round(time.perf_counter() - t0, 1)}
+        except SkycastError as exc:  # e.g. too few sun detections behind a shadowband
+            stages[name] = {"skipped": str(exc)}
+    return stages
+
+
+def _scene_model():
+    from skycast.twin.scene import TwinScene
+
+    return TwinScene
+
+
+@flow(name="skycast-demo", log_prints=False)
+def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int = 4,
+              scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE) -> dict:
+    """Run every stage that exists into ``archive``; return what each stage did.
+
+    Parallel subflows map their tasks onto the Dask scheduler at ``dask_address``.
     """
     stages: dict[str, object] = {}
+    if scene:
+        stages.update(_twin_stages(archive, scene, date, dask_address))
     images_flow = ingest_images_flow.with_options(task_runner=dask_task_runner(dask_address))
     if data_dir:
         data = Path(data_dir)
@@ -102,13 +151,15 @@ def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int
 
 
 def run_demo(archive: str, data_dir: str | None, *, reduce: int = 4,
-             dask_address: str | None = None, n_workers: int | None = None) -> dict:
+             dask_address: str | None = None, n_workers: int | None = None,
+             scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE) -> dict:
     """Run :func:`demo_flow` on an existing Dask scheduler, or on one local cluster for all stages."""
+    kw = {"reduce": reduce, "scene": scene, "date": date}
     if dask_address:
-        return demo_flow(archive, data_dir, dask_address, reduce=reduce)
+        return demo_flow(archive, data_dir, dask_address, **kw)
     from distributed import LocalCluster
 
     n = n_workers or min(4, os.cpu_count() or 1)
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, memory_limit="3GB",
                       dashboard_address=None) as cluster:
-        return demo_flow(archive, data_dir, cluster.scheduler_address, reduce=reduce)
+        return demo_flow(archive, data_dir, cluster.scheduler_address, **kw)

@@ -216,6 +216,14 @@ class Archive:
 
     # -- images ----------------------------------------------------------------------------
 
+    def instrument_config(self, site: str, instrument: str) -> InstrumentConfig | None:
+        """The instrument config stored with an image cube at ingestion, None if absent."""
+        path = self._img_path(site, instrument)
+        if not self._has(path):
+            return None
+        d = self._group(path).attrs.get("instrument")
+        return InstrumentConfig.model_validate(d) if d else None
+
     def _img_path(self, site: str, instrument: str) -> str:
         return f"{site}/images/{instrument}"
 
