@@ -32,6 +32,9 @@ def version() -> None:
 # --- sub-command registration (one line per module) -------------------------------------------
 __import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
 __import__("flows.cli_calibrate").cli_calibrate.register(app)  # calibrate, calibrate-track
+from flows import cli_twin  # noqa: E402
+
+app.add_typer(cli_twin.app, name="twin")
 
 
 def main() -> None:  # console-script entry point
