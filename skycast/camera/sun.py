@@ -74,7 +74,7 @@ def _ramp(v: float, lo: float, hi: float) -> float:
 def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None = None,
                expected_xy: tuple[float, float] | None = None,
                search_radius_px: float | None = None, saturation: float | None = None,
-               min_confidence: float = 0.5, max_radius_frac: float = 0.04) -> SunDetection:
+               min_confidence: float = 0.5, max_radius_frac: float = 0.06) -> SunDetection:
     """Find the sun's image position (seed appendix 3.1).
 
     Parameters
@@ -152,8 +152,10 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
         # HDR composites of brackets in which the sun saturates even the shortest exposure
         # carry a flat plateau at the largest radiance: treat them like a saturated sun
         vmax = float(np.max(np.where(valid, L, -np.inf)))
-        clipped = np.count_nonzero(L >= 0.995 * vmax) >= 4
-        level = 0.98 * vmax if clipped else 0.5 * peak
+        # (the plateau carries the flat-field and demosaicing noise of a few per cent)
+        top = L[L >= 0.9 * vmax]
+        clipped = top.size >= 6 and float(np.median(top)) >= 0.97 * vmax
+        level = 0.9 * vmax if clipped else 0.5 * peak
         if clipped:
             iy, ix = np.unravel_index(int(np.argmax(np.where(valid, L, -np.inf))), L.shape)
     else:
