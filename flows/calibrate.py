@@ -22,7 +22,12 @@ configure_prefect()
 
 from prefect import flow  # noqa: E402
 
-from tasks.calibrate import detect_sun_window, fit_and_store, monte_carlo_chunk  # noqa: E402
+from tasks.calibrate import (  # noqa: E402
+    detect_sun_window,
+    fit_and_store,
+    image_circle,
+    monte_carlo_chunk,
+)
 
 __all__ = ["monte_carlo_flow", "run_monte_carlo", "calibrate_site_flow"]
 
@@ -110,10 +115,11 @@ def calibrate_site_flow(archive: str, site: str, start: str, end: str,
         raise BadInputError("--start/--end", f"empty window {start} .. {end}")
     futs = [detect_sun_window.submit(archive, site, instrument, d.strftime("%Y-%m-%d"),
                                      d.strftime("%Y-%m-%d"), kind=kind) for d in days]
+    circle = image_circle.submit(archive, site, instrument, start, end)
     records = [r for f in futs for r in f.result()]
     return fit_and_store(archive, site, instrument, records, projection=inst_cfg.projection,
                          image_size=inst_cfg.image_size, mirrored=inst_cfg.mirrored,
                          latitude=site_cfg.latitude, longitude=site_cfg.longitude,
                          altitude=site_cfg.altitude,
                          valid_from=pd.Timestamp(start, tz="UTC").isoformat(),
-                         source=f"sun detections {start}..{end}")
+                         source=f"sun detections {start}..{end}", circle=circle.result())

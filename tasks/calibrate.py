@@ -66,12 +66,43 @@ def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, e
 detect_sun_window = task(detect_sun_window_fn, name="calibration-detect-sun", retries=1)
 
 
+def image_circle_fn(archive: str, site: str, instrument: str, start: str, end: str
+                    ) -> tuple[float, float, float] | None:
+    """Hough image circle (centre x, y and radius [px], eqs. 3.20-3.21) of the archived image
+    nearest the middle of [start, end]; None when there is no image or no circle is found."""
+    import numpy as np
+    import pandas as pd
+
+    from skycast.camera.calibrate import hough_image_circle
+    from skycast.errors import BadInputError
+    from storage.archive import Archive
+
+    ds = Archive(archive, mode="r").images(site, instrument)
+    if ds.sizes.get("time", 0) == 0:
+        return None
+    tt = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    mid = pd.Timestamp(start, tz="UTC") + (pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
+                                           - pd.Timestamp(start, tz="UTC")) / 2
+    i = int(np.argmin(np.abs((tt - mid).total_seconds())))
+    img = np.asarray(ds["image"].isel(time=i).values, dtype=float)
+    try:
+        return hough_image_circle(img)
+    except BadInputError:
+        return None
+
+
+image_circle = task(image_circle_fn, name="calibration-image-circle")
+
+
 def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dict],
                      *, projection: str, image_size: tuple[int, int], mirrored: bool,
                      latitude: float, longitude: float, altitude: float, valid_from: str,
-                     source: str) -> dict:
+                     source: str, circle: tuple[float, float, float] | None = None) -> dict:
     """Fit the camera model to detections, check drift against the stored calibration,
-    store the new calibration and return its summary (no pixel arrays)."""
+    store the new calibration and return its summary (no pixel arrays).
+
+    ``circle``: the Hough image circle (x, y, radius) used to initialise K (eqs. 3.20-3.21);
+    None starts from the frame centre and inscribed circle."""
     import warnings
 
     import numpy as np
@@ -101,13 +132,15 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
                 warnings.warn(w.message, DriftWarning, stacklevel=2)
     res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
                     projection=projection, image_size=tuple(image_size), mirrored=mirrored,
-                    reject_outliers=5.0)
+                    reject_outliers=5.0,
+                    center_px=None if circle is None else (circle[0], circle[1]),
+                    radius_px=None if circle is None else circle[2])
     # the reference for later drift checks: the error on the points that entered the fit
     metrics = {"rmse_px": res.rmse_used_px, "mae_px": res.mae_px, "std_px": res.std_px,
                "rmse_all_px": res.rmse_px, "n_points": res.n_used, "stage": res.stage}
     cid = store_calibration(archive, site, instrument, res.model, valid_from=valid_from,
                             metrics=metrics, source=source)
-    return {"calibration_id": cid, **metrics, "drift": drift,
+    return {"calibration_id": cid, **metrics, "drift": drift, "image_circle": circle,
             "model": res.model.to_dict()}
 
 

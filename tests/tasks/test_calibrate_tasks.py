@@ -13,7 +13,12 @@ from skycast.camera.solar import sun_position
 from skycast.config import InstrumentConfig
 from storage.archive import Archive
 from storage.calibrations import list_calibrations, load_calibration
-from tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, monte_carlo_chunk_fn
+from tasks.calibrate import (
+    detect_sun_window_fn,
+    fit_and_store_fn,
+    image_circle_fn,
+    monte_carlo_chunk_fn,
+)
 
 SITE = dict(latitude=36.604043, longitude=-97.484856, altitude=318.0)
 W = H = 160
@@ -24,6 +29,7 @@ def _render(model, zen, az):
     x, y = model.project(zen, az)
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
     sky = 300.0 + 200.0 * yy / H
+    sky[np.hypot(xx - 80.3, yy - 79.6) > 70.0] = 5.0  # dark lens surround: the image circle
     if np.isfinite(x):
         d = np.hypot(xx - x, yy - y)
         sky = sky + 60000.0 * np.clip(3.5 - d, 0, 1) + 2000.0 * np.exp(-d / 4.0)
@@ -58,9 +64,12 @@ def test_detect_fit_store_and_drift(archive):
     url, truth = archive
     recs = detect_sun_window_fn(url, "sgp", "cam", "2013-05-13", "2013-05-14")
     assert len(recs) > 30
+    circle = image_circle_fn(url, "sgp", "cam", "2013-05-13", "2013-05-14")
+    assert circle is not None
+    assert abs(circle[0] - 80.3) < 2 and abs(circle[1] - 79.6) < 2 and abs(circle[2] - 70) < 3
     out = fit_and_store_fn(url, "sgp", "cam", recs, projection="equisolid",
                            image_size=(W, H), mirrored=False, valid_from="2013-05-13T00:00:00Z",
-                           source="test", **SITE)
+                           source="test", circle=circle, **SITE)
     assert out["rmse_px"] < 0.3 and out["drift"] is None
     model, entry = load_calibration(url, "sgp", "cam", at=pd.Timestamp("2013-05-15", tz="UTC"))
     assert entry["id"] == "sgp/cam/2013-05-13T00:00:00Z" == out["calibration_id"]
