@@ -670,10 +670,14 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
                 f"{'no valid fit' if not math.isfinite(best[0]) else f'{best[0]:.3g} px'} as "
                 f"declared): {hint}, or check that x is the column and y the row")
     if not math.isfinite(best[0]):
+        d = D[used]
+        span = float(np.degrees(np.arccos(np.clip(np.min(d @ d.T), -1.0, 1.0))))
+        short = (f"; the track spans only {span:.0f} deg of sky, a calibration needs most of a "
+                 "day's arc" if span < 60.0 else "")
         raise BadInputError("sun track", "stage 1 did not converge to an upward-looking camera "
                             f"(positive focal lengths, tilt below {max_tilt_deg} deg); check "
                             "--image-size, the projection and that x is the column and y the "
-                            "row")
+                            f"row{short}")
     _, beta1, pr = best
 
     if reject_outliers is not None:

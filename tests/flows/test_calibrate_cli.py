@@ -55,6 +55,12 @@ def test_calibrate_track_real(shared_data, site_file, tmp_path):
     dy = np.array(out["predicted_y_px"]) - c[order, 0]
     assert np.sqrt(np.mean(dx**2 + dy**2)) == pytest.approx(out["rmse_px"], rel=1e-9)
     assert 0 <= out["tilt_deg"] < 90 and 0 <= out["rotation_deg"] < 360
+    # the last hour of the 2017-05-20 local day (12 positions after 00:00 UTC) is too short
+    late = t.tz_convert("UTC").strftime("%Y-%m-%d") == "2017-05-21"
+    short = tmp_path / "short.csv"
+    write_sun_track(short, t[late], c[late, 1], c[late, 0])
+    res = _run(short, "--site", site_file, "--image-size", 64, 64, "--json")
+    assert res.exit_code == 2 and "spans only" in res.output
 
 
 def test_calibrate_track_synthetic_contract(site_file, tmp_path):
