@@ -602,6 +602,9 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         raise BadInputError("select", f"unknown selection {select!r}; use 'bic' or 'full'")
     if stages not in (1, 2, 3):
         raise BadInputError("stages", f"stages must be 1, 2 or 3, got {stages}")
+    if projection == "perspective" and fov_deg >= 90.0:
+        raise BadInputError("fov_deg", "a perspective lens cannot see 90 deg off axis: give a "
+                            "field angle below 90 deg (--fov-deg)")
     W, H = int(image_size[0]), int(image_size[1])
     if center_px is None:
         center_px = ((W - 1) / 2.0, (H - 1) / 2.0)

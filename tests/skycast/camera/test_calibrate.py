@@ -228,3 +228,19 @@ def test_real_stanford_track(shared_data):
     # the measurement error of eq. 3.19 is below the calibration error (seed Table 3.3)
     me = measurement_error(x, y, solar_hour_angle(tu, STANFORD[1]), days)
     assert me["std_m_px"] < res.std_px
+
+
+def test_perspective_lens_and_its_field_angle():
+    """The general model also covers a pinhole camera (eq. 3.8a) with fov below 90 deg."""
+    m = CameraModel(projection="perspective", image_size=(1000, 1000), alpha_x_px=300.0,
+                    alpha_y_px=300.0, skew=0.0, x0_px=500.0, y0_px=500.0, rotation_deg=10.0,
+                    tilt_deg=20.0, tilt_azimuth_deg=180.0, fov_deg=70.0)
+    site = {"latitude": 37.4, "longitude": -122.2, "altitude": 30.0}
+    a = synthetic_arc(m, date="2017-06-01", step_s=300, site=site)
+    res = calibrate(a["x_px"], a["y_px"], a["zenith_deg"], a["azimuth_deg"],
+                    projection="perspective", image_size=(1000, 1000), fov_deg=70.0,
+                    radius_px=300.0 * np.tan(np.radians(70.0)))
+    assert res.rmse_px < 1e-3 and res.model.tilt_deg == pytest.approx(20.0, abs=1e-3)
+    with pytest.raises(BadInputError, match="fov"):
+        calibrate(a["x_px"], a["y_px"], a["zenith_deg"], a["azimuth_deg"],
+                  projection="perspective", image_size=(1000, 1000))
