@@ -602,6 +602,9 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         raise BadInputError("select", f"unknown selection {select!r}; use 'bic' or 'full'")
     if stages not in (1, 2, 3):
         raise BadInputError("stages", f"stages must be 1, 2 or 3, got {stages}")
+    if projection == "perspective" and fov_deg >= 90.0:
+        raise BadInputError("fov_deg", "a perspective lens cannot see 90 deg off axis: give a "
+                            "field angle below 90 deg (--fov-deg)")
     W, H = int(image_size[0]), int(image_size[1])
     if center_px is None:
         center_px = ((W - 1) / 2.0, (H - 1) / 2.0)
@@ -670,10 +673,14 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
                 f"{'no valid fit' if not math.isfinite(best[0]) else f'{best[0]:.3g} px'} as "
                 f"declared): {hint}, or check that x is the column and y the row")
     if not math.isfinite(best[0]):
+        d = D[used]
+        span = float(np.degrees(np.arccos(np.clip(np.min(d @ d.T), -1.0, 1.0))))
+        short = (f"; the track spans only {span:.0f} deg of sky, a calibration needs most of a "
+                 "day's arc" if span < 60.0 else "")
         raise BadInputError("sun track", "stage 1 did not converge to an upward-looking camera "
                             f"(positive focal lengths, tilt below {max_tilt_deg} deg); check "
                             "--image-size, the projection and that x is the column and y the "
-                            "row")
+                            f"row{short}")
     _, beta1, pr = best
 
     if reject_outliers is not None:
