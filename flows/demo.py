@@ -6,8 +6,9 @@ One Prefect flow on Prefect's temporary local server and a local Dask cluster:
    about 1 km apart and a TSI-like camera, six pyranometers, a PV plant and a ceilometer, 90
    minutes at 30 s, rendered in parallel on Dask into the archive with its ground truth; the
    raw 12-bit brackets go through the same HDR chain as a real camera's (seed chapter 2);
-2. calibration (seed chapter 3) of every twin camera from its own images (sun detection, camera
-   model fit), compared with the twin's true camera model;
+2. calibration (seed chapter 3) of every twin camera from its own images of a clear day before
+   (``configs/twin/demo-sun-track.yaml``, one image every 10 min: the sun's arc over a day is
+   what the fit needs), compared with the twin's true camera model;
 3. real data (when ``../shared/data`` or ``--data`` is present): the WAHRSIS stereo pair is
    ingested as HDR (camera response recovered from each 8-bit JPEG bracket, seed chapter 2),
    and the real sensor files (HOPE-Melpitz 1 Hz network, PV-plant combiner boxes, MIDC, SRML,
@@ -77,20 +78,28 @@ def default_data_dir() -> Path | None:
 
 
 DEMO_SCENE = CONFIGS / "twin" / "demo.yaml"
+SUN_TRACK_SCENE = CONFIGS / "twin" / "demo-sun-track.yaml"
 DEMO_DATE = "2014-05-13"
 DEMO_SITE = "twin-ucsd"  # the site id of configs/twin/demo.yaml
 
 
 def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict:
     """Generate the twin archive, then calibrate every twin camera against its truth."""
+    import pandas as pd
+
     from skycast.errors import SkycastError
     from storage.configs import load_config
     from tasks.report import calibration_vs_truth
 
     runner = dask_task_runner(dask_address)
+    twin = _twin_flow().with_options(task_runner=runner)
     stages: dict[str, object] = {}
+    cal_day = (pd.Timestamp(date) - pd.Timedelta(days=1)).strftime("%Y-%m-%d")
     t0 = time.perf_counter()
-    stages["twin"] = _twin_flow().with_options(task_runner=runner)(scene, archive, date, 1)
+    stages["twin/sun-track"] = twin(str(SUN_TRACK_SCENE), archive, cal_day, 1)
+    stages["twin/sun-track"]["seconds"] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    stages["twin"] = twin(scene, archive, date, 1)
     stages["twin"]["seconds"] = round(time.perf_counter() - t0, 1)
     sc = load_config(scene, _scene_model())
     calib = calibrate_site_flow.with_options(task_runner=runner)
@@ -98,7 +107,7 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
         t0 = time.perf_counter()
         name = f"calibrate/{cam.id}"
         try:
-            res = calib(archive, sc.site.id, date, date, instrument=cam.id,
+            res = calib(archive, sc.site.id, cal_day, cal_day, instrument=cam.id,
                         kind="tsi" if cam.kind == "tsi" else "hdr")
             stages[name] = {**calibration_vs_truth(archive, sc.site.id, cam.id),
                             "model_stage": res.get("stage"),

@@ -97,7 +97,8 @@ image_circle = task(image_circle_fn, name="calibration-image-circle")
 def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dict],
                      *, projection: str, image_size: tuple[int, int], mirrored: bool,
                      latitude: float, longitude: float, altitude: float, valid_from: str,
-                     source: str, circle: tuple[float, float, float] | None = None) -> dict:
+                     source: str, circle: tuple[float, float, float] | None = None,
+                     track_threshold_px: float | None = None) -> dict:
     """Fit the camera model to detections, check drift against the stored calibration,
     store the new calibration and return its summary (no pixel arrays).
 
@@ -108,8 +109,8 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
     import numpy as np
     import pandas as pd
 
-    from skycast.camera.calibrate import DriftWarning, calibrate, drift_check
-    from skycast.camera.solar import sun_position
+    from skycast.camera.calibrate import DriftWarning, calibrate, drift_check, track_inliers
+    from skycast.camera.solar import solar_day_labels, solar_hour_angle, sun_position
     from skycast.errors import BadInputError
     from storage.calibrations import list_calibrations, load_calibration, store_calibration
 
@@ -118,6 +119,18 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
                             f"only {len(records)} usable sun detections in {source}; need 12")
     df = pd.DataFrame(records)
     t = pd.DatetimeIndex(pd.to_datetime(df["time_utc"], utc=True))
+    # false suns (bright saturated cloud) do not follow the smooth daily track: drop them;
+    # default tolerance 2 px, or 0.4 % of the image size for large images (8 px at 2048 px)
+    if track_threshold_px is None:
+        track_threshold_px = max(2.0, 0.004 * max(image_size))
+    on_track = track_inliers(df["x_px"], df["y_px"], solar_hour_angle(t, longitude),
+                             solar_day_labels(t, longitude), threshold_px=track_threshold_px)
+    n_off_track = int((~on_track).sum())
+    df, t = df[on_track].reset_index(drop=True), t[on_track]
+    if len(df) < 12:
+        raise BadInputError(f"{archive}:{site}/{instrument}",
+                            f"only {len(df)} sun detections on a smooth track in {source} "
+                            f"({n_off_track} off it); need 12")
     zen, az = sun_position(t, latitude, longitude, altitude)
     drift = None
     if list_calibrations(archive, site, instrument):
@@ -127,7 +140,7 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", DriftWarning)
                 drift = drift_check(old, df["x_px"], df["y_px"], zen, az,
-                                    t.strftime("%Y-%m-%d"), reference_rmse_px=ref)
+                                    solar_day_labels(t, longitude), reference_rmse_px=ref)
             for w in caught:
                 warnings.warn(w.message, DriftWarning, stacklevel=2)
     res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
@@ -137,7 +150,8 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
                     radius_px=None if circle is None else circle[2])
     # the reference for later drift checks: the error on the points that entered the fit
     metrics = {"rmse_px": res.rmse_used_px, "mae_px": res.mae_px, "std_px": res.std_px,
-               "rmse_all_px": res.rmse_px, "n_points": res.n_used, "stage": res.stage}
+               "rmse_all_px": res.rmse_px, "n_points": res.n_used, "stage": res.stage,
+               "n_off_track": n_off_track}
     cid = store_calibration(archive, site, instrument, res.model, valid_from=valid_from,
                             metrics=metrics, source=source)
     return {"calibration_id": cid, **metrics, "drift": drift, "image_circle": circle,

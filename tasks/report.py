@@ -33,11 +33,14 @@ def calibration_vs_truth(archive: str, site: str, instrument: str, *,
     truth = CameraModel.from_dict(json.loads(truth_attrs["camera_model"]))
     diff = model_difference_px(fitted, truth, max_zenith_deg=max_zenith_deg)
     fd, td = fitted.to_dict(), truth.to_dict()
+    for d in (fd, td):  # azimuth-like angles on [0, 360)
+        d["rotation_deg"] = float(d["rotation_deg"]) % 360.0
     keys = ("x0_px", "y0_px", "alpha_x_px", "rotation_deg", "tilt_deg")
     return {
         "calibration_id": entry.get("id"),
         "fit_rmse_px": entry["metrics"].get("rmse_px"),
         "n_points": entry["metrics"].get("n_points"),
+        "n_off_track": entry["metrics"].get("n_off_track"),
         "true_rmse_px": diff["rmse_px"],
         "true_max_px": diff["max_px"],
         "fitted": {k: fd.get(k) for k in keys if k in fd},

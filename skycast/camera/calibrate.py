@@ -58,6 +58,7 @@ __all__ = [
     "error_metrics",
     "measurement_error",
     "drift_check",
+    "track_inliers",
     "DriftWarning",
 ]
 
@@ -117,6 +118,83 @@ def measurement_error(x_px, y_px, hour_angle_deg, day_labels, *, order: int = 9
         dy[sel] = y[sel] - py(h[sel])
     m = error_metrics(dx, dy)
     return {"rmsd_m_px": m["rmse_px"], "std_m_px": m["std_px"]}
+
+
+def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float = 2.0,
+                  order: int = 9, ransac_order: int = 3, n_iter: int = 300,
+                  seed: int = 0) -> np.ndarray:
+    """Sun detections that lie on a smooth daily track (rejects false suns before a fit).
+
+    The sun's image moves smoothly with the hour angle, which the seed exploits for the
+    measurement error (eq. 3.19, a 9th-order polynomial per day). Detections of bright cloud
+    mistaken for the sun do not follow that curve, and they come in runs, so a least-squares
+    fit is pulled toward them. Per day, a RANSAC search (Fischler and Bolles 1981) over
+    polynomials of ``ransac_order`` in hour angle fitted to random minimal subsets finds the
+    largest set within ``threshold_px``; that set is refitted with up to ``order`` (9, as in
+    eq. 3.19) and the inliers recomputed over all the day's points, twice.
+
+    Parameters
+    ----------
+    x_px, y_px : array_like (n,) [px]
+    hour_angle_deg : array_like (n,) [deg]
+    day_labels : array_like (n,)
+        One label per local day (tracks of different days are fitted separately).
+    threshold_px : float [px]
+        Largest distance of an inlier from the track.
+    order, ransac_order : int
+        Polynomial orders of the refit and of the RANSAC hypotheses.
+    n_iter : int
+        RANSAC hypotheses per day.
+    seed : int
+        Random seed (the result is deterministic for a given input).
+
+    Returns
+    -------
+    ndarray (n,) bool
+        True for detections kept. Days with fewer than ``ransac_order + 3`` points are kept whole.
+
+    References
+    ----------
+    Fischler, M. A. and Bolles, R. C. (1981). Random sample consensus. Commun. ACM 24, 381-395.
+    doi:10.1145/358669.358692
+    """
+    x = np.asarray(x_px, float)
+    y = np.asarray(y_px, float)
+    h = np.asarray(hour_angle_deg, float)
+    labels = np.asarray(day_labels)
+    keep = np.isfinite(x) & np.isfinite(y) & np.isfinite(h)
+    rng = np.random.default_rng(seed)
+    for lab in np.unique(labels):
+        idx = np.flatnonzero((labels == lab) & keep)
+        n = idx.size
+        if n < ransac_order + 3:
+            continue
+        hd, xd, yd = h[idx], x[idx], y[idx]
+        lo, hi = hd.min(), hd.max()
+        u = (hd - lo) / max(hi - lo, 1e-9) * 2 - 1  # well-conditioned abscissa
+        V = np.polynomial.chebyshev.chebvander(u, ransac_order)
+        best = np.zeros(n, bool)
+        for _ in range(n_iter):
+            sub = rng.choice(n, ransac_order + 1, replace=False)
+            try:
+                cx = np.linalg.solve(V[sub], xd[sub])
+                cy = np.linalg.solve(V[sub], yd[sub])
+            except np.linalg.LinAlgError:
+                continue
+            inl = np.hypot(V @ cx - xd, V @ cy - yd) <= threshold_px
+            if inl.sum() > best.sum():
+                best = inl
+        for _ in range(2):
+            m = int(best.sum())
+            deg = min(order, m - 3)
+            if deg < 1:
+                break
+            Vd = np.polynomial.chebyshev.chebvander(u, deg)
+            cx, *_ = np.linalg.lstsq(Vd[best], xd[best], rcond=None)
+            cy, *_ = np.linalg.lstsq(Vd[best], yd[best], rcond=None)
+            best = np.hypot(Vd @ cx - xd, Vd @ cy - yd) <= threshold_px
+        keep[idx] = best
+    return keep
 
 
 # --------------------------------------------------------------------------- initialisation

@@ -57,4 +57,18 @@ def solar_hour_angle(times, longitude: float) -> np.ndarray:
 
     idx = as_utc_index(times)
     eot = equation_of_time_spencer71(idx.day_of_year.to_numpy())
-    return np.asarray(hour_angle(idx, longitude, eot), dtype=float)
+    h = np.asarray(hour_angle(idx, longitude, eot), dtype=float)
+    # pvlib counts from the UTC date's midnight, so a local afternoon past 00:00 UTC (the
+    # Americas) jumps by -360 deg; wrap to [-180, 180) so one solar day is continuous
+    return (h + 180.0) % 360.0 - 180.0
+
+
+def solar_day_labels(times, longitude: float) -> np.ndarray:
+    """Label of the local solar day of each time (``YYYY-MM-DD`` of UTC + longitude / 15 h).
+
+    Groups one day's sun track together even where it spans two UTC dates (the Americas,
+    east Asia), as the per-day fits of eq. 3.19 need.
+    """
+    idx = as_utc_index(times)
+    local = idx + pd.to_timedelta(float(longitude) / 15.0, unit="h")
+    return np.asarray(local.strftime("%Y-%m-%d"))
