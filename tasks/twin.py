@@ -29,7 +29,7 @@ import xarray as xr
 from prefect import task
 
 from skycast.config import config_hash
-from skycast.errors import ConfigError
+from skycast.errors import ConfigError, SkycastError
 from skycast.twin.generate import render_frame, sensor_records
 from skycast.twin.render import fixed_pattern, prepare_camera
 from skycast.twin.scene import TwinScene, instrument_config, parse_scene
@@ -115,33 +115,7 @@ def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
         arc.ensure_image_cube(site, inst, times.tz_convert("UTC").tz_localize(None), height=h,
                               width=w, preview_size=_preview_shape(h, w))
         cube_t = arc.images(site, cam.id, complete_only=False)["time"].values
-        name = f"truth_cloud_class/{cam.id}"
-        have = name.split("/")[0] in arc.products(site) and _has_product(arc, site, name)
-        if not have or arc.product(site, name).sizes.get("time") != len(cube_t):
-            nt = len(cube_t)
-            tmpl = xr.Dataset(
-                {
-                    "cloud_class": (("time", "y", "x"), da.full((nt, h, w), 255, dtype="uint8",
-                                                               chunks=(1, h, w)), {
-                        "units": "1", "long_name": "true cloud class (0 clear, 1 thin, 2 thick, "
-                        "255 not sky)", "flag_values": [0, 1, 2, 255],
-                        "flag_meanings": "clear thin_cloud thick_cloud not_sky"}),
-                },
-                coords={"time": ("time", cube_t, {"timezone": "UTC"})},
-                attrs={"scene": scene.id, "scene_config_hash": shash, "camera": cam.id},
-            )
-            arc.write_product_template(site, name, tmpl)
-            sun = xr.Dataset(
-                {
-                    "sun_x": ("time", da.full((nt,), np.nan, chunks=(1,)), {
-                        "units": "px", "long_name": "true sun centre column (NaN: not in view)"}),
-                    "sun_y": ("time", da.full((nt,), np.nan, chunks=(1,)), {
-                        "units": "px", "long_name": "true sun centre row (NaN: not in view)"}),
-                },
-                coords={"time": ("time", cube_t, {"timezone": "UTC"})},
-                attrs={"scene": scene.id, "camera": cam.id},
-            )
-            arc.write_product_template(site, f"truth_sun_px/{cam.id}", sun)
+        _ensure_truth_templates(arc, site, scene, cam, cube_t, shash)
         view, fixed = _camera(scene_path, shash, cam.id)
         arc.write_product(site, f"truth_camera/{cam.id}", xr.Dataset(attrs={
             "camera_model": view.model.to_json(), "camera": cam.id,
@@ -150,13 +124,67 @@ def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
             arc.write_product(site, f"truth_dark/{cam.id}", xr.Dataset({"dark": (
                 ("y", "x"), fixed[0], {"units": "counts", "long_name": "dark bias"})}))
             arc.write_product(site, f"truth_flat/{cam.id}", xr.Dataset({"flat": (
-                ("y", "x"), fixed[1], {"units": "1", "long_name": "PRNU relative gain"})}))
+                ("y", "x"), fixed[1], {"units": "1",
+                                       "long_name": "flat field: PRNU x vignetting"})}))
     iso = [t.isoformat() for t in times]
     blocks = [{"times": iso[i: i + block_size]} for i in range(0, len(iso), block_size)]
     arc.root.attrs.update({"twin_scene": json.loads(scene.model_dump_json())})
     arc.consolidate()
     return {"scene_hash": shash, "n_times": len(times), "blocks": blocks,
             "days": sorted({t.date().isoformat() for t in times})}
+
+
+_TIME_ENC = {"units": "nanoseconds since 1970-01-01", "dtype": "int64"}
+
+
+def _ensure_truth_templates(arc: Archive, site: str, scene: TwinScene, cam, cube_t: np.ndarray,
+                            shash: str) -> None:
+    """Create the per-image truth products of a camera, or extend them with the image cube.
+
+    The products share the cube's (append-only) time axis: slot i of the cube is row i of
+    ``truth_cloud_class/<camera>`` and ``truth_sun_px/<camera>``. Rows are valid where the
+    cube's ledger marks the image as done.
+    """
+    w, h = cam.image_size
+    nt = len(cube_t)
+    specs = {
+        f"truth_cloud_class/{cam.id}": {
+            "cloud_class": (("time", "y", "x"), (h, w), "uint8", 255, {
+                "units": "1", "long_name": "true cloud class (0 clear, 1 thin, 2 thick, "
+                "255 not sky)", "flag_values": [0, 1, 2, 255],
+                "flag_meanings": "clear thin_cloud thick_cloud not_sky"}),
+        },
+        f"truth_sun_px/{cam.id}": {
+            "sun_x": (("time",), (), "float64", np.nan, {
+                "units": "px", "long_name": "true sun centre column (NaN: not in view)"}),
+            "sun_y": (("time",), (), "float64", np.nan, {
+                "units": "px", "long_name": "true sun centre row (NaN: not in view)"}),
+        },
+    }
+    for name, variables in specs.items():
+        if _has_product(arc, site, name):
+            g = arc.root[f"{site}/products/{name}"]
+            have = np.asarray(g["time"][:], dtype="int64")
+            want = cube_t.astype("datetime64[ns]").astype("int64")
+            if len(have) == nt and np.array_equal(have, want):
+                continue
+            if len(have) < nt and np.array_equal(have, want[: len(have)]):
+                for v in (*variables, "time"):
+                    a = g[v]
+                    a.resize((nt, *a.shape[1:]))
+                g["time"][len(have):] = want[len(have):]
+                continue
+            raise SkycastError(f"{arc.url}: /{site}/products/{name} has a time axis that is not "
+                               "a prefix of the image cube's; generate into a new archive")
+        data = {
+            v: (dims, da.full((nt, *shape), fill, dtype=dtype, chunks=(1, *shape)), attrs)
+            for v, (dims, shape, dtype, fill, attrs) in variables.items()
+        }
+        tmpl = xr.Dataset(data, coords={"time": ("time", cube_t, {"timezone": "UTC"})},
+                          attrs={"scene": scene.id, "scene_config_hash": shash,
+                                 "camera": cam.id})
+        tmpl["time"].encoding = dict(_TIME_ENC)
+        arc.write_product_template(site, name, tmpl)
 
 
 def _has_product(arc: Archive, site: str, name: str) -> bool:

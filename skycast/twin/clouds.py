@@ -14,7 +14,9 @@ the optical depth rises from 0 at the edge toward the core value,
 
     tau = tau_core (1 - exp(-(g - g_thr) / w)),   g > g_thr,
 
-so edges are thin and cores thick (seed section 4.2.1: thin cloud between sky and thick cloud).
+so edges are thin and cores thick (seed section 4.2.1: thin cloud between sky and thick cloud),
+times a log-normal factor ``exp(s h - s^2 / 2)`` from the orthogonal field
+``h = -sin(phi) A + cos(phi) B`` (independent of g, same spectrum), so that core depths vary.
 
 References
 ----------
@@ -212,6 +214,13 @@ class LayerField:
         else:
             g = self.gaussian(time_s)
             x = np.maximum(g - thr, 0.0) / lay.edge_width
-            tau = (lay.optical_depth * -np.expm1(-x)).astype(np.float32)
+            tau = lay.optical_depth * -np.expm1(-x)
+            if lay.optical_depth_spread > 0:
+                # the orthogonal combination of A and B: independent of g, same spectrum
+                phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
+                hh = -np.sin(phi) * self._a + np.cos(phi) * self._b
+                s = lay.optical_depth_spread
+                tau = tau * np.exp(s * hh - 0.5 * s * s)
+            tau = tau.astype(np.float32)
         u, v = lay.velocity_ms
         return LayerSnapshot(lay, float(time_s), tau, (u * time_s, v * time_s))

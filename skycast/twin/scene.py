@@ -112,6 +112,9 @@ class CloudLayer(_Model):
     base_height_m: float = Field(gt=50, le=15000, description="Cloud base above the origin [m]")
     cover_fraction: float = Field(ge=0, le=1)
     optical_depth: float = Field(12.0, gt=0, le=200, description="Optical depth of cloud cores")
+    optical_depth_spread: float = Field(
+        0.35, ge=0, le=2, description="Log-normal spread (sigma of ln tau) of the core depth"
+    )
     edge_width: float = Field(
         0.25, gt=0, le=5, description="Field std-devs over which tau rises from 0 to 63 %"
     )

@@ -59,6 +59,14 @@ def test_local_generation_archive_layout_and_rerun(scene_file, tmp_path):
     # rerun: the ledger says every image is done
     again = run_twin_generate_local(scene_file, url, "2024-05-01", 1)
     assert again["images_written"] == 0
+    # a second day extends the cubes and the truth products; day-1 truth is kept
+    more = run_twin_generate_local(scene_file, url, "2024-05-01", 2)
+    assert more["images_written"] == 14
+    arc = Archive(url, "r")
+    cls2 = arc.product(site, "truth_cloud_class/u1")["cloud_class"].values
+    assert cls2.shape[0] == 14 and np.array_equal(cls2[:7], cls)
+    t = arc.product(site, "truth_sun_px/u1")["time"].values
+    assert np.array_equal(t, arc.images(site, "u1")["time"].values)
 
 
 def test_prefect_flow_writes_the_same_archive(scene_file, tmp_path):
