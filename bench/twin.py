@@ -51,7 +51,9 @@ def main() -> None:
     pick = times[len(times) // 2: len(times) // 2 + reps]
     out = {"benchmark": "twin", "quick": args.quick, "repetitions": reps,
            "cpu": platform.processor() or platform.machine(), "cores_used": 1,
-           "world_build_s": round(t_world, 3)}
+           "world_build_s": round(t_world, 3),
+           "load_average_1min_at_start": round(os.getloadavg()[0], 2),
+           "cpu_count": os.cpu_count()}
     for cam_id in ("usi1", "tsi1"):
         cam = scene.camera(cam_id)
         t0 = time.perf_counter()

@@ -24,9 +24,15 @@ def generate(
     overwrite: bool = typer.Option(False, "--overwrite", help="Re-render images already done"),
 ) -> None:
     """Render a scene's cameras, truth and sensor records into an archive."""
+    import pandas as pd
+
     from skycast.errors import SkycastError
     from tasks.twin import scene_path_checked
 
+    try:
+        pd.Timestamp(start)
+    except ValueError:
+        raise typer.BadParameter(f"--start {start!r}: expected a date such as 2024-05-01") from None
     try:
         path = scene_path_checked(scene)
         if engine == "local":

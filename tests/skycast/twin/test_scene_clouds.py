@@ -95,3 +95,19 @@ def test_thick_cloud_transmissivity_matches_seed_cloudy_peak():
     # seed 6.3.1 / fig. 6.9: modal cloudy clear-sky index about 0.4-0.45
     assert 0.38 < float(cloud_transmissivity(14.0)) < 0.45
     assert float(cloud_transmissivity(0.0)) == 1.0
+
+
+def test_daylight_times_follow_window_cadence_and_sun():
+    import pandas as pd
+
+    from skycast.twin.world import TwinWorld, daylight_times
+
+    sc = make_scene([], cadence_s=30, start_hour_utc=12.0, hours=15.0,
+                    min_sun_elevation_deg=10.0)
+    t = daylight_times(sc, "2024-05-01")
+    assert (np.diff(t) == pd.Timedelta(seconds=30)).all() and str(t.tz) == "UTC"
+    sol = TwinWorld(sc).solar_and_clearsky(t)
+    assert (90 - sol["sun_zenith_deg"]).min() >= 10.0
+    # the window around noon at the test site (UTC-7 solar) is kept, the night is not
+    assert t[0] > pd.Timestamp("2024-05-01T13:00Z") and t[-1] < pd.Timestamp("2024-05-02T03:00Z")
+    assert 1000 < len(t) < 1600
