@@ -30,9 +30,8 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
-from flows import cli_twin  # noqa: E402
-
-app.add_typer(cli_twin.app, name="twin")
+__import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
+__import__("flows.cli_twin").cli_twin.register(app)  # twin generate
 
 
 def main() -> None:  # console-script entry point

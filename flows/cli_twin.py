@@ -10,6 +10,11 @@ app = typer.Typer(help="Synthetic sky twin with ground truth (docs/TWIN.md).",
                   no_args_is_help=True)
 
 
+def register(root: typer.Typer) -> None:
+    """Add ``skycast twin ...`` to the root command line."""
+    root.add_typer(app, name="twin")
+
+
 @app.command("generate")
 def generate(
     scene: str = typer.Argument(..., help="Scene YAML (e.g. configs/twin/demo.yaml)"),
