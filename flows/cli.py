@@ -31,6 +31,7 @@ def version() -> None:
 
 # --- sub-command registration (one line per module) -------------------------------------------
 __import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
+__import__("flows.cli_calibrate").cli_calibrate.register(app)  # calibrate, calibrate-track
 __import__("flows.cli_twin").cli_twin.register(app)  # twin generate
 
 
