@@ -10,8 +10,8 @@ Archive layout written (same as for real data, ``docs/TWIN.md``):
   with the camera's dark and flat, then ``encode.to_uint16`` and a ``tonemap.preview``);
   TSI-like cameras as the 8-bit JPEG image, codes 0-255 (``scale_factor`` 1);
 - ``/<site>/sensors/twin``: station GHI, plant power, ceilometer cloud base (time, station);
-- products ``truth_cloud_class/<camera>`` (time, y, x) uint8 and ``truth_sun_px/<camera>``
-  (time) x, y; ``truth_layers`` (time, layer); ``truth_ceilometer`` (time);
+- products ``truth_cloud_class/<camera>`` (time, y, x) uint8, ``truth_cloud_base/<camera>``
+  (time, y, x) float32 and ``truth_sun_px/<camera>`` (time) x, y; ``truth_layers`` (time, layer); ``truth_ceilometer`` (time);
   ``truth_camera/<camera>`` (the true camera model as JSON); ``truth_dark/<camera>`` and
   ``truth_flat/<camera>`` (the fixed pattern, what a dark and flat calibration would measure).
 """
@@ -154,6 +154,12 @@ def _ensure_truth_templates(arc: Archive, site: str, scene: TwinScene, cam, cube
                 "255 not sky)", "flag_values": [0, 1, 2, 255],
                 "flag_meanings": "clear thin_cloud thick_cloud not_sky"}),
         },
+        f"truth_cloud_base/{cam.id}": {
+            "cloud_base_height": (("time", "y", "x"), (h, w), "float32", np.nan, {
+                "units": "m", "standard_name": "cloud_base_altitude",
+                "long_name": "true base of the lowest cloud on the pixel's ray, above the site "
+                             "origin (NaN: clear or not sky)"}),
+        },
         f"truth_sun_px/{cam.id}": {
             "sun_x": (("time",), (), "float64", np.nan, {
                 "units": "px", "long_name": "true sun centre column (NaN: not in view)"}),
@@ -242,6 +248,7 @@ def render_block(archive_url: str, scene_path: str, times: list[str], *,
             fr = render_frame(view, state, scene, fixed=fixed)
             # chunk-aligned writes into the product templates made by plan_twin
             products[f"truth_cloud_class/{cid}/cloud_class"][slot] = fr.cloud_class
+            products[f"truth_cloud_base/{cid}/cloud_base_height"][slot] = fr.cloud_base_m
             products[f"truth_sun_px/{cid}/sun_x"][slot] = fr.sun_xy[0]
             products[f"truth_sun_px/{cid}/sun_y"][slot] = fr.sun_xy[1]
             if cam.kind == "usi":

@@ -47,6 +47,8 @@ def test_local_generation_archive_layout_and_rerun(scene_file, tmp_path):
     assert np.all(img["scale_factor"].values > 0)
     cls = arc.product(site, "truth_cloud_class/u1")["cloud_class"].values
     assert set(np.unique(cls)) <= {0, 1, 2, 255} and (cls == 2).any()
+    base = arc.product(site, "truth_cloud_base/u1")["cloud_base_height"].values
+    assert np.all(np.isnan(base[cls == 0])) and np.all(base[cls == 2] == 1500.0)
     sun = arc.product(site, "truth_sun_px/u1")
     assert np.isfinite(sun["sun_x"].values).all()
     sens = arc.sensors(site, "twin")
