@@ -2,7 +2,7 @@
 
 Usage::
 
-    python docs/figures/twin_figures.py [--data ../shared/data] [--out docs/figures]
+    python docs/make_twin_figures.py [--data ../shared/data] [--out docs/figures]
 
 Writes ``twin_realism.png`` (real WAHRSIS 4 capture beside twin USI and TSI images: images,
 red-blue ratio, RBR by class, brightness vs zenith angle), ``twin_conditions.png`` (twin HDR
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import matplotlib  # noqa: E402
