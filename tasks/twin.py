@@ -84,6 +84,19 @@ def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
     return pd.DatetimeIndex(idx).unique().sort_values()
 
 
+def _single_threaded_in_workers() -> None:
+    """Inside a Dask worker (one per core), keep OpenCV to one thread: no oversubscription."""
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return
+    import cv2
+
+    cv2.setNumThreads(1)
+
+
 def _preview_shape(h: int, w: int) -> tuple[int, int]:
     s = PREVIEW_LONGEST / max(h, w)
     return max(1, round(h * s)), max(1, round(w * s))
@@ -212,6 +225,7 @@ def render_block(archive_url: str, scene_path: str, times: list[str], *,
     """
     from skycast.imaging import encode, pipeline, tonemap
 
+    _single_threaded_in_workers()
     scene = load_scene(scene_path)
     shash = config_hash(scene)
     world = _world(scene_path, shash)
