@@ -85,7 +85,7 @@ def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
 
 
 def _single_threaded_in_workers() -> None:
-    """Inside a Dask worker (one per core), keep OpenCV to one thread: no oversubscription."""
+    """Inside a Dask worker (one per core), keep OpenCV and numba to one thread each."""
     try:
         from distributed import get_worker
 
@@ -95,6 +95,12 @@ def _single_threaded_in_workers() -> None:
     import cv2
 
     cv2.setNumThreads(1)
+    try:
+        import numba
+
+        numba.set_num_threads(1)
+    except (ImportError, ValueError):  # pragma: no cover - numba absent or threads fixed
+        pass
 
 
 def _preview_shape(h: int, w: int) -> tuple[int, int]:
