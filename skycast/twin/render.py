@@ -70,6 +70,8 @@ SMEAR_CHANNEL_WEIGHT = np.array([1.6, 1.0, 0.7], dtype=np.float32)
 TSI_WHITE_RADIANCE = 260.0
 """Radiance that maps to 255 in the TSI-like JPEG [W m-2 sr-1]."""
 TSI_DYNAMIC_RANGE_DB = 48.0
+CLOUD_MIN_OPTICAL_DEPTH = 0.1
+"""Truth: a pixel (or layer) is cloudy where its footprint-averaged optical depth reaches this."""
 
 
 def camera_model(cam: TwinCamera) -> CameraModel:
@@ -138,8 +140,10 @@ class Trace:
     Attributes
     ----------
     rgb : (n, 3) float32 radiance [W m-2 sr-1]
-    tau : (n,) float32 vertical optical depth summed over the layers the ray crosses
-    lowest_height_m : (n,) float32 base height of the lowest cloudy layer on the ray (NaN: none)
+    tau : (n,) float32 vertical optical depth summed over the layers the ray crosses, each
+        averaged over the pixel's footprint on the layer
+    lowest_height_m : (n,) float32 base height of the lowest layer on the ray with at least
+        :data:`CLOUD_MIN_OPTICAL_DEPTH` (NaN: none)
     chi_deg : (n,) float32 scattering angle to the sun
     sun_disc : (n,) bool pixels on the (rendered) solar disc
     """
@@ -178,20 +182,21 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
     n = zen.size
     taus = []
     layers = sorted(state.layers, key=lambda s: s.layer.base_height_m)
-    truth_taus = []
     cz = np.maximum(np.cos(np.radians(np.minimum(zen, 89.5))), 1e-3)
     for snap in layers:
         e, nn = layer_intersections(view, snap.layer.base_height_m, zen, az)
-        # footprint of a pixel on the layer: slant range x pixel angle, stretched radially
+        # footprint of a pixel on the layer: slant range x pixel angle, stretched radially;
+        # the optical depth is averaged over it (no aliasing toward the horizon), and the
+        # truth uses the same value the image shows
         h = snap.layer.base_height_m - view.camera.position_enu_m[2]
         fp = h * np.radians(view.deg_per_px) / cz**1.5
-        truth_taus.append(snap.sample(e, nn))  # truth: the cloud at the pixel centre's ray
-        taus.append(snap.sample(e, nn, footprint_m=fp))  # radiance: area average (no aliasing)
+        taus.append(snap.sample(e, nn, footprint_m=fp))
     tau_total = np.zeros(n, dtype=np.float32)
     lowest = np.full(n, np.nan, dtype=np.float32)
-    for snap, t in zip(layers[::-1], truth_taus[::-1], strict=True):  # lowest overrides
+    for snap, t in zip(layers[::-1], taus[::-1], strict=True):  # lowest overrides
         tau_total += t
-        lowest = np.where(t > 0, np.float32(snap.layer.base_height_m), lowest)
+        lowest = np.where(t >= CLOUD_MIN_OPTICAL_DEPTH, np.float32(snap.layer.base_height_m),
+                          lowest)
     mu0 = max(np.cos(np.radians(state.sun_zenith_deg)), 0.02)
     # composite from the top layer down: each lower layer is in front of the ones above it
     for i in range(len(layers) - 1, -1, -1):

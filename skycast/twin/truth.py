@@ -6,9 +6,11 @@ the lowest cloud base on each pixel's ray. Per time: the layers' base heights, v
 instantaneous cover fractions.
 
 The class of a pixel is decided by the *vertical* optical depth tau summed over the layers its
-ray crosses: 0 where tau = 0, 1 where 0 < tau < ``thin_max_optical_depth`` (scene, default 3.6)
-and 2 above it. Vertical rather than slant depth keeps the class a property of the cloud itself,
-the same for every camera that sees it.
+ray crosses, each averaged over the pixel's footprint on the layer (the value the rendered image
+shows): 0 where tau < 0.1, 1 where 0.1 <= tau < ``thin_max_optical_depth`` (scene, default
+3.6) and 2 above it. Vertical rather than slant depth keeps the class a property of the cloud
+itself; footprint averaging makes pixels near the horizon, which cover hundreds of metres of
+cloud, mixed rather than aliased.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from skycast.twin.render import CameraView, Trace, to_image
+from skycast.twin.render import CLOUD_MIN_OPTICAL_DEPTH, CameraView, Trace, to_image
 from skycast.twin.world import SkyState
 
 __all__ = ["CLEAR", "THIN", "THICK", "NOT_SKY", "classify_tau", "class_raster", "layer_table",
@@ -26,9 +28,9 @@ CLEAR, THIN, THICK, NOT_SKY = 0, 1, 2, 255
 
 
 def classify_tau(tau: np.ndarray, *, thin_max: float = 3.6) -> np.ndarray:
-    """Cloud class (0/1/2, uint8) from the vertical optical depth of a ray."""
+    """Cloud class (0/1/2, uint8) from the vertical optical depth of a ray (module docstring)."""
     tau = np.asarray(tau)
-    out = np.where(tau > 0, THIN, CLEAR).astype(np.uint8)
+    out = np.where(tau >= CLOUD_MIN_OPTICAL_DEPTH, THIN, CLEAR).astype(np.uint8)
     out[tau >= thin_max] = THICK
     return out
 

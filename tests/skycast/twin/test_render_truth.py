@@ -52,8 +52,9 @@ def _point_direction(view, pts_e, pts_n, h):
 def test_truth_pixel_roundtrip_through_layer(pair):
     sc, state, views, frames = pair
     v, f = views[0], frames[0]
-    yy, xx = np.nonzero((f.cloud_class == 2) & (v.zenith_deg < 75))
-    assert len(yy) > 500
+    # within 50 deg the pixel footprint (< 2 grid cells) samples the full-resolution field
+    yy, xx = np.nonzero((f.cloud_class == 2) & (v.zenith_deg < 50))
+    assert len(yy) > 300
     h = sc.layers[0].base_height_m
     e, n = layer_intersections(v, h, v.zenith_deg[yy, xx], v.azimuth_deg[yy, xx])
     assert np.all(state.layers[0].sample(e, n) >= sc.thin_max_optical_depth)
