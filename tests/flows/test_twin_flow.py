@@ -47,6 +47,8 @@ def test_local_generation_archive_layout_and_rerun(scene_file, tmp_path):
     assert np.all(img["scale_factor"].values > 0)
     cls = arc.product(site, "truth_cloud_class/u1")["cloud_class"].values
     assert set(np.unique(cls)) <= {0, 1, 2, 255} and (cls == 2).any()
+    base = arc.product(site, "truth_cloud_base/u1")["cloud_base_height"].values
+    assert np.all(np.isnan(base[cls == 0])) and np.all(base[cls == 2] == 1500.0)
     sun = arc.product(site, "truth_sun_px/u1")
     assert np.isfinite(sun["sun_x"].values).all()
     sens = arc.sensors(site, "twin")
@@ -59,6 +61,14 @@ def test_local_generation_archive_layout_and_rerun(scene_file, tmp_path):
     # rerun: the ledger says every image is done
     again = run_twin_generate_local(scene_file, url, "2024-05-01", 1)
     assert again["images_written"] == 0
+    # a second day extends the cubes and the truth products; day-1 truth is kept
+    more = run_twin_generate_local(scene_file, url, "2024-05-01", 2)
+    assert more["images_written"] == 14
+    arc = Archive(url, "r")
+    cls2 = arc.product(site, "truth_cloud_class/u1")["cloud_class"].values
+    assert cls2.shape[0] == 14 and np.array_equal(cls2[:7], cls)
+    t = arc.product(site, "truth_sun_px/u1")["time"].values
+    assert np.array_equal(t, arc.images(site, "u1")["time"].values)
 
 
 def test_prefect_flow_writes_the_same_archive(scene_file, tmp_path):
