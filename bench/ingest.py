@@ -251,6 +251,12 @@ def run(n_workers, n_threads, n_images, n_brackets, store, opts) -> dict:
     }
 
 
+def _archive_codec() -> str:
+    from storage.archive import IMAGE_COMPRESSORS
+
+    return "archive: " + ", ".join(str(c.to_dict()) for c in IMAGE_COMPRESSORS)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="few images (CI smoke run)")
@@ -269,7 +275,7 @@ def main(argv=None) -> int:
         "machine": {"cpus": cores, "python": platform.python_version(), "node": platform.node(),
                     "load_average_before": [round(v, 2) for v in os.getloadavg()]},
         "writer": args.writer,
-        "codec": args.codec if args.writer == "zarr" else "archive default (zarr v3 zstd)",
+        "codec": args.codec if args.writer == "zarr" else _archive_codec(),
         "preview": args.preview,
         "target_images_per_s": 8.0,
         "target_rss_mb_per_worker": 1024,
