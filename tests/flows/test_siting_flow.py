@@ -15,7 +15,7 @@ def test_siting_flow_runs(tmp_path, shared_data, configs_dir, monkeypatch):
 
     from flows.siting import siting_flow
 
-    with prefect_test_harness():
+    with prefect_test_harness(server_startup_timeout=180):
         res = siting_flow(str(configs_dir / "siting" / "pv-plant.yaml"), str(tmp_path),
                           population=20, generations=5, grid_check=False)
     assert (tmp_path / "pareto_p99.csv").exists()
