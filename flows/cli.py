@@ -30,7 +30,8 @@ def version() -> None:
 
 
 # --- sub-command registration (one line per module) -------------------------------------------
-__import__("flows.cli_siting", fromlist=["register"]).register(app)
+__import__("flows.cli_ingest").cli_ingest.register(app)  # ingest images|sensors, info
+__import__("flows.cli_siting").cli_siting.register(app)  # siting CONFIG.yaml --out DIR
 
 
 def main() -> None:  # console-script entry point
