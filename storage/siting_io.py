@@ -1,20 +1,17 @@
 """I/O of the PV siting study: sensor tables in, CSV tables, PNG figures and an HTML report out.
 
 Readers return a DataArray (time, station) with naive ``datetime64[ns]`` times meaning UTC
-(``attrs["timezone"] == "UTC"``) and station coordinates ``east_m``/``north_m`` where the file has
-positions.
+(``attrs["timezone"] == "UTC"``).
 
 Sources (``skycast.siting.config``):
 
-- ``sensor_file`` / ``hope-melpitz``: a pandas HDFStore with key ``data`` (time x sensor GHI,
-  W m-2, tz-aware UTC index) and ``utm`` (E, N per sensor); HOPE-Melpitz campaign, Macke et al.
-  (2017), ACP 17, 4887, doi:10.5194/acp-17-4887-2017, as redistributed in jranalli/solarspatialtools.
-- ``sensor_file`` / ``pv-plant``: an HDFStore with keys ``data_a``, ``data_b``, ... (one window of
-  normalised combiner-box output each, 10 s) and ``utm``. The windows carry the same arbitrary
-  timestamps, so window ``k`` is shifted by ``k`` days: the record stays monotonic and no ramp
-  spans two windows.
-- ``archive``: the sensor table of a skycast Zarr archive, the group ``<uri>/<site>/sensors`` with
-  a variable (time, station).
+- ``sensor_file``: any file :func:`storage.sensors.read_sensor_file` reads, for example
+  ``hope-melpitz`` (50 pyranometers, variable ``ghi``; HOPE-Melpitz campaign, Macke et al. 2017,
+  ACP 17, 4887, doi:10.5194/acp-17-4887-2017, as redistributed in jranalli/solarspatialtools) or
+  ``pv-plant`` (221 normalised combiner-box currents, variable ``current``; the windows
+  ``data_a``.. are placed on successive days, so no ramp spans two windows).
+- ``archive``: the sensor table ``/<site>/sensors/<network>`` of a skycast archive
+  (``storage.archive.Archive.sensors``).
 """
 
 from __future__ import annotations
@@ -27,7 +24,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
-from skycast.errors import BadInputError, ConfigError
+from skycast.errors import BadInputError, ConfigError, SkycastError
 from skycast.siting.config import SitingConfig
 from storage.configs import parse_config, read_text
 
@@ -55,95 +52,61 @@ def load_siting_config(path: str | os.PathLike) -> SitingConfig:
     return cfg
 
 
-def _as_utc_naive(index: pd.Index, source: str) -> np.ndarray:
-    idx = pd.DatetimeIndex(index)
-    if idx.tz is not None:
-        idx = idx.tz_convert("UTC").tz_localize(None)
-    if not idx.is_monotonic_increasing or idx.has_duplicates:
-        raise BadInputError(source, "time index is not strictly increasing")
-    return idx.values.astype("datetime64[ns]")
-
-
-def _positions(store: pd.HDFStore, stations: list[str]) -> dict:
-    if "/utm" not in store.keys():
-        return {}
-    utm = store["utm"]
-    utm.index = utm.index.astype(str)
-    utm = utm.reindex(stations)
-    return {"east_m": ("station", utm["E"].to_numpy(float), {"units": "m"}),
-            "north_m": ("station", utm["N"].to_numpy(float), {"units": "m"})}
-
-
-def _read_hope_melpitz(path: str) -> xr.DataArray:
-    try:
-        with pd.HDFStore(path, "r") as store:
-            if "/data" not in store.keys():
-                raise BadInputError(path, f"no key 'data' (keys: {store.keys()})")
-            df = store["data"]
-            stations = [str(c) for c in df.columns]
-            coords = _positions(store, stations)
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, BadInputError):
-            raise
-        raise BadInputError(path, f"cannot read HDF5 sensor file: {exc}") from exc
-    t = _as_utc_naive(df.index, path)
-    da = xr.DataArray(df.to_numpy(float), dims=("time", "station"),
-                      coords={"time": t, "station": stations, **coords},
-                      attrs={"units": "W m-2", "long_name": "global horizontal irradiance",
-                             "standard_name": "surface_downwelling_shortwave_flux_in_air",
-                             "source": path})
+def _pick_variable(ds: xr.Dataset, name: str | None, source: str) -> xr.DataArray:
+    names = [v for v in ds.data_vars if set(ds[v].dims) == {"time", "station"}]
+    if name is None:
+        if len(names) != 1:
+            raise BadInputError(source, f"several (time, station) variables {names}: set "
+                                "source.variable_name")
+        name = names[0]
+    if name not in ds.data_vars:
+        raise BadInputError(source, f"no variable {name!r} (have {sorted(names)})")
+    da = ds[name].transpose("time", "station")
+    da = da.assign_coords(station=[str(s) for s in da["station"].values])
     da["time"].attrs["timezone"] = "UTC"
     return da
 
 
-def _read_pv_plant(path: str, windows: tuple[str, ...] | None) -> xr.DataArray:
-    try:
-        with pd.HDFStore(path, "r") as store:
-            keys = [k.lstrip("/") for k in store.keys() if k.startswith("/data")]
-            use = list(windows) if windows else sorted(keys)
-            bad = [w for w in use if w not in keys]
-            if bad:
-                raise BadInputError(path, f"windows {bad} not in file (have {sorted(keys)})")
-            frames = []
-            for k, key in enumerate(use):
-                df = store[key].copy()
-                df.index = pd.DatetimeIndex(df.index) + pd.Timedelta(days=k)
-                frames.append(df)
-            stations = [str(c) for c in frames[0].columns]
-            coords = _positions(store, stations)
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, BadInputError):
-            raise
-        raise BadInputError(path, f"cannot read HDF5 plant file: {exc}") from exc
-    df = pd.concat(frames)
-    t = _as_utc_naive(df.index, path)
-    da = xr.DataArray(df.to_numpy(float), dims=("time", "station"),
-                      coords={"time": t, "station": stations, **coords},
-                      attrs={"units": "1", "long_name": "normalised combiner-box output",
-                             "windows": ",".join(use), "source": path})
-    da["time"].attrs["timezone"] = "UTC"
-    return da
+def _read_file(src) -> xr.DataArray:
+    from storage.sensors import read_sensor_file
+
+    # NaN samples (a combiner box missing from a window) are kept as NaN and recorded in the
+    # dataset's quarantine notes; the study drops the ramps that touch them
+    ds = read_sensor_file(src.path, format=src.format, skip_bad=True)
+    if src.windows:
+        if "window" not in ds.coords:
+            raise BadInputError(src.path, "source.windows given but the file has no windows")
+        want = [w.removeprefix("data_") for w in src.windows]
+        have = sorted({str(w) for w in ds["window"].values})
+        bad = [w for w in want if w not in have]
+        if bad:
+            raise BadInputError(src.path, f"windows {bad} not in file (have {have})")
+        ds = ds.isel(time=np.flatnonzero(np.isin(ds["window"].values.astype(str), want)))
+    return _pick_variable(ds, src.variable_name, src.path)
 
 
 def _read_archive(src) -> xr.DataArray:
-    group = f"{src.site}/sensors"
+    from storage.archive import open_archive
+
+    where = f"{src.uri}/{src.site}/sensors/{src.network}"
     try:
-        ds = xr.open_zarr(src.uri, group=group, consolidated=None)
-    except (FileNotFoundError, KeyError, OSError, ValueError) as exc:
-        raise BadInputError(f"{src.uri}/{group}", f"cannot open sensor table: {exc}") from exc
-    if src.variable_name not in ds:
-        raise BadInputError(f"{src.uri}/{group}",
-                            f"no variable {src.variable_name!r} (have {sorted(ds.data_vars)})")
-    da = ds[src.variable_name]
-    if set(da.dims) != {"time", "station"}:
-        raise BadInputError(f"{src.uri}/{group}", f"expected dims (time, station), got {da.dims}")
+        arch = open_archive(src.uri, "r")
+        if src.network not in arch.networks(src.site):
+            raise BadInputError(where, f"no such sensor table (networks of {src.site}: "
+                                f"{arch.networks(src.site)})")
+        ds = arch.sensors(src.site, src.network)
+    except BadInputError:
+        raise
+    except (SkycastError, FileNotFoundError, KeyError, OSError, ValueError) as exc:
+        raise BadInputError(where, f"cannot open sensor table: {exc}") from exc
     if src.start or src.end:
         def _t(s):
-            return None if s is None else pd.Timestamp(s).tz_localize(None) \
-                if pd.Timestamp(s).tz is None else pd.Timestamp(s).tz_convert(None)
-        da = da.sel(time=slice(_t(src.start), _t(src.end)))
-    da = da.assign_coords(station=[str(s) for s in da["station"].values])
-    return da.transpose("time", "station")
+            if s is None:
+                return None
+            ts = pd.Timestamp(s)
+            return ts.tz_convert("UTC").tz_localize(None) if ts.tz is not None else ts
+        ds = ds.sel(time=slice(_t(src.start), _t(src.end)))
+    return _pick_variable(ds, src.variable_name, where)
 
 
 def read_sensors(cfg: SitingConfig) -> xr.DataArray:
@@ -156,11 +119,9 @@ def read_sensors(cfg: SitingConfig) -> xr.DataArray:
     """
     src = cfg.source
     if src.kind == "sensor_file":
-        if "://" not in src.path and not Path(src.path).exists():
+        if not Path(src.path).exists():
             raise BadInputError(src.path, "sensor file not found")
-        if src.format == "hope-melpitz":
-            return _read_hope_melpitz(src.path)
-        return _read_pv_plant(src.path, src.windows)
+        return _read_file(src)
     if src.kind == "archive":
         return _read_archive(src)
     if src.kind == "synthetic":

@@ -52,15 +52,20 @@ class SensorFileSource(_Model):
         "ghi", description="What the values are: irradiance to run through the PV model, or "
         "power already normalised to a reference value")
     windows: tuple[str, ...] | None = Field(
-        None, description="pv-plant keys to read (default: all data_* keys)")
+        None, description="pv-plant windows to keep, by letter ('a'..'e') or key ('data_a'); "
+        "default all")
+    variable_name: str | None = Field(
+        None, description="Data variable of the file's (time, station) table (hope-melpitz: "
+        "'ghi', pv-plant: 'current'); default: the only one")
 
 
 class ArchiveSource(_Model):
-    """The sensor table ``<uri>/<site>/sensors`` of a skycast Zarr archive (time, station)."""
+    """A sensor table ``/<site>/sensors/<network>`` of a skycast archive (time, station)."""
 
     kind: Literal["archive"] = "archive"
-    uri: str
+    uri: str = Field(description="Archive path or fsspec URL")
     site: str = Field(pattern=_ID)
+    network: str = Field(pattern=_ID, description="Sensor network id within the site")
     variable_name: str = Field("ghi", description="Data variable of the sensor table to use")
     variable: Literal["ghi", "poa", "normalised_power"] = "ghi"
     start: str | None = Field(None, description="ISO UTC start of the time window")

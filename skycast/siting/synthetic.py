@@ -196,7 +196,7 @@ def synthetic_ghi(
         {"ghi": (("time", "station"), data, {
             "units": "W m-2", "long_name": "synthetic global horizontal irradiance",
             "standard_name": "surface_downwelling_shortwave_flux_in_air"})},
-        coords={"time": times.tz_convert(None).values, "station": ids,
+        coords={"time": times.tz_convert(None).values.astype("datetime64[ns]"), "station": ids,
                 "east_m": ("station", [sites[s][0] for s in ids], {"units": "m"}),
                 "north_m": ("station", [sites[s][1] for s in ids], {"units": "m"})},
         attrs={"source": "skycast.siting.synthetic", "seed": seed},

@@ -26,7 +26,7 @@ def test_hope_melpitz_reader(shared_data):
     assert x["time"].values[0] == np.datetime64("2013-09-08T09:15:00")
     assert x.attrs["units"] == "W m-2" and x["time"].attrs["timezone"] == "UTC"
     assert 30 < float(x.min()) and float(x.max()) < 1200
-    assert "east_m" in x.coords and np.isfinite(x["east_m"]).all()
+    assert "utm_easting_m" in x.coords and np.isfinite(x["utm_easting_m"]).all()
 
 
 def test_missing_file_and_bad_windows_are_named(tmp_path, shared_data):
@@ -34,27 +34,41 @@ def test_missing_file_and_bad_windows_are_named(tmp_path, shared_data):
         read_sensors(_cfg({"kind": "sensor_file", "path": str(tmp_path / "nope.h5"),
                            "format": "hope-melpitz"}))
     path = shared_data / "irradiance/pv-plant/sample_plant_1.h5"
-    with pytest.raises(BadInputError, match="data_z"):
+    with pytest.raises(BadInputError, match="windows"):
         read_sensors(_cfg({"kind": "sensor_file", "path": str(path), "format": "pv-plant",
                            "windows": ["data_a", "data_z"]}))
 
 
 def test_archive_sensor_table(tmp_path):
-    t = pd.date_range("2013-09-08 09:15", periods=100, freq="1s").values
-    ds = xr.Dataset({"ghi": (("time", "station"), np.random.default_rng(0).uniform(
-        100, 900, (100, 2)), {"units": "W m-2"})}, coords={"time": t, "station": ["s1", "s2"]})
-    uri = tmp_path / "arch.zarr"
-    ds.to_zarr(uri, group="melpitz/sensors", mode="w")
-    cfg = _cfg({"kind": "archive", "uri": str(uri), "site": "melpitz",
+    from storage.archive import Archive
+
+    t = pd.date_range("2013-09-08 09:15", periods=100, freq="1s").values.astype("datetime64[ns]")
+    vals = np.random.default_rng(0).uniform(100, 900, (100, 2))
+    ds = xr.Dataset({"ghi": (("time", "station"), vals, {"units": "W m-2"})},
+                    coords={"time": t, "station": ["s1", "s2"]})
+    uri = str(tmp_path / "arch.zarr")
+    Archive(uri, "a").write_sensors("melpitz", "pyranometers", ds)
+    cfg = _cfg({"kind": "archive", "uri": uri, "site": "melpitz", "network": "pyranometers",
                 "start": "2013-09-08T09:15:10Z", "end": "2013-09-08T09:15:59Z"})
     x = read_sensors(cfg)
     assert x.shape == (50, 2)
-    np.testing.assert_allclose(x.values, ds["ghi"].values[10:60])
+    np.testing.assert_allclose(x.values, vals[10:60])
     with pytest.raises(BadInputError, match="no variable"):
-        read_sensors(_cfg({"kind": "archive", "uri": str(uri), "site": "melpitz",
-                           "variable_name": "dni"}))
-    with pytest.raises(BadInputError, match="sensor table"):
-        read_sensors(_cfg({"kind": "archive", "uri": str(uri), "site": "other"}))
+        read_sensors(_cfg({"kind": "archive", "uri": uri, "site": "melpitz",
+                           "network": "pyranometers", "variable_name": "dni"}))
+    with pytest.raises(BadInputError, match="no such sensor table"):
+        read_sensors(_cfg({"kind": "archive", "uri": uri, "site": "melpitz",
+                           "network": "other"}))
+    with pytest.raises(BadInputError, match="cannot open"):
+        read_sensors(_cfg({"kind": "archive", "uri": str(tmp_path / "none.zarr"),
+                           "site": "melpitz", "network": "pyranometers"}))
+
+
+def test_pv_plant_window_selection(shared_data):
+    path = shared_data / "irradiance/pv-plant/sample_plant_1.h5"
+    x = read_sensors(_cfg({"kind": "sensor_file", "path": str(path), "format": "pv-plant",
+                           "windows": ["a", "data_c"]}))
+    assert x.shape == (2 * 361, 221) and x.name == "current"
 
 
 def test_relative_paths_resolve_from_the_config_folder(tmp_path, shared_data):
