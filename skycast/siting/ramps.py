@@ -139,14 +139,15 @@ def _select_desc(S, W, L, d_lo, d_hi, amax, nb):  # pragma: no cover - compiled
     J = S.shape[1]
     out_lo = np.empty(P)
     out_hi = np.empty(P)
-    inv = 1.0 / amax
+    scale = nb / amax
     for p in prange(P):
         hist = np.zeros(nb, np.int64)
+        w = W[p]
         for i in range(L):
             s = 0.0
             for j in range(J):
-                s += W[p, j] * S[i, j]
-            b = int(np.sqrt(abs(s) * inv) * nb)
+                s += w[j] * S[i, j]
+            b = int(abs(s) * scale)
             if b >= nb:
                 b = nb - 1
             hist[b] += 1
@@ -170,9 +171,9 @@ def _select_desc(S, W, L, d_lo, d_hi, amax, nb):  # pragma: no cover - compiled
         for i in range(L):
             s = 0.0
             for j in range(J):
-                s += W[p, j] * S[i, j]
+                s += w[j] * S[i, j]
             a = abs(s)
-            b = int(np.sqrt(a * inv) * nb)
+            b = int(a * scale)
             if b >= nb:
                 b = nb - 1
             if b >= b_lo and b <= b_hi:
@@ -232,7 +233,7 @@ class AggregateRamps:
     Memory is about ``len(caps) * n_ramps * (n_sites + 2) * itemsize`` for the sorted copies
     and their bounds.
     The inner selection is a compiled (numba, parallel over candidates) two-pass histogram
-    select: pass one bins ``|sum_j w_j r_ij|`` on a square-root scale of ``[0, max M]``, pass
+    select: pass one bins ``|sum_j w_j r_ij|`` in 16 384 equal bins of ``[0, max M]``, pass
     two gathers the bins holding the two wanted order statistics and sorts only those, so the
     values returned are order statistics of the data, not bin edges. The prefix reached for a
     percentile is remembered and reused as the first guess on the next call (a genetic
@@ -337,7 +338,7 @@ class AggregateRamps:
             todo = ids
             while todo.size:
                 v_lo, v_hi = _select_desc(lv["sorted"], np.ascontiguousarray(w[todo]), prefix,
-                                          d_lo, d_hi, lv["bound_desc"][0], 4096)
+                                          d_lo, d_hi, lv["bound_desc"][0], 16384)
                 need = self._count_at_least(v_lo, lev)
                 done = need <= prefix
                 out[todo[done]] = v_lo[done] + frac * (v_hi[done] - v_lo[done])
