@@ -27,7 +27,7 @@ def demo(
 ) -> None:
     """Run every pipeline stage that exists on the embedded defaults and print a report."""
     from flows.cli_ingest import info
-    from flows.demo import DEMO_SITE, default_data_dir, run_demo
+    from flows.demo import DEMO_DATE, DEMO_SITE, default_data_dir, run_demo
     from tasks.report import preview_panel, station_ghi_figure, write_report
     from tasks.twin import SENSOR_NETWORK
 
@@ -54,7 +54,8 @@ def demo(
                                                 indent=2, default=str))
     figures = [f for f in (
         preview_panel(archive, str(out / "previews.png")),
-        station_ghi_figure(archive, DEMO_SITE, SENSOR_NETWORK, str(out / "twin_ghi.png")),
+        station_ghi_figure(archive, DEMO_SITE, SENSOR_NETWORK, str(out / "twin_ghi.png"),
+                           start=DEMO_DATE, end=f"{DEMO_DATE}T23:59:59"),
         station_ghi_figure(archive, "melpitz", "hope-melpitz", str(out / "hope_melpitz_ghi.png")),
     ) if f]
     report = write_report(archive, str(out), stages, figures, elapsed)

@@ -106,13 +106,16 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
     for cam in sc.cameras:
         t0 = time.perf_counter()
         name = f"calibrate/{cam.id}"
+        if cam.kind == "tsi":
+            stages[name] = {"skipped": "the shadowband always covers the sun, so there is no "
+                            "sun track to fit (sun-based calibration needs the sun in view)"}
+            continue
         try:
-            res = calib(archive, sc.site.id, cal_day, cal_day, instrument=cam.id,
-                        kind="tsi" if cam.kind == "tsi" else "hdr")
+            res = calib(archive, sc.site.id, cal_day, cal_day, instrument=cam.id, kind="hdr")
             stages[name] = {**calibration_vs_truth(archive, sc.site.id, cam.id),
                             "model_stage": res.get("stage"),
                             "seconds": round(time.perf_counter() - t0, 1)}
-        except SkycastError as exc:  # e.g. too few sun detections behind a shadowband
+        except SkycastError as exc:  # e.g. too few sun detections on a cloudy day
             stages[name] = {"skipped": str(exc)}
     return stages
 

@@ -519,6 +519,9 @@ class Archive:
             raise BadInputError(f"{network}", f"sensor dataset dims {dict(ds.sizes)} lack "
                                 "(time, station)")
         ds = ds.copy()
+        # any datetime64 resolution (pandas 3 defaults to microseconds) -> UTC nanoseconds
+        ds = ds.assign_coords(time=("time", from_ns(to_ns(ds["time"].values)),
+                                    dict(ds["time"].attrs)))
         notes = list(ds.attrs.pop("quarantine", []) or [])
         path = f"{site}/sensors/{network}"
         sources = list(ds.attrs.get("source_files", []))

@@ -90,8 +90,9 @@ def preview_panel(archive: str, out_png: str) -> str | None:
 
 
 def station_ghi_figure(archive: str, site: str, network: str, out_png: str,
-                       *, variable: str = "ghi") -> str | None:
-    """Time series of one variable for every station of a network."""
+                       *, variable: str = "ghi", start: str | None = None,
+                       end: str | None = None) -> str | None:
+    """Time series of one variable for every station of a network (optionally a UTC window)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -105,7 +106,9 @@ def station_ghi_figure(archive: str, site: str, network: str, out_png: str,
     ds = arc.sensors(site, network)
     if variable not in ds:
         return None
-    da = ds[variable].load()
+    da = ds[variable].sel(time=slice(start, end)).load()
+    if da.sizes["time"] == 0:
+        return None
     fig, ax = plt.subplots(figsize=(10, 4))
     for st in da["station"].values:
         ax.plot(da["time"].values, da.sel(station=st).values, lw=0.8, label=str(st))

@@ -218,3 +218,22 @@ def test_crash_between_data_and_ledger(url, monkeypatch):
     assert a.images(SITE.id, "cam1").sizes["time"] == 0
     a.write_image(SITE.id, "cam1", T[1], _img(2))
     np.testing.assert_array_equal(a.images(SITE.id, "cam1").image.values[:, 0, 0, 0], [2])
+
+
+def test_sensor_times_of_any_datetime64_resolution_round_trip():
+    """pandas 3 date ranges are datetime64[us]; they must not be stored as NaT."""
+    import numpy as np
+    import pandas as pd
+    import xarray as xr
+
+    from storage.archive import Archive
+
+    arc = Archive("memory://sensor-us.zarr", "a")
+    arc.ensure_site("s")
+    t = pd.date_range("2020-01-01", periods=3, freq="1s").as_unit("us")
+    ds = xr.Dataset({"ghi": (("time", "station"), np.ones((3, 1)), {"units": "W m-2"})},
+                    coords={"time": t.values, "station": ["a"]})
+    arc.write_sensors("s", "n", ds)
+    got = arc.sensors("s", "n")["time"].values
+    assert got.dtype == np.dtype("datetime64[ns]")
+    assert (got == t.as_unit("ns").values).all()
