@@ -46,7 +46,7 @@ layers:
     base_height_m: 1400
     cover_fraction: 0.35
     optical_depth: 14
-    texture_scale_m: 1800
+    texture_scale_m: 8000   # spectral break wavelength; 1800 m gave station-GHI autocorrelation 0.25 at 30 s, 8000 m gives 0.5-0.65 (real HOPE-Melpitz cumulus: 0.8)
     velocity_ms: [6.0, 3.0]
     evolution_timescale_s: 1200
     grid_spacing_m: 25
@@ -56,7 +56,7 @@ layers:
     base_height_m: 7000
     cover_fraction: 0.2
     optical_depth: 1.5
-    texture_scale_m: 6000
+    texture_scale_m: 20000
     velocity_ms: [14.0, 4.0]
     evolution_timescale_s: 3600
     grid_spacing_m: 80
