@@ -153,7 +153,7 @@ def write_front_csv(front, sites: list[str], path: str | os.PathLike) -> Path:
 def write_study_outputs(result, out_dir: str | os.PathLike) -> dict[str, Path]:
     """Write every table, figure and the HTML report of a study into ``out_dir``.
 
-    Files: ``pareto_p<q>.csv`` per percentile (the command-line contract), ``pareto_p<a>_p<b>.csv``
+    Files: ``pareto_p<q>.csv`` per percentile (the command-line contract), ``pareto2_p<a>_p<b>.csv``
     per two-percentile run, ``min_front.csv``, ``scenarios.csv`` (tables A.3-A.4),
     ``ramp_ratio.csv`` (eq. A.4), ``ramp_pdf.csv`` (figure A.7), ``grid_check.csv`` (when run),
     ``summary.json``, ``siting_fronts.png`` (figure A.5), ``siting_ramp_ratio.png`` (A.6),
@@ -168,7 +168,7 @@ def write_study_outputs(result, out_dir: str | os.PathLike) -> dict[str, Path]:
     for q, f in result.fronts.items():
         files[pareto_filename(q)] = write_front_csv(f, result.sites, out / pareto_filename(q))
     for (a, b), f in result.fronts_two.items():
-        name = f"pareto_p{a:g}_p{b:g}.csv"
+        name = f"pareto2_p{a:g}_p{b:g}.csv"
         files[name] = write_front_csv(f, result.sites, out / name)
     files["min_front.csv"] = write_front_csv(result.min_front, result.sites, out / "min_front.csv")
     pd.DataFrame(result.scenario_rows).to_csv(out / "scenarios.csv", index=False,

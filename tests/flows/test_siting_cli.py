@@ -28,6 +28,9 @@ def test_siting_command_writes_the_contract_files(tmp_path, shared_data, configs
     assert {"scenarios.csv", "ramp_ratio.csv", "report.html", "siting_fronts.png",
             "siting_ramp_ratio.png", "siting_ramp_pdf.png", "summary.json"} <= names
     sites = ["p67", "p73", "p48", "p96"]
+    for f in out.glob("pareto_p*.csv"):  # every file the contract's glob matches has its columns
+        assert list(pd.read_csv(f, nrows=1).columns) == (
+            ["energy_kwh", "ramp_kw_per_s"] + [f"w_{s}" for s in sites]), f.name
     df = pd.read_csv(out / "pareto_p99.99.csv")
     assert list(df.columns) == ["energy_kwh", "ramp_kw_per_s"] + [f"w_{s}" for s in sites]
     assert len(df) >= 2
