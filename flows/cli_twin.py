@@ -41,9 +41,16 @@ def generate(
     try:
         path = scene_path_checked(scene)
         if engine == "local":
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
             from flows.twin import run_twin_generate_local
 
-            res = run_twin_generate_local(path, out, start, days, overwrite=overwrite)
+            with Progress("[progress.description]{task.description}", BarColumn(),
+                          MofNCompleteColumn(), TimeElapsedColumn()) as bar:
+                job = bar.add_task("rendering blocks", total=None)
+                res = run_twin_generate_local(
+                    path, out, start, days, overwrite=overwrite,
+                    on_block=lambda done, total: bar.update(job, completed=done, total=total))
         elif engine == "prefect":
             from flows.twin import run_twin_generate
 

@@ -17,14 +17,21 @@ __all__ = ["twin_generate", "run_twin_generate", "run_twin_generate_local"]
 
 
 def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1, *,
-                            overwrite: bool = False, block_size: int = 20) -> dict:
-    """The same work as the flow, in this process, without Prefect or Dask (for debugging)."""
+                            overwrite: bool = False, block_size: int = 20,
+                            on_block=None) -> dict:
+    """The same work as the flow, in this process, without Prefect or Dask (for debugging).
+
+    ``on_block(done, total)``, if given, is called after each rendered block (progress bars).
+    """
     from tasks.twin import plan_twin, render_block, write_twin_sensors
 
     t0 = time.perf_counter()
     plan = plan_twin(archive_url, scene_path, start, days, block_size=block_size)
-    n = sum(render_block(archive_url, scene_path, b["times"], overwrite=overwrite)["written"]
-            for b in plan["blocks"])
+    n = 0
+    for i, b in enumerate(plan["blocks"]):
+        n += render_block(archive_url, scene_path, b["times"], overwrite=overwrite)["written"]
+        if on_block is not None:
+            on_block(i + 1, len(plan["blocks"]))
     sens = write_twin_sensors(archive_url, scene_path, start, days)
     return {"times": plan["n_times"], "images_written": n, "blocks": len(plan["blocks"]),
             "sensor_times": sens["times"], "seconds": round(time.perf_counter() - t0, 1)}
