@@ -88,6 +88,7 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
     import pandas as pd
 
     from skycast.errors import SkycastError
+    from skycast.twin.scene import TwinScene
     from storage.configs import load_config
     from tasks.report import calibration_vs_truth
 
@@ -101,7 +102,7 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
     t0 = time.perf_counter()
     stages["twin"] = twin(scene, archive, date, 1)
     stages["twin"]["seconds"] = round(time.perf_counter() - t0, 1)
-    sc = load_config(scene, _scene_model())
+    sc = load_config(scene, TwinScene)
     calib = calibrate_site_flow.with_options(task_runner=runner)
     for cam in sc.cameras:
         t0 = time.perf_counter()
@@ -118,12 +119,6 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
         except SkycastError as exc:  # e.g. too few sun detections on a cloudy day
             stages[name] = {"skipped": str(exc)}
     return stages
-
-
-def _scene_model():
-    from skycast.twin.scene import TwinScene
-
-    return TwinScene
 
 
 @flow(name="skycast-demo", log_prints=False)

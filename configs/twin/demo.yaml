@@ -47,7 +47,7 @@ layers:
     base_height_m: 1400
     cover_fraction: 0.35
     optical_depth: 14
-    texture_scale_m: 8000   # spectral break wavelength; 1800 m gave station-GHI autocorrelation 0.25 at 30 s, 8000 m gives 0.5-0.65 (real HOPE-Melpitz cumulus: 0.8)
+    texture_scale_m: 8000   # spectral break wavelength; station-GHI autocorrelation at 30 s: 0.26 with 1800 m, 0.56 with 8000 m, real HOPE-Melpitz 0.80 (python bench/twin_ghi_memory.py)
     velocity_ms: [6.0, 3.0]
     evolution_timescale_s: 1200
     grid_spacing_m: 25
