@@ -127,10 +127,38 @@ class ArchiveRun:
         self._base = None
 
 
+@contextmanager
+def _local_commit_lock(url: str) -> Iterator[None]:
+    """Serialise commits of processes on one host into a local archive (an ``flock``).
+
+    icechunk's local storage has no atomic conditional write, so two commits at the same moment
+    could both move the branch; holding this lock while committing makes the rebase-then-write
+    of each commit atomic against the others (object stores have conditional writes).
+    """
+    from skycast.storage.repository import _local_path, _scheme
+
+    if _scheme(url) != "file":
+        yield
+        return
+    import fcntl
+
+    path = _local_path(url)
+    if not path.is_dir():
+        yield
+        return
+    with open(path / ".skycast-commit.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _commit(session: icechunk.Session, message: str, url: str) -> str:
     """Commit a session, rebasing over commits made meanwhile that touch other chunks."""
     try:
-        return Archive._commit_session(session, message)
+        with _local_commit_lock(url):
+            return Archive._commit_session(session, message)
     except (icechunk.ConflictError, icechunk.RebaseFailedError) as exc:
         raise SkycastError(f"{url}: the archive was changed by another writer in a conflicting "
                            f"way while this one ran ({str(exc).splitlines()[0]}); nothing was "

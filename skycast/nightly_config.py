@@ -1,0 +1,171 @@
+"""The nightly run's configuration (pydantic, ``extra="forbid"``) and the solar-day window.
+
+A nightly config (``configs/nightly/*.yaml``) names the sites, the data sources of each site
+and the options of each stage. It holds no file I/O: read it with
+``skycast.storage.configs.load_config(path, NightlyConfig)``.
+
+Days are the site's local *solar* days, the way the calibration counts them
+(:func:`skycast.camera.solar.solar_day_labels`: the date of UTC + longitude / 15 h), so one
+day's sun track is one unit of work even where it spans two UTC dates.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import pandas as pd
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+from skycast.config import check_id
+
+__all__ = ["STAGES", "NightlyConfig", "NightlySite", "TwinSource", "ImageFolderSource",
+           "SensorFileSource", "StageOptions", "solar_day_window", "solar_days"]
+
+STAGES = ("ingest", "calibrate", "detect", "motion", "height", "forecast", "verify", "report")
+"""The nightly stages in the order they run (the names of the stage packages)."""
+
+SafeId = Annotated[str, AfterValidator(lambda v: check_id(v, "id"))]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class TwinSource(_Strict):
+    """Images and sensors rendered by the synthetic twin for the day (``skycast twin``)."""
+
+    kind: Literal["twin"]
+    scene: str = Field(description="twin scene YAML (absolute, or relative to the configs "
+                                   "folder, e.g. twin/demo.yaml)")
+
+
+class ImageFolderSource(_Strict):
+    """A folder of images (or exposure brackets) of one instrument.
+
+    ``path`` may hold ``{day}`` (the solar day, ``YYYY-MM-DD``): one folder per day.
+    """
+
+    kind: Literal["images"]
+    instrument: str = Field(description="instrument config YAML (absolute, or relative to "
+                                        "the configs folder)")
+    path: str
+    reduce: int = Field(1, ge=1)
+
+
+class SensorFileSource(_Strict):
+    """Sensor files of one network (``path`` may hold ``{day}``; a glob is allowed)."""
+
+    kind: Literal["sensors"]
+    network: SafeId
+    path: str
+    format: str = "auto"
+    network_config: str | None = None
+
+
+Source = Annotated[TwinSource | ImageFolderSource | SensorFileSource,
+                   Field(discriminator="kind")]
+
+
+class IngestOptions(_Strict):
+    skip_bad: bool = Field(True, description="quarantine bad inputs and go on (False: a bad "
+                                             "input stops the site-day)")
+
+
+class CalibrateOptions(_Strict):
+    refresh_days: int = Field(30, ge=1, description="refit when the newest calibration's "
+                                                    "validity start is this many days old")
+    drift_check: bool = Field(True, description="check the stored calibration against the "
+                                                "day's sun detections; refit on drift")
+    kind: Literal["hdr", "jpeg", "tsi"] | None = Field(
+        None, description="sun detector (default: from the instrument kind)")
+
+
+class DetectOptions(_Strict):
+    method: str = "auto"
+    csl_refresh: bool = Field(True, description="add the day's clear images to the clear-sky "
+                                                "library before detecting (seed 4.2.2)")
+
+
+class MotionOptions(_Strict):
+    method: str | None = None
+    height_m: float | None = Field(None, gt=0)
+    block_size: int = Field(30, ge=1)
+
+
+class StageOptions(_Strict):
+    ingest: IngestOptions = IngestOptions()
+    calibrate: CalibrateOptions = CalibrateOptions()
+    detect: DetectOptions = DetectOptions()
+    motion: MotionOptions = MotionOptions()
+
+
+class NightlySite(_Strict):
+    """One site of the nightly run: its id, where its data come from, which instruments."""
+
+    id: SafeId
+    site_config: str | None = Field(None, description="site config YAML (default: the one "
+                                                      "stored in the archive or the twin's)")
+    sources: list[Source] = Field(default_factory=list)
+    instruments: list[SafeId] | None = Field(None, description="instruments to process "
+                                                               "(default: all in the archive)")
+    options: StageOptions = StageOptions()
+
+
+class Schedule(_Strict):
+    cron: str = Field("30 3 * * *", description="cron expression of the deployment")
+    timezone: str = "UTC"
+    lag_days: int = Field(1, ge=0, description="a scheduled run processes the solar day this "
+                                               "many days before today (UTC)")
+
+
+class NightlyConfig(_Strict):
+    """A nightly run: sites, their sources, the stages to run, the schedule."""
+
+    sites: list[NightlySite] = Field(min_length=1)
+    stages: list[Literal[STAGES]] = Field(default_factory=lambda: list(STAGES))  # type: ignore[valid-type]
+    schedule: Schedule = Schedule()
+    lock_stale_s: float = Field(3600.0, gt=0, description="a site-day lock whose heartbeat "
+                                                          "is older than this is taken over")
+
+    @model_validator(mode="after")
+    def _unique(self) -> NightlyConfig:
+        ids = [s.id for s in self.sites]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"site ids repeated: {dup}")
+        if len(set(self.stages)) != len(self.stages):
+            raise ValueError("stages repeated")
+        return self
+
+    def site(self, site_id: str) -> NightlySite:
+        for s in self.sites:
+            if s.id == site_id:
+                return s
+        raise KeyError(f"no site {site_id!r} in the nightly config (sites: "
+                       f"{[s.id for s in self.sites]})")
+
+
+def solar_day_window(day: str, longitude: float) -> tuple[pd.Timestamp, pd.Timestamp]:
+    """UTC window [start, end) of the local solar day ``day`` at ``longitude`` [deg east].
+
+    The inverse of :func:`skycast.camera.solar.solar_day_labels`: a time belongs to solar day
+    ``D`` when ``UTC + longitude / 15 h`` falls on date ``D``.
+
+    Returns
+    -------
+    start, end : pandas.Timestamp
+        UTC, tz-aware; ``end`` is exclusive (24 h after ``start``).
+    """
+    d = pd.Timestamp(day)
+    if d.tzinfo is not None or d != d.normalize():
+        raise ValueError(f"{day!r}: a solar day is a date YYYY-MM-DD")
+    start = (d - pd.to_timedelta(float(longitude) / 15.0, unit="h")).tz_localize("UTC")
+    return start, start + pd.Timedelta(days=1)
+
+
+def solar_days(start: str, end: str) -> list[str]:
+    """The days ``start`` .. ``end`` inclusive, as ``YYYY-MM-DD``."""
+    days = pd.date_range(pd.Timestamp(start), pd.Timestamp(end), freq="D")
+    if len(days) == 0:
+        raise ValueError(f"empty day range {start} .. {end} (end before start)")
+    return [d.strftime("%Y-%m-%d") for d in days]
