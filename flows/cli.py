@@ -58,6 +58,7 @@ import_module("skycast.flows.cli_twin").register(app)  # twin generate
 import_module("skycast.flows.cli_detect").register(app)  # detect, detect-folder, detect-train
 import_module("skycast.flows.cli_motion").register(app)  # motion, motion-folder
 import_module("skycast.flows.cli_migrate").register(app)  # migrate (archive layout 1 -> 2)
+import_module("skycast.flows.cli_nightly").register(app)  # reprocess, nightly run|serve
 
 
 def main() -> None:  # console-script entry point

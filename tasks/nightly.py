@@ -21,9 +21,10 @@ import importlib.util
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pandas as pd
 
@@ -160,7 +161,6 @@ def _ingest_inputs(ctx: _Ctx) -> dict:
 
 
 def _stage_ingest(ctx: _Ctx) -> dict:
-    from skycast.storage.configs import load_config
 
     res: dict[str, Any] = {}
     skip_bad = ctx.site.options.ingest.skip_bad

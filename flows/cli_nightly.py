@@ -1,0 +1,167 @@
+"""``skycast reprocess`` (a backfill over sites and solar days) and ``skycast nightly serve``.
+
+``reprocess --archive A --config C --sites S1,S2 --start D --end D [--stages ingest,detect]``
+runs the nightly stages over every site and solar day in the range (inclusive); stages finished
+by an earlier run with the same inputs, code version and config are skipped (checkpoints in the
+archive). ``nightly serve --archive A --config C`` serves the nightly flow as a Prefect
+deployment on the config's cron schedule (docs/NIGHTLY.md). ``nightly run`` is ``reprocess`` for
+the scheduled day (today minus the schedule's lag).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from skycast.flows.cli_common import (
+    Engine,
+    EngineOption,
+    JsonOption,
+    check_archive_url,
+    check_date,
+    check_safe_id,
+    emit_json,
+    flow_failures,
+    stdout_console,
+    usage_error,
+)
+
+ArchiveOpt = Annotated[str, typer.Option("--archive", help="Archive path or URL (s3://, gs://)")]
+ConfigOpt = Annotated[str, typer.Option("--config", help="Nightly config YAML "
+                                        "(configs/nightly/*.yaml)")]
+SitesOpt = Annotated[str | None, typer.Option("--sites", help="Comma-separated site ids "
+                                              "(default: every site of the config)")]
+StagesOpt = Annotated[str | None, typer.Option(
+    "--stages", help="Comma-separated stages: ingest, calibrate, detect, motion, height, "
+    "forecast, verify, report (default: the config's)")]
+DaskOpt = Annotated[str | None, typer.Option(
+    "--dask-address", help="Existing Dask scheduler, tcp://host:8786 (prefect engine)")]
+ConfigsDirOpt = Annotated[str | None, typer.Option(
+    "--configs", help="Folder relative config paths are read from (default: packaged)")]
+
+
+def _list(value: str | None) -> list[str] | None:
+    if value is None:
+        return None
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    return items or None
+
+
+def _stages(value: str | None) -> list[str] | None:
+    from skycast.nightly_config import STAGES
+
+    items = _list(value)
+    if items is None:
+        return None
+    bad = [s for s in items if s not in STAGES]
+    if bad:
+        raise usage_error("--stages", f"unknown stage(s) {bad}; stages: {', '.join(STAGES)}")
+    return items
+
+
+def _sites(value: str | None) -> list[str] | None:
+    items = _list(value)
+    for s in items or []:
+        check_safe_id(s, "--sites")
+    return items
+
+
+def _run(archive: str, config: str, start: str | None, end: str | None, sites, stages,
+         engine: Engine, dask_address: str | None, workers: int | None, configs: str | None,
+         as_json: bool) -> None:
+    check_archive_url(archive)
+    if engine is Engine.local and (dask_address or workers):
+        raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
+    if engine is Engine.prefect:
+        from skycast.flows.nightly import run_nightly
+
+        with flow_failures("the nightly flow", "run again with -v for details; finished "
+                           "stages are kept and the rerun resumes"):
+            out = run_nightly(archive, config, start, end, sites=sites, stages=stages,
+                              configs_dir=configs, dask_address=dask_address,
+                              n_workers=workers)
+    else:
+        from skycast.flows.nightly import run_nightly_local
+
+        out = run_nightly_local(archive, config, start, end, sites=sites, stages=stages,
+                                configs_dir=configs)
+        out.pop("report", None)
+    if as_json:
+        emit_json(out)
+        return
+    con = stdout_console()
+    for sd in out["site_days"]:
+        st = ", ".join(f"{k} {v}" for k, v in sd["stages"].items())
+        con.print(f"{sd['site']} {sd['day']}: {st}", highlight=False)
+
+
+def reprocess(
+    archive: ArchiveOpt,
+    config: ConfigOpt,
+    start: Annotated[str, typer.Option("--start", help="First solar day YYYY-MM-DD")],
+    end: Annotated[str, typer.Option("--end", help="Last solar day YYYY-MM-DD (inclusive)")],
+    sites: SitesOpt = None,
+    stages: StagesOpt = None,
+    engine: EngineOption = Engine.local,
+    dask_address: DaskOpt = None,
+    workers: Annotated[int | None, typer.Option("--workers", help="Local Dask workers "
+                                                "(prefect engine)")] = None,
+    configs: ConfigsDirOpt = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Run the nightly stages over sites and solar days START..END; resumes finished work."""
+    start = check_date(start, "--start")
+    end = check_date(end, "--end")
+    if end < start:
+        raise usage_error("--end", f"{end} is before --start {start}")
+    _run(archive, config, start, end, _sites(sites), _stages(stages), engine, dask_address,
+         workers, configs, as_json)
+
+
+nightly_app = typer.Typer(help="The nightly run: serve it on a schedule, or run it once.",
+                          no_args_is_help=True)
+
+
+@nightly_app.command("run")
+def nightly_run(
+    archive: ArchiveOpt,
+    config: ConfigOpt,
+    sites: SitesOpt = None,
+    stages: StagesOpt = None,
+    engine: EngineOption = Engine.prefect,
+    dask_address: DaskOpt = None,
+    workers: Annotated[int | None, typer.Option("--workers")] = None,
+    configs: ConfigsDirOpt = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Run the nightly flow once for the scheduled solar day (today UTC minus lag_days)."""
+    _run(archive, config, None, None, _sites(sites), _stages(stages), engine, dask_address,
+         workers, configs, as_json)
+
+
+@nightly_app.command("serve")
+def nightly_serve_cmd(
+    archive: ArchiveOpt,
+    config: ConfigOpt,
+    sites: SitesOpt = None,
+    stages: StagesOpt = None,
+    dask_address: DaskOpt = None,
+    configs: ConfigsDirOpt = None,
+    name: Annotated[str, typer.Option("--name", help="Deployment name")] = "skycast-nightly",
+) -> None:
+    """Serve the nightly flow as a Prefect deployment on the config's cron schedule."""
+    from skycast.flows.nightly import nightly_serve
+    from skycast.nightly_config import NightlyConfig
+    from skycast.storage.configs import load_config
+
+    check_archive_url(archive)
+    load_config(config, NightlyConfig)  # a bad config fails here, in one line
+    nightly_serve(archive, config, name=name, sites=_sites(sites), stages=_stages(stages),
+                  configs_dir=configs, dask_address=dask_address)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``reprocess`` and ``nightly run|serve`` to the ``skycast`` application."""
+    app.command("reprocess")(reprocess)
+    app.add_typer(nightly_app, name="nightly")
