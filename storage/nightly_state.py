@@ -26,7 +26,7 @@ import pandas as pd
 from skycast.errors import SkycastError
 
 __all__ = ["SiteDayLockedError", "new_owner", "read_state", "acquire_lock", "heartbeat",
-           "release_lock", "record_checkpoint", "checkpoints", "state_path"]
+           "release_lock", "record_checkpoint", "checkpoints", "state_path", "content_digest"]
 
 
 class SiteDayLockedError(SkycastError):
@@ -104,20 +104,26 @@ def acquire_lock(arc, site: str, day: str, owner: dict, *, stale_s: float = 3600
         same moment (the conflicting commit is refused).
     """
     path = state_path(site, day)
-    cur = read_state(arc, site, day)["lock"]
     takeover = None
-    if cur and cur.get("owner") != owner["owner"]:
-        takeover = _stale(cur, stale_s)
-        if takeover is None:
-            age = (_now() - pd.Timestamp(cur["heartbeat"])).total_seconds()
-            raise SiteDayLockedError(
-                f"{arc.url}: site {site} day {day} is being processed by another nightly run "
-                f"(owner {cur['owner']}, heartbeat {age:.0f} s ago); wait for it to finish, or "
-                f"the lock is taken over {stale_s:.0f} s after its last heartbeat")
-    now = _now().isoformat()
-    lock = {**owner, "acquired": now, "heartbeat": now}
     try:
-        _write(arc, site, day, f"nightly lock {path}", lock=json.dumps(lock))
+        # read and write in one transaction: a run that takes the lock between this read and
+        # the commit changes the same node, and the commit is refused (icechunk conflict)
+        with arc.transaction(f"nightly lock {path}"):
+            cur = read_state(arc, site, day)["lock"]
+            if cur and cur.get("owner") != owner["owner"]:
+                takeover = _stale(cur, stale_s)
+                if takeover is None:
+                    age = (_now() - pd.Timestamp(cur["heartbeat"])).total_seconds()
+                    raise SiteDayLockedError(
+                        f"{arc.url}: site {site} day {day} is being processed by another "
+                        f"nightly run (owner {cur['owner']}, heartbeat {age:.0f} s ago); wait "
+                        f"for it to finish, or the lock is taken over {stale_s:.0f} s after "
+                        "its last heartbeat")
+            now = _now().isoformat()
+            lock = {**owner, "acquired": now, "heartbeat": now}
+            arc._wroot.require_group(path).attrs.update({"lock": json.dumps(lock)})
+    except SiteDayLockedError:
+        raise
     except SkycastError as exc:
         if "another writer" not in str(exc):
             raise
@@ -157,3 +163,58 @@ def release_lock(arc, site: str, day: str, owner: dict) -> None:
     lock = read_state(arc, site, day)["lock"]
     if lock and lock.get("owner") == owner["owner"]:
         _write(arc, site, day, f"nightly unlock {state_path(site, day)}", lock="")
+
+
+_VOLATILE = ("written", "recorded", "created", "finished", "acquired", "heartbeat", "seconds")
+
+
+def _scrub(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _scrub(v) for k, v in sorted(obj.items()) if k not in _VOLATILE}
+    if isinstance(obj, list):
+        return [_scrub(v) for v in obj]
+    if isinstance(obj, str) and obj[:1] in "{[":
+        try:
+            return _scrub(json.loads(obj))
+        except ValueError:
+            return obj
+    return obj
+
+
+def content_digest(arc, site: str) -> dict[str, str]:
+    """sha256 of every array and group's attributes under ``/<site>`` (path -> digest).
+
+    What two runs must agree on bit for bit: the stored values of every array, and attributes
+    and JSON text with the wall-clock fields (``written``, ``recorded``, ``created``,
+    ``finished``, ...) removed. Ledger arrays hold finishing times and the ``nightly`` group the
+    run's own state: both are left out.
+    """
+    import hashlib
+
+    import numpy as np
+    import zarr
+
+    out: dict[str, str] = {}
+
+    def walk(g: zarr.Group, path: str) -> None:
+        out[path + "/.attrs"] = hashlib.sha256(json.dumps(_scrub(dict(g.attrs)), sort_keys=True,
+                                                          default=str).encode()).hexdigest()
+        for name, a in sorted(g.arrays()):
+            if name == "ledger":
+                continue
+            v = a[...]
+            h = hashlib.sha256(str((a.dtype, a.shape)).encode())
+            if v.dtype.kind in "OUT":
+                h.update(json.dumps([_scrub(x) for x in np.asarray(v).ravel().tolist()],
+                                    default=str).encode())
+            else:
+                h.update(np.ascontiguousarray(v).tobytes())
+            h.update(json.dumps(_scrub(dict(a.attrs)), sort_keys=True, default=str).encode())
+            out[f"{path}/{name}"] = h.hexdigest()
+        for name, sub in sorted(g.groups()):
+            if path == site and name == "nightly":
+                continue
+            walk(sub, f"{path}/{name}")
+
+    walk(arc._group(site), site)
+    return out

@@ -37,6 +37,7 @@ from skycast.nightly_config import (
     NightlyConfig,
     NightlySite,
     SensorFileSource,
+    StageOptions,
     TwinSource,
     solar_day_window,
 )
@@ -444,7 +445,9 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     takeover = state.acquire_lock(arc, site, day, owner, stale_s=cfg.lock_stale_s)
     if takeover:
         log.warning("site %s day %s: took over a stale lock (%s)", site, day, takeover)
-    chash = config_hash(scfg)
+    # the site's part of the config; each stage's own options are in its inputs, so changing
+    # one stage's options reruns that stage and those after it, not the ones before
+    chash = config_hash(scfg.model_copy(update={"options": StageOptions()}))
     prev_key = ""
     try:
         for stage in want:

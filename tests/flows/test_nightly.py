@@ -1,0 +1,166 @@
+"""The nightly run: config, solar days, checkpoints and resume, the site-day lock, the CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from skycast.camera.solar import solar_day_labels
+from skycast.errors import ConfigError
+from skycast.flows.cli import app
+from skycast.flows.nightly import run_nightly_local
+from skycast.nightly_config import NightlyConfig, solar_day_window
+from skycast.storage import nightly_state as state
+from skycast.storage.archive import Archive
+from skycast.storage.configs import default_configs_dir, load_config
+from skycast.tasks import nightly as tn
+from tests.flows.nightly_helpers import DAY, SITE, write_config
+
+
+def test_config_model_refuses_unknown_keys_and_unsafe_ids(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("sites: [{id: a, sources: [], colour: red}]\n")
+    with pytest.raises(ConfigError, match="colour"):
+        load_config(p, NightlyConfig)
+    p.write_text("- a\n- b\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(p, NightlyConfig)
+    p.write_text("sites: [{id: ../etc}]\n")
+    with pytest.raises(ConfigError, match="id"):
+        load_config(p, NightlyConfig)
+    p.write_text("sites: [{id: a}]\nstages: [ingest, warp]\n")
+    with pytest.raises(ConfigError, match="stages"):
+        load_config(p, NightlyConfig)
+    cfg = load_config(default_configs_dir() / "nightly" / "example.yaml", NightlyConfig)
+    assert cfg.stages[0] == "ingest" and cfg.stages[-1] == "report"
+
+
+@pytest.mark.parametrize("lon", [-117.23, 0.0, 103.68, 179.0])
+def test_solar_day_window_is_the_inverse_of_the_calibration_labels(lon):
+    s, e = solar_day_window("2024-05-01", lon)
+    assert (e - s) == pd.Timedelta(days=1)
+    inside = pd.DatetimeIndex([s, s + pd.Timedelta(hours=12), e - pd.Timedelta(seconds=1)])
+    assert set(solar_day_labels(inside, lon)) == {"2024-05-01"}
+    outside = pd.DatetimeIndex([s - pd.Timedelta(seconds=1), e])
+    assert list(solar_day_labels(outside, lon)) == ["2024-04-30", "2024-05-02"]
+
+
+def _digest(url: str) -> dict:
+    return state.content_digest(Archive(url, "r"), SITE)
+
+
+def test_interrupted_run_resumes_and_equals_an_uninterrupted_one(tmp_path, monkeypatch,
+                                                                  caplog):
+    cfg = write_config(tmp_path)
+    ref = str(tmp_path / "ref.zarr")
+    out = run_nightly_local(ref, cfg, DAY, DAY)
+    st = out["site_days"][0]["stages"]
+    assert st["ingest"] == st["detect"] == st["motion"] == st["report"] == "done"
+    assert st["height"] == "not available"  # loudly skipped until the stage exists
+    assert "NOT AVAILABLE" in caplog.text
+    ref_digest = _digest(ref)
+    assert any("cloud_class" in k for k in ref_digest) and any("motion" in k for k in ref_digest)
+
+    url = str(tmp_path / "cut.zarr")
+    real_motion = tn.STAGE_FUNCS["motion"]
+
+    def boom(ctx):
+        raise RuntimeError("injected failure in motion")
+
+    monkeypatch.setitem(tn.STAGE_FUNCS, "motion", boom)
+    with pytest.raises(RuntimeError, match="injected"):
+        run_nightly_local(url, cfg, DAY, DAY)
+    arc = Archive(url, "r")
+    s = state.read_state(arc, SITE, DAY)
+    assert set(s["checkpoints"]) == {"ingest", "calibrate", "detect"}
+    assert s["lock"] is None  # released on the way out
+    cp = s["checkpoints"]["detect"]
+    assert cp["code_version"] and cp["config_hash"] and cp["inputs"]["upstream"]
+    assert not arc._has(f"{SITE}/products/motion/u1")
+
+    calls = []
+    monkeypatch.setitem(tn.STAGE_FUNCS, "motion", lambda ctx: calls.append(1) or real_motion(ctx))
+    monkeypatch.setitem(tn.STAGE_FUNCS, "ingest", lambda ctx: pytest.fail("ingest redone"))
+    out = run_nightly_local(url, cfg, DAY, DAY)
+    st = out["site_days"][0]["stages"]
+    assert st["ingest"] == st["calibrate"] == st["detect"] == "resumed"
+    assert st["motion"] == "done" and calls == [1]
+    assert _digest(url) == ref_digest  # bit for bit, except wall-clock fields
+
+    # a changed stage option changes the key: detect and everything after it run again
+    text = open(cfg).read().replace("sources:", "options: {detect: {csl_refresh: false}}\n"
+                                    "  sources:")
+    open(cfg, "w").write(text)
+    out = run_nightly_local(url, cfg, DAY, DAY, stages=["ingest", "detect"])
+    assert out["site_days"][0]["stages"] == {"ingest": "resumed", "detect": "done"}
+
+
+def test_site_day_lock_refuses_a_second_run_and_takes_over_stale_ones(tmp_path):
+    cfg = write_config(tmp_path, stages=["report"])
+    url = str(tmp_path / "a.zarr")
+    cj = load_config(cfg, NightlyConfig).model_dump_json()
+    arc = Archive(url, "a")
+    other = {**state.new_owner(), "owner": "otherhost:1:abcd", "host": "otherhost"}
+    state.acquire_lock(arc, SITE, DAY, other)
+    with pytest.raises(state.SiteDayLockedError, match="being processed by another nightly "
+                       "run .owner otherhost:1:abcd"):
+        tn.run_site_day(url, cj, SITE, DAY)
+    # stale: its heartbeat is older than lock_stale_s
+    lock = {**other, "acquired": "2020-01-01T00:00:00+00:00",
+            "heartbeat": "2020-01-01T00:00:00+00:00"}
+    Archive(url, "a").update_attrs(state.state_path(SITE, DAY), {"lock": json.dumps(lock)})
+    out = tn.run_site_day(url, cj, SITE, DAY)
+    assert "heartbeat" in out["lock_takeover"] and out["stages"]["report"]["status"] == "done"
+    # same host, owner process gone (a SIGKILLed run): taken over at once
+    dead = {**state.new_owner(), "pid": 2 ** 22 + 12345}
+    state.acquire_lock(Archive(url, "a"), SITE, "2024-05-02", dead)
+    out = tn.run_site_day(url, cj, SITE, "2024-05-02")
+    assert "no longer exists" in out["lock_takeover"]
+    assert state.read_state(Archive(url, "r"), SITE, "2024-05-02")["lock"] is None
+
+
+def test_two_runs_taking_the_lock_at_the_same_moment_one_is_refused(tmp_path, monkeypatch):
+    url = str(tmp_path / "a.zarr")
+    Archive(url, "a").ensure_site(SITE)
+    oa, ob = state.new_owner(), {**state.new_owner(), "owner": "x:2:y"}
+    real_now = state._now
+    calls = []
+
+    def racing_now():
+        # run b takes the lock after run a has read "no lock" and before a commits
+        if not calls:
+            calls.append(1)
+            monkeypatch.setattr(state, "_now", real_now)
+            state.acquire_lock(Archive(url, "a"), SITE, DAY, ob)
+        return real_now()
+
+    monkeypatch.setattr(state, "_now", racing_now)
+    with pytest.raises(state.SiteDayLockedError, match="same moment"):
+        state.acquire_lock(Archive(url, "a"), SITE, DAY, oa)
+    assert calls == [1]
+    assert state.read_state(Archive(url, "r"), SITE, DAY)["lock"]["owner"] == "x:2:y"
+
+
+def test_reprocess_cli_usage_errors_and_json(tmp_path):
+    cfg = write_config(tmp_path, stages=["report"])
+    url = str(tmp_path / "a.zarr")
+    r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
+                                 "2024-05-02", "--end", "2024-05-01"])
+    assert r.exit_code == 2 and "before" in r.output
+    r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
+                                 DAY, "--end", DAY, "--stages", "ingest,warp"])
+    assert r.exit_code == 2 and "warp" in r.output
+    r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
+                                 DAY, "--end", DAY, "--sites", "nope"])
+    assert r.exit_code == 1 and "not in the nightly config" in r.output
+    r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
+                                 DAY, "--end", "2024-05-02", "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert [(d["day"], d["stages"]) for d in out["site_days"]] == [
+        ("2024-05-01", {"report": "done"}), ("2024-05-02", {"report": "done"})]
+    assert os.path.isdir(url)
