@@ -77,30 +77,30 @@ def write_twin_archive(url: str, *, times=("2024-05-01T18:30:00Z", "2024-05-01T1
 
     scene = stereo_scene(baseline_m, [layer(height_m, "cumulus")], size_px=SIZE)
     arc = Archive(url, "a")
-    arc.ensure_site(scene.site)
-    site = scene.site.id
-    tt = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
-    classes = {c.id: [] for c in scene.cameras}
-    frames = {}
-    for t in tt:
-        f1, f2 = render_pair(scene, time=t.isoformat())
-        frames[t] = (f1, f2)
-    for k, cam in enumerate(scene.cameras):
-        arc.ensure_image_cube(site, instrument_config(scene, cam), tt.tz_localize(None),
-                              height=SIZE, width=SIZE)
+    with arc.transaction("stereo test archive"):
+        arc.ensure_site(scene.site)
+        site = scene.site.id
+        tt = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+        classes = {c.id: [] for c in scene.cameras}
+        frames = {}
         for t in tt:
-            fr = frames[t][k]
-            codes, scale = to_uint16(np.nan_to_num(fr.radiance))
-            arc.write_image(site, cam.id, t.tz_localize(None), codes, scale_factor=scale)
-            classes[cam.id].append(fr.cloud_class)
-        model = frames[tt[0]][k].camera.model
-        store_calibration(arc, site, cam.id, model, valid_from=tt[0].normalize(),
-                          metrics={"rmse_px": 0.0}, source="true model")
-        ds = xr.Dataset({"cloud_class": (("time", "y", "x"), np.stack(classes[cam.id]))},
-                        coords={"time": ("time", tt.tz_localize(None).to_numpy("datetime64[ns]"),
-                                         {"timezone": "UTC"})})
-        arc.write_product(site, f"truth_cloud_class/{cam.id}", ds)
-    arc.consolidate()
+            f1, f2 = render_pair(scene, time=t.isoformat())
+            frames[t] = (f1, f2)
+        for k, cam in enumerate(scene.cameras):
+            arc.ensure_image_cube(site, instrument_config(scene, cam), tt.tz_localize(None),
+                                  height=SIZE, width=SIZE)
+            for t in tt:
+                fr = frames[t][k]
+                codes, scale = to_uint16(np.nan_to_num(fr.radiance))
+                arc.write_image(site, cam.id, t.tz_localize(None), codes, scale_factor=scale)
+                classes[cam.id].append(fr.cloud_class)
+            model = frames[tt[0]][k].camera.model
+            store_calibration(arc, site, cam.id, model, valid_from=tt[0].normalize(),
+                              metrics={"rmse_px": 0.0}, source="true model")
+            ds = xr.Dataset({"cloud_class": (("time", "y", "x"), np.stack(classes[cam.id]))},
+                            coords={"time": ("time", tt.tz_localize(None).to_numpy("datetime64[ns]"),
+                                             {"timezone": "UTC"})})
+            arc.write_product(site, f"truth_cloud_class/{cam.id}", ds)
     pair = {"id": "twin-archive", "site": site, "archive": url, "height_range_m": [300, 8000],
             "time_tolerance_s": 1,
             "cloud_mask": {"source": "product", "name": "truth_cloud_class/{camera}"},
