@@ -1600,6 +1600,98 @@ def _(tmp):
     return _siting(tmp, path="missing.h5")
 
 
+# -- evaluation tables (evaluate-table) ------------------------------------------------------------
+
+EVAL_HEADER = "time_utc,horizon_s,forecast,observed,reference\n"
+EVAL_ROWS = ["2024-06-01T12:00:00Z,300,500,510,505", "2024-06-01T12:00:30Z,300,520,515,530",
+             "2024-06-01T12:01:00Z,300,540,530,520"]
+
+
+def _eval(tmp: Path, rows: list[str], header: str = EVAL_HEADER) -> list[str]:
+    (tmp / "table.csv").write_text(header + "".join(r + "\n" for r in rows))
+    return ["evaluate-table", str(tmp / "table.csv"), "--json"]
+
+
+@case("eval-duplicate", "evaluation", "two rows with the same time and horizon", "error",
+      "lines 2 and 5 have the same time_utc 2024-06-01T12:00:00Z and horizon_s 300",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS + ["2024-06-01T14:00:00+02:00,300.0,1,2,3"])
+
+
+@case("eval-not-a-number", "evaluation", "a forecast that is not a number", "error",
+      "line 3, column forecast: not a number ('n/a5')", "table.csv")
+def _(tmp):
+    return _eval(tmp, [EVAL_ROWS[0], EVAL_ROWS[1].replace(",520,", ",n/a5,"), EVAL_ROWS[2]])
+
+
+@case("eval-infinite", "evaluation", "an infinite observation", "error",
+      "line 2, column observed: not a finite number ('inf')", "table.csv")
+def _(tmp):
+    return _eval(tmp, [EVAL_ROWS[0].replace(",510,", ",inf,")] + EVAL_ROWS[1:])
+
+
+@case("eval-bad-time", "evaluation", "a time that does not parse", "error",
+      "line 4, column time_utc: unparseable time", "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS[:2] + ["noon,300,540,530,520"])
+
+
+@case("eval-mixed-offsets", "evaluation", "times with and without a UTC offset", "error",
+      "times mix values with and without a UTC offset", "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS[:2] + ["2024-06-01 12:01:00,300,540,530,520"])
+
+
+@case("eval-fractional-horizon", "evaluation", "a horizon of 30.5 s", "error",
+      "line 2, column horizon_s: '30.5' is not a whole number of seconds", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,30.5,500,510,505"])
+
+
+@case("eval-negative-horizon", "evaluation", "a negative horizon", "error",
+      "line 2, column horizon_s: negative horizon '-300'", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,-300,500,510,505"])
+
+
+@case("eval-missing-column", "evaluation", "no reference column", "error",
+      "missing column(s) ['reference']", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,300,500,510"],
+                 header="time_utc,horizon_s,forecast,observed\n")
+
+
+@case("eval-header-only", "evaluation", "a header and no rows", "error", "no data rows",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, [])
+
+
+@case("eval-empty-file", "evaluation", "an empty file", "error", "not a readable CSV file",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, [], header="")
+
+
+@case("eval-all-missing", "evaluation", "every row with a missing value", "error",
+      "no usable rows: all 2 rows have a missing value", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,300,,510,505", "2024-06-01T12:00:30Z,300,1,2,NA"])
+
+
+@case("eval-missing-file", "evaluation", "a table that does not exist", "usage",
+      "evaluation table not found", "none.csv")
+def _(tmp):
+    return ["evaluate-table", str(tmp / "none.csv"), "--json"]
+
+
+@case("eval-empty-horizon", "evaluation", "one horizon whose rows all miss a value (listed "
+      "with n 0 and nulls, named in skipped_horizons)", "ok", "")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS + ["2024-06-01T12:00:00Z,600,,510,505"])
+
+
 # ------------------------------------------------------------------------------------------------
 # running a case
 # ------------------------------------------------------------------------------------------------

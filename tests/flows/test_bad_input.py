@@ -21,7 +21,7 @@ def test_corpus_breadth():
     groups = {c.group for c in CASES}
     assert {"images", "brackets", "sensors-csv", "sensors-midc", "sensors-srml",
             "sensors-surfrad", "sensors-arm", "sensors-hdf5", "configs", "tracks", "cli",
-            "archive", "siting"} <= groups
+            "archive", "siting", "evaluation"} <= groups
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
