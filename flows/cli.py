@@ -60,6 +60,7 @@ import_module("skycast.flows.cli_motion").register(app)  # motion, motion-folder
 import_module("skycast.flows.cli_migrate").register(app)  # migrate (archive layout 1 -> 2)
 import_module("skycast.flows.cli_characterise").register(app)  # characterise ...
 import_module("skycast.flows.cli_stereo").register(app)  # stereo, stereo-days
+import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
 
 
 def main() -> None:  # console-script entry point
