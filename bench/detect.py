@@ -43,7 +43,7 @@ def _camera(size: int):
     from skycast.camera.model import CameraModel
 
     c = (size - 1) / 2.0
-    m = CameraModel.simple(projection="equisolid", image_size=(size, size), center_px=(c, c),
+    m = CameraModel.simple(projection="equisolid", image_size=(size, size), center_xy_px=(c, c),
                            radius_px=0.49 * size)
     zen, az = m.view_directions(size, size)
     ok = np.isfinite(zen) & (zen < 90)

@@ -212,7 +212,7 @@ def _make_store(store: str, n_images: int, opts: dict):
     from skycast.storage.archive import Archive
 
     archive = Archive(store, "w")
-    archive.ensure_site(SiteConfig(id=SITE, latitude=32.88, longitude=-117.23, altitude=120))
+    archive.ensure_site(SiteConfig(id=SITE, latitude=32.88, longitude=-117.23, altitude_m=120))
     inst = InstrumentConfig(
         id=INSTRUMENT, site=SITE, kind="usi", image_size=(SIZE, SIZE), bit_depth=12,
         bayer_pattern="RGGB", exposure_times_s=TIMES_S,

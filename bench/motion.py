@@ -63,7 +63,7 @@ def make_folder(folder: Path, n: int, size_px: int = 640) -> None:
 
     f = synthesize_field(1024, 25.0, 4000.0, seed=5)
     m = CameraModel.simple(projection="equisolid", image_size=(size_px, size_px),
-                           center_px=((size_px - 1) / 2, (size_px - 1) / 2),
+                           center_xy_px=((size_px - 1) / 2, (size_px - 1) / 2),
                            radius_px=0.47 * size_px)
     zen, az = m.view_directions(size_px, size_px)
     e, nn = layer_intersection((0, 0, 0), zen, az, 1500.0, max_zenith_deg=85.0)

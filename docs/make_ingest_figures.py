@@ -54,13 +54,13 @@ def load_bracket(data: Path, cam: str, step: int):
         imgs.append(np.ascontiguousarray(bgr[::step, ::step, ::-1]))
     h, w = imgs[0].shape[:2]
     rr, cc = np.mgrid[0:h, 0:w] * step
-    r0, c0 = cfg.circle_center_px
+    c0, r0 = cfg.circle_center_xy_px
     inside = (rr - r0) ** 2 + (cc - c0) ** 2 < (0.95 * cfg.circle_radius_px) ** 2
     return cfg, imgs, inside
 
 
 def crop_box(cfg, step, shape):
-    r0, c0 = (v / step for v in cfg.circle_center_px)
+    c0, r0 = (v / step for v in cfg.circle_center_xy_px)
     rad = cfg.circle_radius_px / step
     r_a, r_b = int(max(0, r0 - rad)), int(min(shape[0], r0 + rad))
     c_a, c_b = int(max(0, c0 - rad)), int(min(shape[1], c0 + rad))

@@ -41,7 +41,7 @@ from skycast.twin.render import fixed_pattern, prepare_camera, to_image, trace_r
 from skycast.twin.scene import parse_scene  # noqa: E402
 from skycast.twin.world import TwinWorld  # noqa: E402
 
-SITE = {"id": "fig", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "fig", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 CU = {"id": "cu", "base_height_m": 1400, "cover_fraction": 0.4, "optical_depth": 14,
       "texture_scale_m": 1800, "velocity_ms": [6, 3], "grid_size": 1024, "seed": 1}
 CI = {"id": "ci", "base_height_m": 7000, "cover_fraction": 0.3, "optical_depth": 1.5,

@@ -120,6 +120,6 @@ def calibrate_site_flow(archive: str, site: str, start: str, end: str,
     return fit_and_store(archive, site, instrument, records, projection=inst_cfg.projection,
                          image_size=inst_cfg.image_size, mirrored=inst_cfg.mirrored,
                          latitude=site_cfg.latitude, longitude=site_cfg.longitude,
-                         altitude=site_cfg.altitude,
+                         altitude=site_cfg.altitude_m,
                          valid_from=pd.Timestamp(start, tz="UTC").isoformat(),
                          source=f"sun detections {start}..{end}", circle=circle.result())

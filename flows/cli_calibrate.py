@@ -51,7 +51,7 @@ DEFAULT_UNCERTAINTY_OUT = Path("out") / "calibration-uncertainty"
 def run_calibrate_track(track: Path, site: Path, *, projection: str, image_size: tuple[int, int],
                         mirrored: bool = False, select: str = "bic", stages: int = 3,
                         reject_outliers: float | None = 5.0, fov_deg: float = 90.0,
-                        center_px: tuple[float, float] | None = None,
+                        center_xy_px: tuple[float, float] | None = None,
                         radius_px: float | None = None) -> dict:
     """Read the track and site, fit, return the contract's JSON mapping.
 
@@ -69,12 +69,12 @@ def run_calibrate_track(track: Path, site: Path, *, projection: str, image_size:
     site_cfg = load_config(site, "site")
     df = check_sun_track(read_sun_track(track), str(track))
     zen, az = sun_position(df["time_utc"], site_cfg.latitude, site_cfg.longitude,
-                           site_cfg.altitude)
+                           site_cfg.altitude_m)
     try:
         res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
                         projection=projection, image_size=image_size, mirrored=mirrored,
                         select=select, stages=stages, reject_outliers=reject_outliers,
-                        fov_deg=fov_deg, center_px=center_px, radius_px=radius_px)
+                        fov_deg=fov_deg, center_xy_px=center_xy_px, radius_px=radius_px)
     except BadInputError as exc:  # the science names "sun track" or an argument: name the file
         where = str(track) if exc.source == "sun track" else f"{track} ({exc.source})"
         raise BadInputError(where, exc.reason) from None

@@ -56,8 +56,9 @@ def demo(
                f"{'' if data_dir else ' (no real data folder found)'}")
     kw = {"scene": None} if no_twin else {}
     with flow_failures("demo flow", "the archive keeps what finished; rerun to resume"):
-        stages = run_demo(archive, str(data_dir) if data_dir else None, reduce=reduce,
-                          dask_address=dask_address, n_workers=workers, **kw)
+        stages, sections = run_demo(archive, str(data_dir) if data_dir else None,
+                                    reduce=reduce, dask_address=dask_address,
+                                    n_workers=workers, work_dir=str(out), **kw)
     elapsed = time.perf_counter() - t0
     if not as_json:
         table = Table(title="demo stages")
@@ -71,7 +72,8 @@ def demo(
     (out / "stages.json").write_text(json.dumps({"stages": stages, "seconds": elapsed},
                                                 indent=2, default=str))
     t_report = time.perf_counter()
-    files = write_demo_report(archive, str(out), stages, elapsed, series_windows={
+    files = write_demo_report(archive, str(out), stages, elapsed, sections=sections,
+                              series_windows={
         (DEMO_SITE, SENSOR_NETWORK): (DEMO_DATE, f"{DEMO_DATE}T23:59:59")})
     report_s = time.perf_counter() - t_report
     if as_json:

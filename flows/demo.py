@@ -13,7 +13,10 @@ One Prefect flow on Prefect's temporary local server and a local Dask cluster:
    ingested as HDR (camera response recovered from each 8-bit JPEG bracket, seed chapter 2),
    and the real sensor files (HOPE-Melpitz 1 Hz network, PV-plant combiner boxes, MIDC, SRML,
    SURFRAD, ARM SIRS and TSI sky cover) become ``(time, station)`` tables;
-4. the report is written to ``--out`` by ``skycast.tasks.demo_report``: ``report.html`` (one
+4. detection, motion, height (the twin pair and the real WAHRSIS pair), a characterisation of a
+   twin camera's lab and, where installed, forecasts and their verification
+   (:mod:`skycast.flows.demo_stages`);
+5. the report is written to ``--out`` by ``skycast.tasks.demo_report``: ``report.html`` (one
    self-contained page, figures inline) and ``report.md`` with the figures beside it, one section
    each for the stages, calibration against truth, the archive summary, the quarantine, camera
    previews and station time series.
@@ -119,10 +122,14 @@ def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict
 
 @flow(name="skycast-demo", log_prints=False)
 def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int = 4,
-              scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE) -> dict:
-    """Run every stage that exists into ``archive``; return what each stage did.
+              scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE,
+              work_dir: str | None = None, science: bool = True) -> tuple[dict, dict]:
+    """Run every stage that exists into ``archive``; return what each stage did and the
+    report content of the science stages (:func:`skycast.flows.demo_stages.science_stages`).
 
     Parallel subflows map their tasks onto the Dask scheduler at ``dask_address``.
+    ``work_dir`` holds files written beside the archive (the characterisation lab);
+    ``science=False`` stops after ingestion and calibration.
     """
     stages: dict[str, object] = {}
     if scene:
@@ -150,14 +157,25 @@ def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int
             stages[f"sensors/{src.site}/{src.network}"] = {
                 "stations": res[0]["n_station"], "times": res[0]["n_time"],
                 "seconds": round(time.perf_counter() - t0, 1)}
-    return stages
+    sections: dict[str, dict] = {}
+    if science:
+        from skycast.flows.demo_stages import science_stages
+
+        more, sections = science_stages(archive, work_dir or str(Path("out") / "demo"),
+                                        data_dir, dask_address, site=DEMO_SITE,
+                                        twin=bool(scene))
+        stages.update(more)
+    return stages, sections
 
 
 def run_demo(archive: str, data_dir: str | None, *, reduce: int = 4,
              dask_address: str | None = None, n_workers: int | None = None,
-             scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE) -> dict:
-    """Run :func:`demo_flow` on an existing Dask scheduler, or on one local cluster for all stages."""
-    kw = {"reduce": reduce, "scene": scene, "date": date}
+             scene: str | None = str(DEMO_SCENE), date: str = DEMO_DATE,
+             work_dir: str | None = None, science: bool = True) -> tuple[dict, dict]:
+    """Run :func:`demo_flow` on an existing Dask scheduler, or on one local cluster for all
+    stages; returns ``(stages, sections)``."""
+    kw = {"reduce": reduce, "scene": scene, "date": date, "work_dir": work_dir,
+          "science": science}
     if dask_address:
         return demo_flow(archive, data_dir, dask_address, **kw)
     from distributed import LocalCluster

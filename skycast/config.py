@@ -22,6 +22,7 @@ from typing import Annotated, Any, Literal, TypeVar
 import yaml
 from pydantic import (
     AfterValidator,
+    AliasChoices,
     BaseModel,
     ConfigDict,
     Field,
@@ -85,13 +86,16 @@ class _Model(BaseModel):
 class SiteConfig(_Model):
     """A measurement site.
 
-    A file holding only ``id``, ``latitude``, ``longitude`` and ``altitude`` is valid.
+    A file holding only ``id``, ``latitude``, ``longitude`` and ``altitude_m`` is valid
+    (``altitude``, the spelling of archives before the unit-suffix rule, is read as
+    ``altitude_m``).
     """
 
     id: SafeId = Field(description="Site identifier, used as the archive group name")
     latitude: float = Field(ge=-90, le=90, description="Latitude [deg north]")
     longitude: float = Field(ge=-180, le=180, description="Longitude [deg east]")
-    altitude: float = Field(ge=-500, le=9000, description="Altitude above sea level [m]")
+    altitude_m: float = Field(ge=-500, le=9000, description="Altitude above sea level [m]",
+                              validation_alias=AliasChoices("altitude_m", "altitude"))
     camera_timezone: str = Field(
         "UTC", description="IANA time zone (or 'UTC+08:00') of the camera clocks at this site"
     )
@@ -138,8 +142,8 @@ class InstrumentConfig(_Model):
         tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]
     ] | None = Field(None, description="3x3 colour-correction matrix (sec. 2.5.8), rows = output")
     obstruction_mask: str | None = Field(None, description="Path/URI of the static mask image")
-    circle_center_px: tuple[float, float] | None = Field(
-        None, description="(row, col) of the image circle centre [px]"
+    circle_center_xy_px: tuple[float, float] | None = Field(
+        None, description="(x, y) = (column, row) of the image circle centre [px]"
     )
     circle_radius_px: float | None = Field(None, gt=0, description="Radius of the 180 deg circle")
     mirrored: bool = Field(False, description="The image is a mirror image (TSI dome mirror)")
@@ -161,6 +165,22 @@ class InstrumentConfig(_Model):
         (), description="Bracket member labels matched by exposure_regex, in exposure_times_s order"
     )
     description: str | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_circle(cls, data: Any) -> Any:
+        """``circle_center_px`` as (row, col), the spelling of configs and archives before the
+        (x, y) rule (docs/CONVENTIONS.md), is read as ``circle_center_xy_px``."""
+        if isinstance(data, Mapping) and "circle_center_px" in data:
+            data = dict(data)
+            legacy = data.pop("circle_center_px")
+            if data.get("circle_center_xy_px") is not None:
+                raise ValueError("give circle_center_xy_px (x, y) only, not also the legacy "
+                                 "circle_center_px (row, col)")
+            if legacy is not None:
+                row, col = legacy
+                data["circle_center_xy_px"] = (col, row)
+        return data
 
     @field_validator("image_size")
     @classmethod
@@ -228,7 +248,8 @@ class StationConfig(_Model):
     units: str = Field(description="UDUNITS string, e.g. 'W m-2', 'W', 'A', 'm'")
     latitude: float | None = Field(None, ge=-90, le=90)
     longitude: float | None = Field(None, ge=-180, le=180)
-    altitude: float | None = None
+    altitude_m: float | None = Field(None, description="Altitude above sea level [m]",
+                                     validation_alias=AliasChoices("altitude_m", "altitude"))
     position_enu_m: tuple[float, float, float] | None = None
     source_column: str | None = Field(None, description="Column name in the source file")
 

@@ -120,12 +120,12 @@ def _calibration(cam: PairCamera, inst: InstrumentConfig, inst_path, pair: PairC
     """(model, calibration id, source named in errors)."""
     spec = cam.calibration
     if spec.source == "circle":
-        if inst.circle_center_px is None or inst.circle_radius_px is None:
-            raise BadInputError(str(inst_path), "a 'circle' calibration needs circle_center_px "
+        if inst.circle_center_xy_px is None or inst.circle_radius_px is None:
+            raise BadInputError(str(inst_path), "a 'circle' calibration needs circle_center_xy_px "
                                 "and circle_radius_px in the instrument config")
-        row, col = inst.circle_center_px
+        col, row = inst.circle_center_xy_px
         model = CameraModel.simple(projection=inst.projection, image_size=inst.image_size,
-                                   center_px=(col, row), radius_px=inst.circle_radius_px,
+                                   center_xy_px=(col, row), radius_px=inst.circle_radius_px,
                                    rotation_deg=spec.rotation_deg, tilt_deg=spec.tilt_deg,
                                    tilt_azimuth_deg=spec.tilt_azimuth_deg,
                                    mirrored=inst.mirrored)

@@ -153,7 +153,7 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
     res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
                     projection=projection, image_size=tuple(image_size), mirrored=mirrored,
                     reject_outliers=5.0,
-                    center_px=None if circle is None else (circle[0], circle[1]),
+                    center_xy_px=None if circle is None else (circle[0], circle[1]),
                     radius_px=None if circle is None else circle[2])
     # the reference for later drift checks: the error on the points that entered the fit
     metrics = {"rmse_px": res.rmse_used_px, "mae_px": res.mae_px, "std_px": res.std_px,

@@ -532,9 +532,9 @@ def jpeg_response_from_source(source: str, instrument_config: str,
             raise BadInputError(", ".join(map(str, cap.files)), "not an exposure bracket")
         frames = np.stack(read_capture(cap, inst, reduce=reduce))
         mask = None
-        if inst.circle_center_px is not None and inst.circle_radius_px is not None:
+        if inst.circle_center_xy_px is not None and inst.circle_radius_px is not None:
             h, w = frames.shape[1:3]
-            r0, c0 = (v / reduce for v in inst.circle_center_px)
+            c0, r0 = (v / reduce for v in inst.circle_center_xy_px)
             yy, xx = np.mgrid[0:h, 0:w]
             mask = (yy - r0) ** 2 + (xx - c0) ** 2 < (0.95 * inst.circle_radius_px / reduce) ** 2
         res = compare_jpeg_response(frames, cap.exposure_times_s, mask=mask)
@@ -597,7 +597,7 @@ def compare_ingest(lab_dir: str | Path, run: CharacterisationRun, archive_withou
 
     h, w = inst0.height, inst0.width
     yy, xx = np.mgrid[0:h, 0:w]
-    r0, c0 = inst0.circle_center_px
+    c0, r0 = inst0.circle_center_xy_px
     circle = (yy - r0) ** 2 + (xx - c0) ** 2 < inst0.circle_radius_px**2
     circle = cv2.erode(circle.astype(np.uint8), np.ones((2 * erode_px + 1,) * 2, np.uint8)) > 0
     acc = {"without": [], "with": []}

@@ -44,6 +44,8 @@ class DemoContext:
     stages: dict[str, dict]
     seconds: float
     series_windows: dict[tuple[str, str], tuple[str, str]] = field(default_factory=dict)
+    sections: dict[str, dict] = field(default_factory=dict)
+    """Report content of the science stages: stage name -> {title, text, tables, figures}."""
     _arc: object = field(default=None, init=False, repr=False)
     _summary: list[dict] | None = field(default=None, init=False, repr=False)
 
@@ -239,16 +241,52 @@ def series_section(rep: Report, ctx: DemoContext) -> None:
                     figures=figs or None)
 
 
+def _content_section(rep: Report, content: dict) -> None:
+    """One stage's report content (``tables``/``figures`` as name -> DataFrame / Figure / PNG
+    bytes, or lists) as a section."""
+    tables = content.get("tables") or {}
+    figures = content.get("figures") or {}
+    if isinstance(tables, dict):
+        tables = [Table(df, caption=str(name)) for name, df in tables.items() if df is not None]
+    if isinstance(figures, dict):
+        figures = [ReportFigure(f, caption=str(name), name=f"{slugify(str(content['title']))}_{slugify(str(name))}.png")
+                   for name, f in figures.items() if f is not None]
+    rep.add_section(content["title"], text=content.get("text", ""), tables=tables,
+                    figures=figures, notes=content.get("notes"))
+
+
+def _stage_section(key: str, title: str, stage_prefix: str) -> Callable[[Report, DemoContext],
+                                                                         None]:
+    def section(rep: Report, ctx: DemoContext) -> None:
+        content = ctx.sections.get(key)
+        if content is not None:
+            _content_section(rep, content)
+            return
+        skipped = {k: v["skipped"] for k, v in ctx.stages.items()
+                   if k.startswith(stage_prefix) and isinstance(v, dict) and "skipped" in v}
+        if skipped:
+            rep.add_section(title, text="Not run: " + "; ".join(
+                f"{k}: {v}" for k, v in skipped.items()))
+
+    section.__name__ = f"{key}_section"
+    return section
+
+
 DEMO_SECTIONS: list[Callable[[Report, DemoContext], None]] = [
-    stages_section, calibration_section, archive_section, quarantine_section, previews_section,
-    series_section,
+    stages_section, calibration_section,
+    _stage_section("detect", "Cloud detection", "detect/"),
+    _stage_section("motion", "Cloud motion", "motion/"),
+    _stage_section("height", "Cloud height from two cameras", "height"),
+    _stage_section("forecast", "Forecasts and their skill", "forecast"),
+    _stage_section("characterise", "Camera characterisation", "characterise/"),
+    archive_section, quarantine_section, previews_section, series_section,
 ]
 """The demo report's sections in page order; a stage appends its own section function."""
 
 
 def build_demo_report(archive: str, stages: dict, seconds: float, *,
-                      series_windows: dict[tuple[str, str], tuple[str, str]] | None = None
-                      ) -> Report:
+                      series_windows: dict[tuple[str, str], tuple[str, str]] | None = None,
+                      sections: dict[str, dict] | None = None) -> Report:
     """The demo report of ``archive`` after a run whose stages returned ``stages``.
 
     Parameters
@@ -261,8 +299,10 @@ def build_demo_report(archive: str, stages: dict, seconds: float, *,
         Wall time of the whole run [s].
     series_windows : dict, optional
         ``{(site, network): (start, end)}`` UTC windows of time-series figures (default: all).
+    sections : dict, optional
+        Report content of the science stages (:func:`skycast.flows.demo_stages.science_stages`).
     """
-    ctx = DemoContext(archive, stages, seconds, dict(series_windows or {}))
+    ctx = DemoContext(archive, stages, seconds, dict(series_windows or {}), dict(sections or {}))
     rep = Report("skycast demo report", intro=(
         f"Archive `{archive}`. Every stage that exists, on the embedded defaults: the synthetic "
         f"twin with its ground truth, calibration against it, and the real recorded data."))
@@ -272,8 +312,8 @@ def build_demo_report(archive: str, stages: dict, seconds: float, *,
 
 
 def write_demo_report(archive: str, out_dir: str, stages: dict, seconds: float, *,
-                      series_windows: dict[tuple[str, str], tuple[str, str]] | None = None
-                      ) -> dict[str, str]:
+                      series_windows: dict[tuple[str, str], tuple[str, str]] | None = None,
+                      sections: dict[str, dict] | None = None) -> dict[str, str]:
     """Build the demo report and write ``report.html``, ``report.md`` and the figures.
 
     Returns
@@ -281,5 +321,6 @@ def write_demo_report(archive: str, out_dir: str, stages: dict, seconds: float, 
     dict
         ``{"html": path, "markdown": path, "figures": [path, ...]}``.
     """
-    rep = build_demo_report(archive, stages, seconds, series_windows=series_windows)
+    rep = build_demo_report(archive, stages, seconds, series_windows=series_windows,
+                            sections=sections)
     return write_report(rep, out_dir)

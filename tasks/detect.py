@@ -184,7 +184,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
 
     lib = empty_library(instrument, enc, calibration_id=cal_id)
     zs, azs = sun_position(times.tz_localize("UTC"), cfg.latitude, cfg.longitude,
-                           cfg.altitude) if len(sel) else (np.array([]), np.array([]))
+                           cfg.altitude_m) if len(sel) else (np.array([]), np.array([]))
     added = 0
     for k, i in enumerate(sel):
         if added >= max_images:
@@ -337,7 +337,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
         sky_base = sky_static
     if cfg is not None and len(times):
         zs, azs = sun_position(times.tz_localize("UTC"), cfg.latitude, cfg.longitude,
-                               cfg.altitude)
+                               cfg.altitude_m)
     else:
         zs = azs = np.full(len(times), np.nan)
     inst = arc.instrument_config(site, instrument)

@@ -61,7 +61,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     zen, az = _view(model.to_json(), h, w)
     cfg = arc.site_config(site)
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots]).tz_localize("UTC")
-    zs, azs = sun_position(times, cfg.latitude, cfg.longitude, cfg.altitude)
+    zs, azs = sun_position(times, cfg.latitude, cfg.longitude, cfg.altitude_m)
     lib = load_csl(archive, site, instrument)
     names = methods or [m for m in METHODS.names() if m != "csl" or lib is not None]
     rows = []

@@ -94,7 +94,7 @@ def generate_lab(scene_path: str, out_dir: str, *, on_frame=None) -> dict:
     (out / "instrument.yaml").write_text(instrument_yaml(scene))
     s = scene.site
     (out / "site.yaml").write_text(f"id: {s.id}\nlatitude: {s.latitude}\nlongitude: "
-                                   f"{s.longitude}\naltitude: {s.altitude}\n")
+                                   f"{s.longitude}\naltitude_m: {s.altitude_m}\n")
     (out / "truth.json").write_text(json.dumps(_jsonable({"scene": scene.id, **figs}),
                                                indent=1) + "\n")
     return {"out": str(out), "scene": scene.id, "frames": n, "stacks": counts,

@@ -89,7 +89,7 @@ def verify_forecast_fn(archive: str, site: str, start: str, end: str, *,
     if variable not in sensors:
         raise BadInputError(f"{src}/sensors/{network}", f"no variable {variable!r}")
     cfg = arc.site_config(site)
-    zsite = (cfg.latitude, cfg.longitude, cfg.altitude) if cfg is not None else None
+    zsite = (cfg.latitude, cfg.longitude, cfg.altitude_m) if cfg is not None else None
     cf = fc["cloud_fraction"] if by_sky_condition and "cloud_fraction" in fc else None
     if by_sky_condition and cf is None:
         raise BadInputError(src, f"product {product!r} has no cloud_fraction to split by sky "

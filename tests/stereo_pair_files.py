@@ -31,7 +31,7 @@ def write_twin_pair(root: Path, *, baseline_m: float = 900.0, height_m: float = 
     for sub in ("instruments", "sites", "calibrations", "pairs"):
         (configs / sub).mkdir(parents=True, exist_ok=True)
     (configs / "sites" / "twin.yaml").write_text(yaml.safe_dump(
-        {"id": "twin-stereo", "latitude": 32.88, "longitude": -117.23, "altitude": 120}))
+        {"id": "twin-stereo", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}))
     scale = float(np.nanpercentile(np.r_[f1.radiance.ravel(), f2.radiance.ravel()], 99.5))
     cams = []
     for k, fr in enumerate((f1, f2), start=1):

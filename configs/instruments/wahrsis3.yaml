@@ -10,6 +10,6 @@ exposure_regex: '-(?P<exp>low|med|high)\.jpe?g$'
 exposure_labels: [low, med, high]
 filename_time_regex: '(?P<ts>\d{4}-\d{2}-\d{2}-\d{2}-\d{2}-\d{2})'
 filename_time_format: '%Y-%m-%d-%H-%M-%S'
-circle_center_px: [1724, 2592]
+circle_center_xy_px: [2592, 1724]  # (x, y) = (column, row)
 circle_radius_px: 1470
 position_enu_m: [0.0, 0.0, 0.0]

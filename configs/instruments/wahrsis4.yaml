@@ -11,6 +11,6 @@ exposure_regex: '-(?P<exp>low|med|high)\.jpe?g$'
 exposure_labels: [low, med, high]
 filename_time_regex: '(?P<ts>\d{4}-\d{2}-\d{2}-\d{2}-\d{2}-\d{2})'
 filename_time_format: '%Y-%m-%d-%H-%M-%S'
-circle_center_px: [2000, 2975]
+circle_center_xy_px: [2975, 2000]  # (x, y) = (column, row)
 circle_radius_px: 1665
 position_enu_m: [-2.334, 101.3731, -8.04]

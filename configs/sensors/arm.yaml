@@ -3,5 +3,5 @@
 id: arm-sgp
 site: arm-sgp
 stations:
-  - {id: sgpE13, variable: ghi, units: W m-2, latitude: 36.605, longitude: -97.485, altitude: 318}
-  - {id: sgpC1, variable: ghi, units: W m-2, latitude: 36.605, longitude: -97.485, altitude: 318}
+  - {id: sgpE13, variable: ghi, units: W m-2, latitude: 36.605, longitude: -97.485, altitude_m: 318}
+  - {id: sgpC1, variable: ghi, units: W m-2, latitude: 36.605, longitude: -97.485, altitude_m: 318}

@@ -3,4 +3,4 @@
 id: srml-eugene
 site: srml-eugene
 stations:
-  - {id: EUPO, variable: ghi, units: W m-2, latitude: 44.0467, longitude: -123.0743, altitude: 150}
+  - {id: EUPO, variable: ghi, units: W m-2, latitude: 44.0467, longitude: -123.0743, altitude_m: 150}

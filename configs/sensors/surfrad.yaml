@@ -3,4 +3,4 @@
 id: surfrad-slv
 site: surfrad-slv
 stations:
-  - {id: alamosa, variable: ghi, units: W m-2, latitude: 37.70, longitude: -105.92, altitude: 2317}
+  - {id: alamosa, variable: ghi, units: W m-2, latitude: 37.70, longitude: -105.92, altitude_m: 2317}

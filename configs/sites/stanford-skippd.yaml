@@ -5,5 +5,5 @@ id: stanford-skippd
 name: Stanford SKIPP'D sky camera
 latitude: 37.424107
 longitude: -122.174199
-altitude: 30
+altitude_m: 30
 camera_timezone: America/Los_Angeles

@@ -4,5 +4,5 @@ id: wahrsis-ntu
 name: NTU Singapore (WAHRSIS)
 latitude: 1.343056
 longitude: 103.680528
-altitude: 59
+altitude_m: 59
 camera_timezone: Asia/Singapore

@@ -11,7 +11,7 @@ site:
   name: UC San Diego (synthetic lab and roof)
   latitude: 32.8801
   longitude: -117.2340
-  altitude: 120
+  altitude_m: 120
 seed: 2014
 camera:
   id: lab-usi

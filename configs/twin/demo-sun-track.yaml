@@ -10,7 +10,7 @@ site:
   name: UC San Diego (synthetic twin)
   latitude: 32.8801
   longitude: -117.234
-  altitude: 120
+  altitude_m: 120
 cadence_s: 600
 start_hour_utc: 0.0
 hours: 24.0
@@ -44,7 +44,7 @@ cameras:
   - 320
   - 320
   projection: equisolid
-  center_px:
+  center_xy_px:
   - 160.8
   - 158.7
   rotation_deg: -3.5

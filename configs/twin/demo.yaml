@@ -8,7 +8,7 @@ site:
   name: UC San Diego (synthetic twin)
   latitude: 32.8801
   longitude: -117.2340
-  altitude: 120
+  altitude_m: 120
 cadence_s: 30
 start_hour_utc: 18.0      # 10:00 PST
 hours: 1.5
@@ -30,7 +30,7 @@ cameras:
     position_enu_m: [980.0, 210.0, -6.0]
     image_size: [320, 320]
     projection: equisolid
-    center_px: [160.8, 158.7]
+    center_xy_px: [160.8, 158.7]
     rotation_deg: -3.5
     tilt_deg: 0.9
     tilt_azimuth_deg: 310.0

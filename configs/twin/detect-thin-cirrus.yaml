@@ -8,7 +8,7 @@ site:
   name: UC San Diego (synthetic twin)
   latitude: 32.8801
   longitude: -117.234
-  altitude: 120
+  altitude_m: 120
 cadence_s: 900
 start_hour_utc: 18.0
 hours: 1.5
@@ -42,7 +42,7 @@ cameras:
   - 320
   - 320
   projection: equisolid
-  center_px:
+  center_xy_px:
   - 160.8
   - 158.7
   rotation_deg: -3.5

@@ -7,7 +7,7 @@ site:
   name: UC San Diego (synthetic twin)
   latitude: 32.8801
   longitude: -117.2340
-  altitude: 120
+  altitude_m: 120
 cadence_s: 30
 start_hour_utc: 12.0      # from 04:00 PST: the whole daylight period
 hours: 15.0
@@ -29,7 +29,7 @@ cameras:
     position_enu_m: [980.0, 210.0, -6.0]
     image_size: [1748, 1748]
     projection: equisolid
-    center_px: [876.5, 871.2]
+    center_xy_px: [876.5, 871.2]
     rotation_deg: -3.5
     tilt_deg: 0.9
     tilt_azimuth_deg: 310.0

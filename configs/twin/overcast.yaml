@@ -6,7 +6,7 @@ site:
   name: UC San Diego (synthetic twin)
   latitude: 32.8801
   longitude: -117.2340
-  altitude: 120
+  altitude_m: 120
 cadence_s: 30
 start_hour_utc: 18.0      # 10:00 PST
 hours: 3.0

@@ -333,7 +333,7 @@ def _lm(pr: _Problem, beta0, max_nfev):
 
 def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisolid",
               image_size: tuple[int, int], mirrored: bool = False,
-              center_px: tuple[float, float] | None = None, radius_px: float | None = None,
+              center_xy_px: tuple[float, float] | None = None, radius_px: float | None = None,
               fov_deg: float = 90.0, stages: int = 3, select: str = "bic",
               constraint_weights: dict[str, float] | None = None,
               reject_outliers: float | None = 5.0, fit_backward: bool = True,
@@ -353,7 +353,7 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         (width, height) [px].
     mirrored : bool
         The image is a mirror image (dome-mirror imager).
-    center_px, radius_px : optional
+    center_xy_px, radius_px : optional
         Image circle from :func:`hough_image_circle` (centre x, y and radius of the 90 deg ring).
         Default: the frame centre and the inscribed circle.
     fov_deg : float
@@ -403,8 +403,8 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         raise BadInputError("fov_deg", "a perspective lens cannot see 90 deg off axis: give a "
                             "field angle fov_deg below 90 deg")
     W, H = int(image_size[0]), int(image_size[1])
-    if center_px is None:
-        center_px = ((W - 1) / 2.0, (H - 1) / 2.0)
+    if center_xy_px is None:
+        center_xy_px = ((W - 1) / 2.0, (H - 1) / 2.0)
     if radius_px is None:
         radius_px = min(W, H) / 2.0
     theta_max = math.radians(fov_deg)
@@ -436,7 +436,7 @@ def calibrate(x_px, y_px, zenith_deg, azimuth_deg, *, projection: str = "equisol
         when only the frame size is known)."""
         best = None
         for f in (1.0, 0.85, 1.15, 0.7):
-            beta0, R0 = init_beta(center_px[0], center_px[1], radius_px * f, mirror)
+            beta0, R0 = init_beta(center_xy_px[0], center_xy_px[1], radius_px * f, mirror)
             pr = problem(R0, mirror)
             b1 = _lm(pr, beta0, max_nfev * 9).x
             if b1[0] < 0 and b1[1] < 0:

@@ -168,12 +168,12 @@ class CameraModel:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def simple(cls, *, projection: str = "equisolid", image_size: tuple[int, int],
-               center_px: tuple[float, float], radius_px: float, rotation_deg: float = 0.0,
+               center_xy_px: tuple[float, float], radius_px: float, rotation_deg: float = 0.0,
                tilt_deg: float = 0.0, tilt_azimuth_deg: float = 0.0,
                mirrored: bool = False) -> CameraModel:
         """An ideal lens: square pixels, no distortion; the 90 deg ring has ``radius_px``.
 
-        ``center_px`` is (x0, y0) = (column, row) of the principal point; the focal length is
+        ``center_xy_px`` is (x0, y0) = (column, row) of the principal point; the focal length is
         ``radius_px / g_o(90 deg)`` (eq. 3.20).
         """
         if projection == "perspective":
@@ -181,8 +181,8 @@ class CameraModel:
                               "full constructor with fov_deg < 90")
         alpha = float(radius_px) / float(g_forward(np.pi / 2, projection))
         return cls(projection=projection, image_size=tuple(image_size), alpha_x_px=alpha,
-                   alpha_y_px=alpha, skew=0.0, x0_px=float(center_px[0]),
-                   y0_px=float(center_px[1]), rotation_deg=rotation_deg, tilt_deg=tilt_deg,
+                   alpha_y_px=alpha, skew=0.0, x0_px=float(center_xy_px[0]),
+                   y0_px=float(center_xy_px[1]), rotation_deg=rotation_deg, tilt_deg=tilt_deg,
                    tilt_azimuth_deg=tilt_azimuth_deg, mirrored=mirrored)
 
     @classmethod

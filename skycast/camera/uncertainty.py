@@ -31,7 +31,7 @@ __all__ = [
     "TRIAL_FIELDS",
 ]
 
-SGP_SITE = {"latitude": 36.604043, "longitude": -97.484856, "altitude": 318.0}
+SGP_SITE = {"latitude": 36.604043, "longitude": -97.484856, "altitude_m": 318.0}
 """USI 1.8 at the ARM Southern Great Plains site (seed section 3.4.1)."""
 
 TRIAL_FIELDS = ("true_rmse_px", "fit_rmse_px", "std_m_px", "alpha_x_px", "alpha_y_px", "skew", "x0_px",
@@ -70,7 +70,7 @@ def synthetic_arc(truth: CameraModel, *, date: str = "2013-05-13", step_s: float
     centre = day + pd.Timedelta(hours=12 - site["longitude"] / 15.0)
     t = pd.date_range(centre - pd.Timedelta(hours=12), centre + pd.Timedelta(hours=12),
                       freq=pd.Timedelta(seconds=step_s))
-    zen, az = sun_position(t, site["latitude"], site["longitude"], site["altitude"])
+    zen, az = sun_position(t, site["latitude"], site["longitude"], site["altitude_m"])
     x, y = truth.project(zen, az)
     ok = (zen < max_zenith_deg) & np.isfinite(x)
     return {"time": t[ok], "zenith_deg": zen[ok], "azimuth_deg": az[ok], "x_px": x[ok],
@@ -79,7 +79,7 @@ def synthetic_arc(truth: CameraModel, *, date: str = "2013-05-13", step_s: float
 
 def run_trials(truth: CameraModel, arc: dict[str, np.ndarray], sigma_px: float, seed: int,
                n_trials: int, *, first: int = 0, select: str = "bic", stages: int = 3,
-               center_px: tuple[float, float] | None = None,
+               center_xy_px: tuple[float, float] | None = None,
                radius_px: float | None = None) -> dict[str, np.ndarray]:
     """Run ``n_trials`` calibrations at noise ``sigma_px`` (per coordinate) [px].
 
@@ -92,8 +92,8 @@ def run_trials(truth: CameraModel, arc: dict[str, np.ndarray], sigma_px: float, 
     -------
     dict of ndarray (n_trials,) keyed by :data:`TRIAL_FIELDS`.
     """
-    if center_px is None:
-        center_px = (truth.x0_px, truth.y0_px)
+    if center_xy_px is None:
+        center_xy_px = (truth.x0_px, truth.y0_px)
     if radius_px is None:
         radius_px = 0.5 * (truth.alpha_x_px + truth.alpha_y_px) * float(np.sqrt(2.0))
     x, y = arc["x_px"], arc["y_px"]
@@ -106,7 +106,7 @@ def run_trials(truth: CameraModel, arc: dict[str, np.ndarray], sigma_px: float, 
             warnings.simplefilter("ignore")
             res = calibrate(xn, yn, arc["zenith_deg"], arc["azimuth_deg"],
                             projection=truth.projection, image_size=truth.image_size,
-                            mirrored=truth.mirrored, center_px=center_px, radius_px=radius_px,
+                            mirrored=truth.mirrored, center_xy_px=center_xy_px, radius_px=radius_px,
                             select=select, stages=stages, fit_backward=False)
         m = res.model
         out["true_rmse_px"][i] = error_metrics(res.predicted_x_px - x,

@@ -43,7 +43,7 @@ TRAIN_ROUNDS = 60
 SHIPPED_PARAMS = {"max_bin": 63}
 """Overrides of :data:`TRAIN_PARAMS` for the shipped model (60 rounds)."""
 
-_SITE = {"id": "twin-train", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+_SITE = {"id": "twin-train", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 
 
 def random_twin_scene(rng: np.random.Generator, *, size_px: int = 320):
@@ -132,7 +132,7 @@ def twin_frames(n_frames: int, *, seed: int = 0, size_px: int = 320,
             days=int(rng.integers(0, 365)))
         # local solar time 6:30-17:30 at the site (UTC-7.8 h); keep suns 10-80 deg from zenith
         t = day + pd.Timedelta(hours=float(rng.uniform(14.3, 25.3)))
-        zen, _ = sun_position([t], _SITE["latitude"], _SITE["longitude"], _SITE["altitude"])
+        zen, _ = sun_position([t], _SITE["latitude"], _SITE["longitude"], _SITE["altitude_m"])
         if not 10.0 <= float(zen[0]) <= 80.0:
             continue
         img, cls = render_display_frame(sc, t, rng)

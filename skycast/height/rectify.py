@@ -54,13 +54,13 @@ __all__ = [
 ]
 
 
-def column_rectification(epipole: np.ndarray, center_px: tuple[float, float]) -> np.ndarray:
+def column_rectification(epipole: np.ndarray, center_xy_px: tuple[float, float]) -> np.ndarray:
     """Algorithm 2: H (3, 3) with ``H e ~ (0, 1, 0)`` (epipolar lines along columns).
 
     Parameters
     ----------
     epipole : (3,) homogeneous epipole in the image [px].
-    center_px : (x_o, y_o), the point kept in place (the image centre) [px].
+    center_xy_px : (x_o, y_o), the point kept in place (the image centre) [px].
 
     Returns
     -------
@@ -69,7 +69,7 @@ def column_rectification(epipole: np.ndarray, center_px: tuple[float, float]) ->
     e = np.asarray(epipole, dtype=float).reshape(3)
     if e[2] < 0:
         e = -e
-    xo, yo = center_px
+    xo, yo = center_xy_px
     T = np.array([[1.0, 0.0, -xo], [0.0, 1.0, -yo], [0.0, 0.0, 1.0]])
     et = T @ e
     phi = np.arctan2(et[0], et[1])

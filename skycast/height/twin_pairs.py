@@ -20,7 +20,7 @@ from skycast.twin.scene import TwinScene, parse_scene
 
 __all__ = ["TEXTURES", "stereo_scene", "layer", "StereoFrame", "render_pair"]
 
-SITE = {"id": "twin-stereo", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "twin-stereo", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 
 TEXTURES: dict[str, dict] = {
     "cumulus": {"cover_fraction": 0.45, "optical_depth": 14.0, "optical_depth_spread": 0.35,

@@ -92,7 +92,7 @@ def estimate_geometry(images: list[np.ndarray], *, map_px: int = 256,
     obstruction = obst_votes > len(images) / 2
     h, w = shape
     model = CameraModel.simple(projection="equisolid", image_size=(w, h),
-                               center_px=(circle[0], circle[1]), radius_px=circle[2])
+                               center_xy_px=(circle[0], circle[1]), radius_px=circle[2])
     grid = CloudMapGrid.covering(height_m, max_zenith_deg=max_zenith_deg, n=map_px)
     proj = CloudMapProjector(model, height_m, grid, max_zenith_deg=max_zenith_deg)
     zen, _ = model.view_directions(h, w)

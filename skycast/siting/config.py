@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import AliasChoices, Field, model_validator
 
 from skycast.config import _ID, _Model
 
@@ -96,7 +96,8 @@ class TranspositionConfig(_Model):
 
     latitude: float = Field(ge=-90, le=90)
     longitude: float = Field(ge=-180, le=180)
-    altitude: float = 0.0
+    altitude_m: float = Field(0.0, description="Altitude above sea level [m]",
+                              validation_alias=AliasChoices("altitude_m", "altitude"))
     tilt_deg: float = Field(ge=0, le=90)
     azimuth_deg: float = Field(180.0, ge=0, lt=360)
     model: Literal["isotropic", "haydavies", "perez"] = "haydavies"

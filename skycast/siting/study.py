@@ -90,7 +90,7 @@ def site_power(sensors: xr.DataArray, cfg: SitingConfig) -> xr.DataArray:
             t = pw.transposition
             times = pd.DatetimeIndex(x["time"].values).tz_localize("UTC")
             poa = transpose_to_poa(np.asarray(x.values), times, latitude=t.latitude,
-                                   longitude=t.longitude, altitude=t.altitude,
+                                   longitude=t.longitude, altitude=t.altitude_m,
                                    tilt_deg=t.tilt_deg, azimuth_deg=t.azimuth_deg,
                                    model=t.model, albedo=t.albedo)
             x = x.copy(data=poa)

@@ -383,7 +383,7 @@ def instrument_yaml(scene: LabScene) -> str:
         "filename_time_format: '%Y-%m-%dT%H-%M-%S'",
         r"exposure_regex: '_(?P<exp>[0-9.]+ms)\.png$'",
         f"exposure_labels: [{', '.join(labels)}]",
-        f"circle_center_px: [{y0:g}, {x0:g}]",
+        f"circle_center_xy_px: [{x0:g}, {y0:g}]",
         f"circle_radius_px: {cam.horizon_radius_px:g}",
     ]
     return "\n".join(lines) + "\n"

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from skycast.config import InstrumentConfig, Projection, SiteConfig, parse_config
 
@@ -51,9 +51,9 @@ class TwinCamera(_Model):
     position_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     image_size: tuple[int, int] = Field((1748, 1748), description="(width, height) [px]")
     projection: Projection = Field("equisolid", description="Lens projection, seed eq. 3.8a-e")
-    center_px: tuple[float, float] | None = Field(
-        None, description="(x, y) principal point [px]; None: the image centre"
-    )
+    center_xy_px: tuple[float, float] | None = Field(
+        None, description="(x, y) principal point [px]; None: the image centre",
+        validation_alias=AliasChoices("center_xy_px", "center_px"))
     radius_px: float | None = Field(
         None, gt=0, description="Radius of the 90 deg zenith circle [px]; None: 0.98 x half height"
     )
@@ -87,8 +87,8 @@ class TwinCamera(_Model):
 
     @property
     def principal_point(self) -> tuple[float, float]:
-        if self.center_px is not None:
-            return self.center_px
+        if self.center_xy_px is not None:
+            return self.center_xy_px
         w, h = self.image_size
         return ((w - 1) / 2.0, (h - 1) / 2.0)
 
@@ -232,7 +232,7 @@ def instrument_config(scene: TwinScene, camera: TwinCamera) -> InstrumentConfig:
         site=scene.site.id,
         image_size=camera.image_size,
         projection=camera.projection,
-        circle_center_px=(y0, x0),
+        circle_center_xy_px=(x0, y0),
         circle_radius_px=camera.horizon_radius_px,
         mirrored=camera.is_mirrored,
         position_enu_m=camera.position_enu_m,

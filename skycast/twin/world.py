@@ -66,7 +66,7 @@ class TwinWorld:
         import pvlib
 
         s = scene.site
-        self.location = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude)
+        self.location = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude_m)
 
     def solar_and_clearsky(self, times) -> pd.DataFrame:
         """Apparent zenith/azimuth [deg] and clear-sky GHI/DNI/DHI [W m-2] at ``times``."""
@@ -110,7 +110,7 @@ def daylight_times(scene: TwinScene, day) -> pd.DatetimeIndex:
     import pvlib
 
     s = scene.site
-    loc = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude)
+    loc = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude_m)
     d0 = to_utc(day, source="day", timezone="UTC")[0].normalize()  # a UTC day label
     start = d0 + pd.Timedelta(hours=scene.start_hour_utc)
     n = int(np.floor(scene.hours * 3600.0 / scene.cadence_s)) + 1

@@ -176,7 +176,7 @@ def read_csv_file(
             data[v] = arr
         lat = [s.latitude if s.latitude is not None else np.nan for s in network.stations]
         lon = [s.longitude if s.longitude is not None else np.nan for s in network.stations]
-        alt = [s.altitude if s.altitude is not None else np.nan for s in network.stations]
+        alt = [s.altitude_m if s.altitude_m is not None else np.nan for s in network.stations]
         ds = build_dataset(times, stations, data, source=src, attrs=attrs, latitude=lat,
                            longitude=lon, altitude=alt)
         # a station measures one variable: the NaN of the others are not missing data

@@ -51,7 +51,7 @@ USI_YAML = ("id: usi\nsite: syn\nkind: usi\nimage_size: [32, 24]\nbit_depth: 12\
             "filename_time_regex: '(?P<ts>\\d{8}_\\d{6})'\nfilename_time_format: '%Y%m%d_%H%M%S'\n")
 TINY_SCENE = {
     "id": "tiny",
-    "site": {"id": "tiny-site", "latitude": 32.88, "longitude": -117.23, "altitude": 120},
+    "site": {"id": "tiny-site", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120},
     "cadence_s": 60, "start_hour_utc": 19.0, "hours": 0.05, "seed": 3,
     "cameras": [{"id": "u1", "kind": "usi", "image_size": [32, 32]}],
     "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.4, "grid_size": 64,
@@ -219,7 +219,7 @@ def _track(tmp: Path, times, x, y, name: str = "track.csv") -> Path:
 
 def _track_cmd(tmp: Path, track: Path, *extra: str) -> list[str]:
     (tmp / "site.yaml").write_text("id: skippd\nlatitude: 37.424107\nlongitude: -122.174199\n"
-                                   "altitude: 30\n")
+                                   "altitude_m: 30\n")
     return ["calibrate-track", str(track), "--site", str(tmp / "site.yaml"), "--image-size",
             "64", "64", *extra]
 

@@ -66,10 +66,10 @@ def test_calibrate_track_real(shared_data, site_file, tmp_path):
 def test_calibrate_track_synthetic_contract(site_file, tmp_path):
     """Known camera: the printed parameters are the truth (mirrored imager included)."""
     for mirrored in (False, True):
-        truth = CameraModel.simple(image_size=(640, 480), center_px=(321.0, 238.5),
+        truth = CameraModel.simple(image_size=(640, 480), center_xy_px=(321.0, 238.5),
                                    radius_px=230.0, rotation_deg=75.0, tilt_deg=4.0,
                                    tilt_azimuth_deg=300.0, mirrored=mirrored)
-        site = dict(latitude=37.424107, longitude=-122.174199, altitude=30.0)
+        site = dict(latitude=37.424107, longitude=-122.174199, altitude_m=30.0)
         arc = synthetic_arc(truth, date="2017-06-01", step_s=300, site=site)
         track = tmp_path / "syn.csv"
         write_sun_track(track, arc["time"], arc["x_px"], arc["y_px"])

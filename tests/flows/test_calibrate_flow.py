@@ -21,8 +21,8 @@ W = H = 120
 
 @pytest.mark.slow
 def test_calibrate_command_end_to_end(tmp_path):
-    site = SiteConfig(id="sgp", latitude=36.604043, longitude=-97.484856, altitude=318.0)
-    truth = CameraModel.simple(image_size=(W, H), center_px=(60.4, 59.7), radius_px=52.0,
+    site = SiteConfig(id="sgp", latitude=36.604043, longitude=-97.484856, altitude_m=318.0)
+    truth = CameraModel.simple(image_size=(W, H), center_xy_px=(60.4, 59.7), radius_px=52.0,
                                rotation_deg=120.0, tilt_deg=1.5, tilt_azimuth_deg=45.0)
     times = pd.date_range("2013-05-13 11:30", "2013-05-14 00:30", freq="20min", tz="UTC")
     inst = InstrumentConfig(id="cam", site="sgp", image_size=(W, H))
@@ -32,7 +32,7 @@ def test_calibrate_command_end_to_end(tmp_path):
     url = str(tmp_path / "a.zarr")
     a = Archive(url, "a")
     a.ensure_site(site)
-    zen, az = sun_position(times, site.latitude, site.longitude, site.altitude)
+    zen, az = sun_position(times, site.latitude, site.longitude, site.altitude_m)
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
     with a.transaction("test images"):
         a.ensure_image_cube("sgp", inst, times, height=H, width=W)

@@ -13,7 +13,7 @@ from skycast.storage.lab_frames import write_lab_frame
 from skycast.twin.scene import parse_scene
 from skycast.twin.sensor import SensorModel, SensorSpec
 
-SITE = {"id": "s", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "s", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 
 
 def _cli(*args):

@@ -33,7 +33,7 @@ def test_demo_real_sensors_on_prefect_and_dask(shared_data, tmp_path):
     data = _subset(shared_data, tmp_path)
     url = str(tmp_path / "a.zarr")
     with prefect_test_harness(server_startup_timeout=180):
-        stages = run_demo(url, str(data), scene=None, n_workers=1)
+        stages, _ = run_demo(url, str(data), scene=None, n_workers=1, science=False)
     assert stages["sensors/melpitz/hope-melpitz"]["stations"] == 50
     assert stages["sensors/melpitz/hope-melpitz"]["times"] == 3601  # 1 Hz, 09:15-10:15 UTC
     assert stages["sensors/midc-bms/midc"]["times"] == 1440

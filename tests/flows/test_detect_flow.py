@@ -18,7 +18,7 @@ from skycast.storage.archive import Archive
 SITE = "tiny-site"
 BASE = {
     "id": "tiny",
-    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude": 120},
+    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude_m": 120},
     "cadence_s": 60, "start_hour_utc": 19.0, "hours": 0.1, "seed": 3,
     "cameras": [
         {"id": "u1", "kind": "usi", "image_size": [64, 64]},

@@ -24,7 +24,7 @@ def folder(tmp_path_factory):
     n_px = 200
     f = synthesize_field(512, 25.0, 2500.0, seed=5)
     m = CameraModel.simple(projection="equisolid", image_size=(n_px, n_px),
-                           center_px=((n_px - 1) / 2, (n_px - 1) / 2), radius_px=0.47 * n_px)
+                           center_xy_px=((n_px - 1) / 2, (n_px - 1) / 2), radius_px=0.47 * n_px)
     zen, az = m.view_directions(n_px, n_px)
     e, nn = layer_intersection((0, 0, 0), zen, az, 1500.0, max_zenith_deg=85.0)
     inside = np.isfinite(zen)

@@ -16,6 +16,24 @@ def test_minimal_site_accepted():
     assert s.camera_timezone == "UTC"
 
 
+def test_legacy_spellings_read_as_the_convention():
+    """docs/CONVENTIONS.md: unit suffixes and (x, y) pixel pairs; configs and archives written
+    before the rule (``altitude``, ``circle_center_px`` as (row, col), ``center_px``) still read."""
+    from skycast.twin.scene import TwinCamera
+
+    old = parse_config("id: x\nlatitude: 37.4\nlongitude: -122.2\naltitude: 30\n", SiteConfig)
+    new = parse_config("id: x\nlatitude: 37.4\nlongitude: -122.2\naltitude_m: 30\n", SiteConfig)
+    assert old == new and new.altitude_m == 30.0 and "altitude_m" in new.model_dump()
+    base = {"id": "c", "site": "x", "image_size": (640, 480), "circle_radius_px": 200.0}
+    legacy = InstrumentConfig(**base, circle_center_px=(230.0, 320.5))  # (row, col)
+    assert legacy.circle_center_xy_px == (320.5, 230.0)
+    assert legacy == InstrumentConfig(**base, circle_center_xy_px=(320.5, 230.0))
+    assert InstrumentConfig.model_validate_json(legacy.model_dump_json()) == legacy
+    with pytest.raises(ValueError, match="not also the legacy"):
+        InstrumentConfig(**base, circle_center_px=(1, 2), circle_center_xy_px=(2, 1))
+    assert TwinCamera(id="u", center_px=(10.0, 12.0)).center_xy_px == (10.0, 12.0)
+
+
 def test_unknown_key_named():
     with pytest.raises(ConfigError, match=r"unknown key 'lattitude'"):
         parse_config("id: x\nlatitude: 1\nlongitude: 2\naltitude: 3\nlattitude: 4\n", SiteConfig, source="s.yaml")
@@ -23,14 +41,14 @@ def test_unknown_key_named():
 
 def test_bad_value_names_field_and_source():
     with pytest.raises(ConfigError, match=r"bad.yaml.*latitude"):
-        parse_config({"id": "x", "latitude": 123, "longitude": 0, "altitude": 0}, SiteConfig, source="bad.yaml")
+        parse_config({"id": "x", "latitude": 123, "longitude": 0, "altitude_m": 0}, SiteConfig, source="bad.yaml")
 
 
 def test_timezones():
     assert resolve_timezone("UTC+08:00").utcoffset(None).total_seconds() == 8 * 3600
     assert resolve_timezone("Asia/Singapore") is not None
     with pytest.raises(ConfigError, match="camera_timezone"):
-        parse_config({"id": "x", "latitude": 0, "longitude": 0, "altitude": 0, "camera_timezone": "Mars/Olympus"}, SiteConfig)
+        parse_config({"id": "x", "latitude": 0, "longitude": 0, "altitude_m": 0, "camera_timezone": "Mars/Olympus"}, SiteConfig)
 
 
 def test_usi_needs_bayer():

@@ -16,7 +16,7 @@ import xarray as xr
 from skycast.config import InstrumentConfig, SiteConfig
 from skycast.storage.archive import Archive
 
-SITE = SiteConfig(id="site", latitude=32.88, longitude=-117.23, altitude=100)
+SITE = SiteConfig(id="site", latitude=32.88, longitude=-117.23, altitude_m=100)
 INST = InstrumentConfig(id="cam", site="site", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=3, freq="30s", tz="UTC")
 

@@ -15,7 +15,7 @@ from skycast.storage.archive import Archive
 moto_server = pytest.importorskip("moto.server")
 boto3 = pytest.importorskip("boto3")
 
-SITE = SiteConfig(id="site", latitude=32.88, longitude=-117.23, altitude=100)
+SITE = SiteConfig(id="site", latitude=32.88, longitude=-117.23, altitude_m=100)
 INST = InstrumentConfig(id="cam", site="site", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=3, freq="30s", tz="UTC")
 

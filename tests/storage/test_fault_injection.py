@@ -82,7 +82,7 @@ def injector(monkeypatch):
     return inject
 
 
-SITE = SiteConfig(id="site", latitude=1.3, longitude=103.7, altitude=50)
+SITE = SiteConfig(id="site", latitude=1.3, longitude=103.7, altitude_m=50)
 T0 = pd.Timestamp("2024-06-01T04:00:00Z")
 
 
@@ -132,7 +132,7 @@ INST = InstrumentConfig(
     exposure_times_s=(0.0025, 0.01, 0.04), exposure_regex=r"_(?P<exp>e\d)\.npy$",
     exposure_labels=("e0", "e1", "e2"), filename_time_regex=r"(?P<ts>\d{8}_\d{6})",
     filename_time_format="%Y%m%d_%H%M%S")
-SITE_UTC = SiteConfig(id="site", latitude=1.3, longitude=103.7, altitude=50,
+SITE_UTC = SiteConfig(id="site", latitude=1.3, longitude=103.7, altitude_m=50,
                       camera_timezone="UTC")
 
 

@@ -25,7 +25,7 @@ _spec = importlib.util.spec_from_file_location(
 v1 = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(v1)
 
-SITE = SiteConfig(id="s1", latitude=32.88, longitude=-117.23, altitude=100)
+SITE = SiteConfig(id="s1", latitude=32.88, longitude=-117.23, altitude_m=100)
 INST = InstrumentConfig(id="cam", site="s1", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=4, freq="30s")  # layout 1 took naive as UTC
 

@@ -17,7 +17,7 @@ from skycast.errors import BadInputError, SkycastError
 from skycast.storage.archive import LAYOUT_VERSION, TIME_CHUNK, Archive
 from skycast.storage.integrity import changed_keys, stored_digests
 
-SITE = SiteConfig(id="testsite", latitude=32.88, longitude=-117.23, altitude=100,
+SITE = SiteConfig(id="testsite", latitude=32.88, longitude=-117.23, altitude_m=100,
                   camera_timezone="America/Los_Angeles")
 INST = InstrumentConfig(id="cam1", site="testsite", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=4, freq="30s", tz="UTC")

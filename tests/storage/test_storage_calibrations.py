@@ -25,7 +25,7 @@ UTC = dt.UTC
 
 def test_store_and_select_by_validity(tmp_path):
     url = str(tmp_path / "a.zarr")
-    m1 = CameraModel.simple(image_size=(64, 64), center_px=(32, 32), radius_px=30)
+    m1 = CameraModel.simple(image_size=(64, 64), center_xy_px=(32, 32), radius_px=30)
     m2 = m1.replace(tilt_deg=2.0)
     id1 = store_calibration(url, "s", "cam", m1, valid_from=dt.datetime(2020, 1, 1, tzinfo=UTC),
                             metrics={"rmse_px": 0.5, "n_points": 100})

@@ -21,7 +21,7 @@ from skycast.storage.images import (
     read_image,
 )
 
-SITE = SiteConfig(id="s", latitude=1.3, longitude=103.7, altitude=10, camera_timezone="Asia/Singapore")
+SITE = SiteConfig(id="s", latitude=1.3, longitude=103.7, altitude_m=10, camera_timezone="Asia/Singapore")
 GEN = InstrumentConfig(id="g", site="s", image_size=(16, 12),
                        filename_time_regex=r"(?P<ts>\d{8}_\d{6})",
                        filename_time_format="%Y%m%d_%H%M%S")

@@ -88,7 +88,7 @@ def test_no_image_near_the_time_and_missing_instrument(files, tmp_path):
 
 
 def test_rescale_model_keeps_pixel_centres():
-    m = CameraModel.simple(image_size=(5184, 3456), center_px=(2592.0, 1724.0),
+    m = CameraModel.simple(image_size=(5184, 3456), center_xy_px=(2592.0, 1724.0),
                            radius_px=1470.0)
     r = rescale_model(m, 2592, 1728, source="cal")
     z, a = np.array([10.0, 40.0, 70.0]), np.array([30.0, 150.0, 300.0])
@@ -228,13 +228,13 @@ def test_wahrsis_published_poses_against_the_sun(shared_data):
 
     pair, site, cdir = load_pair(default_configs_dir() / "pairs" / "wahrsis.yaml")
     t = pd.DatetimeIndex([pd.Timestamp("2015-10-29T04:58:01Z")])
-    zen, az = sun_position(t, site.latitude, site.longitude, site.altitude)
+    zen, az = sun_position(t, site.latitude, site.longitude, site.altitude_m)
     offsets = {}
     for cam in pair.cameras:
         inst = load_config(cdir / cam.instrument, "instrument")
-        row, col = inst.circle_center_px
+        col, row = inst.circle_center_xy_px
         base = CameraModel.simple(projection=inst.projection, image_size=inst.image_size,
-                                  center_px=(col, row), radius_px=inst.circle_radius_px)
+                                  center_xy_px=(col, row), radius_px=inst.circle_radius_px)
         d = base.to_dict()
         for k in ("rotation_deg", "tilt_deg", "tilt_azimuth_deg", "mirrored"):
             d.pop(k)

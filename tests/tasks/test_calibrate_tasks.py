@@ -20,7 +20,7 @@ from skycast.tasks.calibrate import (
     monte_carlo_chunk_fn,
 )
 
-SITE = dict(latitude=36.604043, longitude=-97.484856, altitude=318.0)
+SITE = dict(latitude=36.604043, longitude=-97.484856, altitude_m=318.0)
 W = H = 160
 
 
@@ -40,7 +40,7 @@ def _render(model, zen, az):
 @pytest.fixture(scope="module")
 def archive(tmp_path_factory):
     url = str(tmp_path_factory.mktemp("c") / "a.zarr")
-    truth = CameraModel.simple(image_size=(W, H), center_px=(80.3, 79.6), radius_px=70.0,
+    truth = CameraModel.simple(image_size=(W, H), center_xy_px=(80.3, 79.6), radius_px=70.0,
                                rotation_deg=30.0, tilt_deg=2.0, tilt_azimuth_deg=200.0)
     bumped = truth.replace(rotation_deg=31.5)
     times = []

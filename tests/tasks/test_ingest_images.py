@@ -106,7 +106,7 @@ def test_rerun_is_idempotent(wahrsis_archive):
     np.testing.assert_array_equal(a.images(site.id, "wahrsis3").image.values, before)
 
 
-SITE = SiteConfig(id="syn", latitude=32.9, longitude=-117.2, altitude=100)
+SITE = SiteConfig(id="syn", latitude=32.9, longitude=-117.2, altitude_m=100)
 
 
 def test_raw_bracket_recovers_known_radiance(tmp_path):

@@ -9,7 +9,7 @@ from skycast.storage.archive import Archive
 
 SCENE = {
     "id": "motion-tiny", "site": {"id": "tiny", "latitude": 32.88, "longitude": -117.23,
-                                  "altitude": 120},
+                                  "altitude_m": 120},
     "cadence_s": 30, "start_hour_utc": 18.0, "hours": 0.05, "min_sun_elevation_deg": 10,
     "cameras": [{"id": "cam", "kind": "usi", "image_size": [160, 160],
                  "projection": "equisolid"}],

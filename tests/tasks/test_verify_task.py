@@ -16,7 +16,7 @@ from skycast.tasks.verify import verify_forecast_fn
 from skycast.verify.accumulate import records
 from skycast.verify.cube import verify_cube
 
-SITE = dict(id="melpitz", latitude=51.525, longitude=12.93, altitude=87.0)
+SITE = dict(id="melpitz", latitude=51.525, longitude=12.93, altitude_m=87.0)
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def archive(shared_data):
     ds = ds.isel(station=slice(0, 8))
     arc.write_sensors("melpitz", "hope", ds)
     t = ds["time"].values
-    cs = ClearSky(SITE["latitude"], SITE["longitude"], SITE["altitude"])
+    cs = ClearSky(SITE["latitude"], SITE["longitude"], SITE["altitude_m"])
     ids = [str(s) for s in ds["station"].values]
     issue, h = t[60:2700:30], np.arange(0, 901, 60)
     fc = smart_persistence(t, ds["ghi"].values, issue, h, clear_sky=cs, targets=ids)

@@ -88,7 +88,7 @@ def test_dlt_rotation_with_noise_is_close():
 
 def test_noise_free_arc_recovers_truth(truth, arc):
     res = calibrate(arc["x_px"], arc["y_px"], arc["zenith_deg"], arc["azimuth_deg"],
-                    image_size=truth.image_size, center_px=(1024.0, 1024.0), radius_px=870.0)
+                    image_size=truth.image_size, center_xy_px=(1024.0, 1024.0), radius_px=870.0)
     m = res.model
     assert res.rmse_px < 1e-3
     assert m.alpha_x_px == pytest.approx(truth.alpha_x_px, abs=0.01)
@@ -231,7 +231,7 @@ def test_perspective_lens_and_its_field_angle():
     m = CameraModel(projection="perspective", image_size=(1000, 1000), alpha_x_px=300.0,
                     alpha_y_px=300.0, skew=0.0, x0_px=500.0, y0_px=500.0, rotation_deg=10.0,
                     tilt_deg=20.0, tilt_azimuth_deg=180.0, fov_deg=70.0)
-    site = {"latitude": 37.4, "longitude": -122.2, "altitude": 30.0}
+    site = {"latitude": 37.4, "longitude": -122.2, "altitude_m": 30.0}
     a = synthetic_arc(m, date="2017-06-01", step_s=300, site=site)
     res = calibrate(a["x_px"], a["y_px"], a["zenith_deg"], a["azimuth_deg"],
                     projection="perspective", image_size=(1000, 1000), fov_deg=70.0,

@@ -5,7 +5,7 @@ from skycast.camera.model import CameraModel
 
 
 def _cam(**kw):
-    base = dict(projection="equisolid", image_size=(400, 400), center_px=(200.0, 200.0),
+    base = dict(projection="equisolid", image_size=(400, 400), center_xy_px=(200.0, 200.0),
                 radius_px=190.0)
     base.update(kw)
     return CameraModel.simple(**base)
@@ -19,7 +19,7 @@ def test_identical_models_have_zero_difference():
 
 def test_principal_point_shift_is_recovered_in_pixels():
     # a pure 1.5 px shift of the principal point moves every direction by exactly 1.5 px
-    d = model_difference_px(_cam(center_px=(201.5, 200.0)), _cam())
+    d = model_difference_px(_cam(center_xy_px=(201.5, 200.0)), _cam())
     assert abs(d["rmse_px"] - 1.5) < 1e-6 and abs(d["max_px"] - 1.5) < 1e-6
 
 

@@ -19,7 +19,7 @@ from skycast.geometry.rotations import angles_from_rotation, rotation_from_angle
 def test_simple_equisolid_rings_and_orientation():
     # rotation 270: the camera +x axis (columns) points west, so north is up (smaller rows)
     # and east is to the left, as seen looking up at the sky.
-    m = CameraModel.simple(image_size=(1000, 1000), center_px=(500.0, 480.0), radius_px=400.0,
+    m = CameraModel.simple(image_size=(1000, 1000), center_xy_px=(500.0, 480.0), radius_px=400.0,
                            rotation_deg=270.0)
     x, y = m.project(0.0, 123.0)
     assert x == pytest.approx(500.0, abs=1e-9) and y == pytest.approx(480.0, abs=1e-9)
@@ -35,7 +35,7 @@ def test_simple_equisolid_rings_and_orientation():
 
 
 def test_mirrored_flips_east_west():
-    kw = dict(image_size=(1000, 1000), center_px=(500.0, 500.0), radius_px=400.0,
+    kw = dict(image_size=(1000, 1000), center_xy_px=(500.0, 500.0), radius_px=400.0,
               rotation_deg=270.0)
     plain, mirror = CameraModel.simple(**kw), CameraModel.simple(mirrored=True, **kw)
     x1, y1 = plain.project(50.0, 30.0)
@@ -45,7 +45,7 @@ def test_mirrored_flips_east_west():
 
 
 def test_tilt_moves_zenith_toward_tilt_azimuth():
-    m = CameraModel.simple(image_size=(1000, 1000), center_px=(500.0, 500.0), radius_px=400.0,
+    m = CameraModel.simple(image_size=(1000, 1000), center_xy_px=(500.0, 500.0), radius_px=400.0,
                            rotation_deg=90.0, tilt_deg=10.0, tilt_azimuth_deg=90.0)
     # optical axis leans east by 10 deg: the direction (zenith 10, azimuth 90) is the centre
     x, y = m.project(10.0, 90.0)
@@ -164,7 +164,7 @@ def test_seed_backward_model_alone_is_accurate():
 
 
 def test_view_directions_raster():
-    m = CameraModel.simple(image_size=(64, 48), center_px=(31.5, 23.5), radius_px=22.0)
+    m = CameraModel.simple(image_size=(64, 48), center_xy_px=(31.5, 23.5), radius_px=22.0)
     zen, az = m.view_directions(48, 64)
     assert zen.shape == (48, 64)
     assert np.isnan(zen[0, 0]) and np.isfinite(zen[24, 32])
@@ -182,7 +182,7 @@ def test_serialisation_round_trip_and_errors():
     with pytest.raises(ConfigError, match="unknown keys"):
         CameraModel.from_dict({**d, "focal": 1})
     with pytest.raises(ConfigError, match="projection"):
-        CameraModel.simple(projection="fisheye", image_size=(64, 64), center_px=(32, 32),
+        CameraModel.simple(projection="fisheye", image_size=(64, 64), center_xy_px=(32, 32),
                            radius_px=30)
     with pytest.raises(ConfigError, match="k"):
         m.replace(k=(0.1, 0.2))

@@ -12,7 +12,7 @@ LAT, LON = 32.8801, -117.2340
 
 def _track(n_days=2):
     cam = CameraModel.simple(projection="equisolid", image_size=(320, 320),
-                             center_px=(159.5, 159.5), radius_px=156.0, rotation_deg=2.0)
+                             center_xy_px=(159.5, 159.5), radius_px=156.0, rotation_deg=2.0)
     t = pd.DatetimeIndex([], tz="UTC")
     for d in range(n_days):
         day = pd.date_range(f"2014-05-{12 + d}T13:00Z", f"2014-05-{13 + d}T02:00Z", freq="5min")

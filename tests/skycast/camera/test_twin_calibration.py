@@ -18,7 +18,7 @@ from skycast.twin.render import fixed_pattern, prepare_camera
 from skycast.twin.scene import parse_scene
 from skycast.twin.world import TwinWorld
 
-SITE = {"id": "twin-cal", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "twin-cal", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 CAMERA = {"id": "usi1", "image_size": [200, 200], "radial_k": [0.0, -0.004], "tilt_deg": 0.8,
           "tilt_azimuth_deg": 120.0, "rotation_deg": 3.0}
 CUMULUS = {"id": "cu", "base_height_m": 1500.0, "cover_fraction": 0.4, "optical_depth": 14.0,
@@ -54,7 +54,7 @@ def _day(layers, freq):
 def _calibrate(sc, truth, df):
     ok = df.ok.to_numpy()
     zen, az = sun_position(pd.DatetimeIndex(df.t[ok]), SITE["latitude"], SITE["longitude"],
-                           SITE["altitude"])
+                           SITE["altitude_m"])
     res = calibrate(df.x[ok].to_numpy(), df.y[ok].to_numpy(), zen, az, image_size=(200, 200))
     tx, ty = truth.project(zen, az)
     return res, error_metrics(res.predicted_x_px - tx, res.predicted_y_px - ty)["rmse_px"]

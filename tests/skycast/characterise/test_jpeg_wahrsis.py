@@ -25,7 +25,7 @@ def test_wahrsis_response_agrees_with_debevec_malik(shared_data, configs_dir, ca
     reduce = 4
     frames = np.stack(read_capture(cap, inst, reduce=reduce))
     h, w = frames.shape[1:3]
-    r0, c0 = (v / reduce for v in inst.circle_center_px)
+    c0, r0 = (v / reduce for v in inst.circle_center_xy_px)
     yy, xx = np.mgrid[0:h, 0:w]
     mask = (yy - r0) ** 2 + (xx - c0) ** 2 < (0.95 * inst.circle_radius_px / reduce) ** 2
     res = compare_jpeg_response(frames, cap.exposure_times_s, mask=mask)

@@ -7,7 +7,7 @@ import pandas as pd
 
 from skycast.twin.scene import parse_scene
 
-SITE = {"id": "twin-test", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "twin-test", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 CU = {"id": "cu", "base_height_m": 1400.0, "cover_fraction": 0.4, "optical_depth": 15.0,
       "texture_scale_m": 4000.0, "velocity_ms": [6.0, 3.0], "grid_size": 256,
       "grid_spacing_m": 25.0, "seed": 5}

@@ -33,7 +33,7 @@ def _load(shared_data, configs_dir, cam):
         imgs.append(np.ascontiguousarray(bgr[::STEP, ::STEP, ::-1]))  # RGB
     h, w = imgs[0].shape[:2]
     rr, cc = np.mgrid[0:h, 0:w] * STEP
-    r0, c0 = cfg.circle_center_px
+    c0, r0 = cfg.circle_center_xy_px
     inside = (rr - r0) ** 2 + (cc - c0) ** 2 < (0.95 * cfg.circle_radius_px) ** 2
     return cfg, imgs, inside
 

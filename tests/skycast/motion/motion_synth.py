@@ -25,7 +25,7 @@ def make_tiny_twin():
 
     scene = parse_scene({
         "id": "motion-test", "site": {"id": "t", "latitude": 32.88, "longitude": -117.23,
-                                      "altitude": 120},
+                                      "altitude_m": 120},
         "cameras": [{"id": "c", "kind": "usi", "image_size": [192, 192],
                      "projection": "equisolid", "rotation_deg": 10.0}],
         "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.4,

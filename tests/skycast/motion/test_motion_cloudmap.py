@@ -17,7 +17,7 @@ def tiny_twin():
 
 def _model():
     return CameraModel.simple(projection="equisolid", image_size=(200, 180),
-                              center_px=(99.5, 89.0), radius_px=85.0, rotation_deg=25.0,
+                              center_xy_px=(99.5, 89.0), radius_px=85.0, rotation_deg=25.0,
                               tilt_deg=1.5, tilt_azimuth_deg=70.0)
 
 

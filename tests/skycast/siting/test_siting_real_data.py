@@ -109,7 +109,7 @@ def test_plane_of_array_transposition_raises_energy_and_ramps(melpitz4):
     """Seed section A.3.2: transposing GHI to the plane of array raises energy and ramps."""
     cfg, prep = melpitz4
     tilt = cfg.model_copy(update={"power": cfg.power.model_copy(update={
-        "transposition": {"latitude": 51.53, "longitude": 12.93, "altitude": 87.0,
+        "transposition": {"latitude": 51.53, "longitude": 12.93, "altitude_m": 87.0,
                           "tilt_deg": 30.0, "azimuth_deg": 180.0, "model": "haydavies"}})})
     from skycast.siting.config import SitingConfig
 

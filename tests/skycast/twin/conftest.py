@@ -6,7 +6,7 @@ import pytest
 
 from skycast.twin.scene import parse_scene
 
-SITE = {"id": "twin-test", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "twin-test", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 NOON = "2024-05-01T19:50:00Z"  # sun zenith about 18 deg at the test site
 
 

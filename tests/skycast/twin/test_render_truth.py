@@ -25,7 +25,7 @@ TWO_CAMERAS = [
     {"id": "a", "image_size": [240, 240], "radial_k": [0.0, -0.004], "tilt_deg": 0.8,
      "tilt_azimuth_deg": 120.0, "rotation_deg": 3.0},
     {"id": "b", "position_enu_m": [950.0, 250.0, -5.0], "image_size": [240, 240],
-     "center_px": [121.3, 118.4], "decentering_p": [0.0005], "rotation_deg": -4.0,
+     "center_xy_px": [121.3, 118.4], "decentering_p": [0.0005], "rotation_deg": -4.0,
      "tilt_deg": 1.2, "tilt_azimuth_deg": 300.0},
 ]
 

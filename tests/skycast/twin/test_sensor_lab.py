@@ -20,7 +20,7 @@ from skycast.twin.sensor import (
 )
 from skycast.twin.stray_light import StrayLightSpec, stray_light_radiance
 
-SITE = {"id": "s", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
+SITE = {"id": "s", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 
 
 def _cam(n=96):
