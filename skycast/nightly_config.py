@@ -92,11 +92,28 @@ class MotionOptions(_Strict):
     block_size: int = Field(30, ge=1)
 
 
+class HeightOptions(_Strict):
+    pairs: list[str] = Field(default_factory=list, description="stereo pair configs "
+                             "(configs/pairs/*.yaml, absolute or relative to the configs folder)")
+    method: str | None = None
+    every_s: float | None = Field(300.0, gt=0, description="at most one height per this many "
+                                  "seconds (None: every simultaneous pair)")
+
+
+class VerifyOptions(_Strict):
+    product: str = "forecast"
+    variable: str = "ghi"
+    reference: str | None = "ghi_persistence"
+    network: str | None = None
+
+
 class StageOptions(_Strict):
     ingest: IngestOptions = IngestOptions()
     calibrate: CalibrateOptions = CalibrateOptions()
     detect: DetectOptions = DetectOptions()
     motion: MotionOptions = MotionOptions()
+    height: HeightOptions = HeightOptions()
+    verify: VerifyOptions = VerifyOptions()
 
 
 class NightlySite(_Strict):

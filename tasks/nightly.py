@@ -47,7 +47,7 @@ from skycast.storage.archive import Archive
 __all__ = ["run_site_day", "stage_available", "UNAVAILABLE_MODULES", "site_longitude",
            "resolve_path"]
 
-UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.tasks.forecast",
+UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.flows.forecast",
                        "verify": "skycast.tasks.verify"}
 """Stages whose package may not be part of this skycast yet: module that must exist."""
 
@@ -277,7 +277,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 ref = float(entry["metrics"].get("rmse_px") or np.nan)
                 if np.isfinite(ref):
                     zen, az = sun_position(t, site_cfg.latitude, site_cfg.longitude,
-                                           site_cfg.altitude)
+                                           site_cfg.altitude_m)
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", DriftWarning)
                         dc = drift_check(model, [r["x_px"] for r in recs],
@@ -295,7 +295,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
             res = fit_and_store_fn(ctx.archive, ctx.site.id, inst, recs,
                                    projection=icfg.projection, image_size=icfg.image_size,
                                    mirrored=icfg.mirrored, latitude=site_cfg.latitude,
-                                   longitude=site_cfg.longitude, altitude=site_cfg.altitude,
+                                   longitude=site_cfg.longitude, altitude=site_cfg.altitude_m,
                                    valid_from=ctx.start.tz_localize("UTC").isoformat(),
                                    source=f"nightly sun detections of solar day {ctx.day}",
                                    circle=circle)
@@ -377,6 +377,76 @@ def _stage_motion(ctx: _Ctx) -> dict:
     return out
 
 
+def _stage_height(ctx: _Ctx) -> dict:
+    """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day."""
+    from skycast.errors import SkycastError
+    from skycast.storage.heights import stored_times
+    from skycast.storage.stereo import load_pair
+    from skycast.tasks.height import pair_times, stereo_once, write_heights_records
+
+    opt = ctx.site.options.height
+    if not opt.pairs:
+        ctx.log.warning("site %s day %s: height skipped: no stereo pair configured "
+                        "(options.height.pairs)", ctx.site.id, ctx.day)
+        return {"status": "skipped", "reason": "no stereo pair configured"}
+    out: dict[str, Any] = {}
+    t0, t1 = ctx.start.tz_localize("UTC"), ctx.end.tz_localize("UTC")
+    for rel in opt.pairs:
+        pair_path = resolve_path(rel, ctx.configs_dir)
+        pair, site, _ = load_pair(pair_path, configs_dir=ctx.configs_dir, archive=ctx.archive)
+        try:
+            done = {pd.Timestamp(t) for t in stored_times(Archive(ctx.archive, "r"), site.id,
+                                                          pair.id)}
+        except (KeyError, SkycastError):
+            done = set()
+        times: list[pd.Timestamp] = []
+        for d in sorted(set(ctx.utc_dates())):
+            times += [pd.Timestamp(t) for t in pair_times(pair_path, d, archive=ctx.archive,
+                                                          configs_dir=ctx.configs_dir)]
+        times = [t for t in times if t0 <= t < t1]
+        if opt.every_s:
+            keep, last = [], None
+            for t in times:
+                if last is None or (t - last).total_seconds() >= opt.every_s:
+                    keep.append(t)
+                    last = t
+            times = keep
+        recs, failed = [], []
+        for t in times:
+            if t in done or t.tz_convert(None) in done:
+                continue
+            try:
+                recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
+                                        configs_dir=ctx.configs_dir, method=opt.method))
+            except SkycastError as exc:
+                failed.append({"time": t.isoformat(), "reason": str(exc)})
+        if failed:
+            ctx.log.warning("site %s day %s pair %s: %d of %d heights failed; first: %s",
+                            ctx.site.id, ctx.day, pair.id, len(failed), len(times),
+                            failed[0]["reason"])
+        res = write_heights_records(ctx.archive, pair_path, recs, configs_dir=ctx.configs_dir,
+                                    method=opt.method, images_archive=ctx.archive)
+        out[pair.id] = {**res, "times": len(times), "failed": failed[:5],
+                        "n_failed": len(failed)}
+    return out
+
+
+def _stage_verify(ctx: _Ctx) -> dict:
+    """Verification (seed chapter 6) of the day's stored forecasts against the sensors."""
+    from skycast.tasks.verify import verify_forecast_fn
+
+    opt = ctx.site.options.verify
+    if not Archive(ctx.archive, "r")._has(f"{ctx.site.id}/products/{opt.product}"):
+        msg = (f"no forecast product {opt.product!r} to verify (the forecast stage is "
+               f"{'available' if stage_available('forecast') else 'NOT AVAILABLE'})")
+        ctx.log.warning("site %s day %s: verify skipped: %s", ctx.site.id, ctx.day, msg)
+        return {"status": "skipped", "reason": msg}
+    d0, d1 = ctx.utc_dates()
+    return verify_forecast_fn(ctx.archive, ctx.site.id, d0, d1, product=opt.product,
+                              variable=opt.variable, reference=opt.reference,
+                              network=opt.network)
+
+
 def _stage_report(ctx: _Ctx) -> dict:
     return {"markdown": report_markdown(ctx.site.id, ctx.day, ctx.results)}
 
@@ -399,7 +469,8 @@ def report_markdown(site: str, day: str, results: dict[str, dict]) -> str:
 
 STAGE_FUNCS: dict[str, Callable[[_Ctx], dict]] = {
     "ingest": _stage_ingest, "calibrate": _stage_calibrate, "detect": _stage_detect,
-    "motion": _stage_motion, "report": _stage_report,
+    "motion": _stage_motion, "height": _stage_height, "verify": _stage_verify,
+    "report": _stage_report,
 }
 
 

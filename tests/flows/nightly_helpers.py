@@ -9,7 +9,7 @@ DAY = "2024-05-01"  # solar day at -117.23 deg: 2024-05-01T07:49Z .. 2024-05-02T
 
 TINY = {
     "id": "tiny",
-    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude": 120},
+    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude_m": 120},
     "cadence_s": 60, "start_hour_utc": 19.0, "hours": 0.1, "seed": 3,
     "cameras": [{"id": "u1", "kind": "usi", "image_size": [64, 64]}],
     "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.4, "grid_size": 256,
@@ -18,7 +18,7 @@ TINY = {
     "ceilometers": [{"id": "c1"}],
 }
 
-STAGES = ["ingest", "calibrate", "detect", "motion", "height", "report"]
+STAGES = ["ingest", "calibrate", "detect", "motion", "height", "forecast", "verify", "report"]
 
 
 def write_config(tmp_path, stages=STAGES, **extra) -> str:

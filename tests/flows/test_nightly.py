@@ -60,7 +60,8 @@ def test_interrupted_run_resumes_and_equals_an_uninterrupted_one(tmp_path, monke
     out = run_nightly_local(ref, cfg, DAY, DAY)
     st = out["site_days"][0]["stages"]
     assert st["ingest"] == st["detect"] == st["motion"] == st["report"] == "done"
-    assert st["height"] == "not available"  # loudly skipped until the stage exists
+    assert st["height"] == "done" and st["verify"] == "done"  # both skip: no pair, no forecast
+    assert st["forecast"] == "not available"  # loudly skipped until the stage exists
     assert "NOT AVAILABLE" in caplog.text
     ref_digest = _digest(ref)
     assert any("cloud_class" in k for k in ref_digest) and any("motion" in k for k in ref_digest)
