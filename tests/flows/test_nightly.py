@@ -165,3 +165,38 @@ def test_reprocess_cli_usage_errors_and_json(tmp_path):
     assert [(d["day"], d["stages"]) for d in out["site_days"]] == [
         ("2024-05-01", {"report": "done"}), ("2024-05-02", {"report": "done"})]
     assert os.path.isdir(url)
+
+
+def test_calibration_refits_when_due_and_drift_checks_the_next_day(tmp_path):
+    """A clear sun-track day (one image every 20 min) calibrates the camera (seed 3.6); the
+    next day the stored model passes the drift check on that day's detections and is kept,
+    unless ``refresh_days`` says it is due by age."""
+    import yaml
+
+    scene = {"id": "track", "site": {"id": "track-site", "latitude": 32.88,
+                                     "longitude": -117.23, "altitude_m": 120},
+             "cadence_s": 1200, "start_hour_utc": 15.0, "hours": 9, "seed": 3,
+             "cameras": [{"id": "u1", "kind": "usi", "image_size": [128, 128]}],
+             "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.0,
+                         "grid_size": 256, "seed": 1}],
+             "stations": [{"id": "s1", "position_enu_m": [0, 0, 0]}]}
+    (tmp_path / "track.yaml").write_text(yaml.safe_dump(scene))
+    cfg = {"sites": [{"id": "track-site", "sources": [{"kind": "twin",
+                                                       "scene": str(tmp_path / "track.yaml")}]}],
+           "stages": ["ingest", "calibrate"]}
+    (tmp_path / "n.yaml").write_text(yaml.safe_dump(cfg))
+    url = str(tmp_path / "a.zarr")
+    run_nightly_local(url, str(tmp_path / "n.yaml"), "2024-05-01", "2024-05-02")
+    arc = Archive(url, "r")
+    c1 = state.checkpoints(arc, "track-site", "2024-05-01")["calibrate"]["result"]["u1"]
+    c2 = state.checkpoints(arc, "track-site", "2024-05-02")["calibrate"]["result"]["u1"]
+    assert c1["status"] == "refitted" and c1["due"] == "no calibration stored"
+    assert c1["rmse_px"] < 1.0 and c1["n_points"] >= 12  # px on a 128 px image
+    assert c2 == {"status": "current", "calibration_id": c1["calibration_id"]}
+    cfg["sites"][0]["options"] = {"calibrate": {"refresh_days": 1}}
+    (tmp_path / "n.yaml").write_text(yaml.safe_dump(cfg))
+    run_nightly_local(url, str(tmp_path / "n.yaml"), "2024-05-02", "2024-05-02",
+                      stages=["calibrate"])
+    c2 = state.checkpoints(Archive(url, "r"), "track-site", "2024-05-02")["calibrate"]
+    assert c2["result"]["u1"]["status"] == "refitted"
+    assert "1.0 d old" in c2["result"]["u1"]["due"]

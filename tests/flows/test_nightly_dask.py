@@ -1,0 +1,123 @@
+"""The nightly flow on a real Dask cluster (a ``dask scheduler`` and two ``dask worker``
+processes on loopback, started here), its Prefect artifact, and a SIGKILL of the run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from skycast.storage import nightly_state as state
+from skycast.storage.archive import Archive
+from tests.flows.nightly_helpers import DAY, SITE, TINY, write_config
+
+pytestmark = pytest.mark.slow
+
+BIN = Path(sys.executable).parent
+
+
+def _two_site_config(tmp_path) -> str:
+    cfg_path = write_config(tmp_path, stages=["ingest", "detect", "motion", "report"])
+    other = {**TINY, "id": "tiny-b", "site": {**TINY["site"], "id": "tiny-b"}}
+    (tmp_path / "b.yaml").write_text(yaml.safe_dump(other))
+    cfg = yaml.safe_load(open(cfg_path))
+    cfg["sites"].append({"id": "tiny-b", "sources": [{"kind": "twin",
+                                                      "scene": str(tmp_path / "b.yaml")}]})
+    Path(cfg_path).write_text(yaml.safe_dump(cfg))
+    return cfg_path
+
+
+@pytest.fixture
+def prefect_api(monkeypatch):
+    """One Prefect server for this process and the Dask workers (as `prefect server start`)."""
+    from prefect.server.api.server import SubprocessASGIServer
+    from prefect.settings import PREFECT_API_URL, temporary_settings
+
+    server = SubprocessASGIServer()
+    server.start(timeout=180)
+    monkeypatch.setenv("PREFECT_API_URL", server.api_url)
+    with temporary_settings({PREFECT_API_URL: server.api_url}):
+        yield server.api_url
+    server.stop()
+
+
+@pytest.fixture
+def dask_cluster(tmp_path, prefect_api):
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "PREFECT_API_URL": prefect_api}
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--no-dashboard", "--scheduler-file",
+                               str(sched_file)], env=env, stderr=subprocess.DEVNULL)]
+    t0 = time.time()
+    while not sched_file.exists() and time.time() - t0 < 60:
+        time.sleep(0.2)
+    import json
+
+    address = json.loads(sched_file.read_text())["address"]
+    for _ in range(2):
+        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1",
+                                       "--no-dashboard", "--memory-limit", "2GB"], env=env,
+                                      stderr=subprocess.DEVNULL))
+    from distributed import Client
+
+    with Client(address, timeout=60) as c:
+        c.wait_for_workers(2, timeout=120)
+    yield address
+    for p in procs[::-1]:
+        p.terminate()
+    for p in procs:
+        p.wait(timeout=30)
+
+
+def test_nightly_flow_on_an_existing_cluster_publishes_its_report(tmp_path, dask_cluster,
+                                                                  prefect_api):
+    from prefect.client.orchestration import get_client
+    from prefect.client.schemas.filters import ArtifactFilter, ArtifactFilterKey
+
+    from skycast.flows.nightly import ARTIFACT_KEY, run_nightly, run_nightly_local
+
+    cfg = _two_site_config(tmp_path)
+    url = str(tmp_path / "a.zarr")
+    out = run_nightly(url, cfg, DAY, DAY, dask_address=dask_cluster)
+    assert {(d["site"], d["stages"]["motion"]) for d in out["site_days"]} == {
+        (SITE, "done"), ("tiny-b", "done")}
+    with get_client(sync_client=True) as client:
+        arts = client.read_artifacts(artifact_filter=ArtifactFilter(
+            key=ArtifactFilterKey(any_=[ARTIFACT_KEY])))
+    assert arts and "skycast nightly: tiny-b, solar day 2024-05-01" in arts[0].data
+    # the same products as a run in one process
+    ref = str(tmp_path / "ref.zarr")
+    run_nightly_local(ref, cfg, DAY, DAY, sites=[SITE])
+    assert state.content_digest(Archive(url, "r"), SITE) == \
+        state.content_digest(Archive(ref, "r"), SITE)
+
+
+def _reprocess(url: str, cfg: str) -> subprocess.Popen:
+    return subprocess.Popen([str(BIN / "skycast"), "-q", "reprocess", "--archive", url,
+                             "--config", cfg, "--start", DAY, "--end", DAY],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+@pytest.mark.parametrize("kill_after_s", [float(x) for x in
+                                          os.environ.get("SKYCAST_KILL_SWEEP", "6,12").split(",")])
+def test_sigkill_of_the_run_then_rerun_equals_an_uninterrupted_run(tmp_path, kill_after_s):
+    cfg = write_config(tmp_path, stages=["ingest", "detect", "motion", "report"])
+    ref = str(tmp_path / "ref.zarr")
+    p = _reprocess(ref, cfg)
+    assert p.wait(timeout=600) == 0, p.stderr.read().decode()
+    url = str(tmp_path / "cut.zarr")
+    p = _reprocess(url, cfg)
+    time.sleep(kill_after_s)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    p = _reprocess(url, cfg)  # the dead run's lock is taken over (same host, no process)
+    err = p.communicate(timeout=600)[1].decode()
+    assert p.returncode == 0, err
+    assert state.content_digest(Archive(url, "r"), SITE) == \
+        state.content_digest(Archive(ref, "r"), SITE)
