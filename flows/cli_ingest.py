@@ -205,9 +205,13 @@ def info(
     except KeyError as exc:
         raise BadInputError(archive, f"unreadable archive ({exc})") from None
     quarantine = [{"site": site, **q} for site in arc.sites() for q in arc.quarantined(site)]
+    from skycast.storage.versions import list_versions
+
+    versions = list_versions(arc)
     if as_json:
         emit_json({"archive": archive, "layout_version": arc.root.attrs.get("layout_version"),
                    "skycast_version": arc.root.attrs.get("skycast_version"),
+                   "versions": versions,
                    "rows": [{k: _fmt(v) if hasattr(v, "isoformat") else v for k, v in r.items()}
                             for r in rows], "quarantine": quarantine})
         return
@@ -225,6 +229,9 @@ def info(
     for q in quarantine:
         console.print(f"[yellow]quarantined[/] {escape(q['site'])}: {escape(q['source'])}: "
                       f"{escape(q['reason'])}", highlight=False)
+    for v in versions:  # product versions of complete nightly runs (skycast gc)
+        console.print(f"version {escape(v['version'])} ({v['written']})"
+                      + (" [bold]current[/]" if v["current"] else ""), highlight=False)
 
 
 def register(app: typer.Typer) -> None:

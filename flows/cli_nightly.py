@@ -161,7 +161,37 @@ def nightly_serve_cmd(
                   configs_dir=configs, dask_address=dask_address)
 
 
+def gc_cmd(
+    archive: Annotated[str, typer.Argument(help="Archive path or URL")],
+    keep: Annotated[int, typer.Option("--keep", min=1, help="Newest versions kept (current "
+                                      "always is)")] = 2,
+    older_than_days: Annotated[float, typer.Option(
+        "--older-than-days", min=0.0, help="Expire snapshots and delete unreferenced objects "
+        "older than this [days]")] = 7.0,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Only list what would go")] = False,
+    as_json: JsonOption = False,
+) -> None:
+    """List and remove old product versions, expired snapshots and unreferenced chunks."""
+    from skycast.storage.archive import Archive
+    from skycast.storage.versions import gc
+
+    check_archive_url(archive, "ARCHIVE")
+    out = gc(Archive(archive, "a"), keep=keep, older_than_days=older_than_days,
+             dry_run=dry_run)
+    if as_json:
+        emit_json(out)
+        return
+    con = stdout_console()
+    verb = "would remove" if dry_run else "removed"
+    con.print(f"{verb} {len(out['removed_versions'])} version(s): "
+              f"{', '.join(out['removed_versions']) or '-'}; kept "
+              f"{', '.join(out['kept_versions']) or '-'}", highlight=False)
+    con.print(f"{out['expired_snapshots']} snapshot(s) expired, {out['deleted_chunks']} "
+              f"chunk(s) / {out['deleted_bytes']} bytes {verb}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``reprocess`` and ``nightly run|serve`` to the ``skycast`` application."""
+    """Add ``reprocess``, ``nightly run|serve`` and ``gc`` to the ``skycast`` application."""
     app.command("reprocess")(reprocess)
     app.add_typer(nightly_app, name="nightly")
+    app.command("gc")(gc_cmd)

@@ -138,8 +138,19 @@ def nightly_flow(archive: str, config: str, start: str | None = None, end: str |
     if failures:
         raise SkycastError(f"nightly: {len(failures)} of {len(futs)} site-day(s) failed; first: "
                            f"{failures[0]['site']} {failures[0]['day']}: "
-                           f"{failures[0]['error']}")
-    return _summary(results, failures)
+                           f"{failures[0]['error']}; 'current' still shows the last complete "
+                           "version")
+    version = _publish(archive)
+    log.info("nightly: complete; version %s is current", version["version"])
+    return {**_summary(results, failures), "version": version}
+
+
+def _publish(archive: str) -> dict:
+    """Every site-day finished: tag the archive and move ``current`` to it."""
+    from skycast.storage.archive import Archive
+    from skycast.storage.versions import publish_version
+
+    return publish_version(Archive(archive, "a"))
 
 
 def run_nightly(archive: str, config: str, start: str | None = None, end: str | None = None,
@@ -178,7 +189,8 @@ def run_nightly_local(archive: str, config: str, start: str | None = None,
     results = [run_site_day(archive, cfg_json, site, day, stages=stages,
                             configs_dir=configs_dir, logger=logger)
                for site in ids for day in days]
-    return {**_summary(results, []), "report": summary_markdown(results, [])}
+    return {**_summary(results, []), "version": _publish(archive),
+            "report": summary_markdown(results, [])}
 
 
 def nightly_serve(archive: str, config: str, *, name: str = "skycast-nightly",

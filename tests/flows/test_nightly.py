@@ -200,3 +200,40 @@ def test_calibration_refits_when_due_and_drift_checks_the_next_day(tmp_path):
     c2 = state.checkpoints(Archive(url, "r"), "track-site", "2024-05-02")["calibrate"]
     assert c2["result"]["u1"]["status"] == "refitted"
     assert "1.0 d old" in c2["result"]["u1"]["due"]
+
+
+def test_versions_current_switches_only_when_complete_and_gc_removes_old_ones(tmp_path,
+                                                                              monkeypatch):
+    from skycast.storage import versions as V
+
+    cfg = write_config(tmp_path, stages=["report"])
+    url = str(tmp_path / "a.zarr")
+    out = run_nightly_local(url, cfg, DAY, DAY)
+    v1 = out["version"]["version"]
+    arc = Archive(url, "r")
+    assert [(v["version"], v["current"]) for v in V.list_versions(arc)] == [(v1, True)]
+    # a run that fails part-way publishes nothing: current stays at v1
+    monkeypatch.setitem(tn.STAGE_FUNCS, "report", lambda ctx: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        run_nightly_local(url, cfg, "2024-05-02", "2024-05-02")
+    monkeypatch.undo()
+    assert [v["current"] for v in V.list_versions(Archive(url, "r"))] == [True]
+    cur = V.open_current(Archive(url, "r"))
+    import zarr
+
+    assert "2024-05-02" not in zarr.open_group(cur, mode="r")[f"{SITE}/nightly"]
+    for day in ("2024-05-02", "2024-05-03"):
+        run_nightly_local(url, cfg, day, day)
+    vs = V.list_versions(Archive(url, "r"))
+    assert len(vs) == 3 and [v["current"] for v in vs] == [False, False, True]
+    r = CliRunner().invoke(app, ["info", url, "--json"])
+    assert r.exit_code == 0 and len(json.loads(r.stdout)["versions"]) == 3
+    r = CliRunner().invoke(app, ["gc", url, "--keep", "1", "--older-than-days", "0", "--json"])
+    assert r.exit_code == 0, r.output
+    g = json.loads(r.stdout)
+    assert g["removed_versions"] == [vs[0]["version"], vs[1]["version"]]
+    assert g["kept_versions"] == [vs[2]["version"]] and g["expired_snapshots"] > 0
+    after = V.list_versions(Archive(url, "r"))
+    assert [v["version"] for v in after] == [vs[2]["version"]] and after[0]["current"]
+    # the archive still reads completely after the collection
+    assert state.checkpoints(Archive(url, "r"), SITE, "2024-05-03")["report"]
