@@ -481,6 +481,26 @@ def _options_of(site: NightlySite, stage: str) -> dict:
 
 # -- the unit of work ----------------------------------------------------------------------------
 
+CONFLICT_RETRIES = 3
+"""Times a stage is run again after its commit conflicted with another site-day's commit."""
+
+
+def _run_stage(stage: str, ctx: _Ctx) -> dict:
+    """Run a stage; when its commit conflicted with a concurrent one (e.g. two twin sites
+    both recording their scene in the root attributes) nothing was stored, so run it again."""
+    for attempt in range(CONFLICT_RETRIES + 1):
+        try:
+            return STAGE_FUNCS[stage](ctx)
+        except SkycastError as exc:
+            if "changed by another writer" not in str(exc) or attempt == CONFLICT_RETRIES:
+                raise
+            ctx.log.warning("site %s day %s: %s: concurrent commit conflicted; running it "
+                            "again (%d of %d)", ctx.site.id, ctx.day, stage, attempt + 1,
+                            CONFLICT_RETRIES)
+            time.sleep(0.5 * (attempt + 1))
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 def run_site_day(archive: str, config_json: str, site: str, day: str, *,
                  stages: list[str] | None = None, configs_dir: str | None = None,
                  logger: logging.Logger | logging.LoggerAdapter | None = None,
@@ -543,7 +563,7 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
                 prev_key = key
                 continue
             log.info("site %s day %s: %s", site, day, stage)
-            result = STAGE_FUNCS[stage](ctx)
+            result = _run_stage(stage, ctx)
             sec = round(time.perf_counter() - t0, 2)
             ctx.results[stage] = {"status": "done", "key": key, "seconds": sec,
                                   "result": result}
