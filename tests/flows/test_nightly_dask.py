@@ -3,7 +3,9 @@ processes on loopback, started here), its Prefect artifact, and a SIGKILL of the
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -57,8 +59,6 @@ def dask_cluster(tmp_path, prefect_api):
     t0 = time.time()
     while not sched_file.exists() and time.time() - t0 < 60:
         time.sleep(0.2)
-    import json
-
     address = json.loads(sched_file.read_text())["address"]
     for _ in range(2):
         procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nthreads", "1",
@@ -121,3 +121,89 @@ def test_sigkill_of_the_run_then_rerun_equals_an_uninterrupted_run(tmp_path, kil
     assert p.returncode == 0, err
     assert state.content_digest(Archive(url, "r"), SITE) == \
         state.content_digest(Archive(ref, "r"), SITE)
+
+
+def _check_current_is_complete(url: str) -> None:
+    """The archive opens; if ``current`` exists, every stage of the day is finished in it."""
+    import zarr
+
+    from skycast.storage.versions import list_versions, open_current
+
+    arc = Archive(url, "r")
+    state.content_digest(arc, SITE) if SITE in arc.sites() else None
+    if any(v["current"] for v in list_versions(arc)):
+        g = zarr.open_group(open_current(arc), mode="r")[state.state_path(SITE, DAY)]
+        assert set(json.loads(g.attrs["checkpoints"])) == {"ingest", "detect", "motion",
+                                                           "report"}
+
+
+def test_kill_sweep_every_resume_completes_and_products_equal(tmp_path):
+    """SIGKILL ``skycast reprocess`` at random moments, ``SKYCAST_KILL_SWEEP_N`` times (50 by
+    default), resuming after each kill on the same archive (a fresh archive every 5 kills);
+    after every kill the archive opens and ``current`` never shows a version until a run
+    completed; every final rerun completes with products equal to an uninterrupted run's."""
+    import random
+
+    from skycast.storage.versions import list_versions
+
+    n_kills = int(os.environ.get("SKYCAST_KILL_SWEEP_N", "50"))
+    cfg = write_config(tmp_path, stages=["ingest", "detect", "motion", "report"])
+    ref = str(tmp_path / "ref.zarr")
+    t0 = time.time()
+    p = _reprocess(ref, cfg)
+    assert p.wait(timeout=600) == 0, p.stderr.read().decode()
+    t_run = time.time() - t0
+    ref_digest = state.content_digest(Archive(ref, "r"), SITE)
+    rng = random.Random(13)
+    kills = reruns = mismatches = 0
+    while kills < n_kills:
+        url = str(tmp_path / f"cut{kills}.zarr")
+        for _ in range(min(5, n_kills - kills)):
+            p = _reprocess(url, cfg)
+            time.sleep(rng.uniform(0.5, t_run))
+            if p.poll() is None:
+                p.send_signal(signal.SIGKILL)
+                kills += 1
+            p.wait()
+            if os.path.isdir(url) and (Path(url) / "refs").exists():
+                _check_current_is_complete(url)
+        p = _reprocess(url, cfg)
+        err = p.communicate(timeout=600)[1].decode()
+        assert p.returncode == 0, err
+        reruns += 1
+        mismatches += state.content_digest(Archive(url, "r"), SITE) != ref_digest
+        assert any(v["current"] for v in list_versions(Archive(url, "r")))
+        shutil.rmtree(url)
+    print(json.dumps({"kills": kills, "final_reruns_completed": reruns,
+                      "mismatches": mismatches}))
+    assert mismatches == 0
+
+
+def test_sigkill_of_a_dask_worker_the_flow_completes(tmp_path, dask_cluster, prefect_api):
+    """A worker SIGKILLed mid-run: Dask reruns its site-day on the other worker, which takes
+    over the dead process's lock and resumes from the checkpoints."""
+    import threading
+
+    from distributed import Client
+
+    from skycast.flows.nightly import run_nightly, run_nightly_local
+
+    cfg = _two_site_config(tmp_path)
+    url = str(tmp_path / "a.zarr")
+    with Client(dask_cluster) as c:
+        pids = list(c.run(os.getpid).values())
+
+    def kill_one():
+        time.sleep(15)
+        os.kill(pids[0], signal.SIGKILL)
+
+    th = threading.Thread(target=kill_one)
+    th.start()
+    out = run_nightly(url, cfg, DAY, DAY, dask_address=dask_cluster)
+    th.join()
+    assert {d["stages"]["report"] for d in out["site_days"]} <= {"done", "resumed"}
+    ref = str(tmp_path / "ref.zarr")
+    run_nightly_local(ref, cfg, DAY, DAY)
+    for site in (SITE, "tiny-b"):
+        assert state.content_digest(Archive(url, "r"), site) == \
+            state.content_digest(Archive(ref, "r"), site)
