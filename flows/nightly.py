@@ -81,7 +81,8 @@ def summary_markdown(results: list[dict], failures: list[dict]) -> str:
 
 def _summary(results: list[dict], failures: list[dict]) -> dict:
     return {"site_days": [{"site": r["site"], "day": r["day"], "stages": {
-        k: v["status"] for k, v in r["stages"].items()}} for r in results],
+        k: v["status"] for k, v in r["stages"].items()},
+        "lock_takeover": r.get("lock_takeover")} for r in results],
         "failed": failures}
 
 

@@ -194,14 +194,30 @@ def test_sigkill_of_a_dask_worker_the_flow_completes(tmp_path, dask_cluster, pre
         pids = list(c.run(os.getpid).values())
 
     def kill_one():
-        time.sleep(15)
-        os.kill(pids[0], signal.SIGKILL)
+        # as soon as one site-day has committed its ingest checkpoint, SIGKILL both workers
+        # (each runs one site-day); their nannies start new ones
+        t0 = time.time()
+        while time.time() - t0 < 300:
+            try:
+                arc = Archive(url, "r")
+                if any(state.checkpoints(arc, s, DAY).get("ingest") for s in arc.sites()
+                       if arc._has(state.state_path(s, DAY))):
+                    break
+            except Exception:  # noqa: BLE001 - the archive may not exist yet
+                pass
+            time.sleep(0.3)
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
 
     th = threading.Thread(target=kill_one)
     th.start()
     out = run_nightly(url, cfg, DAY, DAY, dask_address=dask_cluster)
     th.join()
     assert {d["stages"]["report"] for d in out["site_days"]} <= {"done", "resumed"}
+    with Client(dask_cluster) as c:
+        assert not set(pids) & set(c.run(os.getpid).values())  # the killed workers are gone
+    # the rerun site-days found the dead workers' locks and took them over
+    assert any("no longer exists" in (d["lock_takeover"] or "") for d in out["site_days"])
     ref = str(tmp_path / "ref.zarr")
     run_nightly_local(ref, cfg, DAY, DAY)
     for site in (SITE, "tiny-b"):
