@@ -223,3 +223,43 @@ def test_sigkill_of_a_dask_worker_the_flow_completes(tmp_path, dask_cluster, pre
     for site in (SITE, "tiny-b"):
         assert state.content_digest(Archive(url, "r"), site) == \
             state.content_digest(Archive(ref, "r"), site)
+
+
+def test_nightly_run_on_an_object_store(tmp_path, monkeypatch):
+    """The archive on S3 (a local moto server): every stage opens it by URL, credentials and
+    endpoint from the environment as on a cluster; the products equal a local archive's."""
+    import socket
+
+    moto_server = pytest.importorskip("moto.server")
+    boto3 = pytest.importorskip("boto3")
+    from skycast.flows.nightly import run_nightly_local
+    from skycast.storage.versions import list_versions
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = moto_server.ThreadedMotoServer(ip_address="127.0.0.1", port=port)
+    server.start()
+    try:
+        ep = f"http://127.0.0.1:{port}"
+        boto3.client("s3", endpoint_url=ep, aws_access_key_id="testing",
+                     aws_secret_access_key="testing", region_name="us-east-1").create_bucket(
+            Bucket="skycast")
+        for k, v in {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
+                     "AWS_REGION": "us-east-1", "AWS_ENDPOINT_URL": ep,
+                     "AWS_ALLOW_HTTP": "true"}.items():
+            monkeypatch.setenv(k, v)
+        cfg = write_config(tmp_path, stages=["ingest", "detect", "report"])
+        url = "s3://skycast/nightly/a.zarr"
+        out = run_nightly_local(url, cfg, DAY, DAY)
+        assert out["site_days"][0]["stages"] == {"ingest": "done", "detect": "done",
+                                                 "report": "done"}
+        again = run_nightly_local(url, cfg, DAY, DAY)
+        assert set(again["site_days"][0]["stages"].values()) == {"resumed"}
+        assert [v["current"] for v in list_versions(Archive(url, "r"))] == [False, True]
+        ref = str(tmp_path / "ref.zarr")
+        run_nightly_local(ref, cfg, DAY, DAY)
+        assert state.content_digest(Archive(url, "r"), SITE) == \
+            state.content_digest(Archive(ref, "r"), SITE)
+    finally:
+        server.stop()
