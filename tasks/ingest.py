@@ -182,43 +182,19 @@ def _process(frames: list[np.ndarray], capture: Capture, inst: InstrumentConfig,
              preview_shape: tuple[int, int], image_shape: tuple[int, int],
              references: tuple | None = None,
              ) -> tuple[np.ndarray, float, np.ndarray, str]:
-    from skycast.imaging import encode, pipeline, tonemap
+    """Read the references the instrument names (files) unless given, then the science of
+    :func:`skycast.imaging.pipeline.process_capture`."""
+    from skycast.imaging.pipeline import process_capture
 
-    times = capture.exposure_times_s
-    raw = inst.kind == "usi" or inst.bayer_pattern is not None
-    if raw:
+    dark = flat = None
+    if inst.kind == "usi" or inst.bayer_pattern is not None:
         if references is not None:
             dark, flat = references
         else:
             dark = _reference(inst.dark_reference) if inst.dark_reference else None
             flat = _reference(inst.flat_reference) if inst.flat_reference else None
-        rad = pipeline.process_raw_bracket(
-            np.stack(frames), times or (1.0,), bayer_pattern=inst.bayer_pattern,
-            full_scale=inst.full_scale, window=inst.linear_window, dark=dark, flat=flat,
-            ccm=inst.color_correction_matrix)
-        method = "raw-hdr" if len(frames) > 1 else "raw-single"
-        if rad.shape[:2] != tuple(image_shape):  # --reduce: block-average after demosaicing
-            import cv2
-
-            rad = cv2.resize(rad, (image_shape[1], image_shape[0]), interpolation=cv2.INTER_AREA)
-    elif len(frames) > 1:
-        rad = pipeline.process_jpeg_bracket(frames, times)
-        method = "jpeg-debevec-malik"
-    else:
-        img = frames[0]
-        ph, pw = preview_shape
-        import cv2
-
-        prev = cv2.resize(img, (pw, ph), interpolation=cv2.INTER_AREA)
-        return img.astype(np.uint16), 1.0, prev, "single-8bit"
-    codes, scale = encode.to_uint16(rad)
-    ph, pw = preview_shape
-    prev = tonemap.preview(rad, size=(pw, ph))
-    if prev.shape[:2] != (ph, pw):
-        import cv2
-
-        prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
-    return codes, float(scale), prev, method
+    return process_capture(frames, capture.exposure_times_s, inst, image_shape=image_shape,
+                           preview_shape=preview_shape, dark=dark, flat=flat)
 
 
 def ingest_capture(

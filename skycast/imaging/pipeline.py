@@ -19,7 +19,7 @@ from skycast.imaging.demosaic import demosaic
 from skycast.imaging.hdr import composite_linear
 from skycast.imaging.response import merge_radiance, recover_response
 
-__all__ = ["process_raw_bracket", "process_jpeg_bracket"]
+__all__ = ["process_raw_bracket", "process_jpeg_bracket", "process_capture"]
 
 
 def process_raw_bracket(
@@ -101,3 +101,61 @@ def process_jpeg_bracket(
             images, exposure_times_s, smoothness=smoothness, n_samples=n_samples, window=window
         )
     return merge_radiance(images, exposure_times_s, response, window=window)
+
+
+def process_capture(
+    frames: Sequence[np.ndarray],
+    exposure_times_s: Sequence[float],
+    inst,
+    *,
+    image_shape: tuple[int, int],
+    preview_shape: tuple[int, int],
+    dark: np.ndarray | None = None,
+    flat: np.ndarray | None = None,
+) -> tuple[np.ndarray, float, np.ndarray, str]:
+    """One capture of an instrument -> stored codes, scale, preview and the method used.
+
+    The choice of chain follows the instrument (seed chapter 2): raw Bayer frames (``usi`` or a
+    ``bayer_pattern``) go through :func:`process_raw_bracket` with the instrument's linear
+    window, references and colour matrix, then are block-averaged to ``image_shape`` when that
+    is smaller (a reduced archive); 8-bit brackets through :func:`process_jpeg_bracket`; a single
+    8-bit image is stored as it is.
+
+    Parameters
+    ----------
+    frames : list of (H, W) raw or (H, W, 3) uint8 frames, shortest exposure first
+    exposure_times_s : exposure times [s] (empty for single frames)
+    inst : :class:`skycast.config.InstrumentConfig`
+    image_shape, preview_shape : (height, width) of the stored image and preview [px]
+    dark, flat : references (eq. 2.3, 2.4) for raw frames, or None
+
+    Returns
+    -------
+    codes : (h, w, 3) uint16; scale : float (radiance = codes * scale); preview : (ph, pw, 3)
+    uint8; method : ``raw-hdr``, ``raw-single``, ``jpeg-debevec-malik`` or ``single-8bit``.
+    """
+    import cv2
+
+    from skycast.imaging import encode, tonemap
+
+    ph, pw = preview_shape
+    if inst.kind == "usi" or inst.bayer_pattern is not None:
+        rad = process_raw_bracket(
+            np.stack(frames), tuple(exposure_times_s) or (1.0,), bayer_pattern=inst.bayer_pattern,
+            full_scale=inst.full_scale, window=inst.linear_window, dark=dark, flat=flat,
+            ccm=inst.color_correction_matrix)
+        method = "raw-hdr" if len(frames) > 1 else "raw-single"
+        if rad.shape[:2] != tuple(image_shape):  # a reduced archive: block-average the radiance
+            rad = cv2.resize(rad, (image_shape[1], image_shape[0]), interpolation=cv2.INTER_AREA)
+    elif len(frames) > 1:
+        rad = process_jpeg_bracket(frames, exposure_times_s)
+        method = "jpeg-debevec-malik"
+    else:
+        img = frames[0]
+        prev = cv2.resize(img, (pw, ph), interpolation=cv2.INTER_AREA)
+        return img.astype(np.uint16), 1.0, prev, "single-8bit"
+    codes, scale = encode.to_uint16(rad)
+    prev = tonemap.preview(rad, size=(pw, ph))
+    if prev.shape[:2] != (ph, pw):
+        prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
+    return codes, float(scale), prev, method
