@@ -92,12 +92,13 @@ def apply_network(ds: xr.Dataset, network: SensorNetworkConfig, source: str,
     if ds.sizes["station"] == 1 and str(ds.station.values[0]) not in by_id:
         ds = ds.assign_coords(station=("station", np.asarray([network.stations[0].id],
                                                              dtype=object)))
-    for coord in ("latitude", "longitude", "altitude"):
+    for coord, field in (("latitude", "latitude"), ("longitude", "longitude"),
+                         ("altitude", "altitude_m")):  # CF coordinate <- config field
         vals = ds[coord].values.astype(float).copy()
         for j, sid in enumerate(ds.station.values):
             s = by_id.get(str(sid))
-            if s is not None and getattr(s, coord) is not None:
-                vals[j] = getattr(s, coord)
+            if s is not None and getattr(s, field) is not None:
+                vals[j] = getattr(s, field)
         ds[coord] = ds[coord].copy(data=vals)
     if any(s.position_enu_m is not None for s in network.stations):
         enu = np.full((ds.sizes["station"], 3), np.nan)
