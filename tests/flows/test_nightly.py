@@ -237,3 +237,22 @@ def test_versions_current_switches_only_when_complete_and_gc_removes_old_ones(tm
     assert [v["version"] for v in after] == [vs[2]["version"]] and after[0]["current"]
     # the archive still reads completely after the collection
     assert state.checkpoints(Archive(url, "r"), SITE, "2024-05-03")["report"]
+
+
+def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monkeypatch):
+    from prefect.flows import Flow
+
+    cfg = write_config(tmp_path, stages=["report"],
+                       schedule={"cron": "15 4 * * *", "timezone": "Asia/Singapore"})
+    seen = {}
+    monkeypatch.setattr(Flow, "serve", lambda self, **kw: seen.update(kw, flow=self.name))
+    r = CliRunner().invoke(app, ["nightly", "serve", "--archive", str(tmp_path / "a.zarr"),
+                                 "--config", cfg, "--sites", SITE])
+    assert r.exit_code == 0, r.output
+    assert seen["flow"] == "skycast-nightly" and seen["name"] == "skycast-nightly"
+    (sched,) = seen["schedules"]
+    assert sched.cron == "15 4 * * *" and sched.timezone == "Asia/Singapore"
+    assert seen["parameters"]["sites"] == [SITE] and seen["parameters"]["config"] == cfg
+    r = CliRunner().invoke(app, ["nightly", "serve", "--archive", "a.zarr", "--config",
+                                 str(tmp_path / "missing.yaml")])
+    assert r.exit_code == 1 and "not found" in r.output
