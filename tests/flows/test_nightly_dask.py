@@ -130,7 +130,8 @@ def _check_current_is_complete(url: str) -> None:
     from skycast.storage.versions import list_versions, open_current
 
     arc = Archive(url, "r")
-    state.content_digest(arc, SITE) if SITE in arc.sites() else None
+    if SITE in arc.sites():
+        state.content_digest(arc, SITE)  # every array and attribute reads
     if any(v["current"] for v in list_versions(arc)):
         g = zarr.open_group(open_current(arc), mode="r")[state.state_path(SITE, DAY)]
         assert set(json.loads(g.attrs["checkpoints"])) == {"ingest", "detect", "motion",
