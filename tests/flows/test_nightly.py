@@ -55,6 +55,9 @@ def _digest(url: str) -> dict:
 
 def test_interrupted_run_resumes_and_equals_an_uninterrupted_one(tmp_path, monkeypatch,
                                                                   caplog):
+    import logging
+
+    caplog.set_level(logging.WARNING, logger="skycast")  # whatever an earlier -q test set
     cfg = write_config(tmp_path)
     ref = str(tmp_path / "ref.zarr")
     out = run_nightly_local(ref, cfg, DAY, DAY)

@@ -7,7 +7,6 @@ runs a sample; the slow suite every case."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -109,8 +108,13 @@ def test_missing_day_folder_is_reported_and_the_run_goes_on(tmp_path):
     cmd = _nightly_case(tmp_path, yaml.safe_dump(cfg))
     c = Case("nightly-missing-day", "nightly", "", lambda tmp: cmd, "ok", "", None)
     out = run_case(c, tmp_path)
-    assert out.kind == "ok" and "does not exist" in out.stderr
-    assert os.path.isdir(tmp_path / ARCHIVE)
+    assert out.kind == "ok", out
+    from skycast.storage import nightly_state as state
+    from skycast.storage.archive import Archive
+
+    res = state.checkpoints(Archive(str(tmp_path / ARCHIVE), "r"), "syn", "2024-06-01")
+    src = res["ingest"]["result"]["images:inst"]
+    assert src == {"written": 0, "missing_folder": str(tmp_path / "imgs" / "2024-06-01")}
 
 
 def test_corpus_breadth_through_the_nightly_run():
