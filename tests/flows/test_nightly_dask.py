@@ -138,6 +138,7 @@ def _check_current_is_complete(url: str) -> None:
                                                            "report"}
 
 
+@pytest.mark.timeout(int(os.environ.get("SKYCAST_KILL_SWEEP_TIMEOUT_S", "7200")))
 def test_kill_sweep_every_resume_completes_and_products_equal(tmp_path):
     """SIGKILL ``skycast reprocess`` at random moments, ``SKYCAST_KILL_SWEEP_N`` times (50 by
     default), resuming after each kill on the same archive (a fresh archive every 5 kills);
@@ -173,6 +174,7 @@ def test_kill_sweep_every_resume_completes_and_products_equal(tmp_path):
         assert p.returncode == 0, err
         reruns += 1
         mismatches += state.content_digest(Archive(url, "r"), SITE) != ref_digest
+        print(f"kills {kills}, final reruns {reruns}, mismatches {mismatches}", flush=True)
         assert any(v["current"] for v in list_versions(Archive(url, "r")))
         shutil.rmtree(url)
     print(json.dumps({"kills": kills, "final_reruns_completed": reruns,
