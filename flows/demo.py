@@ -162,7 +162,7 @@ def demo_flow(archive: str, data_dir: str | None, dask_address: str, reduce: int
         from skycast.flows.demo_stages import science_stages
 
         more, sections = science_stages(archive, work_dir or str(Path("out") / "demo"),
-                                        data_dir, dask_address, site=DEMO_SITE,
+                                        data_dir, dask_address, site=DEMO_SITE, day=date,
                                         twin=bool(scene))
         stages.update(more)
     return stages, sections

@@ -47,8 +47,8 @@ def _has_images(archive: str, site: str, instrument: str) -> bool:
 
 
 def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_address: str, *,
-                   site: str, twin: bool = True, characterise: bool = True
-                   ) -> tuple[dict, dict]:
+                   site: str, day: str | None = None, twin: bool = True,
+                   characterise: bool = True) -> tuple[dict, dict]:
     """Detection, motion, height, characterisation and forecast of the demo.
 
     Parameters
@@ -63,6 +63,8 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
         The demo's Dask scheduler.
     site : str
         The twin's site id.
+    day : str, optional
+        The twin's day (UTC, ``YYYY-MM-DD``) for the height stage's pairs.
     twin, characterise : bool
         Whether the twin stages and the lab characterisation run.
     """
@@ -76,7 +78,7 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
             if not _has_images(archive, site, inst):
                 stages[f"detect/{inst}"] = {"skipped": f"no images of {inst} in the archive"}
                 continue
-            if _timed(stages, f"detect/{inst}", demo_detect, archive, site, inst,
+            if _timed(stages, f"detect/{inst}", demo_detect, archive, site, inst, day, day,
                       dask_address=dask_address) is not None:
                 done.append(inst)
         if done:
@@ -85,8 +87,10 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
         from skycast.flows.motion import demo_motion_stage
         from skycast.tasks.motion_report import motion_report_section
 
+        window = (f"{day}T00:00:00Z", f"{day}T23:59:59Z") if day else (None, None)
         mo = _timed(stages, f"motion/{MOTION_INSTRUMENT}", demo_motion_stage, archive,
-                    dask_address, site=site, instrument=MOTION_INSTRUMENT)
+                    dask_address, site=site, instrument=MOTION_INSTRUMENT, start=window[0],
+                    end=window[1])
         if mo is not None:
             sections["motion"] = motion_report_section(archive, site, MOTION_INSTRUMENT,
                                                        camera=mo.get("camera", "calibration"))
@@ -94,7 +98,7 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
     from skycast.tasks.height_report import demo_heights, height_report_section
 
     t0 = time.perf_counter()
-    heights = demo_heights(archive if twin else None, data_dir)
+    heights = demo_heights(archive if twin else None, data_dir, day=day)
     stages["height"] = {**heights.summary, "seconds": round(time.perf_counter() - t0, 1)}
     if heights.twin or heights.wahrsis:
         sections["height"] = height_report_section(heights)

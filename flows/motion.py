@@ -63,11 +63,13 @@ def run_motion(archive: str, site: str, instrument: str, *, dask_address: str | 
 
 
 def demo_motion_stage(archive: str, dask_address: str | None = None, *,
-                      site: str = "twin-ucsd", instrument: str = "usi1") -> dict:
+                      site: str = "twin-ucsd", instrument: str = "usi1",
+                      start: str | None = None, end: str | None = None) -> dict:
     """The motion stage of the demo on the twin day: the stored calibration of the camera when
     the demo has fitted one, else the twin's true camera; the ceilometer's cloud base.
 
-    Returns the product summary plus ``camera`` and ``seconds``; the report section is
+    ``start``, ``end``: the UTC window (default: every image). Returns the product summary plus
+    ``camera`` and ``seconds``; the report section is
     :func:`skycast.tasks.motion_report.motion_report_section` (same archive, site, instrument,
     camera).
     """
@@ -80,5 +82,6 @@ def demo_motion_stage(archive: str, dask_address: str | None = None, *,
     camera = "calibration" if list_calibrations(Archive(archive, "r"), site, instrument) \
         else "truth"
     runner = dask_task_runner(dask_address)
-    out = motion_flow.with_options(task_runner=runner)(archive, site, instrument, camera=camera)
+    out = motion_flow.with_options(task_runner=runner)(archive, site, instrument, start, end,
+                                                       camera=camera)
     return {**out, "camera": camera, "seconds": round(time.perf_counter() - t0, 1)}

@@ -262,7 +262,8 @@ def _cloud(pair: PairConfig, cam: PairCamera, site: SiteConfig, image: np.ndarra
     hit = np.flatnonzero(tt == t_img)
     if hit.size == 0:
         raise BadInputError(src, f"no cloud mask at {t_img.isoformat()}")
-    cls = np.asarray(ds[var].isel(time=int(hit[-1])).values)
+    da = ds[var]  # a product aligned with an image cube runs along its slots, else along time
+    cls = np.asarray(da.isel({da.dims[0]: int(hit[-1])}).values)
     if cls.shape != image.shape[:2]:
         import cv2
 

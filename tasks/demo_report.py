@@ -249,7 +249,7 @@ def _content_section(rep: Report, content: dict) -> None:
     if isinstance(tables, dict):
         tables = [Table(df, caption=str(name)) for name, df in tables.items() if df is not None]
     if isinstance(figures, dict):
-        figures = [ReportFigure(f, caption=str(name), name=f"{slugify(str(content['title']))}_{slugify(str(name))}.png")
+        figures = [ReportFigure(f, caption=str(name), name=f"{slugify(str(content['title']))[:32]}_{slugify(str(name))[:40]}.png")
                    for name, f in figures.items() if f is not None]
     rep.add_section(content["title"], text=content.get("text", ""), tables=tables,
                     figures=figures, notes=content.get("notes"))

@@ -59,7 +59,8 @@ def _truth_at(archive: str, site: str, camera: str, t: pd.Timestamp, res, inputs
         tt = pd.DatetimeIndex(base["time"].values).tz_localize("UTC")
         hit = np.flatnonzero(tt == t)
         if hit.size and res.rectified is not None and res.rows.size:
-            img = np.asarray(base["cloud_base_height"].isel(time=int(hit[-1])).values)
+            da = base["cloud_base_height"]  # aligned with the image cube: along its slots
+            img = np.asarray(da.isel({da.dims[0]: int(hit[-1])}).values)
             x, y = fisheye_pixels(res.rectified.pair, inputs[0].camera.model,
                                   res.cols.astype(float), res.rows.astype(float))
             r = np.clip(np.round(y).astype(int), 0, img.shape[0] - 1)
@@ -76,10 +77,14 @@ def _truth_at(archive: str, site: str, camera: str, t: pd.Timestamp, res, inputs
     return out
 
 
-def _first_day_times(pair_path: str, archive: str) -> list[str]:
-    """Pair times of the first UTC day on which the reference camera has images."""
-    from skycast.storage.stereo import capture_times, instrument_config, load_pair
+def _first_day_times(pair_path: str, archive: str, day: str | None = None) -> list[str]:
+    """Pair times of ``day`` (UTC), else of the first UTC day on which the reference camera has
+    images."""
     from skycast.tasks.height import pair_times
+
+    if day is not None:
+        return pair_times(pair_path, day, archive=archive)
+    from skycast.storage.stereo import capture_times, instrument_config, load_pair
 
     pair, site, cdir = load_pair(pair_path, archive=archive)
     cam = pair.cameras[0]
@@ -94,10 +99,11 @@ def _first_day_times(pair_path: str, archive: str) -> list[str]:
 
 def demo_heights(archive: str | None, data_dir: str | None, *, n_times: int = 3,
                  twin_pair: str | None = None, wahrsis_pair: str | None = None,
-                 wahrsis_reduce: int | None = 4, method: str = "dp") -> DemoHeights:
+                 wahrsis_reduce: int | None = 4, method: str = "dp",
+                 day: str | None = None) -> DemoHeights:
     """Heights of the demo twin pair (``archive``) and of the WAHRSIS pair (``data_dir``).
 
-    Twin: ``n_times`` times spread over the first day with image pairs, compared with the
+    Twin: ``n_times`` times spread over ``day`` (UTC; default the first day with image pairs), compared with the
     archive's ``truth_layers`` and ``truth_cloud_base/<camera>`` products when present. Either
     part is skipped, with the reason in ``summary``, when its inputs are absent (no twin images
     or calibrations in the archive, no real data). Nothing is written.
@@ -114,7 +120,7 @@ def demo_heights(archive: str | None, data_dir: str | None, *, n_times: int = 3,
     if archive:
         try:
             _, site, _ = load_pair(twin_pair, archive=archive)
-            times = _first_day_times(twin_pair, archive)
+            times = _first_day_times(twin_pair, archive, day)
             pick = [times[int(i)] for i in np.linspace(0, len(times) - 1, n_times)] \
                 if len(times) >= n_times else times
             rows = []

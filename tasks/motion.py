@@ -67,11 +67,13 @@ def layer_height_for(arc: Archive, site: str, start: str | None, end: str | None
         if not height_m > 0:
             raise BadInputError("--height-m", f"must be > 0, got {height_m}")
         return float(height_m), "configured"
+    lo = to_utc(start, source="start", timezone="UTC")[0].tz_localize(None) if start else None
+    hi = to_utc(end, source="end", timezone="UTC")[0].tz_localize(None) if end else None
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "cloud_base_height" not in ds:
             continue
-        da = ds["cloud_base_height"].sel(time=slice(start, end)).load()
+        da = ds["cloud_base_height"].sel(time=slice(lo, hi)).load()
         v = da.values[np.isfinite(da.values)]
         if v.size:
             return float(np.median(v)), f"median ceilometer cloud base of sensors/{net}"
