@@ -56,6 +56,7 @@ import_module("skycast.flows.cli_calibrate").register(app)  # calibrate, calibra
 import_module("skycast.flows.cli_siting").register(app)  # siting
 import_module("skycast.flows.cli_twin").register(app)  # twin generate
 import_module("skycast.flows.cli_motion").register(app)  # motion, motion-folder
+import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
 
 
 def main() -> None:  # console-script entry point
