@@ -40,6 +40,7 @@ __all__ = [
     "StationConfig",
     "SensorNetworkConfig",
     "TargetPolygon",
+    "TargetPoint",
     "ForecastDomainConfig",
     "CONFIG_KINDS",
     "parse_config",
@@ -269,8 +270,25 @@ class TargetPolygon(_Model):
     azimuth_deg: float = Field(180.0, ge=0, lt=360)
 
 
+class TargetPoint(_Model):
+    """A point forecast target (a pyranometer, a reference cell) in the site's ENU frame [m]."""
+
+    id: SafeId
+    position_enu_m: tuple[float, float, float] = Field(
+        description="(east, north, up) [m]; up above the reference camera")
+    capacity_w: float | None = Field(None, gt=0)
+    tilt_deg: float = Field(0.0, ge=0, le=90)
+    azimuth_deg: float = Field(180.0, ge=0, lt=360)
+
+
 class ForecastDomainConfig(_Model):
-    """Where forecasts are made: a regular ENU grid and/or target polygons (seed ch. 6)."""
+    """Where forecasts are made: a regular ENU grid and/or target polygons and points (seed ch. 6).
+
+    The grid's ``origin_enu_m`` is its south-west corner; cell centres lie at
+    ``origin + (i + 0.5) spacing``. Polygon targets are the grid cells whose centres they hold
+    (the seed's "forecast grid points ... with solar collectors", section 7.3.3), so a polygon
+    must lie on the grid.
+    """
 
     id: SafeId
     site: SafeId
@@ -278,12 +296,22 @@ class ForecastDomainConfig(_Model):
     origin_enu_m: tuple[float, float] = (-2000.0, -2000.0)
     spacing_m: float = Field(25.0, gt=0)
     shape: tuple[int, int] = Field((160, 160), description="(n_north, n_east) grid cells")
+    altitude_m: float = Field(0.0, description="Ground height of the grid above the reference "
+                              "camera [m] (one value; per-cell heights are an argument of "
+                              "skycast.forecast.targets.ShadowGrid)")
     targets: tuple[TargetPolygon, ...] = ()
+    points: tuple[TargetPoint, ...] = ()
 
     @model_validator(mode="after")
     def _targets(self) -> ForecastDomainConfig:
-        if self.kind == "targets" and not self.targets:
-            raise ValueError("kind 'targets' needs at least one entry in targets")
+        if self.kind == "targets" and not (self.targets or self.points):
+            raise ValueError("kind 'targets' needs at least one entry in targets or points")
+        ids = [t.id for t in self.targets] + [p.id for p in self.points]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ValueError(f"duplicate target ids: {dup}")
+        if min(self.shape) < 1:
+            raise ValueError(f"shape {self.shape}: at least one cell each way")
         return self
 
 

@@ -50,7 +50,7 @@ from skycast.forecast.series import times_ns, window_mean
 from skycast.registry import Registry
 
 __all__ = ["ClearSky", "clear_sky_ghi", "clear_sky_index", "persistence", "smart_persistence",
-           "window_mean_kt", "BASELINES", "get_baseline"]
+           "window_mean_kt", "BASELINES", "get_baseline", "carried_kt", "latest_kt"]
 
 BASELINES: Registry = Registry("baseline", "baseline forecast")
 
@@ -247,6 +247,29 @@ def smart_persistence(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: Cle
     """
     t, kt = _measured_kt(times, ghi_wm2, clear_sky, min_clear_sky_wm2)
     issue = times_ns(issue_times, source="issue_times")
+    k = latest_kt(t, kt, issue, max_age_s=max_age_s)
+    return _carry(k, issue, _horizons_s(horizons_s), clear_sky, _targets(targets, kt),
+                  "smart_persistence", None)
+
+
+def latest_kt(times, kt, issue_times, *, max_age_s: float = 60.0) -> np.ndarray:
+    """The latest finite kt at or before each issue time, at most ``max_age_s`` old, else NaN.
+
+    Parameters
+    ----------
+    times : array_like of datetimes or int64 ns, shape (n,)
+        Measurement times, increasing.
+    kt : array_like, shape (n,) or (n, m)
+        Measured clear-sky index [-].
+    issue_times : array_like of datetimes or int64 ns, shape (p,)
+
+    Returns
+    -------
+    ndarray, shape (p,) or (p, m)
+    """
+    t = _ns(times, "times")
+    issue = _ns(issue_times, "issue_times")
+    kt = np.asarray(kt, dtype="float64")
     k2 = kt if kt.ndim == 2 else kt[:, None]
     out = np.full((issue.size, k2.shape[1]), np.nan)
     max_age = int(round(max_age_s * 1e9))
@@ -259,9 +282,46 @@ def smart_persistence(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: Cle
         src = fin[np.maximum(i, 0)]
         ok &= (issue - t[src]) <= max_age
         out[ok, j] = k2[src[ok], j]
-    k = out if kt.ndim == 2 else out[:, 0]
-    return _carry(k, issue, _horizons_s(horizons_s), clear_sky, _targets(targets, kt),
-                  "smart_persistence", None)
+    return out if kt.ndim == 2 else out[:, 0]
+
+
+def carried_kt(method: str, times, kt, issue_times, *, window_s: float | None = None,
+               max_age_s: float = 60.0, min_samples: int = 1) -> np.ndarray:
+    """The clear-sky index a baseline carries forward from each issue time.
+
+    ``persistence``: mean of ``(t - window_s, t]`` (60 s by default, sections 6.5.2.1 and
+    7.3.4); ``window_mean_kt``: the same over two hours by default; ``smart_persistence``:
+    :func:`latest_kt`. The baselines of :data:`BASELINES` and the forecast registry's
+    baselines (``skycast.forecast.interface``) both use this.
+
+    Parameters
+    ----------
+    method : {"persistence", "window_mean_kt", "smart_persistence"}
+    times : array_like of datetimes or int64 ns, shape (n,)
+    kt : array_like, shape (n,) or (n, m)
+        Measured clear-sky index [-]; NaN is missing.
+    issue_times : array_like of datetimes or int64 ns, shape (p,)
+
+    Returns
+    -------
+    ndarray, shape (p,) or (p, m)
+    """
+    if method == "smart_persistence":
+        return latest_kt(times, kt, issue_times, max_age_s=max_age_s)
+    if method not in ("persistence", "window_mean_kt"):
+        raise BadInputError("baseline", f"unknown baseline {method!r}; use persistence, "
+                            "smart_persistence or window_mean_kt")
+    w = window_s if window_s is not None else (60.0 if method == "persistence" else 7200.0)
+    return window_mean(_ns(times, "times").astype("datetime64[ns]"), kt,
+                       _ns(issue_times, "issue_times").astype("datetime64[ns]"),
+                       window_s=w, align="trailing", min_samples=min_samples)
+
+
+def _ns(times, source: str) -> np.ndarray:
+    a = np.asarray(times)
+    if a.dtype.kind in "iu":
+        return a.astype("int64")
+    return times_ns(times, source=source)
 
 
 @BASELINES.register("window_mean_kt")

@@ -1,0 +1,283 @@
+"""Forecast methods behind one registry: the ray trace of chapter 6 and the baselines.
+
+Call contract of every registered method::
+
+    kt = get_method(name)(inputs, targets, horizons_s, *, clear_sky, **options)
+
+- ``inputs``: :class:`ForecastInputs`: the issue times, the measured clear-sky index history of
+  the targets (``kt`` (n, T), NaN where a target has no measurement of its own; only samples at
+  or before an issue time are used for that issue) and, for the ray trace, one
+  :class:`skycast.forecast.raytrace.CloudObservation` per issue time (the cloud map at the
+  cloud height and the filtered motion at that image);
+- ``targets``: :class:`skycast.forecast.targets.ForecastTargets`;
+- ``horizons_s``: (q,) increasing horizons [s] (0, 30, ..., 900 in the seed);
+- ``clear_sky``: :class:`skycast.forecast.baselines.ClearSky` (the site's position and clear
+  sky; the sun position at every valid time comes from it).
+
+Returns a :class:`KtForecast`: the clear-sky index ``kt`` (p, q, T) [-] forecast for every
+issue, horizon and target, and what the method knows about it (class fractions, modes, flags).
+:func:`skycast.forecast.cube.forecast_dataset` turns it into GHI, POA and power and the product
+cube. A target without measurements takes the mean of the measured targets (pooled).
+
+Registered methods:
+
+- ``raytrace``: the seed's geometric forecast (:mod:`skycast.forecast.raytrace`): cloud map,
+  advection, shadow ray trace, kt modes of the last two hours (section 6.4), persistence for
+  what the images do not show;
+- ``persistence``: the mean kt of the last 60 s (sections 6.5.2.1, 7.3.4);
+- ``smart_persistence``: the latest measured kt;
+- ``window_mean_kt``: the mean kt of the last two hours.
+
+The baselines carry their kt with :func:`skycast.forecast.baselines.carried_kt`, the same code
+as the verification baselines of :data:`skycast.forecast.baselines.BASELINES`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from skycast.errors import BadInputError
+from skycast.forecast.baselines import ClearSky, carried_kt
+from skycast.forecast.kt_modes import KtModes, kt_modes_at
+from skycast.forecast.raytrace import (
+    ISSUE_FLAGS,
+    CloudObservation,
+    issue_kt,
+    raytrace_fractions,
+    transmissivities,
+)
+from skycast.forecast.shadow import MAX_SUN_ZENITH_DEG
+from skycast.forecast.targets import ForecastTargets, ShadowGrid
+from skycast.registry import Registry
+
+__all__ = ["METHODS", "ForecastInputs", "KtForecast", "get_method", "method_names",
+           "DEFAULT_METHOD", "BASELINE_METHODS", "sun_at", "valid_times_ns"]
+
+METHODS: Registry[Callable[..., KtForecast]] = Registry("forecast", "forecast method")
+DEFAULT_METHOD = "raytrace"
+BASELINE_METHODS = ("persistence", "smart_persistence", "window_mean_kt")
+
+
+@dataclass(frozen=True)
+class ForecastInputs:
+    """What a forecast of a window of issues is made from (module docstring).
+
+    Attributes
+    ----------
+    issue_times : ndarray (p,) int64
+        UTC nanoseconds, strictly increasing.
+    times : ndarray (n,) int64
+        Measurement times, UTC nanoseconds, strictly increasing.
+    kt : ndarray (n, T) float64
+        Measured clear-sky index of each target [-]; NaN where missing.
+    clouds : mapping of int -> CloudObservation
+        Cloud observation per issue time (ns), for the ray trace; issues without one have no
+        image.
+    """
+
+    issue_times: np.ndarray
+    times: np.ndarray
+    kt: np.ndarray
+    clouds: Mapping[int, CloudObservation] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        it = np.asarray(self.issue_times, dtype=np.int64).ravel()
+        t = np.asarray(self.times, dtype=np.int64).ravel()
+        kt = np.asarray(self.kt, dtype=np.float64)
+        if kt.ndim == 1:
+            kt = kt[:, None]
+        if it.size == 0:
+            raise BadInputError("forecast", "no issue times")
+        for name, a in (("issue times", it), ("measurement times", t)):
+            bad = np.flatnonzero(np.diff(a) <= 0)
+            if bad.size:
+                i = int(bad[0]) + 1
+                what = "duplicate" if a[i] == a[i - 1] else "decreasing"
+                raise BadInputError("forecast", f"{what} {name} at "
+                                    f"{pd.Timestamp(int(a[i]), tz='UTC').isoformat()}")
+        if kt.shape[0] != t.size:
+            raise BadInputError("forecast", f"{kt.shape[0]} kt rows for {t.size} measurement "
+                                "times")
+        object.__setattr__(self, "issue_times", it)
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "kt", kt)
+
+    @property
+    def n_issues(self) -> int:
+        return int(self.issue_times.size)
+
+
+@dataclass
+class KtForecast:
+    """A method's clear-sky index forecast (see the module docstring).
+
+    Attributes
+    ----------
+    method : str
+    kt : ndarray (p, q, T)
+    fill_kt : ndarray (p, T)
+        Persistence kt at issue (the ray trace's fill for unknown sky; the baselines' own kt).
+    flags : ndarray (p,) int64
+        :data:`skycast.forecast.raytrace.ISSUE_FLAGS` bits (0 for the baselines).
+    fractions : ndarray (p, q, T, 4) or None
+        Clear, thin, thick, unknown fractions (ray trace).
+    modes : list of KtModes or None
+        The kt modes used at each issue (ray trace).
+    shadow_maps : dict of int -> ndarray (q, ny, nx)
+        Shadow maps of the issues asked for (index into the issue times).
+    cloud_fraction, u_ms, v_ms, layer_height_m : ndarray (p,)
+        Per-issue cloud state (ray trace; NaN without an image).
+    """
+
+    method: str
+    kt: np.ndarray
+    fill_kt: np.ndarray
+    flags: np.ndarray
+    fractions: np.ndarray | None = None
+    modes: list[KtModes] | None = None
+    shadow_maps: dict[int, np.ndarray] = field(default_factory=dict)
+    cloud_fraction: np.ndarray | None = None
+    u_ms: np.ndarray | None = None
+    v_ms: np.ndarray | None = None
+    layer_height_m: np.ndarray | None = None
+    options: dict = field(default_factory=dict)
+
+
+def valid_times_ns(issue_times_ns: np.ndarray, horizons_s) -> np.ndarray:
+    """(p, q) int64 valid times ``issue + horizon`` [ns]."""
+    h = np.rint(np.asarray(horizons_s, float) * 1e9).astype(np.int64)
+    return np.asarray(issue_times_ns, np.int64)[:, None] + h[None, :]
+
+
+def sun_at(valid_ns: np.ndarray, clear_sky: ClearSky) -> tuple[np.ndarray, np.ndarray]:
+    """Apparent solar zenith and azimuth [deg] at valid times (any shape), NREL SPA."""
+    from skycast.camera.solar import sun_position
+
+    v = np.asarray(valid_ns, np.int64)
+    uniq, inv = np.unique(v.ravel(), return_inverse=True)
+    idx = pd.DatetimeIndex(uniq.astype("datetime64[ns]")).tz_localize("UTC")
+    zen, az = sun_position(idx, clear_sky.latitude_deg, clear_sky.longitude_deg,
+                           clear_sky.altitude_m)
+    return zen[inv].reshape(v.shape), az[inv].reshape(v.shape)
+
+
+def _horizons(horizons_s) -> np.ndarray:
+    h = np.atleast_1d(np.asarray(horizons_s, dtype=np.float64))
+    if h.ndim != 1 or h.size == 0 or not np.isfinite(h).all() or (h < 0).any() or \
+            np.any(np.diff(h) <= 0):
+        raise BadInputError("horizons", "horizons must be finite, non-negative and increasing "
+                            "seconds")
+    return h
+
+
+def _pooled(kt_issue: np.ndarray) -> np.ndarray:
+    """(p, T): targets without their own value take the mean of those with one."""
+    import warnings
+
+    k = np.asarray(kt_issue, float)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # issues without any measurement
+        pooled = np.nanmean(k, axis=1)
+    return np.where(np.isfinite(k), k, pooled[:, None])
+
+
+def _check_targets(inputs: ForecastInputs, targets: ForecastTargets) -> None:
+    if inputs.kt.shape[1] != targets.n_targets:
+        raise BadInputError("forecast", f"kt history has {inputs.kt.shape[1]} columns for "
+                            f"{targets.n_targets} targets")
+
+
+def _baseline(name: str) -> Callable[..., KtForecast]:
+    def method(inputs: ForecastInputs, targets: ForecastTargets, horizons_s, *,
+               clear_sky: ClearSky, window_s: float | None = None, max_age_s: float = 60.0,
+               **_ignored) -> KtForecast:
+        _check_targets(inputs, targets)
+        h = _horizons(horizons_s)
+        k = _pooled(carried_kt(name, inputs.times, inputs.kt, inputs.issue_times,
+                               window_s=window_s, max_age_s=max_age_s))
+        kt = np.broadcast_to(k[:, None, :], (k.shape[0], h.size, k.shape[1])).copy()
+        return KtForecast(name, kt, k, np.zeros(inputs.n_issues, np.int64),
+                          options={"window_s": window_s, "max_age_s": max_age_s})
+
+    method.__name__ = f"forecast_{name}"
+    method.__doc__ = {"persistence": "Persistence: the mean measured kt of the last 60 s "
+                                     "carried forward (sections 6.5.2.1, 7.3.4)",
+                      "smart_persistence": "Smart persistence: the latest measured kt carried "
+                                           "forward",
+                      "window_mean_kt": "The mean measured kt of the last two hours carried "
+                                        "forward"}[name]
+    return method
+
+
+@METHODS.register("raytrace")
+def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons_s, *,
+                      clear_sky: ClearSky, step_s: float = 30.0,
+                      shadow_grid: ShadowGrid | None = None, snapshot_issues=(),
+                      kt_window_s: float = 7200.0, persistence_window_s: float = 60.0,
+                      max_sun_zenith_deg: float = MAX_SUN_ZENITH_DEG,
+                      kt_modes_options: dict | None = None) -> KtForecast:
+    """Seed chapter 6: cloud map, advection, shadow ray trace, kt modes (section 6.4).
+
+    Options: ``step_s`` advection step [s]; ``shadow_grid`` and ``snapshot_issues`` (indices of
+    issue times whose shadow maps are kept); ``kt_window_s`` the kt-mode window (two hours);
+    ``persistence_window_s`` the window of the kt that fills unknown sky (60 s);
+    ``kt_modes_options`` passed to :func:`skycast.forecast.kt_modes.kt_modes`.
+    """
+    _check_targets(inputs, targets)
+    h = _horizons(horizons_s)
+    p, q, n_t = inputs.n_issues, h.size, targets.n_targets
+    valid = valid_times_ns(inputs.issue_times, h)
+    zen, az = sun_at(valid, clear_sky)
+    fill = _pooled(carried_kt("persistence", inputs.times, inputs.kt, inputs.issue_times,
+                              window_s=persistence_window_s))
+    pooled_t = inputs.times.astype("datetime64[ns]")
+    modes = kt_modes_at(pooled_t, inputs.kt, inputs.issue_times.astype("datetime64[ns]"),
+                        window_s=kt_window_s, **(kt_modes_options or {}))
+    keep = {int(i) for i in snapshot_issues}
+    kt = np.empty((p, q, n_t))
+    fr = np.empty((p, q, n_t, 4))
+    flags = np.zeros(p, np.int64)
+    cf, u, v, lh = (np.full(p, np.nan) for _ in range(4))
+    maps: dict[int, np.ndarray] = {}
+    for i, t_ns in enumerate(inputs.issue_times):
+        obs = inputs.clouds.get(int(t_ns))
+        sh = raytrace_fractions(obs, targets, h, zen[i], az[i], step_s=step_s,
+                                shadow_grid=shadow_grid,
+                                keep_maps=(i in keep and shadow_grid is not None),
+                                max_sun_zenith_deg=max_sun_zenith_deg)
+        flags[i] = sh.flags | (8 if modes[i].n_samples == 0 else 0)
+        fr[i] = sh.fractions
+        kt[i] = issue_kt(sh, transmissivities(modes[i]), fill[i])
+        if sh.shadow_maps is not None:
+            maps[i] = sh.shadow_maps
+        if obs is not None:
+            cf[i] = obs.cloud_fraction
+            lh[i] = obs.layer_height_m
+            if obs.velocity_ms.shape == (2,):
+                u[i], v[i] = obs.velocity_ms
+            else:
+                u[i], v[i] = np.nanmedian(obs.velocity_ms.reshape(2, -1), axis=1)
+    return KtForecast("raytrace", kt, fill, flags, fr, modes, maps, cf, u, v, lh,
+                      options={"step_s": step_s, "kt_window_s": kt_window_s,
+                               "persistence_window_s": persistence_window_s,
+                               "max_sun_zenith_deg": max_sun_zenith_deg})
+
+
+for _name in BASELINE_METHODS:
+    METHODS.add(_name, _baseline(_name))
+
+
+def get_method(name: str) -> Callable[..., KtForecast]:
+    """The forecast method registered under ``name`` (unknown names list the valid ones)."""
+    return METHODS.get(name)
+
+
+def method_names() -> list[str]:
+    return METHODS.names()
+
+
+__all__ += ["ISSUE_FLAGS"]
