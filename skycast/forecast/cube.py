@@ -131,7 +131,7 @@ def forecast_dataset(fc: KtForecast, inputs: ForecastInputs, targets: ForecastTa
     valid = valid_times_ns(inputs.issue_times, h)
     zen, az = sun_at(valid, clear_sky)
     cs = clear_sky.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
-    doy = pd.DatetimeIndex(valid.ravel().astype("datetime64[ns]")).dayofyear.to_numpy(
+    doy = pd.DatetimeIndex(valid.ravel().astype("datetime64[ns]")).day_of_year.to_numpy(
         ).reshape(valid.shape)
     dims3 = ("issue_time", "horizon", "target")
     out: dict[str, tuple] = {}

@@ -68,10 +68,11 @@ class ForecastInputs:
 
     Attributes
     ----------
-    issue_times : ndarray (p,) int64
-        UTC nanoseconds, strictly increasing.
-    times : ndarray (n,) int64
-        Measurement times, UTC nanoseconds, strictly increasing.
+    issue_times : array_like (p,)
+        Strictly increasing UTC times: int64 nanoseconds, tz-aware datetimes or datetime64
+        meaning UTC (stored as int64 ns).
+    times : array_like (n,)
+        Measurement times, strictly increasing (same forms).
     kt : ndarray (n, T) float64
         Measured clear-sky index of each target [-]; NaN where missing.
     clouds : mapping of int -> CloudObservation
@@ -85,8 +86,8 @@ class ForecastInputs:
     clouds: Mapping[int, CloudObservation] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        it = np.asarray(self.issue_times, dtype=np.int64).ravel()
-        t = np.asarray(self.times, dtype=np.int64).ravel()
+        it = _ns(self.issue_times, "issue times")
+        t = _ns(self.times, "measurement times")
         kt = np.asarray(self.kt, dtype=np.float64)
         if kt.ndim == 1:
             kt = kt[:, None]
@@ -145,6 +146,15 @@ class KtForecast:
     v_ms: np.ndarray | None = None
     layer_height_m: np.ndarray | None = None
     options: dict = field(default_factory=dict)
+
+
+def _ns(times, source: str) -> np.ndarray:
+    from skycast.forecast.series import times_ns
+
+    a = np.asarray(times)
+    if a.dtype.kind in "iu":
+        return a.astype(np.int64).ravel()
+    return times_ns(times, source=source)
 
 
 def valid_times_ns(issue_times_ns: np.ndarray, horizons_s) -> np.ndarray:
