@@ -214,7 +214,8 @@ def forecast_dataset(fc: KtForecast, inputs: ForecastInputs, targets: ForecastTa
     ds = xr.Dataset(out, coords=coords)
     if fc.shadow_maps:
         order = sorted(fc.shadow_maps)
-        stack = np.stack([fc.shadow_maps[i] for i in order])
+        stack = (fc.shadow_maps[order[0]][None] if len(order) == 1 else
+                 np.stack([fc.shadow_maps[i] for i in order]))
         ds["shadow_map"] = (("snapshot", "horizon", "y", "x"), stack,
                             {"long_name": "shadow map classes (0 clear, 1 thin, 2 thick, 255 "
                              "unknown); rows along north", "flag_values": [0, 1, 2, 255]})

@@ -195,6 +195,23 @@ def _pooled(kt_issue: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(k), k, pooled[:, None])
 
 
+def _carried(name: str, inputs: ForecastInputs, **kw) -> np.ndarray:
+    """:func:`carried_kt` (p, T) over the rows and columns that can matter: measured columns
+    only (the others are NaN, to be pooled) and rows within the window before the issues."""
+    cols = np.flatnonzero(np.isfinite(inputs.kt).any(axis=0))
+    out = np.full((inputs.n_issues, inputs.kt.shape[1]), np.nan)
+    if cols.size == 0:
+        return out
+    w = kw.get("window_s") or (60.0 if name == "persistence" else 7200.0)
+    span = max(w, kw.get("max_age_s", 60.0)) * 1e9
+    lo = np.searchsorted(inputs.times, inputs.issue_times[0] - span, side="left")
+    hi = np.searchsorted(inputs.times, inputs.issue_times[-1], side="right")
+    if hi > lo:
+        kt = inputs.kt[lo:hi][:, cols]
+        out[:, cols] = carried_kt(name, inputs.times[lo:hi], kt, inputs.issue_times, **kw)
+    return out
+
+
 def _check_targets(inputs: ForecastInputs, targets: ForecastTargets) -> None:
     if inputs.kt.shape[1] != targets.n_targets:
         raise BadInputError("forecast", f"kt history has {inputs.kt.shape[1]} columns for "
@@ -207,8 +224,7 @@ def _baseline(name: str) -> Callable[..., KtForecast]:
                **_ignored) -> KtForecast:
         _check_targets(inputs, targets)
         h = _horizons(horizons_s)
-        k = _pooled(carried_kt(name, inputs.times, inputs.kt, inputs.issue_times,
-                               window_s=window_s, max_age_s=max_age_s))
+        k = _pooled(_carried(name, inputs, window_s=window_s, max_age_s=max_age_s))
         kt = np.broadcast_to(k[:, None, :], (k.shape[0], h.size, k.shape[1])).copy()
         return KtForecast(name, kt, k, np.zeros(inputs.n_issues, np.int64),
                           options={"window_s": window_s, "max_age_s": max_age_s})
@@ -242,10 +258,12 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
     p, q, n_t = inputs.n_issues, h.size, targets.n_targets
     valid = valid_times_ns(inputs.issue_times, h)
     zen, az = sun_at(valid, clear_sky)
-    fill = _pooled(carried_kt("persistence", inputs.times, inputs.kt, inputs.issue_times,
-                              window_s=persistence_window_s))
-    pooled_t = inputs.times.astype("datetime64[ns]")
-    modes = kt_modes_at(pooled_t, inputs.kt, inputs.issue_times.astype("datetime64[ns]"),
+    fill = _pooled(_carried("persistence", inputs, window_s=persistence_window_s))
+    cols = np.isfinite(inputs.kt).any(axis=0)
+    lo = np.searchsorted(inputs.times, inputs.issue_times[0] - kt_window_s * 1e9, side="left")
+    hi = np.searchsorted(inputs.times, inputs.issue_times[-1], side="right")
+    modes = kt_modes_at(inputs.times[lo:hi].astype("datetime64[ns]"),
+                        inputs.kt[lo:hi][:, cols], inputs.issue_times.astype("datetime64[ns]"),
                         window_s=kt_window_s, **(kt_modes_options or {}))
     keep = {int(i) for i in snapshot_issues}
     kt = np.empty((p, q, n_t))

@@ -174,11 +174,12 @@ def raytrace_fractions(obs: CloudObservation | None, targets: ForecastTargets, h
     on_grid = None
     if shadow_grid is not None and targets.grid_cells is not None:
         on_grid = targets.grid_cells[:, 0] >= 0
-        rr = targets.grid_cells[on_grid, 0]
-        cc = targets.grid_cells[on_grid, 1]
+        flat = targets.grid_cells[on_grid, 0] * shadow_grid.shape[1] + \
+            targets.grid_cells[on_grid, 1]
         off_pts = targets.points_enu_m[~on_grid]
+        all_on = bool(on_grid.all())
     fr = np.empty((q, targets.n_targets, 4))
-    smaps = np.full((q, *shadow_grid.shape), NOT_SKY, np.uint8) if keep_maps else None
+    smaps = np.empty((q, *shadow_grid.shape), np.uint8) if keep_maps else None
     for k in range(q):
         if not zen[k] < max_sun_zenith_deg:
             flags |= 4
@@ -189,9 +190,12 @@ def raytrace_fractions(obs: CloudObservation | None, targets: ForecastTargets, h
             if keep_maps:
                 smaps[k] = sm
         if on_grid is not None:
-            cls = np.empty(targets.n_points, np.uint8)
-            cls[on_grid] = sm[rr, cc]
-            if (~on_grid).any():
+            if all_on:
+                cls = np.take(sm.reshape(-1), flat)
+            else:
+                cls = np.empty(targets.n_points, np.uint8)
+                cls[on_grid] = np.take(sm.reshape(-1), flat)
+            if not all_on:
                 cls[~on_grid] = shadow_classes(maps[k], obs.grid, obs.layer_height_m, off_pts,
                                                zen[k], az[k], max_zenith_deg=max_sun_zenith_deg)
         else:

@@ -44,9 +44,6 @@ MAX_SUN_ZENITH_DEG = 85.0
 FRACTION_NAMES = ("clear", "thin", "thick", "unknown")
 """Order of the class-fraction axis of :func:`class_fractions`."""
 
-_CODE4 = np.full(256, 3, dtype=np.int64)
-_CODE4[0], _CODE4[1], _CODE4[2] = 0, 1, 2
-
 
 def unit_height_offset(sun_zenith_deg, sun_azimuth_deg, *,
                        max_zenith_deg: float = MAX_SUN_ZENITH_DEG) -> tuple[np.ndarray, np.ndarray]:
@@ -134,7 +131,11 @@ def shadow_map(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
         ri = np.rint((gn + dh * float(dn) - n0) / s)
         ci = np.where((ci >= 0) & (ci < grid.n_east), ci, grid.n_east).astype(np.intp)
         ri = np.where((ri >= 0) & (ri < grid.n_north), ri, grid.n_north).astype(np.intp)
-        return pad[ri[:, None], ci[None, :]]
+        # ground cells are finer than map cells: gather each run of equal indices once and
+        # repeat it (equal to pad[ri[:, None], ci[None, :]], several times faster)
+        rv, rn = _runs(ri)
+        cv, cn = _runs(ci)
+        return np.repeat(np.repeat(pad[np.ix_(rv, cv)], rn, axis=0), cn, axis=1)
     import cv2
 
     dh = (np.float32(layer_height_m) - np.asarray(shadow_grid.altitude_m, np.float32))
@@ -145,6 +146,12 @@ def shadow_map(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
     out = cv2.remap(m, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                     borderValue=NOT_SKY)
     return out
+
+
+def _runs(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run-length encoding of a 1-D index sequence: (values, lengths)."""
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    return idx[starts], np.diff(np.r_[starts, idx.size])
 
 
 def class_fractions(classes: np.ndarray, targets: ForecastTargets) -> np.ndarray:
@@ -165,7 +172,7 @@ def class_fractions(classes: np.ndarray, targets: ForecastTargets) -> np.ndarray
     if c.shape != (targets.n_points,):
         raise BadInputError("shadow classes", f"{c.shape} classes for {targets.n_points} "
                             "target points")
-    code = _CODE4[c.astype(np.uint8)]
-    counts = np.bincount(targets.index * 4 + code, minlength=targets.n_targets * 4)
+    code = np.minimum(c.astype(np.uint8, copy=False), 3)  # 0, 1, 2 and 255 -> 3 (unknown)
+    counts = np.bincount(targets.code_base + code, minlength=targets.n_targets * 4)
     counts = counts.reshape(targets.n_targets, 4).astype(np.float64)
     return counts / targets.counts[:, None]

@@ -123,6 +123,8 @@ class ForecastTargets:
     capacity_w: np.ndarray
     grid_cells: np.ndarray | None = None
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
+    _counts: np.ndarray = field(init=False, repr=False, compare=False)
+    _code_base: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n_t = len(self.ids)
@@ -149,6 +151,8 @@ class ForecastTargets:
         for name in ("tilt_deg", "azimuth_deg", "capacity_w"):
             object.__setattr__(self, name, np.asarray(getattr(self, name), float).reshape(n_t))
         object.__setattr__(self, "_starts", np.concatenate([[0], np.cumsum(counts)[:-1]]))
+        object.__setattr__(self, "_counts", counts)
+        object.__setattr__(self, "_code_base", idx * 4)
 
     @property
     def n_targets(self) -> int:
@@ -161,7 +165,12 @@ class ForecastTargets:
     @property
     def counts(self) -> np.ndarray:
         """Ground points per target (T,)."""
-        return np.bincount(self.index, minlength=self.n_targets)
+        return self._counts
+
+    @property
+    def code_base(self) -> np.ndarray:
+        """``4 * index`` (N,): the first bin of each point's target in class counts."""
+        return self._code_base
 
     def reduce_mean(self, values: np.ndarray) -> np.ndarray:
         """Mean over each target's points of ``values`` (..., N) -> (..., T) (NaN-free input)."""
