@@ -1,0 +1,150 @@
+"""Prefect flows of the forecast stage (seed chapter 6) and its evaluation (sections 6.5.2, 7.3).
+
+``forecast_flow`` plans blocks of issue times (the images of a window), maps
+:func:`skycast.tasks.forecast.forecast_block` over them on the Dask task runner (each block
+reads its own images, motion, height and measurements, and writes its cube to a scratch store)
+and writes the product ``forecast/<instrument>`` once, from the flow's process (one
+transaction). ``evaluate_flow`` verifies the product against the measurements with the
+accumulators of :mod:`skycast.verify`, block by block on Dask and merged
+(:func:`skycast.tasks.forecast_eval.evaluate_forecast`).
+
+:func:`run_forecast` and :func:`run_evaluate` run them on a local cluster (or
+``dask_address``), or in this process (``engine="local"``: no Prefect, no cluster).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from skycast.flows.runtime import configure_prefect, dask_task_runner
+
+configure_prefect()
+
+from prefect import flow, unmapped  # noqa: E402
+
+from skycast.tasks.forecast import (  # noqa: E402
+    DEFAULT_BASELINES,
+    finish_forecast,
+    finish_forecast_task,
+    forecast_block,
+    forecast_block_task,
+    plan_forecast,
+    scratch_for,
+)
+
+__all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs"]
+
+_BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
+               "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
+               "snapshot_every", "linke_turbidity")
+
+
+def forecast_kwargs(**kw) -> dict:
+    """The block options among ``kw`` (None values dropped, so the task defaults apply)."""
+    return {k: v for k, v in kw.items() if k in _BLOCK_KEYS and v is not None}
+
+
+def _provenance(site, instrument, domain, start, end, opts) -> dict:
+    return {"site": site, "instrument": instrument, "domain": str(domain), "start": start,
+            "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
+
+
+@flow(name="forecast", log_prints=False)
+def forecast_flow(archive: str, site: str, instrument: str, domain: str,
+                  start: str | None = None, end: str | None = None,
+                  issue_every_s: float | None = None, block_size: int = 60,
+                  options: dict | None = None) -> dict:
+    """Forecast every image of ``site/instrument`` in [start, end]; write the product."""
+    opts = dict(options or {})
+    opts.setdefault("baselines", DEFAULT_BASELINES)
+    blocks = plan_forecast(archive, site, instrument, start, end,
+                           classes=opts.get("classes", "product"),
+                           issue_every_s=issue_every_s, block_size=block_size)
+    scratch = scratch_for(archive)
+    futs = forecast_block_task.map(unmapped(archive), unmapped(site), unmapped(instrument),
+                                   blocks, domain=unmapped(domain), scratch_dir=unmapped(scratch),
+                                   **{k: unmapped(v) for k, v in opts.items()})
+    results = [f.result() for f in futs]
+    out = finish_forecast_task(archive, site, instrument, results,
+                               provenance=_provenance(site, instrument, domain, start, end, opts))
+    if os.path.isdir(scratch) and not os.listdir(scratch):
+        os.rmdir(scratch)
+    return out
+
+
+@flow(name="evaluate", log_prints=False)
+def evaluate_flow(archive: str, site: str, instrument: str, start: str | None = None,
+                  end: str | None = None, options: dict | None = None) -> dict:
+    """Verify ``forecast/<instrument>`` over [start, end] (``options`` of
+    :func:`skycast.tasks.forecast_eval.evaluate_forecast`)."""
+    from skycast.tasks.forecast_eval import evaluate_forecast
+
+    return evaluate_forecast(archive, site, instrument, start, end, **(options or {}))
+
+
+def run_forecast(archive: str, site: str, instrument: str, domain: str, *,
+                 start: str | None = None, end: str | None = None,
+                 issue_every_s: float | None = None, block_size: int = 60,
+                 engine: str = "prefect", dask_address: str | None = None,
+                 n_workers: int | None = None, **options) -> dict:
+    """Run the forecast: ``engine="prefect"`` (a flow on Dask) or ``"local"`` (this process)."""
+    t0 = time.perf_counter()
+    opts = forecast_kwargs(**options)
+    if engine == "local":
+        opts.setdefault("baselines", DEFAULT_BASELINES)
+        blocks = plan_forecast(archive, site, instrument, start, end,
+                               classes=opts.get("classes", "product"),
+                               issue_every_s=issue_every_s, block_size=block_size)
+        scratch = scratch_for(archive)
+        try:
+            res = [forecast_block(archive, site, instrument, b, domain=domain,
+                                  scratch_dir=scratch, **opts) for b in blocks]
+            out = finish_forecast(archive, site, instrument, res, provenance=_provenance(
+                site, instrument, domain, start, end, opts))
+        finally:
+            import shutil
+
+            shutil.rmtree(scratch, ignore_errors=True)
+    else:
+        from skycast.flows.ingest import _shared_temporary_server
+
+        runner = dask_task_runner(dask_address, n_workers=n_workers)
+        with _shared_temporary_server():
+            out = forecast_flow.with_options(task_runner=runner)(
+                archive, site, instrument, domain, start, end, issue_every_s, block_size, opts)
+    return {**out, "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def run_evaluate(archive: str, site: str, instrument: str, *, start: str | None = None,
+                 end: str | None = None, engine: str = "prefect",
+                 dask_address: str | None = None, n_workers: int | None = None,
+                 **options) -> dict:
+    """Run the evaluation; its accumulator blocks run on a Dask client (a local cluster, or
+    ``dask_address``) under ``engine="prefect"``, on threads under ``"local"``."""
+    t0 = time.perf_counter()
+    if engine == "local":
+        from skycast.tasks.forecast_eval import evaluate_forecast
+
+        out = evaluate_forecast(archive, site, instrument, start, end, **options)
+    else:
+        from distributed import Client, LocalCluster
+
+        from skycast.flows.ingest import _shared_temporary_server
+
+        if dask_address:
+            client = Client(dask_address)
+            cluster = None
+        else:
+            n = n_workers or min(2, os.cpu_count() or 1)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   memory_limit="2GB", dashboard_address=None)
+            client = Client(cluster)
+        try:
+            with client.as_current(), _shared_temporary_server():
+                out = evaluate_flow(archive, site, instrument, start, end, options)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return {**out, "seconds": round(time.perf_counter() - t0, 1)}

@@ -1,0 +1,232 @@
+"""Forecast tasks over an archive: plan blocks of issue times, forecast each block, write the
+product ``/<site>/products/forecast/<instrument>``.
+
+Plain functions take an archive URI, ids, ISO times, a domain path and method names (no arrays
+cross a task boundary); the Prefect tasks at the bottom wrap them.
+
+- :func:`plan_forecast`: the image times of a window (at most one issue per
+  ``issue_every_s``), cut into blocks;
+- :func:`forecast_block`: for every issue time of a block, the cloud classes of the image on
+  the cloud map at the issue's cloud height (eq. 6.1), the filtered motion, and the forecast of
+  the chosen method (:mod:`skycast.forecast.interface`) with the baselines beside it; the
+  block's cube is written to a scratch Zarr store and its path returned;
+- :func:`finish_forecast`: the blocks in time order written as the product in one
+  ``Archive.write_product`` (one transaction: readers see the old product or the new one), and
+  a summary. The scratch stores are removed afterwards.
+
+Where inputs come from (camera, classes, height, motion, measurements) is
+:mod:`skycast.tasks.forecast_inputs`.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from prefect import task
+
+from skycast.errors import BadInputError
+from skycast.storage.archive import Archive
+from skycast.times import to_utc
+
+__all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
+           "forecast_block_task", "finish_forecast_task", "DEFAULT_BASELINES"]
+
+DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
+MAX_ZENITH_DEG = 75.0
+
+
+def product_name(instrument: str) -> str:
+    return f"forecast/{instrument}"
+
+
+def _window_ns(start: str | None, end: str | None) -> tuple[int | None, int | None]:
+    a = None if start is None else int(to_utc(start, source="start", timezone="UTC")[0].value)
+    b = None if end is None else int(to_utc(end, source="end", timezone="UTC")[0].value)
+    if a is not None and b is not None and b < a:
+        raise BadInputError("window", f"end {end} is before start {start}")
+    return a, b
+
+
+def plan_forecast(archive: str, site: str, instrument: str, start: str | None = None,
+                  end: str | None = None, *, classes: str = "product",
+                  issue_every_s: float | None = None, block_size: int = 60) -> list[list[str]]:
+    """Blocks of ISO issue times: the images of ``[start, end]``, at most one per
+    ``issue_every_s`` (None: every image)."""
+    from skycast.tasks.forecast_inputs import frame_times
+
+    arc = Archive(archive, "r")
+    t = frame_times(arc, site, instrument, classes)
+    a, b = _window_ns(start, end)
+    if a is not None:
+        t = t[t >= a]
+    if b is not None:
+        t = t[t <= b]
+    if issue_every_s:
+        keep, last = [], None
+        for x in t:
+            if last is None or x - last >= issue_every_s * 1e9 - 1:
+                keep.append(x)
+                last = x
+        t = np.asarray(keep, np.int64)
+    if t.size == 0:
+        raise BadInputError(f"{archive}:{site}/{instrument}", f"no images in the window "
+                            f"{start}..{end} to issue forecasts at")
+    iso = [pd.Timestamp(int(x), tz="UTC").isoformat() for x in t]
+    return [iso[i: i + block_size] for i in range(0, len(iso), block_size)]
+
+
+def forecast_block(archive: str, site: str, instrument: str, times: list[str], *,
+                   domain: str, scratch_dir: str, method: str = "raytrace",
+                   baselines: tuple[str, ...] = DEFAULT_BASELINES, classes: str = "product",
+                   camera: str = "calibration", height: str | float = "auto",
+                   height_m: float | None = None, network: str | None = None,
+                   horizons_s: list[float] | None = None, map_px: int = 256,
+                   step_s: float = 30.0, transposition: str = "haydavies",
+                   shadow_maps: bool = False, snapshot_every: int = 0,
+                   linke_turbidity: float | None = None) -> dict:
+    """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``."""
+    from skycast.forecast.baselines import ClearSky
+    from skycast.forecast.cube import forecast_dataset
+    from skycast.forecast.interface import ForecastInputs, get_method
+    from skycast.forecast.raytrace import CloudObservation, cloud_map_from_classes, \
+        horizons_grid
+    from skycast.forecast.targets import grid_from_domain, targets_from_domain
+    from skycast.tasks import forecast_inputs as fi
+
+    try:
+        import cv2
+        from distributed import get_worker
+
+        get_worker()
+        cv2.setNumThreads(1)
+    except (ImportError, ValueError):
+        pass
+    arc = Archive(archive, "r")
+    cfg_site = arc.site_config(site)
+    if cfg_site is None:
+        raise BadInputError(f"{archive}:{site}", "the site has no configuration (position): "
+                            "the sun and the clear sky need it")
+    dom = fi.load_domain(domain)
+    grid = grid_from_domain(dom)
+    targets = targets_from_domain(dom, grid)
+    cs = ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude,
+                  linke_turbidity=linke_turbidity)
+    h = np.asarray(horizons_s if horizons_s is not None else horizons_grid(), float)
+    issues = np.array([int(pd.Timestamp(x).value) for x in times], np.int64)
+    kt_window = 7200.0
+    t_hist, kt, basis, sources = fi.measured_kt(arc, site, targets, cs,
+                                                int(issues[0] - kt_window * 1e9),
+                                                int(issues[-1]), network=network,
+                                                transposition=transposition)
+    fn = get_method(method)
+    clouds: dict[int, CloudObservation] = {}
+    notes: dict[str, str] = {}
+    heights = np.full(issues.size, np.nan)
+    if method == "raytrace":
+        inst = arc.instrument_config(site, instrument)
+        pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
+        kind = inst.kind if inst is not None else "usi"
+        hs = fi.HeightSource(arc, site, height, height_m=height_m)
+        ms = fi.MotionSource(arc, site, instrument)
+        model, cam_note = fi.camera_model(arc, site, instrument, camera, int(issues[0]))
+        notes["camera"] = cam_note
+        mj = model.to_json()
+        for i, t in enumerate(issues):
+            hh, hsrc = hs.at(int(t))
+            heights[i] = hh
+            notes["height"] = hsrc
+            if not (np.isfinite(hh) and hh - pos[2] > 50.0):
+                continue  # no height: no cloud map (the issue is persistence, flag no_image)
+            proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
+            cls = fi.class_raster(arc, site, instrument, int(t), classes, kind=kind)
+            if cls.shape != (model.image_size[1], model.image_size[0]):
+                raise BadInputError(f"{archive}:{site}/{instrument}", f"classes of shape "
+                                    f"{cls.shape} for a camera model of "
+                                    f"{model.image_size[::-1]}")
+            cmap = cloud_map_from_classes(cls, proj)
+            clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
+                                              float(hh), ms.at(int(t), hh - pos[2]),
+                                              fi.image_cloud_fraction(cls))
+        notes["motion"] = f"motion/{instrument} ({ms.method}, mapped at {ms.height_m:g} m)"
+    inputs = ForecastInputs(issues, t_hist, kt, clouds)
+    snaps = list(range(0, issues.size, snapshot_every)) if (shadow_maps and snapshot_every) \
+        else []
+    opts = {"step_s": step_s, "shadow_grid": grid if shadow_maps else None,
+            "snapshot_issues": snaps} if method == "raytrace" else {}
+    fc = fn(inputs, targets, h, clear_sky=cs, **opts)
+    bl = {b: get_method(b)(inputs, targets, h, clear_sky=cs) for b in baselines if b != method}
+    ds = forecast_dataset(fc, inputs, targets, h, clear_sky=cs, kt_basis=basis, baselines=bl,
+                          transposition=transposition,
+                          shadow_grid=grid if shadow_maps else None,
+                          attrs={"measurement_sources": json.dumps(sources),
+                                 **{f"{k}_source": v for k, v in notes.items()}})
+    # measured clear-sky index at issue (persistence's own input), for the evaluation
+    ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
+                                  {"units": "1", "long_name": "measured clear-sky index of the "
+                                   "last 60 s before issue (pooled where unmeasured)"})
+    Path(scratch_dir).mkdir(parents=True, exist_ok=True)
+    path = str(Path(scratch_dir) / f"block-{issues[0]}.zarr")
+    ds.to_zarr(path, mode="w", zarr_format=3, consolidated=False)
+    return {"path": path, "n_issues": int(issues.size),
+            "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in (1, 2, 4, 8)},
+            "notes": notes}
+
+
+def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict], *,
+                    provenance: dict, remove_scratch: bool = True) -> dict:
+    """Concatenate the blocks in time order, write ``forecast/<instrument>``, summarise."""
+    import xarray as xr
+
+    if not blocks:
+        raise BadInputError(f"{archive}:{site}/{instrument}", "no forecast blocks to write")
+    paths = sorted({b["path"] for b in blocks})
+    parts = [xr.open_zarr(p, consolidated=False) for p in paths]
+    ds = xr.concat(parts, dim="issue_time", data_vars="minimal", coords="minimal",
+                   compat="override", join="override",
+                   combine_attrs="drop_conflicts") if len(parts) > 1 else parts[0]
+    if "shadow_map" in ds and len(parts) > 1:
+        ds = ds.drop_vars([v for v in ("shadow_map", "snapshot_time") if v in ds])
+        maps = [p[["shadow_map"]] for p in parts if "shadow_map" in p]
+        ds = ds.merge(xr.concat(maps, dim="snapshot")) if maps else ds
+    ds = ds.sortby("issue_time")
+    it = ds["issue_time"].values
+    if np.any(np.diff(it.astype("int64")) <= 0):
+        raise BadInputError(f"{archive}:{site}/{instrument}", "duplicate issue times across "
+                            "forecast blocks")
+    ds["issue_time"].attrs["timezone"] = "UTC"
+    arc = Archive(archive, "a")
+    name = product_name(instrument)
+    arc.write_product(site, name, ds, provenance={**provenance, "instrument": instrument})
+    flags = {k: sum(b["flags"].get(k, 0) for b in blocks) for k in ("1", "2", "4", "8")}
+    for p in parts:
+        p.close()
+    if remove_scratch:
+        for p in paths:
+            shutil.rmtree(p, ignore_errors=True)
+    from skycast.forecast.raytrace import ISSUE_FLAGS
+
+    return {"product": name, "n_issues": int(ds.sizes["issue_time"]),
+            "n_horizons": int(ds.sizes["horizon"]), "n_targets": int(ds.sizes["target"]),
+            "first_issue": pd.Timestamp(it[0]).isoformat() + "Z",
+            "last_issue": pd.Timestamp(it[-1]).isoformat() + "Z",
+            "issues_flagged": {ISSUE_FLAGS[int(k)]: v for k, v in flags.items()},
+            "method": ds.attrs.get("method"), "notes": blocks[0].get("notes", {})}
+
+
+def scratch_for(archive: str) -> str:
+    """A scratch folder for block stores: beside a local archive, else the system temp dir."""
+    p = Path(archive)
+    if "://" not in archive and p.parent.is_dir():
+        base = p.parent
+    else:
+        base = Path(tempfile.gettempdir())
+    return tempfile.mkdtemp(prefix=".skycast-forecast-", dir=base)
+
+
+forecast_block_task = task(forecast_block, name="forecast-block", retries=1)
+finish_forecast_task = task(finish_forecast, name="forecast-finish")

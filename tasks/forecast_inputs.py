@@ -1,0 +1,393 @@
+"""What a forecast reads from an archive: domain, camera, cloud classes, height, motion, and the
+measured clear-sky index of the targets. No science is decided here; every choice a user can
+make is an argument, and every missing input is an error naming what to run or pass.
+
+- **Domain**: a ``configs/domains/*.yaml`` file (or the id of a shipped one).
+- **Camera** (``camera=``): ``calibration`` (the stored calibration valid at the issue time,
+  seed chapter 3), ``truth`` (a twin's true camera) or ``nominal`` (the instrument config's
+  image circle and projection, image up = north, no tilt: the assumption is recorded).
+- **Cloud classes** (``classes=``): ``product`` (``cloud_class/<instrument>`` written by
+  ``skycast detect``), ``detect`` (the detection stage's default method run on each image,
+  :data:`skycast.detect.interface.DEFAULT_METHOD`) or ``truth`` (a twin's
+  ``truth_cloud_class/<instrument>``).
+- **Cloud height** (``height=``): ``auto`` takes the latest lowest-layer height of a
+  ``height/<pair>`` product at or before the issue (within ``max_height_age_s``), else the
+  median ceilometer cloud base of the sensors over the ``max_height_age_s`` before the issue,
+  else ``height_m``; ``product``, ``ceilometer`` force one source; a number is used as given.
+- **Motion**: the filtered ``u, v`` of ``motion/<instrument>`` at the latest time at or before
+  the issue (within ``max_motion_age_s``), rescaled from the product's mapping height to the
+  issue's cloud height (velocities on a cloud map scale with the assumed height,
+  ``skycast.motion.layers.rescale``).
+- **Measurements**: a target whose id is a station of the sensor network is measured there:
+  ``ghi`` gives ``kt = GHI / GHI_clr`` (eq. 7.1b), ``power`` gives ``kt = P / P_clr`` with
+  ``P_clr`` PVWatts at the clear-sky plane-of-array irradiance of the target (eq. 7.1a).
+  Targets without a station take the pooled measurements.
+
+Products written per image (the detection classes, a twin's truth) are read on their own time
+axis: ``time`` (layout 1) or ``slot`` with a ``time(slot)`` coordinate (layout 2).
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import xarray as xr
+
+from skycast.errors import BadInputError
+from skycast.storage.archive import Archive
+
+__all__ = ["open_product", "product_names", "load_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
+           "MotionSource", "measured_kt", "image_cloud_fraction"]
+
+CLASS_SOURCES = ("product", "detect", "truth")
+CAMERA_SOURCES = ("calibration", "truth", "nominal")
+
+
+def load_domain(domain: str):
+    """A :class:`skycast.config.ForecastDomainConfig` from a path or a shipped domain id."""
+    from skycast.config import ForecastDomainConfig
+    from skycast.storage.configs import default_configs_dir, load_config
+
+    p = Path(domain)
+    if not p.suffix:
+        shipped = default_configs_dir() / "domains" / f"{domain}.yaml"
+        if shipped.is_file():
+            p = shipped
+    if not p.is_file():
+        raise BadInputError(str(domain), "no such domain file (a configs/domains/*.yaml path or "
+                            "the id of a shipped domain)")
+    return load_config(p, ForecastDomainConfig)
+
+
+def open_product(arc: Archive, site: str, name: str) -> xr.Dataset | None:
+    """The product ``name`` (names may hold ``/``), or None when the archive has none."""
+    try:
+        return arc.product(site, name)
+    except (KeyError, FileNotFoundError, OSError, ValueError):
+        return None
+
+
+def product_names(arc: Archive, site: str, prefix: str) -> list[str]:
+    """Products named ``<prefix>/<x>`` (``height/<pair>``, ``motion/<instrument>``)."""
+    names = arc.products(site)
+    nested = sorted(n for n in names if n.startswith(prefix + "/"))
+    if nested or prefix not in names:
+        return nested
+    try:  # archives listing top-level groups only: look one level down
+        g = arc._group(f"{site}/products/{prefix}")
+        return sorted(f"{prefix}/{k}" for k, _ in g.groups())
+    except (KeyError, AttributeError):
+        return []
+
+
+def _per_image(arc: Archive, site: str, product: str) -> tuple[xr.Dataset, str]:
+    """A per-image product and its image axis (``time`` or ``slot``)."""
+    ds = open_product(arc, site, product)
+    if ds is None:
+        raise KeyError(product)
+    dim = "slot" if "slot" in ds.dims else "time"
+    return ds, dim
+
+
+def _times_of(ds: xr.Dataset, dim: str) -> np.ndarray:
+    t = ds["time"].values
+    return np.asarray(t, dtype="datetime64[ns]").astype(np.int64)
+
+
+def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.ndarray:
+    """UTC ns of the images a forecast can be issued at (sorted, finished only)."""
+    if classes not in CLASS_SOURCES:
+        raise BadInputError("classes", f"{classes!r}: use one of {', '.join(CLASS_SOURCES)}")
+    src = f"{arc.url}:{site}/{instrument}"
+    if classes == "detect":
+        if instrument not in arc.instruments(site):
+            raise BadInputError(src, "no image cube for this instrument")
+        return np.sort(np.asarray(arc.images(site, instrument)["time"].values,
+                                  dtype="datetime64[ns]").astype(np.int64))
+    name = f"cloud_class/{instrument}" if classes == "product" else \
+        f"truth_cloud_class/{instrument}"
+    try:
+        ds, dim = _per_image(arc, site, name)
+    except KeyError:
+        hint = ("run `skycast detect` first, or pass classes='detect'" if classes == "product"
+                else "classes='truth' needs a twin archive")
+        raise BadInputError(src, f"no product {name} ({hint})") from None
+    t = _times_of(ds, dim)
+    if "ledger" in ds and ds["ledger"].dims == (dim,):
+        t = t[np.asarray(ds["ledger"].values) > 0]
+    img = set(np.asarray(arc.images(site, instrument)["time"].values,
+                         dtype="datetime64[ns]").astype(np.int64).tolist()) \
+        if instrument in arc.instruments(site) else None
+    if img is not None:  # rows of images not (yet) written read as fill values
+        t = np.array([x for x in t if x in img], dtype=np.int64)
+    return np.unique(t)
+
+
+def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes: str, *,
+                 sky: np.ndarray | None = None, kind: str = "usi") -> np.ndarray:
+    """Cloud classes (h, w) uint8 of one image (module docstring)."""
+    if classes == "detect":
+        from skycast.detect.interface import DEFAULT_METHOD, detect
+
+        t = np.datetime64(int(time_ns), "ns")
+        rgb = arc.radiance(site, instrument, t)[..., :3]
+        ok = np.isfinite(rgb).all(axis=2)
+        if sky is not None:
+            ok &= sky
+        return detect(rgb, DEFAULT_METHOD, sky=ok,
+                      encoding="display" if kind == "tsi" else "linear")
+    name = f"cloud_class/{instrument}" if classes == "product" else \
+        f"truth_cloud_class/{instrument}"
+    ds, dim = _per_image(arc, site, name)
+    t = _times_of(ds, dim)
+    hit = np.flatnonzero(t == int(time_ns))
+    if hit.size == 0:
+        raise BadInputError(f"{arc.url}:{site}/{name}", f"no classes at "
+                            f"{pd.Timestamp(int(time_ns), tz='UTC').isoformat()}")
+    return np.asarray(ds["cloud_class"].isel({dim: int(hit[-1])}).values, dtype=np.uint8)
+
+
+def image_cloud_fraction(classes: np.ndarray) -> float:
+    """Cloud (thin or thick) fraction of the sky pixels of a class raster [-] (NaN: no sky)."""
+    c = np.asarray(classes)
+    sky = c != 255
+    n = int(sky.sum())
+    return float(((c == 1) | (c == 2)).sum() / n) if n else float("nan")
+
+
+def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):
+    """``(CameraModel, description)`` for ``camera`` (module docstring)."""
+    from skycast.camera.model import CameraModel
+
+    src = f"{arc.url}:{site}/{instrument}"
+    if camera not in CAMERA_SOURCES:
+        raise BadInputError("camera", f"{camera!r}: use one of {', '.join(CAMERA_SOURCES)}")
+    if camera == "truth":
+        ds = open_product(arc, site, f"truth_camera/{instrument}")
+        if ds is None:
+            raise BadInputError(src, f"no truth_camera/{instrument}: camera 'truth' needs a "
+                                "twin archive")
+        attrs = ds.attrs
+        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin truth"
+    if camera == "calibration":
+        from skycast.storage.calibrations import list_calibrations, load_calibration
+
+        if not list_calibrations(arc, site, instrument):
+            raise BadInputError(src, "no calibration stored: run `skycast calibrate`, or use "
+                                "camera 'nominal' (the instrument config's circle, north up) "
+                                "or 'truth' (twin)")
+        at = None if at_ns is None else pd.Timestamp(int(at_ns), tz="UTC")
+        model, entry = load_calibration(arc, site, instrument, at)
+        return model, f"calibration {entry.get('id')}"
+    inst = arc.instrument_config(site, instrument)
+    if inst is None or inst.circle_center_px is None or inst.circle_radius_px is None:
+        raise BadInputError(src, "camera 'nominal' needs circle_center_px and circle_radius_px "
+                            "in the instrument config")
+    r0, c0 = inst.circle_center_px
+    model = CameraModel.simple(projection=inst.projection, image_size=tuple(inst.image_size),
+                               center_px=(c0, r0), radius_px=inst.circle_radius_px,
+                               mirrored=inst.mirrored)
+    return model, ("nominal: the instrument config's image circle and projection, optical "
+                   "axis vertical, image up = north (assumed)")
+
+
+class HeightSource:
+    """Cloud height per issue time, from past data only (module docstring)."""
+
+    def __init__(self, arc: Archive, site: str, height: str | float = "auto", *,
+                 height_m: float | None = None, product: str | None = None,
+                 max_age_s: float = 1800.0):
+        self.src = f"{arc.url}:{site}"
+        self.max_age_ns = int(max_age_s * 1e9)
+        self.height_m = height_m
+        self.mode = height
+        self._prod: tuple[np.ndarray, np.ndarray, str] | None = None
+        self._ceil: tuple[np.ndarray, np.ndarray, str] | None = None
+        if isinstance(height, int | float) and not isinstance(height, bool):
+            if not (np.isfinite(height) and height > 0):
+                raise BadInputError("cloud height", f"{height!r} m must be positive")
+            self.fixed = float(height)
+            return
+        self.fixed = None
+        if height not in ("auto", "product", "ceilometer"):
+            raise BadInputError("cloud height", f"{height!r}: use auto, product, ceilometer "
+                                "or a height in metres")
+        if height in ("auto", "product"):
+            names = product_names(arc, site, "height")
+            if product is not None:
+                names = [p for p in names if p == product or p == f"height/{product}"]
+            if names:
+                ds = arc.product(site, names[0]).load()
+                var = "layer_height_m" if "layer_height_m" in ds else "height_p50_m"
+                v = ds[var]
+                if "layer" in v.dims:
+                    v = v.isel(layer=0)
+                t = np.asarray(ds["time"].values, "datetime64[ns]").astype(np.int64)
+                o = np.argsort(t)
+                self._prod = (t[o], np.asarray(v.values, float)[o], names[0])
+            elif height == "product":
+                raise BadInputError(self.src, "no height/<pair> product (run `skycast height`, "
+                                    "or use the ceilometer or a fixed height)")
+        if height in ("auto", "ceilometer"):
+            for net in arc.networks(site):
+                ds = arc.sensors(site, net)
+                if "cloud_base_height" not in ds:
+                    continue
+                da = ds["cloud_base_height"].load()
+                t = np.asarray(da["time"].values, "datetime64[ns]").astype(np.int64)
+                v = np.asarray(da.values, float).reshape(t.size, -1)
+                o = np.argsort(t)
+                self._ceil = (t[o], v[o], f"ceilometer sensors/{net}")
+                break
+            if self._ceil is None and height == "ceilometer":
+                raise BadInputError(self.src, "no ceilometer cloud_base_height in the sensors")
+        if self._prod is None and self._ceil is None and height_m is None:
+            raise BadInputError(self.src, "no cloud height: no height/<pair> product, no "
+                                "ceilometer in the sensors; pass a cloud height in metres")
+
+    def at(self, time_ns: int) -> tuple[float, str]:
+        """``(height above the reference camera [m], source)``; NaN when none is known."""
+        if self.fixed is not None:
+            return self.fixed, "configured"
+        t = int(time_ns)
+        if self._prod is not None:
+            tt, vv, name = self._prod
+            i = np.searchsorted(tt, t, side="right") - 1
+            while i >= 0 and t - tt[i] <= self.max_age_ns:
+                if np.isfinite(vv[i]) and vv[i] > 0:
+                    return float(vv[i]), name
+                i -= 1
+        if self._ceil is not None:
+            tt, vv, name = self._ceil
+            lo = np.searchsorted(tt, t - self.max_age_ns, side="left")
+            hi = np.searchsorted(tt, t, side="right")
+            w = vv[lo:hi]
+            w = w[np.isfinite(w) & (w > 0)]
+            if w.size:
+                return float(np.median(w)), name
+        if self.height_m is not None:
+            return float(self.height_m), "configured (no recent measurement)"
+        return float("nan"), "none"
+
+
+class MotionSource:
+    """Filtered cloud motion of ``motion/<instrument>`` per issue time (module docstring)."""
+
+    def __init__(self, arc: Archive, site: str, instrument: str, *,
+                 max_age_s: float = 120.0):
+        name = f"motion/{instrument}"
+        ds = open_product(arc, site, name)
+        if ds is None:
+            raise BadInputError(f"{arc.url}:{site}", f"no product {name}: run `skycast motion "
+                                f"--site {site} --instrument {instrument}` first")
+        ds = ds.load()
+        t = np.asarray(ds["time"].values, "datetime64[ns]").astype(np.int64)
+        o = np.argsort(t)
+        self.t = t[o]
+        self.u = np.asarray(ds["u"].values, float)[o]
+        self.v = np.asarray(ds["v"].values, float)[o]
+        self.height_m = float(ds.attrs["cloud_base_height_m"])
+        self.method = str(ds.attrs.get("method", ""))
+        self.max_age_ns = int(max_age_s * 1e9)
+
+    def at(self, time_ns: int, height_m: float) -> np.ndarray:
+        """(u, v) [m s-1] at the layer height ``height_m``; NaN when there is none."""
+        i = np.searchsorted(self.t, int(time_ns), side="right") - 1
+        if i < 0 or int(time_ns) - self.t[i] > self.max_age_ns:
+            return np.array([np.nan, np.nan])
+        s = float(height_m) / self.height_m
+        return np.array([self.u[i] * s, self.v[i] * s])
+
+
+def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_ns: int, *,
+                network: str | None = None, transposition: str = "haydavies"
+                ) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, str]]:
+    """Measured clear-sky index of each target over ``[start, end]``.
+
+    Returns
+    -------
+    times : ndarray (n,) int64 ns
+    kt : ndarray (n, T)
+        NaN where a target has no station or the value is missing.
+    basis : list of str, length T
+        ``ghi`` or ``power`` (targets without a station: ``ghi``).
+    sources : dict
+        Target id -> ``network/station variable``.
+    """
+    from skycast.forecast.baselines import clear_sky_index
+    from skycast.forecast.cube import irradiance_from_kt
+    from skycast.forecast.interface import sun_at
+
+    nets = arc.networks(site)
+    if network is not None:
+        if network not in nets:
+            raise BadInputError(f"{arc.url}:{site}", f"no sensor network {network!r} (has "
+                                f"{nets})")
+        nets = [network]
+    t0 = np.datetime64(int(start_ns), "ns")
+    t1 = np.datetime64(int(end_ns), "ns")
+    cols: dict[int, tuple[np.ndarray, np.ndarray, str, str]] = {}
+    for net in nets:
+        ds = arc.sensors(site, net)
+        stations = [str(s) for s in ds["station"].values]
+        sub = ds.sel(time=slice(t0, t1))
+        for j, tid in enumerate(targets.ids):
+            if j in cols or tid not in stations:
+                continue
+            for var, basis in (("ghi", "ghi"), ("power", "power")):
+                if var not in sub:
+                    continue
+                da = sub[var].sel(station=tid).load()
+                vals = np.asarray(da.values, float)
+                if np.isfinite(vals).any():
+                    tt = np.asarray(da["time"].values, "datetime64[ns]").astype(np.int64)
+                    cols[j] = (tt, vals, basis, f"{net}/{tid} {var}")
+                    break
+    if not cols:
+        raise BadInputError(f"{arc.url}:{site}", f"no measurements for any target of the "
+                            f"domain (targets {list(targets.ids)[:5]}..., networks {nets}); the "
+                            "clear-sky index modes and persistence need at least one")
+    times = np.unique(np.concatenate([c[0] for c in cols.values()]))
+    kt = np.full((times.size, targets.n_targets), np.nan)
+    basis = ["ghi"] * targets.n_targets
+    sources = {}
+    cs = clear_sky.ghi(times.astype("datetime64[ns]"))
+    need_power = any(c[2] == "power" for c in cols.values())
+    if need_power:
+        zen, az = sun_at(times[:, None], clear_sky)
+        doy = pd.DatetimeIndex(times.astype("datetime64[ns]")).day_of_year.to_numpy()[:, None]
+        ones = np.ones((times.size, 1, targets.n_targets))
+        p_clr = irradiance_from_kt(ones, cs[:, None], zen, az, doy, targets,
+                                   ["power"] * targets.n_targets,
+                                   transposition=transposition)["power"][:, 0, :]
+    for j, (tt, vals, b, label) in cols.items():
+        pos = np.searchsorted(times, tt)
+        if b == "ghi":
+            kt[pos, j] = clear_sky_index(vals, cs[pos])
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ref = p_clr[pos, j]
+                kt[pos, j] = np.where(ref > 0.02 * np.nanmax(ref), vals / ref, np.nan)
+        basis[j] = b
+        sources[targets.ids[j]] = label
+    return times, kt, basis, sources
+
+
+@lru_cache(maxsize=8)
+def projector(model_json: str, height_m: float, camera_enu: tuple[float, float, float],
+              map_px: int, max_zenith_deg: float):
+    """A cached :class:`skycast.motion.cloudmap.CloudMapProjector` (pixel maps computed once)."""
+    from skycast.camera.model import CameraModel
+    from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
+
+    model = CameraModel.from_dict(json.loads(model_json))
+    grid = CloudMapGrid.covering(height_m, max_zenith_deg=max_zenith_deg, n=map_px,
+                                 center_enu_m=camera_enu[:2])
+    proj = CloudMapProjector(model, height_m, grid, camera_enu_m=camera_enu,
+                             max_zenith_deg=max_zenith_deg)
+    _ = proj.pixel_coords
+    return proj
