@@ -93,8 +93,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     from skycast.forecast.baselines import ClearSky
     from skycast.forecast.cube import forecast_dataset
     from skycast.forecast.interface import ForecastInputs, get_method
-    from skycast.forecast.raytrace import CloudObservation, cloud_map_from_classes, \
-        horizons_grid
+    from skycast.forecast.raytrace import CloudObservation, cloud_map_from_classes, horizons_grid
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
     from skycast.tasks import forecast_inputs as fi
 
