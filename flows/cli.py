@@ -58,6 +58,7 @@ import_module("skycast.flows.cli_twin").register(app)  # twin generate
 import_module("skycast.flows.cli_detect").register(app)  # detect, detect-folder, detect-train
 import_module("skycast.flows.cli_motion").register(app)  # motion, motion-folder
 import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
+import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate, forecast-folder, compare
 
 
 def main() -> None:  # console-script entry point

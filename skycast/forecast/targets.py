@@ -27,7 +27,7 @@ import numpy as np
 
 from skycast.errors import BadInputError, ConfigError
 
-__all__ = ["ShadowGrid", "ForecastTargets", "point_targets", "polygon_targets",
+__all__ = ["ShadowGrid", "ForecastTargets", "build_targets", "point_targets", "polygon_targets",
            "targets_from_domain", "grid_from_domain", "concat_targets", "points_in_polygon"]
 
 
@@ -191,10 +191,10 @@ class ForecastTargets:
             parts.append((t, self.kinds[i], self.points_enu_m[sel], self.tilt_deg[i],
                           self.azimuth_deg[i], self.capacity_w[i],
                           None if self.grid_cells is None else self.grid_cells[sel]))
-        return _build(parts)
+        return build_targets(parts)
 
 
-def _build(parts) -> ForecastTargets:
+def build_targets(parts) -> ForecastTargets:
     ids, kinds, pts, idx, tilt, az, cap, cells = [], [], [], [], [], [], [], []
     any_cells = any(p[6] is not None for p in parts)
     for k, (tid, kind, p, ti, a, c, ce) in enumerate(parts):
@@ -237,7 +237,7 @@ def point_targets(ids: Sequence[str], positions_enu_m, *, tilt_deg=0.0, azimuth_
     a = np.broadcast_to(np.asarray(azimuth_deg, float), (len(ids),))
     c = np.broadcast_to(np.asarray(np.nan if capacity_w is None else capacity_w, float),
                         (len(ids),))
-    return _build([(i, "point", p[k], t[k], a[k], c[k], None) for k, i in enumerate(ids)])
+    return build_targets([(i, "point", p[k], t[k], a[k], c[k], None) for k, i in enumerate(ids)])
 
 
 def points_in_polygon(east_m, north_m, vertices_enu_m) -> np.ndarray:
@@ -295,7 +295,7 @@ def polygon_targets(polygons, grid: ShadowGrid) -> ForecastTargets:
         pts = np.column_stack([e_all[cc], n_all[rr], up])
         parts.append((poly.id, "polygon", pts, poly.tilt_deg, poly.azimuth_deg,
                       poly.capacity_w, np.column_stack([rr, cc])))
-    return _build(parts)
+    return build_targets(parts)
 
 
 def grid_from_domain(cfg) -> ShadowGrid:
@@ -331,4 +331,4 @@ def concat_targets(*targets: ForecastTargets) -> ForecastTargets:
             parts.append((tid, t.kinds[i], t.points_enu_m[sel], t.tilt_deg[i],
                           t.azimuth_deg[i], t.capacity_w[i],
                           None if t.grid_cells is None else t.grid_cells[sel]))
-    return _build(parts)
+    return build_targets(parts)

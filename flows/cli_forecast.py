@@ -1,0 +1,261 @@
+"""``skycast forecast``, ``skycast evaluate``, ``skycast forecast-folder`` and ``skycast compare``
+(seed chapters 6 and 7).
+
+- ``forecast --archive A --site S --instrument I --domain D`` forecasts every image of a window
+  and stores ``forecast/<instrument>`` (docs/FORECAST.md);
+- ``evaluate --archive A --site S --instrument I`` verifies that product against the site's
+  measurements and stores ``forecast_verification/<instrument>``;
+- ``forecast-folder IMAGES_DIR --time-pattern P --site SITE.yaml --measurements GHI.csv
+  --horizons 5,10,15 --json`` forecasts GHI at the camera from images and a measurement series
+  only, and prints ``horizons_min``, ``forecasts`` ([{"issue_time", "horizon_min", "ghi"}]),
+  ``n_images`` and what was skipped and why;
+- ``compare EXPERIMENT.yaml --out DIR`` compares instruments over days: CSV, PNG and
+  ``DIR/report.html``.
+
+With ``--json`` each prints exactly one JSON object on stdout (NaN as null).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from skycast.flows.cli_common import (
+    Engine,
+    EngineOption,
+    JsonOption,
+    check_archive_url,
+    check_safe_id,
+    emit_json,
+    flow_failures,
+    parse_floats,
+    stdout_console,
+    usage_error,
+)
+
+
+def _method(name: str | None) -> str | None:
+    from skycast.forecast.interface import get_method
+    from skycast.registry import UnknownMethodError
+
+    if name is None:
+        return None
+    try:
+        get_method(name)
+    except UnknownMethodError as exc:
+        raise usage_error("--method", str(exc)) from None
+    return name
+
+
+def _height(value: str) -> str | float:
+    if value in ("auto", "product", "ceilometer"):
+        return value
+    try:
+        h = float(value)
+    except ValueError:
+        raise usage_error("--height", f"{value!r}: auto, product, ceilometer or a height in "
+                          "metres") from None
+    if not h > 0:
+        raise usage_error("--height", f"{value}: a height must be > 0 m")
+    return h
+
+
+def _choice(value: str, option: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise usage_error(option, f"{value!r}: use one of {', '.join(choices)}")
+    return value
+
+
+def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> None:
+    from rich.table import Table
+
+    from skycast.flows.cli_common import clean_json
+
+    tab = Table(title=title)
+    for k in keys:
+        tab.add_column(k, justify="right")
+    for r in clean_json(records):
+        tab.add_row(*["-" if r.get(k) is None else (f"{r[k]:.4g}" if isinstance(r[k], float)
+                                                      else str(r[k])) for k in keys])
+    stdout_console().print(tab)
+
+
+def forecast_cmd(
+    archive: Annotated[str, typer.Option("--archive", help="Archive path or URL")],
+    site: Annotated[str, typer.Option("--site", help="Site id")],
+    instrument: Annotated[str, typer.Option("--instrument", help="Camera id")],
+    domain: Annotated[str, typer.Option("--domain", help="Domain YAML (configs/domains) or "
+                                        "the id of a shipped domain")],
+    start: Annotated[str | None, typer.Option(help="First issue time (ISO, UTC)")] = None,
+    end: Annotated[str | None, typer.Option(help="Last issue time (ISO, UTC)")] = None,
+    method: Annotated[str | None, typer.Option(help="Forecast method (registry name; default "
+                                               "raytrace)")] = None,
+    camera: Annotated[str, typer.Option(help="calibration, truth (twin) or nominal")]
+    = "calibration",
+    classes: Annotated[str, typer.Option(help="product (skycast detect), detect (run the "
+                                         "default detector) or truth (twin)")] = "product",
+    height: Annotated[str, typer.Option(help="Cloud height: auto, product, ceilometer or "
+                                        "metres")] = "auto",
+    horizons_min: Annotated[str | None, typer.Option("--horizons-min", help="Horizons in "
+                                                     "minutes (default 0 to 15 every 0.5)")]
+    = None,
+    issue_every_s: Annotated[float | None, typer.Option("--issue-every-s", help="At most one "
+                                                        "issue per this many seconds")] = None,
+    shadow_maps: Annotated[bool, typer.Option("--shadow-maps", help="Keep shadow-map snapshots "
+                                              "(every 20th issue)")] = False,
+    engine: EngineOption = Engine.prefect,
+    dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Forecast GHI, POA, power and clear-sky index for a domain's targets (chapter 6)."""
+    check_archive_url(archive)
+    check_safe_id(site, "--site")
+    check_safe_id(instrument, "--instrument")
+    _choice(camera, "--camera", ("calibration", "truth", "nominal"))
+    _choice(classes, "--classes", ("product", "detect", "truth"))
+    hz = None
+    if horizons_min is not None:
+        hz = sorted(60.0 * h for h in parse_floats(horizons_min, "--horizons-min", minimum=0.0))
+    if issue_every_s is not None and not issue_every_s > 0:
+        raise usage_error("--issue-every-s", f"{issue_every_s}: must be > 0")
+    from skycast.flows.forecast import run_forecast
+
+    with flow_failures("the forecast flow", "rerun, or use --engine local"):
+        out = run_forecast(archive, site, instrument, domain, start=start, end=end,
+                           issue_every_s=issue_every_s, engine=engine.value,
+                           dask_address=dask_address, method=_method(method), camera=camera,
+                           classes=classes, height=_height(height), horizons_s=hz,
+                           shadow_maps=shadow_maps, snapshot_every=20 if shadow_maps else 0)
+    if as_json:
+        emit_json(out)
+        return
+    from skycast.flows.cli_common import clean_json
+
+    stdout_console().print_json(data=clean_json(out))
+
+
+def evaluate_cmd(
+    archive: Annotated[str, typer.Option("--archive", help="Archive path or URL")],
+    site: Annotated[str, typer.Option("--site", help="Site id")],
+    instrument: Annotated[str, typer.Option("--instrument", help="Camera id of the forecast")],
+    start: Annotated[str | None, typer.Option(help="First issue day or time (UTC)")] = None,
+    end: Annotated[str | None, typer.Option(help="Last issue day or time (UTC)")] = None,
+    variable: Annotated[str, typer.Option(help="kt, ghi or power")] = "kt",
+    reference: Annotated[str, typer.Option(help="Baseline: persistence, smart_persistence or "
+                                           "window_mean_kt")] = "persistence",
+    targets: Annotated[str | None, typer.Option(help="Comma-separated target ids (default: "
+                                                "every measured target)")] = None,
+    no_write: Annotated[bool, typer.Option("--no-write", help="Do not store the metrics")]
+    = False,
+    engine: EngineOption = Engine.prefect,
+    dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Verify forecast/<instrument> against the measurements (sections 6.5.2, 7.3)."""
+    check_archive_url(archive)
+    check_safe_id(site, "--site")
+    check_safe_id(instrument, "--instrument")
+    _choice(variable, "--variable", ("kt", "ghi", "power"))
+    _choice(reference, "--reference", ("persistence", "smart_persistence", "window_mean_kt"))
+    tg = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
+    for t in tg or []:
+        check_safe_id(t, "--targets")
+    from skycast.flows.forecast import run_evaluate
+
+    with flow_failures("the evaluation", "rerun, or use --engine local"):
+        out = run_evaluate(archive, site, instrument, start=start, end=end,
+                           engine=engine.value, dask_address=dask_address, variable=variable,
+                           reference=reference, targets=tg, write=not no_write)
+    if as_json:
+        emit_json(out)
+        return
+    _print_records(f"{site}/{instrument}: {variable} vs {reference}", out["horizons"],
+                   ("horizon_s", "n", "mae", "rmse", "nmae", "pearson", "spearman", "skill",
+                    "reference_mae"))
+
+
+def forecast_folder_cmd(
+    images_dir: Annotated[str, typer.Argument(help="Folder of timestamped sky JPEG/PNG images")],
+    time_pattern: Annotated[str, typer.Option("--time-pattern", help="strptime pattern of the "
+                                              "whole file name (UTC), e.g. %Y%m%d_%H%M%S.jpg")],
+    site: Annotated[str, typer.Option("--site", help="Site YAML: id, latitude, longitude, "
+                                      "altitude")],
+    measurements: Annotated[str, typer.Option("--measurements", help="CSV time_utc,ghi "
+                                              "[W m-2] measured at the camera")],
+    horizons: Annotated[str, typer.Option("--horizons", help="Horizons in minutes, "
+                                          "comma-separated")] = "5,10,15",
+    issue_every_min: Annotated[float, typer.Option("--issue-every-min", help="At most one "
+                                                   "issue per this many minutes")] = 1.0,
+    cloud_height_m: Annotated[float | None, typer.Option("--cloud-height-m", help="Cloud "
+                                                         "height above the camera [m]")] = None,
+    workers: Annotated[int | None, typer.Option("--workers", help="Worker processes")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Forecast GHI at the camera from images and a GHI series only (no calibration)."""
+    from pathlib import Path
+
+    hz = parse_floats(horizons, "--horizons", minimum=0.0)
+    if not issue_every_min > 0:
+        raise usage_error("--issue-every-min", f"{issue_every_min}: must be > 0")
+    if cloud_height_m is not None and not cloud_height_m > 0:
+        raise usage_error("--cloud-height-m", f"{cloud_height_m}: must be > 0")
+    if workers is not None and workers < 1:
+        raise usage_error("--workers", f"{workers}: at least 1")
+    for opt, p in (("--site", site), ("--measurements", measurements)):
+        if not Path(p).is_file():
+            raise usage_error(opt, f"{p}: no such file")
+    if not Path(images_dir).is_dir():
+        raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
+    from skycast.tasks.forecast_folder import run_forecast_folder
+
+    out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
+                              issue_every_min=issue_every_min, cloud_height_m=cloud_height_m,
+                              workers=workers)
+    if as_json:
+        emit_json(out)
+        return
+    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
+               f"{out['fallbacks']}; skipped {out['skipped']}")
+    _print_records("in-sample verification (W m-2)", out["verification"]["horizons"],
+                   ("horizon_min", "n", "rmse_forecast", "rmse_smart_persistence",
+                    "rmse_mean_kt_2h", "skill_forecast_vs_smart_persistence",
+                    "skill_forecast_vs_mean_kt_2h"))
+
+
+def compare_cmd(
+    experiment: Annotated[str, typer.Argument(help="Experiment YAML (configs/experiments)")],
+    out: Annotated[str | None, typer.Option("--out", help="Output folder (default "
+                                            "out/compare-<id>)")] = None,
+    engine: EngineOption = Engine.local,
+    dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Compare instruments over days: table 6.3, figures 7.4-7.8, an HTML report (chapter 7)."""
+    from pathlib import Path
+
+    if not Path(experiment).is_file():
+        raise usage_error("EXPERIMENT", f"{experiment}: no such file")
+    from skycast.flows.compare import run_comparison
+    from skycast.tasks.compare import load_experiment
+
+    exp = load_experiment(experiment)
+    folder = out or f"out/compare-{exp.id}"
+    with flow_failures("the comparison", "rerun, or use --engine local"):
+        res = run_comparison(exp, folder, engine=engine.value, dask_address=dask_address)
+    if as_json:
+        emit_json(res)
+        return
+    typer.echo(f"report: {res['report']}")
+    for k, v in res["instruments"].items():
+        _print_records(f"{k}", [r for r in v["horizons"] if r["horizon_s"] % 300 == 0],
+                       ("horizon_s", "n", "pearson", "reference_pearson", "nmae",
+                        "reference_nmae", "skill"))
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``forecast``, ``evaluate``, ``forecast-folder`` and ``compare``."""
+    app.command("forecast")(forecast_cmd)
+    app.command("evaluate")(evaluate_cmd)
+    app.command("forecast-folder")(forecast_folder_cmd)
+    app.command("compare")(compare_cmd)

@@ -1,0 +1,126 @@
+"""``skycast compare EXPERIMENT.yaml``: forecasts of two or more instruments over days, their
+verification, and the report (seed chapter 7).
+
+:func:`run_comparison` reads the experiment (:class:`skycast.forecast.experiment.CompareExperiment`),
+runs the stages it asks for where their product is missing (detection, motion), makes each
+instrument's forecast over the window (:func:`skycast.flows.forecast.run_forecast`, a Prefect
+flow on Dask or in this process), verifies it over all days and per day
+(:func:`skycast.tasks.forecast_eval.evaluate_forecast`) and writes tables, figures and the
+self-contained HTML report (:func:`skycast.tasks.compare.comparison_report`) to ``out_dir``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from skycast.errors import BadInputError
+from skycast.tasks.compare import clean_json, comparison_report, load_experiment, scatter_samples
+
+__all__ = ["run_comparison"]
+
+
+def _prepare(exp, inst, engine: str, dask_address: str | None) -> dict:
+    from skycast.storage.archive import Archive
+    from skycast.tasks.forecast_inputs import open_product
+
+    arc_url, site = exp.archive_of(inst), exp.site_of(inst)
+    done: dict = {}
+    start, end = exp.start.isoformat(), exp.end.isoformat()
+    if "detect" in exp.prepare and inst.classes == "product" and \
+            open_product(Archive(arc_url, "r"), site, f"cloud_class/{inst.instrument}") is None:
+        from skycast.flows.detect import run_detect, run_detect_local
+
+        if engine == "local":
+            done["detect"] = run_detect_local(arc_url, site, inst.instrument, start, end)
+        else:
+            done["detect"] = run_detect(arc_url, site, inst.instrument, start, end,
+                                        dask_address=dask_address)
+    if "motion" in exp.prepare and \
+            open_product(Archive(arc_url, "r"), site, f"motion/{inst.instrument}") is None:
+        camera = inst.camera if inst.camera in ("calibration", "truth") else "truth"
+        if engine == "local":
+            from skycast.motion.interface import DEFAULT_METHOD
+            from skycast.tasks.motion import (
+                estimate_block,
+                finish_motion,
+                layer_height_for,
+                plan_motion,
+            )
+
+            arc = Archive(arc_url, "r")
+            h, src = layer_height_for(arc, site, None, None, None)
+            recs = [r for b in plan_motion(arc_url, site, inst.instrument, block_size=60)
+                    for r in estimate_block(arc_url, site, inst.instrument, b,
+                                            method=DEFAULT_METHOD, height_m=h, camera=camera)]
+            done["motion"] = finish_motion(arc_url, site, inst.instrument, recs,
+                                           method=DEFAULT_METHOD, height_m=h,
+                                           height_source=src, camera=camera)
+        else:
+            from skycast.flows.motion import run_motion
+
+            done["motion"] = run_motion(arc_url, site, inst.instrument, camera=camera,
+                                        dask_address=dask_address)
+    return done
+
+
+
+def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
+                   dask_address: str | None = None) -> dict:
+    """Run a comparison (module docstring); returns a JSON-safe summary."""
+    from skycast.flows.forecast import run_forecast
+    from skycast.forecast.raytrace import horizons_grid
+    from skycast.tasks.forecast_eval import evaluate_forecast
+    from skycast.tasks.report import write_report
+
+    t0 = time.perf_counter()
+    exp = load_experiment(experiment) if isinstance(experiment, str | Path) else experiment
+    out = Path(out_dir)
+    hz = horizons_grid(exp.max_horizon_s, exp.step_s).tolist()
+    start, end = exp.start.isoformat(), exp.end.isoformat()
+    results: dict = {}
+    for inst in exp.instruments:
+        arc, site = exp.archive_of(inst), exp.site_of(inst)
+        r: dict = {"prepared": _prepare(exp, inst, engine, dask_address)}
+        if exp.run_forecast:
+            h = inst.height
+            if isinstance(h, str) and h not in ("auto", "product", "ceilometer"):
+                h = float(h)
+            r["forecast"] = run_forecast(arc, site, inst.instrument, exp.domain, start=start,
+                                         end=f"{end}T23:59:59Z", engine=engine,
+                                         dask_address=dask_address, method=inst.method,
+                                         classes=inst.classes, camera=inst.camera, height=h,
+                                         horizons_s=hz)
+        ev = {"variable": exp.variable, "reference": exp.reference,
+              "targets": list(exp.targets) if exp.targets else None,
+              "observed_average_s": exp.observed_average_s}
+        r["all"] = evaluate_forecast(arc, site, inst.instrument, start, end, **ev)
+        r["days"] = {}
+        for d in exp.days:
+            try:
+                r["days"][d] = evaluate_forecast(arc, site, inst.instrument, d, d, write=False,
+                                                 by_sky_condition=False, **ev)
+            except BadInputError as exc:  # a day without issues: named in the summary
+                r.setdefault("skipped_days", {})[d] = str(exc)
+        r["scatter"] = scatter_samples(arc, site, inst.instrument, start, end, exp.targets,
+                                       exp.variable, exp.scatter_horizons_s,
+                                       exp.observed_average_s)
+        results[inst.label] = r
+    rep, curves, t63 = comparison_report(exp, results, out)
+    files = write_report(rep, str(out), name="report")
+    summary = {"experiment": exp.id, "out": str(out), "report": files["html"],
+               "csv": sorted(str(p) for p in out.glob("*.csv")),
+               "png": sorted(str(p) for p in out.glob("*.png")),
+               "table_6_3": json.loads(t63.to_json(orient="records")),
+               "instruments": {k: {"horizons": v["all"]["horizons"],
+                                   "clear_fraction": v["all"].get("clear_fraction"),
+                                   "skipped_days": v.get("skipped_days", {}),
+                                   "forecast": {kk: vv for kk, vv in v.get("forecast", {}).items()
+                                                if kk != "notes"}}
+                               for k, v in results.items()},
+               "seconds": round(time.perf_counter() - t0, 1)}
+    (out / "summary.json").write_text(json.dumps(clean_json(summary), indent=1))
+    return summary
+
+

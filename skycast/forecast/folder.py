@@ -1,0 +1,239 @@
+"""Folder mode: a GHI forecast at the camera from nothing but images and a measurement series.
+
+Pure pieces of ``skycast forecast-folder`` (the orchestration is
+``skycast.tasks.forecast_folder``):
+
+1. **Camera geometry from the sun** (chapter 3): :func:`fit_sun_geometry` fits the camera model
+   to the sun's image positions in the folder and the sun's true directions at the image
+   times (:func:`skycast.camera.calibrate.calibrate`, seeded with the sky circle). A fit is
+   accepted only when it is plausible (axis within 15 deg of the zenith, principal point
+   within 10 % of the circle radius of the circle's centre, median residual below 2 % of the
+   radius); else the ideal lens of the sky circle with the rotation (and mirroring) fitted to
+   the sun positions (:func:`fit_rotation`); with fewer than three sun positions, image up =
+   north is **assumed**. Which one was used is reported.
+2. **Footprint targets** (:func:`footprint_targets`): the forecast is for the camera's own
+   location, whose sun ray crosses the cloud layer at ``H tan(theta_s) (sin phi_s,
+   cos phi_s)`` (eq. 6.2). For a target at the camera the cloud height cancels (the map and the
+   measured motion both scale with the assumed height), so an assumed height serves. The
+   point is widened to a disc on the ground whose radius grows with the horizon,
+   ``0.1 H + 0.15 |V| h``, covering the advection's uncertainty; the forecast is the
+   class-fraction-weighted clear-sky index of that disc (section 6.2), not a binary state.
+3. **Blend with the measurements** (:func:`blend_weights`): the image forecast ``x_img``, the
+   smart-persistence index ``k_sp`` and the mean index of the last two hours ``k_2h`` are
+   combined as ``k = k_sp + a_2h (k_2h - k_sp) + a_img (x_img - k_sp)`` with weights fitted at
+   each issue by ridge least squares on the issuer's own earlier forecasts whose outcome is
+   already measured (only data at or before the issue), weighted by the clear-sky GHI squared
+   (GHI errors). The weights are bounded to ``[0, 1]`` with ``a_2h + a_img <= 1``; with too few
+   verified earlier forecasts they are 0: smart persistence. So where the images carry no
+   information (a misread camera, night, overcast, no motion) the weight of the images falls
+   to zero and the forecast is persistence-like; the weights are reported.
+
+References
+----------
+Urquhart, B. (2014), chapter 3, sections 6.2-6.4.
+Pedro, H. T. C., Coimbra, C. F. M. (2012). Assessment of forecasting techniques for solar
+power production with no exogenous inputs. Solar Energy 86(7), 2017-2028.
+doi:10.1016/j.solener.2012.04.004
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from skycast.camera.model import CameraModel
+from skycast.forecast.targets import ForecastTargets, build_targets
+
+__all__ = ["fit_sun_geometry", "fit_rotation", "footprint_targets", "footprint_radius_m",
+           "blend_weights", "blend", "ASSUMED_HEIGHT_M"]
+
+ASSUMED_HEIGHT_M = 1500.0
+"""Cloud height of folder mode when none is given [m] (it cancels at the camera)."""
+
+
+def _median_px(model: CameraModel, xy: np.ndarray, zen: np.ndarray, az: np.ndarray) -> float:
+    x, y = model.project(zen, az)
+    d = np.hypot(x - xy[:, 0], y - xy[:, 1])
+    d = d[np.isfinite(d)]
+    return float(np.median(d)) if d.size else float("inf")
+
+
+def fit_rotation(circle: tuple[float, float, float], shape: tuple[int, int], xy, zen, az, *,
+                 projection: str = "equisolid") -> tuple[CameraModel, float]:
+    """The ideal lens of the sky circle (x, y, r) with the rotation and mirroring that place the
+    sun best (grid search, 1 deg then 0.05 deg); returns (model, median residual [px])."""
+    h, w = shape
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    zen = np.asarray(zen, float)
+    az = np.asarray(az, float)
+    best = (np.inf, 0.0, False)
+    for mirrored in (False, True):
+        for rot in np.arange(0.0, 360.0, 1.0):
+            m = CameraModel.simple(projection=projection, image_size=(w, h),
+                                   center_px=circle[:2], radius_px=circle[2],
+                                   rotation_deg=float(rot), mirrored=mirrored)
+            r = _median_px(m, xy, zen, az)
+            if r < best[0]:
+                best = (r, float(rot), mirrored)
+    r0, rot0, mir = best
+    for rot in np.arange(rot0 - 1.0, rot0 + 1.0001, 0.05):
+        m = CameraModel.simple(projection=projection, image_size=(w, h), center_px=circle[:2],
+                               radius_px=circle[2], rotation_deg=float(rot % 360.0),
+                               mirrored=mir)
+        r = _median_px(m, xy, zen, az)
+        if r < best[0]:
+            best = (r, float(rot % 360.0), mir)
+    model = CameraModel.simple(projection=projection, image_size=(w, h), center_px=circle[:2],
+                               radius_px=circle[2], rotation_deg=best[1], mirrored=best[2])
+    return model, float(best[0])
+
+
+def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int], xy, zen, az,
+                     *, min_points: int = 12) -> tuple[CameraModel, dict]:
+    """Camera model of a folder from its sun positions (module docstring, step 1).
+
+    Parameters
+    ----------
+    circle : (x, y, r)
+        Sky circle [px] (centre column, row; radius of the 90 deg ring).
+    shape : (h, w)
+        Image shape [px].
+    xy : array_like (n, 2)
+        Detected sun centres (x = column, y = row) [px].
+    zen, az : array_like (n,)
+        True sun zenith and azimuth at those images [deg].
+
+    Returns
+    -------
+    model : CameraModel
+    info : dict
+        ``{"method": "calibration" | "rotation" | "assumed", "n_sun": n,
+        "median_residual_px": ..., "note": "..."}``.
+    """
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    zen = np.asarray(zen, float)
+    az = np.asarray(az, float)
+    ok = np.isfinite(xy).all(axis=1) & np.isfinite(zen) & np.isfinite(az) & (zen < 85.0)
+    xy, zen, az = xy[ok], zen[ok], az[ok]
+    n = int(xy.shape[0])
+    h, w = shape
+    r = float(circle[2])
+    if n >= min_points:
+        from skycast.camera.calibrate import calibrate
+        from skycast.errors import SkycastError
+
+        for mirrored in (False, True):
+            try:
+                res = calibrate(xy[:, 0], xy[:, 1], zen, az, projection="equisolid",
+                                image_size=(w, h), mirrored=mirrored, center_px=circle[:2],
+                                radius_px=r, stages=2, fit_backward=False)
+            except (SkycastError, ValueError, np.linalg.LinAlgError, RuntimeError):
+                continue
+            m = res.model
+            med = _median_px(m, xy, zen, az)
+            plausible = (m.tilt_deg < 15.0 and np.hypot(m.x0_px - circle[0],
+                                                        m.y0_px - circle[1]) < 0.1 * r
+                         and med < 0.02 * r and m.mirrored == mirrored)
+            if plausible:
+                return m, {"method": "calibration", "n_sun": n, "median_residual_px": med,
+                           "note": f"camera model fitted to {n} sun positions (seed chapter "
+                                   f"3): median residual {med:.1f} px, tilt "
+                                   f"{m.tilt_deg:.1f} deg, rotation {m.rotation_deg % 360:.1f}"
+                                   " deg"}
+    if n >= 3:
+        m, med = fit_rotation(circle, shape, xy, zen, az)
+        return m, {"method": "rotation", "n_sun": n, "median_residual_px": med,
+                   "note": f"ideal equisolid lens on the sky circle, axis vertical (assumed); "
+                           f"rotation {m.rotation_deg:.1f} deg"
+                           f"{' mirrored' if m.mirrored else ''} fitted to {n} sun positions, "
+                           f"median residual {med:.1f} px"}
+    m = CameraModel.simple(projection="equisolid", image_size=(w, h), center_px=circle[:2],
+                           radius_px=r)
+    return m, {"method": "assumed", "n_sun": n, "median_residual_px": float("nan"),
+               "note": f"only {n} sun positions: ideal equisolid lens on the sky circle, axis "
+                       "vertical, image up = north, not mirrored (all assumed)"}
+
+
+def footprint_radius_m(horizon_s, speed_ms: float, height_m: float) -> np.ndarray:
+    """Ground radius [m] of the forecast footprint: ``0.1 H + 0.15 |V| h``."""
+    h = np.asarray(horizon_s, float)
+    v = float(speed_ms) if np.isfinite(speed_ms) else 0.0
+    return 0.1 * float(height_m) + 0.15 * abs(v) * h
+
+
+def footprint_targets(radii_m, *, n_rings: int = 4, n_per_ring: int = 12) -> ForecastTargets:
+    """One disc target per radius [m] centred on the camera (ground points on rings)."""
+    parts = []
+    for k, rad in enumerate(np.asarray(radii_m, float)):
+        pts = [(0.0, 0.0, 0.0)]
+        for j in range(1, n_rings + 1):
+            rr = rad * j / n_rings
+            m = n_per_ring * j
+            a = 2 * np.pi * (np.arange(m) + 0.5 * (j % 2)) / m
+            pts.extend(zip(rr * np.sin(a), rr * np.cos(a), np.zeros(m), strict=True))
+        parts.append((f"disc{k}", "polygon", np.asarray(pts), 0.0, 180.0, None, None))
+    return build_targets(parts)
+
+
+def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.ndarray,
+                  valid_ns: np.ndarray, weight: np.ndarray, *, window_s: float = 10800.0,
+                  min_pairs: int = 20, ridge: float = 0.1) -> np.ndarray:
+    """Blend weights (p, q, 2) of ``[k_2h, x_img]`` against ``k_sp`` (module docstring, step 3).
+
+    Parameters
+    ----------
+    components : ndarray (p, q, 3)
+        ``k_sp``, ``k_2h``, ``x_img`` clear-sky index forecasts per issue and horizon [-]
+        (NaN: not available; ``x_img`` NaN counts as ``k_sp``).
+    observed : ndarray (p, q)
+        Measured clear-sky index at each valid time (NaN: not measured).
+    issue_ns : ndarray (p,), valid_ns : ndarray (p, q)
+        Issue and valid times [ns]; increasing issues.
+    weight : ndarray (p, q)
+        Sample weights (the clear-sky GHI squared at the valid time).
+    window_s : float
+        Training window before each issue [s].
+    min_pairs : int
+        Fewer verified earlier forecasts: weights 0 (smart persistence).
+    ridge : float
+        Ridge penalty relative to the summed weight (shrinks toward persistence).
+    """
+    c = np.asarray(components, float)
+    p, q, _ = c.shape
+    ksp = c[..., 0]
+    d2h = c[..., 1] - ksp
+    dim = np.where(np.isfinite(c[..., 2]), c[..., 2] - ksp, 0.0)
+    y = np.asarray(observed, float) - ksp
+    wt = np.asarray(weight, float)
+    good = np.isfinite(y) & np.isfinite(d2h) & np.isfinite(wt) & (wt > 0)
+    out = np.zeros((p, q, 2))
+    win = int(window_s * 1e9)
+    for k in range(q):
+        vk = valid_ns[:, k]
+        for i in range(p):
+            t = issue_ns[i]
+            sel = good[:, k] & (vk <= t) & (issue_ns >= t - win)
+            if sel.sum() < min_pairs:
+                continue
+            X = np.column_stack([d2h[sel, k], dim[sel, k]])
+            w = wt[sel, k]
+            W = w / w.mean()
+            A = (X * W[:, None]).T @ X + ridge * sel.sum() * np.eye(2) * \
+                max(1e-6, float(np.mean(X * X)))
+            b = (X * W[:, None]).T @ y[sel, k]
+            try:
+                a = np.linalg.solve(A, b)
+            except np.linalg.LinAlgError:
+                continue
+            a = np.clip(a, 0.0, 1.0)
+            s = a.sum()
+            out[i, k] = a / s if s > 1.0 else a
+    return out
+
+
+def blend(components: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``k_sp + a_2h (k_2h - k_sp) + a_img (x_img - k_sp)`` (p, q); NaN parts count as k_sp."""
+    c = np.asarray(components, float)
+    ksp = c[..., 0]
+    d2h = np.where(np.isfinite(c[..., 1]), c[..., 1] - ksp, 0.0)
+    dim = np.where(np.isfinite(c[..., 2]), c[..., 2] - ksp, 0.0)
+    return ksp + weights[..., 0] * d2h + weights[..., 1] * dim

@@ -1,0 +1,379 @@
+"""``skycast forecast-folder``: GHI forecasts at the camera from a folder of sky images and a
+measured GHI series, with only past data at each issue (science in
+:mod:`skycast.forecast.folder`).
+
+1. The images (``skycast.storage.image_folder``: whole-name strptime pattern, UTC) are decoded
+   at a reduced size; the sky circle and rim obstructions come from a median of daytime images
+   (``skycast.motion.folder.estimate_geometry``).
+2. The sun is found in up to 300 daytime images spread over the folder
+   (``skycast.detect.sky_region.find_sun_mask``) and the camera model is fitted to the sun's
+   true directions at those times (chapter 3), or the fallback of
+   :func:`skycast.forecast.folder.fit_sun_geometry` is used and reported. The camera geometry is
+   fitted from the whole folder; everything else uses only data at or before each issue.
+3. Each image is classified (the detection stage's default method, sun disc and glare left
+   out), mapped onto the cloud layer (eq. 6.1) at ``--cloud-height-m`` (else an assumed
+   1,500 m, which cancels at the camera), and consecutive images within 1.5 cadences give the
+   motion (the motion stage's default method on the red-blue ratio maps), filtered in time
+   order by eq. 4.2.
+4. Issues: every measurement time inside the image sequence, at most one per
+   ``issue_every_min``. At each issue the latest image at or before it (within
+   ``max_image_age_s``) is advected and ray traced along the sun's line of sight at every valid
+   time (eq. 6.2) over a footprint disc; the class fractions become a clear-sky index with the
+   kt modes of the last two hours of measurements (section 6.4); this image forecast is blended
+   with smart persistence and the two-hour mean kt by weights fitted on the issuer's own earlier,
+   already verified forecasts. GHI is that index times the clear-sky GHI (pvlib Ineichen).
+
+Night, a sun too low to trace, no image, no motion and no measurement history are handled as
+persistence-like fallbacks and counted in the output.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+from skycast.errors import BadInputError
+from skycast.storage.image_folder import list_timed_images, read_rgb
+
+__all__ = ["run_forecast_folder", "score_folder_forecast"]
+
+_GEOM = None
+_PROJ = None
+
+
+def _init(geom, proj) -> None:
+    import cv2
+
+    global _GEOM, _PROJ
+    cv2.setNumThreads(1)
+    _GEOM, _PROJ = geom, proj
+
+
+def _sun_chunk(paths: list[str], max_side_px: int):
+    from skycast.detect.sky_region import find_sun_mask
+
+    out = []
+    for p in paths:
+        rgb = read_rgb(p, max_side_px=max_side_px)
+        if rgb is None or rgb.shape[:2] != _GEOM.shape:
+            out.append(None)
+            continue
+        grey = rgb.mean(axis=2)
+        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+            out.append(None)
+            continue
+        c, _ = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
+        out.append(None if c is None else (float(c[0]), float(c[1])))
+    return out
+
+
+def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method: str,
+                 max_pair_dt_s: float):
+    """Class maps of a run of frames and the motion of each consecutive pair within it."""
+    from skycast.detect.interface import DEFAULT_METHOD, detect
+    from skycast.detect.sky_region import find_sun_mask
+    from skycast.motion.interface import get_method
+
+    fn = get_method(motion_method)
+    out = []
+    prev = None
+    for path, t in items:
+        rgb = read_rgb(path, max_side_px=max_side_px)
+        rec = {"time_s": t, "state": "ok", "map": None, "cf": np.nan, "u": np.nan,
+               "v": np.nan, "n": 0, "dt": np.nan}
+        if rgb is None or rgb.shape[:2] != _GEOM.shape:
+            rec["state"] = "unreadable"
+            out.append(rec)
+            prev = None
+            continue
+        grey = rgb.mean(axis=2)
+        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+            rec["state"] = "night"
+            out.append(rec)
+            prev = None
+            continue
+        _, sun = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
+        sky = _GEOM.sky & ~sun
+        cls = detect(rgb, DEFAULT_METHOD, sky=sky, encoding="display")
+        n = int((cls != 255).sum())
+        rec["cf"] = float(((cls == 1) | (cls == 2)).sum() / n) if n else np.nan
+        rec["map"] = _PROJ.to_map(cls, nearest=True)
+        f = rgb.astype(np.float32)
+        rbr = f[..., 0] / np.maximum(f[..., 2], 1.0)
+        rbr[~sky] = np.nan
+        fmap = _PROJ.to_map(rbr)
+        if prev is not None and 0 < t - prev[0] <= max_pair_dt_s:
+            est = fn(prev[1], fmap, t - prev[0], spacing_m=_PROJ.grid.spacing_m)
+            rec.update(u=float(est.u_ms), v=float(est.v_ms), n=int(est.n_vectors),
+                       dt=float(t - prev[0]))
+        prev = (t, fmap)
+        out.append(rec)
+    return out
+
+
+def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
+                        horizons_min: list[float], *, issue_every_min: float = 1.0,
+                        cloud_height_m: float | None = None, workers: int | None = None,
+                        max_side_px: int = 640, map_px: int = 256,
+                        max_image_age_s: float | None = None,
+                        motion_method: str | None = None) -> dict:
+    """The folder forecast (module docstring); returns the CLI's JSON mapping."""
+    from skycast.camera.solar import sun_position
+    from skycast.config import SiteConfig
+    from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
+    from skycast.forecast.folder import (
+        ASSUMED_HEIGHT_M,
+        blend,
+        blend_weights,
+        fit_sun_geometry,
+        footprint_radius_m,
+        footprint_targets,
+    )
+    from skycast.forecast.irradiance import kt_from_fractions, transmissivities
+    from skycast.forecast.kt_modes import kt_modes_at
+    from skycast.forecast.raytrace import CloudObservation, raytrace_fractions
+    from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
+    from skycast.motion.filter import CMVFilter
+    from skycast.motion.folder import estimate_geometry
+    from skycast.motion.interface import DEFAULT_METHOD, get_method
+    from skycast.storage.configs import load_config
+    from skycast.storage.measurement_csv import read_ghi_csv
+    from skycast.tasks.motion_folder import _sample_daytime
+
+    t_start = time.perf_counter()
+    motion_method = motion_method or DEFAULT_METHOD
+    get_method(motion_method)
+    hz = sorted({float(h) for h in horizons_min})
+    if not hz or hz[0] < 0 or not np.isfinite(hz).all():
+        raise BadInputError("--horizons", f"horizons must be non-negative minutes, got "
+                            f"{horizons_min}")
+    if not issue_every_min > 0:
+        raise BadInputError("--issue-every-min", f"{issue_every_min}: must be > 0")
+    if cloud_height_m is not None and not cloud_height_m > 0:
+        raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
+    cfg = load_config(site, SiteConfig)
+    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude)
+    meas = read_ghi_csv(measurements)
+    listing = list_timed_images(folder, pattern)
+    imgs = listing.images
+    paths = [im.path for im in imgs]
+    t_img = np.array([im.time_s for im in imgs])
+    cadence = float(np.median(np.diff(t_img))) if len(t_img) > 1 else 60.0
+    max_age = float(max_image_age_s) if max_image_age_s else max(2.0 * cadence, 120.0)
+    assumptions: list[str] = []
+    skips: dict[str, int] = {"unmatched_names": listing.n_unmatched,
+                             "duplicate_image_times": listing.n_duplicate,
+                             "measurement_rows_without_ghi": meas.n_missing}
+    # 1. sky region (assumed equisolid until the sun fit)
+    sample = _sample_daytime(paths, max_side_px)
+    if not sample:
+        raise BadInputError(folder, "no readable daytime image (all night or unreadable)")
+    geom0 = estimate_geometry(sample, map_px=map_px)
+    n_workers = max(1, int(workers or min(2, os.cpu_count() or 1)))
+    ctx = multiprocessing.get_context("spawn")
+    # 2. the sun in up to 300 daytime images, then the camera model
+    pick = np.unique(np.linspace(0, len(paths) - 1, min(len(paths), 300)).round().astype(int))
+    sun_paths = [paths[i] for i in pick]
+    step = max(1, int(np.ceil(len(sun_paths) / (4 * n_workers))))
+    with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
+                             initargs=(geom0, None)) as pool:
+        suns = [s for part in pool.map(_sun_chunk, [sun_paths[i: i + step] for i in
+                                                    range(0, len(sun_paths), step)],
+                                       [max_side_px] * len(sun_paths)) for s in part]
+    have = [(i, s) for i, s in zip(pick, suns, strict=True) if s is not None]
+    if have:
+        st = pd.DatetimeIndex((t_img[[i for i, _ in have]] * 1e9).astype("int64")
+                              ).tz_localize("UTC")
+        zen, az = sun_position(st, cfg.latitude, cfg.longitude, cfg.altitude)
+        xy = np.array([s for _, s in have])
+    else:
+        zen = az = np.zeros(0)
+        xy = np.zeros((0, 2))
+    model, cal = fit_sun_geometry(geom0.circle, geom0.shape, xy, zen, az)
+    assumptions += geom0.notes[:2] + [cal["note"]]
+    height = float(cloud_height_m) if cloud_height_m else ASSUMED_HEIGHT_M
+    h_src = "--cloud-height-m" if cloud_height_m else (
+        f"assumed {ASSUMED_HEIGHT_M:g} m (one camera cannot measure it; for a forecast at the "
+        "camera the height cancels)")
+    grid = CloudMapGrid.covering(height, max_zenith_deg=75.0, n=map_px)
+    proj = CloudMapProjector(model, height, grid, max_zenith_deg=75.0)
+    _ = proj.pixel_coords
+    # 3. classes, maps and pair motion per frame (runs overlapping by one frame)
+    items = list(zip(paths, t_img.tolist(), strict=True))
+    chunk = max(2, int(np.ceil(len(items) / (4 * n_workers))))
+    runs = [items[max(0, i - 1): i + chunk] for i in range(0, len(items), chunk)]
+    with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
+                             initargs=(geom0, proj)) as pool:
+        parts = list(pool.map(_frame_chunk, runs, [max_side_px] * len(runs),
+                              [motion_method] * len(runs), [1.5 * cadence] * len(runs)))
+    frames: dict[float, dict] = {}
+    for k, part in enumerate(parts):
+        for j, rec in enumerate(part):
+            if k > 0 and j == 0:
+                continue  # the overlap frame: its own record is in the previous run
+            frames[rec["time_s"]] = rec
+    recs = [frames[t] for t in sorted(frames)]
+    skips["unreadable_images"] = sum(r["state"] == "unreadable" for r in recs)
+    skips["night_images"] = sum(r["state"] == "night" for r in recs)
+    # eq. 4.2 filter in time order (past only)
+    filt = CMVFilter()
+    vel = {}
+    for r in recs:
+        if r["state"] != "ok":
+            continue
+        if np.isfinite(r["u"]):
+            uf, vf, _ = filt.update(r["time_s"], r["u"], r["v"], n_raw=max(r["n"], 4),
+                                    cloud_fraction=np.nan_to_num(r["cf"]))
+        else:
+            uf = vf = np.nan
+        vel[r["time_s"]] = (uf, vf)
+    ok_t = np.array([r["time_s"] for r in recs if r["state"] == "ok"])
+    # 4. issues
+    m_t = meas.time_ns
+    t0_ns, t1_ns = int(t_img[0] * 1e9), int(t_img[-1] * 1e9)
+    cand = m_t[(m_t >= t0_ns) & (m_t <= t1_ns)]
+    issues, last = [], None
+    for x in cand:
+        if last is None or x - last >= issue_every_min * 60e9 - 1:
+            issues.append(int(x))
+            last = x
+    if not issues:
+        raise BadInputError(measurements, "no measurement time inside the image sequence "
+                            f"({pd.Timestamp(t0_ns, tz='UTC').isoformat()} to "
+                            f"{pd.Timestamp(t1_ns, tz='UTC').isoformat()})")
+    issues = np.asarray(issues, np.int64)
+    hs = np.asarray(hz) * 60.0
+    q = hs.size
+    valid = issues[:, None] + np.rint(hs * 1e9).astype(np.int64)[None, :]
+    ghi_clr_m = cs.ghi(m_t.astype("datetime64[ns]"))
+    kt_m = clear_sky_index(meas.ghi, ghi_clr_m)
+    mcad = meas.cadence_s if np.isfinite(meas.cadence_s) else 60.0
+    k_sp = carried_kt("smart_persistence", m_t, kt_m, issues, max_age_s=max(60.0, 2.0 * mcad))
+    k_2h = carried_kt("window_mean_kt", m_t, kt_m, issues)
+    modes = kt_modes_at(m_t.astype("datetime64[ns]"), kt_m, issues.astype("datetime64[ns]"))
+    vz, vaz = sun_position(pd.DatetimeIndex(valid.ravel()).tz_localize("UTC"), cfg.latitude,
+                           cfg.longitude, cfg.altitude)
+    vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
+    ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
+    x_img = np.full((issues.size, q), np.nan)
+    fallback = {"night_or_low_sun": 0, "no_image": 0, "no_motion": 0,
+                "no_measurement_history": 0}
+    for i, t in enumerate(issues):
+        ts = t / 1e9
+        j = np.searchsorted(ok_t, ts, side="right") - 1
+        if not np.isfinite(k_sp[i]):
+            fallback["no_measurement_history"] += 1
+        if (vz[i] >= 85.0).all():
+            fallback["night_or_low_sun"] += 1
+            continue
+        if j < 0 or ts - ok_t[j] > max_age:
+            fallback["no_image"] += 1
+            continue
+        rec = frames[ok_t[j]]
+        u, v = vel.get(ok_t[j], (np.nan, np.nan))
+        if not np.isfinite(u):
+            fallback["no_motion"] += 1
+        lag = ts - ok_t[j]
+        speed = float(np.hypot(u, v)) if np.isfinite(u) else 0.0
+        tg = footprint_targets(footprint_radius_m(hs + lag, speed, height))
+        obs = CloudObservation(pd.Timestamp(int(ok_t[j] * 1e9), tz="UTC"), rec["map"], grid,
+                               height, np.array([u, v]), rec["cf"])
+        sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
+        fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
+        fill = k_sp[i] if np.isfinite(k_sp[i]) else k_2h[i]
+        x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
+                                     fill)[:, 0]
+    # observed kt at the valid times (exact series times; nearest within half a cadence)
+    pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
+    pos2 = np.clip(pos - 1, 0, m_t.size - 1)
+    near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
+    close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
+    obs_kt = np.where(close, kt_m[near], np.nan)
+    ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
+    comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
+                      np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
+    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2)
+    kt = blend(comps, w)
+    last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
+    ghi = np.where(np.isfinite(kt), kt * ghi_clr_v, np.nan)
+    low = ghi_clr_v < 20.0
+    ghi = np.where(low, np.minimum(np.maximum(last_ghi[:, None], 0.0), ghi_clr_v), ghi)
+    no_kt = ~np.isfinite(ghi)
+    ghi = np.where(no_kt, ghi_clr_v, ghi)  # nothing measured for two hours: clear sky
+    skips["issues_without_any_kt_history"] = int(no_kt.any(axis=1).sum())
+    forecasts = []
+    for i, t in enumerate(issues):
+        iso = pd.Timestamp(int(t), tz="UTC").strftime("%Y-%m-%dT%H:%M:%SZ")
+        for k in range(q):
+            forecasts.append({"issue_time": iso, "horizon_min": hz[k],
+                              "ghi": round(float(ghi[i, k]), 2)})
+    day = ~low
+    w_img = np.where(day, w[..., 1], np.nan)
+    w_2h = np.where(day, w[..., 0], np.nan)
+    out = {
+        "horizons_min": hz,
+        "forecasts": forecasts,
+        "n_images": len(imgs),
+        "n_issues": int(issues.size),
+        "skipped": skips,
+        "fallbacks": fallback,
+        "fallback_rule": ("persistence-like where the images say nothing: issues without an "
+                          "image, at night or with the sun below 5 deg use the blend's "
+                          "measurement terms only; where the images do not verify, their blend "
+                          "weight falls to 0 (smart persistence)"),
+        "blend_weight_images": [_nanmean(w_img[:, k]) for k in range(q)],
+        "blend_weight_2h_mean": [_nanmean(w_2h[:, k]) for k in range(q)],
+        "cloud_height_m": height, "cloud_height_source": h_src,
+        "camera_geometry": {k: v for k, v in cal.items() if k != "note"},
+        "sky_circle_px": [float(c) for c in geom0.circle],
+        "work_image_px": [int(geom0.shape[1]), int(geom0.shape[0])],
+        "motion_method": motion_method,
+        "image_cadence_s": cadence, "measurement_cadence_s": mcad,
+        "assumptions": assumptions,
+        "seconds": round(time.perf_counter() - t_start, 1),
+    }
+    out["verification"] = score_folder_forecast(issues, hs, ghi, x_img * ghi_clr_v,
+                                                ksp2[:, None] * ghi_clr_v,
+                                                k_2h[:, None] * ghi_clr_v, meas, valid, vz)
+    return out
+
+
+def _nanmean(a) -> float:
+    a = np.asarray(a, float)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else float("nan")
+
+
+def score_folder_forecast(issues, horizons_s, ghi, ghi_images, ghi_sp, ghi_2h, meas,
+                          valid, sun_zenith) -> dict:
+    """In-sample scores against the given series (valid times that are series times, sun
+    below 80 deg zenith): RMSE and MAE [W m-2] of the forecast, the images alone, smart
+    persistence and the two-hour mean kt; skill = 1 - RMSE / RMSE_baseline."""
+    pos = np.clip(np.searchsorted(meas.time_ns, valid), 0, meas.time_ns.size - 1)
+    exact = meas.time_ns[pos] == valid
+    obs = np.where(exact, meas.ghi[pos], np.nan)
+    rows = []
+    for k, h in enumerate(horizons_s):
+        sel = np.isfinite(obs[:, k]) & (sun_zenith[:, k] < 80.0) & np.isfinite(ghi[:, k])
+        sel &= np.isfinite(ghi_sp[:, k]) & np.isfinite(ghi_2h[:, k])
+        o = obs[sel, k]
+        row = {"horizon_min": float(h) / 60.0, "n": int(sel.sum())}
+        for name, f in (("forecast", ghi), ("images_only", np.where(np.isfinite(ghi_images),
+                                                                      ghi_images, ghi_sp)),
+                        ("smart_persistence", ghi_sp), ("mean_kt_2h", ghi_2h)):
+            e = f[sel, k] - o
+            row[f"rmse_{name}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+            row[f"mae_{name}"] = float(np.mean(np.abs(e))) if e.size else float("nan")
+        for b in ("smart_persistence", "mean_kt_2h"):
+            for name in ("forecast", "images_only"):
+                r = row[f"rmse_{b}"]
+                row[f"skill_{name}_vs_{b}"] = float(1 - row[f"rmse_{name}"] / r) if r > 0 \
+                    else float("nan")
+        rows.append(row)
+    return {"note": "in-sample: against the measurement file given (every forecast whose "
+                    "valid time is one of its times, sun zenith < 80 deg)", "horizons": rows}
