@@ -33,7 +33,8 @@ from skycast.tasks.forecast import (  # noqa: E402
     scratch_for,
 )
 
-__all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs"]
+__all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs",
+           "demo_forecast_stage"]
 
 _BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
                "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
@@ -148,3 +149,40 @@ def run_evaluate(archive: str, site: str, instrument: str, *, start: str | None 
             if cluster is not None:
                 cluster.close()
     return {**out, "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
+                        site: str = "twin-ucsd", instrument: str = "usi1",
+                        domain: str = "twin-ucsd-demo", engine: str | None = None) -> dict:
+    """Forecast and evaluation on the demo twin day (``configs/twin/demo.yaml``).
+
+    Uses what the demo has made: the detection product ``cloud_class/<instrument>`` (else the
+    default detector on each image), the stored calibration (else the twin's true camera), the
+    motion product (the motion stage is run first when it is missing), the ceilometer's cloud
+    height. Returns the forecast summary, the evaluation (clear-sky index of every measured
+    target against persistence) and ``seconds``; the report section is
+    :func:`skycast.tasks.forecast_report.forecast_report_section` (same archive, site,
+    instrument, with ``evaluation``).
+    """
+    from skycast.storage.archive import Archive
+    from skycast.storage.calibrations import list_calibrations
+    from skycast.tasks.forecast_eval import evaluate_forecast
+    from skycast.tasks.forecast_inputs import open_product
+
+    t0 = time.perf_counter()
+    arc = Archive(archive, "r")
+    camera = "calibration" if list_calibrations(arc, site, instrument) else "truth"
+    classes = "product" if open_product(arc, site, f"cloud_class/{instrument}") is not None \
+        else "detect"
+    stages = {}
+    if open_product(arc, site, f"motion/{instrument}") is None:
+        from skycast.flows.motion import demo_motion_stage
+
+        stages["motion"] = demo_motion_stage(archive, dask_address, site=site,
+                                             instrument=instrument)
+    eng = engine or ("prefect" if dask_address else "local")
+    fc = run_forecast(archive, site, instrument, domain, engine=eng, dask_address=dask_address,
+                      camera=camera, classes=classes)
+    ev = evaluate_forecast(archive, site, instrument, variable="kt")
+    return {**stages, "forecast": fc, "evaluation": ev, "camera": camera, "classes": classes,
+            "seconds": round(time.perf_counter() - t0, 1)}

@@ -158,7 +158,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     opts = {"step_s": step_s, "shadow_grid": grid if shadow_maps else None,
             "snapshot_issues": snaps} if method == "raytrace" else {}
     fc = fn(inputs, targets, h, clear_sky=cs, **opts)
-    bl = {b: get_method(b)(inputs, targets, h, clear_sky=cs) for b in baselines if b != method}
+    bl = {b: get_method(b)(inputs, targets, h, clear_sky=cs) for b in baselines}
     ds = forecast_dataset(fc, inputs, targets, h, clear_sky=cs, kt_basis=basis, baselines=bl,
                           transposition=transposition,
                           shadow_grid=grid if shadow_maps else None,

@@ -22,3 +22,13 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def configs_dir() -> Path:
     return ROOT / "configs"
+
+
+@pytest.fixture(scope="session")
+def forecast_twin(tmp_path_factory):
+    """A small twin archive for the forecast stage: an HDR and a TSI-like camera in a plant,
+    six pyranometers, a ceilometer; 20 min at 30 s; motion products of both cameras; the domain
+    YAML. Returns ``(archive_url, domain_path, folder)`` (tests/forecast_twin.py)."""
+    from tests.forecast_twin import build_forecast_twin
+
+    return build_forecast_twin(tmp_path_factory.mktemp("forecast-twin"))

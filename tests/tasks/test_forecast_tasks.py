@@ -10,56 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import yaml
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
-SITE = {"id": "tiny", "latitude": 32.88, "longitude": -117.23, "altitude": 120}
-SCENE = {
-    "id": "forecast-tiny", "site": SITE,
-    "cadence_s": 30, "start_hour_utc": 18.0, "hours": 0.25, "min_sun_elevation_deg": 10,
-    "cameras": [{"id": "cam", "kind": "usi", "image_size": [96, 96],
-                 "projection": "equisolid"}],
-    "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.4,
-                "texture_scale_m": 4000, "inner_scale_m": 500, "velocity_ms": [7.0, -4.0],
-                "grid_size": 512, "grid_spacing_m": 30, "evolution_timescale_s": 3600,
-                "seed": 4}],
-    "stations": [{"id": f"s{i}", "position_enu_m": [e, n, 0.0]} for i, (e, n) in enumerate(
-        [(0, 0), (400, 200), (-300, 500), (-600, -400), (700, -500), (100, -800)])],
-    "plants": [{"id": "plant", "vertices_enu_m": [[-200, -200], [200, -200], [200, 200],
-                                                  [-200, 200]], "capacity_w": 1.0e6,
-                "tilt_deg": 20, "azimuth_deg": 180}],
-    "ceilometers": [{"id": "ceil", "position_enu_m": [0, 0, 0]}],
-    "seed": 7,
-}
-DOMAIN = {"id": "tiny-domain", "site": "tiny", "kind": "targets", "origin_enu_m": [-1000, -1000],
-          "spacing_m": 10.0, "shape": [200, 200],
-          "targets": [{"id": "plant", "vertices_enu_m": [[-200, -200], [200, -200], [200, 200],
-                                                         [-200, 200]], "capacity_w": 1.0e6,
-                       "tilt_deg": 20, "azimuth_deg": 180}],
-          "points": [{"id": f"s{i}", "position_enu_m": [e, n, 0.0]} for i, (e, n) in enumerate(
-              [(0, 0), (400, 200), (-300, 500), (-600, -400), (700, -500), (100, -800)])]}
 
 
 @pytest.fixture(scope="module")
-def twin(tmp_path_factory):
-    from skycast.flows.twin import run_twin_generate_local
-    from skycast.tasks.motion import estimate_block, finish_motion, plan_motion
-
-    d = tmp_path_factory.mktemp("fc")
-    scene = d / "scene.yaml"
-    scene.write_text(yaml.safe_dump(SCENE))
-    url = str(d / "a.zarr")
-    run_twin_generate_local(str(scene), url, "2024-05-01", 1)
-    recs = [r for b in plan_motion(url, "tiny", "cam", block_size=40)
-            for r in estimate_block(url, "tiny", "cam", b, method="dis", height_m=1500.0,
-                                    camera="truth")]
-    finish_motion(url, "tiny", "cam", recs, method="dis", height_m=1500.0,
-                  height_source="configured", camera="truth")
-    dom = d / "domain.yaml"
-    dom.write_text(yaml.safe_dump(DOMAIN))
-    return url, str(dom)
+def twin(forecast_twin):
+    url, dom, _ = forecast_twin
+    return url, dom
 
 
 def test_forecast_and_evaluate(twin, tmp_path):
@@ -104,3 +64,60 @@ def test_missing_inputs_are_named(twin):
         from skycast.tasks.forecast_inputs import MotionSource
 
         MotionSource(Archive(url, "r"), "tiny", "other")
+
+
+def test_bad_inputs_are_errors_or_counted(twin, tmp_path):
+    """Different time grids, duplicates, NaN, a horizon without data, no height product."""
+    import xarray as xr
+
+    from skycast.flows.forecast import run_forecast
+    from skycast.tasks.forecast import finish_forecast
+    from skycast.tasks.forecast_eval import evaluate_forecast
+    from skycast.tasks.forecast_inputs import HeightSource
+
+    url, dom = twin
+    # horizons of 45 s: valid times between the 30 s measurement grid
+    run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth", camera="truth",
+                 method="persistence", horizons_s=[0.0, 45.0, 3600.0], block_size=50)
+    with pytest.raises(BadInputError, match="different time grids"):
+        evaluate_forecast(url, "tiny", "cam", observed_average_s=None, write=False)
+    # the centred 30 s mean works on any grid; a horizon beyond the record has no data: n = 0,
+    # its metrics NaN (null in JSON), never zero
+    ev = evaluate_forecast(url, "tiny", "cam", write=False, by_sky_condition=False)
+    rec = {r["horizon_s"]: r for r in ev["horizons"]}
+    assert rec[45]["n"] > 0 and np.isfinite(rec[45]["mae"])
+    assert rec[3600]["n"] == 0 and np.isnan(rec[3600]["mae"]) and np.isnan(rec[3600]["skill"])
+    # duplicate issue times across blocks are refused before anything is written
+    ds = Archive(url, "r").product("tiny", "forecast/cam").isel(issue_time=slice(0, 3)).load()
+    for i in (0, 1):
+        ds.to_zarr(tmp_path / f"b{i}.zarr", mode="w", zarr_format=3, consolidated=False)
+    with pytest.raises(BadInputError, match="duplicate issue times"):
+        finish_forecast(url, "tiny", "cam", [{"path": str(tmp_path / f"b{i}.zarr"),
+                                              "flags": {}} for i in (0, 1)],
+                        provenance={}, remove_scratch=False)
+    # no height product: named, with what to do
+    with pytest.raises(BadInputError, match="no height/<pair> product"):
+        HeightSource(Archive(url, "r"), "tiny", "product")
+    with pytest.raises(BadInputError, match="must be positive"):
+        HeightSource(Archive(url, "r"), "tiny", -3.0)
+    assert xr is not None
+
+
+def test_nan_measurements_give_nan_not_zero():
+    """A clear-sky index that cannot be measured gives NaN forecasts (counted missing)."""
+    import pandas as pd
+
+    from skycast.forecast.baselines import ClearSky
+    from skycast.forecast.cube import forecast_dataset
+    from skycast.forecast.interface import ForecastInputs, get_method
+    from skycast.forecast.targets import point_targets
+
+    t = pd.date_range("2014-11-09T18:00Z", periods=20, freq="30s").as_unit("ns")
+    kt = np.full(20, np.nan)
+    inp = ForecastInputs(t[-2:], t, kt)
+    tg = point_targets(["a"], [[0.0, 0.0, 0.0]])
+    cs = ClearSky(32.88, -117.23, 120.0, linke_turbidity=3.0)
+    fc = get_method("raytrace")(inp, tg, [0.0, 300.0], clear_sky=cs)
+    assert (fc.flags & 1).all() and (fc.flags & 8).all()  # no image, no kt history
+    ds = forecast_dataset(fc, inp, tg, [0.0, 300.0], clear_sky=cs)
+    assert np.isnan(ds["ghi"].values).all() and np.isnan(ds["power"].values).all()

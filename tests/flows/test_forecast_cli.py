@@ -1,0 +1,143 @@
+"""``skycast forecast``, ``evaluate``, ``forecast-folder`` and ``compare`` on a small twin.
+
+The twin (tests/forecast_twin.py) gives an HDR and a TSI-like camera, six pyranometers, a
+plant and a ceilometer for 20 minutes. Checked: the forecast-folder JSON contract (issues at
+every measurement time inside the image sequence, at most one a minute, only past data), the
+exit codes of usage and data errors, and the compare report as Chromium renders it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from skycast.flows.cli import app
+import report_browser  # tests/report_browser.py
+
+
+@pytest.fixture(scope="module")
+def folder(forecast_twin, tmp_path_factory):
+    """The twin's HDR previews as JPEGs, station s0's GHI as CSV, the site as YAML."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    from forecast_folder_twin import export_day
+
+    url, _, _ = forecast_twin
+    d = tmp_path_factory.mktemp("ff")
+    export_day(url, "tiny", "cam", "s0", "2024-05-01", d)
+    (d / "images" / "2024-05-01_99-00-00.jpg").write_bytes(b"x")  # does not match
+    return d
+
+
+def _invoke(args):
+    r = CliRunner().invoke(app, args)
+    return r.exit_code, r.stdout, r.stderr
+
+
+def test_forecast_folder_json_contract(folder):
+    code, out, err = _invoke(["forecast-folder", str(folder / "images"), "--time-pattern",
+                              "%Y-%m-%d_%H-%M-%S.jpg", "--site", str(folder / "site.yaml"),
+                              "--measurements", str(folder / "ghi.csv"), "--horizons",
+                              "1,5,10", "--workers", "1", "--json"])
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["horizons_min"] == [1.0, 5.0, 10.0]
+    meas = pd.read_csv(folder / "ghi.csv")
+    t = pd.to_datetime(meas["time_utc"], utc=True)
+    imgs = sorted((folder / "images").glob("2024-05-01_18*.jpg"))
+    assert res["n_images"] == len(imgs)
+    issues = sorted({f["issue_time"] for f in res["forecasts"]})
+    # every measurement time inside the image sequence, at most one per minute
+    inside = t[(t >= t.min()) & (t <= t.max())]
+    assert len(issues) == res["n_issues"] and len(issues) <= len(inside)
+    it = pd.to_datetime(issues, utc=True)
+    assert (np.diff(it.asi8) >= 60e9 - 1).all()
+    assert all(x.endswith("Z") for x in issues)
+    assert len(res["forecasts"]) == 3 * len(issues)
+    f0 = res["forecasts"][0]
+    assert set(f0) == {"issue_time", "horizon_min", "ghi"}
+    ghi = np.array([f["ghi"] for f in res["forecasts"]], float)
+    assert np.isfinite(ghi).all() and (ghi >= 0).all() and (ghi < 1400).all()
+    assert res["skipped"]["unmatched_names"] == 1
+    assert set(res["fallbacks"]) >= {"no_image", "no_motion", "night_or_low_sun"}
+    assert res["camera_geometry"]["method"] in ("calibration", "rotation", "assumed")
+    assert len(res["verification"]["horizons"]) == 3
+
+
+def test_forecast_folder_errors(folder, tmp_path):
+    base = ["forecast-folder", str(folder / "images"), "--time-pattern",
+            "%Y-%m-%d_%H-%M-%S.jpg", "--site", str(folder / "site.yaml"), "--json"]
+    code, out, err = _invoke(base + ["--measurements", str(tmp_path / "none.csv")])
+    assert code == 2 and out == "" and "--measurements" in err
+    code, out, err = _invoke(base + ["--measurements", str(folder / "ghi.csv"), "--horizons",
+                                     "5,x"])
+    assert code == 2 and out == "" and "--horizons" in err
+    dup = tmp_path / "dup.csv"
+    dup.write_text("time_utc,ghi\n2024-05-01T18:00:00Z,500\n2024-05-01T18:00:00Z,510\n")
+    code, out, err = _invoke(base + ["--measurements", str(dup)])
+    assert code == 1 and out == "" and "lines 2 and 3" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_forecast_and_evaluate_verbs(forecast_twin):
+    url, dom, _ = forecast_twin
+    code, out, err = _invoke(["forecast", "--archive", url, "--site", "tiny", "--instrument",
+                              "tsi", "--domain", dom, "--camera", "nominal", "--classes",
+                              "truth", "--horizons-min", "0,1,5", "--engine", "local",
+                              "--json"])
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["product"] == "forecast/tsi" and res["n_horizons"] == 3
+    code, out, err = _invoke(["evaluate", "--archive", url, "--site", "tiny", "--instrument",
+                              "tsi", "--targets", "s0,s1", "--engine", "local", "--json"])
+    assert code == 0, err
+    ev = json.loads(out)
+    assert ev["targets"] == ["s0", "s1"] and [r["horizon_s"] for r in ev["horizons"]] == \
+        [0, 60, 300]
+    code, out, err = _invoke(["forecast", "--archive", url, "--site", "tiny", "--instrument",
+                              "tsi", "--domain", dom, "--camera", "sideways", "--json"])
+    assert code == 2 and out == "" and "--camera" in err
+    code, out, err = _invoke(["evaluate", "--archive", url, "--site", "tiny", "--instrument",
+                              "nothing", "--engine", "local", "--json"])
+    assert code == 1 and out == "" and "no forecast product forecast/nothing" in err
+
+
+def test_compare_report_in_chromium(forecast_twin, tmp_path):
+    url, dom, _ = forecast_twin
+    exp = {"id": "tiny-compare", "archive": url, "site": "tiny", "domain": dom,
+           "start": "2024-05-01", "end": "2024-05-01", "targets": ["plant"],
+           "max_horizon_s": 300, "step_s": 60, "table_horizons_s": [60, 300],
+           "scatter_horizons_s": [0, 300],
+           "instruments": [{"label": "USI", "instrument": "cam", "camera": "truth",
+                            "classes": "truth"},
+                           {"label": "TSI", "instrument": "tsi", "camera": "nominal",
+                            "classes": "truth"}]}
+    p = tmp_path / "exp.yaml"
+    p.write_text(yaml.safe_dump(exp))
+    code, out, err = _invoke(["compare", str(p), "--out", str(tmp_path / "out"), "--json"])
+    assert code == 0, err
+    res = json.loads(out)
+    names = {Path(f).name for f in res["csv"] + res["png"]}
+    assert {"curves.csv", "metrics.csv", "table_6_3_fractions.csv", "correlation.png",
+            "scatter.png", "dispersion.png", "skill.png"} <= names
+    curves = pd.read_csv(tmp_path / "out" / "curves.csv")
+    assert set(curves["instrument"]) == {"USI", "TSI"}
+    assert set(curves["forecast"]) == {"sky imager", "persistence"}
+    t63 = pd.read_csv(tmp_path / "out" / "table_6_3_fractions.csv")
+    assert list(t63["day"]) == ["2024-05-01", "all days"]
+    if report_browser.chromium() is None:
+        pytest.skip("CHROMIUM NOT INSTALLED: the compare report was not opened in a browser")
+    got = report_browser.rendered(res["report"])
+    assert got["title"] == "Instrument comparison tiny-compare"
+    assert got["resources"] == []  # self-contained: the browser fetched nothing
+    assert len(got["images"]) == 4
+    for img in got["images"]:
+        assert img["png_data_uri"] and img["complete"] and img["natural_w"] > 0, img
+    assert any(t["body_rows"] == 2 for t in got["tables"])  # table 6.3: one day + all days

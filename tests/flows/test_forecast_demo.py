@@ -1,0 +1,55 @@
+"""The demo's forecast stage and its report section, on the small twin of tests/forecast_twin.py.
+
+:func:`skycast.flows.forecast.demo_forecast_stage` runs what the demo needs (classes from the
+default detector when there is no detection product, the twin's true camera when no
+calibration is stored, the stored motion, the ceilometer's height), forecasts 0-15 min at 30 s
+(seed section 6.5.1) and verifies the clear-sky index of every measured target against
+persistence (section 7.3.4). :func:`skycast.tasks.forecast_report.forecast_report_section`
+turns the result into the report's title, text, tables and figures.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from skycast.storage.archive import Archive
+
+
+def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
+    from skycast.flows.forecast import demo_forecast_stage
+    from skycast.report.content import Report
+    from skycast.tasks.forecast_report import forecast_report_section
+    from skycast.tasks.report import write_report
+
+    url, dom, _ = forecast_twin
+    res = demo_forecast_stage(url, site="tiny", instrument="cam", domain=dom)
+    # what the demo had: no detection product, no calibration, a stored motion product
+    assert res["classes"] == "detect" and res["camera"] == "truth" and "motion" not in res
+    assert res["forecast"]["product"] == "forecast/cam" and res["seconds"] > 0
+    ds = Archive(url, "r").product("tiny", "forecast/cam")
+    assert ds.sizes["horizon"] == 31  # 0..900 s every 30 s
+    assert ds.attrs.get("camera_source", "truth") is not None
+    ev = res["evaluation"]
+    assert ev["targets"] == ["plant"] + [f"s{i}" for i in range(6)]
+    rec = {r["horizon_s"]: r for r in ev["horizons"]}
+    # the twin's record is 20 min: horizons up to 19.5 min have verifying observations, and
+    # the shortest horizons must match the measured clear-sky index far better than chance
+    assert rec[0]["n"] > 100 and rec[900]["n"] > 0
+    assert rec[0]["mae"] < 0.25 and np.isfinite(rec[300]["reference_mae"])
+
+    sec = forecast_report_section(url, "tiny", "cam", ev, seconds=res["seconds"])
+    assert {"title", "text", "tables", "figures"} <= set(sec)
+    tab = sec["tables"][0]
+    assert isinstance(tab, pd.DataFrame)
+    assert list(tab["horizon [min]"]) == [0, 1, 5, 10, 15]
+    assert (tab["n"] > 0).all()
+    np.testing.assert_allclose(tab["MAE"], [rec[h]["mae"] for h in (0, 60, 300, 600, 900)])
+    assert len(sec["figures"]) == 3 and all(isinstance(f, Figure) for f in sec["figures"])
+    assert "took" in sec["text"] and "issues" in sec["notes"]
+    rep = Report("forecast section")
+    rep.add_section(**sec)
+    files = write_report(rep, str(tmp_path), name="report")
+    html = open(files["html"], encoding="utf-8").read()
+    assert html.count("data:image/png;base64,") == 3 and "Forecast (chapters 6-7)" in html
