@@ -18,10 +18,11 @@ from pathlib import Path
 from skycast.errors import BadInputError
 from skycast.tasks.compare import clean_json, comparison_report, load_experiment, scatter_samples
 
-__all__ = ["run_comparison"]
+__all__ = ["run_comparison", "forecast_instrument", "prepare_instrument"]
 
 
-def _prepare(exp, inst, engine: str, dask_address: str | None) -> dict:
+def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | None = None) -> dict:
+    """Run the stages ``exp.prepare`` names where the instrument's product is missing."""
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_inputs import open_product
 
@@ -65,33 +66,42 @@ def _prepare(exp, inst, engine: str, dask_address: str | None) -> dict:
     return done
 
 
+def forecast_instrument(exp, inst, *, engine: str = "local",
+                        dask_address: str | None = None) -> dict:
+    """One instrument's forecast over the experiment's window (what :func:`run_comparison`
+    makes before verifying; instruments can be forecast in separate processes with this and
+    compared afterwards with ``run_forecast: false``)."""
+    from skycast.flows.forecast import run_forecast
+    from skycast.forecast.raytrace import horizons_grid
+
+    hz = horizons_grid(exp.max_horizon_s, exp.step_s).tolist()
+    h = inst.height
+    if isinstance(h, str) and h not in ("auto", "product", "ceilometer"):
+        h = float(h)
+    return run_forecast(exp.archive_of(inst), exp.site_of(inst), inst.instrument, exp.domain,
+                        start=exp.start.isoformat(), end=f"{exp.end.isoformat()}T23:59:59Z",
+                        issue_every_s=exp.issue_every_s, engine=engine,
+                        dask_address=dask_address, method=inst.method, classes=inst.classes,
+                        camera=inst.camera, height=h, horizons_s=hz)
+
 
 def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
                    dask_address: str | None = None) -> dict:
     """Run a comparison (module docstring); returns a JSON-safe summary."""
-    from skycast.flows.forecast import run_forecast
-    from skycast.forecast.raytrace import horizons_grid
     from skycast.tasks.forecast_eval import evaluate_forecast
     from skycast.tasks.report import write_report
 
     t0 = time.perf_counter()
     exp = load_experiment(experiment) if isinstance(experiment, str | Path) else experiment
     out = Path(out_dir)
-    hz = horizons_grid(exp.max_horizon_s, exp.step_s).tolist()
     start, end = exp.start.isoformat(), exp.end.isoformat()
     results: dict = {}
     for inst in exp.instruments:
         arc, site = exp.archive_of(inst), exp.site_of(inst)
-        r: dict = {"prepared": _prepare(exp, inst, engine, dask_address)}
+        r: dict = {"prepared": prepare_instrument(exp, inst, engine, dask_address)}
         if exp.run_forecast:
-            h = inst.height
-            if isinstance(h, str) and h not in ("auto", "product", "ceilometer"):
-                h = float(h)
-            r["forecast"] = run_forecast(arc, site, inst.instrument, exp.domain, start=start,
-                                         end=f"{end}T23:59:59Z", engine=engine,
-                                         dask_address=dask_address, method=inst.method,
-                                         classes=inst.classes, camera=inst.camera, height=h,
-                                         horizons_s=hz)
+            r["forecast"] = forecast_instrument(exp, inst, engine=engine,
+                                                dask_address=dask_address)
         ev = {"variable": exp.variable, "reference": exp.reference,
               "targets": list(exp.targets) if exp.targets else None,
               "observed_average_s": exp.observed_average_s}

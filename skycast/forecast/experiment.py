@@ -66,6 +66,9 @@ class CompareExperiment(_Model):
     reference: Literal["persistence", "smart_persistence", "window_mean_kt"] = "persistence"
     max_horizon_s: float = Field(900.0, gt=0, le=7200)
     step_s: float = Field(30.0, gt=0)
+    issue_every_s: float | None = Field(
+        None, gt=0, description="At most one issue per this many seconds (default: every "
+        "image, 30 s in the seed)")
     table_horizons_s: tuple[int, ...] = (300, 600, 900)
     scatter_horizons_s: tuple[int, ...] = (0, 600)
     observed_average_s: float | None = Field(30.0, gt=0)
