@@ -107,15 +107,15 @@ def comparison_report(exp, results: dict, out_dir: Path):
         "persistence (section 7.3.4). Every horizon is in `curves.csv`."),
         tables=Table(summary), figures=[ReportFigure(figs["correlation.png"],
                                                      caption="figures 7.4 / 7.8",
-                                                     name="correlation"),
-                                        ReportFigure(figs["skill.png"], name="skill")])
+                                                     name="correlation.png"),
+                                        ReportFigure(figs["skill.png"], name="skill.png")])
     rep.add_section("Table 6.3: MAE per day", text=(
         "Mean absolute error as a percentage of the mean measured value, per day and for all "
         "days, of the sky-imager forecast (SI) and persistence (P), as table 6.3 (fractions in "
         "`table_6_3_fractions.csv`)."), tables=Table(t63))
     rep.add_section("Dispersion and scatter", figures=[
-        ReportFigure(figs["dispersion.png"], caption="figure 7.5 (a, c)", name="dispersion"),
-        ReportFigure(figs["scatter.png"], caption="figure 7.6", name="scatter")])
+        ReportFigure(figs["dispersion.png"], caption="figure 7.5 (a, c)", name="dispersion.png"),
+        ReportFigure(figs["scatter.png"], caption="figure 7.6", name="scatter.png")])
     notes = []
     for k in labels:
         fl = results[k].get("forecast", {}).get("issues_flagged")
