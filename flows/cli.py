@@ -57,6 +57,9 @@ import_module("skycast.flows.cli_siting").register(app)  # siting
 import_module("skycast.flows.cli_twin").register(app)  # twin generate
 import_module("skycast.flows.cli_detect").register(app)  # detect, detect-folder, detect-train
 import_module("skycast.flows.cli_motion").register(app)  # motion, motion-folder
+import_module("skycast.flows.cli_migrate").register(app)  # migrate (archive layout 1 -> 2)
+import_module("skycast.flows.cli_characterise").register(app)  # characterise ...
+import_module("skycast.flows.cli_stereo").register(app)  # stereo, stereo-days
 import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
 import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate, forecast-folder, compare
 

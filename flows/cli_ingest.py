@@ -80,8 +80,7 @@ def ingest_images(
     if engine is Engine.prefect:
         from skycast.flows.ingest import run_ingest_images
 
-        with flow_failures("ingest flow", "the archive keeps every finished image; rerun to "
-                                          "resume"):
+        with flow_failures("ingest flow", "nothing of the run was stored; rerun it"):
             counts = run_ingest_images(archive, str(site_config), str(instrument_config),
                                        str(source), reduce=reduce, skip_bad=skip_bad,
                                        overwrite=overwrite, dask_address=dask_address,
@@ -93,17 +92,18 @@ def ingest_images(
         from skycast.tasks.ingest import ingest_capture, plan_images, record_results
 
         plan = plan_images(archive, site, inst, str(source), reduce=reduce, skip_bad=skip_bad)
+        fork = plan.fork()  # one process: one share of the run serves every capture
         results = []
         with progress() as prog:
             tid = prog.add_task(f"{inst.id} captures", total=len(plan.captures))
             for cap in plan.captures:
-                r = ingest_capture(archive, site.id, inst.model_dump_json(), cap,
+                r = ingest_capture(archive, site.id, inst.model_dump_json(), cap, fork=fork,
                                    reduce=reduce, overwrite=overwrite)
                 if r["status"] == "bad" and not skip_bad:
-                    record_results(archive, site.id, [r], skip_bad=False)
+                    record_results(plan, [r], skip_bad=False)  # drops the run, raises
                 results.append(r)
                 prog.advance(tid)
-        counts = {**record_results(archive, site.id, results, skip_bad=skip_bad),
+        counts = {**record_results(plan, results, skip_bad=skip_bad),
                   "rejected": len(plan.rejected)}
     out = {"archive": archive, "site": site.id, "instrument": inst.id, **counts,
            "quarantined": counts["bad"] + counts["rejected"]}
@@ -156,23 +156,20 @@ def ingest_sensors(
     if engine is Engine.prefect:
         from skycast.flows.ingest import run_ingest_sensors
 
-        with flow_failures("ingest flow", "files already merged stay stored; rerun to "
-                                          "resume"):
+        with flow_failures("ingest flow", "nothing of the run was stored; rerun it"):
             results = run_ingest_sensors(archive, [str(f) for f in files], site_id, net_id,
                                          format=fmt, skip_bad=skip_bad,
                                          network_config=str(network_config)
                                          if network_config else None, options=options)
     else:
-        from skycast.tasks.ingest import ingest_sensor_file
+        from skycast.tasks.ingest import ingest_sensor_files
 
-        results = []
-        with progress() as prog:
+        with progress() as prog:  # all files are one transaction: every file, or none
             tid = prog.add_task(f"{net_id} files", total=len(files))
-            for f in files:
-                results.append(ingest_sensor_file(
-                    archive, site_id, net_id, str(f), format=fmt, skip_bad=skip_bad,
-                    network_json=net.model_dump_json() if net else None, options=options))
-                prog.advance(tid)
+            results = ingest_sensor_files(
+                archive, site_id, net_id, [str(f) for f in files], format=fmt,
+                skip_bad=skip_bad, network_json=net.model_dump_json() if net else None,
+                options=options, on_file=lambda _r: prog.advance(tid))
     if as_json:
         emit_json({"archive": archive, "site": site_id, "network": net_id, "files": results})
         return

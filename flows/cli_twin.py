@@ -36,7 +36,8 @@ def generate(
     start: Annotated[str, typer.Option("--start", help="First UTC day, YYYY-MM-DD",
                                        callback=lambda v: check_date(v, "--start"))],
     out: Annotated[str, typer.Option("--out", help="Archive path or fsspec URL (created if "
-                                     "absent)", callback=lambda v: check_archive_url(v, "--out"))],
+                                     "absent); for a characterisation scene the lab folder",
+                                     callback=lambda v: check_archive_url(v, "--out"))],
     days: Annotated[int, typer.Option("--days", min=1, help="Number of days")] = 1,
     engine: EngineOption = Engine.prefect,
     dask_address: Annotated[str | None, typer.Option(
@@ -48,10 +49,25 @@ def generate(
                                             "done")] = False,
     as_json: JsonOption = False,
 ) -> None:
-    """Render a scene's cameras, truth and sensor records into an archive."""
+    """Render a scene's cameras, truth and sensor records into an archive.
+
+    A ``kind: characterisation`` scene (configs/twin/characterise.yaml) writes its dark, flat,
+    linearity, HDR, stray-light, colour and sky stacks as lab folders of 16-bit PNG frames into
+    ``--out`` instead, with the planted truth (docs/CHARACTERISATION.md; its times are in the
+    scene, ``--start`` is not used).
+    """
     from skycast.tasks.twin import scene_path_checked
+    from skycast.tasks.twin_lab import generate_lab, is_lab_scene_file
 
     path = scene_path_checked(str(scene))
+    if is_lab_scene_file(path):
+        res = generate_lab(path, out)
+        if as_json:
+            emit_json(res)
+            return
+        stdout_console().print(f"{out}: {res['frames']} lab frames of scene {res['scene']} "
+                               f"({res['seconds']} s): {res['stacks']}", highlight=False)
+        return
     if engine is Engine.local:
         if dask_address or workers:
             raise typer.BadParameter("--dask-address and --workers need --engine prefect",
@@ -70,8 +86,7 @@ def generate(
     else:
         from skycast.flows.twin import run_twin_generate
 
-        with flow_failures("twin flow", "the archive keeps every finished block; rerun to "
-                                        "resume"):
+        with flow_failures("twin flow", "nothing of the run was stored; rerun it"):
             res = run_twin_generate(path, out, start, days, dask_address=dask_address,
                                     workers=workers, overwrite=overwrite)
     result = {"archive": out, **res}

@@ -21,8 +21,8 @@ W = H = 120
 
 @pytest.mark.slow
 def test_calibrate_command_end_to_end(tmp_path):
-    site = SiteConfig(id="sgp", latitude=36.604043, longitude=-97.484856, altitude=318.0)
-    truth = CameraModel.simple(image_size=(W, H), center_px=(60.4, 59.7), radius_px=52.0,
+    site = SiteConfig(id="sgp", latitude=36.604043, longitude=-97.484856, altitude_m=318.0)
+    truth = CameraModel.simple(image_size=(W, H), center_xy_px=(60.4, 59.7), radius_px=52.0,
                                rotation_deg=120.0, tilt_deg=1.5, tilt_azimuth_deg=45.0)
     times = pd.date_range("2013-05-13 11:30", "2013-05-14 00:30", freq="20min", tz="UTC")
     inst = InstrumentConfig(id="cam", site="sgp", image_size=(W, H))
@@ -32,18 +32,18 @@ def test_calibrate_command_end_to_end(tmp_path):
     url = str(tmp_path / "a.zarr")
     a = Archive(url, "a")
     a.ensure_site(site)
-    a.ensure_image_cube("sgp", inst, times, height=H, width=W)
-    zen, az = sun_position(times, site.latitude, site.longitude, site.altitude)
+    zen, az = sun_position(times, site.latitude, site.longitude, site.altitude_m)
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
-    for t, z, s in zip(times, zen, az, strict=True):
-        x, y = truth.project(z, s)
-        img = 300.0 + 100.0 * yy / H
-        if np.isfinite(x):
-            d = np.hypot(xx - x, yy - y)
-            img = img + 60000.0 * np.clip(3.0 - d, 0, 1) + 1500.0 * np.exp(-d / 3.0)
-        a.write_image("sgp", "cam", t, np.repeat(np.clip(img, 0, 65000).astype(np.uint16)
-                                                 [:, :, None], 3, axis=2))
-    a.consolidate()
+    with a.transaction("test images"):
+        a.ensure_image_cube("sgp", inst, times, height=H, width=W)
+        for t, z, s in zip(times, zen, az, strict=True):
+            x, y = truth.project(z, s)
+            img = 300.0 + 100.0 * yy / H
+            if np.isfinite(x):
+                d = np.hypot(xx - x, yy - y)
+                img = img + 60000.0 * np.clip(3.0 - d, 0, 1) + 1500.0 * np.exp(-d / 3.0)
+            a.write_image("sgp", "cam", t, np.repeat(np.clip(img, 0, 65000).astype(np.uint16)
+                                                     [:, :, None], 3, axis=2))
     res = CliRunner().invoke(app, ["calibrate", "--archive", url, "--site", "sgp", "--start",
                                    "2013-05-13", "--end", "2013-05-14", "--configs",
                                    str(tmp_path), "--json"])

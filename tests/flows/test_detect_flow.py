@@ -18,7 +18,7 @@ from skycast.storage.archive import Archive
 SITE = "tiny-site"
 BASE = {
     "id": "tiny",
-    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude": 120},
+    "site": {"id": SITE, "latitude": 32.88, "longitude": -117.23, "altitude_m": 120},
     "cadence_s": 60, "start_hour_utc": 19.0, "hours": 0.1, "seed": 3,
     "cameras": [
         {"id": "u1", "kind": "usi", "image_size": [64, 64]},
@@ -108,6 +108,7 @@ def test_cli_json_and_report(twin_archive):
     assert sec["title"] == "Cloud detection"
     assert len(sec["tables"]["summary"]) == 1
     tab = sec["tables"]["methods_u1"]
+    assert "error" not in tab, tab.to_dict()
     assert {"csl", "learned", "hyta", "rbr"} <= set(tab["method"])
     assert tab["binary_accuracy"].between(0, 1).all()
     assert "detect_u1" in sec["figures"]

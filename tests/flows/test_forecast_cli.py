@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import report_browser  # tests/report_browser.py
 import yaml
 from typer.testing import CliRunner
 
 from skycast.flows.cli import app
-import report_browser  # tests/report_browser.py
 
 
 @pytest.fixture(scope="module")
