@@ -59,7 +59,7 @@ def export_day(archive: str, site: str, instrument: str, station: str, day: str,
     cfg = arc.site_config(site)
     (out / "site.yaml").write_text(yaml.safe_dump({"id": cfg.id, "latitude": cfg.latitude,
                                                    "longitude": cfg.longitude,
-                                                   "altitude": cfg.altitude}))
+                                                   "altitude": cfg.altitude_m}))
     return {"images": int(sel.size), "measurements": int(g.size)}
 
 

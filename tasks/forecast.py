@@ -113,7 +113,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     dom = fi.load_domain(domain)
     grid = grid_from_domain(dom)
     targets = targets_from_domain(dom, grid)
-    cs = ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude,
+    cs = ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude_m,
                   linke_turbidity=linke_turbidity)
     h = np.asarray(horizons_s if horizons_s is not None else horizons_grid(), float)
     issues = np.array([int(pd.Timestamp(x).value) for x in times], np.int64)

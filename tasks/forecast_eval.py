@@ -77,7 +77,7 @@ def observations_for(arc: Archive, site: str, fc: xr.Dataset, variable: str, *,
     if cfg is None:
         raise BadInputError(f"{arc.url}:{site}", "the site has no configuration (position)")
     lt = fc.attrs.get("linke_turbidity")
-    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude,
+    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude_m,
                   linke_turbidity=None if lt in (None, "pvlib climatology") else float(lt))
     ids = [str(t) for t in fc["target"].values]
     tg = point_targets(ids, np.zeros((len(ids), 3)), tilt_deg=fc["target_tilt"].values,
@@ -153,7 +153,7 @@ def evaluate_forecast(archive: str, site: str, instrument: str, start: str | Non
     fc = fc.sel(target=use)
     obs = obs.sel(target=use)
     cfg = arc.site_config(site)
-    zsite = (cfg.latitude, cfg.longitude, cfg.altitude)
+    zsite = (cfg.latitude, cfg.longitude, cfg.altitude_m)
     cf = fc["cloud_fraction"] if by_sky_condition and "cloud_fraction" in fc else None
     if cf is not None:
         cf = cf.load()

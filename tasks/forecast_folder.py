@@ -157,7 +157,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
-    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude)
+    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude_m)
     meas = read_ghi_csv(measurements)
     listing = list_timed_images(folder, pattern)
     imgs = listing.images
@@ -189,7 +189,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     if have:
         st = pd.DatetimeIndex((t_img[[i for i, _ in have]] * 1e9).astype("int64")
                               ).tz_localize("UTC")
-        zen, az = sun_position(st, cfg.latitude, cfg.longitude, cfg.altitude)
+        zen, az = sun_position(st, cfg.latitude, cfg.longitude, cfg.altitude_m)
         xy = np.array([s for _, s in have])
     else:
         zen = az = np.zeros(0)
@@ -257,7 +257,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     k_2h = carried_kt("window_mean_kt", m_t, kt_m, issues)
     modes = kt_modes_at(m_t.astype("datetime64[ns]"), kt_m, issues.astype("datetime64[ns]"))
     vz, vaz = sun_position(pd.DatetimeIndex(valid.ravel()).tz_localize("UTC"), cfg.latitude,
-                           cfg.longitude, cfg.altitude)
+                           cfg.longitude, cfg.altitude_m)
     vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
     ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
     x_img = np.full((issues.size, q), np.nan)

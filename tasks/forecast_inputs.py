@@ -184,12 +184,12 @@ def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: i
         model, entry = load_calibration(arc, site, instrument, at)
         return model, f"calibration {entry.get('id')}"
     inst = arc.instrument_config(site, instrument)
-    if inst is None or inst.circle_center_px is None or inst.circle_radius_px is None:
-        raise BadInputError(src, "camera 'nominal' needs circle_center_px and circle_radius_px "
-                            "in the instrument config")
-    r0, c0 = inst.circle_center_px
+    if inst is None or inst.circle_center_xy_px is None or inst.circle_radius_px is None:
+        raise BadInputError(src, "camera 'nominal' needs circle_center_xy_px and "
+                            "circle_radius_px in the instrument config")
+    x0, y0 = inst.circle_center_xy_px
     model = CameraModel.simple(projection=inst.projection, image_size=tuple(inst.image_size),
-                               center_px=(c0, r0), radius_px=inst.circle_radius_px,
+                               center_xy_px=(x0, y0), radius_px=inst.circle_radius_px,
                                mirrored=inst.mirrored)
     return model, ("nominal: the instrument config's image circle and projection, optical "
                    "axis vertical, image up = north (assumed)")

@@ -69,20 +69,20 @@ def fit_rotation(circle: tuple[float, float, float], shape: tuple[int, int], xy,
     for mirrored in (False, True):
         for rot in np.arange(0.0, 360.0, 1.0):
             m = CameraModel.simple(projection=projection, image_size=(w, h),
-                                   center_px=circle[:2], radius_px=circle[2],
+                                   center_xy_px=circle[:2], radius_px=circle[2],
                                    rotation_deg=float(rot), mirrored=mirrored)
             r = _median_px(m, xy, zen, az)
             if r < best[0]:
                 best = (r, float(rot), mirrored)
     r0, rot0, mir = best
     for rot in np.arange(rot0 - 1.0, rot0 + 1.0001, 0.05):
-        m = CameraModel.simple(projection=projection, image_size=(w, h), center_px=circle[:2],
+        m = CameraModel.simple(projection=projection, image_size=(w, h), center_xy_px=circle[:2],
                                radius_px=circle[2], rotation_deg=float(rot % 360.0),
                                mirrored=mir)
         r = _median_px(m, xy, zen, az)
         if r < best[0]:
             best = (r, float(rot % 360.0), mir)
-    model = CameraModel.simple(projection=projection, image_size=(w, h), center_px=circle[:2],
+    model = CameraModel.simple(projection=projection, image_size=(w, h), center_xy_px=circle[:2],
                                radius_px=circle[2], rotation_deg=best[1], mirrored=best[2])
     return model, float(best[0])
 
@@ -124,7 +124,7 @@ def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int],
         for mirrored in (False, True):
             try:
                 res = calibrate(xy[:, 0], xy[:, 1], zen, az, projection="equisolid",
-                                image_size=(w, h), mirrored=mirrored, center_px=circle[:2],
+                                image_size=(w, h), mirrored=mirrored, center_xy_px=circle[:2],
                                 radius_px=r, stages=2, fit_backward=False)
             except (SkycastError, ValueError, np.linalg.LinAlgError, RuntimeError):
                 continue
@@ -146,7 +146,7 @@ def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int],
                            f"rotation {m.rotation_deg:.1f} deg"
                            f"{' mirrored' if m.mirrored else ''} fitted to {n} sun positions, "
                            f"median residual {med:.1f} px"}
-    m = CameraModel.simple(projection="equisolid", image_size=(w, h), center_px=circle[:2],
+    m = CameraModel.simple(projection="equisolid", image_size=(w, h), center_xy_px=circle[:2],
                            radius_px=r)
     return m, {"method": "assumed", "n_sun": n, "median_residual_px": float("nan"),
                "note": f"only {n} sun positions: ideal equisolid lens on the sky circle, axis "
