@@ -57,7 +57,7 @@ def test_forecast_folder_json_contract(folder):
     # every measurement time inside the image sequence, at most one per minute
     inside = t[(t >= t.min()) & (t <= t.max())]
     assert len(issues) == res["n_issues"] and len(issues) <= len(inside)
-    it = pd.to_datetime(issues, utc=True)
+    it = pd.to_datetime(issues, utc=True).as_unit("ns")
     assert (np.diff(it.asi8) >= 60e9 - 1).all()
     assert all(x.endswith("Z") for x in issues)
     assert len(res["forecasts"]) == 3 * len(issues)
