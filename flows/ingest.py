@@ -4,9 +4,10 @@ Runs with no setup: :func:`skycast.flows.runtime.configure_prefect` selects Pref
 server with analytics off, and :func:`skycast.flows.runtime.dask_task_runner` starts a local
 ``distributed.LocalCluster`` unless a scheduler address is given.
 
-Order of work (images): discovery and the cube template run once in the flow (so the time axis
-is extended by one process), captures run in parallel (each writes only its own chunks, then its
-ledger entry), and quarantine records and consolidated metadata are written at the end.
+Order of work (images): discovery and the plan (new slots of the cube) run once in the flow,
+which holds the run (one transaction); captures run in parallel, each writing its own chunks into
+its own share (fork) of the run; the flow merges the shares, adds the quarantine records and
+commits once. A bad capture without ``skip_bad`` drops the run: nothing is stored.
 """
 
 from __future__ import annotations
@@ -49,11 +50,18 @@ def ingest_images_flow(
     site = load_config(site_config, "site")
     inst = load_config(instrument_config, "instrument")
     plan = plan_images(archive, site, inst, source, reduce=reduce, skip_bad=skip_bad)
+    # each capture writes into its own share (fork) of the run; the flow merges them and
+    # commits once, so the archive changes only if the run succeeds (docs/ARCHIVE.md)
     futures = ingest_capture_task.map(
         unmapped(archive), unmapped(site.id), unmapped(inst.model_dump_json()), plan.captures,
-        reduce=unmapped(reduce), overwrite=unmapped(overwrite))
-    results = [f.result() for f in futures]
-    counts = record_results(archive, site.id, results, skip_bad=skip_bad)
+        fork=[plan.fork() for _ in plan.captures], reduce=unmapped(reduce),
+        overwrite=unmapped(overwrite))
+    try:
+        results = [f.result() for f in futures]
+    except BaseException:
+        plan.run.abort()
+        raise
+    counts = record_results(plan, results, skip_bad=skip_bad)
     return {**counts, "rejected": len(plan.rejected)}
 
 
@@ -70,15 +78,24 @@ def ingest_sensors_flow(
 ) -> list[dict]:
     """Ingest sensor files one after another into ``/<site>/sensors/<network>``.
 
-    Files of one network are merged into one table, so they run in sequence.
+    Files of one network are merged into one table, so they run in sequence, each in the share
+    (fork) the previous one returned; the flow commits all files at once at the end.
     """
+    from skycast.storage.archive import Archive
+
     net_json = load_config(network_config, "sensors").model_dump_json() if network_config else None
+    run = Archive(archive, "a").begin(f"ingest sensors {site}/{network}")
+    fork = run.fork()
     out = []
     for p in paths:
         fut = ingest_sensor_file_task.submit(archive, site, network, p, format=format,
                                              skip_bad=skip_bad, network_json=net_json,
-                                             options=options)
-        out.append(fut.result())
+                                             options=options, fork=fork)
+        res = fut.result()
+        fork = res.pop("fork")
+        out.append(res)
+    run.merge([fork])
+    run.commit()
     return out
 
 

@@ -1,6 +1,19 @@
-"""Forecast methods behind one registry: the ray trace of chapter 6 and the baselines.
+"""Registries of the forecast stage (seed chapter 6): forecast methods and baselines.
 
-Call contract of every registered method::
+``METHODS`` (registry ``forecast``): the ray trace of chapter 6 and the persistence baselines
+in one call contract (below). ``BASELINES`` (registry ``baseline``): the verification
+baselines of :mod:`skycast.forecast.baselines` (their call contract: ``method(times, ghi_wm2,
+issue_times, horizons_s, *, clear_sky, **options) -> xarray.Dataset`` where ``times`` (shape
+(n,), tz-aware or datetime64 UTC, strictly increasing) and ``ghi_wm2`` (shape (n,) or (n,
+targets), W m-2, NaN missing) are the measurements, ``issue_times`` (shape (p,)) the issue
+times, ``horizons_s`` (shape (q,), s) the horizons and ``clear_sky`` a
+:class:`skycast.forecast.baselines.ClearSky`; the Dataset has dims ``(issue_time, horizon[,
+target])``, coordinates ``issue_time`` (datetime64[ns] UTC), ``horizon`` (timedelta64[ns]) and
+``horizon_s``, and variables ``ghi`` [W m-2], ``ghi_clear`` [W m-2] on ``(issue_time,
+horizon)`` and ``kt`` [-] (the clear-sky index carried forward) on ``(issue_time[, target])``;
+NaN where the measurements give no index).
+
+Call contract of ``METHODS`` of every registered method::
 
     kt = get_method(name)(inputs, targets, horizons_s, *, clear_sky, **options)
 
@@ -36,12 +49,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from skycast.errors import BadInputError
-from skycast.forecast.baselines import ClearSky, carried_kt
 from skycast.forecast.kt_modes import KtModes, kt_modes_at
 from skycast.forecast.raytrace import (
     ISSUE_FLAGS,
@@ -54,10 +67,14 @@ from skycast.forecast.shadow import MAX_SUN_ZENITH_DEG
 from skycast.forecast.targets import ForecastTargets, ShadowGrid
 from skycast.registry import Registry
 
-__all__ = ["METHODS", "ForecastInputs", "KtForecast", "get_method", "method_names",
+if TYPE_CHECKING:  # baselines imports this module (its registry): no import cycle at run time
+    from skycast.forecast.baselines import ClearSky
+
+__all__ = ["METHODS", "BASELINES", "get_baseline", "ForecastInputs", "KtForecast", "get_method", "method_names",
            "DEFAULT_METHOD", "BASELINE_METHODS", "sun_at", "valid_times_ns"]
 
 METHODS: Registry[Callable[..., KtForecast]] = Registry("forecast", "forecast method")
+BASELINES: Registry = Registry("baseline", "baseline forecast")
 DEFAULT_METHOD = "raytrace"
 BASELINE_METHODS = ("persistence", "smart_persistence", "window_mean_kt")
 
@@ -198,6 +215,8 @@ def _pooled(kt_issue: np.ndarray) -> np.ndarray:
 def _carried(name: str, inputs: ForecastInputs, **kw) -> np.ndarray:
     """:func:`carried_kt` (p, T) over the rows and columns that can matter: measured columns
     only (the others are NaN, to be pooled) and rows within the window before the issues."""
+    from skycast.forecast.baselines import carried_kt
+
     cols = np.flatnonzero(np.isfinite(inputs.kt).any(axis=0))
     out = np.full((inputs.n_issues, inputs.kt.shape[1]), np.nan)
     if cols.size == 0:
@@ -309,3 +328,10 @@ def method_names() -> list[str]:
 
 
 __all__ += ["ISSUE_FLAGS"]
+
+
+def get_baseline(name: str):
+    """The verification baseline registered under ``name`` (unknown names list the valid ones)."""
+    import skycast.forecast.baselines  # noqa: F401  (registers the methods)
+
+    return BASELINES.get(name)

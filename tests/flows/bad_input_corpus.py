@@ -51,7 +51,7 @@ USI_YAML = ("id: usi\nsite: syn\nkind: usi\nimage_size: [32, 24]\nbit_depth: 12\
             "filename_time_regex: '(?P<ts>\\d{8}_\\d{6})'\nfilename_time_format: '%Y%m%d_%H%M%S'\n")
 TINY_SCENE = {
     "id": "tiny",
-    "site": {"id": "tiny-site", "latitude": 32.88, "longitude": -117.23, "altitude": 120},
+    "site": {"id": "tiny-site", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120},
     "cadence_s": 60, "start_hour_utc": 19.0, "hours": 0.05, "seed": 3,
     "cameras": [{"id": "u1", "kind": "usi", "image_size": [32, 32]}],
     "layers": [{"id": "cu", "base_height_m": 1500, "cover_fraction": 0.4, "grid_size": 64,
@@ -219,7 +219,7 @@ def _track(tmp: Path, times, x, y, name: str = "track.csv") -> Path:
 
 def _track_cmd(tmp: Path, track: Path, *extra: str) -> list[str]:
     (tmp / "site.yaml").write_text("id: skippd\nlatitude: 37.424107\nlongitude: -122.174199\n"
-                                   "altitude: 30\n")
+                                   "altitude_m: 30\n")
     return ["calibrate-track", str(track), "--site", str(tmp / "site.yaml"), "--image-size",
             "64", "64", *extra]
 
@@ -428,8 +428,8 @@ def _(tmp):
     return _images_cmd(tmp, src)
 
 
-@case("img-late", "images", "an image older than the archive's last one", "error",
-      "late image 2024-06-01T04:01:00+00:00", "cam_20240601_120100.png")
+@case("img-late", "images", "an image older than the archive's last one (late data: added, "
+      "read in time order)", "ok", "", "", check=stored_images(3))
 def _(tmp):
     src = tmp / "first"
     src.mkdir()
@@ -446,9 +446,8 @@ def _(tmp):
     return _images_cmd(tmp, late)
 
 
-@case("img-late-skip", "images", "a late image, --skip-bad", "quarantine",
-      "late image 2024-06-01T04:01:00+00:00", "cam_20240601_120100.png",
-      check=stored_images(3))
+@case("img-late-skip", "images", "a late image, --skip-bad (added like any other)", "ok", "",
+      "", check=stored_images(4))
 def _(tmp):
     src = tmp / "first"
     src.mkdir()
@@ -464,6 +463,33 @@ def _(tmp):
     _png(late / "cam_20240601_120100.png")
     _png(late / "cam_20240601_120300.png")
     return _images_cmd(tmp, late, "--skip-bad")
+
+
+def _no_empty_slot(n: int) -> Callable[[Path], None]:
+    def check(tmp: Path) -> None:
+        a = _archive(tmp)
+        assert a.images("syn", "cam").sizes["time"] == n == a.image_times("syn", "cam").size
+
+    return check
+
+
+@case("img-truncated-among-stored-skip", "images",
+      "a PNG cut in half among new images for a stored cube, --skip-bad (no empty slot kept)",
+      "quarantine", "truncated or corrupt image file", "cam_20240601_120400.png",
+      check=_no_empty_slot(4))
+def _(tmp):
+    from typer.testing import CliRunner
+
+    from skycast.flows.cli import app
+
+    first = _frames(tmp, 2)
+    assert CliRunner().invoke(app, _images_cmd(tmp, first)).exit_code == 0
+    more = tmp / "more"
+    more.mkdir()
+    for k, m in enumerate((3, 4, 5)):
+        _png(more / f"cam_20240601_12{m:02d}00.png", _rgb(k))
+    _truncate(more / "cam_20240601_120400.png")
+    return _images_cmd(tmp, more, "--skip-bad")
 
 
 @case("img-empty-folder", "images", "a folder with no images", "error", "no image files",
@@ -1572,6 +1598,98 @@ def _(tmp):
       "sensor file not found", "missing.h5")
 def _(tmp):
     return _siting(tmp, path="missing.h5")
+
+
+# -- evaluation tables (evaluate-table) ------------------------------------------------------------
+
+EVAL_HEADER = "time_utc,horizon_s,forecast,observed,reference\n"
+EVAL_ROWS = ["2024-06-01T12:00:00Z,300,500,510,505", "2024-06-01T12:00:30Z,300,520,515,530",
+             "2024-06-01T12:01:00Z,300,540,530,520"]
+
+
+def _eval(tmp: Path, rows: list[str], header: str = EVAL_HEADER) -> list[str]:
+    (tmp / "table.csv").write_text(header + "".join(r + "\n" for r in rows))
+    return ["evaluate-table", str(tmp / "table.csv"), "--json"]
+
+
+@case("eval-duplicate", "evaluation", "two rows with the same time and horizon", "error",
+      "lines 2 and 5 have the same time_utc 2024-06-01T12:00:00Z and horizon_s 300",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS + ["2024-06-01T14:00:00+02:00,300.0,1,2,3"])
+
+
+@case("eval-not-a-number", "evaluation", "a forecast that is not a number", "error",
+      "line 3, column forecast: not a number ('n/a5')", "table.csv")
+def _(tmp):
+    return _eval(tmp, [EVAL_ROWS[0], EVAL_ROWS[1].replace(",520,", ",n/a5,"), EVAL_ROWS[2]])
+
+
+@case("eval-infinite", "evaluation", "an infinite observation", "error",
+      "line 2, column observed: not a finite number ('inf')", "table.csv")
+def _(tmp):
+    return _eval(tmp, [EVAL_ROWS[0].replace(",510,", ",inf,")] + EVAL_ROWS[1:])
+
+
+@case("eval-bad-time", "evaluation", "a time that does not parse", "error",
+      "line 4, column time_utc: unparseable time", "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS[:2] + ["noon,300,540,530,520"])
+
+
+@case("eval-mixed-offsets", "evaluation", "times with and without a UTC offset", "error",
+      "times mix values with and without a UTC offset", "table.csv")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS[:2] + ["2024-06-01 12:01:00,300,540,530,520"])
+
+
+@case("eval-fractional-horizon", "evaluation", "a horizon of 30.5 s", "error",
+      "line 2, column horizon_s: '30.5' is not a whole number of seconds", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,30.5,500,510,505"])
+
+
+@case("eval-negative-horizon", "evaluation", "a negative horizon", "error",
+      "line 2, column horizon_s: negative horizon '-300'", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,-300,500,510,505"])
+
+
+@case("eval-missing-column", "evaluation", "no reference column", "error",
+      "missing column(s) ['reference']", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,300,500,510"],
+                 header="time_utc,horizon_s,forecast,observed\n")
+
+
+@case("eval-header-only", "evaluation", "a header and no rows", "error", "no data rows",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, [])
+
+
+@case("eval-empty-file", "evaluation", "an empty file", "error", "not a readable CSV file",
+      "table.csv")
+def _(tmp):
+    return _eval(tmp, [], header="")
+
+
+@case("eval-all-missing", "evaluation", "every row with a missing value", "error",
+      "no usable rows: all 2 rows have a missing value", "table.csv")
+def _(tmp):
+    return _eval(tmp, ["2024-06-01T12:00:00Z,300,,510,505", "2024-06-01T12:00:30Z,300,1,2,NA"])
+
+
+@case("eval-missing-file", "evaluation", "a table that does not exist", "usage",
+      "evaluation table not found", "none.csv")
+def _(tmp):
+    return ["evaluate-table", str(tmp / "none.csv"), "--json"]
+
+
+@case("eval-empty-horizon", "evaluation", "one horizon whose rows all miss a value (listed "
+      "with n 0 and nulls, named in skipped_horizons)", "ok", "")
+def _(tmp):
+    return _eval(tmp, EVAL_ROWS + ["2024-06-01T12:00:00Z,600,,510,505"])
 
 
 # ------------------------------------------------------------------------------------------------

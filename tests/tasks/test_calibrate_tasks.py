@@ -20,7 +20,7 @@ from skycast.tasks.calibrate import (
     monte_carlo_chunk_fn,
 )
 
-SITE = dict(latitude=36.604043, longitude=-97.484856, altitude=318.0)
+SITE = dict(latitude=36.604043, longitude=-97.484856, altitude_m=318.0)
 W = H = 160
 
 
@@ -40,7 +40,7 @@ def _render(model, zen, az):
 @pytest.fixture(scope="module")
 def archive(tmp_path_factory):
     url = str(tmp_path_factory.mktemp("c") / "a.zarr")
-    truth = CameraModel.simple(image_size=(W, H), center_px=(80.3, 79.6), radius_px=70.0,
+    truth = CameraModel.simple(image_size=(W, H), center_xy_px=(80.3, 79.6), radius_px=70.0,
                                rotation_deg=30.0, tilt_deg=2.0, tilt_azimuth_deg=200.0)
     bumped = truth.replace(rotation_deg=31.5)
     times = []
@@ -51,12 +51,12 @@ def archive(tmp_path_factory):
     inst = InstrumentConfig(id="cam", site="sgp", image_size=(W, H))
     a = Archive(url, "a")
     a.ensure_site("sgp")
-    a.ensure_image_cube("sgp", inst, times, height=H, width=W)
     zen, az = sun_position(times, **SITE)
-    for t, z, s in zip(times, zen, az, strict=True):
-        model = bumped if t.strftime("%Y-%m-%d") == "2013-05-20" else truth
-        a.write_image("sgp", "cam", t, _render(model, z, s))
-    a.consolidate()
+    with a.transaction("test images"):
+        a.ensure_image_cube("sgp", inst, times, height=H, width=W)
+        for t, z, s in zip(times, zen, az, strict=True):
+            model = bumped if t.strftime("%Y-%m-%d") == "2013-05-20" else truth
+            a.write_image("sgp", "cam", t, _render(model, z, s))
     return url, truth
 
 

@@ -15,7 +15,6 @@ from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
 
-
 @pytest.fixture(scope="module")
 def twin(forecast_twin):
     url, dom, _ = forecast_twin
