@@ -34,7 +34,7 @@ from skycast.tasks.forecast import (  # noqa: E402
 )
 
 __all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs",
-           "demo_forecast_stage"]
+           "demo_forecast_stage", "demo_forecast", "demo_forecast_section"]
 
 _BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
                "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
@@ -186,3 +186,18 @@ def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
     ev = evaluate_forecast(archive, site, instrument, variable="kt")
     return {**stages, "forecast": fc, "evaluation": ev, "camera": camera, "classes": classes,
             "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def demo_forecast(archive: str, *, dask_address: str | None = None, **kwargs) -> dict:
+    """The demo's forecast stage (``skycast.flows.demo_stages``): :func:`demo_forecast_stage`."""
+    return demo_forecast_stage(archive, dask_address, **kwargs)
+
+
+def demo_forecast_section(archive: str, out: dict, *, site: str = "twin-ucsd",
+                          instrument: str = "usi1") -> dict:
+    """The demo report's forecast section from :func:`demo_forecast`'s result:
+    :func:`skycast.tasks.forecast_report.forecast_report_section`."""
+    from skycast.tasks.forecast_report import forecast_report_section
+
+    return forecast_report_section(archive, site, instrument, out["evaluation"],
+                                   seconds=out.get("seconds"))

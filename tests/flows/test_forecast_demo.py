@@ -1,11 +1,13 @@
 """The demo's forecast stage and its report section, on the small twin of tests/forecast_twin.py.
 
-:func:`skycast.flows.forecast.demo_forecast_stage` runs what the demo needs (classes from the
-default detector when there is no detection product, the twin's true camera when no
+:func:`skycast.flows.forecast.demo_forecast` (the name the demo calls; it runs
+:func:`skycast.flows.forecast.demo_forecast_stage`) uses what the demo has made (classes from
+the default detector when there is no detection product, the twin's true camera when no
 calibration is stored, the stored motion, the ceilometer's height), forecasts 0-15 min at 30 s
 (seed section 6.5.1) and verifies the clear-sky index of every measured target against
-persistence (section 7.3.4). :func:`skycast.tasks.forecast_report.forecast_report_section`
-turns the result into the report's title, text, tables and figures.
+persistence (section 7.3.4). :func:`skycast.flows.forecast.demo_forecast_section` (through
+:func:`skycast.tasks.forecast_report.forecast_report_section`) turns the result into the
+report's title, text, tables and figures.
 """
 
 from __future__ import annotations
@@ -18,13 +20,13 @@ from skycast.storage.archive import Archive
 
 
 def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
-    from skycast.flows.forecast import demo_forecast_stage
+    from skycast.flows.forecast import demo_forecast, demo_forecast_section
     from skycast.report.content import Report
-    from skycast.tasks.forecast_report import forecast_report_section
     from skycast.tasks.report import write_report
 
     url, dom, _ = forecast_twin
-    res = demo_forecast_stage(url, site="tiny", instrument="cam", domain=dom)
+    # the names the demo calls (skycast.flows.demo_stages): demo_forecast_stage underneath
+    res = demo_forecast(url, site="tiny", instrument="cam", domain=dom)
     # what the demo had: no detection product, no calibration, a stored motion product
     assert res["classes"] == "detect" and res["camera"] == "truth" and "motion" not in res
     assert res["forecast"]["product"] == "forecast/cam" and res["seconds"] > 0
@@ -39,7 +41,7 @@ def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
     assert rec[0]["n"] > 100 and rec[900]["n"] > 0
     assert rec[0]["mae"] < 0.25 and np.isfinite(rec[300]["reference_mae"])
 
-    sec = forecast_report_section(url, "tiny", "cam", ev, seconds=res["seconds"])
+    sec = demo_forecast_section(url, res, site="tiny", instrument="cam")
     assert {"title", "text", "tables", "figures"} <= set(sec)
     tab = sec["tables"][0]
     assert isinstance(tab, pd.DataFrame)
