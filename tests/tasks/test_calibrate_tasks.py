@@ -20,7 +20,7 @@ from skycast.tasks.calibrate import (
     monte_carlo_chunk_fn,
 )
 
-SITE = dict(latitude=36.604043, longitude=-97.484856, altitude_m=318.0)
+SITE = dict(latitude=36.604043, longitude=-97.484856, altitude=318.0)  # keyword arguments
 W = H = 160
 
 
