@@ -90,10 +90,11 @@ def bench_csl(size: int, repeats: int) -> dict:
 def bench_learned(repeats: int) -> dict:
     import cv2
 
-    from skycast.detect.learned import detect_learned, load_model
+    from skycast.detect.learned import detect_learned
+    from skycast.storage.models import load_learned_model
 
     cv2.setNumThreads(1)
-    m = load_model()
+    m = load_learned_model()
     rng = np.random.default_rng(1)
     res = {"run_px": m.run_px}
     for name, (h, w) in {"fisheye_1748": (1748, 1748), "patch_600": (600, 600)}.items():

@@ -60,14 +60,16 @@ def _swimseg(data: Path, every: int):
 def part_swimseg(items, out: Path) -> dict:
     from skycast.detect.evaluate import binary_scores
     from skycast.detect.interface import get_method
+    from skycast.tasks.detect import method_options
 
     res = {}
     for name in GEOMETRY_FREE:
+        opts = method_options(name)
         tot = {"tp": 0, "fp": 0, "fn": 0, "tn": 0}
         by_day: dict[str, list[float]] = {}
         t0 = time.perf_counter()
         for it in items:
-            s = binary_scores(it.mask, get_method(name)(it.image))
+            s = binary_scores(it.mask, get_method(name)(it.image, **opts))
             for k in tot:
                 tot[k] += s[k]
             by_day.setdefault(it.day, []).append(s["accuracy"])
@@ -102,8 +104,9 @@ def part_swimseg(items, out: Path) -> dict:
 
 def part_cross(items, twin_frames, out: Path) -> dict:
     from skycast.detect.evaluate import binary_scores, confusion, scores
-    from skycast.detect.learned import LearnedModel, detect_learned, load_model
+    from skycast.detect.learned import LearnedModel, detect_learned
     from skycast.detect.training import labelled_samples, train_booster
+    from skycast.storage.models import load_learned_model
 
     days = sorted({it.day for it in items})
     folds = [set(days[0::2]), set(days[1::2])]
@@ -124,7 +127,7 @@ def part_cross(items, twin_frames, out: Path) -> dict:
     m_sw = LearnedModel(train_booster(x, y, params={"max_bin": 63}, rounds=40), {"run_px": 400}, "sw")
     c_sw = np.zeros((3, 3), np.int64)
     c_tw = np.zeros((3, 3), np.int64)
-    shipped = load_model()
+    shipped = load_learned_model()
     for img, cls, _ in twin_frames:
         c_sw += confusion(cls, detect_learned(img, sky=cls != 255, model=m_sw))
         c_tw += confusion(cls, detect_learned(img, sky=cls != 255, model=shipped))
@@ -233,6 +236,7 @@ def part_wahrsis(data: Path, out: Path) -> dict:
 
     from skycast.detect.interface import DEFAULT_METHOD, cloud_fraction, detect
     from skycast.detect.sky_region import find_sky_region
+    from skycast.tasks.detect import method_options
     from skycast.tasks.detect_report import colour_classes
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7))
@@ -242,7 +246,7 @@ def part_wahrsis(data: Path, out: Path) -> dict:
         img = cv2.imread(str(f))[..., ::-1].copy()
         t0 = time.perf_counter()
         reg = find_sky_region(img)
-        cls = detect(img, DEFAULT_METHOD, sky=reg.sky)
+        cls = detect(img, DEFAULT_METHOD, sky=reg.sky, **method_options(DEFAULT_METHOD))
         res[cam] = {**cloud_fraction(cls), "kind": reg.kind,
                     "seconds": round(time.perf_counter() - t0, 2), "notes": reg.notes}
         small = cv2.resize(img, (600, 400), interpolation=cv2.INTER_AREA)

@@ -160,12 +160,11 @@ def detect_train_cmd(
     import time
 
     from skycast.detect.training import train_twin_model
+    from skycast.storage.models import write_model
 
     t0 = time.perf_counter()
     booster, meta = train_twin_model(n_frames=frames, size_px=size, seed=seed)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(booster.model_to_string())
-    out.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n")
+    write_model(out, booster.model_to_string(), meta)
     res = {"model": str(out), "seconds": round(time.perf_counter() - t0, 1),
            "training": meta["training"]}
     if as_json:

@@ -100,6 +100,16 @@ def _static_sky(arc: Archive, site: str, instrument: str, shape) -> np.ndarray |
     return ~obstructed
 
 
+def method_options(method: str) -> dict:
+    """Keyword options a method needs from storage: the learned model for ``learned``
+    (:func:`skycast.storage.models.load_learned_model`, the shipped model)."""
+    if method == "learned":
+        from skycast.storage.models import load_learned_model
+
+        return {"model": load_learned_model()}
+    return {}
+
+
 # -- the clear-sky library ---------------------------------------------------------------------
 
 def load_csl(archive: str, site: str, instrument: str):
@@ -362,7 +372,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
             from skycast.detect.sky_region import find_sky_region
 
             sky = find_sky_region(img, encoding=enc).sky
-        kw = dict(options or {})
+        kw = {**method_options(method), **(options or {})}
         if method == "csl":
             kw["library"] = lib
         cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
@@ -441,6 +451,7 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                                     "use a method without geometry (learned, hyta, rbr, nrbr, "
                                     "saturation)")
     files = list_folder_images(images_dir)
+    opts = method_options(method)
     fixed_sky = read_sky_mask(sky_mask) if sky_mask else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -461,7 +472,7 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                 sky, kind = reg.sky, reg.kind
             if alpha is not None:
                 sky = sky & alpha
-            cls = detect(rgb, method, sky=sky, encoding="display")
+            cls = detect(rgb, method, sky=sky, encoding="display", **opts)
         except BadInputError as exc:
             if not skip_bad:
                 raise
@@ -490,4 +501,4 @@ detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_de
 build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
 finish_detect_task = task(finish_detect, name="detect-finish")
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry"]
+__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]

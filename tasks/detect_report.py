@@ -36,7 +36,13 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     from skycast.detect.interface import METHODS, SolarGeometry, detect
     from skycast.geometry.rays import scattering_angle_deg
     from skycast.storage.archive import Archive
-    from skycast.tasks.detect import _encoding, _view, camera_geometry, load_csl
+    from skycast.tasks.detect import (
+        _encoding,
+        _view,
+        camera_geometry,
+        load_csl,
+        method_options,
+    )
 
     arc = Archive(archive, "r")
     truth = arc.product(site, f"truth_cloud_class/{instrument}")
@@ -83,7 +89,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
         if max_zenith_deg is not None:
             m &= zen <= max_zenith_deg
         for name in names:
-            kw = {"library": lib} if name == "csl" else {}
+            kw = {"library": lib} if name == "csl" else method_options(name)
             t0 = time.perf_counter()
             p = detect(img, name, sky=sky, encoding=enc, geometry=geo, **kw)
             secs[name] += time.perf_counter() - t0

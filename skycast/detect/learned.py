@@ -13,7 +13,8 @@ brought back to the input size by nearest-neighbour upsampling (a 1748 x 1748 im
 200 x 200).
 
 **The shipped model** (``skycast/detect/models/learned_twin.txt``, LightGBM's text format, no
-pickle) is trained on synthetic-twin truth only (:mod:`skycast.detect.training`), rendered
+pickle; read by :func:`skycast.storage.models.load_learned_model`, since this package does no
+file I/O) is trained on synthetic-twin truth only (:mod:`skycast.detect.training`), rendered
 through randomised 8-bit camera responses (:func:`skycast.twin.tone.random_tone`) so that it
 does not depend on one camera. Its sidecar JSON (``learned_twin.json``) records the features,
 the run resolution, the LightGBM version, the training set and the command that retrains it
@@ -32,10 +33,7 @@ decision tree. Advances in Neural Information Processing Systems 30, 3146-3154.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from functools import lru_cache
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -44,19 +42,11 @@ from skycast.detect import NOT_SKY
 from skycast.detect.features import FEATURE_NAMES, colour_features
 from skycast.errors import ConfigError
 
-__all__ = ["RUN_PX", "LearnedModel", "load_model", "default_model_path", "detect_learned",
-           "features_at_run_resolution", "to_display"]
+__all__ = ["RUN_PX", "LearnedModel", "detect_learned", "features_at_run_resolution",
+           "to_display"]
 
 RUN_PX = 400
 """Longest side of the image the learned classifier runs on [px]."""
-
-_MODEL_DIR = Path(__file__).resolve().parent / "models"
-MODEL_NAME = "learned_twin"
-
-
-def default_model_path() -> Path:
-    """Path of the shipped model's text file (package data)."""
-    return _MODEL_DIR / f"{MODEL_NAME}.txt"
 
 
 @dataclass
@@ -89,6 +79,33 @@ class LearnedModel:
         """Class probabilities (n, 3) of feature rows (n, n_features), one thread."""
         return self.booster.predict(x, num_threads=1)
 
+    @classmethod
+    def from_text(cls, text: str, meta: dict | None = None, *,
+                  source: str = "<memory>") -> LearnedModel:
+        """A model from LightGBM's model text and its sidecar metadata.
+
+        Without ``meta`` the features are the booster's own feature names and the run
+        resolution :data:`RUN_PX`.
+
+        Raises
+        ------
+        ConfigError
+            Features not among :data:`~skycast.detect.features.FEATURE_NAMES`, or a
+            LightGBM major version other than the one that wrote the model.
+        """
+        import lightgbm
+
+        booster = lightgbm.Booster(model_str=text)
+        meta = dict(meta) if meta else {"features": booster.feature_name(),
+                                        "lightgbm_version": lightgbm.__version__}
+        _check_version(meta, source)
+        unknown = [f for f in meta.get("features", ()) if f not in FEATURE_NAMES]
+        if unknown or not meta.get("features"):
+            raise ConfigError(f"{source}: model features {meta.get('features')} are not among "
+                              f"this version's {list(FEATURE_NAMES)}; retrain with "
+                              "`skycast detect-train`")
+        return cls(booster, meta, source)
+
 
 def _check_version(meta: dict, path: str) -> None:
     import lightgbm
@@ -98,33 +115,6 @@ def _check_version(meta: dict, path: str) -> None:
     if want.split(".")[:1] != have.split(".")[:1]:
         raise ConfigError(f"{path}: model written by LightGBM {want}, this is {have} (major "
                           "versions differ); retrain with `skycast detect-train`")
-
-
-@lru_cache(maxsize=4)
-def load_model(path: str | None = None) -> LearnedModel:
-    """Load a model text file and its ``.json`` sidecar (default: the shipped model).
-
-    Raises
-    ------
-    ConfigError
-        If the file or sidecar is missing, the features differ from this version's, or the
-        LightGBM major version differs from the one that wrote it.
-    """
-    import lightgbm
-
-    p = Path(path) if path else default_model_path()
-    side = p.with_suffix(".json")
-    if not p.is_file() or not side.is_file():
-        raise ConfigError(f"{p}: learned cloud model or its sidecar {side.name} not found; "
-                          "train one with `skycast detect-train`")
-    meta = json.loads(side.read_text())
-    _check_version(meta, str(p))
-    unknown = [f for f in meta.get("features", ()) if f not in FEATURE_NAMES]
-    if unknown or not meta.get("features"):
-        raise ConfigError(f"{p}: model features {meta.get('features')} are not among this "
-                          f"version's {list(FEATURE_NAMES)}; retrain with `skycast detect-train`")
-    booster = lightgbm.Booster(model_str=p.read_text())
-    return LearnedModel(booster, meta, str(p))
 
 
 def to_display(image: np.ndarray, *, encoding: str, sky: np.ndarray | None = None
@@ -165,8 +155,8 @@ def features_at_run_resolution(image: np.ndarray, sky: np.ndarray | None, *,
     return colour_features(img_s, sky_s, encoding="display"), sky_s
 
 
-def detect_learned(image: np.ndarray, *, sky: np.ndarray | None = None,
-                   encoding: str = "display", model: LearnedModel | str | None = None,
+def detect_learned(image: np.ndarray, *, model: LearnedModel | str | None,
+                   sky: np.ndarray | None = None, encoding: str = "display",
                    run_px: int | None = None) -> np.ndarray:
     """Classes (h, w) uint8 of one image with the learned model (module docstring).
 
@@ -175,12 +165,21 @@ def detect_learned(image: np.ndarray, *, sky: np.ndarray | None = None,
     image : ndarray (h, w, 3)
     sky : ndarray (h, w) bool, optional
     encoding : {"display", "linear"}
-    model : LearnedModel or path, optional
-        Default: the shipped model.
+    model : LearnedModel or str
+        The model, or LightGBM model text (:meth:`LearnedModel.from_text`); the shipped one is
+        :func:`skycast.storage.models.load_learned_model`.
     run_px : int, optional
         Run resolution (default: the model's).
+
+    Raises
+    ------
+    ConfigError
+        Without a model.
     """
-    m = model if isinstance(model, LearnedModel) else load_model(model)
+    if model is None:
+        raise ConfigError("method learned: needs model= (a LearnedModel, e.g. the shipped "
+                          "skycast.storage.models.load_learned_model())")
+    m = model if isinstance(model, LearnedModel) else LearnedModel.from_text(model)
     img = np.asarray(image)
     h, w = img.shape[:2]
     feats, sky_s = features_at_run_resolution(img, sky, encoding=encoding,

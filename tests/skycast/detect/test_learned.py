@@ -1,13 +1,16 @@
-"""The learned classifier: the shipped model's contract, a fresh tiny model on twin truth."""
+"""The learned classifier: the shipped model's contract, a fresh tiny model on twin truth.
 
-import json
+The model files are read by ``skycast.storage.models`` (tests/storage/test_models.py); here
+the science package gets the model object or its text.
+"""
 
 import numpy as np
 import pytest
 
 from skycast.detect.features import FEATURE_NAMES
-from skycast.detect.learned import default_model_path, detect_learned, load_model
+from skycast.detect.learned import LearnedModel, detect_learned
 from skycast.errors import ConfigError
+from skycast.storage.models import load_learned_model, read_model, shipped_model_path
 
 
 def test_shipped_model_sidecar_and_contract():
@@ -18,18 +21,18 @@ def test_shipped_model_sidecar_and_contract():
     from skycast.detect.evaluate import confusion, scores
     from skycast.twin.tone import TSI_TONE, camera_tone
 
-    m = load_model()
+    m = load_learned_model()
     assert set(m.meta["features"]) <= set(FEATURE_NAMES)
     assert m.booster.feature_name() == list(m.meta["features"])
     assert m.meta["training"]["source"].startswith("synthetic twin")
-    assert default_model_path().stat().st_size < 5e6  # small package data
+    assert shipped_model_path().stat().st_size < 5e6  # small package data
     # a twin frame (not a training frame: another year, scene and seed) through the TSI tone
     st, rad, truth, v = render(scene([CU], size=160), [pd.Timestamp("2024-05-02 19:30",
                                                                      tz="UTC")])[0]
     img = np.round(255 * camera_tone(np.nan_to_num(rad), TSI_TONE, valid=v.valid))
     img = img.astype(np.uint8)
     sky = truth != 255
-    c = detect_learned(img, sky=sky)
+    c = detect_learned(img, sky=sky, model=m)
     assert c.shape == truth.shape and c.dtype == np.uint8
     assert (c[~sky] == 255).all()
     cloud = ((truth == 1) | (truth == 2)).astype(np.uint8)
@@ -44,20 +47,25 @@ def test_shipped_model_sidecar_and_contract():
     assert s["binary_accuracy"] > 0.6
 
 
-def test_version_check(tmp_path):
-    p = tmp_path / "m.txt"
-    p.write_text(default_model_path().read_text())
-    meta = json.loads(default_model_path().with_suffix(".json").read_text())
-    p.with_suffix(".json").write_text(json.dumps({**meta, "lightgbm_version": "2.3.0"}))
+def test_model_from_text_checks_version_and_features():
+    f = read_model()
     with pytest.raises(ConfigError, match="LightGBM"):
-        load_model(str(p))
-    with pytest.raises(ConfigError, match="not found"):
-        load_model(str(tmp_path / "none.txt"))
+        LearnedModel.from_text(f.text, {**f.meta, "lightgbm_version": "2.3.0"}, source="m.txt")
+    with pytest.raises(ConfigError, match="features"):
+        LearnedModel.from_text(f.text, {**f.meta, "features": ["no-such-feature"]})
+    # text alone: the booster's own feature names
+    m = LearnedModel.from_text(f.text)
+    assert m.meta["features"] == list(f.meta["features"])
+    img = np.full((40, 50, 3), (80, 120, 200), np.uint8)
+    a = detect_learned(img, model=f.text, run_px=200)
+    b = detect_learned(img, model=load_learned_model(), run_px=200)
+    assert a.shape == (40, 50) and (a == b).all()
+    with pytest.raises(ConfigError, match="model"):
+        detect_learned(img, model=None)
 
 
 def test_tiny_model_trained_on_twin_beats_chance():
     from skycast.detect.evaluate import confusion, scores
-    from skycast.detect.learned import LearnedModel
     from skycast.detect.training import train_booster, twin_frames, twin_training_samples
 
     frames = list(twin_frames(5, seed=4, size_px=96))
