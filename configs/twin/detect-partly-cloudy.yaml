@@ -1,4 +1,4 @@
-# Cloud-detection acceptance day (docs/DETECT.md): configs/twin/demo.yaml at 900 s (7 times).
+# Cloud-detection acceptance day (docs/DETECT.md): configs/twin/demo.yaml at 300 s (19 times).
 # Demo twin scene: one site, two USI-like HDR cameras about 1 km apart, a TSI-like camera, six
 # pyranometers, one PV plant and a ceilometer; 90 minutes at 30 s with reduced image sizes so
 # that it generates in well under 3 minutes on 2 cores. ENU metres from the reference camera usi1.
@@ -10,7 +10,7 @@ site:
   latitude: 32.8801
   longitude: -117.2340
   altitude: 120
-cadence_s: 900
+cadence_s: 300
 start_hour_utc: 18.0      # 10:00 PST
 hours: 1.5
 min_sun_elevation_deg: 10

@@ -1,5 +1,5 @@
 # Cloud-detection acceptance day (docs/DETECT.md): the demo site and cameras under a thin
-# cirrus veil (core optical depth 1.2, spread 0.5) with a few small cumulus; 900 s (7 times).
+# cirrus veil (core optical depth 1.2, spread 0.5) with a few small cumulus; 300 s (19 times).
 id: detect-thin-cirrus
 description: thin cirrus veil with a few small cumulus over the demo site (cloud detection
   check)
@@ -9,7 +9,7 @@ site:
   latitude: 32.8801
   longitude: -117.234
   altitude: 120
-cadence_s: 900
+cadence_s: 300
 start_hour_utc: 18.0
 hours: 1.5
 min_sun_elevation_deg: 10

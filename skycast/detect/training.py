@@ -88,21 +88,17 @@ def render_display_frame(scene, time, rng: np.random.Generator, *, tone=None,
     """
     import cv2
 
-    from skycast.twin.generate import PSF_SIGMA_PX
-    from skycast.twin.render import add_stray_light, prepare_camera, to_image, trace_radiance
+    from skycast.twin.generate import radiance_image
+    from skycast.twin.render import prepare_camera
     from skycast.twin.tone import camera_tone, random_tone
-    from skycast.twin.truth import class_raster
+    from skycast.twin.truth import class_raster, cloud_contrast
     from skycast.twin.world import TwinWorld
 
     world = TwinWorld(scene)
     state = world.state(time)
     view = prepare_camera(scene.cameras[0])
-    tr = trace_radiance(view, state, haze=scene.aerosol.haze)
-    rgb = to_image(view, tr.rgb)
-    rgb[~view.valid] = 0.0
-    add_stray_light(rgb, view, state, level=scene.aerosol.stray_light)
-    rgb = cv2.GaussianBlur(rgb, (0, 0), sigmaX=PSF_SIGMA_PX, borderType=cv2.BORDER_REFLECT)
-    rgb[~view.valid] = 0.0
+    clear: list = []
+    rgb, tr = radiance_image(view, state, scene, clear_out=clear)
     tone = random_tone(rng) if tone is None else tone
     disp = camera_tone(rgb, tone, valid=view.valid)
     disp *= 1.0 + 0.007 * rng.standard_normal(disp.shape).astype(np.float32)
@@ -113,7 +109,8 @@ def render_display_frame(scene, time, rng: np.random.Generator, *, tone=None,
     ok, buf = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, q])
     if ok:
         img = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].copy()
-    cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth)
+    cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth,
+                       contrast=cloud_contrast(rgb, clear[0]))
     return img, cls
 
 

@@ -19,7 +19,7 @@ from skycast.twin.render import CameraView, Trace, shadowband_mask, to_image, tr
 from skycast.twin.scene import TwinScene
 from skycast.twin.sensor import expose_tsi, expose_usi, fixed_pattern, vignetting
 from skycast.twin.stray_light import StrayLightSpec, add_stray_light, stray_light_radiance
-from skycast.twin.truth import class_raster, cloud_base_raster
+from skycast.twin.truth import class_raster, cloud_base_raster, cloud_contrast
 from skycast.twin.world import SkyState, TwinWorld
 
 __all__ = ["TwinFrame", "render_frame", "radiance_image", "sensor_records", "frame_rng",
@@ -73,7 +73,8 @@ def sun_transmission(view: CameraView, state: SkyState) -> float:
 
 def radiance_image(view: CameraView, state: SkyState, scene: TwinScene, *,
                    stray: StrayLightSpec | None = None, shade_stray: bool = False,
-                   stray_out: list | None = None) -> tuple[np.ndarray, Trace]:
+                   stray_out: list | None = None,
+                   clear_out: list | None = None) -> tuple[np.ndarray, Trace]:
     """The radiance reaching the sensor, (h, w, 3) float32 [W m-2 sr-1], and the ray trace.
 
     Sky and clouds (:func:`~skycast.twin.render.trace_radiance`), stray light (the scene's
@@ -82,6 +83,10 @@ def radiance_image(view: CameraView, state: SkyState, scene: TwinScene, *,
     then the lens point-spread function (a Gaussian of :data:`PSF_SIGMA_PX`, which keeps
     demosaicing free of false colour at sharp cloud edges, as the optics of a real camera do).
     ``stray_out``, if given, receives the stray radiance added (blurred like the image).
+    ``clear_out``, if given, receives the same rays without the clouds (``trace.clear_rgb``:
+    clear sky, aureole, sun disc) with the same stray light and lens blur, so that the
+    difference of the two images is the light of the clouds alone as each pixel records it
+    (the truth's visibility rule, :func:`skycast.twin.truth.cloud_contrast`).
     """
     import cv2
 
@@ -89,6 +94,7 @@ def radiance_image(view: CameraView, state: SkyState, scene: TwinScene, *,
     rgb = to_image(view, tr.rgb)
     rgb[~view.valid] = 0.0
     tau_sun = sun_transmission(view, state)
+    before = rgb.copy() if clear_out is not None else None
     if stray is None:
         add_stray_light(rgb, view, state, level=scene.aerosol.stray_light,
                         sun_transmission=tau_sun)
@@ -98,6 +104,14 @@ def radiance_image(view: CameraView, state: SkyState, scene: TwinScene, *,
         if stray_out is not None:
             stray_out.append(cv2.GaussianBlur(extra, (0, 0), sigmaX=PSF_SIGMA_PX,
                                               borderType=cv2.BORDER_REFLECT))
+    if clear_out is not None:
+        clear = to_image(view, tr.rgb if tr.clear_rgb is None else tr.clear_rgb)
+        clear[~view.valid] = 0.0
+        clear += rgb - before  # the stray light of the sky as it is
+        clear = cv2.GaussianBlur(clear, (0, 0), sigmaX=PSF_SIGMA_PX,
+                                 borderType=cv2.BORDER_REFLECT)
+        clear[~view.valid] = 0.0
+        clear_out.append(clear)
     rgb = cv2.GaussianBlur(rgb, (0, 0), sigmaX=PSF_SIGMA_PX, borderType=cv2.BORDER_REFLECT)
     rgb[~view.valid] = 0.0
     return rgb, tr
@@ -121,7 +135,8 @@ def render_frame(view: CameraView, state: SkyState, scene: TwinScene, *,
         Keep the radiance image in the frame (for figures and tests).
     """
     cam = view.camera
-    rgb, tr = radiance_image(view, state, scene)
+    clear: list = []
+    rgb, tr = radiance_image(view, state, scene, clear_out=clear)
     sun_xy = view.sun_pixel(state)
     rng = frame_rng(scene, cam.id, state.time)
     band = None
@@ -132,8 +147,9 @@ def render_frame(view: CameraView, state: SkyState, scene: TwinScene, *,
         band = shadowband_mask(view, state.sun_azimuth_deg)
         raw = expose_tsi(rgb, cam, rng=rng, band=band, valid=view.valid,
                          vignette=vignetting(cam))
-    cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth, band=band)
-    base = cloud_base_raster(view, tr)
+    cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth, band=band,
+                       contrast=cloud_contrast(rgb, clear[0]))
+    base = cloud_base_raster(view, tr, cls)
     base[cls == 255] = np.nan
     return TwinFrame(cam.id, cam.kind, state.time, raw, cam.exposure_times_s, cls, base, sun_xy,
                      rgb if keep_radiance else None)

@@ -32,6 +32,7 @@ from skycast.twin.sky import (
     aureole_radiance,
     clear_sky_radiance,
     cloud_radiance,
+    path_to_height,
     rgb_from_rbr,
 )
 from skycast.twin.world import SkyState
@@ -145,9 +146,13 @@ class Trace:
     tau : (n,) float32 vertical optical depth summed over the layers the ray crosses, each
         averaged over the pixel's footprint on the layer
     lowest_height_m : (n,) float32 base height of the lowest layer on the ray with at least
-        :data:`CLOUD_MIN_OPTICAL_DEPTH` (NaN: none)
+        :data:`CLOUD_MIN_OPTICAL_DEPTH`; on rays with only fainter cloud, of the layer with the
+        largest optical depth (NaN: no cloud)
     chi_deg : (n,) float32 scattering angle to the sun
     sun_disc : (n,) bool pixels on the (rendered) solar disc
+    clear_rgb : (n, 3) float32 radiance of the same rays without the clouds (clear sky,
+        aureole and sun disc) [W m-2 sr-1]: the reference of the truth's visibility rule
+        (:func:`skycast.twin.truth.cloud_contrast`)
     """
 
     rgb: np.ndarray
@@ -155,6 +160,7 @@ class Trace:
     lowest_height_m: np.ndarray
     chi_deg: np.ndarray
     sun_disc: np.ndarray
+    clear_rgb: np.ndarray | None = None
 
 
 def layer_intersections(view: CameraView, height_m: float, zen=None, az=None):
@@ -177,6 +183,7 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
     if disc.any():
         omega = 2.0 * np.pi * (1.0 - np.cos(np.radians(r_disc)))
         rgb[disc] += np.float32(state.dni / omega)
+    clear_rgb = rgb.copy()
     mu = np.maximum(np.cos(np.radians(zen)), 0.03).astype(np.float32)
     n = zen.size
     taus = []
@@ -196,8 +203,17 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
         tau_total += t
         lowest = np.where(t >= CLOUD_MIN_OPTICAL_DEPTH, np.float32(snap.layer.base_height_m),
                           lowest)
+    if layers:  # rays with only fainter cloud: the layer of the largest optical depth
+        k = np.argmax(np.stack(taus), axis=0)
+        faint = np.isnan(lowest) & (tau_total > 0)
+        heights = np.array([s.layer.base_height_m for s in layers], dtype=np.float32)
+        lowest[faint] = heights[k[faint]]
     mu0 = max(np.cos(np.radians(state.sun_zenith_deg)), 0.02)
-    # composite from the top layer down: each lower layer is in front of the ones above it
+    # composite from the top layer down: each lower layer is in front of the ones above it.
+    # The air between the camera and a layer (aerial perspective, sky.path_to_height) keeps
+    # its share f of the clear sky's path radiance in front of the cloud and dims the cloud's
+    # own light by T:  L <- f L_sky + (L - f L_sky) e^(-tau/mu) + (1 - e^(-tau/mu)) T S
+    sky_rgb = rgb.copy()
     for i in range(len(layers) - 1, -1, -1):
         t = taus[i]
         above = np.zeros(n, dtype=np.float32)
@@ -208,8 +224,11 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
         dhi_in = np.maximum(ghi_in - dni_in * mu0, 0.0)
         lc = cloud_radiance(t, chi, ghi_in, dni_in, dhi_w_m2=dhi_in)
         att = np.exp(-t / mu)[:, None]
-        rgb = rgb * att + (1.0 - att) * lc
-    return Trace(rgb.astype(np.float32), tau_total, lowest, chi, disc)
+        h_rel = layers[i].layer.base_height_m - view.camera.position_enu_m[2]
+        t_path, f_path = path_to_height(np.full(n, h_rel, np.float32), zen, haze=haze)
+        front = f_path * sky_rgb
+        rgb = front + (rgb - front) * att + (1.0 - att) * t_path * lc
+    return Trace(rgb.astype(np.float32), tau_total, lowest, chi, disc, clear_rgb)
 
 
 def to_image(view: CameraView, values: np.ndarray, fill=np.nan) -> np.ndarray:

@@ -11,6 +11,10 @@ light per colour channel, scaled so that (R + G + B) / 3 is the broadband radian
   toward the horizon with relative airmass and toward the sun within about 35 deg (forward
   scattering by aerosol), and higher everywhere with more haze -- the shape of the clear-sky
   library of seed figures 4.4 and 4.7 (section 4.2.2; USI RBR spans about 0.4-1.2, sec. 2.5.7).
+- Aerial perspective: the light of a cloud at height h reaches the camera through the air below
+  it, which dims and reddens it and adds the path radiance of that air
+  (:func:`path_to_height`): distant clouds near the horizon fade into the white horizon sky
+  (seed section 4.2.2: the horizon appears white; their contrast is what a pixel can show).
 - Clouds: grey-white (RBR near 1, section 4.2.1); radiance of the base seen from below is the
   diffusely transmitted light for thick cloud (thick bases darker) and singly scattered
   sunlight and skylight for thin cloud (Henyey-Greenstein phase function: thin veils and
@@ -21,6 +25,9 @@ References
 CIE (2003), Spatial distribution of daylight - CIE standard general sky, CIE S 011/E:2003.
 Kasten, F. and Young, A. T. (1989), Revised optical air mass tables and approximation formula,
 Appl. Opt. 28, 4735-4738, doi:10.1364/AO.28.004735.
+Bodhaine, B. A., Wood, N. B., Dutton, E. G. and Slusser, J. R. (1999), On Rayleigh optical
+depth calculations, J. Atmos. Oceanic Technol. 16, 1854-1861,
+doi:10.1175/1520-0426(1999)016<1854:ORODC>2.0.CO;2.
 Henyey, L. G. and Greenstein, J. L. (1941), Diffuse radiation in the galaxy, Astrophys. J. 93,
 70-83, doi:10.1086/144246.
 """
@@ -41,6 +48,7 @@ __all__ = [
     "clear_sky_radiance",
     "aureole_radiance",
     "cloud_radiance",
+    "path_to_height",
     "SUN_RADIUS_DEG",
 ]
 
@@ -103,6 +111,59 @@ def _airmass(zenith_deg):
     """Relative optical airmass (Kasten and Young 1989)."""
     z = np.minimum(np.asarray(zenith_deg, dtype=np.float64), 90.0)
     return 1.0 / (np.cos(np.radians(z)) + 0.50572 * (96.07995 - z) ** -1.6364)
+
+
+CHANNEL_WAVELENGTH_UM = np.array([0.60, 0.54, 0.46])
+"""Effective wavelengths of the R, G, B channels [um]."""
+RAYLEIGH_SCALE_HEIGHT_M = 8400.0
+AEROSOL_SCALE_HEIGHT_M = 1500.0
+"""Scale heights of the molecular and aerosol extinction [m] (boundary-layer aerosol)."""
+ANGSTROM_EXPONENT = 1.3
+
+
+def aerosol_optical_depth_550(haze: float) -> float:
+    """Aerosol optical depth at 550 nm of the twin's haze level: ``0.05 + 0.4 h`` (0.05 on a
+    clean day, 0.45 at h = 1) [1]."""
+    return 0.05 + 0.4 * float(haze)
+
+
+def path_to_height(height_m, zenith_deg, *, haze: float = 0.2):
+    """Transmittance and path-radiance share of the air between the camera and a height.
+
+    Per channel c (wavelengths :data:`CHANNEL_WAVELENGTH_UM`), the vertical optical depth below
+    ``height_m`` is ``tau_c(h) = tau_R,c (1 - e^(-h / 8.4 km)) + tau_a,c (1 - e^(-h / 1.5 km))``
+    with the Rayleigh optical depth ``tau_R = 0.0088 lambda^-4.05`` (Bodhaine et al. 1999;
+    lambda in um) and the aerosol optical depth ``tau_a = AOD_550 (lambda / 0.55)^-1.3``
+    (:func:`aerosol_optical_depth_550`); along the ray it is multiplied by the relative airmass
+    m (Kasten and Young 1989). The transmittance is ``T = e^(-m tau_c(h))`` and the share of the
+    clear sky's radiance that is scattered below the height is
+    ``f = (1 - T) / (1 - e^(-m tau_c(inf)))`` (path radiance proportional to the extinction met,
+    single-scattering approximation).
+
+    Parameters
+    ----------
+    height_m : array_like
+        Height of the cloud above the camera [m] (>= 0), shape (n,) or scalar.
+    zenith_deg : array_like
+        Zenith angle of the ray [deg], shape (n,).
+    haze : float
+        Twin haze level 0..1.
+
+    Returns
+    -------
+    T, f : ndarray (n, 3) float32 [1]
+    """
+    lam = CHANNEL_WAVELENGTH_UM
+    tau_r = 0.0088 * lam ** -4.05
+    tau_a = aerosol_optical_depth_550(haze) * (lam / 0.55) ** -ANGSTROM_EXPONENT
+    h = np.maximum(np.asarray(height_m, dtype=np.float64), 0.0)[..., None]
+    tau_h = (tau_r * (1.0 - np.exp(-h / RAYLEIGH_SCALE_HEIGHT_M))
+             + tau_a * (1.0 - np.exp(-h / AEROSOL_SCALE_HEIGHT_M)))
+    m = _airmass(np.asarray(zenith_deg, dtype=np.float64))[..., None]
+    t = np.exp(-m * tau_h)
+    t_inf = np.exp(-m * (tau_r + tau_a))
+    f = (1.0 - t) / np.maximum(1.0 - t_inf, 1e-9)
+    return t.astype(np.float32), np.clip(f, 0.0, 1.0).astype(np.float32)
 
 
 def clear_sky_rbr(zenith_deg, chi_deg, *, haze: float = 0.2) -> np.ndarray:

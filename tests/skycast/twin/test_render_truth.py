@@ -182,3 +182,62 @@ def test_tsi_shadowband_hides_fourteen_percent_and_the_sun():
     assert np.all(f.cloud_class[band] == 255)
     assert f.raw.dtype == np.uint8 and f.raw.shape == (240, 320, 3)
     assert np.median(f.raw[band]) < 20  # the dark band
+
+
+def _veil(tau):
+    return {"id": "ci", "base_height_m": 8000.0, "cover_fraction": 1.0, "optical_depth": tau,
+            "texture_scale_m": 20000.0, "grid_size": 256, "grid_spacing_m": 80.0, "seed": 5}
+
+
+def test_visible_contrast_is_above_the_sensor_noise():
+    """The truth's visibility limit (3 % change of R / B or brightness) is 2-4 standard
+    deviations of one pixel's R / B of the noisier sensor (the USI-like HDR composite), measured
+    on a clear sky rendered twice with independent noise."""
+    from skycast.imaging.pipeline import process_raw_bracket
+    from skycast.twin.truth import VISIBLE_CONTRAST
+
+    sig = {}
+    for cam in ({"id": "usi1", "image_size": [200, 200]},
+                {"id": "t", "kind": "tsi", "image_size": [200, 150],
+                 "projection": "equidistant"}):
+        imgs = []
+        for seed in (7, 8):
+            sc = make_scene([], cameras=[cam], seed=seed)
+            v = prepare_camera(sc.cameras[0])
+            fixed = fixed_pattern(sc.cameras[0], seed=7)
+            f = render_frame(v, TwinWorld(sc).state(NOON), sc, fixed=fixed)
+            if f.kind == "usi":
+                img = process_raw_bracket(np.stack(f.raw), sc.cameras[0].exposure_times_s,
+                                          bayer_pattern="RGGB", full_scale=4095,
+                                          dark=fixed[0], flat=fixed[1])
+            else:
+                img = f.raw.astype(np.float64)
+            imgs.append(img)
+        a, b = imgs
+        m = (f.cloud_class == 0) & (v.zenith_deg < 60) & (a[..., 2] > 0) & (b[..., 2] > 0)
+        qa, qb = a[..., 0][m] / a[..., 2][m], b[..., 0][m] / b[..., 2][m]
+        sig[f.kind] = np.std(qa - qb) / np.sqrt(2) / np.median(qa)
+    assert 0.003 < sig["tsi"] < sig["usi"] < 0.02
+    assert 2.0 * sig["usi"] < VISIBLE_CONTRAST < 4.0 * sig["usi"]
+
+
+def test_truth_calls_a_veil_cloud_where_it_shows():
+    """Contrast rule: a uniform veil of optical depth 0.01 shows near the sun (forward
+    scattering) and not 90 deg away from it; one of 0.1 shows nearly everywhere."""
+    from skycast.twin.render import to_image
+
+    out = {}
+    for tau in (0.01, 0.1):
+        sc = make_scene([_veil(tau)])
+        v = prepare_camera(sc.cameras[0])
+        st = TwinWorld(sc).state(NOON)
+        f = render_frame(v, st, sc)
+        chi = to_image(v, trace_radiance(v, st, haze=sc.aerosol.haze).chi_deg)
+        ok = f.cloud_class != 255
+        out[tau] = [(f.cloud_class[ok & (chi >= lo) & (chi < hi)] == 1).mean()
+                    for lo, hi in ((5, 20), (90, 180))]
+        # every cloud pixel has a base height (the veil's)
+        cloud = f.cloud_class == 1
+        np.testing.assert_allclose(f.cloud_base_m[cloud], 8000.0)
+    assert out[0.01][0] > 0.9 and out[0.01][1] < 0.1
+    assert out[0.1][0] > 0.95 and out[0.1][1] > 0.8  # the rest: near the white horizon
