@@ -86,18 +86,60 @@ def _site_latlon(arc: Archive, site: str):
     return cfg
 
 
-def _static_sky(arc: Archive, site: str, instrument: str, shape) -> np.ndarray | None:
-    """The instrument's obstruction mask (non-zero = obstructed) as a sky mask, if any."""
+def _static_sky(arc: Archive, site: str, instrument: str, shape, *,
+                found: bool = True) -> np.ndarray | None:
+    """The static sky mask of an instrument, if any: not in the instrument config's
+    obstruction mask (non-zero = obstructed) and, with ``found``, not in the obstruction mask
+    found from its images and stored with its clear-sky library (``static_obstruction``)."""
     inst = arc.instrument_config(site, instrument)
-    if inst is None or not inst.obstruction_mask:
-        return None
-    from skycast.storage.folder_images import read_sky_mask
+    sky = None
+    if inst is not None and inst.obstruction_mask:
+        from skycast.storage.folder_images import read_sky_mask
 
-    obstructed = read_sky_mask(inst.obstruction_mask)
-    if obstructed.shape != tuple(shape):
-        raise BadInputError(inst.obstruction_mask, f"obstruction mask {obstructed.shape} does "
-                            f"not match the images {tuple(shape)}")
-    return ~obstructed
+        obstructed = read_sky_mask(inst.obstruction_mask)
+        if obstructed.shape != tuple(shape):
+            raise BadInputError(inst.obstruction_mask, f"obstruction mask {obstructed.shape} "
+                                f"does not match the images {tuple(shape)}")
+        sky = ~obstructed
+    if found:
+        stored = _stored_obstruction(arc, site, instrument)
+        if stored is not None and stored.shape == tuple(shape):
+            sky = ~stored if sky is None else (sky & ~stored)
+    return sky
+
+
+def _stored_obstruction(arc: Archive, site: str, instrument: str) -> np.ndarray | None:
+    """The obstruction mask stored with the instrument's clear-sky library, or None."""
+    try:
+        ds = arc.product(site, f"{CSL_PRODUCT}/{instrument}")
+    except KeyError:
+        return None
+    if "static_obstruction" not in ds:
+        return None
+    return np.asarray(ds["static_obstruction"].values) > 0
+
+
+def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bool,
+                       fov: np.ndarray, max_images: int):
+    """The static obstruction mask (:mod:`skycast.detect.obstruction`) from up to
+    ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+    from skycast.detect.sky_region import shadowband_mask
+    from skycast.geometry.rays import scattering_angle_deg
+
+    acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
+    if len(slots) == 0:
+        return acc.mask()
+    pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
+    for k in pick:
+        i = int(slots[k])
+        img = np.asarray(ds["image"].isel(time=i).values, dtype=np.float32)
+        img = img * np.float32(ds["scale_factor"].isel(time=i).values)
+        valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
+        if is_tsi:
+            valid &= ~shadowband_mask(zen, az, float(azs[k]))
+        acc.add(img, valid=valid)
+    return acc.mask()
 
 
 def method_options(method: str) -> dict:
@@ -145,14 +187,18 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
 
 
 def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
-              max_images: int = 200) -> dict:
+              max_images: int = 200, obstruction_images: int = 60) -> dict:
     """Build (or refresh) the clear-sky library of an instrument from the clear images of the
     UTC days ``start``..``end`` and store it (version + 1; days already in it are skipped).
 
     Clear images are found from the site's clear-sky index where a sensor network has ``ghi``
     and ``ghi_clear`` near the image time, otherwise from the images
-    (:func:`skycast.detect.csl.is_clear_image`).
-    Returns ``{"version", "source_days", "images_added", "clear_source"}``.
+    (:func:`skycast.detect.csl.is_clear_image`). The static obstruction mask
+    (:mod:`skycast.detect.obstruction`) is found from up to ``obstruction_images`` images of
+    the same days, clear or not, and stored with the library (variable ``static_obstruction
+    (y, x)``, 1 = obstructed); the detection then leaves those pixels out (255). With too few
+    images or a sky that hardly varied the stored mask is kept.
+    Returns ``{"version", "source_days", "images_added", "clear_source", "obstruction"}``.
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
@@ -174,6 +220,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     h, w = ds.sizes["y"], ds.sizes["x"]
     zen, az = _view(model.to_json(), h, w)
     sky_static = _static_sky(arc, site, instrument, (h, w))
+    sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
     times = t_all[sel]
     clear = _clear_slots_from_sensors(arc, site, times.to_numpy()) if len(sel) else None
@@ -220,14 +267,28 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     new = lib if old is None else (old.merge(lib) if added else old)
     if old is None:
         new.version = 1
+    fov = np.isfinite(zen) & (zen < 90.0)
+    if sky_config is not None:
+        fov &= sky_config
+    obst = _find_obstructions(ds, sel, zen, az, zs, azs, encoding=enc, is_tsi=is_tsi,
+                              fov=fov, max_images=obstruction_images)
+    stored = _stored_obstruction(arc, site, instrument)
+    mask = obst.obstructed if "static" in obst.rules or stored is None else stored
     if new is not old:
+        out = new.to_dataset()
+        out["static_obstruction"] = (("y", "x"), mask.astype(np.uint8), {
+            "units": "1", "long_name": "static obstruction found from the images (1)",
+            "images": int(obst.n_images), "rules": ",".join(obst.rules)})
         Archive(archive, "a").write_product(site, f"{CSL_PRODUCT}/{instrument}",
-                                            new.to_dataset(), provenance={
+                                            out, provenance={
                                                 "source": f"clear images {start}..{end}",
                                                 "clear_source": source,
                                                 "calibration_id": cal_id})
     return {"version": new.version, "source_days": new.source_days, "images_added": added,
-            "clear_source": source}
+            "clear_source": source,
+            "obstruction": {"fraction": float(mask.sum() / max(int(fov.sum()), 1)),
+                            "images": obst.n_images, "rules": list(obst.rules),
+                            "notes": obst.notes}}
 
 
 # -- archive detection -------------------------------------------------------------------------

@@ -28,12 +28,14 @@ def colour_classes(cls: np.ndarray) -> np.ndarray:
 def method_table(archive: str, site: str, instrument: str, *, max_images: int = 40,
                  methods: list[str] | None = None, min_sun_deg: float = 5.0,
                  max_zenith_deg: float | None = None, day: str | None = None,
-                 edge_px: int = 0) -> pd.DataFrame:
+                 edge_px: int = 0, method_kw: dict | None = None) -> pd.DataFrame:
     """Every method against the twin's truth on up to ``max_images`` images spread over the
     cube (or one UTC ``day``): accuracy (3 classes), binary accuracy (thin and thick both
     cloud), the confusion rows (truth clear / thin / thick -> detected) and the time per
     image [s]. Pixels within ``min_sun_deg`` of the sun are left out, and with ``edge_px``
-    the truth-clear pixels within that many pixels of truth cloud (mixed in the image)."""
+    the truth-clear pixels within that many pixels of truth cloud (mixed in the image).
+    ``method_kw`` maps a method name to extra keyword options (e.g. ``{"csl": {"thick":
+    0.3}}``, for choosing thresholds on tuning days)."""
     import time
 
     from skycast.camera.solar import sun_position
@@ -95,6 +97,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
             m &= zen <= max_zenith_deg
         for name in names:
             kw = {"library": lib} if name == "csl" else method_options(name)
+            kw.update((method_kw or {}).get(name, {}))
             t0 = time.perf_counter()
             p = detect(img, name, sky=sky, encoding=enc, geometry=geo, **kw)
             secs[name] += time.perf_counter() - t0

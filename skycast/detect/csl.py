@@ -29,8 +29,10 @@ background RBR_csl is looked up for every pixel at the image's solar zenith (fig
    (within 35 deg) dark thick cloud can fall below the threshold (section 4.2.3): the method
    keeps the seed's behaviour there and the report gives its accuracy separately.
 
-Thresholds are on the RBR difference, so they depend on the encoding: defaults in
+Thresholds are on the RBR difference, so they may depend on the encoding: defaults in
 :data:`CSL_THRESHOLDS`, chosen on twin truth of days not used for the acceptance figures.
+Pixels of the static obstruction mask stored with the library
+(:mod:`skycast.detect.obstruction`) are not sky.
 
 References
 ----------
@@ -74,10 +76,15 @@ LIBRARY_FORMAT = 1
 """Version of the stored library layout (attribute ``format``)."""
 
 CSL_THRESHOLDS: dict[str, dict[str, float]] = {
-    "linear": {"thin": 0.035, "thick": 0.20},
-    "display": {"thin": 0.035, "thick": 0.20},
+    "linear": {"thin": 0.035, "thick": 0.30},
+    "display": {"thin": 0.035, "thick": 0.30},
 }
-"""Thresholds on RBR - RBR_csl per encoding (module docstring)."""
+"""Thresholds on RBR - RBR_csl per encoding (module docstring). Thick 0.30 was chosen on the
+twin's tuning days (``configs/twin/detect-tune-*.yaml``: other cloud fields and dates than the
+acceptance days) over a grid (thin 0.02-0.08, thick 0.2-0.55) by the mean of three-class and
+binary accuracy; the former 0.20 called most truth-thin cloud thick. Thin 0.02 scored 0.005-0.014
+higher there but is below the library's own clear-sky residual (6 % of a clear image's pixels
+came out thin), so thin stays 0.035."""
 
 
 @dataclass

@@ -69,6 +69,10 @@ def test_detect_builds_library_and_writes_product(twin_archive):
     assert prov["calibration_id"] == "twin-truth" and prov["csl_version"] == 1
     lib = arc.product(SITE, "csl/u1")
     assert lib.attrs["version"] == 1 and list(lib.attrs["source_days"]) == ["2024-05-01"]
+    # the obstruction mask is stored with the library: a clear day of 7 images gives only
+    # the dark rule, and the twin camera has no obstruction
+    assert res["csl"]["obstruction"]["rules"] == ["dark"]
+    assert lib["static_obstruction"].shape == (64, 64) and not lib["static_obstruction"].any()
     # a rerun finds every image done; a refresh with the same day keeps the version
     again = run_detect_local(twin_archive, SITE, "u1", "2024-05-02", "2024-05-02",
                              csl_days="2024-05-01..2024-05-01")
@@ -126,3 +130,24 @@ def test_prefect_flow(twin_archive):
         res = run_detect(twin_archive, SITE, "u1", "2024-05-02", "2024-05-02",
                          overwrite=True, workers=1)
     assert res["written"] == 7 and res["method"] == "csl"
+
+
+def test_stored_obstruction_mask_is_not_sky(twin_archive):
+    """An obstruction mask stored with the library makes those pixels 255 in the product."""
+    arc = Archive(twin_archive, "r")
+    lib = arc.product(SITE, "csl/u1").load()
+    planted = np.zeros((64, 64), np.uint8)
+    planted[28:36, 0:14] = 1  # a building on the western rim
+    lib["static_obstruction"] = (("y", "x"), planted, lib["static_obstruction"].attrs)
+    Archive(twin_archive, "a").write_product(SITE, "csl/u1", lib)
+    res = run_detect_local(twin_archive, SITE, "u1", "2024-05-02", "2024-05-02",
+                           overwrite=True)
+    assert res["written"] == 7 and res["method"] == "csl"
+    arc = Archive(twin_archive, "r")
+    done = arc.product_ledger(SITE, "cloud_class/u1").done_mask()
+    cls = arc.product(SITE, "cloud_class/u1")["cloud_class"].values[done]
+    truth = arc.product(SITE, "truth_cloud_class/u1")["cloud_class"].values[done]
+    block = planted.astype(bool)
+    assert (cls[:, block] == 255).all()
+    open_sky = ~block & (truth != 255).all(axis=0)
+    assert (cls[:, open_sky] != 255).mean() > 0.97

@@ -1,0 +1,58 @@
+"""Static obstruction mask from many images of one twin camera with planted obstructions."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from detect_twin import CU, render, scene
+
+from skycast.detect.obstruction import ObstructionAccumulator
+
+
+@pytest.fixture(scope="module")
+def planted():
+    """24 twin frames (every 15 min, 17-23 UTC, broken cumulus) with a bright white wall in
+    the west and a dark building in the north painted on, lit by the frame's GHI."""
+    times = pd.date_range("2024-05-01 17:00", periods=24, freq="15min", tz="UTC")
+    frames = render(scene([CU], size=120), times)
+    v = frames[0][3]
+    zen, az = v.zenith_deg, v.azimuth_deg
+    sky = np.isfinite(zen) & (zen < 90) & v.valid
+    wall = sky & (zen > 72) & (az > 250) & (az < 290)
+    building = sky & (zen > 78) & ((az > 345) | (az < 15))
+    rng = np.random.default_rng(0)
+    images = []
+    for st, rad, cls, _ in frames:
+        img = np.nan_to_num(rad).astype(np.float32)
+        lit = st.ghi / np.pi  # a Lambertian surface under the day's global light
+        img[wall] = 0.7 * lit * np.array([1.0, 1.0, 1.05], np.float32)  # white paint
+        img[building] = 0.04 * lit * np.array([1.1, 1.0, 0.9], np.float32)
+        img *= 1.0 + 0.01 * rng.standard_normal(img.shape).astype(np.float32)
+        images.append((img, cls))
+    return sky, wall, building, images
+
+
+def test_planted_wall_and_building_are_found(planted):
+    sky, wall, building, images = planted
+    acc = ObstructionAccumulator(sky.shape, sky, encoding="linear")
+    for img, cls in images:
+        acc.add(img, valid=cls != 255)  # the sun disc left out
+    res = acc.mask()
+    assert res.rules == ("dark", "static") and res.n_images == 24, res.sky_rbr_std
+    truth = wall | building
+    got = res.obstructed
+    assert (got & wall).sum() / wall.sum() > 0.9  # the white wall (cloud-coloured)
+    assert (got & building).sum() / building.sum() > 0.9
+    assert (got & sky & ~truth).sum() / (sky & ~truth).sum() < 0.005  # sky kept
+
+
+def test_few_images_only_the_dark_rule(planted):
+    sky, wall, building, images = planted
+    acc = ObstructionAccumulator(sky.shape, sky, encoding="linear")
+    for img, cls in images[:5]:
+        acc.add(img, valid=cls != 255)
+    res = acc.mask()
+    assert res.rules == ("dark",) and "only dark" in res.notes[0]
+    assert (res.obstructed & building).sum() / building.sum() > 0.9
+    assert (res.obstructed & wall).sum() / wall.sum() < 0.1
+    with pytest.raises(ValueError, match="does not match"):
+        acc.add(np.zeros((10, 10, 3), np.float32))
