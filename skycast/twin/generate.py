@@ -150,7 +150,7 @@ def render_frame(view: CameraView, state: SkyState, scene: TwinScene, *,
     cls = class_raster(view, tr, thin_max=scene.thin_max_optical_depth, band=band,
                        contrast=cloud_contrast(rgb, clear[0]))
     base = cloud_base_raster(view, tr, cls)
-    base[cls == 255] = np.nan
+    base[(cls == 255) | (cls == 0)] = np.nan  # clear: no visible cloud, no base
     return TwinFrame(cam.id, cam.kind, state.time, raw, cam.exposure_times_s, cls, base, sun_xy,
                      rgb if keep_radiance else None)
 
