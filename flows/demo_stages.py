@@ -1,5 +1,5 @@
 """The demo's science stages after the twin and the calibration: detection, motion, height,
-characterisation and (where the stage is installed) forecast and verification.
+characterisation, and forecasts with their verification against persistence.
 
 :func:`science_stages` runs each stage through its own flow or task on the demo's Dask cluster
 and returns ``(stages, sections)``: ``stages`` maps a stage name to its JSON-safe result (with
@@ -11,7 +11,6 @@ archive, no real data) is skipped with the reason; nothing here holds science.
 
 from __future__ import annotations
 
-import importlib.util
 import time
 from pathlib import Path
 
@@ -116,19 +115,18 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
                 "ingest": ch["ingest"], "seconds": ch["seconds"].get("total"),
                 "seconds_by_step": ch["seconds"]}
 
-    if twin and importlib.util.find_spec("skycast.flows.forecast") is not None:
-        from skycast.flows import forecast as fc
+    if twin:
+        from skycast.flows.forecast import demo_forecast, demo_forecast_section
 
-        demo_fc = getattr(fc, "demo_forecast", None)
-        if demo_fc is None:
-            stages["forecast"] = {"skipped": "the forecast stage has no demo function"}
-        else:
-            out = _timed(stages, "forecast", demo_fc, archive, dask_address=dask_address)
-            section_fn = getattr(fc, "demo_forecast_section", None)
-            if out is not None and section_fn is not None:
-                sections["forecast"] = section_fn(archive, out)
-    elif twin:
-        stages["forecast"] = {"skipped": "FORECAST STAGE NOT INSTALLED in this version"}
+        out = _timed(stages, "forecast", demo_forecast, archive, dask_address=dask_address)
+        if out is not None:
+            sections["forecast"] = demo_forecast_section(archive, out)
+            ev = out.get("evaluation") or {}
+            stages["forecast"] = {
+                **{k: v for k, v in stages["forecast"].items() if k != "evaluation"},
+                "skill_rmse": {f"{r['horizon_s'] // 60} min": r.get("skill")
+                               for r in ev.get("horizons", [])
+                               if r.get("horizon_s") in (300, 600, 900)}}
     return stages, sections
 
 
