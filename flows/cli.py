@@ -61,6 +61,7 @@ import_module("skycast.flows.cli_migrate").register(app)  # migrate (archive lay
 import_module("skycast.flows.cli_characterise").register(app)  # characterise ...
 import_module("skycast.flows.cli_stereo").register(app)  # stereo, stereo-days
 import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
+import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate, forecast-folder, compare
 import_module("skycast.flows.cli_nightly").register(app)  # reprocess, nightly run|serve
 
 

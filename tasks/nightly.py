@@ -106,9 +106,10 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     try:
         for stage in want:
             t0 = time.perf_counter()
-            if not stage_available(stage):
-                msg = (f"stage {stage} is NOT AVAILABLE in this skycast "
-                       f"({UNAVAILABLE_MODULES[stage]} is missing): skipped")
+            if not stage_available(stage) or stage not in STAGE_FUNCS:
+                why = (f"{UNAVAILABLE_MODULES[stage]} is missing" if not stage_available(stage)
+                       else "installed, but not yet wired into the nightly run")
+                msg = f"stage {stage} is NOT AVAILABLE in this skycast ({why}): skipped"
                 log.warning("site %s day %s: %s", site, day, msg)
                 ctx.results[stage] = {"status": "not available", "reason": msg}
                 continue

@@ -36,6 +36,16 @@ def configs_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
+def forecast_twin(tmp_path_factory):
+    """A small twin archive for the forecast stage: an HDR and a TSI-like camera in a plant,
+    six pyranometers, a ceilometer; 20 min at 30 s; motion products of both cameras; the domain
+    YAML. Returns ``(archive_url, domain_path, folder)`` (tests/forecast_twin.py)."""
+    from forecast_twin import build_forecast_twin
+
+    return build_forecast_twin(tmp_path_factory.mktemp("forecast-twin"))
+
+
+@pytest.fixture(scope="session")
 def twin_lab(tmp_path_factory) -> Path:
     """A small characterisation lab of the twin (configs/twin/characterise.yaml at 160 x 160
     px with fewer repeats), written once per session as a lab would: returns the lab root."""

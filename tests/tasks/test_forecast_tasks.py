@@ -1,0 +1,122 @@
+"""Forecast and evaluation tasks over a tiny twin archive (seed chapter 6, sections 6.5.2, 7.3).
+
+The twin gives images, the true cloud classes and camera, a ceilometer, stations and a plant;
+the motion task writes ``motion/cam``. The forecast task must write the cube, the evaluation
+must verify it per horizon against the stations' measured clear-sky index, and every missing
+input must be an error naming what to run or pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skycast.errors import BadInputError
+from skycast.storage.archive import Archive
+
+
+@pytest.fixture(scope="module")
+def twin(forecast_twin):
+    url, dom, _ = forecast_twin
+    return url, dom
+
+
+def test_forecast_and_evaluate(twin, tmp_path):
+    from skycast.flows.forecast import run_forecast
+    from skycast.tasks.forecast_eval import evaluate_forecast
+
+    url, dom = twin
+    out = run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth",
+                       camera="truth", horizons_s=[0.0, 60.0, 120.0, 300.0], block_size=12)
+    assert out["product"] == "forecast/cam" and out["n_targets"] == 7
+    ds = Archive(url, "r").product("tiny", "forecast/cam").load()
+    assert ds["ghi"].dims == ("issue_time", "horizon", "target")
+    assert list(ds["kt_basis"].values) == ["power"] + ["ghi"] * 6
+    assert np.isfinite(ds["ghi"].values).mean() > 0.95
+    assert (ds["flags"].values & 1).sum() == 0  # every issue had its cloud map
+    assert ds["cloud_height"].values == pytest.approx(1500, abs=60)  # the ceilometer
+    ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10)
+    rec = {r["horizon_s"]: r for r in ev["horizons"]}
+    assert set(rec) == {0, 60, 120, 300}
+    assert rec[0]["n"] > 0 and np.isfinite(rec[0]["mae"]) and rec[0]["mae"] < 0.3
+    assert ev["written"] == "forecast_verification/cam"
+    assert ev["clear_fraction"] is not None
+    print({h: (r["mae"], r["reference_mae"]) for h, r in rec.items()})
+    gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False)
+    assert gh["targets"] == [f"s{i}" for i in range(6)]
+
+
+def test_missing_inputs_are_named(twin):
+    from skycast.tasks.forecast import forecast_block, plan_forecast
+
+    url, dom = twin
+    with pytest.raises(BadInputError, match="skycast detect"):
+        plan_forecast(url, "tiny", "cam", classes="product")
+    blocks = plan_forecast(url, "tiny", "cam", classes="truth", block_size=5)
+    with pytest.raises(BadInputError, match="no calibration stored"):
+        forecast_block(url, "tiny", "cam", blocks[0], domain=dom, scratch_dir="/tmp/x",
+                       classes="truth", camera="calibration")
+    with pytest.raises(BadInputError, match="no such domain"):
+        forecast_block(url, "tiny", "cam", blocks[0], domain="nowhere", scratch_dir="/tmp/x",
+                       classes="truth", camera="truth")
+    with pytest.raises(BadInputError, match="no product motion/other: run .skycast motion"):
+        from skycast.tasks.forecast_inputs import MotionSource
+
+        MotionSource(Archive(url, "r"), "tiny", "other")
+
+
+def test_bad_inputs_are_errors_or_counted(twin, tmp_path):
+    """Different time grids, duplicates, NaN, a horizon without data, no height product."""
+    import xarray as xr
+
+    from skycast.flows.forecast import run_forecast
+    from skycast.tasks.forecast import finish_forecast
+    from skycast.tasks.forecast_eval import evaluate_forecast
+    from skycast.tasks.forecast_inputs import HeightSource
+
+    url, dom = twin
+    # horizons of 45 s: valid times between the 30 s measurement grid
+    run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth", camera="truth",
+                 method="persistence", horizons_s=[0.0, 45.0, 3600.0], block_size=50)
+    with pytest.raises(BadInputError, match="different time grids"):
+        evaluate_forecast(url, "tiny", "cam", observed_average_s=None, write=False)
+    # the centred 30 s mean works on any grid; a horizon beyond the record has no data: n = 0,
+    # its metrics NaN (null in JSON), never zero
+    ev = evaluate_forecast(url, "tiny", "cam", write=False, by_sky_condition=False)
+    rec = {r["horizon_s"]: r for r in ev["horizons"]}
+    assert rec[45]["n"] > 0 and np.isfinite(rec[45]["mae"])
+    assert rec[3600]["n"] == 0 and np.isnan(rec[3600]["mae"]) and np.isnan(rec[3600]["skill"])
+    # duplicate issue times across blocks are refused before anything is written
+    ds = Archive(url, "r").product("tiny", "forecast/cam").isel(issue_time=slice(0, 3)).load()
+    for i in (0, 1):
+        ds.to_zarr(tmp_path / f"b{i}.zarr", mode="w", zarr_format=3, consolidated=False)
+    with pytest.raises(BadInputError, match="duplicate issue times"):
+        finish_forecast(url, "tiny", "cam", [{"path": str(tmp_path / f"b{i}.zarr"),
+                                              "flags": {}} for i in (0, 1)],
+                        provenance={}, remove_scratch=False)
+    # no height product: named, with what to do
+    with pytest.raises(BadInputError, match="no height/<pair> product"):
+        HeightSource(Archive(url, "r"), "tiny", "product")
+    with pytest.raises(BadInputError, match="must be positive"):
+        HeightSource(Archive(url, "r"), "tiny", -3.0)
+    assert xr is not None
+
+
+def test_nan_measurements_give_nan_not_zero():
+    """A clear-sky index that cannot be measured gives NaN forecasts (counted missing)."""
+    import pandas as pd
+
+    from skycast.forecast.baselines import ClearSky
+    from skycast.forecast.cube import forecast_dataset
+    from skycast.forecast.interface import ForecastInputs, get_method
+    from skycast.forecast.targets import point_targets
+
+    t = pd.date_range("2014-11-09T18:00Z", periods=20, freq="30s").as_unit("ns")
+    kt = np.full(20, np.nan)
+    inp = ForecastInputs(t[-2:], t, kt)
+    tg = point_targets(["a"], [[0.0, 0.0, 0.0]])
+    cs = ClearSky(32.88, -117.23, 120.0, linke_turbidity=3.0)
+    fc = get_method("raytrace")(inp, tg, [0.0, 300.0], clear_sky=cs)
+    assert (fc.flags & 1).all() and (fc.flags & 8).all()  # no image, no kt history
+    ds = forecast_dataset(fc, inp, tg, [0.0, 300.0], clear_sky=cs)
+    assert np.isnan(ds["ghi"].values).all() and np.isnan(ds["power"].values).all()
