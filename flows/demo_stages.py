@@ -118,7 +118,9 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
     if twin:
         from skycast.flows.forecast import demo_forecast, demo_forecast_section
 
-        out = _timed(stages, "forecast", demo_forecast, archive, dask_address=dask_address)
+        window = (f"{day}T00:00:00Z", f"{day}T23:59:59Z") if day else (None, None)
+        out = _timed(stages, "forecast", demo_forecast, archive, dask_address=dask_address,
+                     start=window[0], end=window[1])
         if out is not None:
             sections["forecast"] = demo_forecast_section(archive, out)
             ev = out.get("evaluation") or {}

@@ -153,8 +153,11 @@ def run_evaluate(archive: str, site: str, instrument: str, *, start: str | None 
 
 def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
                         site: str = "twin-ucsd", instrument: str = "usi1",
-                        domain: str = "twin-ucsd-demo", engine: str | None = None) -> dict:
+                        domain: str = "twin-ucsd-demo", engine: str | None = None,
+                        start: str | None = None, end: str | None = None) -> dict:
     """Forecast and evaluation on the demo twin day (``configs/twin/demo.yaml``).
+
+    ``start``, ``end``: the UTC window of issue times (default: every image of the camera).
 
     Uses what the demo has made: the detection product ``cloud_class/<instrument>`` (else the
     default detector on each image), the stored calibration (else the twin's true camera), the
@@ -179,11 +182,11 @@ def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
         from skycast.flows.motion import demo_motion_stage
 
         stages["motion"] = demo_motion_stage(archive, dask_address, site=site,
-                                             instrument=instrument)
+                                             instrument=instrument, start=start, end=end)
     eng = engine or ("prefect" if dask_address else "local")
-    fc = run_forecast(archive, site, instrument, domain, engine=eng, dask_address=dask_address,
-                      camera=camera, classes=classes)
-    ev = evaluate_forecast(archive, site, instrument, variable="kt")
+    fc = run_forecast(archive, site, instrument, domain, start=start, end=end, engine=eng,
+                      dask_address=dask_address, camera=camera, classes=classes)
+    ev = evaluate_forecast(archive, site, instrument, start, end, variable="kt")
     return {**stages, "forecast": fc, "evaluation": ev, "camera": camera, "classes": classes,
             "seconds": round(time.perf_counter() - t0, 1)}
 

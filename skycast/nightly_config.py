@@ -100,6 +100,16 @@ class HeightOptions(_Strict):
                                   "seconds (None: every simultaneous pair)")
 
 
+class ForecastOptions(_Strict):
+    domain: str | None = Field(None, description="forecast domain (configs/domains/*.yaml id or "
+                               "path); None: the forecast stage is skipped, saying so")
+    instruments: list[SafeId] | None = Field(None, description="cameras to forecast from "
+                                             "(default: the site's HDR cameras)")
+    issue_every_s: float | None = Field(None, gt=0, description="at most one issue time per "
+                                        "this many seconds (None: every image)")
+    method: str | None = None
+
+
 class VerifyOptions(_Strict):
     product: str = "forecast"
     variable: str = "ghi"
@@ -113,6 +123,7 @@ class StageOptions(_Strict):
     detect: DetectOptions = DetectOptions()
     motion: MotionOptions = MotionOptions()
     height: HeightOptions = HeightOptions()
+    forecast: ForecastOptions = ForecastOptions()
     verify: VerifyOptions = VerifyOptions()
 
 

@@ -418,12 +418,80 @@ def _stage_height(ctx: _Ctx) -> dict:
     return out
 
 
+def _forecast_instruments(ctx: _Ctx) -> list[str]:
+    opt = ctx.site.options.forecast
+    if opt.instruments is not None:
+        return list(opt.instruments)
+    arc = Archive(ctx.archive, "r")
+    out = []
+    for inst in ctx.instruments():
+        cfg = arc.instrument_config(ctx.site.id, inst)
+        if cfg is None or cfg.kind != "tsi":  # the shadowband hides the sun's line of sight
+            out.append(inst)
+    return out
+
+
+def _stage_forecast(ctx: _Ctx) -> dict:
+    """Shadow ray-tracing forecasts (seed chapter 6) of every issue time in the solar day, per
+    camera, into ``forecast/<instrument>``."""
+    from skycast.flows.forecast import run_forecast
+    from skycast.tasks.forecast_inputs import open_product
+
+    opt = ctx.site.options.forecast
+    if opt.domain is None:
+        ctx.log.warning("site %s day %s: forecast skipped: no domain configured "
+                        "(options.forecast.domain)", ctx.site.id, ctx.day)
+        return {"status": "skipped", "reason": "no forecast domain configured"}
+    arc = Archive(ctx.archive, "r")
+    out: dict[str, Any] = {}
+    for inst in _forecast_instruments(ctx):
+        if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
+            out[inst] = {"status": "skipped", "reason": f"no cloud_class/{inst} product"}
+            ctx.log.warning("site %s day %s %s: forecast skipped: no detection product",
+                            ctx.site.id, ctx.day, inst)
+            continue
+        try:
+            out[inst] = run_forecast(ctx.archive, ctx.site.id, inst,
+                                     resolve_path(opt.domain, ctx.configs_dir)
+                                     if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
+                                     start=ctx.start_iso, end=ctx.last_iso,
+                                     issue_every_s=opt.issue_every_s, engine="local",
+                                     **({"method": opt.method} if opt.method else {}))
+        except BadInputError as exc:
+            ctx.log.warning("site %s day %s %s: forecast skipped: %s", ctx.site.id, ctx.day,
+                            inst, exc)
+            out[inst] = {"status": "skipped", "reason": str(exc)}
+    return out
+
+
 def _stage_verify(ctx: _Ctx) -> dict:
-    """Verification (seed chapter 6) of the day's stored forecasts against the sensors."""
+    """Verification (seed chapter 6) of the day's stored forecasts against the sensors:
+    ``forecast/<instrument>`` of the forecast stage (clear-sky index against persistence, by
+    sky condition) and, when configured, a product named by ``options.verify.product``."""
+    from skycast.tasks.forecast_eval import evaluate_forecast
+    from skycast.tasks.forecast_inputs import open_product
     from skycast.tasks.verify import verify_forecast_fn
 
     opt = ctx.site.options.verify
-    if not Archive(ctx.archive, "r")._has(f"{ctx.site.id}/products/{opt.product}"):
+    arc = Archive(ctx.archive, "r")
+    cubes = [i for i in ctx.instruments()
+             if open_product(arc, ctx.site.id, f"forecast/{i}") is not None]
+    if cubes and opt.product == "forecast":
+        out: dict[str, Any] = {}
+        for inst in cubes:
+            try:
+                ev = evaluate_forecast(ctx.archive, ctx.site.id, inst, ctx.start_iso,
+                                       ctx.last_iso, variable="kt")
+                out[inst] = {"n_issue_times": ev.get("n_issue_times"),
+                             "skill_rmse": {str(r["horizon_s"]): r.get("skill")
+                                            for r in ev.get("horizons", [])
+                                            if r.get("horizon_s") in (300, 600, 900)}}
+            except BadInputError as exc:
+                ctx.log.warning("site %s day %s %s: verify skipped: %s", ctx.site.id,
+                                ctx.day, inst, exc)
+                out[inst] = {"status": "skipped", "reason": str(exc)}
+        return out
+    if not arc._has(f"{ctx.site.id}/products/{opt.product}"):
         msg = (f"no forecast product {opt.product!r} to verify (the forecast stage is "
                f"{'available' if stage_available('forecast') else 'NOT AVAILABLE'})")
         ctx.log.warning("site %s day %s: verify skipped: %s", ctx.site.id, ctx.day, msg)
@@ -456,7 +524,8 @@ def report_markdown(site: str, day: str, results: dict[str, dict]) -> str:
 
 STAGE_FUNCS: dict[str, Callable[[_Ctx], dict]] = {
     "ingest": _stage_ingest, "calibrate": _stage_calibrate, "detect": _stage_detect,
-    "motion": _stage_motion, "height": _stage_height, "verify": _stage_verify,
+    "motion": _stage_motion, "height": _stage_height, "forecast": _stage_forecast,
+    "verify": _stage_verify,
     "report": _stage_report,
 }
 

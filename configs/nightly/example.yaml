@@ -8,6 +8,8 @@ sites:
       calibrate: {refresh_days: 30, drift_check: true}
       detect: {method: auto, csl_refresh: true}
       motion: {block_size: 30}
+      height: {pairs: [pairs/twin-demo.yaml], every_s: 300}
+      forecast: {domain: twin-ucsd-demo}   # configs/domains/twin-ucsd-demo.yaml
   # a real camera: one folder of images per solar day, and its sensor files
   # - id: wahrsis-ntu
   #   site_config: sites/wahrsis-ntu.yaml

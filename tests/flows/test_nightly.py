@@ -63,9 +63,10 @@ def test_interrupted_run_resumes_and_equals_an_uninterrupted_one(tmp_path, monke
     out = run_nightly_local(ref, cfg, DAY, DAY)
     st = out["site_days"][0]["stages"]
     assert st["ingest"] == st["detect"] == st["motion"] == st["report"] == "done"
-    assert st["height"] == "done" and st["verify"] == "done"  # both skip: no pair, no forecast
-    assert st["forecast"] == "not available"  # loudly skipped until the stage exists
-    assert "NOT AVAILABLE" in caplog.text
+    # height, forecast and verify skip, saying why: no pair, no domain, no forecast product
+    assert st["height"] == st["forecast"] == st["verify"] == "done"
+    assert "forecast skipped: no domain configured" in caplog.text
+    assert "verify skipped" in caplog.text
     ref_digest = _digest(ref)
     assert any("cloud_class" in k for k in ref_digest) and any("motion" in k for k in ref_digest)
 
