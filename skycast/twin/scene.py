@@ -17,7 +17,7 @@ from typing import Any, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from skycast.config import InstrumentConfig, Projection, SiteConfig, parse_config
+from skycast.config import InstrumentConfig, Projection, SafeId, SiteConfig, parse_config
 
 __all__ = [
     "TwinCamera",
@@ -30,8 +30,6 @@ __all__ = [
     "parse_scene",
     "instrument_config",
 ]
-
-_ID = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
 
 
 class _Model(BaseModel):
@@ -46,7 +44,7 @@ class TwinCamera(_Model):
     mirror (mirrored image) with a shadowband following the sun's azimuth.
     """
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     kind: Literal["usi", "tsi"] = "usi"
     position_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     image_size: tuple[int, int] = Field((1748, 1748), description="(width, height) [px]")
@@ -108,7 +106,7 @@ class TwinCamera(_Model):
 class CloudLayer(_Model):
     """A cloud layer: a k^-5/3 random field thresholded to a cover fraction (Cahalan 1989)."""
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     base_height_m: float = Field(gt=50, le=15000, description="Cloud base above the origin [m]")
     cover_fraction: float = Field(ge=0, le=1)
     optical_depth: float = Field(12.0, gt=0, le=200, description="Optical depth of cloud cores")
@@ -146,7 +144,7 @@ class Aerosol(_Model):
 class TwinStation(_Model):
     """A pyranometer measuring GHI [W m-2]."""
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     position_enu_m: tuple[float, float, float]
     noise_rel: float = Field(0.01, ge=0, le=0.2, description="Relative noise (1 sigma)")
     noise_abs_w_m2: float = Field(2.0, ge=0, le=50, description="Absolute noise (1 sigma)")
@@ -155,7 +153,7 @@ class TwinStation(_Model):
 class TwinPlant(_Model):
     """A PV plant: an ENU polygon of fixed-tilt panels."""
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     vertices_enu_m: tuple[tuple[float, float], ...] = Field(min_length=3)
     altitude_m: float = 0.0
     capacity_w: float = Field(gt=0)
@@ -168,7 +166,7 @@ class TwinPlant(_Model):
 class TwinCeilometer(_Model):
     """A ceilometer reporting the lowest cloud base straight above it."""
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     position_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     noise_m: float = Field(15.0, ge=0, description="Height noise (1 sigma) [m]")
 
@@ -176,7 +174,7 @@ class TwinCeilometer(_Model):
 class TwinScene(_Model):
     """A whole synthetic scene (see ``docs/TWIN.md``)."""
 
-    id: str = Field(pattern=_ID)
+    id: SafeId
     site: SiteConfig
     cameras: tuple[TwinCamera, ...] = Field(min_length=1)
     layers: tuple[CloudLayer, ...] = ()

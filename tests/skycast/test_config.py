@@ -34,6 +34,15 @@ def test_legacy_spellings_read_as_the_convention():
     assert TwinCamera(id="u", center_px=(10.0, 12.0)).center_xy_px == (10.0, 12.0)
 
 
+@pytest.mark.parametrize("bad", ["..", "a..b", "x..", "../etc", "a/b"])
+def test_twin_scene_ids_are_safe_names(bad):
+    """Scene, camera, layer and station ids become archive group names: the site rule."""
+    from skycast.twin.scene import TwinCamera
+
+    with pytest.raises(ValueError, match="not a safe name"):
+        TwinCamera(id=bad)
+
+
 def test_unknown_key_named():
     with pytest.raises(ConfigError, match=r"unknown key 'lattitude'"):
         parse_config("id: x\nlatitude: 1\nlongitude: 2\naltitude: 3\nlattitude: 4\n", SiteConfig, source="s.yaml")
