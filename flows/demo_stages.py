@@ -103,7 +103,7 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
         sections["height"] = height_report_section(heights)
 
     if characterise:
-        from skycast.tasks.characterise import demo_characterisation
+        from skycast.tasks.characterise_demo import demo_characterisation
 
         ch = _timed(stages, "characterise/twin-lab", demo_characterisation,
                     str(Path(work_dir) / "characterisation"), archive)

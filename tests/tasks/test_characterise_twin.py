@@ -12,12 +12,8 @@ import pandas as pd
 import pytest
 
 from skycast.errors import BadInputError
-from skycast.tasks.characterise import (
-    LabOptions,
-    characterise_lab,
-    compare_ingest,
-    finish_run,
-)
+from skycast.tasks.characterise import LabOptions, characterise_lab, finish_run
+from skycast.tasks.characterise_demo import compare_ingest
 
 OPTS = LabOptions(bayer="RGGB", ad_halves=True)
 
