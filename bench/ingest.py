@@ -17,8 +17,10 @@ a column pattern, 1 % PRNU) and a saturated sun. Timed per image:
 
 Runs with 1 worker process (numba using all cores) and with one single-threaded worker process
 per core, and prints JSON: images per second, per-stage milliseconds, peak resident memory per
-worker, and the machine's load average (the timings are wall-clock and suffer from any other
-load on the cores). The seed's camera computer managed 0.77 HDR images/s (sec. 2.4.1). Measures, fails
+worker, each worker's CPU time (user, system) and minor page faults per image, and the
+machine's load average (the timings are wall-clock and suffer from any other load on the
+cores). Workers use the ingest workers' malloc settings (:mod:`skycast.tasks.worker_memory`;
+``--malloc default`` for glibc's). The seed's camera computer managed 0.77 HDR images/s (sec. 2.4.1). Measures, fails
 nothing. ``--quick`` processes fewer images.
 
 """
@@ -113,6 +115,10 @@ def _worker(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier,
 
 
 def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, fork=None):
+    # the ingest workers' malloc settings (skycast.tasks.worker_memory), before any thread starts
+    from skycast.tasks.worker_memory import reuse_freed_memory
+
+    malloc_reuse = reuse_freed_memory() if opts.get("malloc", "reuse") == "reuse" else False
     os.environ["NUMBA_NUM_THREADS"] = str(n_threads)
     import cv2
 
@@ -155,6 +161,7 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, f
     pool = ThreadPoolExecutor(max_workers=1)
     pending = None
     barrier.wait()  # all workers start timing together, after their set-up
+    ru0 = resource.getrusage(resource.RUSAGE_SELF)
     t_start = time.perf_counter()
     for i in indices:
         f, d, g = brackets[i % n_brackets]
@@ -179,7 +186,9 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, f
         pending.result()
     pool.shutdown()
     t_end = time.perf_counter()
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    peak_mb = ru1.ru_maxrss / 1024
+    n = max(len(indices), 1)
     return {
         "worker": wid,
         "fork": archive.fork if opts["writer"] == "archive" else None,
@@ -187,6 +196,11 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, f
         "start": t_start,
         "end": t_end,
         "peak_rss_mb": round(peak_mb, 1),
+        "malloc_reuse": malloc_reuse,
+        # CPU of the whole worker process (all its threads) per image, and its page faults
+        "cpu_user_ms_per_image": round((ru1.ru_utime - ru0.ru_utime) / n * 1e3, 1),
+        "cpu_sys_ms_per_image": round((ru1.ru_stime - ru0.ru_stime) / n * 1e3, 1),
+        "minor_faults_per_image": round((ru1.ru_minflt - ru0.ru_minflt) / n),
         **{k: round(float(np.median(v)), 2) for k, v in stages.items()},
         **{k.replace("_ms", "_min_ms"): round(float(np.min(v)), 2) for k, v in stages.items()},
     }
@@ -279,6 +293,9 @@ def main(argv=None) -> int:
     ap.add_argument("--writer", default="archive", choices=("archive", "zarr"))
     ap.add_argument("--codec", default="zstd", choices=CODECS, help="with --writer zarr")
     ap.add_argument("--preview", action="store_true", help="also make and store a preview")
+    ap.add_argument("--malloc", default="reuse", choices=("reuse", "default"),
+                    help="workers' malloc settings: skycast.tasks.worker_memory (reuse, as the "
+                         "ingest workers) or glibc's defaults")
     args = ap.parse_args(argv)
     n_images = args.images or (8 if args.quick else 48)
     n_brackets = 2 if args.quick else 4
@@ -291,6 +308,7 @@ def main(argv=None) -> int:
         "writer": args.writer,
         "codec": args.codec if args.writer == "zarr" else _archive_codec(),
         "preview": args.preview,
+        "malloc": args.malloc,
         "target_images_per_s": 8.0,
         "target_rss_mb_per_worker": 1024,
         "seed_camera_computer_images_per_s": 0.77,
@@ -300,7 +318,8 @@ def main(argv=None) -> int:
         configs = [(1, cores)] + ([(cores, 1)] if cores > 1 else [])
         for n_workers, n_threads in configs:
             store = args.store or str(Path(tmp) / f"bench_{n_workers}w.zarr")
-            opts = {"writer": args.writer, "codec": args.codec, "preview": args.preview}
+            opts = {"writer": args.writer, "codec": args.codec, "preview": args.preview,
+                    "malloc": args.malloc}
             r = run(n_workers, n_threads, n_images, n_brackets, store, opts)
             r["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
             if "errors" in r:

@@ -83,11 +83,38 @@ class ImageCubeMixin:
 
     def image_shape(self, site: str, instrument: str) -> tuple[int, int, int]:
         """Shape of one stored image ``(height, width, bands)`` [px]."""
+        if self._wroot is not None:  # a writer: its open arrays know the shape
+            return tuple(self._cube_arrays(site, instrument)["image"].shape[1:])
         return tuple(self._group(self._img_path(site, instrument))["image"].shape[1:])
 
     def preview_shape(self, site: str, instrument: str) -> tuple[int, int]:
         """Shape ``(height, width)`` of the cube's previews [px]."""
+        if self._wroot is not None:
+            return tuple(self._cube_arrays(site, instrument)["preview"].shape[1:3])
         return tuple(self._group(self._prev_path(site, instrument))["preview"].shape[1:3])
+
+    def _cube_arrays(self, site: str, instrument: str, *, slot: int = 0) -> dict:
+        """The writable arrays of one cube, opened once per session (``self._cache``).
+
+        Opening a Zarr array reads its metadata from the store; a worker that writes hundreds
+        of images into one fork opens them once. The images are written with
+        ``write_empty_chunks`` on: every image chunk is stored as it is, without the
+        comparison against the fill value (the stored bytes read back the same either way).
+        Re-opened when ``slot`` lies beyond the cached shape (the cube grew in this session).
+        """
+        path = self._img_path(site, instrument)
+        key = ("arrays", path)
+        arrs = self._cache.get(key)
+        if arrs is None or slot >= arrs["image"].shape[0]:
+            root = self._wroot
+            g, pg = root[path], root[self._prev_path(site, instrument)]
+            full = {"write_empty_chunks": True}
+            arrs = {"image": g["image"].with_config(full),
+                    "preview": pg["preview"].with_config(full),
+                    "scale_factor": g["scale_factor"], "provenance": g["provenance"],
+                    "ledger": ChunkLedger(g)}
+            self._cache[key] = arrs
+        return arrs
 
     def _slot_times(self, site: str, instrument: str) -> np.ndarray:
         """int64 UTC ns of every slot, in slot (arrival) order (cached per snapshot)."""
@@ -181,6 +208,7 @@ class ImageCubeMixin:
                 for i, t in enumerate(new):
                     pos[t] = n0 + i
                 self._cache[("slots", path)] = np.concatenate([existing, vals])
+                self._cache.pop(("arrays", path), None)
         return np.asarray([pos[int(t)] for t in req], dtype="int64")
 
     def _create_cube(self, root, site: str, inst: str, attrs: dict, shape: tuple,
@@ -301,14 +329,16 @@ class ImageCubeMixin:
         i = self._slot(site, instrument, time)
         prov = {**(provenance or {}), "code_version": __version__,
                 "written": pd.Timestamp.now("UTC").isoformat()}
-        with self._write(f"image {path} slot {i}") as root:
-            g = root[path]
-            g["image"][i] = img
+        with self._write(f"image {path} slot {i}"):
+            a = self._cube_arrays(site, instrument, slot=i)
+            # a (1, H, W, bands) selection is the whole chunk: zarr encodes the image as it is
+            # (an integer index would make it copy the image into a new fill-valued chunk)
+            a["image"][i:i + 1] = img[None]
             if pv is not None:
-                root[self._prev_path(site, instrument)]["preview"][i] = pv
-            g["scale_factor"][i] = float(scale_factor)
-            g["provenance"][i] = json_text(prov)
-            ChunkLedger(g).mark(i)
+                a["preview"][i:i + 1] = pv[None]
+            a["scale_factor"][i] = float(scale_factor)
+            a["provenance"][i] = json_text(prov)
+            a["ledger"].mark(i)
         return i
 
     def drop_unfinished_slots(self, site: str, instrument: str, *, since: int) -> int:
@@ -337,6 +367,7 @@ class ImageCubeMixin:
                 a.resize((n1, *a.shape[1:]))
             self._cache.pop(("slots", path), None)
             self._cache.pop(("slot_index", path), None)
+            self._cache.pop(("arrays", path), None)
             return int(done.size - keep.size)
 
     def has_image(self, site: str, instrument: str, time: Any) -> bool:
