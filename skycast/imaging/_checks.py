@@ -7,61 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from skycast.errors import BadInputError
-from skycast.imaging._kernels import HAVE_NUMBA
-
-if HAVE_NUMBA:
-    from skycast.imaging._kernels import row_ranges
 
 BAYER_PATTERNS = ("RGGB", "BGGR", "GRBG", "GBRG")
-
-
-_RANGE_DTYPES = tuple(np.dtype(t) for t in (np.float32, np.float64, np.uint8, np.uint16,
-                                             np.uint32, np.int8, np.int16, np.int32, np.int64))
-
-
-def value_range(arr) -> tuple[float, float, int]:
-    """Smallest and largest value of an array ignoring NaN, and its number of NaN, in one pass.
-
-    The result equals ``(np.nanmin(arr), np.nanmax(arr), np.isnan(arr).sum())``, with
-    ``(0.0, 0.0, arr.size)`` for an array that is empty or holds NaN only; infinities count as
-    values. With numba this reads the array once, in parallel, instead of once per reduction
-    (the validation of a 1748 x 1748 bracket and its references read about 100 MB per image).
-
-    Parameters
-    ----------
-    arr : array of real numbers (integer or float, any shape)
-
-    Returns
-    -------
-    lo, hi : float
-        Range of the values that are not NaN (integers exactly up to 2**53).
-    n_nan : int
-    """
-    a = np.asarray(arr)
-    if a.size == 0:
-        return 0.0, 0.0, 0
-    floating = a.dtype.kind == "f"
-    if not HAVE_NUMBA or a.dtype not in _RANGE_DTYPES:
-        a = a.astype(np.float64) if a.dtype.kind not in "uif" else a
-        n_nan = int(np.isnan(a).sum()) if floating else 0
-        if n_nan == a.size:
-            return 0.0, 0.0, n_nan
-        lo, hi = (np.nanmin(a), np.nanmax(a)) if n_nan else (a.min(), a.max())
-        return float(lo), float(hi), n_nan
-    x2 = np.ascontiguousarray(a).reshape(-1, a.shape[-1]) if a.ndim else a.reshape(1, 1)
-    if floating:
-        lo = np.full(x2.shape[0], np.inf, x2.dtype)
-        hi = np.full(x2.shape[0], -np.inf, x2.dtype)
-    else:
-        info = np.iinfo(x2.dtype)
-        lo = np.full(x2.shape[0], info.max, x2.dtype)
-        hi = np.full(x2.shape[0], info.min, x2.dtype)
-    n_nan = np.zeros(x2.shape[0], np.int64)
-    row_ranges(x2, lo, hi, n_nan)
-    total_nan = int(n_nan.sum())
-    if total_nan == a.size:
-        return 0.0, 0.0, total_nan
-    return float(lo.min()), float(hi.max()), total_nan
 
 
 def check_exposure_times(exposure_times_s, n_frames: int, *, source: str = "bracket") -> np.ndarray:
@@ -122,8 +69,8 @@ def check_raw_frames(frames, full_scale: float, *, source: str = "bracket") -> n
         )
     if not np.isfinite(full_scale) or full_scale <= 0:
         raise BadInputError(source, f"full_scale must be a positive count, got {full_scale}")
-    lo, hi, _ = value_range(frames)  # one pass (a bracket is 18 MB)
-    mx, mn = int(hi), int(lo)
+    mx = int(frames.max())
+    mn = int(frames.min())
     if mx > full_scale:
         raise BadInputError(
             source,

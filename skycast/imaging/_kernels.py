@@ -59,25 +59,3 @@ if HAVE_NUMBA:
                     elif q > max_code:
                         q = max_code
                     out[i, j] = np.uint16(np.rint(q))
-
-    @numba.njit(parallel=True, cache=True, nogil=True)
-    def row_ranges(x2d, lo, hi, n_nan):  # pragma: no cover - compiled
-        """Per row of ``x2d``: the smallest and largest value that is not NaN (into ``lo`` and
-        ``hi``, left at their initial values for a row of NaN only) and the count of NaN."""
-        for i in numba.prange(x2d.shape[0]):
-            a = lo[i]
-            b = hi[i]
-            m = 0
-            for j in range(x2d.shape[1]):
-                v = x2d[i, j]
-                if v != v:
-                    m += 1
-                else:
-                    if v < a:
-                        a = v
-                    if v > b:
-                        b = v
-            lo[i] = a
-            hi[i] = b
-            n_nan[i] = m
-

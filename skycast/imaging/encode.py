@@ -23,7 +23,6 @@ from __future__ import annotations
 import numpy as np
 
 from skycast.errors import BadInputError
-from skycast.imaging._checks import value_range
 from skycast.imaging._kernels import HAVE_NUMBA
 from skycast.registry import Registry
 
@@ -96,7 +95,13 @@ def to_uint16(
         else ENGINES.get(engine)
     x2 = np.ascontiguousarray(x)
     x2 = x2.reshape(x2.shape[0], -1) if x2.ndim >= 2 else x2.reshape(1, -1)
-    vmin, vmax, _ = value_range(x2)  # NaN ignored (0, 0 if all NaN); one pass
+    vmax = vmin = 0.0
+    if x2.size:
+        vmax, vmin = float(x2.max()), float(x2.min())  # fast path: no NaN
+        if np.isnan(vmax) or np.isnan(vmin):
+            vals = x2[~np.isnan(x2)]
+            vmax = float(vals.max()) if vals.size else 0.0
+            vmin = float(vals.min()) if vals.size else 0.0
     if np.isinf(vmax) or np.isinf(vmin):
         raise BadInputError("to_uint16", "radiance holds infinite values")
     vmax = max(vmax, 0.0)

@@ -33,12 +33,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from skycast.errors import BadInputError
-from skycast.imaging._checks import (
-    check_exposure_times,
-    check_raw_frames,
-    check_window,
-    value_range,
-)
+from skycast.imaging._checks import check_exposure_times, check_raw_frames, check_window
 
 __all__ = ["composite_linear", "window_counts", "composite_noise"]
 
@@ -75,8 +70,8 @@ def _prepare_ref(ref, n: int, shape: tuple[int, int], name: str, default: float,
         raise BadInputError(
             name, f"shape {arr.shape} matches neither the frames {shape} nor ({n}, *{shape})"
         )
-    lo, hi, n_nan = value_range(arr)
-    if n_nan or not (np.isfinite(lo) and np.isfinite(hi)):
+    lo, hi = float(np.min(arr)), float(np.max(arr))
+    if not (np.isfinite(lo) and np.isfinite(hi)):
         raise BadInputError(name, "holds non-finite values")
     if positive and lo <= 0:
         raise BadInputError(name, "flat-field gains must be positive")
