@@ -40,10 +40,11 @@ from skycast import __version__
 from skycast.config import SiteConfig, config_hash
 from skycast.errors import SkycastError
 from skycast.storage.cf import cf_attrs, from_json_text, json_text
+from skycast.storage.chunk_files import ChunkFileReleaser, releaser_for
 from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
 from skycast.storage.products import ProductsMixin
 from skycast.storage.quarantine import QuarantineMixin
-from skycast.storage.repository import BRANCH, open_repository
+from skycast.storage.repository import BRANCH, _local_path, _scheme, open_repository
 from skycast.storage.sensor_tables import SensorTablesMixin
 from skycast.storage.summary import SummaryMixin
 
@@ -135,8 +136,6 @@ def _local_commit_lock(url: str) -> Iterator[None]:
     could both move the branch; holding this lock while committing makes the rebase-then-write
     of each commit atomic against the others (object stores have conditional writes).
     """
-    from skycast.storage.repository import _local_path, _scheme
-
     if _scheme(url) != "file":
         yield
         return
@@ -243,6 +242,12 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         new._cache = {}
         new._bind(session)
         return new
+
+    def _chunk_releaser(self) -> ChunkFileReleaser | None:
+        """Releaser of the chunk files this process writes here (local archives only)."""
+        if _scheme(self.url) != "file":
+            return None
+        return releaser_for(_local_path(self.url))
 
     # -- sessions --------------------------------------------------------------------------
 

@@ -329,6 +329,9 @@ class ImageCubeMixin:
         i = self._slot(site, instrument, time)
         prov = {**(provenance or {}), "code_version": __version__,
                 "written": pd.Timestamp.now("UTC").isoformat()}
+        releaser = self._chunk_releaser()
+        if releaser is not None:
+            releaser.start()
         with self._write(f"image {path} slot {i}"):
             a = self._cube_arrays(site, instrument, slot=i)
             # a (1, H, W, bands) selection is the whole chunk: zarr encodes the image as it is
@@ -339,6 +342,8 @@ class ImageCubeMixin:
             a["scale_factor"][i] = float(scale_factor)
             a["provenance"][i] = json_text(prov)
             a["ledger"].mark(i)
+        if releaser is not None:  # the image's chunk file: to disk, out of the page cache
+            releaser.release()
         return i
 
     def drop_unfinished_slots(self, site: str, instrument: str, *, since: int) -> int:
