@@ -19,8 +19,7 @@ Runs with 1 worker process (numba using all cores) and with one single-threaded 
 per core, and prints JSON: images per second, per-stage milliseconds, peak resident memory per
 worker, each worker's CPU time (user, system) and minor page faults per image, and the
 machine's load average (the timings are wall-clock and suffer from any other load on the
-cores). Workers use the ingest workers' malloc settings (:mod:`skycast.tasks.worker_memory`;
-``--malloc default`` for glibc's). The seed's camera computer managed 0.77 HDR images/s (sec. 2.4.1). Measures, fails
+cores). The seed's camera computer managed 0.77 HDR images/s (sec. 2.4.1). Measures, fails
 nothing. ``--quick`` processes fewer images.
 
 """
@@ -115,10 +114,6 @@ def _worker(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier,
 
 
 def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, fork=None):
-    # the ingest workers' malloc settings (skycast.tasks.worker_memory), before any thread starts
-    from skycast.tasks.worker_memory import reuse_freed_memory
-
-    malloc_reuse = reuse_freed_memory() if opts.get("malloc", "reuse") == "reuse" else False
     os.environ["NUMBA_NUM_THREADS"] = str(n_threads)
     import cv2
 
@@ -196,7 +191,6 @@ def _work(wid, n_threads, indices, store, n_images, n_brackets, opts, barrier, f
         "start": t_start,
         "end": t_end,
         "peak_rss_mb": round(peak_mb, 1),
-        "malloc_reuse": malloc_reuse,
         # CPU of the whole worker process (all its threads) per image, and its page faults
         "cpu_user_ms_per_image": round((ru1.ru_utime - ru0.ru_utime) / n * 1e3, 1),
         "cpu_sys_ms_per_image": round((ru1.ru_stime - ru0.ru_stime) / n * 1e3, 1),
@@ -293,9 +287,6 @@ def main(argv=None) -> int:
     ap.add_argument("--writer", default="archive", choices=("archive", "zarr"))
     ap.add_argument("--codec", default="zstd", choices=CODECS, help="with --writer zarr")
     ap.add_argument("--preview", action="store_true", help="also make and store a preview")
-    ap.add_argument("--malloc", default="reuse", choices=("reuse", "default"),
-                    help="workers' malloc settings: skycast.tasks.worker_memory (reuse, as the "
-                         "ingest workers) or glibc's defaults")
     args = ap.parse_args(argv)
     n_images = args.images or (8 if args.quick else 48)
     n_brackets = 2 if args.quick else 4
@@ -308,7 +299,6 @@ def main(argv=None) -> int:
         "writer": args.writer,
         "codec": args.codec if args.writer == "zarr" else _archive_codec(),
         "preview": args.preview,
-        "malloc": args.malloc,
         "target_images_per_s": 8.0,
         "target_rss_mb_per_worker": 1024,
         "seed_camera_computer_images_per_s": 0.77,
@@ -318,8 +308,7 @@ def main(argv=None) -> int:
         configs = [(1, cores)] + ([(cores, 1)] if cores > 1 else [])
         for n_workers, n_threads in configs:
             store = args.store or str(Path(tmp) / f"bench_{n_workers}w.zarr")
-            opts = {"writer": args.writer, "codec": args.codec, "preview": args.preview,
-                    "malloc": args.malloc}
+            opts = {"writer": args.writer, "codec": args.codec, "preview": args.preview}
             r = run(n_workers, n_threads, n_images, n_brackets, store, opts)
             r["load_average_after"] = [round(v, 2) for v in os.getloadavg()]
             if "errors" in r:
