@@ -62,6 +62,7 @@ class ChunkFileReleaser:
         self.chunks = Path(archive_path) / "chunks"
         self._lock = threading.Lock()
         self._fd: int | None = None
+        self._ino = -1
         self._released = 0
         self._enabled = sys.platform.startswith("linux") and hasattr(os, "posix_fadvise")
         self._libc = _libc() if self._enabled else None
@@ -74,7 +75,13 @@ class ChunkFileReleaser:
 
     def _watch(self) -> bool:
         if self._fd is not None:
-            return True
+            try:  # the same folder? (an archive replaced with mode "w" has a new chunks/)
+                same = os.stat(self.chunks).st_ino == self._ino
+            except OSError:
+                same = False
+            if same:
+                return True
+            self.close()
         if not self._enabled:
             return False
         if not self.chunks.is_dir():
@@ -92,6 +99,7 @@ class ChunkFileReleaser:
             self._enabled = False
             return False
         self._fd = fd
+        self._ino = os.stat(self.chunks).st_ino
         return True
 
     def _names(self) -> set[str]:

@@ -103,3 +103,16 @@ def test_no_releaser_for_archives_that_are_not_local(tmp_path):
     assert Archive("memory://chunk-files", "w")._chunk_releaser() is None
     assert Archive(str(tmp_path / "b.zarr"), "w")._chunk_releaser() is releaser_for(
         tmp_path / "b.zarr")
+
+
+def test_a_replaced_archive_is_watched_again(tmp_path):
+    url = tmp_path / "c.zarr"
+    rng = np.random.default_rng(2)
+    for _ in range(2):  # the second Archive(..., "w") deletes the folder the watch was on
+        arc = Archive(str(url), "w")
+        arc.ensure_site(SITE)
+        t = pd.Timestamp("2024-05-01T12:00:00Z")
+        with arc.transaction("one image"):
+            arc.ensure_image_cube("s", INST, [t], height=96, width=64)
+            arc.write_image("s", "cam", t, rng.integers(0, 60000, (96, 64, 3), dtype=np.uint16))
+        assert [_resident_pages(p) for p in _big_chunk_files(url)] == [0]
