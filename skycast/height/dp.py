@@ -23,6 +23,12 @@ outside the band excluded. Inside the band, the score is
 - ``outside_score`` (default -1, the worst NCC) where the pair lies outside that pixel's own
   height band.
 
+The table is summed in the volume's own units: an int16 volume (fixed point,
+:data:`skycast.height.ncc.QUANT_SCALE`) exactly, in int64, so that two paths of equal score tie
+exactly and the traceback's rule decides between them whatever the order of the additions;
+a float volume in float64. One row of ``M`` is kept and updated in place, and the choice of
+every cell is stored as a byte for the traceback.
+
 For every row ``i`` on the path the kernel reports the best-scoring cell of the row's run of
 path cells, the run length (a long run is a horizontal segment: an occlusion in image 1) and the
 length of the path's run in that cell's column (a vertical segment: an occlusion in image 2),
@@ -62,11 +68,48 @@ def _score(vol, cb, i, kk_vol, klo_i, khi_i, k, outside, scale, sentinel):
     return _value(vol, cb, i, kk_vol, scale, sentinel)
 
 
+@njit(cache=True, inline="always")
+def _cell(vrow, q, nv, sentinel, zero):  # pragma: no cover - compiled
+    """Score of a volume cell in accumulator units, 0 where not scored."""
+    if q < 0 or q >= nv:
+        return zero
+    r = vrow[q]
+    return zero if (r != r or r == sentinel) else r
+
+
+@njit(cache=True, inline="always")
+def _chain_const(row, drow, left, d):  # pragma: no cover - compiled
+    """Cells of constant score d along a row of M: ``row[t] = d + max(row[t - 1] (this row),
+    row[t + 1] (the previous row))``, ``drow[t] = 1`` where the previous row's is larger."""
+    for t in range(drow.shape[0]):
+        up = row[t + 1]
+        drow[t] = up > left
+        left = d + max(up, left)
+        row[t] = left
+    return left
+
+
+@njit(cache=True, inline="always")
+def _chain_vol(raw, row, drow, left, sentinel, zero):  # pragma: no cover - compiled
+    """As :func:`_chain_const` with the scores of a volume row (0 where not scored)."""
+    for t in range(drow.shape[0]):
+        r = raw[t]
+        d = zero if (r != r or r == sentinel) else r
+        up = row[t + 1]
+        drow[t] = up > left
+        left = d + max(up, left)
+        row[t] = left
+    return left
+
+
 @njit(cache=True)
-def _match_block(vol, kmin_vol, klo, khi, c0, outside, scale, sentinel, jbest, sub, score,
-                 hrun, vrun):  # pragma: no cover - compiled
+def _match_block(vol, kmin_vol, klo, khi, c0, acc, outside_f, scale, sentinel, jbest, sub,
+                 score, hrun, vrun):  # pragma: no cover - compiled
+    """Algorithm 5 on the block's columns; ``acc`` holds, in the accumulator's type (int64
+    for int16 volumes, float64 otherwise), the score of a cell not scored (0), the value of
+    an unreachable cell and ``outside`` (the fixed-point outside score); ``outside_f`` is the
+    outside score as a float for the reported scores."""
     nb, m, _ = vol.shape
-    neg = -1e30
     nk_max = 2
     for cb in range(nb):
         lo = 1 << 30
@@ -77,8 +120,10 @@ def _match_block(vol, kmin_vol, klo, khi, c0, outside, scale, sentinel, jbest, s
                 hi = max(hi, khi[i, c0 + cb])
         if hi - lo + 1 > nk_max:
             nk_max = hi - lo + 1
-    prev = np.empty(nk_max)
-    cur = np.empty(nk_max)
+    prev = np.empty(nk_max + 1, acc.dtype)  # one row of M, updated in place
+    zero = acc[0]
+    neg = acc[1]
+    outside = acc[2]
     dec = np.zeros((m, nk_max), np.uint8)  # 1: the path comes from above, 0: from the left
     pi = np.empty(2 * m + 2, np.int64)
     pj = np.empty(2 * m + 2, np.int64)
@@ -121,42 +166,44 @@ def _match_block(vol, kmin_vol, klo, khi, c0, outside, scale, sentinel, jbest, s
         # is kept, and the choice of every cell (the comparison the traceback makes)
         nv = vol.shape[2]
         shift = kc_lo - kmin_vol
+        for kk in range(nk + 1):
+            prev[kk] = neg
         for i in range(i_s, i_e + 1):
             kk_a = max(0, j_s - i - kc_lo)  # the row's cells inside [j_s, j_e]
             kk_b = min(nk - 1, j_e - i - kc_lo)
-            band_a = klo[i, c] - kc_lo  # the pixel's own height band
-            band_b = khi[i, c] - kc_lo
-            for kk in range(kk_a, kk_b + 1):
-                if kk < band_a or kk > band_b:
-                    d = outside
+            band_a = max(klo[i, c] - kc_lo, kk_a)  # the pixel's own height band
+            band_b = min(khi[i, c] - kc_lo, kk_b)
+            # M(i, j) = D(i, j) + max(M(i, j - 1), M(i - 1, j)), in place: prev[kk + 1] still
+            # holds M(i - 1, j) of the cell kk when it is reached. Segments of the row: outside
+            # the pixel's band, not scored, scored, not scored, outside.
+            left = neg
+            t0 = kk_a
+            if i == i_s:
+                if kk_a < band_a or kk_a > band_b:
+                    left = outside
                 else:
-                    q = kk + shift
-                    d = 0.0
-                    if 0 <= q < nv:
-                        d = _value(vol, cb, i, q, scale, sentinel)
-                if i == i_s and kk == kk_a:
-                    cur[kk] = d
-                    dec[i, kk] = 0
-                    continue
-                best = neg
-                choice = 0
-                if kk > kk_a:
-                    best = cur[kk - 1]  # M(i, j - 1)
-                if i > i_s and kk + 1 < nk:
-                    up = prev[kk + 1]  # M(i - 1, j)
-                    if up > best:
-                        best = up
-                        choice = 1
-                cur[kk] = d + best if best > neg * 0.5 else neg
-                dec[i, kk] = choice
-            if i < i_e:
-                for kk in range(kk_a, kk_b + 1):
-                    prev[kk] = cur[kk]
-                if kk_b + 1 < nk:
-                    prev[kk_b + 1] = neg
-                if kk_a - 1 >= 0:
-                    prev[kk_a - 1] = neg
-        if cur[j_e - i_e - kc_lo] < neg * 0.5:
+                    q = kk_a + shift
+                    left = _cell(vol[cb, i], q, nv, sentinel, zero)
+                prev[kk_a] = left
+                dec[i, kk_a] = 0
+                t0 = kk_a + 1
+            ba = max(band_a, t0)
+            bb = band_b
+            if ba > bb:  # no cell of the band in the row
+                left = _chain_const(prev[t0:kk_b + 2], dec[i, t0:kk_b + 1], left, outside)
+            else:
+                left = _chain_const(prev[t0:ba + 1], dec[i, t0:ba], left, outside)
+                qa = min(max(ba, -shift), bb + 1)
+                qb = max(min(bb, nv - 1 - shift), qa - 1)
+                left = _chain_const(prev[ba:qa + 1], dec[i, ba:qa], left, zero)
+                left = _chain_vol(vol[cb, i, qa + shift:qb + shift + 1], prev[qa:qb + 2],
+                                  dec[i, qa:qb + 1], left, sentinel, zero)
+                left = _chain_const(prev[qb + 1:bb + 2], dec[i, qb + 1:bb + 1], left, zero)
+                left = _chain_const(prev[bb + 1:kk_b + 2], dec[i, bb + 1:kk_b + 1], left, outside)
+            prev[kk_b + 1] = neg
+            if kk_a >= 1:
+                prev[kk_a - 1] = neg
+        if prev[j_e - i_e - kc_lo] < neg // 2:
             continue
         # backward pass (Algorithm 5 step 2): collect the path cells
         i = i_e
@@ -181,11 +228,11 @@ def _match_block(vol, kmin_vol, klo, khi, c0, outside, scale, sentinel, jbest, s
             i = pi[t]
             u = t
             bj = -1
-            bs = neg
+            bs = -1e30
             while u < q and pi[u] == i:
                 j = pj[u]
                 k = j - i
-                d = _score(vol, cb, i, k - kmin_vol, klo[i, c], khi[i, c], k, outside, scale,
+                d = _score(vol, cb, i, k - kmin_vol, klo[i, c], khi[i, c], k, outside_f, scale,
                            sentinel)
                 if d > bs:
                     bs = d
@@ -213,6 +260,8 @@ def _match_block(vol, kmin_vol, klo, khi, c0, outside, scale, sentinel, jbest, s
                             off = -0.5
                         sub[i, c] = off
             t = u
+
+
 
 
 class ScanlineMatches:
@@ -263,9 +312,13 @@ def match_block(volume: np.ndarray, kmin: int, k_lo: np.ndarray, k_hi: np.ndarra
     vol = np.ascontiguousarray(volume)
     if vol.dtype == np.int16:
         scale, sentinel = 1.0 / QUANT_SCALE, float(QUANT_SENTINEL)
+        # exact integer path sums: 0, "minus infinity", the outside score in fixed point
+        acc = np.array([0, -(1 << 40), int(np.floor(outside_score * QUANT_SCALE + 0.5))],
+                       np.int64)
     else:
         vol = vol.astype(np.float32, copy=False)
         scale, sentinel = 1.0, np.nan
-    _match_block(vol, int(kmin), k_lo.astype(np.int64), k_hi.astype(np.int64), int(c0),
+        acc = np.array([0.0, -1e30, float(outside_score)])
+    _match_block(vol, int(kmin), k_lo.astype(np.int64), k_hi.astype(np.int64), int(c0), acc,
                  float(outside_score), scale, sentinel, out.j, out.subpixel, out.score,
                  out.hrun, out.vrun)

@@ -6,10 +6,18 @@ correlation (Lewis 1995) of the 41 x 41 windows centred there:
 
     D(i, c, k) = (S12 / n - mu1 mu2) / (sigma1 sigma2)
 
-with window means and standard deviations from box filters (:func:`window_stats`, OpenCV
-``boxFilter``) and the window sums of products ``S12`` from running sums (an integral image
-along rows, then along columns) for each shift ``k``: the cost is O(M N K), independent of the
-window size, with no loop over pixels in Python (the running sums are compiled with numba).
+with the window means and standard deviations of each image computed once (box filters,
+:func:`window_stats`, OpenCV ``boxFilter``), so that only the window sums of products ``S12``
+depend on the shift. Those come from running sums in one compiled pass (numba) down the rows
+of a block of columns: for every column of the block and its half-window halo, a vector over
+the shifts holds the sum of ``I1(r, c) I2(r + k, c)`` over the window's rows, updated by the
+row entering and the row leaving the window; a second vector, updated by the column entering
+and the column leaving the window, gives ``S12`` along the row of the block. Image 2 and its
+statistics are stored transposed, so every inner loop runs over contiguous shifts and is
+vectorised. The cost is O(M N K), independent of the window size, with no loop over pixels in
+Python. Sums and products are float64 (the float32 pseudo-images, centred, are exact in
+float64); the scores are stored as float32 or int16 fixed point.
+
 Only shifts inside the physical band of each pixel (``k_lo .. k_hi``, from the cloud height
 search range, :func:`skycast.height.rectify.disparity_band`) are scored; other cells are NaN,
 as are windows touching an invalid pixel or the image border, and windows whose standard
@@ -80,83 +88,176 @@ def window_stats(img: np.ndarray, valid: np.ndarray, *, window: int = DEFAULT_WI
     return mean, inv, ok
 
 
+@njit(cache=True, inline="always")
+def _axpy(dst, src, s):  # pragma: no cover - compiled
+    for t in range(dst.shape[0]):
+        dst[t] += s * src[t]
+
+
+@njit(cache=True, inline="always")
+def _axpby(dst, src1, s1, src2, s2):  # pragma: no cover - compiled
+    for t in range(dst.shape[0]):
+        dst[t] += s1 * src1[t] - s2 * src2[t]
+
+
+@njit(cache=True, inline="always")
+def _add(dst, src):  # pragma: no cover - compiled
+    for t in range(dst.shape[0]):
+        dst[t] += src[t]
+
+
+@njit(cache=True, inline="always")
+def _add_sub(dst, src1, src2):  # pragma: no cover - compiled
+    for t in range(dst.shape[0]):
+        dst[t] += src1[t] - src2[t]
+
+
+@njit(cache=True, inline="always")
+def _sub(dst, src):  # pragma: no cover - compiled
+    for t in range(dst.shape[0]):
+        dst[t] -= src[t]
+
+
+@njit(cache=True, inline="always")
+def _column_step(cs, col, av, bv, ra, rb, kmin, m):  # pragma: no cover - compiled
+    """Window rows of one column: ``cs[kk] += av col[ra + k] - bv col[rb + k]`` (``k = kmin +
+    kk``), each term only where its row of image 2 lies in the image (``rb < ra``; ``rb < 0``:
+    nothing leaves)."""
+    nk = cs.shape[0]
+    ka = max(0, -ra - kmin)  # shifts whose row ra + k of image 2 exists
+    kb = min(nk - 1, m - 1 - ra - kmin)
+    if rb >= 0:
+        qa = max(0, -rb - kmin)
+        qb = min(nk - 1, m - 1 - rb - kmin)
+    else:
+        qa = nk
+        qb = nk - 1
+    ba = ra + kmin
+    bb = rb + kmin
+    oa = max(ka, qa)  # both terms (ka <= qa and kb <= qb)
+    ob = min(kb, qb)
+    if oa <= ob:
+        if ka < oa:
+            _axpy(cs[ka:oa], col[ba + ka:ba + oa], av)
+        _axpby(cs[oa:ob + 1], col[ba + oa:ba + ob + 1], av, col[bb + oa:bb + ob + 1], bv)
+        if ob < qb:
+            _axpy(cs[ob + 1:qb + 1], col[bb + ob + 1:bb + qb + 1], -bv)
+    else:
+        if ka <= kb:
+            _axpy(cs[ka:kb + 1], col[ba + ka:ba + kb + 1], av)
+        if qa <= qb:
+            _axpy(cs[qa:qb + 1], col[bb + qa:bb + qb + 1], -bv)
+
+
+@njit(cache=True, inline="always")
+def _scores_int16(o, s12, a1, b1, a2, b2, need2, unscored):  # pragma: no cover - compiled
+    for t in range(o.shape[0]):
+        v = min(max(s12[t] * a1 * a2[t] - b1 * b2[t], -1.0), 1.0) * 32767.0
+        q = np.int16(np.int32(v + 32768.5) - 32768)  # round half up
+        o[t] = q if need2[t] else unscored
+
+
+@njit(cache=True, inline="always")
+def _scores_float(o, s12, a1, b1, a2, b2, need2, unscored):  # pragma: no cover - compiled
+    for t in range(o.shape[0]):
+        v = s12[t] * a1 * a2[t] - b1 * b2[t]
+        o[t] = v if need2[t] else unscored
+
+
 @njit(cache=True)
-def _ncc_block(i1, i2, a1, b1, a2, b2, need1, need2, klo, khi, kmin, kmax, c0, c1, half,
-               unscored, quant, out):  # pragma: no cover - compiled
+def _ncc_block(i1, i2t, a1, b1, a2t, b2t, need1, need2t, klo, khi, kmin, kmax, c0, c1, half,
+               fill, quant, out):  # pragma: no cover - compiled
     """out[cb, i, kk] = S12 a1[i, c] a2[j, c] - b1[i, c] b2[j, c] with a = 1 / (n sigma) and
-    b = mu / sigma (so that the value is the NCC), for needed cells inside the band."""
+    b = mu / sigma (so that the value is the NCC), for needed cells inside the band; image 2
+    and its factors transposed ((N, M): ``i2t[c, j]``). ``out`` is float32, or int16 fixed
+    point with ``quant``; ``fill`` (of out's type) marks the cells not scored."""
     m, n = i1.shape
     nk = kmax - kmin + 1
     nb = c1 - c0
-    nh = nb + 2 * half
-    win = 2 * half + 1
-    colsum = np.zeros((nk, nh))
-    hs = np.empty(nb)
-    tmp = np.empty((nk, nb), np.float32)
     ca = max(c0 - half, 0)  # halo columns inside the image
     cz = min(c1 + half, n)
-    off = half - c0
-    for i in range(m):
-        any1 = False
+    cs = np.zeros((cz - ca, nk))  # window sums over rows, per column and shift
+    hs = np.empty(nk)  # window sums over rows and columns (S12) along the row
+    for i in range(min(half, m)):  # rows whose window leaves the image
         for cb in range(nb):
-            if need1[i, c0 + cb]:
-                any1 = True
-                break
-        for kk in range(nk):
-            k = kmin + kk
-            r0 = max(0, -k)
-            r1 = min(m, m - k)
-            if i < r0 + half or i >= r1 - half:
+            out[cb, i, :] = fill
+            out[cb, m - 1 - i, :] = fill
+    # window rows i - half .. i + half: row ra = i + half enters, rb = i - half - 1 leaves
+    for i in range(-half, m - half):
+        ra = i + half
+        rb = i - half - 1
+        scored = i >= half
+        if scored:
+            scored = False
+            for c in range(c0, c1):
+                if need1[i, c]:
+                    scored = True
+                    break
+            if not scored:
                 for cb in range(nb):
-                    tmp[kk, cb] = unscored
+                    out[cb, i, :] = fill
+        if not scored:
+            for c in range(ca, cz):
+                bv = i1[rb, c] if rb >= 0 else 0.0
+                _column_step(cs[c - ca], i2t[c], i1[ra, c], bv, ra, rb, kmin, m)
+            continue
+        # shifts whose row j = i + k of image 2 has its window inside the image
+        ja = max(0, half - i - kmin)
+        jb = min(nk - 1, m - half - 1 - i - kmin)
+        cw = min(c0 + half + 1, cz)  # the columns of the first window
+        for c in range(ca, cw):
+            bv = i1[rb, c] if rb >= 0 else 0.0
+            _column_step(cs[c - ca], i2t[c], i1[ra, c], bv, ra, rb, kmin, m)
+        h = hs[ja:jb + 1]
+        h[:] = 0.0
+        for c in range(max(c0 - half, ca), cw):
+            _add(h, cs[c - ca, ja:jb + 1])
+        base = i + kmin  # row of image 2 of the shift kmin
+        for cb in range(nb):
+            c = c0 + cb
+            if cb > 0:  # column c + half enters the window, c - half - 1 leaves
+                cadd = c + half
+                crem = c - half - 1
+                if cadd < cz:
+                    bv = i1[rb, cadd] if rb >= 0 else 0.0
+                    _column_step(cs[cadd - ca], i2t[cadd], i1[ra, cadd], bv, ra, rb, kmin, m)
+                    if crem >= ca:
+                        _add_sub(h, cs[cadd - ca, ja:jb + 1], cs[crem - ca, ja:jb + 1])
+                    else:
+                        _add(h, cs[cadd - ca, ja:jb + 1])
+                elif crem >= ca:
+                    _sub(h, cs[crem - ca, ja:jb + 1])
+            o = out[cb, i]
+            lo = max(ja, klo[i, c] - kmin)
+            hi = min(jb, khi[i, c] - kmin)
+            if not need1[i, c] or hi < lo:
+                o[:] = fill
                 continue
-            cs = colsum[kk]
-            if i == r0 + half:  # first full window of this shift: rows r0 .. r0 + win - 1
-                cs[:] = 0.0
-                for r in range(r0, r0 + win):
-                    for c in range(ca, cz):
-                        cs[c + off] += i1[r, c] * i2[r + k, c]
-            else:  # running sums: add row i + half, drop row i - half - 1
-                ra = i + half
-                rb = i - half - 1
-                for c in range(ca, cz):
-                    cs[c + off] += i1[ra, c] * i2[ra + k, c] - i1[rb, c] * i2[rb + k, c]
-            if not any1:
-                for cb in range(nb):
-                    tmp[kk, cb] = unscored
-                continue
-            j = i + k
-            s = 0.0
-            for ch in range(win):
-                s += cs[ch]
-            hs[0] = s
-            for cb in range(1, nb):
-                s += cs[cb + 2 * half] - cs[cb - 1]
-                hs[cb] = s
-            for cb in range(nb):
-                c = c0 + cb
-                if need1[i, c] and need2[j, c] and klo[i, c] <= k <= khi[i, c]:
-                    tmp[kk, cb] = hs[cb] * a1[i, c] * a2[j, c] - b1[i, c] * b2[j, c]
-                else:
-                    tmp[kk, cb] = unscored
-        if quant:  # int16 fixed point (finite values: see ncc_block)
-            for cb in range(nb):
-                for kk in range(nk):
-                    v = min(max(tmp[kk, cb], -1.0), 1.0) * 32767.0
-                    out[cb, i, kk] = int(v + 32768.5) - 32768
-        else:
-            for cb in range(nb):
-                for kk in range(nk):
-                    out[cb, i, kk] = tmp[kk, cb]
+            o[:lo] = fill
+            o[hi + 1:] = fill
+            if quant:
+                _scores_int16(o[lo:hi + 1], hs[lo:hi + 1], a1[i, c], b1[i, c],
+                              a2t[c, base + lo:base + hi + 1], b2t[c, base + lo:base + hi + 1],
+                              need2t[c, base + lo:base + hi + 1], fill)
+            else:
+                _scores_float(o[lo:hi + 1], hs[lo:hi + 1], a1[i, c], b1[i, c],
+                              a2t[c, base + lo:base + hi + 1], b2t[c, base + lo:base + hi + 1],
+                              need2t[c, base + lo:base + hi + 1], fill)
 
 
 class NccInputs:
-    """Both matching images prepared once for :func:`ncc_block` (see :func:`prepare_ncc`)."""
+    """Both matching images prepared once for :func:`ncc_block` (see :func:`prepare_ncc`).
 
-    def __init__(self, a, b, a1, b1, a2, b2, need1, need2, window):
-        self.a, self.b = a, b
-        self.a1, self.b1, self.a2, self.b2 = a1, b1, a2, b2
-        self.need1, self.need2 = need1, need2
+    ``a`` (M, N) and ``bt`` (N, M, transposed) are the centred images [float64];
+    ``a1, b1`` (M, N) and ``a2t, b2t`` (N, M) the per-pixel factors ``1 / (n sigma)``,
+    ``(mu - ref) / sigma`` and ``1 / sigma``, ``(mu - ref) / sigma``; ``need1`` (M, N) and
+    ``need2t`` (N, M) the pixels scored.
+    """
+
+    def __init__(self, a, bt, a1, b1, a2t, b2t, need1, need2t, window):
+        self.a, self.bt = a, bt
+        self.a1, self.b1, self.a2t, self.b2t = a1, b1, a2t, b2t
+        self.need1, self.need2t = need1, need2t
         self.window = window
 
     @property
@@ -178,13 +279,14 @@ def prepare_ncc(img1: np.ndarray, img2: np.ndarray, valid1: np.ndarray, valid2: 
     # centring on a common mean keeps the running sums well conditioned
     ref = 0.5 * (float(np.mean(mu1[ok1])) if ok1.any() else 0.0) + \
         0.5 * (float(np.mean(mu2[ok2])) if ok2.any() else 0.0)
-    a = np.ascontiguousarray(np.where(valid1 & np.isfinite(img1), img1 - ref, 0.0), np.float32)
-    b = np.ascontiguousarray(np.where(valid2 & np.isfinite(img2), img2 - ref, 0.0), np.float32)
+    a = np.ascontiguousarray(np.where(valid1 & np.isfinite(img1), img1 - ref, 0.0), np.float64)
+    b = np.where(valid2 & np.isfinite(img2), img2 - ref, 0.0).astype(np.float64, copy=False)
     n = float(window * window)
     n1 = ok1 if need1 is None else ok1 & need1
     n2 = ok2 if need2 is None else ok2 & need2
-    return NccInputs(a, b, is1 / n, (mu1 - ref) * is1, is2, (mu2 - ref) * is2,
-                     np.ascontiguousarray(n1), np.ascontiguousarray(n2), window)
+    tr = np.ascontiguousarray  # image 2 and its factors transposed: (N, M)
+    return NccInputs(a, tr(b.T), is1 / n, (mu1 - ref) * is1, tr(is2.T),
+                     tr(((mu2 - ref) * is2).T), np.ascontiguousarray(n1), tr(n2.T), window)
 
 
 def ncc_block(prep: NccInputs, k_lo: np.ndarray, k_hi: np.ndarray, c0: int, c1: int, *,
@@ -201,7 +303,7 @@ def ncc_block(prep: NccInputs, k_lo: np.ndarray, k_hi: np.ndarray, c0: int, c1: 
         Column block.
     k_range : (kmin, kmax), optional
         Shifts to score (default: the band's extent within the block).
-    buffer : ndarray float32, optional
+    buffer : ndarray float32 or int16 (the volume's type), optional
         Memory to hold the volume (reused across blocks; at least as many elements).
     unscored : float
         Value of cells not scored: outside the band, an invalid window, a pixel not needed.
@@ -230,13 +332,17 @@ def ncc_block(prep: NccInputs, k_lo: np.ndarray, k_hi: np.ndarray, c0: int, c1: 
     shape = (c1 - c0, m, kmax - kmin + 1)
     size = shape[0] * shape[1] * shape[2]
     dtype = np.int16 if quantize else np.float32
+    if quantize:  # the fixed point of the score 'unscored'
+        fill = np.int16(np.floor(min(max(unscored, -1.0), 1.0) * QUANT_SCALE + 0.5))
+    else:
+        fill = np.float32(unscored)
     if buffer is not None and buffer.size >= size and buffer.dtype == dtype:
         out = buffer.ravel()[:size].reshape(shape)
     else:
         out = np.empty(shape, dtype=dtype)
-    _ncc_block(prep.a, prep.b, prep.a1, prep.b1, prep.a2, prep.b2, prep.need1, prep.need2,
+    _ncc_block(prep.a, prep.bt, prep.a1, prep.b1, prep.a2t, prep.b2t, prep.need1, prep.need2t,
                k_lo.astype(np.int64), k_hi.astype(np.int64), kmin, kmax, int(c0), int(c1),
-               half, float(unscored), bool(quantize), out)
+               half, fill, bool(quantize), out)
     return out, kmin
 
 
