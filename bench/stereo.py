@@ -3,7 +3,8 @@
 1. Speed: one 1000 x 1000 rectified pseudo-image pair of the twin (two cameras 1 km apart,
    search range 250 m - 10 km, the default) matched by the seed's dynamic programming (41 x 41
    NCC volume + Algorithm 5 + filters + triangulation) on one core, and OpenCV StereoSGBM on the
-   same rectified pair; their ratio. The rectification / pseudo-image sampling is timed apart.
+   same rectified pair; their ratio. The rectification / pseudo-image sampling is timed apart,
+   and so is the first call, which loads the compiled kernels (on a 200 x 200 pair).
 2. Accuracy: DP, SGBM and GPM on twin pairs over baselines 0.1-2 km, heights 0.5-8 km and four
    textures (``skycast.height.twin_pairs``), plus one two-layer case: median and 80th-percentile
    absolute relative height error, points, seconds; ``b_over_h`` for the error against the
@@ -19,7 +20,8 @@ from __future__ import annotations
 
 import os
 
-for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+for _v in _THREAD_VARS:
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
@@ -66,8 +68,12 @@ def speed(size: int) -> dict:
     views = (PseudoView(0.0, a.azimuth_deg, fov, fov, size, size, a.offset),
              PseudoView(0.0, b.azimuth_deg, fov, fov, size, size, b.offset))
     kw = dict(cloud1=f1.cloud_class, cloud2=f2.cloud_class, views=views)
-    # warm the compiled kernels on a small crop of the work (numba cache)
-    prepare_rectified(f1.radiance, f2.radiance, f1.camera, f2.camera, **kw)
+    # load (or compile) the numba kernels on a small pair first: timed apart as a one-off
+    t0 = time.perf_counter()
+    small = tuple(PseudoView(0.0, v.azimuth_deg, fov, fov, 200, 200, v.offset) for v in (a, b))
+    match_rectified(prepare_rectified(f1.radiance, f2.radiance, f1.camera, f2.camera,
+                                      **(kw | {"views": small})))
+    t_warm = time.perf_counter() - t0
     t0 = time.perf_counter()
     rect = prepare_rectified(f1.radiance, f2.radiance, f1.camera, f2.camera, **kw)
     t_rect = time.perf_counter() - t0
@@ -92,7 +98,7 @@ def speed(size: int) -> dict:
         "band_shifts_px": int(rect.k_hi[band].max() - rect.k_lo[band].min() + 1),
         "median_band_px": float(np.median((rect.k_hi - rect.k_lo)[band] + 1)),
         "cloud_pixels": int(rect.cloud1.sum()),
-        "rectify_and_sample_s": t_rect,
+        "rectify_and_sample_s": t_rect, "kernel_load_and_200px_pair_s": t_warm,
         "dp_match_s": t_match, "dp_filter_triangulate_s": t_tri, "dp_total_s": t_dp,
         "sgbm_s": t_sgbm, "dp_over_sgbm": t_dp / t_sgbm if t_sgbm > 0 else None,
         "cpu_seconds": {"dp_match": p_match, "dp_filter_triangulate": p_tri,
@@ -102,6 +108,8 @@ def speed(size: int) -> dict:
         "dp_median_height_m": float(np.median(pts[:, 2])) if len(pts) else None,
         "sgbm_median_height_m": float(np.median(pts_s[:, 2])) if len(pts_s) else None,
         "true_height_m": 1500.0,
+        "threads": {"cv2": cv2.getNumThreads(),
+                    **{v: os.environ.get(v) for v in _THREAD_VARS}},
     }
 
 
