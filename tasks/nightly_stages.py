@@ -322,6 +322,18 @@ def _stage_detect(ctx: _Ctx) -> dict:
     return out
 
 
+def _camera_source(arc: Archive, site: str, inst: str) -> str | None:
+    """The camera model a stage maps images with: the stored calibration; on a twin archive
+    without one (a day too short or too cloudy to fit), the twin's true camera; else None."""
+    from skycast.storage.calibrations import list_calibrations
+
+    if list_calibrations(arc, site, inst):
+        return "calibration"
+    if arc._has(f"{site}/products/truth_camera/{inst}"):
+        return "truth"
+    return None
+
+
 def _stage_motion(ctx: _Ctx) -> dict:
     from skycast.motion.interface import DEFAULT_METHOD
     from skycast.tasks.motion import estimate_block, finish_motion, layer_height_for, plan_motion
@@ -331,15 +343,8 @@ def _stage_motion(ctx: _Ctx) -> dict:
     out: dict[str, Any] = {}
     arc = Archive(ctx.archive, "r")
     for inst in ctx.instruments():
-        from skycast.storage.calibrations import list_calibrations
-
-        # the stored calibration; on a twin archive without one, the twin's true camera
-        # (the motion stage's own choice in the demo)
-        if list_calibrations(arc, ctx.site.id, inst):
-            camera = "calibration"
-        elif arc._has(f"{ctx.site.id}/products/truth_camera/{inst}"):
-            camera = "truth"
-        else:
+        camera = _camera_source(arc, ctx.site.id, inst)
+        if camera is None:
             out[inst] = {"status": "skipped", "reason": "no calibration (motion maps the "
                          "image onto the cloud plane with the camera model)"}
             ctx.log.warning("site %s day %s %s: motion skipped: no calibration", ctx.site.id,
@@ -450,12 +455,20 @@ def _stage_forecast(ctx: _Ctx) -> dict:
             ctx.log.warning("site %s day %s %s: forecast skipped: no detection product",
                             ctx.site.id, ctx.day, inst)
             continue
+        camera = _camera_source(arc, ctx.site.id, inst)
+        if camera is None:
+            out[inst] = {"status": "skipped", "reason": "no calibration (the forecast maps the "
+                         "cloud classes onto the cloud plane with the camera model)"}
+            ctx.log.warning("site %s day %s %s: forecast skipped: no calibration", ctx.site.id,
+                            ctx.day, inst)
+            continue
         try:
             out[inst] = run_forecast(ctx.archive, ctx.site.id, inst,
                                      resolve_path(opt.domain, ctx.configs_dir)
                                      if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
                                      start=ctx.start_iso, end=ctx.last_iso,
                                      issue_every_s=opt.issue_every_s, engine="local",
+                                     camera=camera,
                                      **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             ctx.log.warning("site %s day %s %s: forecast skipped: %s", ctx.site.id, ctx.day,
