@@ -84,6 +84,8 @@ class DetectOptions(_Strict):
     method: str = "auto"
     csl_refresh: bool = Field(True, description="add the day's clear images to the clear-sky "
                                                 "library before detecting (seed 4.2.2)")
+    block_size: int = Field(60, ge=1, description="images per commit (a rerun after a crash "
+                            "redoes at most one block)")
 
 
 class MotionOptions(_Strict):

@@ -377,12 +377,13 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
 def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                  method: str, options: dict | None = None) -> dict:
     """Detect clouds in the archived images at ``slots`` and write each image's region of the
-    cloud class product (chunk-aligned: a rerun rewrites exactly these chunks).
+    cloud class product (chunk-aligned: a rerun rewrites exactly these chunks), all in one
+    commit.
 
     Returns ``{"written", "seconds", "method"}``.
     """
     from skycast.camera.solar import sun_position
-    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect, needs_geometry
+    from skycast.detect.interface import needs_geometry
 
     t0 = _time.perf_counter()
     arc = Archive(archive, "a")
@@ -413,43 +414,56 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
         zs = azs = np.full(len(times), np.nan)
     inst = arc.instrument_config(site, instrument)
     written = 0
-    for k, slot in enumerate(slots):
-        codes = np.asarray(g["image"][slot])
-        enc = _encoding(arc, site, instrument, slot)
-        img = codes.astype(np.float32)
-        if enc == "linear":
-            img *= np.float32(g["scale_factor"][slot])
-            img[codes == 65535] = np.nan
-        geometry = None
-        sky = sky_base
-        if zen is not None and np.isfinite(zs[k]):
-            geometry = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id)
-            if inst is not None and inst.kind == "tsi":
-                from skycast.detect.sky_region import shadowband_mask
-
-                band = shadowband_mask(zen, az, float(azs[k]))
-                sky = ~band if sky is None else sky & ~band
-        if sky is None:  # no calibration: find the sky from the image itself
-            from skycast.detect.sky_region import find_sky_region
-
-            sky = find_sky_region(img, encoding=enc).sky
-        kw = {**method_options(method), **(options or {})}
-        if method == "csl":
-            kw["library"] = lib
-        cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
-        cf = cloud_fraction(cls)
-        part = xr.Dataset({
-            "cloud_class": (("time", "y", "x"), cls[None]),
-            "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
-            "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
-            "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
-            "csl_version": ("time", np.array([lib.version if lib is not None else -1],
-                                             np.int32)),
-        })
-        arc.write_product(site, name, part, region={"time": slice(slot, slot + 1)})
-        written += 1
+    # one commit for the block: its images' rows and ledger marks appear together or not at all
+    with arc.transaction(f"detect {site}/{instrument} slots {slots[:1]}..{slots[-1:]}"):
+        for k, slot in enumerate(slots):
+            written += _detect_one(arc, g, site, instrument, name, slot, method, options, lib,
+                                   enc=_encoding(arc, site, instrument, slot), zen=zen, az=az,
+                                   zs=float(zs[k]), azs=float(azs[k]), cal_id=cal_id,
+                                   sky_base=sky_base, inst=inst)
     return {"written": written, "seconds": round(_time.perf_counter() - t0, 2),
             "method": method, "calibration_id": cal_id}
+
+
+def _detect_one(arc: Archive, g, site: str, instrument: str, name: str, slot: int,
+                method: str, options: dict | None, lib, *, enc: str, zen, az, zs: float,
+                azs: float, cal_id, sky_base, inst) -> int:
+    """Detect one archived image and write its row of the class product (in the caller's
+    transaction)."""
+    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
+
+    codes = np.asarray(g["image"][slot])
+    img = codes.astype(np.float32)
+    if enc == "linear":
+        img *= np.float32(g["scale_factor"][slot])
+        img[codes == 65535] = np.nan
+    geometry = None
+    sky = sky_base
+    if zen is not None and np.isfinite(zs):
+        geometry = SolarGeometry(zen, az, zs, azs, cal_id)
+        if inst is not None and inst.kind == "tsi":
+            from skycast.detect.sky_region import shadowband_mask
+
+            band = shadowband_mask(zen, az, azs)
+            sky = ~band if sky is None else sky & ~band
+    if sky is None:  # no calibration: find the sky from the image itself
+        from skycast.detect.sky_region import find_sky_region
+
+        sky = find_sky_region(img, encoding=enc).sky
+    kw = {**method_options(method), **(options or {})}
+    if method == "csl":
+        kw["library"] = lib
+    cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
+    cf = cloud_fraction(cls)
+    part = xr.Dataset({
+        "cloud_class": (("time", "y", "x"), cls[None]),
+        "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
+        "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
+        "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
+        "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
+    })
+    arc.write_product(site, name, part, region={"time": slice(slot, slot + 1)})
+    return 1
 
 
 def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> dict:

@@ -312,7 +312,7 @@ def _stage_detect(ctx: _Ctx) -> dict:
                                 ctx.site.id, ctx.day, inst, exc)
                 r["csl"] = {"status": "not refreshed", "reason": str(exc)}
         plan = plan_detect(ctx.archive, ctx.site.id, inst, ctx.start_iso, end_day,
-                           method=opt.method)
+                           method=opt.method, block_size=opt.block_size)
         n = sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=plan["method"])
                 ["written"] for b in plan["blocks"])
         fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"])

@@ -16,7 +16,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -113,6 +113,20 @@ class CameraView:
     azimuth_deg: np.ndarray
     valid: np.ndarray
     deg_per_px: float
+    _path_cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def path_to_height(self, height_m: float, haze: float) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`skycast.twin.sky.path_to_height` of every valid pixel's ray to ``height_m``
+        [m above the camera], computed once per (height, haze): it does not change in time."""
+        key = (float(height_m), float(haze))
+        hit = self._path_cache.get(key)
+        if hit is None:
+            if len(self._path_cache) >= 8:
+                self._path_cache.clear()
+            zen = self.zenith_deg[self.valid]
+            hit = path_to_height(np.full(zen.size, height_m, np.float32), zen, haze=haze)
+            self._path_cache[key] = hit
+        return hit
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -225,7 +239,7 @@ def trace_radiance(view: CameraView, state: SkyState, *, haze: float = 0.2) -> T
         lc = cloud_radiance(t, chi, ghi_in, dni_in, dhi_w_m2=dhi_in)
         att = np.exp(-t / mu)[:, None]
         h_rel = layers[i].layer.base_height_m - view.camera.position_enu_m[2]
-        t_path, f_path = path_to_height(np.full(n, h_rel, np.float32), zen, haze=haze)
+        t_path, f_path = view.path_to_height(h_rel, haze)
         front = f_path * sky_rgb
         rgb = front + (rgb - front) * att + (1.0 - att) * t_path * lc
     return Trace(rgb.astype(np.float32), tau_total, lowest, chi, disc, clear_rgb)
