@@ -69,10 +69,47 @@ def _config(tmp: Path, scenes: dict[str, Path], stages: list[str]) -> Path:
         pair["site"] = sid
         pp.write_text(yaml.safe_dump(pair))
         sites.append({"id": sid, "sources": [{"kind": "twin", "scene": str(scene)}],
-                      "options": {"height": {"pairs": [str(pp)]}}})
+                      "options": {"height": {"pairs": [str(pp)]},
+                                  "forecast": {"domain": str(_domain(tmp, sid))}}})
     p = tmp / "nightly.yaml"
     p.write_text(yaml.safe_dump({"sites": sites, "stages": stages}))
     return p
+
+
+def _domain(tmp: Path, site: str) -> Path:
+    """The demo site's forecast domain (configs/domains/twin-ucsd-demo.yaml) for ``site``."""
+    from skycast.storage.configs import default_configs_dir
+
+    d = yaml.safe_load((default_configs_dir() / "domains" / "twin-ucsd-demo.yaml").read_text())
+    d["site"], d["id"] = site, f"{site}-domain"
+    p = tmp / f"domain-{site}.yaml"
+    p.write_text(yaml.safe_dump(d))
+    return p
+
+
+def _seed_calibrations(url: str, site: str, day: str) -> list[str]:
+    """Store each HDR camera's true model as its calibration (valid from the day's start), for
+    windows too short for a sun-track fit (seed chapter 3 wants most of a day's arc)."""
+    import json as _json
+
+    import pandas as pd
+
+    from skycast.camera.model import CameraModel
+    from skycast.storage.archive import Archive
+    from skycast.storage.calibrations import store_calibration
+
+    arc = Archive(url, "a")
+    out = []
+    for inst in arc.instruments(site):
+        cfg = arc.instrument_config(site, inst)
+        if cfg is None or cfg.kind == "tsi":
+            continue
+        ds = arc.product(site, f"truth_camera/{inst}")
+        model = CameraModel.from_dict(_json.loads(ds.attrs["camera_model"]))
+        store_calibration(arc, site, inst, model, valid_from=pd.Timestamp(day, tz="UTC"),
+                          metrics={"rmse_px": 0.3}, source="twin truth (benchmark seed)")
+        out.append(inst)
+    return out
 
 
 def _decode_write(url: str, site: str) -> dict:
@@ -108,6 +145,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--day", default="2014-05-13")
     ap.add_argument("--scaling", action="store_true", help="also 1 -> 2 Dask workers")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seed-calibration", action="store_true",
+                    help="store the twin's true cameras as calibrations first (windows too "
+                    "short for the calibration stage to fit one)")
+    ap.add_argument("--render-workers", type=int, default=1,
+                    help="Dask workers rendering the input day (not counted)")
     a = ap.parse_args(argv)
     if a.quick:
         a.hours, a.cadence_s, a.size = 10 / 60, 60.0, 96
@@ -123,13 +165,21 @@ def main(argv: list[str] | None = None) -> None:
         scene = _scene(tmp, a.hours, a.cadence_s, a.size)
         src = str(tmp / "src.zarr")
         t0 = time.perf_counter()
-        r = run_twin_generate_local(str(scene), src, a.day, 1)
+        if a.render_workers > 1:
+            from skycast.flows.twin import run_twin_generate
+
+            r = run_twin_generate(str(scene), src, a.day, 1, workers=a.render_workers)
+        else:
+            r = run_twin_generate_local(str(scene), src, a.day, 1)
         res["render_s_not_counted"] = round(time.perf_counter() - t0, 1)
         res["images_per_camera"] = r["times"]
         res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
         work = str(tmp / "work.zarr")
         shutil.copytree(src, work)
-        stages = ["ingest", "calibrate", "detect", "motion", "height", "report"]
+        if a.seed_calibration:
+            res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd", a.day)
+        stages = ["ingest", "calibrate", "detect", "motion", "height", "forecast", "verify",
+                  "report"]
         cfg = _config(tmp, {"twin-ucsd": scene}, stages)
         t0 = time.perf_counter()
         out = run_nightly_local(work, str(cfg), a.day, a.day)

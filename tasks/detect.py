@@ -75,7 +75,9 @@ def _view(model_json: str, h: int, w: int):
     m = CameraModel.from_dict(json.loads(model_json))
     zen, az = m.view_directions(h, w)
     zen = np.where(np.isfinite(zen) & (zen < 90), zen, np.nan).astype(np.float32)
-    return zen, np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
+    az = np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
+    zen.flags.writeable = az.flags.writeable = False  # cached: shared by every caller
+    return zen, az
 
 
 def _site_latlon(arc: Archive, site: str):
@@ -416,20 +418,31 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     written = 0
     # one commit for the block: its images' rows and ledger marks appear together or not at all
     with arc.transaction(f"detect {site}/{instrument} slots {slots[:1]}..{slots[-1:]}"):
+        run: list[tuple[int, xr.Dataset]] = []  # consecutive slots, written as one region
         for k, slot in enumerate(slots):
-            written += _detect_one(arc, g, site, instrument, name, slot, method, options, lib,
-                                   enc=_encoding(arc, site, instrument, slot), zen=zen, az=az,
-                                   zs=float(zs[k]), azs=float(azs[k]), cal_id=cal_id,
-                                   sky_base=sky_base, inst=inst)
+            if run and slot != run[-1][0] + 1:
+                written += _write_run(arc, site, name, run)
+                run = []
+            run.append((slot, _detect_one(g, slot, method, options, lib,
+                                          enc=_encoding(arc, site, instrument, slot), zen=zen,
+                                          az=az, zs=float(zs[k]), azs=float(azs[k]),
+                                          cal_id=cal_id, sky_base=sky_base, inst=inst)))
+        if run:
+            written += _write_run(arc, site, name, run)
     return {"written": written, "seconds": round(_time.perf_counter() - t0, 2),
             "method": method, "calibration_id": cal_id}
 
 
-def _detect_one(arc: Archive, g, site: str, instrument: str, name: str, slot: int,
-                method: str, options: dict | None, lib, *, enc: str, zen, az, zs: float,
-                azs: float, cal_id, sky_base, inst) -> int:
-    """Detect one archived image and write its row of the class product (in the caller's
-    transaction)."""
+def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Dataset]]) -> int:
+    """Write the rows of consecutive slots as one region (the caller's transaction)."""
+    part = xr.concat([p for _, p in run], dim="time") if len(run) > 1 else run[0][1]
+    arc.write_product(site, name, part, region={"time": slice(run[0][0], run[-1][0] + 1)})
+    return len(run)
+
+
+def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
+                zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
+    """Detect one archived image: its row of the class product."""
     from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
 
     codes = np.asarray(g["image"][slot])
@@ -462,8 +475,7 @@ def _detect_one(arc: Archive, g, site: str, instrument: str, name: str, slot: in
         "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
         "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
     })
-    arc.write_product(site, name, part, region={"time": slice(slot, slot + 1)})
-    return 1
+    return part
 
 
 def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> dict:

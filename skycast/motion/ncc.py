@@ -21,6 +21,7 @@ solar energy testbed. Solar Energy 85, 2881-2893. doi:10.1016/j.solener.2011.08.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,9 +75,9 @@ class TileVectors:
 def _subcell(c_m: float, c_0: float, c_p: float) -> float:
     """Offset of a parabola's vertex through (-1, c_m), (0, c_0), (1, c_p), in [-0.5, 0.5]."""
     den = c_m - 2.0 * c_0 + c_p
-    if not np.isfinite(den) or den >= 0:
+    if not math.isfinite(den) or den >= 0:
         return 0.0
-    return float(np.clip(0.5 * (c_m - c_p) / den, -0.5, 0.5))
+    return min(max(float(0.5 * (c_m - c_p) / den), -0.5), 0.5)
 
 
 def _fill(a: np.ndarray) -> tuple[np.ndarray, float]:
@@ -90,6 +91,24 @@ def _fill(a: np.ndarray) -> tuple[np.ndarray, float]:
     out = a.copy()
     out[~ok] = a[ok].mean()
     return out, frac
+
+
+def _integrals(a: np.ndarray):
+    """Summed-area tables (float64, a zero first row and column) of the finite-cell count, the
+    finite values and their squares."""
+    ok = np.isfinite(a)
+    v = np.where(ok, a, 0.0).astype(np.float64)
+    out = []
+    for x in (ok.astype(np.float64), v, v * v):
+        s = np.zeros((a.shape[0] + 1, a.shape[1] + 1))
+        np.cumsum(np.cumsum(x, axis=0), axis=1, out=s[1:, 1:])
+        out.append(s)
+    return out
+
+
+def _box(s: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
+    """Sum over rows r0..r1-1, columns c0..c1-1 from a summed-area table."""
+    return float(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0])
 
 
 def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: float,
@@ -144,15 +163,34 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
     ny, nx = a.shape
     out = {k: [] for k in ("row", "col", "dr", "dc", "corr", "flag")}
     n_tiles = 0
+    # box sums (summed-area tables) screen the tiles cheaply: exact finite-cell counts, and the
+    # filled tile's standard deviation to within rounding; only tiles near the texture bound
+    # are decided by the direct computation below, so the result is that of testing each tile
+    ia, sa, qa = _integrals(a)
+    ib, _, _ = _integrals(b)
     for r0 in range(0, ny - t + 1, step):
         for c0 in range(0, nx - t + 1, step):
             n_tiles += 1
-            tile, frac = _fill(a[r0:r0 + t, c0:c0 + t])
-            if frac < min_valid_fraction or float(tile.std()) < std_min:
+            nf = _box(ia, r0, c0, r0 + t, c0 + t)
+            if nf / (t * t) < min_valid_fraction:
+                continue
+            s1, s2 = _box(sa, r0, c0, r0 + t, c0 + t), _box(qa, r0, c0, r0 + t, c0 + t)
+            sd = np.sqrt(max(s2 - s1 * s1 / nf, 0.0) / (t * t))
+            if sd < 0.999 * std_min - 1e-6:
                 continue
             wr0, wc0 = max(0, r0 - r), max(0, c0 - r)
             wr1, wc1 = min(ny, r0 + t + r), min(nx, c0 + t + r)
-            win, wfrac = _fill(b[wr0:wr1, wc0:wc1])
+            if _box(ib, wr0, wc0, wr1, wc1) / ((wr1 - wr0) * (wc1 - wc0)) < min_valid_fraction:
+                continue
+            tile = a[r0:r0 + t, c0:c0 + t]
+            if nf < t * t:
+                tile, _ = _fill(tile)
+            if sd <= 1.001 * std_min + 1e-6 and float(tile.std()) < std_min:
+                continue
+            win = b[wr0:wr1, wc0:wc1]
+            wfrac = 1.0
+            if _box(ib, wr0, wc0, wr1, wc1) < win.size:
+                win, wfrac = _fill(win)
             if wfrac < min_valid_fraction or win.shape[0] < t + 2 or win.shape[1] < t + 2:
                 continue
             res = cv2.matchTemplate(win, tile, cv2.TM_CCOEFF_NORMED)
