@@ -156,6 +156,9 @@ class NightlyConfig(_Strict):
     schedule: Schedule = Schedule()
     lock_stale_s: float = Field(3600.0, gt=0, description="a site-day lock whose heartbeat "
                                                           "is older than this is taken over")
+    threads: int = Field(1, ge=1, le=64, description="instruments of a site-day processed at "
+                         "once within a stage (calibrate, detect, motion, forecast); the "
+                         "products do not depend on it")
 
     @model_validator(mode="after")
     def _unique(self) -> NightlyConfig:

@@ -291,6 +291,8 @@ class MotionSource:
         self.u = np.asarray(ds["u"].values, float)[o]
         self.v = np.asarray(ds["v"].values, float)[o]
         self.height_m = float(ds.attrs["cloud_base_height_m"])
+        self.map_height_m = (np.asarray(ds["map_height_m"].values, float)[o]
+                             if "map_height_m" in ds else np.full(t.size, self.height_m))
         self.method = str(ds.attrs.get("method", ""))
         self.max_age_ns = int(max_age_s * 1e9)
 
@@ -299,7 +301,7 @@ class MotionSource:
         i = np.searchsorted(self.t, int(time_ns), side="right") - 1
         if i < 0 or int(time_ns) - self.t[i] > self.max_age_ns:
             return np.array([np.nan, np.nan])
-        s = float(height_m) / self.height_m
+        s = float(height_m) / self.map_height_m[i]
         return np.array([self.u[i] * s, self.v[i] * s])
 
 

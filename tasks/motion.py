@@ -177,9 +177,39 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     return out
 
 
+def _merge_stored(arc: Archive, site: str, instrument: str, ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with the stored product's rows outside ``ds``'s time span (other days of a
+    reprocessing, earlier windows), in time order: a window's run replaces its own span only.
+    Rows stored before ``map_height_m`` existed get the stored product's map height."""
+    try:
+        old = arc.product(site, product_name(instrument)).load()
+    except KeyError:
+        return ds
+    t = old["time"].values
+    keep = (t < ds["time"].values[0]) | (t > ds["time"].values[-1])
+    if not keep.any():
+        return ds
+    old = old.isel(time=np.flatnonzero(keep))
+    if "map_height_m" not in old:
+        old["map_height_m"] = ("time", np.full(old.sizes["time"],
+                                               float(old.attrs["cloud_base_height_m"])),
+                               ds["map_height_m"].attrs)
+    old = old[list(ds.data_vars)]
+    out = xr.concat([old, ds], dim="time", combine_attrs="override", data_vars="all",
+                    coords="minimal", compat="override", join="outer")
+    out = out.isel(time=np.argsort(out["time"].values, kind="stable"))
+    out.attrs = dict(ds.attrs)
+    for v in ds.data_vars:
+        out[v].attrs = dict(ds[v].attrs)
+        out[v] = out[v].astype(ds[v].dtype)
+    return out
+
+
 def finish_motion(archive: str, site: str, instrument: str, records: list[dict], *,
                   method: str, height_m: float, height_source: str, camera: str) -> dict:
-    """Filter (eq. 4.2), resolve layers, write ``motion/<instrument>``; return a summary."""
+    """Filter (eq. 4.2), resolve layers, write ``motion/<instrument>``; return a summary.
+
+    The records' time span replaces the same span of a stored product; its other rows stay."""
     from skycast.motion.filter import filter_series
     from skycast.motion.layers import resolve_layers
     from skycast.motion.ncc import TileVectors
@@ -228,6 +258,9 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                                                          "motion toward north on the map"}),
             "layer_n_vectors": (("time", "layer"), np.nan_to_num(lay[..., 2]).astype("int64"),
                                 {"units": "1", "long_name": "NCC vectors of the layer"}),
+            "map_height_m": ("time", np.full(len(recs), float(height_m)),
+                             {"units": "m", "long_name": "height of the cloud map the motion "
+                              "was measured on (speeds scale with it)"}),
         },
         coords={"time": ("time", t.tz_localize(None).to_numpy("datetime64[ns]"),
                          {"timezone": "UTC"}),
@@ -237,8 +270,9 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                "map_spacing_m": float(recs[0]["spacing_m"]),
                "flag_meanings": json.dumps({str(k): v for k, v in FLAGS.items()})},
     )
-    ds["time"].encoding = {"units": "nanoseconds since 1970-01-01", "dtype": "int64"}
     arc = Archive(archive, "a")
+    ds = _merge_stored(arc, site, instrument, ds)
+    ds["time"].encoding = {"units": "nanoseconds since 1970-01-01", "dtype": "int64"}
     arc.write_product(site, product_name(instrument), ds, provenance={
         "method": method, "height_m": height_m, "camera": camera})
     ok = fl == 0

@@ -34,13 +34,14 @@ def truth_comparison(archive: str, site: str, instrument: str) -> pd.DataFrame |
         tl = arc.product(site, "truth_layers").load()
     except KeyError:
         return None
-    H = float(ds.attrs["cloud_base_height_m"])
+    Hs = (ds["map_height_m"].values if "map_height_m" in ds
+          else np.full(ds.sizes["time"], float(ds.attrs["cloud_base_height_m"])))
     tl = tl.interp(time=ds["time"], method="nearest", kwargs={"fill_value": "extrapolate"})
     rows = []
     for i, t in enumerate(ds["time"].values):
         hs = tl["cloud_base_height"].values[i]
-        ut = tl["u"].values[i] * H / hs
-        vt = tl["v"].values[i] * H / hs
+        ut = tl["u"].values[i] * Hs[i] / hs
+        vt = tl["v"].values[i] * Hs[i] / hs
         u, v = float(ds["u"].values[i]), float(ds["v"].values[i])
         ur, vr = float(ds["u_raw"].values[i]), float(ds["v_raw"].values[i])
         k = int(np.nanargmin(np.hypot(ut - ur, vt - vr))) if np.isfinite(ur) else 0

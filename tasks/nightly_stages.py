@@ -132,6 +132,20 @@ def site_longitude(archive: str, site: NightlySite, configs_dir: str | None) -> 
 
 # -- stages --------------------------------------------------------------------------------------
 
+def _per_instrument(ctx: _Ctx, instruments: list[str], fn: Callable[[str], dict]) -> dict:
+    """``{instrument: fn(instrument)}`` in the given order, on up to ``threads`` threads of the
+    nightly config (each instrument writes its own products in its own commits; the first
+    exception is raised once all have finished)."""
+    n = min(int(getattr(ctx.cfg, "threads", 1)), len(instruments))
+    if n <= 1:
+        return {inst: fn(inst) for inst in instruments}
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="skycast-stage") as ex:
+        futs = {inst: ex.submit(fn, inst) for inst in instruments}
+        return {inst: f.result() for inst, f in futs.items()}
+
+
 def _ingest_inputs(ctx: _Ctx) -> dict:
     out = []
     for src in ctx.site.sources:
@@ -230,20 +244,18 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
 
     opt = ctx.site.options.calibrate
-    arc = Archive(ctx.archive, "r")
-    site_cfg = arc.site_config(ctx.site.id)
-    out: dict[str, Any] = {}
+    site_cfg = Archive(ctx.archive, "r").site_config(ctx.site.id)
     d0, d1 = ctx.utc_dates()
-    for inst in ctx.instruments():
+
+    def one(inst: str) -> dict:
+        arc = Archive(ctx.archive, "r")
         icfg = arc.instrument_config(ctx.site.id, inst)
         kind = _sun_kind(arc, ctx.site.id, inst, opt.kind)
         if kind == "tsi":
-            out[inst] = {"status": "skipped", "reason": "shadowband camera: the sun is never "
-                         "in view, so there is no sun track to fit"}
-            continue
+            return {"status": "skipped", "reason": "shadowband camera: the sun is never "
+                    "in view, so there is no sun track to fit"}
         if site_cfg is None or icfg is None:
-            out[inst] = {"status": "skipped", "reason": "no site or instrument config stored"}
-            continue
+            return {"status": "skipped", "reason": "no site or instrument config stored"}
         recs = [r for r in detect_sun_window_fn(ctx.archive, ctx.site.id, inst, d0, d1,
                                                 kind=kind)
                 if solar_day_labels(pd.DatetimeIndex([pd.Timestamp(r["time_utc"])]),
@@ -275,8 +287,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                         due = (f"drift: day RMSE {dc['days'][ctx.day]:.2f} px against "
                                f"{ref:.2f} px at calibration")
         if due is None:
-            out[inst] = {"status": "current", "calibration_id": cals[-1].get("id")}
-            continue
+            return {"status": "current", "calibration_id": cals[-1].get("id")}
         try:
             circle = image_circle_fn(ctx.archive, ctx.site.id, inst, d0, d1)
             res = fit_and_store_fn(ctx.archive, ctx.site.id, inst, recs,
@@ -289,20 +300,20 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
         except BadInputError as exc:  # a cloudy day: too few sun detections
             ctx.log.warning("site %s day %s %s: calibration due (%s) but not possible: %s",
                             ctx.site.id, ctx.day, inst, due, exc)
-            out[inst] = {"status": "due, not possible", "due": due, "reason": str(exc)}
-            continue
-        out[inst] = {"status": "refitted", "due": due, "calibration_id": res["calibration_id"],
-                     "rmse_px": res["rmse_px"], "n_points": res["n_points"]}
-    return out
+            return {"status": "due, not possible", "due": due, "reason": str(exc)}
+        return {"status": "refitted", "due": due, "calibration_id": res["calibration_id"],
+                "rmse_px": res["rmse_px"], "n_points": res["n_points"]}
+
+    return _per_instrument(ctx, ctx.instruments(), one)
 
 
 def _stage_detect(ctx: _Ctx) -> dict:
     from skycast.tasks.detect import build_csl, detect_slots, finish_detect, plan_detect
 
     opt = ctx.site.options.detect
-    out: dict[str, Any] = {}
     end_day = (ctx.end - pd.Timedelta(days=1)).isoformat()  # plan_detect adds one day
-    for inst in ctx.instruments():
+
+    def one(inst: str) -> dict:
         r: dict[str, Any] = {}
         if opt.csl_refresh:
             try:
@@ -318,8 +329,9 @@ def _stage_detect(ctx: _Ctx) -> dict:
         fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"])
         r.update({"method": plan["method"], "written": n, "csl_version": fin["csl_version"],
                   "calibration_id": fin["calibration_id"]})
-        out[inst] = r
-    return out
+        return r
+
+    return _per_instrument(ctx, ctx.instruments(), one)
 
 
 def _camera_source(arc: Archive, site: str, inst: str) -> str | None:
@@ -340,16 +352,15 @@ def _stage_motion(ctx: _Ctx) -> dict:
 
     opt = ctx.site.options.motion
     method = opt.method or DEFAULT_METHOD
-    out: dict[str, Any] = {}
-    arc = Archive(ctx.archive, "r")
-    for inst in ctx.instruments():
+
+    def one(inst: str) -> dict:
+        arc = Archive(ctx.archive, "r")
         camera = _camera_source(arc, ctx.site.id, inst)
         if camera is None:
-            out[inst] = {"status": "skipped", "reason": "no calibration (motion maps the "
-                         "image onto the cloud plane with the camera model)"}
             ctx.log.warning("site %s day %s %s: motion skipped: no calibration", ctx.site.id,
                             ctx.day, inst)
-            continue
+            return {"status": "skipped", "reason": "no calibration (motion maps the image "
+                    "onto the cloud plane with the camera model)"}
         try:
             h, source = layer_height_for(arc, ctx.site.id, ctx.start_iso, ctx.last_iso,
                                          opt.height_m)
@@ -358,15 +369,15 @@ def _stage_motion(ctx: _Ctx) -> dict:
         except BadInputError as exc:
             ctx.log.warning("site %s day %s %s: motion skipped: %s", ctx.site.id, ctx.day,
                             inst, exc)
-            out[inst] = {"status": "skipped", "reason": str(exc)}
-            continue
+            return {"status": "skipped", "reason": str(exc)}
         recs = [r for b in blocks for r in estimate_block(ctx.archive, ctx.site.id, inst, b,
                                                            method=method, height_m=h,
                                                            camera=camera)]
-        out[inst] = {**finish_motion(ctx.archive, ctx.site.id, inst, recs, method=method,
-                                     height_m=h, height_source=source, camera=camera),
-                     "camera": camera}
-    return out
+        return {**finish_motion(ctx.archive, ctx.site.id, inst, recs, method=method,
+                                height_m=h, height_source=source, camera=camera),
+                "camera": camera}
+
+    return _per_instrument(ctx, ctx.instruments(), one)
 
 
 def _stage_height(ctx: _Ctx) -> dict:
@@ -447,34 +458,31 @@ def _stage_forecast(ctx: _Ctx) -> dict:
         ctx.log.warning("site %s day %s: forecast skipped: no domain configured "
                         "(options.forecast.domain)", ctx.site.id, ctx.day)
         return {"status": "skipped", "reason": "no forecast domain configured"}
-    arc = Archive(ctx.archive, "r")
-    out: dict[str, Any] = {}
-    for inst in _forecast_instruments(ctx):
+    def one(inst: str) -> dict:
+        arc = Archive(ctx.archive, "r")
         if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
-            out[inst] = {"status": "skipped", "reason": f"no cloud_class/{inst} product"}
             ctx.log.warning("site %s day %s %s: forecast skipped: no detection product",
                             ctx.site.id, ctx.day, inst)
-            continue
+            return {"status": "skipped", "reason": f"no cloud_class/{inst} product"}
         camera = _camera_source(arc, ctx.site.id, inst)
         if camera is None:
-            out[inst] = {"status": "skipped", "reason": "no calibration (the forecast maps the "
-                         "cloud classes onto the cloud plane with the camera model)"}
             ctx.log.warning("site %s day %s %s: forecast skipped: no calibration", ctx.site.id,
                             ctx.day, inst)
-            continue
+            return {"status": "skipped", "reason": "no calibration (the forecast maps the "
+                    "cloud classes onto the cloud plane with the camera model)"}
         try:
-            out[inst] = run_forecast(ctx.archive, ctx.site.id, inst,
-                                     resolve_path(opt.domain, ctx.configs_dir)
-                                     if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
-                                     start=ctx.start_iso, end=ctx.last_iso,
-                                     issue_every_s=opt.issue_every_s, engine="local",
-                                     camera=camera,
-                                     **({"method": opt.method} if opt.method else {}))
+            return run_forecast(ctx.archive, ctx.site.id, inst,
+                                resolve_path(opt.domain, ctx.configs_dir)
+                                if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
+                                start=ctx.start_iso, end=ctx.last_iso,
+                                issue_every_s=opt.issue_every_s, engine="local", camera=camera,
+                                **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             ctx.log.warning("site %s day %s %s: forecast skipped: %s", ctx.site.id, ctx.day,
                             inst, exc)
-            out[inst] = {"status": "skipped", "reason": str(exc)}
-    return out
+            return {"status": "skipped", "reason": str(exc)}
+
+    return _per_instrument(ctx, _forecast_instruments(ctx), one)
 
 
 def _stage_verify(ctx: _Ctx) -> dict:

@@ -67,3 +67,29 @@ def test_forecast_and_verify_stages_through_the_nightly_run(tmp_path, caplog):
     again = run_nightly_local(url, cfg, DAY, DAY)
     assert set(again["site_days"][0]["stages"].values()) == {"resumed"}
     assert state.content_digest(Archive(url, "r"), SITE) == ref
+
+
+def test_threads_give_the_products_of_one_thread(tmp_path):
+    """``threads: 2`` runs a stage's instruments at once; the products are those of a run on
+    one thread, bit for bit."""
+    scene = dict(TINY, cameras=[{"id": "u1", "kind": "usi", "image_size": [64, 64]},
+                                {"id": "u2", "kind": "usi", "image_size": [64, 64],
+                                 "position_enu_m": [300.0, 0.0, 0.0]}])
+    (tmp_path / "two.yaml").write_text(yaml.safe_dump(scene))
+    digests = []
+    for threads in (1, 2):
+        cfg = {"sites": [{"id": SITE, "sources": [{"kind": "twin",
+                                                   "scene": str(tmp_path / "two.yaml")}]}],
+               "stages": ["ingest", "calibrate", "detect", "motion", "report"],
+               "threads": threads}
+        p = tmp_path / f"n{threads}.yaml"
+        p.write_text(yaml.safe_dump(cfg))
+        url = str(tmp_path / f"t{threads}.zarr")
+        out = run_nightly_local(url, str(p), DAY, DAY)
+        st = out["site_days"][0]["stages"]
+        assert all(v == "done" for v in st.values()), st
+        res = state.read_state(Archive(url, "r"), SITE, DAY)["checkpoints"]
+        assert set(res["motion"]["result"]) == {"u1", "u2"}
+        digests.append(state.content_digest(Archive(url, "r"), SITE))
+    assert any("motion/u2" in k for k in digests[0])
+    assert digests[0] == digests[1]

@@ -75,3 +75,51 @@ def test_missing_height_and_camera(twin, tmp_path):
         assert "--height-m" in str(exc)
     else:
         assert h == pytest.approx(1500, abs=60) and "ceilometer" in src
+
+
+def test_a_window_replaces_its_own_span_and_keeps_the_others(tmp_path):
+    """Reprocessing day by day (the nightly run, ``skycast reprocess``): each window's run
+    writes its span of ``motion/<instrument>`` and leaves the other rows as stored, with the
+    map height of each row."""
+    from skycast.flows.twin import run_twin_generate_local
+    from skycast.tasks.forecast_inputs import MotionSource
+    from skycast.tasks.motion import estimate_block, finish_motion, plan_motion
+
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(yaml.safe_dump(SCENE))
+    url = str(tmp_path / "a.zarr")  # no motion product yet
+    run_twin_generate_local(str(scene), url, "2024-05-01", 1)
+    blocks = plan_motion(url, "tiny", "cam", block_size=3)
+    first, second = blocks[0], [t for b in blocks[1:] for t in b]
+    kw = {"method": "ncc", "camera": "truth", "height_source": "configured"}
+
+    def run(times, h):
+        recs = estimate_block(url, "tiny", "cam", times, method="ncc", height_m=h,
+                              camera="truth")
+        return finish_motion(url, "tiny", "cam", recs, height_m=h, **kw)
+
+    run(first, 1500.0)
+    a = Archive(url, "r").product("tiny", "motion/cam").load()
+    run(sorted(set(second)), 2000.0)
+    both = Archive(url, "r").product("tiny", "motion/cam").load()
+    n_first = a.sizes["time"]
+    assert both.sizes["time"] == n_first + len(set(second)) - 1  # a pair per later image
+    t = both["time"].values
+    assert (np.diff(t.astype("int64")) > 0).all()  # time order, no repeats
+    np.testing.assert_array_equal(both.isel(time=slice(0, n_first))["u"].values, a["u"].values)
+    assert (both["map_height_m"].values[:n_first] == 1500.0).all()
+    assert (both["map_height_m"].values[n_first:] == 2000.0).all()
+    # the forecast scales each row's speed from its own map height
+    ms = MotionSource(Archive(url, "r"), "tiny", "cam", max_age_s=1e9)
+    i = int(np.flatnonzero(np.isfinite(a["u"].values))[0])
+    got = ms.at(int(a["time"].values[i].astype("int64")), 3000.0)
+    assert got[0] == pytest.approx(a["u"].values[i] * 2.0)
+
+    # a rerun of the first window replaces exactly its rows: the values are as before (the
+    # attributes describe the latest run)
+    run(first, 1500.0)
+    again = Archive(url, "r").product("tiny", "motion/cam").load()
+    import xarray as xr
+
+    xr.testing.assert_equal(again, both)
+    assert again.attrs["cloud_base_height_m"] == 1500.0
