@@ -2,21 +2,27 @@
 
 The demo twin scene (``configs/twin/demo.yaml``: two USI-like HDR cameras and a TSI) is
 rescaled to ``--hours`` of daylight at ``--cadence-s`` and ``--size`` pixels, rendered once into
-a source archive (timed, not counted), then:
+a source archive (timed, not counted; ``--work-dir`` keeps it for the next run), then:
 
 1. ``decode_write_bound``: every stored image is read (decoded) from the source archive and
    written (encoded) into a fresh Zarr array with the archive's codec and chunks: the cost no
    ingest of those images can go below;
-2. ``nightly``: ``run_nightly_local`` over a copy of the source archive (the ingest stage finds
-   the images finished and only rewrites the sensors), stages ``calibrate, detect, motion,
-   height, report``: wall-clock per stage, per image and in total;
-3. ``memory_peak_MB``: the peak resident size of this process (the local engine runs in it);
-4. ``--scaling``: the same day as two sites on the Prefect engine with 1 and then 2 local Dask
-   workers (efficiency = t1 / (2 t2)).
+2. ``nightly``: ``run_nightly_local`` over a copy of the source archive in a fresh process (the
+   ingest stage finds the images finished and only rewrites the sensors), every stage
+   (``ingest, calibrate, detect, motion, height, forecast, verify, report``; forecasts of every
+   image of both HDR cameras over the demo domain, heights every 5 minutes, the height stage's
+   default), the config's ``threads`` set by ``--threads``: wall-clock per stage, per image and
+   in total, and each stage's result summary;
+3. ``memory_peak_MB``: the peak resident size of that process (the local engine runs in it);
+4. ``--scaling``: two sites of ``--scaling-hours`` each (rendered beforehand, calibrations
+   seeded from the twin's truth) on the Prefect engine with 1 and then 2 local Dask workers
+   (efficiency = t1 / (2 t2)).
 
+``--seed-calibration`` stores the twin's true cameras as calibrations first, for windows too
+short for the calibration stage to fit one (a full day fits its own).
 Prints one JSON object, fails nothing. ``--quick``: 10 minutes at 60 s, 96 px (CI smoke run).
 The full day of the closing note: ``--hours 12 --cadence-s 30 --size 1000`` (1,440 images per
-camera; height every 5 minutes is the height stage's default ``every_s``).
+camera).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import json
+import os
 import platform
 import resource
 import shutil
@@ -137,80 +144,151 @@ def _decode_write(url: str, site: str) -> dict:
     return out
 
 
+def _render(scenes: dict[str, Path], url: str, day: str, workers: int) -> int:
+    """Render the twin scenes into one archive (not counted); returns images per camera."""
+    from skycast.flows.twin import run_twin_generate, run_twin_generate_local
+
+    n = 0
+    for scene in scenes.values():
+        if workers > 1:
+            r = run_twin_generate(str(scene), url, day, 1, workers=workers)
+        else:
+            r = run_twin_generate_local(str(scene), url, day, 1)
+        n = r["times"]
+    return n
+
+
+def _nightly_child(work: str, cfg: str, day: str, out_path: str) -> None:
+    """The measured run, in a fresh process: its own memory peak is the run's."""
+    from skycast.flows.nightly import run_nightly_local
+
+    t0 = time.perf_counter()
+    out = run_nightly_local(work, cfg, day, day)
+    sec = time.perf_counter() - t0
+    Path(out_path).write_text(json.dumps({
+        "seconds": sec, "stages": out["site_days"][0]["stages"],
+        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}))
+
+
+def _threads(cfg: Path, threads: int) -> Path:
+    c = yaml.safe_load(cfg.read_text())
+    c["threads"] = threads
+    cfg.write_text(yaml.safe_dump(c))
+    return cfg
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=12.0)
     ap.add_argument("--cadence-s", type=float, default=30.0)
     ap.add_argument("--size", type=int, default=1000)
     ap.add_argument("--day", default="2014-05-13")
+    ap.add_argument("--threads", type=int, default=2,
+                    help="the nightly config's threads (instruments of a stage at once)")
     ap.add_argument("--scaling", action="store_true", help="also 1 -> 2 Dask workers")
+    ap.add_argument("--scaling-hours", type=float, default=1.0,
+                    help="daylight hours of each of the two sites of the scaling run")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--skip-day", action="store_true", help="only the scaling run")
     ap.add_argument("--seed-calibration", action="store_true",
                     help="store the twin's true cameras as calibrations first (windows too "
                     "short for the calibration stage to fit one)")
     ap.add_argument("--render-workers", type=int, default=1,
                     help="Dask workers rendering the input day (not counted)")
+    ap.add_argument("--work-dir", default=None,
+                    help="keep the rendered input here and reuse it on the next run")
     a = ap.parse_args(argv)
     if a.quick:
-        a.hours, a.cadence_s, a.size = 10 / 60, 60.0, 96
-    from skycast.flows.nightly import run_nightly_local
-    from skycast.flows.twin import run_twin_generate_local
+        a.hours, a.cadence_s, a.size, a.scaling_hours = 10 / 60, 60.0, 96, 10 / 60
+    import multiprocessing as mp
+
     from skycast.storage import nightly_state as state
     from skycast.storage.archive import Archive
 
-    tmp = Path(tempfile.mkdtemp(prefix="skycast-bench-nightly-"))
+    keep = a.work_dir is not None
+    tmp = Path(a.work_dir) if keep else Path(tempfile.mkdtemp(prefix="skycast-bench-nightly-"))
+    tmp.mkdir(parents=True, exist_ok=True)
     res: dict = {"bench": "nightly", "hours": a.hours, "cadence_s": a.cadence_s,
-                 "size_px": a.size, "machine": platform.node()}
+                 "size_px": a.size, "threads": a.threads, "machine": platform.node(),
+                 "cpu_count": os.cpu_count(),
+                 "load_average_1min_at_start": round(os.getloadavg()[0], 2)}
+    stages = ["ingest", "calibrate", "detect", "motion", "height", "forecast", "verify",
+              "report"]
     try:
-        scene = _scene(tmp, a.hours, a.cadence_s, a.size)
-        src = str(tmp / "src.zarr")
-        t0 = time.perf_counter()
-        if a.render_workers > 1:
-            from skycast.flows.twin import run_twin_generate
-
-            r = run_twin_generate(str(scene), src, a.day, 1, workers=a.render_workers)
-        else:
-            r = run_twin_generate_local(str(scene), src, a.day, 1)
-        res["render_s_not_counted"] = round(time.perf_counter() - t0, 1)
-        res["images_per_camera"] = r["times"]
-        res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
-        work = str(tmp / "work.zarr")
-        shutil.copytree(src, work)
-        if a.seed_calibration:
-            res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd", a.day)
-        stages = ["ingest", "calibrate", "detect", "motion", "height", "forecast", "verify",
-                  "report"]
-        cfg = _config(tmp, {"twin-ucsd": scene}, stages)
-        t0 = time.perf_counter()
-        out = run_nightly_local(work, str(cfg), a.day, a.day)
-        res["nightly_s"] = round(time.perf_counter() - t0, 1)
-        cps = state.checkpoints(Archive(work, "r"), "twin-ucsd", a.day)
-        n = max(1, r["times"])
-        res["stages"] = {s: {"status": out["site_days"][0]["stages"].get(s),
-                             "seconds": cps.get(s, {}).get("seconds"),
-                             "ms_per_image_per_camera": round(cps[s]["seconds"] / n * 1e3, 1)
-                             if s in cps else None} for s in stages}
-        res["memory_peak_MB"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        if not a.skip_day:
+            tag = f"day-{a.hours:g}h-{a.cadence_s:g}s-{a.size}"
+            scene = _scene(tmp, a.hours, a.cadence_s, a.size)
+            src = str(tmp / f"{tag}-src.zarr")
+            if not (tmp / f"{tag}-src.done").exists():
+                shutil.rmtree(src, ignore_errors=True)
+                t0 = time.perf_counter()
+                _render({"twin-ucsd": scene}, src, a.day, a.render_workers)
+                res["render_s_not_counted"] = round(time.perf_counter() - t0, 1)
+                (tmp / f"{tag}-src.done").write_text("rendered\n")
+            n = int(Archive(src, "r").images("twin-ucsd", "usi1").sizes["time"])
+            res["images_per_camera"] = n
+            res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
+            work = str(tmp / f"{tag}-work.zarr")
+            shutil.rmtree(work, ignore_errors=True)
+            shutil.copytree(src, work)
+            if a.seed_calibration:
+                res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd",
+                                                                          a.day)
+            cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages), a.threads)
+            out_path = str(tmp / "nightly-child.json")
+            p = mp.get_context("spawn").Process(target=_nightly_child,
+                                                args=(work, str(cfg), a.day, out_path))
+            p.start()
+            p.join()
+            child = json.loads(Path(out_path).read_text())
+            res["nightly_s"] = round(child["seconds"], 1)
+            res["memory_peak_MB"] = child["memory_peak_MB"]
+            cps = state.checkpoints(Archive(work, "r"), "twin-ucsd", a.day)
+            res["stages"] = {s: {"status": child["stages"].get(s),
+                                 "seconds": cps.get(s, {}).get("seconds"),
+                                 "ms_per_image_per_camera": round(cps[s]["seconds"] / n * 1e3,
+                                                                  1) if s in cps else None}
+                             for s in stages}
+            res["results"] = {s: cps.get(s, {}).get("result") for s in
+                              ("calibrate", "detect", "height", "forecast", "verify")}
+            if not keep:
+                shutil.rmtree(work, ignore_errors=True)
         if a.scaling:
             from skycast.flows.nightly import run_nightly
 
-            scenes = {"twin-ucsd": scene, "twin-b": _scene(tmp, a.hours, a.cadence_s, a.size,
-                                                           "twin-b")}
-            cfg2 = _config(tmp, scenes, stages)
+            h = a.scaling_hours
+            scenes = {sid: _scene(tmp, h, a.cadence_s, a.size, sid)
+                      for sid in ("twin-ucsd", "twin-b")}
+            tag = f"scale-{h:g}h-{a.cadence_s:g}s-{a.size}"
+            src = str(tmp / f"{tag}-src.zarr")
+            if not (tmp / f"{tag}-src.done").exists():
+                shutil.rmtree(src, ignore_errors=True)
+                _render(scenes, src, a.day, a.render_workers)
+                (tmp / f"{tag}-src.done").write_text("rendered\n")
+            cfg2 = _threads(_config(tmp, scenes, stages), 1)
             times = {}
             for w in (1, 2):
-                url = str(tmp / f"scale{w}.zarr")
+                url = str(tmp / f"{tag}-w{w}.zarr")
+                shutil.rmtree(url, ignore_errors=True)
+                shutil.copytree(src, url)
+                for sid in scenes:
+                    _seed_calibrations(url, sid, a.day)
                 t0 = time.perf_counter()
                 run_nightly(url, str(cfg2), a.day, a.day, n_workers=w)
                 times[w] = time.perf_counter() - t0
-            res["scaling"] = {"seconds_1_worker": round(times[1], 1),
+                shutil.rmtree(url, ignore_errors=True)
+            res["scaling"] = {"hours_per_site": h, "sites": 2,
+                              "seconds_1_worker": round(times[1], 1),
                               "seconds_2_workers": round(times[2], 1),
                               "efficiency": round(times[1] / (2 * times[2]), 2),
-                              "note": "two sites, rendering included"}
+                              "note": "two site-days on a local Dask cluster (Prefect engine), "
+                                      "inputs rendered beforehand, calibrations seeded from "
+                                      "the twin's truth, one thread per site-day"}
     finally:
+        res["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
         print(json.dumps(res, indent=1), flush=True)
-        # removed at exit: icechunk may still be pre-loading manifests of open sessions
-        atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+        if not keep:  # removed at exit: icechunk may still be pre-loading manifests
+            atexit.register(shutil.rmtree, tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":

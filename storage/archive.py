@@ -412,6 +412,31 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         if site not in self.sites():
             self.ensure_site(site)
 
+    def ensure_groups(self, paths: list[str]) -> list[str]:
+        """Create the groups among ``paths`` that do not exist yet, in one transaction (so
+        that parallel writers of products below them do not both create them and conflict);
+        returns the paths created (:meth:`remove_empty_groups` takes them back)."""
+        missing = [p for p in paths if not self._has(p)]
+        if missing:
+            with self._write(f"groups {', '.join('/' + p for p in missing)}") as root:
+                for p in missing:
+                    root.require_group(p)
+        return missing
+
+    def remove_empty_groups(self, paths: list[str]) -> list[str]:
+        """Delete the groups among ``paths`` that hold nothing (no members, no attributes),
+        deepest first, in one transaction; returns the paths removed."""
+        gone = []
+        with self._write("remove empty groups") as root:
+            for p in sorted(paths, key=lambda q: -q.count("/")):
+                if p in root:
+                    g = root[p]
+                    if not list(g.keys()) and not dict(g.attrs):
+                        parent, _, name = p.rpartition("/")
+                        del (root[parent] if parent else root)[name]
+                        gone.append(p)
+        return gone
+
     def update_attrs(self, path: str, attrs: dict[str, Any]) -> None:
         """Set attributes of a group (``""``: the root); dicts are stored as JSON text."""
         with self._write(f"attributes of /{path}") as root:

@@ -132,13 +132,28 @@ def site_longitude(archive: str, site: NightlySite, configs_dir: str | None) -> 
 
 # -- stages --------------------------------------------------------------------------------------
 
-def _per_instrument(ctx: _Ctx, instruments: list[str], fn: Callable[[str], dict]) -> dict:
+def _per_instrument(ctx: _Ctx, instruments: list[str], fn: Callable[[str], dict], *,
+                    groups: tuple[str, ...] = ()) -> dict:
     """``{instrument: fn(instrument)}`` in the given order, on up to ``threads`` threads of the
     nightly config (each instrument writes its own products in its own commits; the first
-    exception is raised once all have finished)."""
+    exception is raised once all have finished). ``groups`` (below the site) are created
+    first, so that the instruments' first commits do not all create them and conflict."""
     n = min(int(getattr(ctx.cfg, "threads", 1)), len(instruments))
     if n <= 1:
         return {inst: fn(inst) for inst in instruments}
+    arc = Archive(ctx.archive, "a")
+    arc._ensure_site_id(ctx.site.id)
+    paths = [f"{ctx.site.id}/{g}" for g in groups]
+    arc.ensure_groups(paths)
+    try:
+        return _on_threads(instruments, fn, n)
+    finally:  # nothing written below them (every instrument skipped): as one thread leaves it
+        # (also those left by an interrupted run)
+        if paths:
+            Archive(ctx.archive, "a").remove_empty_groups(paths)
+
+
+def _on_threads(instruments: list[str], fn: Callable[[str], dict], n: int) -> dict:
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=n, thread_name_prefix="skycast-stage") as ex:
@@ -304,7 +319,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
         return {"status": "refitted", "due": due, "calibration_id": res["calibration_id"],
                 "rmse_px": res["rmse_px"], "n_points": res["n_points"]}
 
-    return _per_instrument(ctx, ctx.instruments(), one)
+    return _per_instrument(ctx, ctx.instruments(), one, groups=("calibrations",))
 
 
 def _stage_detect(ctx: _Ctx) -> dict:
@@ -331,7 +346,8 @@ def _stage_detect(ctx: _Ctx) -> dict:
                   "calibration_id": fin["calibration_id"]})
         return r
 
-    return _per_instrument(ctx, ctx.instruments(), one)
+    return _per_instrument(ctx, ctx.instruments(), one,
+                           groups=("products", "products/cloud_class", "products/csl"))
 
 
 def _camera_source(arc: Archive, site: str, inst: str) -> str | None:
@@ -377,7 +393,7 @@ def _stage_motion(ctx: _Ctx) -> dict:
                                 height_m=h, height_source=source, camera=camera),
                 "camera": camera}
 
-    return _per_instrument(ctx, ctx.instruments(), one)
+    return _per_instrument(ctx, ctx.instruments(), one, groups=("products", "products/motion"))
 
 
 def _stage_height(ctx: _Ctx) -> dict:
@@ -482,7 +498,8 @@ def _stage_forecast(ctx: _Ctx) -> dict:
                             inst, exc)
             return {"status": "skipped", "reason": str(exc)}
 
-    return _per_instrument(ctx, _forecast_instruments(ctx), one)
+    return _per_instrument(ctx, _forecast_instruments(ctx), one,
+                           groups=("products", "products/forecast"))
 
 
 def _stage_verify(ctx: _Ctx) -> dict:

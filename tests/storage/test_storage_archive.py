@@ -342,3 +342,21 @@ def test_sensor_table_started_empty_takes_string_coordinates_later():
         station_kind=("station", np.asarray(["pyranometer", "pv_plant"], object)))
     got = a.write_sensors("s", "net", full)
     assert got.station_kind.values.tolist() == ["pyranometer", "pv_plant"]
+
+
+def test_groups_made_ahead_of_parallel_writers_and_removed_when_left_empty(tmp_path):
+    from skycast.storage.archive import Archive
+
+    arc = Archive(str(tmp_path / "a.zarr"), "a")
+    arc.ensure_site("s")
+    made = arc.ensure_groups(["s/products", "s/products/motion", "s/products/forecast"])
+    assert made == ["s/products", "s/products/motion", "s/products/forecast"]
+    assert arc.ensure_groups(["s/products/motion"]) == []  # already there
+    import xarray as xr
+
+    arc.write_product("s", "motion/cam", xr.Dataset({"u": ("time", [1.0, 2.0])}))
+    gone = Archive(arc.url, "a").remove_empty_groups(made)
+    assert gone == ["s/products/forecast"]  # motion holds a product, products holds motion
+    again = Archive(arc.url, "r")
+    assert again._has("s/products/motion/cam") and not again._has("s/products/forecast")
+    assert float(again.product("s", "motion/cam")["u"][1]) == 2.0
