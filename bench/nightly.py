@@ -190,6 +190,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="daylight hours of each of the two sites of the scaling run")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--skip-day", action="store_true", help="only the scaling run")
+    ap.add_argument("--render-only", action="store_true",
+                    help="render the inputs into --work-dir and stop (the measured runs reuse "
+                    "them)")
     ap.add_argument("--seed-calibration", action="store_true",
                     help="store the twin's true cameras as calibrations first (windows too "
                     "short for the calibration stage to fit one)")
@@ -227,6 +230,7 @@ def main(argv: list[str] | None = None) -> None:
                 (tmp / f"{tag}-src.done").write_text("rendered\n")
             n = int(Archive(src, "r").images("twin-ucsd", "usi1").sizes["time"])
             res["images_per_camera"] = n
+        if not a.skip_day and not a.render_only:
             res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
             work = str(tmp / f"{tag}-work.zarr")
             shutil.rmtree(work, ignore_errors=True)
@@ -263,8 +267,11 @@ def main(argv: list[str] | None = None) -> None:
             src = str(tmp / f"{tag}-src.zarr")
             if not (tmp / f"{tag}-src.done").exists():
                 shutil.rmtree(src, ignore_errors=True)
+                t0 = time.perf_counter()
                 _render(scenes, src, a.day, a.render_workers)
+                res["scaling_render_s_not_counted"] = round(time.perf_counter() - t0, 1)
                 (tmp / f"{tag}-src.done").write_text("rendered\n")
+        if a.scaling and not a.render_only:
             cfg2 = _threads(_config(tmp, scenes, stages), 1)
             times = {}
             for w in (1, 2):
