@@ -16,6 +16,7 @@ site's solar day) and records what happened.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 
 import pandas as pd
@@ -64,6 +65,42 @@ def _run_stage(stage: str, ctx: _Ctx) -> dict:
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+class _Heartbeat:
+    """Renews the site-day lock every ``every_s`` while a stage runs (a stage may take longer
+    than the lock's staleness limit); state writes of the run hold ``self.lock`` so that a
+    heartbeat never races a checkpoint. A lock taken over meanwhile stops the beats and is
+    reported by the next checkpoint (which checks the owner)."""
+
+    def __init__(self, archive: str, site: str, day: str, owner: dict, every_s: float,
+                 log) -> None:
+        self.archive, self.site, self.day, self.owner = archive, site, day, owner
+        self.every_s, self.log = every_s, log
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True,
+                                        name=f"skycast-heartbeat-{site}-{day}")
+
+    def __enter__(self) -> _Heartbeat:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.every_s):
+            try:
+                with self.lock:
+                    state.heartbeat(Archive(self.archive, "a"), self.site, self.day, self.owner)
+            except state.SiteDayLockedError as exc:
+                self.log.warning("site %s day %s: %s", self.site, self.day, exc)
+                return
+            except Exception as exc:  # noqa: BLE001 - a missed beat is retried at the next
+                self.log.warning("site %s day %s: lock heartbeat failed (%s); retrying in "
+                                 "%.0f s", self.site, self.day, exc, self.every_s)
+
+
 def run_site_day(archive: str, config_json: str, site: str, day: str, *,
                  stages: list[str] | None = None, configs_dir: str | None = None,
                  logger: logging.Logger | logging.LoggerAdapter | None = None,
@@ -102,40 +139,10 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     # the site's part of the config; each stage's own options are in its inputs, so changing
     # one stage's options reruns that stage and those after it, not the ones before
     chash = config_hash(scfg.model_copy(update={"options": StageOptions()}))
-    prev_key = ""
+    beat = _Heartbeat(archive, site, day, owner, min(cfg.lock_stale_s / 4.0, 300.0), log)
     try:
-        for stage in want:
-            t0 = time.perf_counter()
-            if not stage_available(stage) or stage not in STAGE_FUNCS:
-                why = (f"{UNAVAILABLE_MODULES[stage]} is missing" if not stage_available(stage)
-                       else "installed, but not yet wired into the nightly run")
-                msg = f"stage {stage} is NOT AVAILABLE in this skycast ({why}): skipped"
-                log.warning("site %s day %s: %s", site, day, msg)
-                ctx.results[stage] = {"status": "not available", "reason": msg}
-                continue
-            inputs = {"upstream": prev_key, "options": _options_of(scfg, stage)}
-            if stage == "ingest":
-                inputs.update(_ingest_inputs(ctx))
-            key = _sha({"stage": stage, "site": site, "day": day, "inputs": inputs,
-                        "code_version": __version__, "config_hash": chash})
-            done = state.checkpoints(Archive(archive, "r"), site, day).get(stage)
-            if done and done.get("key") == key:
-                ctx.results[stage] = {"status": "resumed", "key": key,
-                                      "result": done.get("result")}
-                log.info("site %s day %s: %s already finished (checkpoint %s)", site, day,
-                         stage, key)
-                prev_key = key
-                continue
-            log.info("site %s day %s: %s", site, day, stage)
-            result = _run_stage(stage, ctx)
-            sec = round(time.perf_counter() - t0, 2)
-            ctx.results[stage] = {"status": "done", "key": key, "seconds": sec,
-                                  "result": result}
-            state.record_checkpoint(Archive(archive, "a"), site, day, owner, stage, {
-                "key": key, "inputs": inputs, "code_version": __version__,
-                "config_hash": chash, "finished": pd.Timestamp.now("UTC").isoformat(),
-                "seconds": sec, "result": result})
-            prev_key = key
+        with beat:
+            _run_stages(ctx, want, scfg, chash, owner, beat)
     finally:
         try:
             state.release_lock(Archive(archive, "a"), site, day, owner)
@@ -145,3 +152,42 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
         or report_markdown(site, day, ctx.results)
     return {"site": site, "day": day, "window": [start.isoformat(), end.isoformat()],
             "stages": ctx.results, "report": report, "lock_takeover": takeover}
+
+
+def _run_stages(ctx: _Ctx, want: list[str], scfg, chash: str, owner: dict,
+                beat: _Heartbeat) -> None:
+    archive, site, day, log = ctx.archive, ctx.site.id, ctx.day, ctx.log
+    prev_key = ""
+    for stage in want:
+        t0 = time.perf_counter()
+        if not stage_available(stage) or stage not in STAGE_FUNCS:
+            why = (f"{UNAVAILABLE_MODULES[stage]} is missing" if not stage_available(stage)
+                   else "installed, but not yet wired into the nightly run")
+            msg = f"stage {stage} is NOT AVAILABLE in this skycast ({why}): skipped"
+            log.warning("site %s day %s: %s", site, day, msg)
+            ctx.results[stage] = {"status": "not available", "reason": msg}
+            continue
+        inputs = {"upstream": prev_key, "options": _options_of(scfg, stage)}
+        if stage == "ingest":
+            inputs.update(_ingest_inputs(ctx))
+        key = _sha({"stage": stage, "site": site, "day": day, "inputs": inputs,
+                    "code_version": __version__, "config_hash": chash})
+        done = state.checkpoints(Archive(archive, "r"), site, day).get(stage)
+        if done and done.get("key") == key:
+            ctx.results[stage] = {"status": "resumed", "key": key,
+                                  "result": done.get("result")}
+            log.info("site %s day %s: %s already finished (checkpoint %s)", site, day,
+                     stage, key)
+            prev_key = key
+            continue
+        log.info("site %s day %s: %s", site, day, stage)
+        result = _run_stage(stage, ctx)
+        sec = round(time.perf_counter() - t0, 2)
+        ctx.results[stage] = {"status": "done", "key": key, "seconds": sec,
+                              "result": result}
+        with beat.lock:
+            state.record_checkpoint(Archive(archive, "a"), site, day, owner, stage, {
+                "key": key, "inputs": inputs, "code_version": __version__,
+                "config_hash": chash, "finished": pd.Timestamp.now("UTC").isoformat(),
+                "seconds": sec, "result": result})
+        prev_key = key

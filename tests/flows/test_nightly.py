@@ -128,6 +128,35 @@ def test_site_day_lock_refuses_a_second_run_and_takes_over_stale_ones(tmp_path):
     assert state.read_state(Archive(url, "r"), SITE, "2024-05-02")["lock"] is None
 
 
+def test_a_stage_longer_than_the_staleness_limit_keeps_its_lock(tmp_path, monkeypatch):
+    """The lock's heartbeat is renewed while a stage runs: a stage taking 3 s under a 1.2 s
+    staleness limit is not taken over by a second run, and checkpoints never race a beat."""
+    import time
+
+    cfg = write_config(tmp_path, stages=["report"], lock_stale_s=1.2)
+    url = str(tmp_path / "a.zarr")
+    cj = load_config(cfg, NightlyConfig).model_dump_json()
+    other = {**state.new_owner(), "owner": "otherhost:1:abcd", "host": "otherhost"}
+    seen = []
+    real = tn.STAGE_FUNCS["report"]
+
+    def slow_report(ctx):
+        for _ in range(3):
+            time.sleep(1.0)
+            with pytest.raises(state.SiteDayLockedError, match="being processed"):
+                state.acquire_lock(Archive(url, "a"), SITE, DAY, other, stale_s=1.2)
+            lock = state.read_state(Archive(url, "r"), SITE, DAY)["lock"]
+            seen.append((pd.Timestamp.now("UTC") - pd.Timestamp(lock["heartbeat"]))
+                        .total_seconds())
+        return real(ctx)
+
+    monkeypatch.setitem(tn.STAGE_FUNCS, "report", slow_report)
+    out = tn.run_site_day(url, cj, SITE, DAY)
+    assert out["stages"]["report"]["status"] == "done" and len(seen) == 3
+    assert max(seen) < 1.2, seen  # beats every 0.3 s (a quarter of the limit)
+    assert state.read_state(Archive(url, "r"), SITE, DAY)["lock"] is None
+
+
 def test_two_runs_taking_the_lock_at_the_same_moment_one_is_refused(tmp_path, monkeypatch):
     url = str(tmp_path / "a.zarr")
     Archive(url, "a").ensure_site(SITE)
