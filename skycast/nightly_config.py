@@ -84,6 +84,8 @@ class DetectOptions(_Strict):
     method: str = "auto"
     csl_refresh: bool = Field(True, description="add the day's clear images to the clear-sky "
                                                 "library before detecting (seed 4.2.2)")
+    block_size: int = Field(60, ge=1, description="images per commit (a rerun after a crash "
+                            "redoes at most one block)")
 
 
 class MotionOptions(_Strict):
@@ -154,6 +156,9 @@ class NightlyConfig(_Strict):
     schedule: Schedule = Schedule()
     lock_stale_s: float = Field(3600.0, gt=0, description="a site-day lock whose heartbeat "
                                                           "is older than this is taken over")
+    threads: int = Field(1, ge=1, le=64, description="instruments of a site-day processed at "
+                         "once within a stage (calibrate, detect, motion, forecast); the "
+                         "products do not depend on it")
 
     @model_validator(mode="after")
     def _unique(self) -> NightlyConfig:
