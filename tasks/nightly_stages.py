@@ -226,17 +226,20 @@ def _ingest_folder(ctx: _Ctx, src: ImageFolderSource, skip_bad: bool) -> dict:
 
 
 def _ingest_sensors(ctx: _Ctx, src: SensorFileSource, skip_bad: bool) -> dict:
-    from skycast.flows.ingest import ingest_sensors_flow
+    from skycast.storage.configs import load_config
+    from skycast.tasks.ingest import ingest_sensor_files
 
     paths = sorted(glob.glob(src.path.format(day=ctx.day)))
     if not paths:
         ctx.log.warning("site %s day %s: no sensor files match %s", ctx.site.id, ctx.day,
                         src.path)
         return {"files": 0}
-    net = resolve_path(src.network_config, ctx.configs_dir) if src.network_config else None
-    out = ingest_sensors_flow.fn(ctx.archive, paths, ctx.site.id, src.network,
-                                 format=src.format, skip_bad=skip_bad, network_config=net)
-    return {"files": len(paths), "times": sum(int(r.get("n_time", 0)) for r in out)}
+    net = (load_config(resolve_path(src.network_config, ctx.configs_dir), "sensors")
+           .model_dump_json() if src.network_config else None)
+    out = ingest_sensor_files(ctx.archive, ctx.site.id, src.network, paths, format=src.format,
+                              skip_bad=skip_bad, network_json=net)
+    return {"files": len(paths), "times": sum(int(r.get("n_time", 0)) for r in out),
+            "quarantined": sum(int(r.get("quarantined", 0)) for r in out)}
 
 
 def _sun_kind(arc: Archive, site: str, inst: str, override: str | None) -> str:

@@ -12,7 +12,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.flows.bad_input_corpus import ARCHIVE, CASES, Case, assert_outcome, run_case
+from tests.flows.bad_input_corpus import (
+    ARCHIVE,
+    CASES,
+    SITE_YAML,
+    Case,
+    assert_outcome,
+    run_case,
+)
 
 SAMPLE = {"img-truncated-png", "img-truncated-png-skip", "img-wrong-size-skip",
           "img-no-timestamp-skip", "img-16bit-colour"}
@@ -50,6 +57,72 @@ def _as_nightly(case: Case, tmp: Path) -> list[str] | None:
 
 IMAGE_CASES = [c for c in CASES if c.group in ("images", "brackets")
                and c.expect in ("error", "quarantine", "ok")]
+
+
+def _sensors_as_nightly(case: Case, tmp: Path) -> list[str] | None:
+    """The case's ``ingest sensors`` command as a nightly config with a ``sensors`` source and
+    a ``reprocess`` command of the solar day of its first row (None when the command uses an
+    option the nightly config does not have, or a site other than the corpus' ``syn``)."""
+    import re
+
+    args = case.build(tmp)
+    if args[:2] != ["ingest", "sensors"]:
+        return None
+    path, rest = args[2], args[3:]
+    opts: dict[str, str | bool] = {}
+    i = 0
+    while i < len(rest):
+        k = rest[i]
+        if k in ("-a", "--archive", "--site", "--network", "--format", "--network-config"):
+            opts[k], i = rest[i + 1], i + 2
+        elif k == "--skip-bad":
+            opts[k], i = True, i + 1
+        else:
+            return None
+    if opts.get("--site") != "syn":
+        return None
+    (tmp / "site.yaml").write_text(SITE_YAML)
+    source = {"kind": "sensors", "network": str(opts["--network"]), "path": path,
+              "format": str(opts.get("--format", "auto"))}
+    if "--network-config" in opts:
+        source["network_config"] = str(opts["--network-config"])
+    cfg = {"sites": [{"id": "syn", "site_config": str(tmp / "site.yaml"), "sources": [source],
+                      "options": {"ingest": {"skip_bad": bool(opts.get("--skip-bad"))}}}],
+           "stages": ["ingest", "report"]}
+    (tmp / "nightly.yaml").write_text(yaml.safe_dump(cfg))
+    day = "2020-06-01"
+    try:
+        m = re.search(rb"(\d{4}-\d{2}-\d{2})T", Path(path).read_bytes()[:4000])
+        day = m.group(1).decode() if m else day
+    except OSError:
+        pass
+    return ["reprocess", "--archive", str(opts.get("-a") or opts.get("--archive")), "--config",
+            str(tmp / "nightly.yaml"), "--start", day, "--end", day]
+
+
+SENSOR_CASES = [c for c in CASES if c.group == "sensors-csv"
+                and c.expect in ("error", "quarantine", "ok")]
+SENSOR_SAMPLE = {"csv-nan-skip", "csv-minus-300", "csv-duplicate-time", "csv-bad-timestamp",
+                 "csv-5000-skip"}
+
+
+def _sensor_params():
+    for c in SENSOR_CASES:
+        marks = [] if c.id in SENSOR_SAMPLE else [pytest.mark.slow]
+        yield pytest.param(c, id=c.id, marks=marks)
+
+
+@pytest.mark.parametrize("case", list(_sensor_params()))
+def test_sensor_case_through_the_nightly_run(case, tmp_path):
+    reason = case.skip_reason()
+    if reason:
+        pytest.skip(reason)
+    cmd = _sensors_as_nightly(case, tmp_path)
+    if cmd is None:
+        pytest.skip("the case uses an ingest option the nightly config does not have")
+    nightly = Case(case.id, case.group, case.what, lambda tmp: cmd, case.expect, case.match,
+                   case.names, case.check, case.data, case.requires)
+    assert_outcome(nightly, run_case(nightly, tmp_path), tmp_path)
 
 
 def _params():
@@ -119,3 +192,4 @@ def test_missing_day_folder_is_reported_and_the_run_goes_on(tmp_path):
 
 def test_corpus_breadth_through_the_nightly_run():
     assert len(IMAGE_CASES) + len(CONFIG_CASES) + 1 >= 35
+    assert len(SENSOR_CASES) >= 25
