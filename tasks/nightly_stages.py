@@ -256,8 +256,14 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
 
     import numpy as np
 
-    from skycast.camera.solar import solar_day_labels, sun_position
-    from skycast.camera.track import MIN_TRACK_POINTS, DriftWarning, drift_check
+    from skycast.camera.solar import solar_day_labels, solar_hour_angle, sun_position
+    from skycast.camera.track import (
+        MIN_TRACK_POINTS,
+        DriftWarning,
+        drift_check,
+        track_inliers,
+        track_threshold_px,
+    )
     from skycast.storage.calibrations import list_calibrations, load_calibration
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
 
@@ -290,15 +296,22 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 due = f"newest calibration {age_d:.1f} d old (refresh after {opt.refresh_days})"
             elif opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
                 t = pd.DatetimeIndex(pd.to_datetime([r["time_utc"] for r in recs], utc=True))
+                x = np.array([r["x_px"] for r in recs], float)
+                y = np.array([r["y_px"] for r in recs], float)
+                # the fit's own screening: false suns (bright cloud) off the smooth daily track
+                # say nothing about the camera (seed 3.6.4 checks on clear-day detections)
+                on = track_inliers(x, y, solar_hour_angle(t, site_cfg.longitude),
+                                   solar_day_labels(t, site_cfg.longitude),
+                                   threshold_px=track_threshold_px(icfg.image_size))
                 model, entry = load_calibration(arc, ctx.site.id, inst, at=t[-1])
                 ref = float(entry["metrics"].get("rmse_px") or np.nan)
-                if np.isfinite(ref):
+                if np.isfinite(ref) and on.sum() >= MIN_TRACK_POINTS:
+                    t, x, y = t[on], x[on], y[on]
                     zen, az = sun_position(t, site_cfg.latitude, site_cfg.longitude,
                                            site_cfg.altitude_m)
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", DriftWarning)
-                        dc = drift_check(model, [r["x_px"] for r in recs],
-                                         [r["y_px"] for r in recs], zen, az,
+                        dc = drift_check(model, x, y, zen, az,
                                          solar_day_labels(t, site_cfg.longitude),
                                          reference_rmse_px=ref, warn=False)
                     if dc["drift"]:
