@@ -113,19 +113,41 @@ def _projector(archive: str, site: str, instrument: str, camera: str, height_m: 
     proj = CloudMapProjector(model, height_m, grid, camera_enu_m=pos,
                              max_zenith_deg=MAX_ZENITH_DEG)
     w, h = model.image_size
-    zen, _ = model.view_directions(h, w)
+    zen, az = model.view_directions(h, w)
     with np.errstate(invalid="ignore"):
         sky = np.isfinite(zen) & (zen <= MAX_ZENITH_DEG)
+    kind = inst.kind if inst is not None else "usi"
     _ = proj.pixel_coords
-    return proj, sky, (inst.kind if inst is not None else "usi")
+    band = None
+    if kind == "tsi":  # the shadowband turns with the sun: a moving dark strip, not cloud
+        cfg = arc.site_config(site)
+        if cfg is not None:
+            band = (zen, az, cfg.latitude, cfg.longitude, cfg.altitude_m)
+    return proj, sky, kind, band
 
 
-def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str):
+def _band_mask(band, t) -> np.ndarray | None:
+    """The TSI's shadowband pixels at time ``t`` (seed section 2.2.2), None without geometry."""
+    if band is None:
+        return None
+    from skycast.camera.solar import sun_position
+    from skycast.detect.sky_region import shadowband_mask
+
+    zen, az, lat, lon, alt = band
+    _, sun_az = sun_position(pd.DatetimeIndex([pd.Timestamp(t)]).tz_localize("UTC"), lat, lon,
+                             alt)
+    return shadowband_mask(zen, az, float(sun_az[0]))
+
+
+def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, band=None):
     from skycast.detect.interface import binary_cloud, detect
 
     rgb = arc.radiance(site, instrument, t)[..., :3]
     encoding = "display" if kind == "tsi" else "linear"
     ok = sky & np.isfinite(rgb).all(axis=2)
+    hidden = _band_mask(band, t)
+    if hidden is not None:
+        ok &= ~hidden
     cls = binary_cloud(detect(rgb, sky=ok, encoding=encoding))
     n = int((cls != 255).sum())
     cf = float((cls == 1).sum() / n) if n else float("nan")
@@ -151,14 +173,15 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     except (ImportError, ValueError):
         pass
     arc = Archive(archive, "r")
-    proj, sky, kind = _projector(archive, site, instrument, camera, float(height_m), map_px)
+    proj, sky, kind, band = _projector(archive, site, instrument, camera, float(height_m),
+                                       map_px)
     fn = get_method(method)
     dx = proj.grid.spacing_m
     out = []
     prev = None
     for iso in times:
         t = pd.Timestamp(iso)
-        cur = (t, *_frame(arc, site, instrument, t, proj, sky, kind))
+        cur = (t, *_frame(arc, site, instrument, t, proj, sky, kind, band))
         if prev is not None:
             dt = (cur[0] - prev[0]).total_seconds()
             est = fn(prev[1], cur[1], dt, spacing_m=dx)

@@ -93,7 +93,7 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
     figures: dict[str, Figure] = {}
     # vectors over the cloud map of the middle pair
     i = len(t) // 2
-    proj, _, _ = _projector(archive, site, instrument, camera, H, 256)
+    proj, sky, kind, band = _projector(archive, site, instrument, camera, H, 256)
     tt = [(t[i] - pd.Timedelta(seconds=float(ds["dt"].values[i]))).isoformat(),
           t[i].isoformat()]
     try:
@@ -101,9 +101,7 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
 
         rec = estimate_block(archive, site, instrument, tt, method="ncc", height_m=H,
                              camera=camera)[0]
-        m, _ = _frame(arc, site, instrument, t[i], proj, _projector(
-            archive, site, instrument, camera, H, 256)[1], _projector(
-            archive, site, instrument, camera, H, 256)[2])
+        m, _ = _frame(arc, site, instrument, t[i], proj, sky, kind, band)
     except Exception:  # noqa: BLE001 - a figure never stops the report
         rec, m = None, None
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))

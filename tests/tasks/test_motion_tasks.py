@@ -123,3 +123,25 @@ def test_a_window_replaces_its_own_span_and_keeps_the_others(tmp_path):
 
     xr.testing.assert_equal(again, both)
     assert again.attrs["cloud_base_height_m"] == 1500.0
+
+
+def test_tsi_motion_sees_the_clouds_not_its_shadowband(tmp_path):
+    """A TSI's shadowband and arm turn with the sun: a dark strip fixed in the image that
+    block matching and optical flow would lock onto (near-zero motion). The band is masked
+    from the map (seed section 2.2.2), so the TSI measures the layer's motion as the USI does."""
+    from skycast.flows.twin import run_twin_generate_local
+    from skycast.tasks.motion import estimate_block, plan_motion
+
+    sc = dict(SCENE, hours=0.1, cameras=[{"id": "tsi", "kind": "tsi", "image_size": [240, 240]}])
+    scene = tmp_path / "scene.yaml"
+    scene.write_text(yaml.safe_dump(sc))
+    url = str(tmp_path / "a.zarr")
+    run_twin_generate_local(str(scene), url, "2024-05-01", 1)
+    times = sorted({t for b in plan_motion(url, "tiny", "tsi", block_size=30) for t in b})
+    recs = estimate_block(url, "tiny", "tsi", times, method="dis", height_m=1500.0,
+                          camera="truth")
+    u = np.nanmedian([r["u_raw"] for r in recs])
+    v = np.nanmedian([r["v_raw"] for r in recs])
+    # truth (7, -4) m/s at 1500 m; the TSI's 240 px mirror image resolves it coarsely
+    assert np.hypot(u, v) == pytest.approx(np.hypot(7, -4), rel=0.25), (u, v)
+    assert np.degrees(np.arctan2(u, v)) == pytest.approx(np.degrees(np.arctan2(7, -4)), abs=15)
