@@ -226,17 +226,20 @@ def _ingest_folder(ctx: _Ctx, src: ImageFolderSource, skip_bad: bool) -> dict:
 
 
 def _ingest_sensors(ctx: _Ctx, src: SensorFileSource, skip_bad: bool) -> dict:
-    from skycast.flows.ingest import ingest_sensors_flow
+    from skycast.storage.configs import load_config
+    from skycast.tasks.ingest import ingest_sensor_files
 
     paths = sorted(glob.glob(src.path.format(day=ctx.day)))
     if not paths:
         ctx.log.warning("site %s day %s: no sensor files match %s", ctx.site.id, ctx.day,
                         src.path)
         return {"files": 0}
-    net = resolve_path(src.network_config, ctx.configs_dir) if src.network_config else None
-    out = ingest_sensors_flow.fn(ctx.archive, paths, ctx.site.id, src.network,
-                                 format=src.format, skip_bad=skip_bad, network_config=net)
-    return {"files": len(paths), "times": sum(int(r.get("n_time", 0)) for r in out)}
+    net = (load_config(resolve_path(src.network_config, ctx.configs_dir), "sensors")
+           .model_dump_json() if src.network_config else None)
+    out = ingest_sensor_files(ctx.archive, ctx.site.id, src.network, paths, format=src.format,
+                              skip_bad=skip_bad, network_json=net)
+    return {"files": len(paths), "times": sum(int(r.get("n_time", 0)) for r in out),
+            "quarantined": sum(int(r.get("quarantined", 0)) for r in out)}
 
 
 def _sun_kind(arc: Archive, site: str, inst: str, override: str | None) -> str:
@@ -253,8 +256,14 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
 
     import numpy as np
 
-    from skycast.camera.solar import solar_day_labels, sun_position
-    from skycast.camera.track import MIN_TRACK_POINTS, DriftWarning, drift_check
+    from skycast.camera.solar import solar_day_labels, solar_hour_angle, sun_position
+    from skycast.camera.track import (
+        MIN_TRACK_POINTS,
+        DriftWarning,
+        drift_check,
+        track_inliers,
+        track_threshold_px,
+    )
     from skycast.storage.calibrations import list_calibrations, load_calibration
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
 
@@ -287,15 +296,22 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 due = f"newest calibration {age_d:.1f} d old (refresh after {opt.refresh_days})"
             elif opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
                 t = pd.DatetimeIndex(pd.to_datetime([r["time_utc"] for r in recs], utc=True))
+                x = np.array([r["x_px"] for r in recs], float)
+                y = np.array([r["y_px"] for r in recs], float)
+                # the fit's own screening: false suns (bright cloud) off the smooth daily track
+                # say nothing about the camera (seed 3.6.4 checks on clear-day detections)
+                on = track_inliers(x, y, solar_hour_angle(t, site_cfg.longitude),
+                                   solar_day_labels(t, site_cfg.longitude),
+                                   threshold_px=track_threshold_px(icfg.image_size))
                 model, entry = load_calibration(arc, ctx.site.id, inst, at=t[-1])
                 ref = float(entry["metrics"].get("rmse_px") or np.nan)
-                if np.isfinite(ref):
+                if np.isfinite(ref) and on.sum() >= MIN_TRACK_POINTS:
+                    t, x, y = t[on], x[on], y[on]
                     zen, az = sun_position(t, site_cfg.latitude, site_cfg.longitude,
                                            site_cfg.altitude_m)
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", DriftWarning)
-                        dc = drift_check(model, [r["x_px"] for r in recs],
-                                         [r["y_px"] for r in recs], zen, az,
+                        dc = drift_check(model, x, y, zen, az,
                                          solar_day_labels(t, site_cfg.longitude),
                                          reference_rmse_px=ref, warn=False)
                     if dc["drift"]:
