@@ -273,7 +273,10 @@ def main(argv: list[str] | None = None) -> None:
                 (tmp / f"{tag}-src.done").write_text("rendered\n")
         if a.scaling and not a.render_only:
             cfg2 = _threads(_config(tmp, scenes, stages), 1)
-            times = {}
+            import pandas as pd
+
+            times: dict[int, float] = {}
+            spans: dict[int, dict] = {}
             for w in (1, 2):
                 url = str(tmp / f"{tag}-w{w}.zarr")
                 shutil.rmtree(url, ignore_errors=True)
@@ -283,11 +286,21 @@ def main(argv: list[str] | None = None) -> None:
                 t0 = time.perf_counter()
                 run_nightly(url, str(cfg2), a.day, a.day, n_workers=w)
                 times[w] = time.perf_counter() - t0
+                spans[w] = {}
+                for sid in scenes:  # when each site-day ran: its stages' finishing times
+                    cps = state.checkpoints(Archive(url, "r"), sid, a.day)
+                    fin = sorted((pd.Timestamp(c["finished"]), float(c["seconds"]))
+                                 for c in cps.values())
+                    t_start = fin[0][0] - pd.Timedelta(seconds=fin[0][1])
+                    spans[w][sid] = {"start": t_start.isoformat(),
+                                     "end": fin[-1][0].isoformat(),
+                                     "stage_seconds": round(sum(x for _, x in fin), 1)}
                 shutil.rmtree(url, ignore_errors=True)
             res["scaling"] = {"hours_per_site": h, "sites": 2,
                               "seconds_1_worker": round(times[1], 1),
                               "seconds_2_workers": round(times[2], 1),
                               "efficiency": round(times[1] / (2 * times[2]), 2),
+                              "site_days": spans,
                               "note": "two site-days on a local Dask cluster (Prefect engine), "
                                       "inputs rendered beforehand, calibrations seeded from "
                                       "the twin's truth, one thread per site-day"}
