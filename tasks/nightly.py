@@ -19,6 +19,7 @@ import logging
 import threading
 import time
 
+import dask
 import pandas as pd
 
 from skycast import __version__
@@ -141,7 +142,11 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     chash = config_hash(scfg.model_copy(update={"options": StageOptions()}))
     beat = _Heartbeat(archive, site, day, owner, min(cfg.lock_stale_s / 4.0, 300.0), log)
     try:
-        with beat:
+        # the site-day is the unit of work: the stages' own lazy array reads compute here, on
+        # this process's threads, also on a Dask worker (there the default scheduler would be
+        # the cluster: each read would become cluster tasks, and the task would secede from
+        # the worker's thread slot, letting another site-day run beside it on the same slot)
+        with beat, dask.config.set(scheduler="threads"):
             _run_stages(ctx, want, scfg, chash, owner, beat)
     finally:
         try:
