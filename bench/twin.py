@@ -32,7 +32,19 @@ sys.path.insert(0, str(ROOT))
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--no-path-cache", action="store_true",
+                    help="recompute the air's path transmittance to each layer every frame "
+                    "(the cost CameraView.path_to_height saves)")
     args = ap.parse_args()
+    if args.no_path_cache:
+        from skycast.twin import render as _render
+        from skycast.twin.sky import path_to_height as _p2h
+
+        def _uncached(self, height_m, haze):
+            zen = self.zenith_deg[self.valid]
+            return _p2h(np.full(zen.size, height_m, np.float32), zen, haze=haze)
+
+        _render.CameraView.path_to_height = _uncached
     import cv2
 
     cv2.setNumThreads(1)

@@ -110,13 +110,12 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
     import pandas as pd
 
     from skycast.camera.calibrate import calibrate
-    from skycast.camera.solar import solar_day_labels, solar_hour_angle, sun_position
+    from skycast.camera.solar import solar_day_labels, sun_position
     from skycast.camera.track import (
         MIN_TRACK_POINTS,
         DriftWarning,
+        daily_track_inliers,
         drift_check,
-        track_inliers,
-        track_threshold_px,
     )
     from skycast.errors import BadInputError
     from skycast.storage.calibrations import list_calibrations, load_calibration, store_calibration
@@ -128,10 +127,8 @@ def fit_and_store_fn(archive: str, site: str, instrument: str, records: list[dic
     df = pd.DataFrame(records)
     t = pd.DatetimeIndex(pd.to_datetime(df["time_utc"], utc=True))
     # false suns (bright saturated cloud) do not follow the smooth daily track: drop them
-    threshold = track_threshold if track_threshold is not None else track_threshold_px(
-        image_size)
-    on_track = track_inliers(df["x_px"], df["y_px"], solar_hour_angle(t, longitude),
-                             solar_day_labels(t, longitude), threshold_px=threshold)
+    on_track = daily_track_inliers(df["x_px"], df["y_px"], t, longitude, image_size,
+                                   threshold_px=track_threshold)
     n_off_track = int((~on_track).sum())
     df, t = df[on_track].reset_index(drop=True), t[on_track]
     if len(df) < MIN_TRACK_POINTS:

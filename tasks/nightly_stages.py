@@ -132,13 +132,20 @@ def site_longitude(archive: str, site: NightlySite, configs_dir: str | None) -> 
 
 # -- stages --------------------------------------------------------------------------------------
 
+def _skipped(ctx: _Ctx, stage: str, inst: str, reason: str) -> dict:
+    """Log that ``stage`` skipped instrument ``inst`` and why; the stage's record of it."""
+    ctx.log.warning("site %s day %s %s: %s skipped: %s", ctx.site.id, ctx.day, inst, stage,
+                    reason)
+    return {"status": "skipped", "reason": reason}
+
+
 def _per_instrument(ctx: _Ctx, instruments: list[str], fn: Callable[[str], dict], *,
                     groups: tuple[str, ...] = ()) -> dict:
     """``{instrument: fn(instrument)}`` in the given order, on up to ``threads`` threads of the
     nightly config (each instrument writes its own products in its own commits; the first
     exception is raised once all have finished). ``groups`` (below the site) are created
     first, so that the instruments' first commits do not all create them and conflict."""
-    n = min(int(getattr(ctx.cfg, "threads", 1)), len(instruments))
+    n = min(ctx.cfg.threads, len(instruments))
     if n <= 1:
         return {inst: fn(inst) for inst in instruments}
     arc = Archive(ctx.archive, "a")
@@ -147,8 +154,8 @@ def _per_instrument(ctx: _Ctx, instruments: list[str], fn: Callable[[str], dict]
     arc.ensure_groups(paths)
     try:
         return _on_threads(instruments, fn, n)
-    finally:  # nothing written below them (every instrument skipped): as one thread leaves it
-        # (also those left by an interrupted run)
+    finally:  # groups nothing was written below (also one left by an interrupted run) go, so
+        # the archive holds what a run on one thread leaves
         if paths:
             Archive(ctx.archive, "a").remove_empty_groups(paths)
 
@@ -256,13 +263,12 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
 
     import numpy as np
 
-    from skycast.camera.solar import solar_day_labels, solar_hour_angle, sun_position
+    from skycast.camera.solar import solar_day_labels, sun_position
     from skycast.camera.track import (
         MIN_TRACK_POINTS,
         DriftWarning,
+        daily_track_inliers,
         drift_check,
-        track_inliers,
-        track_threshold_px,
     )
     from skycast.storage.calibrations import list_calibrations, load_calibration
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
@@ -300,9 +306,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 y = np.array([r["y_px"] for r in recs], float)
                 # the fit's own screening: false suns (bright cloud) off the smooth daily track
                 # say nothing about the camera (seed 3.6.4 checks on clear-day detections)
-                on = track_inliers(x, y, solar_hour_angle(t, site_cfg.longitude),
-                                   solar_day_labels(t, site_cfg.longitude),
-                                   threshold_px=track_threshold_px(icfg.image_size))
+                on = daily_track_inliers(x, y, t, site_cfg.longitude, icfg.image_size)
                 model, entry = load_calibration(arc, ctx.site.id, inst, at=t[-1])
                 ref = float(entry["metrics"].get("rmse_px") or np.nan)
                 if np.isfinite(ref) and on.sum() >= MIN_TRACK_POINTS:
@@ -389,19 +393,15 @@ def _stage_motion(ctx: _Ctx) -> dict:
         arc = Archive(ctx.archive, "r")
         camera = _camera_source(arc, ctx.site.id, inst)
         if camera is None:
-            ctx.log.warning("site %s day %s %s: motion skipped: no calibration", ctx.site.id,
-                            ctx.day, inst)
-            return {"status": "skipped", "reason": "no calibration (motion maps the image "
-                    "onto the cloud plane with the camera model)"}
+            return _skipped(ctx, "motion", inst, "no calibration (motion maps the image onto "
+                            "the cloud plane with the camera model)")
         try:
             h, source = layer_height_for(arc, ctx.site.id, ctx.start_iso, ctx.last_iso,
                                          opt.height_m)
             blocks = plan_motion(ctx.archive, ctx.site.id, inst, ctx.start_iso, ctx.last_iso,
                                  block_size=opt.block_size)
         except BadInputError as exc:
-            ctx.log.warning("site %s day %s %s: motion skipped: %s", ctx.site.id, ctx.day,
-                            inst, exc)
-            return {"status": "skipped", "reason": str(exc)}
+            return _skipped(ctx, "motion", inst, str(exc))
         recs = [r for b in blocks for r in estimate_block(ctx.archive, ctx.site.id, inst, b,
                                                            method=method, height_m=h,
                                                            camera=camera)]
@@ -490,18 +490,15 @@ def _stage_forecast(ctx: _Ctx) -> dict:
         ctx.log.warning("site %s day %s: forecast skipped: no domain configured "
                         "(options.forecast.domain)", ctx.site.id, ctx.day)
         return {"status": "skipped", "reason": "no forecast domain configured"}
+
     def one(inst: str) -> dict:
         arc = Archive(ctx.archive, "r")
         if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
-            ctx.log.warning("site %s day %s %s: forecast skipped: no detection product",
-                            ctx.site.id, ctx.day, inst)
-            return {"status": "skipped", "reason": f"no cloud_class/{inst} product"}
+            return _skipped(ctx, "forecast", inst, f"no cloud_class/{inst} product")
         camera = _camera_source(arc, ctx.site.id, inst)
         if camera is None:
-            ctx.log.warning("site %s day %s %s: forecast skipped: no calibration", ctx.site.id,
-                            ctx.day, inst)
-            return {"status": "skipped", "reason": "no calibration (the forecast maps the "
-                    "cloud classes onto the cloud plane with the camera model)"}
+            return _skipped(ctx, "forecast", inst, "no calibration (the forecast maps the "
+                            "cloud classes onto the cloud plane with the camera model)")
         try:
             return run_forecast(ctx.archive, ctx.site.id, inst,
                                 resolve_path(opt.domain, ctx.configs_dir)
@@ -510,9 +507,7 @@ def _stage_forecast(ctx: _Ctx) -> dict:
                                 issue_every_s=opt.issue_every_s, engine="local", camera=camera,
                                 **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
-            ctx.log.warning("site %s day %s %s: forecast skipped: %s", ctx.site.id, ctx.day,
-                            inst, exc)
-            return {"status": "skipped", "reason": str(exc)}
+            return _skipped(ctx, "forecast", inst, str(exc))
 
     return _per_instrument(ctx, _forecast_instruments(ctx), one,
                            groups=("products", "products/forecast"))

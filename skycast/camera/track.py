@@ -164,6 +164,19 @@ def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float
     return keep
 
 
+def daily_track_inliers(x_px, y_px, times, longitude: float, image_size: tuple[int, int], *,
+                        threshold_px: float | None = None) -> np.ndarray:
+    """:func:`track_inliers` of detections at UTC ``times``, per solar day at ``longitude``
+    [deg east], within ``threshold_px`` (default :func:`track_threshold_px` of ``image_size``
+    (width, height) [px]) of the day's smooth track: the screening a fit and a drift check
+    apply before they use sun detections. Returns a bool mask (n,)."""
+    from skycast.camera.solar import solar_day_labels, solar_hour_angle
+
+    thr = track_threshold_px(image_size) if threshold_px is None else threshold_px
+    return track_inliers(x_px, y_px, solar_hour_angle(times, longitude),
+                         solar_day_labels(times, longitude), threshold_px=thr)
+
+
 def drift_check(model: CameraModel, x_px, y_px, zenith_deg, azimuth_deg, day_labels, *,
                 reference_rmse_px: float, factor: float = 2.0, min_excess_px: float = 0.5,
                 warn: bool = True) -> dict[str, Any]:

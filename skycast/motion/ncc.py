@@ -180,19 +180,18 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
                 continue
             wr0, wc0 = max(0, r0 - r), max(0, c0 - r)
             wr1, wc1 = min(ny, r0 + t + r), min(nx, c0 + t + r)
-            if _box(ib, wr0, wc0, wr1, wc1) / ((wr1 - wr0) * (wc1 - wc0)) < min_valid_fraction:
+            win = b[wr0:wr1, wc0:wc1]
+            nw = _box(ib, wr0, wc0, wr1, wc1)
+            if nw / win.size < min_valid_fraction or win.shape[0] < t + 2 \
+                    or win.shape[1] < t + 2:
                 continue
             tile = a[r0:r0 + t, c0:c0 + t]
             if nf < t * t:
                 tile, _ = _fill(tile)
             if sd <= 1.001 * std_min + 1e-6 and float(tile.std()) < std_min:
                 continue
-            win = b[wr0:wr1, wc0:wc1]
-            wfrac = 1.0
-            if _box(ib, wr0, wc0, wr1, wc1) < win.size:
-                win, wfrac = _fill(win)
-            if wfrac < min_valid_fraction or win.shape[0] < t + 2 or win.shape[1] < t + 2:
-                continue
+            if nw < win.size:
+                win, _ = _fill(win)
             res = cv2.matchTemplate(win, tile, cv2.TM_CCOEFF_NORMED)
             res = np.nan_to_num(res, nan=-1.0)
             pr, pc = np.unravel_index(int(np.argmax(res)), res.shape)
