@@ -82,7 +82,8 @@ def forecast_instrument(exp, inst, *, engine: str = "local",
                         start=exp.start.isoformat(), end=f"{exp.end.isoformat()}T23:59:59Z",
                         issue_every_s=exp.issue_every_s, engine=engine,
                         dask_address=dask_address, method=inst.method, classes=inst.classes,
-                        camera=inst.camera, height=h, horizons_s=hz)
+                        camera=inst.camera, height=h, horizons_s=hz,
+                        method_options=dict(inst.method_options) or None)
 
 
 def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",

@@ -38,7 +38,7 @@ __all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "fo
 
 _BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
                "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
-               "snapshot_every", "linke_turbidity")
+               "snapshot_every", "linke_turbidity", "method_options")
 
 
 def forecast_kwargs(**kw) -> dict:

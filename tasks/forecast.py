@@ -88,12 +88,21 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                    horizons_s: list[float] | None = None, map_px: int = 256,
                    step_s: float = 30.0, transposition: str = "haydavies",
                    shadow_maps: bool = False, snapshot_every: int = 0,
-                   linke_turbidity: float | None = None) -> dict:
-    """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``."""
+                   linke_turbidity: float | None = None,
+                   method_options: dict | None = None) -> dict:
+    """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``.
+
+    ``method_options`` are passed to the ray-trace method (for example ``unknown_fill``,
+    ``nowcast_anchor``: :func:`skycast.forecast.interface.forecast_raytrace`)."""
     from skycast.forecast.baselines import ClearSky
     from skycast.forecast.cube import forecast_dataset
     from skycast.forecast.interface import ForecastInputs, get_method
-    from skycast.forecast.raytrace import CloudObservation, cloud_map_from_classes, horizons_grid
+    from skycast.forecast.raytrace import (
+        ISSUE_FLAGS,
+        CloudObservation,
+        cloud_map_from_classes,
+        horizons_grid,
+    )
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
     from skycast.tasks import forecast_inputs as fi
 
@@ -126,6 +135,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     clouds: dict[int, CloudObservation] = {}
     notes: dict[str, str] = {}
     heights = np.full(issues.size, np.nan)
+    no_height: list[int] = []
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
@@ -140,7 +150,8 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             heights[i] = hh
             notes["height"] = hsrc
             if not (np.isfinite(hh) and hh - pos[2] > 50.0):
-                continue  # no height: no cloud map (the issue is persistence, flag no_image)
+                no_height.append(i)  # no cloud map: flags no_image and no_height
+                continue
             proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
             cls = fi.class_raster(arc, site, instrument, int(t), classes, kind=kind)
             if cls.shape != (model.image_size[1], model.image_size[0]):
@@ -156,8 +167,10 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     snaps = list(range(0, issues.size, snapshot_every)) if (shadow_maps and snapshot_every) \
         else []
     opts = {"step_s": step_s, "shadow_grid": grid if shadow_maps else None,
-            "snapshot_issues": snaps} if method == "raytrace" else {}
+            "snapshot_issues": snaps, **(method_options or {})} if method == "raytrace" else {}
     fc = fn(inputs, targets, h, clear_sky=cs, **opts)
+    if no_height:
+        fc.flags[np.asarray(no_height)] |= 16
     bl = {b: get_method(b)(inputs, targets, h, clear_sky=cs) for b in baselines}
     ds = forecast_dataset(fc, inputs, targets, h, clear_sky=cs, kt_basis=basis, baselines=bl,
                           transposition=transposition,
@@ -172,7 +185,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     path = str(Path(scratch_dir) / f"block-{issues[0]}.zarr")
     ds.to_zarr(path, mode="w", zarr_format=3, consolidated=False)
     return {"path": path, "n_issues": int(issues.size),
-            "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in (1, 2, 4, 8)},
+            "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in ISSUE_FLAGS},
             "notes": notes}
 
 
@@ -201,13 +214,14 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
     arc = Archive(archive, "a")
     name = product_name(instrument)
     arc.write_product(site, name, ds, provenance={**provenance, "instrument": instrument})
-    flags = {k: sum(b["flags"].get(k, 0) for b in blocks) for k in ("1", "2", "4", "8")}
+    from skycast.forecast.raytrace import ISSUE_FLAGS
+
+    flags = {k: sum(b["flags"].get(k, 0) for b in blocks) for k in map(str, ISSUE_FLAGS)}
     for p in parts:
         p.close()
     if remove_scratch:
         for p in paths:
             shutil.rmtree(p, ignore_errors=True)
-    from skycast.forecast.raytrace import ISSUE_FLAGS
 
     return {"product": name, "n_issues": int(ds.sizes["issue_time"]),
             "n_horizons": int(ds.sizes["horizon"]), "n_targets": int(ds.sizes["target"]),

@@ -126,6 +126,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
     from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
+    from skycast.forecast.fill import lag_autocorrelation, unknown_fill_kt
     from skycast.forecast.folder import (
         ASSUMED_HEIGHT_M,
         blend,
@@ -261,6 +262,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
     ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
     x_img = np.full((issues.size, q), np.nan)
+    r_fill = lag_autocorrelation(m_t, kt_m, issues, hs)
     fallback = {"night_or_low_sun": 0, "no_image": 0, "no_motion": 0,
                 "no_measurement_history": 0}
     for i, t in enumerate(issues):
@@ -286,8 +288,10 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
         fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
         fill = k_sp[i] if np.isfinite(k_sp[i]) else k_2h[i]
+        fill_h = unknown_fill_kt("blend", np.array([[fill]]), np.array([[k_2h[i]]]),
+                                 r_fill[i:i + 1])[0]  # (q, 1): unseen sky
         x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
-                                     fill)[:, 0]
+                                     fill_h)[:, 0]
     # observed kt at the valid times (exact series times; nearest within half a cadence)
     pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
     pos2 = np.clip(pos - 1, 0, m_t.size - 1)
@@ -297,7 +301,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
     comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
                       np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2)
+    prior = np.stack([1.0 - r_fill, np.zeros_like(r_fill)], axis=-1)
+    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=prior)
     kt = blend(comps, w)
     last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
     ghi = np.where(np.isfinite(kt), kt * ghi_clr_v, np.nan)

@@ -13,7 +13,10 @@ make is an argument, and every missing input is an error naming what to run or p
 - **Cloud height** (``height=``): ``auto`` takes the latest lowest-layer height of a
   ``height/<pair>`` product at or before the issue (within ``max_height_age_s``), else the
   median ceilometer cloud base of the sensors over the ``max_height_age_s`` before the issue,
-  else ``height_m``; ``product``, ``ceilometer`` force one source; a number is used as given.
+  else ``height_m``; with none of these, the last height measured before the issue within
+  ``stale_height_age_s`` (3 hours: a ceilometer that sees clear sky overhead for half an hour
+  does not make the clouds around it heightless), else none (the issue has no cloud map, flag
+  ``no_height``); ``product``, ``ceilometer`` force one source; a number is used as given.
 - **Motion**: the filtered ``u, v`` of ``motion/<instrument>`` at the latest time at or before
   the issue (within ``max_motion_age_s``), rescaled from the product's mapping height to the
   issue's cloud height (velocities on a cloud map scale with the assumed height,
@@ -200,9 +203,10 @@ class HeightSource:
 
     def __init__(self, arc: Archive, site: str, height: str | float = "auto", *,
                  height_m: float | None = None, product: str | None = None,
-                 max_age_s: float = 1800.0):
+                 max_age_s: float = 1800.0, stale_age_s: float = 10800.0):
         self.src = f"{arc.url}:{site}"
         self.max_age_ns = int(max_age_s * 1e9)
+        self.stale_age_ns = int(max(stale_age_s, max_age_s) * 1e9)
         self.height_m = height_m
         self.mode = height
         self._prod: tuple[np.ndarray, np.ndarray, str] | None = None
@@ -271,6 +275,21 @@ class HeightSource:
                 return float(np.median(w)), name
         if self.height_m is not None:
             return float(self.height_m), "configured (no recent measurement)"
+        for src in (self._prod, self._ceil):  # the last one seen, up to stale_age_s old
+            if src is None:
+                continue
+            tt, vv, name = src
+            lo = np.searchsorted(tt, t - self.stale_age_ns, side="left")
+            hi = np.searchsorted(tt, t, side="right")
+            if hi <= lo:
+                continue
+            w = vv[lo:hi].reshape(hi - lo, -1)
+            ok = np.flatnonzero((np.isfinite(w) & (w > 0)).any(axis=1))
+            if ok.size:
+                row = w[ok[-1]]
+                age_min = (t - tt[lo + ok[-1]]) / 6e10
+                return float(np.median(row[np.isfinite(row) & (row > 0)])), \
+                    f"{name} (last seen {age_min:.0f} min before)"
         return float("nan"), "none"
 
 

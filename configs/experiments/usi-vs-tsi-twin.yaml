@@ -4,6 +4,8 @@
 #   skycast twin generate configs/twin/compare-usi-tsi.yaml --start 2014-11-03 --days 7 \
 #       --out archive/compare.zarr
 # then: skycast compare configs/experiments/usi-vs-tsi-twin.yaml --out out/compare-usi-tsi
+# (configs/experiments/usi-vs-tsi-twin-anchored.yaml: the same with the ray trace's nowcast
+# anchor; it rewrites the same forecast products)
 id: usi-vs-tsi-twin
 description: >-
   USI-like HDR fisheye against a TSI-like camera with shadowband on seven simulated partly

@@ -47,6 +47,9 @@ class InstrumentRun(_Model):
     classes: Literal["product", "detect", "truth"] = "product"
     height: str | float = Field("auto", description="auto, product, ceilometer or metres")
     method: str = "raytrace"
+    method_options: dict[str, bool | str | float] = Field(
+        default_factory=dict, description="Options of the ray-trace method (unknown_fill, "
+        "nowcast_anchor, step_s, ...: skycast.forecast.interface.forecast_raytrace)")
 
 
 class CompareExperiment(_Model):

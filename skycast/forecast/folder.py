@@ -23,10 +23,14 @@ Pure pieces of ``skycast forecast-folder`` (the orchestration is
    combined as ``k = k_sp + a_2h (k_2h - k_sp) + a_img (x_img - k_sp)`` with weights fitted at
    each issue by ridge least squares on the issuer's own earlier forecasts whose outcome is
    already measured (only data at or before the issue), weighted by the clear-sky GHI squared
-   (GHI errors). The weights are bounded to ``[0, 1]`` with ``a_2h + a_img <= 1``; with too few
-   verified earlier forecasts they are 0: smart persistence. So where the images carry no
-   information (a misread camera, night, overcast, no motion) the weight of the images falls
-   to zero and the forecast is persistence-like; the weights are reported.
+   (GHI errors). The weights are bounded to ``[0, 1]`` with ``a_2h + a_img <= 1``. The ridge
+   shrinks them toward a prior that needs no verified forecast: ``a_2h = 1 - r(h)``,
+   ``a_img = 0``, with ``r(h)`` the measured series' own autocorrelation at the horizon over the
+   last two hours (:func:`skycast.forecast.fill.lag_autocorrelation`; persistence relaxed
+   toward the two-hour mean, the minimum-MSE linear predictor of the series from its past);
+   with too few verified earlier forecasts the weights are the prior. So where the images carry
+   no information (a misread camera, night, overcast, no motion) the weight of the images falls
+   to zero and the forecast is the series' own best guess; the weights are reported.
 
 References
 ----------
@@ -176,7 +180,8 @@ def footprint_targets(radii_m, *, n_rings: int = 4, n_per_ring: int = 12) -> For
 
 def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.ndarray,
                   valid_ns: np.ndarray, weight: np.ndarray, *, window_s: float = 10800.0,
-                  min_pairs: int = 20, ridge: float = 0.1) -> np.ndarray:
+                  min_pairs: int = 20, ridge: float = 0.1,
+                  prior: np.ndarray | None = None) -> np.ndarray:
     """Blend weights (p, q, 2) of ``[k_2h, x_img]`` against ``k_sp`` (module docstring, step 3).
 
     Parameters
@@ -193,9 +198,12 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
     window_s : float
         Training window before each issue [s].
     min_pairs : int
-        Fewer verified earlier forecasts: weights 0 (smart persistence).
+        Fewer verified earlier forecasts: the prior.
     ridge : float
-        Ridge penalty relative to the summed weight (shrinks toward persistence).
+        Ridge penalty relative to the summed weight (shrinks toward the prior).
+    prior : ndarray (p, q, 2), optional
+        Prior weights ``[a_2h, a_img]`` (module docstring, step 3); default 0 (smart
+        persistence).
     """
     c = np.asarray(components, float)
     p, q, _ = c.shape
@@ -205,7 +213,9 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
     y = np.asarray(observed, float) - ksp
     wt = np.asarray(weight, float)
     good = np.isfinite(y) & np.isfinite(d2h) & np.isfinite(wt) & (wt > 0)
-    out = np.zeros((p, q, 2))
+    pri = np.zeros((p, q, 2)) if prior is None else np.nan_to_num(
+        np.broadcast_to(np.asarray(prior, float), (p, q, 2)))
+    out = pri.copy()
     win = int(window_s * 1e9)
     for k in range(q):
         vk = valid_ns[:, k]
@@ -217,9 +227,9 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
             X = np.column_stack([d2h[sel, k], dim[sel, k]])
             w = wt[sel, k]
             W = w / w.mean()
-            A = (X * W[:, None]).T @ X + ridge * sel.sum() * np.eye(2) * \
-                max(1e-6, float(np.mean(X * X)))
-            b = (X * W[:, None]).T @ y[sel, k]
+            lam = ridge * sel.sum() * max(1e-6, float(np.mean(X * X)))
+            A = (X * W[:, None]).T @ X + lam * np.eye(2)
+            b = (X * W[:, None]).T @ y[sel, k] + lam * pri[i, k]
             try:
                 a = np.linalg.solve(A, b)
             except np.linalg.LinAlgError:

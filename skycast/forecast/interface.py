@@ -35,8 +35,10 @@ cube. A target without measurements takes the mean of the measured targets (pool
 Registered methods:
 
 - ``raytrace``: the seed's geometric forecast (:mod:`skycast.forecast.raytrace`): cloud map,
-  advection, shadow ray trace, kt modes of the last two hours (section 6.4), persistence for
-  what the images do not show;
+  advection, shadow ray trace, kt modes of the last two hours (section 6.4), and for what the
+  images do not show persistence relaxed toward the two-hour mean by the measured
+  autocorrelation at the horizon (:mod:`skycast.forecast.fill`; ``unknown_fill="persistence"``
+  is the seed's choice);
 - ``persistence``: the mean kt of the last 60 s (sections 6.5.2.1, 7.3.4);
 - ``smart_persistence``: the latest measured kt;
 - ``window_mean_kt``: the mean kt of the last two hours.
@@ -264,14 +266,26 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
                       shadow_grid: ShadowGrid | None = None, snapshot_issues=(),
                       kt_window_s: float = 7200.0, persistence_window_s: float = 60.0,
                       max_sun_zenith_deg: float = MAX_SUN_ZENITH_DEG,
-                      kt_modes_options: dict | None = None) -> KtForecast:
+                      kt_modes_options: dict | None = None,
+                      unknown_fill: str = "blend", nowcast_anchor: bool = False) -> KtForecast:
     """Seed chapter 6: cloud map, advection, shadow ray trace, kt modes (section 6.4).
 
     Options: ``step_s`` advection step [s]; ``shadow_grid`` and ``snapshot_issues`` (indices of
     issue times whose shadow maps are kept); ``kt_window_s`` the kt-mode window (two hours);
-    ``persistence_window_s`` the window of the kt that fills unknown sky (60 s);
-    ``kt_modes_options`` passed to :func:`skycast.forecast.kt_modes.kt_modes`.
+    ``persistence_window_s`` the window of the persistence kt (60 s);
+    ``kt_modes_options`` passed to :func:`skycast.forecast.kt_modes.kt_modes`;
+    ``unknown_fill`` the kt of sky the images do not show (:mod:`skycast.forecast.fill`):
+    ``blend`` (persistence relaxed toward the two-hour mean by the measured autocorrelation
+    at the horizon) or ``persistence`` (the seed's choice); ``nowcast_anchor`` corrects each
+    target's forecast by its own nowcast error against the measured kt at issue, fading with the
+    measured autocorrelation at the horizon: ``kt(h) = x(h) + r(h) (kt_now - x(0))``
+    (:mod:`skycast.forecast.fill`; off by default, as in the seed).
     """
+    from skycast.forecast.fill import FILL_METHODS, lag_autocorrelation, unknown_fill_kt
+
+    if unknown_fill not in FILL_METHODS:
+        raise BadInputError("unknown_fill", f"unknown fill {unknown_fill!r}; use one of "
+                            f"{', '.join(FILL_METHODS)}")
     _check_targets(inputs, targets)
     h = _horizons(horizons_s)
     p, q, n_t = inputs.n_issues, h.size, targets.n_targets
@@ -284,6 +298,13 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
     modes = kt_modes_at(inputs.times[lo:hi].astype("datetime64[ns]"),
                         inputs.kt[lo:hi][:, cols], inputs.issue_times.astype("datetime64[ns]"),
                         window_s=kt_window_s, **(kt_modes_options or {}))
+    r = np.ones((p, q))
+    if unknown_fill == "blend" or nowcast_anchor:
+        r = lag_autocorrelation(inputs.times[lo:hi], inputs.kt[lo:hi][:, cols],
+                                inputs.issue_times, h, window_s=kt_window_s)
+    mean = _pooled(_carried("window_mean_kt", inputs, window_s=kt_window_s)) \
+        if unknown_fill == "blend" else fill
+    fill_h = unknown_fill_kt(unknown_fill, fill, mean, r)
     keep = {int(i) for i in snapshot_issues}
     kt = np.empty((p, q, n_t))
     fr = np.empty((p, q, n_t, 4))
@@ -298,7 +319,19 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
                                 max_sun_zenith_deg=max_sun_zenith_deg)
         flags[i] = sh.flags | (8 if modes[i].n_samples == 0 else 0)
         fr[i] = sh.fractions
-        kt[i] = issue_kt(sh, transmissivities(modes[i]), fill[i])
+        tr = transmissivities(modes[i])
+        kt[i] = issue_kt(sh, tr, fill_h[i])
+        if nowcast_anchor and obs is not None:
+            if h[0] == 0.0:
+                x0 = kt[i, 0]
+            else:
+                s0 = raytrace_fractions(obs, targets, [0.0], zen[i, :1], az[i, :1],
+                                        step_s=step_s, shadow_grid=shadow_grid,
+                                        max_sun_zenith_deg=max_sun_zenith_deg)
+                x0 = issue_kt(s0, tr, fill[i])[0]
+            err = fill[i] - x0
+            kt[i] = np.maximum(kt[i] + r[i][:, None] * np.where(np.isfinite(err), err, 0.0),
+                               0.0)
         if sh.shadow_maps is not None:
             maps[i] = sh.shadow_maps
         if obs is not None:
@@ -311,7 +344,9 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
     return KtForecast("raytrace", kt, fill, flags, fr, modes, maps, cf, u, v, lh,
                       options={"step_s": step_s, "kt_window_s": kt_window_s,
                                "persistence_window_s": persistence_window_s,
-                               "max_sun_zenith_deg": max_sun_zenith_deg})
+                               "max_sun_zenith_deg": max_sun_zenith_deg,
+                               "unknown_fill": unknown_fill,
+                               "nowcast_anchor": nowcast_anchor})
 
 
 for _name in BASELINE_METHODS:

@@ -11,8 +11,10 @@ with the fractions of a target's ground points whose sun ray meets clear sky, th
 cloud, or nothing known (outside the view, the shadowband, advected in from beyond the map).
 The characteristic values are the clear-sky index modes of the last two hours of measurements
 (section 6.4, :mod:`skycast.forecast.kt_modes`). What the images do not show is filled with
-``kt_fill``, the measured clear-sky index carried forward (persistence, section 7.3.4): an
-unknown sky is neither clear nor cloudy, and a forecast without any view is persistence.
+``kt_fill``: in the seed the measured clear-sky index carried forward (persistence, section
+7.3.4), by default here persistence relaxed toward the two-hour mean by the measured
+autocorrelation at the horizon (:mod:`skycast.forecast.fill`): an unknown sky is neither clear
+nor cloudy.
 
 Thin cloud gets its own transmissivity (the thin mode when the density shows two cloud modes);
 with a single cloud mode the thin transmissivity is the midpoint of the clear and the thick
@@ -83,8 +85,8 @@ def kt_from_fractions(fractions: np.ndarray, trans, fill_kt) -> np.ndarray:
     trans : Transmissivities or array_like (..., 3)
         (clear, thin, thick) clear-sky indices, broadcast over the leading axes.
     fill_kt : float or array_like (..., T)
-        Clear-sky index for the unknown share (persistence); NaN makes the forecast NaN where
-        anything is unknown.
+        Clear-sky index for the unknown share (:mod:`skycast.forecast.fill`); NaN makes the
+        forecast NaN where anything is unknown.
 
     Returns
     -------

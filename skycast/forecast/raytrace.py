@@ -43,8 +43,10 @@ from skycast.motion.cloudmap import NOT_SKY, CloudMapGrid, CloudMapProjector
 __all__ = ["CloudObservation", "cloud_map_from_classes", "raytrace_fractions",
            "IssueShadows", "ISSUE_FLAGS", "horizons_grid"]
 
-ISSUE_FLAGS = {1: "no_image", 2: "no_motion", 4: "low_sun", 8: "no_kt_history"}
-"""Bits of the per-issue ``flags`` of a ray-trace forecast."""
+ISSUE_FLAGS = {1: "no_image", 2: "no_motion", 4: "low_sun", 8: "no_kt_history",
+               16: "no_height"}
+"""Bits of the per-issue ``flags`` of a ray-trace forecast (``no_image``: no cloud map; with
+``no_height`` because no cloud height was known, so the image could not be mapped)."""
 
 
 def horizons_grid(max_horizon_s: float = 900.0, step_s: float = 30.0) -> np.ndarray:

@@ -87,6 +87,39 @@ def test_raytrace_beats_persistence_on_twin_truth(twin):
     assert 0.95 < m.clear_kt < 1.2 and m.thick_kt < 0.6
 
 
+def test_unknown_sky_fill_on_a_small_map(twin):
+    """A map too small for the long horizons (section 6.2's unknown sky): the ``blend`` fill
+    (skycast.forecast.fill) beats the seed's persistence fill where the map runs out, equals it
+    where the map covers the sun lines, and with no image at all the persistence fill is the
+    persistence method."""
+    world, pts, times, kt = twin
+    targets = point_targets([f"p{i:02d}" for i in range(len(pts))], pts)
+    cs = ClearSky(SITE["latitude"], SITE["longitude"], SITE["altitude"], linke_turbidity=3.0)
+    issues = times[(times >= "2014-11-09T19:00Z") & (times <= "2014-11-09T19:25Z")]
+    grid = CloudMapGrid.covering(1200.0, max_zenith_deg=70.0, n=192)   # about 3.3 km
+    clouds = {int(t.value): _cloud_obs(world, t, grid) for t in issues}
+    inp = ForecastInputs(issues, times, kt, clouds)
+    horizons = np.arange(0, 901, 60.0)
+    fc = {f: get_method("raytrace")(inp, targets, horizons, clear_sky=cs, unknown_fill=f)
+          for f in ("blend", "persistence")}
+    pos = np.searchsorted(inp.times, inp.issue_times[:, None] + (horizons * 1e9).astype(int))
+    obs = kt[pos]
+    rmse = {f: np.sqrt(np.nanmean((c.kt - obs) ** 2, axis=(0, 2))) for f, c in fc.items()}
+    unknown = fc["blend"].fractions[..., 3].mean(axis=(0, 2))
+    far = unknown > 0.8
+    assert far[-1] and (rmse["blend"][far] < rmse["persistence"][far]).all(), rmse
+    near = unknown == 0
+    assert near.any(), unknown
+    np.testing.assert_allclose(fc["blend"].kt[:, near], fc["persistence"].kt[:, near])
+    blind = ForecastInputs(issues, times, kt, {})
+    per = get_method("persistence")(blind, targets, horizons, clear_sky=cs)
+    none = get_method("raytrace")(blind, targets, horizons, clear_sky=cs,
+                                  unknown_fill="persistence")
+    np.testing.assert_allclose(none.kt, per.kt)
+    with pytest.raises(Exception, match="blend, persistence"):
+        get_method("raytrace")(blind, targets, horizons, clear_sky=cs, unknown_fill="mean")
+
+
 def test_cube_units_against_pvlib(twin):
     import pvlib
 
