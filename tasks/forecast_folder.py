@@ -301,7 +301,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
     comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
                       np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    prior = np.stack([1.0 - r_fill, np.zeros_like(r_fill)], axis=-1)
+    prior = np.stack([0.5 * (1.0 - r_fill), np.full_like(r_fill, 0.5)], axis=-1)
     w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=prior)
     kt = blend(comps, w)
     last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
@@ -330,7 +330,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "fallback_rule": ("persistence-like where the images say nothing: issues without an "
                           "image, at night or with the sun below 5 deg use the blend's "
                           "measurement terms only; where the images do not verify, their blend "
-                          "weight falls to 0 (smart persistence)"),
+                          "weight falls toward 0 (the series' own predictor: smart persistence "
+                          "relaxed toward the two-hour mean by the measured autocorrelation)"),
         "blend_weight_images": [_nanmean(w_img[:, k]) for k in range(q)],
         "blend_weight_2h_mean": [_nanmean(w_2h[:, k]) for k in range(q)],
         "cloud_height_m": height, "cloud_height_source": h_src,

@@ -24,17 +24,22 @@ Pure pieces of ``skycast forecast-folder`` (the orchestration is
    each issue by ridge least squares on the issuer's own earlier forecasts whose outcome is
    already measured (only data at or before the issue), weighted by the clear-sky GHI squared
    (GHI errors). The weights are bounded to ``[0, 1]`` with ``a_2h + a_img <= 1``. The ridge
-   shrinks them toward a prior that needs no verified forecast: ``a_2h = 1 - r(h)``,
-   ``a_img = 0``, with ``r(h)`` the measured series' own autocorrelation at the horizon over the
-   last two hours (:func:`skycast.forecast.fill.lag_autocorrelation`; persistence relaxed
-   toward the two-hour mean, the minimum-MSE linear predictor of the series from its past);
-   with too few verified earlier forecasts the weights are the prior. So where the images carry
-   no information (a misread camera, night, overcast, no motion) the weight of the images falls
-   to zero and the forecast is the series' own best guess; the weights are reported.
+   shrinks them toward a prior that needs no verified forecast: the equal-weight average of
+   the image forecast and of the series' own predictor (persistence relaxed toward the
+   two-hour mean, ``k_sp + (1 - r(h)) (k_2h - k_sp)``, with ``r(h)`` the measured series'
+   autocorrelation at the horizon over the last two hours,
+   :func:`skycast.forecast.fill.lag_autocorrelation`): ``a_img = 1/2``,
+   ``a_2h = (1 - r(h)) / 2``; an equal-weight combination of two forecasts with comparable,
+   weakly correlated errors is hard to beat without evidence (Clemen 1989). With too few
+   verified earlier forecasts the weights are the prior. So where the images verify badly (a
+   misread camera, overcast, no motion) the weight of the images falls toward zero and the
+   forecast toward the series' own best guess; the weights are reported.
 
 References
 ----------
 Urquhart, B. (2014), chapter 3, sections 6.2-6.4.
+Clemen, R. T. (1989). Combining forecasts: a review and annotated bibliography.
+International Journal of Forecasting 5(4), 559-583. doi:10.1016/0169-2070(89)90012-5
 Pedro, H. T. C., Coimbra, C. F. M. (2012). Assessment of forecasting techniques for solar
 power production with no exogenous inputs. Solar Energy 86(7), 2017-2028.
 doi:10.1016/j.solener.2012.04.004
