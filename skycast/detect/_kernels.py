@@ -18,36 +18,39 @@ except ImportError:  # pragma: no cover
 if HAVE_NUMBA:
 
     @numba.njit(cache=True, nogil=True)
-    def csl_pass1(img, index, eps, zbin, vec, sun, chi_step, table, rbr_out, csl_out,
-                  chi_out):  # pragma: no cover - compiled
-        """Per sky pixel k (image row ``index[k]`` of ``img`` (n_pixels, bands)): RBR,
-        scattering angle [deg] and the library RBR (nearest bin)."""
+    def csl_pass1(img, index, eps, zbin, vec, sun, cos_edges, lut, table, rbr_out, csl_out,
+                  cos_out):  # pragma: no cover - compiled
+        """Per sky pixel k (image row ``index[k]`` of ``img`` (n_pixels, bands)): RBR, the
+        cosine of the scattering angle and the library RBR (its scattering bin found among
+        the bins' edge cosines ``cos_edges`` from the guess ``lut``, no arccos)."""
         n = zbin.shape[0]
         nc = table.shape[1]
+        m = lut.shape[0] - 1
         for k in range(n):
             p = index[k]
             rbr_out[k] = (np.float32(img[p, 0]) + eps) / (np.float32(img[p, 2]) + eps)
             d = vec[k, 0] * sun[0] + vec[k, 1] * sun[1] + vec[k, 2] * sun[2]
             if d > 1.0:
-                d = 1.0
+                d = np.float32(1.0)
             elif d < -1.0:
-                d = -1.0
-            chi = np.float32(np.degrees(np.arccos(d)))
-            chi_out[k] = chi
-            c = int(chi / chi_step)
-            if c >= nc:
-                c = nc - 1
+                d = np.float32(-1.0)
+            cos_out[k] = d
+            c = lut[int((d + 1.0) * 0.5 * m)]
+            while c + 1 < nc and d <= cos_edges[c + 1]:
+                c += 1
+            while c > 0 and d > cos_edges[c]:
+                c -= 1
             csl_out[k] = table[zbin[k], c]
 
     @numba.njit(cache=True, nogil=True)
-    def csl_pass2(rbr, csl, chi, hcf, thin, thick, sun_deg, index, out):  # pragma: no cover
-        """Classes 0/1/2 into ``out[index[k]]`` (255 inside ``sun_deg`` of the sun or where
-        RBR is not finite)."""
+    def csl_pass2(rbr, csl, cos_chi, hcf, thin, thick, cos_sun, index, out):  # pragma: no cover
+        """Classes 0/1/2 into ``out[index[k]]`` (255 nearer the sun than the angle whose cosine
+        is ``cos_sun``, or where RBR is not finite)."""
         n = rbr.shape[0]
         for k in range(n):
             r = rbr[k]
             p = index[k]
-            if not (r == r) or chi[k] < sun_deg:
+            if not (r == r) or cos_chi[k] > cos_sun:
                 out[p] = 255
             elif r - csl[k] > thick:
                 out[p] = 2

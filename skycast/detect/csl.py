@@ -428,8 +428,9 @@ class CslClassifier:
         n = self.index.size
         self._rbr = np.empty(n, np.float32)
         self._csl = np.empty(n, np.float32)
-        self._chi = np.empty(n, np.float32)
+        self._cos = np.empty(n, np.float32)  # cosine of the scattering angle
         self.last: dict[str, float] = {}
+        self._edges: tuple | None = None
 
     def __call__(self, image: np.ndarray, sun_zenith_deg: float, sun_azimuth_deg: float, *,
                  haze_correction: bool = True) -> np.ndarray:
@@ -445,15 +446,16 @@ class CslClassifier:
         if self.use_numba:
             from skycast.detect._kernels import csl_pass1
 
-            csl_pass1(flat, self.index, eps, self.zbin, self.vec, sun, step, table, self._rbr,
-                      self._csl, self._chi)
+            cos_edges, lut = self._bin_edges(float(step), table.shape[1])
+            csl_pass1(flat, self.index, eps, self.zbin, self.vec, sun, cos_edges, lut, table,
+                      self._rbr, self._csl, self._cos)
         else:
             red = flat[self.index, 0].astype(np.float32)
             blue = flat[self.index, 2].astype(np.float32)
             self._rbr[:] = (red + eps) / (blue + eps)
-            d = np.clip(self.vec @ sun, -1.0, 1.0)
-            self._chi[:] = np.degrees(np.arccos(d))
-            cb = np.minimum((self._chi / step).astype(np.int64), table.shape[1] - 1)
+            self._cos[:] = np.clip(self.vec @ sun, -1.0, 1.0)
+            chi = np.degrees(np.arccos(self._cos))
+            cb = np.minimum((chi / step).astype(np.int64), table.shape[1] - 1)
             self._csl[:] = table[self.zbin, cb]
         hcf = 1.0
         if haze_correction:
@@ -462,23 +464,39 @@ class CslClassifier:
         if self.use_numba:
             from skycast.detect._kernels import csl_pass2
 
-            csl_pass2(self._rbr, self._csl, self._chi, np.float32(hcf), np.float32(self.thin),
-                      np.float32(self.thick), np.float32(self.sun_mask_deg), self.index, out)
+            csl_pass2(self._rbr, self._csl, self._cos, np.float32(hcf), np.float32(self.thin),
+                      np.float32(self.thick), np.float32(np.cos(np.radians(self.sun_mask_deg))),
+                      self.index, out)
         else:
             r, c = self._rbr, self._csl
             cls = np.zeros(r.size, np.uint8)
             cls[r - hcf * c > self.thin] = 1
             cls[r - c > self.thick] = 2
-            cls[~np.isfinite(r) | (self._chi < self.sun_mask_deg)] = NOT_SKY
+            cls[~np.isfinite(r) | (self._cos > np.float32(np.cos(np.radians(self.sun_mask_deg))))] \
+                = NOT_SKY
             out[self.index] = cls
         self.last = {"haze_correction_factor": float(hcf)}
         return out.reshape(self.shape)
 
+    def _bin_edges(self, step_deg: float, n_bins: int) -> tuple[np.ndarray, np.ndarray]:
+        """Cosines of the scattering bins' lower edges (decreasing) and a guess table of the
+        bin over 4,096 cells of the cosine (the kernel's bin search starts there)."""
+        if self._edges is None or self._edges[0] != (step_deg, n_bins):
+            edges = np.cos(np.radians(np.arange(n_bins + 1) * step_deg)).astype(np.float32)
+            edges[0] = np.float32(2.0)  # every cosine is in bin 0 or above
+            m = 4096
+            d = (np.arange(m + 1) / m * 2.0 - 1.0).astype(np.float32)
+            chi = np.degrees(np.arccos(np.clip(d, -1.0, 1.0)))
+            lut = np.minimum((chi / step_deg).astype(np.int64), n_bins - 1).astype(np.int64)
+            self._edges = ((step_deg, n_bins), edges, lut)
+        return self._edges[1], self._edges[2]
+
     def haze_factor(self) -> float:
         """The haze correction factor of the image last passed (module docstring, step 2)."""
         step = max(1, self._rbr.size // 100_000)
-        r, c, chi = self._rbr[::step], self._csl[::step], self._chi[::step]
-        ok = np.isfinite(r) & (chi > self.circumsolar_deg) & (r - c <= self.thick)
+        r, c, cs = self._rbr[::step], self._csl[::step], self._cos[::step]
+        ok = np.isfinite(r) & (cs < np.cos(np.radians(self.circumsolar_deg))) & \
+            (r - c <= self.thick)
         if ok.sum() < 100:
             return 1.0
         q10 = float(np.percentile(r[ok] / c[ok], 10))
