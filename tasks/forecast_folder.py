@@ -263,6 +263,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
     x_img = np.full((issues.size, q), np.nan)
     r_fill = lag_autocorrelation(m_t, kt_m, issues, hs)
+    ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
+    fill_h = unknown_fill_kt("blend", ksp2[:, None], k_2h[:, None], r_fill)  # unseen sky
     fallback = {"night_or_low_sun": 0, "no_image": 0, "no_motion": 0,
                 "no_measurement_history": 0}
     for i, t in enumerate(issues):
@@ -287,18 +289,14 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                                height, np.array([u, v]), rec["cf"])
         sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
         fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
-        fill = k_sp[i] if np.isfinite(k_sp[i]) else k_2h[i]
-        fill_h = unknown_fill_kt("blend", np.array([[fill]]), np.array([[k_2h[i]]]),
-                                 r_fill[i:i + 1])[0]  # (q, 1): unseen sky
         x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
-                                     fill_h)[:, 0]
+                                     fill_h[i])[:, 0]
     # observed kt at the valid times (exact series times; nearest within half a cadence)
     pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
     pos2 = np.clip(pos - 1, 0, m_t.size - 1)
     near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
     close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
     obs_kt = np.where(close, kt_m[near], np.nan)
-    ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
     comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
                       np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
     prior = np.stack([0.5 * (1.0 - r_fill), np.full_like(r_fill, 0.5)], axis=-1)

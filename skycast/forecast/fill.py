@@ -64,6 +64,11 @@ def _site_series(times_ns: np.ndarray, kt: np.ndarray, step_s: float):
     return b0, x, step_ns
 
 
+def _prefix(x: np.ndarray) -> np.ndarray:
+    """Prefix sums with a leading 0: ``sum(x[i:j]) == out[j] - out[i]``."""
+    return np.concatenate([[0], np.cumsum(x)])
+
+
 def lag_autocorrelation(times_ns, kt, issue_times_ns, lags_s, *, window_s: float = 7200.0,
                         step_s: float = 30.0, min_pairs: int = 20) -> np.ndarray:
     """Autocorrelation of the measured clear-sky index at each lag, over each issue's window.
@@ -101,9 +106,7 @@ def lag_autocorrelation(times_ns, kt, issue_times_ns, lags_s, *, window_s: float
     ok = np.isfinite(x)
     xv = np.where(ok, x, 0.0)
     # prefix sums over bins: count, sum, sum of squares
-    c1 = np.concatenate([[0], np.cumsum(ok)])
-    s1 = np.concatenate([[0.0], np.cumsum(xv)])
-    s2 = np.concatenate([[0.0], np.cumsum(xv * xv)])
+    c1, s1, s2 = _prefix(ok), _prefix(xv), _prefix(xv * xv)
     hi = (it - 1) // step_ns - b0          # last bin ending at or before the issue (inclusive)
     lo = hi - int(round(window_s * 1e9 / step_ns)) + 1
     hi_c = np.clip(hi + 1, 0, n)           # exclusive end in bin indices
@@ -115,16 +118,11 @@ def lag_autocorrelation(times_ns, kt, issue_times_ns, lags_s, *, window_s: float
         var = (s2[hi_c] - s2[lo_c]) - cnt * m * m   # sum of squared deviations
     L = np.rint(lags * 1e9 / step_ns).astype(np.int64)
     for k, lag in enumerate(L):
-        if lag <= 0:
-            continue
-        if lag >= n:
+        if not 0 < lag < n:
             continue
         pair = ok[:-lag] & ok[lag:]
         a, b = np.where(pair, xv[:-lag], 0.0), np.where(pair, xv[lag:], 0.0)
-        p_c = np.concatenate([[0], np.cumsum(pair)])
-        p_ab = np.concatenate([[0.0], np.cumsum(a * b)])
-        p_a = np.concatenate([[0.0], np.cumsum(a)])
-        p_b = np.concatenate([[0.0], np.cumsum(b)])
+        p_c, p_ab, p_a, p_b = _prefix(pair), _prefix(a * b), _prefix(a), _prefix(b)
         # pairs (j, j + lag) with lo <= j and j + lag <= hi
         j1 = np.clip(hi - lag + 1, 0, n - lag)
         j0 = np.clip(lo, 0, n - lag)

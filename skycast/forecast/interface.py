@@ -281,11 +281,8 @@ def forecast_raytrace(inputs: ForecastInputs, targets: ForecastTargets, horizons
     measured autocorrelation at the horizon: ``kt(h) = x(h) + r(h) (kt_now - x(0))``
     (:mod:`skycast.forecast.fill`; off by default, as in the seed).
     """
-    from skycast.forecast.fill import FILL_METHODS, lag_autocorrelation, unknown_fill_kt
+    from skycast.forecast.fill import lag_autocorrelation, unknown_fill_kt
 
-    if unknown_fill not in FILL_METHODS:
-        raise BadInputError("unknown_fill", f"unknown fill {unknown_fill!r}; use one of "
-                            f"{', '.join(FILL_METHODS)}")
     _check_targets(inputs, targets)
     h = _horizons(horizons_s)
     p, q, n_t = inputs.n_issues, h.size, targets.n_targets

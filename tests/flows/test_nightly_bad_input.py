@@ -106,42 +106,34 @@ SENSOR_SAMPLE = {"csv-nan-skip", "csv-minus-300", "csv-duplicate-time", "csv-bad
                  "csv-5000-skip"}
 
 
-def _sensor_params():
-    for c in SENSOR_CASES:
-        marks = [] if c.id in SENSOR_SAMPLE else [pytest.mark.slow]
+def _params(cases, sample):
+    for c in cases:
+        marks = [] if c.id in sample else [pytest.mark.slow]
         yield pytest.param(c, id=c.id, marks=marks)
 
 
-@pytest.mark.parametrize("case", list(_sensor_params()))
+def _run_as_nightly(case, tmp_path, convert) -> None:
+    """Run an ingest corpus case as a nightly config (``convert`` builds the command) and hold
+    it to the case's expected outcome."""
+    reason = case.skip_reason()
+    if reason:
+        pytest.skip(reason)
+    cmd = convert(case, tmp_path)
+    if cmd is None:
+        pytest.skip("the case uses an ingest option the nightly config does not have")
+    nightly = Case(case.id, case.group, case.what, lambda tmp: cmd, case.expect, case.match,
+                   case.names, case.check, case.data, case.requires)
+    assert_outcome(nightly, run_case(nightly, tmp_path), tmp_path)
+
+
+@pytest.mark.parametrize("case", list(_params(SENSOR_CASES, SENSOR_SAMPLE)))
 def test_sensor_case_through_the_nightly_run(case, tmp_path):
-    reason = case.skip_reason()
-    if reason:
-        pytest.skip(reason)
-    cmd = _sensors_as_nightly(case, tmp_path)
-    if cmd is None:
-        pytest.skip("the case uses an ingest option the nightly config does not have")
-    nightly = Case(case.id, case.group, case.what, lambda tmp: cmd, case.expect, case.match,
-                   case.names, case.check, case.data, case.requires)
-    assert_outcome(nightly, run_case(nightly, tmp_path), tmp_path)
+    _run_as_nightly(case, tmp_path, _sensors_as_nightly)
 
 
-def _params():
-    for c in IMAGE_CASES:
-        marks = [] if c.id in SAMPLE else [pytest.mark.slow]
-        yield pytest.param(c, id=c.id, marks=marks)
-
-
-@pytest.mark.parametrize("case", list(_params()))
+@pytest.mark.parametrize("case", list(_params(IMAGE_CASES, SAMPLE)))
 def test_image_case_through_the_nightly_run(case, tmp_path):
-    reason = case.skip_reason()
-    if reason:
-        pytest.skip(reason)
-    cmd = _as_nightly(case, tmp_path)
-    if cmd is None:
-        pytest.skip("the case uses an ingest option the nightly config does not have")
-    nightly = Case(case.id, case.group, case.what, lambda tmp: cmd, case.expect, case.match,
-                   case.names, case.check, case.data, case.requires)
-    assert_outcome(nightly, run_case(nightly, tmp_path), tmp_path)
+    _run_as_nightly(case, tmp_path, _as_nightly)
 
 
 def _nightly_case(tmp: Path, text: str) -> list[str]:

@@ -103,3 +103,36 @@ def test_clear_times_from_sensors():
     kt = np.r_[np.full(10, 1.0), 0.5, np.full(10, 1.01)]
     c = clear_times_from_sensors(kt)
     assert c[2:8].all() and not c[8:13].any() and c[14:19].all()
+
+
+def test_kernel_scattering_bins_equal_the_arccos_bins():
+    """The numba pass finds each pixel's scattering bin from the bins' edge cosines (no
+    arccos): on 3 million random view directions and a random library table, the library
+    values it picks equal those of ``floor(degrees(arccos(cos chi)) / step)`` except at a
+    handful of float32 ties on bin edges."""
+    from skycast.detect._kernels import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    from skycast.detect._kernels import csl_pass1
+
+    rng = np.random.default_rng(0)
+    n, step, nb = 3_000_000, 2.0, 90
+    img = rng.integers(0, 60000, (n, 3)).astype(np.uint16)
+    v = rng.normal(size=(n, 3)).astype(np.float32)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    sun = np.array([0.3, 0.4, 0.866], np.float32)
+    sun /= np.linalg.norm(sun)
+    zbin = rng.integers(0, 45, n).astype(np.int64)
+    table = rng.random((45, nb)).astype(np.float32)
+    clf = CslClassifier.__new__(CslClassifier)
+    clf._edges = None
+    edges, lut = clf._bin_edges(step, nb)
+    rbr, csl, cos = (np.empty(n, np.float32) for _ in range(3))
+    csl_pass1(img, np.arange(n, dtype=np.int64), np.float32(1.0), zbin, v, sun, edges, lut,
+              table, rbr, csl, cos)
+    d = np.clip(v @ sun, -1.0, 1.0)
+    ref = table[zbin, np.minimum((np.degrees(np.arccos(d)) / np.float32(step)).astype(np.int64),
+                                 nb - 1)]
+    np.testing.assert_allclose(cos, d, atol=1e-6)
+    assert (csl == ref).mean() > 0.99999
