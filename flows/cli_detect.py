@@ -4,7 +4,8 @@
   product, optionally (re)building the clear-sky library from a window of days first.
 - ``detect-folder``: a folder of plain 8-bit sky images (any camera, no site, no times) to one
   8-bit class PNG per image (0 clear, 1 thin, 2 thick, 255 not sky), named by the image's stem.
-- ``detect-train``: retrain the learned classifier on synthetic-twin truth.
+- ``detect-train``: retrain a learned classifier (``--kind colour`` or ``hdr``) on
+  synthetic-twin truth.
 
 Errors and exit codes are the root command's (:mod:`skycast.flows.cli_common`): 1 for bad
 input data or archives (one line naming the file and the problem), 2 for usage errors (an
@@ -59,7 +60,7 @@ def detect_cmd(
     end: str = typer.Option(None, "--end", help="Last UTC day (YYYY-MM-DD)"),
     method: str = typer.Option("auto", "--method",
                                help="auto (csl with a library and calibration, else hyta), "
-                               "csl, learned, hyta, rbr, nrbr, saturation"),
+                               "csl, learned, learned_hdr, hyta, rbr, nrbr, saturation"),
     csl_days: str = typer.Option(None, "--csl-days",
                                  help="Build / refresh the clear-sky library from the clear "
                                  "images of START..END first (a nightly run passes "
@@ -149,23 +150,36 @@ def detect_folder_cmd(
 
 def detect_train_cmd(
     out: Path = typer.Option(..., "--out", help="Model text file to write (sidecar .json "
-                             "beside it); the shipped one is "
-                             "skycast/detect/models/learned_twin.txt"),
-    frames: int = typer.Option(60, help="Twin frames to render"),
-    size: int = typer.Option(320, help="Frame size [px]"),
+                             "beside it); the shipped ones are "
+                             "skycast/detect/models/learned_twin.txt (--kind colour) and "
+                             "learned_hdr_twin.txt (--kind hdr)"),
+    kind: str = typer.Option("colour", "--kind", help="colour: 8-bit colour model of method "
+                             "'learned'; hdr: HDR radiance and geometry model of method "
+                             "'learned_hdr'"),
+    frames: int | None = typer.Option(None, help="Twin frames to render (default 60 for "
+                                      "colour, 200 for hdr)"),
+    size: int = typer.Option(320, help="Frame size [px] (colour)"),
     seed: int = typer.Option(1, help="Random seed"),
     as_json: JsonOption = False,
 ) -> None:
-    """Retrain the learned cloud classifier on synthetic-twin truth (redistributable)."""
+    """Retrain a learned cloud classifier on synthetic-twin truth (redistributable)."""
     import time
 
-    from skycast.detect.training import train_twin_model
     from skycast.storage.models import write_model
 
+    if kind not in ("colour", "hdr"):
+        raise usage_error("--kind", f"unknown model kind {kind!r}; valid: colour, hdr")
     t0 = time.perf_counter()
-    booster, meta = train_twin_model(n_frames=frames, size_px=size, seed=seed)
+    if kind == "hdr":
+        from skycast.detect.training_hdr import train_hdr_twin_model
+
+        booster, meta = train_hdr_twin_model(n_frames=frames or 200, seed=seed)
+    else:
+        from skycast.detect.training import train_twin_model
+
+        booster, meta = train_twin_model(n_frames=frames or 60, size_px=size, seed=seed)
     write_model(out, booster.model_to_string(), meta)
-    res = {"model": str(out), "seconds": round(time.perf_counter() - t0, 1),
+    res = {"model": str(out), "kind": kind, "seconds": round(time.perf_counter() - t0, 1),
            "training": meta["training"]}
     if as_json:
         emit_json(res)

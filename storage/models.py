@@ -19,11 +19,14 @@ from pathlib import Path
 
 from skycast.errors import ConfigError
 
-__all__ = ["SHIPPED_MODEL", "ModelFiles", "shipped_model_path", "read_model", "write_model",
+__all__ = ["SHIPPED_MODEL", "SHIPPED_HDR_MODEL", "ModelFiles", "shipped_model_path", "read_model", "write_model",
            "load_learned_model"]
 
 SHIPPED_MODEL = "learned_twin"
-"""Stem of the shipped model's files in ``skycast/detect/models/``."""
+"""Stem of the shipped colour model's files in ``skycast/detect/models/``."""
+
+SHIPPED_HDR_MODEL = "learned_hdr_twin"
+"""Stem of the shipped HDR model's files (method ``learned_hdr``)."""
 
 
 @dataclass(frozen=True)
@@ -45,9 +48,10 @@ class ModelFiles:
     source: str
 
 
-def shipped_model_path() -> Path:
-    """Path of the shipped model's text file (package data of ``skycast.detect``)."""
-    return Path(str(files("skycast.detect") / "models" / f"{SHIPPED_MODEL}.txt"))
+def shipped_model_path(name: str = SHIPPED_MODEL) -> Path:
+    """Path of a shipped model's text file (package data of ``skycast.detect``); ``name``
+    is :data:`SHIPPED_MODEL` or :data:`SHIPPED_HDR_MODEL`."""
+    return Path(str(files("skycast.detect") / "models" / f"{name}.txt"))
 
 
 def read_model(path: str | Path | None = None) -> ModelFiles:
@@ -102,9 +106,9 @@ def _stamp(p: Path) -> tuple[int, int]:
     return out[0], out[1]
 
 
-def load_learned_model(path: str | Path | None = None):
+def load_learned_model(path: str | Path | None = None, *, name: str = SHIPPED_MODEL):
     """The :class:`skycast.detect.learned.LearnedModel` of a model file (default: the shipped
-    one), checked (features known, LightGBM major version) and cached per path and the files'
+    model ``name``), checked (features known, LightGBM major version) and cached per path and the files'
     modification times.
 
     Raises
@@ -112,5 +116,5 @@ def load_learned_model(path: str | Path | None = None):
     ConfigError
         Missing or unreadable files, unknown features, another LightGBM major version.
     """
-    p = Path(path) if path is not None else shipped_model_path()
+    p = Path(path) if path is not None else shipped_model_path(name)
     return _load(str(p), _stamp(p))

@@ -145,12 +145,13 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
 
 
 def method_options(method: str) -> dict:
-    """Keyword options a method needs from storage: the learned model for ``learned``
-    (:func:`skycast.storage.models.load_learned_model`, the shipped model)."""
-    if method == "learned":
-        from skycast.storage.models import load_learned_model
+    """Keyword options a method needs from storage: the shipped learned models for
+    ``learned`` and ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`)."""
+    if method in ("learned", "learned_hdr"):
+        from skycast.storage.models import SHIPPED_HDR_MODEL, SHIPPED_MODEL, load_learned_model
 
-        return {"model": load_learned_model()}
+        return {"model": load_learned_model(
+            name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
     return {}
 
 

@@ -40,7 +40,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
 
     from skycast.camera.solar import sun_position
     from skycast.detect.evaluate import confusion, scores
-    from skycast.detect.interface import METHODS, SolarGeometry, detect
+    from skycast.detect.interface import METHODS, SolarGeometry, detect, encodings
     from skycast.geometry.rays import scattering_angle_deg
     from skycast.storage.archive import Archive
     from skycast.tasks.detect import (
@@ -96,6 +96,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
         if max_zenith_deg is not None:
             m &= zen <= max_zenith_deg
         for name in names:
+            if enc not in encodings(name):
+                continue
             kw = {"library": lib} if name == "csl" else method_options(name)
             kw.update((method_kw or {}).get(name, {}))
             t0 = time.perf_counter()
@@ -103,6 +105,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
             secs[name] += time.perf_counter() - t0
             conf[name] += confusion(t, p, m)
     for name in names:
+        if not conf[name].any():  # not applicable to this camera's encoding
+            continue
         sc = scores(conf[name])
         c = sc["confusion"]
         rows.append({"method": name, "images": len(slots), "accuracy": sc["accuracy"],

@@ -47,6 +47,8 @@ __all__ = [
     "geometry_features",
     "colour_features",
     "FEATURE_NAMES",
+    "HDR_FEATURE_NAMES",
+    "hdr_features",
 ]
 
 Encoding = Literal["linear", "display"]
@@ -203,4 +205,84 @@ def colour_features(image: np.ndarray, sky: np.ndarray | None = None, *,
     t, spread = hyta_threshold(lam_ok) if lam_ok.size > 1 else (0.25, 0.0)
     out[..., 9] = f_nrbr - t
     out[..., 10] = spread
+    return out
+
+
+HDR_FEATURE_NAMES = FEATURE_NAMES + (
+    "zenith_deg", "scattering_deg", "sun_zenith_deg", "lrbr_ring", "lint_ring", "lrbr_local5",
+    "lrbr_ring15", "lint_ring15")
+"""Names of the features of :func:`hdr_features`: the colour stack of :func:`colour_features`
+(computed on linear radiance) followed by the geometry and the sun-ring references."""
+
+RING_DEG = 10.0
+"""Width of the scattering-angle rings of the per-image clear-sky references [deg]."""
+
+
+def _ring_reference(value: np.ndarray, chi: np.ndarray, ok: np.ndarray, q: float,
+                    *, min_pixels: int = 20) -> np.ndarray:
+    """The ``q``-th percentile of ``value`` over the ``ok`` pixels of each :data:`RING_DEG`
+    ring of scattering angle, as an (h, w) map (NaN in rings with under ``min_pixels``)."""
+    out = np.full(value.shape, np.nan, np.float32)
+    ring = np.floor(np.where(ok, chi, -1.0) / RING_DEG).astype(np.int64)
+    for k in np.unique(ring[ok]):
+        m = ring == k
+        if np.count_nonzero(m) >= min_pixels:
+            out[m] = np.percentile(value[m], q)
+    return out
+
+
+def hdr_features(image: np.ndarray, sky: np.ndarray | None, zenith_deg: np.ndarray,
+                 azimuth_deg: np.ndarray, sun_zenith_deg: float, sun_azimuth_deg: float,
+                 ) -> np.ndarray:
+    """The feature stack of the HDR learned classifier, (h, w, 19) float32.
+
+    In :data:`HDR_FEATURE_NAMES` order: the 11 features of :func:`colour_features` on the
+    linear radiance; the pixel zenith angle, the scattering (sun-pixel) angle and the solar
+    zenith angle [deg] (the variables of the clear-sky library, sections 4.2.2-4.2.3);
+    ``lrbr_ring`` = ln RBR - ln RBR_ref and ``lint_ring`` = ln I - ln I_ref, where the
+    references are the 5th-percentile RBR and the 10th-percentile intensity of the image's
+    sky pixels in the same :data:`RING_DEG` ring of scattering angle (the bluest, darkest sky
+    at the same distance from the sun: a clear-sky reference taken from the image itself, so
+    that no library is needed); ``lrbr_local5`` (ln of RBR averaged over 5 px) and
+    ``lrbr_ring15`` / ``lint_ring15`` (the ring features averaged over 15 px), which lift
+    faint veils above the per-pixel noise. Radiance may be in any linear unit: every
+    brightness feature is a ratio.
+
+    Parameters
+    ----------
+    image : ndarray (h, w, 3)
+        Linear radiance, NaN for missing pixels.
+    sky : ndarray (h, w) bool, optional
+    zenith_deg, azimuth_deg : ndarray (h, w)
+        Pixel view directions [deg] (NaN outside the sky).
+    sun_zenith_deg, sun_azimuth_deg : float
+        Sun position [deg].
+    """
+    x = as_float_rgb(image)
+    sky = np.isfinite(x).all(axis=2) if sky is None else np.asarray(sky, bool)
+    f = colour_features(x, sky, encoding="linear")
+    zen = np.asarray(zenith_deg, np.float32)
+    chi = scattering_angle_deg(zen, azimuth_deg, sun_zenith_deg,
+                               sun_azimuth_deg).astype(np.float32)
+    eps = np.float32(_EPS["linear"])
+    inten = x.mean(axis=2) + eps
+    ok = sky & np.isfinite(f[..., 0]) & np.isfinite(chi) & np.isfinite(inten)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lr = np.log(np.maximum(f[..., 0], 1e-3))
+        li = np.log(np.maximum(inten, 1e-12))
+    lr_ring = lr - _ring_reference(lr, chi, ok, 5.0)
+    li_ring = li - _ring_reference(li, chi, ok, 10.0)
+    out = np.empty(x.shape[:2] + (len(HDR_FEATURE_NAMES),), np.float32)
+    n = len(FEATURE_NAMES)
+    out[..., :n] = f
+    out[..., n] = zen
+    out[..., n + 1] = chi
+    out[..., n + 2] = np.float32(sun_zenith_deg)
+    out[..., n + 3] = lr_ring
+    out[..., n + 4] = li_ring
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out[..., n + 5] = np.log(np.maximum(local_mean(np.where(ok, f[..., 0], np.nan), 5),
+                                            1e-3))
+    out[..., n + 6] = local_mean(np.where(ok, lr_ring, np.nan), 15)
+    out[..., n + 7] = local_mean(np.where(ok, li_ring, np.nan), 15)
     return out

@@ -31,7 +31,10 @@ Methods
 ``hyta``: hybrid fixed / minimum-cross-entropy threshold (Li et al. 2011); ``csl``: the
 clear-sky library of sections 4.2.2-4.2.4 (needs geometry and a library, option
 ``library=``); ``learned``: the gradient-boosted classifier shipped with the package
-(:mod:`skycast.detect.learned`; colour features only). :data:`DEFAULT_METHOD` (``hyta``)
+(:mod:`skycast.detect.learned`; colour features only); ``learned_hdr``: the gradient-boosted
+classifier of HDR radiance with the pixel and solar geometry (linear encoding only, needs
+geometry, option ``model=``; :func:`encodings` names the encodings a method accepts).
+:data:`DEFAULT_METHOD` (``hyta``)
 needs neither calibration nor solar geometry; it is the method with the best accuracy on the
 real labelled images of a camera not used to set any of its parameters (docs/DETECT.md).
 """
@@ -50,7 +53,8 @@ from skycast.errors import BadInputError
 from skycast.registry import Registry
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "SolarGeometry", "GeometryRequiredError",
-           "get_method", "detect", "cloud_fraction", "binary_cloud", "needs_geometry"]
+           "get_method", "detect", "cloud_fraction", "binary_cloud", "needs_geometry",
+           "encodings"]
 
 METHODS: Registry[Callable[..., np.ndarray]] = Registry("detect", "cloud detection method")
 
@@ -154,6 +158,31 @@ def _learned(image, *, sky=None, encoding="display", geometry=None, model=None, 
     from skycast.detect.learned import detect_learned
 
     return detect_learned(image, sky=sky, encoding=encoding, model=model, **options)
+
+
+@METHODS.register("learned_hdr")
+@_needs(True)
+def _learned_hdr(image, *, sky=None, encoding="linear", geometry=None, model=None, **options):
+    """Gradient-boosted classifier of HDR radiance with geometry, trained on twin truth."""
+    if geometry is None:
+        raise GeometryRequiredError(
+            "method learned_hdr", "needs solar geometry: pixel zenith/azimuth from a "
+            "calibration and the sun position (use 'learned' or 'hyta' for images without "
+            "calibration and time)")
+    from skycast.detect.learned import detect_learned_hdr
+
+    return detect_learned_hdr(image, sky=sky, encoding=encoding, model=model,
+                              zenith_deg=geometry.zenith_deg, azimuth_deg=geometry.azimuth_deg,
+                              sun_zenith_deg=geometry.sun_zenith_deg,
+                              sun_azimuth_deg=geometry.sun_azimuth_deg, **options)
+
+
+_learned_hdr.encodings = ("linear",)
+
+
+def encodings(name: str) -> tuple[str, ...]:
+    """The image encodings the method ``name`` accepts (``display``, ``linear``)."""
+    return tuple(getattr(get_method(name), "encodings", ("display", "linear")))
 
 
 def get_method(name: str) -> Callable[..., np.ndarray]:

@@ -39,14 +39,27 @@ from typing import Any
 import numpy as np
 
 from skycast.detect import NOT_SKY
-from skycast.detect.features import FEATURE_NAMES, colour_features
-from skycast.errors import ConfigError
+from skycast.detect.features import (
+    FEATURE_NAMES,
+    HDR_FEATURE_NAMES,
+    colour_features,
+    hdr_features,
+)
+from skycast.errors import BadInputError, ConfigError
 
-__all__ = ["RUN_PX", "LearnedModel", "detect_learned", "features_at_run_resolution",
-           "to_display"]
+__all__ = ["RUN_PX", "HDR_RUN_PX", "LearnedModel", "detect_learned", "detect_learned_hdr",
+           "features_at_run_resolution", "hdr_features_at_run_resolution", "to_display"]
 
 RUN_PX = 400
 """Longest side of the image the learned classifier runs on [px]."""
+
+HDR_RUN_PX = 320
+"""Default longest side of the image the HDR classifier runs on [px]."""
+
+KINDS = {"colour": FEATURE_NAMES, "hdr": HDR_FEATURE_NAMES}
+"""Model kinds (sidecar ``kind``) and the feature names their models may use: ``colour``
+(:func:`detect_learned`, geometry-free, either encoding) and ``hdr``
+(:func:`detect_learned_hdr`, linear radiance with geometry)."""
 
 
 @dataclass
@@ -70,10 +83,17 @@ class LearnedModel:
         return int(self.meta.get("run_px", RUN_PX))
 
     @property
+    def kind(self) -> str:
+        """``colour`` or ``hdr`` (:data:`KINDS`; sidecars without ``kind`` are ``colour``)."""
+        return str(self.meta.get("kind", "colour"))
+
+    @property
     def columns(self) -> list[int]:
-        """Indices of the model's features in :data:`FEATURE_NAMES` (all when unspecified)."""
-        names = self.meta.get("features") or list(FEATURE_NAMES)
-        return [FEATURE_NAMES.index(n) for n in names]
+        """Indices of the model's features in its kind's feature names (all when
+        unspecified)."""
+        all_names = KINDS[self.kind]
+        names = self.meta.get("features") or list(all_names)
+        return [all_names.index(n) for n in names]
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         """Class probabilities (n, 3) of feature rows (n, n_features), one thread."""
@@ -99,10 +119,14 @@ class LearnedModel:
         meta = dict(meta) if meta else {"features": booster.feature_name(),
                                         "lightgbm_version": lightgbm.__version__}
         _check_version(meta, source)
-        unknown = [f for f in meta.get("features", ()) if f not in FEATURE_NAMES]
+        kind = str(meta.get("kind", "colour"))
+        if kind not in KINDS:
+            raise ConfigError(f"{source}: model kind {kind!r} is not one of {sorted(KINDS)}")
+        names = KINDS[kind]
+        unknown = [f for f in meta.get("features", ()) if f not in names]
         if unknown or not meta.get("features"):
             raise ConfigError(f"{source}: model features {meta.get('features')} are not among "
-                              f"this version's {list(FEATURE_NAMES)}; retrain with "
+                              f"this version's {list(names)}; retrain with "
                               "`skycast detect-train`")
         return cls(booster, meta, source)
 
@@ -192,4 +216,110 @@ def detect_learned(image: np.ndarray, *, model: LearnedModel | str | None,
     out = out_s if out_s.shape == (h, w) else _resize(out_s, (w, h), nearest=True)
     if sky is not None:
         out[~np.asarray(sky, bool)] = NOT_SKY
+    return out
+
+
+def _hdr_model(model) -> LearnedModel:
+    if model is None:
+        raise ConfigError("method learned_hdr: needs model= (a LearnedModel, e.g. the shipped "
+                          "skycast.storage.models.load_learned_model(name='learned_hdr_twin'))")
+    m = model if isinstance(model, LearnedModel) else LearnedModel.from_text(model)
+    if m.kind != "hdr":
+        raise ConfigError(f"method learned_hdr: {m.path} is a {m.kind!r} model, not an 'hdr' "
+                          "one (use method 'learned' with it)")
+    return m
+
+
+def hdr_features_at_run_resolution(image: np.ndarray, sky: np.ndarray | None,
+                                   zenith_deg: np.ndarray, azimuth_deg: np.ndarray,
+                                   sun_zenith_deg: float, sun_azimuth_deg: float, *,
+                                   run_px: int = HDR_RUN_PX
+                                   ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~skycast.detect.features.hdr_features` (h', w', 19) and the sky mask (h', w')
+    on a copy whose longest side is at most ``run_px``: radiance area-averaged (missing
+    pixels left out of the average), view directions and sky mask by nearest neighbour (a
+    direction is never averaged across the 0/360 deg azimuth seam)."""
+    img = np.asarray(image, dtype=np.float32)[..., :3]
+    h, w = img.shape[:2]
+    fin = np.isfinite(img).all(axis=2)
+    sky = fin if sky is None else (np.asarray(sky, bool) & fin)
+    zen = np.asarray(zenith_deg, np.float32)
+    az = np.asarray(azimuth_deg, np.float32)
+    s = max(h, w) / run_px
+    if s > 1:
+        size = (max(1, round(w / s)), max(1, round(h / s)))
+        wgt = sky.astype(np.float32)
+        num = _resize(np.where(sky[..., None], img, 0.0).astype(np.float32), size)
+        den = _resize(wgt, size)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            img_s = np.where(den[..., None] > 1e-6, num / den[..., None], np.nan)
+        sky_s = _resize(sky.astype(np.uint8), size, nearest=True).astype(bool)
+        sky_s &= np.isfinite(img_s).all(axis=2)
+        zen = _resize(zen, size, nearest=True)
+        az = _resize(az, size, nearest=True)
+    else:
+        img_s, sky_s = img, sky
+    sky_s = sky_s & np.isfinite(zen)
+    return hdr_features(img_s, sky_s, zen, az, sun_zenith_deg, sun_azimuth_deg), sky_s
+
+
+def detect_learned_hdr(image: np.ndarray, *, model: LearnedModel | str | None,
+                       zenith_deg: np.ndarray, azimuth_deg: np.ndarray,
+                       sun_zenith_deg: float, sun_azimuth_deg: float,
+                       sky: np.ndarray | None = None, encoding: str = "linear",
+                       run_px: int | None = None) -> np.ndarray:
+    """Classes (h, w) uint8 of one HDR image with an ``hdr`` learned model.
+
+    The features (:func:`~skycast.detect.features.hdr_features`) combine colour ratios of the
+    linear radiance with the pixel zenith and scattering angles and the solar zenith angle
+    (the variables of the clear-sky library, seed sections 4.2.2-4.2.3) and with clear-sky
+    references taken from the image itself, per ring of scattering angle; the shipped model
+    is trained on synthetic-twin HDR frames only (:mod:`skycast.detect.training_hdr`). It
+    runs on a copy at most ``run_px`` on its longest side (default: the model's; 320 px for
+    the shipped one) and the classes are upsampled back by nearest neighbour.
+
+    Parameters
+    ----------
+    image : ndarray (h, w, 3)
+        Linear radiance in any unit (the archive's ``image * scale_factor``), NaN missing.
+    model : LearnedModel or str
+        An ``hdr`` model, or its LightGBM text with the booster's feature names.
+    zenith_deg, azimuth_deg : ndarray (h, w)
+        Pixel view directions [deg] from a calibration, NaN outside the sky.
+    sun_zenith_deg, sun_azimuth_deg : float
+        Sun position [deg].
+    sky : ndarray (h, w) bool, optional
+    encoding : {"linear"}
+        8-bit display codes are refused (their tone curve is not linear in radiance).
+
+    Raises
+    ------
+    BadInputError
+        ``encoding`` other than ``linear``; view directions of another shape than the image.
+    ConfigError
+        No model, or a model that is not of kind ``hdr``.
+    """
+    if encoding != "linear":
+        raise BadInputError("method learned_hdr", f"needs linear HDR radiance (encoding "
+                            f"'linear'), got {encoding!r}; for 8-bit images use 'learned', "
+                            "'hyta' or 'csl'")
+    m = _hdr_model(model)
+    img = np.asarray(image)
+    h, w = img.shape[:2]
+    if np.shape(zenith_deg) != (h, w) or np.shape(azimuth_deg) != (h, w):
+        raise BadInputError("method learned_hdr", f"view directions of shape "
+                            f"{np.shape(zenith_deg)} do not match the image {(h, w)}")
+    feats, sky_s = hdr_features_at_run_resolution(
+        img, sky, zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg,
+        run_px=run_px or int(m.meta.get("run_px", HDR_RUN_PX)))
+    out_s = np.full(sky_s.shape, NOT_SKY, np.uint8)
+    rows = feats[sky_s][:, m.columns]
+    if rows.size:
+        p = m.predict_proba(rows.astype(np.float32))
+        out_s[sky_s] = np.argmax(p, axis=1).astype(np.uint8)
+    out = out_s if out_s.shape == (h, w) else _resize(out_s, (w, h), nearest=True)
+    valid = np.isfinite(np.asarray(zenith_deg))
+    if sky is not None:
+        valid &= np.asarray(sky, bool)
+    out[~valid] = NOT_SKY
     return out
