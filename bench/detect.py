@@ -8,6 +8,8 @@ Usage::
   (:class:`skycast.detect.csl.CslClassifier`), one thread; ms per image (numba and numpy).
 - ``learned``: the shipped model on a 1748 x 1748 image (runs at 400 px longest side) and on a
   600 x 600 patch, one thread (LightGBM ``num_threads=1``); s per image.
+- ``learned_hdr``: the shipped HDR model on a twin HDR frame of 320 x 320 (its run size) and
+  on the same frame replicated to 1748 x 1748 (run at 320 px), one thread; s per image.
 - ``flow``: with ``--archive``, the detect flow over every finished image of an instrument
   (``--overwrite``), images/s; ``--engine prefect`` on a local Dask cluster of ``--workers``
   (default 2) single-threaded workers, else in this process.
@@ -112,6 +114,40 @@ def bench_learned(repeats: int) -> dict:
     return res
 
 
+def bench_learned_hdr(repeats: int) -> dict:
+    """``learned_hdr`` on a twin HDR frame (320 x 320, the run size) and on the same frame
+    brought to 1748 x 1748 by pixel replication (run at 320 px again), one thread."""
+    import cv2
+
+    from skycast.detect.learned import detect_learned_hdr
+    from skycast.detect.training_hdr import hdr_twin_frames
+    from skycast.storage.models import SHIPPED_HDR_MODEL, load_learned_model
+
+    cv2.setNumThreads(1)
+    m = load_learned_model(name=SHIPPED_HDR_MODEL)
+    img, truth, zen, az, sz, saz = next(hdr_twin_frames(1, seed=7, year=2024))
+    up = {"frame_320": (img, zen, az)}
+    big = [cv2.resize(a, (1748, 1748), interpolation=cv2.INTER_NEAREST) for a in (img, zen, az)]
+    up["fisheye_1748"] = tuple(big)
+    res = {"run_px": int(m.meta.get("run_px", 320)), "rounds": int(m.meta.get("rounds", 0))}
+    for name, (im, ze, azi) in up.items():
+        def run():
+            return detect_learned_hdr(im, model=m, zenith_deg=ze, azimuth_deg=azi,
+                                      sun_zenith_deg=sz, sun_azimuth_deg=saz)
+        run()
+        ts, cs = [], []
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            run()
+            ts.append(time.perf_counter() - t0)
+            cs.append(time.process_time() - c0)
+        res[name] = {"s_per_image_median": round(float(np.median(ts)), 3),
+                     "s_per_image_min": round(float(np.min(ts)), 3),
+                     "cpu_s_per_image_median": round(float(np.median(cs)), 3),
+                     "sky_pixels_at_run_size": int(np.isfinite(zen).sum())}
+    return res
+
+
 def bench_flow(archive: str, site: str, instrument: str, engine: str, workers: int,
                method: str) -> dict:
     from skycast.flows.detect import run_detect, run_detect_local
@@ -150,6 +186,10 @@ def main(argv=None) -> int:
             out["learned"] = bench_learned(1 if a.quick else 3)
         except Exception as exc:  # noqa: BLE001
             out["learned"] = {"error": str(exc)}
+        try:
+            out["learned_hdr"] = bench_learned_hdr(1 if a.quick else 3)
+        except Exception as exc:  # noqa: BLE001 - a bench reports, never fails
+            out["learned_hdr"] = {"error": str(exc)}
     if a.archive:
         try:
             out["flow"] = bench_flow(a.archive, a.site, a.instrument, a.engine, a.workers,
