@@ -34,10 +34,11 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
         from skycast.flows.detect import run_detect, run_detect_local
 
         if engine == "local":
-            done["detect"] = run_detect_local(arc_url, site, inst.instrument, start, end)
+            done["detect"] = run_detect_local(arc_url, site, inst.instrument, start, end,
+                                              method=inst.detect_method)
         else:
             done["detect"] = run_detect(arc_url, site, inst.instrument, start, end,
-                                        dask_address=dask_address)
+                                        method=inst.detect_method, dask_address=dask_address)
     if "motion" in exp.prepare and \
             open_product(Archive(arc_url, "r"), site, f"motion/{inst.instrument}") is None:
         camera = inst.camera if inst.camera in ("calibration", "truth") else "truth"

@@ -179,6 +179,19 @@ def features_at_run_resolution(image: np.ndarray, sky: np.ndarray | None, *,
     return colour_features(img_s, sky_s, encoding="display"), sky_s
 
 
+def _classify(m: LearnedModel, feats: np.ndarray, sky_s: np.ndarray,
+              shape: tuple[int, int]) -> np.ndarray:
+    """Classes of the run-resolution sky pixels (the most probable class), 255 elsewhere,
+    upsampled by nearest neighbour to ``shape`` (h, w)."""
+    out_s = np.full(sky_s.shape, NOT_SKY, np.uint8)
+    rows = feats[sky_s][:, m.columns]
+    if rows.size:
+        p = m.predict_proba(rows.astype(np.float32))
+        out_s[sky_s] = np.argmax(p, axis=1).astype(np.uint8)
+    h, w = shape
+    return out_s if out_s.shape == (h, w) else _resize(out_s, (w, h), nearest=True)
+
+
 def detect_learned(image: np.ndarray, *, model: LearnedModel | str | None,
                    sky: np.ndarray | None = None, encoding: str = "display",
                    run_px: int | None = None) -> np.ndarray:
@@ -208,12 +221,7 @@ def detect_learned(image: np.ndarray, *, model: LearnedModel | str | None,
     h, w = img.shape[:2]
     feats, sky_s = features_at_run_resolution(img, sky, encoding=encoding,
                                               run_px=run_px or m.run_px)
-    out_s = np.full(sky_s.shape, NOT_SKY, np.uint8)
-    rows = feats[sky_s][:, m.columns]
-    if rows.size:
-        p = m.predict_proba(rows.astype(np.float32))
-        out_s[sky_s] = np.argmax(p, axis=1).astype(np.uint8)
-    out = out_s if out_s.shape == (h, w) else _resize(out_s, (w, h), nearest=True)
+    out = _classify(m, feats, sky_s, (h, w))
     if sky is not None:
         out[~np.asarray(sky, bool)] = NOT_SKY
     return out
@@ -312,12 +320,7 @@ def detect_learned_hdr(image: np.ndarray, *, model: LearnedModel | str | None,
     feats, sky_s = hdr_features_at_run_resolution(
         img, sky, zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg,
         run_px=run_px or int(m.meta.get("run_px", HDR_RUN_PX)))
-    out_s = np.full(sky_s.shape, NOT_SKY, np.uint8)
-    rows = feats[sky_s][:, m.columns]
-    if rows.size:
-        p = m.predict_proba(rows.astype(np.float32))
-        out_s[sky_s] = np.argmax(p, axis=1).astype(np.uint8)
-    out = out_s if out_s.shape == (h, w) else _resize(out_s, (w, h), nearest=True)
+    out = _classify(m, feats, sky_s, (h, w))
     valid = np.isfinite(np.asarray(zenith_deg))
     if sky is not None:
         valid &= np.asarray(sky, bool)

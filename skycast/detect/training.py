@@ -29,7 +29,7 @@ import pandas as pd
 from skycast.detect import NOT_SKY
 from skycast.detect.features import FEATURE_NAMES, colour_features
 
-__all__ = ["TRAIN_PARAMS", "random_twin_scene", "render_display_frame", "twin_frames",
+__all__ = ["TRAIN_PARAMS", "cirrus_layer", "random_twin_scene", "render_display_frame", "twin_frames",
            "twin_training_samples", "labelled_samples", "sample_pixels", "train_booster",
            "model_metadata", "train_twin_model", "COLOUR_FEATURES"]
 
@@ -46,6 +46,21 @@ SHIPPED_PARAMS = {"max_bin": 63}
 _SITE = {"id": "twin-train", "latitude": 32.88, "longitude": -117.23, "altitude_m": 120}
 
 
+def cirrus_layer(rng: np.random.Generator, *, cover: tuple[float, float] = (0.0, 0.9),
+                 log_tau: bool = False) -> dict:
+    """A random cirrus layer of a training scene: base 6-11 km, ``cover`` fraction, optical
+    depth uniform over 0.2-3 (``log_tau``: log-uniform over 0.05-3), edge width 0.2-1,
+    texture scale 5-30 km."""
+    return {"id": "ci", "base_height_m": float(rng.uniform(6000, 11000)),
+            "cover_fraction": float(rng.uniform(*cover)),
+            "optical_depth": float(np.exp(rng.uniform(np.log(0.05), np.log(3.0)))) if log_tau
+            else float(rng.uniform(0.2, 3.0)),
+            "edge_width": float(rng.uniform(0.2, 1.0)),
+            "texture_scale_m": float(rng.uniform(5000, 30000)),
+            "velocity_ms": [12.0, 3.0], "grid_size": 256, "grid_spacing_m": 80.0,
+            "seed": int(rng.integers(1000, 10**6))}
+
+
 def random_twin_scene(rng: np.random.Generator, *, size_px: int = 320):
     """A twin scene with one USI-like camera and randomised layers and aerosol (docstring)."""
     from skycast.twin.scene import parse_scene
@@ -60,13 +75,7 @@ def random_twin_scene(rng: np.random.Generator, *, size_px: int = 320):
                        "velocity_ms": [5.0, 2.0], "grid_size": 512, "grid_spacing_m": 25.0,
                        "seed": int(rng.integers(1000, 10**6))})
     if rng.random() < 0.6:
-        layers.append({"id": "ci", "base_height_m": float(rng.uniform(6000, 11000)),
-                       "cover_fraction": float(rng.uniform(0.0, 0.9)),
-                       "optical_depth": float(rng.uniform(0.2, 3.0)),
-                       "edge_width": float(rng.uniform(0.2, 1.0)),
-                       "texture_scale_m": float(rng.uniform(5000, 30000)),
-                       "velocity_ms": [12.0, 3.0], "grid_size": 256, "grid_spacing_m": 80.0,
-                       "seed": int(rng.integers(1000, 10**6))})
+        layers.append(cirrus_layer(rng))
     cam = {"id": "cam", "image_size": [size_px, size_px],
            "projection": str(rng.choice(["equisolid", "equidistant"])),
            "rotation_deg": float(rng.uniform(0, 360))}

@@ -27,7 +27,13 @@ import pandas as pd
 
 from skycast.detect import NOT_SKY
 from skycast.detect.features import HDR_FEATURE_NAMES, hdr_features
-from skycast.detect.training import _SITE, random_twin_scene, sample_pixels, train_booster
+from skycast.detect.training import (
+    _SITE,
+    cirrus_layer,
+    random_twin_scene,
+    sample_pixels,
+    train_booster,
+)
 
 __all__ = ["HDR_TRAIN_PARAMS", "HDR_ROUNDS", "HDR_SIZES_PX", "hdr_twin_scene",
            "render_hdr_frame", "hdr_twin_frames", "hdr_training_samples",
@@ -56,14 +62,7 @@ def hdr_twin_scene(rng: np.random.Generator, *, size_px: int = 320):
         if lay["id"] == "ci":
             lay["optical_depth"] = float(np.exp(rng.uniform(np.log(0.05), np.log(3.0))))
     if not any(lay["id"] == "ci" for lay in d["layers"]) and rng.random() < 0.5:
-        d["layers"].append({
-            "id": "ci", "base_height_m": float(rng.uniform(6000, 11000)),
-            "cover_fraction": float(rng.uniform(0.1, 0.9)),
-            "optical_depth": float(np.exp(rng.uniform(np.log(0.05), np.log(3.0)))),
-            "edge_width": float(rng.uniform(0.2, 1.0)),
-            "texture_scale_m": float(rng.uniform(5000, 30000)),
-            "velocity_ms": [12.0, 3.0], "grid_size": 256, "grid_spacing_m": 80.0,
-            "seed": int(rng.integers(1000, 10**6))})
+        d["layers"].append(cirrus_layer(rng, cover=(0.1, 0.9), log_tau=True))
     d["cameras"][0]["base_exposure_s"] = float(rng.uniform(0.002, 0.005))
     return parse_scene(d)
 

@@ -45,11 +45,25 @@ class InstrumentRun(_Model):
     site: SafeId | None = Field(None, description="Site id (default: the experiment's)")
     camera: Literal["calibration", "truth", "nominal"] = "calibration"
     classes: Literal["product", "detect", "truth"] = "product"
+    detect_method: str = Field("auto", description="Detection method of the prepare stage "
+                               "where the cloud-class product is missing (auto, csl, "
+                               "learned_hdr, rbr, hyta, ...: skycast.detect.interface)")
     height: str | float = Field("auto", description="auto, product, ceilometer or metres")
     method: str = "raytrace"
     method_options: dict[str, bool | str | float] = Field(
         default_factory=dict, description="Options of the ray-trace method (unknown_fill, "
         "nowcast_anchor, step_s, ...: skycast.forecast.interface.forecast_raytrace)")
+
+    @field_validator("detect_method")
+    @classmethod
+    def _known_detect_method(cls, v: str) -> str:
+        from skycast.detect.interface import METHODS
+
+        name = v.strip().lower()
+        if name != "auto" and name not in METHODS:
+            raise ValueError(f"unknown detection method {v!r}; valid: auto, "
+                             f"{', '.join(METHODS.names())}")
+        return name
 
 
 class CompareExperiment(_Model):
