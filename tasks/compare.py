@@ -63,8 +63,9 @@ def comparison_report(exp, results: dict, out_dir: Path):
                         exp.table_horizons_s, clear_days=[d.isoformat() for d in exp.clear_days])
     out_dir.mkdir(parents=True, exist_ok=True)
     curves.to_csv(out_dir / "curves.csv", index=False)
-    (t63.set_index("day") / 100.0).reset_index().to_csv(out_dir / "table_6_3_fractions.csv",
-                                                        index=False)
+    frac = (t63.set_index("day") / 100.0).reset_index()
+    frac.columns = [c.replace(" [%]", " [1]") for c in frac.columns]  # fractions, not percent
+    frac.to_csv(out_dir / "table_6_3_fractions.csv", index=False)
     rows = []
     for k in labels:
         for part, recs in (("all", results[k]["all"]["horizons"]),

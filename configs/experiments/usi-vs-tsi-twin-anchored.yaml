@@ -24,7 +24,7 @@ variable: kt
 reference: persistence
 prepare: [detect, motion]
 instruments:
-  - {label: USI, instrument: usi, camera: truth, classes: product,
+  - {label: USI, instrument: usi, camera: truth, classes: product, detect_method: learned_hdr,
      method_options: {nowcast_anchor: true}}
-  - {label: TSI, instrument: tsi, camera: nominal, classes: product,
+  - {label: TSI, instrument: tsi, camera: nominal, classes: product, detect_method: rbr,
      method_options: {nowcast_anchor: true}}

@@ -10,7 +10,7 @@ id: usi-vs-tsi-twin
 description: >-
   USI-like HDR fisheye against a TSI-like camera with shadowband on seven simulated partly
   cloudy days; forecasts of the plant's clear-sky index of power (eq. 7.1a), 0-15 min at 30 s.
-  Both cameras use their detection-stage cloud classes, the ceilometer's cloud height and their
+  Both cameras use their detection-stage cloud classes (learned_hdr and rbr), the ceilometer's cloud height and their
   own motion; the USI its true camera model, the TSI the nominal geometry of its instrument
   config (a TSI cannot be calibrated from the sun: its shadowband hides it).
 archive: archive/compare.zarr
@@ -23,5 +23,7 @@ variable: kt
 reference: persistence
 prepare: [detect, motion]
 instruments:
-  - {label: USI, instrument: usi, camera: truth, classes: product}
-  - {label: TSI, instrument: tsi, camera: nominal, classes: product}
+  # detection where the class product is missing: each camera with the method that scored best
+  # on the detection acceptance days (docs/DETECT.md): learned_hdr (HDR), rbr (8-bit JPEG)
+  - {label: USI, instrument: usi, camera: truth, classes: product, detect_method: learned_hdr}
+  - {label: TSI, instrument: tsi, camera: nominal, classes: product, detect_method: rbr}

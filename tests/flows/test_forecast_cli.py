@@ -132,6 +132,9 @@ def test_compare_report_in_chromium(forecast_twin, tmp_path):
     assert set(curves["forecast"]) == {"sky imager", "persistence"}
     t63 = pd.read_csv(tmp_path / "out" / "table_6_3_fractions.csv")
     assert list(t63["day"]) == ["2024-05-01", "all days"]
+    # fractions, named as such (the report's table shows the same in percent)
+    assert "USI SI 1 min [1]" in t63.columns and t63["USI SI 1 min [1]"].max() < 5
+    assert not any("[%]" in c for c in t63.columns)
     if report_browser.chromium() is None:
         pytest.skip("CHROMIUM NOT INSTALLED: the compare report was not opened in a browser")
     got = report_browser.rendered(res["report"])
