@@ -130,6 +130,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     from skycast.forecast.folder import (
         ASSUMED_HEIGHT_M,
         blend,
+        blend_prior,
         blend_weights,
         fit_sun_geometry,
         footprint_radius_m,
@@ -299,8 +300,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     obs_kt = np.where(close, kt_m[near], np.nan)
     comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
                       np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    prior = np.stack([0.5 * (1.0 - r_fill), np.full_like(r_fill, 0.5)], axis=-1)
-    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=prior)
+    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=blend_prior(r_fill))
     kt = blend(comps, w)
     last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
     ghi = np.where(np.isfinite(kt), kt * ghi_clr_v, np.nan)

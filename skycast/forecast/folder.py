@@ -24,13 +24,14 @@ Pure pieces of ``skycast forecast-folder`` (the orchestration is
    each issue by ridge least squares on the issuer's own earlier forecasts whose outcome is
    already measured (only data at or before the issue), weighted by the clear-sky GHI squared
    (GHI errors). The weights are bounded to ``[0, 1]`` with ``a_2h + a_img <= 1``. The ridge
-   shrinks them toward a prior that needs no verified forecast: the equal-weight average of
-   the image forecast and of the series' own predictor (persistence relaxed toward the
-   two-hour mean, ``k_sp + (1 - r(h)) (k_2h - k_sp)``, with ``r(h)`` the measured series'
-   autocorrelation at the horizon over the last two hours,
-   :func:`skycast.forecast.fill.lag_autocorrelation`): ``a_img = 1/2``,
-   ``a_2h = (1 - r(h)) / 2``; an equal-weight combination of two forecasts with comparable,
-   weakly correlated errors is hard to beat without evidence (Clemen 1989). With too few
+   shrinks them toward a prior that needs no verified forecast (:func:`blend_prior`): the
+   image forecast alone, ``a_img = 1``, ``a_2h = 0``. Its unseen sky (beyond the map, advected
+   in from outside the view) is already the series' own predictor, persistence relaxed toward
+   the two-hour mean, ``k_sp + (1 - r(h)) (k_2h - k_sp)`` with ``r(h)`` the measured series'
+   autocorrelation at the horizon over the last two hours
+   (:func:`skycast.forecast.fill.lag_autocorrelation`), so an equal-weight average with that
+   predictor (Clemen 1989) would count it twice; on a twin day it scored below the image
+   forecast alone at every horizon (docs/FORECAST.md). With too few
    verified earlier forecasts the weights are the prior. So where the images verify badly (a
    misread camera, overcast, no motion) the weight of the images falls toward zero and the
    forecast toward the series' own best guess; the weights are reported.
@@ -181,6 +182,16 @@ def footprint_targets(radii_m, *, n_rings: int = 4, n_per_ring: int = 12) -> For
             pts.extend(zip(rr * np.sin(a), rr * np.cos(a), np.zeros(m), strict=True))
         parts.append((f"disc{k}", "polygon", np.asarray(pts), 0.0, 180.0, None, None))
     return build_targets(parts)
+
+
+def blend_prior(r_fill: np.ndarray) -> np.ndarray:
+    """Prior blend weights ``[a_2h, a_img]`` (p, q, 2) of :func:`blend_weights` (module
+    docstring, step 3): the image forecast alone, ``a_img = 1``, ``a_2h = 0``. Its unseen sky
+    is already the series' own predictor (persistence relaxed toward the two-hour mean by
+    ``r_fill``, the measured autocorrelation at each issue and horizon), so an equal-weight
+    average with that predictor would count it twice."""
+    r = np.asarray(r_fill, float)
+    return np.stack([np.zeros_like(r), np.ones_like(r)], axis=-1)
 
 
 def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.ndarray,

@@ -95,3 +95,29 @@ def test_folder_blend_weights_start_at_the_prior_and_learn_the_images():
         0.5 * np.sqrt(np.mean((ksp[late] - truth[late]) ** 2))
     w0 = blend_weights(comps, truth, issues, valid, np.ones((p, q)))
     np.testing.assert_allclose(w0[0], 0.0)                       # no prior: smart persistence
+
+
+def test_folder_blend_prior_is_the_images_and_bad_images_lose_their_weight():
+    """skycast.forecast.folder.blend_prior: the image forecast alone (its unseen sky already
+    carries the series' predictor); where the images verify badly and smart persistence is
+    right, the fitted weight of the images falls from that prior toward 0."""
+    from skycast.forecast.folder import blend, blend_prior, blend_weights
+
+    rng = np.random.default_rng(5)
+    p, q = 160, 2
+    pri = blend_prior(np.full((p, q), 0.7))
+    assert pri.shape == (p, q, 2)
+    np.testing.assert_allclose(pri[..., 0], 0.0)
+    np.testing.assert_allclose(pri[..., 1], 1.0)
+    issues = np.arange(p, dtype=np.int64) * 60 * 10**9
+    valid = issues[:, None] + np.array([0, 300], np.int64)[None, :] * 10**9
+    truth = rng.uniform(0.2, 1.0, (p, q))
+    ksp = truth + rng.normal(0, 0.01, (p, q))                   # the series is right
+    comps = np.stack([ksp, np.full((p, q), 0.6), rng.uniform(0.2, 1.0, (p, q))], axis=-1)
+    w = blend_weights(comps, truth, issues, valid, np.ones((p, q)), prior=pri)
+    np.testing.assert_allclose(w[0], [[0.0, 1.0]] * q)          # nothing verified yet
+    assert w[-1, 1, 1] < 0.3
+    late = slice(80, None)
+    k = blend(comps, w)
+    assert np.sqrt(np.mean((k[late] - truth[late]) ** 2)) < \
+        0.5 * np.sqrt(np.mean((comps[late, :, 2] - truth[late]) ** 2))
