@@ -131,7 +131,7 @@ def bench_learned_hdr(repeats: int) -> dict:
     up["fisheye_1748"] = tuple(big)
     res = {"run_px": int(m.meta.get("run_px", 320)), "rounds": int(m.meta.get("rounds", 0))}
     for name, (im, ze, azi) in up.items():
-        def run():
+        def run(im=im, ze=ze, azi=azi):
             return detect_learned_hdr(im, model=m, zenith_deg=ze, azimuth_deg=azi,
                                       sun_zenith_deg=sz, sun_azimuth_deg=saz)
         run()
