@@ -129,7 +129,7 @@ def bench_learned_hdr(repeats: int) -> dict:
     up = {"frame_320": (img, zen, az)}
     big = [cv2.resize(a, (1748, 1748), interpolation=cv2.INTER_NEAREST) for a in (img, zen, az)]
     up["fisheye_1748"] = tuple(big)
-    res = {"run_px": int(m.meta.get("run_px", 320)), "rounds": int(m.meta.get("rounds", 0))}
+    res = {"run_px": m.run_px, "rounds": int(m.meta.get("rounds", 0))}
     for name, (im, ze, azi) in up.items():
         def run(im=im, ze=ze, azi=azi):
             return detect_learned_hdr(im, model=m, zenith_deg=ze, azimuth_deg=azi,

@@ -74,6 +74,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     names = methods or [m for m in METHODS.names() if m != "csl" or lib is not None]
     rows = []
     conf = {m: np.zeros((3, 3), np.int64) for m in names}
+    ran: set[str] = set()  # methods that accept the camera's encoding
     secs = {m: 0.0 for m in names}
     for k, s in enumerate(slots):
         codes = np.asarray(g["image"][s])
@@ -98,6 +99,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
         for name in names:
             if enc not in encodings(name):
                 continue
+            ran.add(name)
             kw = {"library": lib} if name == "csl" else method_options(name)
             kw.update((method_kw or {}).get(name, {}))
             t0 = time.perf_counter()
@@ -105,7 +107,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
             secs[name] += time.perf_counter() - t0
             conf[name] += confusion(t, p, m)
     for name in names:
-        if not conf[name].any():  # not applicable to this camera's encoding
+        if name not in ran:
             continue
         sc = scores(conf[name])
         c = sc["confusion"]

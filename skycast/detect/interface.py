@@ -95,9 +95,13 @@ class SolarGeometry:
                                     self.sun_azimuth_deg).astype(np.float32)
 
 
-def _needs(flag: bool):
+_BOTH = ("display", "linear")
+
+
+def _needs(flag: bool, *, encodings: tuple[str, ...] = _BOTH):
     def deco(fn):
         fn.needs_geometry = flag
+        fn.encodings = encodings
         return fn
     return deco
 
@@ -161,7 +165,7 @@ def _learned(image, *, sky=None, encoding="display", geometry=None, model=None, 
 
 
 @METHODS.register("learned_hdr")
-@_needs(True)
+@_needs(True, encodings=("linear",))
 def _learned_hdr(image, *, sky=None, encoding="linear", geometry=None, model=None, **options):
     """Gradient-boosted classifier of HDR radiance with geometry, trained on twin truth."""
     if geometry is None:
@@ -177,12 +181,10 @@ def _learned_hdr(image, *, sky=None, encoding="linear", geometry=None, model=Non
                               sun_azimuth_deg=geometry.sun_azimuth_deg, **options)
 
 
-_learned_hdr.encodings = ("linear",)
-
 
 def encodings(name: str) -> tuple[str, ...]:
     """The image encodings the method ``name`` accepts (``display``, ``linear``)."""
-    return tuple(getattr(get_method(name), "encodings", ("display", "linear")))
+    return tuple(getattr(get_method(name), "encodings", _BOTH))
 
 
 def get_method(name: str) -> Callable[..., np.ndarray]:

@@ -80,7 +80,9 @@ class LearnedModel:
 
     @property
     def run_px(self) -> int:
-        return int(self.meta.get("run_px", RUN_PX))
+        """Run resolution [px]: the sidecar's, else :data:`RUN_PX` (colour) or
+        :data:`HDR_RUN_PX` (hdr)."""
+        return int(self.meta.get("run_px", HDR_RUN_PX if self.kind == "hdr" else RUN_PX))
 
     @property
     def kind(self) -> str:
@@ -319,7 +321,7 @@ def detect_learned_hdr(image: np.ndarray, *, model: LearnedModel | str | None,
                             f"{np.shape(zenith_deg)} do not match the image {(h, w)}")
     feats, sky_s = hdr_features_at_run_resolution(
         img, sky, zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg,
-        run_px=run_px or int(m.meta.get("run_px", HDR_RUN_PX)))
+        run_px=run_px or m.run_px)
     out = _classify(m, feats, sky_s, (h, w))
     valid = np.isfinite(np.asarray(zenith_deg))
     if sky is not None:

@@ -29,7 +29,7 @@ import pandas as pd
 from skycast.detect import NOT_SKY
 from skycast.detect.features import FEATURE_NAMES, colour_features
 
-__all__ = ["TRAIN_PARAMS", "cirrus_layer", "random_twin_scene", "render_display_frame", "twin_frames",
+__all__ = ["TRAIN_PARAMS", "cirrus_layer", "random_twin_scene", "random_daytime", "render_display_frame", "twin_frames",
            "twin_training_samples", "labelled_samples", "sample_pixels", "train_booster",
            "model_metadata", "train_twin_model", "COLOUR_FEATURES"]
 
@@ -123,30 +123,37 @@ def render_display_frame(scene, time, rng: np.random.Generator, *, tone=None,
     return img, cls
 
 
+def random_daytime(rng: np.random.Generator, year: int) -> tuple[pd.Timestamp | None, float]:
+    """A random UTC time of ``year`` at the training site, local solar time 6:30-17:30
+    (UTC-7.8 h), and the solar zenith angle [deg] then; ``(None, zenith)`` when the sun is
+    not 10-80 deg from the zenith (the caller draws again)."""
+    from skycast.camera.solar import sun_position
+
+    day = pd.Timestamp(f"{year}-01-01", tz="UTC") + pd.Timedelta(days=int(rng.integers(0, 365)))
+    t = day + pd.Timedelta(hours=float(rng.uniform(14.3, 25.3)))
+    zen, _ = sun_position([t], _SITE["latitude"], _SITE["longitude"], _SITE["altitude_m"])
+    z = float(zen[0])
+    return (t if 10.0 <= z <= 80.0 else None), z
+
+
 def twin_frames(n_frames: int, *, seed: int = 0, size_px: int = 320,
                 year: int = 2021) -> Iterator[tuple[np.ndarray, np.ndarray, dict]]:
     """``n_frames`` randomised twin frames: (8-bit image, truth classes, info dict)."""
-    from skycast.camera.solar import sun_position
-
     rng = np.random.default_rng([seed, 9])
     done = 0
     for i in range(4 * n_frames):
         if done >= n_frames:
             return
         sc = random_twin_scene(rng, size_px=size_px)
-        day = pd.Timestamp(f"{year}-01-01", tz="UTC") + pd.Timedelta(
-            days=int(rng.integers(0, 365)))
-        # local solar time 6:30-17:30 at the site (UTC-7.8 h); keep suns 10-80 deg from zenith
-        t = day + pd.Timedelta(hours=float(rng.uniform(14.3, 25.3)))
-        zen, _ = sun_position([t], _SITE["latitude"], _SITE["longitude"], _SITE["altitude_m"])
-        if not 10.0 <= float(zen[0]) <= 80.0:
+        t, zen = random_daytime(rng, year)
+        if t is None:
             continue
         img, cls = render_display_frame(sc, t, rng)
         if (cls != NOT_SKY).sum() < 100:
             continue
         done += 1
         yield img, cls, {"frame": i, "time": t.isoformat(), "layers": len(sc.layers),
-                         "sun_zenith_deg": float(zen[0])}
+                         "sun_zenith_deg": zen}
 
 
 def sample_pixels(features: np.ndarray, labels: np.ndarray, valid: np.ndarray,
