@@ -65,7 +65,25 @@ import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate,
 import_module("skycast.flows.cli_nightly").register(app)  # reprocess, nightly run|serve
 
 
+def _native_stdout_to_stderr() -> None:
+    """Give stdout to this program's own output only: native libraries (icechunk's Rust log
+    lines) write to file descriptor 1, which becomes a copy of stderr; Python's ``sys.stdout``
+    (results, ``--json``) keeps the real stdout."""
+    import os
+    import sys
+
+    try:
+        sys.stdout.flush()
+        real = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no usable descriptors (embedded use): leave them as they are
+        return
+    sys.stdout = open(real, "w", buffering=1, encoding=sys.stdout.encoding or "utf-8",  # noqa: SIM115
+                      errors=getattr(sys.stdout, "errors", None) or "strict", closefd=True)
+
+
 def main() -> None:  # console-script entry point
+    _native_stdout_to_stderr()
     app()
 
 

@@ -7,6 +7,14 @@
   an unreadable file) prints one line naming the file and exits 1. Neither prints a traceback
   (``-v`` adds the traceback of data errors, for a bug report). Anything else is a bug and
   keeps its traceback.
+- Exit codes, one convention for every verb (README, "Exit codes"): **0** the run produced
+  everything it was asked for; **2** usage: a bad option value, a reversed window, a path that
+  does not exist or is of the wrong kind (:class:`~skycast.errors.UsagePathError`); **1** data:
+  bad file contents, configurations, an unusable or damaged archive; **3** partial: the run
+  finished but could not produce all it was asked for (a stage, camera or day skipped); its
+  result lists each gap under ``partial`` (:func:`exit_partial`). A command that exits 1 or 2
+  (or fails with a bug) leaves every archive it wrote as it was before
+  (:mod:`skycast.storage.rollback`).
 - ``-v`` / ``-q`` (root options, before the verb) set the log level: default warnings, ``-v``
   info, ``-vv`` debug, ``-q`` errors only and no progress bars.
 - ``--json`` (per verb): stdout holds exactly one JSON object (NaN and infinities as null);
@@ -57,10 +65,18 @@ __all__ = [
     "check_archive_url",
     "parse_floats",
     "usage_error",
+    "check_window",
+    "check_day_range",
+    "check_horizons",
+    "HORIZON_MAX_S",
+    "gap",
+    "exit_partial",
+    "EXIT_PARTIAL",
 ]
 
 EXIT_DATA_ERROR = 1
 EXIT_USAGE_ERROR = 2
+EXIT_PARTIAL = 3
 
 _STATE = {"verbosity": 0}
 
@@ -274,6 +290,74 @@ def parse_floats(value: str, option: str, *, minimum: float | None = None) -> li
     return out
 
 
+def check_window(start: str | None, end: str | None, start_opt: str = "--start",
+                 end_opt: str = "--end") -> None:
+    """A usage error when ``end`` is before ``start`` (dates or ISO times)."""
+    import pandas as pd
+
+    if start is None or end is None:
+        return
+    try:
+        t0, t1 = pd.Timestamp(start), pd.Timestamp(end)
+    except ValueError:
+        return  # each value's own check names it
+    if t1 < t0:
+        raise usage_error(end_opt, f"reversed window: {end_opt} {end} is before {start_opt} "
+                          f"{start}; give {start_opt} <= {end_opt}")
+
+
+def check_day_range(value: str | None, option: str) -> tuple[str, str] | None:
+    """``START..END`` (or one day ``D``) of dates, in order; else a usage error."""
+    if not value:
+        return None
+    a, sep, b = value.strip().partition("..")
+    b = b if sep else a
+    check_date(a, option)
+    check_date(b, option)
+    if b.strip() < a.strip():
+        raise usage_error(option, f"reversed range {value!r}: {b.strip()} is before "
+                          f"{a.strip()}; give START..END with START <= END")
+    return a.strip(), b.strip()
+
+
+HORIZON_MAX_S = 6 * 3600.0
+"""The longest forecast horizon any verb accepts [s] (the seed's forecasts reach 15 min; a
+horizon is a shadow's advection time, meaningless beyond hours)."""
+
+
+def check_horizons(values_s: list[float], option: str = "--horizons", *,
+                   unit_s: float = 1.0) -> list[float]:
+    """Horizons [s] in 0 <= h <= :data:`HORIZON_MAX_S`, else a usage error naming the value
+    in the option's unit (``unit_s`` seconds: 60 for an option in minutes)."""
+    unit = {1.0: "s", 60.0: "min"}.get(unit_s, f"x {unit_s:g} s")
+    for v in values_s:
+        if not (0.0 <= v <= HORIZON_MAX_S):
+            raise usage_error(option, f"horizon {v / unit_s:g} {unit} is outside the valid "
+                              f"range 0 to {HORIZON_MAX_S / unit_s:g} {unit}")
+    return values_s
+
+
+# -- partial runs (exit 3) -----------------------------------------------------------------------
+
+
+def gap(stage: str, reason: str, **where: Any) -> dict[str, Any]:
+    """One thing a run could not produce: the stage, where (site, day, instrument, ...), why."""
+    return {"stage": stage, **{k: v for k, v in where.items() if v is not None},
+            "reason": reason}
+
+
+def exit_partial(gaps: list[dict]) -> None:
+    """After the result is printed: name the gaps on stderr and exit 3 when there are any."""
+    if not gaps:
+        return
+    first = gaps[0]
+    where = " ".join(str(v) for k, v in first.items() if k not in ("stage", "reason"))
+    sys.stderr.write(f"partial: {len(gaps)} part(s) of the run not produced; first: "
+                     f"{first['stage']} {where}: {_one_line(first['reason'])}\n")
+    sys.stderr.flush()
+    raise typer.Exit(EXIT_PARTIAL)
+
+
 # -- the root command class ----------------------------------------------------------------------
 
 
@@ -292,10 +376,20 @@ class SkycastGroup(TyperGroup):
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
              **extra):  # noqa: D102 - see the class docstring
+        from skycast.errors import UsagePathError
+        from skycast.storage import rollback
+
+        rollback.begin()
+        code = EXIT_DATA_ERROR
         try:
             rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
             code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+        except UsagePathError as exc:
+            if verbosity() >= 1:
+                traceback.print_exc(file=sys.stderr)
+            _echo_error(str(exc))
+            code = EXIT_USAGE_ERROR
         except _click_exc.UsageError as exc:
             if type(exc).__name__ == "NoArgsIsHelpError":  # `skycast` alone: the help text
                 exc.show()
@@ -323,6 +417,11 @@ class SkycastGroup(TyperGroup):
             name = exc.filename if exc.filename is not None else ""
             _echo_error(f"{name}: {exc.strerror or exc}" if name else str(exc))
             code = EXIT_DATA_ERROR
+        finally:
+            if code not in (0, EXIT_PARTIAL):  # a failed command (or a bug) undoes its commits
+                for line in rollback.rollback():
+                    sys.stderr.write(f"warning: {line}\n")
+            rollback.end()
         if standalone_mode:
             sys.exit(code)
         return code

@@ -26,9 +26,13 @@ from skycast.flows.cli_common import (
     EngineOption,
     JsonOption,
     check_archive_url,
+    check_horizons,
     check_safe_id,
+    check_window,
     emit_json,
+    exit_partial,
     flow_failures,
+    gap,
     parse_floats,
     stdout_console,
     usage_error,
@@ -117,8 +121,14 @@ def forecast_cmd(
     hz = None
     if horizons_min is not None:
         hz = sorted(60.0 * h for h in parse_floats(horizons_min, "--horizons-min", minimum=0.0))
+        check_horizons(hz, "--horizons-min", unit_s=60.0)
     if issue_every_s is not None and not issue_every_s > 0:
         raise usage_error("--issue-every-s", f"{issue_every_s}: must be > 0")
+    check_window(start, end)
+    from skycast.flows.checks import check_domain_site, existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
+    check_domain_site(domain, site)
     from skycast.flows.forecast import run_forecast
 
     with flow_failures("the forecast flow", "rerun, or use --engine local"):
@@ -161,6 +171,10 @@ def evaluate_cmd(
     tg = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
     for t in tg or []:
         check_safe_id(t, "--targets")
+    check_window(start, end)
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.forecast import run_evaluate
 
     with flow_failures("the evaluation", "rerun, or use --engine local"):
@@ -196,6 +210,7 @@ def forecast_folder_cmd(
     from pathlib import Path
 
     hz = parse_floats(horizons, "--horizons", minimum=0.0)
+    check_horizons([60.0 * h for h in hz], "--horizons", unit_s=60.0)
     if not issue_every_min > 0:
         raise usage_error("--issue-every-min", f"{issue_every_min}: must be > 0")
     if cloud_height_m is not None and not cloud_height_m > 0:
@@ -235,22 +250,32 @@ def compare_cmd(
     from pathlib import Path
 
     if not Path(experiment).is_file():
-        raise usage_error("EXPERIMENT", f"{experiment}: no such file")
+        raise usage_error("EXPERIMENT", f"{experiment}: no such file"
+                          + (" (a folder)" if Path(experiment).is_dir() else ""))
+    from skycast.flows.checks import validate_comparison
     from skycast.flows.compare import run_comparison
     from skycast.tasks.compare import load_experiment
 
     exp = load_experiment(experiment)
     folder = out or f"out/compare-{exp.id}"
+    validate_comparison(exp, folder, experiment)  # before the first forecast is written
     with flow_failures("the comparison", "rerun, or use --engine local"):
         res = run_comparison(exp, folder, engine=engine.value, dask_address=dask_address)
+    gaps = [gap("compare", reason, instrument=k, day=d)
+            for k, v in res["instruments"].items()
+            for d, reason in (v.get("skipped_days") or {}).items()]
+    if gaps:
+        res["partial"] = gaps
     if as_json:
         emit_json(res)
+        exit_partial(gaps)
         return
     typer.echo(f"report: {res['report']}")
     for k, v in res["instruments"].items():
         _print_records(f"{k}", [r for r in v["horizons"] if r["horizon_s"] % 300 == 0],
                        ("horizon_s", "n", "pearson", "reference_pearson", "nmae",
                         "reference_nmae", "skill"))
+    exit_partial(gaps)
 
 
 def register(app: typer.Typer) -> None:

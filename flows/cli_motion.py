@@ -15,7 +15,9 @@ import typer
 
 from skycast.flows.cli_common import (
     check_archive_url,
+    check_horizons,
     check_safe_id,
+    check_window,
     emit_json,
     flow_failures,
     parse_floats,
@@ -59,6 +61,11 @@ def motion_folder(
     hz = parse_floats(horizons, "--horizons", minimum=0.0)
     if not hz or min(hz) <= 0:
         raise usage_error("--horizons", f"{horizons!r}: positive minutes expected (1,2,5,10)")
+    check_horizons([60.0 * h for h in hz], "--horizons", unit_s=60.0)
+    from pathlib import Path
+
+    if not Path(images_dir).is_dir():
+        raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
     out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
@@ -106,6 +113,10 @@ def motion_cmd(
     if height_m is not None and not height_m > 0:
         raise usage_error("--height-m", f"{height_m}: must be > 0")
     method = _method(method)
+    check_window(start, end)
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.motion import run_motion
 
     with flow_failures("the motion flow", "rerun, or pass --dask-address of a running "

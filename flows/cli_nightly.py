@@ -176,6 +176,7 @@ def gc_cmd(
     from skycast.storage.versions import gc
 
     check_archive_url(archive, "ARCHIVE")
+    Archive(archive, "r")  # an existing archive only: a mistyped path is an error, not a new one
     out = gc(Archive(archive, "a"), keep=keep, older_than_days=older_than_days,
              dry_run=dry_run)
     if as_json:

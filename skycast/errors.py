@@ -24,3 +24,8 @@ class BadInputError(SkycastError, ValueError):
         self.source = str(source)
         self.reason = reason
         super().__init__(f"{self.source}: {reason}")
+
+
+class UsagePathError(SkycastError):
+    """A path given on the command line that does not exist or is of the wrong kind (a file
+    where a folder is expected, a folder where a file is): a usage error (exit 2), named."""

@@ -42,6 +42,8 @@ from skycast.errors import SkycastError
 from skycast.storage.cf import cf_attrs, from_json_text, json_text
 from skycast.storage.chunk_files import ChunkFileReleaser, releaser_for
 from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
+from skycast.storage import rollback
+from skycast.storage.damage import check_readable, fault_alarm
 from skycast.storage.products import ProductsMixin
 from skycast.storage.quarantine import QuarantineMixin
 from skycast.storage.repository import BRANCH, _local_path, _scheme, open_repository
@@ -208,10 +210,15 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
             self.repo = None
             self._bind(fork.session)
             return
+        if mode != "r":
+            rollback.note_open(self.url, self.storage_options)
         self.repo = open_repository(self.url, mode, self.storage_options)
+        if mode != "r":
+            rollback.note_repository(self.url, self.repo)
         try:
             has_layout = "layout_version" in self._read_root().attrs
-        except zarr.errors.GroupNotFoundError:  # a new repository: no root group yet
+        except zarr.errors.GroupNotFoundError:  # a new repository, or a damaged one
+            check_readable(self.url, self.repo)
             if mode == "r":
                 raise SkycastError(f"{self.url}: no skycast archive here (empty repository)"
                                    ) from None
@@ -259,7 +266,11 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     @staticmethod
     def _commit_session(session: icechunk.Session, message: str) -> str:
         """Commit with rebase over non-conflicting commits made meanwhile (tests patch this)."""
-        return session.commit(message, metadata={"skycast_version": __version__},
+        meta = {"skycast_version": __version__}
+        if rollback.run_id():
+            meta["skycast_run"] = rollback.run_id()
+        fault_alarm()
+        return session.commit(message, metadata=meta,
                               rebase_with=icechunk.ConflictDetector(), rebase_tries=20)
 
     def _bind(self, session: Any) -> None:

@@ -20,7 +20,7 @@ from typing import Any
 
 import icechunk
 
-from skycast.errors import SkycastError
+from skycast.errors import SkycastError, UsagePathError
 
 __all__ = ["BRANCH", "open_repository", "v1_layout_at", "delete_repository"]
 
@@ -144,7 +144,7 @@ def delete_repository(url: str, storage_options: dict[str, Any] | None = None) -
         if p.is_dir():
             shutil.rmtree(p)
         elif p.exists():
-            raise SkycastError(f"{url}: is a file, not an archive (an archive is a folder)")
+            raise UsagePathError(f"{url}: is a file, not an archive (an archive is a folder)")
     elif scheme == "memory":
         _MEMORY.pop(url, None)
     else:
@@ -186,9 +186,9 @@ def open_repository(url: str, mode: str, storage_options: dict[str, Any] | None 
     if _scheme(url) == "file":
         p = _local_path(url)
         if p.exists() and not p.is_dir():
-            raise SkycastError(f"{url}: is a file, not an archive (an archive is a folder)")
+            raise UsagePathError(f"{url}: is a file, not an archive (an archive is a folder)")
         if mode == "r" and not p.exists():
-            raise SkycastError(f"{url}: no skycast archive here")
+            raise UsagePathError(f"{url}: no skycast archive here (no such folder)")
         _check_root_metadata(url, p)
         if mode != "r" and p.is_dir() and any(p.iterdir()) and not (p / "refs").exists():
             raise SkycastError(f"{url}: folder is not empty and holds no skycast archive")

@@ -73,6 +73,12 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
     return picked[::step][:n]
 
 
+def _is_grey(rgb: np.ndarray) -> bool:
+    """Whether an RGB image has equal channels everywhere (a greyscale image in RGB)."""
+    return bool(np.array_equal(rgb[..., 0], rgb[..., 1])
+                and np.array_equal(rgb[..., 1], rgb[..., 2]))
+
+
 def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       method: str | None = None, workers: int | None = None,
                       max_side_px: int = 640, map_px: int = 256,
@@ -92,7 +98,13 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     paths = [im.path for im in imgs]
     times = np.array([im.time_s for im in imgs])
     cadence = float(np.median(np.diff(times))) if len(times) > 1 else np.nan
+    if len(imgs) < 2:
+        raise BadInputError(folder, f"{len(imgs)} image(s) match --time-pattern {pattern!r}: "
+                            "motion needs a sequence of at least 2 timed images")
     sample = _sample_daytime(paths, max_side_px)
+    if sample and all(_is_grey(s) for s in sample):
+        raise BadInputError(paths[0], "greyscale images: cloud detection and motion need "
+                            "colour (RGB) sky images")
     geom = estimate_geometry(sample, map_px=map_px)
     _ = geom.projector.pixel_coords, geom.projector.image_cells  # computed once, then shipped
     n_workers = max(1, int(workers or min(2, os.cpu_count() or 1)))

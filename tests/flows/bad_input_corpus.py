@@ -1520,20 +1520,20 @@ def _file_archive(tmp: Path) -> None:
 
 
 @case("arc-file-sensors", "archive", "ingest sensors into an archive path that is a file",
-      "error", "is a file, not an archive", ARCHIVE)
+      "usage", "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
     return _sensors_cmd(tmp, _csv(tmp, _rows()))
 
 
 @case("arc-file-images", "archive", "ingest images into an archive path that is a file",
-      "error", "is a file, not an archive", ARCHIVE)
+      "usage", "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
     return _images_cmd(tmp, _frames(tmp, 1))
 
 
-@case("arc-file-twin", "archive", "twin generate --out a regular file", "error",
+@case("arc-file-twin", "archive", "twin generate --out a regular file", "usage",
       "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
@@ -1542,7 +1542,7 @@ def _(tmp):
             str(tmp / ARCHIVE), "--engine", "local"]
 
 
-@case("arc-file-info", "archive", "skycast info on a regular file", "error",
+@case("arc-file-info", "archive", "skycast info on a regular file", "usage",
       "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
@@ -1574,7 +1574,7 @@ def _(tmp):
     return ["info", str(tmp / ARCHIVE)]
 
 
-@case("arc-missing", "archive", "skycast info on a path with no archive", "error",
+@case("arc-missing", "archive", "skycast info on a path with no archive", "usage",
       "no skycast archive here", "none.zarr")
 def _(tmp):
     return ["info", str(tmp / "none.zarr")]
