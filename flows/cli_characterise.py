@@ -126,6 +126,15 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
         except Exception as exc:  # noqa: BLE001 - any unparseable date is a usage error
             raise usage_error("--valid-from", f"{valid_from!r} is not a date or time "
                               f"({exc})") from None
+    if archive is not None:  # the references' home is checked before the lab frames are read
+        from skycast.flows.checks import existing_archive, require_instrument
+
+        iid = instrument or (inst.id if inst else None)
+        sid = site or (inst.site if inst else None)
+        if iid is None or sid is None:
+            raise usage_error("--archive", "storing references needs --site and --instrument "
+                              "(or --instrument-config)")
+        require_instrument(existing_archive(str(archive)), sid, iid)
     opts = LabOptions(shift=shift, bit_depth=bit_depth, bayer=bayer, ad_halves=ad_halves,
                       flat_method=flat_method, tolerance=tolerance)
     run = characterise_lab(lab_dir, opts, folders=folders, **kw)

@@ -24,6 +24,8 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_date,
+    check_day_range,
+    check_window,
     emit_json,
     flow_failures,
     quiet,
@@ -78,22 +80,31 @@ def detect_cmd(
     check_archive_url(archive)
     check_date(start, "--start")
     check_date(end, "--end")
+    check_window(start, end)
+    check_day_range(csl_days, "--csl-days")
     method = _check_method(method, auto=True)
     if engine not in ("local", "prefect"):
         raise usage_error("--engine", f"{engine!r}: use local or prefect")
+    if engine == "local" and (dask_address or workers):
+        raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
     configure_prefect()
-    from skycast.storage.archive import Archive
+    from skycast.flows.checks import existing_archive, require_instrument, require_site
 
-    arc = Archive(archive, "r")
-    if site not in arc.sites():
-        raise BadInputError(archive, f"no site {site!r} (sites: {arc.sites()})")
+    arc = existing_archive(archive)
+    require_site(arc, site)
+    for inst in instrument or []:
+        require_instrument(arc, site, inst)
     insts = list(instrument) if instrument else arc.instruments(site)
+    if not insts:
+        raise BadInputError(f"{archive}:{site}", "no images of any instrument: ingest images "
+                            "first (skycast ingest images)")
     results = []
     for inst in insts:
         if engine == "prefect":
             from skycast.flows.detect import run_detect
 
-            with flow_failures("detect flow", "finished images are kept; rerun to resume"):
+            with flow_failures("detect flow", "nothing was stored; run again with -v for the "
+                               "traceback"):
                 r = run_detect(archive, site, inst, start, end, method=method,
                                csl_days=csl_days, overwrite=overwrite,
                                dask_address=dask_address, workers=workers)

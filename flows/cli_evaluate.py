@@ -92,6 +92,9 @@ def evaluate_table_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object")] = False,
 ) -> None:
     """Error metrics, correlations and skill per horizon of a forecast table."""
+    if table.is_dir():
+        typer.echo(f"error: {table}: is a folder; give the table's CSV file", err=True)
+        raise typer.Exit(2)
     if not table.is_file():
         typer.echo(f"error: {table}: evaluation table not found", err=True)
         raise typer.Exit(2)
@@ -100,8 +103,15 @@ def evaluate_table_cmd(
     except SkycastError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(1) from None
+    from skycast.flows.cli_common import exit_partial, gap
+
+    gaps = [gap("evaluate-table", s["reason"], horizon_s=s["horizon_s"])
+            for s in out["skipped_horizons"]]
+    if gaps:
+        out["partial"] = gaps
     if as_json:
         sys.stdout.write(json.dumps(_clean(out)) + "\n")
+        exit_partial(gaps)
         return
     from rich.console import Console
     from rich.table import Table
@@ -117,6 +127,7 @@ def evaluate_table_cmd(
     Console().print(tab)
     for s in out["skipped_horizons"]:
         typer.echo(f"skipped horizon {s['horizon_s']} s: {s['reason']}", err=True)
+    exit_partial(gaps)
 
 
 def register(app: typer.Typer) -> None:

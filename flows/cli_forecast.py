@@ -71,6 +71,13 @@ def _choice(value: str, option: str, choices: tuple[str, ...]) -> str:
     return value
 
 
+def _hint(engine: Engine) -> str:
+    """What to try after a failure of the flow (never "use --engine local" after a local run)."""
+    if engine is Engine.prefect:
+        return "nothing was stored; rerun, or use --engine local (-v shows the traceback)"
+    return "nothing was stored; run again with -v for the traceback"
+
+
 def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> None:
     from rich.table import Table
 
@@ -131,7 +138,7 @@ def forecast_cmd(
     check_domain_site(domain, site)
     from skycast.flows.forecast import run_forecast
 
-    with flow_failures("the forecast flow", "rerun, or use --engine local"):
+    with flow_failures("the forecast flow", _hint(engine)):
         out = run_forecast(archive, site, instrument, domain, start=start, end=end,
                            issue_every_s=issue_every_s, engine=engine.value,
                            dask_address=dask_address, method=_method(method), camera=camera,
@@ -177,7 +184,7 @@ def evaluate_cmd(
     require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.forecast import run_evaluate
 
-    with flow_failures("the evaluation", "rerun, or use --engine local"):
+    with flow_failures("the evaluation", _hint(engine)):
         out = run_evaluate(archive, site, instrument, start=start, end=end,
                            engine=engine.value, dask_address=dask_address, variable=variable,
                            reference=reference, targets=tg, write=not no_write)
@@ -259,7 +266,7 @@ def compare_cmd(
     exp = load_experiment(experiment)
     folder = out or f"out/compare-{exp.id}"
     validate_comparison(exp, folder, experiment)  # before the first forecast is written
-    with flow_failures("the comparison", "rerun, or use --engine local"):
+    with flow_failures("the comparison", _hint(engine)):
         res = run_comparison(exp, folder, engine=engine.value, dask_address=dask_address)
     gaps = [gap("compare", reason, instrument=k, day=d)
             for k, v in res["instruments"].items()

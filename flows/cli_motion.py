@@ -119,8 +119,8 @@ def motion_cmd(
     require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.motion import run_motion
 
-    with flow_failures("the motion flow", "rerun, or pass --dask-address of a running "
-                       "scheduler"):
+    with flow_failures("the motion flow", "nothing was stored; run again with -v for the "
+                       "traceback"):
         out = run_motion(archive, site, instrument, start=start, end=end, method=method,
                          height_m=height_m, camera=camera, dask_address=dask_address)
     emit_json(out)

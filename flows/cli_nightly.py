@@ -22,6 +22,7 @@ from skycast.flows.cli_common import (
     check_date,
     check_safe_id,
     emit_json,
+    exit_partial,
     flow_failures,
     stdout_console,
     usage_error,
@@ -73,6 +74,9 @@ def _run(archive: str, config: str, start: str | None, end: str | None, sites, s
     check_archive_url(archive)
     if engine is Engine.local and (dask_address or workers):
         raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
+    from skycast.storage import rollback
+
+    rollback.keep_checkpoints()  # finished stages are checkpoints the rerun resumes from
     if engine is Engine.prefect:
         from skycast.flows.nightly import run_nightly
 
@@ -87,13 +91,20 @@ def _run(archive: str, config: str, start: str | None, end: str | None, sites, s
         out = run_nightly_local(archive, config, start, end, sites=sites, stages=stages,
                                 configs_dir=configs)
         out.pop("report", None)
+    gaps = out.get("partial") or []
     if as_json:
         emit_json(out)
+        exit_partial(gaps)
         return
     con = stdout_console()
     for sd in out["site_days"]:
         st = ", ".join(f"{k} {v}" for k, v in sd["stages"].items())
         con.print(f"{sd['site']} {sd['day']}: {st}", highlight=False)
+    for g in gaps:
+        con.print(f"NOT PRODUCED: {g['site']} {g['day']} {g['stage']}"
+                  f"{' ' + g['instrument'] if g.get('instrument') else ''}: {g['reason']}",
+                  highlight=False)
+    exit_partial(gaps)
 
 
 def reprocess(
@@ -114,7 +125,8 @@ def reprocess(
     start = check_date(start, "--start")
     end = check_date(end, "--end")
     if end < start:
-        raise usage_error("--end", f"{end} is before --start {start}")
+        raise usage_error("--end", f"reversed window: --end {end} is before --start {start}; "
+                          "give --start <= --end")
     _run(archive, config, start, end, _sites(sites), _stages(stages), engine, dask_address,
          workers, configs, as_json)
 

@@ -135,16 +135,27 @@ def stereo_days(
 ) -> None:
     """Heights of every simultaneous pair over UTC days into the archive's height product."""
     if end < start:
-        raise usage_error("--end", f"{end} is before --start {start}")
+        raise usage_error("--end", f"reversed window: --end {end} is before --start {start}; "
+                          "give --start <= --end")
     from skycast.flows.height import run_stereo_flow
+    from skycast.storage import rollback
+
+    rollback.keep_checkpoints()  # stored pair rows are checkpoints the rerun resumes from
 
     with flow_failures("stereo flow", "rows already written are kept; rerun to resume"):
         res = run_stereo_flow(str(_pair(pair)), start, end, archive, data_dir=_data_dir(data),
                               configs_dir=str(configs) if configs else None,
                               method=method.value if method else None, overwrite=overwrite,
                               dask_address=dask_address, workers=workers)
+    from skycast.flows.cli_common import exit_partial, gap
+
+    gaps = [gap("stereo", f["reason"], pair=res.get("product"), time=f["time"])
+            for f in res["failed"]]
+    if gaps:
+        res["partial"] = gaps
     if as_json:
         emit_json(res)
+        exit_partial(gaps)
         return
     stdout_console().print(
         f"{res['pairs']} pairs written to {res['product']} of site {res['site']} "
@@ -152,6 +163,7 @@ def stereo_days(
         f"{res['seconds']} s", highlight=False)
     for f in res["failed"]:
         stdout_console().print(f"  failed {f['time']}: {f['reason']}", highlight=False)
+    exit_partial(gaps)
 
 
 def register(app: typer.Typer) -> None:

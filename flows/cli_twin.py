@@ -68,6 +68,17 @@ def generate(
         stdout_console().print(f"{out}: {res['frames']} lab frames of scene {res['scene']} "
                                f"({res['seconds']} s): {res['stacks']}", highlight=False)
         return
+    from skycast.errors import BadInputError
+    from skycast.tasks.twin import load_scene, scene_times
+
+    sc = load_scene(path)
+    if len(scene_times(sc, start, days)) == 0:  # checked before the archive is opened
+        raise BadInputError(str(scene), f"no daylight: the sun stays below "
+                            f"min_sun_elevation_deg {sc.min_sun_elevation_deg:g} deg in the "
+                            f"scene's window ({sc.start_hour_utc:g} h UTC + {sc.hours:g} h) "
+                            f"on {days} day(s) from {start} at latitude {sc.site.latitude:g}, "
+                            f"longitude {sc.site.longitude:g}; move start_hour_utc to the "
+                            "site's daytime")
     if engine is Engine.local:
         if dask_address or workers:
             raise typer.BadParameter("--dask-address and --workers need --engine prefect",

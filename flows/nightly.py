@@ -28,6 +28,7 @@ configure_prefect()
 from prefect import flow, get_run_logger, task  # noqa: E402
 
 from skycast.errors import SkycastError  # noqa: E402
+from skycast.flows.nightly_gaps import site_day_gaps  # noqa: E402
 from skycast.nightly_config import STAGES, NightlyConfig, solar_days  # noqa: E402
 from skycast.storage.configs import load_config  # noqa: E402
 from skycast.tasks.nightly import run_site_day  # noqa: E402
@@ -141,6 +142,11 @@ def nightly_flow(archive: str, config: str, start: str | None = None, end: str |
                            f"{failures[0]['site']} {failures[0]['day']}: "
                            f"{failures[0]['error']}; 'current' still shows the last complete "
                            "version")
+    gaps = site_day_gaps(results)
+    if gaps:
+        log.warning("nightly: partial: %d gap(s), no version published; first: %s", len(gaps),
+                    gaps[0])
+        return {**_summary(results, failures), "version": None, "partial": gaps}
     version = _publish(archive)
     log.info("nightly: complete; version %s is current", version["version"])
     return {**_summary(results, failures), "version": version}
@@ -190,6 +196,10 @@ def run_nightly_local(archive: str, config: str, start: str | None = None,
     results = [run_site_day(archive, cfg_json, site, day, stages=stages,
                             configs_dir=configs_dir, logger=logger)
                for site in ids for day in days]
+    gaps = site_day_gaps(results)
+    if gaps:  # a partial run publishes no version: current keeps the last complete one
+        return {**_summary(results, []), "version": None, "partial": gaps,
+                "report": summary_markdown(results, [])}
     return {**_summary(results, []), "version": _publish(archive),
             "report": summary_markdown(results, [])}
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import pandas as pd
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from skycast.config import check_id
 
@@ -141,11 +141,57 @@ class NightlySite(_Strict):
     options: StageOptions = StageOptions()
 
 
+_CRON_FIELDS = (("minute", 0, 59), ("hour", 0, 23), ("day of month", 1, 31), ("month", 1, 12),
+                ("day of week", 0, 7))
+_CRON_NAMES = {"jan", "feb", "mar", "apr", "may", "jun", "jul", "aug", "sep", "oct", "nov",
+               "dec", "sun", "mon", "tue", "wed", "thu", "fri", "sat"}
+
+
+def check_cron(expr: str) -> str:
+    """A five-field cron expression (``m h dom mon dow``: numbers, ``*``, ranges ``a-b``,
+    steps ``/n``, lists ``a,b``, month and day names), else ValueError naming the field."""
+    parts = expr.split()
+    if len(parts) != 5:
+        raise ValueError(f"cron {expr!r} has {len(parts)} field(s); give 5: minute hour "
+                         "day-of-month month day-of-week (e.g. '30 3 * * *')")
+    for text, (name, lo, hi) in zip(parts, _CRON_FIELDS, strict=True):
+        for item in text.split(","):
+            rng, _, step = item.partition("/")
+            if step and not (step.isdigit() and int(step) > 0):
+                raise ValueError(f"cron {expr!r}: bad step {step!r} in the {name} field")
+            if rng == "*":
+                continue
+            for v in rng.split("-", 1):
+                if v.lower() in _CRON_NAMES and name in ("month", "day of week"):
+                    continue
+                if not v.isdigit() or not lo <= int(v) <= hi:
+                    raise ValueError(f"cron {expr!r}: {v!r} is not a valid {name} "
+                                     f"({lo}-{hi})")
+    return expr
+
+
 class Schedule(_Strict):
     cron: str = Field("30 3 * * *", description="cron expression of the deployment")
     timezone: str = "UTC"
     lag_days: int = Field(1, ge=0, description="a scheduled run processes the solar day this "
                                                "many days before today (UTC)")
+
+    @field_validator("cron")
+    @classmethod
+    def _cron(cls, v: str) -> str:
+        return check_cron(v)
+
+    @field_validator("timezone")
+    @classmethod
+    def _zone(cls, v: str) -> str:
+        import zoneinfo
+
+        try:
+            zoneinfo.ZoneInfo(v)
+        except (zoneinfo.ZoneInfoNotFoundError, ValueError):
+            raise ValueError(f"unknown time zone {v!r} (an IANA name such as UTC or "
+                             "America/Los_Angeles)") from None
+        return v
 
 
 class NightlyConfig(_Strict):

@@ -39,11 +39,11 @@ from pydantic import BaseModel
 from skycast import __version__
 from skycast.config import SiteConfig, config_hash
 from skycast.errors import SkycastError
+from skycast.storage import rollback
 from skycast.storage.cf import cf_attrs, from_json_text, json_text
 from skycast.storage.chunk_files import ChunkFileReleaser, releaser_for
-from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
-from skycast.storage import rollback
 from skycast.storage.damage import check_readable, fault_alarm
+from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
 from skycast.storage.products import ProductsMixin
 from skycast.storage.quarantine import QuarantineMixin
 from skycast.storage.repository import BRANCH, _local_path, _scheme, open_repository

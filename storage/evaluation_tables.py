@@ -88,12 +88,19 @@ def read_evaluation_table(path: str | Path) -> EvaluationTable:
     src = str(path)
     try:
         with fsspec.open(src, "rt") as fh:
+            header = fh.readline()
+            fh.seek(0)
             df = pd.read_csv(fh, dtype=str, keep_default_na=False, skipinitialspace=True)
     except FileNotFoundError:
         raise BadInputError(src, "evaluation table not found") from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise BadInputError(src, f"not a readable CSV file: {str(exc).splitlines()[0]}"
                             ) from None
+    names = [c.strip().strip('"') for c in header.rstrip("\r\n").split(",")]
+    dup = sorted({c for c in names if c and names.count(c) > 1})
+    if dup:
+        raise BadInputError(src, f"duplicate column(s) {dup} in the header: each of "
+                                 f"{','.join(COLUMNS)} must appear once")
     df.columns = [str(c).strip() for c in df.columns]
     missing_cols = [c for c in COLUMNS if c not in df.columns]
     if missing_cols:

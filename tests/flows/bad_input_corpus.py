@@ -1687,9 +1687,24 @@ def _(tmp):
 
 
 @case("eval-empty-horizon", "evaluation", "one horizon whose rows all miss a value (listed "
-      "with n 0 and nulls, named in skipped_horizons)", "ok", "")
+      "with n 0 and nulls, named in skipped_horizons and partial; exit 3)", "partial",
+      "all 1 rows have a missing value")
 def _(tmp):
     return _eval(tmp, EVAL_ROWS + ["2024-06-01T12:00:00Z,600,,510,505"])
+
+
+@case("eval-duplicate-column", "evaluation", "two forecast columns", "error",
+      "duplicate column(s) ['forecast']", "table.csv")
+def _(tmp):
+    return _eval(tmp, [r + ",1" for r in EVAL_ROWS], header=EVAL_HEADER.rstrip("\n")
+                 + ",forecast\n")
+
+
+@case("eval-folder", "evaluation", "a folder given as the table", "usage",
+      "is a folder", "table.csv")
+def _(tmp):
+    (tmp / "table.csv").mkdir()
+    return ["evaluate-table", str(tmp / "table.csv"), "--json"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1738,6 +1753,8 @@ def run_case(c: Case, tmp: Path) -> Outcome:
         kind, msg = "usage", errors[0][7:] if errors else res.stderr.strip()
     elif res.exit_code == 1:
         kind, msg = "error", errors[0][7:] if errors else res.stderr.strip()
+    elif res.exit_code == 3:
+        kind, msg = "partial", res.stdout.strip().splitlines()[-1] if res.stdout.strip() else ""
     elif res.exit_code == 0 and quarantine:
         kind, msg = "quarantine", "; ".join(f"{q['source']}: {q['reason']}" for q in quarantine)
     elif res.exit_code == 0:
@@ -1760,6 +1777,9 @@ def assert_outcome(c: Case, out: Outcome, tmp: Path) -> None:
         assert c.match in out.message, f"{c.id}: {c.match!r} not in {out.message!r}"
         assert c.names and c.names in out.message, f"{c.id}: {c.names!r} not named in " \
                                                    f"{out.message!r}"
+    elif c.expect == "partial":
+        assert "partial: " in out.stderr and c.match in out.stderr, \
+            f"{c.id}: the gap {c.match!r} not named on stderr: {out.stderr[-500:]}"
     elif c.expect == "quarantine":
         hits = [q for q in out.quarantine if c.match in q["reason"]
                 and c.names in q["source"]]
