@@ -61,6 +61,8 @@ def run_calibrate_track(track: Path, site: Path, *, projection: str, image_size:
         Naming the track file for problems of the track (too few, repeated or motionless
         points, an arc the camera model cannot fit) and the site file for the site.
     """
+    import numpy as np
+
     from skycast.camera.calibrate import calibrate
     from skycast.camera.solar import sun_position
     from skycast.storage.calibrations import check_sun_track, read_sun_track
@@ -70,6 +72,12 @@ def run_calibrate_track(track: Path, site: Path, *, projection: str, image_size:
     df = check_sun_track(read_sun_track(track), str(track))
     zen, az = sun_position(df["time_utc"], site_cfg.latitude, site_cfg.longitude,
                            site_cfg.altitude_m)
+    up = np.asarray(zen) < 90.0
+    if not up.any():
+        raise BadInputError(str(track), f"the sun is below the horizon at every one of the "
+                            f"{len(df)} track times at site {site_cfg.id} (latitude "
+                            f"{site_cfg.latitude:g}, longitude {site_cfg.longitude:g}): check "
+                            "the times are UTC and the site is the camera's")
     try:
         res = calibrate(df["x_px"].to_numpy(), df["y_px"].to_numpy(), zen, az,
                         projection=projection, image_size=image_size, mirrored=mirrored,

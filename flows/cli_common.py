@@ -417,6 +417,16 @@ class SkycastGroup(TyperGroup):
             name = exc.filename if exc.filename is not None else ""
             _echo_error(f"{name}: {exc.strerror or exc}" if name else str(exc))
             code = EXIT_DATA_ERROR
+        except Exception as exc:
+            ic = sys.modules.get("icechunk")
+            if ic is None or not isinstance(exc, ic.IcechunkError):
+                raise  # a bug: its traceback
+            from skycast.storage.damage import describe_storage_error
+
+            if verbosity() >= 1:
+                traceback.print_exc(file=sys.stderr)
+            _echo_error(describe_storage_error(exc))
+            code = EXIT_DATA_ERROR
         finally:
             if code not in (0, EXIT_PARTIAL):  # a failed command (or a bug) undoes its commits
                 for line in rollback.rollback():

@@ -139,9 +139,15 @@ def detect_folder_cmd(
 ) -> None:
     """Cloud masks for a folder of sky images from any camera: 0 clear, 1 thin, 2 thick,
     255 not sky; one 8-bit PNG per image, same size, named after the image's stem."""
+    from skycast.errors import UsagePathError
     from skycast.tasks.detect import detect_folder
 
     method = _check_method(method)
+    if not images.is_dir():
+        raise UsagePathError(f"{images}: the image folder does not exist"
+                             if not images.exists() else f"{images}: is a file; give a folder")
+    if out.exists() and not out.is_dir():
+        raise UsagePathError(f"{out}: --out is a file; give a folder (created if missing)")
 
     def progress(rec):
         if not as_json:

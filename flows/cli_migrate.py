@@ -26,12 +26,19 @@ def migrate(
     as_json: bool = typer.Option(False, "--json", help="Print only a JSON object"),
 ) -> None:
     """Migrate an archive of layout version 1 to layout version 2 (docs/ARCHIVE.md)."""
+    from pathlib import Path
+
     from skycast.storage.migrate import migrate_v1
 
+    local = archive.removeprefix("file://")
+    if "://" not in local and not Path(local).exists():
+        typer.echo(f"error: {archive}: does not exist (give the folder of a layout-1 archive)",
+                   err=True)
+        raise typer.Exit(code=2)
     try:
         report = migrate_v1(archive, out, keep_backup=backup)
     except SkycastError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}")
+        typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
         raise typer.Exit(code=1) from None
     if as_json:
         typer.echo(json.dumps(report))

@@ -42,7 +42,7 @@ from skycast.errors import SkycastError
 from skycast.storage import rollback
 from skycast.storage.cf import cf_attrs, from_json_text, json_text
 from skycast.storage.chunk_files import ChunkFileReleaser, releaser_for
-from skycast.storage.damage import check_readable, fault_alarm
+from skycast.storage.damage import check_readable, fault_alarm, note_url
 from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
 from skycast.storage.products import ProductsMixin
 from skycast.storage.quarantine import QuarantineMixin
@@ -210,6 +210,7 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
             self.repo = None
             self._bind(fork.session)
             return
+        note_url(self.url)
         if mode != "r":
             rollback.note_open(self.url, self.storage_options)
         self.repo = open_repository(self.url, mode, self.storage_options)

@@ -20,9 +20,35 @@ from typing import Any
 
 from skycast.errors import BadInputError
 
-__all__ = ["check_readable", "fault_alarm"]
+__all__ = ["check_readable", "fault_alarm", "describe_storage_error", "note_url"]
 
 _COMMITS = {"n": 0}
+_LAST = {"url": None}
+
+
+def note_url(url: str) -> None:
+    """The archive this process opened last (named by :func:`describe_storage_error`)."""
+    _LAST["url"] = url
+
+
+def describe_storage_error(exc: Exception) -> str:
+    """One line for an error icechunk raised while reading stored data: the file that cannot be
+    read (``<archive>/chunks/<id>``), the Zarr key it holds and icechunk's last cause."""
+    import re
+
+    text = str(exc)
+    chunk = re.search(r'key="(chunks/[^"]+|manifests/[^"]+|snapshots/[^"]+)"', text) or \
+        re.search(r"chunk_id=(\w+)", text)
+    key = re.search(r'with key="([^"]+)"', text)
+    causes = [ln.strip(" |`->") for ln in text.splitlines() if "->" in ln]
+    cause = causes[-1] if causes else _first_line(exc)
+    where = ""
+    if chunk:
+        f = chunk.group(1) if "/" in chunk.group(1) else f"chunks/{chunk.group(1)}"
+        where = f"{(_LAST['url'] or 'archive').rstrip('/')}/{f}: "
+    what = f" (array chunk {key.group(1)})" if key else ""
+    return (f"{where}damaged archive: a stored file cannot be read{what}: {cause}; nothing "
+            "was written")
 
 
 def _snapshot_file(url: str, snap: str) -> str:

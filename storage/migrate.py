@@ -31,7 +31,7 @@ from zarr.core.buffer import default_buffer_prototype
 from zarr.core.sync import sync
 
 from skycast import __version__
-from skycast.errors import SkycastError
+from skycast.errors import BadInputError, SkycastError
 from skycast.storage.cf import cf_attrs, json_text
 from skycast.storage.repository import v1_layout_at
 
@@ -207,7 +207,14 @@ def _verify(v1: zarr.Group, dest: str, storage_options: dict | None) -> dict:
             g2 = arc._group(f"{site}/images/{inst}")
             for i in done:
                 checked += 1
-                differ += int(not np.array_equal(g1["image"][i], g2["image"][i]))
+                try:
+                    a1 = g1["image"][i]
+                except (RuntimeError, ValueError, OSError) as exc:  # a damaged source chunk
+                    raise BadInputError(f"{v1.store}/{g1['image'].path}/c/{int(i)}/0/0/0",
+                                        f"layout-1 image chunk of slot {int(i)} cannot be "
+                                        f"read ({type(exc).__name__}: {exc}); nothing was "
+                                        "changed") from None
+                differ += int(not np.array_equal(a1, g2["image"][i]))
         for net, _ in (sg["sensors"].groups() if "sensors" in sg else []):
             a = xr.open_zarr(v1.store, group=f"{site}/sensors/{net}", zarr_format=3,
                              consolidated=False).load()

@@ -1342,6 +1342,15 @@ def _(tmp):
     return _track_cmd(tmp, _track(tmp, T40[:5], np.arange(5.0), np.arange(5.0)))
 
 
+@case("trk-night", "tracks", "40 positions all at night (not 'the opposite handedness')",
+      "error", "the sun is below the horizon at every one of the 40 track times", "track.csv")
+def _(tmp):
+    night = pd.date_range("2017-05-20T08:00:00Z", periods=40, freq="5min")
+    ang = np.linspace(0, np.pi, 40)
+    return _track_cmd(tmp, _track(tmp, night.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                                  32 + 20 * np.cos(ang), 32 + 20 * np.sin(ang)))
+
+
 @case("trk-all-nan", "tracks", "40 rows without pixels", "error", "no valid sun position",
       "track.csv")
 def _(tmp):

@@ -106,7 +106,7 @@ def test_forecast_and_evaluate_verbs(forecast_twin):
     assert code == 2 and out == "" and "--camera" in err
     code, out, err = _invoke(["evaluate", "--archive", url, "--site", "tiny", "--instrument",
                               "nothing", "--engine", "local", "--json"])
-    assert code == 1 and out == "" and "no forecast product forecast/nothing" in err
+    assert code == 2 and out == "" and "has no instrument 'nothing'" in err
 
 
 def test_compare_report_in_chromium(forecast_twin, tmp_path):

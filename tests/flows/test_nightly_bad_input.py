@@ -163,7 +163,7 @@ def test_bad_nightly_config(cid, text, expect, match, names, tmp_path):
     assert_outcome(c, run_case(c, tmp_path), tmp_path)
 
 
-def test_missing_day_folder_is_reported_and_the_run_goes_on(tmp_path):
+def test_missing_day_folder_is_a_partial_run(tmp_path):
     (tmp_path / "site.yaml").write_text("id: syn\nlatitude: 1.35\nlongitude: 103.68\n"
                                         "altitude_m: 40\n")
     (tmp_path / "inst.yaml").write_text("id: cam\nsite: syn\nimage_size: [64, 48]\n")
@@ -171,9 +171,10 @@ def test_missing_day_folder_is_reported_and_the_run_goes_on(tmp_path):
         {"kind": "images", "instrument": str(tmp_path / "inst.yaml"),
          "path": str(tmp_path / "imgs" / "{day}")}]}], "stages": ["ingest", "report"]}
     cmd = _nightly_case(tmp_path, yaml.safe_dump(cfg))
-    c = Case("nightly-missing-day", "nightly", "", lambda tmp: cmd, "ok", "", None)
+    c = Case("nightly-missing-day", "nightly", "", lambda tmp: cmd, "partial",
+             "does not exist", "partial")
     out = run_case(c, tmp_path)
-    assert out.kind == "ok", out
+    assert_outcome(c, out, tmp_path)  # exit 3, the missing folder named on stderr
     from skycast.storage import nightly_state as state
     from skycast.storage.archive import Archive
 
