@@ -34,7 +34,31 @@ writes its files into an empty folder and runs one `skycast` command as a user w
 - **usage**: exit 2, one line naming the option or argument;
 - **quarantine**: exit 0 with `--skip-bad`; the archive's quarantine list names the file and the
   reason, the rest of the input is stored (the test checks how much);
+- **partial**: exit 3, the run finished without producing everything (an evaluation horizon
+  without usable rows); stderr names the gap and the JSON result lists it under `partial`;
 - **ok**: odd but valid input (a night-time -10 W m-2, the MIDC missing code -7999) is stored.
+
+Exit codes are one convention for every verb (README, "Exit codes"): 2 for usage (bad option
+values, reversed windows, missing or wrong-kind paths: an archive path that is a file or holds
+no archive is a usage error), 1 for data (bad contents, configs, unusable or damaged archives),
+3 for partial runs.
+
+## Every verb
+
+`tests/flows/verb_corpus.py` does the same for every verb after ingest (detect-folder, detect,
+motion-folder, motion, stereo, forecast-folder, forecast, evaluate-table, evaluate, compare,
+reprocess, nightly, gc, migrate, characterise, twin, info), each a known-good command with one
+thing broken, run against a copy of a stored twin archive; for every failing case the archive's
+committed content (branches, tags and every stored key) must be what it was before;
+`tests/flows/test_verb_corpus.py` asserts every case and `tests/flows/test_verb_kills.py`
+kills `detect`, `forecast`, `evaluate`, `compare` and `reprocess` at random moments and inside a
+commit and compares the rerun with an uninterrupted run. The summary line:
+
+    python tests/flows/verb_corpus.py --kills 2
+
+VERB_SUMMARY
+
+## Ingest and configurations
 
 Irradiance limits (`skycast.storage.readers.validate`): below -20 W m-2, or above the BSRN
 "physically possible" limits at the sun in the zenith (Long and Shi 2008,

@@ -106,3 +106,52 @@ def test_calibrate_uncertainty_writes_under_the_working_directory(tmp_path, monk
     assert r.exit_code == 0, r.output
     assert seen["out_dir"] == "out/calibration-uncertainty" and seen["sigmas"] == [0.75, 5.2]
     assert json.loads(r.stdout)["rows"][0]["p95"] is None
+
+
+def test_option_checks_name_the_option_and_what_is_valid():
+    import typer
+
+    from skycast.flows.cli_common import (
+        HORIZON_MAX_S,
+        check_day_range,
+        check_horizons,
+        check_window,
+        exit_partial,
+        gap,
+    )
+
+    with pytest.raises(typer.BadParameter, match="reversed window: --end 2024-05-01 is before"):
+        check_window("2024-05-02", "2024-05-01")
+    check_window("2024-05-01", "2024-05-01")  # one day is a window
+    check_window("2024-05-01T10:00Z", None)
+    with pytest.raises(typer.BadParameter, match="reversed range '2024-05-02..2024-05-01'"):
+        check_day_range("2024-05-02..2024-05-01", "--csl-days")
+    assert check_day_range("2024-05-01", "--csl-days") == ("2024-05-01", "2024-05-01")
+    with pytest.raises(typer.BadParameter, match="horizon 1e\\+12 min is outside the valid "
+                       "range 0 to 360 min"):
+        check_horizons([6e13], "--horizons", unit_s=60.0)
+    assert check_horizons([0.0, HORIZON_MAX_S]) == [0.0, HORIZON_MAX_S]
+    exit_partial([])  # nothing missing: no exit
+    with pytest.raises(typer.Exit) as ex:
+        exit_partial([gap("forecast", "no cloud_class/cam product", site="s", day="d",
+                          instrument="cam")])
+    assert ex.value.exit_code == 3
+
+
+def test_native_stdout_goes_to_stderr_under_json(tmp_path):
+    """icechunk's own log lines (written by Rust to file descriptor 1) never reach stdout."""
+    import subprocess
+    import sys
+
+    from skycast.storage.archive import Archive
+
+    url = str(tmp_path / "a.zarr")
+    Archive(url, "a")
+    code = ("import os, sys; sys.argv = ['skycast', 'info', sys.argv[1], '--json'];"
+            "from skycast.flows import cli; cli._native_stdout_to_stderr();"
+            "os.write(1, b'NATIVE LOG LINE\\n'); cli.app()")
+    out = subprocess.run([sys.executable, "-c", code, url], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "NATIVE LOG LINE" in out.stderr and "NATIVE" not in out.stdout
+    json.loads(out.stdout)
