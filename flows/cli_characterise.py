@@ -92,6 +92,22 @@ def _emit(out: dict, as_json: bool, keys: tuple[str, ...]) -> None:
     stdout_console().print(tab)
 
 
+def _check_reference_home(url: str, site: str, instrument: str) -> None:
+    """References go to an instrument the archive knows (images or earlier references at the
+    site); a new archive path is created for them, as asked (a lab before deployment)."""
+    from pathlib import Path
+
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    if "://" not in url and not Path(url).exists():
+        return
+    arc = existing_archive(url)
+    refs = f"{site}/products/references/{instrument}"
+    if site in arc.sites() and arc._has(refs):
+        return
+    require_instrument(arc, site, instrument)
+
+
 def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tuple[str, ...],
          shift: int, bit_depth: int, bayer: str | None, ad_halves: bool = False,
          flat_method: str = "uniform", tolerance: float = 0.01, archive=None, site=None,
@@ -127,14 +143,12 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
             raise usage_error("--valid-from", f"{valid_from!r} is not a date or time "
                               f"({exc})") from None
     if archive is not None:  # the references' home is checked before the lab frames are read
-        from skycast.flows.checks import existing_archive, require_instrument
-
         iid = instrument or (inst.id if inst else None)
         sid = site or (inst.site if inst else None)
         if iid is None or sid is None:
             raise usage_error("--archive", "storing references needs --site and --instrument "
                               "(or --instrument-config)")
-        require_instrument(existing_archive(str(archive)), sid, iid)
+        _check_reference_home(str(archive), sid, iid)
     opts = LabOptions(shift=shift, bit_depth=bit_depth, bayer=bayer, ad_halves=ad_halves,
                       flat_method=flat_method, tolerance=tolerance)
     run = characterise_lab(lab_dir, opts, folders=folders, **kw)

@@ -117,7 +117,7 @@ def test_cli_json_and_report(twin_archive):
     assert tab["binary_accuracy"].between(0, 1).all()
     assert "detect_u1" in sec["figures"]
     bad = CliRunner().invoke(app, ["detect", "--archive", twin_archive, "--site", "nope"])
-    assert bad.exit_code == 1 and "no site" in bad.output
+    assert bad.exit_code == 2 and "has no site 'nope'" in bad.output
 
 
 @pytest.mark.slow

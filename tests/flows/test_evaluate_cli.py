@@ -108,8 +108,10 @@ def test_missing_rows_counted_and_empty_horizon_skipped(tmp_path):
         "2024-05-01T18:00:30Z,60,NA,515,510",
     ])
     res = _run(p, "--json")
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 3, res.output  # partial: horizon 60 s has no usable row
     out = json.loads(res.stdout)
+    assert out["partial"] == [{"stage": "evaluate-table", "horizon_s": 60,
+                               "reason": "all 2 rows have a missing value"}]
     assert out["n_dropped"] == 3 and out["n_used"] == 2
     assert out["dropped_by_column"]["forecast"] == 2
     h30, h60 = out["horizons"]

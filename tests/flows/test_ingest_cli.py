@@ -64,7 +64,7 @@ def test_cli_sensors_and_info(tmp_path, shared_data):
     assert "hope-melpitz" in r.output and "221 stations: current" in r.output
     assert "quarantined plant" in r.output
     r = runner.invoke(app, ["info", str(tmp_path / "missing.zarr")])
-    assert r.exit_code == 1 and "no skycast archive" in r.output
+    assert r.exit_code == 2 and "no skycast archive" in r.output  # a missing path: usage
 
 
 def test_cli_bad_config_named(tmp_path):
