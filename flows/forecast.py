@@ -25,30 +25,17 @@ from prefect import flow, unmapped  # noqa: E402
 
 from skycast.tasks.forecast import (  # noqa: E402
     DEFAULT_BASELINES,
-    finish_forecast,
     finish_forecast_task,
-    forecast_block,
     forecast_block_task,
+    forecast_kwargs,
     plan_forecast,
+    run_forecast_local,
     scratch_for,
 )
+from skycast.tasks.forecast import forecast_provenance as _provenance  # noqa: E402
 
 __all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs",
            "demo_forecast_stage", "demo_forecast", "demo_forecast_section"]
-
-_BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
-               "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
-               "snapshot_every", "linke_turbidity", "method_options")
-
-
-def forecast_kwargs(**kw) -> dict:
-    """The block options among ``kw`` (None values dropped, so the task defaults apply)."""
-    return {k: v for k, v in kw.items() if k in _BLOCK_KEYS and v is not None}
-
-
-def _provenance(site, instrument, domain, start, end, opts) -> dict:
-    return {"site": site, "instrument": instrument, "domain": str(domain), "start": start,
-            "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
 
 
 @flow(name="forecast", log_prints=False)
@@ -93,20 +80,8 @@ def run_forecast(archive: str, site: str, instrument: str, domain: str, *,
     t0 = time.perf_counter()
     opts = forecast_kwargs(**options)
     if engine == "local":
-        opts.setdefault("baselines", DEFAULT_BASELINES)
-        blocks = plan_forecast(archive, site, instrument, start, end,
-                               classes=opts.get("classes", "product"),
-                               issue_every_s=issue_every_s, block_size=block_size)
-        scratch = scratch_for(archive)
-        try:
-            res = [forecast_block(archive, site, instrument, b, domain=domain,
-                                  scratch_dir=scratch, **opts) for b in blocks]
-            out = finish_forecast(archive, site, instrument, res, provenance=_provenance(
-                site, instrument, domain, start, end, opts))
-        finally:
-            import shutil
-
-            shutil.rmtree(scratch, ignore_errors=True)
+        out = run_forecast_local(archive, site, instrument, domain, start=start, end=end,
+                                 issue_every_s=issue_every_s, block_size=block_size, **opts)
     else:
         from skycast.flows.ingest import _shared_temporary_server
 

@@ -17,30 +17,12 @@ from skycast.flows.runtime import configure_prefect, dask_task_runner
 __all__ = ["twin_generate", "run_twin_generate", "run_twin_generate_local"]
 
 
-def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1, *,
-                            overwrite: bool = False, block_size: int = 20,
-                            on_block=None) -> dict:
-    """The same work as the flow, in this process, without Prefect or Dask (for debugging).
+def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1,
+                            **kw) -> dict:
+    """:func:`skycast.tasks.twin.run_twin_generate_local` (this process, no Prefect or Dask)."""
+    from skycast.tasks.twin import run_twin_generate_local as run
 
-    ``on_block(done, total)``, if given, is called after each rendered block (progress bars).
-    """
-    from skycast.tasks.twin import plan_twin, render_block, write_twin_sensors
-
-    t0 = time.perf_counter()
-    plan = plan_twin(archive_url, scene_path, start, days, block_size=block_size)
-    run = plan["run"]
-    fork = run.fork()  # one process: one share of the run serves every block
-    n = 0
-    for i, b in enumerate(plan["blocks"]):
-        n += render_block(archive_url, scene_path, b["times"], fork=fork,
-                          overwrite=overwrite)["written"]
-        if on_block is not None:
-            on_block(i + 1, len(plan["blocks"]))
-    sens = write_twin_sensors(archive_url, scene_path, start, days, fork=fork)
-    run.merge([fork])
-    run.commit()
-    return {"times": plan["n_times"], "images_written": n, "blocks": len(plan["blocks"]),
-            "sensor_times": sens["times"], "seconds": round(time.perf_counter() - t0, 1)}
+    return run(scene_path, archive_url, start, days, **kw)
 
 
 def _flow():

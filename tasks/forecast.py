@@ -34,7 +34,8 @@ from skycast.storage.archive import Archive
 from skycast.times import to_utc
 
 __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
-           "forecast_block_task", "finish_forecast_task", "DEFAULT_BASELINES"]
+           "forecast_block_task", "finish_forecast_task", "DEFAULT_BASELINES",
+           "forecast_kwargs", "forecast_provenance", "run_forecast_local"]
 
 DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
 MAX_ZENITH_DEG = 75.0
@@ -239,6 +240,42 @@ def scratch_for(archive: str) -> str:
     else:
         base = Path(tempfile.gettempdir())
     return tempfile.mkdtemp(prefix=".skycast-forecast-", dir=base)
+
+
+_BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
+               "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
+               "snapshot_every", "linke_turbidity", "method_options")
+
+
+def forecast_kwargs(**kw) -> dict:
+    """The block options among ``kw`` (None values dropped, so the task defaults apply)."""
+    return {k: v for k, v in kw.items() if k in _BLOCK_KEYS and v is not None}
+
+
+def forecast_provenance(site, instrument, domain, start, end, opts) -> dict:
+    return {"site": site, "instrument": instrument, "domain": str(domain), "start": start,
+            "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
+
+
+def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
+                       start: str | None = None, end: str | None = None,
+                       issue_every_s: float | None = None, block_size: int = 60,
+                       **options) -> dict:
+    """Every block of the forecast in this process (no Prefect, no cluster), then the product
+    written once (:func:`finish_forecast`)."""
+    opts = forecast_kwargs(**options)
+    opts.setdefault("baselines", DEFAULT_BASELINES)
+    blocks = plan_forecast(archive, site, instrument, start, end,
+                           classes=opts.get("classes", "product"),
+                           issue_every_s=issue_every_s, block_size=block_size)
+    scratch = scratch_for(archive)
+    try:
+        res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
+                              **opts) for b in blocks]
+        return finish_forecast(archive, site, instrument, res, provenance=forecast_provenance(
+            site, instrument, domain, start, end, opts))
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 forecast_block_task = task(forecast_block, name="forecast-block", retries=1)

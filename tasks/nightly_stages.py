@@ -34,7 +34,7 @@ from skycast.storage.archive import Archive
 __all__ = ["STAGE_FUNCS", "UNAVAILABLE_MODULES", "stage_available", "resolve_path",
            "site_longitude", "report_markdown"]
 
-UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.flows.forecast",
+UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.tasks.forecast",
                        "verify": "skycast.tasks.verify"}
 """Stages whose package may not be part of this skycast yet: module that must exist."""
 
@@ -190,7 +190,7 @@ def _stage_ingest(ctx: _Ctx) -> dict:
     skip_bad = ctx.site.options.ingest.skip_bad
     for src in ctx.site.sources:
         if isinstance(src, TwinSource):
-            from skycast.flows.twin import run_twin_generate_local
+            from skycast.tasks.twin import run_twin_generate_local
 
             # the twin renders UTC days: the day holding the solar day's noon
             noon = ctx.start + pd.Timedelta(hours=12)
@@ -482,7 +482,7 @@ def _forecast_instruments(ctx: _Ctx) -> list[str]:
 def _stage_forecast(ctx: _Ctx) -> dict:
     """Shadow ray-tracing forecasts (seed chapter 6) of every issue time in the solar day, per
     camera, into ``forecast/<instrument>``."""
-    from skycast.flows.forecast import run_forecast
+    from skycast.tasks.forecast import run_forecast_local
     from skycast.tasks.forecast_inputs import open_product
 
     opt = ctx.site.options.forecast
@@ -500,12 +500,12 @@ def _stage_forecast(ctx: _Ctx) -> dict:
             return _skipped(ctx, "forecast", inst, "no calibration (the forecast maps the "
                             "cloud classes onto the cloud plane with the camera model)")
         try:
-            return run_forecast(ctx.archive, ctx.site.id, inst,
-                                resolve_path(opt.domain, ctx.configs_dir)
-                                if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
-                                start=ctx.start_iso, end=ctx.last_iso,
-                                issue_every_s=opt.issue_every_s, engine="local", camera=camera,
-                                **({"method": opt.method} if opt.method else {}))
+            return run_forecast_local(ctx.archive, ctx.site.id, inst,
+                                      resolve_path(opt.domain, ctx.configs_dir)
+                                      if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
+                                      start=ctx.start_iso, end=ctx.last_iso,
+                                      issue_every_s=opt.issue_every_s, camera=camera,
+                                      **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             return _skipped(ctx, "forecast", inst, str(exc))
 

@@ -49,6 +49,7 @@ __all__ = [
     "write_twin_sensors_task",
     "SENSOR_NETWORK",
     "scene_path_checked",
+    "run_twin_generate_local",
 ]
 
 SENSOR_NETWORK = "twin"
@@ -311,3 +312,29 @@ def scene_path_checked(path: str) -> str:
     if "://" not in str(path) and not Path(path).is_file():
         raise ConfigError(f"{path}: scene file not found")
     return str(path)
+
+
+def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1, *,
+                            overwrite: bool = False, block_size: int = 20,
+                            on_block=None) -> dict:
+    """The same work as the flow, in this process, without Prefect or Dask (for debugging).
+
+    ``on_block(done, total)``, if given, is called after each rendered block (progress bars).
+    """
+    import time
+
+    t0 = time.perf_counter()
+    plan = plan_twin(archive_url, scene_path, start, days, block_size=block_size)
+    run = plan["run"]
+    fork = run.fork()  # one process: one share of the run serves every block
+    n = 0
+    for i, b in enumerate(plan["blocks"]):
+        n += render_block(archive_url, scene_path, b["times"], fork=fork,
+                          overwrite=overwrite)["written"]
+        if on_block is not None:
+            on_block(i + 1, len(plan["blocks"]))
+    sens = write_twin_sensors(archive_url, scene_path, start, days, fork=fork)
+    run.merge([fork])
+    run.commit()
+    return {"times": plan["n_times"], "images_written": n, "blocks": len(plan["blocks"]),
+            "sensor_times": sens["times"], "seconds": round(time.perf_counter() - t0, 1)}
