@@ -107,7 +107,9 @@ def lag_autocorrelation(times_ns, kt, issue_times_ns, lags_s, *, window_s: float
     xv = np.where(ok, x, 0.0)
     # prefix sums over bins: count, sum, sum of squares
     c1, s1, s2 = _prefix(ok), _prefix(xv), _prefix(xv * xv)
-    hi = (it - 1) // step_ns - b0          # last bin ending at or before the issue (inclusive)
+    # the last bin ending at or before the issue (inclusive): bin b ends at (b + 1) step, so
+    # b = floor(issue / step) - 1; the bin holding an unaligned issue ends after it and is out
+    hi = it // step_ns - 1 - b0
     lo = hi - int(round(window_s * 1e9 / step_ns)) + 1
     hi_c = np.clip(hi + 1, 0, n)           # exclusive end in bin indices
     lo_c = np.clip(lo, 0, n)

@@ -1,0 +1,180 @@
+"""No forecast reads a measurement made after its issue time (issue 21, item 4).
+
+Property tests (hypothesis) over random measurement series and random, unaligned issue times
+(any nanosecond, not on the 30-s bins of the fill or the 1-s grid of the measurements): every
+measurement strictly after one issue time is replaced by other values, and every forecast issued
+at or before that time must be unchanged, to the bit.
+
+Paths covered: the fill of unknown sky (:func:`skycast.forecast.fill.lag_autocorrelation`,
+whose 30-s bin holding the issue once read up to 29 s past it); every method of the archive
+forecast's registry (:func:`skycast.forecast.interface.get_method`: the ray trace with a cloud
+observation, kt modes, fill and the baselines); the folder forecast's measurement side
+(:func:`skycast.forecast.baselines.carried_kt`, :func:`skycast.forecast.kt_modes.kt_modes_at`
+and the blend weights fitted on earlier verified forecasts,
+:func:`skycast.forecast.folder.blend_weights`); and the trailing window of the comparison's
+persistence series (:func:`skycast.forecast.series.window_mean`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from skycast.forecast.baselines import ClearSky, carried_kt
+from skycast.forecast.fill import lag_autocorrelation
+from skycast.forecast.folder import blend_weights
+from skycast.forecast.interface import ForecastInputs, get_method, method_names
+from skycast.forecast.kt_modes import kt_modes_at
+from skycast.forecast.raytrace import CloudObservation
+from skycast.forecast.series import window_mean
+from skycast.forecast.targets import point_targets
+from skycast.motion.cloudmap import CloudMapGrid
+
+T0 = int(pd.Timestamp("2014-11-09T19:00Z").value)  # late morning at UCSD: the sun is up
+CS = ClearSky(32.8801, -117.234, 120.0, linke_turbidity=3.0)
+SETTINGS = settings(max_examples=15, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+
+def _series(seed: int, n: int, cadence_s: float, n_targets: int = 2):
+    """Measurement times (1-s-aligned, with jitter) and a kt series with gaps."""
+    rng = np.random.default_rng(seed)
+    t = T0 + (np.arange(n) * cadence_s * 1e9).astype(np.int64) \
+        + rng.integers(0, int(0.5 * cadence_s * 1e9), n)
+    t = np.unique(t)
+    kt = np.clip(0.6 + np.cumsum(rng.normal(0, 0.05, (t.size, n_targets)), axis=0), 0.05, 1.2)
+    kt[rng.random(kt.shape) < 0.05] = np.nan
+    return t, kt
+
+
+def _issues(t: np.ndarray, offsets: list[int]) -> np.ndarray:
+    """Unaligned issue times inside the second half of the series (ns offsets)."""
+    span = int(t[-1] - t[0])
+    it = np.unique(t[0] + span // 2 + np.asarray(offsets, np.int64) % (span // 2))
+    return it
+
+
+def _tampered(t: np.ndarray, kt: np.ndarray, cut_ns: int, seed: int) -> np.ndarray:
+    """``kt`` with every value measured strictly after ``cut_ns`` replaced."""
+    rng = np.random.default_rng(seed + 1)
+    out = kt.copy()
+    after = t > cut_ns
+    out[after] = rng.uniform(0.0, 1.5, (int(after.sum()), kt.shape[1]))
+    return out
+
+
+seeds = st.integers(0, 2**31 - 1)
+offsets = st.lists(st.integers(0, 2**62), min_size=1, max_size=4)
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3))
+def test_fill_autocorrelation_reads_nothing_after_the_issue(seed, offs, pick):
+    t, kt = _series(seed, 2400, 3.0)  # 2 h at 3 s: every 30-s bin holds measurements
+    it = _issues(t, offs)
+    cut = int(it[pick % it.size])
+    lags = np.array([30.0, 300.0, 900.0])
+    a = lag_autocorrelation(t, kt, it, lags, window_s=3600.0, min_pairs=5)
+    b = lag_autocorrelation(t, _tampered(t, kt, cut, seed), it, lags, window_s=3600.0,
+                            min_pairs=5)
+    early = it <= cut
+    np.testing.assert_array_equal(a[early], b[early])
+
+
+def test_fill_uses_the_bin_ending_at_the_issue_not_the_one_holding_it():
+    """An issue 1 s into a 30-s bin: that bin's value (measured 29 s after the issue, at the
+    bin's end) is not read. Before the fix the bin holding the issue entered the window, and
+    changing that value changed r (0.98 against 0.08)."""
+    step = 30 * 10**9
+    t = T0 - T0 % step + np.arange(1, 241, dtype=np.int64) * step  # one value per bin, at its end
+    x = np.linspace(0.3, 0.9, t.size)
+    issue = np.array([t[200] + 1 * 10**9])  # 1 s into bin 201, whose value is at t[201]
+    x2 = x.copy()
+    x2[201:] = 5.0
+    a = lag_autocorrelation(t, x, issue, [30.0], window_s=3600.0, min_pairs=5)
+    b = lag_autocorrelation(t, x2, issue, [30.0], window_s=3600.0, min_pairs=5)
+    np.testing.assert_array_equal(a, b)
+
+
+def _cloud_obs(t_ns: int, seed: int) -> CloudObservation:
+    rng = np.random.default_rng(seed)
+    # a small map (2 km radius) and fast motion: unknown sky (the fill) from the first minutes
+    grid = CloudMapGrid.covering(1200.0, max_zenith_deg=60.0, n=32)
+    cmap = (rng.random(grid.shape) < 0.4).astype(np.uint8) * 2
+    cmap[:4] = 255
+    return CloudObservation(pd.Timestamp(int(t_ns), tz="UTC"), cmap, grid, 1200.0,
+                            np.array([15.0, -5.0]), float(np.mean(cmap == 2)))
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3),
+       method=st.sampled_from(sorted(method_names())))
+def test_archive_forecast_methods_read_nothing_after_the_issue(seed, offs, pick, method):
+    t, kt = _series(seed, 4000, 2.0)
+    it = _issues(t, offs)
+    cut = int(it[pick % it.size])
+    targets = point_targets(["a", "b"], np.array([[0.0, 0.0, 0.0], [300.0, -200.0, 0.0]]))
+    clouds = {int(x): _cloud_obs(int(x), seed + k) for k, x in enumerate(it)}
+    horizons = np.array([0.0, 60.0, 300.0, 900.0])
+    fn = get_method(method)
+    a = fn(ForecastInputs(it, t, kt, clouds), targets, horizons, clear_sky=CS)
+    b = fn(ForecastInputs(it, t, _tampered(t, kt, cut, seed), clouds), targets, horizons,
+           clear_sky=CS)
+    early = it <= cut
+    np.testing.assert_array_equal(a.kt[early], b.kt[early])
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3),
+       name=st.sampled_from(["persistence", "smart_persistence", "window_mean_kt"]))
+def test_folder_carried_kt_and_kt_modes_read_nothing_after_the_issue(seed, offs, pick, name):
+    t, kt = _series(seed, 600, 15.0, n_targets=1)
+    it = _issues(t, offs)
+    cut = int(it[pick % it.size])
+    kt2 = _tampered(t, kt, cut, seed)
+    early = it <= cut
+    np.testing.assert_array_equal(carried_kt(name, t, kt, it)[early],
+                                  carried_kt(name, t, kt2, it)[early])
+    ma = kt_modes_at(t.astype("datetime64[ns]"), kt, it.astype("datetime64[ns]"))
+    mb = kt_modes_at(t.astype("datetime64[ns]"), kt2, it.astype("datetime64[ns]"))
+    for i in np.flatnonzero(early):
+        assert ma[i] == mb[i]
+
+
+@SETTINGS
+@given(seed=seeds, pick=st.integers(0, 59))
+def test_folder_blend_weights_use_only_verified_forecasts(seed, pick):
+    """The weights at an issue come from forecasts whose valid time has passed by then:
+    the observation at any later valid time may be anything."""
+    rng = np.random.default_rng(seed)
+    p, hz = 60, np.array([60.0, 300.0, 900.0])
+    issue = T0 + np.cumsum(rng.integers(20, 40, p) * 10**9 + rng.integers(0, 10**9, p))
+    valid = issue[:, None] + (hz * 1e9).astype(np.int64)[None]
+    comps = rng.uniform(0.2, 1.1, (p, hz.size, 3))
+    obs = rng.uniform(0.2, 1.1, (p, hz.size))
+    wt = rng.uniform(100.0, 900.0, (p, hz.size)) ** 2
+    cut = int(issue[pick])
+    obs2 = np.where(valid > cut, rng.uniform(0.0, 1.5, obs.shape), obs)
+    a = blend_weights(comps, obs, issue, valid, wt, min_pairs=3)
+    b = blend_weights(comps, obs2, issue, valid, wt, min_pairs=3)
+    early = issue <= cut
+    np.testing.assert_array_equal(a[early], b[early])
+    assert np.any(a[early] != 0) or early.sum() < 10  # the fit ran, not only the prior
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3))
+def test_trailing_window_mean_reads_nothing_after_the_issue(seed, offs, pick):
+    """The persistence series of the comparison: the trailing 60-s mean up to each issue."""
+    t, kt = _series(seed, 400, 5.0, n_targets=1)
+    it = _issues(t, offs)
+    cut = int(it[pick % it.size])
+    kt2 = _tampered(t, kt, cut, seed)
+    ts = pd.DatetimeIndex(t).tz_localize("UTC")
+    its = pd.DatetimeIndex(it).tz_localize("UTC")
+    a = window_mean(ts, kt[:, 0], its, window_s=60.0)
+    b = window_mean(ts, kt2[:, 0], its, window_s=60.0)
+    early = it <= cut
+    np.testing.assert_array_equal(a[early], b[early])
