@@ -40,6 +40,28 @@ IMAGE_FILL = 65535
 BAND_NAMES = ("R", "G", "B")
 
 
+def decode_radiance(codes, scale_factor) -> np.ndarray:
+    """Stored image codes to float32 radiance ``codes * scale_factor`` (H, W, bands); the
+    missing-pixel code :data:`IMAGE_FILL` decodes to NaN. 8-bit display images are stored with
+    ``scale_factor`` 1 and never hold the fill code, so they decode to their codes."""
+    c = np.asarray(codes)
+    out = c.astype(np.float32) * np.float32(scale_factor)
+    out[c == IMAGE_FILL] = np.nan
+    return out
+
+
+def encoding_of(provenance: str) -> str:
+    """``"display"`` for an image ingested as a single 8-bit frame (provenance method
+    ``single-8bit``: JPEG codes, not radiance), else ``"linear"`` (HDR radiance)."""
+    import json
+
+    try:
+        method = json.loads(str(provenance) or "{}").get("method", "")
+    except (json.JSONDecodeError, AttributeError):
+        method = ""
+    return "display" if method == "single-8bit" else "linear"
+
+
 def _times_ns(times: Any, source: str) -> np.ndarray:
     """UTC ns of archive times (``skycast.times`` rule).
 
@@ -452,8 +474,16 @@ class ImageCubeMixin:
             If there is no finished image at ``time``.
         """
         i = self._finished_slot(site, instrument, time)
+        return self.radiance_slot(site, instrument, i)
+
+    def radiance_slot(self, site: str, instrument: str, slot: int) -> np.ndarray:
+        """The image of a slot decoded like :meth:`radiance` (:func:`decode_radiance`)."""
         g = self._group(self._img_path(site, instrument))
-        codes = np.asarray(g["image"][i])
-        out = codes.astype(np.float32) * np.float32(g["scale_factor"][i])
-        out[codes == IMAGE_FILL] = np.nan
-        return out
+        return decode_radiance(g["image"][int(slot)], g["scale_factor"][int(slot)])
+
+    def image_encoding(self, site: str, instrument: str, slot: int | None = None,
+                       time: Any = None) -> str:
+        """``"display"`` or ``"linear"``: what the image of a slot (or of a finished image's
+        ``time``) holds, from its provenance (:func:`encoding_of`)."""
+        i = self._finished_slot(site, instrument, time) if slot is None else int(slot)
+        return encoding_of(self._group(self._img_path(site, instrument))["provenance"][i])

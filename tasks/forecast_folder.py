@@ -37,6 +37,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pandas as pd
 
+from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
@@ -55,6 +56,7 @@ def _init(geom, proj) -> None:
 
 
 def _sun_chunk(paths: list[str], max_side_px: int):
+    from skycast.detect.frame import is_night
     from skycast.detect.sky_region import find_sun_mask
 
     out = []
@@ -63,8 +65,7 @@ def _sun_chunk(paths: list[str], max_side_px: int):
         if rgb is None or rgb.shape[:2] != _GEOM.shape:
             out.append(None)
             continue
-        grey = rgb.mean(axis=2)
-        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+        if is_night(rgb, _GEOM.sky):
             out.append(None)
             continue
         c, _ = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
@@ -75,8 +76,7 @@ def _sun_chunk(paths: list[str], max_side_px: int):
 def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method: str,
                  max_pair_dt_s: float):
     """Class maps of a run of frames and the motion of each consecutive pair within it."""
-    from skycast.detect.interface import DEFAULT_METHOD, detect
-    from skycast.detect.sky_region import find_sun_mask
+    from skycast.detect.frame import detect_frame
     from skycast.motion.interface import get_method
 
     fn = get_method(motion_method)
@@ -91,22 +91,17 @@ def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method
             out.append(rec)
             prev = None
             continue
-        grey = rgb.mean(axis=2)
-        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+        fr = detect_frame(rgb, encoding="display", sky=_GEOM.sky,
+                          sun_px_per_deg=_GEOM.circle[2] / 90.0, night_level=NIGHT_LEVEL,
+                          projector=_PROJ)
+        if fr.night:
             rec["state"] = "night"
             out.append(rec)
             prev = None
             continue
-        _, sun = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
-        sky = _GEOM.sky & ~sun
-        cls = detect(rgb, DEFAULT_METHOD, sky=sky, encoding="display")
-        n = int((cls != 255).sum())
-        rec["cf"] = float(((cls == 1) | (cls == 2)).sum() / n) if n else np.nan
-        rec["map"] = _PROJ.to_map(cls, nearest=True)
-        f = rgb.astype(np.float32)
-        rbr = f[..., 0] / np.maximum(f[..., 2], 1.0)
-        rbr[~sky] = np.nan
-        fmap = _PROJ.to_map(rbr)
+        rec["cf"] = fr.total_cloud_fraction
+        rec["map"] = fr.cloud_map
+        fmap = fr.ratio_map
         if prev is not None and 0 < t - prev[0] <= max_pair_dt_s:
             est = fn(prev[1], fmap, t - prev[0], spacing_m=_PROJ.grid.spacing_m)
             rec.update(u=float(est.u_ms), v=float(est.v_ms), n=int(est.n_vectors),

@@ -126,34 +126,25 @@ def _projector(archive: str, site: str, instrument: str, camera: str, height_m: 
     return proj, sky, kind, band
 
 
-def _band_mask(band, t) -> np.ndarray | None:
-    """The TSI's shadowband pixels at time ``t`` (seed section 2.2.2), None without geometry."""
-    if band is None:
-        return None
-    from skycast.camera.solar import sun_position
-    from skycast.detect.sky_region import shadowband_mask
-
-    zen, az, lat, lon, alt = band
-    _, sun_az = sun_position(pd.DatetimeIndex([pd.Timestamp(t)]).tz_localize("UTC"), lat, lon,
-                             alt)
-    return shadowband_mask(zen, az, float(sun_az[0]))
-
-
 def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, band=None):
-    from skycast.detect.interface import binary_cloud, detect
+    """Ratio map and cloud fraction of one image: the per-image step
+    (:func:`skycast.detect.frame.detect_frame`, the default method) on the camera's sky, with
+    the TSI's shadowband left out (it turns with the sun: a moving dark strip, not cloud)."""
+    from skycast.detect.frame import detect_frame
 
     rgb = arc.radiance(site, instrument, t)[..., :3]
-    encoding = "display" if kind == "tsi" else "linear"
-    ok = sky & np.isfinite(rgb).all(axis=2)
-    hidden = _band_mask(band, t)
-    if hidden is not None:
-        ok &= ~hidden
-    cls = binary_cloud(detect(rgb, sky=ok, encoding=encoding))
-    n = int((cls != 255).sum())
-    cf = float((cls == 1).sum() / n) if n else float("nan")
-    rbr = rgb[..., 0] / np.maximum(rgb[..., 2], 1e-6)
-    rbr = np.where(ok & (cls != 255), rbr, np.nan).astype(np.float32)
-    return proj.to_map(rbr), cf
+    geometry = None
+    if band is not None:
+        from skycast.camera.solar import sun_position
+        from skycast.detect.interface import SolarGeometry
+
+        zen, az, lat, lon, alt = band
+        zs, azs = sun_position(pd.DatetimeIndex([pd.Timestamp(t)]).tz_localize("UTC"), lat,
+                               lon, alt)
+        geometry = SolarGeometry(zen, az, float(zs[0]), float(azs[0]))
+    fr = detect_frame(rgb, encoding=arc.image_encoding(site, instrument, time=t), sky=sky,
+                      geometry=geometry, shadowband=geometry is not None, projector=proj)
+    return fr.ratio_map, fr.total_cloud_fraction
 
 
 def estimate_block(archive: str, site: str, instrument: str, times: list[str], *,

@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
@@ -63,7 +64,7 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
             continue
         h, w = rgb.shape[:2]
         centre = rgb[h // 3: 2 * h // 3, w // 3: 2 * w // 3]
-        if float(np.median(centre)) < 0.08 * 255:
+        if float(np.median(centre)) < NIGHT_LEVEL * 255:
             continue  # night
         if shape is None:
             shape = rgb.shape

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skycast.camera.model import CameraModel
+from skycast.detect.frame import NIGHT_LEVEL  # one night level for every mode
 from skycast.errors import BadInputError
 from skycast.motion.advect import advect_many
 from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
@@ -45,8 +46,6 @@ __all__ = ["FolderGeometry", "FrameData", "estimate_geometry", "prepare_frame", 
 ASSUMED_HEIGHT_M = 1000.0
 """Layer height of the folder-mode cloud maps [m]; cancels for pixel-space agreement."""
 MAX_ZENITH_DEG = 75.0
-NIGHT_LEVEL = 0.08
-"""Median sky brightness (fraction of 255) below which a frame counts as night."""
 
 
 @dataclass(frozen=True)
@@ -120,27 +119,24 @@ class FrameData:
 
 def prepare_frame(rgb: np.ndarray, geom: FolderGeometry, *, detect_method: str | None = None
                   ) -> FrameData:
-    """Cloud mask (binary), its map and the red-blue-ratio map of one image (step 3)."""
-    from skycast.detect.interface import DEFAULT_METHOD, binary_cloud, detect
-    from skycast.detect.sky_region import find_sun_mask
+    """Cloud mask (binary), its map and the red-blue-ratio map of one image (step 3): the
+    per-image step :func:`skycast.detect.frame.detect_frame` on the folder's sky, the sun found
+    in the image, night frames skipped."""
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import DEFAULT_METHOD, binary_cloud
 
     a = np.asarray(rgb)
     if a.shape[:2] != geom.shape:
         raise BadInputError("image", f"size {a.shape[1]}x{a.shape[0]} differs from the "
                             f"folder's {geom.shape[1]}x{geom.shape[0]}")
-    grey = a[..., :3].mean(axis=2)
-    if not geom.sky.any() or float(np.median(grey[geom.sky])) < NIGHT_LEVEL * 255:
+    fr = detect_frame(a, encoding="display", sky=geom.sky,
+                      method=detect_method or DEFAULT_METHOD,
+                      sun_px_per_deg=geom.circle[2] / 90.0, night_level=NIGHT_LEVEL,
+                      projector=geom.projector)
+    if fr.night:
         return FrameData(True, None, None, None, np.nan)
-    _, sun = find_sun_mask(a, geom.sky, px_per_deg=geom.circle[2] / 90.0)
-    sky = geom.sky & ~sun
-    cls = detect(a, detect_method or DEFAULT_METHOD, sky=sky, encoding="display")
-    mask = binary_cloud(cls)
-    n = int((mask != 255).sum())
-    cf = float((mask == 1).sum() / n) if n else np.nan
-    f = a.astype(np.float32)
-    rbr = f[..., 0] / np.maximum(f[..., 2], 1.0)
-    rbr[~sky] = np.nan
-    return FrameData(False, mask, geom.projector.to_map(mask), geom.projector.to_map(rbr), cf)
+    return FrameData(False, binary_cloud(fr.classes), binary_cloud(fr.cloud_map), fr.ratio_map,
+                     fr.total_cloud_fraction)
 
 
 @dataclass(frozen=True)
