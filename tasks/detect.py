@@ -29,6 +29,7 @@ from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.image_cube import decode_radiance
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
            "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
@@ -41,12 +42,7 @@ CSL_PRODUCT = "csl"
 # -- geometry and encoding of an archived camera -----------------------------------------------
 
 def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
-    prov = arc.root[f"{site}/images/{instrument}/provenance"][slot]
-    try:
-        method = json.loads(str(prov) or "{}").get("method", "")
-    except json.JSONDecodeError:
-        method = ""
-    return "display" if method == "single-8bit" else "linear"
+    return arc.image_encoding(site, instrument, slot=slot)
 
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
@@ -135,8 +131,8 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
     for k in pick:
         i = int(slots[k])
-        img = np.asarray(ds["image"].isel(time=i).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=i).values)
+        img = decode_radiance(ds["image"].isel(time=i).values,
+                              ds["scale_factor"].isel(time=i).values)
         valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
@@ -251,8 +247,8 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
-        img = np.asarray(ds["image"].isel(time=int(i)).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=int(i)).values)
+        img = decode_radiance(ds["image"].isel(time=int(i)).values,
+                              ds["scale_factor"].isel(time=int(i)).values)
         sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
@@ -443,37 +439,26 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
 
 def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
                 zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
-    """Detect one archived image: its row of the class product."""
-    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
+    """Detect one archived image: its row of the class product (the per-image step,
+    :func:`skycast.detect.frame.detect_frame`)."""
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import SolarGeometry
 
-    codes = np.asarray(g["image"][slot])
-    img = codes.astype(np.float32)
-    if enc == "linear":
-        img *= np.float32(g["scale_factor"][slot])
-        img[codes == 65535] = np.nan
+    img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
     geometry = None
-    sky = sky_base
     if zen is not None and np.isfinite(zs):
         geometry = SolarGeometry(zen, az, zs, azs, cal_id)
-        if inst is not None and inst.kind == "tsi":
-            from skycast.detect.sky_region import shadowband_mask
-
-            band = shadowband_mask(zen, az, azs)
-            sky = ~band if sky is None else sky & ~band
-    if sky is None:  # no calibration: find the sky from the image itself
-        from skycast.detect.sky_region import find_sky_region
-
-        sky = find_sky_region(img, encoding=enc).sky
     kw = {**method_options(method), **(options or {})}
     if method == "csl":
         kw["library"] = lib
-    cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
-    cf = cloud_fraction(cls)
+    fr = detect_frame(img, encoding=enc, sky=sky_base, geometry=geometry, method=method,
+                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi")
+    cls = fr.classes
     part = xr.Dataset({
         "cloud_class": (("time", "y", "x"), cls[None]),
-        "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
-        "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
-        "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
+        "cloud_fraction": ("time", np.array([fr.cloud_fraction["total"]], np.float32)),
+        "thin_fraction": ("time", np.array([fr.cloud_fraction["thin"]], np.float32)),
+        "thick_fraction": ("time", np.array([fr.cloud_fraction["thick"]], np.float32)),
         "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
     })
     return part

@@ -40,11 +40,11 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
 
     from skycast.camera.solar import sun_position
     from skycast.detect.evaluate import confusion, scores
-    from skycast.detect.interface import METHODS, SolarGeometry, detect, encodings
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import METHODS, SolarGeometry, encodings
     from skycast.geometry.rays import scattering_angle_deg
     from skycast.storage.archive import Archive
     from skycast.tasks.detect import (
-        _encoding,
         _view,
         camera_geometry,
         load_csl,
@@ -77,12 +77,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     ran: set[str] = set()  # methods that accept the camera's encoding
     secs = {m: 0.0 for m in names}
     for k, s in enumerate(slots):
-        codes = np.asarray(g["image"][s])
-        enc = _encoding(arc, site, instrument, int(s))
-        img = codes.astype(np.float32)
-        if enc == "linear":
-            img *= np.float32(g["scale_factor"][s])
-            img[codes == 65535] = np.nan
+        enc = arc.image_encoding(site, instrument, slot=int(s))
+        img = arc.radiance_slot(site, instrument, int(s))
         t = _row(truth["cloud_class"], int(s))
         sky = t != 255
         geo = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id)
@@ -103,7 +99,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
             kw = {"library": lib} if name == "csl" else method_options(name)
             kw.update((method_kw or {}).get(name, {}))
             t0 = time.perf_counter()
-            p = detect(img, name, sky=sky, encoding=enc, geometry=geo, **kw)
+            p = detect_frame(img, encoding=enc, sky=sky, geometry=geo, method=name,
+                             method_options=kw).classes
             secs[name] += time.perf_counter() - t0
             conf[name] += confusion(t, p, m)
     for name in names:

@@ -133,16 +133,14 @@ def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.nd
 def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes: str, *,
                  sky: np.ndarray | None = None, kind: str = "usi") -> np.ndarray:
     """Cloud classes (h, w) uint8 of one image (module docstring)."""
-    if classes == "detect":
-        from skycast.detect.interface import DEFAULT_METHOD, detect
+    if classes == "detect":  # the per-image step, default method, on the given sky
+        from skycast.detect.frame import detect_frame
 
         t = np.datetime64(int(time_ns), "ns")
         rgb = arc.radiance(site, instrument, t)[..., :3]
-        ok = np.isfinite(rgb).all(axis=2)
-        if sky is not None:
-            ok &= sky
-        return detect(rgb, DEFAULT_METHOD, sky=ok,
-                      encoding="display" if kind == "tsi" else "linear")
+        ok = np.ones(rgb.shape[:2], bool) if sky is None else np.asarray(sky, bool)
+        return detect_frame(rgb, encoding=arc.image_encoding(site, instrument, time=t),
+                            sky=ok).classes
     name = f"cloud_class/{instrument}" if classes == "product" else \
         f"truth_cloud_class/{instrument}"
     ds, dim = _per_image(arc, site, name)
@@ -155,11 +153,11 @@ def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes
 
 
 def image_cloud_fraction(classes: np.ndarray) -> float:
-    """Cloud (thin or thick) fraction of the sky pixels of a class raster [-] (NaN: no sky)."""
-    c = np.asarray(classes)
-    sky = c != 255
-    n = int(sky.sum())
-    return float(((c == 1) | (c == 2)).sum() / n) if n else float("nan")
+    """Cloud (thin or thick) fraction of the sky pixels of a class raster [-] (NaN: no sky):
+    :func:`skycast.detect.interface.cloud_fraction`'s total."""
+    from skycast.detect.interface import cloud_fraction
+
+    return cloud_fraction(classes)["total"]
 
 
 def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):
