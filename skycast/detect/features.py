@@ -8,7 +8,7 @@ Colour features work on either encoding of an image:
 Ratios are scale-free, so they need no exposure or radiometric calibration; the intensity
 feature is divided by the median of the image's sky so that it is too. Geometric features
 (pixel zenith angle, scattering or sun-pixel angle) need a camera model and the sun's position
-(:func:`geometry_features`).
+(``CameraModel.view_directions``, :func:`skycast.geometry.rays.scattering_angle_deg`).
 
 Features (all float32, shape (h, w)):
 
@@ -41,10 +41,8 @@ __all__ = [
     "rbr",
     "nrbr",
     "saturation",
-    "intensity",
     "local_mean",
     "local_texture",
-    "geometry_features",
     "colour_features",
     "FEATURE_NAMES",
     "HDR_FEATURE_NAMES",
@@ -98,11 +96,6 @@ def saturation(image: np.ndarray, *, encoding: Encoding = "display") -> np.ndarr
         return 1.0 - 3.0 * x.min(axis=2) / (x.sum(axis=2) + eps)
 
 
-def intensity(image: np.ndarray) -> np.ndarray:
-    """Channel mean (R + G + B) / 3, (h, w) float32, in the image's own units."""
-    return as_float_rgb(image).mean(axis=2)
-
-
 def local_mean(x: np.ndarray, size: int) -> np.ndarray:
     """Box mean over ``size`` x ``size`` pixels (reflected borders; NaN treated as 0 weight)."""
     import cv2
@@ -123,26 +116,6 @@ def local_texture(x: np.ndarray, *, size: int = 5) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         sd = np.sqrt(np.maximum(m2 - m * m, 0.0))
         return (sd / np.maximum(np.abs(m), 1e-6)).astype(np.float32)
-
-
-def geometry_features(zenith_deg: np.ndarray, azimuth_deg: np.ndarray, sun_zenith_deg: float,
-                      sun_azimuth_deg: float) -> dict[str, np.ndarray]:
-    """Pixel zenith angle and scattering (sun-pixel) angle [deg] (sections 4.2.2-4.2.4).
-
-    Parameters
-    ----------
-    zenith_deg, azimuth_deg : ndarray, shape (h, w)
-        View direction of every pixel (``CameraModel.view_directions``), NaN outside the sky.
-    sun_zenith_deg, sun_azimuth_deg : float
-        Sun position [deg].
-
-    Returns
-    -------
-    dict with ``zenith_deg`` and ``scattering_deg``, (h, w) float32
-    """
-    chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg)
-    return {"zenith_deg": np.asarray(zenith_deg, dtype=np.float32),
-            "scattering_deg": chi.astype(np.float32)}
 
 
 FEATURE_NAMES = ("rbr", "nrbr", "saturation", "intensity_rel", "bg", "texture",

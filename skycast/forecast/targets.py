@@ -172,27 +172,6 @@ class ForecastTargets:
         """``4 * index`` (N,): the first bin of each point's target in class counts."""
         return self._code_base
 
-    def reduce_mean(self, values: np.ndarray) -> np.ndarray:
-        """Mean over each target's points of ``values`` (..., N) -> (..., T) (NaN-free input)."""
-        v = np.asarray(values, dtype=np.float64)
-        s = np.add.reduceat(v, self._starts, axis=-1)
-        return s / self.counts
-
-    def subset(self, ids: Sequence[str]) -> ForecastTargets:
-        """The targets named in ``ids`` (in that order)."""
-        pos = {t: i for i, t in enumerate(self.ids)}
-        missing = [t for t in ids if t not in pos]
-        if missing:
-            raise BadInputError("forecast targets", f"unknown target ids {missing[:5]}")
-        parts = []
-        for t in ids:
-            i = pos[t]
-            sel = self.index == i
-            parts.append((t, self.kinds[i], self.points_enu_m[sel], self.tilt_deg[i],
-                          self.azimuth_deg[i], self.capacity_w[i],
-                          None if self.grid_cells is None else self.grid_cells[sel]))
-        return build_targets(parts)
-
 
 def build_targets(parts) -> ForecastTargets:
     ids, kinds, pts, idx, tilt, az, cap, cells = [], [], [], [], [], [], [], []

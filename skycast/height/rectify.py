@@ -183,11 +183,6 @@ class RectifiedPair:
         """(rows, columns) of both rectified images."""
         return self.cam1.shape
 
-    def ray_homography(self, which: int) -> np.ndarray:
-        """(3, 3) ``R^T K^-1 H^-1``: rectified pixel (x, y, 1) -> world direction (unnormalised)."""
-        cam, H = (self.cam1, self.H1) if which == 1 else (self.cam2, self.H2)
-        return cam.R.T @ np.linalg.inv(cam.K) @ np.linalg.inv(H)
-
     @property
     def centers(self) -> tuple[np.ndarray, np.ndarray]:
         return self.cam1.center_enu_m, self.cam2.center_enu_m

@@ -28,7 +28,6 @@ from skycast.errors import BadInputError
 __all__ = [
     "ramp_rates",
     "energy_objective",
-    "abs_percentile",
     "AggregateRamps",
     "ramp_ratio",
     "normalise_weights",
@@ -193,11 +192,6 @@ def _linear_ranks(n: int, q: float) -> tuple[int, int, float]:
     return lo, hi, h - lo
 
 
-def abs_percentile(x: np.ndarray, q: float) -> float:
-    """``np.percentile(np.abs(x), q)`` (linear method), for reference and tests."""
-    return float(np.percentile(np.abs(np.asarray(x, float)), q))
-
-
 class AggregateRamps:
     """Exact percentiles of ``|sum_j w_j r_j(t_i)|`` (eq. A.3) for many weight vectors at once.
 
@@ -353,12 +347,6 @@ class AggregateRamps:
         a = np.concatenate([a, np.zeros(self.n - self.n_nonzero)])
         part = np.partition(a, (lo, hi))
         return float(part[lo] + frac * (part[hi] - part[lo]))
-
-    def magnitudes(self, weights: np.ndarray) -> np.ndarray:
-        """All aggregate ramp magnitudes ``|sum_j w_j r_j|`` (zeros included), unsorted."""
-        w = np.asarray(weights, dtype=np.float64)
-        a = np.abs(self.sorted @ w.astype(self.sorted.dtype)).astype(np.float64)
-        return np.concatenate([a, np.zeros(self.n - self.n_nonzero)])
 
 
 def ramp_ratio(
