@@ -66,14 +66,17 @@ def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
 
 @lru_cache(maxsize=8)
 def _view(model_json: str, h: int, w: int):
+    """(zenith, azimuth) [deg] of every pixel, NaN beyond 90 deg, and their
+    :class:`~skycast.geometry.rays.ViewVectors` (cached per camera model: read-only)."""
     from skycast.camera.model import CameraModel
+    from skycast.geometry.rays import ViewVectors
 
     m = CameraModel.from_dict(json.loads(model_json))
     zen, az = m.view_directions(h, w)
     zen = np.where(np.isfinite(zen) & (zen < 90), zen, np.nan).astype(np.float32)
     az = np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
     zen.flags.writeable = az.flags.writeable = False  # cached: shared by every caller
-    return zen, az
+    return zen, az, ViewVectors(zen, az)
 
 
 def _site_latlon(arc: Archive, site: str):
@@ -123,8 +126,9 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
     from skycast.detect.obstruction import ObstructionAccumulator
     from skycast.detect.sky_region import shadowband_mask
-    from skycast.geometry.rays import scattering_angle_deg
+    from skycast.geometry.rays import ViewVectors
 
+    vv = ViewVectors(zen, az)
     acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
     if len(slots) == 0:
         return acc.mask()
@@ -133,7 +137,7 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
         i = int(slots[k])
         img = decode_radiance(ds["image"].isel(time=i).values,
                               ds["scale_factor"].isel(time=i).values)
-        valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
+        valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
         acc.add(img, valid=valid)
@@ -201,7 +205,6 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
-    from skycast.geometry.rays import scattering_angle_deg
 
     arc = Archive(archive, "r")
     ds = arc.images(site, instrument)
@@ -217,7 +220,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
     h, w = ds.sizes["y"], ds.sizes["x"]
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     sky_static = _static_sky(arc, site, instrument, (h, w))
     sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
@@ -253,7 +256,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
         if not np.isfinite(clear[k]):
-            chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+            chi = vv.scattering_deg(zs[k], azs[k])
             if not is_clear_image(img, sky=sky, scattering_deg=chi, zenith_deg=zen,
                                   encoding=enc):
                 continue
@@ -395,9 +398,9 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                                     if len(times) else None)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
-    zen = az = None
+    zen = az = vv = None
     if model is not None:
-        zen, az = _view(model.to_json(), h, w)
+        zen, az, vv = _view(model.to_json(), h, w)
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
@@ -422,7 +425,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                 run = []
             run.append((slot, _detect_one(g, slot, method, options, lib,
                                           enc=_encoding(arc, site, instrument, slot), zen=zen,
-                                          az=az, zs=float(zs[k]), azs=float(azs[k]),
+                                          az=az, vv=vv, zs=float(zs[k]), azs=float(azs[k]),
                                           cal_id=cal_id, sky_base=sky_base, inst=inst)))
         if run:
             written += _write_run(arc, site, name, run)
@@ -438,7 +441,7 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
 
 
 def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
-                zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
+                zs: float, azs: float, cal_id, sky_base, inst, vv=None) -> xr.Dataset:
     """Detect one archived image: its row of the class product (the per-image step,
     :func:`skycast.detect.frame.detect_frame`)."""
     from skycast.detect.frame import detect_frame
@@ -447,7 +450,7 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
     img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
     geometry = None
     if zen is not None and np.isfinite(zs):
-        geometry = SolarGeometry(zen, az, zs, azs, cal_id)
+        geometry = SolarGeometry(zen, az, zs, azs, cal_id, view=vv)
     kw = {**method_options(method), **(options or {})}
     if method == "csl":
         kw["library"] = lib

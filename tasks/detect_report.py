@@ -42,7 +42,6 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     from skycast.detect.evaluate import confusion, scores
     from skycast.detect.frame import detect_frame
     from skycast.detect.interface import METHODS, SolarGeometry, encodings
-    from skycast.geometry.rays import scattering_angle_deg
     from skycast.storage.archive import Archive
     from skycast.tasks.detect import (
         _view,
@@ -66,7 +65,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     g = arc.root[f"{site}/images/{instrument}"]
     h, w = int(g["image"].shape[1]), int(g["image"].shape[2])
     model, cal_id = camera_geometry(arc, site, instrument)
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     cfg = arc.site_config(site)
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots]).tz_localize("UTC")
     zs, azs = sun_position(times, cfg.latitude, cfg.longitude, cfg.altitude_m)
@@ -81,8 +80,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
         img = arc.radiance_slot(site, instrument, int(s))
         t = _row(truth["cloud_class"], int(s))
         sky = t != 255
-        geo = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id)
-        chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+        geo = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id, view=vv)
+        chi = vv.scattering_deg(zs[k], azs[k])
         m = sky & (chi >= min_sun_deg)
         if edge_px:
             import cv2

@@ -79,6 +79,9 @@ class SolarGeometry:
         Sun position [deg].
     calibration_id : str, optional
         Id of the calibration the directions came from (provenance).
+    view : skycast.geometry.rays.ViewVectors, optional
+        The same directions as unit vectors, computed once per camera and shared by its
+        images (the scattering angle then takes the chord form).
     """
 
     zenith_deg: np.ndarray
@@ -86,9 +89,13 @@ class SolarGeometry:
     sun_zenith_deg: float
     sun_azimuth_deg: float
     calibration_id: str | None = None
+    view: Any = None
 
     def scattering_deg(self) -> np.ndarray:
         """Sun-pixel (scattering) angle of every pixel [deg], (h, w) float32."""
+        if self.view is not None:
+            return self.view.scattering_deg(self.sun_zenith_deg,
+                                            self.sun_azimuth_deg).astype(np.float32)
         from skycast.geometry.rays import scattering_angle_deg
 
         return scattering_angle_deg(self.zenith_deg, self.azimuth_deg, self.sun_zenith_deg,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["directions", "angles_from_directions", "scattering_angle_deg", "layer_intersection",
+__all__ = ["directions", "angles_from_directions", "scattering_angle_deg", "ViewVectors", "layer_intersection",
            "layer_to_angles", "sun_ray_layer_points"]
 
 
@@ -40,40 +40,30 @@ def angles_from_directions(v) -> tuple[np.ndarray, np.ndarray]:
     return zen, az
 
 
-_VIEW_VECTORS: dict[tuple[int, int], tuple] = {}
-_VIEW_MIN_SIZE = 4096
+class ViewVectors:
+    """The unit ENU vectors of a camera's per-pixel view directions, computed once and shared
+    by the images of that camera (x, y, z components, each contiguous, read-only).
 
-
-def _view_vectors(zenith_deg: np.ndarray, azimuth_deg: np.ndarray):
-    """The unit vectors (x, y, z components, each contiguous) of a camera's per-pixel view
-    directions, kept for the last few read-only arrays seen (the same for every image of a
-    camera)."""
-    key = (id(zenith_deg), id(azimuth_deg))
-    hit = _VIEW_VECTORS.get(key)
-    if hit is not None and hit[0] is zenith_deg and hit[1] is azimuth_deg:
-        return hit[2]
-    if len(_VIEW_VECTORS) >= 4:
-        _VIEW_VECTORS.clear()
-    v = directions(zenith_deg, azimuth_deg)
-    comps = tuple(np.ascontiguousarray(v[..., i]) for i in range(3))
-    _VIEW_VECTORS[key] = (zenith_deg, azimuth_deg, comps)
-    return comps
-
-
-def scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg) -> np.ndarray:
-    """Angle [deg] between view directions and the sun (the sun-pixel or scattering angle).
-
-    Computed with the haversine form, accurate near 0 deg (the sun disc) as well as elsewhere.
-    For a camera's per-pixel arrays that are read-only (``flags.writeable`` False: a view
-    raster shared by the images of a camera, of at least 4,096 elements) and one sun position,
-    the equivalent chord form ``2 arcsin(|v - s| / 2)`` of the unit vectors is used, with the
-    view vectors computed once per pair of arrays (equal to the haversine form to 1e-9 deg).
+    :meth:`scattering_deg` is :func:`scattering_angle_deg` for one sun position in the chord
+    form ``2 arcsin(|v - s| / 2)`` of the unit vectors (equal to the haversine form to 1e-9
+    deg), without recomputing the view vectors per image.
     """
-    if (isinstance(zenith_deg, np.ndarray) and isinstance(azimuth_deg, np.ndarray)
-            and not zenith_deg.flags.writeable and not azimuth_deg.flags.writeable
-            and zenith_deg.shape == azimuth_deg.shape and zenith_deg.size >= _VIEW_MIN_SIZE
-            and np.ndim(sun_zenith_deg) == 0 and np.ndim(sun_azimuth_deg) == 0):
-        vx, vy, vz = _view_vectors(zenith_deg, azimuth_deg)
+
+    def __init__(self, zenith_deg, azimuth_deg) -> None:
+        z = np.asarray(zenith_deg)
+        a = np.asarray(azimuth_deg)
+        if z.shape != a.shape:
+            raise ValueError(f"zenith {z.shape} and azimuth {a.shape} differ in shape")
+        v = directions(z, a)
+        self.shape = z.shape
+        self.components = tuple(np.ascontiguousarray(v[..., i]) for i in range(3))
+        for c in self.components:
+            c.flags.writeable = False
+
+    def scattering_deg(self, sun_zenith_deg: float, sun_azimuth_deg: float) -> np.ndarray:
+        """Angle [deg] between every view direction and the sun, shape :attr:`shape` (NaN where
+        the view is undefined)."""
+        vx, vy, vz = self.components
         sx, sy, sz = directions(float(sun_zenith_deg), float(sun_azimuth_deg))
         a = vx - sx
         a *= a
@@ -89,6 +79,14 @@ def scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_de
         np.arcsin(a, out=a)
         a *= 360.0 / np.pi
         return a
+
+
+def scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg) -> np.ndarray:
+    """Angle [deg] between view directions and the sun (the sun-pixel or scattering angle).
+
+    Computed with the haversine form, accurate near 0 deg (the sun disc) as well as elsewhere.
+    For many images of one camera, :class:`ViewVectors` computes the view vectors once.
+    """
     z1 = np.radians(np.asarray(zenith_deg, dtype=float))
     z2 = np.radians(np.asarray(sun_zenith_deg, dtype=float))
     da = np.radians(np.asarray(azimuth_deg, dtype=float) - np.asarray(sun_azimuth_deg, float))

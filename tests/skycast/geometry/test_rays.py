@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from skycast.geometry.rays import (
+    ViewVectors,
     angles_from_directions,
     directions,
     layer_intersection,
@@ -81,20 +82,26 @@ def test_scattering_angle():
 
 
 def test_scattering_angle_of_a_camera_array_equals_the_haversine_form():
-    """The chord form used for whole-camera arrays (cached view vectors) against the haversine
+    """The chord form of a camera's cached view vectors (ViewVectors) against the haversine
     form of small inputs, pixel by pixel, NaN where the view is undefined."""
     rng = np.random.default_rng(4)
     zen = rng.uniform(0.0, 90.0, (80, 80)).astype(np.float32)
     az = rng.uniform(0.0, 360.0, (80, 80)).astype(np.float32)
     zen[0, :5] = np.nan
-    zen.flags.writeable = az.flags.writeable = False
+    vv = ViewVectors(zen, az)
     for sz, sa in ((40.0, 130.0), (float(zen[3, 3]), float(az[3, 3])), (5.0, 0.0)):
-        fast = scattering_angle_deg(zen, az, sz, sa)
-        again = scattering_angle_deg(zen, az, sz, sa)  # the cached vectors
+        fast = vv.scattering_deg(sz, sa)
+        again = vv.scattering_deg(sz, sa)
         slow = np.array([[scattering_angle_deg(float(z), float(a), sz, sa)
                           for z, a in zip(rz, ra, strict=True)] for rz, ra in zip(zen, az,
                                                                                   strict=True)])
         np.testing.assert_allclose(fast, slow, atol=1e-9, equal_nan=True)
+        np.testing.assert_allclose(scattering_angle_deg(zen, az, sz, sa), slow, atol=1e-9,
+                                   equal_nan=True)
         np.testing.assert_array_equal(fast, again)
     assert np.isnan(fast[0, :5]).all() and np.isfinite(fast[1:]).all()
-    assert scattering_angle_deg(zen, az, float(zen[3, 3]), float(az[3, 3]))[3, 3] < 1e-4
+    assert vv.scattering_deg(float(zen[3, 3]), float(az[3, 3]))[3, 3] < 1e-4
+    # the result does not depend on whether the caller's arrays are writeable
+    zen.flags.writeable = az.flags.writeable = False
+    np.testing.assert_array_equal(scattering_angle_deg(zen, az, 40.0, 130.0),
+                                  scattering_angle_deg(zen.copy(), az.copy(), 40.0, 130.0))
