@@ -23,6 +23,7 @@ import numpy as np
 
 from skycast.errors import BadInputError
 from skycast.imaging._checks import check_rgb
+from skycast.registry import Registry, UnknownMethodError
 
 __all__ = ["preview", "resize_for_preview"]
 
@@ -56,6 +57,39 @@ def resize_for_preview(rgb, size) -> np.ndarray:
         x = np.nan_to_num(x, nan=0.0)
     interp = cv2.INTER_AREA if new[0] <= w else cv2.INTER_LINEAR
     return cv2.resize(x, new, interpolation=interp)
+
+
+TONEMAPS: Registry = Registry("tonemap", "tone-mapping operator")
+"""Tone-mapping operators of :func:`preview` by name: ``op(x, y, pos, *, key,
+white_percentile) -> (h, w, 3)`` in [0, 1] from linear RGB ``x`` (>= 0, finite), its luminance
+``y`` and the positive luminances ``pos``."""
+
+
+@TONEMAPS.register("reinhard")
+def _reinhard(x, y, pos, *, key: float, white_percentile: float) -> np.ndarray:
+    """Reinhard et al. (2002) global operator with a burn-out white, sRGB-encoded."""
+    ylog = float(np.exp(np.mean(np.log(pos))))
+    lum = key * y / ylog
+    l_white = max(float(np.percentile(lum[y > 0], white_percentile)), 1e-6)
+    ld = lum * (1 + lum / l_white**2) / (1 + lum)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(y > 0, ld / y, 0)
+    return _srgb_encode(x * ratio[..., None])
+
+
+@TONEMAPS.register("log")
+def _log(x, y, pos, *, key: float, white_percentile: float) -> np.ndarray:
+    """Logarithmic scale from the 1st percentile of luminance to the white percentile."""
+    ref = max(float(np.percentile(pos, 1.0)), 1e-12)
+    top = max(float(np.percentile(x[x > 0], white_percentile)), ref * 1.0001)
+    return np.log1p(x / ref) / np.log1p(top / ref)
+
+
+@TONEMAPS.register("gamma")
+def _gamma(x, y, pos, *, key: float, white_percentile: float) -> np.ndarray:
+    """Gamma 1/2.2 of the radiance scaled to the white percentile of luminance."""
+    top = max(float(np.percentile(pos, white_percentile)), 1e-12)
+    return np.power(np.clip(x / top, 0, 1), 1 / 2.2)
 
 
 def _srgb_encode(x: np.ndarray) -> np.ndarray:
@@ -98,21 +132,10 @@ def preview(
     pos = y[y > 0]
     if pos.size == 0:
         return np.zeros(x.shape, np.uint8)
-    if method == "reinhard":
-        ylog = float(np.exp(np.mean(np.log(pos))))
-        lum = key * y / ylog
-        l_white = max(float(np.percentile(lum[y > 0], white_percentile)), 1e-6)
-        ld = lum * (1 + lum / l_white**2) / (1 + lum)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(y > 0, ld / y, 0)
-        out = _srgb_encode(x * ratio[..., None])
-    elif method == "log":
-        ref = max(float(np.percentile(pos, 1.0)), 1e-12)
-        top = max(float(np.percentile(x[x > 0], white_percentile)), ref * 1.0001)
-        out = np.log1p(x / ref) / np.log1p(top / ref)
-    elif method == "gamma":
-        top = max(float(np.percentile(pos, white_percentile)), 1e-12)
-        out = np.power(np.clip(x / top, 0, 1), 1 / 2.2)
-    else:
-        raise BadInputError("preview", f"unknown method {method!r}; use 'reinhard', 'log' or 'gamma'")
+    try:
+        op = TONEMAPS.get(method)
+    except UnknownMethodError as exc:
+        raise BadInputError("preview", f"unknown method {method!r}; use one of "
+                            f"{', '.join(TONEMAPS.names())}") from exc
+    out = op(x, y, pos, key=key, white_percentile=white_percentile)
     return np.rint(np.clip(out, 0, 1) * 255).astype(np.uint8)

@@ -117,6 +117,10 @@ def _pysteps_motion():
     return motion
 
 
+_PYSTEPS_VERBOSE = frozenset({"lucaskanade", "vet", "darts"})
+"""pySTEPS motion methods that take a ``verbose`` option (printing progress by default)."""
+
+
 def pysteps_flow(map0: np.ndarray, map1: np.ndarray, *, method: str = "lucaskanade",
                  **options) -> np.ndarray:
     """A pySTEPS motion method (``lucaskanade``, ``vet``, ``proesmans``, ``darts``) on the pair.
@@ -129,13 +133,9 @@ def pysteps_flow(map0: np.ndarray, map1: np.ndarray, *, method: str = "lucaskana
     stack = np.stack([np.where(np.isfinite(a), a, lo), np.where(np.isfinite(b), b, lo)])
     motion = _pysteps_motion()
     fn = motion.get_method(method)
+    if method in _PYSTEPS_VERBOSE:  # pySTEPS' own registry picks the method; quiet it
+        options.setdefault("verbose", False)
     with contextlib.redirect_stdout(sys.stderr):
-        if method == "lucaskanade":
-            options.setdefault("verbose", False)
-        elif method == "vet":
-            options.setdefault("verbose", False)
-        elif method == "darts":
-            options.setdefault("verbose", False)
         v = fn(stack.astype(float), **options)
     return np.asarray(v, dtype=np.float32)
 

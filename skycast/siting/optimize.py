@@ -29,6 +29,7 @@ from math import comb
 import numpy as np
 
 from skycast.errors import BadInputError
+from skycast.registry import Registry
 from skycast.siting.ramps import AggregateRamps, normalise_weights
 
 __all__ = [
@@ -307,6 +308,26 @@ def grid_front(
     return f, E, R
 
 
+FRONT_COMPARISONS: Registry = Registry("front-comparison", "front comparison")
+"""The reference ramp at each energy by name (:func:`compare_fronts`):
+``fn(energy_kwh, reference_sorted) -> ramp_ref``."""
+
+
+@FRONT_COMPARISONS.register("attainment")
+def _attainment(e: np.ndarray, ref: Front) -> np.ndarray:
+    """The smallest ramp of any reference member with at least the energy (suffix minimum)."""
+    suffix = np.minimum.accumulate(ref.ramps_kw_per_s[::-1, 0])[::-1]
+    pos = np.searchsorted(ref.energy_kwh, e - 1e-9 * np.abs(e), side="left")
+    return np.where(pos < ref.energy_kwh.size,
+                    suffix[np.minimum(pos, ref.energy_kwh.size - 1)], np.nan)
+
+
+@FRONT_COMPARISONS.register("interp")
+def _interp(e: np.ndarray, ref: Front) -> np.ndarray:
+    """Linear interpolation of the reference ramp between neighbouring members."""
+    return np.interp(e, ref.energy_kwh, ref.ramps_kw_per_s[:, 0])
+
+
 def compare_fronts(front: Front, reference: Front, *, method: str = "attainment") -> np.ndarray:
     """Relative ramp difference of each front member from a reference front at equal energy.
 
@@ -326,18 +347,8 @@ def compare_fronts(front: Front, reference: Front, *, method: str = "attainment"
         no reference member has at least the member's energy (attainment).
     """
     ref = reference.sorted()
-    e = front.energy_kwh
     r = front.ramps_kw_per_s[:, 0]
-    if method == "interp":
-        r_ref = np.interp(e, ref.energy_kwh, ref.ramps_kw_per_s[:, 0])
-    elif method == "attainment":
-        # suffix minimum of the reference ramp over increasing energy
-        suffix = np.minimum.accumulate(ref.ramps_kw_per_s[::-1, 0])[::-1]
-        pos = np.searchsorted(ref.energy_kwh, e - 1e-9 * np.abs(e), side="left")
-        r_ref = np.where(pos < ref.energy_kwh.size,
-                         suffix[np.minimum(pos, ref.energy_kwh.size - 1)], np.nan)
-    else:
-        raise BadInputError("method", f"unknown comparison {method!r}")
+    r_ref = FRONT_COMPARISONS.get(method)(front.energy_kwh, ref)
     return (r - r_ref) / r_ref
 
 

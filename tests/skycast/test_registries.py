@@ -32,7 +32,7 @@ REGISTRIES = _import_all()
 
 
 def test_known_registries_found():
-    assert {"sensor-format"} <= set(REGISTRIES)
+    assert {"sensor-format", "tonemap", "front-comparison"} <= set(REGISTRIES)
 
 
 @pytest.mark.parametrize("name", sorted(REGISTRIES))
