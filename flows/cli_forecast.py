@@ -49,13 +49,13 @@ def _method(name: str | None) -> str | None:
 
 
 def _height(value: str) -> str | float:
-    if value in ("auto", "product", "ceilometer"):
+    if value in ("auto", "product", "ceilometer", "truth"):
         return value
     try:
         h = float(value)
     except ValueError:
-        raise usage_error("--height", f"{value!r}: auto, product, ceilometer or a height in "
-                          "metres") from None
+        raise usage_error("--height", f"{value!r}: auto, product, ceilometer, truth (twin) or "
+                          "a height in metres") from None
     if not h > 0:
         raise usage_error("--height", f"{value}: a height must be > 0 m")
     return h
@@ -91,12 +91,13 @@ def forecast_cmd(
     end: Annotated[str | None, typer.Option(help="Last issue time (ISO, UTC)")] = None,
     method: Annotated[str | None, typer.Option(help="Forecast method (registry name; default "
                                                "raytrace)")] = None,
-    camera: Annotated[str, typer.Option(help="calibration, truth (twin) or nominal")]
-    = "calibration",
+    camera: Annotated[str, typer.Option(help="auto (the stored calibration, else the instrument "
+                                        "config's nominal camera), calibration, nominal or "
+                                        "truth (twin: truth-assisted)")] = "auto",
     classes: Annotated[str, typer.Option(help="product (skycast detect), detect (run the "
                                          "default detector) or truth (twin)")] = "product",
-    height: Annotated[str, typer.Option(help="Cloud height: auto, product, ceilometer or "
-                                        "metres")] = "auto",
+    height: Annotated[str, typer.Option(help="Cloud height: auto, product, ceilometer, truth "
+                                        "(twin: truth-assisted) or metres")] = "auto",
     horizons_min: Annotated[str | None, typer.Option("--horizons-min", help="Horizons in "
                                                      "minutes (default 0 to 15 every 0.5)")]
     = None,
@@ -112,7 +113,7 @@ def forecast_cmd(
     check_archive_url(archive)
     check_safe_id(site, "--site")
     check_safe_id(instrument, "--instrument")
-    _choice(camera, "--camera", ("calibration", "truth", "nominal"))
+    _choice(camera, "--camera", ("auto", "calibration", "nominal", "truth"))
     _choice(classes, "--classes", ("product", "detect", "truth"))
     hz = None
     if horizons_min is not None:

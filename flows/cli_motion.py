@@ -91,8 +91,9 @@ def motion_cmd(
     height_m: Annotated[float | None, typer.Option("--height-m", help="Cloud height above the "
                                                    "camera in metres (default: ceilometer median)")]
     = None,
-    camera: Annotated[str, typer.Option(help="Camera model: calibration (stored) or truth "
-                                        "(twin archives)")] = "calibration",
+    camera: Annotated[str, typer.Option(help="Camera model: auto (the stored calibration, else "
+                                        "the instrument config's nominal camera), calibration, "
+                                        "nominal or truth (twin: truth-assisted)")] = "auto",
     dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print only the JSON object (the "
                                           "summary is JSON either way)")] = False,
@@ -101,8 +102,8 @@ def motion_cmd(
     check_archive_url(archive)
     check_safe_id(site, "--site")
     check_safe_id(instrument, "--instrument")
-    if camera not in ("calibration", "truth"):
-        raise usage_error("--camera", f"{camera!r}: use calibration or truth")
+    if camera not in ("auto", "calibration", "nominal", "truth"):
+        raise usage_error("--camera", f"{camera!r}: use auto, calibration, nominal or truth")
     if height_m is not None and not height_m > 0:
         raise usage_error("--height-m", f"{height_m}: must be > 0")
     method = _method(method)

@@ -92,7 +92,7 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
                     end=window[1])
         if mo is not None:
             sections["motion"] = motion_report_section(archive, site, MOTION_INSTRUMENT,
-                                                       camera=mo.get("camera", "calibration"))
+                                                       camera=mo.get("camera", "auto"))
 
     from skycast.tasks.height_report import demo_heights, height_report_section
 

@@ -160,21 +160,21 @@ def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
     ``start``, ``end``: the UTC window of issue times (default: every image of the camera).
 
     Uses what the demo has made: the detection product ``cloud_class/<instrument>`` (else the
-    default detector on each image), the stored calibration (else the twin's true camera), the
-    motion product (the motion stage is run first when it is missing), the ceilometer's cloud
+    default detector on each image), the stored calibration (else the instrument config's
+    nominal camera; never the twin's truth), the motion product (the motion stage is run first when it is missing), the ceilometer's cloud
     height. Returns the forecast summary, the evaluation (clear-sky index of every measured
     target against persistence) and ``seconds``; the report section is
     :func:`skycast.tasks.forecast_report.forecast_report_section` (same archive, site,
     instrument, with ``evaluation``).
     """
     from skycast.storage.archive import Archive
-    from skycast.storage.calibrations import list_calibrations
+    from skycast.storage.cameras import camera_for
     from skycast.tasks.forecast_eval import evaluate_forecast
     from skycast.tasks.forecast_inputs import open_product
 
     t0 = time.perf_counter()
     arc = Archive(archive, "r")
-    camera = "calibration" if list_calibrations(arc, site, instrument) else "truth"
+    camera = camera_for(arc, site, instrument, "auto").source  # calibration or nominal
     classes = "product" if open_product(arc, site, f"cloud_class/{instrument}") is not None \
         else "detect"
     stages = {}

@@ -34,7 +34,7 @@ __all__ = ["motion_flow", "run_motion", "demo_motion_stage"]
 @flow(name="motion", log_prints=False)
 def motion_flow(archive: str, site: str, instrument: str, start: str | None = None,
                 end: str | None = None, method: str | None = None,
-                height_m: float | None = None, camera: str = "calibration",
+                height_m: float | None = None, camera: str = "auto",
                 block_size: int = 30) -> dict:
     """Cloud motion of ``site/instrument`` over [start, end]; returns the product summary."""
     from skycast.motion.interface import DEFAULT_METHOD, get_method
@@ -66,22 +66,19 @@ def demo_motion_stage(archive: str, dask_address: str | None = None, *,
                       site: str = "twin-ucsd", instrument: str = "usi1",
                       start: str | None = None, end: str | None = None) -> dict:
     """The motion stage of the demo on the twin day: the stored calibration of the camera when
-    the demo has fitted one, else the twin's true camera; the ceilometer's cloud base.
+    the demo has fitted one, else its instrument config's nominal camera (never the twin's
+    truth); the ceilometer's cloud base.
 
     ``start``, ``end``: the UTC window (default: every image). Returns the product summary plus
-    ``camera`` and ``seconds``; the report section is
-    :func:`skycast.tasks.motion_report.motion_report_section` (same archive, site, instrument,
-    camera).
+    ``camera`` (the source used: ``calibration`` or ``nominal``) and ``seconds``; the report
+    section is :func:`skycast.tasks.motion_report.motion_report_section` (same archive, site,
+    instrument).
     """
     import time
 
-    from skycast.storage.archive import Archive
-    from skycast.storage.calibrations import list_calibrations
-
     t0 = time.perf_counter()
-    camera = "calibration" if list_calibrations(Archive(archive, "r"), site, instrument) \
-        else "truth"
     runner = dask_task_runner(dask_address)
     out = motion_flow.with_options(task_runner=runner)(archive, site, instrument, start, end,
-                                                       camera=camera)
+                                                       camera="auto")
+    camera = out.get("camera_source", "auto")
     return {**out, "camera": camera, "seconds": round(time.perf_counter() - t0, 1)}

@@ -88,10 +88,16 @@ class DetectOptions(_Strict):
                             "redoes at most one block)")
 
 
+CameraChoice = Literal["auto", "calibration", "nominal", "truth"]
+
+
 class MotionOptions(_Strict):
     method: str | None = None
     height_m: float | None = Field(None, gt=0)
     block_size: int = Field(30, ge=1)
+    camera: CameraChoice = Field("auto", description="auto: the stored calibration, else the "
+                                 "instrument config's nominal camera; truth (twin): "
+                                 "truth-assisted, written as motion/<instrument>_truth")
 
 
 class HeightOptions(_Strict):
@@ -110,6 +116,14 @@ class ForecastOptions(_Strict):
     issue_every_s: float | None = Field(None, gt=0, description="at most one issue time per "
                                         "this many seconds (None: every image)")
     method: str | None = None
+    camera: CameraChoice = Field("auto", description="as motion.camera; truth is "
+                                 "truth-assisted (forecast/<instrument>_truth)")
+    classes: Literal["product", "detect", "truth"] = Field(
+        "product", description="cloud classes: the detection product, the default detector "
+        "on each image, or truth (twin: truth-assisted)")
+    height: Literal["auto", "product", "ceilometer", "truth"] = Field(
+        "auto", description="cloud height ladder (skycast.height.ladder); truth (twin) takes "
+        "truth_ceilometer: truth-assisted")
 
 
 class VerifyOptions(_Strict):

@@ -51,21 +51,22 @@ def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
-    else the twin's true camera (id ``twin-truth``), else (None, None)."""
-    from skycast.camera.model import CameraModel
-    from skycast.storage.calibrations import list_calibrations, load_calibration
+    else the nominal camera of its instrument config (id ``nominal``), else (None, None).
+    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`)."""
+    from skycast.storage.cameras import camera_for
 
     try:
-        if list_calibrations(arc, site, instrument):
-            model, entry = load_calibration(arc, site, instrument, at=at)
-            return model, entry.get("id")
-    except (KeyError, BadInputError):
-        pass
-    try:
-        attrs = arc.product(site, f"truth_camera/{instrument}").attrs
-        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin-truth"
-    except KeyError:
+        cam = camera_for(arc, site, instrument, "auto", at=at)
+    except BadInputError:
         return None, None
+    return cam.model, cam.calibration_id
+
+
+def camera_source_of(calibration_id: str | None) -> str:
+    """``calibration``, ``nominal`` or ``none``: the ``camera_source`` a product states."""
+    if not calibration_id:
+        return "none"
+    return "nominal" if calibration_id == "nominal" else "calibration"
 
 
 @lru_cache(maxsize=8)
@@ -488,9 +489,11 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
     _, cal_id = camera_geometry(arc, site, instrument)
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
+    prov["camera_source"] = camera_source_of(cal_id)
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
-        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True)})
+        "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
+        "provenance": json.dumps(prov, sort_keys=True)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 
@@ -587,4 +590,5 @@ detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_de
 build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
 finish_detect_task = task(finish_detect, name="detect-finish")
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]
+__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "camera_source_of",
+            "method_options"]

@@ -40,8 +40,12 @@ DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
 MAX_ZENITH_DEG = 75.0
 
 
-def product_name(instrument: str) -> str:
-    return f"forecast/{instrument}"
+def product_name(instrument: str, truth_assisted: tuple[str, ...] | list[str] = ()) -> str:
+    """``forecast/<instrument>``, with ``_truth`` when any input came from the twin's truth
+    (:func:`skycast.truth.truth_product_name`)."""
+    from skycast.truth import truth_product_name
+
+    return truth_product_name(f"forecast/{instrument}", truth_assisted)
 
 
 def _window_ns(start: str | None, end: str | None) -> tuple[int | None, int | None]:
@@ -83,7 +87,7 @@ def plan_forecast(archive: str, site: str, instrument: str, start: str | None = 
 def forecast_block(archive: str, site: str, instrument: str, times: list[str], *,
                    domain: str, scratch_dir: str, method: str = "raytrace",
                    baselines: tuple[str, ...] = DEFAULT_BASELINES, classes: str = "product",
-                   camera: str = "calibration", height: str | float = "auto",
+                   camera: str = "auto", height: str | float = "auto",
                    height_m: float | None = None, network: str | None = None,
                    horizons_s: list[float] | None = None, map_px: int = 256,
                    step_s: float = 30.0, transposition: str = "haydavies",
@@ -104,7 +108,9 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         horizons_grid,
     )
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
+    from skycast.storage.cameras import camera_for
     from skycast.tasks import forecast_inputs as fi
+    from skycast.truth import truth_assisted, truth_attrs
 
     try:
         import cv2
@@ -136,14 +142,18 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     notes: dict[str, str] = {}
     heights = np.full(issues.size, np.nan)
     no_height: list[int] = []
+    cam_attrs: dict[str, str] = {}
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
         kind = inst.kind if inst is not None else "usi"
         hs = fi.HeightSource(arc, site, height, height_m=height_m)
-        ms = fi.MotionSource(arc, site, instrument)
-        model, cam_note = fi.camera_model(arc, site, instrument, camera, int(issues[0]))
-        notes["camera"] = cam_note
+        ms = fi.MotionSource(arc, site, instrument, camera=camera)
+        cam = camera_for(arc, site, instrument, camera,
+                         at=pd.Timestamp(int(issues[0]), tz="UTC"))
+        model = cam.model
+        notes["camera"] = cam.source
+        cam_attrs = {"camera_note": cam.note, "calibration_id": cam.calibration_id}
         mj = model.to_json()
         for i, t in enumerate(issues):
             hh, hsrc = hs.at(int(t))
@@ -162,7 +172,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
                                               float(hh), ms.at(int(t), hh - pos[2]),
                                               fi.image_cloud_fraction(cls))
-        notes["motion"] = f"motion/{instrument} ({ms.method}, mapped at {ms.height_m:g} m)"
+        notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
     snaps = list(range(0, issues.size, snapshot_every)) if (shadow_maps and snapshot_every) \
         else []
@@ -176,7 +186,10 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                           transposition=transposition,
                           shadow_grid=grid if shadow_maps else None,
                           attrs={"measurement_sources": json.dumps(sources),
-                                 **{f"{k}_source": v for k, v in notes.items()}})
+                                 **{f"{k}_source": v for k, v in notes.items()},
+                                 **cam_attrs,
+                                 **truth_attrs(truth_assisted(camera=camera, classes=classes,
+                                                              height=height))})
     # measured clear-sky index at issue (persistence's own input), for the evaluation
     ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
                                   {"units": "1", "long_name": "measured clear-sky index of the "
@@ -186,7 +199,8 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     ds.to_zarr(path, mode="w", zarr_format=3, consolidated=False)
     return {"path": path, "n_issues": int(issues.size),
             "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in ISSUE_FLAGS},
-            "notes": notes}
+            "notes": notes,
+            "truth_assisted": truth_assisted(camera=camera, classes=classes, height=height)}
 
 
 def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict], *,
@@ -212,8 +226,11 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
                             "forecast blocks")
     ds["issue_time"].attrs["timezone"] = "UTC"
     arc = Archive(archive, "a")
-    name = product_name(instrument)
-    arc.write_product(site, name, ds, provenance={**provenance, "instrument": instrument})
+    assisted = sorted({k for b in blocks for k in b.get("truth_assisted", [])})
+    name = product_name(instrument, assisted)
+    arc.write_product(site, name, ds, provenance={
+        **provenance, "instrument": instrument,
+        **({"truth_assisted": assisted} if assisted else {})})
     from skycast.forecast.raytrace import ISSUE_FLAGS
 
     flags = {k: sum(b["flags"].get(k, 0) for b in blocks) for k in map(str, ISSUE_FLAGS)}
@@ -228,7 +245,8 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
             "first_issue": pd.Timestamp(it[0]).isoformat() + "Z",
             "last_issue": pd.Timestamp(it[-1]).isoformat() + "Z",
             "issues_flagged": {ISSUE_FLAGS[int(k)]: v for k, v in flags.items()},
-            "method": ds.attrs.get("method"), "notes": blocks[0].get("notes", {})}
+            "method": ds.attrs.get("method"), "notes": blocks[0].get("notes", {}),
+            **({"truth_assisted": assisted} if assisted else {})}
 
 
 def scratch_for(archive: str) -> str:

@@ -21,6 +21,7 @@ and returned as JSON-safe records.
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,14 @@ from skycast.storage.archive import Archive
 __all__ = ["evaluate_forecast", "observations_for", "forecast_window"]
 
 VARIABLES = ("kt", "ghi", "power")
+
+
+def _assisted_of(ds: xr.Dataset) -> list[str]:
+    """The ``truth_assisted`` list a product's attributes carry (``[]``: blind)."""
+    raw = ds.attrs.get("truth_assisted")
+    if not raw:
+        return []
+    return sorted(json.loads(raw)) if isinstance(raw, str) else sorted(raw)
 
 
 def forecast_window(arc: Archive, site: str, instrument: str, start: str | None,
@@ -183,8 +192,16 @@ def evaluate_forecast(archive: str, site: str, instrument: str, start: str | Non
         "n_outside_observations": counts.n_outside_observations,
         "n_absent_observations": counts.n_absent_observations,
         "written": None}
+    assisted = _assisted_of(fc)
+    if assisted:
+        from skycast.truth import truth_sentence
+
+        out["truth_assisted"] = assisted
+        out["truth_note"] = truth_sentence(assisted)
     if write:
-        name = f"forecast_verification/{instrument}"
+        from skycast.truth import truth_attrs, truth_product_name
+
+        name = truth_product_name(f"forecast_verification/{instrument}", assisted)
         ds = res.copy()
         ds["sky_condition"] = ds["sky_condition"].astype(str).astype(object)
         if cfr is not None:
@@ -192,8 +209,10 @@ def evaluate_forecast(archive: str, site: str, instrument: str, start: str | Non
             for k in c.data_vars:
                 ds[f"clear_fraction_{k}"] = c[k]
         ds.attrs.update({"variable": variable, "reference": reference,
-                         "window": f"{start}..{end}", "targets": ",".join(use)})
-        arc.write_product(site, name, ds, provenance={"product": f"forecast/{instrument}",
+                         "window": f"{start}..{end}", "targets": ",".join(use),
+                         **truth_attrs(assisted)})
+        arc.write_product(site, name, ds, provenance={"product": product or
+                                                      f"forecast/{instrument}",
                                                       "start": start, "end": end,
                                                       "variable": variable})
         out["written"] = name

@@ -3,9 +3,10 @@ measured clear-sky index of the targets. No science is decided here; every choic
 make is an argument, and every missing input is an error naming what to run or pass.
 
 - **Domain**: a ``configs/domains/*.yaml`` file (or the id of a shipped one).
-- **Camera** (``camera=``): ``calibration`` (the stored calibration valid at the issue time,
-  seed chapter 3), ``truth`` (a twin's true camera) or ``nominal`` (the instrument config's
-  image circle and projection, image up = north, no tilt: the assumption is recorded).
+- **Camera** (``camera=``, :func:`skycast.storage.cameras.camera_for`): ``auto`` (the stored
+  calibration valid at the issue time, seed chapter 3, else ``nominal``), ``calibration``,
+  ``nominal`` (the instrument config's image circle and projection, image up = north, no
+  tilt: the assumption is recorded) or ``truth`` (a twin's true camera: truth-assisted).
 - **Cloud classes** (``classes=``): ``product`` (``cloud_class/<instrument>`` written by
   ``skycast detect``), ``detect`` (the detection stage's default method run on each image,
   :data:`skycast.detect.interface.DEFAULT_METHOD`) or ``truth`` (a twin's
@@ -16,7 +17,9 @@ make is an argument, and every missing input is an error naming what to run or p
   else ``height_m``; with none of these, the last height measured before the issue within
   ``stale_height_age_s`` (3 hours: a ceilometer that sees clear sky overhead for half an hour
   does not make the clouds around it heightless), else none (the issue has no cloud map, flag
-  ``no_height``); ``product``, ``ceilometer`` force one source; a number is used as given.
+  ``no_height``): :func:`skycast.height.ladder.height_at`; ``product``, ``ceilometer`` force
+  one source; ``truth`` takes the twin's ``truth_ceilometer`` (truth-assisted); a number is
+  used as given.
 - **Motion**: the filtered ``u, v`` of ``motion/<instrument>`` at the latest time at or before
   the issue (within ``max_motion_age_s``), rescaled from the product's mapping height to the
   issue's cloud height (velocities on a cloud map scale with the assumed height,
@@ -47,7 +50,7 @@ __all__ = ["open_product", "product_names", "load_domain", "camera_model", "fram
            "MotionSource", "measured_kt", "image_cloud_fraction"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
-CAMERA_SOURCES = ("calibration", "truth", "nominal")
+CAMERA_SOURCES = ("auto", "calibration", "nominal", "truth")
 
 
 def load_domain(domain: str):
@@ -163,62 +166,44 @@ def image_cloud_fraction(classes: np.ndarray) -> float:
 
 
 def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):
-    """``(CameraModel, description)`` for ``camera`` (module docstring)."""
-    from skycast.camera.model import CameraModel
+    """``(CameraModel, description)`` for ``camera``
+    (:func:`skycast.storage.cameras.camera_for`: ``auto``, ``calibration``, ``nominal``,
+    ``truth``)."""
+    from skycast.storage.cameras import camera_for
 
-    src = f"{arc.url}:{site}/{instrument}"
-    if camera not in CAMERA_SOURCES:
-        raise BadInputError("camera", f"{camera!r}: use one of {', '.join(CAMERA_SOURCES)}")
-    if camera == "truth":
-        ds = open_product(arc, site, f"truth_camera/{instrument}")
-        if ds is None:
-            raise BadInputError(src, f"no truth_camera/{instrument}: camera 'truth' needs a "
-                                "twin archive")
-        attrs = ds.attrs
-        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin truth"
-    if camera == "calibration":
-        from skycast.storage.calibrations import list_calibrations, load_calibration
+    at = None if at_ns is None else pd.Timestamp(int(at_ns), tz="UTC")
+    cam = camera_for(arc, site, instrument, camera, at=at)
+    return cam.model, cam.note
 
-        if not list_calibrations(arc, site, instrument):
-            raise BadInputError(src, "no calibration stored: run `skycast calibrate`, or use "
-                                "camera 'nominal' (the instrument config's circle, north up) "
-                                "or 'truth' (twin)")
-        at = None if at_ns is None else pd.Timestamp(int(at_ns), tz="UTC")
-        model, entry = load_calibration(arc, site, instrument, at)
-        return model, f"calibration {entry.get('id')}"
-    inst = arc.instrument_config(site, instrument)
-    if inst is None or inst.circle_center_xy_px is None or inst.circle_radius_px is None:
-        raise BadInputError(src, "camera 'nominal' needs circle_center_xy_px and "
-                            "circle_radius_px in the instrument config")
-    x0, y0 = inst.circle_center_xy_px
-    model = CameraModel.simple(projection=inst.projection, image_size=tuple(inst.image_size),
-                               center_xy_px=(x0, y0), radius_px=inst.circle_radius_px,
-                               mirrored=inst.mirrored)
-    return model, ("nominal: the instrument config's image circle and projection, optical "
-                   "axis vertical, image up = north (assumed)")
+
+HEIGHT_MODES = ("auto", "product", "ceilometer", "truth")
 
 
 class HeightSource:
-    """Cloud height per issue time, from past data only (module docstring)."""
+    """Cloud height per issue time, from past data only: reads the sources of the ladder and
+    calls :func:`skycast.height.ladder.height_at` (module docstring). ``height="truth"``
+    takes the twin's ``truth_ceilometer`` in the ceilometer's place (truth-assisted)."""
 
     def __init__(self, arc: Archive, site: str, height: str | float = "auto", *,
                  height_m: float | None = None, product: str | None = None,
                  max_age_s: float = 1800.0, stale_age_s: float = 10800.0):
+        from skycast.height.ladder import height_series
+
         self.src = f"{arc.url}:{site}"
-        self.max_age_ns = int(max_age_s * 1e9)
-        self.stale_age_ns = int(max(stale_age_s, max_age_s) * 1e9)
+        self.max_age_s = float(max_age_s)
+        self.stale_age_s = float(stale_age_s)
         self.height_m = height_m
         self.mode = height
-        self._prod: tuple[np.ndarray, np.ndarray, str] | None = None
-        self._ceil: tuple[np.ndarray, np.ndarray, str] | None = None
+        self._prod = None
+        self._ceil = None
         if isinstance(height, int | float) and not isinstance(height, bool):
             if not (np.isfinite(height) and height > 0):
                 raise BadInputError("cloud height", f"{height!r} m must be positive")
             self.fixed = float(height)
             return
         self.fixed = None
-        if height not in ("auto", "product", "ceilometer"):
-            raise BadInputError("cloud height", f"{height!r}: use auto, product, ceilometer "
+        if height not in HEIGHT_MODES:
+            raise BadInputError("cloud height", f"{height!r}: use {', '.join(HEIGHT_MODES)} "
                                 "or a height in metres")
         if height in ("auto", "product"):
             names = product_names(arc, site, "height")
@@ -231,8 +216,7 @@ class HeightSource:
                 if "layer" in v.dims:
                     v = v.isel(layer=0)
                 t = np.asarray(ds["time"].values, "datetime64[ns]").astype(np.int64)
-                o = np.argsort(t)
-                self._prod = (t[o], np.asarray(v.values, float)[o], names[0])
+                self._prod = height_series(t, v.values, names[0])
             elif height == "product":
                 raise BadInputError(self.src, "no height/<pair> product (run `skycast height`, "
                                     "or use the ceilometer or a fixed height)")
@@ -243,63 +227,42 @@ class HeightSource:
                     continue
                 da = ds["cloud_base_height"].load()
                 t = np.asarray(da["time"].values, "datetime64[ns]").astype(np.int64)
-                v = np.asarray(da.values, float).reshape(t.size, -1)
-                o = np.argsort(t)
-                self._ceil = (t[o], v[o], f"ceilometer sensors/{net}")
+                self._ceil = height_series(t, da.values, f"ceilometer sensors/{net}")
                 break
             if self._ceil is None and height == "ceilometer":
                 raise BadInputError(self.src, "no ceilometer cloud_base_height in the sensors")
+        if height == "truth":
+            ds = open_product(arc, site, "truth_ceilometer")
+            if ds is None:
+                raise BadInputError(self.src, "no truth_ceilometer product: height 'truth' "
+                                    "needs a twin archive with its ground truth")
+            da = ds["cloud_base_height"].load()
+            t = np.asarray(da["time"].values, "datetime64[ns]").astype(np.int64)
+            self._ceil = height_series(t, da.values, "TRUTH truth_ceilometer")
         if self._prod is None and self._ceil is None and height_m is None:
             raise BadInputError(self.src, "no cloud height: no height/<pair> product, no "
                                 "ceilometer in the sensors; pass a cloud height in metres")
 
     def at(self, time_ns: int) -> tuple[float, str]:
         """``(height above the reference camera [m], source)``; NaN when none is known."""
-        if self.fixed is not None:
-            return self.fixed, "configured"
-        t = int(time_ns)
-        if self._prod is not None:
-            tt, vv, name = self._prod
-            i = np.searchsorted(tt, t, side="right") - 1
-            while i >= 0 and t - tt[i] <= self.max_age_ns:
-                if np.isfinite(vv[i]) and vv[i] > 0:
-                    return float(vv[i]), name
-                i -= 1
-        if self._ceil is not None:
-            tt, vv, name = self._ceil
-            lo = np.searchsorted(tt, t - self.max_age_ns, side="left")
-            hi = np.searchsorted(tt, t, side="right")
-            w = vv[lo:hi]
-            w = w[np.isfinite(w) & (w > 0)]
-            if w.size:
-                return float(np.median(w)), name
-        if self.height_m is not None:
-            return float(self.height_m), "configured (no recent measurement)"
-        for src in (self._prod, self._ceil):  # the last one seen, up to stale_age_s old
-            if src is None:
-                continue
-            tt, vv, name = src
-            lo = np.searchsorted(tt, t - self.stale_age_ns, side="left")
-            hi = np.searchsorted(tt, t, side="right")
-            if hi <= lo:
-                continue
-            w = vv[lo:hi].reshape(hi - lo, -1)
-            ok = np.flatnonzero((np.isfinite(w) & (w > 0)).any(axis=1))
-            if ok.size:
-                row = w[ok[-1]]
-                age_min = (t - tt[lo + ok[-1]]) / 6e10
-                return float(np.median(row[np.isfinite(row) & (row > 0)])), \
-                    f"{name} (last seen {age_min:.0f} min before)"
-        return float("nan"), "none"
+        from skycast.height.ladder import height_at
+
+        return height_at(time_ns, product=self._prod, ceilometer=self._ceil,
+                         height_m=self.height_m, fixed_m=self.fixed, max_age_s=self.max_age_s,
+                         stale_age_s=self.stale_age_s)
 
 
 class MotionSource:
     """Filtered cloud motion of ``motion/<instrument>`` per issue time (module docstring)."""
 
     def __init__(self, arc: Archive, site: str, instrument: str, *,
-                 max_age_s: float = 120.0):
+                 max_age_s: float = 120.0, camera: str = "auto"):
         name = f"motion/{instrument}"
-        ds = open_product(arc, site, name)
+        ds = None
+        if camera == "truth":  # a truth-camera forecast takes the truth-camera motion if any
+            ds = open_product(arc, site, f"{name}_truth")
+            name = f"{name}_truth" if ds is not None else name
+        ds = ds if ds is not None else open_product(arc, site, name)
         if ds is None:
             raise BadInputError(f"{arc.url}:{site}", f"no product {name}: run `skycast motion "
                                 f"--site {site} --instrument {instrument}` first")
@@ -313,6 +276,7 @@ class MotionSource:
         self.map_height_m = (np.asarray(ds["map_height_m"].values, float)[o]
                              if "map_height_m" in ds else np.full(t.size, self.height_m))
         self.method = str(ds.attrs.get("method", ""))
+        self.name = name
         self.max_age_ns = int(max_age_s * 1e9)
 
     def at(self, time_ns: int, height_m: float) -> np.ndarray:

@@ -39,25 +39,21 @@ __all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for",
 MAX_ZENITH_DEG = 75.0
 
 
-def product_name(instrument: str) -> str:
-    return f"motion/{instrument}"
+def product_name(instrument: str, camera: str = "auto") -> str:
+    """``motion/<instrument>``; ``motion/<instrument>_truth`` when mapped with the twin's true
+    camera (:func:`skycast.truth.truth_product_name`)."""
+    from skycast.truth import truth_assisted, truth_product_name
+
+    return truth_product_name(f"motion/{instrument}", truth_assisted(camera=camera))
 
 
 def camera_model_for(arc: Archive, site: str, instrument: str, camera: str):
-    """The camera model to map with: the stored calibration, or the twin's truth."""
-    from skycast.camera.model import CameraModel
-    from skycast.storage.calibrations import load_calibration
+    """The camera model to map with (:func:`skycast.storage.cameras.camera_for`: ``auto`` =
+    the stored calibration, else the instrument config's nominal camera; ``calibration``,
+    ``nominal``; ``truth`` only when named)."""
+    from skycast.storage.cameras import camera_for
 
-    if camera == "truth":
-        try:
-            attrs = arc.product(site, f"truth_camera/{instrument}").attrs
-        except KeyError:
-            raise BadInputError(arc.url, f"no truth_camera/{instrument}: --camera truth needs "
-                                "a twin archive") from None
-        return CameraModel.from_dict(json.loads(attrs["camera_model"]))
-    if camera != "calibration":
-        raise BadInputError("--camera", f"{camera!r}: use calibration or truth")
-    return load_calibration(arc, site, instrument)[0]
+    return camera_for(arc, site, instrument, camera).model
 
 
 def layer_height_for(arc: Archive, site: str, start: str | None, end: str | None,
@@ -157,7 +153,7 @@ def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, ba
 
 
 def estimate_block(archive: str, site: str, instrument: str, times: list[str], *,
-                   method: str, height_m: float, camera: str = "calibration",
+                   method: str, height_m: float, camera: str = "auto",
                    map_px: int = 256) -> list[dict]:
     """Per-pair motion records of consecutive ``times`` (module docstring)."""
     from skycast.motion.cloudmap import smooth_map
@@ -200,12 +196,13 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     return out
 
 
-def _merge_stored(arc: Archive, site: str, instrument: str, ds: xr.Dataset) -> xr.Dataset:
+def _merge_stored(arc: Archive, site: str, instrument: str, ds: xr.Dataset, *,
+                  camera: str = "auto") -> xr.Dataset:
     """``ds`` with the stored product's rows outside ``ds``'s time span (other days of a
     reprocessing, earlier windows), in time order: a window's run replaces its own span only.
     Rows stored before ``map_height_m`` existed get the stored product's map height."""
     try:
-        old = arc.product(site, product_name(instrument)).load()
+        old = arc.product(site, product_name(instrument, camera)).load()
     except KeyError:
         return ds
     t = old["time"].values
@@ -229,7 +226,8 @@ def _merge_stored(arc: Archive, site: str, instrument: str, ds: xr.Dataset) -> x
 
 
 def finish_motion(archive: str, site: str, instrument: str, records: list[dict], *,
-                  method: str, height_m: float, height_source: str, camera: str) -> dict:
+                  method: str, height_m: float, height_source: str,
+                  camera: str = "auto") -> dict:
     """Filter (eq. 4.2), resolve layers, write ``motion/<instrument>``; return a summary.
 
     The records' time span replaces the same span of a stored product; its other rows stay."""
@@ -237,7 +235,12 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
     from skycast.motion.layers import resolve_layers
     from skycast.motion.ncc import TileVectors
     from skycast.motion.qc import FLAGS
+    from skycast.storage.cameras import camera_for
+    from skycast.truth import truth_assisted, truth_attrs
 
+    cam = camera_for(Archive(archive, "r"), site, instrument, camera)
+    assisted = truth_assisted(camera=camera)
+    name = product_name(instrument, camera)
     recs = sorted({r["time"]: r for r in records}.values(), key=lambda r: r["time"])
     if not recs:
         raise BadInputError(f"{archive}:{site}/{instrument}", "no image pair to estimate from")
@@ -289,17 +292,21 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                          {"timezone": "UTC"}),
                 "layer": ("layer", np.array(["layer1", "layer2"], dtype=object))},
         attrs={"method": method, "cloud_base_height_m": float(height_m),
-               "height_source": height_source, "camera": camera, "instrument": instrument,
+               "height_source": height_source, "camera": camera,
+               "camera_source": cam.source, "calibration_id": cam.calibration_id,
+               "instrument": instrument, **truth_attrs(assisted),
                "map_spacing_m": float(recs[0]["spacing_m"]),
                "flag_meanings": json.dumps({str(k): v for k, v in FLAGS.items()})},
     )
     arc = Archive(archive, "a")
-    ds = _merge_stored(arc, site, instrument, ds)
+    ds = _merge_stored(arc, site, instrument, ds, camera=camera)
     ds["time"].encoding = {"units": "nanoseconds since 1970-01-01", "dtype": "int64"}
-    arc.write_product(site, product_name(instrument), ds, provenance={
-        "method": method, "height_m": height_m, "camera": camera})
+    arc.write_product(site, name, ds, provenance={
+        "method": method, "height_m": height_m, "camera": camera, "camera_source": cam.source,
+        **({"truth_assisted": assisted} if assisted else {})})
     ok = fl == 0
-    return {"product": product_name(instrument), "pairs": len(recs), "accepted": int(ok.sum()),
+    return {"product": name, "pairs": len(recs), "accepted": int(ok.sum()),
+            "camera_source": cam.source, **({"truth_assisted": assisted} if assisted else {}),
             "median_u": float(np.nanmedian(uf)) if np.isfinite(uf).any() else None,
             "median_v": float(np.nanmedian(vf)) if np.isfinite(vf).any() else None,
             "height_m": float(height_m), "height_source": height_source, "method": method}

@@ -21,15 +21,17 @@ def _dir_err(u, v, ut, vt):
     return (a + 180.0) % 360.0 - 180.0
 
 
-def truth_comparison(archive: str, site: str, instrument: str) -> pd.DataFrame | None:
-    """Filtered and raw motion against the twin layer nearest in apparent velocity.
+def truth_comparison(archive: str, site: str, instrument: str, *,
+                     camera: str = "auto") -> pd.DataFrame | None:
+    """Evaluation against truth: filtered and raw motion against the twin layer nearest in
+    apparent velocity (the twin's ``truth_layers`` is read here to score, never to estimate).
 
     The truth velocity of each layer is scaled to the product's map height
     (``(H / H_layer) (u, v)``, :func:`skycast.motion.layers.rescale`); rows: time, truth layer,
     speed error [%] and direction error [deg] of the raw and the filtered vectors.
     """
     arc = Archive(archive, "r")
-    ds = arc.product(site, product_name(instrument)).load()
+    ds = arc.product(site, product_name(instrument, camera)).load()
     try:
         tl = arc.product(site, "truth_layers").load()
     except KeyError:
@@ -57,13 +59,13 @@ def truth_comparison(archive: str, site: str, instrument: str) -> pd.DataFrame |
 
 
 def motion_report_section(archive: str, site: str, instrument: str, *,
-                          camera: str = "calibration") -> dict:
+                          camera: str = "auto") -> dict:
     """Title, text, tables and figures of the motion stage for the report."""
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
 
     arc = Archive(archive, "r")
-    ds = arc.product(site, product_name(instrument)).load()
+    ds = arc.product(site, product_name(instrument, camera)).load()
     H = float(ds.attrs["cloud_base_height_m"])
     method = ds.attrs.get("method", "?")
     t = pd.DatetimeIndex(ds["time"].values)
@@ -72,9 +74,10 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
                            "n_vectors": ds["n_vectors"].values, "flags": ds["flags"].values,
                            "cloud_fraction": ds["cloud_fraction"].values}, index=t)
     tables: dict[str, pd.DataFrame] = {"motion": series}
-    cmp_ = truth_comparison(archive, site, instrument)
+    cmp_ = truth_comparison(archive, site, instrument, camera=camera)
     text = (f"Cloud motion of {site}/{instrument} by `{method}` on pseudo-Cartesian cloud maps "
-            f"at {H:.0f} m ({ds.attrs.get('height_source', '')}); level-2 screening and the "
+            f"at {H:.0f} m ({ds.attrs.get('height_source', '')}), camera "
+            f"{ds.attrs.get('camera_source', ds.attrs.get('camera', '?'))}; level-2 screening and the "
             f"eq. 4.2 filter (seed section 4.3). {int((series['flags'] == 0).sum())} of "
             f"{len(series)} pairs accepted.")
     if cmp_ is not None:
@@ -87,8 +90,8 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
         }, index=["raw", "filtered"])
         tables["truth"] = summ
         tables["truth_per_time"] = cmp_
-        text += (" Against the twin's truth (the layer nearest in apparent velocity, scaled to "
-                 f"the map height): raw {summ.iloc[0, 0]:.1f} % / {summ.iloc[0, 1]:.1f} deg, "
+        text += (" Evaluation against truth (the twin's layer nearest in apparent velocity, "
+                 f"scaled to the map height; truth only scores, it does not feed the motion): raw {summ.iloc[0, 0]:.1f} % / {summ.iloc[0, 1]:.1f} deg, "
                  f"filtered {summ.iloc[1, 0]:.1f} % / {summ.iloc[1, 1]:.1f} deg.")
     figures: dict[str, Figure] = {}
     # vectors over the cloud map of the middle pair

@@ -370,16 +370,16 @@ def _stage_detect(ctx: _Ctx) -> dict:
                            groups=("products", "products/cloud_class", "products/csl"))
 
 
-def _camera_source(arc: Archive, site: str, inst: str) -> str | None:
-    """The camera model a stage maps images with: the stored calibration; on a twin archive
-    without one (a day too short or too cloudy to fit), the twin's true camera; else None."""
-    from skycast.storage.calibrations import list_calibrations
+def _camera_source(arc: Archive, site: str, inst: str, camera: str = "auto") -> str | None:
+    """The camera source a stage maps images with (:func:`skycast.storage.cameras.camera_for`):
+    the stored calibration, else the instrument config's nominal camera (``auto``), or what
+    the config names; None when there is none (never the twin's truth unless named)."""
+    from skycast.storage.cameras import camera_for
 
-    if list_calibrations(arc, site, inst):
-        return "calibration"
-    if arc._has(f"{site}/products/truth_camera/{inst}"):
-        return "truth"
-    return None
+    try:
+        return camera_for(arc, site, inst, camera).source
+    except BadInputError:
+        return None
 
 
 def _stage_motion(ctx: _Ctx) -> dict:
@@ -391,10 +391,11 @@ def _stage_motion(ctx: _Ctx) -> dict:
 
     def one(inst: str) -> dict:
         arc = Archive(ctx.archive, "r")
-        camera = _camera_source(arc, ctx.site.id, inst)
+        camera = _camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:
-            return _skipped(ctx, "motion", inst, "no calibration (motion maps the image onto "
-                            "the cloud plane with the camera model)")
+            return _skipped(ctx, "motion", inst, "no calibration and no nominal camera (motion "
+                            "maps the image onto the cloud plane with the camera model): run "
+                            "`skycast calibrate`")
         try:
             h, source = layer_height_for(arc, ctx.site.id, ctx.start_iso, ctx.last_iso,
                                          opt.height_m)
@@ -495,16 +496,18 @@ def _stage_forecast(ctx: _Ctx) -> dict:
         arc = Archive(ctx.archive, "r")
         if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
             return _skipped(ctx, "forecast", inst, f"no cloud_class/{inst} product")
-        camera = _camera_source(arc, ctx.site.id, inst)
+        camera = _camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:
-            return _skipped(ctx, "forecast", inst, "no calibration (the forecast maps the "
-                            "cloud classes onto the cloud plane with the camera model)")
+            return _skipped(ctx, "forecast", inst, "no calibration and no nominal camera (the "
+                            "forecast maps the cloud classes onto the cloud plane with the "
+                            "camera model): run `skycast calibrate`")
         try:
             return run_forecast(ctx.archive, ctx.site.id, inst,
                                 resolve_path(opt.domain, ctx.configs_dir)
                                 if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
                                 start=ctx.start_iso, end=ctx.last_iso,
                                 issue_every_s=opt.issue_every_s, engine="local", camera=camera,
+                                classes=opt.classes, height=opt.height,
                                 **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             return _skipped(ctx, "forecast", inst, str(exc))
@@ -517,21 +520,27 @@ def _stage_verify(ctx: _Ctx) -> dict:
     """Verification (seed chapter 6) of the day's stored forecasts against the sensors:
     ``forecast/<instrument>`` of the forecast stage (clear-sky index against persistence, by
     sky condition) and, when configured, a product named by ``options.verify.product``."""
+    from skycast.tasks.forecast import product_name
     from skycast.tasks.forecast_eval import evaluate_forecast
     from skycast.tasks.forecast_inputs import open_product
     from skycast.tasks.verify import verify_forecast_fn
+    from skycast.truth import truth_assisted
 
     opt = ctx.site.options.verify
+    fo = ctx.site.options.forecast
+    assisted = truth_assisted(camera=fo.camera, classes=fo.classes, height=fo.height)
     arc = Archive(ctx.archive, "r")
     cubes = [i for i in ctx.instruments()
-             if open_product(arc, ctx.site.id, f"forecast/{i}") is not None]
+             if open_product(arc, ctx.site.id, product_name(i, assisted)) is not None]
     if cubes and opt.product == "forecast":
         out: dict[str, Any] = {}
         for inst in cubes:
             try:
                 ev = evaluate_forecast(ctx.archive, ctx.site.id, inst, ctx.start_iso,
-                                       ctx.last_iso, variable="kt")
+                                       ctx.last_iso, variable="kt",
+                                       product=product_name(inst, assisted))
                 out[inst] = {"n_issue_times": ev.get("n_issue_times"),
+                             **({"truth_assisted": assisted} if assisted else {}),
                              "skill_rmse": {str(r["horizon_s"]): r.get("skill")
                                             for r in ev.get("horizons", [])
                                             if r.get("horizon_s") in (300, 600, 900)}}
@@ -566,9 +575,30 @@ def report_markdown(site: str, day: str, results: dict[str, dict]) -> str:
     for stage, r in results.items():
         if stage == "report" or not r.get("result"):
             continue
-        lines += ["", f"## {stage}", "", "```json",
+        assisted = _assisted_in(r["result"])
+        lines += ["", f"## {stage}" + (" (TRUTH-ASSISTED)" if assisted else ""), ""]
+        if assisted:
+            from skycast.truth import truth_sentence
+
+            lines += [f"truth_assisted: {assisted}. {truth_sentence(assisted)}", ""]
+        lines += ["```json",
                   json.dumps(r["result"], indent=1, sort_keys=True, default=str), "```"]
     return "\n".join(lines) + "\n"
+
+
+def _assisted_in(result: Any) -> list[str]:
+    """The ``truth_assisted`` keys anywhere in a stage's JSON result, sorted."""
+    found: set[str] = set()
+    if isinstance(result, dict):
+        for k, v in result.items():
+            if k == "truth_assisted" and isinstance(v, list):
+                found |= {str(x) for x in v}
+            else:
+                found |= set(_assisted_in(v))
+    elif isinstance(result, list):
+        for v in result:
+            found |= set(_assisted_in(v))
+    return sorted(found)
 
 
 STAGE_FUNCS: dict[str, Callable[[_Ctx], dict]] = {

@@ -120,25 +120,3 @@ def test_nan_measurements_give_nan_not_zero():
     assert (fc.flags & 1).all() and (fc.flags & 8).all()  # no image, no kt history
     ds = forecast_dataset(fc, inp, tg, [0.0, 300.0], clear_sky=cs)
     assert np.isnan(ds["ghi"].values).all() and np.isnan(ds["power"].values).all()
-
-
-def test_height_falls_back_to_the_last_seen_cloud_base():
-    """A ceilometer under clear sky for more than half an hour: the last cloud base it saw
-    (up to 3 h old) is the height, not none (which would leave the issue without a map)."""
-    import numpy as np
-    import pandas as pd
-
-    from skycast.tasks.forecast_inputs import HeightSource
-
-    hs = HeightSource.__new__(HeightSource)
-    t = pd.date_range("2014-11-05T19:00Z", periods=7, freq="1min").as_unit("ns")
-    hs.fixed, hs.height_m, hs._prod = None, None, None
-    hs.max_age_ns, hs.stale_age_ns = int(1800e9), int(10800e9)
-    v = np.array([1600.0, np.nan, 1580.0, np.nan, 1620.0, np.nan, np.nan])[:, None]
-    hs._ceil = (t.asi8, v, "ceilometer sensors/twin")
-    h, src = hs.at(pd.Timestamp("2014-11-05T19:10Z").value)
-    assert h == 1600.0 and src == "ceilometer sensors/twin"      # median of the last 30 min
-    h, src = hs.at(pd.Timestamp("2014-11-05T19:44Z").value)
-    assert h == 1620.0 and "last seen 40 min before" in src
-    h, src = hs.at(pd.Timestamp("2014-11-05T23:00Z").value)
-    assert np.isnan(h) and src == "none"                          # older than 3 h

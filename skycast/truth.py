@@ -1,0 +1,67 @@
+"""Ground truth of the synthetic twin: what it is, and how what was computed with it is marked.
+
+Truth is every product group whose name starts with ``truth`` (``truth_camera/<id>``,
+``truth_cloud_class/<id>``, ``truth_ceilometer``, ...) and the twin's sensor columns ending in
+``_true`` (``ghi_true``, ``kt_true``). No stage reads truth unless the user names it
+(``--camera truth``, ``--classes truth``, ``--height truth`` or the same keys of a config);
+then what it writes carries ``truth_assisted`` (the list of what came from truth) and says so
+in words, and the product's name holds ``truth`` (:func:`truth_product_name`), so that a
+blind reader never picks it up by its ordinary name.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+
+__all__ = ["TRUTH_PREFIX", "TRUTH_SUFFIX", "is_truth_product", "is_truth_column",
+           "truth_assisted", "truth_product_name", "truth_attrs", "truth_sentence"]
+
+TRUTH_PREFIX = "truth"
+TRUTH_SUFFIX = "_truth"
+
+_WHAT = {"camera": "the twin's true camera (truth_camera)",
+         "classes": "the twin's true cloud classes (truth_cloud_class)",
+         "height": "the twin's true cloud base (truth_ceilometer)",
+         "calibration": "a calibration seeded from the twin's true camera"}
+
+
+def is_truth_product(name: str) -> bool:
+    """Whether a product path below ``<site>/products/`` is truth (its first part starts
+    with ``truth``)."""
+    return str(name).strip("/").split("/")[0].startswith(TRUTH_PREFIX)
+
+
+def is_truth_column(name: str) -> bool:
+    """Whether a sensor variable is a twin truth column (``*_true``)."""
+    return str(name).endswith("_true")
+
+
+def truth_assisted(**sources) -> list[str]:
+    """The keys whose source is ``truth`` (``camera="truth", classes="product"`` ->
+    ``["camera"]``), sorted."""
+    return sorted(k for k, v in sources.items() if isinstance(v, str) and v == "truth")
+
+
+def truth_product_name(name: str, assisted: Iterable[str]) -> str:
+    """``name`` itself when nothing is truth-assisted, else with ``_truth`` on its last part
+    (``forecast/usi1`` -> ``forecast/usi1_truth``)."""
+    return f"{name}{TRUTH_SUFFIX}" if list(assisted) else name
+
+
+def truth_sentence(assisted: Iterable[str]) -> str:
+    """A sentence saying what came from the twin's ground truth ('' when nothing did)."""
+    a = list(assisted)
+    if not a:
+        return ""
+    return ("TRUTH-ASSISTED: computed with " + "; ".join(_WHAT.get(k, k) for k in a)
+            + " - not a blind result.")
+
+
+def truth_attrs(assisted: Iterable[str]) -> dict:
+    """Attributes of a product written from truth: ``truth_assisted`` (a JSON list) and
+    ``truth_note`` (in words); ``{}`` when nothing came from truth."""
+    a = sorted(set(assisted))
+    if not a:
+        return {}
+    return {"truth_assisted": json.dumps(a), "truth_note": truth_sentence(a)}
