@@ -41,7 +41,7 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
                                         method=inst.detect_method, dask_address=dask_address)
     if "motion" in exp.prepare and \
             open_product(Archive(arc_url, "r"), site, f"motion/{inst.instrument}") is None:
-        camera = inst.camera if inst.camera in ("calibration", "truth") else "truth"
+        camera = inst.camera  # auto / calibration / nominal; truth only when named
         if engine == "local":
             from skycast.motion.interface import DEFAULT_METHOD
             from skycast.tasks.motion import (
@@ -65,6 +65,16 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
             done["motion"] = run_motion(arc_url, site, inst.instrument, camera=camera,
                                         dask_address=dask_address)
     return done
+
+
+def _forecast_product(inst) -> str:
+    """The forecast product an instrument's run writes: ``forecast/<id>``, with ``_truth``
+    when its camera, classes or height come from the twin's truth."""
+    from skycast.tasks.forecast import product_name
+    from skycast.truth import truth_assisted
+
+    return product_name(inst.instrument, truth_assisted(
+        camera=inst.camera, classes=inst.classes, height=inst.height))
 
 
 def forecast_instrument(exp, inst, *, engine: str = "local",
@@ -107,6 +117,7 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
         ev = {"variable": exp.variable, "reference": exp.reference,
               "targets": list(exp.targets) if exp.targets else None,
               "observed_average_s": exp.observed_average_s}
+        ev["product"] = _forecast_product(inst)  # forecast/<id>, or <id>_truth
         r["all"] = evaluate_forecast(arc, site, inst.instrument, start, end, **ev)
         r["days"] = {}
         for d in exp.days:
@@ -117,7 +128,7 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
                 r.setdefault("skipped_days", {})[d] = str(exc)
         r["scatter"] = scatter_samples(arc, site, inst.instrument, start, end, exp.targets,
                                        exp.variable, exp.scatter_horizons_s,
-                                       exp.observed_average_s)
+                                       exp.observed_average_s, product=ev["product"])
         results[inst.label] = r
     rep, curves, t63 = comparison_report(exp, results, out)
     files = write_report(rep, str(out), name="report")

@@ -15,7 +15,8 @@ import json
 from collections.abc import Iterable
 
 __all__ = ["TRUTH_PREFIX", "TRUTH_SUFFIX", "is_truth_product", "is_truth_column",
-           "truth_assisted", "truth_product_name", "truth_attrs", "truth_sentence"]
+           "truth_assisted", "truth_product_name", "truth_attrs", "truth_sentence",
+           "arrays_equal", "compare_arrays"]
 
 TRUTH_PREFIX = "truth"
 TRUTH_SUFFIX = "_truth"
@@ -65,3 +66,33 @@ def truth_attrs(assisted: Iterable[str]) -> dict:
     if not a:
         return {}
     return {"truth_assisted": json.dumps(a), "truth_note": truth_sentence(a)}
+
+
+def arrays_equal(a, b, *, rtol: float = 1e-6) -> bool:
+    """Whether two arrays are equal: same shape and dtype kind; integers, booleans, times and
+    text exactly; floats to a relative ``rtol`` (``|a - b| <= rtol max(|a|, |b|)``), NaN
+    equal to NaN."""
+    import numpy as np
+
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape or a.dtype.kind != b.dtype.kind:
+        return False
+    if a.dtype.kind in "fc":
+        with np.errstate(invalid="ignore"):
+            both_nan = np.isnan(a) & np.isnan(b)
+            close = np.abs(a - b) <= rtol * np.maximum(np.abs(a), np.abs(b))
+        return bool(np.all(both_nan | close | (a == b)))
+    return bool(np.array_equal(a, b))
+
+
+def compare_arrays(first: dict, second: dict, *, rtol: float = 1e-6) -> dict:
+    """Compare two ``{path: array}`` maps (:func:`arrays_equal`).
+
+    Returns ``{"n_first", "n_second", "only_first", "only_second", "different", "equal"}``
+    (sorted path lists; ``equal``: the count of paths present in both and equal)."""
+    common = sorted(set(first) & set(second))
+    diff = [p for p in common if not arrays_equal(first[p], second[p], rtol=rtol)]
+    return {"n_first": len(first), "n_second": len(second),
+            "only_first": sorted(set(first) - set(second)),
+            "only_second": sorted(set(second) - set(first)),
+            "different": diff, "equal": len(common) - len(diff)}

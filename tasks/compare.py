@@ -26,14 +26,16 @@ def load_experiment(path: str):
 
 
 def scatter_samples(archive: str, site: str, instrument: str, start: str, end: str,
-                    targets, variable: str, horizons_s, observed_average_s) -> dict:
-    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons."""
+                    targets, variable: str, horizons_s, observed_average_s, *,
+                    product: str | None = None) -> dict:
+    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons
+    (``product``: the forecast product, default ``forecast/<instrument>``)."""
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_eval import forecast_window, observations_for
     from skycast.verify.cube import chunk_samples
 
     arc = Archive(archive, "r")
-    fc = forecast_window(arc, site, instrument, start, end)
+    fc = forecast_window(arc, site, instrument, start, end, product)
     hs = np.asarray(fc["horizon_s"].values, float)
     keep = [int(np.argmin(np.abs(hs - h))) for h in horizons_s]
     obs, have = observations_for(arc, site, fc, variable)

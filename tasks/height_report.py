@@ -236,9 +236,9 @@ def height_report_section(result: DemoHeights) -> dict:
                          "points": rec["n_points"],
                          "layers found [m]": ", ".join(f"{lay['height_m']:.0f}"
                                                        for lay in rec["layers"]),
-                         "truth layers [m]": ", ".join(f"{v:.0f}" for v in
+                         "truth layers [m] (evaluation)": ", ".join(f"{v:.0f}" for v in
                                                        truth.get("layers_m", [])),
-                         "median |error| vs pixel truth": truth.get("point_median_abs_rel"),
+                         "median |error| vs pixel truth (evaluation)": truth.get("point_median_abs_rel"),
                          "seconds": rec["seconds"]})
         tables["twin pair usi1/usi2"] = pd.DataFrame(rows)
         rec, res, _inp, truth = result.twin[len(result.twin) // 2]
@@ -246,9 +246,11 @@ def height_report_section(result: DemoHeights) -> dict:
             figures["stereo_twin"] = pair_figure(
                 res, f"twin usi1/usi2 at {rec['time']}", truth_m=truth.get("layers_m"))
         text.append("Twin: the demo's two USI-like cameras (about 1 km apart) under cumulus at "
-                    "1.4 km and thin cirrus at 7 km; calibrations fitted by the demo, the twin's "
-                    "truth classes as the cloud mask; errors against the base of the cloud each "
-                    "ray of camera 1 meets first.")
+                    "1.4 km and thin cirrus at 7 km; calibrations fitted by the demo, the "
+                    "detected cloud classes (cloud_class) as the cloud mask. Evaluation against "
+                    "truth: the truth columns score the heights against the twin's layers and "
+                    "the base of the cloud each ray of camera 1 meets first; truth does not "
+                    "feed the heights.")
     elif isinstance(tw, dict):
         text.append(f"Twin part skipped: {tw.get('skipped')}.")
     wa = result.summary.get("wahrsis")

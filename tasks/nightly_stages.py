@@ -257,19 +257,12 @@ def _sun_kind(arc: Archive, site: str, inst: str, override: str | None) -> str:
 
 
 def _stage_calibrate(ctx: _Ctx) -> dict:
-    """Refit when due: no calibration, the newest is ``refresh_days`` old, or drift (eq. 3.25a
-    residuals of the stored model on the day's sun detections, seed section 3.6.4)."""
-    import warnings
-
-    import numpy as np
-
-    from skycast.camera.solar import solar_day_labels, sun_position
-    from skycast.camera.track import (
-        MIN_TRACK_POINTS,
-        DriftWarning,
-        daily_track_inliers,
-        drift_check,
-    )
+    """Refit when due (:func:`skycast.camera.refresh.recalibration_due`: no calibration, the
+    newest is ``refresh_days`` old, or drift of the stored model on the day's sun detections,
+    seed section 3.6.4)."""
+    from skycast.camera.refresh import recalibration_due
+    from skycast.camera.solar import solar_day_labels
+    from skycast.camera.track import MIN_TRACK_POINTS
     from skycast.storage.calibrations import list_calibrations, load_calibration
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
 
@@ -291,36 +284,18 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 if solar_day_labels(pd.DatetimeIndex([pd.Timestamp(r["time_utc"])]),
                                     site_cfg.longitude)[0] == ctx.day]
         cals = list_calibrations(arc, ctx.site.id, inst)
-        due = None
-        if not cals:
-            due = "no calibration stored"
-        else:
-            newest = pd.Timestamp(cals[-1]["valid_from"])
-            newest = newest.tz_convert("UTC") if newest.tzinfo else newest.tz_localize("UTC")
-            age_d = (ctx.start.tz_localize("UTC") - newest).total_seconds() / 86400.0
-            if age_d >= opt.refresh_days:
-                due = f"newest calibration {age_d:.1f} d old (refresh after {opt.refresh_days})"
-            elif opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
-                t = pd.DatetimeIndex(pd.to_datetime([r["time_utc"] for r in recs], utc=True))
-                x = np.array([r["x_px"] for r in recs], float)
-                y = np.array([r["y_px"] for r in recs], float)
-                # the fit's own screening: false suns (bright cloud) off the smooth daily track
-                # say nothing about the camera (seed 3.6.4 checks on clear-day detections)
-                on = daily_track_inliers(x, y, t, site_cfg.longitude, icfg.image_size)
-                model, entry = load_calibration(arc, ctx.site.id, inst, at=t[-1])
-                ref = float(entry["metrics"].get("rmse_px") or np.nan)
-                if np.isfinite(ref) and on.sum() >= MIN_TRACK_POINTS:
-                    t, x, y = t[on], x[on], y[on]
-                    zen, az = sun_position(t, site_cfg.latitude, site_cfg.longitude,
-                                           site_cfg.altitude_m)
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", DriftWarning)
-                        dc = drift_check(model, x, y, zen, az,
-                                         solar_day_labels(t, site_cfg.longitude),
-                                         reference_rmse_px=ref, warn=False)
-                    if dc["drift"]:
-                        due = (f"drift: day RMSE {dc['days'][ctx.day]:.2f} px against "
-                               f"{ref:.2f} px at calibration")
+        model = ref = None
+        if cals and opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
+            last = pd.Timestamp(max(r["time_utc"] for r in recs))
+            model, entry = load_calibration(arc, ctx.site.id, inst, at=last)
+            ref = entry["metrics"].get("rmse_px")
+        due = recalibration_due(
+            ctx.day, ctx.start, newest_valid_from=cals[-1]["valid_from"] if cals else None,
+            refresh_days=opt.refresh_days, drift_check=opt.drift_check, model=model,
+            reference_rmse_px=ref, sun_times=[r["time_utc"] for r in recs],
+            sun_x_px=[r["x_px"] for r in recs], sun_y_px=[r["y_px"] for r in recs],
+            latitude=site_cfg.latitude, longitude=site_cfg.longitude,
+            altitude_m=site_cfg.altitude_m, image_size=icfg.image_size)
         if due is None:
             return {"status": "current", "calibration_id": cals[-1].get("id")}
         try:

@@ -42,12 +42,12 @@ def build_forecast_twin(d: Path) -> tuple[str, str, Path]:
     scene.write_text(yaml.safe_dump(SCENE))
     url = str(d / "a.zarr")
     run_twin_generate_local(str(scene), url, "2024-05-01", 1)
-    for cam in ("cam", "tsi"):
+    for cam in ("cam", "tsi"):  # blind: no calibration, so the nominal camera
         recs = [r for b in plan_motion(url, "tiny", cam, block_size=60)
                 for r in estimate_block(url, "tiny", cam, b, method="dis", height_m=1500.0,
-                                        camera="truth")]
+                                        camera="auto")]
         finish_motion(url, "tiny", cam, recs, method="dis", height_m=1500.0,
-                      height_source="configured", camera="truth")
+                      height_source="configured", camera="auto")
     dom = d / "domain.yaml"
     dom.write_text(yaml.safe_dump(DOMAIN))
     return url, str(dom), d

@@ -48,7 +48,8 @@ def test_detect_builds_library_and_writes_product(twin_archive):
     assert res["csl"]["clear_source"] == "sensors" and res["csl"]["version"] == 1
     assert res["csl"]["source_days"] == ["2024-05-01"]
     assert res["method"] == "csl" and res["written"] == 7
-    assert res["calibration_id"] == "twin-truth"  # no calibration stored: the twin's camera
+    # no calibration stored: the instrument config's nominal camera, never the twin's truth
+    assert res["calibration_id"] == "nominal"
     arc = Archive(twin_archive, "r")
     ds = arc.product(SITE, "cloud_class/u1")
     img = arc.root[f"{SITE}/images/u1/image"]
@@ -66,7 +67,8 @@ def test_detect_builds_library_and_writes_product(twin_archive):
     assert np.abs(cf - tf).mean() < 0.15  # cloud fraction near the truth's
     assert ds.attrs["method"] == "csl" and ds.attrs["csl_version"] == 1
     prov = json.loads(ds.attrs["provenance"])
-    assert prov["calibration_id"] == "twin-truth" and prov["csl_version"] == 1
+    assert prov["calibration_id"] == "nominal" and prov["csl_version"] == 1
+    assert ds.attrs["camera_source"] == prov["camera_source"] == "nominal"
     lib = arc.product(SITE, "csl/u1")
     assert lib.attrs["version"] == 1 and list(lib.attrs["source_days"]) == ["2024-05-01"]
     # the obstruction mask is stored with the library: a clear day of 7 images gives only

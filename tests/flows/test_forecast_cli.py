@@ -90,11 +90,12 @@ def test_forecast_and_evaluate_verbs(forecast_twin):
     url, dom, _ = forecast_twin
     code, out, err = _invoke(["forecast", "--archive", url, "--site", "tiny", "--instrument",
                               "tsi", "--domain", dom, "--camera", "nominal", "--classes",
-                              "truth", "--horizons-min", "0,1,5", "--engine", "local",
+                              "detect", "--horizons-min", "0,1,5", "--engine", "local",
                               "--json"])
     assert code == 0, err
     res = json.loads(out)
     assert res["product"] == "forecast/tsi" and res["n_horizons"] == 3
+    assert "truth_assisted" not in res and res["notes"]["camera"] == "nominal"
     code, out, err = _invoke(["evaluate", "--archive", url, "--site", "tiny", "--instrument",
                               "tsi", "--targets", "s0,s1", "--engine", "local", "--json"])
     assert code == 0, err

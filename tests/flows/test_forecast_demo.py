@@ -2,7 +2,7 @@
 
 :func:`skycast.flows.forecast.demo_forecast` (the name the demo calls; it runs
 :func:`skycast.flows.forecast.demo_forecast_stage`) uses what the demo has made (classes from
-the default detector when there is no detection product, the twin's true camera when no
+the default detector when there is no detection product, the instrument config's nominal camera when no
 calibration is stored, the stored motion, the ceilometer's height), forecasts 0-15 min at 30 s
 (seed section 6.5.1) and verifies the clear-sky index of every measured target against
 persistence (section 7.3.4). :func:`skycast.flows.forecast.demo_forecast_section` (through
@@ -28,11 +28,12 @@ def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
     # the names the demo calls (skycast.flows.demo_stages): demo_forecast_stage underneath
     res = demo_forecast(url, site="tiny", instrument="cam", domain=dom)
     # what the demo had: no detection product, no calibration, a stored motion product
-    assert res["classes"] == "detect" and res["camera"] == "truth" and "motion" not in res
+    # (no calibration: the instrument config's nominal camera, never the twin's truth)
+    assert res["classes"] == "detect" and res["camera"] == "nominal" and "motion" not in res
     assert res["forecast"]["product"] == "forecast/cam" and res["seconds"] > 0
     ds = Archive(url, "r").product("tiny", "forecast/cam")
     assert ds.sizes["horizon"] == 31  # 0..900 s every 30 s
-    assert ds.attrs.get("camera_source", "truth") is not None
+    assert ds.attrs["camera_source"] == "nominal" and "truth_assisted" not in ds.attrs
     ev = res["evaluation"]
     assert ev["targets"] == ["plant"] + [f"s{i}" for i in range(6)]
     rec = {r["horizon_s"]: r for r in ev["horizons"]}

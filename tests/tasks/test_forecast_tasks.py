@@ -28,21 +28,28 @@ def test_forecast_and_evaluate(twin, tmp_path):
     url, dom = twin
     out = run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth",
                        camera="truth", horizons_s=[0.0, 60.0, 120.0, 300.0], block_size=12)
-    assert out["product"] == "forecast/cam" and out["n_targets"] == 7
-    ds = Archive(url, "r").product("tiny", "forecast/cam").load()
+    # truth camera and classes: truth-assisted, named and marked so
+    assert out["product"] == "forecast/cam_truth" and out["n_targets"] == 7
+    assert out["truth_assisted"] == ["camera", "classes"]
+    ds = Archive(url, "r").product("tiny", "forecast/cam_truth").load()
+    assert ds.attrs["truth_assisted"] == '["camera", "classes"]'
+    assert ds.attrs["camera_source"] == "truth" and "TRUTH-ASSISTED" in ds.attrs["truth_note"]
     assert ds["ghi"].dims == ("issue_time", "horizon", "target")
     assert list(ds["kt_basis"].values) == ["power"] + ["ghi"] * 6
     assert np.isfinite(ds["ghi"].values).mean() > 0.95
     assert (ds["flags"].values & 1).sum() == 0  # every issue had its cloud map
     assert ds["cloud_height"].values == pytest.approx(1500, abs=60)  # the ceilometer
-    ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10)
+    ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10,
+                           product="forecast/cam_truth")
+    assert ev["truth_assisted"] == ["camera", "classes"]
     rec = {r["horizon_s"]: r for r in ev["horizons"]}
     assert set(rec) == {0, 60, 120, 300}
     assert rec[0]["n"] > 0 and np.isfinite(rec[0]["mae"]) and rec[0]["mae"] < 0.3
-    assert ev["written"] == "forecast_verification/cam"
+    assert ev["written"] == "forecast_verification/cam_truth"
     assert ev["clear_fraction"] is not None
     print({h: (r["mae"], r["reference_mae"]) for h, r in rec.items()})
-    gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False)
+    gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False,
+                           product="forecast/cam_truth")
     assert gh["targets"] == [f"s{i}" for i in range(6)]
 
 
@@ -76,7 +83,7 @@ def test_bad_inputs_are_errors_or_counted(twin, tmp_path):
 
     url, dom = twin
     # horizons of 45 s: valid times between the 30 s measurement grid
-    run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth", camera="truth",
+    run_forecast(url, "tiny", "cam", dom, engine="local", classes="detect", camera="nominal",
                  method="persistence", horizons_s=[0.0, 45.0, 3600.0], block_size=50)
     with pytest.raises(BadInputError, match="different time grids"):
         evaluate_forecast(url, "tiny", "cam", observed_average_s=None, write=False)

@@ -47,7 +47,11 @@ def test_motion_product_against_truth(twin):
     assert len(recs) == n_img - 1
     summ = finish_motion(twin, "tiny", "cam", recs, method="ncc", height_m=h,
                          height_source=src, camera="truth")
-    ds = Archive(twin, "r").product("tiny", "motion/cam").load()
+    # mapped with the twin's true camera: truth-assisted, under a name that says so
+    assert summ["product"] == "motion/cam_truth" and summ["truth_assisted"] == ["camera"]
+    ds = Archive(twin, "r").product("tiny", "motion/cam_truth").load()
+    assert ds.attrs["truth_assisted"] == '["camera"]' and "TRUTH" in ds.attrs["truth_note"]
+    assert ds.attrs["camera_source"] == "truth"
     assert ds.sizes["time"] == n_img - 1 and ds.sizes["layer"] == 2
     assert ds["u"].attrs["units"] == "m s-1"
     ok = ds["flags"].values == 0
@@ -64,8 +68,11 @@ def test_missing_height_and_camera(twin, tmp_path):
     from skycast.tasks.motion import camera_model_for, layer_height_for
 
     arc = Archive(twin, "r")
-    with pytest.raises(BadInputError, match="calibration"):
+    with pytest.raises(BadInputError, match="skycast calibrate"):
         camera_model_for(arc, "tiny", "cam", "calibration")
+    # auto without a calibration: the nominal camera of the instrument config, not the truth
+    nominal = camera_model_for(arc, "tiny", "cam", "auto")
+    assert nominal.tilt_deg == 0.0 and nominal.rotation_deg == 0.0
     with pytest.raises(BadInputError, match="--height-m"):
         layer_height_for(arc, "tiny", None, None, -5.0)
     # the ceilometer's median cloud base when it saw cloud, else an error naming --height-m
@@ -91,15 +98,16 @@ def test_a_window_replaces_its_own_span_and_keeps_the_others(tmp_path):
     run_twin_generate_local(str(scene), url, "2024-05-01", 1)
     blocks = plan_motion(url, "tiny", "cam", block_size=3)
     first, second = blocks[0], [t for b in blocks[1:] for t in b]
-    kw = {"method": "ncc", "camera": "truth", "height_source": "configured"}
+    kw = {"method": "ncc", "camera": "auto", "height_source": "configured"}
 
-    def run(times, h):
+    def run(times, h):  # no calibration stored: the instrument config's nominal camera
         recs = estimate_block(url, "tiny", "cam", times, method="ncc", height_m=h,
-                              camera="truth")
+                              camera="auto")
         return finish_motion(url, "tiny", "cam", recs, height_m=h, **kw)
 
-    run(first, 1500.0)
+    assert run(first, 1500.0)["camera_source"] == "nominal"
     a = Archive(url, "r").product("tiny", "motion/cam").load()
+    assert a.attrs["camera_source"] == "nominal" and "truth_assisted" not in a.attrs
     run(sorted(set(second)), 2000.0)
     both = Archive(url, "r").product("tiny", "motion/cam").load()
     n_first = a.sizes["time"]
@@ -139,7 +147,7 @@ def test_tsi_motion_sees_the_clouds_not_its_shadowband(tmp_path):
     run_twin_generate_local(str(scene), url, "2024-05-01", 1)
     times = sorted({t for b in plan_motion(url, "tiny", "tsi", block_size=30) for t in b})
     recs = estimate_block(url, "tiny", "tsi", times, method="dis", height_m=1500.0,
-                          camera="truth")
+                          camera="nominal")  # a TSI is never sun-calibrated
     u = np.nanmedian([r["u_raw"] for r in recs])
     v = np.nanmedian([r["v_raw"] for r in recs])
     # truth (7, -4) m/s at 1500 m; the TSI's 240 px mirror image resolves it coarsely
