@@ -114,7 +114,8 @@ def _seed_calibrations(url: str, site: str, day: str) -> list[str]:
         ds = arc.product(site, f"truth_camera/{inst}")
         model = CameraModel.from_dict(_json.loads(ds.attrs["camera_model"]))
         store_calibration(arc, site, inst, model, valid_from=pd.Timestamp(day, tz="UTC"),
-                          metrics={"rmse_px": 0.3}, source="twin truth (benchmark seed)")
+                          metrics={"rmse_px": 0.3}, source="twin truth (benchmark seed)",
+                          truth_assisted=["calibration"])
         out.append(inst)
     return out
 
@@ -238,6 +239,9 @@ def main(argv: list[str] | None = None) -> None:
             if a.seed_calibration:
                 res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd",
                                                                           a.day)
+                res["truth_assisted"] = ["calibration"]  # the products mapped with it too
+                res["truth_note"] = ("TRUTH-ASSISTED: calibrations seeded from the twin's true "
+                                     "cameras; the forecasts are named *_truth")
             cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages), a.threads)
             out_path = str(tmp / "nightly-child.json")
             p = mp.get_context("spawn").Process(target=_nightly_child,

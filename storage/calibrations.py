@@ -190,7 +190,7 @@ def list_calibrations(archive, site: str, instrument: str) -> list[dict[str, Any
 
 def store_calibration(archive, site: str, instrument: str, model: CameraModel, *,
                       valid_from, metrics: dict[str, Any] | None = None,
-                      source: str = "") -> str:
+                      source: str = "", truth_assisted: list[str] | None = None) -> str:
     """Store (or replace, same validity start) a calibration in the archive; returns its id.
 
     The calibrations of an instrument live in ``/<site>/calibrations/<instrument>`` as a small
@@ -205,6 +205,9 @@ def store_calibration(archive, site: str, instrument: str, model: CameraModel, *
     valid_from : tz-aware datetime; the calibration holds from then until the next one
     metrics : JSON-safe metrics (rmse_px, mae_px, std_px, n_points, ...)
     source : free text (the sun-track file or time window used)
+    truth_assisted : what of it came from the twin's truth (e.g. ``["calibration"]`` for a
+        model copied from ``truth_camera``, :mod:`skycast.truth`); stored in the entry, and
+        every product mapped with it is truth-assisted
     """
     import xarray as xr
 
@@ -214,6 +217,7 @@ def store_calibration(archive, site: str, instrument: str, model: CameraModel, *
     entry = {"id": cid, "valid_from": vf.isoformat(),
              "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
              "model": model.to_dict(), "metrics": _jsonable(metrics or {}),
+             **({"truth_assisted": sorted(truth_assisted)} if truth_assisted else {}),
              "source": str(source)}
     entries = [e for e in list_calibrations(arc, site, instrument) if e["id"] != cid] + [entry]
     entries.sort(key=lambda e: e["valid_from"])

@@ -32,12 +32,15 @@ class ArchiveCamera:
     """A camera model and where it came from.
 
     ``source``: ``calibration``, ``nominal`` or ``truth``; ``calibration_id``: the stored
-    calibration's id, ``nominal`` or ``twin-truth``; ``note``: the same in words."""
+    calibration's id, ``nominal`` or ``twin-truth``; ``note``: the same in words;
+    ``truth_assisted``: ``("camera",)`` for the true camera, ``("calibration",)`` for a stored
+    calibration seeded from truth, else empty."""
 
     model: CameraModel
     source: str
     calibration_id: str
     note: str
+    truth_assisted: tuple[str, ...] = ()
 
 
 def truth_camera(arc, site: str, instrument: str) -> CameraModel:
@@ -62,12 +65,15 @@ def camera_for(arc, site: str, instrument: str, camera: str = "auto", at=None) -
         raise BadInputError("camera", f"{camera!r}: use one of {', '.join(CAMERA_SOURCES)}")
     if camera == "truth":
         return ArchiveCamera(truth_camera(arc, site, instrument), "truth", "twin-truth",
-                             "TRUTH: the twin's true camera (truth_camera)")
+                             "TRUTH: the twin's true camera (truth_camera)", ("camera",))
     if camera in ("auto", "calibration") and list_calibrations(arc, site, instrument):
         try:
             model, entry = load_calibration(arc, site, instrument, at=at)
             cid = str(entry.get("id"))
-            return ArchiveCamera(model, "calibration", cid, f"calibration {cid}")
+            seeded = tuple(entry.get("truth_assisted") or ())
+            note = f"calibration {cid}" + (" (TRUTH: seeded from the twin's true camera)"
+                                           if seeded else "")
+            return ArchiveCamera(model, "calibration", cid, note, seeded)
         except BadInputError:
             if camera == "calibration":
                 raise

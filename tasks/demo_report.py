@@ -96,13 +96,14 @@ _PARAMS = (("x0_px", "principal point x0", "px"), ("y0_px", "principal point y0"
 
 
 def calibration_section(rep: Report, ctx: DemoContext) -> None:
-    """Each twin camera's calibration against its true camera model (seed section 3.6.3)."""
+    """Evaluation against truth: each twin camera's calibration (fitted blind, from the sun in
+    its own images) against its true camera model (seed section 3.6.3)."""
     calib = {k.split("/", 1)[1]: v for k, v in ctx.stages.items()
              if k.startswith("calibrate/") and isinstance(v, dict)}
     done = {k: v for k, v in calib.items() if "true_rmse_px" in v}
     skipped = [f"`{k}`: {v['skipped']}" for k, v in calib.items() if "skipped" in v]
     if not calib:
-        rep.add_section("Calibration against the twin's true cameras", text=(
+        rep.add_section("Calibration: evaluation against truth (the twin's true cameras)", text=(
             "No twin in this run (`--no-twin`), so there is no true camera to compare with."))
         return
     acc = [{"camera": k, "n_points": v.get("n_points"), "n_off_track": v.get("n_off_track"),
@@ -137,7 +138,7 @@ def calibration_section(rep: Report, ctx: DemoContext) -> None:
               caption="Fitted against true camera parameters (eq. 3.8 model)"),
     ]
     rep.add_section(
-        "Calibration against the twin's true cameras",
+        "Calibration: evaluation against truth (the twin's true cameras)",
         text=("Every twin camera is calibrated from the sun in its own images of the clear day "
               "before the demo day (seed chapter 3) and compared with the twin's true camera "
               "model: the true error is the pixel distance between where the two models put the "

@@ -183,7 +183,8 @@ def detect_report(archive: str, site: str, instruments: list[str] | None = None,
     text = ("Cloud detection (seed section 4.2): classes 0 clear, 1 thin, 2 thick, 255 not sky "
             "per image, chunk-aligned with the image cube, with cloud fractions. ")
     if have_truth:
-        text += ("The method tables score every method against the twin's truth outside 5 deg "
-                 "of the sun (accuracy over three classes; binary: thin and thick both "
-                 "cloud).")
+        text += ("Evaluation against truth: the method tables score every method against the "
+                 "twin's truth classes outside 5 deg of the sun (accuracy over three classes; "
+                 "binary: thin and thick both cloud); truth only scores, the detection never "
+                 "reads it.")
     return {"title": "Cloud detection", "text": text, "tables": tables, "figures": figures}

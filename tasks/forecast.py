@@ -143,15 +143,16 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     heights = np.full(issues.size, np.nan)
     no_height: list[int] = []
     cam_attrs: dict[str, str] = {}
+    cam_assisted: tuple[str, ...] = ()
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
         kind = inst.kind if inst is not None else "usi"
         hs = fi.HeightSource(arc, site, height, height_m=height_m)
-        ms = fi.MotionSource(arc, site, instrument, camera=camera)
         cam = camera_for(arc, site, instrument, camera,
                          at=pd.Timestamp(int(issues[0]), tz="UTC"))
-        model = cam.model
+        model, cam_assisted = cam.model, cam.truth_assisted
+        ms = fi.MotionSource(arc, site, instrument, truth=bool(cam_assisted))
         notes["camera"] = cam.source
         cam_attrs = {"camera_note": cam.note, "calibration_id": cam.calibration_id}
         mj = model.to_json()
@@ -173,6 +174,8 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                                               float(hh), ms.at(int(t), hh - pos[2]),
                                               fi.image_cloud_fraction(cls))
         notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
+    assisted = sorted(set(truth_assisted(camera=camera, classes=classes, height=height))
+                      | set(cam_assisted))
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
     snaps = list(range(0, issues.size, snapshot_every)) if (shadow_maps and snapshot_every) \
         else []
@@ -188,8 +191,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                           attrs={"measurement_sources": json.dumps(sources),
                                  **{f"{k}_source": v for k, v in notes.items()},
                                  **cam_attrs,
-                                 **truth_attrs(truth_assisted(camera=camera, classes=classes,
-                                                              height=height))})
+                                 **truth_attrs(assisted)})
     # measured clear-sky index at issue (persistence's own input), for the evaluation
     ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
                                   {"units": "1", "long_name": "measured clear-sky index of the "
@@ -200,7 +202,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     return {"path": path, "n_issues": int(issues.size),
             "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in ISSUE_FLAGS},
             "notes": notes,
-            "truth_assisted": truth_assisted(camera=camera, classes=classes, height=height)}
+            "truth_assisted": assisted}
 
 
 def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict], *,

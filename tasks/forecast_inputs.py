@@ -256,10 +256,10 @@ class MotionSource:
     """Filtered cloud motion of ``motion/<instrument>`` per issue time (module docstring)."""
 
     def __init__(self, arc: Archive, site: str, instrument: str, *,
-                 max_age_s: float = 120.0, camera: str = "auto"):
+                 max_age_s: float = 120.0, truth: bool = False):
         name = f"motion/{instrument}"
         ds = None
-        if camera == "truth":  # a truth-camera forecast takes the truth-camera motion if any
+        if truth:  # a forecast mapped with truth takes the motion mapped with truth, if any
             ds = open_product(arc, site, f"{name}_truth")
             name = f"{name}_truth" if ds is not None else name
         ds = ds if ds is not None else open_product(arc, site, name)

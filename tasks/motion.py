@@ -196,13 +196,12 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     return out
 
 
-def _merge_stored(arc: Archive, site: str, instrument: str, ds: xr.Dataset, *,
-                  camera: str = "auto") -> xr.Dataset:
+def _merge_stored(arc: Archive, site: str, name: str, ds: xr.Dataset) -> xr.Dataset:
     """``ds`` with the stored product's rows outside ``ds``'s time span (other days of a
     reprocessing, earlier windows), in time order: a window's run replaces its own span only.
     Rows stored before ``map_height_m`` existed get the stored product's map height."""
     try:
-        old = arc.product(site, product_name(instrument, camera)).load()
+        old = arc.product(site, name).load()
     except KeyError:
         return ds
     t = old["time"].values
@@ -236,11 +235,11 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
     from skycast.motion.ncc import TileVectors
     from skycast.motion.qc import FLAGS
     from skycast.storage.cameras import camera_for
-    from skycast.truth import truth_assisted, truth_attrs
+    from skycast.truth import truth_assisted, truth_attrs, truth_product_name
 
     cam = camera_for(Archive(archive, "r"), site, instrument, camera)
-    assisted = truth_assisted(camera=camera)
-    name = product_name(instrument, camera)
+    assisted = sorted(set(truth_assisted(camera=camera)) | set(cam.truth_assisted))
+    name = truth_product_name(f"motion/{instrument}", assisted)
     recs = sorted({r["time"]: r for r in records}.values(), key=lambda r: r["time"])
     if not recs:
         raise BadInputError(f"{archive}:{site}/{instrument}", "no image pair to estimate from")
@@ -299,7 +298,7 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                "flag_meanings": json.dumps({str(k): v for k, v in FLAGS.items()})},
     )
     arc = Archive(archive, "a")
-    ds = _merge_stored(arc, site, instrument, ds, camera=camera)
+    ds = _merge_stored(arc, site, name, ds)
     ds["time"].encoding = {"units": "nanoseconds since 1970-01-01", "dtype": "int64"}
     arc.write_product(site, name, ds, provenance={
         "method": method, "height_m": height_m, "camera": camera, "camera_source": cam.source,

@@ -505,17 +505,25 @@ def _stage_verify(ctx: _Ctx) -> dict:
     fo = ctx.site.options.forecast
     assisted = truth_assisted(camera=fo.camera, classes=fo.classes, height=fo.height)
     arc = Archive(ctx.archive, "r")
+    made = ((ctx.results.get("forecast") or {}).get("result") or {})
+
+    def product_of(inst: str) -> str:  # what the forecast stage wrote (a *_truth name when
+        rec = made.get(inst)           # its inputs came from truth), else the configured name
+        return rec["product"] if isinstance(rec, dict) and rec.get("product") else \
+            product_name(inst, assisted)
+
     cubes = [i for i in ctx.instruments()
-             if open_product(arc, ctx.site.id, product_name(i, assisted)) is not None]
+             if open_product(arc, ctx.site.id, product_of(i)) is not None]
     if cubes and opt.product == "forecast":
         out: dict[str, Any] = {}
         for inst in cubes:
             try:
                 ev = evaluate_forecast(ctx.archive, ctx.site.id, inst, ctx.start_iso,
                                        ctx.last_iso, variable="kt",
-                                       product=product_name(inst, assisted))
+                                       product=product_of(inst))
                 out[inst] = {"n_issue_times": ev.get("n_issue_times"),
-                             **({"truth_assisted": assisted} if assisted else {}),
+                             **({"truth_assisted": ev["truth_assisted"]}
+                                if ev.get("truth_assisted") else {}),
                              "skill_rmse": {str(r["horizon_s"]): r.get("skill")
                                             for r in ev.get("horizons", [])
                                             if r.get("horizon_s") in (300, 600, 900)}}

@@ -106,6 +106,6 @@ def test_demo_command_without_twin(shared_data, tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     got = _check_in_browser(out, ["preview_wahrsis-ntu_wahrsis3.png"], tmp_path,
                             "demo_report_no_twin.png")
-    assert "Calibration against the twin's true cameras" in got["sections"]
+    assert "Calibration: evaluation against truth (the twin's true cameras)" in got["sections"]
     assert not any(t["section"].startswith("calibration") for t in got["tables"])
     assert "--no-twin" in (out / "report.md").read_text()

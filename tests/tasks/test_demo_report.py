@@ -27,7 +27,7 @@ from skycast.tasks.ingest import ingest_capture, ingest_sensor_file, plan_images
 pytestmark = pytest.mark.data
 
 REDUCE = 8
-SECTIONS = ["Stages", "Calibration against the twin's true cameras", "Archive", "Quarantine",
+SECTIONS = ["Stages", "Calibration: evaluation against truth (the twin's true cameras)", "Archive", "Quarantine",
             "Camera previews", "Station time series"]
 # A calibration stage's result as skycast.tasks.report.calibration_vs_truth returns it (input
 # of the rendering test: the twin and its calibration are too slow for the default suite; the
@@ -119,7 +119,7 @@ def test_demo_report_without_twin_says_so(small_demo):
     url, stages = small_demo
     rep = build_demo_report(url, {k: v for k, v in stages.items()
                                   if not k.startswith("calibrate/")}, 1.0)
-    sec = {s.title: s for s in rep.sections}["Calibration against the twin's true cameras"]
+    sec = {s.title: s for s in rep.sections}["Calibration: evaluation against truth (the twin's true cameras)"]
     assert "--no-twin" in sec.text and not sec.tables
 
 

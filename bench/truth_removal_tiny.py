@@ -1,5 +1,6 @@
-"""A tiny twin for the truth-removal check: a clear sun-track day to calibrate two HDR cameras
-on, and a cloudy day with a TSI as well (the truth-removal test and bench/truth_removal.py)."""
+"""A tiny twin for the truth-removal check (``bench/truth_removal.py --quick`` and
+tests/flows/test_truth_removal.py): a clear sun-track day to calibrate two HDR cameras on, and a
+short cloudy day with a TSI as well; with a stereo pair, a domain and a nightly config."""
 
 from __future__ import annotations
 
