@@ -257,19 +257,12 @@ def _sun_kind(arc: Archive, site: str, inst: str, override: str | None) -> str:
 
 
 def _stage_calibrate(ctx: _Ctx) -> dict:
-    """Refit when due: no calibration, the newest is ``refresh_days`` old, or drift (eq. 3.25a
-    residuals of the stored model on the day's sun detections, seed section 3.6.4)."""
-    import warnings
-
-    import numpy as np
-
-    from skycast.camera.solar import solar_day_labels, sun_position
-    from skycast.camera.track import (
-        MIN_TRACK_POINTS,
-        DriftWarning,
-        daily_track_inliers,
-        drift_check,
-    )
+    """Refit when due (:func:`skycast.camera.refresh.recalibration_due`: no calibration, the
+    newest is ``refresh_days`` old, or drift of the stored model on the day's sun detections,
+    seed section 3.6.4)."""
+    from skycast.camera.refresh import recalibration_due
+    from skycast.camera.solar import solar_day_labels
+    from skycast.camera.track import MIN_TRACK_POINTS
     from skycast.storage.calibrations import list_calibrations, load_calibration
     from skycast.tasks.calibrate import detect_sun_window_fn, fit_and_store_fn, image_circle_fn
 
@@ -291,36 +284,18 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                 if solar_day_labels(pd.DatetimeIndex([pd.Timestamp(r["time_utc"])]),
                                     site_cfg.longitude)[0] == ctx.day]
         cals = list_calibrations(arc, ctx.site.id, inst)
-        due = None
-        if not cals:
-            due = "no calibration stored"
-        else:
-            newest = pd.Timestamp(cals[-1]["valid_from"])
-            newest = newest.tz_convert("UTC") if newest.tzinfo else newest.tz_localize("UTC")
-            age_d = (ctx.start.tz_localize("UTC") - newest).total_seconds() / 86400.0
-            if age_d >= opt.refresh_days:
-                due = f"newest calibration {age_d:.1f} d old (refresh after {opt.refresh_days})"
-            elif opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
-                t = pd.DatetimeIndex(pd.to_datetime([r["time_utc"] for r in recs], utc=True))
-                x = np.array([r["x_px"] for r in recs], float)
-                y = np.array([r["y_px"] for r in recs], float)
-                # the fit's own screening: false suns (bright cloud) off the smooth daily track
-                # say nothing about the camera (seed 3.6.4 checks on clear-day detections)
-                on = daily_track_inliers(x, y, t, site_cfg.longitude, icfg.image_size)
-                model, entry = load_calibration(arc, ctx.site.id, inst, at=t[-1])
-                ref = float(entry["metrics"].get("rmse_px") or np.nan)
-                if np.isfinite(ref) and on.sum() >= MIN_TRACK_POINTS:
-                    t, x, y = t[on], x[on], y[on]
-                    zen, az = sun_position(t, site_cfg.latitude, site_cfg.longitude,
-                                           site_cfg.altitude_m)
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", DriftWarning)
-                        dc = drift_check(model, x, y, zen, az,
-                                         solar_day_labels(t, site_cfg.longitude),
-                                         reference_rmse_px=ref, warn=False)
-                    if dc["drift"]:
-                        due = (f"drift: day RMSE {dc['days'][ctx.day]:.2f} px against "
-                               f"{ref:.2f} px at calibration")
+        model = ref = None
+        if cals and opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
+            last = pd.Timestamp(max(r["time_utc"] for r in recs))
+            model, entry = load_calibration(arc, ctx.site.id, inst, at=last)
+            ref = entry["metrics"].get("rmse_px")
+        due = recalibration_due(
+            ctx.day, ctx.start, newest_valid_from=cals[-1]["valid_from"] if cals else None,
+            refresh_days=opt.refresh_days, drift_check=opt.drift_check, model=model,
+            reference_rmse_px=ref, sun_times=[r["time_utc"] for r in recs],
+            sun_x_px=[r["x_px"] for r in recs], sun_y_px=[r["y_px"] for r in recs],
+            latitude=site_cfg.latitude, longitude=site_cfg.longitude,
+            altitude_m=site_cfg.altitude_m, image_size=icfg.image_size)
         if due is None:
             return {"status": "current", "calibration_id": cals[-1].get("id")}
         try:
@@ -370,16 +345,16 @@ def _stage_detect(ctx: _Ctx) -> dict:
                            groups=("products", "products/cloud_class", "products/csl"))
 
 
-def _camera_source(arc: Archive, site: str, inst: str) -> str | None:
-    """The camera model a stage maps images with: the stored calibration; on a twin archive
-    without one (a day too short or too cloudy to fit), the twin's true camera; else None."""
-    from skycast.storage.calibrations import list_calibrations
+def _camera_source(arc: Archive, site: str, inst: str, camera: str = "auto") -> str | None:
+    """The camera source a stage maps images with (:func:`skycast.storage.cameras.camera_for`):
+    the stored calibration, else the instrument config's nominal camera (``auto``), or what
+    the config names; None when there is none (never the twin's truth unless named)."""
+    from skycast.storage.cameras import camera_for
 
-    if list_calibrations(arc, site, inst):
-        return "calibration"
-    if arc._has(f"{site}/products/truth_camera/{inst}"):
-        return "truth"
-    return None
+    try:
+        return camera_for(arc, site, inst, camera).source
+    except BadInputError:
+        return None
 
 
 def _stage_motion(ctx: _Ctx) -> dict:
@@ -391,10 +366,11 @@ def _stage_motion(ctx: _Ctx) -> dict:
 
     def one(inst: str) -> dict:
         arc = Archive(ctx.archive, "r")
-        camera = _camera_source(arc, ctx.site.id, inst)
+        camera = _camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:
-            return _skipped(ctx, "motion", inst, "no calibration (motion maps the image onto "
-                            "the cloud plane with the camera model)")
+            return _skipped(ctx, "motion", inst, "no calibration and no nominal camera (motion "
+                            "maps the image onto the cloud plane with the camera model): run "
+                            "`skycast calibrate`")
         try:
             h, source = layer_height_for(arc, ctx.site.id, ctx.start_iso, ctx.last_iso,
                                          opt.height_m)
@@ -495,16 +471,18 @@ def _stage_forecast(ctx: _Ctx) -> dict:
         arc = Archive(ctx.archive, "r")
         if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
             return _skipped(ctx, "forecast", inst, f"no cloud_class/{inst} product")
-        camera = _camera_source(arc, ctx.site.id, inst)
+        camera = _camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:
-            return _skipped(ctx, "forecast", inst, "no calibration (the forecast maps the "
-                            "cloud classes onto the cloud plane with the camera model)")
+            return _skipped(ctx, "forecast", inst, "no calibration and no nominal camera (the "
+                            "forecast maps the cloud classes onto the cloud plane with the "
+                            "camera model): run `skycast calibrate`")
         try:
             return run_forecast_local(ctx.archive, ctx.site.id, inst,
                                       resolve_path(opt.domain, ctx.configs_dir)
                                       if opt.domain.endswith((".yaml", ".yml")) else opt.domain,
                                       start=ctx.start_iso, end=ctx.last_iso,
                                       issue_every_s=opt.issue_every_s, camera=camera,
+                                      classes=opt.classes, height=opt.height,
                                       **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             return _skipped(ctx, "forecast", inst, str(exc))
@@ -517,21 +495,35 @@ def _stage_verify(ctx: _Ctx) -> dict:
     """Verification (seed chapter 6) of the day's stored forecasts against the sensors:
     ``forecast/<instrument>`` of the forecast stage (clear-sky index against persistence, by
     sky condition) and, when configured, a product named by ``options.verify.product``."""
+    from skycast.tasks.forecast import product_name
     from skycast.tasks.forecast_eval import evaluate_forecast
     from skycast.tasks.forecast_inputs import open_product
     from skycast.tasks.verify import verify_forecast_fn
+    from skycast.truth import truth_assisted
 
     opt = ctx.site.options.verify
+    fo = ctx.site.options.forecast
+    assisted = truth_assisted(camera=fo.camera, classes=fo.classes, height=fo.height)
     arc = Archive(ctx.archive, "r")
+    made = ((ctx.results.get("forecast") or {}).get("result") or {})
+
+    def product_of(inst: str) -> str:  # what the forecast stage wrote (a *_truth name when
+        rec = made.get(inst)           # its inputs came from truth), else the configured name
+        return rec["product"] if isinstance(rec, dict) and rec.get("product") else \
+            product_name(inst, assisted)
+
     cubes = [i for i in ctx.instruments()
-             if open_product(arc, ctx.site.id, f"forecast/{i}") is not None]
+             if open_product(arc, ctx.site.id, product_of(i)) is not None]
     if cubes and opt.product == "forecast":
         out: dict[str, Any] = {}
         for inst in cubes:
             try:
                 ev = evaluate_forecast(ctx.archive, ctx.site.id, inst, ctx.start_iso,
-                                       ctx.last_iso, variable="kt")
+                                       ctx.last_iso, variable="kt",
+                                       product=product_of(inst))
                 out[inst] = {"n_issue_times": ev.get("n_issue_times"),
+                             **({"truth_assisted": ev["truth_assisted"]}
+                                if ev.get("truth_assisted") else {}),
                              "skill_rmse": {str(r["horizon_s"]): r.get("skill")
                                             for r in ev.get("horizons", [])
                                             if r.get("horizon_s") in (300, 600, 900)}}
@@ -566,9 +558,30 @@ def report_markdown(site: str, day: str, results: dict[str, dict]) -> str:
     for stage, r in results.items():
         if stage == "report" or not r.get("result"):
             continue
-        lines += ["", f"## {stage}", "", "```json",
+        assisted = _assisted_in(r["result"])
+        lines += ["", f"## {stage}" + (" (TRUTH-ASSISTED)" if assisted else ""), ""]
+        if assisted:
+            from skycast.truth import truth_sentence
+
+            lines += [f"truth_assisted: {assisted}. {truth_sentence(assisted)}", ""]
+        lines += ["```json",
                   json.dumps(r["result"], indent=1, sort_keys=True, default=str), "```"]
     return "\n".join(lines) + "\n"
+
+
+def _assisted_in(result: Any) -> list[str]:
+    """The ``truth_assisted`` keys anywhere in a stage's JSON result, sorted."""
+    found: set[str] = set()
+    if isinstance(result, dict):
+        for k, v in result.items():
+            if k == "truth_assisted" and isinstance(v, list):
+                found |= {str(x) for x in v}
+            else:
+                found |= set(_assisted_in(v))
+    elif isinstance(result, list):
+        for v in result:
+            found |= set(_assisted_in(v))
+    return sorted(found)
 
 
 STAGE_FUNCS: dict[str, Callable[[_Ctx], dict]] = {
