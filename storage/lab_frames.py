@@ -5,7 +5,9 @@ A lab folder holds single-channel 16-bit PNG or TIFF frames named
 3). Counts are read as stored (LSB-aligned); ``shift`` right-shifts data stored MSB-aligned
 (4 bits, ``--shift 4`` on the command line, for 12-bit counts in the top bits of 16). Raw Bayer frames are read the same way
 (the pattern is the analysis's business). Files that are not PNG or TIFF are ignored (notes,
-truth files); a PNG/TIFF whose name does not follow the pattern is bad input.
+truth files); a PNG/TIFF whose name does not follow the pattern is bad input. Frames at 0 ms
+(``0ms_00.png``) are bias frames, as a lab series records them first: the analyses use their
+per-pixel mean as the bias when no dark series is given (:attr:`LabSeries.bias_frames`).
 
 Bad input, each a :class:`~skycast.errors.BadInputError` naming the file: a name without an
 exposure time, a duplicate (exposure, repeat), a single frame, frames of mixed sizes, 8-bit or
@@ -150,6 +152,11 @@ class LabSeries:
     def exposures_s(self) -> list[float]:
         return sorted({f.exposure_s for f in self.frames})
 
+    @property
+    def bias_frames(self) -> list[LabFrame]:
+        """The 0-ms frames (bias frames; empty when the series has none)."""
+        return [f for f in self.frames if f.exposure_ms == 0]
+
     def repeats(self, exposure_s: float) -> list[LabFrame]:
         return [f for f in self.frames if abs(f.exposure_s - exposure_s) <= 1e-12 * exposure_s]
 
@@ -262,8 +269,9 @@ def open_lab_series(folder: str | Path, *, shift: int = 0, bit_depth: int = 12,
         if m is None:
             raise BadInputError(str(p), f"file name gives no exposure time: expected {_EXAMPLE}")
         ms = float(m.group("ms"))
-        if not np.isfinite(ms) or ms <= 0:
-            raise BadInputError(str(p), f"exposure time {m.group('ms')} ms must be positive")
+        if not np.isfinite(ms) or ms < 0:
+            raise BadInputError(str(p), f"exposure time {m.group('ms')} ms must be 0 (bias "
+                                "frames) or positive")
         rep = int(m.group("rep"))
         key = (round(ms, 9), rep)
         if key in seen:

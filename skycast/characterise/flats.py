@@ -26,8 +26,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from skycast.characterise.dark import DarkResult
-from skycast.characterise.linearity import ResponseFit, fit_response, ratio_curve
+from skycast.characterise.dark import QUANTISATION_VAR, DarkResult
+from skycast.characterise.linearity import (
+    ResponseFit,
+    fit_response,
+    ratio_curve,
+    window_from_h,
+)
 from skycast.characterise.prnu import flat_reference, prnu_map, prnu_percent
 from skycast.characterise.ptc import (
     PTCBins,
@@ -66,6 +71,10 @@ class FlatResult:
     read_noise_counts : the read noise reported (from the darks when given)
     prnu_exposures_s : levels summed for the PRNU and the flat
     levels : per-level table (exposure, mean, variance, saturated share)
+    bias_frames : the 0-ms frames of the series (count, mean, temporal variance), or None
+    warnings : plain sentences on what limits the result (a short signal range, ...)
+    window_counts : the linear window [raw counts, bias included] judged at the levels'
+        centres (None: not found)
     """
 
     pattern: str | None
@@ -84,6 +93,9 @@ class FlatResult:
     prnu_exposures_s: list[float]
     levels: list[dict] = field(default_factory=list)
     full_scale: int = 4095
+    bias_frames: dict | None = None
+    warnings: list[str] = field(default_factory=list)
+    window_counts: tuple[float, float] | None = None
 
     def summary(self) -> dict:
         p = self.ptc["pooled"]
@@ -100,15 +112,21 @@ class FlatResult:
                                  else float("nan")),
             "prnu_percent": self.prnu["pooled"],
             "ptc_fit_range_counts": list(p.fit_range_counts),
+            "gain_rel_se": p.gain_rel_se,
             "flat_method": self.flat_method,
             "dark_source": self.dark_source,
             "bias_counts": self.bias_counts,
             "n_levels": len(self.levels),
             "n_frames": int(sum(lv["n_frames"] for lv in self.levels)),
             "prnu_exposures_s": self.prnu_exposures_s,
+            "warnings": list(self.warnings),
         }
+        if self.bias_frames is not None:
+            out["bias_frames"] = dict(self.bias_frames)
         if self.response is not None:
             out.update(self.response.summary())
+            w = self.window_counts or (float("nan"), float("nan"))
+            out["linear_window_counts"] = [float(w[0]), float(w[1])]
         if self.pattern is not None:
             out["channels"] = {
                 name: {"gain_e_per_count": self.ptc[name].gain_e_per_count,
@@ -205,8 +223,23 @@ def characterise_flats(
     scalar_bias = float(dark) if dark is not None and darkres is None else 0.0
     if hot is None and darkres is not None:
         hot = darkres.hot
+    bias_map = None  # per-pixel mean of the 0-ms bias frames (without a dark series)
+    bias_info: dict | None = None
     for level in levels:
         st = level_stats(level, shape=shape, full_scale=full_scale, method=method)
+        if st.exposure_s == 0:  # bias frames, as a lab records them first
+            if s_times:
+                raise BadInputError(st.sources[0], "bias frames (0 ms) must come before the "
+                                    "lit levels")
+            shape = st.mean.shape
+            bias_info = {"n_frames": st.n, "sources": [st.sources[0], st.sources[-1]],
+                         "mean_counts": float(st.mean.mean()),
+                         "temporal_var_counts2": float(np.mean(st.var)) if st.n > 1
+                         else float("nan")}
+            if dark is None:
+                bias_map = st.mean.astype(np.float64)
+            del st
+            continue
         if st.n < 2:
             raise BadInputError(st.sources[0], f"only one frame at {st.exposure_s * 1e3:g} ms: "
                                 "the photon transfer curve needs at least two repeats per "
@@ -222,6 +255,8 @@ def characterise_flats(
         t = st.exposure_s
         if darkres is not None:
             net = st.mean - darkres.reference([t])[0]
+        elif bias_map is not None:
+            net = st.mean - bias_map
         else:
             net = st.mean - scalar_bias
         var = st.var
@@ -264,6 +299,9 @@ def characterise_flats(
     elif dark is not None:
         dark_source = "bias given"
         bias = scalar_bias
+    elif bias_map is not None:
+        dark_source = f"bias frames (0 ms, {bias_info['n_frames']} frames)"
+        bias = float(np.mean(bias_map))
     else:  # intercept of the mean signal against time over the middle levels
         means = np.array([lv["mean_counts"] for lv in lv_table])
         sel = (means > 0.1 * full_scale) & (means < 0.6 * full_scale)
@@ -281,27 +319,59 @@ def characterise_flats(
     sat0 = saturation_from_bins(bins, None, above=0.25 * full_scale,
                                 width=max(16.0, 0.01 * full_scale))
     ceiling = 0.97 * sat0 if np.isfinite(sat0) else None
+    # the levels the series gives below saturation (their median net signal)
+    med_l = np.array([lv["median_counts"] for lv in lv_table])
+    sat_l = np.array([lv["saturated_fraction"] for lv in lv_table])
+    top_ok = med_l < (ceiling if ceiling is not None else np.inf)
+    use_l = (med_l >= 5.0) & (sat_l < 1e-3) & top_ok
+    warnings: list[str] = []
+    data_top = float(med_l[use_l].max()) if use_l.any() else float("nan")
+    g_counts = (gauge[0] * full_scale, gauge[1] * full_scale)
+    if np.isfinite(data_top) and data_top < g_counts[1]:
+        # the gauge (d = 0) moves to the same fractions of the series' own top
+        g_counts = (gauge[0] * data_top, gauge[1] * data_top)
+    if np.isfinite(data_top) and data_top + bias < 0.5 * full_scale:
+        warnings.append(f"short range: the flats reach {data_top + bias:.0f} counts "
+                        f"({100 * (data_top + bias) / full_scale:.0f} % of full scale); the "
+                        "gain is the mean-variance slope over that range and the linear window "
+                        "is measured only there: add longer exposures up to saturation")
     resp = ratio = None
     if len(times) >= 3:
         cs = ch_map.ravel()[sample]
         resp = fit_response(times, samp, channels=cs, channel_names=names, variances=svar,
                             n_repeats=reps, ceiling_counts=ceiling, offset_counts=bias,
-                            tolerance=tolerance,
-                            gauge_counts=(gauge[0] * full_scale, gauge[1] * full_scale))
+                            tolerance=tolerance, gauge_counts=g_counts)
         ratio = ratio_curve(times, samp, channels=cs, offset_counts=bias,
                             ceiling_counts=ceiling)
     lin = None
     fr = (float("nan"), float("nan"))
-    if (resp is not None and all(np.isfinite(resp.window_counts))
-            and resp.window_counts[1] - bias > 3.0 * (resp.window_counts[0] - bias)):
-        # fit the linearised signal over the whole window (its noise scaled by the slope)
-        lin = linearized_bins(resp.nodes_counts, resp.h_pooled)
-        lo_w, hi_w = (v - bias for v in resp.window_counts)
-        fr = (float(lin(np.array([lo_w]), np.ones(1))[0][0]),
-              float(lin(np.array([hi_w]), np.ones(1))[0][0]))
-    if not all(np.isfinite(fr)):
-        sat = ceiling / 0.97 if ceiling else 0.9 * full_scale
-        fr = (0.1 * sat, 0.7 * sat)
+    window = None
+    if resp is not None and use_l.sum() >= 2:
+        # the response at the levels' centres: a flat puts each level in a narrow band of
+        # counts, and inside a band the pairs regress on noisy signals (the slope of h there
+        # is noise); between the centres h is the response the pairs measure
+        x_l = np.sort(med_l[use_l])
+        h_l = np.interp(np.log(x_l), np.log(resp.nodes_counts), resp.h_pooled)
+        centre = float(np.sqrt(g_counts[0] * g_counts[1]))
+        in_g = (x_l >= g_counts[0]) & (x_l <= g_counts[1])
+        if not in_g.any():
+            in_g = np.abs(np.log(x_l / centre)) == np.min(np.abs(np.log(x_l / centre)))
+        h_l = h_l - float(np.mean(h_l[in_g]))  # the gauge on the levels: d = 0 there
+        lo_w, hi_w = window_from_h(x_l, h_l, tolerance, centre)
+        if np.isfinite(lo_w) and np.isfinite(hi_w):
+            window = (lo_w + bias, hi_w + bias)
+        if window is not None and hi_w > 3.0 * lo_w:
+            # fit the linearised signal over the whole window (its noise scaled by the slope)
+            lin = linearized_bins(x_l, h_l)
+            fr = (float(lin(np.array([lo_w]), np.ones(1))[0][0]),
+                  float(lin(np.array([hi_w]), np.ones(1))[0][0]))
+    if not all(np.isfinite(fr)):  # no wide window: every level below saturation, as given
+        if use_l.any():
+            fr = (0.5 * float(med_l[use_l].min()),
+                  min(1.05 * data_top, ceiling if ceiling is not None else np.inf))
+        else:
+            sat = ceiling / 0.97 if ceiling else 0.9 * full_scale
+            fr = (0.1 * sat, 0.7 * sat)
         lin = None
     ptc = {"pooled": fit_ptc(bins, fit_range=fr, linearize=lin)}
     for c, name in enumerate(names if pattern is not None else []):
@@ -309,13 +379,19 @@ def characterise_flats(
             ptc[name] = fit_ptc(bins, fit_range=fr, channel=c, linearize=lin)
         except BadInputError:
             continue
-    read_noise = darkres.read_noise_counts if darkres is not None else ptc["pooled"].read_noise_counts
+    if darkres is not None:
+        read_noise = darkres.read_noise_counts
+    elif bias_map is not None and bias_info["n_frames"] > 1:  # the bias frames' temporal noise
+        read_noise = float(np.sqrt(max(bias_info["temporal_var_counts2"] - QUANTISATION_VAR,
+                                       0.0)))
+    else:
+        read_noise = ptc["pooled"].read_noise_counts
     if s_sum is None:
         if closest is None:
             raise BadInputError("flat series", "no level to measure the PRNU on")
         _, t_c, s_sum, v_sum = closest
         prnu_t = [t_c]
-    if dark is None:
+    if dark is None and bias_map is None:
         s_sum = s_sum - bias * len(prnu_t)
     mask = None if hot is None else ~hot
     bmap, _surf = prnu_map(s_sum, pattern=pattern, ad_halves=ad_halves, mask=mask)
@@ -325,7 +401,7 @@ def characterise_flats(
                           mask=mask)
     return FlatResult(pattern, names, ptc, bins, resp, ratio, prnu, bmap, flat, flat_method,
                       dark_source, bias, float(read_noise), [float(t) for t in sorted(prnu_t)],
-                      lv_table, int(full_scale))
+                      lv_table, int(full_scale), bias_info, warnings, window)
 
 
 def _shift_bins(bins: PTCBins, bias: float) -> None:

@@ -133,13 +133,21 @@ def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
                   centre: float, supported: np.ndarray | None = None) -> tuple[float, float]:
     """Net-signal interval around ``centre`` where ``|expm1(h)| <= tolerance`` (interpolated).
 
-    Unsupported nodes (no data) end the window. Returns (low, high) net counts.
+    Only the supported nodes (data nearby) are judged; an unsupported node between two
+    supported ones is bridged (``h`` there is the penalised interpolation between them). A
+    uniformly lit flat series puts every level in a narrow band of counts, so most nodes lie
+    between levels: the window then runs over the levels, from the lowest to the highest one
+    within the tolerance, and ends at the outermost supported node when the deviation never
+    exceeds it. Returns (low, high) net counts.
     """
-    d = np.abs(np.expm1(h))
+    keep = (np.ones(len(nodes_counts), bool) if supported is None
+            else np.asarray(supported, bool))
+    if not keep.any():
+        return float("nan"), float("nan")
+    x = np.asarray(nodes_counts, np.float64)[keep]
+    d = np.abs(np.expm1(np.asarray(h, np.float64)[keep]))
     ok = d <= tolerance
-    if supported is not None:
-        ok &= supported
-    u = np.log(nodes_counts)
+    u = np.log(x)
     c = int(np.argmin(np.abs(u - np.log(centre))))
     if not ok[c]:
         return float("nan"), float("nan")
@@ -151,8 +159,8 @@ def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
         hi += 1
 
     def cross(a, b):  # node a inside, node b outside (or the end)
-        if b < 0 or b >= len(u) or (supported is not None and not supported[b]):
-            return float(nodes_counts[a])
+        if b < 0 or b >= len(u):
+            return float(x[a])
         da, db = d[a], d[b]
         f = (tolerance - da) / (db - da) if db != da else 0.0
         return float(np.exp(u[a] + f * (u[b] - u[a])))

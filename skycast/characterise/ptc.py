@@ -124,6 +124,8 @@ class PTCFit:
     dynamic_range_db : 20 log10(saturation / read noise)
     fit_range_counts : (low, high) net signal of the fitted bins
     n_bins : bins fitted
+    gain_rel_se : standard error of the slope K relative to K [1] (scatter-scaled; NaN with
+        three bins)
     """
 
     gain_counts_per_e: float
@@ -136,6 +138,7 @@ class PTCFit:
     dynamic_range_db: float
     fit_range_counts: tuple[float, float]
     n_bins: int
+    gain_rel_se: float = float("nan")
 
     def summary(self) -> dict:
         return {"gain_e_per_count": self.gain_e_per_count,
@@ -145,7 +148,8 @@ class PTCFit:
                 "full_well_e": self.full_well_e,
                 "saturation_counts": self.saturation_counts,
                 "dynamic_range_db": self.dynamic_range_db,
-                "ptc_fit_range_counts": list(self.fit_range_counts)}
+                "ptc_fit_range_counts": list(self.fit_range_counts),
+                "gain_rel_se": self.gain_rel_se}
 
 
 def saturation_from_bins(bins: PTCBins, channel: int | None, *, above: float,
@@ -235,10 +239,17 @@ def fit_ptc(bins: PTCBins, *, fit_range: tuple[float, float], channel: int | Non
         model = np.maximum(np.polyval(coef, x), 1e-6)
         coef = np.polyfit(x, y, 1, w=np.sqrt(nn) / model)
     k, c0 = float(coef[0]), float(coef[1])
+    rel_se = float("nan")
+    if x.size > 3:  # standard error of the slope, scaled by the scatter about the fit
+        cov = np.polyfit(x, y, 1, w=np.sqrt(nn) / model, cov=True)[1]
+        rel_se = float(np.sqrt(max(cov[0, 0], 0.0)) / abs(k)) if k else float("nan")
     if k <= 0:
         raise BadInputError("flat series", "the photon transfer curve does not rise with the "
                             "signal: are the frames lit?")
-    sat = saturation_from_bins(bins, channel, above=hi, width=max(16.0, 0.01 * bins.n_bins))
+    width = max(16.0, 0.01 * bins.n_bins)
+    sat = saturation_from_bins(bins, channel, above=hi, width=width)
+    if not np.isfinite(sat):  # a fit range up to the last unclipped level leaves too few
+        sat = saturation_from_bins(bins, channel, above=0.9 * hi, width=width)  # bins above
     # read noise: the lowest level if it is nearly dark, else the intercept
     lev = bins.levels
     key_m = "mean" if channel is None else f"mean_{channel}"
@@ -255,4 +266,4 @@ def fit_ptc(bins: PTCBins, *, fit_range: tuple[float, float], channel: int | Non
     fw = sat / k if np.isfinite(sat) else float("nan")
     dr = 20 * np.log10(sat / rn) if np.isfinite(sat) and rn > 0 else float("nan")
     return PTCFit(k, 1.0 / k, rn, method, c0, sat, fw, float(dr), (float(x.min()), float(x.max())),
-                  int(sel.sum()))
+                  int(sel.sum()), rel_se)
