@@ -59,8 +59,9 @@ def detect_cmd(
     start: str = typer.Option(None, "--start", help="First UTC day (YYYY-MM-DD)"),
     end: str = typer.Option(None, "--end", help="Last UTC day (YYYY-MM-DD)"),
     method: str = typer.Option("auto", "--method",
-                               help="auto (csl with a library and calibration, else hyta), "
-                               "csl, learned, learned_hdr, hyta, rbr, nrbr, saturation"),
+                               help="auto (csl with a library and calibration, else "
+                               "adaptive), csl, adaptive, learned, learned_hdr, hyta, rbr, "
+                               "nrbr, saturation"),
     csl_days: str = typer.Option(None, "--csl-days",
                                  help="Build / refresh the clear-sky library from the clear "
                                  "images of START..END first (a nightly run passes "
@@ -116,14 +117,18 @@ def detect_folder_cmd(
     images: Path = typer.Argument(..., help="Folder of JPEG / PNG sky images"),
     out: Path = typer.Option(..., "--out", help="Folder for the class PNGs (STEM.png)"),
     method: str = typer.Option(None, "--method",
-                               help="Detection method (default: hyta; no calibration or solar "
-                               "geometry needed): hyta, learned, rbr, nrbr, saturation"),
+                               help="Detection method (default: auto = adaptive for 8-bit "
+                               "images; no calibration or solar geometry needed): auto, "
+                               "adaptive, hyta, learned, rbr, nrbr, saturation"),
     sky_mask: Path = typer.Option(None, "--sky-mask",
                                   help="PNG of the images' size, non-zero = sky (default: "
                                   "found from each image)"),
     skip_bad: bool = typer.Option(False, "--skip-bad",
                                   help="Skip unreadable / 16-bit / greyscale / tiny images "
                                   "and list them with the reason"),
+    model: Path = typer.Option(None, "--model",
+                               help="Model file for --method learned (default: the shipped "
+                               "twin-trained one; e.g. one from `detect-train --sources`)"),
     as_json: JsonOption = False,
 ) -> None:
     """Cloud masks for a folder of sky images from any camera: 0 clear, 1 thin, 2 thick,
@@ -138,7 +143,7 @@ def detect_folder_cmd(
 
     res = detect_folder(str(images), str(out), method=method,
                         sky_mask=str(sky_mask) if sky_mask else None, skip_bad=skip_bad,
-                        on_image=progress)
+                        on_image=progress, model=str(model) if model else None)
     for s in res["skipped"]:
         stderr_console().print(f"skipped {s['file']}: {s['reason']}", highlight=False)
     if as_json:
@@ -160,9 +165,18 @@ def detect_train_cmd(
                                       "colour, 200 for hdr)"),
     size: int = typer.Option(320, help="Frame size [px] (colour)"),
     seed: int = typer.Option(1, help="Random seed"),
+    sources: str = typer.Option(None, "--sources",
+                                help="Train the colour model on these sources instead of the "
+                                "twin alone: any of twin, swimseg, swimcat (comma-separated). "
+                                "A model trained on swimseg / swimcat is CC BY-NC 4.0: it is "
+                                "written where --out says, never into the package"),
+    data: Path = typer.Option(None, "--data",
+                              help="Folder holding cloud-labels/swimseg and "
+                              "cloud-labels/swimcat (with --sources)"),
     as_json: JsonOption = False,
 ) -> None:
-    """Retrain a learned cloud classifier on synthetic-twin truth (redistributable)."""
+    """Retrain a learned cloud classifier on synthetic-twin truth (redistributable), or on
+    several sources (--sources twin,swimseg,swimcat --data DIR)."""
     import time
 
     from skycast.storage.models import write_model
@@ -170,6 +184,16 @@ def detect_train_cmd(
     if kind not in ("colour", "hdr"):
         raise usage_error("--kind", f"unknown model kind {kind!r}; valid: colour, hdr")
     t0 = time.perf_counter()
+    if sources:
+        booster, meta = _train_sources(sources, data, out, frames=frames, seed=seed)
+        write_model(out, booster.model_to_string(), meta)
+        res = {"model": str(out), "kind": "colour", "sources": meta["training"]["sources"],
+               "licence": meta["licence"], "seconds": round(time.perf_counter() - t0, 1)}
+        if as_json:
+            emit_json(res)
+        else:
+            typer.echo(json.dumps(res, indent=1))
+        return
     if kind == "hdr":
         from skycast.detect.training_hdr import train_hdr_twin_model
 
@@ -185,6 +209,52 @@ def detect_train_cmd(
         emit_json(res)
     else:
         typer.echo(json.dumps(res, indent=1))
+
+
+def _train_sources(sources: str, data: Path | None, out: Path, *, frames: int | None,
+                   seed: int):
+    """Read the named sources and train the multi-source model (``detect-train --sources``)."""
+    from skycast.detect.training_multi import NC_SOURCES, train_multi_source
+
+    names = [s.strip().lower() for s in sources.split(",") if s.strip()]
+    bad = [n for n in names if n not in ("twin", "swimseg", "swimcat")]
+    if bad or not names:
+        raise usage_error("--sources", f"unknown source(s) {bad or sources!r}; valid: twin, "
+                          "swimseg, swimcat")
+    if NC_SOURCES & set(names):
+        if data is None:
+            raise usage_error("--data", "needed with --sources swimseg / swimcat (the folder "
+                              "holding cloud-labels/)")
+        pkg = Path(__file__).resolve().parents[1] / "skycast"
+        if pkg in Path(out).resolve().parents:
+            raise usage_error("--out", f"{out}: a model trained on SWIMSEG / SWIMCAT (CC BY-NC "
+                              "4.0) must not be written into the BSD package; write it "
+                              "elsewhere")
+    items: dict = {}
+    for n in names:
+        items[n] = _source_items(n, data, frames=frames or 40, seed=seed)
+        _note(f"{n}: {len(items[n])} labelled images")
+    return train_multi_source(items, seed=seed)
+
+
+def _source_items(name: str, data: Path | None, *, frames: int, seed: int) -> list:
+    """(image, truth codes) of one training source (codes of skycast.detect.transfer)."""
+    import numpy as np
+
+    from skycast.detect.transfer import CLOUD_ANY, swimcat_truth
+
+    if name == "twin":
+        from skycast.detect.training import twin_frames
+
+        return [(img, cls) for img, cls, _ in twin_frames(frames, seed=seed, size_px=320)]
+    from skycast.storage.labels import read_swimcat, read_swimseg
+
+    root = Path(data) / "cloud-labels" / name
+    if name == "swimseg":
+        return [(it.image, np.where(it.mask == 1, CLOUD_ANY, np.where(it.mask == 0, 0, 255))
+                 .astype(np.uint8)) for it in read_swimseg(root)]
+    return [(it.image, swimcat_truth(it.label, it.image.shape[:2]))
+            for it in read_swimcat(root) if it.label != "B-pattern"]
 
 
 def register(app: typer.Typer) -> None:

@@ -144,14 +144,16 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     return acc.mask()
 
 
-def method_options(method: str) -> dict:
-    """Keyword options a method needs from storage: the shipped learned models for
-    ``learned`` and ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`)."""
+def method_options(method: str, *, model: str | None = None) -> dict:
+    """Keyword options a method needs from storage: the learned models for ``learned`` and
+    ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`): the model file
+    ``model`` when given (e.g. one trained by ``skycast detect-train --sources ...``), else
+    the shipped one."""
     if method in ("learned", "learned_hdr"):
         from skycast.storage.models import SHIPPED_HDR_MODEL, SHIPPED_MODEL, load_learned_model
 
         return {"model": load_learned_model(
-            name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
+            model, name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
     return {}
 
 
@@ -302,11 +304,11 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
-    geometry, the default method (``hyta``) otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
+    geometry, ``adaptive`` otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
     """
     import dask.array as dsa
 
-    from skycast.detect.interface import DEFAULT_METHOD, get_method, needs_geometry
+    from skycast.detect.interface import get_method, needs_geometry
 
     arc = Archive(archive, "a")
     if instrument not in arc.instruments(site):
@@ -315,7 +317,7 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     if method == "auto":
         model, _ = camera_geometry(arc, site, instrument)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
-            DEFAULT_METHOD
+            "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
         if camera_geometry(arc, site, instrument)[0] is None:
@@ -497,9 +499,84 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
 
 # -- folder mode -------------------------------------------------------------------------------
 
+FOLDER_DEFAULT_METHOD = "auto"
+"""The method of ``skycast detect-folder`` when none is named (docs/DETECT.md)."""
+
+_REF_PX = 400
+"""Longest side of the copy each image's camera-reference sample is drawn from [px]."""
+
+
+def _folder_sky(rgb, alpha, fixed_sky, f):
+    """(sky, sun, kind) of one folder image: the given mask, else the image circle (no rim
+    shrink) less obstructions, with the sun's disc and glare as their own pixels."""
+    from skycast.detect.sky_region import find_sky_region
+
+    if fixed_sky is not None:
+        if fixed_sky.shape != rgb.shape[:2]:
+            raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
+                                f"not match the sky mask {fixed_sky.shape[1]}x"
+                                f"{fixed_sky.shape[0]} px")
+        sky, kind = fixed_sky, "mask"
+        sun = np.zeros(sky.shape, bool)
+    else:
+        reg = find_sky_region(rgb, shrink=0.0)
+        sky, sun, kind = reg.sky | reg.sun_mask, reg.sun_mask, reg.kind
+    if alpha is not None:
+        sky = sky & alpha
+    return sky, sun, kind
+
+
+def _folder_references(files, method: str, fixed_sky) -> dict:
+    """Per-file options from the whole folder (the camera reference of ``adaptive`` /
+    ``auto``, one per image size), from small copies of the images; {} for other methods."""
+    import cv2
+
+    from skycast.detect.interface import folder_options
+    from skycast.storage.folder_images import read_rgb8
+
+    if method not in ("adaptive", "auto"):
+        return {}
+    smalls, skies, sizes, names = [], [], [], []
+    for f in files:
+        try:
+            rgb, alpha = read_rgb8(f)
+            if fixed_sky is not None and fixed_sky.shape != rgb.shape[:2]:
+                continue  # reported (or skipped) by the classification pass
+            h, w = rgb.shape[:2]
+            s = max(h, w) / _REF_PX
+            fs = fixed_sky
+            if s > 1:
+                size = (max(1, round(w / s)), max(1, round(h / s)))
+
+                def small(a, size=size):
+                    return cv2.resize(a.astype(np.uint8), size,
+                                      interpolation=cv2.INTER_NEAREST).astype(bool)
+
+                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+                alpha = None if alpha is None else small(alpha)
+                fs = None if fs is None else small(fs)
+            sky, sun, _ = _folder_sky(rgb, alpha, fs, f)
+        except BadInputError:
+            continue  # reported (or skipped) by the classification pass
+        smalls.append(rgb)
+        skies.append(sky & ~sun)
+        sizes.append((h, w))
+        names.append(str(f))
+    # group by the full-resolution size: one camera per image size
+    groups: dict = {}
+    for k, hw in enumerate(sizes):
+        groups.setdefault(hw, []).append(k)
+    out = {}
+    for idx in groups.values():
+        opts = folder_options(method, [smalls[k] for k in idx], [skies[k] for k in idx])
+        for k, o in zip(idx, opts, strict=True):
+            out[names[k]] = o
+    return out
+
+
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None) -> dict:
+                  on_image=None, model: str | None = None) -> dict:
     """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
@@ -515,14 +592,13 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     BadInputError
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
+    from skycast.detect import CLEAR
     from skycast.detect.interface import (
-        DEFAULT_METHOD,
         GeometryRequiredError,
         cloud_fraction,
         detect,
         needs_geometry,
     )
-    from skycast.detect.sky_region import find_sky_region
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
@@ -530,35 +606,28 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         write_class_png,
     )
 
-    method = method or DEFAULT_METHOD
+    method = method or FOLDER_DEFAULT_METHOD
     if needs_geometry(method):
         raise GeometryRequiredError(f"--method {method}", "needs a calibration and solar "
                                     "geometry, which a plain folder of images does not have; "
-                                    "use a method without geometry (learned, hyta, rbr, nrbr, "
-                                    "saturation)")
+                                    "use a method without geometry (auto, adaptive, learned, "
+                                    "hyta, rbr, nrbr, saturation)")
     files = list_folder_images(images_dir)
-    opts = method_options(method)
+    opts = method_options(method, model=model)
     fixed_sky = read_sky_mask(sky_mask) if sky_mask else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = _time.perf_counter()
     images, skipped = [], []
+    refs = _folder_references(files, method, fixed_sky)
     for f in files:
         t1 = _time.perf_counter()
         try:
             rgb, alpha = read_rgb8(f)
-            if fixed_sky is not None:
-                if fixed_sky.shape != rgb.shape[:2]:
-                    raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
-                                        f"not match the sky mask {fixed_sky.shape[1]}x"
-                                        f"{fixed_sky.shape[0]} px")
-                sky, kind = fixed_sky, "mask"
-            else:
-                reg = find_sky_region(rgb)
-                sky, kind = reg.sky, reg.kind
-            if alpha is not None:
-                sky = sky & alpha
-            cls = detect(rgb, method, sky=sky, encoding="display", **opts)
+            sky, sun, kind = _folder_sky(rgb, alpha, fixed_sky, f)
+            cls = detect(rgb, method, sky=sky, encoding="display",
+                         **{**opts, **refs.get(str(f), {})})
+            cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
                 raise

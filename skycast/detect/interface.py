@@ -54,7 +54,7 @@ from skycast.registry import Registry
 
 __all__ = ["METHODS", "DEFAULT_METHOD", "SolarGeometry", "GeometryRequiredError",
            "get_method", "detect", "cloud_fraction", "binary_cloud", "needs_geometry",
-           "encodings"]
+           "encodings", "auto_method", "folder_options"]
 
 METHODS: Registry[Callable[..., np.ndarray]] = Registry("detect", "cloud detection method")
 
@@ -179,6 +179,78 @@ def _learned_hdr(image, *, sky=None, encoding="linear", geometry=None, model=Non
                               zenith_deg=geometry.zenith_deg, azimuth_deg=geometry.azimuth_deg,
                               sun_zenith_deg=geometry.sun_zenith_deg,
                               sun_azimuth_deg=geometry.sun_azimuth_deg, **options)
+
+
+ADAPTIVE_LINEAR_DEFAULT = 0.176
+"""The adaptive method's fixed threshold on (B - R) / (B + R) for linear radiance (R / B =
+0.70 of :data:`skycast.detect.thresholds.DEFAULT_THRESHOLDS`)."""
+
+
+@METHODS.register("adaptive")
+@_needs(False)
+def _adaptive(image, *, sky=None, encoding="display", geometry=None, reference=None,
+              **options):
+    """Per-camera and per-image thresholds on (B - R) / (B + R), thin / thick by the ratio's
+    depth below the threshold (:mod:`skycast.detect.adaptive`); no calibration."""
+    from skycast.detect.adaptive import detect_adaptive
+
+    if encoding == "linear":
+        options.setdefault("default", ADAPTIVE_LINEAR_DEFAULT)
+    return detect_adaptive(image, sky=sky, encoding=encoding, reference=reference, **options)
+
+
+def auto_method(*, encoding: str = "display", geometry: SolarGeometry | None = None,
+                library=None) -> str:
+    """The method ``auto`` runs for an input: ``csl`` for linear (HDR) images with a
+    calibration, the sun position and a clear-sky library; ``adaptive`` otherwise (8-bit
+    JPEG / PNG from any camera, or no geometry). Chosen on the held-out sources of
+    docs/DETECT.md: ``adaptive`` is the most accurate on every real source and stays within
+    reach of the best on the twin; ``csl`` is kept where the seed's library exists (the twin
+    acceptance days) and ``learned_hdr`` (best on the twin) has no real HDR check."""
+    if encoding == "linear" and geometry is not None and library is not None:
+        return "csl"
+    return "adaptive"
+
+
+@METHODS.register("auto")
+@_needs(False)
+def _auto(image, *, sky=None, encoding="display", geometry=None, library=None, **options):
+    """The best method for the input it has (:func:`auto_method`)."""
+    name = auto_method(encoding=encoding, geometry=geometry, library=library)
+    if name == "csl":
+        options.pop("reference", None)
+        options.pop("sun_mask", None)
+        return _csl(image, sky=sky, encoding=encoding, geometry=geometry, library=library,
+                    **options)
+    return _adaptive(image, sky=sky, encoding=encoding, geometry=geometry, **options)
+
+
+def folder_options(method: str, images, skies, *, encoding: str = "display",
+                   **options) -> list[dict]:
+    """Per-image options a method needs from the rest of its folder: for ``adaptive`` and
+    ``auto`` the camera reference (:func:`skycast.detect.adaptive.camera_reference`) of the
+    images of the same size (one camera), unless ``reference`` is given; ``{}`` for the
+    others. ``skies``: the pixels of each image to sample (sun left out)."""
+    images = list(images)
+    if method not in ("adaptive", "auto") or "reference" in options:
+        return [{} for _ in images]
+    from skycast.detect.adaptive import ADAPTIVE_DEFAULTS, camera_reference, reference_sample
+
+    kw = {k: options[k] for k in ("default", "max_camera_shift", "min_images") if k in options}
+    if encoding == "linear":
+        kw.setdefault("default", ADAPTIVE_LINEAR_DEFAULT)
+    kw.setdefault("default", ADAPTIVE_DEFAULTS["default"])
+    samples = [reference_sample(im, sk, encoding=encoding, n=5000)
+               for im, sk in zip(images, skies, strict=True)]
+    by_size: dict[tuple[int, int], list[int]] = {}
+    for k, im in enumerate(images):
+        by_size.setdefault(tuple(np.asarray(im).shape[:2]), []).append(k)
+    out: list[dict] = [{} for _ in images]
+    for idx in by_size.values():
+        ref = camera_reference([samples[k] for k in idx], **kw)
+        for k in idx:
+            out[k] = {"reference": ref}
+    return out
 
 
 

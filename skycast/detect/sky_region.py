@@ -247,7 +247,7 @@ def find_obstructions(image: np.ndarray, circle: tuple[float, float, float], *,
 
 def find_sky_region(image: np.ndarray, *, encoding: str = "display", sun: bool = True,
                     obstructions: bool = True, sun_radius_deg: float = 3.0,
-                    corner_ratio: float = 0.12) -> SkyRegion:
+                    corner_ratio: float = 0.12, shrink: float = 0.015) -> SkyRegion:
     """Sky pixels of an image from an unknown camera (module docstring).
 
     Parameters
@@ -260,6 +260,10 @@ def find_sky_region(image: np.ndarray, *, encoding: str = "display", sun: bool =
         Radius of the sun disc left out [deg of field; 90 deg = the circle radius].
     corner_ratio : float
         Frame test threshold (step 1).
+    shrink : float
+        Fraction of the radius the circle is shrunk by to leave the lens rim out (step 2); 0
+        keeps every pixel of the image circle (folder mode, where a labelled rim pixel marked
+        255 is an error).
 
     Returns
     -------
@@ -275,7 +279,7 @@ def find_sky_region(image: np.ndarray, *, encoding: str = "display", sun: bool =
     notes: list[str] = []
     none = np.zeros((h, w), bool)
     if _is_frame(g, corner_ratio):
-        circle = _circle_small(g, s, 0.015)
+        circle = _circle_small(g, s, shrink)
         sky = circle_mask((h, w), circle)
         kind = "fisheye"
         notes.append(f"fisheye frame: circle x={circle[0]:.1f} y={circle[1]:.1f} "

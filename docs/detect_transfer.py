@@ -1,0 +1,241 @@
+"""Detection across sources: every geometry-free method x source, held out one source at a time.
+
+Usage::
+
+    python docs/detect_transfer.py [--data ../shared/data] [--twin-frames 40]
+        [--out docs/figures/detect_transfer.json] [--methods ...] [--learned-multi]
+
+Sources (truth codes of :mod:`skycast.detect.transfer`):
+
+- ``twin``: randomised twin frames (``skycast.detect.training.twin_frames``, seed 77: scenes and
+  8-bit camera responses the shipped models were not trained on), whole fisheye frames with
+  three-class truth;
+- ``swimseg``: the 150 SWIMSEG patches with binary masks (cloud of unknown thickness), also
+  split by capture date into two folds (alternate days);
+- ``swimcat``: the 784 SWIMCAT patches, every pixel labelled by its category (A-sky clear,
+  E-veil thin, C/D thick; B-pattern, patterned cloud with sky between, is not scored).
+
+Each source is classified as ``skycast detect-folder`` classifies a folder
+(:func:`skycast.detect.transfer.classify_folder`: sky region without rim shrink, the sun's pixels
+clear, the camera reference from the source's own images). Pixel accuracy counts a labelled
+pixel given 255 as an error. The grid search and the two held-out-tuned rows run on every
+other pixel of images over 300 px (SWIMSEG); the method rows on the full images.
+
+Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test, camera
+reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
+sources and scored on the third; within SWIMSEG also on one date fold and scored on the other.
+The thick fraction is chosen on the thin / thick accuracy of the sources with thickness
+labels other than the held-out one. The last line printed is the JSON written to ``--out``.
+
+SWIMSEG / SWIMCAT: Dev, Lee and Winkler (2015, 2017), CC BY-NC 4.0 (read in place, never
+copied; no model trained on them is written here unless ``--learned-multi``, which keeps it
+in memory).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from skycast.detect import NOT_SKY  # noqa: E402
+from skycast.detect.adaptive import camera_reference, classify_ratio  # noqa: E402
+from skycast.detect.features import nrbr  # noqa: E402
+from skycast.detect.transfer import (  # noqa: E402
+    CLOUD_ANY,
+    Item,
+    classify_folder,
+    confusion4,
+    folder_region,
+    summary,
+    swimcat_truth,
+)
+
+SOURCES = ("twin", "swimseg", "swimcat")
+GRID = {"default": (0.12, 0.15, 0.18, 0.20, 0.22, 0.25),
+        "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
+        "max_camera_shift": (0.0, 0.10)}
+THICK_GRID = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6)
+FIXED_GRID = tuple(np.round(np.arange(0.04, 0.32, 0.02), 2))
+
+
+def load(data: Path, twin_frames: int) -> dict[str, list[Item]]:
+    from skycast.detect.training import twin_frames as frames
+    from skycast.storage.labels import read_swimcat, read_swimseg
+
+    out: dict[str, list[Item]] = {s: [] for s in SOURCES}
+    for k, (img, cls, _info) in enumerate(frames(twin_frames, seed=77, size_px=320)):
+        out["twin"].append(Item("twin", f"frame{k}", img, cls, f"frame{k}"))
+    for it in read_swimseg(data / "cloud-labels" / "swimseg"):
+        t = np.where(it.mask == 1, CLOUD_ANY, np.where(it.mask == 0, 0, NOT_SKY)).astype(np.uint8)
+        out["swimseg"].append(Item("swimseg", it.name, it.image, t, it.day))
+    for it in read_swimcat(data / "cloud-labels" / "swimcat"):
+        out["swimcat"].append(Item("swimcat", it.name, it.image,
+                                   swimcat_truth(it.label, it.image.shape[:2]), it.day, it.label))
+    return out
+
+
+def _cache(items):
+    """Regions and ratio images of the items, every other pixel of images over 300 px (the
+    grid search's copy; the method table runs on the full images)."""
+    regs = [folder_region(it.image) for it in items]
+    lams = [nrbr(it.image) for it in items]
+    small_items, small_regs, small_lams = [], [], []
+    for it, r, lam in zip(items, regs, lams, strict=True):
+        k = 2 if max(lam.shape) > 300 else 1
+        small_items.append(Item(it.source, it.name, it.image[::k, ::k], it.truth[::k, ::k],
+                                it.group, it.label))
+        small_regs.append(type(r)(r.sky[::k, ::k], r.sun[::k, ::k], r.kind))
+        small_lams.append(lam[::k, ::k])
+    return regs, small_items, small_regs, small_lams
+
+
+def _adaptive_conf(items, regs, lams, p, thick_fraction):
+    ok = [r.sky & np.isfinite(lam) for r, lam in zip(regs, lams, strict=True)]
+    samples = [lam[o & ~r.sun][:: 7] for lam, o, r in zip(lams, ok, regs, strict=True)]
+    ref = camera_reference(samples, default=p["default"], max_camera_shift=p["max_camera_shift"])
+    c = np.zeros((4, 4), np.int64)
+    for it, lam, o, r in zip(items, lams, ok, regs, strict=True):
+        cls, _ = classify_ratio(lam, o, r.sun, ref.threshold,
+                                min_separability=p["min_separability"],
+                                thick_fraction=thick_fraction)
+        c += confusion4(it.truth, cls)
+    return c
+
+
+def _fixed_conf(items, regs, lams, t):
+    c = np.zeros((4, 4), np.int64)
+    for it, lam, r in zip(items, lams, regs, strict=True):
+        cls = np.full(lam.shape, NOT_SKY, np.uint8)
+        cls[r.sky] = np.where(lam[r.sky] < t, 2, 0)
+        cls[r.sun & r.sky] = 0
+        c += confusion4(it.truth, cls)
+    return c
+
+
+def tune(parts: dict, cache: dict) -> dict:
+    """Grid scores of every part (pixel accuracy; thin/thick accuracy for the thick grid)."""
+    grid = [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
+    res = {"adaptive": {}, "fixed": {}, "thick": {}}
+    for name, idx in parts.items():
+        src = name.split(":")[0]
+        items = [cache[src]["items"][i] for i in idx]
+        regs = [cache[src]["regs"][i] for i in idx]
+        lams = [cache[src]["lams"][i] for i in idx]
+        res["adaptive"][name] = [summary(_adaptive_conf(items, regs, lams, p, 0.25))
+                                 ["pixel_accuracy"] for p in grid]
+        res["fixed"][name] = [summary(_fixed_conf(items, regs, lams, t))["pixel_accuracy"]
+                              for t in FIXED_GRID]
+        best = grid[int(np.argmax(res["adaptive"][name]))]
+        res["thick"][name] = [summary(_adaptive_conf(items, regs, lams, best, f))
+                              .get("thin_thick_accuracy") for f in THICK_GRID]
+        print(f"tuned grid on {name}", flush=True)
+    res["grid"] = grid
+    return res
+
+
+def choose(scores: dict, train: list[str], grid):
+    m = np.mean([scores[n] for n in train], axis=0)
+    return grid[int(np.argmax(m))], float(np.max(m))
+
+
+def choose_thick(scores: dict, train: list[str]) -> float:
+    rows = [scores[n] for n in train if scores[n][0] is not None]
+    if not rows:
+        return 0.25
+    return THICK_GRID[int(np.argmax(np.mean(np.asarray(rows, float), axis=0)))]
+
+
+def run_method(method, items, regs, options=None):
+    c = np.zeros((4, 4), np.int64)
+    t0 = time.perf_counter()
+    cls = classify_folder([it.image for it in items], method, regions=regs, options=options)
+    for it, k in zip(items, cls, strict=True):
+        c += confusion4(it.truth, k)
+    return c, (time.perf_counter() - t0) / max(1, len(items))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--twin-frames", type=int, default=40)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "detect_transfer.json"))
+    ap.add_argument("--methods", default="rbr,hyta,learned,adaptive,auto")
+    a = ap.parse_args(argv)
+    from skycast.tasks.detect import method_options
+
+    t_start = time.perf_counter()
+    data = load(Path(a.data), a.twin_frames)
+    cache = {}
+    for s, items in data.items():
+        regs, s_items, s_regs, s_lams = _cache(items)
+        cache[s] = {"items": s_items, "regs": s_regs, "lams": s_lams, "full_items": items,
+                    "full_regs": regs}
+    days = sorted({it.group for it in data["swimseg"]})
+    fold = {d: k % 2 for k, d in enumerate(days)}
+    parts = {s: list(range(len(data[s]))) for s in SOURCES}
+    for f in (0, 1):
+        parts[f"swimseg:fold{f}"] = [i for i, it in enumerate(data["swimseg"])
+                                     if fold[it.group] == f]
+    sc = tune(parts, cache)
+    grid = sc["grid"]
+    # held-out choices
+    held = {}
+    for s in SOURCES:
+        train = [t for t in SOURCES if t != s]
+        p, _ = choose(sc["adaptive"], train, grid)
+        ft, _ = choose(sc["fixed"], train, list(FIXED_GRID))
+        thick = choose_thick(sc["thick"], [t for t in train if t != "swimseg"])
+        held[s] = {"adaptive_params": p, "thick_fraction": thick, "fixed_threshold": float(ft)}
+    for f in (0, 1):
+        tr, te = f"swimseg:fold{1 - f}", f"swimseg:fold{f}"
+        p, _ = choose(sc["adaptive"], [tr], grid)
+        ft, _ = choose(sc["fixed"], [tr], list(FIXED_GRID))
+        held[te] = {"adaptive_params": p, "thick_fraction": 0.25, "fixed_threshold": float(ft)}
+    allp, _ = choose(sc["adaptive"], list(SOURCES), grid)
+    table = []
+    for name, idx in parts.items():
+        src = name.split(":")[0]
+        items = [cache[src]["items"][i] for i in idx]
+        regs = [cache[src]["regs"][i] for i in idx]
+        lams = [cache[src]["lams"][i] for i in idx]
+        h = held[name]
+        rows = {"fixed_nrbr (held-out tuned)": _fixed_conf(items, regs, lams,
+                                                          h["fixed_threshold"]),
+                "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams,
+                                                            h["adaptive_params"],
+                                                            h["thick_fraction"])}
+        secs = {}
+        f_items = [cache[src]["full_items"][i] for i in idx]
+        f_regs = [cache[src]["full_regs"][i] for i in idx]
+        for m in a.methods.split(","):
+            rows[m], secs[m] = run_method(m, f_items, f_regs, method_options(m))
+        for m, c in rows.items():
+            r = {"source": name, "method": m, **summary(c), "confusion": c.tolist()}
+            if m in secs:
+                r["s_per_image"] = round(secs[m], 4)
+            table.append(r)
+            print(f"{name:14s} {m:28s} acc {r['pixel_accuracy']:.3f}  255 {r['not_sky_given']:.3f}"
+                  f"  thin->thick {r.get('thin_called_thick', float('nan')):.2f}"
+                  f"  thick->thin {r.get('thick_called_thin', float('nan')):.2f}"
+                  f"  cloud->thin {r.get('cloud_called_thin', float('nan')):.2f}", flush=True)
+    res = {"held_out_choices": held, "all_sources_choice": allp, "table": table,
+           "grid_scores": {k: v for k, v in sc.items() if k != "grid"}, "grid": grid,
+           "thick_grid": list(THICK_GRID), "fixed_grid": [float(x) for x in FIXED_GRID],
+           "twin_frames": a.twin_frames, "seconds": round(time.perf_counter() - t_start, 1)}
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=1, default=float))
+    print(json.dumps({"held_out_choices": held, "all_sources_choice": allp}, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

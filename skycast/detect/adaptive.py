@@ -1,0 +1,250 @@
+"""Cloud detection that adapts to each camera and each image (no calibration, no clock).
+
+A fixed red/blue threshold is right for one camera's colour response and wrong for the next
+(``rbr``'s 0.6 scores 0.72 on one held-out camera where a threshold tuned on that camera
+scores 0.93); a threshold chosen anew on every image (``hyta``) follows every histogram, also
+the unimodal ones where the split falls inside the clear sky. ``adaptive`` does both in turn:
+
+1. **the camera's threshold** (:func:`camera_reference`): the minimum-cross-entropy threshold
+   (Li and Lee 1993) of the normalised ratio ``(B - R) / (B + R)`` pooled over the sky pixels
+   of every image of the camera (a folder's images of one size), bounded to
+   ``default +- max_camera_shift``. The pooled histogram of many skies is bimodal even where
+   single images are not, so this is the unsupervised counterpart of a threshold tuned on the
+   camera; with fewer than ``min_images`` images the fixed ``default`` stands.
+2. **the image's threshold** (:func:`image_threshold`): Otsu's threshold of the image's own
+   ratio histogram where the histogram is bimodal (Otsu's separability
+   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability``), bounded to the camera's
+   threshold ``+- max_image_shift``; a unimodal image (all clear, all overcast, or a smooth
+   clear-sky gradient) keeps the camera's threshold. This is the hybrid thresholding idea of
+   Li et al. (2011) with Otsu's separability as the bimodality test in place of a spread limit
+   (the spread of a clear whole sky, horizon to zenith, is above Li et al.'s 0.03 on every
+   real frame we have, so their test calls every image bimodal).
+3. **thin and thick**: cloud pixels whose ratio is below ``thick_fraction`` times the image's
+   threshold are thick (grey and white cloud, ratio near 0), the rest thin (the bluish veils,
+   ratio just below the threshold). Chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
+4. **the sun**: pixels of ``sun_mask`` (the sun disc and its saturated glare found by
+   :func:`skycast.detect.sky_region.find_sun_mask`) are classified ``sun_class`` (default clear:
+   a sun the detector sees as a disc is not behind thick cloud, and its glare hides what is
+   there), never 255: a labelled sky pixel marked 255 is an error.
+
+Ratios are independent of exposure (a white-balance error of the camera shifts the ratio of
+every pixel alike, which step 1 absorbs); 8-bit pixels with a clipped channel read as white
+(ratio 0: cloud), which is what they are away from the sun.
+
+References
+----------
+Li, Q., Lu, W. and Yang, J. (2011). A hybrid thresholding algorithm for cloud detection on
+ground-based color images. J. Atmos. Oceanic Technol. 28, 1286-1296.
+doi:10.1175/JTECH-D-11-00009.1
+Li, C. H. and Lee, C. K. (1993). Minimum cross entropy thresholding. Pattern Recognition 26,
+617-625. doi:10.1016/0031-3203(93)90115-D
+Otsu, N. (1979). A threshold selection method from gray-level histograms. IEEE Trans. Syst.
+Man Cybern. 9, 62-66. doi:10.1109/TSMC.1979.4310076
+Dev, S., Lee, Y. H. and Winkler, S. (2017). Color-based segmentation of sky/cloud images from
+ground-based cameras. IEEE JSTARS 10, 231-242. doi:10.1109/JSTARS.2016.2558474
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from skycast.detect import CLEAR, NOT_SKY, THICK, THIN
+from skycast.detect.features import Encoding, nrbr
+from skycast.detect.thresholds import min_cross_entropy_threshold
+
+__all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
+           "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio"]
+
+ADAPTIVE_DEFAULTS = {
+    "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
+    "max_camera_shift": 0.10,   # the camera's threshold within default +- this
+    "min_images": 3,            # images needed for a camera threshold
+    "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
+    "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
+    "thick_fraction": 0.25,     # thick below this fraction of the image's threshold
+}
+"""Tuning of :func:`detect_adaptive` (chosen on held-out sources, docs/DETECT.md)."""
+
+_RANGE = (-0.3, 0.6)
+"""Histogram range of the normalised ratio [1] (clear sky about 0.1-0.45, cloud -0.1-0.15)."""
+
+
+@dataclass(frozen=True)
+class CameraReference:
+    """What is known of one camera from its own images.
+
+    Attributes
+    ----------
+    threshold : float
+        Cloud threshold on (B - R) / (B + R) [1] for this camera.
+    images : int
+        Images it was built from (0: the fixed default).
+    pooled_threshold : float or None
+        The pooled minimum-cross-entropy threshold before bounding.
+    """
+
+    threshold: float
+    images: int = 0
+    pooled_threshold: float | None = None
+
+
+def otsu_threshold(values: np.ndarray, *, bins: int = 256,
+                   value_range: tuple[float, float] = _RANGE) -> tuple[float, float]:
+    """Otsu's threshold of a sample and its separability ``eta`` (Otsu 1979).
+
+    Returns
+    -------
+    (threshold, eta) : (float, float)
+        ``eta = sigma_between^2 / sigma_total^2`` in [0, 1]; NaN threshold and 0 for fewer than
+        two distinct values.
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    lo, hi = value_range
+    if v.size < 2 or np.ptp(v) == 0:
+        return float("nan"), 0.0
+    h, e = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
+    c = 0.5 * (e[1:] + e[:-1])
+    p = h / h.sum()
+    w0 = np.cumsum(p)
+    m = np.cumsum(p * c)
+    mt = m[-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sb = (mt * w0 - m) ** 2 / (w0 * (1.0 - w0))
+    sb[~np.isfinite(sb)] = 0.0
+    k = int(np.argmax(sb))
+    var = float(np.sum(p * (c - mt) ** 2))
+    # the threshold is the upper edge of the lower class's last bin
+    return float(e[k + 1]), float(sb[k] / var) if var > 0 else 0.0
+
+
+def image_threshold(values: np.ndarray, camera_threshold: float, *,
+                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"]
+                    ) -> tuple[float, float, bool]:
+    """The threshold of one image (module docstring, step 2).
+
+    Returns
+    -------
+    (threshold, eta, bimodal)
+    """
+    t, eta = otsu_threshold(values)
+    if not np.isfinite(t) or eta < min_separability:
+        return float(camera_threshold), eta, False
+    return float(np.clip(t, camera_threshold - max_image_shift,
+                         camera_threshold + max_image_shift)), eta, True
+
+
+def reference_sample(image: np.ndarray, sky: np.ndarray | None = None, *,
+                     encoding: Encoding = "display", n: int = 20_000,
+                     seed: int = 0) -> np.ndarray:
+    """Up to ``n`` sky values of (B - R) / (B + R) of one image, for :func:`camera_reference`
+    (a fixed-seed random subset, so the reference does not depend on the call order)."""
+    lam = nrbr(image, encoding=encoding)
+    ok = np.isfinite(lam) if sky is None else (np.asarray(sky, bool) & np.isfinite(lam))
+    v = lam[ok]
+    if v.size > n:
+        v = np.random.default_rng(seed).choice(v, size=n, replace=False)
+    return v.astype(np.float32)
+
+
+def camera_reference(samples: Iterable[np.ndarray], *,
+                     default: float = ADAPTIVE_DEFAULTS["default"],
+                     max_camera_shift: float = ADAPTIVE_DEFAULTS["max_camera_shift"],
+                     min_images: int = ADAPTIVE_DEFAULTS["min_images"]) -> CameraReference:
+    """The camera's threshold from the samples of its images (module docstring, step 1).
+
+    Parameters
+    ----------
+    samples : iterable of ndarray
+        One :func:`reference_sample` per image of the camera (each weighted equally).
+    default : float
+        Threshold without enough images [1].
+    max_camera_shift : float
+        Bound of the camera threshold around ``default`` [1].
+    min_images : int
+        Images needed.
+    """
+    arrs = [np.asarray(s, np.float64).ravel() for s in samples]
+    arrs = [a[np.isfinite(a)] for a in arrs]
+    arrs = [a for a in arrs if a.size >= 10]
+    if len(arrs) < min_images:
+        return CameraReference(float(default), len(arrs), None)
+    k = min(a.size for a in arrs)
+    pooled = np.concatenate([a[:: max(1, a.size // k)][:k] for a in arrs])
+    try:
+        t = min_cross_entropy_threshold(np.clip(pooled, *_RANGE))
+    except ValueError:
+        return CameraReference(float(default), len(arrs), None)
+    return CameraReference(float(np.clip(t, default - max_camera_shift,
+                                         default + max_camera_shift)), len(arrs), float(t))
+
+
+def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
+                    encoding: Encoding = "display",
+                    reference: CameraReference | float | None = None,
+                    sun_mask: np.ndarray | None = None, sun_class: int = CLEAR,
+                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                    thick_fraction: float = ADAPTIVE_DEFAULTS["thick_fraction"],
+                    default: float = ADAPTIVE_DEFAULTS["default"],
+                    return_info: bool = False):
+    """Per-camera and per-image thresholds on (B - R) / (B + R) (module docstring).
+
+    Parameters
+    ----------
+    image : ndarray (h, w, 3)
+        8-bit codes or linear radiance (``encoding``).
+    sky : ndarray (h, w) bool, optional
+        Pixels to classify (the rest 255); default every finite pixel.
+    reference : CameraReference or float, optional
+        The camera's threshold (:func:`camera_reference`); default ``default``.
+    sun_mask : ndarray (h, w) bool, optional
+        Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
+    min_separability, max_image_shift : float
+        Bimodality test and bound of the image threshold (:func:`image_threshold`).
+    thick_fraction : float
+        Thick below ``thick_fraction`` times the threshold [1].
+    return_info : bool
+        Also return ``{"threshold", "camera_threshold", "eta", "bimodal"}``.
+
+    Returns
+    -------
+    ndarray (h, w) uint8
+        0 clear, 1 thin, 2 thick, 255 not sky (and the info dict when ``return_info``).
+    """
+    lam = nrbr(image, encoding=encoding)
+    ok = np.isfinite(lam)
+    if sky is not None:
+        ok &= np.asarray(sky, bool)
+    t_cam = (default if reference is None else
+             reference.threshold if isinstance(reference, CameraReference) else float(reference))
+    out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
+                               min_separability=min_separability,
+                               max_image_shift=max_image_shift, thick_fraction=thick_fraction)
+    return (out, info) if return_info else out
+
+
+def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
+                   camera_threshold: float, *, sun_class: int = CLEAR,
+                   min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                   max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                   thick_fraction: float = ADAPTIVE_DEFAULTS["thick_fraction"]
+                   ) -> tuple[np.ndarray, dict]:
+    """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``):
+    (classes, {"threshold", "camera_threshold", "eta", "bimodal"})."""
+    sun = np.zeros(lam.shape, bool) if sun_mask is None else (np.asarray(sun_mask, bool) & ok)
+    vals = lam[ok & ~sun]
+    t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
+                                      min_separability=min_separability,
+                                      max_image_shift=max_image_shift)
+    out = np.full(lam.shape, NOT_SKY, np.uint8)
+    v = lam[ok]
+    out[ok] = np.where(v < thick_fraction * t, THICK,
+                       np.where(v < t, THIN, CLEAR)).astype(np.uint8)
+    out[sun] = sun_class
+    return out, {"threshold": t, "camera_threshold": float(camera_threshold), "eta": eta,
+                 "bimodal": bimodal}
