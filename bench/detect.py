@@ -10,6 +10,10 @@ Usage::
   600 x 600 patch, one thread (LightGBM ``num_threads=1``); s per image.
 - ``learned_hdr``: the shipped HDR model on a twin HDR frame of 320 x 320 (its run size) and
   on the same frame replicated to 1748 x 1748 (run at 320 px), one thread; s per image.
+- ``adaptive``: the adaptive method (``auto``'s choice for 8-bit images) on a real WAHRSIS
+  frame (Savoy et al., BSD-3-Clause; ``--data``) area-resized to 1748 px longest side, with its
+  sky region given (the method alone) and with the region found from the image first (all
+  that folder mode does per image, PNG writing aside), one thread; s per image.
 - ``flow``: with ``--archive``, the detect flow over every finished image of an instrument
   (``--overwrite``), images/s; ``--engine prefect`` on a local Dask cluster of ``--workers``
   (default 2) single-threaded workers, else in this process.
@@ -165,6 +169,39 @@ def bench_flow(archive: str, site: str, instrument: str, engine: str, workers: i
             "images_per_s": round(r["written"] / wall, 2) if wall else None}
 
 
+def bench_adaptive(repeats: int, data: str) -> dict:
+    import cv2
+
+    from skycast.detect.interface import detect
+    from skycast.detect.transfer import folder_region
+
+    cv2.setNumThreads(1)
+    src = Path(data) / "wahrsis-stereo" / "wahrsis4" / "2015-10-29-12-58-01-wahrsis4-med.jpg"
+    img = cv2.imread(str(src), cv2.IMREAD_COLOR)
+    if img is None:
+        return {"error": f"{src}: not found"}
+    h, w = img.shape[:2]
+    s = 1748 / max(h, w)
+    img = cv2.resize(img, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)[..., ::-1]
+    img = np.ascontiguousarray(img)
+    reg = folder_region(img)
+    res = {"image_px": list(img.shape[:2]), "sky_pixels": int(reg.sky.sum())}
+    for name, fn in {"method": lambda: detect(img, "adaptive", sky=reg.sky, sun_mask=reg.sun),
+                     "with_region": lambda: detect(img, "adaptive", sky=folder_region(img).sky)
+                     }.items():
+        fn()
+        ts, cs = [], []
+        for _ in range(repeats):
+            t0, c0 = time.perf_counter(), time.process_time()
+            fn()
+            ts.append(time.perf_counter() - t0)
+            cs.append(time.process_time() - c0)
+        res[name] = {"s_per_image_median": round(float(np.median(ts)), 3),
+                     "s_per_image_min": round(float(np.min(ts)), 3),
+                     "cpu_s_per_image_median": round(float(np.median(cs)), 3)}
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sizes, few repeats (CI)")
@@ -175,21 +212,28 @@ def main(argv=None) -> int:
     ap.add_argument("--engine", default="prefect", choices=["prefect", "local"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-speed", action="store_true", help="only the flow")
+    ap.add_argument("--only", default="csl,learned,learned_hdr,adaptive",
+                    help="comma-separated parts to time")
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     a = ap.parse_args(argv)
     out = {"machine": _load()}
-    if not a.skip_speed:
+    only = set(a.only.split(","))
+    if not a.skip_speed and "adaptive" in only:
         try:
-            out["csl"] = bench_csl(256 if a.quick else 1748, 2 if a.quick else 7)
+            out["adaptive"] = bench_adaptive(2 if a.quick else 7, a.data)
         except Exception as exc:  # noqa: BLE001 - a benchmark reports, never fails
-            out["csl"] = {"error": str(exc)}
-        try:
-            out["learned"] = bench_learned(1 if a.quick else 3)
-        except Exception as exc:  # noqa: BLE001
-            out["learned"] = {"error": str(exc)}
-        try:
-            out["learned_hdr"] = bench_learned_hdr(1 if a.quick else 3)
-        except Exception as exc:  # noqa: BLE001 - a bench reports, never fails
-            out["learned_hdr"] = {"error": str(exc)}
+            out["adaptive"] = {"error": str(exc)}
+    if not a.skip_speed and only & {"csl", "learned", "learned_hdr"}:
+        for part, fn in (("csl", lambda: bench_csl(256 if a.quick else 1748,
+                                                    2 if a.quick else 7)),
+                         ("learned", lambda: bench_learned(1 if a.quick else 3)),
+                         ("learned_hdr", lambda: bench_learned_hdr(1 if a.quick else 3))):
+            if part not in only:
+                continue
+            try:
+                out[part] = fn()
+            except Exception as exc:  # noqa: BLE001 - a benchmark reports, never fails
+                out[part] = {"error": str(exc)}
     if a.archive:
         try:
             out["flow"] = bench_flow(a.archive, a.site, a.instrument, a.engine, a.workers,

@@ -47,7 +47,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skycast.detect import NOT_SKY  # noqa: E402
-from skycast.detect.adaptive import camera_reference, classify_ratio  # noqa: E402
+from skycast.detect.adaptive import (  # noqa: E402
+    camera_reference,
+    histogram_dip,
+    otsu_threshold,
+    thick_threshold,
+)
 from skycast.detect.features import nrbr  # noqa: E402
 from skycast.detect.transfer import (  # noqa: E402
     CLOUD_ANY,
@@ -60,10 +65,11 @@ from skycast.detect.transfer import (  # noqa: E402
 )
 
 SOURCES = ("twin", "swimseg", "swimcat")
-GRID = {"default": (0.12, 0.15, 0.18, 0.20, 0.22, 0.25),
+GRID = {"default": (0.12, 0.15, 0.18, 0.21, 0.24),
         "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
-        "max_camera_shift": (0.0, 0.10)}
-THICK_GRID = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6)
+        "max_dip": (0.3, 0.5, 1.0),  # 1: no valley test
+        "max_camera_shift": (0.0, 0.10, 0.20)}
+THICK_GRID = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)
 FIXED_GRID = tuple(np.round(np.arange(0.04, 0.32, 0.02), 2))
 
 
@@ -98,15 +104,38 @@ def _cache(items):
     return regs, small_items, small_regs, small_lams
 
 
-def _adaptive_conf(items, regs, lams, p, thick_fraction):
+_STATS: dict = {}
+
+
+def _image_stats(lam, ok, sun):
+    """Otsu threshold, separability and valley depth of one image (independent of the grid)."""
+    key = id(lam)
+    if key not in _STATS:
+        vals = lam[ok & ~sun]
+        t, eta = otsu_threshold(vals)
+        dip = histogram_dip(vals, t) if np.isfinite(t) else 1.0
+        _STATS[key] = (t, eta, dip, vals[::7])
+    return _STATS[key]
+
+
+def _adaptive_conf(items, regs, lams, p, thick_depth):
+    """Confusion of ``adaptive`` with parameters ``p`` (the same rule as
+    :func:`skycast.detect.adaptive.classify_ratio`, with each image's Otsu statistics cached)."""
     ok = [r.sky & np.isfinite(lam) for r, lam in zip(regs, lams, strict=True)]
-    samples = [lam[o & ~r.sun][:: 7] for lam, o, r in zip(lams, ok, regs, strict=True)]
-    ref = camera_reference(samples, default=p["default"], max_camera_shift=p["max_camera_shift"])
+    stats = [_image_stats(lam, o, r.sun) for lam, o, r in zip(lams, ok, regs, strict=True)]
+    ref = camera_reference([st[3] for st in stats], default=p["default"],
+                           max_camera_shift=p["max_camera_shift"])
     c = np.zeros((4, 4), np.int64)
-    for it, lam, o, r in zip(items, lams, ok, regs, strict=True):
-        cls, _ = classify_ratio(lam, o, r.sun, ref.threshold,
-                                min_separability=p["min_separability"],
-                                thick_fraction=thick_fraction)
+    for it, lam, o, r, (t_o, eta, dip, _) in zip(items, lams, ok, regs, stats, strict=True):
+        bimodal = np.isfinite(t_o) and eta >= p["min_separability"] and (
+            p["max_dip"] >= 1.0 or dip <= p["max_dip"])
+        t = t_o if bimodal else ref.threshold
+        t_thick = thick_threshold(lam[o & ~r.sun], t, thick_depth=thick_depth,
+                                  clear_level=ref.clear_level)
+        cls = np.full(lam.shape, NOT_SKY, np.uint8)
+        v = lam[o]
+        cls[o] = np.where(v < t_thick, 2, np.where(v < t, 1, 0))
+        cls[r.sun & o] = 0
         c += confusion4(it.truth, cls)
     return c
 
@@ -130,7 +159,7 @@ def tune(parts: dict, cache: dict) -> dict:
         items = [cache[src]["items"][i] for i in idx]
         regs = [cache[src]["regs"][i] for i in idx]
         lams = [cache[src]["lams"][i] for i in idx]
-        res["adaptive"][name] = [summary(_adaptive_conf(items, regs, lams, p, 0.25))
+        res["adaptive"][name] = [summary(_adaptive_conf(items, regs, lams, p, 1.0))
                                  ["pixel_accuracy"] for p in grid]
         res["fixed"][name] = [summary(_fixed_conf(items, regs, lams, t))["pixel_accuracy"]
                               for t in FIXED_GRID]
@@ -150,7 +179,7 @@ def choose(scores: dict, train: list[str], grid):
 def choose_thick(scores: dict, train: list[str]) -> float:
     rows = [scores[n] for n in train if scores[n][0] is not None]
     if not rows:
-        return 0.25
+        return 1.0
     return THICK_GRID[int(np.argmax(np.mean(np.asarray(rows, float), axis=0)))]
 
 
@@ -163,12 +192,31 @@ def run_method(method, items, regs, options=None):
     return c, (time.perf_counter() - t0) / max(1, len(items))
 
 
+def train_held_out_models(cache) -> dict:
+    """One multi-source model per held-out source, trained on the other two (in memory)."""
+    from skycast.detect.learned import LearnedModel
+    from skycast.detect.training_multi import train_multi_source
+
+    out = {}
+    for s in SOURCES:
+        train = {t: [(it.image, it.truth) for it in cache[t]["full_items"]]
+                 for t in SOURCES if t != s}
+        t0 = time.perf_counter()
+        booster, meta = train_multi_source(train)
+        out[s] = LearnedModel(booster, meta, f"held-out-{s}")
+        print(f"learned_multi without {s}: {time.perf_counter() - t0:.0f} s", flush=True)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     ap.add_argument("--twin-frames", type=int, default=40)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "detect_transfer.json"))
     ap.add_argument("--methods", default="rbr,hyta,learned,adaptive,auto")
+    ap.add_argument("--learned-multi", action="store_true",
+                    help="also train the multi-source model on two sources and score it on "
+                    "the third (in memory only)")
     a = ap.parse_args(argv)
     from skycast.tasks.detect import method_options
 
@@ -194,13 +242,14 @@ def main(argv=None) -> int:
         p, _ = choose(sc["adaptive"], train, grid)
         ft, _ = choose(sc["fixed"], train, list(FIXED_GRID))
         thick = choose_thick(sc["thick"], [t for t in train if t != "swimseg"])
-        held[s] = {"adaptive_params": p, "thick_fraction": thick, "fixed_threshold": float(ft)}
+        held[s] = {"adaptive_params": p, "thick_depth": thick, "fixed_threshold": float(ft)}
     for f in (0, 1):
         tr, te = f"swimseg:fold{1 - f}", f"swimseg:fold{f}"
         p, _ = choose(sc["adaptive"], [tr], grid)
         ft, _ = choose(sc["fixed"], [tr], list(FIXED_GRID))
-        held[te] = {"adaptive_params": p, "thick_fraction": 0.25, "fixed_threshold": float(ft)}
+        held[te] = {"adaptive_params": p, "thick_depth": 1.0, "fixed_threshold": float(ft)}
     allp, _ = choose(sc["adaptive"], list(SOURCES), grid)
+    multi = train_held_out_models(cache) if a.learned_multi else {}
     table = []
     for name, idx in parts.items():
         src = name.split(":")[0]
@@ -212,12 +261,15 @@ def main(argv=None) -> int:
                                                           h["fixed_threshold"]),
                 "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams,
                                                             h["adaptive_params"],
-                                                            h["thick_fraction"])}
+                                                            h["thick_depth"])}
         secs = {}
         f_items = [cache[src]["full_items"][i] for i in idx]
         f_regs = [cache[src]["full_regs"][i] for i in idx]
         for m in a.methods.split(","):
             rows[m], secs[m] = run_method(m, f_items, f_regs, method_options(m))
+        if a.learned_multi and name in multi:
+            rows["learned_multi (held-out source)"], secs["learned_multi (held-out source)"] = \
+                run_method("learned", f_items, f_regs, {"model": multi[name]})
         for m, c in rows.items():
             r = {"source": name, "method": m, **summary(c), "confusion": c.tolist()}
             if m in secs:

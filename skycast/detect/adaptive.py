@@ -13,15 +13,21 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    camera; with fewer than ``min_images`` images the fixed ``default`` stands.
 2. **the image's threshold** (:func:`image_threshold`): Otsu's threshold of the image's own
    ratio histogram where the histogram is bimodal (Otsu's separability
-   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability``), bounded to the camera's
+   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability`` and a valley at the
+   threshold, :func:`histogram_dip` at most ``max_dip``), bounded to the camera's
    threshold ``+- max_image_shift``; a unimodal image (all clear, all overcast, or a smooth
    clear-sky gradient) keeps the camera's threshold. This is the hybrid thresholding idea of
    Li et al. (2011) with Otsu's separability as the bimodality test in place of a spread limit
    (the spread of a clear whole sky, horizon to zenith, is above Li et al.'s 0.03 on every
    real frame we have, so their test calls every image bimodal).
-3. **thin and thick**: cloud pixels whose ratio is below ``thick_fraction`` times the image's
-   threshold are thick (grey and white cloud, ratio near 0), the rest thin (the bluish veils,
-   ratio just below the threshold). Chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
+3. **thin and thick**: a cloud pixel is thick where its ratio lies more than ``thick_depth``
+   times the span ``c - T`` below the threshold ``T``, with ``c`` the median ratio of the
+   image's clear pixels (the camera's clear level, :attr:`CameraReference.clear_level`, where
+   fewer than ``min_clear_fraction`` of the pixels are clear): thin cloud is the bluish veil
+   just below the threshold, thick the grey and white cloud far below it. Scaling by the span
+   keeps the rule for cameras whose colours are compressed (a desaturated camera brings clear
+   sky and cloud ratios closer together). Chosen on SWIMCAT's categories and the twin
+   (docs/DETECT.md).
 4. **the sun**: pixels of ``sun_mask`` (the sun disc and its saturated glare found by
    :func:`skycast.detect.sky_region.find_sun_mask`) are classified ``sun_class`` (default clear:
    a sun the detector sees as a disc is not behind thick cloud, and its glare hides what is
@@ -56,15 +62,18 @@ from skycast.detect.features import Encoding, nrbr
 from skycast.detect.thresholds import min_cross_entropy_threshold
 
 __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
-           "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio"]
+           "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio",
+           "histogram_dip", "thick_threshold"]
 
 ADAPTIVE_DEFAULTS = {
     "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
-    "max_camera_shift": 0.10,   # the camera's threshold within default +- this
+    "max_camera_shift": 0.20,   # the camera's threshold within default +- this
     "min_images": 3,            # images needed for a camera threshold
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
+    "max_dip": 0.5,             # and its histogram's valley below this fraction of the peaks
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
-    "thick_fraction": 0.25,     # thick below this fraction of the image's threshold
+    "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
+    "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
 }
 """Tuning of :func:`detect_adaptive` (chosen on held-out sources, docs/DETECT.md)."""
 
@@ -84,11 +93,14 @@ class CameraReference:
         Images it was built from (0: the fixed default).
     pooled_threshold : float or None
         The pooled minimum-cross-entropy threshold before bounding.
+    clear_level : float or None
+        Median ratio of the pooled pixels above the threshold (the camera's clear sky) [1].
     """
 
     threshold: float
     images: int = 0
     pooled_threshold: float | None = None
+    clear_level: float | None = None
 
 
 def otsu_threshold(values: np.ndarray, *, bins: int = 256,
@@ -121,11 +133,40 @@ def otsu_threshold(values: np.ndarray, *, bins: int = 256,
     return float(e[k + 1]), float(sb[k] / var) if var > 0 else 0.0
 
 
+def histogram_dip(values: np.ndarray, threshold: float, *, bins: int = 64,
+                  value_range: tuple[float, float] = _RANGE, smooth_bins: float = 1.5
+                  ) -> float:
+    """Depth of the valley at ``threshold``: the smoothed histogram's lowest count between
+    the highest peak below and the highest peak above it, over the lower of the two peaks
+    (0: two separate modes, 1: no valley, e.g. a flat or one-sided histogram)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    lo, hi = value_range
+    h, e = np.histogram(np.clip(v, lo, hi), bins=bins, range=(lo, hi))
+    x = np.arange(-4, 5)
+    k = np.exp(-0.5 * (x / smooth_bins) ** 2)
+    hs = np.convolve(h.astype(np.float64), k / k.sum(), mode="same")
+    j = int(np.clip(np.searchsorted(e, threshold) - 1, 1, bins - 2))
+    a = int(np.argmax(hs[:j]))
+    b = j + int(np.argmax(hs[j:]))
+    peak = min(hs[a], hs[b])
+    if peak <= 0:
+        return 1.0
+    return float(hs[a:b + 1].min() / peak)
+
+
 def image_threshold(values: np.ndarray, camera_threshold: float, *,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"]
                     ) -> tuple[float, float, bool]:
-    """The threshold of one image (module docstring, step 2).
+    """The threshold of one image (module docstring, step 2): Otsu's where the histogram is
+    bimodal (separability ``eta >= min_separability`` and a valley at the threshold no
+    higher than ``max_dip`` of the lower peak, :func:`histogram_dip`), else the camera's.
+
+    Otsu's separability alone does not tell two modes from one wide one (a flat histogram,
+    such as a clear sky's smooth zenith-to-horizon gradient, has eta = 0.75; a Gaussian 0.64),
+    hence the valley test.
 
     Returns
     -------
@@ -133,6 +174,8 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
     """
     t, eta = otsu_threshold(values)
     if not np.isfinite(t) or eta < min_separability:
+        return float(camera_threshold), eta, False
+    if max_dip < 1.0 and histogram_dip(values, t) > max_dip:
         return float(camera_threshold), eta, False
     return float(np.clip(t, camera_threshold - max_image_shift,
                          camera_threshold + max_image_shift)), eta, True
@@ -179,8 +222,10 @@ def camera_reference(samples: Iterable[np.ndarray], *,
         t = min_cross_entropy_threshold(np.clip(pooled, *_RANGE))
     except ValueError:
         return CameraReference(float(default), len(arrs), None)
-    return CameraReference(float(np.clip(t, default - max_camera_shift,
-                                         default + max_camera_shift)), len(arrs), float(t))
+    tb = float(np.clip(t, default - max_camera_shift, default + max_camera_shift))
+    above = pooled[pooled >= tb]
+    return CameraReference(tb, len(arrs), float(t),
+                           float(np.median(above)) if above.size >= 10 else None)
 
 
 def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
@@ -188,8 +233,10 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     reference: CameraReference | float | None = None,
                     sun_mask: np.ndarray | None = None, sun_class: int = CLEAR,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
-                    thick_fraction: float = ADAPTIVE_DEFAULTS["thick_fraction"],
+                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
+                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
                     return_info: bool = False):
     """Per-camera and per-image thresholds on (B - R) / (B + R) (module docstring).
@@ -204,10 +251,10 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         The camera's threshold (:func:`camera_reference`); default ``default``.
     sun_mask : ndarray (h, w) bool, optional
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
-    min_separability, max_image_shift : float
-        Bimodality test and bound of the image threshold (:func:`image_threshold`).
-    thick_fraction : float
-        Thick below ``thick_fraction`` times the threshold [1].
+    min_separability, max_dip, max_image_shift : float
+        Bimodality tests and bound of the image threshold (:func:`image_threshold`).
+    thick_depth, min_clear_fraction : float
+        The thin / thick rule (module docstring, step 3).
     return_info : bool
         Also return ``{"threshold", "camera_threshold", "eta", "bimodal"}``.
 
@@ -222,29 +269,53 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         ok &= np.asarray(sky, bool)
     t_cam = (default if reference is None else
              reference.threshold if isinstance(reference, CameraReference) else float(reference))
+    clear_level = reference.clear_level if isinstance(reference, CameraReference) else None
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
-                               min_separability=min_separability,
-                               max_image_shift=max_image_shift, thick_fraction=thick_fraction)
+                               min_separability=min_separability, max_dip=max_dip,
+                               max_image_shift=max_image_shift, thick_depth=thick_depth,
+                               min_clear_fraction=min_clear_fraction,
+                               clear_level=clear_level)
     return (out, info) if return_info else out
 
 
 def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                    camera_threshold: float, *, sun_class: int = CLEAR,
                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+                   max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
-                   thick_fraction: float = ADAPTIVE_DEFAULTS["thick_fraction"]
-                   ) -> tuple[np.ndarray, dict]:
+                   thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
+                   min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
+                   clear_level: float | None = None) -> tuple[np.ndarray, dict]:
     """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``):
-    (classes, {"threshold", "camera_threshold", "eta", "bimodal"})."""
+    (classes, {"threshold", "camera_threshold", "eta", "bimodal", "thick_threshold"})."""
     sun = np.zeros(lam.shape, bool) if sun_mask is None else (np.asarray(sun_mask, bool) & ok)
     vals = lam[ok & ~sun]
     t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
-                                      min_separability=min_separability,
+                                      min_separability=min_separability, max_dip=max_dip,
                                       max_image_shift=max_image_shift)
+    t_thick = thick_threshold(vals, t, thick_depth=thick_depth,
+                              min_clear_fraction=min_clear_fraction, clear_level=clear_level)
     out = np.full(lam.shape, NOT_SKY, np.uint8)
     v = lam[ok]
-    out[ok] = np.where(v < thick_fraction * t, THICK,
-                       np.where(v < t, THIN, CLEAR)).astype(np.uint8)
+    out[ok] = np.where(v < t_thick, THICK, np.where(v < t, THIN, CLEAR)).astype(np.uint8)
     out[sun] = sun_class
     return out, {"threshold": t, "camera_threshold": float(camera_threshold), "eta": eta,
-                 "bimodal": bimodal}
+                 "bimodal": bimodal, "thick_threshold": t_thick}
+
+
+def thick_threshold(values: np.ndarray, threshold: float, *,
+                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
+                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
+                    clear_level: float | None = None, default_span: float = 0.1) -> float:
+    """The ratio below which cloud is thick (module docstring, step 3):
+    ``T - thick_depth (c - T)``, ``c`` the median of the image's clear values where they are at
+    least ``min_clear_fraction`` of ``values``, else ``clear_level``, else ``T + default_span``."""
+    v = np.asarray(values)
+    clear = v[v >= threshold]
+    if v.size and clear.size >= max(10, min_clear_fraction * v.size):
+        c = float(np.median(clear))
+    elif clear_level is not None and clear_level > threshold:
+        c = float(clear_level)
+    else:
+        c = threshold + default_span
+    return float(threshold - thick_depth * max(c - threshold, 0.0))

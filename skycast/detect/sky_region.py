@@ -236,6 +236,11 @@ def find_obstructions(image: np.ndarray, circle: tuple[float, float, float], *,
     n, lab = cv2.connectedComponents(dark, connectivity=8)
     rim = inside & (rr > 0.96)
     keep = np.unique(lab[rim & (lab > 0)])
+    # a dark sliver along the rim only (the lens edge, a circle found a pixel too large) is
+    # not an obstruction: keep the regions that reach inside 95 % of the radius
+    if keep.size:
+        inner = np.unique(lab[(rr < 0.95) & (lab > 0)])
+        keep = np.intersect1d(keep, inner)
     small = np.isin(lab, keep) & (lab > 0)
     k = max(3, int(0.006 * max(hs, ws)) | 1)
     small = cv2.dilate(small.astype(np.uint8),

@@ -3,8 +3,8 @@
 Each source is a list of (8-bit image, truth codes) with the codes of
 :mod:`skycast.detect.transfer`: 0 clear, 1 thin, 2 thick, 3 cloud of unknown thickness (binary
 masks such as SWIMSEG's), 255 unlabelled. Cloud of unknown thickness is given the thickness
-the ``adaptive`` rule gives it (:func:`skycast.detect.adaptive.detect_adaptive`: thick below
-``thick_fraction`` of the image's threshold), so every source trains the same three classes.
+the ``adaptive`` rule gives it (:func:`skycast.detect.adaptive.thick_threshold`), so every
+source trains the same three classes.
 Pixels are drawn equally per source (``pixels_per_source``), spread over its images, at the
 model's run resolution, with the features of :data:`MULTI_FEATURES` (colour and the
 per-image relative features, which carry across exposures and colour responses).
@@ -45,14 +45,14 @@ NC_SOURCES = {"swimseg", "swimcat"}
 _CLOUD_ANY = 3
 
 
-def _labels(image: np.ndarray, truth: np.ndarray, thick_fraction: float) -> np.ndarray:
+def _labels(image: np.ndarray, truth: np.ndarray, thick_depth: float) -> np.ndarray:
     """Truth codes with cloud of unknown thickness resolved by the adaptive rule."""
     t = np.asarray(truth)
     if not (t == _CLOUD_ANY).any():
         return t.astype(np.uint8)
     from skycast.detect.adaptive import detect_adaptive
 
-    cls = detect_adaptive(image, sky=t != NOT_SKY, thick_fraction=thick_fraction)
+    cls = detect_adaptive(image, sky=t != NOT_SKY, thick_depth=thick_depth)
     thick = cls == THICK
     out = t.astype(np.uint8).copy()
     out[(t == _CLOUD_ANY) & thick] = THICK
@@ -62,7 +62,7 @@ def _labels(image: np.ndarray, truth: np.ndarray, thick_fraction: float) -> np.n
 
 def source_samples(items: Sequence[tuple[np.ndarray, np.ndarray]], *, pixels: int,
                    seed: int = 0, run_px: int = MULTI_RUN_PX,
-                   thick_fraction: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+                   thick_depth: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """Feature rows (n, len(MULTI_FEATURES)) and classes (n,) from one source's items,
     ``pixels`` in all, the same number from each image (module docstring)."""
     import cv2
@@ -74,7 +74,7 @@ def source_samples(items: Sequence[tuple[np.ndarray, np.ndarray]], *, pixels: in
     per = max(1, pixels // max(1, len(items)))
     xs, ys = [], []
     for img, truth in items:
-        lab = _labels(img, truth, thick_fraction)
+        lab = _labels(img, truth, thick_depth)
         f, sky = features_at_run_resolution(img, lab != NOT_SKY, run_px=run_px)
         if f.shape[:2] != lab.shape:
             lab = cv2.resize(lab, (f.shape[1], f.shape[0]), interpolation=cv2.INTER_NEAREST)
@@ -91,7 +91,7 @@ def source_samples(items: Sequence[tuple[np.ndarray, np.ndarray]], *, pixels: in
 
 def train_multi_source(sources: dict[str, Sequence[tuple[np.ndarray, np.ndarray]]], *,
                        pixels_per_source: int = 60_000, rounds: int = 60, seed: int = 0,
-                       run_px: int = MULTI_RUN_PX, thick_fraction: float = 0.25,
+                       run_px: int = MULTI_RUN_PX, thick_depth: float = 1.0,
                        params: dict | None = None):
     """Fit the multi-source model; returns ``(booster, meta)`` (the caller writes them with
     :func:`skycast.storage.models.write_model`).
@@ -111,7 +111,7 @@ def train_multi_source(sources: dict[str, Sequence[tuple[np.ndarray, np.ndarray]
     xs, ys, counts = [], [], {}
     for name, items in sources.items():
         x, y = source_samples(items, pixels=pixels_per_source, seed=seed, run_px=run_px,
-                              thick_fraction=thick_fraction)
+                              thick_depth=thick_depth)
         xs.append(x)
         ys.append(y)
         counts[name] = {"images": len(items), "rows": int(y.size),
@@ -128,7 +128,7 @@ def train_multi_source(sources: dict[str, Sequence[tuple[np.ndarray, np.ndarray]
             "lightgbm_version": lightgbm.__version__, "skycast_version": __version__,
             "params": p, "rounds": int(rounds),
             "training": {"sources": counts, "pixels_per_source": int(pixels_per_source),
-                         "seed": int(seed), "thick_fraction": float(thick_fraction),
+                         "seed": int(seed), "thick_depth": float(thick_depth),
                          "licence": licence},
             "licence": licence,
             "retrain": "skycast detect-train --sources " + ",".join(sources) +

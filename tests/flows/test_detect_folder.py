@@ -130,3 +130,50 @@ def test_wahrsis_folder(shared_data, tmp_path):
         assert 0.15 < rec["cloud_fraction"] < 0.95
         m = cv2.imread(rec["out"], cv2.IMREAD_UNCHANGED)
         assert m.shape == (4000, 6000) and m[0, 0] == 255
+
+
+def test_default_auto_classes_the_sun_and_the_whole_circle(tmp_path):
+    """The default (auto -> adaptive) gives the sun's pixels and the circle's rim a class:
+    a labelled sky pixel marked 255 is an error; 255 only outside the image circle."""
+    h, w = 240, 320
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.full((h, w, 3), 2, np.uint8)
+    r = 0.45 * h
+    inside = (xx - w / 2) ** 2 + (yy - h / 2) ** 2 <= r**2
+    img[inside] = (92, 130, 170)
+    img[inside & (xx < w / 2 - 40)] = (215, 212, 205)  # a grey-white cloud, R > B
+    sun = (xx - w / 2 - 30) ** 2 + (yy - h / 2 + 20) ** 2 <= 6**2
+    glow = (xx - w / 2 - 30) ** 2 + (yy - h / 2 + 20) ** 2 <= 12**2
+    img[inside & glow] = (235, 240, 250)
+    img[inside & sun] = 255
+    d = tmp_path / "in"
+    d.mkdir()
+    _write(d / "sun.png", img)
+    res = CliRunner().invoke(app, ["detect-folder", str(d), "--out", str(tmp_path / "o"),
+                                   "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["method"] == "auto"
+    m = cv2.imread(str(tmp_path / "o" / "sun.png"), cv2.IMREAD_UNCHANGED)
+    assert (m[sun] != 255).all() and (m[sun] == 0).all()
+    ring = inside & ((xx - w / 2) ** 2 + (yy - h / 2) ** 2 >= (r - 3) ** 2)
+    assert (m[ring] != 255).mean() > 0.9  # the rim is not shrunk away
+    assert m[0, 0] == 255 and (m[inside & (xx < w / 2 - 50)] == 2).mean() > 0.95
+
+
+def test_detect_train_sources_guards(tmp_path):
+    """A model trained on SWIMSEG / SWIMCAT (CC BY-NC) is never written into the package."""
+    from pathlib import Path
+
+    import skycast
+
+    inside_pkg = str(Path(skycast.__file__).parent / "detect" / "models" / "nc.txt")
+    r = CliRunner().invoke(app, ["detect-train", "--sources", "twin,swimseg", "--data",
+                                 str(tmp_path), "--out", inside_pkg])
+    assert r.exit_code == 2 and "BSD package" in r.output
+    r = CliRunner().invoke(app, ["detect-train", "--sources", "swimseg", "--out",
+                                 str(tmp_path / "m.txt")])
+    assert r.exit_code == 2 and "--data" in r.output
+    r = CliRunner().invoke(app, ["detect-train", "--sources", "nope", "--out",
+                                 str(tmp_path / "m.txt")])
+    assert r.exit_code == 2 and "valid" in r.output

@@ -1,0 +1,137 @@
+"""The adaptive method: Otsu against OpenCV, camera and image thresholds, sun pixels classed,
+the auto rule, folder references; and its accuracy on real SWIMSEG patches (Dev, Lee and
+Winkler 2017, CC BY-NC 4.0, read in place)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from skycast.detect import CLEAR, NOT_SKY, THICK, THIN
+from skycast.detect.adaptive import (
+    camera_reference,
+    detect_adaptive,
+    image_threshold,
+    otsu_threshold,
+)
+from skycast.detect.interface import auto_method, detect, folder_options, get_method
+from skycast.detect.transfer import confusion4, summary, swimcat_truth
+
+
+def test_otsu_matches_opencv():
+    rng = np.random.default_rng(3)
+    v = np.concatenate([rng.normal(0.3, 0.04, 6000), rng.normal(0.02, 0.05, 4000)])
+    t, eta = otsu_threshold(v, bins=256, value_range=(-0.3, 0.6))
+    # OpenCV's Otsu on the same 256 levels
+    codes = np.clip(np.round((np.clip(v, -0.3, 0.6) + 0.3) / 0.9 * 255), 0, 255).astype(np.uint8)
+    t_cv, _ = cv2.threshold(codes.reshape(1, -1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    t_cv = t_cv / 255 * 0.9 - 0.3
+    assert abs(t - t_cv) < 2 * 0.9 / 256  # within two histogram bins
+    assert 0.1 < t < 0.22 and eta > 0.8
+
+
+def test_unimodal_image_keeps_the_camera_threshold():
+    rng = np.random.default_rng(4)
+    clear_gradient = np.linspace(0.18, 0.40, 20000) + rng.normal(0, 0.01, 20000)
+    t, eta, bimodal = image_threshold(clear_gradient, 0.15)
+    assert not bimodal and t == 0.15 and eta < 0.8
+    # a bimodal histogram takes its own threshold
+    v = np.concatenate([rng.normal(0.3, 0.03, 5000), rng.normal(0.0, 0.03, 5000)])
+    t, _, bimodal = image_threshold(v, 0.25)
+    assert bimodal and 0.1 < t < 0.2
+
+
+def test_camera_reference_from_pooled_images_and_bounds():
+    rng = np.random.default_rng(5)
+    # a camera whose clear sky is redder than the default's: clear 0.16, cloud -0.02
+    imgs = [np.concatenate([rng.normal(0.16, 0.03, int(3000 * f)),
+                            rng.normal(-0.02, 0.03, int(3000 * (1 - f)))])
+            for f in (1.0, 0.9, 0.5, 0.2, 0.0)]
+    ref = camera_reference(imgs, default=0.20, max_camera_shift=0.15)
+    assert ref.images == 5 and 0.04 < ref.threshold < 0.12
+    assert camera_reference(imgs, default=0.20, max_camera_shift=0.05).threshold == \
+        pytest.approx(0.15)
+    assert camera_reference(imgs[:2], default=0.2).threshold == 0.2  # too few images
+
+
+def _frame(h=120, w=160):
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.full((h, w, 3), 2, np.uint8)
+    inside = (xx - w / 2) ** 2 + (yy - h / 2) ** 2 <= (0.45 * h) ** 2
+    img[inside] = (92, 130, 170)                 # clear: (B-R)/(B+R) = 0.30
+    cloud = inside & (xx < w / 2 - 10)
+    img[cloud] = (205, 208, 212)                 # white cloud: 0.017
+    veil = inside & (xx > w / 2 + 20)
+    img[veil] = (150, 170, 200)                  # veil: 0.14
+    sun = inside & ((xx - w / 2 - 5) ** 2 + (yy - h / 2) ** 2 < 25)
+    img[sun] = 255
+    return img, inside, cloud, veil, sun
+
+
+def test_classes_sun_and_not_sky():
+    img, inside, cloud, veil, sun = _frame()
+    # the camera's threshold 0.2, clear at 0.3: thick more than one span (0.1) below, < 0.1
+    cls, info = detect_adaptive(img, sky=inside, sun_mask=sun, reference=0.2,
+                                min_separability=9.0, thick_depth=1.0, return_info=True)
+    assert info["threshold"] == 0.2 and info["thick_threshold"] == pytest.approx(0.1, abs=0.01)
+    assert (cls[~inside] == NOT_SKY).all()
+    assert (cls[sun] == CLEAR).all()  # the sun's pixels get a class, not 255
+    assert (cls[cloud] == THICK).mean() > 0.99
+    assert (cls[veil & ~sun] == THIN).mean() > 0.99
+    assert (cls[inside & ~cloud & ~veil & ~sun] == CLEAR).mean() > 0.99
+    # on its own histogram (three modes) the image keeps clear sky clear and cloud cloud
+    own = detect_adaptive(img, sky=inside, sun_mask=sun)
+    assert (own[cloud] > 0).all() and (own[inside & ~cloud & ~veil & ~sun] == CLEAR).all()
+
+
+def test_auto_rule_and_registry():
+    assert auto_method(encoding="display") == "adaptive"
+    assert auto_method(encoding="linear", geometry=object(), library=None) == "adaptive"
+    assert auto_method(encoding="linear", geometry=object(), library=object()) == "csl"
+    img, inside, *_ = _frame()
+    a = detect(img, "auto", sky=inside)
+    b = get_method("adaptive")(img, sky=inside)
+    assert (a == b).all()
+
+
+def test_folder_options_one_reference_per_image_size():
+    img, inside, *_ = _frame()
+    big = cv2.resize(img, (320, 240), interpolation=cv2.INTER_NEAREST)
+    big_sky = cv2.resize(inside.astype(np.uint8), (320, 240),
+                         interpolation=cv2.INTER_NEAREST).astype(bool)
+    opts = folder_options("auto", [img] * 3 + [big], [inside] * 3 + [big_sky])
+    assert opts[0]["reference"] is opts[1]["reference"]
+    assert opts[3]["reference"] is not opts[0]["reference"]
+    assert opts[0]["reference"].images == 3 and opts[3]["reference"].images == 1
+    assert folder_options("hyta", [img], [inside]) == [{}]
+
+
+def test_confusion_counts_255_on_labelled_pixels_as_error():
+    truth = np.array([[0, 0, 2, 255]], np.uint8)
+    pred = np.array([[0, 255, 1, 2]], np.uint8)
+    s = summary(confusion4(truth, pred))
+    assert s["pixels"] == 3 and s["pixel_accuracy"] == pytest.approx(2 / 3)
+    assert s["not_sky_given"] == pytest.approx(1 / 3) and s["thick_called_thin"] == 1.0
+    assert (swimcat_truth("E-veil", (2, 2)) == THIN).all()
+    assert (swimcat_truth("B-pattern", (2, 2)) == NOT_SKY).all()
+
+
+@pytest.mark.data
+def test_swimseg_adaptive_beats_fixed_and_hyta(shared_data):
+    """On every other SWIMSEG capture day (40 patches), adaptive with the folder's camera
+    reference is at least as accurate as hyta and the fixed R/B = 0.6 threshold."""
+    from skycast.detect.transfer import classify_folder
+    from skycast.storage.labels import read_swimseg
+
+    items = read_swimseg(shared_data / "cloud-labels" / "swimseg")
+    days = sorted({it.day for it in items})[1::2]
+    items = [it for it in items if it.day in days][:40]
+    imgs = [it.image[::2, ::2] for it in items]
+    acc = {}
+    for m in ("adaptive", "hyta", "rbr"):
+        c = sum(confusion4(np.where(it.mask[::2, ::2] == 1, 3, 0).astype(np.uint8), k)
+                for it, k in zip(items, classify_folder(imgs, m), strict=True))
+        acc[m] = summary(c)["pixel_accuracy"]
+    assert acc["adaptive"] >= acc["hyta"] - 0.005 and acc["adaptive"] > acc["rbr"], acc
+    assert acc["adaptive"] > 0.88, acc
