@@ -66,7 +66,7 @@ from skycast.detect.transfer import (  # noqa: E402
 
 SOURCES = ("twin", "swimseg", "swimcat")
 GRID = {"default": (0.12, 0.15, 0.18, 0.21, 0.24),
-        "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
+        "min_separability": (0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
         "max_dip": (0.3, 0.5, 1.0),  # 1: no valley test
         "max_camera_shift": (0.0, 0.10, 0.20)}
 THICK_GRID = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)
@@ -118,14 +118,14 @@ def _image_stats(lam, ok, sun):
     return _STATS[key]
 
 
-def _adaptive_conf(items, regs, lams, p, thick_depth):
+def _adaptive_conf(items, regs, lams, p, thick_depth, *, per_item=False):
     """Confusion of ``adaptive`` with parameters ``p`` (the same rule as
     :func:`skycast.detect.adaptive.classify_ratio`, with each image's Otsu statistics cached)."""
     ok = [r.sky & np.isfinite(lam) for r, lam in zip(regs, lams, strict=True)]
     stats = [_image_stats(lam, o, r.sun) for lam, o, r in zip(lams, ok, regs, strict=True)]
     ref = camera_reference([st[3] for st in stats], default=p["default"],
                            max_camera_shift=p["max_camera_shift"])
-    c = np.zeros((4, 4), np.int64)
+    cs = []
     for it, lam, o, r, (t_o, eta, dip, _) in zip(items, lams, ok, regs, stats, strict=True):
         bimodal = np.isfinite(t_o) and eta >= p["min_separability"] and (
             p["max_dip"] >= 1.0 or dip <= p["max_dip"])
@@ -136,37 +136,45 @@ def _adaptive_conf(items, regs, lams, p, thick_depth):
         v = lam[o]
         cls[o] = np.where(v < t_thick, 2, np.where(v < t, 1, 0))
         cls[r.sun & o] = 0
-        c += confusion4(it.truth, cls)
-    return c
+        cs.append(confusion4(it.truth, cls))
+    return np.stack(cs) if per_item else np.sum(cs, axis=0)
 
 
-def _fixed_conf(items, regs, lams, t):
-    c = np.zeros((4, 4), np.int64)
+def _fixed_conf(items, regs, lams, t, *, per_item=False):
+    cs = []
     for it, lam, r in zip(items, lams, regs, strict=True):
         cls = np.full(lam.shape, NOT_SKY, np.uint8)
         cls[r.sky] = np.where(lam[r.sky] < t, 2, 0)
         cls[r.sun & r.sky] = 0
-        c += confusion4(it.truth, cls)
-    return c
+        cs.append(confusion4(it.truth, cls))
+    return np.stack(cs) if per_item else np.sum(cs, axis=0)
 
 
 def tune(parts: dict, cache: dict) -> dict:
-    """Grid scores of every part (pixel accuracy; thin/thick accuracy for the thick grid)."""
+    """Grid scores of every part (pixel accuracy; thin/thick accuracy for the thick grid).
+
+    Per-image confusions are computed once per source and grid point (the camera reference
+    from all the source's images: it uses no labels) and summed over each part's images."""
     grid = [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
+    per = {}
+    for src in SOURCES:
+        c = cache[src]
+        a = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], p, 1.0, per_item=True)
+                      for p in grid])
+        f = np.stack([_fixed_conf(c["items"], c["regs"], c["lams"], t, per_item=True)
+                      for t in FIXED_GRID])
+        best = grid[int(np.argmax([summary(x.sum(axis=0))["pixel_accuracy"] for x in a]))]
+        k = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], best, d, per_item=True)
+                      for d in THICK_GRID])
+        per[src] = (a, f, k)
+        print(f"tuned grid on {src}", flush=True)
     res = {"adaptive": {}, "fixed": {}, "thick": {}}
     for name, idx in parts.items():
-        src = name.split(":")[0]
-        items = [cache[src]["items"][i] for i in idx]
-        regs = [cache[src]["regs"][i] for i in idx]
-        lams = [cache[src]["lams"][i] for i in idx]
-        res["adaptive"][name] = [summary(_adaptive_conf(items, regs, lams, p, 1.0))
-                                 ["pixel_accuracy"] for p in grid]
-        res["fixed"][name] = [summary(_fixed_conf(items, regs, lams, t))["pixel_accuracy"]
-                              for t in FIXED_GRID]
-        best = grid[int(np.argmax(res["adaptive"][name]))]
-        res["thick"][name] = [summary(_adaptive_conf(items, regs, lams, best, f))
-                              .get("thin_thick_accuracy") for f in THICK_GRID]
-        print(f"tuned grid on {name}", flush=True)
+        a, f, k = per[name.split(":")[0]]
+        res["adaptive"][name] = [summary(x[idx].sum(axis=0))["pixel_accuracy"] for x in a]
+        res["fixed"][name] = [summary(x[idx].sum(axis=0))["pixel_accuracy"] for x in f]
+        res["thick"][name] = [summary(x[idx].sum(axis=0)).get("thin_thick_accuracy")
+                              for x in k]
     res["grid"] = grid
     return res
 

@@ -127,7 +127,9 @@ def otsu_threshold(values: np.ndarray, *, bins: int = 256,
     with np.errstate(divide="ignore", invalid="ignore"):
         sb = (mt * w0 - m) ** 2 / (w0 * (1.0 - w0))
     sb[~np.isfinite(sb)] = 0.0
-    k = int(np.argmax(sb))
+    # the middle of the maximum's plateau (two separate modes: the middle of the gap)
+    top = np.flatnonzero(sb >= sb.max() * (1.0 - 1e-9))
+    k = int(top[len(top) // 2])
     var = float(np.sum(p * (c - mt) ** 2))
     # the threshold is the upper edge of the lower class's last bin
     return float(e[k + 1]), float(sb[k] / var) if var > 0 else 0.0

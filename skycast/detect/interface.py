@@ -33,10 +33,13 @@ clear-sky library of sections 4.2.2-4.2.4 (needs geometry and a library, option
 ``library=``); ``learned``: the gradient-boosted classifier shipped with the package
 (:mod:`skycast.detect.learned`; colour features only); ``learned_hdr``: the gradient-boosted
 classifier of HDR radiance with the pixel and solar geometry (linear encoding only, needs
-geometry, option ``model=``; :func:`encodings` names the encodings a method accepts).
-:data:`DEFAULT_METHOD` (``hyta``)
-needs neither calibration nor solar geometry; it is the method with the best accuracy on the
-real labelled images of a camera not used to set any of its parameters (docs/DETECT.md).
+geometry, option ``model=``; :func:`encodings` names the encodings a method accepts);
+``adaptive``: per-camera and per-image thresholds (:mod:`skycast.detect.adaptive`; options
+``reference=`` from :func:`folder_options`, ``sun_mask=``); ``auto``: the method
+:func:`auto_method` picks for the input (``adaptive`` for 8-bit images and wherever geometry
+or a library is missing, ``csl`` for HDR with both), the default of ``skycast detect-folder``.
+:data:`DEFAULT_METHOD` (``hyta``) is what the other folder stages (motion, forecast) call
+when none is named; it needs neither calibration nor solar geometry.
 """
 
 from __future__ import annotations
@@ -59,8 +62,9 @@ __all__ = ["METHODS", "DEFAULT_METHOD", "SolarGeometry", "GeometryRequiredError"
 METHODS: Registry[Callable[..., np.ndarray]] = Registry("detect", "cloud detection method")
 
 DEFAULT_METHOD = "hyta"
-"""The method of ``skycast detect-folder`` when none is named: no calibration, no geometry,
-published parameters (Li et al. 2011), best on real labelled patches (docs/DETECT.md)."""
+"""The detection method of the folder stages that do not name one (motion-folder,
+forecast-folder): no calibration, no geometry, published parameters (Li et al. 2011).
+``skycast detect-folder`` defaults to ``auto`` (docs/DETECT.md)."""
 
 
 class GeometryRequiredError(BadInputError):
