@@ -40,11 +40,10 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
 
     from skycast.camera.solar import sun_position
     from skycast.detect.evaluate import confusion, scores
-    from skycast.detect.interface import METHODS, SolarGeometry, detect, encodings
-    from skycast.geometry.rays import scattering_angle_deg
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import METHODS, SolarGeometry, encodings
     from skycast.storage.archive import Archive
     from skycast.tasks.detect import (
-        _encoding,
         _view,
         camera_geometry,
         load_csl,
@@ -66,7 +65,7 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     g = arc.root[f"{site}/images/{instrument}"]
     h, w = int(g["image"].shape[1]), int(g["image"].shape[2])
     model, cal_id = camera_geometry(arc, site, instrument)
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     cfg = arc.site_config(site)
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots]).tz_localize("UTC")
     zs, azs = sun_position(times, cfg.latitude, cfg.longitude, cfg.altitude_m)
@@ -77,16 +76,12 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     ran: set[str] = set()  # methods that accept the camera's encoding
     secs = {m: 0.0 for m in names}
     for k, s in enumerate(slots):
-        codes = np.asarray(g["image"][s])
-        enc = _encoding(arc, site, instrument, int(s))
-        img = codes.astype(np.float32)
-        if enc == "linear":
-            img *= np.float32(g["scale_factor"][s])
-            img[codes == 65535] = np.nan
+        enc = arc.image_encoding(site, instrument, slot=int(s))
+        img = arc.radiance_slot(site, instrument, int(s))
         t = _row(truth["cloud_class"], int(s))
         sky = t != 255
-        geo = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id)
-        chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+        geo = SolarGeometry(zen, az, float(zs[k]), float(azs[k]), cal_id, view=vv)
+        chi = vv.scattering_deg(zs[k], azs[k])
         m = sky & (chi >= min_sun_deg)
         if edge_px:
             import cv2
@@ -103,7 +98,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
             kw = {"library": lib} if name == "csl" else method_options(name)
             kw.update((method_kw or {}).get(name, {}))
             t0 = time.perf_counter()
-            p = detect(img, name, sky=sky, encoding=enc, geometry=geo, **kw)
+            p = detect_frame(img, encoding=enc, sky=sky, geometry=geo, method=name,
+                             method_options=kw).classes
             secs[name] += time.perf_counter() - t0
             conf[name] += confusion(t, p, m)
     for name in names:
@@ -183,7 +179,8 @@ def detect_report(archive: str, site: str, instruments: list[str] | None = None,
     text = ("Cloud detection (seed section 4.2): classes 0 clear, 1 thin, 2 thick, 255 not sky "
             "per image, chunk-aligned with the image cube, with cloud fractions. ")
     if have_truth:
-        text += ("The method tables score every method against the twin's truth outside 5 deg "
-                 "of the sun (accuracy over three classes; binary: thin and thick both "
-                 "cloud).")
+        text += ("Evaluation against truth: the method tables score every method against the "
+                 "twin's truth classes outside 5 deg of the sun (accuracy over three classes; "
+                 "binary: thin and thick both cloud); truth only scores, the detection never "
+                 "reads it.")
     return {"title": "Cloud detection", "text": text, "tables": tables, "figures": figures}
