@@ -560,9 +560,28 @@ def _folder_references(files, method: str, fixed_sky) -> dict:
     out = {}
     for idx in groups.values():
         opts = folder_options(method, [smalls[k] for k in idx], [skies[k] for k in idx])
+        static = _static_obstructions([smalls[k] for k in idx], [skies[k] for k in idx])
         for k, o in zip(idx, opts, strict=True):
-            out[names[k]] = o
+            out[names[k]] = {**o, **({"_static": static} if static is not None else {})}
     return out
+
+
+def _static_obstructions(smalls, skies):
+    """A camera's static obstructions (:class:`skycast.detect.obstruction.ObstructionAccumulator`)
+    from the small copies of at least 20 of its images, or None (too few images, no rule
+    applied beyond the per-image dark rule, or nothing found)."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+
+    if len(smalls) < 20:
+        return None
+    fov = np.logical_or.reduce(skies)
+    acc = ObstructionAccumulator(smalls[0].shape[:2], fov)
+    for im, sk in zip(smalls, skies, strict=True):
+        acc.add(im, valid=sk)
+    m = acc.mask()
+    if "static" not in m.rules or not m.obstructed.any():
+        return None
+    return m.obstructed
 
 
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
@@ -616,8 +635,16 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         try:
             rgb, alpha = read_rgb8(f)
             sky, sun, kind = _folder_sky(rgb, alpha, fixed_sky, f)
-            cls = detect(rgb, method, sky=sky, encoding="display",
-                         **{**opts, **refs.get(str(f), {})})
+            ref = dict(refs.get(str(f), {}))
+            static = ref.pop("_static", None)
+            if static is not None and fixed_sky is None:
+                import cv2
+
+                full = cv2.resize(static.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+                sky = sky & ~full
+                sun = sun & ~full
+            cls = detect(rgb, method, sky=sky, encoding="display", **{**opts, **ref})
             cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:

@@ -177,3 +177,29 @@ def test_detect_train_sources_guards(tmp_path):
     r = CliRunner().invoke(app, ["detect-train", "--sources", "nope", "--out",
                                  str(tmp_path / "m.txt")])
     assert r.exit_code == 2 and "valid" in r.output
+
+
+def test_static_white_wall_found_from_the_folder(tmp_path):
+    """A white wall at the rim (as white as cloud in every image) is not sky once the folder
+    holds 20 images of the camera with clouds passing; the moving clouds stay classified."""
+    h, w = 120, 160
+    yy, xx = np.mgrid[0:h, 0:w]
+    inside = (xx - w / 2) ** 2 + (yy - h / 2) ** 2 <= (0.45 * h) ** 2
+    wall = inside & (xx < w / 2 - 40) & (yy > h / 2)
+    d = tmp_path / "seq"
+    d.mkdir()
+    rng = np.random.default_rng(0)
+    for k in range(22):
+        img = np.full((h, w, 3), 2, np.uint8)
+        # the clear sky's colour changes over the day (the sun moves), the wall's does not
+        img[inside] = (int(rng.uniform(75, 110)), 130, 170)
+        cx, cy = rng.uniform(40, 120), rng.uniform(20, 100)
+        cloud = inside & ((xx - cx) ** 2 + (yy - cy) ** 2 < rng.uniform(15, 30) ** 2)
+        img[cloud] = (215, 212, 205)
+        img[wall] = (225, 222, 215)
+        _write(d / f"im{k:02d}.png", img)
+    res = CliRunner().invoke(app, ["detect-folder", str(d), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 0, res.output
+    m = cv2.imread(str(tmp_path / "o" / "im05.png"), cv2.IMREAD_UNCHANGED)
+    assert (m[wall] == 255).mean() > 0.8
+    assert (m[inside & ~wall] != 255).mean() > 0.97
