@@ -78,7 +78,7 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       max_side_px: int = 640, map_px: int = 256,
                       detect_method: str | None = None) -> dict:
     """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping."""
-    from skycast.motion.folder import estimate_geometry
+    from skycast.motion.folder import FORECAST_NOTE, SCORED_ON, estimate_geometry, score_sequence
     from skycast.motion.interface import DEFAULT_METHOD, get_method
 
     t0 = time.perf_counter()
@@ -109,38 +109,42 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
         n_night = sum(f is not None and f.night for f in frames)
         ok = np.array([f is not None and not f.night for f in frames])
         gaps = int((np.diff(times) > 1.5 * cadence).sum()) if len(times) > 1 else 0
-        items = []
+        items, issue_t, target_t = [], [], []
         for i in range(1, len(frames)):
             dt = times[i] - times[i - 1]
             if not (ok[i] and ok[i - 1] and dt <= 1.5 * cadence):
                 continue
-            tg = []
+            tg, tt = [], []
             for h in horizons_s:
                 j = int(np.argmin(np.abs(times - (times[i] + h))))
-                tg.append(frames[j] if abs(times[j] - times[i] - h) <= 0.5 * cadence
-                          and ok[j] else None)
+                hit = abs(times[j] - times[i] - h) <= 0.5 * cadence and ok[j]
+                tg.append(frames[j] if hit else None)
+                tt.append(times[j] if hit else np.nan)
             items.append((frames[i - 1], frames[i], tg, float(dt)))
+            issue_t.append(times[i])
+            target_t.append(tt)
         step = max(1, int(np.ceil(len(items) / (4 * n_workers))))
         chunks = [items[i: i + step] for i in range(0, len(items), step)]
         results = [r for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
                                           [method] * len(chunks)) for r in part]
-    adv = np.array([r.advected for r in results], float).reshape(-1, len(hz))
-    per = np.array([r.persistence for r in results], float).reshape(-1, len(hz))
-    n_pairs = np.isfinite(adv).sum(axis=0)
-    with np.errstate(invalid="ignore"):
-        adv_m = np.where(n_pairs > 0, np.nanmean(np.where(np.isfinite(adv), adv, 0), axis=0)
-                         * len(adv) / np.maximum(n_pairs, 1), np.nan)
-        per_m = np.where(n_pairs > 0, np.nanmean(np.where(np.isfinite(per), per, 0), axis=0)
-                         * len(per) / np.maximum(n_pairs, 1), np.nan)
+    sc = score_sequence(results, np.array(issue_t, float),
+                        np.array(target_t, float).reshape(-1, len(hz)),
+                        [items[k][1].cloud_fraction for k in range(len(items))])
     cfs = [f.cloud_fraction for f in frames if f is not None and not f.night]
     speeds = [np.hypot(r.u_cells_s, r.v_cells_s) * 60.0 for r in results
               if np.isfinite(r.u_cells_s)]
     return {
         "horizons_min": hz,
-        "advected_agreement": [float(x) for x in adv_m],
-        "persistence_agreement": [float(x) for x in per_m],
-        "n_pairs": [int(x) for x in n_pairs],
+        "advected_agreement": sc["advected"],
+        "persistence_agreement": sc["persistence"],
+        "n_pairs": sc["n_pairs"],
         "mean_cloud_fraction": float(np.nanmean(cfs)) if cfs else float("nan"),
+        "advection_only_agreement": sc["advection_only"],
+        "blend_weight_mean": sc["weight_mean"],
+        "share_issues_advected": sc["share_advected"],
+        "n_qc_screened": sc["n_screened"],
+        "forecast": FORECAST_NOTE,
+        "scored_on": SCORED_ON,
         "method": method,
         "n_images": len(imgs),
         "n_unreadable": int(n_unreadable),

@@ -15,15 +15,23 @@ No site, calibration or mask is given. From the images themselves:
 3. **Cloud mask** per image: the detection stage's default method (no geometry,
    :data:`skycast.detect.interface.DEFAULT_METHOD`), the sun disc and glare found per image
    left out; the motion field is estimated on the red-blue ratio map.
-4. For each image with a predecessor within 1.5 cadences: motion from the pair, the current
-   cloud mask advected on the map to each horizon (:func:`skycast.motion.advect.advect_many`),
-   sampled back to image pixels, and compared with the mask observed at that horizon (an image
-   within half a cadence of the target time) against persistence (the unchanged mask).
+4. For each image with a predecessor within 1.5 cadences: the regional motion of the pair
+   (:func:`skycast.motion.regional.regional_motion`: forward-backward checked dense flow, one or
+   two layers with their own vectors, a per-cell confidence), the current mask advected along
+   it and blended with persistence (:mod:`skycast.motion.blend`) for each candidate weight,
+   sampled back to image pixels and compared with the mask observed at that horizon (an image
+   within half a cadence of the target time).
+5. In the task, in time order: the pair's dominant-layer vector screened by level 2 of table
+   4.1 (:class:`skycast.motion.filter.CMVFilter`; a screened pair is persistence), and each
+   horizon's weight chosen from the issues already verified
+   (:func:`skycast.motion.blend.causal_weights`).
 
-Agreement is the fraction of evaluated pixels whose clear / cloud state matches the observed
-mask: pixels in the sky region, not sun or not-sky in either mask, within 75 deg zenith, and
-whose advected value did not come from outside the map (those are left out of both the
-advected and the persistence score). It is averaged over the pairs of each horizon.
+Agreement is the fraction of scored pixels whose clear / cloud state matches the observed
+mask. Scored: pixels of the sky region (within 75 deg zenith), visible (not sun, not
+obstructed) in the current mask and in the target's. The advected, blended and persistence
+forecasts are scored on the same pixels; where the advected value would come from unseen sky
+(outside the map, sun, obstruction) the forecast keeps persistence. It is averaged over the
+pairs of each horizon.
 
 Night frames (median sky brightness below 8 % of full scale) are skipped and counted.
 """
@@ -36,17 +44,25 @@ import numpy as np
 
 from skycast.camera.model import CameraModel
 from skycast.errors import BadInputError
-from skycast.motion.advect import advect_many
 from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
 
 __all__ = ["FolderGeometry", "FrameData", "estimate_geometry", "prepare_frame", "PairResult",
-           "evaluate_pair", "ASSUMED_HEIGHT_M", "MAX_ZENITH_DEG", "NIGHT_LEVEL"]
+           "evaluate_pair", "score_sequence", "ASSUMED_HEIGHT_M", "MAX_ZENITH_DEG", "NIGHT_LEVEL",
+           "SCORED_ON", "FORECAST_NOTE"]
 
 ASSUMED_HEIGHT_M = 1000.0
 """Layer height of the folder-mode cloud maps [m]; cancels for pixel-space agreement."""
 MAX_ZENITH_DEG = 75.0
 NIGHT_LEVEL = 0.08
 """Median sky brightness (fraction of 255) below which a frame counts as night."""
+SCORED_ON = ("sky-region pixels within 75 deg zenith visible (not sun, not obstructed) in the "
+             "issue image and at the target; advected, blended and persistence forecasts on the "
+             "same pixels; where the advected value would come from unseen sky the forecast "
+             "keeps persistence")
+FORECAST_NOTE = ("advected_agreement: confidence-weighted blend of advection and persistence "
+                 "thresholded at 0.5, weight per horizon from the issues verified before each "
+                 "issue, table 4.1 level-2 screened pairs kept as persistence "
+                 "(skycast.motion.blend)")
 
 
 @dataclass(frozen=True)
@@ -145,47 +161,121 @@ def prepare_frame(rgb: np.ndarray, geom: FolderGeometry, *, detect_method: str |
 
 @dataclass(frozen=True)
 class PairResult:
-    """One image's evaluation: motion and, per horizon, the two agreements (NaN: no target)."""
+    """One image's evaluation: motion, QC inputs and, per horizon, the agreement curves.
 
-    u_cells_s: float
-    v_cells_s: float
+    ``curves[j]`` holds the agreement of each candidate weight of
+    :data:`skycast.motion.blend.WEIGHTS` at horizon ``j`` (entry 0: persistence), NaN without a
+    target; ``advection_only[j]`` is the advected probability thresholded at 0.5 with full
+    confidence (unknown sources keep persistence), on the same pixels.
+    """
+
+    u_ms: float
+    v_ms: float
     n_vectors: int
-    advected: list[float]
-    persistence: list[float]
+    n_layers: int
+    mean_confidence: float
+    spacing_m: float
+    curves: list[np.ndarray]
+    advection_only: list[float]
     n_pixels: list[int]
+
+    @property
+    def persistence(self) -> list[float]:
+        return [float(c[0]) for c in self.curves]
+
+    @property
+    def u_cells_s(self) -> float:
+        return self.u_ms / self.spacing_m
+
+    @property
+    def v_cells_s(self) -> float:
+        return self.v_ms / self.spacing_m
 
 
 def evaluate_pair(prev: FrameData, cur: FrameData, targets: list[FrameData | None],
                   dt_s: float, horizons_s: list[float], geom: FolderGeometry, *,
                   method: str) -> PairResult:
-    """Motion from (prev, cur) and the agreement at each horizon (module docstring, step 4)."""
-    from skycast.motion.interface import get_method
+    """Regional motion from (prev, cur) and the agreement curves at each horizon (step 4).
+
+    Scored pixels: sky (the folder's sky region within 75 deg zenith) visible in the current
+    mask and in the target's (``scored_on`` of the CLI): the same pixels for persistence and
+    every blend weight; where the advected value comes from unseen sky the forecast is
+    persistence (:mod:`skycast.motion.blend`).
+    """
+    from skycast.motion.blend import WEIGHTS, advected_probability, agreement_curve
+    from skycast.motion.regional import regional_motion
 
     dx = geom.projector.grid.spacing_m
-    est = get_method(method)(prev.field_map, cur.field_map, dt_s, spacing_m=dx)
-    vel = est.velocity_for_advection()
-    if not (np.isfinite(est.u_ms) and np.isfinite(est.v_ms)):
-        vel = np.zeros(2)  # no motion measured: the advected mask is the persisted one
-    vel = np.nan_to_num(np.asarray(vel, dtype=float))
-    adv_maps = advect_many(cur.cloud_map, vel, horizons_s, spacing_m=dx)
-    adv_out, per_out, n_out = [], [], []
-    for tgt, am in zip(targets, adv_maps, strict=True):
-        if tgt is None or tgt.night or tgt.mask is None:
-            adv_out.append(np.nan)
-            per_out.append(np.nan)
+    nk = len(WEIGHTS)
+    rm = regional_motion(prev.field_map, cur.field_map, dt_s, spacing_m=dx, method=method)
+    adv = advected_probability(cur.cloud_map, rm.velocity_ms, rm.confidence, horizons_s,
+                               spacing_m=dx, spread_ms=rm.spread_ms if rm.layers else 0.0)
+    curves, adv_only, n_out = [], [], []
+    for tgt, (a_map, c_map) in zip(targets, adv, strict=True):
+        sel = None
+        if tgt is not None and not tgt.night and tgt.mask is not None:
+            sel = (cur.mask != 255) & (tgt.mask != 255) & geom.sky
+        if sel is None or not sel.any():
+            curves.append(np.full(nk, np.nan))
+            adv_only.append(np.nan)
             n_out.append(0)
             continue
-        adv_img = geom.projector.to_image(am)
-        sel = ((cur.mask != 255) & (tgt.mask != 255) & (adv_img != 255) & geom.sky)
-        n = int(sel.sum())
-        if n == 0:
-            adv_out.append(np.nan)
-            per_out.append(np.nan)
-            n_out.append(0)
-            continue
+        a_img = geom.projector.to_image(a_map)[sel]
+        c_img = np.nan_to_num(geom.projector.to_image(c_map))[sel]
+        if not rm.layers:
+            c_img = np.zeros_like(c_img)  # no vector: persistence
+        per = (cur.mask[sel] == 1).astype(np.float32)
         obs = tgt.mask[sel]
-        adv_out.append(float(np.mean(adv_img[sel] == obs)))
-        per_out.append(float(np.mean(cur.mask[sel] == obs)))
-        n_out.append(n)
-    return PairResult(float(est.u_ms / dx), float(est.v_ms / dx), int(est.n_vectors), adv_out,
-                      per_out, n_out)
+        curves.append(agreement_curve(per, a_img, c_img, obs))
+        adv_only.append(float(agreement_curve(per, a_img, np.ones_like(c_img), obs,
+                                              weights=(1.0,))[0]) if rm.layers
+                        else float(curves[-1][0]))
+        n_out.append(int(sel.sum()))
+    conf = rm.confidence[np.isfinite(cur.field_map)]
+    return PairResult(float(rm.u_ms), float(rm.v_ms), int(rm.n_supporting), len(rm.layers),
+                      float(conf.mean()) if conf.size else 0.0, float(dx), curves, adv_only,
+                      n_out)
+
+
+def score_sequence(results, issue_s: np.ndarray, target_s: np.ndarray,
+                   cloud_fraction: list[float]) -> dict:
+    """QC (table 4.1 level 2), causal weights and mean agreements of a folder's pairs.
+
+    ``results``: :class:`skycast.motion.folder.PairResult` in time order; ``issue_s`` (n,),
+    ``target_s`` (n, horizons) [s] (NaN: no target); ``cloud_fraction`` of each issue image.
+    """
+    from skycast.motion.blend import WEIGHTS, causal_weights
+    from skycast.motion.filter import CMVFilter
+
+    n = len(results)
+    nh = target_s.shape[1] if target_s.ndim == 2 else 0
+    screened = np.zeros(n, bool)
+    filt = CMVFilter()
+    for i, r in enumerate(results):
+        _, _, fl = filt.update(issue_s[i], r.u_ms, r.v_ms, n_raw=r.n_vectors,
+                               cloud_fraction=cloud_fraction[i])
+        screened[i] = (fl & ~32) != 0
+    out = {k: [] for k in ("advected", "persistence", "advection_only", "n_pairs",
+                           "weight_mean", "share_advected")}
+    for j in range(nh):
+        cur = np.array([r.curves[j] for r in results], float).reshape(n, len(WEIGHTS))
+        cur[screened] = cur[screened][:, :1]
+        aonly = np.array([r.advection_only[j] for r in results], float)
+        aonly[screened] = cur[screened, 0]
+        pick = causal_weights(issue_s, target_s[:, j], cur)
+        got = np.isfinite(cur[:, 0])
+        k = int(got.sum())
+        out["n_pairs"].append(k)
+        if k == 0:
+            for key in ("advected", "persistence", "advection_only", "weight_mean",
+                        "share_advected"):
+                out[key].append(float("nan"))
+            continue
+        blended = cur[np.arange(n), pick]
+        out["advected"].append(float(blended[got].mean()))
+        out["persistence"].append(float(cur[got, 0].mean()))
+        out["advection_only"].append(float(aonly[got].mean()))
+        out["weight_mean"].append(float(np.asarray(WEIGHTS)[pick[got]].mean()))
+        out["share_advected"].append(float((pick[got] > 0).mean()))
+    out["n_screened"] = int(screened.sum())
+    return out
