@@ -16,7 +16,7 @@ forecast at lead ``h`` is a cloud probability per cell
   and the cell keeps persistence: no unseen sky is advected into the view;
 - ``c_h``: the confidence of the vectors (:func:`skycast.motion.regional.regional_motion`) at
   the trajectory's start;
-- ``w_h``: the horizon's weight, one of :data:`WEIGHTS`. With binary ``P`` the blend overturns
+- ``w_h``: the horizon's weight, one of :data:`WEIGHTS` (or full advection, ``w c = 1``). With binary ``P`` the blend overturns
   persistence only where ``w c a > 0.5`` (clouds arriving) or ``w c (1 - a) > 0.5`` (clouds
   leaving), so ``w_h`` sets how sure the advection must be to win; ``w_h = 0`` is persistence.
 
@@ -28,7 +28,10 @@ persistence there by more than ``margin``, else persistence. This is the skill-b
 of STEPS (Bowler et al. 2006), where each component's weight follows its measured skill at
 each lead time, with the lead-time decay measured on the sequence itself instead of assumed:
 where the clouds decorrelate faster than the vectors can follow, the weight falls to
-persistence. Until ``min_history`` issues have verified, the forecast is persistence.
+persistence. Until ``min_history`` issues have verified at a horizon, it takes the pick of the
+next shorter horizon at the same issue (skill at a longer lead is taken to be no better than at
+a shorter one: where even the shorter lead chose persistence, so does the longer); the shortest
+horizon starts with persistence.
 
 References
 ----------
@@ -50,10 +53,12 @@ import numpy as np
 from skycast.motion.advect import advect_many
 from skycast.motion.cloudmap import smooth_map
 
-__all__ = ["WEIGHTS", "advected_probability", "blend", "agreement_curve", "causal_weights"]
+__all__ = ["WEIGHTS", "N_CANDIDATES", "candidate_weights", "advected_probability", "blend", "agreement_curve", "causal_weights"]
 
 WEIGHTS = (0.0, 0.6, 0.7, 0.8, 0.9, 1.0)
-"""Candidate horizon weights ``w_h``; index 0 is persistence (``w <= 0.5`` never overturns it)."""
+"""Candidate horizon weights ``w_h``; index 0 is persistence (``w <= 0.5`` never overturns it).
+:func:`agreement_curve` adds one last candidate, full advection (``w = 1`` with ``c = 1``)."""
+N_CANDIDATES = len(WEIGHTS) + 1
 
 
 def advected_probability(cloud_map: np.ndarray, velocity_ms: np.ndarray,
@@ -106,22 +111,31 @@ def blend(persistence: np.ndarray, advected: np.ndarray, confidence: np.ndarray,
     return np.where(known, wc * np.where(known, a, 0) + (1 - wc) * p, p)
 
 
+def candidate_weights() -> np.ndarray:
+    """``w`` of every candidate of :func:`agreement_curve` (the last one ignores ``c``)."""
+    return np.asarray((*WEIGHTS, 1.0), float)
+
+
 def agreement_curve(persistence: np.ndarray, advected: np.ndarray, confidence: np.ndarray,
-                    observed: np.ndarray, *, weights: Sequence[float] = WEIGHTS) -> np.ndarray:
-    """Agreement of the thresholded blend with the observed mask for each candidate weight.
+                    observed: np.ndarray) -> np.ndarray:
+    """Agreement of the thresholded blend with the observed mask for each candidate.
 
     All arrays hold the scored pixels only (1-D, same length); ``persistence`` and
-    ``observed`` are 0/1. Returns float (len(weights),); entry 0 is persistence's when
-    ``weights[0] == 0``.
+    ``observed`` are 0/1. Returns float (:data:`N_CANDIDATES`,): one entry per weight of
+    :data:`WEIGHTS` (entry 0 persistence), then full advection (confidence taken as 1; unseen
+    sources still keep persistence).
     """
     obs = np.asarray(observed) == 1
-    return np.array([float(np.mean((blend(persistence, advected, confidence, w) > 0.5) == obs))
-                     for w in weights])
+    full = np.ones_like(np.asarray(confidence, np.float32))
+    out = [float(np.mean((blend(persistence, advected, confidence, w) > 0.5) == obs))
+           for w in WEIGHTS]
+    out.append(float(np.mean((blend(persistence, advected, full, 1.0) > 0.5) == obs)))
+    return np.array(out)
 
 
 def causal_weights(issue_s: np.ndarray, target_s: np.ndarray, curves: np.ndarray, *,
-                   window_s: float = 1800.0, min_history: int = 5, margin: float = 0.0
-                   ) -> np.ndarray:
+                   window_s: float = 1800.0, min_history: int = 5, margin: float = 0.0,
+                   fallback: np.ndarray | None = None) -> np.ndarray:
     """Index of the weight used at each issue, from the issues verified before it.
 
     Parameters
@@ -137,6 +151,9 @@ def causal_weights(issue_s: np.ndarray, target_s: np.ndarray, curves: np.ndarray
         Verified issues needed before anything but persistence is used.
     margin : float
         The best candidate must beat persistence's mean agreement by more than this.
+    fallback : ndarray (n,) of int, optional
+        The pick where fewer than ``min_history`` issues have verified (default persistence,
+        0); :func:`skycast.motion.folder.score_sequence` passes the next shorter horizon's.
 
     Returns
     -------
@@ -150,6 +167,7 @@ def causal_weights(issue_s: np.ndarray, target_s: np.ndarray, curves: np.ndarray
     for i in range(t0.size):
         hist = ok & (t1 <= t0[i]) & (t0 >= t0[i] - window_s)
         if hist.sum() < min_history:
+            out[i] = 0 if fallback is None else int(fallback[i])
             continue
         mean = c[hist].mean(axis=0)
         k = int(np.argmax(mean))

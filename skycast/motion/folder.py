@@ -163,10 +163,11 @@ def prepare_frame(rgb: np.ndarray, geom: FolderGeometry, *, detect_method: str |
 class PairResult:
     """One image's evaluation: motion, QC inputs and, per horizon, the agreement curves.
 
-    ``curves[j]`` holds the agreement of each candidate weight of
-    :data:`skycast.motion.blend.WEIGHTS` at horizon ``j`` (entry 0: persistence), NaN without a
-    target; ``advection_only[j]`` is the advected probability thresholded at 0.5 with full
-    confidence (unknown sources keep persistence), on the same pixels.
+    ``curves[j]`` holds the agreement of each candidate of
+    :func:`skycast.motion.blend.agreement_curve` at horizon ``j`` (entry 0: persistence, the
+    last: full advection), NaN without a target; ``advection_only[j]`` is that last entry (the
+    advected probability thresholded at 0.5, unknown sources keeping persistence).
+    ``layers_ms``: the apparent (u, v) of each layer [m s-1], most vectors first.
     """
 
     u_ms: float
@@ -178,6 +179,7 @@ class PairResult:
     curves: list[np.ndarray]
     advection_only: list[float]
     n_pixels: list[int]
+    layers_ms: list[tuple[float, float]] = field(default_factory=list)
 
     @property
     def persistence(self) -> list[float]:
@@ -202,11 +204,11 @@ def evaluate_pair(prev: FrameData, cur: FrameData, targets: list[FrameData | Non
     every blend weight; where the advected value comes from unseen sky the forecast is
     persistence (:mod:`skycast.motion.blend`).
     """
-    from skycast.motion.blend import WEIGHTS, advected_probability, agreement_curve
+    from skycast.motion.blend import N_CANDIDATES, advected_probability, agreement_curve
     from skycast.motion.regional import regional_motion
 
     dx = geom.projector.grid.spacing_m
-    nk = len(WEIGHTS)
+    nk = N_CANDIDATES
     rm = regional_motion(prev.field_map, cur.field_map, dt_s, spacing_m=dx, method=method)
     adv = advected_probability(cur.cloud_map, rm.velocity_ms, rm.confidence, horizons_s,
                                spacing_m=dx, spread_ms=rm.spread_ms if rm.layers else 0.0)
@@ -227,14 +229,12 @@ def evaluate_pair(prev: FrameData, cur: FrameData, targets: list[FrameData | Non
         per = (cur.mask[sel] == 1).astype(np.float32)
         obs = tgt.mask[sel]
         curves.append(agreement_curve(per, a_img, c_img, obs))
-        adv_only.append(float(agreement_curve(per, a_img, np.ones_like(c_img), obs,
-                                              weights=(1.0,))[0]) if rm.layers
-                        else float(curves[-1][0]))
+        adv_only.append(float(curves[-1][-1]))
         n_out.append(int(sel.sum()))
     conf = rm.confidence[np.isfinite(cur.field_map)]
     return PairResult(float(rm.u_ms), float(rm.v_ms), int(rm.n_supporting), len(rm.layers),
                       float(conf.mean()) if conf.size else 0.0, float(dx), curves, adv_only,
-                      n_out)
+                      n_out, [(float(la.u_ms), float(la.v_ms)) for la in rm.layers])
 
 
 def score_sequence(results, issue_s: np.ndarray, target_s: np.ndarray,
@@ -244,25 +244,33 @@ def score_sequence(results, issue_s: np.ndarray, target_s: np.ndarray,
     ``results``: :class:`skycast.motion.folder.PairResult` in time order; ``issue_s`` (n,),
     ``target_s`` (n, horizons) [s] (NaN: no target); ``cloud_fraction`` of each issue image.
     """
-    from skycast.motion.blend import WEIGHTS, causal_weights
+    from skycast.motion.blend import N_CANDIDATES, candidate_weights, causal_weights
     from skycast.motion.filter import CMVFilter
 
     n = len(results)
     nh = target_s.shape[1] if target_s.ndim == 2 else 0
     screened = np.zeros(n, bool)
     filt = CMVFilter()
+    last = None
     for i, r in enumerate(results):
-        _, _, fl = filt.update(issue_s[i], r.u_ms, r.v_ms, n_raw=r.n_vectors,
-                               cloud_fraction=cloud_fraction[i])
+        u, v = r.u_ms, r.v_ms
+        if last is not None and r.layers_ms:  # like with like: the layer nearest the state
+            u, v = min(r.layers_ms, key=lambda x: np.hypot(x[0] - last[0], x[1] - last[1]))
+        uf, vf, fl = filt.update(issue_s[i], u, v, n_raw=r.n_vectors,
+                                 cloud_fraction=cloud_fraction[i])
+        if np.isfinite(uf):
+            last = (uf, vf)
         screened[i] = (fl & ~32) != 0
     out = {k: [] for k in ("advected", "persistence", "advection_only", "n_pairs",
                            "weight_mean", "share_advected")}
+    prev_pick = np.zeros(n, dtype=int)
     for j in range(nh):
-        cur = np.array([r.curves[j] for r in results], float).reshape(n, len(WEIGHTS))
+        cur = np.array([r.curves[j] for r in results], float).reshape(n, N_CANDIDATES)
         cur[screened] = cur[screened][:, :1]
         aonly = np.array([r.advection_only[j] for r in results], float)
         aonly[screened] = cur[screened, 0]
-        pick = causal_weights(issue_s, target_s[:, j], cur)
+        pick = causal_weights(issue_s, target_s[:, j], cur, fallback=prev_pick)
+        prev_pick = pick
         got = np.isfinite(cur[:, 0])
         k = int(got.sum())
         out["n_pairs"].append(k)
@@ -275,7 +283,7 @@ def score_sequence(results, issue_s: np.ndarray, target_s: np.ndarray,
         out["advected"].append(float(blended[got].mean()))
         out["persistence"].append(float(cur[got, 0].mean()))
         out["advection_only"].append(float(aonly[got].mean()))
-        out["weight_mean"].append(float(np.asarray(WEIGHTS)[pick[got]].mean()))
+        out["weight_mean"].append(float(candidate_weights()[pick[got]].mean()))
         out["share_advected"].append(float((pick[got] > 0).mean()))
     out["n_screened"] = int(screened.sum())
     return out
