@@ -28,7 +28,8 @@ def folder(tmp_path_factory):
     zen, az = m.view_directions(n_px, n_px)
     e, nn = layer_intersection((0, 0, 0), zen, az, 1500.0, max_zenith_deg=85.0)
     inside = np.isfinite(zen)
-    minutes = [0, 0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 6, 6.5, 7, 7.5]  # a gap after 4 min
+    # a gap after 8 min; long enough for the blend's weights to verify (skycast.motion.blend)
+    minutes = [*np.arange(0, 8.5, 0.5), 10, 10.5, 11, 11.5]
     for k, mnt in enumerate(minutes):
         t = 60.0 * mnt
         col = np.nan_to_num((e - 12.0 * t) / 25.0).astype(np.float32)
@@ -42,7 +43,7 @@ def folder(tmp_path_factory):
         ss = int(t)
         name = f"2024-05-01_18-{ss // 60:02d}-{ss % 60:02d}.jpg"
         cv2.imwrite(str(d / name), img.astype(np.uint8))
-    (d / "2024-05-01_18-09-00.jpg").write_bytes(b"not a jpeg")
+    (d / "2024-05-01_18-13-00.jpg").write_bytes(b"not a jpeg")
     (d / "notes.jpg").write_bytes(b"x")  # does not match the pattern
     return d
 
@@ -60,6 +61,9 @@ def test_motion_folder_json_contract(folder):
     assert out["n_unreadable"] == 1 and out["n_night"] == 1 and out["n_unmatched_names"] == 1
     assert out["n_gaps"] >= 1
     assert all(n > 0 for n in out["n_pairs"])
+    assert "issue image and at the target" in out["scored_on"]
+    for key in ("advection_only_agreement", "blend_weight_mean"):
+        assert len(out[key]) == 2
     # the clouds move 720 m a minute: advection beats persistence at both horizons
     for a, p in zip(out["advected_agreement"], out["persistence_agreement"], strict=True):
         assert a > p + 0.03
