@@ -29,6 +29,7 @@ from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.image_cube import decode_radiance
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
            "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
@@ -41,43 +42,42 @@ CSL_PRODUCT = "csl"
 # -- geometry and encoding of an archived camera -----------------------------------------------
 
 def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
-    prov = arc.root[f"{site}/images/{instrument}/provenance"][slot]
-    try:
-        method = json.loads(str(prov) or "{}").get("method", "")
-    except json.JSONDecodeError:
-        method = ""
-    return "display" if method == "single-8bit" else "linear"
+    return arc.image_encoding(site, instrument, slot=slot)
 
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
-    else the twin's true camera (id ``twin-truth``), else (None, None)."""
-    from skycast.camera.model import CameraModel
-    from skycast.storage.calibrations import list_calibrations, load_calibration
+    else the nominal camera of its instrument config (id ``nominal``), else (None, None).
+    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`)."""
+    from skycast.storage.cameras import camera_for
 
     try:
-        if list_calibrations(arc, site, instrument):
-            model, entry = load_calibration(arc, site, instrument, at=at)
-            return model, entry.get("id")
-    except (KeyError, BadInputError):
-        pass
-    try:
-        attrs = arc.product(site, f"truth_camera/{instrument}").attrs
-        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin-truth"
-    except KeyError:
+        cam = camera_for(arc, site, instrument, "auto", at=at)
+    except BadInputError:
         return None, None
+    return cam.model, cam.calibration_id
+
+
+def camera_source_of(calibration_id: str | None) -> str:
+    """``calibration``, ``nominal`` or ``none``: the ``camera_source`` a product states."""
+    if not calibration_id:
+        return "none"
+    return "nominal" if calibration_id == "nominal" else "calibration"
 
 
 @lru_cache(maxsize=8)
 def _view(model_json: str, h: int, w: int):
+    """(zenith, azimuth) [deg] of every pixel, NaN beyond 90 deg, and their
+    :class:`~skycast.geometry.rays.ViewVectors` (cached per camera model: read-only)."""
     from skycast.camera.model import CameraModel
+    from skycast.geometry.rays import ViewVectors
 
     m = CameraModel.from_dict(json.loads(model_json))
     zen, az = m.view_directions(h, w)
     zen = np.where(np.isfinite(zen) & (zen < 90), zen, np.nan).astype(np.float32)
     az = np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
     zen.flags.writeable = az.flags.writeable = False  # cached: shared by every caller
-    return zen, az
+    return zen, az, ViewVectors(zen, az)
 
 
 def _site_latlon(arc: Archive, site: str):
@@ -127,17 +127,18 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
     from skycast.detect.obstruction import ObstructionAccumulator
     from skycast.detect.sky_region import shadowband_mask
-    from skycast.geometry.rays import scattering_angle_deg
+    from skycast.geometry.rays import ViewVectors
 
+    vv = ViewVectors(zen, az)
     acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
     if len(slots) == 0:
         return acc.mask()
     pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
     for k in pick:
         i = int(slots[k])
-        img = np.asarray(ds["image"].isel(time=i).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=i).values)
-        valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
+        img = decode_radiance(ds["image"].isel(time=i).values,
+                              ds["scale_factor"].isel(time=i).values)
+        valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
         acc.add(img, valid=valid)
@@ -205,7 +206,6 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
-    from skycast.geometry.rays import scattering_angle_deg
 
     arc = Archive(archive, "r")
     ds = arc.images(site, instrument)
@@ -221,7 +221,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
     h, w = ds.sizes["y"], ds.sizes["x"]
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     sky_static = _static_sky(arc, site, instrument, (h, w))
     sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
@@ -251,13 +251,13 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
-        img = np.asarray(ds["image"].isel(time=int(i)).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=int(i)).values)
+        img = decode_radiance(ds["image"].isel(time=int(i)).values,
+                              ds["scale_factor"].isel(time=int(i)).values)
         sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
         if not np.isfinite(clear[k]):
-            chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+            chi = vv.scattering_deg(zs[k], azs[k])
             if not is_clear_image(img, sky=sky, scattering_deg=chi, zenith_deg=zen,
                                   encoding=enc):
                 continue
@@ -399,9 +399,9 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                                     if len(times) else None)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
-    zen = az = None
+    zen = az = vv = None
     if model is not None:
-        zen, az = _view(model.to_json(), h, w)
+        zen, az, vv = _view(model.to_json(), h, w)
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
@@ -426,7 +426,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                 run = []
             run.append((slot, _detect_one(g, slot, method, options, lib,
                                           enc=_encoding(arc, site, instrument, slot), zen=zen,
-                                          az=az, zs=float(zs[k]), azs=float(azs[k]),
+                                          az=az, vv=vv, zs=float(zs[k]), azs=float(azs[k]),
                                           cal_id=cal_id, sky_base=sky_base, inst=inst)))
         if run:
             written += _write_run(arc, site, name, run)
@@ -442,38 +442,27 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
 
 
 def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
-                zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
-    """Detect one archived image: its row of the class product."""
-    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
+                zs: float, azs: float, cal_id, sky_base, inst, vv=None) -> xr.Dataset:
+    """Detect one archived image: its row of the class product (the per-image step,
+    :func:`skycast.detect.frame.detect_frame`)."""
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import SolarGeometry
 
-    codes = np.asarray(g["image"][slot])
-    img = codes.astype(np.float32)
-    if enc == "linear":
-        img *= np.float32(g["scale_factor"][slot])
-        img[codes == 65535] = np.nan
+    img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
     geometry = None
-    sky = sky_base
     if zen is not None and np.isfinite(zs):
-        geometry = SolarGeometry(zen, az, zs, azs, cal_id)
-        if inst is not None and inst.kind == "tsi":
-            from skycast.detect.sky_region import shadowband_mask
-
-            band = shadowband_mask(zen, az, azs)
-            sky = ~band if sky is None else sky & ~band
-    if sky is None:  # no calibration: find the sky from the image itself
-        from skycast.detect.sky_region import find_sky_region
-
-        sky = find_sky_region(img, encoding=enc).sky
+        geometry = SolarGeometry(zen, az, zs, azs, cal_id, view=vv)
     kw = {**method_options(method), **(options or {})}
     if method == "csl":
         kw["library"] = lib
-    cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
-    cf = cloud_fraction(cls)
+    fr = detect_frame(img, encoding=enc, sky=sky_base, geometry=geometry, method=method,
+                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi")
+    cls = fr.classes
     part = xr.Dataset({
         "cloud_class": (("time", "y", "x"), cls[None]),
-        "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
-        "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
-        "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
+        "cloud_fraction": ("time", np.array([fr.cloud_fraction["total"]], np.float32)),
+        "thin_fraction": ("time", np.array([fr.cloud_fraction["thin"]], np.float32)),
+        "thick_fraction": ("time", np.array([fr.cloud_fraction["thick"]], np.float32)),
         "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
     })
     return part
@@ -488,9 +477,11 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
     _, cal_id = camera_geometry(arc, site, instrument)
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
+    prov["camera_source"] = camera_source_of(cal_id)
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
-        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True)})
+        "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
+        "provenance": json.dumps(prov, sort_keys=True)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 
@@ -587,4 +578,5 @@ detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_de
 build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
 finish_detect_task = task(finish_detect, name="detect-finish")
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]
+__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "camera_source_of",
+            "method_options"]

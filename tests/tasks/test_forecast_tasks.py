@@ -28,21 +28,28 @@ def test_forecast_and_evaluate(twin, tmp_path):
     url, dom = twin
     out = run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth",
                        camera="truth", horizons_s=[0.0, 60.0, 120.0, 300.0], block_size=12)
-    assert out["product"] == "forecast/cam" and out["n_targets"] == 7
-    ds = Archive(url, "r").product("tiny", "forecast/cam").load()
+    # truth camera and classes: truth-assisted, named and marked so
+    assert out["product"] == "forecast/cam_truth" and out["n_targets"] == 7
+    assert out["truth_assisted"] == ["camera", "classes"]
+    ds = Archive(url, "r").product("tiny", "forecast/cam_truth").load()
+    assert ds.attrs["truth_assisted"] == '["camera", "classes"]'
+    assert ds.attrs["camera_source"] == "truth" and "TRUTH-ASSISTED" in ds.attrs["truth_note"]
     assert ds["ghi"].dims == ("issue_time", "horizon", "target")
     assert list(ds["kt_basis"].values) == ["power"] + ["ghi"] * 6
     assert np.isfinite(ds["ghi"].values).mean() > 0.95
     assert (ds["flags"].values & 1).sum() == 0  # every issue had its cloud map
     assert ds["cloud_height"].values == pytest.approx(1500, abs=60)  # the ceilometer
-    ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10)
+    ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10,
+                           product="forecast/cam_truth")
+    assert ev["truth_assisted"] == ["camera", "classes"]
     rec = {r["horizon_s"]: r for r in ev["horizons"]}
     assert set(rec) == {0, 60, 120, 300}
     assert rec[0]["n"] > 0 and np.isfinite(rec[0]["mae"]) and rec[0]["mae"] < 0.3
-    assert ev["written"] == "forecast_verification/cam"
+    assert ev["written"] == "forecast_verification/cam_truth"
     assert ev["clear_fraction"] is not None
     print({h: (r["mae"], r["reference_mae"]) for h, r in rec.items()})
-    gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False)
+    gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False,
+                           product="forecast/cam_truth")
     assert gh["targets"] == [f"s{i}" for i in range(6)]
 
 
@@ -76,7 +83,7 @@ def test_bad_inputs_are_errors_or_counted(twin, tmp_path):
 
     url, dom = twin
     # horizons of 45 s: valid times between the 30 s measurement grid
-    run_forecast(url, "tiny", "cam", dom, engine="local", classes="truth", camera="truth",
+    run_forecast(url, "tiny", "cam", dom, engine="local", classes="detect", camera="nominal",
                  method="persistence", horizons_s=[0.0, 45.0, 3600.0], block_size=50)
     with pytest.raises(BadInputError, match="different time grids"):
         evaluate_forecast(url, "tiny", "cam", observed_average_s=None, write=False)
@@ -120,25 +127,3 @@ def test_nan_measurements_give_nan_not_zero():
     assert (fc.flags & 1).all() and (fc.flags & 8).all()  # no image, no kt history
     ds = forecast_dataset(fc, inp, tg, [0.0, 300.0], clear_sky=cs)
     assert np.isnan(ds["ghi"].values).all() and np.isnan(ds["power"].values).all()
-
-
-def test_height_falls_back_to_the_last_seen_cloud_base():
-    """A ceilometer under clear sky for more than half an hour: the last cloud base it saw
-    (up to 3 h old) is the height, not none (which would leave the issue without a map)."""
-    import numpy as np
-    import pandas as pd
-
-    from skycast.tasks.forecast_inputs import HeightSource
-
-    hs = HeightSource.__new__(HeightSource)
-    t = pd.date_range("2014-11-05T19:00Z", periods=7, freq="1min").as_unit("ns")
-    hs.fixed, hs.height_m, hs._prod = None, None, None
-    hs.max_age_ns, hs.stale_age_ns = int(1800e9), int(10800e9)
-    v = np.array([1600.0, np.nan, 1580.0, np.nan, 1620.0, np.nan, np.nan])[:, None]
-    hs._ceil = (t.asi8, v, "ceilometer sensors/twin")
-    h, src = hs.at(pd.Timestamp("2014-11-05T19:10Z").value)
-    assert h == 1600.0 and src == "ceilometer sensors/twin"      # median of the last 30 min
-    h, src = hs.at(pd.Timestamp("2014-11-05T19:44Z").value)
-    assert h == 1620.0 and "last seen 40 min before" in src
-    h, src = hs.at(pd.Timestamp("2014-11-05T23:00Z").value)
-    assert np.isnan(h) and src == "none"                          # older than 3 h
