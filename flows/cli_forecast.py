@@ -149,6 +149,9 @@ def evaluate_cmd(
                                                 "every measured target)")] = None,
     no_write: Annotated[bool, typer.Option("--no-write", help="Do not store the metrics")]
     = False,
+    truth: Annotated[bool, typer.Option("--truth", help="Verify the truth-assisted forecast "
+                                        "forecast/<instrument>_truth (made with --camera, "
+                                        "--classes or --height truth)")] = False,
     engine: EngineOption = Engine.prefect,
     dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
     as_json: JsonOption = False,
@@ -167,7 +170,8 @@ def evaluate_cmd(
     with flow_failures("the evaluation", "rerun, or use --engine local"):
         out = run_evaluate(archive, site, instrument, start=start, end=end,
                            engine=engine.value, dask_address=dask_address, variable=variable,
-                           reference=reference, targets=tg, write=not no_write)
+                           reference=reference, targets=tg, write=not no_write,
+                           product=f"forecast/{instrument}_truth" if truth else None)
     if as_json:
         emit_json(out)
         return

@@ -206,7 +206,8 @@ class HeightSource:
             raise BadInputError("cloud height", f"{height!r}: use {', '.join(HEIGHT_MODES)} "
                                 "or a height in metres")
         if height in ("auto", "product"):
-            names = product_names(arc, site, "height")
+            # truth-assisted heights (height/<pair>_truth) only ever feed a named truth run
+            names = [n for n in product_names(arc, site, "height") if "truth" not in n]
             if product is not None:
                 names = [p for p in names if p == product or p == f"height/{product}"]
             if names:

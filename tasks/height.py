@@ -163,21 +163,28 @@ def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
                           configs_dir: str | None = None, method: str | None = None,
                           images_archive: str | None = None) -> dict:
     """Merge records into the archive's ``height/<pair>`` product of the pair's site."""
+    from skycast.height.pair_config import pair_truth_assisted
     from skycast.storage.archive import Archive
     from skycast.storage.heights import product_name, write_heights
     from skycast.storage.stereo import load_pair
+    from skycast.truth import truth_attrs, truth_product_name
 
     pair, site, _ = load_pair(pair_path, configs_dir=configs_dir, archive=images_archive)
+    assisted = pair_truth_assisted(pair)  # a truth camera or mask: height/<pair>_truth
+    pid = truth_product_name(pair.id, assisted)
+    mark = {"truth_assisted": assisted} if assisted else {}
     arc = Archive(archive, "a")
     if site.id not in arc.sites():
         arc.ensure_site(site)
     if not records:
-        return {"written": 0, "product": product_name(pair.id), "site": site.id}
-    ds = write_heights(arc, site.id, pair.id, records, method=method or pair.method,
+        return {"written": 0, "product": product_name(pid), "site": site.id, **mark}
+    ds = write_heights(arc, site.id, pid, records, method=method or pair.method,
                        provenance={"pair": pair.id, "pair_config_hash": config_hash(pair),
-                                   "code_version": __version__})
+                                   "code_version": __version__, **mark})
+    if assisted:
+        arc.update_attrs(f"{site.id}/products/{product_name(pid)}", truth_attrs(assisted))
     return {"written": len(records), "rows": int(ds.sizes["time"]),
-            "product": product_name(pair.id), "site": site.id}
+            "product": product_name(pid), "site": site.id, **mark}
 
 
 def compare_with_ceilometer(archive: str, site: str, pair_id: str, *,

@@ -406,8 +406,12 @@ def _stage_height(ctx: _Ctx) -> dict:
         pair_path = resolve_path(rel, ctx.configs_dir)
         pair, site, _ = load_pair(pair_path, configs_dir=ctx.configs_dir, archive=ctx.archive)
         try:
-            done = {pd.Timestamp(t) for t in stored_times(Archive(ctx.archive, "r"), site.id,
-                                                          pair.id)}
+            from skycast.height.pair_config import pair_truth_assisted
+            from skycast.truth import truth_product_name
+
+            done = {pd.Timestamp(t) for t in stored_times(
+                Archive(ctx.archive, "r"), site.id,
+                truth_product_name(pair.id, pair_truth_assisted(pair)))}
         except (KeyError, SkycastError):
             done = set()
         times: list[pd.Timestamp] = []

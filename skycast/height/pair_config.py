@@ -55,6 +55,7 @@ __all__ = [
     "parse_pair",
     "savoy_to_enu",
     "rbr_cloud_mask",
+    "pair_truth_assisted",
 ]
 
 _ID = r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$"
@@ -194,3 +195,20 @@ def rbr_cloud_mask(rgb: np.ndarray, *, threshold: float = 0.8) -> np.ndarray:
     out = np.where(rbr > threshold, 2, 0).astype(np.uint8)
     out[~np.isfinite(rbr)] = 255
     return out
+
+
+def pair_truth_assisted(pair: PairConfig) -> list[str]:
+    """What of a pair's inputs is the twin's ground truth (:mod:`skycast.truth`): ``camera``
+    when a camera's calibration is a ``truth*`` product, ``classes`` when the cloud mask is;
+    ``[]`` for a blind pair. Heights made with it are truth-assisted."""
+    from skycast.truth import is_truth_product
+
+    out = set()
+    for cam in pair.cameras:
+        c = cam.calibration
+        if c.source == "product" and c.name and is_truth_product(c.name.format(camera=cam.id)):
+            out.add("camera")
+    m = pair.cloud_mask
+    if m.source == "product" and m.name and is_truth_product(m.name.format(camera="x")):
+        out.add("classes")
+    return sorted(out)
