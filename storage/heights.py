@@ -4,7 +4,8 @@ One row per image pair (the reference camera's image time, UTC):
 
 - ``height_p20_m``, ``height_p50_m``, ``height_p80_m`` (time): percentiles of the triangulated
   cloud base heights, both layers together [m above the reference camera, the site's altitude];
-- ``n_points`` (time): valid triangulated points; ``seconds`` (time): the method's wall time;
+- ``n_points`` (time): valid triangulated points (the method's wall time is in the records and
+  the stage's answer, not in the product: two runs on the same inputs write equal arrays);
 - ``n_layers`` (time) and ``layer_height_m``, ``layer_p20_m``, ``layer_p80_m``,
   ``layer_fraction`` (time, layer): one or two layers (layer 0 the lowest), NaN where absent;
 - ``time_difference_s`` (time): time between the two images;
@@ -78,8 +79,6 @@ def heights_dataset(records: Sequence[dict], *, pair_id: str, method: str) -> xr
             "n_points": ("time", np.array([int(r.get("n_points") or 0) for r in recs],
                                           dtype="int64"),
                          {"units": "1", "long_name": "valid triangulated points"}),
-            "seconds": ("time", col("seconds"), {
-                "units": "s", "long_name": "wall time of the height method"}),
             "time_difference_s": ("time", col("time_difference_s"), {
                 "units": "s", "long_name": "time between the two images of the pair"}),
             "n_layers": ("time", np.array([len(r.get("layers") or []) for r in recs],

@@ -94,12 +94,28 @@ def run_stereo(pair_path: str, time: str, *, data_dir: str | None = None,
         "images": {a.camera.id: a.sources, b.camera.id: b.sources},
         "calibrations": {a.camera.id: a.calibration_id, b.camera.id: b.calibration_id},
     }
-    rec["provenance"] = {"pair_config_hash": config_hash(pair), "method": name,
+    # provenance that two runs on copies of one archive share: the pair config without the
+    # archive it was pointed at, image sources of that archive without its URL
+    rec["provenance"] = {"pair_config_hash": _pair_hash(pair), "method": name,
                          "options": {k: v for k, v in opts.items()
                                      if k not in ("keep_rectified", "keep_rgb")},
-                         "calibrations": rec["calibrations"], "images": rec["images"],
+                         "calibrations": rec["calibrations"],
+                         "images": {k: [_in_archive(s, pair.archive) for s in v]
+                                    for k, v in rec["images"].items()},
                          "code_version": __version__}
     return clean_json(rec), res, (a, b)
+
+
+def _pair_hash(pair) -> str:
+    """:func:`config_hash` of a pair config with its ``archive`` left out."""
+    return config_hash(pair.model_copy(update={"archive": None}))
+
+
+def _in_archive(source: str, archive: str | None) -> str:
+    """An image source of the pair's own archive as ``archive:<path in it>``."""
+    if archive and source.startswith(f"{archive}:"):
+        return "archive:" + source[len(archive) + 1:]
+    return source
 
 
 def stereo_once(pair_path: str, time: str, *, data_dir: str | None = None,
@@ -179,7 +195,7 @@ def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
     if not records:
         return {"written": 0, "product": product_name(pid), "site": site.id, **mark}
     ds = write_heights(arc, site.id, pid, records, method=method or pair.method,
-                       provenance={"pair": pair.id, "pair_config_hash": config_hash(pair),
+                       provenance={"pair": pair.id, "pair_config_hash": _pair_hash(pair),
                                    "code_version": __version__, **mark})
     if assisted:
         arc.update_attrs(f"{site.id}/products/{product_name(pid)}", truth_attrs(assisted))
