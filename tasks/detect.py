@@ -29,6 +29,7 @@ from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.image_cube import decode_radiance
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
            "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
@@ -41,12 +42,7 @@ CSL_PRODUCT = "csl"
 # -- geometry and encoding of an archived camera -----------------------------------------------
 
 def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
-    prov = arc.root[f"{site}/images/{instrument}/provenance"][slot]
-    try:
-        method = json.loads(str(prov) or "{}").get("method", "")
-    except json.JSONDecodeError:
-        method = ""
-    return "display" if method == "single-8bit" else "linear"
+    return arc.image_encoding(site, instrument, slot=slot)
 
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
@@ -71,14 +67,17 @@ def camera_source_of(calibration_id: str | None) -> str:
 
 @lru_cache(maxsize=8)
 def _view(model_json: str, h: int, w: int):
+    """(zenith, azimuth) [deg] of every pixel, NaN beyond 90 deg, and their
+    :class:`~skycast.geometry.rays.ViewVectors` (cached per camera model: read-only)."""
     from skycast.camera.model import CameraModel
+    from skycast.geometry.rays import ViewVectors
 
     m = CameraModel.from_dict(json.loads(model_json))
     zen, az = m.view_directions(h, w)
     zen = np.where(np.isfinite(zen) & (zen < 90), zen, np.nan).astype(np.float32)
     az = np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
     zen.flags.writeable = az.flags.writeable = False  # cached: shared by every caller
-    return zen, az
+    return zen, az, ViewVectors(zen, az)
 
 
 def _site_latlon(arc: Archive, site: str):
@@ -128,31 +127,34 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
     from skycast.detect.obstruction import ObstructionAccumulator
     from skycast.detect.sky_region import shadowband_mask
-    from skycast.geometry.rays import scattering_angle_deg
+    from skycast.geometry.rays import ViewVectors
 
+    vv = ViewVectors(zen, az)
     acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
     if len(slots) == 0:
         return acc.mask()
     pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
     for k in pick:
         i = int(slots[k])
-        img = np.asarray(ds["image"].isel(time=i).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=i).values)
-        valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
+        img = decode_radiance(ds["image"].isel(time=i).values,
+                              ds["scale_factor"].isel(time=i).values)
+        valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
         acc.add(img, valid=valid)
     return acc.mask()
 
 
-def method_options(method: str) -> dict:
-    """Keyword options a method needs from storage: the shipped learned models for
-    ``learned`` and ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`)."""
+def method_options(method: str, *, model: str | None = None) -> dict:
+    """Keyword options a method needs from storage: the learned models for ``learned`` and
+    ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`): the model file
+    ``model`` when given (e.g. one trained by ``skycast detect-train --sources ...``), else
+    the shipped one."""
     if method in ("learned", "learned_hdr"):
         from skycast.storage.models import SHIPPED_HDR_MODEL, SHIPPED_MODEL, load_learned_model
 
         return {"model": load_learned_model(
-            name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
+            model, name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
     return {}
 
 
@@ -206,7 +208,6 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
-    from skycast.geometry.rays import scattering_angle_deg
 
     arc = Archive(archive, "r")
     ds = arc.images(site, instrument)
@@ -222,7 +223,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
     h, w = ds.sizes["y"], ds.sizes["x"]
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     sky_static = _static_sky(arc, site, instrument, (h, w))
     sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
@@ -252,13 +253,13 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
-        img = np.asarray(ds["image"].isel(time=int(i)).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=int(i)).values)
+        img = decode_radiance(ds["image"].isel(time=int(i)).values,
+                              ds["scale_factor"].isel(time=int(i)).values)
         sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
         if not np.isfinite(clear[k]):
-            chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+            chi = vv.scattering_deg(zs[k], azs[k])
             if not is_clear_image(img, sky=sky, scattering_deg=chi, zenith_deg=zen,
                                   encoding=enc):
                 continue
@@ -303,11 +304,11 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
-    geometry, the default method (``hyta``) otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
+    geometry, ``adaptive`` otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
     """
     import dask.array as dsa
 
-    from skycast.detect.interface import DEFAULT_METHOD, get_method, needs_geometry
+    from skycast.detect.interface import get_method, needs_geometry
 
     arc = Archive(archive, "a")
     if instrument not in arc.instruments(site):
@@ -316,7 +317,7 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     if method == "auto":
         model, _ = camera_geometry(arc, site, instrument)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
-            DEFAULT_METHOD
+            "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
         if camera_geometry(arc, site, instrument)[0] is None:
@@ -400,9 +401,9 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                                     if len(times) else None)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
-    zen = az = None
+    zen = az = vv = None
     if model is not None:
-        zen, az = _view(model.to_json(), h, w)
+        zen, az, vv = _view(model.to_json(), h, w)
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
@@ -427,7 +428,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                 run = []
             run.append((slot, _detect_one(g, slot, method, options, lib,
                                           enc=_encoding(arc, site, instrument, slot), zen=zen,
-                                          az=az, zs=float(zs[k]), azs=float(azs[k]),
+                                          az=az, vv=vv, zs=float(zs[k]), azs=float(azs[k]),
                                           cal_id=cal_id, sky_base=sky_base, inst=inst)))
         if run:
             written += _write_run(arc, site, name, run)
@@ -443,38 +444,27 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
 
 
 def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
-                zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
-    """Detect one archived image: its row of the class product."""
-    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
+                zs: float, azs: float, cal_id, sky_base, inst, vv=None) -> xr.Dataset:
+    """Detect one archived image: its row of the class product (the per-image step,
+    :func:`skycast.detect.frame.detect_frame`)."""
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import SolarGeometry
 
-    codes = np.asarray(g["image"][slot])
-    img = codes.astype(np.float32)
-    if enc == "linear":
-        img *= np.float32(g["scale_factor"][slot])
-        img[codes == 65535] = np.nan
+    img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
     geometry = None
-    sky = sky_base
     if zen is not None and np.isfinite(zs):
-        geometry = SolarGeometry(zen, az, zs, azs, cal_id)
-        if inst is not None and inst.kind == "tsi":
-            from skycast.detect.sky_region import shadowband_mask
-
-            band = shadowband_mask(zen, az, azs)
-            sky = ~band if sky is None else sky & ~band
-    if sky is None:  # no calibration: find the sky from the image itself
-        from skycast.detect.sky_region import find_sky_region
-
-        sky = find_sky_region(img, encoding=enc).sky
+        geometry = SolarGeometry(zen, az, zs, azs, cal_id, view=vv)
     kw = {**method_options(method), **(options or {})}
     if method == "csl":
         kw["library"] = lib
-    cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
-    cf = cloud_fraction(cls)
+    fr = detect_frame(img, encoding=enc, sky=sky_base, geometry=geometry, method=method,
+                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi")
+    cls = fr.classes
     part = xr.Dataset({
         "cloud_class": (("time", "y", "x"), cls[None]),
-        "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
-        "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
-        "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
+        "cloud_fraction": ("time", np.array([fr.cloud_fraction["total"]], np.float32)),
+        "thin_fraction": ("time", np.array([fr.cloud_fraction["thin"]], np.float32)),
+        "thick_fraction": ("time", np.array([fr.cloud_fraction["thick"]], np.float32)),
         "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
     })
     return part
@@ -500,9 +490,103 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
 
 # -- folder mode -------------------------------------------------------------------------------
 
+FOLDER_DEFAULT_METHOD = "auto"
+"""The method of ``skycast detect-folder`` when none is named (docs/DETECT.md)."""
+
+_REF_PX = 400
+"""Longest side of the copy each image's camera-reference sample is drawn from [px]."""
+
+
+def _folder_sky(rgb, alpha, fixed_sky, f):
+    """(sky, sun, kind) of one folder image: the given mask, else the image circle (no rim
+    shrink) less obstructions, with the sun's disc and glare as their own pixels."""
+    from skycast.detect.sky_region import find_sky_region
+
+    if fixed_sky is not None:
+        if fixed_sky.shape != rgb.shape[:2]:
+            raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
+                                f"not match the sky mask {fixed_sky.shape[1]}x"
+                                f"{fixed_sky.shape[0]} px")
+        sky, kind = fixed_sky, "mask"
+        sun = np.zeros(sky.shape, bool)
+    else:
+        reg = find_sky_region(rgb, shrink=0.0)
+        sky, sun, kind = reg.sky | reg.sun_mask, reg.sun_mask, reg.kind
+    if alpha is not None:
+        sky = sky & alpha
+    return sky, sun, kind
+
+
+def _folder_references(files, method: str, fixed_sky) -> dict:
+    """Per-file options from the whole folder (the camera reference of ``adaptive`` /
+    ``auto``, one per image size), from small copies of the images; {} for other methods."""
+    import cv2
+
+    from skycast.detect.interface import folder_options
+    from skycast.storage.folder_images import read_rgb8
+
+    if method not in ("adaptive", "auto"):
+        return {}
+    smalls, skies, sizes, names = [], [], [], []
+    for f in files:
+        try:
+            rgb, alpha = read_rgb8(f)
+            if fixed_sky is not None and fixed_sky.shape != rgb.shape[:2]:
+                continue  # reported (or skipped) by the classification pass
+            h, w = rgb.shape[:2]
+            s = max(h, w) / _REF_PX
+            fs = fixed_sky
+            if s > 1:
+                size = (max(1, round(w / s)), max(1, round(h / s)))
+
+                def small(a, size=size):
+                    return cv2.resize(a.astype(np.uint8), size,
+                                      interpolation=cv2.INTER_NEAREST).astype(bool)
+
+                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+                alpha = None if alpha is None else small(alpha)
+                fs = None if fs is None else small(fs)
+            sky, sun, _ = _folder_sky(rgb, alpha, fs, f)
+        except BadInputError:
+            continue  # reported (or skipped) by the classification pass
+        smalls.append(rgb)
+        skies.append(sky & ~sun)
+        sizes.append((h, w))
+        names.append(str(f))
+    # group by the full-resolution size: one camera per image size
+    groups: dict = {}
+    for k, hw in enumerate(sizes):
+        groups.setdefault(hw, []).append(k)
+    out = {}
+    for idx in groups.values():
+        opts = folder_options(method, [smalls[k] for k in idx], [skies[k] for k in idx])
+        static = _static_obstructions([smalls[k] for k in idx], [skies[k] for k in idx])
+        for k, o in zip(idx, opts, strict=True):
+            out[names[k]] = {**o, **({"_static": static} if static is not None else {})}
+    return out
+
+
+def _static_obstructions(smalls, skies):
+    """A camera's static obstructions (:class:`skycast.detect.obstruction.ObstructionAccumulator`)
+    from the small copies of at least 20 of its images, or None (too few images, no rule
+    applied beyond the per-image dark rule, or nothing found)."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+
+    if len(smalls) < 20:
+        return None
+    fov = np.logical_or.reduce(skies)
+    acc = ObstructionAccumulator(smalls[0].shape[:2], fov)
+    for im, sk in zip(smalls, skies, strict=True):
+        acc.add(im, valid=sk)
+    m = acc.mask()
+    if "static" not in m.rules or not m.obstructed.any():
+        return None
+    return m.obstructed
+
+
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None) -> dict:
+                  on_image=None, model: str | None = None) -> dict:
     """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
@@ -518,14 +602,13 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     BadInputError
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
+    from skycast.detect import CLEAR
     from skycast.detect.interface import (
-        DEFAULT_METHOD,
         GeometryRequiredError,
         cloud_fraction,
         detect,
         needs_geometry,
     )
-    from skycast.detect.sky_region import find_sky_region
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
@@ -533,35 +616,36 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         write_class_png,
     )
 
-    method = method or DEFAULT_METHOD
+    method = method or FOLDER_DEFAULT_METHOD
     if needs_geometry(method):
         raise GeometryRequiredError(f"--method {method}", "needs a calibration and solar "
                                     "geometry, which a plain folder of images does not have; "
-                                    "use a method without geometry (learned, hyta, rbr, nrbr, "
-                                    "saturation)")
+                                    "use a method without geometry (auto, adaptive, learned, "
+                                    "hyta, rbr, nrbr, saturation)")
     files = list_folder_images(images_dir)
-    opts = method_options(method)
+    opts = method_options(method, model=model)
     fixed_sky = read_sky_mask(sky_mask) if sky_mask else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = _time.perf_counter()
     images, skipped = [], []
+    refs = _folder_references(files, method, fixed_sky)
     for f in files:
         t1 = _time.perf_counter()
         try:
             rgb, alpha = read_rgb8(f)
-            if fixed_sky is not None:
-                if fixed_sky.shape != rgb.shape[:2]:
-                    raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
-                                        f"not match the sky mask {fixed_sky.shape[1]}x"
-                                        f"{fixed_sky.shape[0]} px")
-                sky, kind = fixed_sky, "mask"
-            else:
-                reg = find_sky_region(rgb)
-                sky, kind = reg.sky, reg.kind
-            if alpha is not None:
-                sky = sky & alpha
-            cls = detect(rgb, method, sky=sky, encoding="display", **opts)
+            sky, sun, kind = _folder_sky(rgb, alpha, fixed_sky, f)
+            ref = dict(refs.get(str(f), {}))
+            static = ref.pop("_static", None)
+            if static is not None and fixed_sky is None:
+                import cv2
+
+                full = cv2.resize(static.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+                sky = sky & ~full
+                sun = sun & ~full
+            cls = detect(rgb, method, sky=sky, encoding="display", **{**opts, **ref})
+            cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
                 raise
