@@ -18,8 +18,8 @@ One Prefect flow on Prefect's temporary local server and a local Dask cluster:
    (:mod:`skycast.flows.demo_stages`);
 5. the report is written to ``--out`` by ``skycast.tasks.demo_report``: ``report.html`` (one
    self-contained page, figures inline) and ``report.md`` with the figures beside it, one section
-   each for the stages, calibration against truth, the archive summary, the quarantine, camera
-   previews and station time series.
+   each for the stages, the calibration's evaluation against truth, the archive summary, the
+   quarantine, camera previews and station time series.
 
 Every stage reads and writes the archive by URI; nothing here holds science.
 """
@@ -83,7 +83,8 @@ DEMO_SITE = "twin-ucsd"  # the site id of configs/twin/demo.yaml
 
 
 def _twin_stages(archive: str, scene: str, date: str, dask_address: str) -> dict:
-    """Generate the twin archive, then calibrate every twin camera against its truth."""
+    """Generate the twin archive, then calibrate every twin camera from the sun in its own
+    images (blind); the comparison with its true camera is evaluation against truth."""
     import pandas as pd
 
     from skycast.errors import SkycastError
