@@ -94,12 +94,28 @@ def run_stereo(pair_path: str, time: str, *, data_dir: str | None = None,
         "images": {a.camera.id: a.sources, b.camera.id: b.sources},
         "calibrations": {a.camera.id: a.calibration_id, b.camera.id: b.calibration_id},
     }
-    rec["provenance"] = {"pair_config_hash": config_hash(pair), "method": name,
+    # provenance that two runs on copies of one archive share: the pair config without the
+    # archive it was pointed at, image sources of that archive without its URL
+    rec["provenance"] = {"pair_config_hash": _pair_hash(pair), "method": name,
                          "options": {k: v for k, v in opts.items()
                                      if k not in ("keep_rectified", "keep_rgb")},
-                         "calibrations": rec["calibrations"], "images": rec["images"],
+                         "calibrations": rec["calibrations"],
+                         "images": {k: [_in_archive(s, pair.archive) for s in v]
+                                    for k, v in rec["images"].items()},
                          "code_version": __version__}
     return clean_json(rec), res, (a, b)
+
+
+def _pair_hash(pair) -> str:
+    """:func:`config_hash` of a pair config with its ``archive`` left out."""
+    return config_hash(pair.model_copy(update={"archive": None}))
+
+
+def _in_archive(source: str, archive: str | None) -> str:
+    """An image source of the pair's own archive as ``archive:<path in it>``."""
+    if archive and source.startswith(f"{archive}:"):
+        return "archive:" + source[len(archive) + 1:]
+    return source
 
 
 def stereo_once(pair_path: str, time: str, *, data_dir: str | None = None,
@@ -163,21 +179,28 @@ def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
                           configs_dir: str | None = None, method: str | None = None,
                           images_archive: str | None = None) -> dict:
     """Merge records into the archive's ``height/<pair>`` product of the pair's site."""
+    from skycast.height.pair_config import pair_truth_assisted
     from skycast.storage.archive import Archive
     from skycast.storage.heights import product_name, write_heights
     from skycast.storage.stereo import load_pair
+    from skycast.truth import truth_attrs, truth_product_name
 
     pair, site, _ = load_pair(pair_path, configs_dir=configs_dir, archive=images_archive)
+    assisted = pair_truth_assisted(pair)  # a truth camera or mask: height/<pair>_truth
+    pid = truth_product_name(pair.id, assisted)
+    mark = {"truth_assisted": assisted} if assisted else {}
     arc = Archive(archive, "a")
     if site.id not in arc.sites():
         arc.ensure_site(site)
     if not records:
-        return {"written": 0, "product": product_name(pair.id), "site": site.id}
-    ds = write_heights(arc, site.id, pair.id, records, method=method or pair.method,
-                       provenance={"pair": pair.id, "pair_config_hash": config_hash(pair),
-                                   "code_version": __version__})
+        return {"written": 0, "product": product_name(pid), "site": site.id, **mark}
+    ds = write_heights(arc, site.id, pid, records, method=method or pair.method,
+                       provenance={"pair": pair.id, "pair_config_hash": _pair_hash(pair),
+                                   "code_version": __version__, **mark})
+    if assisted:
+        arc.update_attrs(f"{site.id}/products/{product_name(pid)}", truth_attrs(assisted))
     return {"written": len(records), "rows": int(ds.sizes["time"]),
-            "product": product_name(pair.id), "site": site.id}
+            "product": product_name(pid), "site": site.id, **mark}
 
 
 def compare_with_ceilometer(archive: str, site: str, pair_id: str, *,
