@@ -30,6 +30,7 @@ import typer
 from typer.core import TyperGroup
 
 from skycast.errors import SkycastError
+from skycast.jsonable import clean_json  # re-exported: the one rule of every JSON answer
 
 try:  # typer >= 0.16 vendors click
     from typer._click import exceptions as _click_exc
@@ -113,25 +114,6 @@ def quiet() -> bool:
 
 
 # -- output --------------------------------------------------------------------------------------
-
-
-def clean_json(obj: Any) -> Any:
-    """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python, paths -> str."""
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | set):
-        return [clean_json(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, bool | int | float | str) or obj is None:
-        return obj
-    if hasattr(obj, "isoformat"):
-        return obj.isoformat()
-    return str(obj)
 
 
 def json_text(obj: Any) -> str:

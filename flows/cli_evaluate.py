@@ -30,23 +30,11 @@ from typing import Annotated, Any
 import typer
 
 from skycast.errors import BadInputError, SkycastError
+from skycast.jsonable import clean_json as _clean  # noqa: E402
 
 KEYS = ("horizon_s", "n", "mbe", "mae", "rmse", "nmbe", "nmae", "nrmse", "pearson", "spearman",
         "skill", "reference_mbe", "reference_mae", "reference_rmse", "reference_nmbe",
         "reference_nmae", "reference_nrmse")
-
-
-def _clean(obj: Any) -> Any:
-    """JSON-safe: NaN/inf -> null, numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def evaluate_table(path: str | Path) -> dict[str, Any]:

@@ -25,6 +25,7 @@ import pandas as pd
 from skycast.camera.model import CameraModel
 from skycast.camera.track import MIN_TRACK_POINTS
 from skycast.errors import BadInputError
+from skycast.jsonable import clean_json as _jsonable
 
 __all__ = [
     "read_sun_track",
@@ -235,20 +236,6 @@ def store_calibration(archive, site: str, instrument: str, model: CameraModel, *
     arc.write_calibration(site, instrument, ds, provenance={"calibration_id": cid,
                                                             "source": str(source)})
     return cid
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def load_calibration(archive, site: str, instrument: str, at=None

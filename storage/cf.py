@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from skycast.jsonable import clean_json as _clean
+
 __all__ = ["CONVENTIONS", "TIME_ATTRS", "NAT", "cf_attrs", "json_text", "from_json_text"]
 
 CONVENTIONS = "CF-1.10"
@@ -44,20 +46,6 @@ def from_json_text(value: Any, default: Any = None) -> Any:
         except ValueError:
             return default
     return value
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def _netcdf_ok(v: Any) -> bool:

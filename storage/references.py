@@ -26,6 +26,7 @@ import pandas as pd
 import xarray as xr
 
 from skycast.errors import BadInputError
+from skycast.jsonable import clean_json as _jsonable
 
 __all__ = ["REFERENCE_KINDS", "reference_name", "reference_id", "store_reference",
            "list_references", "load_reference"]
@@ -57,20 +58,6 @@ def _as_archive(archive, mode: str):
     from skycast.storage.archive import Archive
 
     return archive if isinstance(archive, Archive) else Archive(str(archive), mode=mode)
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def _stored(arc, site: str, name: str) -> xr.Dataset | None:

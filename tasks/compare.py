@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from skycast.jsonable import clean_json
+
 __all__ = ["load_experiment", "comparison_report", "scatter_samples", "clean_json"]
 
 
@@ -126,19 +128,3 @@ def comparison_report(exp, results: dict, out_dir: Path):
         rep.add_section("How the forecasts were made", text="\n".join(notes))
     return rep, curves, t63
 
-
-def clean_json(obj):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python, other objects -> str."""
-    import math
-
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean_json(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, bool | int | float | str) or obj is None:
-        return obj
-    return str(obj)

@@ -15,7 +15,6 @@ camera, the site's altitude], ``n_points``, ``seconds`` (the method's wall time)
 from __future__ import annotations
 
 import functools
-import math
 from pathlib import Path
 
 import numpy as np
@@ -24,24 +23,10 @@ import pandas as pd
 from skycast import __version__
 from skycast.config import config_hash
 from skycast.errors import BadInputError
+from skycast.jsonable import clean_json
 
 __all__ = ["run_stereo", "stereo_once", "pair_times", "stereo_day", "write_heights_records",
            "compare_with_ceilometer", "prefect_tasks", "clean_json"]
-
-
-def clean_json(obj):
-    """JSON-safe: NaN/inf -> None, numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean_json(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return clean_json(obj.tolist())
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _with_reduce(pair, reduce: int | None = None):

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skycast.jsonable import clean_json as _jsonable
 from skycast.storage.configs import read_text
 from skycast.storage.lab_frames import write_lab_frame
 from skycast.twin.lab import (
@@ -42,18 +43,6 @@ def is_lab_scene_file(scene_path: str) -> bool:
     except yaml.YAMLError:
         return False
     return isinstance(data, dict) and data.get("kind") == "characterisation"
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
 
 
 def generate_lab(scene_path: str, out_dir: str, *, on_frame=None) -> dict:

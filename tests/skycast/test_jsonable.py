@@ -1,0 +1,23 @@
+"""skycast.jsonable.clean_json: strict JSON from results holding NaN, numpy and datetimes."""
+
+import datetime as dt
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from skycast.jsonable import clean_json
+
+
+def test_nan_numpy_keys_dates_and_paths():
+    obj = {"a": float("nan"), 1: np.float32(2.5), "arr": np.array([1.0, np.inf, -np.inf]),
+           "i": np.int64(3), "b": np.bool_(True), "t": pd.Timestamp("2014-05-12T17:30Z"),
+           "d": dt.date(2014, 5, 12), "p": Path("/x/y.png"), "s": {4}, "n": None,
+           "nested": [(np.nan, "x")]}
+    out = clean_json(obj)
+    assert out == {"a": None, "1": 2.5, "arr": [1.0, None, None], "i": 3, "b": True,
+                   "t": "2014-05-12T17:30:00+00:00", "d": "2014-05-12", "p": "/x/y.png",
+                   "s": [4], "n": None, "nested": [[None, "x"]]}
+    assert type(out["i"]) is int and type(out["b"]) is bool
+    json.dumps(out, allow_nan=False)  # strict JSON
