@@ -50,6 +50,7 @@ from skycast.detect.interface import (
     cloud_fraction,
     detect,
 )
+from skycast.detect.sky_region import SHADOWBAND_HALF_WIDTH_DEG
 
 __all__ = ["FrameResult", "detect_frame", "red_blue_ratio", "is_night", "shadowband_pixels",
            "NIGHT_LEVEL", "SHADOWBAND_HALF_WIDTH_DEG"]
@@ -57,9 +58,6 @@ __all__ = ["FrameResult", "detect_frame", "red_blue_ratio", "is_night", "shadowb
 NIGHT_LEVEL = 0.08
 """Median sky value (fraction of full scale, 255 for display images) below which a frame is
 night and is not classified."""
-SHADOWBAND_HALF_WIDTH_DEG = 14.0
-"""Half-width of the TSI's shadowband strip [deg] (seed section 2.2.2: about 14 % of the sky
-below 80 deg zenith)."""
 
 
 def red_blue_ratio(image: np.ndarray, *, encoding: str = "display") -> np.ndarray:

@@ -302,8 +302,13 @@ def find_sky_region(image: np.ndarray, *, encoding: str = "display", sun: bool =
                      None if circle is None else circle[2], sun_xy, sun_mask, obst, notes)
 
 
+SHADOWBAND_HALF_WIDTH_DEG = 14.0
+"""Half-width of a TSI's shadowband strip [deg] (seed section 2.2.2: about 14 % of the sky
+below 80 deg zenith)."""
+
+
 def shadowband_mask(zenith_deg: np.ndarray, azimuth_deg: np.ndarray, sun_azimuth_deg: float,
-                    *, half_width_deg: float = 14.0) -> np.ndarray:
+                    *, half_width_deg: float = SHADOWBAND_HALF_WIDTH_DEG) -> np.ndarray:
     """(h, w) bool: pixels behind a TSI shadowband at the sun's azimuth (needs a calibration).
 
     The band is the strip within ``half_width_deg`` of the vertical half-plane through the

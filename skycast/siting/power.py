@@ -162,9 +162,9 @@ def transpose_to_poa(
     ghi = np.asarray(ghi_w_m2, dtype=float)
     two_d = ghi.ndim == 2
     g2 = ghi if two_d else ghi[:, None]
-    sp = pvlib.solarposition.get_solarposition(time, latitude, longitude, altitude)
-    zen = sp["apparent_zenith"].to_numpy()
-    azi = sp["azimuth"].to_numpy()
+    from skycast.camera.solar import sun_position
+
+    zen, azi = sun_position(time, latitude, longitude, altitude)
     dni_extra = pvlib.irradiance.get_extra_radiation(time).to_numpy()
     airmass = pvlib.atmosphere.get_relative_airmass(zen)
     out = np.empty_like(g2)

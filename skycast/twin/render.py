@@ -258,14 +258,12 @@ def shadowband_mask(view: CameraView, sun_azimuth_deg: float, *,
     """Pixels hidden by a TSI shadowband at the sun's azimuth, (h, w) bool.
 
     The band is the strip within ``half_width_deg`` of the vertical half-plane through the sun's
-    azimuth (from the zenith to the horizon on the sun's side): angular distance ``d`` with
-    ``sin d = sin Z |sin(phi - phi_s)|``. With 14.4 deg it hides about 0.7 sr, 14 % of the sky
+    azimuth (from the zenith to the horizon on the sun's side), the detection stage's band
+    (:func:`skycast.detect.sky_region.shadowband_mask`) on the camera's view. With 14.4 deg it hides about 0.7 sr, 14 % of the sky
     below 80 deg zenith (TWIN-NOTES), and always covers the circumsolar region.
     """
+    from skycast.detect.sky_region import shadowband_mask as band_of
+
     hw = view.camera.shadowband_half_width_deg if half_width_deg is None else half_width_deg
-    z = np.radians(view.zenith_deg)
-    da = np.radians(view.azimuth_deg - sun_azimuth_deg)
-    with np.errstate(invalid="ignore"):
-        near = np.sin(z) * np.abs(np.sin(da)) < np.sin(np.radians(hw))
-        side = (np.cos(da) > 0) | (z < np.radians(hw))
-    return view.valid & near & side
+    return view.valid & band_of(view.zenith_deg, view.azimuth_deg, sun_azimuth_deg,
+                                half_width_deg=hw)

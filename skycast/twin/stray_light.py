@@ -104,12 +104,12 @@ class StrayLightSpec(BaseModel):
 
 
 def scattering_angle_deg(view: CameraView, state: SkyState) -> np.ndarray:
-    """Angle between every pixel's view direction and the sun [deg], (h, w), NaN off the sky."""
-    z = np.radians(view.zenith_deg.astype(np.float64))
-    a = np.radians(view.azimuth_deg.astype(np.float64))
-    zs, as_ = np.radians(state.sun_zenith_deg), np.radians(state.sun_azimuth_deg)
-    c = np.cos(z) * np.cos(zs) + np.sin(z) * np.sin(zs) * np.cos(a - as_)
-    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0))).astype(np.float32)
+    """Angle between every pixel's view direction and the sun [deg], (h, w), NaN off the sky
+    (:func:`skycast.geometry.rays.scattering_angle_deg` on the camera's view)."""
+    from skycast.geometry.rays import scattering_angle_deg as chi
+
+    return chi(view.zenith_deg, view.azimuth_deg, state.sun_zenith_deg,
+               state.sun_azimuth_deg).astype(np.float32)
 
 
 def stray_light_radiance(sky_rgb: np.ndarray, view: CameraView, state: SkyState,

@@ -107,15 +107,14 @@ class TwinWorld:
 
 def daylight_times(scene: TwinScene, day) -> pd.DatetimeIndex:
     """Scene cadence times of one UTC day within its window, sun above the minimum elevation."""
-    import pvlib
+    from skycast.camera.solar import sun_position
 
     s = scene.site
-    loc = pvlib.location.Location(s.latitude, s.longitude, "UTC", s.altitude_m)
     d0 = to_utc(day, source="day", timezone="UTC")[0].normalize()  # a UTC day label
     start = d0 + pd.Timedelta(hours=scene.start_hour_utc)
     n = int(np.floor(scene.hours * 3600.0 / scene.cadence_s)) + 1
     idx = start + pd.to_timedelta(np.arange(n) * scene.cadence_s, unit="s")
     idx = idx[idx < start + pd.Timedelta(days=1)]
-    sp = loc.get_solarposition(idx)
-    keep = (90.0 - sp["apparent_zenith"].to_numpy()) >= scene.min_sun_elevation_deg
+    zen, _ = sun_position(idx, s.latitude, s.longitude, s.altitude_m)
+    keep = (90.0 - zen) >= scene.min_sun_elevation_deg
     return pd.DatetimeIndex(idx[keep])
