@@ -41,7 +41,7 @@ from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
-__all__ = ["run_forecast_folder", "score_folder_forecast"]
+__all__ = ["run_forecast_folder"]
 
 _GEOM = None
 _PROJ = None
@@ -116,26 +116,21 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         cloud_height_m: float | None = None, workers: int | None = None,
                         max_side_px: int = 640, map_px: int = 256,
                         max_image_age_s: float | None = None,
-                        motion_method: str | None = None) -> dict:
-    """The folder forecast (module docstring); returns the CLI's JSON mapping."""
+                        motion_method: str | None = None, with_series: bool = False):
+    """The folder forecast (module docstring); returns the CLI's JSON mapping, and with
+    ``with_series`` also the :class:`skycast.forecast.folder_run.FolderForecast` (per issue and
+    horizon: the final forecast ``ghi``, the image forecast ``ghi_images`` and the
+    statistics-only predictor ``ghi_statistics``, for writing them out)."""
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
-    from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
-    from skycast.forecast.fill import lag_autocorrelation, unknown_fill_kt
-    from skycast.forecast.folder import (
-        ASSUMED_HEIGHT_M,
-        blend,
-        blend_prior,
-        blend_weights,
-        fit_sun_geometry,
-        footprint_radius_m,
-        footprint_targets,
+    from skycast.forecast.folder import ASSUMED_HEIGHT_M, fit_sun_geometry
+    from skycast.forecast.folder_run import (
+        LOW_CLEAR_SKY_WM2,
+        FolderFrame,
+        forecast_folder_series,
+        score_folder_forecast,
     )
-    from skycast.forecast.irradiance import kt_from_fractions, transmissivities
-    from skycast.forecast.kt_modes import kt_modes_at
-    from skycast.forecast.raytrace import CloudObservation, raytrace_fractions
     from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
-    from skycast.motion.filter import CMVFilter
     from skycast.motion.folder import estimate_geometry
     from skycast.motion.interface import DEFAULT_METHOD, get_method
     from skycast.storage.configs import load_config
@@ -154,7 +149,6 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
-    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude_m)
     meas = read_ghi_csv(measurements)
     listing = list_timed_images(folder, pattern)
     imgs = listing.images
@@ -217,100 +211,24 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     recs = [frames[t] for t in sorted(frames)]
     skips["unreadable_images"] = sum(r["state"] == "unreadable" for r in recs)
     skips["night_images"] = sum(r["state"] == "night" for r in recs)
-    # eq. 4.2 filter in time order (past only)
-    filt = CMVFilter()
-    vel = {}
-    for r in recs:
-        if r["state"] != "ok":
-            continue
-        if np.isfinite(r["u"]):
-            uf, vf, _ = filt.update(r["time_s"], r["u"], r["v"], n_raw=max(r["n"], 4),
-                                    cloud_fraction=np.nan_to_num(r["cf"]))
-        else:
-            uf = vf = np.nan
-        vel[r["time_s"]] = (uf, vf)
-    ok_t = np.array([r["time_s"] for r in recs if r["state"] == "ok"])
-    # 4. issues
-    m_t = meas.time_ns
-    t0_ns, t1_ns = int(t_img[0] * 1e9), int(t_img[-1] * 1e9)
-    cand = m_t[(m_t >= t0_ns) & (m_t <= t1_ns)]
-    issues, last = [], None
-    for x in cand:
-        if last is None or x - last >= issue_every_min * 60e9 - 1:
-            issues.append(int(x))
-            last = x
-    if not issues:
-        raise BadInputError(measurements, "no measurement time inside the image sequence "
-                            f"({pd.Timestamp(t0_ns, tz='UTC').isoformat()} to "
-                            f"{pd.Timestamp(t1_ns, tz='UTC').isoformat()})")
-    issues = np.asarray(issues, np.int64)
-    hs = np.asarray(hz) * 60.0
-    q = hs.size
-    valid = issues[:, None] + np.rint(hs * 1e9).astype(np.int64)[None, :]
-    ghi_clr_m = cs.ghi(m_t.astype("datetime64[ns]"))
-    kt_m = clear_sky_index(meas.ghi, ghi_clr_m)
+    # 4. the forecast itself (pure: skycast.forecast.folder_run)
+    fc = forecast_folder_series(
+        [FolderFrame(r["time_s"], r["state"], r["map"], r["cf"], r["u"], r["v"], r["n"])
+         for r in recs], meas.time_ns, meas.ghi, latitude=cfg.latitude,
+        longitude=cfg.longitude, altitude_m=cfg.altitude_m, grid=grid, height_m=height,
+        horizons_min=hz, issue_every_min=issue_every_min, max_image_age_s=max_age,
+        meas_cadence_s=meas.cadence_s, source=measurements)
+    issues, ghi, w, q = fc.issue_ns, fc.ghi, fc.weights, len(hz)
+    fallback = fc.fallbacks
     mcad = meas.cadence_s if np.isfinite(meas.cadence_s) else 60.0
-    k_sp = carried_kt("smart_persistence", m_t, kt_m, issues, max_age_s=max(60.0, 2.0 * mcad))
-    k_2h = carried_kt("window_mean_kt", m_t, kt_m, issues)
-    modes = kt_modes_at(m_t.astype("datetime64[ns]"), kt_m, issues.astype("datetime64[ns]"))
-    vz, vaz = sun_position(pd.DatetimeIndex(valid.ravel()).tz_localize("UTC"), cfg.latitude,
-                           cfg.longitude, cfg.altitude_m)
-    vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
-    ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
-    x_img = np.full((issues.size, q), np.nan)
-    r_fill = lag_autocorrelation(m_t, kt_m, issues, hs)
-    ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
-    fill_h = unknown_fill_kt("blend", ksp2[:, None], k_2h[:, None], r_fill)  # unseen sky
-    fallback = {"night_or_low_sun": 0, "no_image": 0, "no_motion": 0,
-                "no_measurement_history": 0}
-    for i, t in enumerate(issues):
-        ts = t / 1e9
-        j = np.searchsorted(ok_t, ts, side="right") - 1
-        if not np.isfinite(k_sp[i]):
-            fallback["no_measurement_history"] += 1
-        if (vz[i] >= 85.0).all():
-            fallback["night_or_low_sun"] += 1
-            continue
-        if j < 0 or ts - ok_t[j] > max_age:
-            fallback["no_image"] += 1
-            continue
-        rec = frames[ok_t[j]]
-        u, v = vel.get(ok_t[j], (np.nan, np.nan))
-        if not np.isfinite(u):
-            fallback["no_motion"] += 1
-        lag = ts - ok_t[j]
-        speed = float(np.hypot(u, v)) if np.isfinite(u) else 0.0
-        tg = footprint_targets(footprint_radius_m(hs + lag, speed, height))
-        obs = CloudObservation(pd.Timestamp(int(ok_t[j] * 1e9), tz="UTC"), rec["map"], grid,
-                               height, np.array([u, v]), rec["cf"])
-        sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
-        fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
-        x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
-                                     fill_h[i])[:, 0]
-    # observed kt at the valid times (exact series times; nearest within half a cadence)
-    pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
-    pos2 = np.clip(pos - 1, 0, m_t.size - 1)
-    near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
-    close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
-    obs_kt = np.where(close, kt_m[near], np.nan)
-    comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
-                      np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=blend_prior(r_fill))
-    kt = blend(comps, w)
-    last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
-    ghi = np.where(np.isfinite(kt), kt * ghi_clr_v, np.nan)
-    low = ghi_clr_v < 20.0
-    ghi = np.where(low, np.minimum(np.maximum(last_ghi[:, None], 0.0), ghi_clr_v), ghi)
-    no_kt = ~np.isfinite(ghi)
-    ghi = np.where(no_kt, ghi_clr_v, ghi)  # nothing measured for two hours: clear sky
-    skips["issues_without_any_kt_history"] = int(no_kt.any(axis=1).sum())
+    skips["issues_without_any_kt_history"] = fc.issues_without_kt_history
     forecasts = []
     for i, t in enumerate(issues):
         iso = pd.Timestamp(int(t), tz="UTC").strftime("%Y-%m-%dT%H:%M:%SZ")
         for k in range(q):
             forecasts.append({"issue_time": iso, "horizon_min": hz[k],
                               "ghi": round(float(ghi[i, k]), 2)})
-    day = ~low
+    day = ~(fc.ghi_clear < LOW_CLEAR_SKY_WM2)
     w_img = np.where(day, w[..., 1], np.nan)
     w_2h = np.where(day, w[..., 0], np.nan)
     out = {
@@ -336,43 +254,11 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "assumptions": assumptions,
         "seconds": round(time.perf_counter() - t_start, 1),
     }
-    out["verification"] = score_folder_forecast(issues, hs, ghi, x_img * ghi_clr_v,
-                                                ksp2[:, None] * ghi_clr_v,
-                                                k_2h[:, None] * ghi_clr_v, meas, valid, vz)
-    return out
+    out["verification"] = score_folder_forecast(fc, meas.time_ns, meas.ghi)
+    return (out, fc) if with_series else out
 
 
 def _nanmean(a) -> float:
     a = np.asarray(a, float)
     a = a[np.isfinite(a)]
     return float(a.mean()) if a.size else float("nan")
-
-
-def score_folder_forecast(issues, horizons_s, ghi, ghi_images, ghi_sp, ghi_2h, meas,
-                          valid, sun_zenith) -> dict:
-    """In-sample scores against the given series (valid times that are series times, sun
-    below 80 deg zenith): RMSE and MAE [W m-2] of the forecast, the images alone, smart
-    persistence and the two-hour mean kt; skill = 1 - RMSE / RMSE_baseline."""
-    pos = np.clip(np.searchsorted(meas.time_ns, valid), 0, meas.time_ns.size - 1)
-    exact = meas.time_ns[pos] == valid
-    obs = np.where(exact, meas.ghi[pos], np.nan)
-    rows = []
-    for k, h in enumerate(horizons_s):
-        sel = np.isfinite(obs[:, k]) & (sun_zenith[:, k] < 80.0) & np.isfinite(ghi[:, k])
-        sel &= np.isfinite(ghi_sp[:, k]) & np.isfinite(ghi_2h[:, k])
-        o = obs[sel, k]
-        row = {"horizon_min": float(h) / 60.0, "n": int(sel.sum())}
-        for name, f in (("forecast", ghi), ("images_only", np.where(np.isfinite(ghi_images),
-                                                                      ghi_images, ghi_sp)),
-                        ("smart_persistence", ghi_sp), ("mean_kt_2h", ghi_2h)):
-            e = f[sel, k] - o
-            row[f"rmse_{name}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
-            row[f"mae_{name}"] = float(np.mean(np.abs(e))) if e.size else float("nan")
-        for b in ("smart_persistence", "mean_kt_2h"):
-            for name in ("forecast", "images_only"):
-                r = row[f"rmse_{b}"]
-                row[f"skill_{name}_vs_{b}"] = float(1 - row[f"rmse_{name}"] / r) if r > 0 \
-                    else float("nan")
-        rows.append(row)
-    return {"note": "in-sample: against the measurement file given (every forecast whose "
-                    "valid time is one of its times, sun zenith < 80 deg)", "horizons": rows}

@@ -9,9 +9,10 @@ Paths covered: the fill of unknown sky (:func:`skycast.forecast.fill.lag_autocor
 whose 30-s bin holding the issue once read up to 29 s past it); every method of the archive
 forecast's registry (:func:`skycast.forecast.interface.get_method`: the ray trace with a cloud
 observation, kt modes, fill and the baselines); the folder forecast's measurement side
-(:func:`skycast.forecast.baselines.carried_kt`, :func:`skycast.forecast.kt_modes.kt_modes_at`
-and the blend weights fitted on earlier verified forecasts,
-:func:`skycast.forecast.folder.blend_weights`); and the trailing window of the comparison's
+(:func:`skycast.forecast.baselines.carried_kt`, :func:`skycast.forecast.kt_modes.kt_modes_at`,
+the blend weights fitted on earlier verified forecasts,
+:func:`skycast.forecast.folder.blend_weights`, and the whole folder pipeline
+:func:`skycast.forecast.folder_run.forecast_folder_series`); and the trailing window of the comparison's
 persistence series (:func:`skycast.forecast.series.window_mean`).
 """
 
@@ -25,6 +26,7 @@ from hypothesis import strategies as st
 from skycast.forecast.baselines import ClearSky, carried_kt
 from skycast.forecast.fill import lag_autocorrelation
 from skycast.forecast.folder import blend_weights
+from skycast.forecast.folder_run import FolderFrame, forecast_folder_series
 from skycast.forecast.interface import ForecastInputs, get_method, method_names
 from skycast.forecast.kt_modes import kt_modes_at
 from skycast.forecast.raytrace import CloudObservation
@@ -178,3 +180,44 @@ def test_trailing_window_mean_reads_nothing_after_the_issue(seed, offs, pick):
     b = window_mean(ts, kt2[:, 0], its, window_s=60.0)
     early = it <= cut
     np.testing.assert_array_equal(a[early], b[early])
+
+
+def _folder_inputs(seed: int):
+    """A folder's frames (30 s apart for 20 min, random thick cloud moving east) and a 10-s
+    GHI series starting two hours before the first image (valid times are series times)."""
+    from skycast.forecast.baselines import ClearSky as CSk
+
+    rng = np.random.default_rng(seed)
+    grid = CloudMapGrid.covering(1500.0, max_zenith_deg=75.0, n=48)
+    t_img = (T0 + 2 * 3600 * 10**9) / 1e9 + np.arange(40) * 30.0 + rng.uniform(0, 3)
+    frames = [FolderFrame(float(t), "ok", (rng.random(grid.shape) < 0.3).astype(np.uint8) * 2,
+                          0.3, 6.0, 1.0, 20) for t in t_img]
+    # a regular 10-s series 7 s off the 30-s bins: issues (measurement times) are unaligned
+    m_t = T0 + (np.arange(0, int(2.4 * 3600), 10, dtype=np.int64) + 7) * 10**9
+    kt = np.clip(0.7 + np.cumsum(rng.normal(0, 0.03, m_t.size)), 0.1, 1.1)
+    ghi = kt * CSk(32.8801, -117.234, 120.0).ghi(m_t.astype("datetime64[ns]"))
+    return frames, grid, m_t, ghi
+
+
+@settings(max_examples=6, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(seed=seeds, pick=st.integers(0, 10**6))
+def test_folder_forecast_reads_nothing_after_the_issue(seed, pick):
+    """The whole folder pipeline (skycast.forecast.folder_run): the final forecast, the image
+    forecast and the statistics-only predictor at an issue ignore every later measurement."""
+    frames, grid, m_t, ghi = _folder_inputs(seed)
+    kw = dict(latitude=32.8801, longitude=-117.234, altitude_m=120.0, grid=grid,
+              height_m=1500.0, horizons_min=[1.0, 5.0, 10.0], max_image_age_s=120.0,
+              meas_cadence_s=10.0)
+    a = forecast_folder_series(frames, m_t, ghi, **kw)
+    cut = int(a.issue_ns[pick % a.issue_ns.size])
+    ghi2 = np.where(m_t > cut, np.random.default_rng(seed).uniform(0, 1000, m_t.size), ghi)
+    b = forecast_folder_series(frames, m_t, ghi2, **kw)
+    early = a.issue_ns <= cut
+    np.testing.assert_array_equal(a.issue_ns, b.issue_ns)
+    for name in ("ghi", "ghi_images", "ghi_statistics", "weights"):
+        np.testing.assert_array_equal(getattr(a, name)[early], getattr(b, name)[early],
+                                      err_msg=name)
+    assert np.isfinite(a.ghi_images).mean() > 0.5  # the images took part
+    if (~early).any():  # later issues do read the changed measurements: the test has power
+        assert not np.array_equal(a.ghi[~early], b.ghi[~early])
