@@ -21,7 +21,8 @@ import pandas as pd
 
 from skycast.errors import BadInputError
 
-__all__ = ["to_utc", "to_utc_timestamp", "to_ns", "from_ns", "to_datetime64", "resolve_timezone"]
+__all__ = ["to_utc", "to_utc_timestamp", "to_ns", "from_ns", "to_datetime64", "resolve_timezone",
+           "iso_z"]
 
 
 def resolve_timezone(name: str) -> _dt.tzinfo:
@@ -115,6 +116,15 @@ def to_utc_timestamp(time: Any, *, source: str = "time", timezone: str | None = 
                      ) -> pd.Timestamp:
     """One tz-aware UTC ``Timestamp`` (same rule as :func:`to_utc`)."""
     return to_utc(time, source=source, timezone=timezone)[0]
+
+
+def iso_z(time: Any, *, source: str = "time", timezone: str | None = None) -> str:
+    """ISO 8601 UTC text to the second with a ``Z`` (``2014-05-12T17:30:00Z``); same rule as
+    :func:`to_utc` (int64 is nanoseconds since 1970, UTC)."""
+    if isinstance(time, int | np.integer):
+        return pd.Timestamp(int(time), tz="UTC").strftime("%Y-%m-%dT%H:%M:%SZ")
+    return to_utc_timestamp(time, source=source, timezone=timezone).strftime(
+        "%Y-%m-%dT%H:%M:%SZ")
 
 
 def to_ns(times: Any, *, source: str = "times", timezone: str | None = None) -> np.ndarray:

@@ -26,6 +26,7 @@ from skycast.camera.model import CameraModel
 from skycast.camera.track import MIN_TRACK_POINTS
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json as _jsonable
+from skycast.times import iso_z, to_utc, to_utc_timestamp
 
 __all__ = [
     "read_sun_track",
@@ -53,7 +54,6 @@ def read_sun_track(path: str | Path) -> pd.DataFrame:
     """
     import fsspec
 
-    from skycast.times import to_utc
 
     src = str(path)
     if "://" not in src and Path(src).is_dir():
@@ -156,16 +156,9 @@ def write_sun_track(path: str | Path, times, x_px, y_px) -> None:
     df.to_csv(path, index=False)
 
 
-def _utc(t) -> pd.Timestamp:
-    ts = pd.Timestamp(t)
-    if ts.tzinfo is None:
-        raise BadInputError("valid_from", f"time {t!r} must be timezone-aware (UTC)")
-    return ts.tz_convert("UTC")
-
-
 def calibration_id(site: str, instrument: str, valid_from) -> str:
     """Identifier recorded by products: ``<site>/<instrument>/<valid_from ISO UTC>``."""
-    return f"{site}/{instrument}/{_utc(valid_from).strftime('%Y-%m-%dT%H:%M:%SZ')}"
+    return f"{site}/{instrument}/{iso_z(valid_from, source='valid_from')}"
 
 
 def _as_archive(archive, mode: str):
@@ -210,7 +203,7 @@ def store_calibration(archive, site: str, instrument: str, model: CameraModel, *
     import xarray as xr
 
     arc = _as_archive(archive, "a")
-    vf = _utc(valid_from)
+    vf = to_utc_timestamp(valid_from, source="valid_from")
     cid = calibration_id(site, instrument, vf)
     entry = {"id": cid, "valid_from": vf.isoformat(),
              "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
@@ -254,7 +247,7 @@ def load_calibration(archive, site: str, instrument: str, at=None
     if at is None:
         entry = entries[-1]
     else:
-        t = _utc(at)
+        t = to_utc_timestamp(at, source="valid_from")
         valid = [e for e in entries if pd.Timestamp(e["valid_from"]) <= t]
         if not valid:
             raise BadInputError(url, f"no calibration of {site}/{instrument} valid at "

@@ -27,6 +27,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json as _jsonable
+from skycast.times import iso_z, to_utc_timestamp
 
 __all__ = ["REFERENCE_KINDS", "reference_name", "reference_id", "store_reference",
            "list_references", "load_reference"]
@@ -42,16 +43,9 @@ def reference_name(instrument: str, kind: str) -> str:
     return f"references/{instrument}/{kind}"
 
 
-def _utc(t) -> pd.Timestamp:
-    ts = pd.Timestamp(t)
-    if ts.tzinfo is None:
-        raise BadInputError("valid_from", f"time {t!r} must be timezone-aware (UTC)")
-    return ts.tz_convert("UTC")
-
-
 def reference_id(site: str, instrument: str, kind: str, valid_from) -> str:
     """``<site>/<instrument>/<kind>/<valid_from ISO UTC>``, recorded by products that use it."""
-    return f"{site}/{instrument}/{kind}/{_utc(valid_from).strftime('%Y-%m-%dT%H:%M:%SZ')}"
+    return f"{site}/{instrument}/{kind}/{iso_z(valid_from, source='valid_from')}"
 
 
 def _as_archive(archive, mode: str):
@@ -101,7 +95,7 @@ def store_reference(archive, site: str, instrument: str, kind: str,
     """
     arc = _as_archive(archive, "a")
     name = reference_name(instrument, kind)
-    vf = _utc(valid_from)
+    vf = to_utc_timestamp(valid_from, source="valid_from")
     rid = reference_id(site, instrument, kind, vf)
     entry = {"id": rid, "valid_from": vf.isoformat(),
              "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
@@ -162,7 +156,7 @@ def load_reference(archive, site: str, instrument: str, kind: str, at=None
     if at is None:
         entry = entries[-1]
     else:
-        t = _utc(at)
+        t = to_utc_timestamp(at, source="valid_from")
         valid = [e for e in entries if pd.Timestamp(e["valid_from"]) <= t]
         if not valid:
             raise BadInputError(url, f"no {kind} reference of {site}/{instrument} valid at "

@@ -40,6 +40,7 @@ import pandas as pd
 from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
+from skycast.times import iso_z
 
 __all__ = ["run_forecast_folder"]
 
@@ -224,7 +225,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     skips["issues_without_any_kt_history"] = fc.issues_without_kt_history
     forecasts = []
     for i, t in enumerate(issues):
-        iso = pd.Timestamp(int(t), tz="UTC").strftime("%Y-%m-%dT%H:%M:%SZ")
+        iso = iso_z(int(t))
         for k in range(q):
             forecasts.append({"issue_time": iso, "horizon_min": hz[k],
                               "ghi": round(float(ghi[i, k]), 2)})

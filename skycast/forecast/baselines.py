@@ -313,10 +313,9 @@ def carried_kt(method: str, times, kt, issue_times, *, window_s: float | None = 
 
 
 def _ns(times, source: str) -> np.ndarray:
-    a = np.asarray(times)
-    if a.dtype.kind in "iu":
-        return a.astype("int64")
-    return times_ns(times, source=source)
+    from skycast.forecast.series import as_ns
+
+    return as_ns(times, source=source)
 
 
 @BASELINES.register("window_mean_kt")

@@ -168,12 +168,9 @@ class KtForecast:
 
 
 def _ns(times, source: str) -> np.ndarray:
-    from skycast.forecast.series import times_ns
+    from skycast.forecast.series import as_ns
 
-    a = np.asarray(times)
-    if a.dtype.kind in "iu":
-        return a.astype(np.int64).ravel()
-    return times_ns(times, source=source)
+    return as_ns(times, source=source)
 
 
 def valid_times_ns(issue_times_ns: np.ndarray, horizons_s) -> np.ndarray:

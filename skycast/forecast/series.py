@@ -13,7 +13,7 @@ import numpy as np
 from skycast.errors import BadInputError
 from skycast.times import to_ns
 
-__all__ = ["window_mean", "times_ns"]
+__all__ = ["window_mean", "times_ns", "as_ns"]
 
 
 def times_ns(times, *, source: str = "times") -> np.ndarray:
@@ -26,6 +26,15 @@ def times_ns(times, *, source: str = "times") -> np.ndarray:
     if np.issubdtype(arr.dtype, np.datetime64):
         return to_ns(arr.ravel(), source=source, timezone="UTC")
     return to_ns(times, source=source)
+
+
+def as_ns(times, *, source: str = "times") -> np.ndarray:
+    """UTC nanoseconds (int64, shape (n,)): integers are taken as nanoseconds already, anything
+    else goes through :func:`times_ns`."""
+    a = np.asarray(times)
+    if a.dtype.kind in "iu":
+        return a.astype(np.int64).ravel()
+    return times_ns(times, source=source)
 
 
 def window_mean(times, values, at_times, *, window_s: float, align: str = "trailing",
