@@ -174,12 +174,15 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
     from skycast.detect.csl import clear_times_from_sensors
+    from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        kt = (ds["ghi"] / ds["ghi_clear"]).median("station").load()
+        g = ds["ghi"].load()
+        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+                    ).median("station")
         clear = clear_times_from_sensors(kt.values)
         st = pd.DatetimeIndex(kt["time"].values)
         idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",

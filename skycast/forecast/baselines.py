@@ -122,14 +122,14 @@ def clear_sky_index(ghi_wm2, ghi_clear_wm2, *, min_clear_sky_wm2: float = 20.0) 
     ----------
     ghi_wm2 : array_like, shape (n,) or (n, m)
         Measured GHI [W m-2].
-    ghi_clear_wm2 : array_like, shape (n,)
-        Clear-sky GHI [W m-2] at the same times.
+    ghi_clear_wm2 : array_like, shape (n,) or the shape of ``ghi_wm2``
+        Clear-sky GHI [W m-2] at the same times (and stations).
     min_clear_sky_wm2 : float
         Below this clear-sky GHI (the sun near the horizon) kt is undefined.
     """
     g = np.asarray(ghi_wm2, dtype="float64")
     c = np.asarray(ghi_clear_wm2, dtype="float64")
-    if g.ndim == 2:
+    if g.ndim == 2 and c.ndim == 1:
         c = c[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
         kt = g / c
