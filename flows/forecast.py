@@ -24,11 +24,10 @@ configure_prefect()
 from prefect import flow, unmapped  # noqa: E402
 
 from skycast.tasks.forecast import (  # noqa: E402
-    DEFAULT_BASELINES,
     finish_forecast_task,
     forecast_block_task,
     forecast_kwargs,
-    plan_forecast,
+    plan_forecast_run,
     run_forecast_local,
     scratch_for,
 )
@@ -45,10 +44,8 @@ def forecast_flow(archive: str, site: str, instrument: str, domain: str,
                   options: dict | None = None) -> dict:
     """Forecast every image of ``site/instrument`` in [start, end]; write the product."""
     opts = dict(options or {})
-    opts.setdefault("baselines", DEFAULT_BASELINES)
-    blocks = plan_forecast(archive, site, instrument, start, end,
-                           classes=opts.get("classes", "product"),
-                           issue_every_s=issue_every_s, block_size=block_size)
+    blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
+                               issue_every_s=issue_every_s, block_size=block_size)
     scratch = scratch_for(archive)
     futs = forecast_block_task.map(unmapped(archive), unmapped(site), unmapped(instrument),
                                    blocks, domain=unmapped(domain), scratch_dir=unmapped(scratch),

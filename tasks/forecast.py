@@ -35,7 +35,8 @@ from skycast.times import to_utc
 
 __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
            "forecast_block_task", "finish_forecast_task", "DEFAULT_BASELINES",
-           "forecast_kwargs", "forecast_provenance", "run_forecast_local"]
+           "forecast_kwargs", "forecast_provenance", "run_forecast_local",
+           "plan_forecast_run"]
 
 DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
 MAX_ZENITH_DEG = 75.0
@@ -257,6 +258,17 @@ def forecast_provenance(site, instrument, domain, start, end, opts) -> dict:
             "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
 
 
+def plan_forecast_run(archive: str, site: str, instrument: str, start: str | None,
+                      end: str | None, opts: dict, *, issue_every_s: float | None = None,
+                      block_size: int = 60) -> list:
+    """The blocks of a forecast run (:func:`plan_forecast`); ``opts`` (the block options) get
+    the default baselines where none are named."""
+    opts.setdefault("baselines", DEFAULT_BASELINES)
+    return plan_forecast(archive, site, instrument, start, end,
+                         classes=opts.get("classes", "product"), issue_every_s=issue_every_s,
+                         block_size=block_size)
+
+
 def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
                        start: str | None = None, end: str | None = None,
                        issue_every_s: float | None = None, block_size: int = 60,
@@ -264,10 +276,8 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
     """Every block of the forecast in this process (no Prefect, no cluster), then the product
     written once (:func:`finish_forecast`)."""
     opts = forecast_kwargs(**options)
-    opts.setdefault("baselines", DEFAULT_BASELINES)
-    blocks = plan_forecast(archive, site, instrument, start, end,
-                           classes=opts.get("classes", "product"),
-                           issue_every_s=issue_every_s, block_size=block_size)
+    blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
+                               issue_every_s=issue_every_s, block_size=block_size)
     scratch = scratch_for(archive)
     try:
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
