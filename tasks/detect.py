@@ -264,7 +264,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
                                   encoding=enc):
                 continue
         lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
-                      day=t_all[i].strftime("%Y-%m-%d"))
+                      day=t_all[i].strftime("%Y-%m-%d"), view=vv)
         added += 1
     if added == 0 and old is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"no clear images in {start}.."

@@ -207,13 +207,16 @@ class ClearSkyLibrary:
     def add_image(self, image: np.ndarray, zenith_deg: np.ndarray, azimuth_deg: np.ndarray,
                   sun_zenith_deg: float, sun_azimuth_deg: float, *,
                   sky: np.ndarray | None = None, day: str | None = None,
-                  min_scattering_deg: float = 2.5) -> ClearSkyLibrary:
+                  min_scattering_deg: float = 2.5, view=None) -> ClearSkyLibrary:
         """Accumulate the sky pixels of one clear image (in place); returns ``self``.
 
-        Pixels within ``min_scattering_deg`` of the sun (the disc) are left out.
+        Pixels within ``min_scattering_deg`` of the sun (the disc) are left out. ``view``: the
+        camera's :class:`skycast.geometry.rays.ViewVectors` of the same directions, shared by
+        its images (the scattering angle without recomputing them).
         """
         r = rbr_feature(image, encoding=self.encoding)
-        chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg)
+        chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg) \
+            if view is None else view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
         ok = np.isfinite(r) & np.isfinite(zenith_deg) & np.isfinite(chi) & (zenith_deg < 90)
         ok &= chi >= min_scattering_deg
         if sky is not None:
