@@ -506,13 +506,8 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     BadInputError
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
-    from skycast.detect.interface import (
-        DEFAULT_METHOD,
-        GeometryRequiredError,
-        cloud_fraction,
-        detect,
-        needs_geometry,
-    )
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import DEFAULT_METHOD, GeometryRequiredError, needs_geometry
     from skycast.detect.sky_region import find_sky_region
     from skycast.storage.folder_images import (
         list_folder_images,
@@ -549,14 +544,15 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                 sky, kind = reg.sky, reg.kind
             if alpha is not None:
                 sky = sky & alpha
-            cls = detect(rgb, method, sky=sky, encoding="display", **opts)
+            fr = detect_frame(rgb, encoding="display", sky=sky, method=method,
+                              method_options=opts)
         except BadInputError as exc:
             if not skip_bad:
                 raise
             skipped.append({"file": str(f), "reason": exc.reason})
             continue
-        write_class_png(out / f"{f.stem}.png", cls)
-        cf = cloud_fraction(cls)
+        write_class_png(out / f"{f.stem}.png", fr.classes)
+        cf = fr.cloud_fraction
         rec = {"file": str(f), "out": str(out / f"{f.stem}.png"), "kind": kind,
                "width": int(rgb.shape[1]), "height": int(rgb.shape[0]),
                "cloud_fraction": cf["total"], "thin_fraction": cf["thin"],
