@@ -96,6 +96,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
 
     ``method_options`` are passed to the ray-trace method (for example ``unknown_fill``,
     ``nowcast_anchor``: :func:`skycast.forecast.interface.forecast_raytrace`)."""
+    from skycast.detect.interface import cloud_fraction
     from skycast.forecast.baselines import ClearSky
     from skycast.forecast.cube import forecast_dataset
     from skycast.forecast.interface import ForecastInputs, get_method
@@ -141,7 +142,6 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
-        kind = inst.kind if inst is not None else "usi"
         hs = fi.HeightSource(arc, site, height, height_m=height_m)
         ms = fi.MotionSource(arc, site, instrument)
         model, cam_note = fi.camera_model(arc, site, instrument, camera, int(issues[0]))
@@ -155,7 +155,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                 no_height.append(i)  # no cloud map: flags no_image and no_height
                 continue
             proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
-            cls = fi.class_raster(arc, site, instrument, int(t), classes, kind=kind)
+            cls = fi.class_raster(arc, site, instrument, int(t), classes)
             if cls.shape != (model.image_size[1], model.image_size[0]):
                 raise BadInputError(f"{archive}:{site}/{instrument}", f"classes of shape "
                                     f"{cls.shape} for a camera model of "
@@ -163,7 +163,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             cmap = cloud_map_from_classes(cls, proj)
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
                                               float(hh), ms.at(int(t), hh - pos[2]),
-                                              fi.image_cloud_fraction(cls))
+                                              cloud_fraction(cls)["total"])
         notes["motion"] = f"motion/{instrument} ({ms.method}, mapped at {ms.height_m:g} m)"
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
     snaps = list(range(0, issues.size, snapshot_every)) if (shadow_maps and snapshot_every) \

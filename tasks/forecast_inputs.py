@@ -44,7 +44,7 @@ from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
 __all__ = ["open_product", "product_names", "load_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
-           "MotionSource", "measured_kt", "image_cloud_fraction"]
+           "MotionSource", "measured_kt"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
 CAMERA_SOURCES = ("calibration", "truth", "nominal")
@@ -131,7 +131,7 @@ def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.nd
 
 
 def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes: str, *,
-                 sky: np.ndarray | None = None, kind: str = "usi") -> np.ndarray:
+                 sky: np.ndarray | None = None) -> np.ndarray:
     """Cloud classes (h, w) uint8 of one image (module docstring)."""
     if classes == "detect":  # the per-image step, default method, on the given sky
         from skycast.detect.frame import detect_frame
@@ -150,14 +150,6 @@ def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes
         raise BadInputError(f"{arc.url}:{site}/{name}", f"no classes at "
                             f"{pd.Timestamp(int(time_ns), tz='UTC').isoformat()}")
     return np.asarray(ds["cloud_class"].isel({dim: int(hit[-1])}).values, dtype=np.uint8)
-
-
-def image_cloud_fraction(classes: np.ndarray) -> float:
-    """Cloud (thin or thick) fraction of the sky pixels of a class raster [-] (NaN: no sky):
-    :func:`skycast.detect.interface.cloud_fraction`'s total."""
-    from skycast.detect.interface import cloud_fraction
-
-    return cloud_fraction(classes)["total"]
 
 
 def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):
