@@ -47,21 +47,22 @@ def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
-    else the twin's true camera (id ``twin-truth``), else (None, None)."""
-    from skycast.camera.model import CameraModel
-    from skycast.storage.calibrations import list_calibrations, load_calibration
+    else the nominal camera of its instrument config (id ``nominal``), else (None, None).
+    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`)."""
+    from skycast.storage.cameras import camera_for
 
     try:
-        if list_calibrations(arc, site, instrument):
-            model, entry = load_calibration(arc, site, instrument, at=at)
-            return model, entry.get("id")
-    except (KeyError, BadInputError):
-        pass
-    try:
-        attrs = arc.product(site, f"truth_camera/{instrument}").attrs
-        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin-truth"
-    except KeyError:
+        cam = camera_for(arc, site, instrument, "auto", at=at)
+    except BadInputError:
         return None, None
+    return cam.model, cam.calibration_id
+
+
+def camera_source_of(calibration_id: str | None) -> str:
+    """``calibration``, ``nominal`` or ``none``: the ``camera_source`` a product states."""
+    if not calibration_id:
+        return "none"
+    return "nominal" if calibration_id == "nominal" else "calibration"
 
 
 @lru_cache(maxsize=8)
@@ -144,14 +145,16 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     return acc.mask()
 
 
-def method_options(method: str) -> dict:
-    """Keyword options a method needs from storage: the shipped learned models for
-    ``learned`` and ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`)."""
+def method_options(method: str, *, model: str | None = None) -> dict:
+    """Keyword options a method needs from storage: the learned models for ``learned`` and
+    ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`): the model file
+    ``model`` when given (e.g. one trained by ``skycast detect-train --sources ...``), else
+    the shipped one."""
     if method in ("learned", "learned_hdr"):
         from skycast.storage.models import SHIPPED_HDR_MODEL, SHIPPED_MODEL, load_learned_model
 
         return {"model": load_learned_model(
-            name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
+            model, name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
     return {}
 
 
@@ -304,11 +307,11 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
-    geometry, the default method (``hyta``) otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
+    geometry, ``adaptive`` otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
     """
     import dask.array as dsa
 
-    from skycast.detect.interface import DEFAULT_METHOD, get_method, needs_geometry
+    from skycast.detect.interface import get_method, needs_geometry
 
     arc = Archive(archive, "a")
     if instrument not in arc.instruments(site):
@@ -317,7 +320,7 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     if method == "auto":
         model, _ = camera_geometry(arc, site, instrument)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
-            DEFAULT_METHOD
+            "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
         if camera_geometry(arc, site, instrument)[0] is None:
@@ -479,18 +482,114 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
     _, cal_id = camera_geometry(arc, site, instrument)
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
+    prov["camera_source"] = camera_source_of(cal_id)
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
-        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True)})
+        "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
+        "provenance": json.dumps(prov, sort_keys=True)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 
 
 # -- folder mode -------------------------------------------------------------------------------
 
+FOLDER_DEFAULT_METHOD = "auto"
+"""The method of ``skycast detect-folder`` when none is named (docs/DETECT.md)."""
+
+_REF_PX = 400
+"""Longest side of the copy each image's camera-reference sample is drawn from [px]."""
+
+
+def _folder_sky(rgb, alpha, fixed_sky, f):
+    """(sky, sun, kind) of one folder image: the given mask, else the image circle (no rim
+    shrink) less obstructions, with the sun's disc and glare as their own pixels."""
+    from skycast.detect.sky_region import find_sky_region
+
+    if fixed_sky is not None:
+        if fixed_sky.shape != rgb.shape[:2]:
+            raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
+                                f"not match the sky mask {fixed_sky.shape[1]}x"
+                                f"{fixed_sky.shape[0]} px")
+        sky, kind = fixed_sky, "mask"
+        sun = np.zeros(sky.shape, bool)
+    else:
+        reg = find_sky_region(rgb, shrink=0.0)
+        sky, sun, kind = reg.sky | reg.sun_mask, reg.sun_mask, reg.kind
+    if alpha is not None:
+        sky = sky & alpha
+    return sky, sun, kind
+
+
+def _folder_references(files, method: str, fixed_sky) -> dict:
+    """Per-file options from the whole folder (the camera reference of ``adaptive`` /
+    ``auto``, one per image size), from small copies of the images; {} for other methods."""
+    import cv2
+
+    from skycast.detect.interface import folder_options
+    from skycast.storage.folder_images import read_rgb8
+
+    if method not in ("adaptive", "auto"):
+        return {}
+    smalls, skies, sizes, names = [], [], [], []
+    for f in files:
+        try:
+            rgb, alpha = read_rgb8(f)
+            if fixed_sky is not None and fixed_sky.shape != rgb.shape[:2]:
+                continue  # reported (or skipped) by the classification pass
+            h, w = rgb.shape[:2]
+            s = max(h, w) / _REF_PX
+            fs = fixed_sky
+            if s > 1:
+                size = (max(1, round(w / s)), max(1, round(h / s)))
+
+                def small(a, size=size):
+                    return cv2.resize(a.astype(np.uint8), size,
+                                      interpolation=cv2.INTER_NEAREST).astype(bool)
+
+                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+                alpha = None if alpha is None else small(alpha)
+                fs = None if fs is None else small(fs)
+            sky, sun, _ = _folder_sky(rgb, alpha, fs, f)
+        except BadInputError:
+            continue  # reported (or skipped) by the classification pass
+        smalls.append(rgb)
+        skies.append(sky & ~sun)
+        sizes.append((h, w))
+        names.append(str(f))
+    # group by the full-resolution size: one camera per image size
+    groups: dict = {}
+    for k, hw in enumerate(sizes):
+        groups.setdefault(hw, []).append(k)
+    out = {}
+    for idx in groups.values():
+        opts = folder_options(method, [smalls[k] for k in idx], [skies[k] for k in idx])
+        static = _static_obstructions([smalls[k] for k in idx], [skies[k] for k in idx])
+        for k, o in zip(idx, opts, strict=True):
+            out[names[k]] = {**o, **({"_static": static} if static is not None else {})}
+    return out
+
+
+def _static_obstructions(smalls, skies):
+    """A camera's static obstructions (:class:`skycast.detect.obstruction.ObstructionAccumulator`)
+    from the small copies of at least 20 of its images, or None (too few images, no rule
+    applied beyond the per-image dark rule, or nothing found)."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+
+    if len(smalls) < 20:
+        return None
+    fov = np.logical_or.reduce(skies)
+    acc = ObstructionAccumulator(smalls[0].shape[:2], fov)
+    for im, sk in zip(smalls, skies, strict=True):
+        acc.add(im, valid=sk)
+    m = acc.mask()
+    if "static" not in m.rules or not m.obstructed.any():
+        return None
+    return m.obstructed
+
+
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None) -> dict:
+                  on_image=None, model: str | None = None) -> dict:
     """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
@@ -506,9 +605,9 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     BadInputError
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
+    from skycast.detect import CLEAR
     from skycast.detect.frame import detect_frame
-    from skycast.detect.interface import DEFAULT_METHOD, GeometryRequiredError, needs_geometry
-    from skycast.detect.sky_region import find_sky_region
+    from skycast.detect.interface import GeometryRequiredError, cloud_fraction, needs_geometry
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
@@ -516,43 +615,44 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         write_class_png,
     )
 
-    method = method or DEFAULT_METHOD
+    method = method or FOLDER_DEFAULT_METHOD
     if needs_geometry(method):
         raise GeometryRequiredError(f"--method {method}", "needs a calibration and solar "
                                     "geometry, which a plain folder of images does not have; "
-                                    "use a method without geometry (learned, hyta, rbr, nrbr, "
-                                    "saturation)")
+                                    "use a method without geometry (auto, adaptive, learned, "
+                                    "hyta, rbr, nrbr, saturation)")
     files = list_folder_images(images_dir)
-    opts = method_options(method)
+    opts = method_options(method, model=model)
     fixed_sky = read_sky_mask(sky_mask) if sky_mask else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = _time.perf_counter()
     images, skipped = [], []
+    refs = _folder_references(files, method, fixed_sky)
     for f in files:
         t1 = _time.perf_counter()
         try:
             rgb, alpha = read_rgb8(f)
-            if fixed_sky is not None:
-                if fixed_sky.shape != rgb.shape[:2]:
-                    raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
-                                        f"not match the sky mask {fixed_sky.shape[1]}x"
-                                        f"{fixed_sky.shape[0]} px")
-                sky, kind = fixed_sky, "mask"
-            else:
-                reg = find_sky_region(rgb)
-                sky, kind = reg.sky, reg.kind
-            if alpha is not None:
-                sky = sky & alpha
-            fr = detect_frame(rgb, encoding="display", sky=sky, method=method,
-                              method_options=opts)
+            sky, sun, kind = _folder_sky(rgb, alpha, fixed_sky, f)
+            ref = dict(refs.get(str(f), {}))
+            static = ref.pop("_static", None)
+            if static is not None and fixed_sky is None:
+                import cv2
+
+                full = cv2.resize(static.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+                sky = sky & ~full
+                sun = sun & ~full
+            cls = detect_frame(rgb, encoding="display", sky=sky, method=method,
+                               method_options={**opts, **ref}).classes
+            cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
                 raise
             skipped.append({"file": str(f), "reason": exc.reason})
             continue
-        write_class_png(out / f"{f.stem}.png", fr.classes)
-        cf = fr.cloud_fraction
+        write_class_png(out / f"{f.stem}.png", cls)
+        cf = cloud_fraction(cls)
         rec = {"file": str(f), "out": str(out / f"{f.stem}.png"), "kind": kind,
                "width": int(rgb.shape[1]), "height": int(rgb.shape[0]),
                "cloud_fraction": cf["total"], "thin_fraction": cf["thin"],
@@ -574,4 +674,5 @@ detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_de
 build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
 finish_detect_task = task(finish_detect, name="detect-finish")
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]
+__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "camera_source_of",
+            "method_options"]
