@@ -177,12 +177,15 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
     from skycast.detect.csl import clear_times_from_sensors
+    from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        kt = (ds["ghi"] / ds["ghi_clear"]).median("station").load()
+        g = ds["ghi"].load()
+        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+                    ).median("station")
         clear = clear_times_from_sensors(kt.values)
         st = pd.DatetimeIndex(kt["time"].values)
         idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",
@@ -264,7 +267,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
                                   encoding=enc):
                 continue
         lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
-                      day=t_all[i].strftime("%Y-%m-%d"))
+                      day=t_all[i].strftime("%Y-%m-%d"), view=vv)
         added += 1
     if added == 0 and old is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"no clear images in {start}.."
@@ -603,12 +606,8 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
     from skycast.detect import CLEAR
-    from skycast.detect.interface import (
-        GeometryRequiredError,
-        cloud_fraction,
-        detect,
-        needs_geometry,
-    )
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import GeometryRequiredError, cloud_fraction, needs_geometry
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
@@ -644,7 +643,8 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                                   interpolation=cv2.INTER_NEAREST).astype(bool)
                 sky = sky & ~full
                 sun = sun & ~full
-            cls = detect(rgb, method, sky=sky, encoding="display", **{**opts, **ref})
+            cls = detect_frame(rgb, encoding="display", sky=sky, method=method,
+                               method_options={**opts, **ref}).classes
             cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
