@@ -63,6 +63,37 @@ import_module("skycast.flows.cli_stereo").register(app)  # stereo, stereo-days
 import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
 import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate, forecast-folder, compare
 import_module("skycast.flows.cli_nightly").register(app)  # reprocess, nightly run|serve
+import_module("skycast.flows.cli_examples").register(app)  # examples list|copy
+
+# --- verb groups in `skycast --help` (and the README) -------------------------------------------
+PANELS = {
+    "Your own camera folder (no archive)": (
+        "detect-folder", "motion-folder", "forecast-folder", "evaluate-table", "calibrate-track"),
+    "Archive: ingest and stages": (
+        "ingest", "info", "calibrate", "detect", "detect-train", "motion", "stereo",
+        "stereo-days", "forecast", "evaluate", "calibrate-uncertainty", "migrate", "gc"),
+    "Runs over days": ("demo", "reprocess", "nightly", "compare", "siting"),
+    "Synthetic twin and lab": ("twin", "characterise"),
+    "Help and setup": ("examples", "version"),
+}
+
+
+def _set_panels() -> None:
+    where = {name: panel for panel, names in PANELS.items() for name in names}
+    for info in list(app.registered_commands) + list(app.registered_groups):
+        name = info.name or (info.callback.__name__ if info.callback else None)
+        if name in where:
+            info.rich_help_panel = where[name]
+    order = {name: i for i, name in enumerate(n for names in PANELS.values() for n in names)}
+
+    def key(info):
+        return order.get(info.name or (info.callback.__name__ if info.callback else ""), 999)
+
+    app.registered_commands.sort(key=key)
+    app.registered_groups.sort(key=key)
+
+
+_set_panels()
 
 
 def main() -> None:  # console-script entry point

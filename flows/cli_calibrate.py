@@ -23,6 +23,7 @@ from skycast.flows.cli_common import (
     check_archive_url,
     check_date,
     check_safe_id,
+    config_callback,
     emit_json,
     flow_failures,
     json_text,
@@ -90,8 +91,9 @@ ConfigFile = dict(exists=True, dir_okay=False, readable=True)
 def calibrate_track(
     track: Annotated[Path, typer.Argument(help="CSV with columns time_utc,x_px,y_px",
                                           **ConfigFile)],
-    site: Annotated[Path, typer.Option("--site", help="Site YAML (id, latitude, longitude, "
-                                       "altitude)", **ConfigFile)],
+    site: Annotated[Path, typer.Option(
+        "--site", help="Site YAML (id, latitude, longitude, altitude), or the id of a shipped "
+        "site (wahrsis-ntu, stanford-skippd)", callback=config_callback("sites", "--site"))],
     image_size: Annotated[tuple[int, int], typer.Option(
         "--image-size", min=8, help="Image width and height [px]")],
     projection: Annotated[ProjectionChoice, typer.Option(

@@ -20,7 +20,7 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import JsonOption, check_archive_url
+from skycast.flows.cli_common import JsonOption, check_archive_url, config_callback
 
 
 class FlatMethod(StrEnum):
@@ -52,8 +52,9 @@ Report = Annotated[Path | None, typer.Option("--report", help="Folder for figure
                                              "HTML report")]
 Export = Annotated[Path | None, typer.Option("--export", help="Folder for dark.npy and "
                                              "flat.npy reference files")]
-InstConfig = Annotated[Path | None, typer.Option("--instrument-config",
-                                                 help="Instrument YAML of the camera")]
+InstConfig = Annotated[Path | None, typer.Option(
+    "--instrument-config", help="Instrument YAML of the camera, or the id of a shipped one",
+    callback=config_callback("instruments", "--instrument-config"))]
 WriteConfig = Annotated[Path | None, typer.Option("--write-config", help="Write the instrument "
                                                   "config with the measured window, colour "
                                                   "matrix and references here")]
@@ -276,9 +277,12 @@ def all_cmd(lab: Annotated[Path, typer.Argument(help="Lab root with dark/, flat/
 @app.command("jpeg-response")
 def jpeg_response_cmd(
     source: Annotated[Path, typer.Argument(help="Folder or files of 8-bit JPEG brackets")],
-    instrument_config: Annotated[Path, typer.Option("--instrument-config",
-                                                    help="Instrument YAML (labels, times)")],
-    site_config: Annotated[Path | None, typer.Option("--site-config", help="Site YAML")] = None,
+    instrument_config: Annotated[Path, typer.Option(
+        "--instrument-config", help="Instrument YAML (labels, times), or a shipped id",
+        callback=config_callback("instruments", "--instrument-config"))],
+    site_config: Annotated[Path | None, typer.Option(
+        "--site-config", help="Site YAML, or the id of a shipped site",
+        callback=config_callback("sites", "--site-config"))] = None,
     reduce: Annotated[int, typer.Option(min=1, help="Down-scaling of the images")] = 4,
     as_json: Json = False,
 ) -> None:

@@ -57,6 +57,8 @@ __all__ = [
     "check_archive_url",
     "parse_floats",
     "usage_error",
+    "config_path",
+    "config_callback",
 ]
 
 EXIT_DATA_ERROR = 1
@@ -254,6 +256,35 @@ def check_archive_url(value: str | None, option: str = "--archive") -> str | Non
     return value
 
 
+def config_path(value: str | None, folder: str, option: str) -> str | None:
+    """The file a config option names: an existing path, else the id of a shipped config in
+    ``skycast.configs/<folder>`` (:func:`skycast.storage.configs.resolve_config`); else a usage
+    error (exit 2) listing the shipped ids."""
+    from skycast.errors import ConfigError
+    from skycast.storage.configs import resolve_config
+
+    if value is None:
+        return None
+    try:
+        return resolve_config(str(value), folder)
+    except ConfigError as exc:
+        raise usage_error(option, str(exc)) from None
+
+
+def config_callback(folder: str, option: str):
+    """A typer ``callback=`` resolving a config option with :func:`config_path` (a path is
+    returned as a :class:`~pathlib.Path`, a URL as it is)."""
+    from pathlib import Path
+
+    def _cb(value):
+        out = config_path(value, folder, option)
+        if out is None or "://" in out:
+            return out
+        return Path(out)
+
+    return _cb
+
+
 def parse_floats(value: str, option: str, *, minimum: float | None = None) -> list[float]:
     """Comma-separated numbers (``0.75,5.2,10``), else a usage error naming the bad item."""
     out = []
@@ -287,6 +318,39 @@ def _echo_error(message: str) -> None:
     sys.stderr.flush()
 
 
+def _flags_as_flags() -> None:
+    """Help shows flags (``--json``, ``--overwrite``, ``-v``) without a ``<bool>`` / ``<int>``
+    value type: they take no value."""
+    from typer.core import TyperOption
+
+    if getattr(TyperOption, "_skycast_flags", False):
+        return
+    orig = TyperOption.display_type_rich
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) or getattr(self, "count", False):
+            return None
+        return orig(self, ctx)
+
+    TyperOption.display_type_rich = display_type_rich
+    TyperOption._skycast_flags = True
+
+
+_flags_as_flags()
+
+_BOOL_WORDS = ("true", "false", "yes", "no", "on", "off", "1", "0")
+
+
+def _flag_value_hint(args) -> str:
+    """For ``--json true``: the flag named, and how to give it (flags take no value)."""
+    args = list(sys.argv[1:] if args is None else args)
+    for prev, tok in zip(args, args[1:], strict=False):
+        if tok.lower() in _BOOL_WORDS and prev.startswith("--"):
+            return (f"; {prev} is a flag and takes no value: give '{prev}' alone to switch it "
+                    "on, leave it out for off")
+    return ""
+
+
 class SkycastGroup(TyperGroup):
     """The ``skycast`` root command: turns user errors into one line and an exit code."""
 
@@ -304,7 +368,8 @@ class SkycastGroup(TyperGroup):
                     sys.exit(code)
                 return code
             where = exc.ctx.command_path if exc.ctx is not None else "skycast"
-            _echo_error(f"{where}: {exc.format_message()} (see '{where} --help')")
+            hint = _flag_value_hint(args) if "extra argument" in exc.format_message() else ""
+            _echo_error(f"{where}: {exc.format_message()}{hint} (see '{where} --help')")
             code = EXIT_USAGE_ERROR
         except _click_exc.ClickException as exc:
             _echo_error(exc.format_message())

@@ -27,6 +27,7 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_safe_id,
+    config_path,
     emit_json,
     flow_failures,
     parse_floats,
@@ -85,8 +86,9 @@ def forecast_cmd(
     archive: Annotated[str, typer.Option("--archive", help="Archive path or URL")],
     site: Annotated[str, typer.Option("--site", help="Site id")],
     instrument: Annotated[str, typer.Option("--instrument", help="Camera id")],
-    domain: Annotated[str, typer.Option("--domain", help="Domain YAML (configs/domains) or "
-                                        "the id of a shipped domain")],
+    domain: Annotated[str, typer.Option(
+        "--domain", help="Domain YAML, or the id of a shipped domain (twin-plant, "
+        "twin-ucsd-demo)", callback=lambda v: config_path(v, "domains", "--domain"))],
     start: Annotated[str | None, typer.Option(help="First issue time (ISO, UTC)")] = None,
     end: Annotated[str | None, typer.Option(help="Last issue time (ISO, UTC)")] = None,
     method: Annotated[str | None, typer.Option(help="Forecast method (registry name; default "
@@ -179,8 +181,10 @@ def forecast_folder_cmd(
     images_dir: Annotated[str, typer.Argument(help="Folder of timestamped sky JPEG/PNG images")],
     time_pattern: Annotated[str, typer.Option("--time-pattern", help="strptime pattern of the "
                                               "whole file name (UTC), e.g. %Y%m%d_%H%M%S.jpg")],
-    site: Annotated[str, typer.Option("--site", help="Site YAML: id, latitude, longitude, "
-                                      "altitude")],
+    site: Annotated[str, typer.Option(
+        "--site", help="Site YAML (id, latitude, longitude, altitude_m, camera_timezone), or "
+        "the id of a shipped site (wahrsis-ntu, stanford-skippd)",
+        callback=lambda v: config_path(v, "sites", "--site"))],
     measurements: Annotated[str, typer.Option("--measurements", help="CSV time_utc,ghi "
                                               "[W m-2] measured at the camera")],
     horizons: Annotated[str, typer.Option("--horizons", help="Horizons in minutes, "
@@ -202,9 +206,8 @@ def forecast_folder_cmd(
         raise usage_error("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
-    for opt, p in (("--site", site), ("--measurements", measurements)):
-        if not Path(p).is_file():
-            raise usage_error(opt, f"{p}: no such file")
+    if not Path(measurements).is_file():
+        raise usage_error("--measurements", f"{measurements}: no such file")
     if not Path(images_dir).is_dir():
         raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
     from skycast.tasks.forecast_folder import run_forecast_folder
@@ -224,7 +227,9 @@ def forecast_folder_cmd(
 
 
 def compare_cmd(
-    experiment: Annotated[str, typer.Argument(help="Experiment YAML (configs/experiments)")],
+    experiment: Annotated[str, typer.Argument(
+        help="Experiment YAML, or the id of a shipped experiment (usi-vs-tsi-twin)",
+        callback=lambda v: config_path(v, "experiments", "EXPERIMENT"))],
     out: Annotated[str | None, typer.Option("--out", help="Output folder (default "
                                             "out/compare-<id>)")] = None,
     engine: EngineOption = Engine.local,
@@ -232,10 +237,7 @@ def compare_cmd(
     as_json: JsonOption = False,
 ) -> None:
     """Compare instruments over days: table 6.3, figures 7.4-7.8, an HTML report (chapter 7)."""
-    from pathlib import Path
 
-    if not Path(experiment).is_file():
-        raise usage_error("EXPERIMENT", f"{experiment}: no such file")
     from skycast.flows.compare import run_comparison
     from skycast.tasks.compare import load_experiment
 

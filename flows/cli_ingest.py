@@ -21,6 +21,7 @@ from skycast.flows.cli_common import (
     check_archive_url,
     check_safe_id,
     check_timezone,
+    config_callback,
     emit_json,
     flow_failures,
     progress,
@@ -52,9 +53,12 @@ def ingest_images(
     source: Annotated[Path, typer.Argument(exists=True, help="Folder (searched recursively) "
                                                              "or image file")],
     archive: ArchiveOption,
-    site_config: Annotated[Path, typer.Option("--site-config", help="Site YAML", **ConfigFile)],
-    instrument_config: Annotated[Path, typer.Option("--instrument-config",
-                                                    help="Instrument YAML", **ConfigFile)],
+    site_config: Annotated[Path, typer.Option(
+        "--site-config", help="Site YAML, or the id of a shipped site (wahrsis-ntu)",
+        callback=config_callback("sites", "--site-config"))],
+    instrument_config: Annotated[Path, typer.Option(
+        "--instrument-config", help="Instrument YAML, or the id of a shipped instrument "
+        "(wahrsis3, wahrsis4)", callback=config_callback("instruments", "--instrument-config"))],
     reduce: Annotated[int, typer.Option(min=1, help="Integer down-scaling of stored images")] = 1,
     skip_bad: Annotated[bool, typer.Option(
         "--skip-bad", help="Quarantine bad inputs (with the reason) and go on")] = False,
@@ -128,8 +132,10 @@ def ingest_sensors(
     network: Annotated[str | None, typer.Option(
         callback=lambda v: check_safe_id(v, "--network"),
         help="Network id (default: the network config's id)")] = None,
-    network_config: Annotated[Path | None, typer.Option("--network-config", help="Sensor "
-                                                        "network YAML", **ConfigFile)] = None,
+    network_config: Annotated[Path | None, typer.Option(
+        "--network-config", help="Sensor network YAML, or the id of a shipped one "
+        "(hope-melpitz, midc, ...)", callback=config_callback("sensors", "--network-config"))]
+    = None,
     skip_bad: Annotated[bool, typer.Option(
         "--skip-bad", help="Mask bad values / drop bad rows, quarantine them, go on")] = False,
     window: Annotated[str | None, typer.Option(help="pv-plant window a..e (default all)")]

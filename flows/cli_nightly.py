@@ -21,6 +21,7 @@ from skycast.flows.cli_common import (
     check_archive_url,
     check_date,
     check_safe_id,
+    config_path,
     emit_json,
     flow_failures,
     stdout_console,
@@ -28,8 +29,9 @@ from skycast.flows.cli_common import (
 )
 
 ArchiveOpt = Annotated[str, typer.Option("--archive", help="Archive path or URL (s3://, gs://)")]
-ConfigOpt = Annotated[str, typer.Option("--config", help="Nightly config YAML "
-                                        "(configs/nightly/*.yaml)")]
+ConfigOpt = Annotated[str, typer.Option(
+    "--config", help="Nightly config YAML, or the id of a shipped one (example)",
+    callback=lambda v: config_path(v, "nightly", "--config"))]
 SitesOpt = Annotated[str | None, typer.Option("--sites", help="Comma-separated site ids "
                                               "(default: every site of the config)")]
 StagesOpt = Annotated[str | None, typer.Option(

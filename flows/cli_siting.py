@@ -18,6 +18,7 @@ from skycast.flows.cli_common import (
     Engine,
     EngineOption,
     JsonOption,
+    config_callback,
     emit_json,
     flow_failures,
     stdout_console,
@@ -25,8 +26,9 @@ from skycast.flows.cli_common import (
 
 
 def siting(
-    config: Annotated[Path, typer.Argument(help="Siting study YAML (configs/siting/*.yaml)",
-                                           exists=True, dir_okay=False)],
+    config: Annotated[Path, typer.Argument(
+        help="Siting study YAML, or the id of a shipped study (hope-melpitz, pv-plant, ...)",
+        callback=config_callback("siting", "CONFIG"))],
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder", file_okay=False)],
     population: Annotated[int | None, typer.Option(min=2, help="NSGA-II population (default: "
                                                    "config)")] = None,

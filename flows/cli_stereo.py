@@ -25,6 +25,7 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_date,
+    config_callback,
     emit_json,
     flow_failures,
     stdout_console,
@@ -44,7 +45,9 @@ MethodOption = Annotated[Method | None, typer.Option(
     "--method", case_sensitive=False,
     help="Height method: dp (seed 5.3), sgbm (OpenCV) or gpm (seed 5.1.1); default: the pair "
          "file's")]
-PairOption = Annotated[Path, typer.Option("--pair", help="Stereo pair YAML (configs/pairs/)")]
+PairOption = Annotated[Path, typer.Option(
+    "--pair", help="Stereo pair YAML, or the id of a shipped pair (wahrsis, twin-demo)",
+    callback=config_callback("pairs", "--pair"))]
 DataOption = Annotated[Path | None, typer.Option(
     "--data", help="Data root of the pair's image paths (default ../shared/data)")]
 ConfigsOption = Annotated[Path | None, typer.Option(
@@ -53,9 +56,7 @@ ConfigsOption = Annotated[Path | None, typer.Option(
 
 
 def _pair(path: Path) -> Path:
-    if not path.is_file():
-        raise usage_error("--pair", f"{path}: no such pair file")
-    return path
+    return path  # resolved (and checked) by the option's callback
 
 
 def _data_dir(data: Path | None) -> str | None:

@@ -13,6 +13,7 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_date,
+    config_callback,
     emit_json,
     flow_failures,
     quiet,
@@ -31,8 +32,9 @@ def register(root: typer.Typer) -> None:
 
 @app.command("generate")
 def generate(
-    scene: Annotated[Path, typer.Argument(help="Scene YAML (e.g. configs/twin/demo.yaml)",
-                                          exists=True, dir_okay=False)],
+    scene: Annotated[Path, typer.Argument(
+        help="Scene YAML, or the id of a shipped scene (demo, clear, cumulus, ...; "
+             "`skycast examples list`)", callback=config_callback("twin", "SCENE"))],
     start: Annotated[str, typer.Option("--start", help="First UTC day, YYYY-MM-DD",
                                        callback=lambda v: check_date(v, "--start"))],
     out: Annotated[str, typer.Option("--out", help="Archive path or fsspec URL (created if "

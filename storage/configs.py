@@ -70,6 +70,89 @@ def default_configs_dir() -> Path:
     return Path(str(files("skycast.configs")))
 
 
+SHIPPED_FOLDERS = ("domains", "experiments", "instruments", "nightly", "pairs", "sensors", "sites",
+                   "siting", "twin")
+"""The folders of the shipped configurations (``skycast.configs``), one per kind of file."""
+
+
+def shipped_ids(folder: str) -> list[str]:
+    """The ids (file stems) of the shipped configurations in ``folder`` (e.g. ``pairs``)."""
+    d = default_configs_dir() / folder
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def resolve_config(value: str | Path, folder: str) -> str:
+    """The file a config option names: a path if it exists, else a shipped id.
+
+    Parameters
+    ----------
+    value : str or path
+        A path or fsspec URL of a YAML file; else the id of a shipped configuration in
+        ``folder`` (``wahrsis`` for ``pairs``), the shipped file's name (``wahrsis.yaml``) or
+        its source-checkout path (``configs/pairs/wahrsis.yaml``).
+    folder : str
+        One of :data:`SHIPPED_FOLDERS`.
+
+    Returns
+    -------
+    str
+        The path (or URL) to read.
+
+    Raises
+    ------
+    ConfigError
+        One line: no such file and no shipped id of that name, listing the shipped ids.
+    """
+    name = str(value)
+    if "://" in name:
+        return name
+    p = Path(name)
+    if p.is_file():
+        return name
+    if p.is_dir():
+        raise ConfigError(f"{name}: is a folder, not a configuration file")
+    root = default_configs_dir()
+    cands = []
+    parts = p.parts
+    if len(parts) == 1:
+        cands.append(root / folder / (name if p.suffix in (".yaml", ".yml") else f"{name}.yaml"))
+    if "configs" in parts[:-1]:  # configs/pairs/wahrsis.yaml, as in a source checkout
+        rest = parts[len(parts) - parts[::-1].index("configs"):]
+        cands.append(root.joinpath(*rest))
+    for c in cands:
+        if c.is_file():
+            return str(c)
+    ids = shipped_ids(folder)
+    raise ConfigError(f"{name}: no such file, and no shipped {folder} config of that id "
+                      f"(shipped: {', '.join(ids) or 'none'}; `skycast examples list` shows "
+                      "them, `skycast examples copy DIR` writes them out)")
+
+
+def copy_shipped(dest: str | Path, *, folders: list[str] | None = None,
+                 overwrite: bool = False) -> list[str]:
+    """Write the shipped configurations to ``dest/<folder>/<id>.yaml``.
+
+    Existing files are left alone unless ``overwrite``; returns the files written.
+    """
+    root = default_configs_dir()
+    dest = Path(dest)
+    written = []
+    for folder in folders or SHIPPED_FOLDERS:
+        if folder not in SHIPPED_FOLDERS:
+            raise ConfigError(f"{folder}: not a folder of shipped configs (folders: "
+                              f"{', '.join(SHIPPED_FOLDERS)})")
+        for src in sorted((root / folder).glob("*.yaml")):
+            out = dest / folder / src.name
+            if out.exists() and not overwrite:
+                continue
+            out.parent.mkdir(parents=True, exist_ok=True)
+            tmp = out.with_name(out.name + ".tmp")
+            tmp.write_bytes(src.read_bytes())
+            os.replace(tmp, out)
+            written.append(str(out))
+    return written
+
+
 def default_data_dir() -> Path | None:
     """The real recorded data folder: ``$SKYCAST_SHARED_DATA``, else ``../shared/data`` from the
     working directory, else ``../shared/data`` beside a source checkout; None when none exists."""
