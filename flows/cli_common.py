@@ -170,11 +170,12 @@ def progress():
         Progress,
         TextColumn,
         TimeElapsedColumn,
+        TimeRemainingColumn,
     )
 
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=stderr_console(), transient=False,
-                    disable=quiet())
+                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                    console=stderr_console(), transient=False, disable=quiet())
 
 
 @contextmanager

@@ -124,21 +124,25 @@ def detect_folder_cmd(
     skip_bad: bool = typer.Option(False, "--skip-bad",
                                   help="Skip unreadable / 16-bit / greyscale / tiny images "
                                   "and list them with the reason"),
+    preview: Path = typer.Option(None, "--preview", file_okay=False,
+                                 help="Also write STEM.jpg overlays (the image with its "
+                                 "classes laid over it) into this folder"),
     as_json: JsonOption = False,
 ) -> None:
-    """Cloud masks for a folder of sky images from any camera: 0 clear, 1 thin, 2 thick,
-    255 not sky; one 8-bit PNG per image, same size, named after the image's stem."""
+    """Cloud masks for a folder of sky images from any camera: one palette PNG per image
+    (same size, named after the image's stem) whose pixel values are the class codes 0 clear,
+    1 thin, 2 thick, 255 not sky, coloured blue / pale / white / black in a viewer."""
+    from skycast.flows.cli_common import progress as progress_bar
     from skycast.tasks.detect import detect_folder
 
     method = _check_method(method)
-
-    def progress(rec):
-        if not as_json:
-            _note(f"{Path(rec['file']).name}: {rec['kind']}, cloud {rec['cloud_fraction']:.1%}")
-
-    res = detect_folder(str(images), str(out), method=method,
-                        sky_mask=str(sky_mask) if sky_mask else None, skip_bad=skip_bad,
-                        on_image=progress)
+    with progress_bar() as bar:
+        job = bar.add_task("detecting clouds", total=None)
+        res = detect_folder(str(images), str(out), method=method,
+                            sky_mask=str(sky_mask) if sky_mask else None, skip_bad=skip_bad,
+                            on_start=lambda n: bar.update(job, total=n),
+                            on_image=lambda rec: bar.advance(job),
+                            preview_dir=str(preview) if preview else None)
     for s in res["skipped"]:
         stderr_console().print(f"skipped {s['file']}: {s['reason']}", highlight=False)
     if as_json:

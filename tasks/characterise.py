@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from prefect import task
 
 from skycast.characterise.colour import fit_colour_matrix, patch_means
 from skycast.characterise.dark import DarkResult, characterise_dark
@@ -31,12 +30,13 @@ from skycast.characterise.stray_light import stray_light
 from skycast.config import InstrumentConfig
 from skycast.errors import BadInputError
 from skycast.storage.lab_frames import LabSeries, open_lab_series, read_patch_table
+from skycast.tasks.lazy_tasks import lazy_tasks
 
 __all__ = ["LabOptions", "CharacterisationRun", "open_series", "dark_from_dir",
            "flats_from_dir", "linearity_from_dir", "bracket_rgb", "hdr_noise_from_dir",
            "stray_from_dirs", "colour_from_dir", "characterise_lab", "lab_folders",
            "LAB_FOLDERS", "finish_run", "store_references",
-           "export_references", "updated_instrument", "write_outputs", "characterise_lab_task",
+           "export_references", "updated_instrument", "write_outputs",
            "TOP_KEYS"]
 
 TOP_KEYS = ("gain_e_per_count", "read_noise_counts", "dark_current_counts_per_s", "hot_pixels",
@@ -510,7 +510,8 @@ def write_outputs(run: CharacterisationRun, report_dir: str | Path, *, title: st
     return {"html": str(html), "figures": paths}
 
 
-characterise_lab_task = task(characterise_lab, name="characterise-lab")
+__getattr__ = lazy_tasks(  # the Prefect task, made on first use (skycast.tasks.lazy_tasks)
+    globals(), characterise_lab_task=(characterise_lab, {"name": "characterise-lab"}))
 
 
 def jpeg_response_from_source(source: str, instrument_config: str,

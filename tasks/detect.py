@@ -25,14 +25,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import xarray as xr
-from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.tasks.lazy_tasks import lazy_tasks
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
-           "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
-           "build_csl_task"]
+           "load_csl", "detect_folder"]
 
 CLASS_PRODUCT = "cloud_class"
 CSL_PRODUCT = "csl"
@@ -499,8 +498,12 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
 
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None) -> dict:
-    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
+                  on_image=None, on_start=None, preview_dir: str | None = None) -> dict:
+    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks
+    (palette PNGs: the pixel values are the class codes 0/1/2/255, the palette colours them;
+    ``skycast.storage.folder_images.write_class_png``) and, with ``preview_dir``,
+    ``PREVIEW/<stem>.jpg`` overlays. ``on_start(n_files)`` is called once before the first
+    image, ``on_image(record)`` after each (progress bars).
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
     or a sky patch, its sky circle, sun and obstructions are found from the image
@@ -528,6 +531,7 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         read_rgb8,
         read_sky_mask,
         write_class_png,
+        write_preview,
     )
 
     method = method or DEFAULT_METHOD
@@ -543,6 +547,8 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     out.mkdir(parents=True, exist_ok=True)
     t0 = _time.perf_counter()
     images, skipped = [], []
+    if on_start is not None:
+        on_start(len(files))
     for f in files:
         t1 = _time.perf_counter()
         try:
@@ -563,8 +569,12 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
             if not skip_bad:
                 raise
             skipped.append({"file": str(f), "reason": exc.reason})
+            if on_image is not None:
+                on_image(None)
             continue
         write_class_png(out / f"{f.stem}.png", cls)
+        if preview_dir is not None:
+            write_preview(Path(preview_dir) / f"{f.stem}.jpg", rgb, cls)
         cf = cloud_fraction(cls)
         rec = {"file": str(f), "out": str(out / f"{f.stem}.png"), "kind": kind,
                "width": int(rgb.shape[1]), "height": int(rgb.shape[0]),
@@ -582,9 +592,13 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
 
 # --- Prefect tasks ----------------------------------------------------------------------------
 
-plan_detect_task = task(plan_detect, name="detect-plan", retries=1)
-detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_delay_seconds=2)
-build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
-finish_detect_task = task(finish_detect, name="detect-finish")
+__getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)
+    globals(),
+    plan_detect_task=(plan_detect, {"name": "detect-plan", "retries": 1}),
+    detect_slots_task=(detect_slots, {"name": "detect-images", "retries": 1,
+                                      "retry_delay_seconds": 2}),
+    build_csl_task=(build_csl, {"name": "detect-build-csl", "retries": 1}),
+    finish_detect_task=(finish_detect, {"name": "detect-finish"}),
+)
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]
+__all__ += ["finish_detect", "camera_geometry", "method_options"]

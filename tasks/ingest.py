@@ -30,13 +30,13 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from prefect import task
 
 from skycast.config import InstrumentConfig, SensorNetworkConfig, SiteConfig, config_hash
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive, ArchiveFork, ArchiveRun
 from skycast.storage.images import Capture, discover, read_capture, read_reference, stored_shape
 from skycast.storage.readers import read_sensor_file
+from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.retries import transient_io_error
 
 __all__ = [
@@ -46,8 +46,6 @@ __all__ = [
     "ingest_sensor_file",
     "ingest_sensor_files",
     "record_results",
-    "ingest_capture_task",
-    "ingest_sensor_file_task",
 ]
 
 
@@ -350,7 +348,12 @@ def record_results(plan: ImagePlan, results: list[dict], *, skip_bad: bool) -> d
 
 # --- Prefect tasks (I/O tasks: retries only for transient store errors) -----------------------
 
-ingest_capture_task = task(ingest_capture, name="ingest-capture", retries=1,
-                           retry_delay_seconds=2, retry_condition_fn=transient_io_error)
-ingest_sensor_file_task = task(ingest_sensor_file, name="ingest-sensor-file", retries=1,
-                               retry_delay_seconds=2, retry_condition_fn=transient_io_error)
+__getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)
+    globals(),
+    ingest_capture_task=(ingest_capture, {"name": "ingest-capture", "retries": 1,
+                                          "retry_delay_seconds": 2,
+                                          "retry_condition_fn": transient_io_error}),
+    ingest_sensor_file_task=(ingest_sensor_file, {"name": "ingest-sensor-file", "retries": 1,
+                                                  "retry_delay_seconds": 2,
+                                                  "retry_condition_fn": transient_io_error}),
+)

@@ -27,14 +27,14 @@ from functools import lru_cache
 import numpy as np
 import pandas as pd
 import xarray as xr
-from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.times import to_utc
 
 __all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for",
-           "layer_height_for", "product_name", "estimate_block_task", "finish_motion_task"]
+           "layer_height_for", "product_name"]
 
 MAX_ZENITH_DEG = 75.0
 
@@ -305,5 +305,8 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
             "height_m": float(height_m), "height_source": height_source, "method": method}
 
 
-estimate_block_task = task(estimate_block, name="motion-estimate-block", retries=1)
-finish_motion_task = task(finish_motion, name="motion-finish")
+__getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)
+    globals(),
+    estimate_block_task=(estimate_block, {"name": "motion-estimate-block", "retries": 1}),
+    finish_motion_task=(finish_motion, {"name": "motion-finish"}),
+)

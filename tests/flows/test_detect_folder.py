@@ -1,4 +1,5 @@
-"""``skycast detect-folder``: any folder of 8-bit sky images to class PNGs, bad files, stems."""
+"""``skycast detect-folder``: any folder of 8-bit sky images to class PNGs (palette PNGs whose
+indices are the class codes), previews, progress, bad files, stems."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from skycast.flows.cli import app
+from skycast.storage.folder_images import CLASS_COLOURS, read_class_png
 
 
 def _fisheye(h=240, w=320):
@@ -62,13 +64,49 @@ def test_mixed_folder_writes_same_size_masks(mixed, tmp_path):
     assert res["written"] == 2 and res["method"] == "hyta"
     kinds = {rec["file"].rsplit("/", 1)[-1]: rec["kind"] for rec in res["images"]}
     assert kinds == {"frame.jpg": "fisheye", "patch.png": "patch"}
-    m = cv2.imread(str(out / "frame.png"), cv2.IMREAD_UNCHANGED)
+    m = read_class_png(out / "frame.png")
     assert m.dtype == np.uint8 and m.shape == (240, 320)
     assert m[0, 0] == 255 and m[120, 160 + 60] == 0  # outside the circle / clear sky
     assert m[120, 130] in (1, 2)  # the cloud
-    p = cv2.imread(str(out / "patch.png"), cv2.IMREAD_UNCHANGED)
+    p = read_class_png(out / "patch.png")
     assert p.shape == (90, 130) and (p != 255).all()
     assert (p[:, :50] == 0).mean() > 0.95 and (p[:, 80:] > 0).mean() > 0.95
+
+
+def test_masks_are_palette_pngs_with_visible_colours_and_previews(mixed, tmp_path):
+    from PIL import Image
+
+    out, prev = tmp_path / "m", tmp_path / "p"
+    r = CliRunner().invoke(app, ["detect-folder", str(mixed), "--out", str(out), "--method",
+                                 "hyta", "--preview", str(prev)])
+    assert r.exit_code == 0, r.output
+    with Image.open(out / "frame.png") as im:
+        assert im.mode == "P"
+        codes = np.asarray(im)
+        colours = np.asarray(im.convert("RGB"))
+    assert set(np.unique(codes)) <= {0, 1, 2, 255} and {0, 255} <= set(np.unique(codes))
+    for code, rgb in CLASS_COLOURS.items():  # each class shows in its palette colour
+        if (codes == code).any():
+            assert (colours[codes == code] == rgb).all()
+    assert colours[codes == 0].mean() > 60  # clear sky is not a black disc
+    # OpenCV expands the palette: an 8-bit viewer sees colours, read_class_png the codes
+    assert cv2.imread(str(out / "frame.png"), cv2.IMREAD_UNCHANGED).ndim == 3
+    p = cv2.imread(str(prev / "frame.jpg"))
+    assert p.shape == (240, 320, 3)
+    assert sorted(f.name for f in prev.iterdir()) == ["frame.jpg", "patch.jpg"]
+
+
+def test_progress_bar_not_a_line_per_image(mixed, tmp_path):
+    for i in range(5):
+        _write(mixed / f"f{i}.jpg", _fisheye())
+    r = CliRunner().invoke(app, ["detect-folder", str(mixed), "--out", str(tmp_path / "o"),
+                                 "--method", "hyta"])
+    assert r.exit_code == 0, r.output
+    assert "frame.jpg" not in r.output and "f3.jpg" not in r.output  # no line per image
+    assert "7/7" in r.output and "ETA" in r.output  # one bar: done/total and time left
+    r = CliRunner().invoke(app, ["-q", "detect-folder", str(mixed), "--out",
+                                 str(tmp_path / "o2"), "--method", "hyta"])
+    assert r.exit_code == 0 and "ETA" not in r.output and "7/7" not in r.output
 
 
 @pytest.mark.parametrize("method", ["hyta", "rbr"])
@@ -81,7 +119,7 @@ def test_other_methods_and_sky_mask(mixed, tmp_path, method):
     r = CliRunner().invoke(app, ["detect-folder", str(mixed), "--out", str(out), "--method",
                                  method, "--sky-mask", str(tmp_path / "mask.png")])
     assert r.exit_code == 0, r.output
-    m = cv2.imread(str(out / "frame.png"), cv2.IMREAD_UNCHANGED)
+    m = read_class_png(out / "frame.png")
     assert (m[mask == 0] == 255).all() and (m[mask > 0] != 255).any()
 
 
@@ -128,5 +166,5 @@ def test_wahrsis_folder(shared_data, tmp_path):
         assert rec["kind"] == "fisheye" and rec["width"] == 6000 and rec["height"] == 4000
         # a broken-cumulus capture: some cloud, some clear sky
         assert 0.15 < rec["cloud_fraction"] < 0.95
-        m = cv2.imread(rec["out"], cv2.IMREAD_UNCHANGED)
+        m = read_class_png(rec["out"])
         assert m.shape == (4000, 6000) and m[0, 0] == 255
