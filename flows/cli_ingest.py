@@ -202,7 +202,7 @@ def info(
     """A table of sites, image cubes, sensor networks, products: time ranges, counts, gaps."""
     from rich.table import Table
 
-    from skycast.errors import BadInputError
+    from skycast.errors import BadInputError, SkycastError
     from skycast.storage.archive import Archive
 
     try:
@@ -210,6 +210,13 @@ def info(
         rows = arc.summary()
     except KeyError as exc:
         raise BadInputError(archive, f"unreadable archive ({exc})") from None
+    except (SkycastError, OSError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - an object store's client (no credentials, ...)
+        if "://" not in archive:
+            raise
+        raise BadInputError(archive, f"cannot open the archive ({type(exc).__name__}: "
+                            f"{exc})") from None
     quarantine = [{"site": site, **q} for site in arc.sites() for q in arc.quarantined(site)]
     from skycast.storage.versions import list_versions
 

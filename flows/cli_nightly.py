@@ -142,21 +142,54 @@ def nightly_run(
          workers, configs, as_json)
 
 
+def _require_server() -> None:
+    """Refuse ``nightly serve`` (a usage error, exit 2) unless a Prefect server is configured
+    and answers: Prefect's temporary server cannot run schedules."""
+    import os
+
+    from skycast.flows.runtime import api_answers, configured_api_url
+
+    try:
+        from typer._click.exceptions import UsageError
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click.exceptions import UsageError
+
+    url, where = configured_api_url()
+    start = ("start one with `prefect server start` and set PREFECT_API_URL="
+             "http://127.0.0.1:4200/api (or `prefect config set PREFECT_API_URL=...`)")
+    if url is None:
+        raise UsageError(f"needs a Prefect server and none is configured (no "
+                         f"PREFECT_API_URL in the environment or {where}); {start}; or run "
+                         "one night with `skycast nightly run`")
+    if not api_answers(url):
+        raise UsageError(f"no Prefect server answers at {url} (from {where}); "
+                         f"{start}")
+    os.environ["PREFECT_API_URL"] = url  # the profile's server, whatever PREFECT_HOME is later
+
+
 @nightly_app.command("serve")
 def nightly_serve_cmd(
     archive: ArchiveOpt,
-    config: ConfigOpt,
+    config: Annotated[str, typer.Option(  # resolved after the server check
+        "--config", help="Nightly config YAML, or the id of a shipped one (example)")],
     sites: SitesOpt = None,
     stages: StagesOpt = None,
     dask_address: DaskOpt = None,
     configs: ConfigsDirOpt = None,
     name: Annotated[str, typer.Option("--name", help="Deployment name")] = "skycast-nightly",
 ) -> None:
-    """Serve the nightly flow as a Prefect deployment on the config's cron schedule."""
+    """Serve the nightly flow as a Prefect deployment on the config's cron schedule.
+
+    Needs a Prefect server (``prefect server start``, then ``PREFECT_API_URL``, e.g.
+    ``http://127.0.0.1:4200/api``, in the environment or the active Prefect profile): without
+    one it refuses (exit 2) before reading the config or the archive.
+    """
+    _require_server()
     from skycast.flows.nightly import nightly_serve
     from skycast.nightly_config import NightlyConfig
     from skycast.storage.configs import load_config
 
+    config = config_path(config, "nightly", "--config")
     check_archive_url(archive)
     load_config(config, NightlyConfig)  # a bad config fails here, in one line
     nightly_serve(archive, config, name=name, sites=_sites(sites), stages=_stages(stages),

@@ -16,11 +16,13 @@ from pathlib import Path
 def configure_prefect(home: str | os.PathLike | None = None) -> None:
     """Set Prefect settings for a zero-setup local run unless the user already set them.
 
-    - no telemetry (``PREFECT_SERVER_ANALYTICS_ENABLED=false``),
+    - no telemetry (``PREFECT_SERVER_ANALYTICS_ENABLED=false`` for the server,
+      ``DO_NOT_TRACK=1`` for the client: no usage-data notice, no ``~/.prefect/.sdk_telemetry``),
     - the temporary local server when no ``PREFECT_API_URL`` is configured,
     - a project-local ``PREFECT_HOME`` so nothing is written to the user's home by default.
     """
     os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+    os.environ.setdefault("DO_NOT_TRACK", "1")  # Prefect's client (SDK) telemetry and notice
     os.environ.setdefault("PREFECT_SERVER_ALLOW_EPHEMERAL_MODE", "true")
     os.environ.setdefault("PREFECT_LOGGING_LEVEL", "WARNING")
     os.environ.setdefault("PREFECT_SERVER_LOGGING_LEVEL", "WARNING")
@@ -35,6 +37,47 @@ def configure_prefect(home: str | os.PathLike | None = None) -> None:
     if home is None:
         home = Path.cwd() / ".prefect"
     os.environ.setdefault("PREFECT_HOME", str(home))
+
+
+def configured_api_url() -> tuple[str | None, str]:
+    """The Prefect API a deployment would be served to, found without importing Prefect.
+
+    ``PREFECT_API_URL`` from the environment, else from the active profile of Prefect's
+    profiles file (``$PREFECT_PROFILES_PATH``, else ``$PREFECT_HOME/profiles.toml``, else
+    ``~/.prefect/profiles.toml``; read only, nothing is written). Returns ``(url or None,
+    where it was found)``.
+    """
+    import tomllib
+
+    url = os.environ.get("PREFECT_API_URL", "").strip()
+    if url:
+        return url, "PREFECT_API_URL"
+    path = os.environ.get("PREFECT_PROFILES_PATH") or str(
+        Path(os.environ.get("PREFECT_HOME") or Path.home() / ".prefect") / "profiles.toml")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        return None, path
+    active = os.environ.get("PREFECT_PROFILE") or data.get("active") or "ephemeral"
+    prof = (data.get("profiles") or {}).get(active) or {}
+    url = str(prof.get("PREFECT_API_URL") or "").strip()
+    return (url or None), f"{path} (profile {active})"
+
+
+def api_answers(url: str, timeout_s: float = 3.0) -> bool:
+    """Whether anything answers HTTP at ``url``'s ``/health`` (any status counts: a server
+    that asks for a key is there); False when nothing listens."""
+    import urllib.error
+    import urllib.request
+
+    try:
+        with urllib.request.urlopen(url.rstrip("/") + "/health", timeout=timeout_s):
+            return True
+    except urllib.error.HTTPError:
+        return True
+    except (urllib.error.URLError, OSError, ValueError):
+        return False
 
 
 def dask_task_runner(address: str | None = None, n_workers: int | None = None,
