@@ -27,6 +27,7 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_safe_id,
+    check_timezone,
     config_path,
     emit_json,
     flow_failures,
@@ -179,25 +180,58 @@ def evaluate_cmd(
 
 def forecast_folder_cmd(
     images_dir: Annotated[str, typer.Argument(help="Folder of timestamped sky JPEG/PNG images")],
-    time_pattern: Annotated[str, typer.Option("--time-pattern", help="strptime pattern of the "
-                                              "whole file name (UTC), e.g. %Y%m%d_%H%M%S.jpg")],
+    time_pattern: Annotated[str, typer.Option(
+        "--time-pattern", help="strptime pattern of the whole file name, e.g. "
+        "%Y%m%d_%H%M%S.jpg; its times are in --timezone")],
     site: Annotated[str, typer.Option(
         "--site", help="Site YAML (id, latitude, longitude, altitude_m, camera_timezone), or "
         "the id of a shipped site (wahrsis-ntu, stanford-skippd)",
         callback=lambda v: config_path(v, "sites", "--site"))],
-    measurements: Annotated[str, typer.Option("--measurements", help="CSV time_utc,ghi "
-                                              "[W m-2] measured at the camera")],
+    measurements: Annotated[str, typer.Option(
+        "--measurements", help="CSV time_utc,ghi [W m-2] measured at the camera; each issue "
+        "uses only rows at or before it: smart persistence needs a row within max(60 s, two "
+        "cadences), the kt modes and the two-hour mean the two hours before it")],
     horizons: Annotated[str, typer.Option("--horizons", help="Horizons in minutes, "
                                           "comma-separated")] = "5,10,15",
     issue_every_min: Annotated[float, typer.Option("--issue-every-min", help="At most one "
                                                    "issue per this many minutes")] = 1.0,
-    cloud_height_m: Annotated[float | None, typer.Option("--cloud-height-m", help="Cloud "
-                                                         "height above the camera [m]")] = None,
-    workers: Annotated[int | None, typer.Option("--workers", help="Worker processes")] = None,
+    timezone: Annotated[str | None, typer.Option(
+        "--timezone", help="Zone of the file-name times: an IANA name (Asia/Singapore) or a UTC "
+        "offset (UTC+08:00) [default: the site's camera_timezone, else UTC]",
+        callback=lambda v: check_timezone(v, "--timezone"))] = None,
+    cloud_height_m: Annotated[float | None, typer.Option(
+        "--cloud-height-m", help="Cloud height above the camera [m] [default: an assumed "
+        "1500 m; one camera cannot measure it, and for a forecast at the camera it cancels]")]
+    = None,
+    projection: Annotated[str, typer.Option(
+        "--projection", help="Lens projection (eq. 3.8): equisolid, equidistant, "
+        "stereographic or orthographic")] = "equisolid",
+    rotation_deg: Annotated[float | None, typer.Option(
+        "--rotation-deg", help="Camera rotation [deg] as calibrate-track reports it (0: image "
+        "up is north); given, the orientation is not fitted [default: fitted to the sun "
+        "found in up to 300 images, else assumed 0]")] = None,
+    mirrored: Annotated[bool | None, typer.Option(
+        "--mirrored/--not-mirrored", help="Mirror image (a dome mirror) [default: fitted to "
+        "the sun with the rotation, else not mirrored]")] = None,
+    csv_out: Annotated[str | None, typer.Option(
+        "--csv", help="Write OUT.csv: one row per issue and horizon, columns time_utc (valid "
+        "time), horizon_s, forecast, observed (empty when not measured), reference (smart "
+        "persistence), issue_time_utc, forecast_images, forecast_statistics, sun_zenith_deg "
+        "[W m-2, deg]; `skycast evaluate-table OUT.csv` reads it as it is")] = None,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", help="Worker processes [default: min(2, CPU cores)]")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Forecast GHI at the camera from images and a GHI series only (no calibration)."""
+    """Forecast GHI at the camera from images and a GHI series only (no calibration).
+
+    Each issue (a measurement time inside the image sequence) uses the latest image at or
+    before it (at most max(2 image cadences, 120 s) old) and only measurements up to it; the
+    image forecast is blended with smart persistence and the two-hour mean kt by weights fitted
+    on the issuer's earlier, verified forecasts (docs/FORECAST.md).
+    """
     from pathlib import Path
+
+    from skycast.camera.model import PROJECTIONS
 
     hz = parse_floats(horizons, "--horizons", minimum=0.0)
     if not issue_every_min > 0:
@@ -206,20 +240,45 @@ def forecast_folder_cmd(
         raise usage_error("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
+    lenses = [p for p in PROJECTIONS if p != "perspective"]
+    if projection not in lenses:
+        raise usage_error("--projection", f"{projection!r}: use one of {', '.join(lenses)}")
     if not Path(measurements).is_file():
         raise usage_error("--measurements", f"{measurements}: no such file")
     if not Path(images_dir).is_dir():
         raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
+    if csv_out is not None and Path(csv_out).is_dir():
+        raise usage_error("--csv", f"{csv_out}: is a folder; give a file name")
+    from skycast.flows.cli_common import progress
     from skycast.tasks.forecast_folder import run_forecast_folder
 
-    out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
-                              issue_every_min=issue_every_min, cloud_height_m=cloud_height_m,
-                              workers=workers)
+    with progress() as bar:
+        jobs: dict[str, int] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in jobs:
+                jobs[stage] = bar.add_task(stage, total=total)
+            bar.update(jobs[stage], completed=done, total=total)
+
+        out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
+                                  issue_every_min=issue_every_min,
+                                  cloud_height_m=cloud_height_m, workers=workers,
+                                  timezone=timezone, projection=projection,
+                                  rotation_deg=rotation_deg, mirrored=mirrored,
+                                  table=csv_out is not None, on_progress=on_progress)
+    table = out.pop("table", None)
+    if csv_out is not None:
+        from skycast.storage.evaluation_tables import write_evaluation_table
+
+        out["csv"] = {"path": csv_out, "rows": write_evaluation_table(csv_out, table)}
     if as_json:
         emit_json(out)
         return
     typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
                f"{out['fallbacks']}; skipped {out['skipped']}")
+    if csv_out is not None:
+        typer.echo(f"wrote {out['csv']['rows']} rows to {csv_out} (skycast evaluate-table "
+                   f"{csv_out})")
     _print_records("in-sample verification (W m-2)", out["verification"]["horizons"],
                    ("horizon_min", "n", "rmse_forecast", "rmse_smart_persistence",
                     "rmse_mean_kt_2h", "skill_forecast_vs_smart_persistence",

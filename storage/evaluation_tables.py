@@ -27,7 +27,7 @@ import pandas as pd
 from skycast.errors import BadInputError
 from skycast.times import to_utc
 
-__all__ = ["COLUMNS", "EvaluationTable", "read_evaluation_table"]
+__all__ = ["COLUMNS", "EvaluationTable", "read_evaluation_table", "write_evaluation_table"]
 
 COLUMNS = ("time_utc", "horizon_s", "forecast", "observed", "reference")
 _MISSING = {"", "nan", "na", "n/a", "null", "none"}
@@ -174,3 +174,30 @@ def read_evaluation_table(path: str | Path) -> EvaluationTable:
         dropped_by_column={c: int(miss[c].sum()) for c in COLUMNS},
         dropped_by_horizon=by_h, horizons_s=horizons,
         ignored_columns=[c for c in df.columns if c not in COLUMNS])
+
+
+def write_evaluation_table(path: str | Path, df: pd.DataFrame, *, decimals: int = 2) -> int:
+    """Write a forecast table that :func:`read_evaluation_table` reads as it is.
+
+    ``df`` holds at least :data:`COLUMNS` (they are written first, then the others); missing
+    values are written as empty cells, floats with ``decimals`` decimals. The file is written
+    to a temporary name and renamed into place, so a failure leaves any earlier file whole.
+    Returns the number of rows.
+    """
+    import os
+
+    missing = [c for c in COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"forecast table lacks the column(s) {missing}")
+    cols = list(COLUMNS) + [c for c in df.columns if c not in COLUMNS]
+    p = Path(path)
+    if p.parent != Path(""):
+        p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    try:
+        df[cols].to_csv(tmp, index=False, na_rep="", float_format=f"%.{decimals}f")
+        os.replace(tmp, p)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise BadInputError(str(p), f"cannot write the table ({exc.strerror or exc})") from None
+    return len(df)

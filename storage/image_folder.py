@@ -2,8 +2,9 @@
 
 The time of each image comes from its file name through a ``strptime`` pattern that must match
 the **whole** name (``%Y-%m-%d_%H_%M.jpg``). Names that do not match are not part of the
-sequence (counted, not read). Pattern times carry no zone: they are read as UTC (only the
-intervals between images matter to the folder check). Images are decoded at a reduced size
+sequence (counted, not read). Pattern times carry no zone: they are read in the ``timezone``
+given (default UTC; ``forecast-folder --timezone`` or the site's ``camera_timezone``) and
+converted to UTC (only the intervals between images matter to the folder check). Images are decoded at a reduced size
 (OpenCV's reduced JPEG decoding, then an area resize) so that the longest side is at most
 ``max_side_px``; a file that cannot be decoded is reported, not raised.
 """
@@ -37,8 +38,12 @@ class FolderListing:
     n_duplicate: int
 
 
-def list_timed_images(folder: str | Path, pattern: str) -> FolderListing:
+def list_timed_images(folder: str | Path, pattern: str, *,
+                      timezone: str = "UTC") -> FolderListing:
     """The images of ``folder`` whose whole name matches ``pattern`` (strptime), by time.
+
+    File-name times are read in ``timezone`` (an IANA name or ``UTC+08:00``; a pattern with
+    ``%z`` carries its own offset) and converted to UTC.
 
     Raises
     ------
@@ -60,7 +65,7 @@ def list_timed_images(folder: str | Path, pattern: str) -> FolderListing:
         except ValueError:
             unmatched += 1
             continue
-        t = float(to_utc(naive, source=str(p), timezone="UTC")[0].value) / 1e9
+        t = float(to_utc(naive, source=str(p), timezone=timezone)[0].value) / 1e9
         if t in found:
             dup += 1
             continue

@@ -2,7 +2,8 @@
 measured GHI series, with only past data at each issue (science in
 :mod:`skycast.forecast.folder`).
 
-1. The images (``skycast.storage.image_folder``: whole-name strptime pattern, UTC) are decoded
+1. The images (``skycast.storage.image_folder``: whole-name strptime pattern, read in
+   ``timezone``: ``--timezone``, else the site's ``camera_timezone``, else UTC) are decoded
    at a reduced size; the sky circle and rim obstructions come from a median of daytime images
    (``skycast.motion.folder.estimate_geometry``).
 2. The sun is found in up to 300 daytime images spread over the folder
@@ -33,6 +34,7 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -40,7 +42,16 @@ import pandas as pd
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
-__all__ = ["run_forecast_folder", "score_folder_forecast"]
+__all__ = ["run_forecast_folder", "score_folder_forecast", "TABLE_COLUMNS"]
+
+TABLE_COLUMNS = ("time_utc", "horizon_s", "forecast", "observed", "reference", "issue_time_utc",
+                 "forecast_images", "forecast_statistics", "sun_zenith_deg")
+"""Columns of the folder forecast's table (one row per issue and horizon, ``--csv``): the
+valid time, the horizon [s], the forecast GHI, the measured GHI at the valid time (empty when
+not measured), smart persistence (the reference), the issue time, the image-only forecast, the
+statistics-only predictor (smart persistence relaxed toward the two-hour mean kt by the
+measured autocorrelation) [all W m-2] and the sun zenith at the valid time [deg]. The first five
+are the ``skycast evaluate-table`` contract; it ignores the others."""
 
 _GEOM = None
 _PROJ = None
@@ -121,8 +132,18 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         cloud_height_m: float | None = None, workers: int | None = None,
                         max_side_px: int = 640, map_px: int = 256,
                         max_image_age_s: float | None = None,
-                        motion_method: str | None = None) -> dict:
-    """The folder forecast (module docstring); returns the CLI's JSON mapping."""
+                        motion_method: str | None = None, timezone: str | None = None,
+                        projection: str = "equisolid", rotation_deg: float | None = None,
+                        mirrored: bool | None = None, table: bool = False,
+                        on_progress=None) -> dict:
+    """The folder forecast (module docstring); returns the CLI's JSON mapping.
+
+    ``timezone`` (an IANA name or ``UTC+08:00``) is the zone of the file-name times; None: the
+    site's ``camera_timezone`` (default UTC). ``projection``, ``rotation_deg`` and ``mirrored``
+    set the lens model (:func:`skycast.forecast.folder.fit_sun_geometry`). With ``table`` the
+    mapping also holds ``"table"``: a DataFrame of :data:`TABLE_COLUMNS` (not JSON; the CLI
+    writes it with ``--csv``). ``on_progress(stage, done, total)`` follows the image work.
+    """
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
     from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
@@ -159,12 +180,18 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
+    tz = timezone or cfg.camera_timezone or "UTC"
+    tz_src = ("--timezone" if timezone else "the site's camera_timezone"
+              if cfg.camera_timezone and cfg.camera_timezone != "UTC" else "the default, UTC")
     cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude_m)
     meas = read_ghi_csv(measurements)
-    listing = list_timed_images(folder, pattern)
+    listing = list_timed_images(folder, pattern, timezone=tz)
     imgs = listing.images
     paths = [im.path for im in imgs]
     t_img = np.array([im.time_s for im in imgs])
+    inside = (meas.time_ns >= int(t_img[0] * 1e9)) & (meas.time_ns <= int(t_img[-1] * 1e9))
+    if not inside.any():  # before any image work
+        raise _no_overlap(measurements, imgs, meas.time_ns, tz, tz_src)
     cadence = float(np.median(np.diff(t_img))) if len(t_img) > 1 else 60.0
     max_age = float(max_image_age_s) if max_image_age_s else max(2.0 * cadence, 120.0)
     assumptions: list[str] = []
@@ -182,11 +209,15 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     pick = np.unique(np.linspace(0, len(paths) - 1, min(len(paths), 300)).round().astype(int))
     sun_paths = [paths[i] for i in pick]
     step = max(1, int(np.ceil(len(sun_paths) / (4 * n_workers))))
+    suns = []
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
                              initargs=(geom0, None)) as pool:
-        suns = [s for part in pool.map(_sun_chunk, [sun_paths[i: i + step] for i in
-                                                    range(0, len(sun_paths), step)],
-                                       [max_side_px] * len(sun_paths)) for s in part]
+        for part in pool.map(_sun_chunk, [sun_paths[i: i + step] for i in
+                                          range(0, len(sun_paths), step)],
+                             [max_side_px] * len(sun_paths)):
+            suns += part
+            if on_progress is not None:
+                on_progress("finding the sun", len(suns), len(sun_paths))
     have = [(i, s) for i, s in zip(pick, suns, strict=True) if s is not None]
     if have:
         st = pd.DatetimeIndex((t_img[[i for i, _ in have]] * 1e9).astype("int64")
@@ -196,7 +227,9 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     else:
         zen = az = np.zeros(0)
         xy = np.zeros((0, 2))
-    model, cal = fit_sun_geometry(geom0.circle, geom0.shape, xy, zen, az)
+    model, cal = fit_sun_geometry(geom0.circle, geom0.shape, xy, zen, az,
+                                  projection=projection, rotation_deg=rotation_deg,
+                                  mirrored=mirrored)
     assumptions += geom0.notes[:2] + [cal["note"]]
     height = float(cloud_height_m) if cloud_height_m else ASSUMED_HEIGHT_M
     h_src = "--cloud-height-m" if cloud_height_m else (
@@ -211,8 +244,13 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     runs = [items[max(0, i - 1): i + chunk] for i in range(0, len(items), chunk)]
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
                              initargs=(geom0, proj)) as pool:
-        parts = list(pool.map(_frame_chunk, runs, [max_side_px] * len(runs),
-                              [motion_method] * len(runs), [1.5 * cadence] * len(runs)))
+        parts, n_done = [], 0
+        for part in pool.map(_frame_chunk, runs, [max_side_px] * len(runs),
+                             [motion_method] * len(runs), [1.5 * cadence] * len(runs)):
+            parts.append(part)
+            n_done += len(part) - (1 if parts[:-1] else 0)
+            if on_progress is not None:
+                on_progress("classifying images", n_done, len(items))
     frames: dict[float, dict] = {}
     for k, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -245,9 +283,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
             issues.append(int(x))
             last = x
     if not issues:
-        raise BadInputError(measurements, "no measurement time inside the image sequence "
-                            f"({pd.Timestamp(t0_ns, tz='UTC').isoformat()} to "
-                            f"{pd.Timestamp(t1_ns, tz='UTC').isoformat()})")
+        raise _no_overlap(measurements, imgs, meas.time_ns, tz, tz_src)
     issues = np.asarray(issues, np.int64)
     hs = np.asarray(hz) * 60.0
     q = hs.size
@@ -338,13 +374,43 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "work_image_px": [int(geom0.shape[1]), int(geom0.shape[0])],
         "motion_method": motion_method,
         "image_cadence_s": cadence, "measurement_cadence_s": mcad,
+        "file_name_timezone": tz,
         "assumptions": assumptions,
         "seconds": round(time.perf_counter() - t_start, 1),
     }
+    if table:
+        obs_ghi = np.where(close, meas.ghi[near], np.nan)
+        out["table"] = pd.DataFrame({
+            "time_utc": pd.DatetimeIndex(valid.ravel()).tz_localize("UTC").strftime(
+                "%Y-%m-%dT%H:%M:%SZ"),
+            "horizon_s": np.broadcast_to(np.rint(hs).astype(np.int64), valid.shape).ravel(),
+            "forecast": ghi.ravel(),
+            "observed": obs_ghi.ravel(),
+            "reference": (k_sp[:, None] * ghi_clr_v).ravel(),
+            "issue_time_utc": np.repeat(pd.DatetimeIndex(issues).tz_localize("UTC").strftime(
+                "%Y-%m-%dT%H:%M:%SZ"), q),
+            "forecast_images": (x_img * ghi_clr_v).ravel(),
+            "forecast_statistics": (fill_h[..., 0] * ghi_clr_v).ravel(),
+            "sun_zenith_deg": vz.ravel(),
+        }, columns=list(TABLE_COLUMNS))
     out["verification"] = score_folder_forecast(issues, hs, ghi, x_img * ghi_clr_v,
                                                 ksp2[:, None] * ghi_clr_v,
                                                 k_2h[:, None] * ghi_clr_v, meas, valid, vz)
     return out
+
+
+def _no_overlap(measurements: str, imgs, m_t: np.ndarray, tz: str, tz_src: str
+                ) -> BadInputError:
+    """The error of a folder whose image times hold no measurement time, saying how the
+    file-name times were read."""
+    t0, t1 = (pd.Timestamp(int(imgs[k].time_s * 1e9), tz="UTC").isoformat() for k in (0, -1))
+    span = (f"{pd.Timestamp(int(m_t[0]), tz='UTC').isoformat()} to "
+            f"{pd.Timestamp(int(m_t[-1]), tz='UTC').isoformat()}" if m_t.size else "no rows")
+    return BadInputError(measurements, f"no measurement time inside the image sequence ({t0} "
+                         f"to {t1}); the file-name times were read in {tz} ({tz_src}): "
+                         f"{Path(imgs[0].path).name} is {t0}; the measurements run {span}; "
+                         "give the camera clock's zone with --timezone (e.g. Asia/Singapore or "
+                         "UTC+08:00)")
 
 
 def _nanmean(a) -> float:

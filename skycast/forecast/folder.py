@@ -68,22 +68,24 @@ def _median_px(model: CameraModel, xy: np.ndarray, zen: np.ndarray, az: np.ndarr
 
 
 def fit_rotation(circle: tuple[float, float, float], shape: tuple[int, int], xy, zen, az, *,
-                 projection: str = "equisolid") -> tuple[CameraModel, float]:
+                 projection: str = "equisolid",
+                 mirrored: bool | None = None) -> tuple[CameraModel, float]:
     """The ideal lens of the sky circle (x, y, r) with the rotation and mirroring that place the
-    sun best (grid search, 1 deg then 0.05 deg); returns (model, median residual [px])."""
+    sun best (grid search, 1 deg then 0.05 deg; ``mirrored`` given: only that); returns
+    (model, median residual [px])."""
     h, w = shape
     xy = np.asarray(xy, float).reshape(-1, 2)
     zen = np.asarray(zen, float)
     az = np.asarray(az, float)
-    best = (np.inf, 0.0, False)
-    for mirrored in (False, True):
+    best = (np.inf, 0.0, bool(mirrored))
+    for mir in (False, True) if mirrored is None else (bool(mirrored),):
         for rot in np.arange(0.0, 360.0, 1.0):
             m = CameraModel.simple(projection=projection, image_size=(w, h),
                                    center_xy_px=circle[:2], radius_px=circle[2],
-                                   rotation_deg=float(rot), mirrored=mirrored)
+                                   rotation_deg=float(rot), mirrored=mir)
             r = _median_px(m, xy, zen, az)
             if r < best[0]:
-                best = (r, float(rot), mirrored)
+                best = (r, float(rot), mir)
     r0, rot0, mir = best
     for rot in np.arange(rot0 - 1.0, rot0 + 1.0001, 0.05):
         m = CameraModel.simple(projection=projection, image_size=(w, h), center_xy_px=circle[:2],
@@ -98,8 +100,16 @@ def fit_rotation(circle: tuple[float, float, float], shape: tuple[int, int], xy,
 
 
 def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int], xy, zen, az,
-                     *, min_points: int = 12) -> tuple[CameraModel, dict]:
+                     *, min_points: int = 12, projection: str = "equisolid",
+                     rotation_deg: float | None = None,
+                     mirrored: bool | None = None) -> tuple[CameraModel, dict]:
     """Camera model of a folder from its sun positions (module docstring, step 1).
+
+    With ``rotation_deg`` the orientation is given, not fitted: the ideal lens of
+    ``projection`` on the sky circle, axis vertical, that rotation (``CameraModel``'s
+    ``rotation_deg``), ``mirrored`` (default False); the sun positions then only give its
+    median residual. Otherwise the full model, else the rotation and mirroring (``mirrored``
+    fixes the latter), are fitted to the sun.
 
     Parameters
     ----------
@@ -127,14 +137,25 @@ def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int],
     n = int(xy.shape[0])
     h, w = shape
     r = float(circle[2])
+    if rotation_deg is not None:
+        m = CameraModel.simple(projection=projection, image_size=(w, h),
+                               center_xy_px=circle[:2], radius_px=r,
+                               rotation_deg=float(rotation_deg) % 360.0,
+                               mirrored=bool(mirrored))
+        med = _median_px(m, xy, zen, az) if n else float("nan")
+        return m, {"method": "given", "n_sun": n, "median_residual_px": med,
+                   "note": f"ideal {projection} lens on the sky circle, axis vertical, rotation "
+                           f"{float(rotation_deg) % 360.0:.1f} deg"
+                           f"{' mirrored' if mirrored else ''} (given); median sun residual "
+                           f"{med:.1f} px over {n} sun positions"}
     if n >= min_points:
         from skycast.camera.calibrate import calibrate
         from skycast.errors import SkycastError
 
-        for mirrored in (False, True):
+        for mir in (False, True) if mirrored is None else (bool(mirrored),):
             try:
-                res = calibrate(xy[:, 0], xy[:, 1], zen, az, projection="equisolid",
-                                image_size=(w, h), mirrored=mirrored, center_xy_px=circle[:2],
+                res = calibrate(xy[:, 0], xy[:, 1], zen, az, projection=projection,
+                                image_size=(w, h), mirrored=mir, center_xy_px=circle[:2],
                                 radius_px=r, stages=2, fit_backward=False)
             except (SkycastError, ValueError, np.linalg.LinAlgError, RuntimeError):
                 continue
@@ -142,7 +163,7 @@ def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int],
             med = _median_px(m, xy, zen, az)
             plausible = (m.tilt_deg < 15.0 and np.hypot(m.x0_px - circle[0],
                                                         m.y0_px - circle[1]) < 0.1 * r
-                         and med < 0.02 * r and m.mirrored == mirrored)
+                         and med < 0.02 * r and m.mirrored == mir)
             if plausible:
                 return m, {"method": "calibration", "n_sun": n, "median_residual_px": med,
                            "note": f"camera model fitted to {n} sun positions (seed chapter "
@@ -150,17 +171,20 @@ def fit_sun_geometry(circle: tuple[float, float, float], shape: tuple[int, int],
                                    f"{m.tilt_deg:.1f} deg, rotation {m.rotation_deg % 360:.1f}"
                                    " deg"}
     if n >= 3:
-        m, med = fit_rotation(circle, shape, xy, zen, az)
+        m, med = fit_rotation(circle, shape, xy, zen, az, projection=projection,
+                              mirrored=mirrored)
         return m, {"method": "rotation", "n_sun": n, "median_residual_px": med,
-                   "note": f"ideal equisolid lens on the sky circle, axis vertical (assumed); "
+                   "note": f"ideal {projection} lens on the sky circle, axis vertical (assumed); "
                            f"rotation {m.rotation_deg:.1f} deg"
                            f"{' mirrored' if m.mirrored else ''} fitted to {n} sun positions, "
                            f"median residual {med:.1f} px"}
-    m = CameraModel.simple(projection="equisolid", image_size=(w, h), center_xy_px=circle[:2],
-                           radius_px=r)
+    m = CameraModel.simple(projection=projection, image_size=(w, h), center_xy_px=circle[:2],
+                           radius_px=r, mirrored=bool(mirrored))
     return m, {"method": "assumed", "n_sun": n, "median_residual_px": float("nan"),
-               "note": f"only {n} sun positions: ideal equisolid lens on the sky circle, axis "
-                       "vertical, image up = north, not mirrored (all assumed)"}
+               "note": f"only {n} sun positions: ideal {projection} lens on the sky circle, "
+                       "axis vertical, image up = north, "
+                       f"{'mirrored (given)' if mirrored else 'not mirrored'} (assumed; give "
+                       "--rotation-deg to set the orientation)"}
 
 
 def footprint_radius_m(horizon_s, speed_ms: float, height_m: float) -> np.ndarray:

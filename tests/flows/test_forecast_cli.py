@@ -86,6 +86,89 @@ def test_forecast_folder_errors(folder, tmp_path):
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
+def _local_copy(folder, tmp_path, offset_h):
+    """The images renamed to camera-clock names ``offset_h`` hours ahead of UTC."""
+    import shutil
+    from datetime import datetime, timedelta
+
+    d = tmp_path / f"local{offset_h:+d}"
+    d.mkdir()
+    for f in (folder / "images").glob("2024-05-01_18*.jpg"):
+        t = datetime.strptime(f.name, "%Y-%m-%d_%H-%M-%S.jpg") + timedelta(hours=offset_h)
+        shutil.copy(f, d / t.strftime("%Y-%m-%d_%H-%M-%S.jpg"))
+    return d
+
+
+def test_forecast_folder_timezone_and_csv_for_evaluate_table(folder, tmp_path):
+    """Camera-clock names read in --timezone (or the site's camera_timezone) give the UTC
+    run's forecasts; --csv is an evaluate-table table whose rows are the JSON forecasts, whose
+    observed column is the measurement at the valid time and whose reference is smart
+    persistence (the measured clear-sky index at the issue carried to the valid time)."""
+    from skycast.forecast.baselines import ClearSky
+
+    args = ["--time-pattern", "%Y-%m-%d_%H-%M-%S.jpg", "--measurements",
+            str(folder / "ghi.csv"), "--horizons", "1,5", "--workers", "1", "--json"]
+    csv = tmp_path / "out" / "forecast.csv"
+    code, out, err = _invoke(["forecast-folder", str(folder / "images"), "--site",
+                              str(folder / "site.yaml"), "--csv", str(csv), *args])
+    assert code == 0, err
+    utc = json.loads(out)
+    assert utc["file_name_timezone"] == "UTC" and utc["csv"]["path"] == str(csv)
+    local = _local_copy(folder, tmp_path, 8)
+    # read as UTC, the camera-clock names miss the measurements by 8 h: the error says so
+    code, out, err = _invoke(["forecast-folder", str(local), "--site",
+                              str(folder / "site.yaml"), *args])
+    assert code == 1 and out == ""
+    assert "read in UTC" in err and "--timezone" in err and "2024-05-02_02" in err
+    code, out, err = _invoke(["forecast-folder", str(local), "--site",
+                              str(folder / "site.yaml"), "--timezone", "UTC+08:00", *args])
+    assert code == 0, err
+    res = json.loads(out)
+    assert res["forecasts"] == utc["forecasts"] and res["file_name_timezone"] == "UTC+08:00"
+    site = yaml.safe_load((folder / "site.yaml").read_text())
+    (tmp_path / "sg.yaml").write_text(yaml.safe_dump({**site, "camera_timezone":
+                                                      "Asia/Singapore"}))
+    code, out, err = _invoke(["forecast-folder", str(local), "--site", str(tmp_path / "sg.yaml"),
+                              *args])
+    assert code == 0, err
+    assert json.loads(out)["forecasts"] == utc["forecasts"]
+    code, out, err = _invoke(["forecast-folder", str(local), "--site", str(tmp_path / "sg.yaml"),
+                              "--timezone", "Mars/Olympus", *args])
+    assert code == 2 and "--timezone" in err
+    # the CSV: one row per issue and horizon, as the JSON
+    df = pd.read_csv(csv)
+    assert list(df.columns[:5]) == ["time_utc", "horizon_s", "forecast", "observed",
+                                    "reference"]
+    assert {"issue_time_utc", "forecast_images", "forecast_statistics"} <= set(df.columns)
+    assert len(df) == len(utc["forecasts"]) == utc["csv"]["rows"]
+    fc = pd.DataFrame(utc["forecasts"])
+    assert (df["issue_time_utc"] == fc["issue_time"]).all()
+    assert (df["horizon_s"] == (60 * fc["horizon_min"]).round().astype(int)).all()
+    np.testing.assert_allclose(df["forecast"], fc["ghi"], atol=0.006)
+    valid = pd.to_datetime(df["time_utc"], utc=True)
+    issue = pd.to_datetime(df["issue_time_utc"], utc=True)
+    assert ((valid - issue).dt.total_seconds() == df["horizon_s"]).all()
+    meas = pd.read_csv(folder / "ghi.csv")
+    m = pd.Series(meas["ghi"].to_numpy(), index=pd.to_datetime(meas["time_utc"], utc=True))
+    want_obs = m.reindex(valid).to_numpy()  # exact series times here (1-min series)
+    got = df["observed"].to_numpy()
+    assert np.isnan(got).sum() == np.isnan(want_obs).sum() > 0  # past the series: empty
+    np.testing.assert_allclose(got[np.isfinite(got)], want_obs[np.isfinite(want_obs)],
+                               atol=0.006)
+    cs = ClearSky(site["latitude"], site["longitude"], site["altitude"])
+    clr_i = cs.ghi(issue.dt.tz_localize(None).to_numpy("datetime64[ns]"))
+    clr_v = cs.ghi(valid.dt.tz_localize(None).to_numpy("datetime64[ns]"))
+    sp = m.reindex(issue).to_numpy() / clr_i * clr_v  # the issue's kt, carried
+    day = clr_i > 50
+    np.testing.assert_allclose(df["reference"].to_numpy()[day], sp[day], rtol=1e-3, atol=0.02)
+    code, out, err = _invoke(["evaluate-table", str(csv), "--json"])
+    assert code == 0, err
+    ev = json.loads(out)
+    assert [h["horizon_s"] for h in ev["horizons"]] == [60, 300]
+    assert set(ev["ignored_columns"]) >= {"issue_time_utc", "forecast_images"}
+    assert ev["n_dropped"] == int(np.isnan(got).sum())
+
+
 def test_forecast_and_evaluate_verbs(forecast_twin):
     url, dom, _ = forecast_twin
     code, out, err = _invoke(["forecast", "--archive", url, "--site", "tiny", "--instrument",
