@@ -14,6 +14,7 @@ from typing import Annotated
 import typer
 
 from skycast.flows.cli_common import (
+    JsonOption,
     check_archive_url,
     check_safe_id,
     emit_json,
@@ -48,7 +49,7 @@ def motion_folder(
                                                "name; default: the best measured)")] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes "
                                                 "(default: 2 or the cores)")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print only the JSON object")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """Advect each image's cloud mask to each horizon and score it against persistence."""
     from rich.table import Table
@@ -61,8 +62,18 @@ def motion_folder(
         raise usage_error("--horizons", f"{horizons!r}: positive minutes expected (1,2,5,10)")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
-    out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
-                            workers=workers)
+    from skycast.flows.cli_common import progress
+
+    with progress() as bar:
+        jobs: dict[str, int] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in jobs:
+                jobs[stage] = bar.add_task(stage, total=total)
+            bar.update(jobs[stage], completed=done, total=total)
+
+        out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
+                                workers=workers, on_progress=on_progress)
     if as_json:
         emit_json(out)
         return

@@ -76,8 +76,9 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
 def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       method: str | None = None, workers: int | None = None,
                       max_side_px: int = 640, map_px: int = 256,
-                      detect_method: str | None = None) -> dict:
-    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping."""
+                      detect_method: str | None = None, on_progress=None) -> dict:
+    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping.
+    ``on_progress(stage, done, total)`` follows the image work (progress bars)."""
     from skycast.motion.folder import estimate_geometry
     from skycast.motion.interface import DEFAULT_METHOD, get_method
 
@@ -103,8 +104,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(geom,)) as pool:
-        frames = [f for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
-                                         [detect_method] * len(parts)) for f in part]
+        frames = []
+        for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
+                             [detect_method] * len(parts)):
+            frames += part
+            if on_progress is not None:
+                on_progress("classifying images", len(frames), len(paths))
         n_unreadable = sum(f is None for f in frames)
         n_night = sum(f is not None and f.night for f in frames)
         ok = np.array([f is not None and not f.night for f in frames])
@@ -122,8 +127,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
             items.append((frames[i - 1], frames[i], tg, float(dt)))
         step = max(1, int(np.ceil(len(items) / (4 * n_workers))))
         chunks = [items[i: i + step] for i in range(0, len(items), step)]
-        results = [r for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
-                                          [method] * len(chunks)) for r in part]
+        results = []
+        for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
+                             [method] * len(chunks)):
+            results += part
+            if on_progress is not None:
+                on_progress("motion and advection", len(results), len(items))
     adv = np.array([r.advected for r in results], float).reshape(-1, len(hz))
     per = np.array([r.persistence for r in results], float).reshape(-1, len(hz))
     n_pairs = np.isfinite(adv).sum(axis=0)
