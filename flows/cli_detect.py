@@ -98,10 +98,15 @@ def detect_cmd(
                                csl_days=csl_days, overwrite=overwrite,
                                dask_address=dask_address, workers=workers)
         else:
+            from skycast.flows.cli_common import progress as progress_bar
             from skycast.flows.detect import run_detect_local
 
-            r = run_detect_local(archive, site, inst, start, end, method=method,
-                                 csl_days=csl_days, overwrite=overwrite)
+            with progress_bar() as bar:
+                job = bar.add_task(f"detecting {site}/{inst} (image blocks)", total=None)
+                r = run_detect_local(archive, site, inst, start, end, method=method,
+                                     csl_days=csl_days, overwrite=overwrite,
+                                     on_block=lambda done, total, j=job: bar.update(
+                                         j, completed=done, total=total))
         _note(f"{site}/{inst}: {r['written']} images, method {r['method']}, "
               f"{r['images_per_s']} images/s")
         results.append(r)
