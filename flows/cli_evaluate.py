@@ -103,18 +103,29 @@ def evaluate_table_cmd(
     if as_json:
         sys.stdout.write(json.dumps(_clean(out)) + "\n")
         return
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
-    tab = Table(title=f"{table}: {out['n_used']} rows used, {out['n_dropped']} dropped")
-    cols = ("horizon_s", "n", "mbe", "mae", "rmse", "nrmse", "pearson", "spearman",
-            "reference_rmse", "skill")
-    for c in cols:
-        tab.add_column(c, justify="right")
+    # short headers and physical-unit precision so the table fits 80 columns (wider values
+    # wrap inside their cell, never cut); the legend below names every column
+    cols = (("horizon_s", "h (s)", "d"), ("n", "n", "d"), ("mbe", "MBE", ".1f"),
+            ("mae", "MAE", ".1f"), ("rmse", "RMSE", ".1f"), ("nrmse", "nRMSE", ".3f"),
+            ("pearson", "r", ".3f"), ("spearman", "rho", ".3f"),
+            ("reference_rmse", "ref RMSE", ".1f"), ("skill", "skill", ".3f"))
+    tab = Table(title=f"{table}: {out['n_used']} rows used, {out['n_dropped']} dropped",
+                box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left")
+    for _, head, _ in cols:
+        tab.add_column(head, justify="right", overflow="fold")
     for r in out["horizons"]:
-        tab.add_row(*[("-" if isinstance(r[c], float) and not math.isfinite(r[c]) else
-                       f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c])) for c in cols])
-    Console().print(tab)
+        tab.add_row(*[("-" if isinstance(r[k], float) and not math.isfinite(r[k]) else
+                       format(r[k], fmt) if fmt != "d" else str(int(r[k])))
+                      for k, _, fmt in cols])
+    con = Console(width=min(Console().width, 100))
+    con.print(tab)
+    con.print("MBE, MAE, RMSE and ref RMSE (the reference's) in the table's unit (W m-2); nRMSE "
+              "divided by the mean observation; r Pearson, rho Spearman correlation; skill = 1 - "
+              "RMSE / ref RMSE", highlight=False)
     for s in out["skipped_horizons"]:
         typer.echo(f"skipped horizon {s['horizon_s']} s: {s['reason']}", err=True)
 

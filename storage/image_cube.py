@@ -47,7 +47,8 @@ def _times_ns(times: Any, source: str) -> np.ndarray:
     pandas timestamps, the form in which the archive itself returns its coordinates) are the
     archive's UTC (``CONVENTIONS.md``). Naive text is refused: its zone is unknown.
     """
-    if hasattr(times, "values") and not isinstance(times, pd.Index | pd.Series):
+    if not isinstance(times, pd.Index | pd.Series) and hasattr(times, "values"):
+        # (pandas first: hasattr would read DatetimeIndex.values, deprecated for tz-aware)
         times = times.values  # xarray
     if isinstance(times, np.ndarray) and times.size == 0:
         return np.zeros(0, "int64")

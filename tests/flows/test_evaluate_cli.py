@@ -148,3 +148,25 @@ def test_missing_column_and_file(tmp_path):
     assert res.exit_code == 1 and "missing column(s) ['reference']" in res.stderr
     res = _run(tmp_path / "none.csv", "--json")
     assert res.exit_code == 2 and "not found" in res.stderr
+
+
+def test_human_table_fits_80_columns_and_names_its_columns(real_table):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "COLUMNS": "80"}
+    p = subprocess.run([sys.executable, "-m", "skycast.flows.cli", "evaluate-table",
+                        str(real_table)], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert max(len(ln.rstrip()) for ln in lines) <= 80
+    head = next(ln for ln in lines if "RMSE" in ln and "skill" in ln)
+    assert head.split() == ["h", "(s)", "n", "MBE", "MAE", "RMSE", "nRMSE", "r", "rho", "ref",
+                            "RMSE", "skill"]
+    out = json.loads(_run(real_table, "--json").stdout)
+    first = next(ln for ln in lines if ln.split() and ln.split()[0] ==
+                 str(out["horizons"][0]["horizon_s"]))
+    assert first.split()[4] == f"{out['horizons'][0]['rmse']:.1f}"  # not cut, W m-2 to 0.1
+    assert "Pearson" in p.stdout and "skill = 1 - RMSE / ref RMSE" in " ".join(
+        p.stdout.split())

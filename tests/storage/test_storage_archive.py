@@ -74,7 +74,7 @@ def test_write_read_idempotent_and_ledger(url):
     assert a.has_image(SITE.id, "cam1", T[1]) and not a.has_image(SITE.id, "cam1", T[0])
     ds = a.images(SITE.id, "cam1")
     assert ds.sizes["time"] == 2  # only finished slots
-    np.testing.assert_array_equal(ds.time.values, T[[1, 3]].values)
+    np.testing.assert_array_equal(ds.time.values, T[[1, 3]].tz_convert(None).to_numpy())
     assert int(ds.image.isel(time=0).max()) == 9
     assert float(ds.scale_factor[0]) == 0.25
     prov = json.loads(str(ds.provenance.values[0]))
