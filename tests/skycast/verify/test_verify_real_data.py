@@ -76,7 +76,8 @@ def test_persistence_and_metrics_on_one_minute_days(shared_data, name):
     ref = smart_persistence(t, ghi.values, issue, HORIZONS_1MIN, clear_sky=cs)
     # independent persistence: pandas' time-based rolling mean over (t - 60 s, t]
     csk = _pvlib_clear(t, lat, lon, alt)
-    kt = pd.Series(np.where(csk >= 20, ghi.values / csk, np.nan),
+    day = csk >= 20
+    kt = pd.Series(np.divide(ghi.values, csk, out=np.full(csk.shape, np.nan), where=day),
                    index=pd.DatetimeIndex(t))
     k_ref = kt.rolling("60s", closed="right").mean().reindex(pd.DatetimeIndex(issue)).to_numpy()
     np.testing.assert_allclose(fc["kt"].values, k_ref, rtol=1e-9, equal_nan=True)
@@ -163,7 +164,8 @@ def test_kt_modes_on_one_minute_days(shared_data, name):
     t = ghi["time"].values
     csk = _pvlib_clear(t, lat, lon, alt)
     zen = _pvlib_zenith(t, lat, lon, alt).to_numpy()
-    kt = (ghi.values / csk)[(zen < 80) & (csk >= 20)]
+    sel = (zen < 80) & (csk >= 20)
+    kt = ghi.values[sel] / csk[sel]
     m = kt_modes(kt)
     if cond == "clear":
         assert m.source["clear"] == "density" and m.source["cloud"] == "default"
