@@ -83,8 +83,9 @@ def _is_grey(rgb: np.ndarray) -> bool:
 def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       method: str | None = None, workers: int | None = None,
                       max_side_px: int = 640, map_px: int = 256,
-                      detect_method: str | None = None) -> dict:
-    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping."""
+                      detect_method: str | None = None, on_progress=None) -> dict:
+    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping.
+    ``on_progress(stage, done, total)`` follows the image work (progress bars)."""
     from skycast.motion.folder import FORECAST_NOTE, SCORED_ON, estimate_geometry, score_sequence
     from skycast.motion.interface import DEFAULT_METHOD, get_method
 
@@ -116,8 +117,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(geom,)) as pool:
-        frames = [f for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
-                                         [detect_method] * len(parts)) for f in part]
+        frames = []
+        for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
+                             [detect_method] * len(parts)):
+            frames += part
+            if on_progress is not None:
+                on_progress("classifying images", len(frames), len(paths))
         n_unreadable = sum(f is None for f in frames)
         n_night = sum(f is not None and f.night for f in frames)
         ok = np.array([f is not None and not f.night for f in frames])
@@ -138,8 +143,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
             target_t.append(tt)
         step = max(1, int(np.ceil(len(items) / (4 * n_workers))))
         chunks = [items[i: i + step] for i in range(0, len(items), step)]
-        results = [r for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
-                                          [method] * len(chunks)) for r in part]
+        results = []
+        for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
+                             [method] * len(chunks)):
+            results += part
+            if on_progress is not None:
+                on_progress("motion and advection", len(results), len(items))
     sc = score_sequence(results, np.array(issue_t, float),
                         np.array(target_t, float).reshape(-1, len(hz)),
                         [items[k][1].cloud_fraction for k in range(len(items))])
