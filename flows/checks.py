@@ -16,8 +16,8 @@ from typing import Any
 from skycast.errors import BadInputError, UsagePathError
 from skycast.flows.cli_common import usage_error
 
-__all__ = ["existing_archive", "require_site", "require_instrument", "check_domain_site",
-           "check_out_folder", "check_out_file", "validate_comparison"]
+__all__ = ["existing_archive", "require_site", "require_instrument", "require_images_in",
+           "check_domain_site", "check_out_folder", "check_out_file", "validate_comparison"]
 
 
 def existing_archive(url: str, option: str = "--archive"):
@@ -44,6 +44,45 @@ def require_instrument(arc: Any, site: str, instrument: str,
     if instrument not in have:
         raise usage_error(option, f"site {site!r} of {arc.url} has no instrument "
                           f"{instrument!r} (instruments: {', '.join(have) or 'none'})")
+
+
+def require_images_in(arc: Any, site: str, instrument: str, start: str | None,
+                      end: str | None, *, days: bool) -> int:
+    """The number of ``instrument``'s images in the window, which must be at least one; else a
+    usage error naming ``--start``/``--end`` and the time range the archive holds.
+
+    ``days``: the window is UTC days ``[start, end + 1 day)`` (``detect``, ``calibrate``), else
+    the times ``[start, end]`` inclusive (``motion``, ``forecast``).
+    """
+    import numpy as np
+    import pandas as pd
+
+    if start is None and end is None:
+        t = arc.image_times(site, instrument)
+        if len(t) == 0:
+            raise usage_error("--instrument", f"site {site!r} of {arc.url} has no images of "
+                              f"{instrument!r}: ingest them first (skycast ingest images)")
+        return int(len(t))
+    t = pd.DatetimeIndex(np.asarray(arc.image_times(site, instrument), "datetime64[ns]"))
+    ok = np.ones(len(t), bool)
+
+    def ts(v: str) -> pd.Timestamp:
+        x = pd.Timestamp(v)
+        return x.tz_convert("UTC").tz_localize(None) if x.tzinfo is not None else x
+
+    if start is not None:
+        ok &= t >= ts(start)
+    if end is not None:
+        ok &= (t < ts(end) + pd.Timedelta(days=1)) if days else (t <= ts(end))
+    n = int(ok.sum())
+    if n == 0:
+        held = (f"{t.min():%Y-%m-%dT%H:%M:%S}Z to {t.max():%Y-%m-%dT%H:%M:%S}Z" if len(t)
+                else "none")
+        opt = "--start" if start is not None else "--end"
+        raise usage_error(opt, f"no images of {site}/{instrument} in {start or '...'}.."
+                          f"{end or '...'} (the archive holds {held}); give a window with "
+                          "images")
+    return n
 
 
 def check_domain_site(domain: str, site: str, option: str = "--domain"):

@@ -23,13 +23,13 @@ from skycast.flows.cli_common import (
     check_archive_url,
     check_date,
     check_safe_id,
+    check_window,
     config_callback,
     emit_json,
     flow_failures,
     json_text,
     parse_floats,
     stdout_console,
-    usage_error,
 )
 from skycast.geometry.projections import projection_names
 
@@ -155,8 +155,19 @@ def calibrate_cmd(
     as_json: JsonOption = False,
 ) -> None:
     """Detect the sun in archived images, fit the camera model and store the calibration."""
-    if end < start:
-        raise usage_error("--end", f"{end} is before --start {start}")
+    check_window(start, end)
+    from skycast.flows.checks import (
+        existing_archive,
+        require_images_in,
+        require_instrument,
+        require_site,
+    )
+
+    arc = existing_archive(archive)
+    require_site(arc, site)
+    if instrument is not None:
+        require_instrument(arc, site, instrument)
+        require_images_in(arc, site, instrument, start, end, days=True)
     from skycast.flows.calibrate import calibrate_site_flow
 
     with flow_failures("calibration flow", "nothing was stored"):

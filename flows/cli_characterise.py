@@ -109,6 +109,21 @@ def _check_reference_home(url: str, site: str, instrument: str) -> None:
     require_instrument(arc, site, instrument)
 
 
+def _check_folders(folders: dict | None, lab_dir: Path | None) -> None:
+    """Every lab folder given exists and is a folder, else a usage error naming it (exit 2,
+    before any frame is read)."""
+    from skycast.errors import UsagePathError
+
+    given = {k: v for k, v in (folders or {}).items() if v is not None}
+    if lab_dir is not None:
+        given["lab"] = lab_dir
+    for key, path in given.items():
+        p = Path(path)
+        if not p.is_dir():
+            what = "is a file" if p.exists() else "does not exist"
+            raise UsagePathError(f"{p}: {what}; give the folder of the {key} frames")
+
+
 def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tuple[str, ...],
          shift: int, bit_depth: int, bayer: str | None, ad_halves: bool = False,
          flat_method: str = "uniform", tolerance: float = 0.01, archive=None, site=None,
@@ -120,6 +135,7 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
 
     # data errors (SkycastError) propagate: the root command prints one line naming the file
     # and exits 1; usage errors exit 2
+    _check_folders(folders, lab_dir)
     inst = None
     if instrument_config is not None:
         from skycast.storage.configs import load_config

@@ -89,7 +89,12 @@ def detect_cmd(
     if engine == "local" and (dask_address or workers):
         raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
     configure_prefect()
-    from skycast.flows.checks import existing_archive, require_instrument, require_site
+    from skycast.flows.checks import (
+        existing_archive,
+        require_images_in,
+        require_instrument,
+        require_site,
+    )
 
     arc = existing_archive(archive)
     require_site(arc, site)
@@ -99,6 +104,22 @@ def detect_cmd(
     if not insts:
         raise BadInputError(f"{archive}:{site}", "no images of any instrument: ingest images "
                             "first (skycast ingest images)")
+    # a window without images is refused before anything is written (every named instrument;
+    # of all the site's, those with images in it, at least one)
+    if instrument:
+        for inst in insts:
+            require_images_in(arc, site, inst, start, end, days=True)
+    else:
+        def _has(inst: str) -> bool:
+            try:
+                return require_images_in(arc, site, inst, start, end, days=True) > 0
+            except typer.BadParameter:
+                return False
+
+        with_images = [i for i in insts if _has(i)]
+        if not with_images:
+            require_images_in(arc, site, insts[0], start, end, days=True)  # raises, naming it
+        insts = with_images
     results = []
     for inst in insts:
         if engine == "prefect":
@@ -165,6 +186,10 @@ def detect_folder_cmd(
         raise UsagePathError(f"{out}: --out is a file; give a folder (created if missing)")
     if preview is not None and preview.exists() and not preview.is_dir():
         raise UsagePathError(f"{preview}: --preview is a file; give a folder")
+    for opt, p in (("--model", model), ("--sky-mask", sky_mask)):
+        if p is not None and not p.is_file():
+            raise UsagePathError(f"{p}: {opt} " + ("is a folder; give a file" if p.is_dir()
+                                                   else "does not exist"))
     with progress_bar() as bar:
         job = bar.add_task("detecting clouds", total=None)
         res = detect_folder(str(images), str(out), method=method,
@@ -212,6 +237,9 @@ def detect_train_cmd(
 
     if kind not in ("colour", "hdr"):
         raise usage_error("--kind", f"unknown model kind {kind!r}; valid: colour, hdr")
+    from skycast.flows.checks import check_out_file
+
+    check_out_file(out)  # before the training, not after it
     t0 = time.perf_counter()
     if sources:
         booster, meta = _train_sources(sources, data, out, frames=frames, seed=seed)
@@ -254,6 +282,11 @@ def _train_sources(sources: str, data: Path | None, out: Path, *, frames: int | 
         if data is None:
             raise usage_error("--data", "needed with --sources swimseg / swimcat (the folder "
                               "holding cloud-labels/)")
+        if not Path(data).is_dir():
+            raise usage_error("--data", f"{data}: "
+                              + ("is a file" if Path(data).exists() else "does not exist")
+                              + "; give the folder holding cloud-labels/swimseg and "
+                              "cloud-labels/swimcat")
         pkg = Path(__file__).resolve().parents[1] / "skycast"
         if pkg in Path(out).resolve().parents:
             raise usage_error("--out", f"{out}: a model trained on SWIMSEG / SWIMCAT (CC BY-NC "

@@ -136,9 +136,16 @@ def forecast_cmd(
     if issue_every_s is not None and not issue_every_s > 0:
         raise usage_error("--issue-every-s", f"{issue_every_s}: must be > 0")
     check_window(start, end)
-    from skycast.flows.checks import check_domain_site, existing_archive, require_instrument
+    from skycast.flows.checks import (
+        check_domain_site,
+        existing_archive,
+        require_images_in,
+        require_instrument,
+    )
 
-    require_instrument(existing_archive(archive), site, instrument)
+    arc = existing_archive(archive)
+    require_instrument(arc, site, instrument)
+    require_images_in(arc, site, instrument, start, end, days=False)
     check_domain_site(domain, site)
     from skycast.flows.forecast import run_forecast
 

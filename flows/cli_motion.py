@@ -126,9 +126,11 @@ def motion_cmd(
         raise usage_error("--height-m", f"{height_m}: must be > 0")
     method = _method(method)
     check_window(start, end)
-    from skycast.flows.checks import existing_archive, require_instrument
+    from skycast.flows.checks import existing_archive, require_images_in, require_instrument
 
-    require_instrument(existing_archive(archive), site, instrument)
+    arc = existing_archive(archive)
+    require_instrument(arc, site, instrument)
+    require_images_in(arc, site, instrument, start, end, days=False)
     from skycast.flows.motion import run_motion
 
     with flow_failures("the motion flow", "nothing was stored; run again with -v for the "

@@ -54,8 +54,12 @@ def forecast_window(arc: Archive, site: str, instrument: str, start: str | None,
     src = f"{arc.url}:{site}"
     fc = open_product(arc, site, name)
     if fc is None:
-        raise BadInputError(src, f"no forecast product {name} (run `skycast forecast` first; "
-                                 f"products: {arc.products(site)})")
+        how = ("`skycast forecast` with --camera, --classes or --height truth first (it is what "
+               "evaluate --truth verifies)" if name.endswith("_truth") else
+               "`skycast forecast` first")
+        fcs = [p for p in arc.products(site) if p.startswith("forecast/")]
+        raise BadInputError(src, f"no forecast product {name} (run {how}; forecast products: "
+                                 f"{fcs or 'none'})")
     it = np.asarray(fc["issue_time"].values, "datetime64[ns]")
     sel = np.ones(it.size, bool)
     if start:

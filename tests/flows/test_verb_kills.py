@@ -10,8 +10,9 @@ it 0-50 ms later, inside icechunk's commit or just after it. The killed archive 
 and the rerun must finish with the reference's exit status and leave content equal to the
 reference's, bit for bit except wall-clock fields (:func:`skycast.storage.nightly_state.
 content_digest`). The default suite kills ``detect`` once inside a commit; the slow suite sweeps
-every verb. ``python tests/flows/verb_corpus.py --kills N`` prints the sweep in the corpus
-summary.
+every verb. ``python tests/flows/test_verb_kills.py --kills N`` runs the sweep on its own and
+prints one line per kill and the total (``docs/ARCHIVE.md`` quotes it);
+``python tests/flows/verb_corpus.py --kills N`` prints it in the corpus summary.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def command(verb: str, url: str, dom: str, folder: Path) -> list[str]:
         return _forecast_args(url, dom)
     if verb == "evaluate":
         return ["evaluate", "--archive", url, "--site", SITE, "--instrument", "tsi",
-                "--engine", "local", "--targets", "s0,s1,plant"]
+                "--engine", "local", "--targets", "s0,s1,plant", "--truth"]
     if verb == "compare":
         exp = {"id": "kill-compare", "archive": url, "site": SITE, "domain": dom, "start": DAY,
                "end": DAY, "targets": ["plant", "s0"], "max_horizon_s": 120, "step_s": 60,
@@ -166,3 +167,50 @@ def test_kill_sweep(verb, forecast_twin, tmp_path, capsys):
     with capsys.disabled():
         print(f"\nkill sweep {verb}: {res}")
     assert all(r["survived"] for r in res), res
+
+
+def _main() -> None:  # pragma: no cover - the sweep command of docs/ARCHIVE.md
+    import argparse
+    import json
+    import tempfile
+
+    ap = argparse.ArgumentParser(description="SIGKILL-and-rerun sweep of the archive verbs")
+    ap.add_argument("--kills", type=int, default=4, help="kills per verb (alternating a "
+                    "commit-timer kill and a random-moment kill)")
+    ap.add_argument("--verbs", default=",".join(KILL_VERBS))
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--base", help="folder of an already built forecast twin (a.zarr, "
+                    "domain.yaml); default: build one")
+    ns = ap.parse_args()
+    import skycast.storage.archive  # noqa: F401 - the package before tests/ (its skycast/)
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    root = Path(tempfile.mkdtemp(prefix="verb-kills-"))
+    if ns.base:
+        url, dom = str(Path(ns.base) / "a.zarr"), str(Path(ns.base) / "domain.yaml")
+    else:
+        from forecast_twin import build_forecast_twin
+
+        (root / "base").mkdir()
+        url, dom, _ = build_forecast_twin(root / "base")
+    recs = []
+    for verb in ns.verbs.split(","):
+        t0 = time.perf_counter()
+        res = kill_sweep(verb, url, dom, root / verb, n=ns.kills, seed=ns.seed)
+        for r in res:
+            print(json.dumps(r), flush=True)
+        ok = sum(r["survived"] for r in res)
+        print(f"{verb}: {ok} of {len(res)} kills survived "
+              f"({sum(r['mode'] == 'commit' for r in res)} inside a commit, "
+              f"{sum(r['signal'] is not None for r in res)} killed before the end; "
+              f"{time.perf_counter() - t0:.0f} s)", flush=True)
+        recs += res
+        shutil.rmtree(root / verb, ignore_errors=True)
+    print(f"{sum(r['survived'] for r in recs)} of {len(recs)} kills survived over "
+          f"{len(ns.verbs.split(','))} verbs (rerun equal to an uninterrupted run)")
+    shutil.rmtree(root, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    _main()
