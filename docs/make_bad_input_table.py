@@ -45,18 +45,14 @@ no archive is a usage error), 1 for data (bad contents, configs, unusable or dam
 
 ## Every verb
 
-`tests/flows/verb_corpus.py` does the same for every verb after ingest (detect-folder, detect,
-motion-folder, motion, stereo, forecast-folder, forecast, evaluate-table, evaluate, compare,
-reprocess, nightly, gc, migrate, characterise, twin, info), each a known-good command with one
-thing broken, run against a copy of a stored twin archive; for every failing case the archive's
-committed content (branches, tags and every stored key) must be what it was before;
-`tests/flows/test_verb_corpus.py` asserts every case and `tests/flows/test_verb_kills.py`
-kills `detect`, `forecast`, `evaluate`, `compare` and `reprocess` at random moments and inside a
-commit and compares the rerun with an uninterrupted run. The summary line:
-
-    python tests/flows/verb_corpus.py --kills 2
-
-VERB_SUMMARY
+`tests/flows/verb_corpus.py` does the same for every verb of `skycast --help` (and each
+group's sub-verbs), each a known-good command with one thing broken, run against a copy of a
+stored twin archive; for every failing case the archive's committed content (branches, tags and
+every object file) must be what it was before; `tests/flows/test_verb_corpus.py` asserts every
+case and `tests/flows/test_verb_kills.py` kills `detect`, `forecast`, `evaluate`, `compare` and
+`reprocess` at random moments and inside a commit and compares the rerun with an uninterrupted
+run. The commands that print the figures, and the figures, are in `docs/ARCHIVE.md`
+("Crash-safety tests").
 
 ## Ingest and configurations
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections import Counter
 
 import pytest
-from verb_corpus import VERB_CASES, assert_verb_outcome, make_env, run_verb_case
+from verb_corpus import CORE, VERB_CASES, assert_verb_outcome, make_env, run_verb_case
 
 IDS = [c.id for c in VERB_CASES]
 VERBS = {"detect-folder", "detect", "motion-folder", "motion", "stereo", "forecast-folder",
@@ -56,7 +56,19 @@ def test_nightly_serve_reads_the_config_in_one_line(tmp_path, monkeypatch):
     assert "Traceback" not in res.output and not (tmp_path / "a.zarr").exists()
 
 
-@pytest.mark.parametrize("case", VERB_CASES, ids=IDS)
+def _params() -> list:
+    """Every case; the default suite runs the core cases and the first case of every other
+    verb, the slow suite (``pytest -m slow tests/flows/test_verb_corpus.py``) the rest."""
+    seen = {c.verb for c in VERB_CASES[:CORE]}
+    out = []
+    for k, c in enumerate(VERB_CASES):
+        default = k < CORE or c.verb not in seen
+        seen.add(c.verb)
+        out.append(pytest.param(c, id=c.id, marks=() if default else pytest.mark.slow))
+    return out
+
+
+@pytest.mark.parametrize("case", _params())
 def test_verb_case(case, forecast_twin, tmp_path):
     url, dom, _ = forecast_twin
     env = make_env(url, dom, tmp_path, forecast=case.forecast)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import yaml
 
+import skycast  # noqa: E402,F401 - the installed package before tests/ (its skycast/) is on the path
+
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
@@ -610,6 +612,11 @@ def _(e):
             "--engine", "local"]
 
 
+CORE = len(VERB_CASES)
+"""The cases above (the issue's examples, the first corpus) run in the default suite; of the rest
+the first case of each verb does too, the others are marked slow (``test_verb_corpus.py``)."""
+
+
 # -- the other verbs and sub-verbs (calibrate*, detect-train, demo, siting, version, examples,
 #    ingest) and more of each ------------------------------------------------------------
 
@@ -1114,7 +1121,7 @@ def _(e):
 
 
 @vcase("reprocess-site-not-in-archive", "reprocess", "a config site the archive lacks, with "
-       "no site_config to create it", "error", "'ghost'", "nightly.yaml")
+       "no site_config to create it", "error", "site ghost: no site_config", "nightly config")
 def _(e):
     cfg = {"sites": [{"id": "ghost"}], "stages": ["detect", "report"]}
     return ["reprocess", *A, e.url, "--config", _yaml(e.tmp / "nightly.yaml", cfg), "--start",
@@ -1157,8 +1164,8 @@ def _(e):
 
 @vcase("characterise-bad-bayer", "characterise", "--bayer XYZW", "usage", "'XYZW'", "--bayer")
 def _(e):
-    (e.tmp / "dark").mkdir()
-    return ["characterise", "dark", str(e.tmp / "dark"), "--bayer", "XYZW"]
+    (e.tmp / "flat").mkdir()
+    return ["characterise", "ptc", str(e.tmp / "flat"), "--bayer", "XYZW"]
 
 
 @vcase("characterise-unknown-site", "characterise", "references for a site the archive lacks",
@@ -1255,8 +1262,15 @@ def _(e):
     return ["detect-train", "--out", str(e.tmp / "m.txt"), "--kind", "mono"]
 
 
-@vcase("examples-copy-existing", "examples", "examples copy over existing files without "
-       "--force (nothing overwritten)", "usage", "--force", "dest")
+def _kept_mine(e: Env, out: Outcome) -> None:
+    assert (e.tmp / "dest" / "sites" / "wahrsis-ntu.yaml").read_text() == "mine", \
+        "an edited config was overwritten"
+    assert "files already there kept" in out.stdout, out.stdout
+
+
+@vcase("examples-copy-existing", "examples", "examples copy over an edited file without "
+       "--force (it is kept, and the output says so)", "ok", "files already there kept",
+       check=_kept_mine)
 def _(e):
     (e.tmp / "dest" / "sites").mkdir(parents=True)
     (e.tmp / "dest" / "sites" / "wahrsis-ntu.yaml").write_text("mine")
@@ -1365,13 +1379,17 @@ def forecasted(base_url: str, domain: str) -> str:
 
         url = str(Path(base_url).parent / "a-forecasted.zarr")
         if not Path(url).is_dir():
-            shutil.copytree(base_url, url + ".tmp")
+            tmp = f"{url}.{os.getpid()}.tmp"
+            shutil.copytree(base_url, tmp)
             res = CliRunner().invoke(app, [
-                "forecast", "--archive", url + ".tmp", "--site", SITE, "--instrument", "tsi",
+                "forecast", "--archive", tmp, "--site", SITE, "--instrument", "tsi",
                 "--domain", domain, "--camera", "nominal", "--classes", "truth",
                 "--horizons-min", "0,1,2", "--engine", "local", "--json"])
             assert res.exit_code == 0, res.output[-2000:]
-            os.replace(url + ".tmp", url)
+            try:
+                os.rename(tmp, url)
+            except OSError:  # another process made it first
+                shutil.rmtree(tmp, ignore_errors=True)
         _FORECASTED[base_url] = url
     return _FORECASTED[base_url]
 
@@ -1446,8 +1464,6 @@ def _main() -> None:  # pragma: no cover - the summary command of docs/ARCHIVE.m
     ap.add_argument("--part", default="1/1", help="I/N: every N-th case from the I-th (to "
                     "run the corpus in N processes)")
     ns = ap.parse_args()
-    import skycast.storage.archive  # noqa: F401 - the package before tests/ (its skycast/)
-
     root = Path(tempfile.mkdtemp(prefix="verb-corpus-"))
     if ns.base:
         url, dom = str(Path(ns.base) / "a.zarr"), str(Path(ns.base) / "domain.yaml")
@@ -1467,7 +1483,7 @@ def _main() -> None:  # pragma: no cover - the summary command of docs/ARCHIVE.m
             assert_verb_outcome(c, env, out, changed_)
             ok, why = True, ""
         except AssertionError as exc:
-            ok, why = False, str(exc).splitlines()[0]
+            ok, why = False, str(exc)[:3000]
         results.append({"id": c.id, "verb": c.verb, "expect": c.expect, "clear": ok,
                         "changed": changed_})
         print(f"{c.id}: {out.kind} (exit {out.exit_code}) {'ok' if ok else 'FAIL ' + why}",
@@ -1486,4 +1502,5 @@ def _main() -> None:  # pragma: no cover - the summary command of docs/ARCHIVE.m
 
 if __name__ == "__main__":
     os.environ.setdefault("PYTHONPATH", str(HERE.parents[1]))
+    sys.path.append(str(HERE.parents[1]))  # tests.storage.test_migrate (the layout-1 builder)
     _main()
