@@ -102,12 +102,29 @@ JsonOption = Annotated[bool, typer.Option(
 # -- verbosity -----------------------------------------------------------------------------------
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A log handler writing to whatever ``sys.stderr`` is when a record is emitted, so that a
+    command run in-process after another (tests, embedding) never logs to a closed stream."""
+
+    @property
+    def stream(self):  # noqa: D102 - logging.StreamHandler's attribute
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:  # set by StreamHandler.__init__; the property wins
+        pass
+
+
 def set_verbosity(level: int) -> None:
     """-1 quiet (errors only, no progress bars), 0 warnings, 1 info, 2 debug; logs on stderr."""
     _STATE["verbosity"] = level
     py_level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(
         level, logging.DEBUG if level > 1 else logging.ERROR)
-    logging.basicConfig(stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
+    root = logging.getLogger()
+    if not root.handlers:  # as logging.basicConfig, but on the stderr of each record's time
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root.addHandler(handler)
     logging.getLogger().setLevel(py_level)
     logging.getLogger("skycast").setLevel(py_level)
     name = logging.getLevelName(py_level)

@@ -12,7 +12,7 @@ import json
 import typer
 from rich.console import Console
 
-from skycast.errors import SkycastError
+from skycast.errors import SkycastError, UsagePathError
 
 err_console = Console(stderr=True, soft_wrap=True)
 
@@ -37,9 +37,9 @@ def migrate(
         raise typer.Exit(code=2)
     try:
         report = migrate_v1(archive, out, keep_backup=backup)
-    except SkycastError as exc:
+    except SkycastError as exc:  # a path of the wrong kind is a usage error (exit 2)
         typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
-        raise typer.Exit(code=1) from None
+        raise typer.Exit(code=2 if isinstance(exc, UsagePathError) else 1) from None
     if as_json:
         typer.echo(json.dumps(report))
         return

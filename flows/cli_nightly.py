@@ -76,6 +76,15 @@ def _run(archive: str, config: str, start: str | None, end: str | None, sites, s
     check_archive_url(archive)
     if engine is Engine.local and (dask_address or workers):
         raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
+    if sites:  # an option value the config contradicts: a usage error, before any work
+        from skycast.nightly_config import NightlyConfig
+        from skycast.storage.configs import load_config
+
+        ids = [s.id for s in load_config(config, NightlyConfig).sites]
+        unknown = [s for s in sites if s not in ids]
+        if unknown:
+            raise usage_error("--sites", f"{', '.join(map(repr, unknown))} not in the nightly "
+                              f"config {config} (sites: {', '.join(ids)})")
     from skycast.storage import rollback
 
     rollback.keep_checkpoints()  # finished stages are checkpoints the rerun resumes from

@@ -31,7 +31,7 @@ from zarr.core.buffer import default_buffer_prototype
 from zarr.core.sync import sync
 
 from skycast import __version__
-from skycast.errors import BadInputError, SkycastError
+from skycast.errors import BadInputError, SkycastError, UsagePathError
 from skycast.storage.cf import cf_attrs, json_text
 from skycast.storage.repository import v1_layout_at
 
@@ -240,9 +240,11 @@ def _check_dest(dest: str, storage_options: dict | None) -> None:
     except SkycastError as exc:
         if "no skycast archive" in str(exc):
             return
-        raise SkycastError(f"{dest}: already exists and is not an unfinished migration") from None
+        raise UsagePathError(f"{dest}: already exists and is not an unfinished migration "
+                             "(--out)") from None
     if a.root.attrs.get("migrated_from_layout") is not None or a.sites():
-        raise SkycastError(f"{dest}: already holds an archive; migrate into a new path")
+        raise UsagePathError(f"{dest}: already holds an archive; migrate into a new path "
+                             "(--out)")
 
 
 def migrate_v1(src: str, dest: str | None = None, *, storage_options: dict | None = None,

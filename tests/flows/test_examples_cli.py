@@ -133,4 +133,4 @@ def test_shipped_ids_get_past_the_option(tmp_path, monkeypatch):
     # the nightly config id is read: its sites are what --sites is checked against
     code, _, err = _run(["nightly", "run", "--archive", tmp_path / "none.zarr", "--config",
                          "example", "--engine", "local", "--sites", "nosuchsite"])
-    assert code == 1 and "nosuchsite" in err and "not in the nightly config" in err
+    assert code == 2 and "nosuchsite" in err and "not in the nightly config" in err

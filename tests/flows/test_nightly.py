@@ -190,7 +190,7 @@ def test_reprocess_cli_usage_errors_and_json(tmp_path):
     assert r.exit_code == 2 and "warp" in r.output
     r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
                                  DAY, "--end", DAY, "--sites", "nope"])
-    assert r.exit_code == 1 and "not in the nightly config" in r.output
+    assert r.exit_code == 2 and "not in the nightly config" in r.output
     r = CliRunner().invoke(app, ["reprocess", "--archive", url, "--config", cfg, "--start",
                                  DAY, "--end", "2024-05-02", "--json"])
     assert r.exit_code == 0, r.output

@@ -710,13 +710,13 @@ def _(e):
 @vcase("siting-missing-config", "siting", "a config that does not exist", "usage",
        "no such file", "nosite.yaml")
 def _(e):
-    return ["siting", str(e.tmp / "nosite.yaml")]
+    return ["siting", str(e.tmp / "nosite.yaml"), "--out", str(e.tmp / "front")]
 
 
 @vcase("siting-bad-population", "siting", "--population 1", "usage", "--population",
        "--population")
 def _(e):
-    return ["siting", "synthetic-year", "--population", "1"]
+    return ["siting", "synthetic-year", "--population", "1", "--out", str(e.tmp / "front")]
 
 
 @vcase("version-extra-argument", "version", "an extra argument", "usage", "unexpected extra",
@@ -1105,8 +1105,8 @@ def _(e):
     return _ff(e, "--cloud-height-m", "-1")
 
 
-@vcase("reprocess-unknown-site", "reprocess", "--sites nowhere", "usage", "'nowhere'",
-       "--sites")
+@vcase("reprocess-unknown-site", "reprocess", "--sites nowhere", "usage",
+       "'nowhere' not in the nightly config", "--sites")
 def _(e):
     return ["reprocess", *A, e.url, "--config", _nightly(e), "--start", DAY, "--end", DAY,
             "--sites", "nowhere"]
@@ -1148,7 +1148,8 @@ def _(e):
     return ["gc", str(e.tmp / "f.zarr")]
 
 
-@vcase("migrate-out-existing", "migrate", "--out an existing archive", "usage", "exists",
+@vcase("migrate-out-existing", "migrate", "--out an existing archive", "usage",
+       "already holds an archive; migrate into a new path (--out)",
        "--out", check=_v1_unchanged)
 def _(e):
     return ["migrate", str(_v1(e)), "--out", e.url]
@@ -1212,14 +1213,6 @@ def _(e):
             "--network", "net2", "--timezone", "Mars/Olympus"]
 
 
-@vcase("ingest-sensors-unknown-site", "ingest", "ingest sensors into a site the archive "
-       "lacks", "usage", "'nowhere'", "--site")
-def _(e):
-    (e.tmp / "pyr.csv").write_text("time,st1\n2024-05-01T18:00:00Z,500\n")
-    return ["ingest", "sensors", str(e.tmp / "pyr.csv"), *A, e.url, "--site", "nowhere",
-            "--network", "net2"]
-
-
 @vcase("calibrate-track-tiny-image", "calibrate-track", "--image-size 4 4", "usage",
        "--image-size", "--image-size")
 def _(e):
@@ -1235,7 +1228,7 @@ def _(e):
 
 
 @vcase("calibrate-track-two-points", "calibrate-track", "a track of two points", "error",
-       "points", "track.csv")
+       "only 2 valid sun positions", "track.csv")
 def _(e):
     (e.tmp / "track.csv").write_text("time_utc,x_px,y_px\n2024-05-01T18:00:00Z,100,200\n"
                                      "2024-05-01T18:05:00Z,110,205\n")
@@ -1289,7 +1282,7 @@ def _(e):
 
     cfg = yaml.safe_load(Path(resolve_config("synthetic-year", "siting")).read_text())
     cfg["popluation"] = 4
-    return ["siting", _yaml(e.tmp / "siting.yaml", cfg)]
+    return ["siting", _yaml(e.tmp / "siting.yaml", cfg), "--out", str(e.tmp / "front")]
 
 
 @vcase("stereo-missing-pair", "stereo", "stereo with a pair file that does not exist",

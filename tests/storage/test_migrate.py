@@ -118,7 +118,7 @@ def test_migrate_cli_into_out_and_errors(tmp_path):
     assert json.loads(r.stdout)["values_differing"] == 0
     check_migrated(str(out), built)
     r = CliRunner().invoke(app, ["migrate", str(p), "--out", str(out)])
-    assert r.exit_code == 1 and "already holds an archive" in r.output
+    assert r.exit_code == 2 and "already holds an archive" in r.output
     r = CliRunner().invoke(app, ["migrate", str(out)])
     assert r.exit_code == 1 and "not an archive of layout version 1" in r.output
 
