@@ -112,8 +112,8 @@ def test_verbs_without_flows_do_not_import_prefect_or_write_home(inputs):
     assert codes["examples list"] == 0
     assert codes["stereo --pair"] == 2 and codes["calibrate-track " + str(base / "no-track.csv")
                                                  ] == 2
-    assert codes["info " + str(base / "no-archive.zarr")] == 1
-    assert codes["characterise dark"] == 1  # an empty lab folder: a data error
+    assert codes["info " + str(base / "no-archive.zarr")] == 2  # a missing path: usage
+    assert codes["characterise dark"] == 1  # an empty lab folder: bad contents, a data error
     imported = [r["args"] for r in res if r["prefect"]]
     assert not imported, f"Prefect imported by {imported[0]}"
     assert _user_files(home) == set(), _user_files(home)
