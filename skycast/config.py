@@ -17,7 +17,7 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import yaml
 from pydantic import (
@@ -38,6 +38,7 @@ from skycast.times import resolve_timezone
 __all__ = [
     "SiteConfig",
     "InstrumentConfig",
+    "QuantisationConfig",
     "StationConfig",
     "SensorNetworkConfig",
     "TargetPolygon",
@@ -110,6 +111,21 @@ class SiteConfig(_Model):
         return v
 
 
+class QuantisationConfig(_Model):
+    """Noise-bounded storage of a USI's HDR images (:mod:`skycast.imaging.quantise`).
+
+    Every stored code is rounded to a power-of-two step of at most ``noise_fraction`` times the
+    pixel's predicted noise (seed eq. 2.7, from the sensor figures below), so the stored error
+    is at most ``noise_fraction / 2`` of the noise in every pixel. Absent (the default): images
+    are stored losslessly.
+    """
+
+    noise_fraction: float = Field(1.0, gt=0, le=2, description="Step bound / pixel noise")
+    gain_counts_per_e: float = Field(0.174, gt=0, description="Sensor gain [counts per e-]")
+    read_noise_counts: float = Field(3.6, ge=0, description="Read noise [counts]")
+    bias_counts: float = Field(40.0, ge=0, description="Dark bias of the raw frames [counts]")
+
+
 class InstrumentConfig(_Model):
     """A sky camera (seed chapter 2).
 
@@ -165,7 +181,11 @@ class InstrumentConfig(_Model):
     exposure_labels: tuple[str, ...] = Field(
         (), description="Bracket member labels matched by exposure_regex, in exposure_times_s order"
     )
+    quantisation: QuantisationConfig | None = Field(
+        None, description="Noise-bounded storage of HDR images (usi); None: lossless")
     description: str | None = None
+
+    _hash_omit_if_none: ClassVar[tuple[str, ...]] = ("quantisation",)
 
     @model_validator(mode="before")
     @classmethod
@@ -392,7 +412,26 @@ def parse_config(data: str | Mapping[str, Any], model: type[M], *, source: str =
         raise ConfigError(_format_validation(exc, source)) from None
 
 
+def _hash_dump(cfg: BaseModel) -> dict:
+    """``model_dump(mode="json")`` without the unset ``_hash_omit_if_none`` fields, in nested
+    models too."""
+    d = cfg.model_dump(mode="json")
+    for name in type(cfg).model_fields:
+        v = getattr(cfg, name)
+        if isinstance(v, BaseModel):
+            d[name] = _hash_dump(v)
+        elif isinstance(v, list | tuple) and v and all(isinstance(x, BaseModel) for x in v):
+            d[name] = [_hash_dump(x) for x in v]
+    for k in getattr(cfg, "_hash_omit_if_none", ()):
+        if d.get(k) is None:
+            d.pop(k, None)
+    return d
+
+
 def config_hash(cfg: BaseModel) -> str:
-    """A stable short hash (sha256, 16 hex digits) of a config, for provenance attributes."""
-    blob = json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    """A stable short hash (sha256, 16 hex digits) of a config, for provenance attributes.
+
+    Optional fields added after configs were first hashed (a model's ``_hash_omit_if_none``)
+    are left out while unset, so that existing configs keep their hash."""
+    blob = json.dumps(_hash_dump(cfg), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:16]

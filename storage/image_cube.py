@@ -31,6 +31,10 @@ IMAGE_COMPRESSORS = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
 """Codec of image and preview chunks: Blosc LZ4 with bit shuffle (a core Zarr v3 codec). On a
 noisy 1748x1748x3 uint16 HDR image it wrote in about 52 ms to 11.5 MB, against 84 ms and
 16.0 MB for zarr's default Zstd level 0 (2-core machine, see docs/ARCHIVE.md)."""
+NOISE_BOUNDED_COMPRESSORS = (BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle"),)
+"""Codec of the images of an instrument with ``quantisation`` (noise-bounded codes,
+:mod:`skycast.imaging.quantise`): their zero low bit planes and short noise words compress
+further under Zstd than under LZ4 (``python bench/storage_cost.py --noise-bounded``)."""
 TIME_CHUNK = 4096
 """Chunk length of ``time(slot)``: written by the one process that plans a run's slots (the
 per-slot arrays that parallel workers write are chunked by 1)."""
@@ -208,7 +212,10 @@ class ImageCubeMixin:
         })
         with self._write(f"image cube {path}") as root:
             if not self._has(path):
-                self._create_cube(root, site, inst, attrs, (height, width, bands), preview_size)
+                self._create_cube(root, site, inst, attrs, (height, width, bands), preview_size,
+                                  compressors=(NOISE_BOUNDED_COMPRESSORS
+                                               if getattr(instrument_cfg, "quantisation", None)
+                                               else IMAGE_COMPRESSORS))
             g = root[path]
             shp = g["image"].shape
             if shp[1:] != (height, width, bands):
@@ -235,14 +242,15 @@ class ImageCubeMixin:
         return np.asarray([pos[int(t)] for t in req], dtype="int64")
 
     def _create_cube(self, root, site: str, inst: str, attrs: dict, shape: tuple,
-                     preview_size: tuple[int, int]) -> None:
+                     preview_size: tuple[int, int], *,
+                     compressors: tuple = IMAGE_COMPRESSORS) -> None:
         height, width, bands = shape
         names = list(BAND_NAMES[:bands]) if bands == 3 else [str(b) for b in range(bands)]
         g = root.require_group(self._img_path(site, inst))
         g.attrs.update(attrs)
         g.create_array("image", shape=(0, height, width, bands),
                        chunks=(1, height, width, bands), dtype="uint16", fill_value=IMAGE_FILL,
-                       compressors=IMAGE_COMPRESSORS,
+                       compressors=compressors,
                        dimension_names=["slot", "y", "x", "band"]).attrs.update({
             "long_name": "sky image (HDR radiance = image * scale_factor, relative units)",
             "units": "1", "_FillValue": IMAGE_FILL, "coordinates": "time",

@@ -243,9 +243,15 @@ def render_block(archive_url: str, scene_path: str, times: list[str], *,
                 rad = pipeline.process_raw_bracket(
                     np.stack(fr.raw), cam.exposure_times_s, bayer_pattern=cam.bayer_pattern,
                     full_scale=4095, dark=fixed[0], flat=fixed[1])
-                codes, scale = encode.to_uint16(rad)
+                if cam.quantisation is not None:
+                    codes, scale = pipeline.noise_bounded_codes(
+                        rad, cam.exposure_times_s, cam.quantisation, full_scale=4095,
+                        bayer_pattern=cam.bayer_pattern)
+                    method = "raw-hdr+noise-bounded"
+                else:
+                    codes, scale = encode.to_uint16(rad)
+                    method = "raw-hdr"
                 prev = tonemap.preview(rad, size=(pw, ph))
-                method = "raw-hdr"
             else:
                 codes, scale, prev, method = fr.raw.astype(np.uint16), 1.0, fr.raw, "single-8bit"
             if prev.shape[:2] != (ph, pw):

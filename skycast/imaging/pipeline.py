@@ -19,7 +19,7 @@ from skycast.imaging.demosaic import demosaic
 from skycast.imaging.hdr import composite_linear
 from skycast.imaging.response import merge_radiance, recover_response
 
-__all__ = ["process_raw_bracket", "process_jpeg_bracket", "process_capture"]
+__all__ = ["process_raw_bracket", "process_jpeg_bracket", "process_capture", "noise_bounded_codes"]
 
 
 def process_raw_bracket(
@@ -145,8 +145,18 @@ def process_capture(
             full_scale=inst.full_scale, window=inst.linear_window, dark=dark, flat=flat,
             ccm=inst.color_correction_matrix)
         method = "raw-hdr" if len(frames) > 1 else "raw-single"
+        native_w = rad.shape[1]
         if rad.shape[:2] != tuple(image_shape):  # a reduced archive: block-average the radiance
             rad = cv2.resize(rad, (image_shape[1], image_shape[0]), interpolation=cv2.INTER_AREA)
+        if inst.quantisation is not None:
+            codes, scale = noise_bounded_codes(
+                rad, tuple(exposure_times_s) or (1.0,), inst.quantisation,
+                full_scale=inst.full_scale, window=inst.linear_window,
+                bayer_pattern=inst.bayer_pattern, reduction=native_w / rad.shape[1])
+            prev = tonemap.preview(rad, size=(pw, ph))
+            if prev.shape[:2] != (ph, pw):
+                prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
+            return codes, float(scale), prev, method + "+noise-bounded"
     elif len(frames) > 1:
         rad = process_jpeg_bracket(frames, exposure_times_s)
         method = "jpeg-debevec-malik"
@@ -159,3 +169,22 @@ def process_capture(
     if prev.shape[:2] != (ph, pw):
         prev = cv2.resize(prev, (pw, ph), interpolation=cv2.INTER_AREA)
     return codes, float(scale), prev, method
+
+
+def noise_bounded_codes(rad, exposure_times_s, quantisation, *, full_scale: float,
+                        window=(0.1, 0.9), bayer_pattern: str | None = "RGGB",
+                        reduction: float = 1.0):
+    """HDR radiance -> uint16 codes rounded within the shot noise (:mod:`skycast.imaging.
+    quantise`, seed eq. 2.7) with the sensor figures of ``quantisation``
+    (:class:`skycast.config.QuantisationConfig`); returns ``(codes, scale)`` as
+    :func:`skycast.imaging.encode.to_uint16` does."""
+    from skycast.imaging import encode, quantise
+
+    codes, scale = encode.to_uint16(rad)
+    noise = quantise.pixel_noise_counts(
+        rad, exposure_times_s, full_scale=full_scale, window=window,
+        bias_counts=quantisation.bias_counts, gain_counts_per_e=quantisation.gain_counts_per_e,
+        read_noise_counts=quantisation.read_noise_counts, bayer_pattern=bayer_pattern,
+        reduction=reduction)
+    return quantise.quantise_to_noise(codes, scale, noise,
+                                      noise_fraction=quantisation.noise_fraction), scale

@@ -13,11 +13,18 @@ is ``skycast.storage.configs.read_text``).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from skycast.config import InstrumentConfig, Projection, SafeId, SiteConfig, parse_config
+from skycast.config import (
+    InstrumentConfig,
+    Projection,
+    QuantisationConfig,
+    SafeId,
+    SiteConfig,
+    parse_config,
+)
 
 __all__ = [
     "TwinCamera",
@@ -71,6 +78,11 @@ class TwinCamera(_Model):
     shadowband_half_width_deg: float = Field(
         14.0, ge=0, le=40, description="Angular half width of the shadowband strip (tsi) [deg]"
     )
+    quantisation: QuantisationConfig | None = Field(
+        None, description="Noise-bounded storage of the HDR images (usi; "
+        "skycast.imaging.quantise); None: lossless")
+
+    _hash_omit_if_none: ClassVar[tuple[str, ...]] = ("quantisation",)
 
     @field_validator("image_size")
     @classmethod
@@ -239,6 +251,6 @@ def instrument_config(scene: TwinScene, camera: TwinCamera) -> InstrumentConfig:
     if camera.kind == "usi":
         return InstrumentConfig(
             kind="usi", bit_depth=12, bayer_pattern=camera.bayer_pattern,
-            exposure_times_s=camera.exposure_times_s, **common,
+            exposure_times_s=camera.exposure_times_s, quantisation=camera.quantisation, **common,
         )
     return InstrumentConfig(kind="tsi", bit_depth=8, **common)
