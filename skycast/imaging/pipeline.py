@@ -181,10 +181,11 @@ def noise_bounded_codes(rad, exposure_times_s, quantisation, *, full_scale: floa
     from skycast.imaging import encode, quantise
 
     codes, scale = encode.to_uint16(rad)
-    noise = quantise.pixel_noise_counts(
-        rad, exposure_times_s, full_scale=full_scale, window=window,
+    lut = quantise.code_noise_counts(
+        scale, exposure_times_s, full_scale=full_scale, window=window,
         bias_counts=quantisation.bias_counts, gain_counts_per_e=quantisation.gain_counts_per_e,
-        read_noise_counts=quantisation.read_noise_counts, bayer_pattern=bayer_pattern,
-        reduction=reduction)
-    return quantise.quantise_to_noise(codes, scale, noise,
-                                      noise_fraction=quantisation.noise_fraction), scale
+        read_noise_counts=quantisation.read_noise_counts)
+    steps = quantise.noise_bounded_steps(codes, scale, lut,
+                                         noise_fraction=quantisation.noise_fraction,
+                                         bayer_pattern=bayer_pattern, reduction=reduction)
+    return quantise.quantise_to_steps(codes, steps), scale

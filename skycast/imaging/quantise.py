@@ -33,9 +33,31 @@ from skycast.errors import BadInputError
 from skycast.imaging.encode import FILL_VALUE, MAX_CODE
 from skycast.imaging.hdr import composite_noise
 
-__all__ = ["demosaic_noise_factor", "pixel_noise_counts", "quantise_to_noise", "noise_steps"]
+__all__ = ["DEMOSAIC_FACTORS", "demosaic_noise_class", "demosaic_noise_factor",
+           "pixel_noise_counts", "code_noise_counts", "noise_steps", "noise_bounded_steps",
+           "quantise_to_steps", "quantise_to_noise"]
 
 _SITES = {"RGGB": "RGGB", "BGGR": "BGGR", "GRBG": "GRBG", "GBRG": "GBRG"}
+
+
+DEMOSAIC_FACTORS = np.array([1.0, 2 ** -0.5, 0.5], np.float32)
+"""Noise of a bilinearly demosaiced value relative to a raw pixel's: measured (class 0), the
+mean of two neighbours (class 1), of four (class 2)."""
+
+
+def demosaic_noise_class(shape: tuple[int, int], bayer_pattern: str) -> np.ndarray:
+    """Class (index into :data:`DEMOSAIC_FACTORS`) of each channel of each pixel after bilinear
+    demosaicing of ``bayer_pattern`` (section 2.5.7): (H, W, 3) uint8."""
+    if bayer_pattern not in _SITES:
+        raise BadInputError("bayer_pattern", f"{bayer_pattern!r}: use one of {sorted(_SITES)}")
+    tile = np.empty((2, 2, 3), np.uint8)
+    for k, colour in enumerate(bayer_pattern):
+        y, x = divmod(k, 2)
+        tile[y, x, 1] = 0 if colour == "G" else 2  # G: measured, or four neighbours
+        for band, c, other in ((0, "R", "B"), (2, "B", "R")):
+            tile[y, x, band] = 0 if colour == c else (2 if colour == other else 1)
+    h, w = shape
+    return np.tile(tile, ((h + 1) // 2, (w + 1) // 2, 1))[:h, :w]
 
 
 def demosaic_noise_factor(shape: tuple[int, int], bayer_pattern: str) -> np.ndarray:
@@ -51,21 +73,7 @@ def demosaic_noise_factor(shape: tuple[int, int], bayer_pattern: str) -> np.ndar
     (H, W, 3) float32: 1 where the channel was measured, 1/sqrt(2) where it is the mean of two
     neighbours, 1/2 where it is the mean of four (independent neighbour noise).
     """
-    if bayer_pattern not in _SITES:
-        raise BadInputError("bayer_pattern", f"{bayer_pattern!r}: use one of {sorted(_SITES)}")
-    h, w = shape
-    yy = (np.arange(h) % 2)[:, None]
-    xx = (np.arange(w) % 2)[None, :]
-    tile = np.array(list(bayer_pattern)).reshape(2, 2)
-    colour = tile[yy, xx]  # (H, W) colour measured at each site
-    out = np.empty((h, w, 3), np.float32)
-    half, root = np.float32(0.5), np.float32(2 ** -0.5)
-    # G: measured at G sites, else the mean of four G neighbours
-    out[..., 1] = np.where(colour == "G", 1.0, half)
-    for band, c in ((0, "R"), (2, "B")):
-        other = "B" if c == "R" else "R"
-        out[..., band] = np.where(colour == c, 1.0, np.where(colour == other, half, root))
-    return out
+    return DEMOSAIC_FACTORS[demosaic_noise_class(shape, bayer_pattern)]
 
 
 def pixel_noise_counts(radiance, exposure_times_s: Sequence[float], *, full_scale: float,
@@ -111,6 +119,30 @@ def pixel_noise_counts(radiance, exposure_times_s: Sequence[float], *, full_scal
     return sig
 
 
+def code_noise_counts(scale_factor: float, exposure_times_s: Sequence[float], *,
+                      full_scale: float, window: Sequence[float] = (0.1, 0.9),
+                      bias_counts: float = 40.0, gain_counts_per_e: float = 0.174,
+                      read_noise_counts: float = 3.6) -> np.ndarray:
+    """The composite's noise (before demosaicing) of every uint16 code: a lookup table.
+
+    The noise of eq. 2.7 depends on a pixel's value only, so one evaluation per code
+    (``code * scale_factor`` [counts]) serves every pixel of an image.
+
+    Returns
+    -------
+    (65536,) float32 [counts]: entry c is :func:`pixel_noise_counts`'s composite noise at
+    ``c * scale_factor`` (without the demosaic and reduction factors); NaN at ``FILL_VALUE``.
+    """
+    levels = (np.arange(65536, dtype=np.float32) * np.float32(scale_factor))[None, :]
+    sig = composite_noise(levels, exposure_times_s, full_scale=full_scale, window=window,
+                          bias_counts=bias_counts, gain_counts_per_e=gain_counts_per_e,
+                          read_noise_counts=read_noise_counts)[0]
+    longest = np.sqrt(gain_counts_per_e * levels[0] + read_noise_counts ** 2)
+    sig = np.where(np.isfinite(sig), sig, longest).astype(np.float32)
+    sig[FILL_VALUE] = np.nan
+    return sig
+
+
 def noise_steps(noise_codes, *, noise_fraction: float = 1.0) -> np.ndarray:
     """Largest power-of-two step [codes] at most ``noise_fraction * noise`` (1 where the noise
     is below one code or unknown).
@@ -122,13 +154,26 @@ def noise_steps(noise_codes, *, noise_fraction: float = 1.0) -> np.ndarray:
 
     Returns
     -------
-    int64 array like ``noise_codes``: 1, 2, 4, ... up to 2**15
+    uint16 array like ``noise_codes``: 1, 2, 4, ... up to 2**15
     """
     if not 0 < noise_fraction <= 2:
         raise BadInputError("noise_fraction", f"{noise_fraction}: must be in (0, 2]")
     s = np.nan_to_num(np.asarray(noise_codes, np.float64) * noise_fraction, nan=1.0)
-    n = np.floor(np.log2(np.clip(s, 1.0, 2.0 ** 15)))
-    return (2 ** n.astype(np.int64)).astype(np.int64)
+    n = np.floor(np.log2(np.clip(s, 1.0, 2.0 ** 15))).astype(np.int64)
+    return np.left_shift(1, n).astype(np.uint16)
+
+
+def quantise_to_steps(codes, steps) -> np.ndarray:
+    """Round uint16 codes to the nearest multiple (ties up) of their power-of-two ``steps``;
+    ``FILL_VALUE`` and codes whose rounding would pass ``MAX_CODE`` are kept."""
+    c = np.asarray(codes)
+    if c.dtype != np.uint16:
+        raise BadInputError("codes", f"dtype {c.dtype}: expected uint16")
+    s = np.asarray(steps, np.uint32)
+    ci = c.astype(np.uint32)
+    q = (ci + (s >> 1)) & ~(s - 1)
+    keep = (q > MAX_CODE) | (c == FILL_VALUE)
+    return np.where(keep, ci, q).astype(np.uint16)
 
 
 def quantise_to_noise(codes, scale_factor: float, noise_counts, *,
@@ -145,7 +190,8 @@ def quantise_to_noise(codes, scale_factor: float, noise_counts, *,
     Returns
     -------
     uint16 codes: each a multiple of its step (nearest, ties up; a code whose rounding would
-    pass ``MAX_CODE`` is kept); ``FILL_VALUE`` kept. ``|result - codes| * scale_factor <= noise_fraction * noise / 2``.
+    pass ``MAX_CODE`` is kept); ``FILL_VALUE`` kept.
+    ``|result - codes| * scale_factor <= noise_fraction * noise / 2``.
     """
     c = np.asarray(codes)
     if c.dtype != np.uint16:
@@ -155,8 +201,26 @@ def quantise_to_noise(codes, scale_factor: float, noise_counts, *,
     noise = np.asarray(noise_counts, np.float64)
     if noise.shape != c.shape:
         raise BadInputError("noise_counts", f"shape {noise.shape} != codes {c.shape}")
-    s = noise_steps(noise / scale_factor, noise_fraction=noise_fraction)
-    ci = c.astype(np.int64)
-    q = (ci + s // 2) // s * s
-    q = np.where(q > MAX_CODE, ci, q)  # the top of the code range stays as it is
-    return np.where(c == FILL_VALUE, FILL_VALUE, q).astype(np.uint16)
+    return quantise_to_steps(c, noise_steps(noise / scale_factor,
+                                            noise_fraction=noise_fraction))
+
+
+def noise_bounded_steps(codes, scale_factor: float, code_noise, *, noise_fraction: float,
+                        bayer_pattern: str | None, reduction: float = 1.0) -> np.ndarray:
+    """The step of every pixel from the per-code noise table of :func:`code_noise_counts`, the
+    demosaic class and the reduction (module docstring): a table lookup per pixel.
+
+    Returns
+    -------
+    uint16 array like ``codes`` (powers of two).
+    """
+    c = np.asarray(codes)
+    red = float(max(reduction, 1.0))
+    if bayer_pattern is None:
+        return noise_steps(code_noise / red / scale_factor, noise_fraction=noise_fraction)[c]
+    if red > 1.0:  # a reduced image mixes measured and interpolated sites
+        return noise_steps(code_noise * DEMOSAIC_FACTORS[2] / red / scale_factor,
+                           noise_fraction=noise_fraction)[c]
+    table = np.stack([noise_steps(code_noise * f / scale_factor, noise_fraction=noise_fraction)
+                      for f in DEMOSAIC_FACTORS])
+    return table[demosaic_noise_class(c.shape[:2], bayer_pattern), c]

@@ -118,6 +118,8 @@ def test_capture_with_quantisation_is_marked_and_bounded():
     rad = encode.from_uint16(c0, s0)
     noise = pixel_noise_counts(rad, TIMES, full_scale=4095)
     assert (np.abs(c1.astype(float) - c0) * s0 <= noise / 2 + 1e-6).all()
+    # the per-code lookup of the pipeline gives the per-pixel model's steps exactly
+    assert np.array_equal(c1, quantise_to_noise(c0, s0, noise, noise_fraction=1.0))
     assert not np.array_equal(c0, c1)
     # configs without quantisation keep the hash they had before the field existed
     d = lossless.model_dump(mode="json")
