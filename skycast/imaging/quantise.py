@@ -130,8 +130,10 @@ def code_noise_counts(scale_factor: float, exposure_times_s: Sequence[float], *,
 
     Returns
     -------
-    (65536,) float32 [counts]: entry c is :func:`pixel_noise_counts`'s composite noise at
-    ``c * scale_factor`` (without the demosaic and reduction factors); NaN at ``FILL_VALUE``.
+    (65536,) float32 [counts]: entry c is the smallest of :func:`pixel_noise_counts`'s
+    composite noise (without the demosaic and reduction factors) at codes c - 1, c and c + 1
+    times ``scale_factor``, so that a bound stated against it holds against the noise of the
+    unrounded radiance too; NaN at ``FILL_VALUE``.
     """
     levels = (np.arange(65536, dtype=np.float32) * np.float32(scale_factor))[None, :]
     sig = composite_noise(levels, exposure_times_s, full_scale=full_scale, window=window,
@@ -139,6 +141,9 @@ def code_noise_counts(scale_factor: float, exposure_times_s: Sequence[float], *,
                           read_noise_counts=read_noise_counts)[0]
     longest = np.sqrt(gain_counts_per_e * levels[0] + read_noise_counts ** 2)
     sig = np.where(np.isfinite(sig), sig, longest).astype(np.float32)
+    # the smallest of the neighbouring codes: the noise model steps where an exposure enters
+    # or leaves the window, and the unrounded radiance lies within half a code of its code
+    sig[1:-1] = np.minimum(np.minimum(sig[:-2], sig[1:-1]), sig[2:])
     sig[FILL_VALUE] = np.nan
     return sig
 

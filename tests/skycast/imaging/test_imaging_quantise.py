@@ -115,11 +115,14 @@ def test_capture_with_quantisation_is_marked_and_bounded():
     c1, s1, _, m1 = pipeline.process_capture(list(raw), TIMES, noisy, image_shape=(48, 48),
                                                  preview_shape=(24, 24))
     assert m0 == "raw-hdr" and m1 == "raw-hdr+noise-bounded" and s0 == s1
-    rad = encode.from_uint16(c0, s0)
+    # the bound holds against the noise of the unrounded radiance (not only of the codes)
+    rad = pipeline.process_raw_bracket(raw, TIMES, bayer_pattern="RGGB", full_scale=4095)
     noise = pixel_noise_counts(rad, TIMES, full_scale=4095)
     assert (np.abs(c1.astype(float) - c0) * s0 <= noise / 2 + 1e-6).all()
-    # the per-code lookup of the pipeline gives the per-pixel model's steps exactly
-    assert np.array_equal(c1, quantise_to_noise(c0, s0, noise, noise_fraction=1.0))
+    # and the steps are those of the per-pixel model almost everywhere (the lookup takes the
+    # smaller noise of neighbouring codes where the model steps)
+    per_pixel = quantise_to_noise(c0, s0, noise, noise_fraction=1.0)
+    assert (c1 == per_pixel).mean() > 0.99
     assert not np.array_equal(c0, c1)
     # configs without quantisation keep the hash they had before the field existed
     d = lossless.model_dump(mode="json")
