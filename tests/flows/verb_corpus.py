@@ -1396,10 +1396,37 @@ def make_env(base_url: str, domain: str, tmp: Path, *, forecast: bool = False) -
     return Env(tmp / "case", str(url), domain, Path(domain).parent)
 
 
+class _Stderr:
+    """Writes to whatever ``sys.stderr`` is at the time (the current case's captured stream)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
+def _rebind_log_streams() -> None:
+    """Point log handlers that an earlier in-process case bound to its captured stderr (Prefect
+    configures its console handler at import) at the current one; a command run from a shell
+    has one stderr for its whole life, so this is the harness's concern only."""
+    import logging
+
+    loggers = [logging.getLogger()] + [lg for lg in logging.root.manager.loggerDict.values()
+                                       if isinstance(lg, logging.Logger)]
+    for lg in loggers:
+        for h in lg.handlers:
+            if isinstance(h, logging.StreamHandler) and getattr(h.stream, "closed", False):
+                h.stream = _Stderr()  # not setStream: it flushes the closed one
+                if hasattr(h, "console"):  # Prefect's handler writes through a rich Console
+                    h.console.file = h.stream
+
+
 def run_verb_case(c: VerbCase, env: Env) -> tuple[Outcome, bool]:
     """Run the case; returns its outcome and whether the archive's committed content changed
     (:func:`changed`; the state before is taken after the case's files are built, so a
     damaged archive's damage is part of it)."""
+    _rebind_log_streams()
     args = c.build(env)
     before = committed_state(env.url)
     out = run_case(Case(c.id, c.verb, c.what, lambda tmp: args, c.expect, c.match, c.names),
