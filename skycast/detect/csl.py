@@ -506,7 +506,7 @@ class CslClassifier:
         return float(np.clip(q10 / self.library.q10_clear, *self.hcf_range))
 
 
-_CLASSIFIERS: dict[tuple, tuple[Any, CslClassifier]] = {}
+_CLASSIFIERS: dict[tuple, tuple[Any, Any, CslClassifier]] = {}
 
 
 def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
@@ -523,12 +523,16 @@ def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
     key = (id(geometry.zenith_deg), id(library), library.version,
            None if sky is None else id(sky), tuple(sorted(options.items())))
     hit = _CLASSIFIERS.get(key)
-    if hit is not None and hit[0] is geometry.zenith_deg:  # ids are reused after a free
-        clf = hit[1]
+    # the entry holds the arrays it was built for, so their ids cannot be reused by new
+    # arrays while it is cached; a hit is the same zenith and the same sky mask object (a
+    # TSI frame's sky mask, without its own shadowband strip, is new for every image: a
+    # classifier of another image's mask would classify with the wrong strip)
+    if hit is not None and hit[0] is geometry.zenith_deg and hit[1] is sky:
+        clf = hit[2]
     else:
         if len(_CLASSIFIERS) > 4:
             _CLASSIFIERS.clear()
         clf = CslClassifier(library, geometry.zenith_deg, geometry.azimuth_deg, sky, **options)
-        _CLASSIFIERS[key] = (geometry.zenith_deg, clf)
+        _CLASSIFIERS[key] = (geometry.zenith_deg, sky, clf)
     return clf(image, geometry.sun_zenith_deg, geometry.sun_azimuth_deg,
                haze_correction=haze_correction)

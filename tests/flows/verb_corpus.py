@@ -1484,6 +1484,9 @@ def _main() -> None:  # pragma: no cover - the summary command of docs/ARCHIVE.m
     ap.add_argument("--part", default="1/1", help="I/N: every N-th case from the I-th (to "
                     "run the corpus in N processes)")
     ns = ap.parse_args()
+    from skycast.flows.cli import _native_stdout_to_stderr
+
+    _native_stdout_to_stderr()  # icechunk's own log lines to stderr, as `skycast` does
     root = Path(tempfile.mkdtemp(prefix="verb-corpus-"))
     if ns.base:
         url, dom = str(Path(ns.base) / "a.zarr"), str(Path(ns.base) / "domain.yaml")

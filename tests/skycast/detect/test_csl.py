@@ -136,3 +136,24 @@ def test_kernel_scattering_bins_equal_the_arccos_bins():
                                  nb - 1)]
     np.testing.assert_allclose(cos, d, atol=1e-6)
     assert (csl == ref).mean() > 0.99999
+
+
+def test_detect_csl_never_reuses_a_classifier_built_for_another_sky_mask(library):
+    """A TSI's sky mask (its shadowband strip left out) is a new array for every image; the
+    classifier cache must not take a freed mask's reused id for the same mask (it did, so the
+    classes depended on memory reuse and two runs of one detection differed)."""
+    from skycast.detect.csl import detect_csl
+
+    st, img, truth, v = render(scene([CU]), [pd.Timestamp("2024-05-02 19:30", tz="UTC")])[0]
+    geo = SolarGeometry(v.zenith_deg, v.azimuth_deg, st.sun_zenith_deg, st.sun_azimuth_deg,
+                        None)
+    sky = truth != 255
+    half = sky.copy()
+    half[:, : sky.shape[1] // 2] = False  # another mask of the same shape
+    for k in range(6):  # freed masks' ids are reused by the next ones of the same size
+        m = (sky if k % 2 == 0 else half).copy()
+        got = detect_csl(img, library, geo, sky=m)
+        want = CslClassifier(library, v.zenith_deg, v.azimuth_deg, m)(
+            img, st.sun_zenith_deg, st.sun_azimuth_deg)
+        assert np.array_equal(got, want), f"image {k}: classes of another sky mask"
+        del m, got
