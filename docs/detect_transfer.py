@@ -19,7 +19,8 @@ Each source is classified as ``skycast detect-folder`` classifies a folder
 (:func:`skycast.detect.transfer.classify_folder`: sky region without rim shrink, the sun's pixels
 clear, the camera reference from the source's own images). Pixel accuracy counts a labelled
 pixel given 255 as an error. The grid search and the two held-out-tuned rows run on every
-other pixel of images over 300 px (SWIMSEG); the method rows on the full images.
+k-th pixel of each image (k = ceil(longest side / 150): 3 for the twin's 320 px frames, 4 for
+SWIMSEG's 600 px patches, 1 for SWIMCAT); the method rows on the full images.
 
 Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test, camera
 reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
@@ -90,13 +91,13 @@ def load(data: Path, twin_frames: int) -> dict[str, list[Item]]:
 
 
 def _cache(items):
-    """Regions and ratio images of the items, every other pixel of images over 300 px (the
-    grid search's copy; the method table runs on the full images)."""
+    """Regions and ratio images of the items, every k-th pixel (k = ceil(longest side / 150))
+    (the grid search's copy; the method table runs on the full images)."""
     regs = [folder_region(it.image) for it in items]
     lams = [nrbr(it.image) for it in items]
     small_items, small_regs, small_lams = [], [], []
     for it, r, lam in zip(items, regs, lams, strict=True):
-        k = 2 if max(lam.shape) > 300 else 1
+        k = max(1, -(-max(lam.shape) // 150))
         small_items.append(Item(it.source, it.name, it.image[::k, ::k], it.truth[::k, ::k],
                                 it.group, it.label))
         small_regs.append(type(r)(r.sky[::k, ::k], r.sun[::k, ::k], r.kind))
