@@ -7,6 +7,14 @@
   an unreadable file) prints one line naming the file and exits 1. Neither prints a traceback
   (``-v`` adds the traceback of data errors, for a bug report). Anything else is a bug and
   keeps its traceback.
+- Exit codes, one convention for every verb (README, "Exit codes"): **0** the run produced
+  everything it was asked for; **2** usage: a bad option value, a reversed window, a path that
+  does not exist or is of the wrong kind (:class:`~skycast.errors.UsagePathError`); **1** data:
+  bad file contents, configurations, an unusable or damaged archive; **3** partial: the run
+  finished but could not produce all it was asked for (a stage, camera or day skipped); its
+  result lists each gap under ``partial`` (:func:`exit_partial`). A command that exits 1 or 2
+  (or fails with a bug) leaves every archive it wrote as it was before
+  (:mod:`skycast.storage.rollback`).
 - ``-v`` / ``-q`` (root options, before the verb) set the log level: default warnings, ``-v``
   info, ``-vv`` debug, ``-q`` errors only and no progress bars.
 - ``--json`` (per verb): stdout holds exactly one JSON object (NaN and infinities as null);
@@ -30,6 +38,7 @@ import typer
 from typer.core import TyperGroup
 
 from skycast.errors import SkycastError
+from skycast.jsonable import clean_json  # re-exported: the one rule of every JSON answer
 
 try:  # typer >= 0.16 vendors click
     from typer._click import exceptions as _click_exc
@@ -57,10 +66,20 @@ __all__ = [
     "check_archive_url",
     "parse_floats",
     "usage_error",
+    "config_path",
+    "config_callback",
+    "check_window",
+    "check_day_range",
+    "check_horizons",
+    "HORIZON_MAX_S",
+    "gap",
+    "exit_partial",
+    "EXIT_PARTIAL",
 ]
 
 EXIT_DATA_ERROR = 1
 EXIT_USAGE_ERROR = 2
+EXIT_PARTIAL = 3
 
 _STATE = {"verbosity": 0}
 
@@ -115,25 +134,6 @@ def quiet() -> bool:
 # -- output --------------------------------------------------------------------------------------
 
 
-def clean_json(obj: Any) -> Any:
-    """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python, paths -> str."""
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | set):
-        return [clean_json(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, bool | int | float | str) or obj is None:
-        return obj
-    if hasattr(obj, "isoformat"):
-        return obj.isoformat()
-    return str(obj)
-
-
 def json_text(obj: Any) -> str:
     """One line of strict JSON (``allow_nan=False``: NaN and infinities became null)."""
     return json.dumps(clean_json(obj), allow_nan=False)
@@ -168,11 +168,12 @@ def progress():
         Progress,
         TextColumn,
         TimeElapsedColumn,
+        TimeRemainingColumn,
     )
 
     return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=stderr_console(), transient=False,
-                    disable=quiet())
+                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
+                    console=stderr_console(), transient=False, disable=quiet())
 
 
 @contextmanager
@@ -254,6 +255,35 @@ def check_archive_url(value: str | None, option: str = "--archive") -> str | Non
     return value
 
 
+def config_path(value: str | None, folder: str, option: str) -> str | None:
+    """The file a config option names: an existing path, else the id of a shipped config in
+    ``skycast.configs/<folder>`` (:func:`skycast.storage.configs.resolve_config`); else a usage
+    error (exit 2) listing the shipped ids."""
+    from skycast.errors import ConfigError
+    from skycast.storage.configs import resolve_config
+
+    if value is None:
+        return None
+    try:
+        return resolve_config(str(value), folder)
+    except ConfigError as exc:
+        raise usage_error(option, str(exc)) from None
+
+
+def config_callback(folder: str, option: str):
+    """A typer ``callback=`` resolving a config option with :func:`config_path` (a path is
+    returned as a :class:`~pathlib.Path`, a URL as it is)."""
+    from pathlib import Path
+
+    def _cb(value):
+        out = config_path(value, folder, option)
+        if out is None or "://" in out:
+            return out
+        return Path(out)
+
+    return _cb
+
+
 def parse_floats(value: str, option: str, *, minimum: float | None = None) -> list[float]:
     """Comma-separated numbers (``0.75,5.2,10``), else a usage error naming the bad item."""
     out = []
@@ -274,6 +304,74 @@ def parse_floats(value: str, option: str, *, minimum: float | None = None) -> li
     return out
 
 
+def check_window(start: str | None, end: str | None, start_opt: str = "--start",
+                 end_opt: str = "--end") -> None:
+    """A usage error when ``end`` is before ``start`` (dates or ISO times)."""
+    import pandas as pd
+
+    if start is None or end is None:
+        return
+    try:
+        t0, t1 = pd.Timestamp(start), pd.Timestamp(end)
+    except ValueError:
+        return  # each value's own check names it
+    if t1 < t0:
+        raise usage_error(end_opt, f"reversed window: {end_opt} {end} is before {start_opt} "
+                          f"{start}; give {start_opt} <= {end_opt}")
+
+
+def check_day_range(value: str | None, option: str) -> tuple[str, str] | None:
+    """``START..END`` (or one day ``D``) of dates, in order; else a usage error."""
+    if not value:
+        return None
+    a, sep, b = value.strip().partition("..")
+    b = b if sep else a
+    check_date(a, option)
+    check_date(b, option)
+    if b.strip() < a.strip():
+        raise usage_error(option, f"reversed range {value!r}: {b.strip()} is before "
+                          f"{a.strip()}; give START..END with START <= END")
+    return a.strip(), b.strip()
+
+
+HORIZON_MAX_S = 6 * 3600.0
+"""The longest forecast horizon any verb accepts [s] (the seed's forecasts reach 15 min; a
+horizon is a shadow's advection time, meaningless beyond hours)."""
+
+
+def check_horizons(values_s: list[float], option: str = "--horizons", *,
+                   unit_s: float = 1.0) -> list[float]:
+    """Horizons [s] in 0 <= h <= :data:`HORIZON_MAX_S`, else a usage error naming the value
+    in the option's unit (``unit_s`` seconds: 60 for an option in minutes)."""
+    unit = {1.0: "s", 60.0: "min"}.get(unit_s, f"x {unit_s:g} s")
+    for v in values_s:
+        if not (0.0 <= v <= HORIZON_MAX_S):
+            raise usage_error(option, f"horizon {v / unit_s:g} {unit} is outside the valid "
+                              f"range 0 to {HORIZON_MAX_S / unit_s:g} {unit}")
+    return values_s
+
+
+# -- partial runs (exit 3) -----------------------------------------------------------------------
+
+
+def gap(stage: str, reason: str, **where: Any) -> dict[str, Any]:
+    """One thing a run could not produce: the stage, where (site, day, instrument, ...), why."""
+    return {"stage": stage, **{k: v for k, v in where.items() if v is not None},
+            "reason": reason}
+
+
+def exit_partial(gaps: list[dict]) -> None:
+    """After the result is printed: name the gaps on stderr and exit 3 when there are any."""
+    if not gaps:
+        return
+    first = gaps[0]
+    where = " ".join(str(v) for k, v in first.items() if k not in ("stage", "reason"))
+    sys.stderr.write(f"partial: {len(gaps)} part(s) of the run not produced; first: "
+                     f"{first['stage']} {where}: {_one_line(first['reason'])}\n")
+    sys.stderr.flush()
+    raise typer.Exit(EXIT_PARTIAL)
+
+
 # -- the root command class ----------------------------------------------------------------------
 
 
@@ -287,15 +385,58 @@ def _echo_error(message: str) -> None:
     sys.stderr.flush()
 
 
+def _flags_as_flags() -> None:
+    """Help shows flags (``--json``, ``--overwrite``, ``-v``) without a ``<bool>`` / ``<int>``
+    value type: they take no value."""
+    from typer.core import TyperOption
+
+    if getattr(TyperOption, "_skycast_flags", False):
+        return
+    orig = TyperOption.display_type_rich
+
+    def display_type_rich(self, ctx):
+        if getattr(self, "is_flag", False) or getattr(self, "count", False):
+            return None
+        return orig(self, ctx)
+
+    TyperOption.display_type_rich = display_type_rich
+    TyperOption._skycast_flags = True
+
+
+_flags_as_flags()
+
+_BOOL_WORDS = ("true", "false", "yes", "no", "on", "off", "1", "0")
+
+
+def _flag_value_hint(args) -> str:
+    """For ``--json true``: the flag named, and how to give it (flags take no value)."""
+    args = list(sys.argv[1:] if args is None else args)
+    for prev, tok in zip(args, args[1:], strict=False):
+        if tok.lower() in _BOOL_WORDS and prev.startswith("--"):
+            return (f"; {prev} is a flag and takes no value: give '{prev}' alone to switch it "
+                    "on, leave it out for off")
+    return ""
+
+
 class SkycastGroup(TyperGroup):
     """The ``skycast`` root command: turns user errors into one line and an exit code."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True,
              **extra):  # noqa: D102 - see the class docstring
+        from skycast.errors import UsagePathError
+        from skycast.storage import rollback
+
+        rollback.begin()
+        code = EXIT_DATA_ERROR
         try:
             rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
             code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+        except UsagePathError as exc:
+            if verbosity() >= 1:
+                traceback.print_exc(file=sys.stderr)
+            _echo_error(str(exc))
+            code = EXIT_USAGE_ERROR
         except _click_exc.UsageError as exc:
             if type(exc).__name__ == "NoArgsIsHelpError":  # `skycast` alone: the help text
                 exc.show()
@@ -304,7 +445,8 @@ class SkycastGroup(TyperGroup):
                     sys.exit(code)
                 return code
             where = exc.ctx.command_path if exc.ctx is not None else "skycast"
-            _echo_error(f"{where}: {exc.format_message()} (see '{where} --help')")
+            hint = _flag_value_hint(args) if "extra argument" in exc.format_message() else ""
+            _echo_error(f"{where}: {exc.format_message()}{hint} (see '{where} --help')")
             code = EXIT_USAGE_ERROR
         except _click_exc.ClickException as exc:
             _echo_error(exc.format_message())
@@ -323,6 +465,21 @@ class SkycastGroup(TyperGroup):
             name = exc.filename if exc.filename is not None else ""
             _echo_error(f"{name}: {exc.strerror or exc}" if name else str(exc))
             code = EXIT_DATA_ERROR
+        except Exception as exc:
+            ic = sys.modules.get("icechunk")
+            if ic is None or not isinstance(exc, ic.IcechunkError):
+                raise  # a bug: its traceback
+            from skycast.storage.damage import describe_storage_error
+
+            if verbosity() >= 1:
+                traceback.print_exc(file=sys.stderr)
+            _echo_error(describe_storage_error(exc))
+            code = EXIT_DATA_ERROR
+        finally:
+            if code not in (0, EXIT_PARTIAL):  # a failed command (or a bug) undoes its commits
+                for line in rollback.rollback():
+                    sys.stderr.write(f"warning: {line}\n")
+            rollback.end()
         if standalone_mode:
             sys.exit(code)
         return code

@@ -24,6 +24,8 @@ from skycast.flows.cli_common import (
     JsonOption,
     check_archive_url,
     check_date,
+    check_day_range,
+    check_window,
     emit_json,
     flow_failures,
     quiet,
@@ -79,30 +81,44 @@ def detect_cmd(
     check_archive_url(archive)
     check_date(start, "--start")
     check_date(end, "--end")
+    check_window(start, end)
+    check_day_range(csl_days, "--csl-days")
     method = _check_method(method, auto=True)
     if engine not in ("local", "prefect"):
         raise usage_error("--engine", f"{engine!r}: use local or prefect")
+    if engine == "local" and (dask_address or workers):
+        raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
     configure_prefect()
-    from skycast.storage.archive import Archive
+    from skycast.flows.checks import existing_archive, require_instrument, require_site
 
-    arc = Archive(archive, "r")
-    if site not in arc.sites():
-        raise BadInputError(archive, f"no site {site!r} (sites: {arc.sites()})")
+    arc = existing_archive(archive)
+    require_site(arc, site)
+    for inst in instrument or []:
+        require_instrument(arc, site, inst)
     insts = list(instrument) if instrument else arc.instruments(site)
+    if not insts:
+        raise BadInputError(f"{archive}:{site}", "no images of any instrument: ingest images "
+                            "first (skycast ingest images)")
     results = []
     for inst in insts:
         if engine == "prefect":
             from skycast.flows.detect import run_detect
 
-            with flow_failures("detect flow", "finished images are kept; rerun to resume"):
+            with flow_failures("detect flow", "nothing was stored; run again with -v for the "
+                               "traceback"):
                 r = run_detect(archive, site, inst, start, end, method=method,
                                csl_days=csl_days, overwrite=overwrite,
                                dask_address=dask_address, workers=workers)
         else:
+            from skycast.flows.cli_common import progress as progress_bar
             from skycast.flows.detect import run_detect_local
 
-            r = run_detect_local(archive, site, inst, start, end, method=method,
-                                 csl_days=csl_days, overwrite=overwrite)
+            with progress_bar() as bar:
+                job = bar.add_task(f"detecting {site}/{inst} (image blocks)", total=None)
+                r = run_detect_local(archive, site, inst, start, end, method=method,
+                                     csl_days=csl_days, overwrite=overwrite,
+                                     on_block=lambda done, total, j=job: bar.update(
+                                         j, completed=done, total=total))
         _note(f"{site}/{inst}: {r['written']} images, method {r['method']}, "
               f"{r['images_per_s']} images/s")
         results.append(r)
@@ -126,24 +142,37 @@ def detect_folder_cmd(
     skip_bad: bool = typer.Option(False, "--skip-bad",
                                   help="Skip unreadable / 16-bit / greyscale / tiny images "
                                   "and list them with the reason"),
+    preview: Path = typer.Option(None, "--preview", file_okay=False,
+                                 help="Also write STEM.jpg overlays (the image with its "
+                                 "classes laid over it) into this folder"),
     model: Path = typer.Option(None, "--model",
                                help="Model file for --method learned (default: the shipped "
                                "twin-trained one; e.g. one from `detect-train --sources`)"),
     as_json: JsonOption = False,
 ) -> None:
-    """Cloud masks for a folder of sky images from any camera: 0 clear, 1 thin, 2 thick,
-    255 not sky; one 8-bit PNG per image, same size, named after the image's stem."""
+    """Cloud masks for a folder of sky images from any camera: one palette PNG per image
+    (same size, named after the image's stem) whose pixel values are the class codes 0 clear,
+    1 thin, 2 thick, 255 not sky, coloured blue / pale / white / black in a viewer."""
+    from skycast.errors import UsagePathError
+    from skycast.flows.cli_common import progress as progress_bar
     from skycast.tasks.detect import detect_folder
 
     method = _check_method(method)
-
-    def progress(rec):
-        if not as_json:
-            _note(f"{Path(rec['file']).name}: {rec['kind']}, cloud {rec['cloud_fraction']:.1%}")
-
-    res = detect_folder(str(images), str(out), method=method,
-                        sky_mask=str(sky_mask) if sky_mask else None, skip_bad=skip_bad,
-                        on_image=progress, model=str(model) if model else None)
+    if not images.is_dir():
+        raise UsagePathError(f"{images}: the image folder does not exist"
+                             if not images.exists() else f"{images}: is a file; give a folder")
+    if out.exists() and not out.is_dir():
+        raise UsagePathError(f"{out}: --out is a file; give a folder (created if missing)")
+    if preview is not None and preview.exists() and not preview.is_dir():
+        raise UsagePathError(f"{preview}: --preview is a file; give a folder")
+    with progress_bar() as bar:
+        job = bar.add_task("detecting clouds", total=None)
+        res = detect_folder(str(images), str(out), method=method,
+                            sky_mask=str(sky_mask) if sky_mask else None, skip_bad=skip_bad,
+                            on_start=lambda n: bar.update(job, total=n),
+                            on_image=lambda rec: bar.advance(job),
+                            preview_dir=str(preview) if preview else None,
+                            model=str(model) if model else None)
     for s in res["skipped"]:
         stderr_console().print(f"skipped {s['file']}: {s['reason']}", highlight=False)
     if as_json:

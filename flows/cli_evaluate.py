@@ -30,23 +30,11 @@ from typing import Annotated, Any
 import typer
 
 from skycast.errors import BadInputError, SkycastError
+from skycast.jsonable import clean_json as _clean  # noqa: E402
 
 KEYS = ("horizon_s", "n", "mbe", "mae", "rmse", "nmbe", "nmae", "nrmse", "pearson", "spearman",
         "skill", "reference_mbe", "reference_mae", "reference_rmse", "reference_nmbe",
         "reference_nmae", "reference_nrmse")
-
-
-def _clean(obj: Any) -> Any:
-    """JSON-safe: NaN/inf -> null, numpy scalars -> Python."""
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "item") and not isinstance(obj, str):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def evaluate_table(path: str | Path) -> dict[str, Any]:
@@ -92,6 +80,9 @@ def evaluate_table_cmd(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object")] = False,
 ) -> None:
     """Error metrics, correlations and skill per horizon of a forecast table."""
+    if table.is_dir():
+        typer.echo(f"error: {table}: is a folder; give the table's CSV file", err=True)
+        raise typer.Exit(2)
     if not table.is_file():
         typer.echo(f"error: {table}: evaluation table not found", err=True)
         raise typer.Exit(2)
@@ -100,23 +91,42 @@ def evaluate_table_cmd(
     except SkycastError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(1) from None
+    from skycast.flows.cli_common import exit_partial, gap
+
+    gaps = [gap("evaluate-table", s["reason"], horizon_s=s["horizon_s"])
+            for s in out["skipped_horizons"]]
+    if gaps:
+        out["partial"] = gaps
     if as_json:
         sys.stdout.write(json.dumps(_clean(out)) + "\n")
+        exit_partial(gaps)
         return
+    from rich import box
     from rich.console import Console
     from rich.table import Table
 
-    tab = Table(title=f"{table}: {out['n_used']} rows used, {out['n_dropped']} dropped")
-    cols = ("horizon_s", "n", "mbe", "mae", "rmse", "nrmse", "pearson", "spearman",
-            "reference_rmse", "skill")
-    for c in cols:
-        tab.add_column(c, justify="right")
+    # short headers and physical-unit precision so the table fits 80 columns (wider values
+    # wrap inside their cell, never cut); the legend below names every column
+    cols = (("horizon_s", "h (s)", "d"), ("n", "n", "d"), ("mbe", "MBE", ".1f"),
+            ("mae", "MAE", ".1f"), ("rmse", "RMSE", ".1f"), ("nrmse", "nRMSE", ".3f"),
+            ("pearson", "r", ".3f"), ("spearman", "rho", ".3f"),
+            ("reference_rmse", "ref RMSE", ".1f"), ("skill", "skill", ".3f"))
+    tab = Table(title=f"{table}: {out['n_used']} rows used, {out['n_dropped']} dropped",
+                box=box.SIMPLE_HEAD, pad_edge=False, title_justify="left")
+    for _, head, _ in cols:
+        tab.add_column(head, justify="right", overflow="fold")
     for r in out["horizons"]:
-        tab.add_row(*[("-" if isinstance(r[c], float) and not math.isfinite(r[c]) else
-                       f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c])) for c in cols])
-    Console().print(tab)
+        tab.add_row(*[("-" if isinstance(r[k], float) and not math.isfinite(r[k]) else
+                       format(r[k], fmt) if fmt != "d" else str(int(r[k])))
+                      for k, _, fmt in cols])
+    con = Console(width=min(Console().width, 100))
+    con.print(tab)
+    con.print("MBE, MAE, RMSE and ref RMSE (the reference's) in the table's unit (W m-2); nRMSE "
+              "divided by the mean observation; r Pearson, rho Spearman correlation; skill = 1 - "
+              "RMSE / ref RMSE", highlight=False)
     for s in out["skipped_horizons"]:
         typer.echo(f"skipped horizon {s['horizon_s']} s: {s['reason']}", err=True)
+    exit_partial(gaps)
 
 
 def register(app: typer.Typer) -> None:

@@ -25,15 +25,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import xarray as xr
-from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 from skycast.storage.image_cube import decode_radiance
+from skycast.tasks.lazy_tasks import lazy_tasks
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
-           "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
-           "build_csl_task"]
+           "load_csl", "detect_folder"]
 
 CLASS_PRODUCT = "cloud_class"
 CSL_PRODUCT = "csl"
@@ -177,12 +176,15 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
     from skycast.detect.csl import clear_times_from_sensors
+    from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        kt = (ds["ghi"] / ds["ghi_clear"]).median("station").load()
+        g = ds["ghi"].load()
+        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+                    ).median("station")
         clear = clear_times_from_sensors(kt.values)
         st = pd.DatetimeIndex(kt["time"].values)
         idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",
@@ -264,7 +266,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
                                   encoding=enc):
                 continue
         lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
-                      day=t_all[i].strftime("%Y-%m-%d"))
+                      day=t_all[i].strftime("%Y-%m-%d"), view=vv)
         added += 1
     if added == 0 and old is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"no clear images in {start}.."
@@ -586,8 +588,13 @@ def _static_obstructions(smalls, skies):
 
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None, model: str | None = None) -> dict:
-    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
+                  on_image=None, on_start=None, preview_dir: str | None = None,
+                  model: str | None = None) -> dict:
+    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks
+    (palette PNGs: the pixel values are the class codes 0/1/2/255, the palette colours them;
+    ``skycast.storage.folder_images.write_class_png``) and, with ``preview_dir``,
+    ``PREVIEW/<stem>.jpg`` overlays. ``on_start(n_files)`` is called once before the first
+    image, ``on_image(record)`` after each (None for a skipped one; progress bars).
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
     or a sky patch, its sky circle, sun and obstructions are found from the image
@@ -603,17 +610,14 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
     from skycast.detect import CLEAR
-    from skycast.detect.interface import (
-        GeometryRequiredError,
-        cloud_fraction,
-        detect,
-        needs_geometry,
-    )
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import GeometryRequiredError, cloud_fraction, needs_geometry
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
         read_sky_mask,
         write_class_png,
+        write_preview,
     )
 
     method = method or FOLDER_DEFAULT_METHOD
@@ -630,6 +634,8 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     t0 = _time.perf_counter()
     images, skipped = [], []
     refs = _folder_references(files, method, fixed_sky)
+    if on_start is not None:
+        on_start(len(files))
     for f in files:
         t1 = _time.perf_counter()
         try:
@@ -644,14 +650,19 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                                   interpolation=cv2.INTER_NEAREST).astype(bool)
                 sky = sky & ~full
                 sun = sun & ~full
-            cls = detect(rgb, method, sky=sky, encoding="display", **{**opts, **ref})
+            cls = detect_frame(rgb, encoding="display", sky=sky, method=method,
+                               method_options={**opts, **ref}).classes
             cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
                 raise
             skipped.append({"file": str(f), "reason": exc.reason})
+            if on_image is not None:
+                on_image(None)
             continue
         write_class_png(out / f"{f.stem}.png", cls)
+        if preview_dir is not None:
+            write_preview(Path(preview_dir) / f"{f.stem}.jpg", rgb, cls)
         cf = cloud_fraction(cls)
         rec = {"file": str(f), "out": str(out / f"{f.stem}.png"), "kind": kind,
                "width": int(rgb.shape[1]), "height": int(rgb.shape[0]),
@@ -669,10 +680,13 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
 
 # --- Prefect tasks ----------------------------------------------------------------------------
 
-plan_detect_task = task(plan_detect, name="detect-plan", retries=1)
-detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_delay_seconds=2)
-build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
-finish_detect_task = task(finish_detect, name="detect-finish")
+__getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)
+    globals(),
+    plan_detect_task=(plan_detect, {"name": "detect-plan", "retries": 1}),
+    detect_slots_task=(detect_slots, {"name": "detect-images", "retries": 1,
+                                      "retry_delay_seconds": 2}),
+    build_csl_task=(build_csl, {"name": "detect-build-csl", "retries": 1}),
+    finish_detect_task=(finish_detect, {"name": "detect-finish"}),
+)
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "camera_source_of",
-            "method_options"]
+__all__ += ["finish_detect", "camera_geometry", "camera_source_of", "method_options"]

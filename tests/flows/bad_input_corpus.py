@@ -1342,6 +1342,15 @@ def _(tmp):
     return _track_cmd(tmp, _track(tmp, T40[:5], np.arange(5.0), np.arange(5.0)))
 
 
+@case("trk-night", "tracks", "40 positions all at night (not 'the opposite handedness')",
+      "error", "the sun is below the horizon at every one of the 40 track times", "track.csv")
+def _(tmp):
+    night = pd.date_range("2017-05-20T08:00:00Z", periods=40, freq="5min")
+    ang = np.linspace(0, np.pi, 40)
+    return _track_cmd(tmp, _track(tmp, night.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                                  32 + 20 * np.cos(ang), 32 + 20 * np.sin(ang)))
+
+
 @case("trk-all-nan", "tracks", "40 rows without pixels", "error", "no valid sun position",
       "track.csv")
 def _(tmp):
@@ -1520,20 +1529,20 @@ def _file_archive(tmp: Path) -> None:
 
 
 @case("arc-file-sensors", "archive", "ingest sensors into an archive path that is a file",
-      "error", "is a file, not an archive", ARCHIVE)
+      "usage", "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
     return _sensors_cmd(tmp, _csv(tmp, _rows()))
 
 
 @case("arc-file-images", "archive", "ingest images into an archive path that is a file",
-      "error", "is a file, not an archive", ARCHIVE)
+      "usage", "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
     return _images_cmd(tmp, _frames(tmp, 1))
 
 
-@case("arc-file-twin", "archive", "twin generate --out a regular file", "error",
+@case("arc-file-twin", "archive", "twin generate --out a regular file", "usage",
       "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
@@ -1542,7 +1551,7 @@ def _(tmp):
             str(tmp / ARCHIVE), "--engine", "local"]
 
 
-@case("arc-file-info", "archive", "skycast info on a regular file", "error",
+@case("arc-file-info", "archive", "skycast info on a regular file", "usage",
       "is a file, not an archive", ARCHIVE)
 def _(tmp):
     _file_archive(tmp)
@@ -1574,7 +1583,7 @@ def _(tmp):
     return ["info", str(tmp / ARCHIVE)]
 
 
-@case("arc-missing", "archive", "skycast info on a path with no archive", "error",
+@case("arc-missing", "archive", "skycast info on a path with no archive", "usage",
       "no skycast archive here", "none.zarr")
 def _(tmp):
     return ["info", str(tmp / "none.zarr")]
@@ -1687,9 +1696,24 @@ def _(tmp):
 
 
 @case("eval-empty-horizon", "evaluation", "one horizon whose rows all miss a value (listed "
-      "with n 0 and nulls, named in skipped_horizons)", "ok", "")
+      "with n 0 and nulls, named in skipped_horizons and partial; exit 3)", "partial",
+      "all 1 rows have a missing value")
 def _(tmp):
     return _eval(tmp, EVAL_ROWS + ["2024-06-01T12:00:00Z,600,,510,505"])
+
+
+@case("eval-duplicate-column", "evaluation", "two forecast columns", "error",
+      "duplicate column(s) ['forecast']", "table.csv")
+def _(tmp):
+    return _eval(tmp, [r + ",1" for r in EVAL_ROWS], header=EVAL_HEADER.rstrip("\n")
+                 + ",forecast\n")
+
+
+@case("eval-folder", "evaluation", "a folder given as the table", "usage",
+      "is a folder", "table.csv")
+def _(tmp):
+    (tmp / "table.csv").mkdir()
+    return ["evaluate-table", str(tmp / "table.csv"), "--json"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1738,6 +1762,8 @@ def run_case(c: Case, tmp: Path) -> Outcome:
         kind, msg = "usage", errors[0][7:] if errors else res.stderr.strip()
     elif res.exit_code == 1:
         kind, msg = "error", errors[0][7:] if errors else res.stderr.strip()
+    elif res.exit_code == 3:
+        kind, msg = "partial", res.stdout.strip().splitlines()[-1] if res.stdout.strip() else ""
     elif res.exit_code == 0 and quarantine:
         kind, msg = "quarantine", "; ".join(f"{q['source']}: {q['reason']}" for q in quarantine)
     elif res.exit_code == 0:
@@ -1760,6 +1786,9 @@ def assert_outcome(c: Case, out: Outcome, tmp: Path) -> None:
         assert c.match in out.message, f"{c.id}: {c.match!r} not in {out.message!r}"
         assert c.names and c.names in out.message, f"{c.id}: {c.names!r} not named in " \
                                                    f"{out.message!r}"
+    elif c.expect == "partial":
+        assert "partial: " in out.stderr and c.match in out.stderr, \
+            f"{c.id}: the gap {c.match!r} not named on stderr: {out.stderr[-500:]}"
     elif c.expect == "quarantine":
         hits = [q for q in out.quarantine if c.match in q["reason"]
                 and c.names in q["source"]]
