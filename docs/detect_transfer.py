@@ -49,6 +49,7 @@ sys.path.insert(0, str(ROOT))
 
 from skycast.detect import NOT_SKY  # noqa: E402
 from skycast.detect.adaptive import (  # noqa: E402
+    ADAPTIVE_DEFAULTS,
     camera_reference,
     histogram_dip,
     otsu_threshold,
@@ -115,7 +116,8 @@ def _image_stats(lam, ok, sun):
         vals = lam[ok & ~sun]
         t, eta = otsu_threshold(vals)
         dip = histogram_dip(vals, t) if np.isfinite(t) else 1.0
-        _STATS[key] = (t, eta, dip, vals[::7])
+        below = float(np.count_nonzero(vals < t)) / max(1, vals.size)
+        _STATS[key] = (t, eta, dip, vals[::7], min(below, 1.0 - below))
     return _STATS[key]
 
 
@@ -127,9 +129,11 @@ def _adaptive_conf(items, regs, lams, p, thick_depth, *, per_item=False):
     ref = camera_reference([st[3] for st in stats], default=p["default"],
                            max_camera_shift=p["max_camera_shift"])
     cs = []
-    for it, lam, o, r, (t_o, eta, dip, _) in zip(items, lams, ok, regs, stats, strict=True):
+    mcf = ADAPTIVE_DEFAULTS["min_class_fraction"]
+    for it, lam, o, r, (t_o, eta, dip, _, side) in zip(items, lams, ok, regs, stats,
+                                                        strict=True):
         bimodal = np.isfinite(t_o) and eta >= p["min_separability"] and (
-            p["max_dip"] >= 1.0 or dip <= p["max_dip"])
+            p["max_dip"] >= 1.0 or dip <= p["max_dip"]) and side >= mcf
         t = t_o if bimodal else ref.threshold
         t_thick = thick_threshold(lam[o & ~r.sun], t, thick_depth=thick_depth,
                                   clear_level=ref.clear_level)

@@ -71,6 +71,7 @@ ADAPTIVE_DEFAULTS = {
     "min_images": 3,            # images needed for a camera threshold
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
     "max_dip": 0.5,             # and its histogram's valley below this fraction of the peaks
+    "min_class_fraction": 0.05,  # and each side of its split at least this share of the pixels
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
@@ -160,15 +161,19 @@ def histogram_dip(values: np.ndarray, threshold: float, *, bins: int = 64,
 def image_threshold(values: np.ndarray, camera_threshold: float, *,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
-                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"]
+                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"]
                     ) -> tuple[float, float, bool]:
     """The threshold of one image (module docstring, step 2): Otsu's where the histogram is
-    bimodal (separability ``eta >= min_separability`` and a valley at the threshold no
-    higher than ``max_dip`` of the lower peak, :func:`histogram_dip`), else the camera's.
+    bimodal (separability ``eta >= min_separability``, a valley at the threshold no
+    higher than ``max_dip`` of the lower peak, :func:`histogram_dip`, and at least
+    ``min_class_fraction`` of the values on each side), else the camera's.
 
     Otsu's separability alone does not tell two modes from one wide one (a flat histogram,
     such as a clear sky's smooth zenith-to-horizon gradient, has eta = 0.75; a Gaussian 0.64),
-    hence the valley test.
+    hence the valley test; nor a real second mode from a small outlying cluster (the blue
+    fringe of a lens rim, 2 % of the circle of the over-exposed WAHRSIS frame, split off
+    from the whole sky and cloud: cloud fraction 0.96), hence the class-size test.
 
     Returns
     -------
@@ -176,6 +181,10 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
     """
     t, eta = otsu_threshold(values)
     if not np.isfinite(t) or eta < min_separability:
+        return float(camera_threshold), eta, False
+    v = np.asarray(values).ravel()
+    below = float(np.count_nonzero(v < t)) / max(1, v.size)
+    if min(below, 1.0 - below) < min_class_fraction:
         return float(camera_threshold), eta, False
     if max_dip < 1.0 and histogram_dip(values, t) > max_dip:
         return float(camera_threshold), eta, False
@@ -237,6 +246,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
                     thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                     min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
@@ -253,7 +263,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         The camera's threshold (:func:`camera_reference`); default ``default``.
     sun_mask : ndarray (h, w) bool, optional
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
-    min_separability, max_dip, max_image_shift : float
+    min_separability, max_dip, max_image_shift, min_class_fraction : float
         Bimodality tests and bound of the image threshold (:func:`image_threshold`).
     thick_depth, min_clear_fraction : float
         The thin / thick rule (module docstring, step 3).
@@ -274,7 +284,8 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
     clear_level = reference.clear_level if isinstance(reference, CameraReference) else None
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
                                min_separability=min_separability, max_dip=max_dip,
-                               max_image_shift=max_image_shift, thick_depth=thick_depth,
+                               max_image_shift=max_image_shift,
+                               min_class_fraction=min_class_fraction, thick_depth=thick_depth,
                                min_clear_fraction=min_clear_fraction,
                                clear_level=clear_level)
     return (out, info) if return_info else out
@@ -285,6 +296,7 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                   min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                    clear_level: float | None = None) -> tuple[np.ndarray, dict]:
@@ -294,7 +306,8 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
     vals = lam[ok & ~sun]
     t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
                                       min_separability=min_separability, max_dip=max_dip,
-                                      max_image_shift=max_image_shift)
+                                      max_image_shift=max_image_shift,
+                                      min_class_fraction=min_class_fraction)
     t_thick = thick_threshold(vals, t, thick_depth=thick_depth,
                               min_clear_fraction=min_clear_fraction, clear_level=clear_level)
     out = np.full(lam.shape, NOT_SKY, np.uint8)

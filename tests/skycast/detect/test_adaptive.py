@@ -42,6 +42,20 @@ def test_unimodal_image_keeps_the_camera_threshold():
     assert bimodal and 0.1 < t < 0.2
 
 
+def test_small_outlying_cluster_is_not_a_second_mode():
+    """The over-exposed WAHRSIS frame's case: sky and cloud in one compressed mode near 0, a
+    2 % cluster of blue lens-rim fringe at 0.6. Otsu splits the cluster off (threshold far
+    above the sky: everything cloud); the class-size test keeps the camera's threshold."""
+    rng = np.random.default_rng(6)
+    v = np.concatenate([rng.normal(0.01, 0.05, 9800), np.full(200, 0.6)])
+    t_otsu, _ = otsu_threshold(v)
+    assert t_otsu > 0.2 and (v < t_otsu).mean() > 0.97  # what the test guards against
+    t, _, bimodal = image_threshold(v, 0.03, max_dip=1.0)
+    assert not bimodal and t == 0.03
+    t, _, bimodal = image_threshold(v, 0.03, max_dip=1.0, min_class_fraction=0.0)
+    assert bimodal and t == pytest.approx(t_otsu)
+
+
 def test_camera_reference_from_pooled_images_and_bounds():
     rng = np.random.default_rng(5)
     # a camera whose clear sky is redder than the default's: clear 0.16, cloud -0.02
