@@ -22,8 +22,8 @@ pixel given 255 as an error. The grid search and the two held-out-tuned rows run
 k-th pixel of each image (k = ceil(longest side / 150): 3 for the twin's 320 px frames, 4 for
 SWIMSEG's 600 px patches, 1 for SWIMCAT); the method rows on the full images.
 
-Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test, camera
-reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
+Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test with its
+separability, valley and mode-gap limits, camera reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
 sources and scored on the third; within SWIMSEG also on one date fold and scored on the other.
 The thick fraction is chosen on the thin / thick accuracy of the sources with thickness
 labels other than the held-out one. The last line printed is the JSON written to ``--out``.
@@ -52,7 +52,9 @@ from skycast.detect.adaptive import (  # noqa: E402
     ADAPTIVE_DEFAULTS,
     camera_reference,
     histogram_dip,
+    is_bimodal,
     otsu_threshold,
+    split_stats,
     thick_threshold,
 )
 from skycast.detect.features import nrbr  # noqa: E402
@@ -67,10 +69,11 @@ from skycast.detect.transfer import (  # noqa: E402
 )
 
 SOURCES = ("twin", "swimseg", "swimcat")
-GRID = {"default": (0.12, 0.15, 0.18, 0.21, 0.24),
-        "min_separability": (0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
-        "max_dip": (0.3, 0.5, 1.0),  # 1: no valley test
-        "max_camera_shift": (0.0, 0.10, 0.20)}
+GRID = {"default": (0.15, 0.18, 0.21, 0.24),
+        "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
+        "max_dip": (0.5, 1.0),  # 1: no valley test
+        "max_camera_shift": (0.0, 0.10),  # 0: no camera reference
+        "min_mode_gap": (0.0, 0.10, 0.15, 0.20)}
 THICK_GRID = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)
 FIXED_GRID = tuple(np.round(np.arange(0.04, 0.32, 0.02), 2))
 
@@ -116,8 +119,8 @@ def _image_stats(lam, ok, sun):
         vals = lam[ok & ~sun]
         t, eta = otsu_threshold(vals)
         dip = histogram_dip(vals, t) if np.isfinite(t) else 1.0
-        below = float(np.count_nonzero(vals < t)) / max(1, vals.size)
-        _STATS[key] = (t, eta, dip, vals[::7], min(below, 1.0 - below))
+        side, gap = split_stats(vals, t) if np.isfinite(t) else (0.0, 0.0)
+        _STATS[key] = (t, eta, dip, vals[::7], side, gap)
     return _STATS[key]
 
 
@@ -129,11 +132,12 @@ def _adaptive_conf(items, regs, lams, p, thick_depth, *, per_item=False):
     ref = camera_reference([st[3] for st in stats], default=p["default"],
                            max_camera_shift=p["max_camera_shift"])
     cs = []
-    mcf = ADAPTIVE_DEFAULTS["min_class_fraction"]
-    for it, lam, o, r, (t_o, eta, dip, _, side) in zip(items, lams, ok, regs, stats,
-                                                        strict=True):
-        bimodal = np.isfinite(t_o) and eta >= p["min_separability"] and (
-            p["max_dip"] >= 1.0 or dip <= p["max_dip"]) and side >= mcf
+    for it, lam, o, r, (t_o, eta, dip, _, side, gap) in zip(items, lams, ok, regs, stats,
+                                                             strict=True):
+        bimodal = np.isfinite(t_o) and is_bimodal(
+            eta, dip, side, gap, min_separability=p["min_separability"], max_dip=p["max_dip"],
+            min_class_fraction=ADAPTIVE_DEFAULTS["min_class_fraction"],
+            min_mode_gap=p["min_mode_gap"])
         t = t_o if bimodal else ref.threshold
         t_thick = thick_threshold(lam[o & ~r.sun], t, thick_depth=thick_depth,
                                   clear_level=ref.clear_level)

@@ -63,7 +63,7 @@ from skycast.detect.thresholds import min_cross_entropy_threshold
 
 __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
            "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio",
-           "histogram_dip", "thick_threshold"]
+           "histogram_dip", "thick_threshold", "split_stats", "is_bimodal"]
 
 ADAPTIVE_DEFAULTS = {
     "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
@@ -72,6 +72,7 @@ ADAPTIVE_DEFAULTS = {
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
     "max_dip": 0.5,             # and its histogram's valley below this fraction of the peaks
     "min_class_fraction": 0.05,  # and each side of its split at least this share of the pixels
+    "min_mode_gap": 0.0,        # and the two sides' means at least this far apart [1]
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
@@ -158,22 +159,50 @@ def histogram_dip(values: np.ndarray, threshold: float, *, bins: int = 64,
     return float(hs[a:b + 1].min() / peak)
 
 
+def split_stats(values: np.ndarray, threshold: float) -> tuple[float, float]:
+    """(share of the smaller side, gap between the two sides' means) of a split of
+    ``values`` at ``threshold`` (0, 0 when one side is empty)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    lo = v < threshold
+    n_lo = int(np.count_nonzero(lo))
+    if n_lo == 0 or n_lo == v.size:
+        return 0.0, 0.0
+    return (min(n_lo, v.size - n_lo) / v.size,
+            float(v[~lo].mean() - v[lo].mean()))
+
+
+def is_bimodal(eta: float, dip: float, side: float, gap: float, *,
+               min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+               max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
+               min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+               min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"]) -> bool:
+    """The bimodality test of :func:`image_threshold` on an image's Otsu statistics:
+    separability ``eta``, valley depth ``dip`` (:func:`histogram_dip`), smaller side's share
+    ``side`` and mean gap ``gap`` (:func:`split_stats`)."""
+    return bool(eta >= min_separability and (max_dip >= 1.0 or dip <= max_dip)
+                and side >= min_class_fraction and gap >= min_mode_gap)
+
+
 def image_threshold(values: np.ndarray, camera_threshold: float, *,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
-                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"]
+                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"]
                     ) -> tuple[float, float, bool]:
     """The threshold of one image (module docstring, step 2): Otsu's where the histogram is
-    bimodal (separability ``eta >= min_separability``, a valley at the threshold no
-    higher than ``max_dip`` of the lower peak, :func:`histogram_dip`, and at least
-    ``min_class_fraction`` of the values on each side), else the camera's.
+    bimodal (:func:`is_bimodal`: separability ``eta >= min_separability``, a valley at the
+    threshold no higher than ``max_dip`` of the lower peak, :func:`histogram_dip`, at least
+    ``min_class_fraction`` of the values on each side and the two sides' means at least
+    ``min_mode_gap`` apart), else the camera's.
 
     Otsu's separability alone does not tell two modes from one wide one (a flat histogram,
     such as a clear sky's smooth zenith-to-horizon gradient, has eta = 0.75; a Gaussian 0.64),
     hence the valley test; nor a real second mode from a small outlying cluster (the blue
     fringe of a lens rim, 2 % of the circle of the over-exposed WAHRSIS frame, split off
-    from the whole sky and cloud: cloud fraction 0.96), hence the class-size test.
+    from the whole sky and cloud: cloud fraction 0.96), hence the class-size test; nor sky and
+    cloud from two shades of one cloud (a patch of one SWIMCAT category), hence the gap.
 
     Returns
     -------
@@ -182,11 +211,11 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
     t, eta = otsu_threshold(values)
     if not np.isfinite(t) or eta < min_separability:
         return float(camera_threshold), eta, False
-    v = np.asarray(values).ravel()
-    below = float(np.count_nonzero(v < t)) / max(1, v.size)
-    if min(below, 1.0 - below) < min_class_fraction:
-        return float(camera_threshold), eta, False
-    if max_dip < 1.0 and histogram_dip(values, t) > max_dip:
+    dip = histogram_dip(values, t) if max_dip < 1.0 else 0.0
+    side, gap = split_stats(values, t)
+    if not is_bimodal(eta, dip, side, gap, min_separability=min_separability,
+                      max_dip=max_dip, min_class_fraction=min_class_fraction,
+                      min_mode_gap=min_mode_gap):
         return float(camera_threshold), eta, False
     return float(np.clip(t, camera_threshold - max_image_shift,
                          camera_threshold + max_image_shift)), eta, True
@@ -247,6 +276,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
                     min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                     thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                     min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
@@ -263,7 +293,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         The camera's threshold (:func:`camera_reference`); default ``default``.
     sun_mask : ndarray (h, w) bool, optional
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
-    min_separability, max_dip, max_image_shift, min_class_fraction : float
+    min_separability, max_dip, max_image_shift, min_class_fraction, min_mode_gap : float
         Bimodality tests and bound of the image threshold (:func:`image_threshold`).
     thick_depth, min_clear_fraction : float
         The thin / thick rule (module docstring, step 3).
@@ -285,7 +315,8 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
                                min_separability=min_separability, max_dip=max_dip,
                                max_image_shift=max_image_shift,
-                               min_class_fraction=min_class_fraction, thick_depth=thick_depth,
+                               min_class_fraction=min_class_fraction,
+                               min_mode_gap=min_mode_gap, thick_depth=thick_depth,
                                min_clear_fraction=min_clear_fraction,
                                clear_level=clear_level)
     return (out, info) if return_info else out
@@ -297,6 +328,7 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                   min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                    clear_level: float | None = None) -> tuple[np.ndarray, dict]:
@@ -307,7 +339,8 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
     t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
                                       min_separability=min_separability, max_dip=max_dip,
                                       max_image_shift=max_image_shift,
-                                      min_class_fraction=min_class_fraction)
+                                      min_class_fraction=min_class_fraction,
+                                      min_mode_gap=min_mode_gap)
     t_thick = thick_threshold(vals, t, thick_depth=thick_depth,
                               min_clear_fraction=min_clear_fraction, clear_level=clear_level)
     out = np.full(lam.shape, NOT_SKY, np.uint8)

@@ -56,6 +56,25 @@ def test_small_outlying_cluster_is_not_a_second_mode():
     assert bimodal and t == pytest.approx(t_otsu)
 
 
+def test_mode_gap_keeps_one_cloud_patch_whole():
+    """Two shades of one thick cloud (a SWIMCAT-like single-category patch: modes 0.00 and
+    0.08) pass Otsu's separability and the valley test, but their means are closer than
+    clear sky and cloud (0.25 apart): with a mode gap of 0.1 the camera threshold stands."""
+    from skycast.detect.adaptive import split_stats
+
+    rng = np.random.default_rng(7)
+    one_cloud = np.concatenate([rng.normal(0.0, 0.006, 5000), rng.normal(0.08, 0.006, 5000)])
+    t, _, bimodal = image_threshold(one_cloud, 0.2, min_mode_gap=0.0)
+    assert bimodal and 0.0 < t < 0.08  # split inside the cloud: half of it "clear"
+    side, gap = split_stats(one_cloud, t)
+    assert side == pytest.approx(0.5, abs=0.02) and gap == pytest.approx(0.08, abs=0.01)
+    t, _, bimodal = image_threshold(one_cloud, 0.2, min_mode_gap=0.1)
+    assert not bimodal and t == 0.2
+    sky_cloud = np.concatenate([rng.normal(0.3, 0.03, 5000), rng.normal(0.05, 0.03, 5000)])
+    t, _, bimodal = image_threshold(sky_cloud, 0.2, min_mode_gap=0.1)
+    assert bimodal and 0.1 < t < 0.25
+
+
 def test_camera_reference_from_pooled_images_and_bounds():
     rng = np.random.default_rng(5)
     # a camera whose clear sky is redder than the default's: clear 0.16, cloud -0.02
