@@ -51,6 +51,7 @@ from skycast.detect import NOT_SKY  # noqa: E402
 from skycast.detect.adaptive import (  # noqa: E402
     ADAPTIVE_DEFAULTS,
     camera_reference,
+    dark_threshold,
     histogram_dip,
     is_bimodal,
     otsu_threshold,
@@ -74,7 +75,9 @@ GRID = {"default": (0.15, 0.18, 0.21, 0.24),
         "max_dip": (0.5, 1.0),  # 1: no valley test
         "max_camera_shift": (0.0, 0.10),  # 0: no camera reference
         "min_mode_gap": (0.0, 0.10, 0.15, 0.20)}
-THICK_GRID = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0)
+THICK_GRID = tuple(itertools.product((0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
+                                     (0.0, 0.7, 0.85, 1.0)))
+"""(thick_depth, dark_ratio) pairs of the thin / thick rule (dark_ratio 0: brightness off)."""
 FIXED_GRID = tuple(np.round(np.arange(0.04, 0.32, 0.02), 2))
 
 
@@ -100,52 +103,73 @@ def _cache(items):
     regs = [folder_region(it.image) for it in items]
     lams = [nrbr(it.image) for it in items]
     small_items, small_regs, small_lams = [], [], []
+    small_bris = []
     for it, r, lam in zip(items, regs, lams, strict=True):
         k = max(1, -(-max(lam.shape) // 150))
         small_items.append(Item(it.source, it.name, it.image[::k, ::k], it.truth[::k, ::k],
                                 it.group, it.label))
         small_regs.append(type(r)(r.sky[::k, ::k], r.sun[::k, ::k], r.kind))
         small_lams.append(lam[::k, ::k])
-    return regs, small_items, small_regs, small_lams
+        small_bris.append(it.image[::k, ::k, :3].astype(np.float32).mean(axis=2))
+    return regs, small_items, small_regs, small_lams, small_bris
 
 
 _STATS: dict = {}
+_CONF: dict = {}
+"""Per-image confusions by (image, threshold, thin / thick rule, camera levels): most grid
+points give an image the same thresholds."""
 
 
-def _image_stats(lam, ok, sun):
-    """Otsu threshold, separability and valley depth of one image (independent of the grid)."""
+def _image_stats(lam, bri, ok, sun):
+    """Otsu threshold, separability, valley depth, reference sample (ratio, brightness),
+    smaller side's share and mode gap of one image (independent of the grid)."""
     key = id(lam)
     if key not in _STATS:
         vals = lam[ok & ~sun]
+        b = bri[ok & ~sun]
         t, eta = otsu_threshold(vals)
         dip = histogram_dip(vals, t) if np.isfinite(t) else 1.0
         side, gap = split_stats(vals, t) if np.isfinite(t) else (0.0, 0.0)
-        _STATS[key] = (t, eta, dip, vals[::7], side, gap)
+        _STATS[key] = (t, eta, dip, np.column_stack([vals[::7], b[::7]]), side, gap)
     return _STATS[key]
 
 
-def _adaptive_conf(items, regs, lams, p, thick_depth, *, per_item=False):
-    """Confusion of ``adaptive`` with parameters ``p`` (the same rule as
-    :func:`skycast.detect.adaptive.classify_ratio`, with each image's Otsu statistics cached)."""
+def _adaptive_conf(items, regs, lams, bris, p, thick, *, per_item=False):
+    """Confusion of ``adaptive`` with parameters ``p`` and thin / thick rule ``thick`` =
+    (thick_depth, dark_ratio) (the same rule as :func:`skycast.detect.adaptive.classify_ratio`,
+    with each image's Otsu statistics cached)."""
+    thick_depth, dark_ratio = thick
     ok = [r.sky & np.isfinite(lam) for r, lam in zip(regs, lams, strict=True)]
-    stats = [_image_stats(lam, o, r.sun) for lam, o, r in zip(lams, ok, regs, strict=True)]
+    stats = [_image_stats(lam, b, o, r.sun)
+             for lam, b, o, r in zip(lams, bris, ok, regs, strict=True)]
     ref = camera_reference([st[3] for st in stats], default=p["default"],
                            max_camera_shift=p["max_camera_shift"])
     cs = []
-    for it, lam, o, r, (t_o, eta, dip, _, side, gap) in zip(items, lams, ok, regs, stats,
-                                                             strict=True):
+    for it, lam, bri, o, r, (t_o, eta, dip, _, side, gap) in zip(items, lams, bris, ok, regs,
+                                                                  stats, strict=True):
         bimodal = np.isfinite(t_o) and is_bimodal(
             eta, dip, side, gap, min_separability=p["min_separability"], max_dip=p["max_dip"],
             min_class_fraction=ADAPTIVE_DEFAULTS["min_class_fraction"],
             min_mode_gap=p["min_mode_gap"])
         t = t_o if bimodal else ref.threshold
+        key = (id(lam), float(t), thick, ref.clear_level, ref.clear_brightness)
+        if key in _CONF:
+            cs.append(_CONF[key])
+            continue
         t_thick = thick_threshold(lam[o & ~r.sun], t, thick_depth=thick_depth,
                                   clear_level=ref.clear_level)
         cls = np.full(lam.shape, NOT_SKY, np.uint8)
         v = lam[o]
-        cls[o] = np.where(v < t_thick, 2, np.where(v < t, 1, 0))
+        is_thick = v < t_thick
+        if dark_ratio > 0:
+            b_dark = dark_threshold(bri[o & ~r.sun], lam[o & ~r.sun], t, dark_ratio=dark_ratio,
+                                    clear_brightness=ref.clear_brightness)
+            if b_dark is not None:
+                is_thick |= bri[o] < b_dark
+        cls[o] = np.where(v < t, np.where(is_thick, 2, 1), 0)
         cls[r.sun & o] = 0
-        cs.append(confusion4(it.truth, cls))
+        _CONF[key] = confusion4(it.truth, cls)
+        cs.append(_CONF[key])
     return np.stack(cs) if per_item else np.sum(cs, axis=0)
 
 
@@ -168,13 +192,13 @@ def tune(parts: dict, cache: dict) -> dict:
     per = {}
     for src in SOURCES:
         c = cache[src]
-        a = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], p, 1.0, per_item=True)
-                      for p in grid])
+        a = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], c["bris"], p,
+                                     (1.0, 0.0), per_item=True) for p in grid])
         f = np.stack([_fixed_conf(c["items"], c["regs"], c["lams"], t, per_item=True)
                       for t in FIXED_GRID])
         best = grid[int(np.argmax([summary(x.sum(axis=0))["pixel_accuracy"] for x in a]))]
-        k = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], best, d, per_item=True)
-                      for d in THICK_GRID])
+        k = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], c["bris"], best, d,
+                                     per_item=True) for d in THICK_GRID])
         per[src] = (a, f, k)
         print(f"tuned grid on {src}", flush=True)
     res = {"adaptive": {}, "fixed": {}, "thick": {}}
@@ -196,7 +220,7 @@ def choose(scores: dict, train: list[str], grid):
 def choose_thick(scores: dict, train: list[str]) -> float:
     rows = [scores[n] for n in train if scores[n][0] is not None]
     if not rows:
-        return 1.0
+        return (1.0, 0.0)
     return THICK_GRID[int(np.argmax(np.mean(np.asarray(rows, float), axis=0)))]
 
 
@@ -231,6 +255,8 @@ def main(argv=None) -> int:
     ap.add_argument("--twin-frames", type=int, default=40)
     ap.add_argument("--out", default=str(ROOT / "docs" / "figures" / "detect_transfer.json"))
     ap.add_argument("--methods", default="rbr,hyta,learned,adaptive,auto")
+    ap.add_argument("--limit", type=int, default=0,
+                    help="at most this many items per source (a quick check; 0: all)")
     ap.add_argument("--learned-multi", action="store_true",
                     help="also train the multi-source model on two sources and score it on "
                     "the third (in memory only)")
@@ -241,9 +267,12 @@ def main(argv=None) -> int:
     data = load(Path(a.data), a.twin_frames)
     cache = {}
     for s, items in data.items():
-        regs, s_items, s_regs, s_lams = _cache(items)
-        cache[s] = {"items": s_items, "regs": s_regs, "lams": s_lams, "full_items": items,
-                    "full_regs": regs}
+        if a.limit:
+            items = items[:: max(1, len(items) // a.limit)][: a.limit]
+            data[s] = items
+        regs, s_items, s_regs, s_lams, s_bris = _cache(items)
+        cache[s] = {"items": s_items, "regs": s_regs, "lams": s_lams, "bris": s_bris,
+                    "full_items": items, "full_regs": regs}
     days = sorted({it.group for it in data["swimseg"]})
     fold = {d: k % 2 for k, d in enumerate(days)}
     parts = {s: list(range(len(data[s]))) for s in SOURCES}
@@ -259,13 +288,14 @@ def main(argv=None) -> int:
         p, _ = choose(sc["adaptive"], train, grid)
         ft, _ = choose(sc["fixed"], train, list(FIXED_GRID))
         thick = choose_thick(sc["thick"], [t for t in train if t != "swimseg"])
-        held[s] = {"adaptive_params": p, "thick_depth": thick, "fixed_threshold": float(ft)}
+        held[s] = {"adaptive_params": p, "thick": thick, "fixed_threshold": float(ft)}
     for f in (0, 1):
         tr, te = f"swimseg:fold{1 - f}", f"swimseg:fold{f}"
         p, _ = choose(sc["adaptive"], [tr], grid)
         ft, _ = choose(sc["fixed"], [tr], list(FIXED_GRID))
-        held[te] = {"adaptive_params": p, "thick_depth": 1.0, "fixed_threshold": float(ft)}
+        held[te] = {"adaptive_params": p, "thick": (1.0, 0.0), "fixed_threshold": float(ft)}
     allp, _ = choose(sc["adaptive"], list(SOURCES), grid)
+    all_thick = choose_thick(sc["thick"], [t for t in SOURCES if t != "swimseg"])
     multi = train_held_out_models(cache) if a.learned_multi else {}
     table = []
     for name, idx in parts.items():
@@ -273,12 +303,13 @@ def main(argv=None) -> int:
         items = [cache[src]["items"][i] for i in idx]
         regs = [cache[src]["regs"][i] for i in idx]
         lams = [cache[src]["lams"][i] for i in idx]
+        bris = [cache[src]["bris"][i] for i in idx]
         h = held[name]
         rows = {"fixed_nrbr (held-out tuned)": _fixed_conf(items, regs, lams,
                                                           h["fixed_threshold"]),
-                "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams,
+                "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams, bris,
                                                             h["adaptive_params"],
-                                                            h["thick_depth"])}
+                                                            h["thick"])}
         secs = {}
         f_items = [cache[src]["full_items"][i] for i in idx]
         f_regs = [cache[src]["full_regs"][i] for i in idx]
@@ -296,13 +327,15 @@ def main(argv=None) -> int:
                   f"  thin->thick {r.get('thin_called_thick', float('nan')):.2f}"
                   f"  thick->thin {r.get('thick_called_thin', float('nan')):.2f}"
                   f"  cloud->thin {r.get('cloud_called_thin', float('nan')):.2f}", flush=True)
-    res = {"held_out_choices": held, "all_sources_choice": allp, "table": table,
+    res = {"held_out_choices": held, "all_sources_choice": allp,
+           "all_sources_thick": all_thick, "table": table,
            "grid_scores": {k: v for k, v in sc.items() if k != "grid"}, "grid": grid,
            "thick_grid": list(THICK_GRID), "fixed_grid": [float(x) for x in FIXED_GRID],
            "twin_frames": a.twin_frames, "seconds": round(time.perf_counter() - t_start, 1)}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=1, default=float))
-    print(json.dumps({"held_out_choices": held, "all_sources_choice": allp}, default=float))
+    print(json.dumps({"held_out_choices": held, "all_sources_choice": allp,
+                      "all_sources_thick": all_thick}, default=float))
     return 0
 
 

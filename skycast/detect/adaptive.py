@@ -26,8 +26,13 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    fewer than ``min_clear_fraction`` of the pixels are clear): thin cloud is the bluish veil
    just below the threshold, thick the grey and white cloud far below it. Scaling by the span
    keeps the rule for cameras whose colours are compressed (a desaturated camera brings clear
-   sky and cloud ratios closer together). Chosen on SWIMCAT's categories and the twin
-   (docs/DETECT.md).
+   sky and cloud ratios closer together). With ``dark_ratio`` > 0 a cloud pixel darker than
+   ``dark_ratio`` times the clear sky's brightness (mean of R, G, B; the median of the
+   image's clear pixels, else the camera's, :attr:`CameraReference.clear_brightness`) is
+   thick too: thin cloud adds scattered light to the sky behind it, only optically thick
+   cloud (the diffuse-transmission regime, optical depth above a few) can be darker than the
+   clear sky (a grey cumulus base whose ratio a desaturated camera leaves near the clear
+   sky's). Chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
 4. **the sun**: pixels of ``sun_mask`` (the sun disc and its saturated glare found by
    :func:`skycast.detect.sky_region.find_sun_mask`) are classified ``sun_class`` (default clear:
    a sun the detector sees as a disc is not behind thick cloud, and its glare hides what is
@@ -63,7 +68,7 @@ from skycast.detect.thresholds import min_cross_entropy_threshold
 
 __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
            "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio",
-           "histogram_dip", "thick_threshold", "split_stats", "is_bimodal"]
+           "histogram_dip", "thick_threshold", "dark_threshold", "split_stats", "is_bimodal"]
 
 ADAPTIVE_DEFAULTS = {
     "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
@@ -75,6 +80,7 @@ ADAPTIVE_DEFAULTS = {
     "min_mode_gap": 0.0,        # and the two sides' means at least this far apart [1]
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
+    "dark_ratio": 0.0,          # or darker than this fraction of the clear sky (0: off)
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
 }
 """Tuning of :func:`detect_adaptive` (chosen on held-out sources, docs/DETECT.md)."""
@@ -97,12 +103,15 @@ class CameraReference:
         The pooled minimum-cross-entropy threshold before bounding.
     clear_level : float or None
         Median ratio of the pooled pixels above the threshold (the camera's clear sky) [1].
+    clear_brightness : float or None
+        Median brightness (mean of R, G, B) of those pixels, where the samples carry it.
     """
 
     threshold: float
     images: int = 0
     pooled_threshold: float | None = None
     clear_level: float | None = None
+    clear_brightness: float | None = None
 
 
 def otsu_threshold(values: np.ndarray, *, bins: int = 256,
@@ -223,15 +232,25 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
 
 def reference_sample(image: np.ndarray, sky: np.ndarray | None = None, *,
                      encoding: Encoding = "display", n: int = 20_000,
-                     seed: int = 0) -> np.ndarray:
+                     seed: int = 0, with_brightness: bool = False) -> np.ndarray:
     """Up to ``n`` sky values of (B - R) / (B + R) of one image, for :func:`camera_reference`
-    (a fixed-seed random subset, so the reference does not depend on the call order)."""
+    (a fixed-seed random subset, so the reference does not depend on the call order); with
+    ``with_brightness`` an (m, 2) array of the ratio and the brightness (mean of R, G, B)."""
     lam = nrbr(image, encoding=encoding)
     ok = np.isfinite(lam) if sky is None else (np.asarray(sky, bool) & np.isfinite(lam))
-    v = lam[ok]
-    if v.size > n:
-        v = np.random.default_rng(seed).choice(v, size=n, replace=False)
-    return v.astype(np.float32)
+    idx = np.flatnonzero(ok.ravel())
+    if idx.size > n:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, size=n, replace=False))
+    v = lam.ravel()[idx].astype(np.float32)
+    if not with_brightness:
+        return v
+    b = _brightness(image).ravel()[idx]
+    return np.column_stack([v, b]).astype(np.float32)
+
+
+def _brightness(image: np.ndarray) -> np.ndarray:
+    """Mean of R, G, B [image units], (h, w) float32."""
+    return np.asarray(image)[..., :3].astype(np.float32).mean(axis=2)
 
 
 def camera_reference(samples: Iterable[np.ndarray], *,
@@ -251,21 +270,27 @@ def camera_reference(samples: Iterable[np.ndarray], *,
     min_images : int
         Images needed.
     """
-    arrs = [np.asarray(s, np.float64).ravel() for s in samples]
-    arrs = [a[np.isfinite(a)] for a in arrs]
-    arrs = [a for a in arrs if a.size >= 10]
+    arrs = [np.asarray(s, np.float64) for s in samples]
+    arrs = [a.reshape(-1, 2) if a.ndim == 2 else a.reshape(-1, 1) for a in arrs]
+    arrs = [a[np.isfinite(a).all(axis=1)] for a in arrs]
+    arrs = [a for a in arrs if a.shape[0] >= 10]
     if len(arrs) < min_images:
         return CameraReference(float(default), len(arrs), None)
-    k = min(a.size for a in arrs)
-    pooled = np.concatenate([a[:: max(1, a.size // k)][:k] for a in arrs])
+    k = min(a.shape[0] for a in arrs)
+    both = all(a.shape[1] == 2 for a in arrs)
+    rows = np.concatenate([a[:: max(1, a.shape[0] // k)][:k, : (2 if both else 1)]
+                           for a in arrs])
+    pooled = rows[:, 0]
     try:
         t = min_cross_entropy_threshold(np.clip(pooled, *_RANGE))
     except ValueError:
         return CameraReference(float(default), len(arrs), None)
     tb = float(np.clip(t, default - max_camera_shift, default + max_camera_shift))
-    above = pooled[pooled >= tb]
+    up = pooled >= tb
+    enough = int(up.sum()) >= 10
     return CameraReference(tb, len(arrs), float(t),
-                           float(np.median(above)) if above.size >= 10 else None)
+                           float(np.median(pooled[up])) if enough else None,
+                           float(np.median(rows[up, 1])) if enough and both else None)
 
 
 def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
@@ -278,6 +303,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
                     min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                     thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
+                    dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
                     min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
                     return_info: bool = False):
@@ -295,7 +321,7 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
     min_separability, max_dip, max_image_shift, min_class_fraction, min_mode_gap : float
         Bimodality tests and bound of the image threshold (:func:`image_threshold`).
-    thick_depth, min_clear_fraction : float
+    thick_depth, dark_ratio, min_clear_fraction : float
         The thin / thick rule (module docstring, step 3).
     return_info : bool
         Also return ``{"threshold", "camera_threshold", "eta", "bimodal"}``.
@@ -311,8 +337,12 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         ok &= np.asarray(sky, bool)
     t_cam = (default if reference is None else
              reference.threshold if isinstance(reference, CameraReference) else float(reference))
-    clear_level = reference.clear_level if isinstance(reference, CameraReference) else None
+    is_ref = isinstance(reference, CameraReference)
+    clear_level = reference.clear_level if is_ref else None
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
+                               brightness=_brightness(image) if dark_ratio > 0 else None,
+                               dark_ratio=dark_ratio,
+                               clear_brightness=reference.clear_brightness if is_ref else None,
                                min_separability=min_separability, max_dip=max_dip,
                                max_image_shift=max_image_shift,
                                min_class_fraction=min_class_fraction,
@@ -331,9 +361,13 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
-                   clear_level: float | None = None) -> tuple[np.ndarray, dict]:
-    """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``):
-    (classes, {"threshold", "camera_threshold", "eta", "bimodal", "thick_threshold"})."""
+                   clear_level: float | None = None, brightness: np.ndarray | None = None,
+                   dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
+                   clear_brightness: float | None = None) -> tuple[np.ndarray, dict]:
+    """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``;
+    ``brightness`` the image's mean of R, G, B for the ``dark_ratio`` rule):
+    (classes, {"threshold", "camera_threshold", "eta", "bimodal", "thick_threshold",
+    "dark_threshold"})."""
     sun = np.zeros(lam.shape, bool) if sun_mask is None else (np.asarray(sun_mask, bool) & ok)
     vals = lam[ok & ~sun]
     t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
@@ -345,10 +379,38 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                               min_clear_fraction=min_clear_fraction, clear_level=clear_level)
     out = np.full(lam.shape, NOT_SKY, np.uint8)
     v = lam[ok]
-    out[ok] = np.where(v < t_thick, THICK, np.where(v < t, THIN, CLEAR)).astype(np.uint8)
+    thick = v < t_thick
+    b_dark = None
+    if dark_ratio > 0 and brightness is not None:
+        b_dark = dark_threshold(brightness[ok & ~sun], vals, t, dark_ratio=dark_ratio,
+                                min_clear_fraction=min_clear_fraction,
+                                clear_brightness=clear_brightness)
+        if b_dark is not None:
+            thick |= brightness[ok] < b_dark
+    out[ok] = np.where(v < t, np.where(thick, THICK, THIN), CLEAR).astype(np.uint8)
     out[sun] = sun_class
     return out, {"threshold": t, "camera_threshold": float(camera_threshold), "eta": eta,
-                 "bimodal": bimodal, "thick_threshold": t_thick}
+                 "bimodal": bimodal, "thick_threshold": t_thick, "dark_threshold": b_dark}
+
+
+def dark_threshold(brightness: np.ndarray, values: np.ndarray, threshold: float, *,
+                   dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
+                   min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
+                   clear_brightness: float | None = None) -> float | None:
+    """The brightness below which cloud is thick (module docstring, step 3): ``dark_ratio``
+    times the median brightness of the clear values (ratio at least ``threshold``) where
+    they are at least ``min_clear_fraction`` of ``values``, else ``dark_ratio *
+    clear_brightness``, else None (no rule). ``brightness`` and ``values`` are the same
+    pixels."""
+    b = np.asarray(brightness)
+    v = np.asarray(values)
+    clear = v >= threshold
+    n = int(np.count_nonzero(clear))
+    if v.size and n >= max(10, min_clear_fraction * v.size):
+        return float(dark_ratio * np.median(b[clear]))
+    if clear_brightness is not None:
+        return float(dark_ratio * clear_brightness)
+    return None
 
 
 def thick_threshold(values: np.ndarray, threshold: float, *,

@@ -251,7 +251,7 @@ def folder_options(method: str, images, skies, *, encoding: str = "display",
     if encoding == "linear":
         kw.setdefault("default", ADAPTIVE_LINEAR_DEFAULT)
     kw.setdefault("default", ADAPTIVE_DEFAULTS["default"])
-    samples = [reference_sample(im, sk, encoding=encoding, n=5000)
+    samples = [reference_sample(im, sk, encoding=encoding, n=5000, with_brightness=True)
                for im, sk in zip(images, skies, strict=True)]
     by_size: dict[tuple[int, int], list[int]] = {}
     for k, im in enumerate(images):
