@@ -249,6 +249,32 @@ def train_held_out_models(cache) -> dict:
     return out
 
 
+def print_summary(path: str) -> None:
+    """The figures of a finished run (its JSON): per source and method, pixel accuracy (a
+    labelled pixel given 255 an error) and, where the source labels thickness, thin / thick
+    accuracy and the shares of truth-thin called thick and truth-thick called thin; then the
+    all-sources choice's pixel accuracy from the grid scores (the tuned rows' subsampled
+    pixels)."""
+    r = json.loads(Path(path).read_text())
+    print(f"{'source':14s} {'method':32s} {'acc':>6s} {'thin/thick':>10s} "
+          f"{'thin->thick':>11s} {'thick->thin':>11s} {'s/image':>8s}")
+    for row in r["table"]:
+        def f(k, row=row):
+            v = row.get(k)
+            return "-" if v is None else f"{v:.3f}"
+        sp = row.get("s_per_image")
+        print(f"{row['source']:14s} {row['method']:32s} {row['pixel_accuracy']:6.3f} "
+              f"{f('thin_thick_accuracy'):>10s} {f('thin_called_thick'):>11s} "
+              f"{f('thick_called_thin'):>11s} {'-' if sp is None else f'{sp:.4f}':>8s}")
+    grid = r["grid"]
+    k = grid.index(r["all_sources_choice"])
+    for name, scores in r["grid_scores"]["adaptive"].items():
+        print(f"{name:14s} {'adaptive (all-sources choice, grid)':32s} {scores[k]:6.3f}")
+    print(json.dumps({"all_sources_choice": r["all_sources_choice"],
+                      "all_sources_thick": r.get("all_sources_thick"),
+                      "held_out_choices": r["held_out_choices"]}))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
@@ -260,7 +286,12 @@ def main(argv=None) -> int:
     ap.add_argument("--learned-multi", action="store_true",
                     help="also train the multi-source model on two sources and score it on "
                     "the third (in memory only)")
+    ap.add_argument("--summary", metavar="JSON",
+                    help="print the figures of a finished run's JSON and stop")
     a = ap.parse_args(argv)
+    if a.summary:
+        print_summary(a.summary)
+        return 0
     from skycast.tasks.detect import method_options
 
     t_start = time.perf_counter()
@@ -309,7 +340,9 @@ def main(argv=None) -> int:
                                                           h["fixed_threshold"]),
                 "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams, bris,
                                                             h["adaptive_params"],
-                                                            h["thick"])}
+                                                            h["thick"]),
+                "adaptive (all-sources choice)": _adaptive_conf(items, regs, lams, bris, allp,
+                                                                all_thick)}
         secs = {}
         f_items = [cache[src]["full_items"][i] for i in idx]
         f_regs = [cache[src]["full_regs"][i] for i in idx]
