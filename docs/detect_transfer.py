@@ -73,7 +73,7 @@ SOURCES = ("twin", "swimseg", "swimcat")
 GRID = {"default": (0.15, 0.18, 0.21, 0.24),
         "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
         "max_dip": (0.5, 1.0),  # 1: no valley test
-        "max_camera_shift": (0.0, 0.10),  # 0: no camera reference
+        "max_camera_shift": (0.0, 0.10, 0.20),  # 0: no camera reference
         "min_mode_gap": (0.0, 0.10, 0.15, 0.20)}
 THICK_GRID = tuple(itertools.product((0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
                                      (0.0, 0.7, 0.85, 1.0)))

@@ -71,19 +71,28 @@ __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_thre
            "histogram_dip", "thick_threshold", "dark_threshold", "split_stats", "is_bimodal"]
 
 ADAPTIVE_DEFAULTS = {
-    "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
-    "max_camera_shift": 0.20,   # the camera's threshold within default +- this
+    "default": 0.18,            # fixed cloud threshold on (B - R) / (B + R) without a camera
+    "max_camera_shift": 0.20,   # the camera's threshold within default +- this (0: default)
     "min_images": 3,            # images needed for a camera threshold
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
-    "max_dip": 0.5,             # and its histogram's valley below this fraction of the peaks
+    "max_dip": 1.0,             # and its histogram's valley below this fraction of the peaks
     "min_class_fraction": 0.05,  # and each side of its split at least this share of the pixels
-    "min_mode_gap": 0.0,        # and the two sides' means at least this far apart [1]
+    "min_mode_gap": 0.20,       # and the two sides' means at least this far apart [1]
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
-    "dark_ratio": 0.0,          # or darker than this fraction of the clear sky (0: off)
+    "dark_ratio": 1.0,          # or darker than this fraction of the clear sky (0: off)
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
 }
-"""Tuning of :func:`detect_adaptive` (chosen on held-out sources, docs/DETECT.md)."""
+"""Tuning of :func:`detect_adaptive`: the choice of ``python docs/detect_transfer.py`` on all
+three sources (twin, SWIMSEG, SWIMCAT; the thin / thick pair on the twin and SWIMCAT, the
+sources that label thickness); each source's held-out choice and score are in
+docs/DETECT.md ("Across cameras"). ``max_dip`` 1: the valley test did not help on any
+source. ``max_camera_shift`` is 0.20, not the grid's 0: the labelled sources share one
+colour rendering (clear sky near 0.3) and the twin source mixes 40 camera responses in one
+"folder", so none of them rewards the folder's pooled threshold, while the real WAHRSIS
+frames (clear sky at 0.05-0.14) are 96 % cloud under the fixed 0.18 and need it
+(``tests/flows/test_detect_folder.py::test_wahrsis_folder``); ``min_class_fraction`` is a
+guard, not tuned."""
 
 _RANGE = (-0.3, 0.6)
 """Histogram range of the normalised ratio [1] (clear sky about 0.1-0.45, cloud -0.1-0.15)."""
