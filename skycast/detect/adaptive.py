@@ -13,8 +13,10 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    camera; with fewer than ``min_images`` images the fixed ``default`` stands.
 2. **the image's threshold** (:func:`image_threshold`): Otsu's threshold of the image's own
    ratio histogram where the histogram is bimodal (Otsu's separability
-   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability`` and a valley at the
-   threshold, :func:`histogram_dip` at most ``max_dip``), bounded to the camera's
+   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability``, optionally a valley at
+   the threshold, :func:`histogram_dip` at most ``max_dip``, at least ``min_class_fraction``
+   of the pixels on each side and the two sides' means at least ``min_mode_gap`` apart: sky
+   and cloud, not two shades of one cloud), bounded to the camera's
    threshold ``+- max_image_shift``; a unimodal image (all clear, all overcast, or a smooth
    clear-sky gradient) keeps the camera's threshold. This is the hybrid thresholding idea of
    Li et al. (2011) with Otsu's separability as the bimodality test in place of a spread limit
