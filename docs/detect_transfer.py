@@ -4,6 +4,7 @@ Usage::
 
     python docs/detect_transfer.py [--data ../shared/data] [--twin-frames 40]
         [--out docs/figures/detect_transfer.json] [--methods ...] [--learned-multi]
+        [--limit N] [--summary JSON]
 
 Sources (truth codes of :mod:`skycast.detect.transfer`):
 
@@ -25,8 +26,11 @@ SWIMSEG's 600 px patches, 1 for SWIMCAT); the method rows on the full images.
 Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test with its
 separability, valley and mode-gap limits, camera reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
 sources and scored on the third; within SWIMSEG also on one date fold and scored on the other.
-The thick fraction is chosen on the thin / thick accuracy of the sources with thickness
-labels other than the held-out one. The last line printed is the JSON written to ``--out``.
+The thin / thick rule (``thick_depth``, ``dark_ratio``: :data:`THICK_GRID`) is chosen on the
+thin / thick accuracy of the sources with thickness labels other than the held-out one. The
+all-sources choice (every source for the parameters, twin and SWIMCAT for thin / thick) is
+scored as its own row (not held out). The last line printed is the JSON written to
+``--out``; ``--summary JSON`` prints a finished run's tables again.
 
 SWIMSEG / SWIMCAT: Dev, Lee and Winkler (2015, 2017), CC BY-NC 4.0 (read in place, never
 copied; no model trained on them is written here unless ``--learned-multi``, which keeps it

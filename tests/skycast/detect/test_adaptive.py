@@ -118,6 +118,24 @@ def test_classes_sun_and_not_sky():
     assert (own[cloud] > 0).all() and (own[inside & ~cloud & ~veil & ~sun] == CLEAR).all()
 
 
+def test_dark_cloud_is_thick():
+    """A grey cumulus base whose ratio a desaturated camera leaves near the threshold (thin
+    by the ratio rule) but darker than the clear sky is thick with the brightness rule; a
+    bright veil at the same ratio stays thin (thin cloud adds light, only thick cloud can be
+    darker than the sky behind it; adaptive module docstring, step 3)."""
+    h, w = 60, 90
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:, :30] = (92, 130, 170)      # clear: 0.30, brightness 131
+    img[:, 30:60] = (80, 88, 105)     # dark base: 0.135, brightness 91
+    img[:, 60:] = (160, 180, 210)     # bright veil: 0.135, brightness 183
+    kw = dict(reference=0.2, min_separability=9.0, thick_depth=1.0)
+    off = detect_adaptive(img, dark_ratio=0.0, **kw)
+    on = detect_adaptive(img, dark_ratio=1.0, **kw)
+    assert (off[:, 30:] == THIN).all() and (off[:, :30] == CLEAR).all()
+    assert (on[:, 30:60] == THICK).all() and (on[:, 60:] == THIN).all()
+    assert (on[:, :30] == CLEAR).all()
+
+
 def test_auto_rule_and_registry():
     assert auto_method(encoding="display") == "adaptive"
     assert auto_method(encoding="linear", geometry=object(), library=None) == "adaptive"
