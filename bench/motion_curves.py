@@ -10,12 +10,18 @@ fisheye, 240 px, 70 images, detector masks as in folder mode):
   persistence calibrated toward the real day's 0.864 / 0.822 / 0.769 / 0.739);
 - ``shear``: the evolving case with ``du/dnorth`` = 1 m/s per km (not a rigid shift);
 - ``two-layer``: the evolving case plus an independent layer at 4000 m moving at (-4, 6) m/s;
-- ``glare``: the evolving case plus a fixed circumsolar glow that the detector calls cloud.
+- ``boiling``: the hardest: clouds that barely drift (0.3 m/s) while 60 % of the variance lives
+  in fragments of 2.5 min, the large scales decorrelating over 20 min, a fixed whitish haze band
+  toward the horizon that the detector calls cloud, and an equidistant lens where folder mode
+  assumes an equisolid one (truth persistence close to the real day's curve).
 
 ``--twin-dir DIR`` adds the demo twin day's usi1 previews (as in bench/motion_skill.py; the
 archive ``DIR/demo.zarr`` is generated when missing).
 
-    python bench/motion_curves.py [--cases rigid,evolving] [--twin-dir DIR] [--quick]
+    python bench/motion_curves.py [--cases rigid,evolving] [--twin-dir DIR] [--keep DIR]
+
+``--keep DIR`` leaves each case's JPEGs in ``DIR/<case>`` (to run another version of
+``skycast motion-folder`` on the same images).
 
 Prints one JSON object: per case the truth persistence curve (synthetic cases), and the
 ``motion-folder`` curves ``persistence``, ``advected`` (the blend), ``advection_only`` and
@@ -41,7 +47,9 @@ CASES = {
     "shear": {**EVOLVING, "shear_per_s": 1e-3},
     "two-layer": {**EVOLVING, "cover": 0.55, "second_height_m": 4000.0,
                   "second_velocity_ms": (-4.0, 6.0), "second_cover": 0.3},
-    "glare": {**EVOLVING, "glare": True},
+    "boiling": {**EVOLVING, "velocity_ms": (0.3, 0.1), "evolution_s": 1200.0,
+                "fast_share": 0.6, "fast_evolution_s": 150.0, "haze_band": 0.9,
+                "projection": "equidistant"},
 }
 
 
@@ -71,7 +79,7 @@ def _curves(r: dict) -> dict:
             "n_qc_screened": r["n_qc_screened"], "seconds": r["seconds"]}
 
 
-def synthetic_case(name: str, n_frames: int, seed: int) -> dict:
+def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None) -> dict:
     import cv2
 
     from skycast.motion.synthetic import evolving_sequence
@@ -79,6 +87,9 @@ def synthetic_case(name: str, n_frames: int, seed: int) -> dict:
 
     seq = evolving_sequence(n_frames, 60.0, image_px=240, seed=seed, **CASES[name])
     with tempfile.TemporaryDirectory() as tmp:
+        if keep:
+            tmp = str(Path(keep) / name)
+            Path(tmp).mkdir(parents=True, exist_ok=True)
         for t, img in zip(seq.times_s, seq.images, strict=True):
             s = int(t)
             name_t = f"2024-05-01_{12 + s // 3600:02d}_{s // 60 % 60:02d}_{s % 60:02d}.jpg"
@@ -116,11 +127,12 @@ def main() -> None:
     ap.add_argument("--twin-dir", default=None)
     ap.add_argument("--frames", type=int, default=70)
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--keep", default=None, help="Keep the cases' JPEGs under this folder")
     args = ap.parse_args()
     out: dict = {"horizons_min": HORIZONS, "frames": args.frames, "seed": args.seed,
                  "cases": {}}
     for c in [c for c in args.cases.split(",") if c]:
-        out["cases"][c] = synthetic_case(c, args.frames, args.seed)
+        out["cases"][c] = synthetic_case(c, args.frames, args.seed, args.keep)
         print(json.dumps({c: out["cases"][c]}), file=sys.stderr, flush=True)
     if args.twin_dir:
         out["cases"]["twin-demo"] = twin_case(Path(args.twin_dir))

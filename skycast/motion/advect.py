@@ -29,7 +29,7 @@ import numpy as np
 
 from skycast.errors import BadInputError
 
-__all__ = ["departure_points", "advect", "advect_many"]
+__all__ = ["departure_points", "sample_map", "advect", "advect_many"]
 
 
 def _velocity_cells(velocity, shape: tuple[int, int], spacing_m: float) -> np.ndarray:
@@ -78,7 +78,9 @@ def departure_points(velocity, horizons_s: Sequence[float], shape: tuple[int, in
     return out
 
 
-def _sample(cloud_map: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+def sample_map(cloud_map: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """A map at departure points (col ``px``, row ``py``): uint8 by nearest neighbour (255
+    outside), float bilinearly (NaN outside)."""
     import cv2
 
     m = np.asarray(cloud_map)
@@ -115,7 +117,7 @@ def advect_many(cloud_map: np.ndarray, velocity, horizons_s: Sequence[float], *,
         raise BadInputError("advect", f"cloud map must be 2-D, got {m.shape}")
     pts = departure_points(velocity, list(horizons_s), m.shape, spacing_m=spacing_m,
                            step_s=step_s)
-    return [_sample(m, px, py) for px, py in pts]
+    return [sample_map(m, px, py) for px, py in pts]
 
 
 def advect(cloud_map: np.ndarray, velocity, horizon_s: float, *, spacing_m: float,

@@ -50,7 +50,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from skycast.motion.advect import advect_many
+from skycast.motion.advect import departure_points, sample_map
 from skycast.motion.cloudmap import smooth_map
 
 __all__ = ["WEIGHTS", "N_CANDIDATES", "candidate_weights", "advected_probability", "blend", "agreement_curve", "causal_weights"]
@@ -91,9 +91,10 @@ def advected_probability(cloud_map: np.ndarray, velocity_ms: np.ndarray,
     """
     m = np.asarray(cloud_map)
     f = np.where(m == 255, np.nan, (m == 1).astype(np.float32)).astype(np.float32)
-    both = advect_many(f, velocity_ms, horizons_s, spacing_m=spacing_m)
-    conf = advect_many(np.asarray(confidence, np.float32), velocity_ms, horizons_s,
-                       spacing_m=spacing_m)
+    pts = departure_points(velocity_ms, list(horizons_s), m.shape, spacing_m=spacing_m)
+    c0 = np.asarray(confidence, np.float32)
+    both = [sample_map(f, px, py) for px, py in pts]
+    conf = [sample_map(c0, px, py) for px, py in pts]
     out = []
     for h, a, c in zip(horizons_s, both, conf, strict=True):
         sig = float(np.clip(abs(spread_ms) * h / spacing_m, sigma_floor_cells, sigma_max_cells))

@@ -14,12 +14,14 @@ brightening) move with nothing. :func:`evolving_sequence` renders fisheye images
 - **Second layer** (optional): an independent field at ``second_height_m`` moving at
   ``second_velocity_ms``; a pixel is cloud where either layer is (the upper seen through the
   lower's gaps).
-- **Fixed artefact** (optional): a whitish circumsolar glow at a fixed image position that a
-  colour-ratio detector calls cloud whatever moves.
+- **Fixed artefacts** (optional): a whitish circumsolar glow at a fixed image position, and a
+  whitish haze band toward the horizon, that a colour-ratio detector calls cloud whatever moves.
+- **Lens** (optional): images rendered through another ideal lens than the equisolid one that
+  folder mode assumes, so the motion on its map is no longer a translation.
 - Cloud where the field exceeds its ``1 - cover`` quantile (Gaussian: ``Phi^-1(1 - cover)``).
 
-The camera is an ideal zenith-pointing equisolid fisheye (eq. 3.8d) with image up = north, as
-folder mode assumes. Pure: returns arrays (the caller writes files).
+The camera is an ideal zenith-pointing fisheye (equisolid, eq. 3.8d, unless ``projection`` says
+otherwise) with image up = north, as folder mode assumes. Pure: returns arrays (the caller writes files).
 
 References
 ----------
@@ -45,11 +47,12 @@ class SyntheticSequence:
     truth: list[np.ndarray]
 
 
-def _layer_coords(image_px: int, height_m: float, max_zenith_deg: float = 85.0):
+def _layer_coords(image_px: int, height_m: float, max_zenith_deg: float = 85.0,
+                  projection: str = "equisolid"):
     from skycast.camera.model import CameraModel
     from skycast.geometry.rays import layer_intersection
 
-    m = CameraModel.simple(projection="equisolid", image_size=(image_px, image_px),
+    m = CameraModel.simple(projection=projection, image_size=(image_px, image_px),
                            center_xy_px=((image_px - 1) / 2, (image_px - 1) / 2),
                            radius_px=0.47 * image_px)
     zen, az = m.view_directions(image_px, image_px)
@@ -78,6 +81,7 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
                       second_height_m: float | None = None,
                       second_velocity_ms: tuple[float, float] = (-4.0, 6.0),
                       second_cover: float = 0.35, glare: bool = False,
+                      haze_band: float = 0.0, projection: str = "equisolid",
                       field_px: int = 1024, spacing_m: float = 25.0, seed: int = 0
                       ) -> SyntheticSequence:
     """Render an evolving sky (module docstring).
@@ -116,6 +120,13 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         Its velocity [m s-1] and cloud fraction [1].
     glare : bool
         Add a fixed circumsolar glow (sun at 35 deg zenith toward the south-west).
+    haze_band : float
+        Strength [0, 1] of a fixed whitish band toward the horizon (zenith angles above
+        55 deg, rising to full at 75 deg), brightened where a colour-ratio detector calls
+        cloud: a detector error fixed in the image that persistence gets right for free.
+    projection : str
+        The lens that renders the images (``equisolid``, ``equidistant``, ``stereographic``,
+        ...); folder mode assumes equisolid, so another lens bends the motion on its map.
     field_px, spacing_m : int, float
         Size [cells] and spacing [m] of the periodic fields.
     seed : int
@@ -137,7 +148,7 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
     nfast = int(np.ceil(dur / fast_evolution_s)) + 2
     ffast = ([synthesize_field(field_px, spacing_m, fast_outer_scale_m, seed=seed + 5000 + 17 * k)
               for k in range(nfast)] if fast_share > 0 else [])
-    zen, az, e, n = _layer_coords(image_px, height_m)
+    zen, az, e, n = _layer_coords(image_px, height_m, projection=projection)
     inside = np.isfinite(zen) & (zen <= 85.0)
     q1 = float(norm.ppf(1.0 - cover))
     two = second_height_m is not None
@@ -145,7 +156,7 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         f2 = [synthesize_field(field_px, spacing_m, 0.7 * outer_scale_m,
                                inner_scale_m=inner_scale_m, seed=seed + 1000 + 17 * k)
               for k in range(nf)]
-        _, _, e2, n2 = _layer_coords(image_px, float(second_height_m))
+        _, _, e2, n2 = _layer_coords(image_px, float(second_height_m), projection=projection)
         q2 = float(norm.ppf(1.0 - second_cover))
     glow = np.zeros(zen.shape, np.float32)
     if glare:
@@ -154,6 +165,7 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         cosg = np.cos(z) * np.cos(sz) + np.sin(z) * np.sin(sz) * np.cos(a - sa)
         gamma = np.degrees(np.arccos(np.clip(cosg, -1, 1)))
         glow = np.exp(-((gamma / 14.0) ** 2)).astype(np.float32)
+    band = np.clip((np.nan_to_num(zen) - 55.0) / 20.0, 0.0, 1.0).astype(np.float32)
     times = np.arange(n_frames) * float(cadence_s)
     images, truth = [], []
     for t in times:
@@ -170,6 +182,8 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
             c = np.maximum(c, np.clip((g2 - q2) * 2.0 + 0.5, 0.0, 1.0))
             cloud |= g2 > q2
         c = np.maximum(c, 0.9 * glow)
+        if haze_band > 0:
+            c = np.maximum(c, haze_band * band)
         rgb = np.stack([90 + 150 * c, 140 + 100 * c, 220 + 25 * c], axis=-1)
         rgb[~inside] = 0
         images.append(np.clip(rgb, 0, 255).astype(np.uint8))

@@ -117,11 +117,13 @@ def test_rigid_motion_gains_clearly():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["evolving", "shear", "glare"])
+@pytest.mark.parametrize("case", ["evolving", "shear", "boiling"])
 def test_evolving_skies_advected_never_below_persistence(case):
     """Truth: clouds that grow and decay (a quarter of the variance in fragments living two
-    minutes), sheared motion, or a fixed glow the detector calls cloud; the blend must not
-    lose to persistence at any horizon (tolerance 0.002, the issue's tie)."""
+    minutes), sheared motion, or barely drifting boiling clouds seen through another lens than
+    the assumed one with a fixed haze band the detector calls cloud (where the former
+    unblended advection lost at every horizon, docs/MOTION.md); the blend must not lose to
+    persistence at any horizon (tolerance 0.002, the issue's tie)."""
     import sys
     from pathlib import Path
 
