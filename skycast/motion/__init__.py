@@ -7,6 +7,10 @@
   of eq. 4.2;
 - :mod:`skycast.motion.flow`: dense optical flow (OpenCV DIS, Farneback, pySTEPS);
 - :mod:`skycast.motion.layers`: two layers moving differently;
+- :mod:`skycast.motion.regional`: a forward-backward checked, layered velocity field with a
+  per-cell confidence; :mod:`skycast.motion.blend`: the confidence-weighted blend of advection
+  and persistence and its causal weight per horizon;
+- :mod:`skycast.motion.synthetic`: evolving synthetic skies with known truth (checks, bench);
 - :mod:`skycast.motion.advect`: semi-Lagrangian advection to any horizon;
 - :mod:`skycast.motion.interface`: the method registry (``get_method``) and its contract;
 - :mod:`skycast.motion.folder`: the folder-mode check on uncalibrated image sequences.
