@@ -63,9 +63,58 @@ import_module("skycast.flows.cli_stereo").register(app)  # stereo, stereo-days
 import_module("skycast.flows.cli_evaluate").register(app)  # evaluate-table
 import_module("skycast.flows.cli_forecast").register(app)  # forecast, evaluate, forecast-folder, compare
 import_module("skycast.flows.cli_nightly").register(app)  # reprocess, nightly run|serve
+import_module("skycast.flows.cli_examples").register(app)  # examples list|copy
+
+# --- verb groups in `skycast --help` (and the README) -------------------------------------------
+PANELS = {
+    "Your own camera folder (no archive)": (
+        "detect-folder", "motion-folder", "forecast-folder", "evaluate-table", "calibrate-track"),
+    "Archive: ingest and stages": (
+        "ingest", "info", "calibrate", "detect", "detect-train", "motion", "stereo",
+        "stereo-days", "forecast", "evaluate", "calibrate-uncertainty", "migrate", "gc"),
+    "Runs over days": ("demo", "reprocess", "nightly", "compare", "siting"),
+    "Synthetic twin and lab": ("twin", "characterise"),
+    "Help and setup": ("examples", "version"),
+}
+
+
+def _set_panels() -> None:
+    where = {name: panel for panel, names in PANELS.items() for name in names}
+    for info in list(app.registered_commands) + list(app.registered_groups):
+        name = info.name or (info.callback.__name__ if info.callback else None)
+        if name in where:
+            info.rich_help_panel = where[name]
+    order = {name: i for i, name in enumerate(n for names in PANELS.values() for n in names)}
+
+    def key(info):
+        return order.get(info.name or (info.callback.__name__ if info.callback else ""), 999)
+
+    app.registered_commands.sort(key=key)
+    app.registered_groups.sort(key=key)
+
+
+_set_panels()
+
+
+def _native_stdout_to_stderr() -> None:
+    """Give stdout to this program's own output only: native libraries (icechunk's Rust log
+    lines) write to file descriptor 1, which becomes a copy of stderr; Python's ``sys.stdout``
+    (results, ``--json``) keeps the real stdout."""
+    import os
+    import sys
+
+    try:
+        sys.stdout.flush()
+        real = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no usable descriptors (embedded use): leave them as they are
+        return
+    sys.stdout = open(real, "w", buffering=1, encoding=sys.stdout.encoding or "utf-8",  # noqa: SIM115
+                      errors=getattr(sys.stdout, "errors", None) or "strict", closefd=True)
 
 
 def main() -> None:  # console-script entry point
+    _native_stdout_to_stderr()
     app()
 
 

@@ -26,9 +26,15 @@ from skycast.flows.cli_common import (
     EngineOption,
     JsonOption,
     check_archive_url,
+    check_horizons,
     check_safe_id,
+    check_timezone,
+    check_window,
+    config_path,
     emit_json,
+    exit_partial,
     flow_failures,
+    gap,
     parse_floats,
     stdout_console,
     usage_error,
@@ -67,6 +73,13 @@ def _choice(value: str, option: str, choices: tuple[str, ...]) -> str:
     return value
 
 
+def _hint(engine: Engine) -> str:
+    """What to try after a failure of the flow (never "use --engine local" after a local run)."""
+    if engine is Engine.prefect:
+        return "nothing was stored; rerun, or use --engine local (-v shows the traceback)"
+    return "nothing was stored; run again with -v for the traceback"
+
+
 def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> None:
     from rich.table import Table
 
@@ -85,8 +98,9 @@ def forecast_cmd(
     archive: Annotated[str, typer.Option("--archive", help="Archive path or URL")],
     site: Annotated[str, typer.Option("--site", help="Site id")],
     instrument: Annotated[str, typer.Option("--instrument", help="Camera id")],
-    domain: Annotated[str, typer.Option("--domain", help="Domain YAML (configs/domains) or "
-                                        "the id of a shipped domain")],
+    domain: Annotated[str, typer.Option(
+        "--domain", help="Domain YAML, or the id of a shipped domain (twin-plant, "
+        "twin-ucsd-demo)", callback=lambda v: config_path(v, "domains", "--domain"))],
     start: Annotated[str | None, typer.Option(help="First issue time (ISO, UTC)")] = None,
     end: Annotated[str | None, typer.Option(help="Last issue time (ISO, UTC)")] = None,
     method: Annotated[str | None, typer.Option(help="Forecast method (registry name; default "
@@ -118,11 +132,17 @@ def forecast_cmd(
     hz = None
     if horizons_min is not None:
         hz = sorted(60.0 * h for h in parse_floats(horizons_min, "--horizons-min", minimum=0.0))
+        check_horizons(hz, "--horizons-min", unit_s=60.0)
     if issue_every_s is not None and not issue_every_s > 0:
         raise usage_error("--issue-every-s", f"{issue_every_s}: must be > 0")
+    check_window(start, end)
+    from skycast.flows.checks import check_domain_site, existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
+    check_domain_site(domain, site)
     from skycast.flows.forecast import run_forecast
 
-    with flow_failures("the forecast flow", "rerun, or use --engine local"):
+    with flow_failures("the forecast flow", _hint(engine)):
         out = run_forecast(archive, site, instrument, domain, start=start, end=end,
                            issue_every_s=issue_every_s, engine=engine.value,
                            dask_address=dask_address, method=_method(method), camera=camera,
@@ -149,6 +169,9 @@ def evaluate_cmd(
                                                 "every measured target)")] = None,
     no_write: Annotated[bool, typer.Option("--no-write", help="Do not store the metrics")]
     = False,
+    truth: Annotated[bool, typer.Option("--truth", help="Verify the truth-assisted forecast "
+                                        "forecast/<instrument>_truth (made with --camera, "
+                                        "--classes or --height truth)")] = False,
     engine: EngineOption = Engine.prefect,
     dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
     as_json: JsonOption = False,
@@ -162,12 +185,17 @@ def evaluate_cmd(
     tg = [t.strip() for t in targets.split(",") if t.strip()] if targets else None
     for t in tg or []:
         check_safe_id(t, "--targets")
+    check_window(start, end)
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.forecast import run_evaluate
 
-    with flow_failures("the evaluation", "rerun, or use --engine local"):
+    with flow_failures("the evaluation", _hint(engine)):
         out = run_evaluate(archive, site, instrument, start=start, end=end,
                            engine=engine.value, dask_address=dask_address, variable=variable,
-                           reference=reference, targets=tg, write=not no_write)
+                           reference=reference, targets=tg, write=not no_write,
+                           product=f"forecast/{instrument}_truth" if truth else None)
     if as_json:
         emit_json(out)
         return
@@ -178,46 +206,106 @@ def evaluate_cmd(
 
 def forecast_folder_cmd(
     images_dir: Annotated[str, typer.Argument(help="Folder of timestamped sky JPEG/PNG images")],
-    time_pattern: Annotated[str, typer.Option("--time-pattern", help="strptime pattern of the "
-                                              "whole file name (UTC), e.g. %Y%m%d_%H%M%S.jpg")],
-    site: Annotated[str, typer.Option("--site", help="Site YAML: id, latitude, longitude, "
-                                      "altitude")],
-    measurements: Annotated[str, typer.Option("--measurements", help="CSV time_utc,ghi "
-                                              "[W m-2] measured at the camera")],
+    time_pattern: Annotated[str, typer.Option(
+        "--time-pattern", help="strptime pattern of the whole file name, e.g. "
+        "%Y%m%d_%H%M%S.jpg; its times are in --timezone")],
+    site: Annotated[str, typer.Option(
+        "--site", help="Site YAML (id, latitude, longitude, altitude_m, camera_timezone), or "
+        "the id of a shipped site (wahrsis-ntu, stanford-skippd)",
+        callback=lambda v: config_path(v, "sites", "--site"))],
+    measurements: Annotated[str, typer.Option(
+        "--measurements", help="CSV time_utc,ghi [W m-2] measured at the camera; each issue "
+        "uses only rows at or before it: smart persistence needs a row within max(60 s, two "
+        "cadences), the kt modes and the two-hour mean the two hours before it")],
     horizons: Annotated[str, typer.Option("--horizons", help="Horizons in minutes, "
                                           "comma-separated")] = "5,10,15",
     issue_every_min: Annotated[float, typer.Option("--issue-every-min", help="At most one "
                                                    "issue per this many minutes")] = 1.0,
-    cloud_height_m: Annotated[float | None, typer.Option("--cloud-height-m", help="Cloud "
-                                                         "height above the camera [m]")] = None,
-    workers: Annotated[int | None, typer.Option("--workers", help="Worker processes")] = None,
+    timezone: Annotated[str | None, typer.Option(
+        "--timezone", help="Zone of the file-name times: an IANA name (Asia/Singapore) or a UTC "
+        "offset (UTC+08:00) [default: the site's camera_timezone, else UTC]",
+        callback=lambda v: check_timezone(v, "--timezone"))] = None,
+    cloud_height_m: Annotated[float | None, typer.Option(
+        "--cloud-height-m", help="Cloud height above the camera [m] [default: an assumed "
+        "1500 m; one camera cannot measure it, and for a forecast at the camera it cancels]")]
+    = None,
+    projection: Annotated[str, typer.Option(
+        "--projection", help="Lens projection (eq. 3.8): equisolid, equidistant, "
+        "stereographic or orthographic")] = "equisolid",
+    rotation_deg: Annotated[float | None, typer.Option(
+        "--rotation-deg", help="Camera rotation [deg] as calibrate-track reports it (0: image "
+        "up is north); given, the orientation is not fitted [default: fitted to the sun "
+        "found in up to 300 images, else assumed 0]")] = None,
+    mirrored: Annotated[bool | None, typer.Option(
+        "--mirrored/--not-mirrored", help="Mirror image (a dome mirror) [default: fitted to "
+        "the sun with the rotation, else not mirrored]")] = None,
+    csv_out: Annotated[str | None, typer.Option(
+        "--csv", help="Write OUT.csv: one row per issue and horizon, columns time_utc (valid "
+        "time), horizon_s, forecast, observed (empty when not measured), reference (smart "
+        "persistence), issue_time_utc, forecast_images, forecast_statistics, sun_zenith_deg "
+        "[W m-2, deg]; `skycast evaluate-table OUT.csv` reads it as it is")] = None,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", help="Worker processes [default: min(2, CPU cores)]")] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Forecast GHI at the camera from images and a GHI series only (no calibration)."""
+    """Forecast GHI at the camera from images and a GHI series only (no calibration).
+
+    Each issue (a measurement time inside the image sequence) uses the latest image at or
+    before it (at most max(2 image cadences, 120 s) old) and only measurements up to it; the
+    image forecast is blended with smart persistence and the two-hour mean kt by weights fitted
+    on the issuer's earlier, verified forecasts (docs/FORECAST.md).
+    """
     from pathlib import Path
 
+    from skycast.camera.model import PROJECTIONS
+
     hz = parse_floats(horizons, "--horizons", minimum=0.0)
+    check_horizons([60.0 * h for h in hz], "--horizons", unit_s=60.0)
     if not issue_every_min > 0:
         raise usage_error("--issue-every-min", f"{issue_every_min}: must be > 0")
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise usage_error("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
-    for opt, p in (("--site", site), ("--measurements", measurements)):
-        if not Path(p).is_file():
-            raise usage_error(opt, f"{p}: no such file")
+    lenses = [p for p in PROJECTIONS if p != "perspective"]
+    if projection not in lenses:
+        raise usage_error("--projection", f"{projection!r}: use one of {', '.join(lenses)}")
+    if not Path(measurements).is_file():
+        raise usage_error("--measurements", f"{measurements}: no such file")
     if not Path(images_dir).is_dir():
         raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
+    if csv_out is not None and Path(csv_out).is_dir():
+        raise usage_error("--csv", f"{csv_out}: is a folder; give a file name")
+    from skycast.flows.cli_common import progress
     from skycast.tasks.forecast_folder import run_forecast_folder
 
-    out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
-                              issue_every_min=issue_every_min, cloud_height_m=cloud_height_m,
-                              workers=workers)
+    with progress() as bar:
+        jobs: dict[str, int] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in jobs:
+                jobs[stage] = bar.add_task(stage, total=total)
+            bar.update(jobs[stage], completed=done, total=total)
+
+        out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
+                                  issue_every_min=issue_every_min,
+                                  cloud_height_m=cloud_height_m, workers=workers,
+                                  timezone=timezone, projection=projection,
+                                  rotation_deg=rotation_deg, mirrored=mirrored,
+                                  table=csv_out is not None, on_progress=on_progress)
+    table = out.pop("table", None)
+    if csv_out is not None:
+        from skycast.storage.evaluation_tables import write_evaluation_table
+
+        out["csv"] = {"path": csv_out, "rows": write_evaluation_table(csv_out, table)}
     if as_json:
         emit_json(out)
         return
     typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
                f"{out['fallbacks']}; skipped {out['skipped']}")
+    if csv_out is not None:
+        typer.echo(f"wrote {out['csv']['rows']} rows to {csv_out} (skycast evaluate-table "
+                   f"{csv_out})")
     _print_records("in-sample verification (W m-2)", out["verification"]["horizons"],
                    ("horizon_min", "n", "rmse_forecast", "rmse_smart_persistence",
                     "rmse_mean_kt_2h", "skill_forecast_vs_smart_persistence",
@@ -225,7 +313,9 @@ def forecast_folder_cmd(
 
 
 def compare_cmd(
-    experiment: Annotated[str, typer.Argument(help="Experiment YAML (configs/experiments)")],
+    experiment: Annotated[str, typer.Argument(
+        help="Experiment YAML, or the id of a shipped experiment (usi-vs-tsi-twin)",
+        callback=lambda v: config_path(v, "experiments", "EXPERIMENT"))],
     out: Annotated[str | None, typer.Option("--out", help="Output folder (default "
                                             "out/compare-<id>)")] = None,
     engine: EngineOption = Engine.local,
@@ -233,25 +323,31 @@ def compare_cmd(
     as_json: JsonOption = False,
 ) -> None:
     """Compare instruments over days: table 6.3, figures 7.4-7.8, an HTML report (chapter 7)."""
-    from pathlib import Path
 
-    if not Path(experiment).is_file():
-        raise usage_error("EXPERIMENT", f"{experiment}: no such file")
+    from skycast.flows.checks import validate_comparison
     from skycast.flows.compare import run_comparison
     from skycast.tasks.compare import load_experiment
 
     exp = load_experiment(experiment)
     folder = out or f"out/compare-{exp.id}"
-    with flow_failures("the comparison", "rerun, or use --engine local"):
+    validate_comparison(exp, folder, experiment)  # before the first forecast is written
+    with flow_failures("the comparison", _hint(engine)):
         res = run_comparison(exp, folder, engine=engine.value, dask_address=dask_address)
+    gaps = [gap("compare", reason, instrument=k, day=d)
+            for k, v in res["instruments"].items()
+            for d, reason in (v.get("skipped_days") or {}).items()]
+    if gaps:
+        res["partial"] = gaps
     if as_json:
         emit_json(res)
+        exit_partial(gaps)
         return
     typer.echo(f"report: {res['report']}")
     for k, v in res["instruments"].items():
         _print_records(f"{k}", [r for r in v["horizons"] if r["horizon_s"] % 300 == 0],
                        ("horizon_s", "n", "pearson", "reference_pearson", "nmae",
                         "reference_nmae", "skill"))
+    exit_partial(gaps)
 
 
 def register(app: typer.Typer) -> None:

@@ -35,7 +35,8 @@ from skycast.times import to_utc
 
 __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
            "forecast_block_task", "finish_forecast_task", "DEFAULT_BASELINES",
-           "forecast_kwargs", "forecast_provenance", "run_forecast_local"]
+           "forecast_kwargs", "forecast_provenance", "run_forecast_local",
+           "plan_forecast_run"]
 
 DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
 MAX_ZENITH_DEG = 75.0
@@ -99,6 +100,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
 
     ``method_options`` are passed to the ray-trace method (for example ``unknown_fill``,
     ``nowcast_anchor``: :func:`skycast.forecast.interface.forecast_raytrace`)."""
+    from skycast.detect.interface import cloud_fraction
     from skycast.forecast.baselines import ClearSky
     from skycast.forecast.cube import forecast_dataset
     from skycast.forecast.interface import ForecastInputs, get_method
@@ -148,7 +150,6 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
-        kind = inst.kind if inst is not None else "usi"
         hs = fi.HeightSource(arc, site, height, height_m=height_m)
         cam = camera_for(arc, site, instrument, camera,
                          at=pd.Timestamp(int(issues[0]), tz="UTC"))
@@ -165,7 +166,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                 no_height.append(i)  # no cloud map: flags no_image and no_height
                 continue
             proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
-            cls = fi.class_raster(arc, site, instrument, int(t), classes, kind=kind)
+            cls = fi.class_raster(arc, site, instrument, int(t), classes)
             if cls.shape != (model.image_size[1], model.image_size[0]):
                 raise BadInputError(f"{archive}:{site}/{instrument}", f"classes of shape "
                                     f"{cls.shape} for a camera model of "
@@ -173,7 +174,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             cmap = cloud_map_from_classes(cls, proj)
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
                                               float(hh), ms.at(int(t), hh - pos[2]),
-                                              fi.image_cloud_fraction(cls))
+                                              cloud_fraction(cls)["total"])
         notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
     assisted = sorted(set(truth_assisted(camera=camera, classes=classes, height=height))
                       | set(cam_assisted))
@@ -277,6 +278,17 @@ def forecast_provenance(site, instrument, domain, start, end, opts) -> dict:
             "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
 
 
+def plan_forecast_run(archive: str, site: str, instrument: str, start: str | None,
+                      end: str | None, opts: dict, *, issue_every_s: float | None = None,
+                      block_size: int = 60) -> list:
+    """The blocks of a forecast run (:func:`plan_forecast`); ``opts`` (the block options) get
+    the default baselines where none are named."""
+    opts.setdefault("baselines", DEFAULT_BASELINES)
+    return plan_forecast(archive, site, instrument, start, end,
+                         classes=opts.get("classes", "product"), issue_every_s=issue_every_s,
+                         block_size=block_size)
+
+
 def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
                        start: str | None = None, end: str | None = None,
                        issue_every_s: float | None = None, block_size: int = 60,
@@ -284,10 +296,8 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
     """Every block of the forecast in this process (no Prefect, no cluster), then the product
     written once (:func:`finish_forecast`)."""
     opts = forecast_kwargs(**options)
-    opts.setdefault("baselines", DEFAULT_BASELINES)
-    blocks = plan_forecast(archive, site, instrument, start, end,
-                           classes=opts.get("classes", "product"),
-                           issue_every_s=issue_every_s, block_size=block_size)
+    blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
+                               issue_every_s=issue_every_s, block_size=block_size)
     scratch = scratch_for(archive)
     try:
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,

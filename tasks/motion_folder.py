@@ -74,11 +74,18 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
     return picked[::step][:n]
 
 
+def _is_grey(rgb: np.ndarray) -> bool:
+    """Whether an RGB image has equal channels everywhere (a greyscale image in RGB)."""
+    return bool(np.array_equal(rgb[..., 0], rgb[..., 1])
+                and np.array_equal(rgb[..., 1], rgb[..., 2]))
+
+
 def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       method: str | None = None, workers: int | None = None,
                       max_side_px: int = 640, map_px: int = 256,
-                      detect_method: str | None = None) -> dict:
-    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping."""
+                      detect_method: str | None = None, on_progress=None) -> dict:
+    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping.
+    ``on_progress(stage, done, total)`` follows the image work (progress bars)."""
     from skycast.motion.folder import FORECAST_NOTE, SCORED_ON, estimate_geometry, score_sequence
     from skycast.motion.interface import DEFAULT_METHOD, get_method
 
@@ -93,7 +100,13 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     paths = [im.path for im in imgs]
     times = np.array([im.time_s for im in imgs])
     cadence = float(np.median(np.diff(times))) if len(times) > 1 else np.nan
+    if len(imgs) < 2:
+        raise BadInputError(folder, f"{len(imgs)} image(s) match --time-pattern {pattern!r}: "
+                            "motion needs a sequence of at least 2 timed images")
     sample = _sample_daytime(paths, max_side_px)
+    if sample and all(_is_grey(s) for s in sample):
+        raise BadInputError(paths[0], "greyscale images: cloud detection and motion need "
+                            "colour (RGB) sky images")
     geom = estimate_geometry(sample, map_px=map_px)
     _ = geom.projector.pixel_coords, geom.projector.image_cells  # computed once, then shipped
     n_workers = max(1, int(workers or min(2, os.cpu_count() or 1)))
@@ -104,8 +117,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(geom,)) as pool:
-        frames = [f for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
-                                         [detect_method] * len(parts)) for f in part]
+        frames = []
+        for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
+                             [detect_method] * len(parts)):
+            frames += part
+            if on_progress is not None:
+                on_progress("classifying images", len(frames), len(paths))
         n_unreadable = sum(f is None for f in frames)
         n_night = sum(f is not None and f.night for f in frames)
         ok = np.array([f is not None and not f.night for f in frames])
@@ -126,8 +143,12 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
             target_t.append(tt)
         step = max(1, int(np.ceil(len(items) / (4 * n_workers))))
         chunks = [items[i: i + step] for i in range(0, len(items), step)]
-        results = [r for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
-                                          [method] * len(chunks)) for r in part]
+        results = []
+        for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
+                             [method] * len(chunks)):
+            results += part
+            if on_progress is not None:
+                on_progress("motion and advection", len(results), len(items))
     sc = score_sequence(results, np.array(issue_t, float),
                         np.array(target_t, float).reshape(-1, len(hz)),
                         [items[k][1].cloud_fraction for k in range(len(items))])
