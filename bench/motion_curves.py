@@ -13,7 +13,13 @@ fisheye, 240 px, 70 images, detector masks as in folder mode):
 - ``boiling``: the hardest: clouds that barely drift (0.3 m/s) while 60 % of the variance lives
   in fragments of 2.5 min, the large scales decorrelating over 20 min, a fixed whitish haze band
   toward the horizon that the detector calls cloud, and an equidistant lens where folder mode
-  assumes an equisolid one (truth persistence close to the real day's curve).
+  assumes an equisolid one;
+- ``calibrated``: two layers with their own wind, tuned so that the persistence of the
+  detector's masks follows the real day's 0.864 / 0.822 / 0.769 / 0.739: small cumulus (outer
+  scale 2 km, cover 0.35) at 1500 m moving at (5, 2) m/s, decorrelating over 15 min with a
+  fifth of the variance in fragments of 2.5 min, under a nearly still (0.3, 0.1) m/s deck at
+  4000 m (cover 0.55) that lives two hours, and the fixed haze band (the dynamic part has lost
+  its memory by 5 min, the deck and the band hold the plateau).
 
 ``--twin-dir DIR`` adds the demo twin day's usi1 previews (as in bench/motion_skill.py; the
 archive ``DIR/demo.zarr`` is generated when missing).
@@ -23,7 +29,9 @@ archive ``DIR/demo.zarr`` is generated when missing).
 ``--keep DIR`` leaves each case's JPEGs in ``DIR/<case>`` (to run another version of
 ``skycast motion-folder`` on the same images).
 
-Prints one JSON object: per case the truth persistence curve (synthetic cases), and the
+Prints one JSON object: per case (synthetic cases) the truth persistence curve and the truth
+advection curve (the truth mask carried along the true motion of each layer, evolution frozen:
+what perfect vectors would score against the truth), and the
 ``motion-folder`` curves ``persistence``, ``advected`` (the blend), ``advection_only`` and
 ``advected - persistence`` per horizon.
 """
@@ -50,10 +58,18 @@ CASES = {
     "boiling": {**EVOLVING, "velocity_ms": (0.3, 0.1), "evolution_s": 1200.0,
                 "fast_share": 0.6, "fast_evolution_s": 150.0, "haze_band": 0.9,
                 "projection": "equidistant"},
+    "calibrated": {**EVOLVING, "velocity_ms": (5.0, 2.0), "cover": 0.35, "outer_scale_m": 2000.0,
+                   "inner_scale_m": 200.0, "evolution_s": 900.0, "fast_share": 0.2,
+                   "fast_evolution_s": 150.0, "second_height_m": 4000.0,
+                   "second_velocity_ms": (0.3, 0.1), "second_cover": 0.55,
+                   "second_evolution_s": 7200.0, "haze_band": 0.9},
 }
 
 
-def _truth_persistence(seq, step: int = 1) -> list[float]:
+def _truth_persistence(seq, step: int = 1, advected: bool = False) -> list[float]:
+    """Mean agreement of the truth mask at ``t + h`` with the truth at ``t`` (persistence) or,
+    with ``advected``, with the truth at ``t`` carried along the true motion (perfect-vector
+    advection, ``SyntheticSequence.truth_advected``), within 75 deg zenith."""
     from skycast.motion.synthetic import _layer_coords
 
     zen = _layer_coords(seq.truth[0].shape[0], 1500.0)[0]
@@ -61,7 +77,8 @@ def _truth_persistence(seq, step: int = 1) -> list[float]:
     out = []
     for lag in HORIZONS:
         k = int(round(lag * 60 / (seq.times_s[1] - seq.times_s[0])))
-        a = [np.mean(seq.truth[i][sel] == seq.truth[i + k][sel])
+        src = seq.truth_advected[60.0 * lag] if advected else seq.truth
+        a = [np.mean(src[i][sel] == seq.truth[i + k][sel])
              for i in range(0, len(seq.truth) - k, step)]
         out.append(round(float(np.mean(a)), 4))
     return out
@@ -85,7 +102,8 @@ def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None)
     from skycast.motion.synthetic import evolving_sequence
     from skycast.tasks.motion_folder import run_motion_folder
 
-    seq = evolving_sequence(n_frames, 60.0, image_px=240, seed=seed, **CASES[name])
+    seq = evolving_sequence(n_frames, 60.0, image_px=240, seed=seed,
+                            truth_advection_s=tuple(60.0 * h for h in HORIZONS), **CASES[name])
     with tempfile.TemporaryDirectory() as tmp:
         if keep:
             tmp = str(Path(keep) / name)
@@ -97,6 +115,7 @@ def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None)
         r = run_motion_folder(tmp, "%Y-%m-%d_%H_%M_%S.jpg", HORIZONS)
     tm = [m[m != 255] for m in seq.truth]
     return {"truth_persistence": _truth_persistence(seq),
+            "truth_advection": _truth_persistence(seq, advected=True),
             "truth_cloud_fraction": round(float(np.mean([np.mean(m == 1) for m in tm])), 3),
             **_curves(r)}
 

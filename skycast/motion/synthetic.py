@@ -31,7 +31,7 @@ Cahalan, R. F., Snider, J. B. (1989). Marine stratocumulus structure. Remote Sen
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -40,11 +40,18 @@ __all__ = ["SyntheticSequence", "evolving_sequence"]
 
 @dataclass(frozen=True)
 class SyntheticSequence:
-    """Times [s], RGB images (h, w, 3) uint8, truth masks (h, w) uint8 (1 cloud, 255 off-sky)."""
+    """Times [s], RGB images (h, w, 3) uint8, truth masks (h, w) uint8 (1 cloud, 255 off-sky).
+
+    ``truth_advected[h]`` (for each ``h`` of ``truth_advection_s``): per frame, the truth mask of
+    that frame carried ``h`` seconds along the true motion of each layer (shear included) with
+    its evolution frozen: perfect-vector advection, the ceiling of any advection of a mask that
+    keeps its shape.
+    """
 
     times_s: np.ndarray
     images: list[np.ndarray]
     truth: list[np.ndarray]
+    truth_advected: dict[float, list[np.ndarray]] = field(default_factory=dict)
 
 
 def _layer_coords(image_px: int, height_m: float, max_zenith_deg: float = 85.0,
@@ -60,13 +67,15 @@ def _layer_coords(image_px: int, height_m: float, max_zenith_deg: float = 85.0,
     return zen, az, e, n
 
 
-def _field_at(fields, spacing_m, e, n, t, u, v, evolution_s):
+def _field_at(fields, spacing_m, e, n, t, u, v, evolution_s, t_pos=None):
+    """The field evolved to time ``t`` and moved to time ``t_pos`` (default ``t``)."""
     import cv2
 
     k = min(int(t // evolution_s), len(fields) - 2)
     phi = 0.5 * np.pi * (t - k * evolution_s) / evolution_s
-    col = np.nan_to_num((e - u * t) / spacing_m).astype(np.float32)
-    row = np.nan_to_num((n - v * t) / spacing_m).astype(np.float32)
+    tp = t if t_pos is None else t_pos
+    col = np.nan_to_num((e - u * tp) / spacing_m).astype(np.float32)
+    row = np.nan_to_num((n - v * tp) / spacing_m).astype(np.float32)
     a = cv2.remap(fields[k], col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     b = cv2.remap(fields[k + 1], col, row, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     return np.cos(phi) * a + np.sin(phi) * b
@@ -80,10 +89,11 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
                       fast_outer_scale_m: float = 800.0, shear_per_s: float = 0.0,
                       second_height_m: float | None = None,
                       second_velocity_ms: tuple[float, float] = (-4.0, 6.0),
-                      second_cover: float = 0.35, glare: bool = False,
+                      second_cover: float = 0.35, second_evolution_s: float | None = None,
+                      glare: bool = False,
                       haze_band: float = 0.0, projection: str = "equisolid",
-                      field_px: int = 1024, spacing_m: float = 25.0, seed: int = 0
-                      ) -> SyntheticSequence:
+                      field_px: int = 1024, spacing_m: float = 25.0, seed: int = 0,
+                      truth_advection_s: tuple[float, ...] = ()) -> SyntheticSequence:
     """Render an evolving sky (module docstring).
 
     Parameters
@@ -118,6 +128,9 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         Height of a second, independent layer [m] (None: one layer).
     second_velocity_ms, second_cover : (float, float), float
         Its velocity [m s-1] and cloud fraction [1].
+    second_evolution_s : float or None
+        Its decorrelation time [s] (None: ``evolution_s``); a slow, long-lived deck above
+        short-lived cumulus is the sky where one vector per image fails.
     glare : bool
         Add a fixed circumsolar glow (sun at 35 deg zenith toward the south-west).
     haze_band : float
@@ -131,6 +144,9 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         Size [cells] and spacing [m] of the periodic fields.
     seed : int
         Random seed.
+    truth_advection_s : tuple of float
+        Lead times [s] of the perfect-vector advection of the truth masks
+        (``SyntheticSequence.truth_advected``; empty: none).
 
     Returns
     -------
@@ -152,10 +168,11 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
     inside = np.isfinite(zen) & (zen <= 85.0)
     q1 = float(norm.ppf(1.0 - cover))
     two = second_height_m is not None
+    evo2 = float(second_evolution_s or evolution_s)
     if two:
         f2 = [synthesize_field(field_px, spacing_m, 0.7 * outer_scale_m,
                                inner_scale_m=inner_scale_m, seed=seed + 1000 + 17 * k)
-              for k in range(nf)]
+              for k in range(int(np.ceil(dur / evo2)) + 2)]
         _, _, e2, n2 = _layer_coords(image_px, float(second_height_m), projection=projection)
         q2 = float(norm.ppf(1.0 - second_cover))
     glow = np.zeros(zen.shape, np.float32)
@@ -167,27 +184,38 @@ def evolving_sequence(n_frames: int = 60, cadence_s: float = 60.0, *, image_px: 
         glow = np.exp(-((gamma / 14.0) ** 2)).astype(np.float32)
     band = np.clip((np.nan_to_num(zen) - 55.0) / 20.0, 0.0, 1.0).astype(np.float32)
     times = np.arange(n_frames) * float(cadence_s)
-    images, truth = [], []
-    for t in times:
+
+    def cloud_at(t, tp):
         u = velocity_ms[0] + shear_per_s * np.nan_to_num(n)
-        g = _field_at(f1, spacing_m, e, n, t, u, velocity_ms[1], evolution_s)
+        g = _field_at(f1, spacing_m, e, n, t, u, velocity_ms[1], evolution_s, tp)
         if fast_share > 0:
             g = (np.sqrt(1 - fast_share) * g + np.sqrt(fast_share)
-                 * _field_at(ffast, spacing_m, e, n, t, u, velocity_ms[1], fast_evolution_s))
+                 * _field_at(ffast, spacing_m, e, n, t, u, velocity_ms[1], fast_evolution_s, tp))
         c = np.clip((g - q1) * 2.0 + 0.5, 0.0, 1.0)
         cloud = g > q1
         if two:
             g2 = _field_at(f2, spacing_m, e2, n2, t, second_velocity_ms[0],
-                           second_velocity_ms[1], evolution_s)
+                           second_velocity_ms[1], evo2, tp)
             c = np.maximum(c, np.clip((g2 - q2) * 2.0 + 0.5, 0.0, 1.0))
             cloud |= g2 > q2
+        return c, cloud
+
+    def as_mask(cloud):
+        m = cloud.astype(np.uint8)
+        m[~inside] = 255
+        return m
+
+    images, truth = [], []
+    adv: dict[float, list[np.ndarray]] = {float(h): [] for h in truth_advection_s}
+    for t in times:
+        c, cloud = cloud_at(t, t)
         c = np.maximum(c, 0.9 * glow)
         if haze_band > 0:
             c = np.maximum(c, haze_band * band)
         rgb = np.stack([90 + 150 * c, 140 + 100 * c, 220 + 25 * c], axis=-1)
         rgb[~inside] = 0
         images.append(np.clip(rgb, 0, 255).astype(np.uint8))
-        m = cloud.astype(np.uint8)
-        m[~inside] = 255
-        truth.append(m)
-    return SyntheticSequence(times, images, truth)
+        truth.append(as_mask(cloud))
+        for h in adv:
+            adv[h].append(as_mask(cloud_at(t, t + h)[1]))
+    return SyntheticSequence(times, images, truth, adv)

@@ -117,12 +117,14 @@ def test_rigid_motion_gains_clearly():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["evolving", "shear", "boiling"])
+@pytest.mark.parametrize("case", ["evolving", "shear", "boiling", "calibrated"])
 def test_evolving_skies_advected_never_below_persistence(case):
     """Truth: clouds that grow and decay (a quarter of the variance in fragments living two
     minutes), sheared motion, or barely drifting boiling clouds seen through another lens than
     the assumed one with a fixed haze band the detector calls cloud (where the former
-    unblended advection lost at every horizon, docs/MOTION.md); the blend must not lose to
+    unblended advection lost at every horizon, docs/MOTION.md), or the two-layer sky calibrated
+    on the real day's persistence curve (a nearly still deck over short-lived cumulus, where
+    the unblended advection also lost at every horizon); the blend must not lose to
     persistence at any horizon (tolerance 0.002, the issue's tie)."""
     import sys
     from pathlib import Path
