@@ -93,7 +93,29 @@ def _curves(r: dict) -> dict:
                                                                            strict=True)],
             "blend_weight_mean": [round(x, 3) for x in r["blend_weight_mean"]],
             "n_pairs": r["n_pairs"], "mean_cloud_fraction": round(r["mean_cloud_fraction"], 3),
-            "n_qc_screened": r["n_qc_screened"], "seconds": r["seconds"]}
+            "n_qc_screened": r["n_qc_screened"],
+            "median_motion_cells_per_min": round(r["median_motion_cells_per_min"], 2),
+            "share_pairs_two_layers": round(r["share_pairs_two_layers"], 3),
+            "median_layer_speeds_cells_per_min": [round(x, 2) for x in
+                                                  r["median_layer_speeds_cells_per_min"]],
+            "seconds": r["seconds"]}
+
+
+def apparent_speeds_cells_per_min(name: str) -> list[float]:
+    """Each layer's true speed as folder mode sees it: on its map at 1000 m (``H / H'`` times
+    the wind, eq. 6.1) in cells per minute of that map (first layer first)."""
+    from skycast.motion.cloudmap import CloudMapGrid
+    from skycast.motion.folder import ASSUMED_HEIGHT_M, MAX_ZENITH_DEG
+    from skycast.motion.synthetic import evolving_sequence
+
+    kw = CASES[name]
+    dx = CloudMapGrid.covering(ASSUMED_HEIGHT_M, max_zenith_deg=MAX_ZENITH_DEG, n=256).spacing_m
+    h1 = evolving_sequence.__kwdefaults__["height_m"]
+    out = [float(np.hypot(*kw["velocity_ms"])) * ASSUMED_HEIGHT_M / h1 * 60.0 / dx]
+    if kw.get("second_height_m"):
+        out.append(float(np.hypot(*kw["second_velocity_ms"])) * ASSUMED_HEIGHT_M
+                   / kw["second_height_m"] * 60.0 / dx)
+    return [round(float(x), 2) for x in out]
 
 
 def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None) -> dict:
@@ -116,6 +138,7 @@ def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None)
     tm = [m[m != 255] for m in seq.truth]
     return {"truth_persistence": _truth_persistence(seq),
             "truth_advection": _truth_persistence(seq, advected=True),
+            "true_apparent_speeds_cells_per_min": apparent_speeds_cells_per_min(name),
             "truth_cloud_fraction": round(float(np.mean([np.mean(m == 1) for m in tm])), 3),
             **_curves(r)}
 

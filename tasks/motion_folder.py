@@ -155,6 +155,9 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     cfs = [f.cloud_fraction for f in frames if f is not None and not f.night]
     speeds = [np.hypot(r.u_cells_s, r.v_cells_s) * 60.0 for r in results
               if np.isfinite(r.u_cells_s)]
+    per_min = 60.0 / results[0].spacing_m if results else float("nan")
+    two = [r for r in results if len(r.layers_ms) >= 2]
+    layer_speeds = [[np.hypot(*r.layers_ms[k]) * per_min for r in two] for k in (0, 1)]
     return {
         "horizons_min": hz,
         "advected_agreement": sc["advected"],
@@ -177,6 +180,9 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
         "n_motion_pairs": len(results),
         "cadence_s": cadence,
         "median_motion_cells_per_min": float(np.median(speeds)) if speeds else float("nan"),
+        "share_pairs_two_layers": len(two) / len(results) if results else float("nan"),
+        "median_layer_speeds_cells_per_min": ([float(np.median(x)) for x in layer_speeds]
+                                              if two else []),
         "sky_circle_px": [float(c) for c in geom.circle],
         "work_image_px": [int(geom.shape[1]), int(geom.shape[0])],
         "assumptions": geom.notes,

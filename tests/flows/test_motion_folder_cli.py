@@ -64,6 +64,11 @@ def test_motion_folder_json_contract(folder):
     assert "issue image and at the target" in out["scored_on"]
     for key in ("advection_only_agreement", "blend_weight_mean"):
         assert len(out[key]) == 2
+    # one layer: (12, 6) m/s at 1500 m is (8, 4) m/s on the 1000 m map (eq. 6.1), 18.4 of its
+    # 29.2 m cells a minute; rarely split into two layers
+    assert out["median_motion_cells_per_min"] == pytest.approx(18.4, rel=0.15)
+    assert 0 <= out["share_pairs_two_layers"] < 0.5
+    assert len(out["median_layer_speeds_cells_per_min"]) in (0, 2)
     # the clouds move 720 m a minute: advection beats persistence at both horizons
     for a, p in zip(out["advected_agreement"], out["persistence_agreement"], strict=True):
         assert a > p + 0.03
