@@ -50,3 +50,18 @@ def test_a_slow_long_lived_deck_keeps_its_shape():
     fast = evolving_sequence(6, 60.0, **kw)
     assert _agree(slow.truth[0], slow.truth[5]) > 0.97
     assert _agree(fast.truth[0], fast.truth[5]) < _agree(slow.truth[0], slow.truth[5]) - 0.05
+
+
+def test_calibrated_case_decays_like_the_real_day():
+    """bench/motion_curves.py's ``calibrated`` sky: its truth loses mask agreement under
+    persistence like the held-out real day (0.864 / 0.822 / 0.769 / 0.739 at 1 / 2 / 5 /
+    10 min, docs/MOTION.md), within 0.03 at each lag on a shorter, coarser run."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "bench"))
+    from motion_curves import CASES, _truth_persistence
+
+    seq = evolving_sequence(32, 60.0, image_px=120, seed=11, **CASES["calibrated"])
+    for got, real in zip(_truth_persistence(seq), (0.864, 0.822, 0.769, 0.739), strict=True):
+        assert abs(got - real) < 0.03, (got, real)
