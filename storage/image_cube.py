@@ -41,13 +41,13 @@ BAND_NAMES = ("R", "G", "B")
 
 
 def decode_radiance(codes, scale_factor) -> np.ndarray:
-    """Stored image codes to float32 radiance ``codes * scale_factor`` (H, W, bands); the
-    missing-pixel code :data:`IMAGE_FILL` decodes to NaN. 8-bit display images are stored with
+    """Stored uint16 image codes to float32 radiance ``codes * scale_factor`` (H, W, bands)
+    (:func:`skycast.imaging.encode.from_uint16`); the missing-pixel code :data:`IMAGE_FILL`
+    decodes to NaN. 8-bit display images are stored with
     ``scale_factor`` 1 and never hold the fill code, so they decode to their codes."""
-    c = np.asarray(codes)
-    out = c.astype(np.float32) * np.float32(scale_factor)
-    out[c == IMAGE_FILL] = np.nan
-    return out
+    from skycast.imaging.encode import from_uint16
+
+    return from_uint16(np.asarray(codes), float(np.asarray(scale_factor)))
 
 
 def encoding_of(provenance: str) -> str:

@@ -169,9 +169,10 @@ def stray_light(shaded, unshaded, *, valid=None, sun_xy_px=None, center_xy_px=No
         raise BadInputError("stray light", "no sky pixels left outside the shade")
     frac = np.full((h, w), np.nan, np.float32)
     frac[mask] = ((l2 - l1) / l1)[mask]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rbr1 = i1[..., 0] / i1[..., 2]
-        rbr2 = i2[..., 0] / i2[..., 2]
+    from skycast.detect.frame import red_blue_ratio
+
+    rbr1 = red_blue_ratio(i1, encoding="linear")
+    rbr2 = red_blue_ratio(i2, encoding="linear")
     drbr = np.full((h, w), np.nan, np.float32)
     good = mask & np.isfinite(rbr1) & np.isfinite(rbr2)
     drbr[good] = (rbr2 - rbr1)[good]
