@@ -51,8 +51,10 @@ def _archive(twin_dir: Path, scene: str) -> str:
 
 def _maps(archive: str, n_pairs: int, height_m: float | None = None):
     from skycast.camera.model import CameraModel
+    from skycast.detect.frame import red_blue_ratio
     from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
     from skycast.storage.archive import Archive
+    from skycast.storage.image_cube import decode_radiance
 
     arc = Archive(archive, "r")
     model = CameraModel.from_dict(json.loads(
@@ -65,8 +67,9 @@ def _maps(archive: str, n_pairs: int, height_m: float | None = None):
     n = min(ds.sizes["time"], n_pairs + 1)
     maps = []
     for i in range(n):
-        img = ds["image"].isel(time=i).values.astype(np.float32)
-        rbr = img[..., 0] / np.maximum(img[..., 2], 1.0)
+        img = decode_radiance(ds["image"].isel(time=i).values,
+                              ds["scale_factor"].isel(time=i).values)
+        rbr = red_blue_ratio(img, encoding="linear")
         rbr[cls.isel(time=i).values == 255] = np.nan
         maps.append(proj.to_map(rbr))
     t = (ds["time"].values[:n] - ds["time"].values[0]) / np.timedelta64(1, "s")

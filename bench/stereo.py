@@ -38,15 +38,15 @@ sys.path.insert(0, str(ROOT))
 
 
 def _clean(v):
+    """JSON-safe (:func:`skycast.jsonable.clean_json`), floats to 5 decimals."""
+    from skycast.jsonable import clean_json
+
+    v = clean_json(v)
     if isinstance(v, dict):
         return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
+    if isinstance(v, list):
         return [_clean(x) for x in v]
-    if isinstance(v, float | np.floating):
-        return None if not np.isfinite(v) else round(float(v), 5)
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
+    return round(v, 5) if isinstance(v, float) else v
 
 
 def speed(size: int) -> dict:

@@ -22,7 +22,7 @@ import pandas as pd
 from skycast.errors import BadInputError
 
 __all__ = ["to_utc", "to_utc_timestamp", "to_ns", "from_ns", "to_datetime64", "resolve_timezone",
-           "iso_z"]
+           "iso_z", "first_unordered"]
 
 
 def resolve_timezone(name: str) -> _dt.tzinfo:
@@ -183,3 +183,19 @@ def _first_bad(times: Any) -> str | None:
 
 def _short(exc: BaseException) -> str:
     return str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+
+
+def first_unordered(values: Any) -> tuple[int, str] | None:
+    """Where a series that must increase strictly (times, horizons) first does not:
+    ``(i, "duplicate" | "decreasing")`` with ``values[i]`` not above ``values[i - 1]``; None
+    when it increases throughout. datetime64 and timedelta64 compare as int64 nanoseconds."""
+    v = np.asarray(values)
+    if v.dtype.kind == "M":
+        v = v.astype("datetime64[ns]").astype("int64")
+    elif v.dtype.kind == "m":
+        v = v.astype("timedelta64[ns]").astype("int64")
+    bad = np.flatnonzero(np.diff(v) <= 0)
+    if not bad.size:
+        return None
+    i = int(bad[0]) + 1
+    return i, "duplicate" if v[i] == v[i - 1] else "decreasing"

@@ -31,6 +31,7 @@ from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_utc
 
 __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
@@ -115,14 +116,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     from skycast.tasks import forecast_inputs as fi
     from skycast.truth import truth_assisted, truth_attrs
 
-    try:
-        import cv2
-        from distributed import get_worker
-
-        get_worker()
-        cv2.setNumThreads(1)
-    except (ImportError, ValueError):
-        pass
+    single_threaded_in_dask_worker()
     arc = Archive(archive, "r")
     cfg_site = arc.site_config(site)
     if cfg_site is None:

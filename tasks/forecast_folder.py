@@ -39,7 +39,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 from skycast.times import iso_z
@@ -60,65 +59,43 @@ _PROJ = None
 
 
 def _init(geom, proj) -> None:
-    import cv2
+    from skycast.tasks.threads import single_threaded
 
     global _GEOM, _PROJ
-    cv2.setNumThreads(1)
+    single_threaded()
     _GEOM, _PROJ = geom, proj
 
 
+def _read(path: str, max_side_px: int) -> np.ndarray | None:
+    """One image at the work size, None when unreadable or of another size."""
+    rgb = read_rgb(path, max_side_px=max_side_px)
+    return None if rgb is None or rgb.shape[:2] != _GEOM.shape else rgb
+
+
 def _sun_chunk(paths: list[str], max_side_px: int):
-    from skycast.detect.frame import is_night
-    from skycast.detect.sky_region import find_sun_mask
+    from skycast.forecast.folder import sun_in_frame
 
     out = []
     for p in paths:
-        rgb = read_rgb(p, max_side_px=max_side_px)
-        if rgb is None or rgb.shape[:2] != _GEOM.shape:
-            out.append(None)
-            continue
-        if is_night(rgb, _GEOM.sky):
-            out.append(None)
-            continue
-        c, _ = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
-        out.append(None if c is None else (float(c[0]), float(c[1])))
+        rgb = _read(p, max_side_px)
+        out.append(None if rgb is None else sun_in_frame(rgb, _GEOM.sky,
+                                                         px_per_deg=_GEOM.circle[2] / 90.0))
     return out
 
 
 def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method: str,
                  max_pair_dt_s: float):
-    """Class maps of a run of frames and the motion of each consecutive pair within it."""
-    from skycast.detect.frame import detect_frame
+    """The records of a run of frames (:func:`skycast.forecast.folder_run.folder_frame`)."""
+    from skycast.forecast.folder_run import folder_frame
     from skycast.motion.interface import get_method
 
     fn = get_method(motion_method)
     out = []
     prev = None
     for path, t in items:
-        rgb = read_rgb(path, max_side_px=max_side_px)
-        rec = {"time_s": t, "state": "ok", "map": None, "cf": np.nan, "u": np.nan,
-               "v": np.nan, "n": 0, "dt": np.nan}
-        if rgb is None or rgb.shape[:2] != _GEOM.shape:
-            rec["state"] = "unreadable"
-            out.append(rec)
-            prev = None
-            continue
-        fr = detect_frame(rgb, encoding="display", sky=_GEOM.sky,
-                          sun_px_per_deg=_GEOM.circle[2] / 90.0, night_level=NIGHT_LEVEL,
-                          projector=_PROJ)
-        if fr.night:
-            rec["state"] = "night"
-            out.append(rec)
-            prev = None
-            continue
-        rec["cf"] = fr.total_cloud_fraction
-        rec["map"] = fr.cloud_map
-        fmap = fr.ratio_map
-        if prev is not None and 0 < t - prev[0] <= max_pair_dt_s:
-            est = fn(prev[1], fmap, t - prev[0], spacing_m=_PROJ.grid.spacing_m)
-            rec.update(u=float(est.u_ms), v=float(est.v_ms), n=int(est.n_vectors),
-                       dt=float(t - prev[0]))
-        prev = (t, fmap)
+        rec, prev = folder_frame(_read(path, max_side_px), t, sky=_GEOM.sky,
+                                 sun_px_per_deg=_GEOM.circle[2] / 90.0, projector=_PROJ,
+                                 previous=prev, motion_fn=fn, max_pair_dt_s=max_pair_dt_s)
         out.append(rec)
     return out
 
@@ -238,19 +215,18 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
             n_done += len(part) - (1 if parts[:-1] else 0)
             if on_progress is not None:
                 on_progress("classifying images", n_done, len(items))
-    frames: dict[float, dict] = {}
+    frames: dict[float, FolderFrame] = {}
     for k, part in enumerate(parts):
         for j, rec in enumerate(part):
             if k > 0 and j == 0:
                 continue  # the overlap frame: its own record is in the previous run
-            frames[rec["time_s"]] = rec
+            frames[rec.time_s] = rec
     recs = [frames[t] for t in sorted(frames)]
-    skips["unreadable_images"] = sum(r["state"] == "unreadable" for r in recs)
-    skips["night_images"] = sum(r["state"] == "night" for r in recs)
+    skips["unreadable_images"] = sum(r.state == "unreadable" for r in recs)
+    skips["night_images"] = sum(r.state == "night" for r in recs)
     # 4. the forecast itself (pure: skycast.forecast.folder_run)
     fc = forecast_folder_series(
-        [FolderFrame(r["time_s"], r["state"], r["map"], r["cf"], r["u"], r["v"], r["n"])
-         for r in recs], meas.time_ns, meas.ghi, latitude=cfg.latitude,
+        recs, meas.time_ns, meas.ghi, latitude=cfg.latitude,
         longitude=cfg.longitude, altitude_m=cfg.altitude_m, grid=grid, height_m=height,
         horizons_min=hz, issue_every_min=issue_every_min, max_image_age_s=max_age,
         meas_cadence_s=meas.cadence_s, source=measurements)

@@ -31,6 +31,7 @@ import xarray as xr
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 from skycast.tasks.lazy_tasks import lazy_tasks
+from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_utc
 
 __all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for",
@@ -151,14 +152,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     from skycast.motion.interface import get_method
     from skycast.motion.ncc import ncc_vectors
 
-    try:
-        import cv2
-        from distributed import get_worker
-
-        get_worker()
-        cv2.setNumThreads(1)
-    except (ImportError, ValueError):
-        pass
+    single_threaded_in_dask_worker()
     arc = Archive(archive, "r")
     proj, sky, kind, band = _projector(archive, site, instrument, camera, float(height_m),
                                        map_px)

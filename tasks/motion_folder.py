@@ -16,8 +16,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
+from skycast.motion.folder import is_daytime_sample
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
 __all__ = ["run_motion_folder"]
@@ -26,10 +26,10 @@ _GEOM = None
 
 
 def _init_worker(geom) -> None:
-    import cv2
+    from skycast.tasks.threads import single_threaded
 
     global _GEOM
-    cv2.setNumThreads(1)
+    single_threaded()
     _GEOM = geom
 
 
@@ -62,9 +62,7 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
         rgb = read_rgb(paths[int(i)], max_side_px=max_side_px)
         if rgb is None:
             continue
-        h, w = rgb.shape[:2]
-        centre = rgb[h // 3: 2 * h // 3, w // 3: 2 * w // 3]
-        if float(np.median(centre)) < NIGHT_LEVEL * 255:
+        if not is_daytime_sample(rgb):
             continue  # night
         if shape is None:
             shape = rgb.shape

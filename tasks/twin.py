@@ -87,21 +87,9 @@ def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
 
 def _single_threaded_in_workers() -> None:
     """Inside a Dask worker (one per core), keep OpenCV and numba to one thread each."""
-    try:
-        from distributed import get_worker
+    from skycast.tasks.threads import single_threaded_in_dask_worker
 
-        get_worker()
-    except (ImportError, ValueError):
-        return
-    import cv2
-
-    cv2.setNumThreads(1)
-    try:
-        import numba
-
-        numba.set_num_threads(1)
-    except (ImportError, ValueError):  # pragma: no cover - numba absent or threads fixed
-        pass
+    single_threaded_in_dask_worker()
 
 
 def _preview_shape(h: int, w: int) -> tuple[int, int]:

@@ -18,16 +18,11 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import pandas as pd
 
 from skycast.camera.model import CameraModel
+from skycast.times import to_utc, to_utc_timestamp
 
 __all__ = ["recalibration_due"]
-
-
-def _utc(t) -> pd.Timestamp:
-    t = pd.Timestamp(t)
-    return t.tz_convert("UTC") if t.tzinfo else t.tz_localize("UTC")
 
 
 def recalibration_due(day: str, day_start, *, newest_valid_from=None, refresh_days: float,
@@ -77,7 +72,9 @@ def recalibration_due(day: str, day_start, *, newest_valid_from=None, refresh_da
 
     if newest_valid_from is None:
         return "no calibration stored"
-    age_d = (_utc(day_start) - _utc(newest_valid_from)).total_seconds() / 86400.0
+    age = (to_utc_timestamp(day_start, source="day start", timezone="UTC")
+           - to_utc_timestamp(newest_valid_from, source="valid_from", timezone="UTC"))
+    age_d = age.total_seconds() / 86400.0
     if age_d >= refresh_days:
         return f"newest calibration {age_d:.1f} d old (refresh after {refresh_days})"
     n = 0 if sun_times is None else len(sun_times)
@@ -86,7 +83,7 @@ def recalibration_due(day: str, day_start, *, newest_valid_from=None, refresh_da
     ref = np.nan if reference_rmse_px is None else float(reference_rmse_px)
     if not np.isfinite(ref):
         return None
-    t = pd.DatetimeIndex(pd.to_datetime(list(sun_times), utc=True))
+    t = to_utc(list(sun_times), source="sun times", timezone="UTC")
     x = np.asarray(sun_x_px, float)
     y = np.asarray(sun_y_px, float)
     # the fit's own screening: false suns (bright cloud) off the smooth daily track say

@@ -29,6 +29,7 @@ import numpy as np
 from skycast.characterise.dark import QUANTISATION_VAR, DarkResult
 from skycast.characterise.linearity import (
     ResponseFit,
+    contiguous_run,
     fit_response,
     ratio_curve,
     window_from_h,
@@ -150,15 +151,10 @@ def linear_slope_range(resp: ResponseFit, tolerance: float) -> tuple[float, floa
     lo_w, hi_w = (v - resp.offset_counts for v in resp.window_counts)
     centre = np.sqrt(lo_w * hi_w) if np.isfinite(lo_w) and np.isfinite(hi_w) else np.median(x)
     c = int(np.argmin(np.abs(np.log(x) - np.log(centre))))
-    if not ok[c]:
+    run = contiguous_run(ok, c)
+    if run is None:
         return float("nan"), float("nan")
-    lo = c
-    while lo > 0 and ok[lo - 1]:
-        lo -= 1
-    hi = c
-    while hi < len(x) - 1 and ok[hi + 1]:
-        hi += 1
-    return float(x[lo]), float(x[hi])
+    return float(x[run[0]]), float(x[run[1]])
 
 
 def characterise_flats(

@@ -43,7 +43,8 @@ import numpy as np
 
 from skycast.errors import BadInputError
 
-__all__ = ["ResponseFit", "fit_response", "ratio_curve", "exposure_pairs", "window_from_h"]
+__all__ = ["ResponseFit", "fit_response", "ratio_curve", "exposure_pairs", "window_from_h",
+           "contiguous_run"]
 
 
 @dataclass
@@ -129,6 +130,22 @@ def _rows(xi, xj, nodes_u):
     return idx, coef
 
 
+def contiguous_run(ok: np.ndarray, centre: int) -> tuple[int, int] | None:
+    """First and last index of the run of True in ``ok`` that holds ``centre`` (None when
+    ``ok[centre]`` is False): the widest interval of nodes around the middle that pass a test,
+    as the linear windows take it."""
+    ok = np.asarray(ok, bool)
+    if not ok[centre]:
+        return None
+    lo = centre
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    hi = centre
+    while hi < len(ok) - 1 and ok[hi + 1]:
+        hi += 1
+    return lo, hi
+
+
 def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
                   centre: float, supported: np.ndarray | None = None) -> tuple[float, float]:
     """Net-signal interval around ``centre`` where ``|expm1(h)| <= tolerance`` (interpolated).
@@ -149,14 +166,10 @@ def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
     ok = d <= tolerance
     u = np.log(x)
     c = int(np.argmin(np.abs(u - np.log(centre))))
-    if not ok[c]:
+    run = contiguous_run(ok, c)
+    if run is None:
         return float("nan"), float("nan")
-    lo = c
-    while lo > 0 and ok[lo - 1]:
-        lo -= 1
-    hi = c
-    while hi < len(u) - 1 and ok[hi + 1]:
-        hi += 1
+    lo, hi = run
 
     def cross(a, b):  # node a inside, node b outside (or the end)
         if b < 0 or b >= len(u):

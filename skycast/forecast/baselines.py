@@ -48,7 +48,12 @@ from skycast.forecast.interface import BASELINES, get_baseline
 from skycast.forecast.series import times_ns, window_mean
 
 __all__ = ["ClearSky", "clear_sky_ghi", "clear_sky_index", "persistence", "smart_persistence",
-           "window_mean_kt", "BASELINES", "get_baseline", "carried_kt", "latest_kt"]
+           "window_mean_kt", "BASELINES", "get_baseline", "carried_kt", "latest_kt",
+           "MIN_CLEAR_SKY_WM2"]
+
+MIN_CLEAR_SKY_WM2 = 20.0
+"""The one guard of the clear-sky index: below this clear-sky GHI [W m-2] ``kt`` is undefined
+(NaN) everywhere (measurements, baselines, forecasts, the folder forecast)."""
 
 @dataclass(frozen=True)
 class ClearSky:
@@ -115,7 +120,7 @@ def clear_sky_ghi(times, *, latitude_deg: float, longitude_deg: float, altitude_
     return np.nan_to_num(cs, nan=0.0)[inv]
 
 
-def clear_sky_index(ghi_wm2, ghi_clear_wm2, *, min_clear_sky_wm2: float = 20.0) -> np.ndarray:
+def clear_sky_index(ghi_wm2, ghi_clear_wm2, *, min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> np.ndarray:
     """``kt = GHI / GHI_clr`` (seed section 6.4); NaN where ``GHI_clr < min_clear_sky_wm2``.
 
     Parameters
@@ -193,7 +198,7 @@ def _measured_kt(times, ghi_wm2, clear_sky: ClearSky, min_clear_sky_wm2: float):
 @BASELINES.register("persistence")
 def persistence(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: ClearSky,
                 window_s: float = 60.0, min_samples: int = 1, targets=None,
-                min_clear_sky_wm2: float = 20.0) -> xr.Dataset:
+                min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> xr.Dataset:
     """Persistence of the last ``window_s`` of measured kt (seed sections 6.5.2.1, 7.3.4).
 
     Parameters
@@ -234,7 +239,7 @@ def persistence(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: ClearSky,
 @BASELINES.register("smart_persistence")
 def smart_persistence(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: ClearSky,
                       max_age_s: float = 60.0, targets=None,
-                      min_clear_sky_wm2: float = 20.0) -> xr.Dataset:
+                      min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> xr.Dataset:
     """Smart persistence: the latest finite measured kt at or before issue, carried forward.
 
     Parameters are those of :func:`persistence`, with ``max_age_s`` [s]: a latest finite
@@ -321,7 +326,7 @@ def _ns(times, source: str) -> np.ndarray:
 @BASELINES.register("window_mean_kt")
 def window_mean_kt(times, ghi_wm2, issue_times, horizons_s, *, clear_sky: ClearSky,
                    window_s: float = 7200.0, min_samples: int = 1, targets=None,
-                   min_clear_sky_wm2: float = 20.0) -> xr.Dataset:
+                   min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> xr.Dataset:
     """The mean measured kt of the last ``window_s`` (two hours, section 6.4), carried forward.
 
     Parameters are those of :func:`persistence`.

@@ -37,7 +37,7 @@ import xarray as xr
 
 from skycast import __version__
 from skycast.errors import BadInputError
-from skycast.forecast.baselines import ClearSky
+from skycast.forecast.baselines import MIN_CLEAR_SKY_WM2, ClearSky
 from skycast.forecast.interface import (
     ISSUE_FLAGS,
     ForecastInputs,
@@ -60,7 +60,7 @@ def irradiance_from_kt(kt: np.ndarray, ghi_clear: np.ndarray, sun_zenith: np.nda
                        sun_azimuth: np.ndarray, day_of_year: np.ndarray,
                        targets: ForecastTargets, kt_basis: Sequence[str], *,
                        transposition: str = "haydavies",
-                       min_clear_sky_wm2: float = 20.0) -> dict[str, np.ndarray]:
+                       min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> dict[str, np.ndarray]:
     """GHI, POA and power (p, q, T) from a clear-sky index forecast (module docstring).
 
     Parameters
@@ -97,7 +97,7 @@ def forecast_dataset(fc: KtForecast, inputs: ForecastInputs, targets: ForecastTa
                      horizons_s, *, clear_sky: ClearSky, kt_basis: Sequence[str] | None = None,
                      baselines: Mapping[str, KtForecast] | None = None,
                      transposition: str = "haydavies", shadow_grid: ShadowGrid | None = None,
-                     min_clear_sky_wm2: float = 20.0, dtype=np.float32,
+                     min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2, dtype=np.float32,
                      attrs: Mapping | None = None) -> xr.Dataset:
     """The product cube of a forecast and its baselines (module docstring).
 

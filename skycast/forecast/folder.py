@@ -54,10 +54,24 @@ from skycast.camera.model import CameraModel
 from skycast.forecast.targets import ForecastTargets, build_targets
 
 __all__ = ["fit_sun_geometry", "fit_rotation", "footprint_targets", "footprint_radius_m",
-           "blend_weights", "blend", "ASSUMED_HEIGHT_M"]
+           "blend_weights", "blend", "sun_in_frame", "ASSUMED_HEIGHT_M"]
 
 ASSUMED_HEIGHT_M = 1500.0
 """Cloud height of folder mode when none is given [m] (it cancels at the camera)."""
+
+
+def sun_in_frame(rgb: np.ndarray, sky: np.ndarray, *, px_per_deg: float
+                 ) -> tuple[float, float] | None:
+    """The sun's image position (x, y) [px] in one folder image for the geometry fit (step 1),
+    or None: a night frame (:func:`skycast.detect.frame.is_night`) or no sun found
+    (:func:`skycast.detect.sky_region.find_sun_mask`, the per-image step's sun finder)."""
+    from skycast.detect.frame import is_night
+    from skycast.detect.sky_region import find_sun_mask
+
+    if is_night(rgb, sky):
+        return None
+    c, _ = find_sun_mask(rgb, sky, px_per_deg=px_per_deg)
+    return None if c is None else (float(c[0]), float(c[1]))
 
 
 def _median_px(model: CameraModel, xy: np.ndarray, zen: np.ndarray, az: np.ndarray) -> float:

@@ -39,12 +39,14 @@ import numpy as np
 import pandas as pd
 
 from skycast.errors import BadInputError
+from skycast.forecast.baselines import MIN_CLEAR_SKY_WM2
 
-__all__ = ["FolderFrame", "FolderForecast", "forecast_folder_series", "score_folder_forecast",
-           "LOW_CLEAR_SKY_WM2"]
+__all__ = ["FolderFrame", "FolderForecast", "folder_frame", "forecast_folder_series",
+           "score_folder_forecast", "LOW_CLEAR_SKY_WM2"]
 
-LOW_CLEAR_SKY_WM2 = 20.0
-"""Below this clear-sky GHI [W m-2] the last measured GHI is carried (kt undefined)."""
+LOW_CLEAR_SKY_WM2 = MIN_CLEAR_SKY_WM2
+"""Below this clear-sky GHI [W m-2] the last measured GHI is carried (kt undefined:
+:data:`skycast.forecast.baselines.MIN_CLEAR_SKY_WM2`, the clear-sky index's one guard)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,39 @@ class FolderFrame:
     u_ms: float = float("nan")
     v_ms: float = float("nan")
     n_vectors: int = 0
+
+
+def folder_frame(rgb: np.ndarray | None, time_s: float, *, sky: np.ndarray,
+                 sun_px_per_deg: float, projector, previous: tuple[float, np.ndarray] | None,
+                 motion_fn, max_pair_dt_s: float
+                 ) -> tuple[FolderFrame, tuple[float, np.ndarray] | None]:
+    """The record of one folder image (step 3) and what the next image pairs with.
+
+    The image (8-bit display RGB; None: unreadable or of another size) goes through the
+    per-image step :func:`skycast.detect.frame.detect_frame` on the folder's ``sky`` with the
+    sun found in the image and the night test (:data:`skycast.detect.frame.NIGHT_LEVEL`), its
+    classes and red-blue ratio mapped by ``projector``; when ``previous`` (time, ratio map of
+    the image before) is at most ``max_pair_dt_s`` older, ``motion_fn`` (a registered motion
+    method, :func:`skycast.motion.interface.get_method`) gives the pair's motion. Returns the
+    :class:`FolderFrame` and ``(time_s, ratio map)`` for the next image (None after an image
+    that cannot pair: unreadable or night).
+    """
+    from skycast.detect.frame import NIGHT_LEVEL, detect_frame
+
+    if rgb is None:
+        return FolderFrame(float(time_s), "unreadable"), None
+    fr = detect_frame(rgb, encoding="display", sky=sky, sun_px_per_deg=sun_px_per_deg,
+                      night_level=NIGHT_LEVEL, projector=projector)
+    if fr.night:
+        return FolderFrame(float(time_s), "night"), None
+    u = v = float("nan")
+    n = 0
+    if previous is not None and 0 < time_s - previous[0] <= max_pair_dt_s:
+        est = motion_fn(previous[1], fr.ratio_map, time_s - previous[0],
+                        spacing_m=projector.grid.spacing_m)
+        u, v, n = float(est.u_ms), float(est.v_ms), int(est.n_vectors)
+    return (FolderFrame(float(time_s), "ok", fr.cloud_map, fr.total_cloud_fraction, u, v, n),
+            (float(time_s), fr.ratio_map))
 
 
 @dataclass

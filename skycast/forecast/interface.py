@@ -68,6 +68,7 @@ from skycast.forecast.raytrace import (
 from skycast.forecast.shadow import MAX_SUN_ZENITH_DEG
 from skycast.forecast.targets import ForecastTargets, ShadowGrid
 from skycast.registry import Registry
+from skycast.times import first_unordered
 
 if TYPE_CHECKING:  # baselines imports this module (its registry): no import cycle at run time
     from skycast.forecast.baselines import ClearSky
@@ -113,10 +114,9 @@ class ForecastInputs:
         if it.size == 0:
             raise BadInputError("forecast", "no issue times")
         for name, a in (("issue times", it), ("measurement times", t)):
-            bad = np.flatnonzero(np.diff(a) <= 0)
-            if bad.size:
-                i = int(bad[0]) + 1
-                what = "duplicate" if a[i] == a[i - 1] else "decreasing"
+            bad = first_unordered(a)
+            if bad is not None:
+                i, what = bad
                 raise BadInputError("forecast", f"{what} {name} at "
                                     f"{pd.Timestamp(int(a[i]), tz='UTC').isoformat()}")
         if kt.shape[0] != t.size:

@@ -48,8 +48,8 @@ from skycast.errors import BadInputError
 from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
 
 __all__ = ["FolderGeometry", "FrameData", "estimate_geometry", "prepare_frame", "PairResult",
-           "evaluate_pair", "score_sequence", "ASSUMED_HEIGHT_M", "MAX_ZENITH_DEG", "NIGHT_LEVEL",
-           "SCORED_ON", "FORECAST_NOTE"]
+           "evaluate_pair", "score_sequence", "is_daytime_sample", "ASSUMED_HEIGHT_M",
+           "MAX_ZENITH_DEG", "NIGHT_LEVEL", "SCORED_ON", "FORECAST_NOTE"]
 
 ASSUMED_HEIGHT_M = 1000.0
 """Layer height of the folder-mode cloud maps [m]; cancels for pixel-space agreement."""
@@ -78,6 +78,19 @@ class FolderGeometry:
     @property
     def model(self) -> CameraModel:
         return self.projector.model
+
+
+def is_daytime_sample(rgb: np.ndarray) -> bool:
+    """Whether an image may serve to find a folder's sky circle: its central third (the sky
+    circle is not known yet) is not night (:func:`skycast.detect.frame.is_night`, the one
+    night level of every mode)."""
+    from skycast.detect.frame import is_night
+
+    a = np.asarray(rgb)
+    h, w = a.shape[:2]
+    centre = np.zeros((h, w), bool)
+    centre[h // 3: 2 * h // 3, w // 3: 2 * w // 3] = True
+    return not is_night(a, centre, level=NIGHT_LEVEL)
 
 
 def estimate_geometry(images: list[np.ndarray], *, map_px: int = 256,

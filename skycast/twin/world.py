@@ -70,8 +70,13 @@ class TwinWorld:
 
     def solar_and_clearsky(self, times) -> pd.DataFrame:
         """Apparent zenith/azimuth [deg] and clear-sky GHI/DNI/DHI [W m-2] at ``times``."""
+        from skycast.camera.solar import sun_position
+
         idx = to_utc(times)
-        sp = self.location.get_solarposition(idx)
+        s = self.scene.site
+        zen, az = sun_position(idx, s.latitude, s.longitude, s.altitude_m)
+        sp = pd.DataFrame({"apparent_zenith": zen, "apparent_elevation": 90.0 - zen,
+                           "azimuth": az}, index=idx)
         cs = self.location.get_clearsky(
             idx, model="ineichen", linke_turbidity=self.scene.aerosol.linke_turbidity,
             solar_position=sp,

@@ -30,6 +30,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.forecast.series import times_ns, window_mean
+from skycast.times import first_unordered
 from skycast.verify import accumulate as acc
 from skycast.verify.sky import sky_condition_from_cloud_fraction
 
@@ -230,12 +231,9 @@ def _check_axes(forecast: xr.Dataset, variable: str, reference: str | None) -> N
         if d not in forecast.dims:
             raise BadInputError("forecast", f"dims {tuple(forecast.dims)} lack {d!r}")
         v = np.asarray(forecast[d].values)
-        iv = v.astype("datetime64[ns]").astype("int64") if v.dtype.kind == "M" else (
-            v.astype("timedelta64[ns]").astype("int64") if v.dtype.kind == "m" else v)
-        bad = np.flatnonzero(np.diff(iv) <= 0)
-        if bad.size:
-            i = int(bad[0]) + 1
-            kind = "duplicate" if iv[i] == iv[i - 1] else "decreasing"
+        bad = first_unordered(v)
+        if bad is not None:
+            i, kind = bad
             raise BadInputError("forecast", f"{kind} {d} at positions {i - 1} and {i} "
                                             f"({v[i - 1]} and {v[i]})")
 

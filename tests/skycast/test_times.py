@@ -7,7 +7,14 @@ import pandas as pd
 import pytest
 
 from skycast.errors import BadInputError
-from skycast.times import from_ns, resolve_timezone, to_datetime64, to_ns, to_utc
+from skycast.times import (
+    first_unordered,
+    from_ns,
+    resolve_timezone,
+    to_datetime64,
+    to_ns,
+    to_utc,
+)
 
 
 def test_aware_inputs_convert_to_utc():
@@ -54,3 +61,13 @@ def test_unknown_zone_and_unparseable_value():
         to_utc(["2024-01-01T00:00Z", "2024-01-01 00:00"])
     with pytest.raises(ValueError, match="UTC-14 to UTC\\+14"):
         resolve_timezone("UTC+15")
+
+
+def test_first_unordered_names_the_first_duplicate_or_step_back():
+    assert first_unordered(np.array([1, 2, 3])) is None
+    assert first_unordered(np.array([1, 2, 2, 1])) == (2, "duplicate")
+    assert first_unordered(np.array([1, 3, 2, 2])) == (2, "decreasing")
+    t = np.array(["2024-01-01T00:00", "2024-01-01T00:01", "2024-01-01T00:00:30"],
+                 "datetime64[ns]")
+    assert first_unordered(t) == (2, "decreasing")
+    assert first_unordered(np.array([0, 60, 60], "timedelta64[s]")) == (2, "duplicate")

@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from skycast.characterise.linearity import exposure_pairs, fit_response, ratio_curve
+from skycast.characterise.linearity import (
+    contiguous_run,
+    exposure_pairs,
+    fit_response,
+    ratio_curve,
+)
 from skycast.errors import BadInputError
 
 A_LO, S_LO, A_HI, KNEE, W_HI = 0.10, 120.0, 0.02, 4055.0, 800.0
@@ -97,3 +102,12 @@ def test_bad_inputs():
         fit_response([0.001], np.ones((1, 10)))
     with pytest.raises(BadInputError, match="no signal"):
         fit_response([0.001, 0.002], np.zeros((2, 10)))
+
+
+def test_contiguous_run_around_the_centre():
+    ok = np.array([True, False, True, True, True, False, True])
+    assert contiguous_run(ok, 3) == (2, 4)
+    assert contiguous_run(ok, 2) == (2, 4)
+    assert contiguous_run(ok, 1) is None
+    assert contiguous_run(ok, 6) == (6, 6)
+    assert contiguous_run(np.ones(4, bool), 0) == (0, 3)

@@ -48,3 +48,59 @@ def test_scores_match_a_direct_computation(run):
         assert row["mae_forecast"] == pytest.approx(np.mean(np.abs(e)), rel=1e-9)
         assert row["skill_forecast_vs_smart_persistence"] == pytest.approx(
             1 - np.sqrt(np.mean(e ** 2)) / r_sp, rel=1e-9)
+
+
+def _folder_sky(n: int = 161):
+    """An 8-bit clear sky (R/B 0.4) with a white cloud band and a saturated sun disc at
+    (60, 110) px, its camera circle (radius 78 px) and the sky inside 80 deg."""
+    from skycast.camera.model import CameraModel
+
+    model = CameraModel.simple(projection="equisolid", image_size=(n, n),
+                               center_xy_px=(80.0, 80.0), radius_px=78.0)
+    zen, _ = model.view_directions(n, n)
+    sky = np.isfinite(zen) & (zen < 80)
+    img = np.zeros((n, n, 3), np.uint8)
+    img[...] = (70, 120, 175)
+    img[20:50] = (200, 200, 200)
+    yy, xx = np.mgrid[:n, :n]
+    img[(yy - 110) ** 2 + (xx - 60) ** 2 <= 64] = (255, 255, 255)
+    return model, sky, img
+
+
+def test_folder_frame_records_night_unreadable_and_pair_motion():
+    """The folder's per-image step (skycast.forecast.folder_run.folder_frame): the per-image
+    step's classes on the map, the sun found in the image, the pair motion only within
+    max_pair_dt_s of the previous image, nothing carried past a night or unreadable frame."""
+    from skycast.forecast.folder import sun_in_frame
+    from skycast.forecast.folder_run import folder_frame
+    from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
+    from skycast.motion.folder import is_daytime_sample
+    from skycast.motion.interface import get_method
+
+    model, sky, img = _folder_sky()
+    proj = CloudMapProjector(model, 1500.0, CloudMapGrid.covering(1500.0, max_zenith_deg=75.0,
+                                                                  n=48), max_zenith_deg=75.0)
+    calls = []
+
+    def motion(a, b, dt, **k):
+        calls.append(dt)
+        return get_method("ncc")(a, b, dt, **k)
+
+    kw = dict(sky=sky, sun_px_per_deg=78.0 / 90.0, projector=proj, motion_fn=motion,
+              max_pair_dt_s=45.0)
+    a, prev = folder_frame(img, 0.0, previous=None, **kw)
+    assert a.state == "ok" and np.isnan(a.u_ms) and a.n_vectors == 0
+    assert 0.05 < a.cloud_fraction < 0.5 and a.cloud_map.shape == proj.grid.shape
+    b, prev2 = folder_frame(np.roll(img, 2, axis=1), 30.0, previous=prev, **kw)
+    assert b.state == "ok" and prev2[0] == 30.0 and calls == [30.0]
+    far, _ = folder_frame(img, 100.0, previous=prev2, **kw)  # 70 s after: no pair
+    assert np.isnan(far.u_ms) and far.n_vectors == 0 and calls == [30.0]
+    night, p_night = folder_frame((img * 0.03).astype(np.uint8), 130.0, previous=prev2, **kw)
+    assert night.state == "night" and p_night is None and night.cloud_map is None
+    bad, p_bad = folder_frame(None, 160.0, previous=prev2, **kw)
+    assert bad.state == "unreadable" and p_bad is None
+    # the geometry fit's sun and the sky-circle sample's night test
+    assert sun_in_frame(img, sky, px_per_deg=78.0 / 90.0) == pytest.approx((60.0, 110.0),
+                                                                            abs=2.0)
+    assert sun_in_frame((img * 0.03).astype(np.uint8), sky, px_per_deg=78.0 / 90.0) is None
+    assert is_daytime_sample(img) and not is_daytime_sample((img * 0.03).astype(np.uint8))
