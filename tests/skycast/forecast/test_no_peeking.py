@@ -13,7 +13,11 @@ observation, kt modes, fill and the baselines); the folder forecast's measuremen
 the blend weights fitted on earlier verified forecasts,
 :func:`skycast.forecast.folder.blend_weights`, and the whole folder pipeline
 :func:`skycast.forecast.folder_run.forecast_folder_series`); and the trailing window of the comparison's
-persistence series (:func:`skycast.forecast.series.window_mean`).
+persistence series (:func:`skycast.forecast.series.window_mean`). The archive forecast's other
+two inputs are tested the same way: the cloud height of each issue
+(:func:`skycast.height.ladder.height_at` over stereo and ceilometer heights, every rung of its
+ladder) and the filtered cloud motion (:func:`skycast.motion.filter.filter_series`, eq. 4.2,
+which the motion product stores and the forecast reads at or before each issue).
 """
 
 from __future__ import annotations
@@ -32,7 +36,9 @@ from skycast.forecast.kt_modes import kt_modes_at
 from skycast.forecast.raytrace import CloudObservation
 from skycast.forecast.series import window_mean
 from skycast.forecast.targets import point_targets
+from skycast.height.ladder import height_at, height_series
 from skycast.motion.cloudmap import CloudMapGrid
+from skycast.motion.filter import filter_series
 
 T0 = int(pd.Timestamp("2014-11-09T19:00Z").value)  # late morning at UCSD: the sun is up
 CS = ClearSky(32.8801, -117.234, 120.0, linke_turbidity=3.0)
@@ -221,3 +227,66 @@ def test_folder_forecast_reads_nothing_after_the_issue(seed, pick):
     assert np.isfinite(a.ghi_images).mean() > 0.5  # the images took part
     if (~early).any():  # later issues do read the changed measurements: the test has power
         assert not np.array_equal(a.ghi[~early], b.ghi[~early])
+
+
+def _heights(seed: int, n: int, cadence_s: float, cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """Height times (jittered) over 2 h and heights [m] with gaps and non-positive values."""
+    rng = np.random.default_rng(seed)
+    t = np.unique(T0 + (np.arange(n) * cadence_s * 1e9).astype(np.int64)
+                  + rng.integers(0, int(0.5 * cadence_s * 1e9), n))
+    h = rng.uniform(300.0, 4000.0, (t.size, cols))
+    h[rng.random(h.shape) < 0.3] = np.nan  # clear sky overhead: the ladder falls through
+    h[rng.random(h.shape) < 0.05] = 0.0
+    return t, h
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3), configured=st.booleans(),
+       max_age_s=st.sampled_from([60.0, 600.0, 1800.0]))
+def test_cloud_height_ladder_reads_nothing_after_the_issue(seed, offs, pick, configured,
+                                                           max_age_s):
+    """Every rung (stereo product, ceilometer, configured, stale, none) at unaligned issues:
+    heights measured after an issue never change that issue's height or its source."""
+    tp, hp = _heights(seed, 240, 30.0, 1)
+    tc, hc = _heights(seed + 7, 480, 15.0, 3)
+    it = _issues(np.concatenate([tp, tc]), offs)
+    cut = int(it[pick % it.size])
+    rng = np.random.default_rng(seed + 3)
+    hp2 = np.where((tp > cut)[:, None], rng.uniform(-100.0, 9000.0, hp.shape), hp)
+    hc2 = np.where((tc > cut)[:, None], rng.uniform(-100.0, 9000.0, hc.shape), hc)
+    kw = dict(height_m=1500.0 if configured else None, max_age_s=max_age_s,
+              stale_age_s=3600.0)
+    for i in it[it <= cut]:
+        a = height_at(int(i), product=height_series(tp, hp, "stereo"),
+                      ceilometer=height_series(tc, hc, "ceilometer"), **kw)
+        b = height_at(int(i), product=height_series(tp, hp2, "stereo"),
+                      ceilometer=height_series(tc, hc2, "ceilometer"), **kw)
+        assert a[1] == b[1]
+        np.testing.assert_array_equal(a[0], b[0])
+
+
+@SETTINGS
+@given(seed=seeds, pick=st.integers(0, 10**6), frac=st.floats(0.0, 1.0))
+def test_motion_filter_reads_nothing_after_the_issue(seed, pick, frac):
+    """The eq. 4.2 filter of the motion product at an image time ignores every later raw
+    vector, count and cloud fraction (an issue between images reads the latest one before)."""
+    rng = np.random.default_rng(seed)
+    n = 120
+    t = np.cumsum(rng.uniform(20.0, 40.0, n))
+    u = 6.0 + np.cumsum(rng.normal(0, 0.3, n))
+    v = -2.0 + np.cumsum(rng.normal(0, 0.3, n))
+    u[rng.random(n) < 0.1] = np.nan
+    n_raw = rng.integers(0, 60, n)
+    cf = rng.uniform(0.0, 1.0, n)
+    issue = t[0] + frac * (t[-1] - t[0]) + 1e-3 * (pick % 997)  # unaligned with the images
+    after = t > issue
+    u2, v2 = u.copy(), v.copy()
+    u2[after] = rng.uniform(-30.0, 30.0, int(after.sum()))
+    v2[after] = rng.uniform(-30.0, 30.0, int(after.sum()))
+    n2 = np.where(after, rng.integers(0, 60, n), n_raw)
+    cf2 = np.where(after, rng.uniform(0.0, 1.0, n), cf)
+    a = filter_series(t, u, v, n_raw=n_raw, cloud_fraction=cf)
+    b = filter_series(t, u2, v2, n_raw=n2, cloud_fraction=cf2)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x[~after], y[~after])
+    assert np.isfinite(a[0][~after]).any() or (~after).sum() < 5  # the filter ran
