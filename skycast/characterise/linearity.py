@@ -137,13 +137,10 @@ def contiguous_run(ok: np.ndarray, centre: int) -> tuple[int, int] | None:
     ok = np.asarray(ok, bool)
     if not ok[centre]:
         return None
-    lo = centre
-    while lo > 0 and ok[lo - 1]:
-        lo -= 1
-    hi = centre
-    while hi < len(ok) - 1 and ok[hi + 1]:
-        hi += 1
-    return lo, hi
+    bad = np.flatnonzero(~ok)
+    before, after = bad[bad < centre], bad[bad > centre]
+    return (int(before[-1]) + 1 if before.size else 0,
+            int(after[0]) - 1 if after.size else len(ok) - 1)
 
 
 def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,

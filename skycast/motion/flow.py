@@ -68,10 +68,13 @@ def dis_flow(map0: np.ndarray, map1: np.ndarray, *, preset: str = "medium",
     """OpenCV dense inverse search (DIS) flow, (2, rows, cols) [cells per pair]."""
     import cv2
 
-    a8, b8 = to_uint8_pair(map0, map1)
     presets = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
                "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
                "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}
+    if preset not in presets:
+        raise BadInputError("dis preset", f"unknown preset {preset!r} (valid: "
+                            f"{', '.join(presets)})")
+    a8, b8 = to_uint8_pair(map0, map1)
     dis = cv2.DISOpticalFlow_create(presets[preset])
     if patch_size:
         dis.setPatchSize(int(patch_size))

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from skycast.characterise.linearity import contiguous_run
 from skycast.twin.scene import TwinCamera
 
 __all__ = [
@@ -326,14 +327,10 @@ class SensorModel:
         rel = np.abs(np.expm1(np.log1p(d) - ref))
         ok = rel <= tolerance
         mid = int(np.argmin(np.abs(m - 0.5 * (gauge[0] + gauge[1]) * fs)))
-        if not ok[mid]:
+        run = contiguous_run(ok, mid)
+        if run is None:
             raise ValueError("the response is not linear to the tolerance at mid-scale")
-        lo = mid
-        while lo > 0 and ok[lo - 1]:
-            lo -= 1
-        hi = mid
-        while hi < len(s) - 1 and ok[hi + 1]:
-            hi += 1
+        lo, hi = run
         b = float(np.median(self.bias))
         top = min(m[hi] + b, float(fs))
         return float(m[lo] + b), float(top)

@@ -102,3 +102,12 @@ def test_methods_on_the_twin_layer(twin_maps, name):
     speed, ddir = _errors(u, v, ut, vt)
     assert speed < 0.05, (u, v)
     assert ddir < 5.0, (u, v)
+
+
+def test_unknown_dis_preset_names_the_valid_ones():
+    from skycast.errors import BadInputError
+    from skycast.motion.flow import dis_flow
+
+    with pytest.raises(BadInputError, match="unknown preset 'slow' .valid: ultrafast, fast, "
+                                            "medium"):
+        dis_flow(np.zeros((16, 16)), np.zeros((16, 16)), preset="slow")
