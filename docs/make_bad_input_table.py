@@ -52,11 +52,10 @@ thing broken, run against a copy of a stored twin archive; for every failing cas
 committed content (branches, tags and every stored key) must be what it was before;
 `tests/flows/test_verb_corpus.py` asserts every case and `tests/flows/test_verb_kills.py`
 kills `detect`, `forecast`, `evaluate`, `compare` and `reprocess` at random moments and inside a
-commit and compares the rerun with an uninterrupted run. The summary line:
+commit and compares the rerun with an uninterrupted run. This prints the verb corpus's
+summary line (cases, outcomes, kills):
 
     python tests/flows/verb_corpus.py --kills 2
-
-VERB_SUMMARY
 
 ## Ingest and configurations
 

@@ -1223,7 +1223,7 @@ def _(tmp):
 
 
 @case("cfg-folder", "configs", "a site config path that is a folder", "usage",
-      "is a directory", "--site-config")
+      "is a folder", "--site-config")
 def _(tmp):
     cmd = _images_cmd(tmp, _frames(tmp, 1))
     (tmp / "site.yaml").unlink()
@@ -1232,7 +1232,7 @@ def _(tmp):
 
 
 @case("cfg-missing", "configs", "an instrument config that does not exist", "usage",
-      "does not exist", "--instrument-config")
+      "no such file", "--instrument-config")
 def _(tmp):
     cmd = _images_cmd(tmp, _frames(tmp, 1))
     (tmp / "inst.yaml").unlink()

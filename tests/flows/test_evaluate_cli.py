@@ -31,17 +31,21 @@ def _write(path, rows, header="time_utc,horizon_s,forecast,observed,reference"):
     return path
 
 
-@pytest.fixture(scope="module")
-def real_table(shared_data, tmp_path_factory):
+def sgp_persistence_table(data_dir, path, horizons_s=(60, 300, 600, 900), *,
+                          shuffle: bool = True, missing_every: int | None = 97) -> int:
+    """Write the evaluate-table CSV of persistence against the two-hour mean kt on ARM SGP C1
+    2004-01-01 (issues every minute 14:30-22:00 UTC); rows shuffled, every ``missing_every``-th
+    forecast blank. Returns the row count (docs/verify_real_days.py writes VERIFY.md's example
+    with horizons 300, 900 and no blanks)."""
     from skycast.forecast.baselines import ClearSky, persistence, window_mean_kt
     from skycast.storage.sensors import read_sensor_file
 
-    ds = read_sensor_file(shared_data / "irradiance" / "arm" /
+    ds = read_sensor_file(data_dir / "irradiance" / "arm" /
                           "sgpsirsC1.b1.20040101.000000.cdf").isel(station=0)
     t, g = ds["time"].values, ds["ghi"].values
     cs = ClearSky(36.605, -97.485, 318.0)
     issue = t[(t >= np.datetime64("2004-01-01T14:30")) & (t <= np.datetime64("2004-01-01T22:00"))]
-    h = np.array([60, 300, 600, 900])
+    h = np.asarray(horizons_s)
     fc = persistence(t, g, issue, h, clear_sky=cs)["ghi"].values
     rf = window_mean_kt(t, g, issue, h, clear_sky=cs)["ghi"].values
     obs = pd.Series(g, index=pd.DatetimeIndex(t))
@@ -52,10 +56,19 @@ def real_table(shared_data, tmp_path_factory):
         for i, tv in enumerate(valid):
             rows.append((pd.Timestamp(tv).isoformat() + "Z", hh, fc[i, j], o[i], rf[i, j]))
     df = pd.DataFrame(rows, columns=["time_utc", "horizon_s", "forecast", "observed",
-                                     "reference"]).sample(frac=1.0, random_state=1)
-    df.iloc[::97, 2] = np.nan  # some missing forecasts
-    path = tmp_path_factory.mktemp("eval") / "table.csv"
+                                     "reference"])
+    if shuffle:
+        df = df.sample(frac=1.0, random_state=1)
+    if missing_every:
+        df.iloc[::missing_every, 2] = np.nan  # some missing forecasts
     df.to_csv(path, index=False, float_format="%.6f")
+    return len(df)
+
+
+@pytest.fixture(scope="module")
+def real_table(shared_data, tmp_path_factory):
+    path = tmp_path_factory.mktemp("eval") / "table.csv"
+    sgp_persistence_table(shared_data, path)
     return path
 
 

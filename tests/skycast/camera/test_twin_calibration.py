@@ -73,8 +73,9 @@ def test_twin_clear_day_hourly():
 def test_twin_cumulus_day():
     """Broken cumulus (optical depth 14): most clouded suns are rejected, and the fit (outlier
     rejection at 5 robust sigmas) stays within 1 px of the truth.
-    Measured (15-min cadence, 52 frames): 22 accepted (7 of them behind cloud, errors up to
-    4.6 px), 6 of 20 clear suns rejected; true RMSE of the calibration 0.55 px."""
+    Measured (15-min cadence, 52 frames; python docs/calibration_twin_figures.py, 2026-12-24):
+    15 accepted (7 of them behind cloud, errors up to 1.9 px), 13 of 21 clear suns rejected;
+    true RMSE of the calibration 0.61 px (the clear-sun acceptance below fails)."""
     sc, truth, df = _day([CUMULUS], "15min")
     clear = df.tau < 0.1
     assert df.ok[clear].mean() >= 0.6

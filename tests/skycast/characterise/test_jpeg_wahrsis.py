@@ -15,20 +15,25 @@ from skycast.characterise.jpeg import compare_jpeg_response
 pytestmark = pytest.mark.data
 
 
-@pytest.mark.parametrize("camera", ["wahrsis3", "wahrsis4"])
-def test_wahrsis_response_agrees_with_debevec_malik(shared_data, configs_dir, camera):
+def wahrsis_response(data_dir, configs_dir, camera: str, reduce: int = 4) -> dict:
+    """:func:`compare_jpeg_response` on a WAHRSIS camera's first bracket inside 95 % of its sky
+    circle (also printed by docs/characterise_figures.py --wahrsis)."""
     from skycast.storage.configs import load_config
     from skycast.storage.images import discover, read_capture
 
     inst = load_config(configs_dir / "instruments" / f"{camera}.yaml", "instrument")
-    cap = discover(shared_data / "wahrsis-stereo" / camera, inst).captures[0]
-    reduce = 4
+    cap = discover(data_dir / "wahrsis-stereo" / camera, inst).captures[0]
     frames = np.stack(read_capture(cap, inst, reduce=reduce))
     h, w = frames.shape[1:3]
     c0, r0 = (v / reduce for v in inst.circle_center_xy_px)
     yy, xx = np.mgrid[0:h, 0:w]
     mask = (yy - r0) ** 2 + (xx - c0) ** 2 < (0.95 * inst.circle_radius_px / reduce) ** 2
-    res = compare_jpeg_response(frames, cap.exposure_times_s, mask=mask)
+    return compare_jpeg_response(frames, cap.exposure_times_s, mask=mask)
+
+
+@pytest.mark.parametrize("camera", ["wahrsis3", "wahrsis4"])
+def test_wahrsis_response_agrees_with_debevec_malik(shared_data, configs_dir, camera):
+    res = wahrsis_response(shared_data, configs_dir, camera)
     # the two log inverse responses agree to 8 % (RMS, ln units) over codes 12-240
     assert max(res["response_rms_ln"]) < 0.08
     # both imply the recorded exposure ratios (about 4 and 16) to 7 %

@@ -117,10 +117,11 @@ def test_persistence_and_metrics_on_one_minute_days(shared_data, name):
                 assert rec["nmae"] < 0.03, rec
 
 
-def test_persistence_error_grows_with_horizon_on_hope_melpitz(shared_data):
-    """1 Hz network, persistence issued every 30 s, observations 30 s centred averages
-    (section 6.5.2.1). The seed's figure 6.11: persistence error increases with horizon."""
-    ds = read_sensor_file(shared_data / "irradiance" / HOPE)
+def hope_persistence(data_dir):
+    """Persistence on HOPE-Melpitz issued every 30 s to 15 min, verified against 30 s centred
+    means through the cube path (also printed by docs/verify_real_days.py):
+    ``(ds, issue, horizons_s, forecast, metrics)``."""
+    ds = read_sensor_file(data_dir / "irradiance" / HOPE)
     t = ds["time"].values
     issue = t[60:2700:30]
     h = np.arange(0, 901, 30)
@@ -130,6 +131,14 @@ def test_persistence_error_grows_with_horizon_on_hope_melpitz(shared_data):
     obs = ds["ghi"].rename(station="target")
     res, _ = verify_cube(fc, obs, observed_average_s=30, zenith_site=HOPE_SITE,
                          metrics=("errors", "pearson"), block=16)
+    return ds, issue, h, fc, res
+
+
+def test_persistence_error_grows_with_horizon_on_hope_melpitz(shared_data):
+    """1 Hz network, persistence issued every 30 s, observations 30 s centred averages
+    (section 6.5.2.1). The seed's figure 6.11: persistence error increases with horizon."""
+    ds, issue, h, fc, res = hope_persistence(shared_data)
+    t = ds["time"].values
     rmse = res["rmse"].sel(sky_condition="all").values
     assert (np.diff(rmse[:11]) > 0).all()  # 0 .. 5 min
     assert (rmse[1:] > rmse[0]).all()
