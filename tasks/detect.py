@@ -175,22 +175,18 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     """Clear image times from a sensor network with ``ghi`` and ``ghi_clear`` (median over
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
-    from skycast.detect.csl import clear_times_from_sensors
+    from skycast.detect.csl import clear_images_from_sensors
     from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        g = ds["ghi"].load()
-        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
-                    ).median("station")
-        clear = clear_times_from_sensors(kt.values)
-        st = pd.DatetimeIndex(kt["time"].values)
-        idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",
-                             tolerance=pd.Timedelta(seconds=60))
-        known = (idx >= 0) & np.isfinite(kt.values[np.maximum(idx, 0)])
-        return np.where(known, clear[np.maximum(idx, 0)].astype(float), np.nan)
+        g = ds["ghi"].transpose("time", "station").load()
+        kt = clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+        return clear_images_from_sensors(
+            np.asarray(g["time"].values, "datetime64[ns]").astype(np.int64), kt,
+            np.asarray(times, "datetime64[ns]").astype(np.int64))
     return None
 
 

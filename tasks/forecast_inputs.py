@@ -294,7 +294,7 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
     sources : dict
         Target id -> ``network/station variable``.
     """
-    from skycast.forecast.baselines import clear_sky_index
+    from skycast.forecast.baselines import clear_sky_index, power_clear_sky_index
     from skycast.forecast.cube import irradiance_from_kt
     from skycast.forecast.interface import sun_at
 
@@ -345,9 +345,7 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
         if b == "ghi":
             kt[pos, j] = clear_sky_index(vals, cs[pos])
         else:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ref = p_clr[pos, j]
-                kt[pos, j] = np.where(ref > 0.02 * np.nanmax(ref), vals / ref, np.nan)
+            kt[pos, j] = power_clear_sky_index(vals, p_clr[pos, j])
         basis[j] = b
         sources[targets.ids[j]] = label
     return times, kt, basis, sources

@@ -68,6 +68,7 @@ __all__ = [
     "CslClassifier",
     "detect_csl",
     "clear_times_from_sensors",
+    "clear_images_from_sensors",
     "is_clear_image",
     "LIBRARY_FORMAT",
 ]
@@ -350,6 +351,43 @@ def clear_times_from_sensors(kt: np.ndarray, *, kt_range: tuple[float, float] = 
         a, b = max(0, i - h), min(n, i + h + 1)
         if ok[a:b].all() and np.std(k[a:b]) <= max_std:
             out[i] = True
+    return out
+
+
+def clear_images_from_sensors(sensor_times_ns, kt, image_times_ns, *,
+                              tolerance_s: float = 60.0) -> np.ndarray:
+    """Which images are clear by the site's sensors: the clear times of the sensors' clear-sky
+    index (:func:`clear_times_from_sensors` on the median over stations) at the sample nearest
+    each image time within ``tolerance_s``.
+
+    Parameters
+    ----------
+    sensor_times_ns : (n,) int64, increasing
+    kt : (n,) or (n, stations) clear-sky index [-], NaN missing
+    image_times_ns : (m,) int64
+
+    Returns
+    -------
+    (m,) float: 1 clear, 0 not clear, NaN where no sample with a known index is near.
+    """
+    import warnings
+
+    k = np.asarray(kt, dtype=float)
+    if k.ndim == 2:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # times without any station
+            k = np.nanmedian(k, axis=1)
+    t = np.asarray(sensor_times_ns, np.int64)
+    it = np.asarray(image_times_ns, np.int64)
+    out = np.full(it.size, np.nan)
+    if t.size == 0:
+        return out
+    clear = clear_times_from_sensors(k)
+    pos = np.clip(np.searchsorted(t, it), 0, t.size - 1)
+    prev = np.clip(pos - 1, 0, t.size - 1)
+    near = np.where(np.abs(t[pos] - it) <= np.abs(t[prev] - it), pos, prev)
+    known = (np.abs(t[near] - it) <= int(tolerance_s * 1e9)) & np.isfinite(k[near])
+    out[known] = clear[near[known]].astype(float)
     return out
 
 

@@ -49,7 +49,7 @@ from skycast.forecast.series import times_ns, window_mean
 
 __all__ = ["ClearSky", "clear_sky_ghi", "clear_sky_index", "persistence", "smart_persistence",
            "window_mean_kt", "BASELINES", "get_baseline", "carried_kt", "latest_kt",
-           "MIN_CLEAR_SKY_WM2"]
+           "MIN_CLEAR_SKY_WM2", "power_clear_sky_index", "MIN_CLEAR_POWER_FRACTION"]
 
 MIN_CLEAR_SKY_WM2 = 20.0
 """The one guard of the clear-sky index: below this clear-sky GHI [W m-2] ``kt`` is undefined
@@ -120,7 +120,8 @@ def clear_sky_ghi(times, *, latitude_deg: float, longitude_deg: float, altitude_
     return np.nan_to_num(cs, nan=0.0)[inv]
 
 
-def clear_sky_index(ghi_wm2, ghi_clear_wm2, *, min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> np.ndarray:
+def clear_sky_index(ghi_wm2, ghi_clear_wm2, *,
+                    min_clear_sky_wm2: float = MIN_CLEAR_SKY_WM2) -> np.ndarray:
     """``kt = GHI / GHI_clr`` (seed section 6.4); NaN where ``GHI_clr < min_clear_sky_wm2``.
 
     Parameters
@@ -139,6 +140,23 @@ def clear_sky_index(ghi_wm2, ghi_clear_wm2, *, min_clear_sky_wm2: float = MIN_CL
     with np.errstate(invalid="ignore", divide="ignore"):
         kt = g / c
     return np.where(c >= min_clear_sky_wm2, kt, np.nan)
+
+
+MIN_CLEAR_POWER_FRACTION = 0.02
+"""The guard of a power clear-sky index: below this fraction of the clear-sky power's maximum
+over the record (the sun near the horizon, or behind the array) the index is undefined."""
+
+
+def power_clear_sky_index(power, clear_power, *,
+                          min_fraction: float = MIN_CLEAR_POWER_FRACTION) -> np.ndarray:
+    """``P / P_clr`` of a measured power series against its clear-sky power (the clear-sky
+    index of a PV target); NaN where ``P_clr`` is at most ``min_fraction`` of its maximum over
+    the record (the clear-sky model's own values, not a measurement)."""
+    p = np.asarray(power, dtype="float64")
+    ref = np.asarray(clear_power, dtype="float64")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        top = np.nanmax(ref) if np.isfinite(ref).any() else np.nan
+        return np.where(ref > min_fraction * top, p / ref, np.nan)
 
 
 def _horizons_s(horizons_s) -> np.ndarray:

@@ -8,6 +8,7 @@ from detect_twin import CU, render, scene
 from skycast.detect.csl import (
     ClearSkyLibrary,
     CslClassifier,
+    clear_images_from_sensors,
     clear_times_from_sensors,
     empty_library,
     is_clear_image,
@@ -103,6 +104,22 @@ def test_clear_times_from_sensors():
     kt = np.r_[np.full(10, 1.0), 0.5, np.full(10, 1.01)]
     c = clear_times_from_sensors(kt)
     assert c[2:8].all() and not c[8:13].any() and c[14:19].all()
+
+
+def test_clear_images_from_sensors_median_and_nearest_sample():
+    """The median over stations decides; each image takes the sample nearest it within 60 s
+    (1 clear, 0 not, NaN: no sample near or its index unknown)."""
+    s = 10**9
+    t = np.arange(21, dtype=np.int64) * 30 * s  # a 30-s series
+    base = np.r_[np.full(10, 1.0), 0.5, np.full(10, 1.01)]  # a dip at sample 10
+    kt = np.c_[base, base, base, np.full(21, np.nan)]
+    kt[3, 1] = 0.2  # one station's dip at sample 3 does not move the median of three
+    images = np.array([4 * 30 * s + 5 * s, 10 * 30 * s - 14 * s, 30 * 30 * s, 16 * 30 * s])
+    got = clear_images_from_sensors(t, kt, images)
+    np.testing.assert_array_equal(got[[0, 1, 3]], [1.0, 0.0, 1.0])
+    assert np.isnan(got[2])  # 10 samples past the record
+    kt[16, :] = np.nan
+    assert np.isnan(clear_images_from_sensors(t, kt, images[3:])[0])
 
 
 def test_kernel_scattering_bins_equal_the_arccos_bins():

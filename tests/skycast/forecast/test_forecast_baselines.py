@@ -136,3 +136,14 @@ def test_window_mean_centred_and_trailing():
     assert ce[0] == pytest.approx(np.mean(v[15:25]))  # [t - 5 s, t + 5 s)
     assert ce[2] == pytest.approx(np.mean(v[94:100]))  # the record ends inside the window
     assert np.isnan(window_mean(t, v, t[[50]], window_s=1)).all()
+
+
+def test_power_clear_sky_index_and_its_guard():
+    from skycast.forecast.baselines import power_clear_sky_index
+
+    ref = np.array([0.0, 1.0, 10.0, 100.0, np.nan])
+    p = np.array([0.0, 0.5, 5.0, 80.0, 1.0])
+    k = power_clear_sky_index(p, ref)
+    assert np.isnan(k[[0, 1, 4]]).all()  # 1 is 1 % of the maximum: below the 2 % guard
+    np.testing.assert_allclose(k[2:4], [0.5, 0.8])
+    assert np.isnan(power_clear_sky_index([1.0], [np.nan])).all()
