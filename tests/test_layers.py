@@ -3,7 +3,8 @@
 Each ``.py`` file of ``skycast/``, ``storage/`` (installed as ``skycast.storage``) and ``tasks/``
 (``skycast.tasks``) is parsed with :mod:`ast` and every ``import`` / ``from ... import`` in it
 is checked, wherever it stands: at module level, inside functions, methods, ``try`` blocks and
-``if TYPE_CHECKING`` blocks (a lazy import is still a dependency, and lint misses it). Relative
+``if TYPE_CHECKING`` blocks (a lazy import is still a dependency, and lint misses it), and
+``importlib.import_module("...")`` / ``__import__("...")`` calls with a literal name. Relative
 imports are resolved against the module's installed package name.
 
 - ``skycast/`` (pure science) never imports the orchestrator (``prefect``, ``prefect_dask``,
@@ -67,7 +68,17 @@ def imported_names(path: Path, module: str) -> list[tuple[int, str]]:
                 mod = node.module or ""
             out.append((node.lineno, mod))
             out += [(node.lineno, f"{mod}.{a.name}") for a in node.names if a.name != "*"]
+        elif isinstance(node, ast.Call) and _is_dynamic_import(node.func) and node.args \
+                and isinstance(node.args[0], ast.Constant) \
+                and isinstance(node.args[0].value, str):
+            out.append((node.lineno, node.args[0].value))  # importlib.import_module("x.y")
     return out
+
+
+def _is_dynamic_import(func: ast.expr) -> bool:
+    """``importlib.import_module(...)``, ``import_module(...)`` or ``__import__(...)``."""
+    name = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", None)
+    return name in ("import_module", "__import__")
 
 
 def _banned(name: str, banned: tuple[str, ...]) -> str | None:
@@ -114,7 +125,9 @@ def test_the_walker_sees_lazy_relative_and_nested_imports(tmp_path, monkeypatch)
                  "    from ..tasks import detect\n"
                  "    import os.path\n"
                  "    from skycast.storage.archive import Archive\n"
-                 "    from dask import distributed\n")
+                 "    from dask import distributed\n"
+                 "    importlib.import_module('skycast.flows.cli')\n"
+                 "    __import__('zarr')\n")
     monkeypatch.setattr(f"{__name__}.ROOT", tmp_path)
     bad = violations("skycast")
     joined = "\n".join(bad)
@@ -123,6 +136,8 @@ def test_the_walker_sees_lazy_relative_and_nested_imports(tmp_path, monkeypatch)
     assert "bad.py:10 imports os.path" in joined
     assert "bad.py:11 imports skycast.storage.archive" in joined
     assert "bad.py:12 imports dask.distributed" in joined
+    assert "bad.py:13 imports skycast.flows.cli" in joined
+    assert "bad.py:14 imports zarr" in joined
     assert not any(":1 " in b for b in bad)  # numpy is fine
 
 
