@@ -16,8 +16,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
+from skycast.motion.folder import is_daytime_sample
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
 __all__ = ["run_motion_folder"]
@@ -26,10 +26,10 @@ _GEOM = None
 
 
 def _init_worker(geom) -> None:
-    import cv2
+    from skycast.tasks.threads import single_threaded
 
     global _GEOM
-    cv2.setNumThreads(1)
+    single_threaded()
     _GEOM = geom
 
 
@@ -62,9 +62,7 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
         rgb = read_rgb(paths[int(i)], max_side_px=max_side_px)
         if rgb is None:
             continue
-        h, w = rgb.shape[:2]
-        centre = rgb[h // 3: 2 * h // 3, w // 3: 2 * w // 3]
-        if float(np.median(centre)) < NIGHT_LEVEL * 255:
+        if not is_daytime_sample(rgb):
             continue  # night
         if shape is None:
             shape = rgb.shape
@@ -155,6 +153,9 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     cfs = [f.cloud_fraction for f in frames if f is not None and not f.night]
     speeds = [np.hypot(r.u_cells_s, r.v_cells_s) * 60.0 for r in results
               if np.isfinite(r.u_cells_s)]
+    per_min = 60.0 / results[0].spacing_m if results else float("nan")
+    two = [r for r in results if len(r.layers_ms) >= 2]
+    layer_speeds = [[np.hypot(*r.layers_ms[k]) * per_min for r in two] for k in (0, 1)]
     return {
         "horizons_min": hz,
         "advected_agreement": sc["advected"],
@@ -177,6 +178,9 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
         "n_motion_pairs": len(results),
         "cadence_s": cadence,
         "median_motion_cells_per_min": float(np.median(speeds)) if speeds else float("nan"),
+        "share_pairs_two_layers": len(two) / len(results) if results else float("nan"),
+        "median_layer_speeds_cells_per_min": ([float(np.median(x)) for x in layer_speeds]
+                                              if two else []),
         "sky_circle_px": [float(c) for c in geom.circle],
         "work_image_px": [int(geom.shape[1]), int(geom.shape[0])],
         "assumptions": geom.notes,
