@@ -207,7 +207,13 @@ def _adaptive(image, *, sky=None, encoding="display", geometry=None, reference=N
 
     if encoding == "linear":
         options.setdefault("default", ADAPTIVE_LINEAR_DEFAULT)
+    for k in _FOLDER_KEYS:  # the camera reference's options (folder_options), not per image
+        options.pop(k, None)
     return detect_adaptive(image, sky=sky, encoding=encoding, reference=reference, **options)
+
+
+_FOLDER_KEYS = ("max_camera_shift", "min_images")
+"""Options of ``adaptive`` that shape the camera reference (:func:`folder_options`)."""
 
 
 def auto_method(*, encoding: str = "display", geometry: SolarGeometry | None = None,

@@ -136,6 +136,17 @@ def test_dark_cloud_is_thick():
     assert (on[:, :30] == CLEAR).all()
 
 
+def test_folder_options_pass_through_classify_folder():
+    """The camera reference's own options (max_camera_shift, min_images) reach the folder
+    pass and are not handed to the per-image classifier."""
+    from skycast.detect.transfer import classify_folder
+
+    img, inside, *_ = _frame()
+    a = classify_folder([img] * 3, "adaptive", options={"max_camera_shift": 0.0})
+    b = classify_folder([img] * 3, "adaptive", options={"min_images": 99})
+    assert all(x.shape == img.shape[:2] for x in a + b)
+
+
 def test_auto_rule_and_registry():
     assert auto_method(encoding="display") == "adaptive"
     assert auto_method(encoding="linear", geometry=object(), library=None) == "adaptive"
