@@ -164,8 +164,12 @@ def test_wahrsis_folder(shared_data, tmp_path):
     assert res["written"] == 3
     for rec in res["images"]:
         assert rec["kind"] == "fisheye" and rec["width"] == 6000 and rec["height"] == 4000
-        # a broken-cumulus capture: some cloud, some clear sky
+        # a broken-cumulus capture: some cloud, some clear sky (every exposure of the
+        # bracket: the over-exposed frame's lens-rim fringe once made it 0.96 cloud)
         assert 0.15 < rec["cloud_fraction"] < 0.95
+        # cumulus bodies and bases are thick: most of the cloud is not thin (hyta: 94-98 %
+        # thin on these frames; docs/DETECT.md, "Across cameras")
+        assert rec["thin_fraction"] < 0.5 * rec["cloud_fraction"]
         m = read_class_png(rec["out"])
         assert m.shape == (4000, 6000) and m[0, 0] == 255
 
