@@ -45,20 +45,22 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
         if engine == "local":
             from skycast.motion.interface import DEFAULT_METHOD
             from skycast.tasks.motion import (
+                block_heights,
                 estimate_block,
                 finish_motion,
-                layer_height_for,
+                heights_source,
                 plan_motion,
             )
 
             arc = Archive(arc_url, "r")
-            h, src = layer_height_for(arc, site, None, None, None)
-            recs = [r for b in plan_motion(arc_url, site, inst.instrument, block_size=60)
+            blocks = plan_motion(arc_url, site, inst.instrument, block_size=60)
+            hs = block_heights(arc, site, blocks, None)
+            recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
                     for r in estimate_block(arc_url, site, inst.instrument, b,
                                             method=DEFAULT_METHOD, height_m=h, camera=camera)]
             done["motion"] = finish_motion(arc_url, site, inst.instrument, recs,
-                                           method=DEFAULT_METHOD, height_m=h,
-                                           height_source=src, camera=camera)
+                                           method=DEFAULT_METHOD, height_m=hs[0][0],
+                                           height_source=heights_source(hs), camera=camera)
         else:
             from skycast.flows.motion import run_motion
 

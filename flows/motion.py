@@ -22,9 +22,10 @@ configure_prefect()
 from prefect import flow, unmapped  # noqa: E402
 
 from skycast.tasks.motion import (  # noqa: E402
+    block_heights,
     estimate_block_task,
     finish_motion_task,
-    layer_height_for,
+    heights_source,
     plan_motion,
 )
 
@@ -42,14 +43,15 @@ def motion_flow(archive: str, site: str, instrument: str, start: str | None = No
 
     method = method or DEFAULT_METHOD
     get_method(method)
-    h, source = layer_height_for(Archive(archive, "r"), site, start, end, height_m)
     blocks = plan_motion(archive, site, instrument, start, end, block_size=block_size)
+    hs = block_heights(Archive(archive, "r"), site, blocks, height_m)
     futs = estimate_block_task.map(unmapped(archive), unmapped(site), unmapped(instrument),
-                                   blocks, method=unmapped(method), height_m=unmapped(h),
+                                   blocks, method=unmapped(method), height_m=[h for h, _ in hs],
                                    camera=unmapped(camera))
     records = [r for f in futs for r in f.result()]
-    return finish_motion_task(archive, site, instrument, records, method=method, height_m=h,
-                              height_source=source, camera=camera)
+    return finish_motion_task(archive, site, instrument, records, method=method,
+                              height_m=hs[0][0], height_source=heights_source(hs),
+                              camera=camera)
 
 
 def run_motion(archive: str, site: str, instrument: str, *, dask_address: str | None = None,

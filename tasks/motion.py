@@ -34,8 +34,8 @@ from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_utc
 
-__all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for",
-           "layer_height_for", "product_name"]
+__all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for", "block_heights",
+           "heights_source", "layer_height_for", "product_name"]
 
 MAX_ZENITH_DEG = 75.0
 
@@ -57,25 +57,67 @@ def camera_model_for(arc: Archive, site: str, instrument: str, camera: str):
     return camera_for(arc, site, instrument, camera).model
 
 
-def layer_height_for(arc: Archive, site: str, start: str | None, end: str | None,
-                     height_m: float | None) -> tuple[float, str]:
-    """The cloud height to map at [m above the camera] and where it came from."""
-    if height_m is not None:
-        if not height_m > 0:
-            raise BadInputError("--height-m", f"must be > 0, got {height_m}")
-        return float(height_m), "configured"
-    lo = to_utc(start, source="start", timezone="UTC")[0].tz_localize(None) if start else None
-    hi = to_utc(end, source="end", timezone="UTC")[0].tz_localize(None) if end else None
+def _ceilometer_series(arc: Archive, site: str):
+    """The first sensor network's ceilometer cloud bases as a
+    :class:`skycast.height.ladder.HeightSeries` (every record; the ladder reads only the past),
+    or None."""
+    from skycast.height.ladder import height_series
+
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "cloud_base_height" not in ds:
             continue
-        da = ds["cloud_base_height"].sel(time=slice(lo, hi)).load()
-        v = da.values[np.isfinite(da.values)]
-        if v.size:
-            return float(np.median(v)), f"median ceilometer cloud base of sensors/{net}"
-    raise BadInputError(arc.url, f"no cloud height for {site}: pass --height-m (no "
-                        "ceilometer cloud_base_height in the sensors)")
+        da = ds["cloud_base_height"].load()
+        t = pd.DatetimeIndex(da["time"].values).asi8
+        return height_series(t, da.values.reshape(t.size, -1),
+                             f"ceilometer cloud base of sensors/{net}")
+    return None
+
+
+def block_heights(arc: Archive, site: str, blocks: list[list[str]],
+                  height_m: float | None) -> list[tuple[float, str]]:
+    """The cloud-map height of each block of :func:`plan_motion` and its source, from data at
+    or before the block's first image (:func:`skycast.height.ladder.map_height_at`)."""
+    from skycast.height.ladder import map_height_at
+
+    if height_m is not None:
+        if not height_m > 0:
+            raise BadInputError("--height-m", f"must be > 0, got {height_m}")
+        return [(float(height_m), "configured")] * len(blocks)
+    ceil = _ceilometer_series(arc, site)
+    if ceil is None:
+        raise BadInputError(arc.url, f"no cloud height for {site}: pass --height-m (no "
+                            "ceilometer cloud_base_height in the sensors)")
+    out = []
+    for b in blocks:
+        t0 = to_utc(b[0], source="block start", timezone="UTC")[0].value
+        out.append(map_height_at(t0, ceilometer=ceil))
+    return out
+
+
+def heights_source(heights: list[tuple[float, str]]) -> str:
+    """One line naming the sources of :func:`block_heights` (how many blocks each)."""
+    from collections import Counter
+
+    c = Counter(src for _, src in heights)
+    if len(c) == 1:
+        return next(iter(c))
+    return "per block, from data before each: " + "; ".join(f"{s} ({n} blocks)"
+                                                            for s, n in c.most_common())
+
+
+def layer_height_for(arc: Archive, site: str, start: str | None, end: str | None,
+                     height_m: float | None) -> tuple[float, str]:
+    """The cloud-map height at the window's start (data at or before ``start`` only; the
+    first ceilometer record's time when no start is given) and its source; see
+    :func:`block_heights` for the per-block heights the motion stage uses."""
+    if height_m is None and start is None:
+        ceil = _ceilometer_series(arc, site)
+        if ceil is None or not ceil.time_ns.size:
+            raise BadInputError(arc.url, f"no cloud height for {site}: pass --height-m (no "
+                                "ceilometer cloud_base_height in the sensors)")
+        start = pd.Timestamp(int(ceil.time_ns[0]), tz="UTC").isoformat()
+    return block_heights(arc, site, [[start or "1970-01-01T00:00:00Z"]], height_m)[0]
 
 
 def plan_motion(archive: str, site: str, instrument: str, start: str | None = None,
@@ -176,7 +218,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
                         "vec_u": vec.u_ms.tolist(), "vec_v": vec.v_ms.tolist(),
                         "vec_corr": vec.corr.tolist(), "vec_flags": vec.flags.tolist(),
                         "vec_row": vec.row.tolist(), "vec_col": vec.col.tolist(),
-                        "spacing_m": dx})
+                        "spacing_m": dx, "map_height_m": float(height_m)})
         prev = cur
     return out
 
@@ -214,7 +256,10 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                   camera: str = "auto") -> dict:
     """Filter (eq. 4.2), resolve layers, write ``motion/<instrument>``; return a summary.
 
-    The records' time span replaces the same span of a stored product; its other rows stay."""
+    ``height_m`` is the map height of records that carry none of their own
+    (``map_height_m``, :func:`estimate_block`). The layers at a pair come from that pair and
+    the four before it (nothing later). The records' time span replaces the same span of a
+    stored product; its other rows stay."""
     from skycast.motion.filter import filter_series
     from skycast.motion.layers import resolve_layers
     from skycast.motion.ncc import TileVectors
@@ -237,7 +282,7 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
     fl = fl | g["flags"].astype(int)
     lay = np.full((len(recs), 2, 3), np.nan)
     for i in range(len(recs)):
-        win = recs[max(0, i - 2): i + 3]
+        win = recs[max(0, i - 4): i + 1]  # this pair and earlier ones only
         cat = {k: np.concatenate([np.asarray(r[k], float) for r in win]) for k in
                ("vec_u", "vec_v", "vec_corr", "vec_flags")}
         z = np.zeros(cat["vec_u"].size)
@@ -245,6 +290,7 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                           cat["vec_flags"].astype(np.uint8), z.size, 30.0, 1.0)
         for k, L in enumerate(resolve_layers(vec)[:2]):
             lay[i, k] = L.u_ms, L.v_ms, L.n_vectors
+    hmap = np.array([float(r.get("map_height_m", height_m)) for r in recs])
     ms = {"units": "m s-1"}
     ds = xr.Dataset(
         {
@@ -268,14 +314,14 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                                                          "motion toward north on the map"}),
             "layer_n_vectors": (("time", "layer"), np.nan_to_num(lay[..., 2]).astype("int64"),
                                 {"units": "1", "long_name": "NCC vectors of the layer"}),
-            "map_height_m": ("time", np.full(len(recs), float(height_m)),
+            "map_height_m": ("time", hmap,
                              {"units": "m", "long_name": "height of the cloud map the motion "
                               "was measured on (speeds scale with it)"}),
         },
         coords={"time": ("time", t.tz_localize(None).to_numpy("datetime64[ns]"),
                          {"timezone": "UTC"}),
                 "layer": ("layer", np.array(["layer1", "layer2"], dtype=object))},
-        attrs={"method": method, "cloud_base_height_m": float(height_m),
+        attrs={"method": method, "cloud_base_height_m": float(np.median(hmap)),
                "height_source": height_source, "camera": camera,
                "camera_source": cam.source, "calibration_id": cam.calibration_id,
                "instrument": instrument, **truth_attrs(assisted),
@@ -293,7 +339,8 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
             "camera_source": cam.source, **({"truth_assisted": assisted} if assisted else {}),
             "median_u": float(np.nanmedian(uf)) if np.isfinite(uf).any() else None,
             "median_v": float(np.nanmedian(vf)) if np.isfinite(vf).any() else None,
-            "height_m": float(height_m), "height_source": height_source, "method": method}
+            "height_m": float(np.median(hmap)), "height_source": height_source,
+            "map_height_m_range": [float(hmap.min()), float(hmap.max())], "method": method}
 
 
 __getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)

@@ -359,7 +359,13 @@ def _camera_source(arc: Archive, site: str, inst: str, camera: str = "auto") -> 
 
 def _stage_motion(ctx: _Ctx) -> dict:
     from skycast.motion.interface import DEFAULT_METHOD
-    from skycast.tasks.motion import estimate_block, finish_motion, layer_height_for, plan_motion
+    from skycast.tasks.motion import (
+        block_heights,
+        estimate_block,
+        finish_motion,
+        heights_source,
+        plan_motion,
+    )
 
     opt = ctx.site.options.motion
     method = opt.method or DEFAULT_METHOD
@@ -372,17 +378,17 @@ def _stage_motion(ctx: _Ctx) -> dict:
                             "maps the image onto the cloud plane with the camera model): run "
                             "`skycast calibrate`")
         try:
-            h, source = layer_height_for(arc, ctx.site.id, ctx.start_iso, ctx.last_iso,
-                                         opt.height_m)
             blocks = plan_motion(ctx.archive, ctx.site.id, inst, ctx.start_iso, ctx.last_iso,
                                  block_size=opt.block_size)
+            hs = block_heights(arc, ctx.site.id, blocks, opt.height_m)
         except BadInputError as exc:
             return _skipped(ctx, "motion", inst, str(exc))
-        recs = [r for b in blocks for r in estimate_block(ctx.archive, ctx.site.id, inst, b,
-                                                           method=method, height_m=h,
-                                                           camera=camera)]
+        recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
+                for r in estimate_block(ctx.archive, ctx.site.id, inst, b, method=method,
+                                        height_m=h, camera=camera)]
         return {**finish_motion(ctx.archive, ctx.site.id, inst, recs, method=method,
-                                height_m=h, height_source=source, camera=camera),
+                                height_m=hs[0][0], height_source=heights_source(hs),
+                                camera=camera),
                 "camera": camera}
 
     return _per_instrument(ctx, ctx.instruments(), one, groups=("products", "products/motion"))

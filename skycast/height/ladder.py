@@ -27,7 +27,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["HeightSeries", "height_series", "height_at"]
+__all__ = ["HeightSeries", "height_series", "height_at", "map_height_at", "ASSUMED_MAP_HEIGHT_M"]
+
+ASSUMED_MAP_HEIGHT_M = 1500.0
+"""Height of the motion stage's cloud map when nothing was measured before a block [m] (the
+forecast rescales the motion to its own height; only speed limits in m s-1 depend on it)."""
 
 
 class HeightSeries(NamedTuple):
@@ -118,3 +122,31 @@ def height_at(time_ns: int, *, product: HeightSeries | None = None,
             return float(np.median(row[_positive(row)])), \
                 f"{name} (last seen {age_min:.0f} min before)"
     return float("nan"), "none"
+
+
+def map_height_at(time_ns: int, *, ceilometer: HeightSeries | None = None,
+                  fixed_m: float | None = None, max_age_s: float = 1800.0,
+                  stale_age_s: float = 10800.0,
+                  assumed_m: float = ASSUMED_MAP_HEIGHT_M) -> tuple[float, str]:
+    """The height to map a block of images at for cloud motion (seed section 4.3), from data
+    at or before the block's first image only.
+
+    The ladder of :func:`height_at` over the ceilometer (recent median, then the last one seen
+    up to ``stale_age_s`` before); where it has nothing, ``assumed_m``, labelled. Motion
+    speeds [m s-1] scale with the map height and the forecast rescales them to its own height
+    at each issue (``map_height_m`` of the motion product), so the map height only sets the
+    speed limits of the quality control; taking it from the past keeps a later measurement
+    from changing an earlier motion estimate.
+
+    Returns
+    -------
+    height_m : float [m above the camera], rounded to 10 m (blocks share map projections)
+    source : str
+    """
+    h, src = height_at(int(time_ns), ceilometer=ceilometer, fixed_m=fixed_m,
+                       max_age_s=max_age_s, stale_age_s=stale_age_s)
+    if not np.isfinite(h):
+        return float(assumed_m), f"assumed {assumed_m:g} m (no cloud height before the block)"
+    if fixed_m is not None:
+        return float(h), src
+    return float(max(10.0, round(h / 10.0) * 10.0)), src

@@ -75,13 +75,18 @@ def test_missing_height_and_camera(twin, tmp_path):
     assert nominal.tilt_deg == 0.0 and nominal.rotation_deg == 0.0
     with pytest.raises(BadInputError, match="--height-m"):
         layer_height_for(arc, "tiny", None, None, -5.0)
-    # the ceilometer's median cloud base when it saw cloud, else an error naming --height-m
-    try:
-        h, src = layer_height_for(arc, "tiny", None, None, None)
-    except BadInputError as exc:
-        assert "--height-m" in str(exc)
-    else:
-        assert h == pytest.approx(1500, abs=60) and "ceilometer" in src
+    # per block, from data before its first image: the ceilometer's recent cloud base where
+    # it saw cloud, else the assumed map height, labelled (never a later record)
+    from skycast.tasks.motion import block_heights, heights_source, plan_motion
+
+    blocks = plan_motion(twin, "tiny", "cam", block_size=3)
+    hs = block_heights(arc, "tiny", blocks, None)
+    assert len(hs) == len(blocks)
+    for h, src in hs:
+        assert ("ceilometer" in src and h == pytest.approx(1500, abs=60)) or (
+            src.startswith("assumed") and h == 1500.0), (h, src)
+    assert heights_source(hs)
+    assert layer_height_for(arc, "tiny", None, None, 1234.0) == (1234.0, "configured")
 
 
 def test_a_window_replaces_its_own_span_and_keeps_the_others(tmp_path):

@@ -36,7 +36,7 @@ from skycast.forecast.kt_modes import kt_modes_at
 from skycast.forecast.raytrace import CloudObservation
 from skycast.forecast.series import window_mean
 from skycast.forecast.targets import point_targets
-from skycast.height.ladder import height_at, height_series
+from skycast.height.ladder import height_at, height_series, map_height_at
 from skycast.motion.cloudmap import CloudMapGrid
 from skycast.motion.filter import filter_series
 
@@ -290,3 +290,25 @@ def test_motion_filter_reads_nothing_after_the_issue(seed, pick, frac):
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x[~after], y[~after])
     assert np.isfinite(a[0][~after]).any() or (~after).sum() < 5  # the filter ran
+
+
+@SETTINGS
+@given(seed=seeds, offs=offsets, pick=st.integers(0, 3))
+def test_motion_map_height_reads_nothing_after_the_block(seed, offs, pick):
+    """The motion stage's cloud-map height of a block (skycast.height.ladder.map_height_at, the
+    start of the block; tasks.motion.block_heights) ignores every later ceilometer record: a
+    later cloud base cannot change an earlier motion estimate's speed limits."""
+    tc, hc = _heights(seed + 11, 480, 15.0, 3)
+    it = _issues(tc, offs)
+    cut = int(it[pick % it.size])
+    rng = np.random.default_rng(seed + 5)
+    hc2 = np.where((tc > cut)[:, None], rng.uniform(-100.0, 9000.0, hc.shape), hc)
+    seen = set()
+    for i in it[it <= cut]:
+        a = map_height_at(int(i), ceilometer=height_series(tc, hc, "ceilometer"))
+        b = map_height_at(int(i), ceilometer=height_series(tc, hc2, "ceilometer"))
+        assert a == b
+        seen.add(a[1].split(" ")[0])
+    # before any record: the assumed height, labelled
+    first = map_height_at(int(tc[0]) - 10**9, ceilometer=height_series(tc, hc, "ceilometer"))
+    assert first[0] == 1500.0 and first[1].startswith("assumed")
