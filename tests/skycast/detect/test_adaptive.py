@@ -42,6 +42,39 @@ def test_unimodal_image_keeps_the_camera_threshold():
     assert bimodal and 0.1 < t < 0.2
 
 
+def test_small_outlying_cluster_is_not_a_second_mode():
+    """The over-exposed WAHRSIS frame's case: sky and cloud in one compressed mode near 0, a
+    2 % cluster of blue lens-rim fringe at 0.6. Otsu splits the cluster off (threshold far
+    above the sky: everything cloud); the class-size test keeps the camera's threshold."""
+    rng = np.random.default_rng(6)
+    v = np.concatenate([rng.normal(0.01, 0.05, 9800), np.full(200, 0.6)])
+    t_otsu, _ = otsu_threshold(v)
+    assert t_otsu > 0.2 and (v < t_otsu).mean() > 0.97  # what the test guards against
+    t, _, bimodal = image_threshold(v, 0.03, max_dip=1.0)
+    assert not bimodal and t == 0.03
+    t, _, bimodal = image_threshold(v, 0.03, max_dip=1.0, min_class_fraction=0.0)
+    assert bimodal and t == pytest.approx(t_otsu)
+
+
+def test_mode_gap_keeps_one_cloud_patch_whole():
+    """Two shades of one thick cloud (a SWIMCAT-like single-category patch: modes 0.00 and
+    0.08) pass Otsu's separability and the valley test, but their means are closer than
+    clear sky and cloud (0.25 apart): with a mode gap of 0.1 the camera threshold stands."""
+    from skycast.detect.adaptive import split_stats
+
+    rng = np.random.default_rng(7)
+    one_cloud = np.concatenate([rng.normal(0.0, 0.006, 5000), rng.normal(0.08, 0.006, 5000)])
+    t, _, bimodal = image_threshold(one_cloud, 0.2, min_mode_gap=0.0)
+    assert bimodal and 0.0 < t < 0.08  # split inside the cloud: half of it "clear"
+    side, gap = split_stats(one_cloud, t)
+    assert side == pytest.approx(0.5, abs=0.02) and gap == pytest.approx(0.08, abs=0.01)
+    t, _, bimodal = image_threshold(one_cloud, 0.2, min_mode_gap=0.1)
+    assert not bimodal and t == 0.2
+    sky_cloud = np.concatenate([rng.normal(0.3, 0.03, 5000), rng.normal(0.05, 0.03, 5000)])
+    t, _, bimodal = image_threshold(sky_cloud, 0.2, min_mode_gap=0.1)
+    assert bimodal and 0.1 < t < 0.25
+
+
 def test_camera_reference_from_pooled_images_and_bounds():
     rng = np.random.default_rng(5)
     # a camera whose clear sky is redder than the default's: clear 0.16, cloud -0.02
@@ -83,6 +116,35 @@ def test_classes_sun_and_not_sky():
     # on its own histogram (three modes) the image keeps clear sky clear and cloud cloud
     own = detect_adaptive(img, sky=inside, sun_mask=sun)
     assert (own[cloud] > 0).all() and (own[inside & ~cloud & ~veil & ~sun] == CLEAR).all()
+
+
+def test_dark_cloud_is_thick():
+    """A grey cumulus base whose ratio a desaturated camera leaves near the threshold (thin
+    by the ratio rule) but darker than the clear sky is thick with the brightness rule; a
+    bright veil at the same ratio stays thin (thin cloud adds light, only thick cloud can be
+    darker than the sky behind it; adaptive module docstring, step 3)."""
+    h, w = 60, 90
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:, :30] = (92, 130, 170)      # clear: 0.30, brightness 131
+    img[:, 30:60] = (80, 88, 105)     # dark base: 0.135, brightness 91
+    img[:, 60:] = (160, 180, 210)     # bright veil: 0.135, brightness 183
+    kw = dict(reference=0.2, min_separability=9.0, thick_depth=1.0)
+    off = detect_adaptive(img, dark_ratio=0.0, **kw)
+    on = detect_adaptive(img, dark_ratio=1.0, **kw)
+    assert (off[:, 30:] == THIN).all() and (off[:, :30] == CLEAR).all()
+    assert (on[:, 30:60] == THICK).all() and (on[:, 60:] == THIN).all()
+    assert (on[:, :30] == CLEAR).all()
+
+
+def test_folder_options_pass_through_classify_folder():
+    """The camera reference's own options (max_camera_shift, min_images) reach the folder
+    pass and are not handed to the per-image classifier."""
+    from skycast.detect.transfer import classify_folder
+
+    img, inside, *_ = _frame()
+    a = classify_folder([img] * 3, "adaptive", options={"max_camera_shift": 0.0})
+    b = classify_folder([img] * 3, "adaptive", options={"min_images": 99})
+    assert all(x.shape == img.shape[:2] for x in a + b)
 
 
 def test_auto_rule_and_registry():
