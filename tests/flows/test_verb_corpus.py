@@ -35,6 +35,21 @@ def test_verb_corpus_breadth():
     assert min(per_verb.values()) >= 1, per_verb
 
 
+def test_archive_doc_states_the_corpus_size():
+    """docs/ARCHIVE.md quotes the summary line of ``python tests/flows/verb_corpus.py``: its
+    case and verb counts are the corpus's."""
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "ARCHIVE.md").read_text()
+    import re
+
+    m = re.search(r"(\d+) cases over (\d+) verbs: (\d+) of (\d+) as stated", doc)
+    assert m, "docs/ARCHIVE.md no longer quotes the verb corpus summary"
+    assert int(m.group(1)) == len(VERB_CASES) == int(m.group(4)), \
+        "rerun python tests/flows/verb_corpus.py and update docs/ARCHIVE.md"
+    assert int(m.group(2)) == len(VERBS)
+
+
 def test_nightly_serve_reads_the_config_in_one_line(tmp_path, monkeypatch):
     """With a server, ``nightly serve`` of a config whose cron is unparseable: exit 1, one line
     naming the file and the field (no traceback), before any deployment is made."""
