@@ -277,8 +277,11 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
 
     cfg = write_config(tmp_path, stages=["report"],
                        schedule={"cron": "15 4 * * *", "timezone": "Asia/Singapore"})
+    import skycast.flows.cli_nightly as cn
+
     seen = {}
     monkeypatch.setattr(Flow, "serve", lambda self, **kw: seen.update(kw, flow=self.name))
+    monkeypatch.setattr(cn, "_require_server", lambda: None)  # no Prefect server in the tests
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", str(tmp_path / "a.zarr"),
                                  "--config", cfg, "--sites", SITE])
     assert r.exit_code == 0, r.output
@@ -288,4 +291,4 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
     assert seen["parameters"]["sites"] == [SITE] and seen["parameters"]["config"] == cfg
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", "a.zarr", "--config",
                                  str(tmp_path / "missing.yaml")])
-    assert r.exit_code == 1 and "not found" in r.output
+    assert r.exit_code == 2 and "no such file" in r.output  # a missing path: usage
