@@ -11,7 +11,8 @@ Renders the demo's two scenes into one archive (``configs/twin/demo-sun-track.ya
         --stages detect,motion,height,forecast,verify --engine local --json
 
 Both must exit 0, and every array under ``<site>/products/`` without ``truth`` in its path
-(ledgers aside) must exist in both and be equal (integers exactly, floats to a relative 1e-6).
+(ledgers aside) must exist in both and be equal (integers exactly, floats to a relative 1e-6);
+so must the attributes of every such group and array (wall-clock times live in ledgers only).
 
 Usage::
 
@@ -20,7 +21,7 @@ Usage::
 
 Prints one JSON object: ``ok``, the paths removed, each run's exit status and stage states,
 the comparison (``n_first`` / ``n_second`` arrays, ``only_first``, ``only_second``,
-``different``, ``equal``) and ``seconds``. ``--quick`` runs the same steps in this process
+``different``, ``equal``, and the same under ``attrs`` for the attributes) and ``seconds``. ``--quick`` runs the same steps in this process
 (the calibration through the nightly run's calibrate stage, which fits the same way) on the
 scene of ``bench/truth_removal_tiny.py``; tests/flows/test_truth_removal.py runs it.
 """
@@ -114,13 +115,17 @@ def run_local(url: str, spec: dict) -> dict:
 
 
 def compare(url: str, blind: str, site: str) -> dict:
-    """:func:`skycast.truth.compare_arrays` of the non-truth product arrays of both."""
+    """:func:`skycast.truth.compare_arrays` of the non-truth product arrays of both, with
+    ``attrs``: :func:`skycast.truth.compare_attrs` of their groups' and arrays' attributes
+    (no wall-clock time outside the ledgers, nothing said differently without the truth)."""
     from skycast.storage.archive import Archive
-    from skycast.storage.truth import product_arrays
-    from skycast.truth import compare_arrays
+    from skycast.storage.truth import product_arrays, product_attrs
+    from skycast.truth import compare_arrays, compare_attrs
 
-    return compare_arrays(product_arrays(Archive(url, "r"), site),
-                          product_arrays(Archive(blind, "r"), site))
+    a, b = Archive(url, "r"), Archive(blind, "r")
+    out = compare_arrays(product_arrays(a, site), product_arrays(b, site))
+    out["attrs"] = compare_attrs(product_attrs(a, site), product_attrs(b, site))
+    return out
 
 
 def check(work: str | Path, *, quick: bool = False) -> dict:
@@ -146,8 +151,10 @@ def check(work: str | Path, *, quick: bool = False) -> dict:
     for name, u in (("with_truth", url), ("without_truth", blind)):
         runs[name] = run_local(u, spec) if quick else run_cli(u, spec, work / f"{name}.log")
     cmp_ = compare(url, blind, spec["site"])
+    at = cmp_["attrs"]
     ok = (all(r["ok"] for r in runs.values()) and not cmp_["only_first"]
-          and not cmp_["only_second"] and not cmp_["different"] and cmp_["equal"] > 0)
+          and not cmp_["only_second"] and not cmp_["different"] and cmp_["equal"] > 0
+          and not at["only_first"] and not at["only_second"] and not at["different"])
     return {"ok": ok, "site": spec["site"], "removed": removed, "runs": runs,
             "comparison": cmp_, "render_s": round(t_render, 1),
             "seconds": round(time.perf_counter() - t0, 1)}

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 
 __all__ = ["TRUTH_PREFIX", "TRUTH_SUFFIX", "is_truth_product", "is_truth_column",
            "truth_assisted", "truth_product_name", "truth_attrs", "truth_sentence",
-           "arrays_equal", "compare_arrays"]
+           "arrays_equal", "compare_arrays", "values_equal", "compare_attrs"]
 
 TRUTH_PREFIX = "truth"
 TRUTH_SUFFIX = "_truth"
@@ -96,3 +96,35 @@ def compare_arrays(first: dict, second: dict, *, rtol: float = 1e-6) -> dict:
             "only_first": sorted(set(first) - set(second)),
             "only_second": sorted(set(second) - set(first)),
             "different": diff, "equal": len(common) - len(diff)}
+
+
+def values_equal(a, b, *, rtol: float = 1e-6) -> bool:
+    """Whether two attribute values are equal: numbers (not booleans) to a relative ``rtol``,
+    lists and dicts item by item, anything else exactly."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return a == b or abs(a - b) <= rtol * max(abs(a), abs(b)) or (a != a and b != b)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(values_equal(x, y, rtol=rtol) for x, y in zip(a, b, strict=True))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(values_equal(a[k], b[k], rtol=rtol) for k in a)
+    return a == b
+
+
+def compare_attrs(first: dict, second: dict, *, rtol: float = 1e-6) -> dict:
+    """Compare two ``{path: attributes}`` maps (:func:`values_equal` per key): what a product
+    says about itself (method, sources, ``camera_source``, ``truth_assisted``) must not
+    depend on the truth either, and wall-clock times belong in ledgers only.
+
+    Returns ``{"n_first", "n_second", "only_first", "only_second", "different", "equal"}``;
+    ``different`` lists ``path:key`` for every key missing on one side or unequal."""
+    common = sorted(set(first) & set(second))
+    diff = [f"{p}:{k}" for p in common
+            for k in sorted(set(first[p]) | set(second[p]))
+            if k not in first[p] or k not in second[p]
+            or not values_equal(first[p][k], second[p][k], rtol=rtol)]
+    return {"n_first": len(first), "n_second": len(second),
+            "only_first": sorted(set(first) - set(second)),
+            "only_second": sorted(set(second) - set(first)),
+            "different": diff, "equal": sum(len(first[p]) for p in common) - len(diff)}

@@ -11,7 +11,7 @@ import numpy as np
 
 from skycast.truth import is_truth_column, is_truth_product
 
-__all__ = ["truth_paths", "remove_truth", "product_arrays"]
+__all__ = ["truth_paths", "remove_truth", "product_arrays", "product_attrs"]
 
 
 def truth_paths(arc, site: str) -> list[str]:
@@ -58,6 +58,28 @@ def product_arrays(arc, site: str) -> dict[str, np.ndarray]:
             if name == "ledger" or "truth" in path:
                 continue
             out[path] = np.asarray(a[...])
+        for name, sub in sorted(g.groups()):
+            if "truth" not in name:
+                walk(sub, f"{prefix}{name}/")
+
+    walk(root[base], "")
+    return out
+
+
+def product_attrs(arc, site: str) -> dict[str, dict]:
+    """The attributes of every group and array below ``<site>/products`` whose path holds no
+    ``truth``, ledgers aside (``{path below products/ ('.' for products itself): attrs}``)."""
+    base = f"{site}/products"
+    root = arc.root
+    out: dict[str, dict] = {}
+    if base not in root:
+        return out
+
+    def walk(g, prefix: str) -> None:
+        out[prefix.rstrip("/") or "."] = dict(g.attrs)
+        for name, a in sorted(g.arrays()):
+            if name != "ledger" and "truth" not in f"{prefix}{name}":
+                out[f"{prefix}{name}"] = dict(a.attrs)
         for name, sub in sorted(g.groups()):
             if "truth" not in name:
                 walk(sub, f"{prefix}{name}/")

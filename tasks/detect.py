@@ -475,17 +475,25 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
 def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> dict:
     """Record provenance on the product (method, library version, calibration id)."""
     from skycast import __version__
+    from skycast.storage.cameras import camera_for
+    from skycast.truth import truth_attrs
 
     arc = Archive(archive, "a")
     lib = load_csl(archive, site, instrument) if method == "csl" else None
-    _, cal_id = camera_geometry(arc, site, instrument)
+    try:  # the camera the sky mask came from (camera_geometry's choice)
+        cam = camera_for(arc, site, instrument, "auto")
+        cal_id, assisted = cam.calibration_id, sorted(cam.truth_assisted)
+    except BadInputError:
+        cal_id, assisted = None, []
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
     prov["camera_source"] = camera_source_of(cal_id)
+    if assisted:  # a calibration seeded from the twin's true camera (bench --seed-calibration)
+        prov["truth_assisted"] = assisted
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
         "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
-        "provenance": json.dumps(prov, sort_keys=True)})
+        "provenance": json.dumps(prov, sort_keys=True), **truth_attrs(assisted)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 

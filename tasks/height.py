@@ -173,6 +173,9 @@ def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
     pair, site, _ = load_pair(pair_path, configs_dir=configs_dir, archive=images_archive)
     assisted = pair_truth_assisted(pair)  # a truth camera or mask: height/<pair>_truth
     pid = truth_product_name(pair.id, assisted)
+    # a stored calibration seeded from the twin's true camera (bench/nightly.py
+    # --seed-calibration) keeps the product's name but is marked on it and in the answer
+    assisted = sorted(set(assisted) | set(_seeded_calibration(pair, site.id, records)))
     mark = {"truth_assisted": assisted} if assisted else {}
     arc = Archive(archive, "a")
     if site.id not in arc.sites():
@@ -186,6 +189,26 @@ def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
         arc.update_attrs(f"{site.id}/products/{product_name(pid)}", truth_attrs(assisted))
     return {"written": len(records), "rows": int(ds.sizes["time"]),
             "product": product_name(pid), "site": site.id, **mark}
+
+
+def _seeded_calibration(pair, site_id: str, records: list[dict]) -> list[str]:
+    """``["calibration"]`` when a record used an archived calibration stored as seeded from
+    the twin's truth (its entry's ``truth_assisted``), else ``[]``."""
+    from skycast.storage.archive import Archive
+    from skycast.storage.calibrations import list_calibrations
+
+    used = {(cam, str(cid)) for r in records for cam, cid in (r.get("calibrations") or {}).items()}
+    for cam in pair.cameras:
+        spec = cam.calibration
+        url = spec.archive or pair.archive
+        if spec.source != "archive" or not url:
+            continue
+        seeded = {str(e.get("id")) for e in list_calibrations(
+            Archive(url, "r"), spec.site or site_id, spec.instrument or cam.id)
+            if e.get("truth_assisted")}
+        if any((cam.id, c) in used for c in seeded):
+            return ["calibration"]
+    return []
 
 
 def compare_with_ceilometer(archive: str, site: str, pair_id: str, *,

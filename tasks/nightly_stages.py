@@ -339,6 +339,8 @@ def _stage_detect(ctx: _Ctx) -> dict:
         fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"])
         r.update({"method": plan["method"], "written": n, "csl_version": fin["csl_version"],
                   "calibration_id": fin["calibration_id"]})
+        if fin.get("truth_assisted"):  # sky mask from a calibration seeded from truth
+            r["truth_assisted"] = fin["truth_assisted"]
         return r
 
     return _per_instrument(ctx, ctx.instruments(), one,
