@@ -139,6 +139,7 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
                "instruments": {k: {"horizons": v["all"]["horizons"],
                                    "clear_fraction": v["all"].get("clear_fraction"),
                                    "skipped_days": v.get("skipped_days", {}),
+                                   "truth_assisted": v["all"].get("truth_assisted") or [],
                                    "forecast": {kk: vv for kk, vv in v.get("forecast", {}).items()
                                                 if kk != "notes"}}
                                for k, v in results.items()},

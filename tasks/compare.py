@@ -96,6 +96,13 @@ def comparison_report(exp, results: dict, out_dir: Path):
                  intro=(exp.description or "") + f"\n\nDays {exp.start} to {exp.end}; "
                  f"compared: the {exp.variable} of {', '.join(exp.targets or ['every measured target'])}; "
                  f"reference: {exp.reference}.")
+    assisted = {k: results[k]["all"].get("truth_assisted") or [] for k in labels}
+    if any(assisted.values()):
+        from skycast.truth import truth_sentence
+
+        rep.add_section("Inputs from the twin's truth (TRUTH-ASSISTED)", text="\n\n".join(
+            f"{k}: truth_assisted: {a}. {truth_sentence(a)}" if a else
+            f"{k}: blind (nothing from the twin's truth)" for k, a in assisted.items()))
     summary = []
     for k in labels:
         by = {r["horizon_s"]: r for r in results[k]["all"]["horizons"]}

@@ -219,6 +219,11 @@ def test_compare_report_in_chromium(forecast_twin, tmp_path):
     # fractions, named as such (the report's table shows the same in percent)
     assert "USI SI 1 min [1]" in t63.columns and t63["USI SI 1 min [1]"].max() < 5
     assert not any("[%]" in c for c in t63.columns)
+    # truth-assisted instruments are marked in the summary and said so in the report (issue 21)
+    assert res["instruments"]["USI"]["truth_assisted"] == ["camera", "classes"]
+    assert res["instruments"]["TSI"]["truth_assisted"] == ["classes"]
+    html = Path(res["report"]).read_text()
+    assert "TRUTH-ASSISTED" in html and "truth_assisted:" in html
     if report_browser.chromium() is None:
         pytest.skip("CHROMIUM NOT INSTALLED: the compare report was not opened in a browser")
     got = report_browser.rendered(res["report"])

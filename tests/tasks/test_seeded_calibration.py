@@ -25,8 +25,7 @@ def archive(tmp_path_factory):
 
 def _reseed(url: str, site: str, cam: str, seeded: bool) -> None:
     """Store cam's calibration again (same validity start: it replaces the first), seeded or not."""
-    from skycast.storage.calibrations import list_calibrations, load_calibration, \
-        store_calibration
+    from skycast.storage.calibrations import list_calibrations, load_calibration, store_calibration
 
     model, entry = load_calibration(url, site, cam)
     assert len(list_calibrations(url, site, cam)) == 1
