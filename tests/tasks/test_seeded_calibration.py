@@ -1,7 +1,8 @@
 """A calibration stored as seeded from the twin's true camera (``bench/nightly.py
 --seed-calibration``, issue 21) marks what is made with it: the detection product (its sky mask)
-and the stereo heights carry ``truth_assisted: ["calibration"]`` and say so in words; the same
-steps with a blind calibration carry no mark."""
+and the stereo heights carry ``truth_assisted: ["calibration"]`` and say so in words, the motion
+product is written under a ``_truth`` name; the same steps with a blind calibration carry no
+mark."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ def archive(tmp_path_factory):
     from stereo_pair_files import write_twin_archive
 
     root = tmp_path_factory.mktemp("seeded")
-    info = write_twin_archive(str(root / "twin.zarr"), times=("2024-05-01T18:30:00Z",))
+    info = write_twin_archive(str(root / "twin.zarr"))
     pair = {**info["pair"], "cloud_mask": {"source": "rbr"}}  # a blind mask
     p = root / "pair.yaml"
     p.write_text(yaml.safe_dump(pair))
@@ -52,11 +53,19 @@ def test_detection_and_heights_carry_a_seeded_calibration(archive, seeded):
     res = write_heights_records(url, archive["pair_path"], [rec], images_archive=url)
     hattrs = Archive(url, "r").product(site, res["product"]).attrs
     assert res["product"] == "height/twin-archive"
+    from skycast.tasks.motion import estimate_block, finish_motion, plan_motion
+
+    recs = [r for b in plan_motion(url, site, "cam1", block_size=2)
+            for r in estimate_block(url, site, "cam1", b, method="ncc", height_m=1800.0)]
+    mot = finish_motion(url, site, "cam1", recs, method="ncc", height_m=1800.0,
+                        height_source="configured")
     if seeded:
+        assert mot["product"] == "motion/cam1_truth" and mot["truth_assisted"] == ["calibration"]
         assert fin["truth_assisted"] == ["calibration"] == res["truth_assisted"]
         for a in (attrs, hattrs):
             assert a["truth_assisted"] == '["calibration"]', a
             assert "TRUTH-ASSISTED" in a["truth_note"] and "seeded" in a["truth_note"]
     else:
+        assert mot["product"] == "motion/cam1" and "truth_assisted" not in mot
         assert "truth_assisted" not in fin and "truth_assisted" not in res
         assert "truth_assisted" not in attrs and "truth_assisted" not in hattrs
