@@ -139,7 +139,7 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
 
 _DARK_KEYS = ("bias_counts", "dark_current_counts_per_s", "read_noise_counts", "hot_pixels")
 _PTC_KEYS = ("gain_e_per_count", "read_noise_counts", "full_well_e", "prnu_percent",
-             "dynamic_range_db", "linear_window_counts")
+             "dynamic_range_db", "linear_window_counts", "warnings")
 
 
 @app.command("dark")

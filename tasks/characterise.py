@@ -41,7 +41,8 @@ __all__ = ["LabOptions", "CharacterisationRun", "open_series", "dark_from_dir",
 
 TOP_KEYS = ("gain_e_per_count", "read_noise_counts", "dark_current_counts_per_s", "hot_pixels",
             "bias_counts", "prnu_percent", "linear_window_counts", "full_well_e",
-            "dynamic_range_db", "stray_light_mean_fraction", "color_correction_matrix")
+            "dynamic_range_db", "stray_light_mean_fraction", "color_correction_matrix",
+            "warnings")
 """The figures ``--json`` prints at the top level, as far as the stacks allow."""
 
 
@@ -279,6 +280,9 @@ def characterise_lab(lab_dir: str | Path | None, opts: LabOptions, *,
         for k in ("gain_e_per_count", "prnu_percent", "full_well_e", "dynamic_range_db"):
             r[k] = r["flat"][k]
         r.setdefault("read_noise_counts", r["flat"]["read_noise_counts"])
+        if fl.bias_frames is not None and "dark" not in f and bias_counts is None:
+            r["bias_counts"] = r["flat"]["bias_counts"]
+        r["warnings"] = [*r.get("warnings", []), *(f"flat: {w}" for w in fl.warnings)]
         if "linear_window_counts" in r["flat"]:
             r["linear_window_counts"] = r["flat"]["linear_window_counts"]
             r["linear_window_source"] = "flat"

@@ -463,7 +463,8 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
 
     ``dark`` is a :class:`~skycast.characterise.dark.DarkResult` (a_ij(t) removed per pixel,
     hot pixels left out of the sample) or a scalar bias [counts]; the window's low end is
-    sensitive to it, so give the dark series. Signal that does not scale with integration time
+    sensitive to it, so give the dark series (or 0-ms bias frames in the series: without a
+    dark their per-pixel mean is the bias). Signal that does not scale with integration time
     (the smear of an interline CCD, a wrong dark level) reads as nonlinearity at the low end:
     record the series at integration times long against the smear (``rows x transfer time``).
     """
@@ -473,6 +474,7 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
     times, vals, vars_, reps = [], [], [], []
     idx = ch = None
     offset = 0.0
+    bias_sample = None  # the 0-ms bias frames' per-pixel mean at the sample (no dark given)
     for level in levels:
         st = level_stats(level, shape=shape, full_scale=full_scale)
         shape = st.mean.shape
@@ -482,7 +484,17 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
                 idx = idx[~dark.hot.ravel()[idx]]
             ch = channel_index(shape, pattern).ravel()[idx]
         mean = st.mean.ravel()[idx]
-        if isinstance(dark, DarkResult):
+        if st.exposure_s == 0:  # bias frames: the bias when no dark is given, never a pair
+            if times:
+                raise BadInputError(st.sources[0], "bias frames (0 ms) must come before the "
+                                    "lit levels")
+            if dark is None:
+                bias_sample = mean.astype(np.float64)
+                offset = float(np.mean(st.mean))
+            continue
+        if bias_sample is not None:
+            ref = bias_sample
+        elif isinstance(dark, DarkResult):
             ref = dark.reference([st.exposure_s])[0].ravel()[idx]
             offset = float(np.mean(dark.bias))
         else:

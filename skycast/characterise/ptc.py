@@ -153,14 +153,16 @@ class PTCFit:
 
 
 def saturation_from_bins(bins: PTCBins, channel: int | None, *, above: float,
-                         width: float, min_pixels: int = 1, drop: float = 0.5) -> float:
+                         width: float, min_pixels: int = 1, drop: float = 0.5,
+                         min_window_pixels: int = 50) -> float:
     """Mean signal where the temporal variance collapses at saturation [counts]; NaN if never.
 
     The bins above ``above`` are averaged (pixel-weighted) over windows ``width`` counts wide;
     from the window of largest variance upward, the saturation signal is where the variance
     first falls below ``drop`` x that maximum (linear interpolation between windows). A
     compressive response flattens the variance before the well fills, so the maximum itself
-    (EMVA 1288's saturation point) is ill-defined on a plateau; the collapse is not.
+    (EMVA 1288's saturation point) is ill-defined on a plateau; the collapse is not. Windows
+    of fewer than ``min_window_pixels`` pixels are left out.
     """
     mu, var, n = bins.curve(channel, min_pixels=min_pixels)
     sel = mu > above
@@ -172,7 +174,9 @@ def saturation_from_bins(bins: PTCBins, channel: int | None, *, above: float,
     sn = np.bincount(k, weights=n, minlength=len(edges))
     sv = np.bincount(k, weights=n * var, minlength=len(edges))
     sm = np.bincount(k, weights=n * mu, minlength=len(edges))
-    ok = np.flatnonzero(sn > 0)
+    # windows in the sparse tails between a flat's levels hold a few pixels whose variance
+    # estimates scatter by their chi-square: they neither set the maximum nor the collapse
+    ok = np.flatnonzero(sn >= max(min_window_pixels, 1))
     if ok.size < 3:
         return float("nan")
     wm, wv = sm[ok] / sn[ok], sv[ok] / sn[ok]

@@ -91,3 +91,21 @@ def test_all_on_the_twin_lab(twin_lab, tmp_path):
     assert out["references"]["dark"] == "twin-lab/lab-usi/dark/2024-01-01T00:00:00Z"
     text = (tmp_path / "inst.yaml").read_text()
     assert "archive:dark" in text and "linear_window" in text
+
+
+def test_ptc_json_on_a_short_series_with_bias_frames(tmp_path):
+    """Bias frames at 0 ms first, flats below 15 % of full scale: accepted, the bias taken
+    from the 0-ms frames, the gain within 3 % of 1 / 0.174 and a warning in the JSON."""
+    rng = np.random.default_rng(3)
+    for ms in (0, *np.linspace(0.3, 3.5, 9).round(2)):
+        for r in range(4):
+            e = rng.poisson(2e5 * ms / 1e3, (64, 64))
+            c = 40 + 0.174 * e + rng.normal(0, 3.6, (64, 64))
+            write_lab_frame(tmp_path, float(ms), r, np.rint(c).astype(np.uint16))
+    res = _cli("ptc", tmp_path, "--json")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["bias_counts"] == pytest.approx(40, abs=0.2)
+    assert out["flat"]["dark_source"] == "bias frames (0 ms, 4 frames)"
+    assert out["gain_e_per_count"] == pytest.approx(1 / 0.174, rel=0.03)
+    assert out["warnings"] and "short range" in out["warnings"][0]
