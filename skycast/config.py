@@ -325,11 +325,21 @@ class ForecastDomainConfig(_Model):
                               "skycast.forecast.targets.ShadowGrid)")
     targets: tuple[TargetPolygon, ...] = ()
     points: tuple[TargetPoint, ...] = ()
+    targets_geojson: str | None = Field(None, description=(
+        "GeoJSON file of target outlines (Polygon, MultiPolygon) and points (Point) in WGS 84 "
+        "longitude/latitude (RFC 7946), relative to this file; converted once to the site's "
+        "ENU frame (origin: the site's latitude, longitude and altitude_m)"))
+    dem: str | None = Field(None, description=(
+        "GeoTIFF digital elevation model [m, the site altitude's vertical datum], relative to "
+        "this file: the ground height of every grid cell and of GeoJSON targets without a "
+        "height (needs the optional extra 'geo': pip install 'skycast[geo]')"))
 
     @model_validator(mode="after")
     def _targets(self) -> ForecastDomainConfig:
-        if self.kind == "targets" and not (self.targets or self.points):
-            raise ValueError("kind 'targets' needs at least one entry in targets or points")
+        if self.kind == "targets" and not (self.targets or self.points
+                                           or self.targets_geojson):
+            raise ValueError("kind 'targets' needs at least one entry in targets or points, "
+                             "or a targets_geojson file")
         ids = [t.id for t in self.targets] + [p.id for p in self.points]
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:

@@ -119,8 +119,8 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     if cfg_site is None:
         raise BadInputError(f"{archive}:{site}", "the site has no configuration (position): "
                             "the sun and the clear sky need it")
-    dom = fi.load_domain(domain)
-    grid = grid_from_domain(dom)
+    dom, ground_m = fi.resolve_geo_domain(fi.load_domain(domain), cfg_site)
+    grid = grid_from_domain(dom, altitude_m=ground_m)
     targets = targets_from_domain(dom, grid)
     cs = ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude_m,
                   linke_turbidity=linke_turbidity)

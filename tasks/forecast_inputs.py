@@ -43,7 +43,7 @@ import xarray as xr
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
-__all__ = ["open_product", "product_names", "load_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
+__all__ = ["open_product", "product_names", "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
            "MotionSource", "measured_kt", "image_cloud_fraction"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
@@ -63,7 +63,38 @@ def load_domain(domain: str):
     if not p.is_file():
         raise BadInputError(str(domain), "no such domain file (a configs/domains/*.yaml path or "
                             "the id of a shipped domain)")
-    return load_config(p, ForecastDomainConfig)
+    cfg = load_config(p, ForecastDomainConfig)
+    upd = {}
+    for key in ("targets_geojson", "dem"):  # files named relative to the domain file
+        v = getattr(cfg, key)
+        if v is not None and not Path(v).is_absolute():
+            upd[key] = str((p.parent / v).resolve())
+    return cfg.model_copy(update=upd) if upd else cfg
+
+
+def resolve_geo_domain(dom, site_cfg):
+    """The domain in the site's ENU frame and its per-cell ground heights (None: one height).
+
+    ``targets_geojson`` is read (:func:`skycast.storage.geo.read_geojson_features`) and the
+    ``dem`` opened (:func:`skycast.storage.geo.open_dem`), then converted once by
+    :func:`skycast.forecast.geo_domain.domain_in_enu` with the site's latitude, longitude and
+    ``altitude_m`` as the origin (the reference camera). A domain without either is returned
+    as it is.
+    """
+    if dom.targets_geojson is None and dom.dem is None:
+        return dom, None
+    from skycast.forecast.geo_domain import domain_in_enu
+    from skycast.storage.geo import open_dem, read_geojson_features
+
+    if site_cfg is None:
+        raise BadInputError(f"domain {dom.id}", "latitude/longitude targets or a DEM need the "
+                            "site's position (a site configuration)")
+    feats = read_geojson_features(dom.targets_geojson) if dom.targets_geojson else None
+    dem = open_dem(dom.dem) if dom.dem else None
+    origin = (float(site_cfg.latitude), float(site_cfg.longitude), float(site_cfg.altitude_m))
+    return domain_in_enu(dom, origin=origin, features=feats,
+                         elevation_at=dem.elevation_at if dem is not None else None,
+                         source_geojson=str(dom.targets_geojson), source_dem=str(dom.dem))
 
 
 def open_product(arc: Archive, site: str, name: str) -> xr.Dataset | None:

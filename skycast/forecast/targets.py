@@ -298,10 +298,12 @@ def polygon_targets(polygons, grid: ShadowGrid) -> ForecastTargets:
     return build_targets(parts)
 
 
-def grid_from_domain(cfg) -> ShadowGrid:
-    """The :class:`ShadowGrid` of a :class:`skycast.config.ForecastDomainConfig`."""
-    return ShadowGrid(tuple(cfg.origin_enu_m), float(cfg.spacing_m), tuple(cfg.shape),
-                      float(cfg.altitude_m))
+def grid_from_domain(cfg, *, altitude_m: np.ndarray | None = None) -> ShadowGrid:
+    """The :class:`ShadowGrid` of a :class:`skycast.config.ForecastDomainConfig`; ``altitude_m``
+    (n_north, n_east) [m] gives per-cell ground heights (a DEM's,
+    :func:`skycast.forecast.geo_domain.dem_altitudes`) in place of the config's one value."""
+    alt = float(cfg.altitude_m) if altitude_m is None else np.asarray(altitude_m, float)
+    return ShadowGrid(tuple(cfg.origin_enu_m), float(cfg.spacing_m), tuple(cfg.shape), alt)
 
 
 def targets_from_domain(cfg, grid: ShadowGrid | None = None) -> ForecastTargets:
