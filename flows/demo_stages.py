@@ -124,6 +124,11 @@ def science_stages(archive: str, work_dir: str, data_dir: str | None, dask_addre
         if out is not None:
             sections["forecast"] = demo_forecast_section(archive, out)
             ev = out.get("evaluation") or {}
+            if ev.get("horizons"):
+                from skycast.tasks.forecast_report import forecast_summary
+
+                sections["headline/forecast"] = forecast_summary(ev, site=site,
+                                                                 instrument="usi1")
             stages["forecast"] = {
                 **{k: v for k, v in stages["forecast"].items() if k != "evaluation"},
                 "skill_rmse": {f"{r['horizon_s'] // 60} min": r.get("skill")

@@ -28,6 +28,7 @@ import pandas as pd
 
 from skycast.report import Report, ReportFigure, Table, image_png, time_series_figure
 from skycast.report.content import slugify
+from skycast.report.figures import column_unit, long_table_figure
 from skycast.tasks.report import write_report
 
 __all__ = ["DEMO_SECTIONS", "DemoContext", "build_demo_report", "write_demo_report"]
@@ -66,28 +67,161 @@ class DemoContext:
         return self._summary
 
 
-_RESULT_SKIP = ("seconds", "skipped", "fitted", "truth")
+_RESULT_SKIP = ("seconds", "skipped", "fitted", "truth", "seconds_by_step")
+_MAX_RESULT_ROWS = 12  # per stage in the results table
+
+
+def _scalars(value, prefix: str = "", depth: int = 0) -> list[tuple[str, object]]:
+    """(name, value) of a result's scalars, nested dicts flattened two levels deep with
+    ``parent / child`` names (a nested ``skipped`` reason kept); lists are counted, deeper
+    nests summarised."""
+    out: list[tuple[str, object]] = []
+    items = value.items() if isinstance(value, dict) else [("result", value)]
+    for k, v in items:
+        if k in _RESULT_SKIP and not (depth and k == "skipped"):
+            continue
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            if depth >= 2:
+                out.append((name, f"{len(v)} entries"))
+            else:
+                out.extend(_scalars(v, prefix=f"{name} / ", depth=depth + 1))
+        elif isinstance(v, list | tuple):
+            if len(v) <= 3 and all(isinstance(x, int | float | str) for x in v):
+                out.append((name, ", ".join(f"{x:.4g}" if isinstance(x, float) else str(x)
+                                            for x in v)))
+            else:
+                out.append((name, f"{len(v)} values"))
+        else:
+            out.append((name, v))
+    return out
+
+
+def _plain_name(name: str) -> str:
+    return name.replace("_", " ")
+
+
+def _real_and_twin(ctx: DemoContext) -> tuple[list[dict], list[dict]]:
+    """Archive rows of the real recorded data (ingested by ``images/<inst>`` and
+    ``sensors/<site>/<network>`` stages) and of the rest (the twin)."""
+    real_inst = {k.split("/", 1)[1] for k in ctx.stages if k.startswith("images/")}
+    real_sens = {tuple(k.split("/")[1:3]) for k in ctx.stages if k.startswith("sensors/")}
+    real, twin = [], []
+    for r in ctx.summary:
+        is_real = ((r["kind"] == "images" and r["name"] in real_inst)
+                   or (r["kind"] == "sensors" and (r["site"], r["name"]) in real_sens))
+        (real if is_real else twin).append(r)
+    return real, twin
+
+
+def _rows_text(rows: list[dict]) -> str:
+    parts = []
+    for r in rows:
+        if r["kind"] not in ("images", "sensors") or not r.get("count"):
+            continue
+        what = "images" if r["kind"] == "images" else "times"
+        parts.append(f"{r['site']}/{r['name']} ({r['count']} {what})")
+    return ", ".join(parts)
+
+
+def _fmt(v, spec: str) -> str:
+    return "–" if v is None or not np.isfinite(v) else format(v, spec)
+
+
+def headline_section(rep: Report, ctx: DemoContext) -> None:
+    """At a glance: what ran on what data, and the forecast's skill and correlation against
+    persistence per horizon, in plain sentences where the correlation is not positive."""
+    real, twin = _real_and_twin(ctx)
+    paras = []
+    if "twin" in ctx.stages:
+        t_rows = [r for r in twin if r["kind"] == "images"]
+        span = ""
+        if t_rows:
+            span = f" from {t_rows[0]['start']} to {t_rows[0]['end']} UTC"
+        paras.append("Data: A synthetic twin day" + span + ": " + (_rows_text(twin) or
+                     "nothing stored") + ". Its ground truth is used only where a section says "
+                     "it evaluates against truth.")
+    else:
+        paras.append("Data: No twin in this run (`--no-twin`).")
+    if real:
+        paras.append("Real recorded data found and ingested: " + _rows_text(real) + ".")
+    else:
+        paras.append("No real recorded data was found (no `--data` folder, and no "
+                     "`../shared/data` beside the working folder): the sections on real data "
+                     "below are empty or skipped.")
+    summ = ctx.sections.get("headline/forecast")
+    tables = None
+    if summ:
+        rows = [r for r in summ["horizons"] if r["horizon_s"] in (60, 300, 600, 900)]
+        tables = Table([{"horizon": r["horizon_s"] / 60, "n": r["n"], "rmse": r["rmse"],
+                         "ref_rmse": r["reference_rmse"], "skill": r["skill"],
+                         "pcc": r["pearson"], "pcc_p": r["reference_pearson"]} for r in rows],
+                       columns={"horizon": "horizon", "n": "forecasts", "rmse": "RMSE",
+                                "ref_rmse": "RMSE persistence", "skill": "skill",
+                                "pcc": "correlation", "pcc_p": "correlation persistence"},
+                       units={"horizon": "min", "rmse": "kt", "ref_rmse": "kt"},
+                       formats={"horizon": "g", "rmse": ".3f", "ref_rmse": ".3f",
+                                "skill": "+.2f", "pcc": "+.2f", "pcc_p": "+.2f"},
+                       caption="Forecast of the clear-sky index kt against persistence "
+                               "(skill = 1 - RMSE / RMSE persistence; correlation: Pearson, "
+                               "with the measured kt)")
+        paras.append(f"Forecast: The ray-trace forecast (seed chapter 6) of "
+                     f"`{summ['site']}/{summ['instrument']}` for {len(summ['targets'])} "
+                     "targets, verified against their measured clear-sky index with "
+                     "persistence as the reference (seed section 7.3.4).")
+        bad = [r for r in rows if r["pearson"] is not None and np.isfinite(r["pearson"])
+               and r["pearson"] <= 0]
+        if bad:
+            hs = " and ".join(f"{r['horizon_s'] / 60:g}" for r in bad)
+            cs = " and ".join(_fmt(r["pearson"], "+.2f") for r in bad)
+            paras.append(f"At {hs} min the forecast's correlation with the measurement is "
+                         f"{cs}, not positive: there the forecast does not say when the "
+                         "irradiance rises or falls, and a positive skill comes only from an "
+                         "error smaller than persistence's around the mean.")
+        worse = [r for r in rows if r["pearson"] is not None and r["reference_pearson"]
+                 is not None and np.isfinite(r["pearson"]) and r["pearson"] > 0
+                 and r["pearson"] < r["reference_pearson"]]
+        if worse:
+            paras.append("At " + " and ".join(f"{r['horizon_s'] / 60:g}" for r in worse)
+                         + " min the forecast correlates less with the measurement than "
+                         "persistence does.")
+    else:
+        reason = (ctx.stages.get("forecast") or {}).get("skipped", "the stage did not run")
+        paras.append(f"Forecast: None in this run: {reason}.")
+    rep.add_section("At a glance", text="\n\n".join(paras), tables=tables)
 
 
 def stages_section(rep: Report, ctx: DemoContext) -> None:
-    """What each stage did and how long it took."""
-    rows = []
+    """What each stage did and how long it took: a status table and a results table."""
+    rows, results = [], []
     for name, res in ctx.stages.items():
         res = res if isinstance(res, dict) else {"result": res}
         skipped = res.get("skipped")
-        rows.append({
-            "stage": name, "status": "skipped" if skipped else "done",
-            "seconds": res.get("seconds"),
-            "result": skipped or {k: v for k, v in res.items() if k not in _RESULT_SKIP},
-        })
+        vals = [] if skipped else _scalars(res)
+        rows.append({"stage": name, "status": "skipped" if skipped else "done",
+                     "seconds": res.get("seconds"),
+                     "note": skipped or (f"{len(vals)} results below" if vals else "")})
+        for k, v in vals[:_MAX_RESULT_ROWS]:
+            results.append({"stage": name, "quantity": _plain_name(k), "value": v})
+        if len(vals) > _MAX_RESULT_ROWS:
+            results.append({"stage": name, "quantity": "...",
+                            "value": f"{len(vals) - _MAX_RESULT_ROWS} more in the stage's "
+                                     "section"})
     total = sum(r["seconds"] or 0.0 for r in rows)
+    tables = [Table(rows, columns={"stage": "stage", "status": "status", "seconds": "time",
+                                   "note": "note"}, units={"seconds": "s"},
+                    formats={"seconds": ".1f"}, max_rows=None,
+                    caption="Every stage: done or skipped (with the reason) and its time")]
+    if results:
+        tables.append(Table(results, columns={"stage": "stage", "quantity": "quantity",
+                                              "value": "value"}, max_rows=None,
+                            caption="What each stage returned (numbers as the stage reported "
+                                    "them; the stage sections below explain them)"))
     rep.add_section(
         "Stages",
         text=(f"{len(rows)} stages; {total:.0f} s in the stages, {ctx.seconds:.0f} s wall time "
               f"for the whole run (including start-up of Prefect and Dask)."),
-        tables=Table(rows, columns={"stage": "stage", "status": "status", "seconds": "time",
-                                    "result": "result"}, units={"seconds": "s"},
-                     formats={"seconds": ".1f"}, max_rows=None))
+        tables=tables)
 
 
 _PARAMS = (("x0_px", "principal point x0", "px"), ("y0_px", "principal point y0", "px"),
@@ -241,18 +375,67 @@ def series_section(rep: Report, ctx: DemoContext) -> None:
                     figures=figs or None)
 
 
+LONG_TABLE_ROWS = 40
+"""Tables longer than this are shown as a figure, the table itself linked as a CSV file."""
+
+
+def _long_table(rep: Report, df: pd.DataFrame, name: str, title: str) -> ReportFigure | None:
+    """A figure of a long per-time table's numeric columns, the table attached as CSV."""
+    t = None
+    if isinstance(df.index, pd.DatetimeIndex):
+        t = (df.index.tz_convert(None) if df.index.tz is not None else df.index).to_numpy()
+    elif "time" in df.columns:
+        t = pd.DatetimeIndex(df["time"]).values
+    csv = rep.attach(f"{slugify(title)[:32]}_{slugify(name)[:40]}.csv",
+                     df.to_csv(index=isinstance(df.index, pd.DatetimeIndex)).encode("utf-8"))
+    if t is None:
+        return None
+    num = {c: df[c].to_numpy(dtype=float) for c in df.columns
+           if c != "time" and pd.api.types.is_numeric_dtype(df[c])}
+    if not num:
+        return None
+    fig = long_table_figure(t, num, title=f"{title}: {name}")
+    shown = list(num)[:6]
+    units = ", ".join(f"{c} [{column_unit(c)}]" if column_unit(c) else c for c in shown)
+    return ReportFigure(fig, name=csv.replace(".csv", ".png"), caption=(
+        f"{name}: {len(df)} rows from {pd.Timestamp(t.min()):%H:%M} to "
+        f"{pd.Timestamp(t.max()):%H:%M} UTC, one panel per column ({units}); every row and "
+        f"column is in {csv}, linked in the text above."))
+
+
 def _content_section(rep: Report, content: dict) -> None:
     """One stage's report content (``tables``/``figures`` as name -> DataFrame / Figure / PNG
-    bytes, or lists) as a section."""
+    bytes, or lists) as a section. Tables of more than :data:`LONG_TABLE_ROWS` rows become a
+    figure of their columns over time and a CSV file linked from the text."""
+    title = str(content["title"])
     tables = content.get("tables") or {}
     figures = content.get("figures") or {}
-    if isinstance(tables, dict):
-        tables = [Table(df, caption=str(name)) for name, df in tables.items() if df is not None]
+    if not isinstance(tables, dict):
+        tables = {f"table {k + 1}": t for k, t in enumerate(
+            tables if isinstance(tables, list) else [tables])}
     if isinstance(figures, dict):
-        figures = [ReportFigure(f, caption=str(name), name=f"{slugify(str(content['title']))[:32]}_{slugify(str(name))[:40]}.png")
-                   for name, f in figures.items() if f is not None]
-    rep.add_section(content["title"], text=content.get("text", ""), tables=tables,
-                    figures=figures, notes=content.get("notes"))
+        figures = [f if isinstance(f, ReportFigure) else ReportFigure(
+            f, caption=str(name), name=f"{slugify(title)[:32]}_{slugify(str(name))[:40]}.png")
+            for name, f in figures.items() if f is not None]
+    else:
+        figures = list(figures)
+    shown, long_figs, links = [], [], []
+    for name, df in tables.items():
+        if df is None:
+            continue
+        if isinstance(df, pd.DataFrame) and len(df) > LONG_TABLE_ROWS:
+            fig = _long_table(rep, df, str(name), title)
+            links.append(f"[{list(rep.files)[-1]}]({list(rep.files)[-1]}) ({len(df)} rows)")
+            if fig is not None:
+                long_figs.append(fig)
+            continue
+        shown.append(df if isinstance(df, Table) else Table(df, caption=str(name)))
+    text = content.get("text", "")
+    if links:
+        text += "\n\nPer-time tables, as figures below and in full as CSV files beside " \
+                "this page: " + ", ".join(links) + "."
+    rep.add_section(title, text=text, tables=shown, figures=[*figures, *long_figs],
+                    notes=content.get("notes"))
 
 
 def _stage_section(key: str, title: str, stage_prefix: str) -> Callable[[Report, DemoContext],
@@ -272,9 +455,27 @@ def _stage_section(key: str, title: str, stage_prefix: str) -> Callable[[Report,
     return section
 
 
+def _detector_note() -> str:
+    """Why the default detector is the default (read from the registry, never hard-coded)."""
+    from skycast.detect.interface import DEFAULT_METHOD
+
+    return (f"The default detector is `{DEFAULT_METHOD}` (`skycast.detect.interface."
+            "DEFAULT_METHOD`); `--method auto`, which the demo runs, uses `csl` where a "
+            "clear-sky library and a calibration exist and the default otherwise. The default "
+            "was chosen on real labelled sky images, not on the twin, so it need not score "
+            "best in the twin's method table above: the reasons and the real-image scores are "
+            "in docs/DETECT.md ('Why ... is the default').")
+
+
+def detect_section(rep: Report, ctx: DemoContext) -> None:
+    """The detection stage's content and a note on the default detector."""
+    _stage_section("detect", "Cloud detection", "detect/")(rep, ctx)
+    if ctx.sections.get("detect") is not None and rep.sections:
+        rep.sections[-1].notes.append(_detector_note())
+
+
 DEMO_SECTIONS: list[Callable[[Report, DemoContext], None]] = [
-    stages_section, calibration_section,
-    _stage_section("detect", "Cloud detection", "detect/"),
+    headline_section, stages_section, calibration_section, detect_section,
     _stage_section("motion", "Cloud motion", "motion/"),
     _stage_section("height", "Cloud height from two cameras", "height"),
     _stage_section("forecast", "Forecasts and their skill", "forecast"),
@@ -303,9 +504,13 @@ def build_demo_report(archive: str, stages: dict, seconds: float, *,
         Report content of the science stages (:func:`skycast.flows.demo_stages.science_stages`).
     """
     ctx = DemoContext(archive, stages, seconds, dict(series_windows or {}), dict(sections or {}))
+    real, _ = _real_and_twin(ctx)
     rep = Report("skycast demo report", intro=(
-        f"Archive `{archive}`. Every stage that exists, on the embedded defaults: the synthetic "
-        f"twin with its ground truth, calibration against it, and the real recorded data."))
+        f"Archive `{archive}`. Every stage that exists, on the embedded defaults: "
+        + ("the synthetic twin with its ground truth, calibration against it"
+           if "twin" in stages else "no twin")
+        + (", and the real recorded data found." if real else
+           "; no real recorded data was found.")))
     for section in DEMO_SECTIONS:
         section(rep, ctx)
     return rep

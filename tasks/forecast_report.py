@@ -12,9 +12,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from skycast.report import ReportFigure
+from skycast.report.figures import utc_time_axis
 from skycast.storage.archive import Archive
 
-__all__ = ["forecast_report_section", "metrics_table"]
+__all__ = ["forecast_report_section", "forecast_summary", "metrics_table"]
 
 
 def metrics_table(evaluation: dict, horizons_s=(0, 60, 300, 600, 900)) -> pd.DataFrame:
@@ -56,11 +58,11 @@ def _series_figure(archive: str, site: str, instrument: str, target: str,
         if "kt_persistence" in sub:
             ax.plot(valid, sub["kt_persistence"].values, color=c, lw=0.9, ls="--",
                     label=f"persistence {hs[k] / 60:g} min")
-    ax.set(xlabel="valid time (UTC)", ylabel="clear-sky index [-]",
+    ax.set(ylabel="clear-sky index kt [-]",
            title=f"{target}: measured and forecast clear-sky index")
+    utc_time_axis(ax, o["time"].values, what="valid time")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=3)
-    fig.autofmt_xdate()
     fig.tight_layout()
     return fig
 
@@ -77,13 +79,27 @@ def forecast_report_section(archive: str, site: str, instrument: str, evaluation
     fc = open_product(arc, site, f"forecast/{instrument}")
     curves = cmp.curves_frame({instrument: evaluation["horizons"]},
                               {instrument: evaluation.get("clear_fraction") or []})
-    figs = [cmp.correlation_figure(curves, title=f"{site}/{instrument}"),
-            cmp.skill_figure(curves)]
+    figs = [
+        ReportFigure(cmp.correlation_figure(curves, title=f"{site}/{instrument}"),
+                     name="forecast_correlation.png", caption=(
+            "Correlation with the measured clear-sky index kt [-] against the forecast horizon "
+            "[min]. Left: the ray-trace forecast (PCC: Pearson correlation coefficient, SCC: "
+            "Spearman rank correlation) and persistence (PCC_p: Pearson correlation of the "
+            "persistence forecast). Right: the clear fraction of the cloud map along the sun "
+            "ray against kt. A forecast helps where its PCC is above PCC_p.")),
+        ReportFigure(cmp.skill_figure(curves), name="forecast_skill.png", caption=(
+            "Forecast skill against persistence, 1 - RMSE / RMSE_persistence [-], against the "
+            "forecast horizon [min]: above 0 the forecast's RMSE is below persistence's.")),
+    ]
     tgt = series_target or (evaluation["targets"][0] if evaluation["targets"] else None)
     if tgt is not None:
         f = _series_figure(archive, site, instrument, tgt)
         if f is not None:
-            figs.append(f)
+            figs.append(ReportFigure(f, name="forecast_series.png", caption=(
+                f"Target {tgt}: measured clear-sky index kt [-] (black, 30 s means) and the "
+                "forecasts for it at 5 min (blue) and 10 min (red) ahead, plotted at their "
+                "valid time (UTC); solid lines the ray trace, dashed the persistence forecast "
+                "of the same horizon.")))
     notes = []
     if fc is not None:
         for k in ("camera_source", "height_source", "motion_source"):
@@ -105,3 +121,11 @@ def forecast_report_section(archive: str, site: str, instrument: str, evaluation
     return {"title": "Forecast (chapters 6-7)", "text": text,
             "tables": [metrics_table(evaluation)], "figures": figs,
             "notes": "\n".join(notes)}
+
+
+def forecast_summary(evaluation: dict, *, site: str, instrument: str) -> dict:
+    """What the report's headline needs of an evaluation: per horizon the count, RMSE of the
+    forecast and of persistence, skill and both correlations (JSON-safe)."""
+    keys = ("horizon_s", "n", "rmse", "reference_rmse", "skill", "pearson", "reference_pearson")
+    return {"site": site, "instrument": instrument, "targets": list(evaluation["targets"]),
+            "horizons": [{k: r.get(k) for k in keys} for r in evaluation["horizons"]]}

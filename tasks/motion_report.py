@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from skycast.report import ReportFigure
+from skycast.report.figures import utc_time_axis
 from skycast.storage.archive import Archive
 from skycast.tasks.motion import _projector, estimate_block, product_name
 
@@ -71,7 +73,7 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
                            "u": ds["u"].values, "v": ds["v"].values,
                            "n_vectors": ds["n_vectors"].values, "flags": ds["flags"].values,
                            "cloud_fraction": ds["cloud_fraction"].values}, index=t)
-    tables: dict[str, pd.DataFrame] = {"motion": series}
+    tables: dict[str, pd.DataFrame] = {"motion per time": series}
     cmp_ = truth_comparison(archive, site, instrument)
     text = (f"Cloud motion of {site}/{instrument} by `{method}` on pseudo-Cartesian cloud maps "
             f"at {H:.0f} m ({ds.attrs.get('height_source', '')}); level-2 screening and the "
@@ -86,11 +88,11 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
             "std of u [m/s]": [np.nanstd(series["u_raw"]), np.nanstd(series["u"])],
         }, index=["raw", "filtered"])
         tables["truth"] = summ
-        tables["truth_per_time"] = cmp_
+        tables["truth per time"] = cmp_
         text += (" Against the twin's truth (the layer nearest in apparent velocity, scaled to "
                  f"the map height): raw {summ.iloc[0, 0]:.1f} % / {summ.iloc[0, 1]:.1f} deg, "
                  f"filtered {summ.iloc[1, 0]:.1f} % / {summ.iloc[1, 1]:.1f} deg.")
-    figures: dict[str, Figure] = {}
+    figures: dict[str, Figure | ReportFigure] = {}
     # vectors over the cloud map of the middle pair
     i = len(t) // 2
     proj, sky, kind, band = _projector(archive, site, instrument, camera, H, 256)
@@ -131,10 +133,18 @@ def motion_report_section(archive: str, site: str, instrument: str, *,
     if cmp_ is not None:
         ax.plot(t, cmp_["truth_u"], "k--", lw=0.8, label="truth (scaled to map height)")
         ax.plot(t, cmp_["truth_v"], "k--", lw=0.8)
-    ax.set_ylabel("m s-1")
+    ax.set_ylabel("velocity on the cloud map [m/s]")
+    ax.set_title("east (u) and north (v) components", fontsize=9)
+    utc_time_axis(ax, t.values)
     ax.legend(fontsize=7)
-    fig.autofmt_xdate()
     fig.tight_layout()
-    figures["motion_vectors"] = fig
+    figures["motion_vectors"] = ReportFigure(fig, name="motion_vectors.png", caption=(
+        f"Left: the cloud map (red-blue ratio, pseudo-Cartesian at {H:.0f} m; east and north "
+        "[km] from the camera) of the middle image pair, with the block-matching (NCC) vectors "
+        "whose correlation exceeds 0.8 (orange) and the filtered motion (red). Right: the east "
+        "(u) and north (v) cloud velocity [m/s] of every pair over time (UTC): dots the raw "
+        "median vector, lines after the eq. 4.2 filter"
+        + ("; dashed the twin's true layer velocity scaled to the map height." if cmp_
+           is not None else ".")))
     return {"title": "Cloud motion (seed section 4.3)", "text": text, "tables": tables,
             "figures": figures}

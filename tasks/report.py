@@ -75,7 +75,9 @@ def write_report(report: Report, out_dir: str, *, name: str = "report") -> dict[
     for fname, png in report.figure_files().items():
         _write_atomic(out / fname, png)
         figures.append(str(out / fname))
+    for fname, data in report.files.items():  # data files the text links (CSV)
+        _write_atomic(out / fname, data)
     _write_atomic(out / f"{name}.md", report.to_markdown().encode("utf-8"))
     _write_atomic(out / f"{name}.html", report.to_html().encode("utf-8"))
     return {"html": str(out / f"{name}.html"), "markdown": str(out / f"{name}.md"),
-            "figures": figures}
+            "figures": figures, "data_files": [str(out / f) for f in report.files]}

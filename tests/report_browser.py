@@ -39,6 +39,12 @@ window.addEventListener("load", () => {
       first_row: t.tBodies.length && t.tBodies[0].rows.length ?
         Array.from(t.tBodies[0].rows[0].cells).map(c => c.textContent) : [],
       shown_h: box(t).height, shown_w: box(t).width})),
+    captions: Array.from(document.querySelectorAll("figure")).map(f => ({
+      section: f.closest("section") ? f.closest("section").id : "",
+      text: f.querySelector("figcaption") ? f.querySelector("figcaption").textContent : ""})),
+    links: Array.from(document.querySelectorAll("a[href]")).map(a => ({
+      section: a.closest("section") ? a.closest("section").id : "",
+      href: a.getAttribute("href"), text: a.textContent})),
     resources: performance.getEntriesByType("resource").map(e => e.name),
     page_h: document.documentElement.scrollHeight,
   };

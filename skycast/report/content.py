@@ -222,6 +222,15 @@ class Report:
         self.footer = footer
         self.sections: list[Section] = []
         self._names: set[str] = set()
+        self.files: dict[str, bytes] = {}
+        """Data files written beside the report (a long table's CSV), linked from its text."""
+
+    def attach(self, name: str, data: bytes) -> str:
+        """Keep ``data`` as the file ``name`` beside the report; returns the name to link."""
+        if "/" in name or "\\" in name or name.startswith("."):
+            raise ValueError(f"attachment name {name!r}: a plain file name")
+        self.files[name] = bytes(data)
+        return name
 
     def add_section(self, title: str, *, text: str = "",
                     tables: Table | pd.DataFrame | Iterable[Any] | None = None,

@@ -14,7 +14,72 @@ import numpy as np
 from matplotlib.dates import AutoDateLocator, ConciseDateFormatter
 from matplotlib.figure import Figure
 
-__all__ = ["image_png", "time_series_figure"]
+__all__ = ["image_png", "time_series_figure", "utc_time_axis", "long_table_figure"]
+
+
+def utc_time_axis(ax, times, *, what: str = "time") -> None:
+    """Hour:minute ticks on a UTC time axis, the date (or dates) in the axis label.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes whose x axis holds UTC datetimes
+    times : the plotted datetime64 values (for the date of the label)
+    what : the axis quantity (``valid time``, ``time``)
+    """
+    from matplotlib.dates import DateFormatter
+
+    t = np.asarray(times, dtype="datetime64[ns]")
+    t = t[~np.isnat(t)]
+    ax.xaxis.set_major_formatter(DateFormatter("%H:%M"))
+    if t.size:
+        d0, d1 = (np.datetime_as_string(x, unit="D") for x in (t.min(), t.max()))
+        day = d0 if d0 == d1 else f"{d0} to {d1}"
+        ax.set_xlabel(f"{what} (UTC, hour:minute) on {day}")
+    else:
+        ax.set_xlabel(f"{what} (UTC, hour:minute)")
+
+
+_SUFFIX_UNITS = (("_pct", "%"), ("_deg", "deg"), ("_m_s", "m/s"), ("_m", "m"), ("_px", "px"),
+                 ("_s", "s"), ("_w_m2", "W/m2"))
+
+
+def column_unit(name: str) -> str:
+    """The unit a column name's suffix states (``_pct`` %, ``_deg`` deg, ...), or ""."""
+    for suf, unit in _SUFFIX_UNITS:
+        if name.endswith(suf):
+            return unit
+    return ""
+
+
+def long_table_figure(time: np.ndarray, columns: dict[str, np.ndarray], *, title: str,
+                      units: dict[str, str] | None = None, max_panels: int = 6,
+                      size_in: tuple[float, float] = (10.0, 1.5)) -> Figure:
+    """A long per-time table as small multiples: one panel per numeric column over UTC time.
+
+    Parameters
+    ----------
+    time : (T,) datetime64 UTC
+    columns : name -> (T,) values (numeric; at most ``max_panels`` are drawn, in order)
+    title : the figure's title
+    units : name -> unit for the panel labels (default from the name's suffix)
+    size_in : (width, height per panel) [inch]
+    """
+    names = list(columns)[:max_panels]
+    fig = Figure(figsize=(size_in[0], 0.6 + size_in[1] * len(names)))
+    axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
+    t = np.asarray(time, dtype="datetime64[ns]")
+    for ax, name in zip(axes, names, strict=True):
+        v = np.asarray(columns[name], dtype=float)
+        ax.plot(t, v, ".-", ms=2.5, lw=0.7, color="C0")
+        unit = (units or {}).get(name) or column_unit(name)
+        ax.set_ylabel(f"{name}\n[{unit}]" if unit else name, fontsize=7, rotation=0,
+                      ha="right", va="center")
+        ax.tick_params(labelsize=7)
+        ax.grid(True, lw=0.3, alpha=0.6)
+    utc_time_axis(axes[-1], t)
+    axes[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def image_png(image: np.ndarray, *, max_size_px: int = 480) -> bytes:

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from matplotlib.figure import Figure
 
 from skycast.storage.archive import Archive
 
 
 def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
     from skycast.flows.forecast import demo_forecast, demo_forecast_section
-    from skycast.report.content import Report
+    from skycast.report.content import Report, ReportFigure
     from skycast.tasks.report import write_report
 
     url, dom, _ = forecast_twin
@@ -48,7 +47,9 @@ def test_demo_forecast_stage_and_report_section(forecast_twin, tmp_path):
     assert list(tab["horizon [min]"]) == [0, 1, 5, 10, 15]
     assert (tab["n"] > 0).all()
     np.testing.assert_allclose(tab["MAE"], [rec[h]["mae"] for h in (0, 60, 300, 600, 900)])
-    assert len(sec["figures"]) == 3 and all(isinstance(f, Figure) for f in sec["figures"])
+    assert len(sec["figures"]) == 3
+    assert all(isinstance(f, ReportFigure) and f.caption for f in sec["figures"])
+    assert "PCC_p: Pearson correlation of the persistence" in sec["figures"][0].caption
     assert "took" in sec["text"] and "issues" in sec["notes"]
     rep = Report("forecast section")
     rep.add_section(**sec)
