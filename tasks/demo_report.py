@@ -455,16 +455,29 @@ def _stage_section(key: str, title: str, stage_prefix: str) -> Callable[[Report,
     return section
 
 
+_DEFAULT_REASONS = {
+    "hyta": ("it needs no calibration and no solar geometry, its parameters are the published "
+             "ones (Li et al. 2011; none was set on this project's images), and it scored the "
+             "best pixel accuracy of the methods on real labelled sky patches (SWIMSEG), "
+             "above the fixed thresholds and the twin-trained model"),
+}
+"""Why a method is the default, as docs/DETECT.md ('Why ... is the default') measured it."""
+
+
 def _detector_note() -> str:
-    """Why the default detector is the default (read from the registry, never hard-coded)."""
+    """Why the default detector is the default: the method read from the registry
+    (``skycast.detect.interface.DEFAULT_METHOD``), the reasons from docs/DETECT.md."""
     from skycast.detect.interface import DEFAULT_METHOD
 
+    why = _DEFAULT_REASONS.get(DEFAULT_METHOD)
+    why = f": {why}" if why else ""
     return (f"The default detector is `{DEFAULT_METHOD}` (`skycast.detect.interface."
-            "DEFAULT_METHOD`); `--method auto`, which the demo runs, uses `csl` where a "
-            "clear-sky library and a calibration exist and the default otherwise. The default "
-            "was chosen on real labelled sky images, not on the twin, so it need not score "
-            "best in the twin's method table above: the reasons and the real-image scores are "
-            "in docs/DETECT.md ('Why ... is the default').")
+            f"DEFAULT_METHOD`){why}. It was chosen on real labelled sky images, not on the "
+            "twin, so it need not score best in the twin's method table above (the twin's "
+            "clear sky is more uniform in colour than a real one). `--method auto`, which the "
+            "demo runs, uses `csl` where a clear-sky library and a calibration exist and the "
+            "default otherwise. The real-image scores and the command that measures them "
+            "(`python docs/make_detect_figures.py --parts swimseg`) are in docs/DETECT.md.")
 
 
 def detect_section(rep: Report, ctx: DemoContext) -> None:

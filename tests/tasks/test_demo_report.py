@@ -263,8 +263,10 @@ def test_default_detector_note_reads_the_registry(small_demo):
     rep = build_demo_report(url, stages, 1.0, sections={"detect": {
         "title": "Cloud detection", "text": "x", "tables": {}, "figures": {}}})
     sec = {s.title: s for s in rep.sections}["Cloud detection"]
-    assert any(f"The default detector is `{DEFAULT_METHOD}`" in n and "docs/DETECT.md" in n
-               for n in sec.notes)
+    (note,) = [n for n in sec.notes if "default detector" in n]
+    assert f"The default detector is `{DEFAULT_METHOD}`" in note and "docs/DETECT.md" in note
+    if DEFAULT_METHOD == "hyta":  # docs/DETECT.md, 'Why hyta is the default'
+        assert "needs no calibration" in note and "real labelled sky patches" in note
 
 
 def test_time_axis_reads_hour_minute():
