@@ -20,7 +20,7 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import JsonOption, check_archive_url
+from skycast.flows.cli_common import JsonOption, check_archive_url, config_callback
 
 
 class FlatMethod(StrEnum):
@@ -52,8 +52,9 @@ Report = Annotated[Path | None, typer.Option("--report", help="Folder for figure
                                              "HTML report")]
 Export = Annotated[Path | None, typer.Option("--export", help="Folder for dark.npy and "
                                              "flat.npy reference files")]
-InstConfig = Annotated[Path | None, typer.Option("--instrument-config",
-                                                 help="Instrument YAML of the camera")]
+InstConfig = Annotated[Path | None, typer.Option(
+    "--instrument-config", help="Instrument YAML of the camera, or the id of a shipped one",
+    callback=config_callback("instruments", "--instrument-config"))]
 WriteConfig = Annotated[Path | None, typer.Option("--write-config", help="Write the instrument "
                                                   "config with the measured window, colour "
                                                   "matrix and references here")]
@@ -92,6 +93,22 @@ def _emit(out: dict, as_json: bool, keys: tuple[str, ...]) -> None:
     stdout_console().print(tab)
 
 
+def _check_reference_home(url: str, site: str, instrument: str) -> None:
+    """References go to an instrument the archive knows (images or earlier references at the
+    site); a new archive path is created for them, as asked (a lab before deployment)."""
+    from pathlib import Path
+
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    if "://" not in url and not Path(url).exists():
+        return
+    arc = existing_archive(url)
+    refs = f"{site}/products/references/{instrument}"
+    if site in arc.sites() and arc._has(refs):
+        return
+    require_instrument(arc, site, instrument)
+
+
 def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tuple[str, ...],
          shift: int, bit_depth: int, bayer: str | None, ad_halves: bool = False,
          flat_method: str = "uniform", tolerance: float = 0.01, archive=None, site=None,
@@ -126,6 +143,13 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
         except Exception as exc:  # noqa: BLE001 - any unparseable date is a usage error
             raise usage_error("--valid-from", f"{valid_from!r} is not a date or time "
                               f"({exc})") from None
+    if archive is not None:  # the references' home is checked before the lab frames are read
+        iid = instrument or (inst.id if inst else None)
+        sid = site or (inst.site if inst else None)
+        if iid is None or sid is None:
+            raise usage_error("--archive", "storing references needs --site and --instrument "
+                              "(or --instrument-config)")
+        _check_reference_home(str(archive), sid, iid)
     opts = LabOptions(shift=shift, bit_depth=bit_depth, bayer=bayer, ad_halves=ad_halves,
                       flat_method=flat_method, tolerance=tolerance)
     run = characterise_lab(lab_dir, opts, folders=folders, **kw)
@@ -276,9 +300,12 @@ def all_cmd(lab: Annotated[Path, typer.Argument(help="Lab root with dark/, flat/
 @app.command("jpeg-response")
 def jpeg_response_cmd(
     source: Annotated[Path, typer.Argument(help="Folder or files of 8-bit JPEG brackets")],
-    instrument_config: Annotated[Path, typer.Option("--instrument-config",
-                                                    help="Instrument YAML (labels, times)")],
-    site_config: Annotated[Path | None, typer.Option("--site-config", help="Site YAML")] = None,
+    instrument_config: Annotated[Path, typer.Option(
+        "--instrument-config", help="Instrument YAML (labels, times), or a shipped id",
+        callback=config_callback("instruments", "--instrument-config"))],
+    site_config: Annotated[Path | None, typer.Option(
+        "--site-config", help="Site YAML, or the id of a shipped site",
+        callback=config_callback("sites", "--site-config"))] = None,
     reduce: Annotated[int, typer.Option(min=1, help="Down-scaling of the images")] = 4,
     as_json: Json = False,
 ) -> None:

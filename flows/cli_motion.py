@@ -14,8 +14,11 @@ from typing import Annotated
 import typer
 
 from skycast.flows.cli_common import (
+    JsonOption,
     check_archive_url,
+    check_horizons,
     check_safe_id,
+    check_window,
     emit_json,
     flow_failures,
     parse_floats,
@@ -48,7 +51,7 @@ def motion_folder(
                                                "name; default: the best measured)")] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes "
                                                 "(default: 2 or the cores)")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print only the JSON object")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """Advect each image's cloud mask to each horizon and score it against persistence."""
     from rich.table import Table
@@ -59,10 +62,25 @@ def motion_folder(
     hz = parse_floats(horizons, "--horizons", minimum=0.0)
     if not hz or min(hz) <= 0:
         raise usage_error("--horizons", f"{horizons!r}: positive minutes expected (1,2,5,10)")
+    check_horizons([60.0 * h for h in hz], "--horizons", unit_s=60.0)
+    from pathlib import Path
+
+    if not Path(images_dir).is_dir():
+        raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
-    out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
-                            workers=workers)
+    from skycast.flows.cli_common import progress
+
+    with progress() as bar:
+        jobs: dict[str, int] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in jobs:
+                jobs[stage] = bar.add_task(stage, total=total)
+            bar.update(jobs[stage], completed=done, total=total)
+
+        out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
+                                workers=workers, on_progress=on_progress)
     if as_json:
         emit_json(out)
         return
@@ -91,8 +109,9 @@ def motion_cmd(
     height_m: Annotated[float | None, typer.Option("--height-m", help="Cloud height above the "
                                                    "camera in metres (default: ceilometer median)")]
     = None,
-    camera: Annotated[str, typer.Option(help="Camera model: calibration (stored) or truth "
-                                        "(twin archives)")] = "calibration",
+    camera: Annotated[str, typer.Option(help="Camera model: auto (the stored calibration, else "
+                                        "the instrument config's nominal camera), calibration, "
+                                        "nominal or truth (twin: truth-assisted)")] = "auto",
     dask_address: Annotated[str | None, typer.Option(help="Existing Dask scheduler")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print only the JSON object (the "
                                           "summary is JSON either way)")] = False,
@@ -101,15 +120,19 @@ def motion_cmd(
     check_archive_url(archive)
     check_safe_id(site, "--site")
     check_safe_id(instrument, "--instrument")
-    if camera not in ("calibration", "truth"):
-        raise usage_error("--camera", f"{camera!r}: use calibration or truth")
+    if camera not in ("auto", "calibration", "nominal", "truth"):
+        raise usage_error("--camera", f"{camera!r}: use auto, calibration, nominal or truth")
     if height_m is not None and not height_m > 0:
         raise usage_error("--height-m", f"{height_m}: must be > 0")
     method = _method(method)
+    check_window(start, end)
+    from skycast.flows.checks import existing_archive, require_instrument
+
+    require_instrument(existing_archive(archive), site, instrument)
     from skycast.flows.motion import run_motion
 
-    with flow_failures("the motion flow", "rerun, or pass --dask-address of a running "
-                       "scheduler"):
+    with flow_failures("the motion flow", "nothing was stored; run again with -v for the "
+                       "traceback"):
         out = run_motion(archive, site, instrument, start=start, end=end, method=method,
                          height_m=height_m, camera=camera, dask_address=dask_address)
     emit_json(out)

@@ -21,15 +21,18 @@ from skycast.flows.cli_common import (
     check_archive_url,
     check_date,
     check_safe_id,
+    config_path,
     emit_json,
+    exit_partial,
     flow_failures,
     stdout_console,
     usage_error,
 )
 
 ArchiveOpt = Annotated[str, typer.Option("--archive", help="Archive path or URL (s3://, gs://)")]
-ConfigOpt = Annotated[str, typer.Option("--config", help="Nightly config YAML "
-                                        "(configs/nightly/*.yaml)")]
+ConfigOpt = Annotated[str, typer.Option(
+    "--config", help="Nightly config YAML, or the id of a shipped one (example)",
+    callback=lambda v: config_path(v, "nightly", "--config"))]
 SitesOpt = Annotated[str | None, typer.Option("--sites", help="Comma-separated site ids "
                                               "(default: every site of the config)")]
 StagesOpt = Annotated[str | None, typer.Option(
@@ -73,6 +76,9 @@ def _run(archive: str, config: str, start: str | None, end: str | None, sites, s
     check_archive_url(archive)
     if engine is Engine.local and (dask_address or workers):
         raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
+    from skycast.storage import rollback
+
+    rollback.keep_checkpoints()  # finished stages are checkpoints the rerun resumes from
     if engine is Engine.prefect:
         from skycast.flows.nightly import run_nightly
 
@@ -87,13 +93,20 @@ def _run(archive: str, config: str, start: str | None, end: str | None, sites, s
         out = run_nightly_local(archive, config, start, end, sites=sites, stages=stages,
                                 configs_dir=configs)
         out.pop("report", None)
+    gaps = out.get("partial") or []
     if as_json:
         emit_json(out)
+        exit_partial(gaps)
         return
     con = stdout_console()
     for sd in out["site_days"]:
         st = ", ".join(f"{k} {v}" for k, v in sd["stages"].items())
         con.print(f"{sd['site']} {sd['day']}: {st}", highlight=False)
+    for g in gaps:
+        con.print(f"NOT PRODUCED: {g['site']} {g['day']} {g['stage']}"
+                  f"{' ' + g['instrument'] if g.get('instrument') else ''}: {g['reason']}",
+                  highlight=False)
+    exit_partial(gaps)
 
 
 def reprocess(
@@ -114,7 +127,8 @@ def reprocess(
     start = check_date(start, "--start")
     end = check_date(end, "--end")
     if end < start:
-        raise usage_error("--end", f"{end} is before --start {start}")
+        raise usage_error("--end", f"reversed window: --end {end} is before --start {start}; "
+                          "give --start <= --end")
     _run(archive, config, start, end, _sites(sites), _stages(stages), engine, dask_address,
          workers, configs, as_json)
 
@@ -140,21 +154,54 @@ def nightly_run(
          workers, configs, as_json)
 
 
+def _require_server() -> None:
+    """Refuse ``nightly serve`` (a usage error, exit 2) unless a Prefect server is configured
+    and answers: Prefect's temporary server cannot run schedules."""
+    import os
+
+    from skycast.flows.runtime import api_answers, configured_api_url
+
+    try:
+        from typer._click.exceptions import UsageError
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click.exceptions import UsageError
+
+    url, where = configured_api_url()
+    start = ("start one with `prefect server start` and set PREFECT_API_URL="
+             "http://127.0.0.1:4200/api (or `prefect config set PREFECT_API_URL=...`)")
+    if url is None:
+        raise UsageError(f"needs a Prefect server and none is configured (no "
+                         f"PREFECT_API_URL in the environment or {where}); {start}; or run "
+                         "one night with `skycast nightly run`")
+    if not api_answers(url):
+        raise UsageError(f"no Prefect server answers at {url} (from {where}); "
+                         f"{start}")
+    os.environ["PREFECT_API_URL"] = url  # the profile's server, whatever PREFECT_HOME is later
+
+
 @nightly_app.command("serve")
 def nightly_serve_cmd(
     archive: ArchiveOpt,
-    config: ConfigOpt,
+    config: Annotated[str, typer.Option(  # resolved after the server check
+        "--config", help="Nightly config YAML, or the id of a shipped one (example)")],
     sites: SitesOpt = None,
     stages: StagesOpt = None,
     dask_address: DaskOpt = None,
     configs: ConfigsDirOpt = None,
     name: Annotated[str, typer.Option("--name", help="Deployment name")] = "skycast-nightly",
 ) -> None:
-    """Serve the nightly flow as a Prefect deployment on the config's cron schedule."""
+    """Serve the nightly flow as a Prefect deployment on the config's cron schedule.
+
+    Needs a Prefect server (``prefect server start``, then ``PREFECT_API_URL``, e.g.
+    ``http://127.0.0.1:4200/api``, in the environment or the active Prefect profile): without
+    one it refuses (exit 2) before reading the config or the archive.
+    """
+    _require_server()
     from skycast.flows.nightly import nightly_serve
     from skycast.nightly_config import NightlyConfig
     from skycast.storage.configs import load_config
 
+    config = config_path(config, "nightly", "--config")
     check_archive_url(archive)
     load_config(config, NightlyConfig)  # a bad config fails here, in one line
     nightly_serve(archive, config, name=name, sites=_sites(sites), stages=_stages(stages),
@@ -176,6 +223,7 @@ def gc_cmd(
     from skycast.storage.versions import gc
 
     check_archive_url(archive, "ARCHIVE")
+    Archive(archive, "r")  # an existing archive only: a mistyped path is an error, not a new one
     out = gc(Archive(archive, "a"), keep=keep, older_than_days=older_than_days,
              dry_run=dry_run)
     if as_json:

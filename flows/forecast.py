@@ -24,31 +24,17 @@ configure_prefect()
 from prefect import flow, unmapped  # noqa: E402
 
 from skycast.tasks.forecast import (  # noqa: E402
-    DEFAULT_BASELINES,
-    finish_forecast,
     finish_forecast_task,
-    forecast_block,
     forecast_block_task,
-    plan_forecast,
+    forecast_kwargs,
+    plan_forecast_run,
+    run_forecast_local,
     scratch_for,
 )
+from skycast.tasks.forecast import forecast_provenance as _provenance  # noqa: E402
 
 __all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs",
            "demo_forecast_stage", "demo_forecast", "demo_forecast_section"]
-
-_BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
-               "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
-               "snapshot_every", "linke_turbidity", "method_options")
-
-
-def forecast_kwargs(**kw) -> dict:
-    """The block options among ``kw`` (None values dropped, so the task defaults apply)."""
-    return {k: v for k, v in kw.items() if k in _BLOCK_KEYS and v is not None}
-
-
-def _provenance(site, instrument, domain, start, end, opts) -> dict:
-    return {"site": site, "instrument": instrument, "domain": str(domain), "start": start,
-            "end": end, **{k: (list(v) if isinstance(v, tuple) else v) for k, v in opts.items()}}
 
 
 @flow(name="forecast", log_prints=False)
@@ -58,10 +44,8 @@ def forecast_flow(archive: str, site: str, instrument: str, domain: str,
                   options: dict | None = None) -> dict:
     """Forecast every image of ``site/instrument`` in [start, end]; write the product."""
     opts = dict(options or {})
-    opts.setdefault("baselines", DEFAULT_BASELINES)
-    blocks = plan_forecast(archive, site, instrument, start, end,
-                           classes=opts.get("classes", "product"),
-                           issue_every_s=issue_every_s, block_size=block_size)
+    blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
+                               issue_every_s=issue_every_s, block_size=block_size)
     scratch = scratch_for(archive)
     futs = forecast_block_task.map(unmapped(archive), unmapped(site), unmapped(instrument),
                                    blocks, domain=unmapped(domain), scratch_dir=unmapped(scratch),
@@ -93,20 +77,8 @@ def run_forecast(archive: str, site: str, instrument: str, domain: str, *,
     t0 = time.perf_counter()
     opts = forecast_kwargs(**options)
     if engine == "local":
-        opts.setdefault("baselines", DEFAULT_BASELINES)
-        blocks = plan_forecast(archive, site, instrument, start, end,
-                               classes=opts.get("classes", "product"),
-                               issue_every_s=issue_every_s, block_size=block_size)
-        scratch = scratch_for(archive)
-        try:
-            res = [forecast_block(archive, site, instrument, b, domain=domain,
-                                  scratch_dir=scratch, **opts) for b in blocks]
-            out = finish_forecast(archive, site, instrument, res, provenance=_provenance(
-                site, instrument, domain, start, end, opts))
-        finally:
-            import shutil
-
-            shutil.rmtree(scratch, ignore_errors=True)
+        out = run_forecast_local(archive, site, instrument, domain, start=start, end=end,
+                                 issue_every_s=issue_every_s, block_size=block_size, **opts)
     else:
         from skycast.flows.ingest import _shared_temporary_server
 
@@ -160,21 +132,21 @@ def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
     ``start``, ``end``: the UTC window of issue times (default: every image of the camera).
 
     Uses what the demo has made: the detection product ``cloud_class/<instrument>`` (else the
-    default detector on each image), the stored calibration (else the twin's true camera), the
-    motion product (the motion stage is run first when it is missing), the ceilometer's cloud
+    default detector on each image), the stored calibration (else the instrument config's
+    nominal camera; never the twin's truth), the motion product (the motion stage is run first when it is missing), the ceilometer's cloud
     height. Returns the forecast summary, the evaluation (clear-sky index of every measured
     target against persistence) and ``seconds``; the report section is
     :func:`skycast.tasks.forecast_report.forecast_report_section` (same archive, site,
     instrument, with ``evaluation``).
     """
     from skycast.storage.archive import Archive
-    from skycast.storage.calibrations import list_calibrations
+    from skycast.storage.cameras import camera_for
     from skycast.tasks.forecast_eval import evaluate_forecast
     from skycast.tasks.forecast_inputs import open_product
 
     t0 = time.perf_counter()
     arc = Archive(archive, "r")
-    camera = "calibration" if list_calibrations(arc, site, instrument) else "truth"
+    camera = camera_for(arc, site, instrument, "auto").source  # calibration or nominal
     classes = "product" if open_product(arc, site, f"cloud_class/{instrument}") is not None \
         else "detect"
     stages = {}

@@ -31,6 +31,10 @@ IMAGE_COMPRESSORS = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
 """Codec of image and preview chunks: Blosc LZ4 with bit shuffle (a core Zarr v3 codec). On a
 noisy 1748x1748x3 uint16 HDR image it wrote in about 52 ms to 11.5 MB, against 84 ms and
 16.0 MB for zarr's default Zstd level 0 (2-core machine, see docs/ARCHIVE.md)."""
+NOISE_BOUNDED_COMPRESSORS = (BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle"),)
+"""Codec of the images of an instrument with ``quantisation`` (noise-bounded codes,
+:mod:`skycast.imaging.quantise`): their zero low bit planes and short noise words compress
+further under Zstd than under LZ4 (``python bench/storage_cost.py --noise-bounded``)."""
 TIME_CHUNK = 4096
 """Chunk length of ``time(slot)``: written by the one process that plans a run's slots (the
 per-slot arrays that parallel workers write are chunked by 1)."""
@@ -40,6 +44,28 @@ IMAGE_FILL = 65535
 BAND_NAMES = ("R", "G", "B")
 
 
+def decode_radiance(codes, scale_factor) -> np.ndarray:
+    """Stored image codes to float32 radiance ``codes * scale_factor`` (H, W, bands); the
+    missing-pixel code :data:`IMAGE_FILL` decodes to NaN. 8-bit display images are stored with
+    ``scale_factor`` 1 and never hold the fill code, so they decode to their codes."""
+    c = np.asarray(codes)
+    out = c.astype(np.float32) * np.float32(scale_factor)
+    out[c == IMAGE_FILL] = np.nan
+    return out
+
+
+def encoding_of(provenance: str) -> str:
+    """``"display"`` for an image ingested as a single 8-bit frame (provenance method
+    ``single-8bit``: JPEG codes, not radiance), else ``"linear"`` (HDR radiance)."""
+    import json
+
+    try:
+        method = json.loads(str(provenance) or "{}").get("method", "")
+    except (json.JSONDecodeError, AttributeError):
+        method = ""
+    return "display" if method == "single-8bit" else "linear"
+
+
 def _times_ns(times: Any, source: str) -> np.ndarray:
     """UTC ns of archive times (``skycast.times`` rule).
 
@@ -47,7 +73,8 @@ def _times_ns(times: Any, source: str) -> np.ndarray:
     pandas timestamps, the form in which the archive itself returns its coordinates) are the
     archive's UTC (``CONVENTIONS.md``). Naive text is refused: its zone is unknown.
     """
-    if hasattr(times, "values") and not isinstance(times, pd.Index | pd.Series):
+    if not isinstance(times, pd.Index | pd.Series) and hasattr(times, "values"):
+        # (pandas first: hasattr would read DatetimeIndex.values, deprecated for tz-aware)
         times = times.values  # xarray
     if isinstance(times, np.ndarray) and times.size == 0:
         return np.zeros(0, "int64")
@@ -185,7 +212,10 @@ class ImageCubeMixin:
         })
         with self._write(f"image cube {path}") as root:
             if not self._has(path):
-                self._create_cube(root, site, inst, attrs, (height, width, bands), preview_size)
+                self._create_cube(root, site, inst, attrs, (height, width, bands), preview_size,
+                                  compressors=(NOISE_BOUNDED_COMPRESSORS
+                                               if getattr(instrument_cfg, "quantisation", None)
+                                               else IMAGE_COMPRESSORS))
             g = root[path]
             shp = g["image"].shape
             if shp[1:] != (height, width, bands):
@@ -212,14 +242,15 @@ class ImageCubeMixin:
         return np.asarray([pos[int(t)] for t in req], dtype="int64")
 
     def _create_cube(self, root, site: str, inst: str, attrs: dict, shape: tuple,
-                     preview_size: tuple[int, int]) -> None:
+                     preview_size: tuple[int, int], *,
+                     compressors: tuple = IMAGE_COMPRESSORS) -> None:
         height, width, bands = shape
         names = list(BAND_NAMES[:bands]) if bands == 3 else [str(b) for b in range(bands)]
         g = root.require_group(self._img_path(site, inst))
         g.attrs.update(attrs)
         g.create_array("image", shape=(0, height, width, bands),
                        chunks=(1, height, width, bands), dtype="uint16", fill_value=IMAGE_FILL,
-                       compressors=IMAGE_COMPRESSORS,
+                       compressors=compressors,
                        dimension_names=["slot", "y", "x", "band"]).attrs.update({
             "long_name": "sky image (HDR radiance = image * scale_factor, relative units)",
             "units": "1", "_FillValue": IMAGE_FILL, "coordinates": "time",
@@ -452,8 +483,16 @@ class ImageCubeMixin:
             If there is no finished image at ``time``.
         """
         i = self._finished_slot(site, instrument, time)
+        return self.radiance_slot(site, instrument, i)
+
+    def radiance_slot(self, site: str, instrument: str, slot: int) -> np.ndarray:
+        """The image of a slot decoded like :meth:`radiance` (:func:`decode_radiance`)."""
         g = self._group(self._img_path(site, instrument))
-        codes = np.asarray(g["image"][i])
-        out = codes.astype(np.float32) * np.float32(g["scale_factor"][i])
-        out[codes == IMAGE_FILL] = np.nan
-        return out
+        return decode_radiance(g["image"][int(slot)], g["scale_factor"][int(slot)])
+
+    def image_encoding(self, site: str, instrument: str, slot: int | None = None,
+                       time: Any = None) -> str:
+        """``"display"`` or ``"linear"``: what the image of a slot (or of a finished image's
+        ``time``) holds, from its provenance (:func:`encoding_of`)."""
+        i = self._finished_slot(site, instrument, time) if slot is None else int(slot)
+        return encoding_of(self._group(self._img_path(site, instrument))["provenance"][i])

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from skycast.jsonable import clean_json
+
 __all__ = ["load_experiment", "comparison_report", "scatter_samples", "clean_json"]
 
 
@@ -26,14 +28,16 @@ def load_experiment(path: str):
 
 
 def scatter_samples(archive: str, site: str, instrument: str, start: str, end: str,
-                    targets, variable: str, horizons_s, observed_average_s) -> dict:
-    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons."""
+                    targets, variable: str, horizons_s, observed_average_s, *,
+                    product: str | None = None) -> dict:
+    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons
+    (``product``: the forecast product, default ``forecast/<instrument>``)."""
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_eval import forecast_window, observations_for
     from skycast.verify.cube import chunk_samples
 
     arc = Archive(archive, "r")
-    fc = forecast_window(arc, site, instrument, start, end)
+    fc = forecast_window(arc, site, instrument, start, end, product)
     hs = np.asarray(fc["horizon_s"].values, float)
     keep = [int(np.argmin(np.abs(hs - h))) for h in horizons_s]
     obs, have = observations_for(arc, site, fc, variable)
@@ -126,19 +130,3 @@ def comparison_report(exp, results: dict, out_dir: Path):
         rep.add_section("How the forecasts were made", text="\n".join(notes))
     return rep, curves, t63
 
-
-def clean_json(obj):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python, other objects -> str."""
-    import math
-
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean_json(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, bool | int | float | str) or obj is None:
-        return obj
-    return str(obj)
