@@ -151,10 +151,10 @@ def test_demo_report_renders_in_chromium(small_demo, tmp_path, capsys):
     assert st["headers"] == ["stage", "status", "time [s]", "note"]
     assert st["body_rows"] == len(stages)
     assert st["first_row"][:3] == ["images/wahrsis3", "done", f"{stages['images/wahrsis3']['seconds']:.1f}"]
-    acc = tables[("calibration-against-the-twin-s-true-cameras", "Accuracy")]
+    acc = tables[("calibration-evaluation-against-truth-the-twin-s-true-cameras", "Accuracy")]
     assert acc["first_row"][:6] == ["usi1", "72", "0", "0.116", "0.069", "0.173"]
     assert acc["headers"][3:5] == ["fit RMSE [px]", "true RMSE to 75 deg zenith [px]"]
-    par = tables[("calibration-against-the-twin-s-true-cameras", "Fitted a")]
+    par = tables[("calibration-evaluation-against-truth-the-twin-s-true-cameras", "Fitted a")]
     assert par["first_row"] == ["usi1", "principal point x0", "px", "159.568", "159.500",
                                 "+0.068"]
     arc = tables[("archive", "")]

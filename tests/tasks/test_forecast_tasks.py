@@ -127,3 +127,56 @@ def test_nan_measurements_give_nan_not_zero():
     assert (fc.flags & 1).all() and (fc.flags & 8).all()  # no image, no kt history
     ds = forecast_dataset(fc, inp, tg, [0.0, 300.0], clear_sky=cs)
     assert np.isnan(ds["ghi"].values).all() and np.isnan(ds["power"].values).all()
+
+
+def test_latlon_domain_forecasts_as_its_enu_domain(twin, tmp_path):
+    """The tiny twin's domain written in latitude/longitude (seed 6.5.1): the plant outline and
+    the stations from GeoJSON, the ground from a flat GeoTIFF DEM at the camera's height, made
+    here. Converted once to the site's ENU frame, the ray trace forecasts what it forecasts for
+    the ENU domain (the DEM puts the ground d^2 / 2R below the tangent plane: 6 cm at 900 m)."""
+    pytest.importorskip("rasterio", reason=(
+        "RASTERIO NOT INSTALLED: the latitude/longitude domain's forecast is untested "
+        "(pip install 'skycast[geo]')"))
+    import json
+
+    import xarray as xr
+    import yaml
+    from forecast_twin import DOMAIN, PLANT, SITE, STATIONS
+
+    from skycast.geometry.geodetic import enu_to_geodetic
+    from skycast.storage.geo import write_dem_geotiff
+    from skycast.tasks.forecast import forecast_block, plan_forecast
+
+    url, dom = twin
+    o = {"lat0_deg": SITE["latitude"], "lon0_deg": SITE["longitude"], "h0_m": SITE["altitude"]}
+
+    def lonlat(e, n, up=0.0):
+        lat, lon, h = enu_to_geodetic(e, n, up, **o)
+        return [float(lon), float(lat), float(h)]
+
+    ring = [lonlat(e, n)[:2] for e, n in [*PLANT, PLANT[0]]]
+    feats = [{"type": "Feature", "properties": {"id": "plant", "capacity_w": 1.0e6,
+                                                "tilt_deg": 20, "azimuth_deg": 180},
+              "geometry": {"type": "Polygon", "coordinates": [ring]}}]
+    feats += [{"type": "Feature", "properties": {"id": f"s{i}"},
+               "geometry": {"type": "Point", "coordinates": lonlat(e, n)}}
+              for i, (e, n) in enumerate(STATIONS)]
+    (tmp_path / "plant.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                        "features": feats}))
+    write_dem_geotiff(tmp_path / "dem.tif", np.full((60, 60), float(SITE["altitude"])),
+                      west_deg=SITE["longitude"] - 0.015, north_deg=SITE["latitude"] + 0.015,
+                      cell_deg=0.0005)
+    geo = {k: v for k, v in DOMAIN.items() if k not in ("targets", "points")}
+    geo.update(targets_geojson="plant.geojson", dem="dem.tif")
+    (tmp_path / "geo.yaml").write_text(yaml.safe_dump(geo))
+
+    block = plan_forecast(url, "tiny", "cam", classes="truth", block_size=4)[0]
+    kw = {"classes": "truth", "camera": "truth", "horizons_s": [0.0, 120.0]}
+    ds = [xr.open_zarr(forecast_block(url, "tiny", "cam", block, domain=d,
+                                      scratch_dir=str(tmp_path / name), **kw)["path"],
+                       consolidated=False).load()
+          for d, name in ((dom, "enu"), (str(tmp_path / "geo.yaml"), "geo"))]
+    assert list(ds[1]["target"].values) == list(ds[0]["target"].values)
+    a, b = ds[0]["ghi"].values, ds[1]["ghi"].values
+    assert np.isfinite(a).mean() > 0.9 and np.isfinite(b).mean() > 0.9
+    np.testing.assert_allclose(b, a, rtol=0.02, atol=5.0)  # W m-2
