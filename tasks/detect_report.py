@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from skycast.report import ReportFigure
+
 __all__ = ["detect_report", "method_table", "CLASS_COLOURS"]
 
 CLASS_COLOURS = {0: (70, 130, 220), 1: (200, 200, 120), 2: (245, 245, 245), 255: (0, 0, 0)}
@@ -167,7 +169,13 @@ def detect_report(archive: str, site: str, instruments: list[str] | None = None,
             for a in ax:
                 a.axis("off")
             fig.tight_layout()
-            figures[f"detect_{inst}"] = fig
+            when = np.datetime_as_string(ds["time"].values[i], "s")
+            figures[f"detect_{inst}"] = ReportFigure(fig, name=f"detect_{inst}.png", caption=(
+                f"{inst} at {when} UTC, the middle image of the run. Left: the camera's "
+                f"preview. Right: the cloud classes by `{ds.attrs.get('method')}`: clear sky "
+                "blue, thin cloud yellow, thick cloud white; black is not sky (horizon, "
+                "obstructions, the sun disc)."))
+            plt.close(fig)  # rendered to PNG above
         if truth and _has_product(arc, site, f"truth_cloud_class/{inst}"):
             have_truth = True
             try:

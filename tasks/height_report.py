@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from skycast.report import ReportFigure
 from skycast.storage.configs import default_configs_dir
 
 __all__ = ["DemoHeights", "demo_heights", "height_report_section", "pair_figure",
@@ -221,6 +222,13 @@ def pair_figure(res, title: str, *, truth_m=None, published=None, gpm_m=None):
     return fig
 
 
+def _pair_caption(what: str, lines: str) -> str:
+    return (f"{what}. From the left: the two cameras' images rectified so that a cloud point "
+            "lies on the same column in both (cloud mask outlined in orange); the height of "
+            "every matched point above the reference camera [m] (colour scale beside it); the "
+            f"histogram of those heights [m] (points per bin){lines}.")
+
+
 def height_report_section(result: DemoHeights) -> dict:
     """Title, text, tables (DataFrames) and figures (matplotlib Figures) of the height section."""
     tables, figures = {}, {}
@@ -243,8 +251,11 @@ def height_report_section(result: DemoHeights) -> dict:
         tables["twin pair usi1/usi2"] = pd.DataFrame(rows)
         rec, res, _inp, truth = result.twin[len(result.twin) // 2]
         if res.rectified is not None:
-            figures["stereo_twin"] = pair_figure(
-                res, f"twin usi1/usi2 at {rec['time']}", truth_m=truth.get("layers_m"))
+            figures["stereo_twin"] = ReportFigure(pair_figure(
+                res, f"twin usi1/usi2 at {rec['time']}", truth_m=truth.get("layers_m")),
+                name="stereo_twin.png", caption=_pair_caption(
+                    f"The twin pair usi1/usi2 at {rec['time']} (UTC)",
+                    "; red lines the twin's true layer bases (evaluation only)"))
         text.append("Twin: the demo's two USI-like cameras (about 1 km apart) under cumulus at "
                     "1.4 km and thin cirrus at 7 km; calibrations fitted by the demo, the "
                     "detected cloud classes (cloud_class) as the cloud mask. Evaluation against "
@@ -268,9 +279,13 @@ def height_report_section(result: DemoHeights) -> dict:
         dp = next((v for k, v in result.wahrsis.items() if k != "gpm"), None)
         g = result.wahrsis.get("gpm")
         if dp is not None and dp[1].rectified is not None:
-            figures["stereo_wahrsis"] = pair_figure(
+            figures["stereo_wahrsis"] = ReportFigure(pair_figure(
                 dp[1], f"WAHRSIS 3/4, {WAHRSIS_TIME} (published poses)",
-                published=pub, gpm_m=g[0]["height_p50_m"] if g else None)
+                published=pub, gpm_m=g[0]["height_p50_m"] if g else None),
+                name="stereo_wahrsis.png", caption=_pair_caption(
+                    f"The real WAHRSIS pair 3/4 at {WAHRSIS_TIME} with the published poses",
+                    "; red the published mean (solid) and 10th percentile (dashed) of Savoy "
+                    "et al. 2017" + ("; blue the whole-image search (GPM) height" if g else "")))
         text.append("Real: the WAHRSIS pair (101 m baseline) with the published poses, cloud "
                     "mask by a red-blue ratio threshold (a stand-in until a detection stage "
                     "provides masks). The published poses place the sun 1.3 and 3.3 deg from "

@@ -117,7 +117,8 @@ def test_cli_json_and_report(twin_archive):
     assert "error" not in tab, tab.to_dict()
     assert {"csl", "learned", "hyta", "rbr"} <= set(tab["method"])
     assert tab["binary_accuracy"].between(0, 1).all()
-    assert "detect_u1" in sec["figures"]
+    cap = sec["figures"]["detect_u1"].caption
+    assert cap.startswith("u1 at ") and "clear sky blue, thin cloud yellow" in cap
     bad = CliRunner().invoke(app, ["detect", "--archive", twin_archive, "--site", "nope"])
     assert bad.exit_code == 2 and "has no site 'nope'" in bad.output
 

@@ -149,9 +149,10 @@ def test_stereo_days_flow_writes_the_height_product(twin_archive):
 
 def test_demo_heights_and_report_section(twin_archive, tmp_path):
     """The functions the demo calls: heights of a twin pair in an archive and the report
-    section (title, text, DataFrames, matplotlib Figures); the real part is skipped here."""
-    from matplotlib.figure import Figure
+    section (title, text, DataFrames, captioned figures); the real part is skipped here."""
+    from PIL import Image
 
+    from skycast.report import ReportFigure
     from skycast.tasks.height_report import demo_heights, height_report_section
 
     res = demo_heights(twin_archive["root"] / "twin.zarr", None, n_times=2,
@@ -162,7 +163,12 @@ def test_demo_heights_and_report_section(twin_archive, tmp_path):
     assert "skipped" in res.summary["wahrsis"]
     sec = height_report_section(res)
     assert sec["title"] and "Twin" in sec["text"] and "skipped" in sec["text"]
-    assert isinstance(sec["figures"]["stereo_twin"], Figure)
-    sec["figures"]["stereo_twin"].savefig(tmp_path / "f.png")
+    fig = sec["figures"]["stereo_twin"]
+    assert isinstance(fig, ReportFigure) and fig.width_px > 0
+    assert "height of every matched point above the reference camera [m]" in fig.caption
+    assert "red lines the twin's true layer bases (evaluation only)" in fig.caption
+    (tmp_path / "f.png").write_bytes(fig.png)
+    with Image.open(tmp_path / "f.png") as im:
+        assert im.size == (fig.width_px, fig.height_px)
     df = sec["tables"]["twin pair usi1/usi2"]
     assert len(df) == 2 and "P50 [m]" in df
