@@ -114,6 +114,26 @@ def _real_and_twin(ctx: DemoContext) -> tuple[list[dict], list[dict]]:
     return real, twin
 
 
+def _real_ids(ctx: DemoContext) -> set[tuple[str, str, str]]:
+    real, _ = _real_and_twin(ctx)
+    return {(r["site"], r["kind"], r["name"]) for r in real}
+
+
+def _origin(row: dict, real: set) -> str:
+    return ("real recorded data" if (row["site"], row["kind"], row["name"]) in real
+            else "synthetic twin")
+
+
+def _no_real_text(ctx: DemoContext, kind: str, what: str) -> str:
+    """A plain sentence when no real recorded data of ``kind`` was ingested, else ""."""
+    real, _ = _real_and_twin(ctx)
+    if any(r["kind"] == kind for r in real):
+        return ""
+    return (f" No real recorded {what} were found (no `--data` folder, and no "
+            "`../shared/data` beside the working folder): everything shown here is of the "
+            "synthetic twin.")
+
+
 def _rows_text(rows: list[dict]) -> str:
     parts = []
     for r in rows:
@@ -316,6 +336,7 @@ def quarantine_section(rep: Report, ctx: DemoContext) -> None:
 def previews_section(rep: Report, ctx: DemoContext) -> None:
     """The middle preview of every camera's image cube."""
     figs = []
+    real = _real_ids(ctx)
     for r in ctx.summary:
         if r["kind"] != "images" or not r["count"]:
             continue
@@ -328,13 +349,14 @@ def previews_section(rep: Report, ctx: DemoContext) -> None:
         t = np.datetime_as_string(ds["time"].values[i], unit="s")
         figs.append(ReportFigure(
             image_png(img, max_size_px=512),
-            caption=f"{r['site']}/{r['name']} at {t}Z (image {i + 1} of {n})",
+            caption=f"{r['site']}/{r['name']} at {t}Z (image {i + 1} of {n}; "
+                    f"{_origin(r, real)})",
             name=f"preview_{slugify(r['site'])}_{slugify(r['name'])}.png"))
     rep.add_section(
         "Camera previews",
         text=("Tone-mapped previews (display-referred 8-bit; the archive keeps the HDR "
               "radiance), the middle image of each camera's cube." if figs else
-              "No image cube in the archive."),
+              "No image cube in the archive.") + _no_real_text(ctx, "images", "images"),
         figures=figs or None)
 
 
@@ -346,6 +368,7 @@ def _series_variable(ds) -> str | None:
 def series_section(rep: Report, ctx: DemoContext) -> None:
     """One time-series figure per sensor network (all stations, or an even sample of them)."""
     figs = []
+    real = _real_ids(ctx)
     for r in ctx.summary:
         if r["kind"] != "sensors" or not r["count"]:
             continue
@@ -368,11 +391,14 @@ def series_section(rep: Report, ctx: DemoContext) -> None:
             title=f"{site}/{net}: {da.attrs.get('long_name', var)}")
         where = f" from {window[0]} to {window[1]}" if window else ""
         figs.append(ReportFigure(fig, name=f"series_{slugify(site)}_{slugify(net)}.png",
-                                 caption=f"{site}/{net}, {var}{where}"
-                                         f"{' (' + said + ')' if said else ''}."))
+                                 caption=f"{site}/{net} ({_origin(r, real)}), {var} "
+                                         f"[{unit or '-'}] over time (UTC){where}"
+                                         f"{'; ' + said if said else ''}; one line per "
+                                         "station, named in the legend."))
     rep.add_section("Station time series",
                     text=("Every sensor network in the archive, one variable each (GHI where "
-                          "measured)." if figs else "No sensor table in the archive."),
+                          "measured)." if figs else "No sensor table in the archive.")
+                    + _no_real_text(ctx, "sensors", "sensor files"),
                     figures=figs or None)
 
 
@@ -380,13 +406,18 @@ LONG_TABLE_ROWS = 40
 """Tables longer than this are shown as a figure, the table itself linked as a CSV file."""
 
 
+def _naive_utc(idx: pd.DatetimeIndex) -> np.ndarray:
+    """datetime64 UTC values of an index, aware or naive (naive: UTC already)."""
+    return (idx.tz_convert(None) if idx.tz is not None else idx).to_numpy()
+
+
 def _long_table(rep: Report, df: pd.DataFrame, name: str, title: str) -> ReportFigure | None:
     """A figure of a long per-time table's numeric columns, the table attached as CSV."""
     t = None
     if isinstance(df.index, pd.DatetimeIndex):
-        t = (df.index.tz_convert(None) if df.index.tz is not None else df.index).to_numpy()
+        t = _naive_utc(df.index)
     elif "time" in df.columns:
-        t = pd.DatetimeIndex(df["time"]).values
+        t = _naive_utc(pd.DatetimeIndex(df["time"]))
     csv = rep.attach(f"{slugify(title)[:32]}_{slugify(name)[:40]}.csv",
                      df.to_csv(index=isinstance(df.index, pd.DatetimeIndex)).encode("utf-8"))
     if t is None:

@@ -98,6 +98,7 @@ def _pair_hash(pair) -> str:
 
 def _in_archive(source: str, archive: str | None) -> str:
     """An image source of the pair's own archive as ``archive:<path in it>``."""
+    archive = None if archive is None else str(archive)  # a path object too
     if archive and source.startswith(f"{archive}:"):
         return "archive:" + source[len(archive) + 1:]
     return source

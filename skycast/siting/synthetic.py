@@ -109,7 +109,7 @@ def synthetic_day(
     times = pd.date_range(t0, periods=n, freq=pd.Timedelta(seconds=step_s))
     ghi_cs = _clear_sky(times, latitude, longitude)
     rng = np.random.default_rng([seed, day])
-    doy = times[0].dayofyear
+    doy = times[0].day_of_year
     season = 1.0 + 0.25 * np.cos(2 * np.pi * (doy - 172) / 365.0)
     c = min(0.95, rng.beta(2.0, 3.0) * season)
     if rng.random() < 0.15:

@@ -326,8 +326,8 @@ def _(e):
     return _fc(e, "--start", "2024-05-01T18:10:00Z", "--end", "2024-05-01T18:00:00Z")
 
 
-@vcase("forecast-missing-domain", "forecast", "a domain file that does not exist", "error",
-       "no such domain file", "nodomain.yaml")
+@vcase("forecast-missing-domain", "forecast", "a domain file that does not exist", "usage",
+       "no such file, and no shipped domains config", "nodomain.yaml")
 def _(e):
     args = _fc(e)
     args[args.index("--domain") + 1] = str(e.tmp / "nodomain.yaml")

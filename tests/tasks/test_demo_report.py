@@ -219,6 +219,14 @@ def test_no_real_data_is_said_plainly(small_demo):
     assert "the real recorded data" not in rep.intro
     assert "No real recorded data was found" in rep.sections[0].text
     assert "Forecast: None in this run" in rep.sections[0].text
+    secs = {s.title: s for s in rep.sections}
+    for title, what in (("Camera previews", "images"), ("Station time series", "sensor files")):
+        assert f"No real recorded {what} were found" in secs[title].text
+        assert all("synthetic twin" in f.caption for f in secs[title].figures)
+    with_real = {s.title: s for s in build_demo_report(url, stages, 1.0).sections}
+    assert "No real recorded" not in with_real["Camera previews"].text
+    assert all("(real recorded data)" in f.caption
+               for f in with_real["Station time series"].figures)
 
 
 def test_stage_results_are_a_table_of_short_cells(small_demo):

@@ -107,12 +107,12 @@ def test_ten_spread_out_pyranometers(shared_data, configs_dir, monkeypatch):
 
 def test_plane_of_array_transposition_raises_energy_and_ramps(melpitz4):
     """Seed section A.3.2: transposing GHI to the plane of array raises energy and ramps."""
-    cfg, prep = melpitz4
-    tilt = cfg.model_copy(update={"power": cfg.power.model_copy(update={
-        "transposition": {"latitude": 51.53, "longitude": 12.93, "altitude_m": 87.0,
-                          "tilt_deg": 30.0, "azimuth_deg": 180.0, "model": "haydavies"}})})
-    from skycast.siting.config import SitingConfig
+    from skycast.siting.config import SitingConfig, TranspositionConfig
 
+    cfg, prep = melpitz4
+    tr = TranspositionConfig(latitude=51.53, longitude=12.93, altitude_m=87.0, tilt_deg=30.0,
+                             azimuth_deg=180.0, model="haydavies")
+    tilt = cfg.model_copy(update={"power": cfg.power.model_copy(update={"transposition": tr})})
     tilt = SitingConfig.model_validate(tilt.model_dump())
     prep_t = prepare(site_power(read_sensors(tilt), tilt), tilt)
     assert np.all(prep_t.data.site_energy_kwh > prep.data.site_energy_kwh)
