@@ -146,11 +146,14 @@ def emit_json(obj: Any) -> None:
 
 
 def stdout_console():
-    """A rich console on stdout for human-readable results (wide when not a terminal)."""
+    """A rich console on stdout for human-readable results: the terminal's width, else
+    ``$COLUMNS``, else 80 columns (tables wrap their cells to fit)."""
+    import os
+
     from rich.console import Console
 
     probe = Console()
-    return Console(width=None if probe.is_terminal else 150)
+    return Console(width=None if probe.is_terminal or os.environ.get("COLUMNS") else 80)
 
 
 def stderr_console():

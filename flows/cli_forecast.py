@@ -301,8 +301,11 @@ def forecast_folder_cmd(
     if as_json:
         emit_json(out)
         return
-    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
-               f"{out['fallbacks']}; skipped {out['skipped']}")
+    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images")
+    for what, counts in (("issues forecast from the measurements only (fallbacks)",
+                          out["fallbacks"]), ("skipped", out["skipped"])):
+        said = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in counts.items() if n)
+        typer.echo(f"{what}: {said or 'none'}")
     if csv_out is not None:
         typer.echo(f"wrote {out['csv']['rows']} rows to {csv_out} (skycast evaluate-table "
                    f"{csv_out})")

@@ -96,7 +96,7 @@ def motion_folder(
     stdout_console().print(tab)
     typer.echo(f"images {out['n_images']}, unreadable {out['n_unreadable']}, night "
                f"{out['n_night']}, gaps {out['n_gaps']}, mean cloud fraction "
-               f"{out['mean_cloud_fraction']}")
+               f"{_fmt_fraction(out['mean_cloud_fraction'])}")
 
 
 def motion_cmd(
@@ -142,3 +142,7 @@ def register(app: typer.Typer) -> None:
     """Add ``motion`` and ``motion-folder`` to the ``skycast`` application."""
     app.command("motion")(motion_cmd)
     app.command("motion-folder")(motion_folder)
+
+
+def _fmt_fraction(v) -> str:
+    return "-" if v is None or v != v else f"{float(v):.3f}"

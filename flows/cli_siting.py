@@ -37,10 +37,19 @@ def siting(
     grid_check: Annotated[bool | None, typer.Option(
         "--grid-check/--no-grid-check", help="Exhaustive 1 % grid check (default: config)")]
     = None,
+    data: Annotated[Path | None, typer.Option(
+        "--data", help="Real data folder that a shipped study's sensor file is read under "
+        "(the folder holding irradiance/) [default: $SKYCAST_SHARED_DATA, else "
+        "../shared/data from the working folder]", file_okay=False)] = None,
     engine: EngineOption = Engine.local,
     as_json: JsonOption = False,
 ) -> None:
     """Energy-versus-ramp Pareto fronts of PV allocations over candidate sites."""
+    if data is not None and not data.is_dir():
+        from skycast.flows.cli_common import usage_error
+
+        raise usage_error("--data", f"{data}: no such folder")
+    data_dir = None if data is None else str(data)
     if engine is Engine.prefect:
         from skycast.flows.runtime import configure_prefect
 
@@ -48,12 +57,14 @@ def siting(
         from skycast.flows.siting import siting_flow
 
         with flow_failures("siting flow", "rerun it"):
-            res = siting_flow(str(config), str(out), population, generations, grid_check)
+            res = siting_flow(str(config), str(out), population, generations, grid_check,
+                              data_dir)
     else:
         from skycast.tasks.siting import run_siting_study
 
         res = run_siting_study(str(config), str(out), population=population,
-                               generations=generations, grid_check=grid_check)
+                               generations=generations, grid_check=grid_check,
+                               data_dir=data_dir)
     sf = res["summary"]["seed_finding"]
     if as_json:
         emit_json({"out": str(out), "files": res["files"], "seed_finding": sf})

@@ -31,23 +31,37 @@ from skycast.storage.configs import parse_config, read_text
 __all__ = ["load_siting_config", "read_sensors", "write_study_outputs", "write_front_csv"]
 
 
-def load_siting_config(path: str | os.PathLike) -> SitingConfig:
-    """Read and validate a siting YAML file; relative source paths become absolute."""
+def load_siting_config(path: str | os.PathLike, *,
+                       data_dir: str | os.PathLike | None = None) -> SitingConfig:
+    """Read and validate a siting YAML file; relative source paths become absolute.
+
+    A relative ``source.path`` is looked for beside the YAML file, then from the working
+    directory; a path into the shared data folder (``.../shared/data/<rest>``, as the shipped
+    studies name theirs) is rebased onto ``data_dir`` when given, else onto
+    :func:`skycast.storage.configs.default_data_dir` (``$SKYCAST_SHARED_DATA``, else
+    ``../shared/data`` from the working directory), so an installed package finds it.
+    """
+    from skycast.storage.configs import default_data_dir
+
     cfg = parse_config(read_text(path), SitingConfig, source=str(path))
     src = cfg.source
     if src.kind == "sensor_file" and "://" not in src.path and not Path(src.path).is_absolute():
+        marker = "shared/data/"
         resolved = (Path(path).resolve().parent / src.path).resolve()
-        if not resolved.exists():
-            # also accept paths relative to the working directory, and paths into the shared
-            # data folder rebased onto $SKYCAST_SHARED_DATA
+        root = Path(data_dir) if data_dir is not None else default_data_dir()
+        if marker in src.path and data_dir is not None:
+            resolved = (root / src.path.split(marker, 1)[1]).resolve()
+        elif not resolved.exists():
             alt = Path(src.path).resolve()
-            shared = os.environ.get("SKYCAST_SHARED_DATA")
-            marker = "shared/data/"
             if alt.exists():
                 resolved = alt
-            elif shared and marker in src.path:
-                rebased = Path(shared) / src.path.split(marker, 1)[1]
-                resolved = rebased if rebased.exists() else resolved
+            elif marker in src.path and root is not None:
+                rebased = root / src.path.split(marker, 1)[1]
+                resolved = rebased.resolve() if rebased.exists() else resolved
+        if marker in src.path and not resolved.exists():
+            raise BadInputError(str(resolved), "sensor file not found: the study reads "
+                                f"{src.path.split(marker, 1)[1]} under the real data folder; "
+                                "give that folder with --data DIR (or $SKYCAST_SHARED_DATA)")
         cfg = cfg.model_copy(update={"source": src.model_copy(update={"path": str(resolved)})})
     return cfg
 

@@ -1,12 +1,15 @@
-"""Prefect task of the PV siting study (seed appendix A): config path in, output folder out."""
+"""The PV siting study (seed appendix A) as one task: config path in, output folder out.
+
+Prefect-free (``skycast siting --engine local`` imports no Prefect); the flow wraps it as a
+Prefect task (:mod:`skycast.flows.siting`).
+"""
 
 from __future__ import annotations
 
-from prefect import task
-
 
 def run_siting_study(config_path: str, out_dir: str, *, population: int | None = None,
-                     generations: int | None = None, grid_check: bool | None = None) -> dict:
+                     generations: int | None = None, grid_check: bool | None = None,
+                     data_dir: str | None = None) -> dict:
     """Read the sensors a siting config names, run every search and write all outputs.
 
     Parameters
@@ -19,6 +22,9 @@ def run_siting_study(config_path: str, out_dir: str, *, population: int | None =
         Override the config's NSGA-II settings.
     grid_check : bool, optional
         Override the config's exhaustive-grid check.
+    data_dir : str, optional
+        The real data folder a shipped study's ``shared/data/...`` path is read under
+        (:func:`skycast.storage.siting_io.load_siting_config`).
 
     Returns
     -------
@@ -31,7 +37,7 @@ def run_siting_study(config_path: str, out_dir: str, *, population: int | None =
     from skycast.siting.study import prepare, run_study, site_power
     from skycast.storage.siting_io import load_siting_config, read_sensors, write_study_outputs
 
-    cfg = load_siting_config(config_path)
+    cfg = load_siting_config(config_path, data_dir=data_dir)
     upd = {k: v for k, v in {"population": population, "generations": generations,
                              "grid_check": grid_check}.items() if v is not None}
     if upd:
@@ -52,6 +58,3 @@ def _config_field(exc) -> str:
     field = {"dt_s": "ramps.dt_s", "ramps": "ramps", "percentiles": "study.percentiles"}.get(
         exc.source, exc.source)
     return f"{field}: {exc.reason}"
-
-
-siting_study = task(run_siting_study, name="siting-study", retries=0)
