@@ -104,6 +104,9 @@ def test_verbs_without_flows_do_not_import_prefect_or_write_home(inputs):
          "--measurements", str(base / "no-ghi.csv")],
         ["motion-folder", "--help"],
         ["characterise", "dark", str(base / "empty")],
+        # a shipped study, its data looked for under a folder without it (local engine)
+        ["siting", "hope-melpitz-10", "--out", str(base / "siting"), "--data",
+         str(base / "empty")],
     ]
     res, err, home, work = _run(base, runs)
     codes = {" ".join(r["args"][:2]): r["code"] for r in res}
@@ -114,6 +117,7 @@ def test_verbs_without_flows_do_not_import_prefect_or_write_home(inputs):
                                                  ] == 2
     assert codes["info " + str(base / "no-archive.zarr")] == 2  # a missing path: usage
     assert codes["characterise dark"] == 1  # an empty lab folder: bad contents, a data error
+    assert codes["siting hope-melpitz-10"] == 1 and "give that folder with --data DIR" in err
     imported = [r["args"] for r in res if r["prefect"]]
     assert not imported, f"Prefect imported by {imported[0]}"
     assert _user_files(home) == set(), _user_files(home)

@@ -81,3 +81,26 @@ def test_relative_paths_resolve_from_the_config_folder(tmp_path, shared_data):
                  "sites: [{id: a, stations: ['2']}, {id: b, stations: ['7']}]\nramps: {dt_s: 1}\n")
     cfg = load_siting_config(f)
     assert cfg.source.path == str((tmp_path / "d" / "h.h5").resolve())
+
+
+def test_shipped_study_paths_rebase_onto_the_data_folder(tmp_path, monkeypatch):
+    """A shipped study names its file as ``.../shared/data/<rest>`` relative to the package's
+    config folder, where an installed package has no data: ``data_dir`` (``skycast siting
+    --data``), else $SKYCAST_SHARED_DATA, is the folder ``<rest>`` is read under."""
+    data = tmp_path / "mydata"
+    (data / "irradiance").mkdir(parents=True)
+    (data / "irradiance" / "x.h5").write_bytes(b"")
+    f = tmp_path / "pkg" / "configs" / "siting" / "s.yaml"
+    f.parent.mkdir(parents=True)
+    f.write_text("id: t\nsource: {kind: sensor_file, path: ../../../shared/data/irradiance/x.h5,"
+                 " format: hope-melpitz}\nsites: [{id: a, stations: ['2']}, {id: b, stations: "
+                 "['7']}]\nramps: {dt_s: 1}\n")
+    monkeypatch.delenv("SKYCAST_SHARED_DATA", raising=False)
+    monkeypatch.chdir(tmp_path / "pkg")  # no ../shared/data from here
+    cfg = load_siting_config(f, data_dir=data)
+    assert cfg.source.path == str((data / "irradiance" / "x.h5").resolve())
+    monkeypatch.setenv("SKYCAST_SHARED_DATA", str(data))
+    assert load_siting_config(f).source.path == cfg.source.path
+    with pytest.raises(BadInputError, match=r"irradiance/x.h5 under the real data folder; give "
+                                            r"that folder with --data DIR"):
+        load_siting_config(f, data_dir=tmp_path / "pkg")
