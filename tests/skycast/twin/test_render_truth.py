@@ -117,7 +117,7 @@ def test_clear_sky_and_cloud_colour_in_rendered_radiance():
     from skycast.twin.render import to_image
 
     chi = to_image(v, tr.chi_deg)
-    rbr = rad[..., 0] / rad[..., 2]
+    rbr = _rbr(rad)
     away = v.valid & (chi > 45) & (v.zenith_deg < 60)
     horizon = v.valid & (chi > 45) & (v.zenith_deg > 78)
     circum = v.valid & (chi < 15) & (chi > 3)
@@ -127,7 +127,7 @@ def test_clear_sky_and_cloud_colour_in_rendered_radiance():
     overcast = make_scene([{**LAYER, "cover_fraction": 1.0, "optical_depth": 20.0}])
     st2 = TwinWorld(overcast).state(NOON)
     rad2 = render_frame(v, st2, overcast, keep_radiance=True).radiance
-    rbr2 = rad2[..., 0] / rad2[..., 2]
+    rbr2 = _rbr(rad2)
     assert np.median(rbr2[away]) > 0.85
     assert np.median(rad2[away].mean(-1)) > np.median(rad[away].mean(-1))
 
@@ -241,3 +241,9 @@ def test_truth_calls_a_veil_cloud_where_it_shows():
         np.testing.assert_allclose(f.cloud_base_m[cloud], 8000.0)
     assert out[0.01][0] > 0.9 and out[0.01][1] < 0.1
     assert out[0.1][0] > 0.95 and out[0.1][1] > 0.8  # the rest: near the white horizon
+
+
+def _rbr(rad):
+    """Red/blue radiance ratio; NaN outside the sky (no blue radiance: not a 0/0 warning)."""
+    b = rad[..., 2]
+    return np.divide(rad[..., 0], b, out=np.full(b.shape, np.nan), where=b > 0)
