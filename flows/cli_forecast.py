@@ -86,8 +86,8 @@ def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> No
     from skycast.flows.cli_common import clean_json
 
     tab = Table(title=title)
-    for k in keys:
-        tab.add_column(k, justify="right")
+    for k in keys:  # words in the headers, so that a narrow table wraps them, not cuts them
+        tab.add_column(k.replace("_", " "), justify="right", overflow="fold")
     for r in clean_json(records):
         tab.add_row(*["-" if r.get(k) is None else (f"{r[k]:.4g}" if isinstance(r[k], float)
                                                       else str(r[k])) for k in keys])

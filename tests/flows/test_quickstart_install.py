@@ -99,6 +99,11 @@ def test_quick_start_from_an_empty_folder(installed, camera_folder, tmp_path, sh
                         "--site", "configs/sites/my-site.yaml", "--measurements", ghi,
                         "--horizons", "1,5", "--csv", "forecast.csv", "--json"))
     assert fc["csv"]["rows"] == len(fc["forecasts"]) > 0
+    human = sky("forecast-folder", images, "--time-pattern", "%Y-%m-%d_%H-%M-%S.jpg",
+                "--site", "configs/sites/my-site.yaml", "--measurements", ghi,
+                "--horizons", "1,5")
+    assert max(len(line) for line in human.splitlines()) <= 80, human
+    assert "…" not in human and "skill forecast vs" in human  # headers wrap, not cut
     # 5. the table scored as it is
     ev = json.loads(sky("evaluate-table", "forecast.csv", "--json"))
     assert [h["horizon_s"] for h in ev["horizons"]] == [60, 300]
@@ -109,6 +114,18 @@ def test_quick_start_from_an_empty_folder(installed, camera_folder, tmp_path, sh
     st = json.loads(sky("stereo", "--pair", "wahrsis", "--data", shared_data, "--time",
                         "2015-10-29T04:58:01Z", "--method", "sgbm", "--json"))
     assert 400 < st["height_p50_m"] < 1500  # published sparse-stereo mean 725 m
+    # 7. a shipped siting study by id, its sensor file read under --data
+    si = json.loads(sky("siting", "hope-melpitz-10", "--out", "siting", "--data", shared_data,
+                        "--generations", "2", "--population", "8", "--json"))
+    assert (work / "siting" / "report.html").is_file()
+    fronts = [f for f in si["files"] if f.startswith("pareto_p")]
+    assert fronts and all(len((work / "siting" / f"{f}").read_text().splitlines()) > 1
+                          for f in fronts if f.endswith(".csv"))
+    # 8. nightly serve without a server refuses at once, naming the command that starts one
+    p = subprocess.run([str(installed), "nightly", "serve", "--archive", "a.zarr", "--config",
+                        "example"], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "prefect server start" in p.stderr, p.stderr
     made = {p.name for p in work.iterdir()}
-    assert made == {"configs", "masks", "previews", "forecast.csv"}, made
+    assert made == {"configs", "masks", "previews", "forecast.csv", "siting"}, made
     assert not any(home.iterdir()), list(home.iterdir())
