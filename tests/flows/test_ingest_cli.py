@@ -59,10 +59,13 @@ def test_cli_sensors_and_info(tmp_path, shared_data):
     r = runner.invoke(app, ["ingest", "sensors", str(irr / "pv-plant" / "sample_plant_1.h5"),
                             "-a", url, "--site", "plant", "--network", "pv", "--skip-bad"])
     assert r.exit_code == 0, r.output
-    r = runner.invoke(app, ["info", url])
+    r = runner.invoke(app, ["info", url], env={"COLUMNS": "200"})  # one line per cell
     assert r.exit_code == 0, r.output
     assert "hope-melpitz" in r.output and "221 stations: current" in r.output
     assert "quarantined plant" in r.output
+    narrow = runner.invoke(app, ["info", url], env={"COLUMNS": None})  # 80 columns: cells wrap
+    assert narrow.exit_code == 0 and "221" in narrow.stdout
+    assert max(len(ln) for ln in narrow.stdout.splitlines()) <= 80, narrow.stdout
     r = runner.invoke(app, ["info", str(tmp_path / "missing.zarr")])
     assert r.exit_code == 2 and "no skycast archive" in r.output  # a missing path: usage
 
