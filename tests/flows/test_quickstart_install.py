@@ -103,7 +103,7 @@ def test_quick_start_from_an_empty_folder(installed, camera_folder, tmp_path, sh
                 "--site", "configs/sites/my-site.yaml", "--measurements", ghi,
                 "--horizons", "1,5")
     assert max(len(line) for line in human.splitlines()) <= 80, human
-    assert "…" not in human and "skill forecast vs" in human  # headers wrap, not cut
+    assert "…" not in human and human.count("skill") == 2  # headers wrap, not cut
     # 5. the table scored as it is
     ev = json.loads(sky("evaluate-table", "forecast.csv", "--json"))
     assert [h["horizon_s"] for h in ev["horizons"]] == [60, 300]
