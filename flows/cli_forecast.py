@@ -86,8 +86,8 @@ def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> No
     from skycast.flows.cli_common import clean_json
 
     tab = Table(title=title)
-    for k in keys:
-        tab.add_column(k, justify="right")
+    for k in keys:  # words in the headers, so that a narrow table wraps them, not cuts them
+        tab.add_column(k.replace("_", " "), justify="right", overflow="fold")
     for r in clean_json(records):
         tab.add_row(*["-" if r.get(k) is None else (f"{r[k]:.4g}" if isinstance(r[k], float)
                                                       else str(r[k])) for k in keys])
@@ -301,8 +301,11 @@ def forecast_folder_cmd(
     if as_json:
         emit_json(out)
         return
-    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
-               f"{out['fallbacks']}; skipped {out['skipped']}")
+    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images")
+    for what, counts in (("issues forecast from the measurements only (fallbacks)",
+                          out["fallbacks"]), ("skipped", out["skipped"])):
+        said = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in counts.items() if n)
+        typer.echo(f"{what}: {said or 'none'}")
     if csv_out is not None:
         typer.echo(f"wrote {out['csv']['rows']} rows to {csv_out} (skycast evaluate-table "
                    f"{csv_out})")
