@@ -239,6 +239,11 @@ def forecast_folder_cmd(
     mirrored: Annotated[bool | None, typer.Option(
         "--mirrored/--not-mirrored", help="Mirror image (a dome mirror) [default: fitted to "
         "the sun with the rotation, else not mirrored]")] = None,
+    class_kt: Annotated[str, typer.Option(
+        "--class-kt", help="Clear-sky index of clear, thin and thick sky in the image "
+        "forecast: learned (fitted on the issuer's own verified forecasts, shrunk toward the "
+        "kt modes) or modes (the kt modes of the last two hours, seed section 6.4)")]
+    = "learned",
     csv_out: Annotated[str | None, typer.Option(
         "--csv", help="Write OUT.csv: one row per issue and horizon, columns time_utc (valid "
         "time), horizon_s, forecast, observed (empty when not measured), reference (smart "
@@ -270,6 +275,8 @@ def forecast_folder_cmd(
     lenses = [p for p in PROJECTIONS if p != "perspective"]
     if projection not in lenses:
         raise usage_error("--projection", f"{projection!r}: use one of {', '.join(lenses)}")
+    if class_kt not in ("learned", "modes"):
+        raise usage_error("--class-kt", f"{class_kt!r}: use learned or modes")
     if not Path(measurements).is_file():
         raise usage_error("--measurements", f"{measurements}: no such file")
     if not Path(images_dir).is_dir():
@@ -292,7 +299,8 @@ def forecast_folder_cmd(
                                   cloud_height_m=cloud_height_m, workers=workers,
                                   timezone=timezone, projection=projection,
                                   rotation_deg=rotation_deg, mirrored=mirrored,
-                                  table=csv_out is not None, on_progress=on_progress)
+                                  class_kt=class_kt, table=csv_out is not None,
+                                  on_progress=on_progress)
     table = out.pop("table", None)
     if csv_out is not None:
         from skycast.storage.evaluation_tables import write_evaluation_table

@@ -38,7 +38,7 @@ __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
            "forecast_kwargs", "forecast_provenance", "run_forecast_local",
            "plan_forecast_run"]
 
-DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
+DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt", "statistics")
 MAX_ZENITH_DEG = 75.0
 
 
@@ -229,6 +229,7 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
         raise BadInputError(f"{archive}:{site}/{instrument}", "duplicate issue times across "
                             "forecast blocks")
     ds["issue_time"].attrs["timezone"] = "UTC"
+    ds = add_blend(ds)
     arc = Archive(archive, "a")
     assisted = sorted({k for b in blocks for k in b.get("truth_assisted", [])})
     name = product_name(instrument, assisted)
@@ -251,6 +252,41 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
             "issues_flagged": {ISSUE_FLAGS[int(k)]: v for k, v in flags.items()},
             "method": ds.attrs.get("method"), "notes": blocks[0].get("notes", {}),
             **({"truth_assisted": assisted} if assisted else {})}
+
+
+def add_blend(ds):
+    """``kt_blend``, ``ghi_blend`` and the blend weights of the image forecast with the
+    statistics-only predictors (:func:`skycast.forecast.combine.blend_archive_kt`), where the
+    cube holds the image forecast, persistence and the two-hour mean."""
+    from skycast.forecast.combine import blend_archive_kt
+
+    need = ("kt", "kt_persistence", "kt_window_mean_kt", "kt_measured_at_issue", "ghi_clear")
+    if not all(v in ds for v in need) or ds.attrs.get("method") != "raytrace":
+        return ds
+    dims3 = ("issue_time", "horizon", "target")
+    dt = ds["kt"].dtype
+    kb, w = blend_archive_kt(
+        ds["kt"].transpose(*dims3).values, ds["kt_persistence"].transpose(*dims3).values,
+        ds["kt_window_mean_kt"].transpose(*dims3).values,
+        ds["kt_measured_at_issue"].transpose("issue_time", "target").values,
+        ds["issue_time"].values.astype("datetime64[ns]").astype(np.int64),
+        ds["horizon_s"].values, ds["ghi_clear"].transpose("issue_time", "horizon").values)
+    gc = ds["ghi_clear"].transpose("issue_time", "horizon").values[..., None]
+    if "kt_basis" in ds.coords:  # a plant measured by its power: its kt is not GHI's
+        gc = np.where(np.asarray(ds["kt_basis"].values) == "ghi", gc, np.nan)
+    note = ("blend of the image forecast (kt) with persistence and the two-hour mean kt, "
+            "weights fitted on the earlier forecasts verified by each issue "
+            "(skycast.forecast.combine)")
+    return ds.assign(
+        kt_blend=(dims3, kb.astype(dt), {"units": "1", "long_name": note}),
+        ghi_blend=(dims3, (kb * gc).astype(dt), {"units": "W m-2", "long_name": "GHI of the "
+                   "blend (kt_blend times the clear-sky GHI; GHI targets only)",
+                   "standard_name": "surface_downwelling_shortwave_flux_in_air"}),
+        blend_weight_images=(("issue_time", "horizon"), w[..., 1].astype(dt),
+                             {"units": "1", "long_name": "blend weight of the image forecast"}),
+        blend_weight_2h_mean=(("issue_time", "horizon"), w[..., 0].astype(dt),
+                              {"units": "1", "long_name": "blend weight of the two-hour mean "
+                               "kt"}))
 
 
 def scratch_for(archive: str) -> str:

@@ -181,6 +181,15 @@ def evaluate_forecast(archive: str, site: str, instrument: str, start: str | Non
                               zenith_site=zsite, observed_average_s=observed_average_s,
                               block=block, units="1")
         cfr = cres
+    comps: dict[str, list] = {}
+    for label, sfx in (("statistics", "statistics"), ("blend", "blend")):
+        name = f"{variable}_{sfx}"
+        if name in fc and ref in fc and name != ref:
+            cres, _ = verify_cube(fc[[name, ref]], obs, variable=name, reference=ref,
+                                  metrics=("errors", "pearson"), by_sky_condition=False,
+                                  zenith_site=zsite, observed_average_s=observed_average_s,
+                                  block=block, units=units)
+            comps[label] = records(cres)
     out: dict[str, Any] = {
         "site": site, "instrument": instrument, "variable": variable, "reference": reference,
         "window": [start, end], "n_issue_times": int(fc.sizes["issue_time"]), "targets": use,
@@ -189,6 +198,7 @@ def evaluate_forecast(archive: str, site: str, instrument: str, start: str | Non
                               [str(x) for x in res["sky_condition"].values]}
                              if cf is not None else {}),
         "clear_fraction": records(cfr) if cfr is not None else None,
+        "components": comps,
         "n_outside_observations": counts.n_outside_observations,
         "n_absent_observations": counts.n_absent_observations,
         "written": None}

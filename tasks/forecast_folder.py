@@ -130,8 +130,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         max_image_age_s: float | None = None,
                         motion_method: str | None = None, timezone: str | None = None,
                         projection: str = "equisolid", rotation_deg: float | None = None,
-                        mirrored: bool | None = None, table: bool = False,
-                        on_progress=None) -> dict:
+                        mirrored: bool | None = None, class_kt: str = "learned",
+                        table: bool = False, on_progress=None) -> dict:
     """The folder forecast (module docstring); returns the CLI's JSON mapping.
 
     ``timezone`` (an IANA name or ``UTC+08:00``) is the zone of the file-name times; None: the
@@ -139,6 +139,9 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     set the lens model (:func:`skycast.forecast.folder.fit_sun_geometry`). With ``table`` the
     mapping also holds ``"table"``: a DataFrame of :data:`TABLE_COLUMNS` (not JSON; the CLI
     writes it with ``--csv``). ``on_progress(stage, done, total)`` follows the image work.
+    ``class_kt``: ``learned`` (the class clear-sky indices fitted on the issuer's verified
+    forecasts, :func:`skycast.forecast.folder.learned_transmissivities`) or ``modes`` (the kt
+    modes alone, section 6.4).
     """
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
@@ -165,6 +168,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                             f"{horizons_min}")
     if not issue_every_min > 0:
         raise BadInputError("--issue-every-min", f"{issue_every_min}: must be > 0")
+    if class_kt not in ("learned", "modes"):
+        raise BadInputError("--class-kt", f"{class_kt!r}: use learned or modes")
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
@@ -253,7 +258,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
          for r in recs], meas.time_ns, meas.ghi, latitude=cfg.latitude,
         longitude=cfg.longitude, altitude_m=cfg.altitude_m, grid=grid, height_m=height,
         horizons_min=hz, issue_every_min=issue_every_min, max_image_age_s=max_age,
-        meas_cadence_s=meas.cadence_s, source=measurements)
+        meas_cadence_s=meas.cadence_s, source=measurements,
+        learn_transmissivities=class_kt == "learned")
     issues, ghi, w, q = fc.issue_ns, fc.ghi, fc.weights, len(hz)
     fallback = fc.fallbacks
     mcad = meas.cadence_s if np.isfinite(meas.cadence_s) else 60.0
@@ -286,6 +292,11 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "sky_circle_px": [float(c) for c in geom0.circle],
         "work_image_px": [int(geom0.shape[1]), int(geom0.shape[0])],
         "motion_method": motion_method,
+        "class_kt": class_kt,
+        "class_kt_mean": ({k: [_nanmean(np.where(day[:, j], fc.transmissivities[:, j, c],
+                                                 np.nan)) for j in range(q)]
+                           for c, k in enumerate(("clear", "thin", "thick"))}
+                          if fc.transmissivities is not None else None),
         "image_cadence_s": cadence, "measurement_cadence_s": mcad,
         "file_name_timezone": tz,
         "assumptions": assumptions,

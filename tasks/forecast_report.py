@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 
 from skycast.storage.archive import Archive
 
-__all__ = ["forecast_report_section", "metrics_table"]
+__all__ = ["forecast_report_section", "metrics_table", "components_table"]
 
 
 def metrics_table(evaluation: dict, horizons_s=(0, 60, 300, 600, 900)) -> pd.DataFrame:
@@ -28,6 +28,29 @@ def metrics_table(evaluation: dict, horizons_s=(0, 60, 300, 600, 900)) -> pd.Dat
                      "RMSE": r["rmse"], "RMSE persistence": r["reference_rmse"],
                      "Pearson": r["pearson"], "Pearson persistence": r["reference_pearson"],
                      "skill": r["skill"]})
+    return pd.DataFrame(rows)
+
+
+def components_table(evaluation: dict, horizons_s=(0, 60, 300, 600, 900)) -> pd.DataFrame | None:
+    """RMSE and Pearson correlation of the image forecast, the statistics-only predictor and
+    their blend at chosen horizons (None when the evaluation has no components)."""
+    comps = evaluation.get("components") or {}
+    if not comps:
+        return None
+    by = {"images": {r["horizon_s"]: r for r in evaluation["horizons"]}}
+    by.update({k: {r["horizon_s"]: r for r in v} for k, v in comps.items()})
+    rows = []
+    for h in horizons_s:
+        if h not in by["images"]:
+            continue
+        row = {"horizon [min]": h / 60, "n": by["images"][h]["n"]}
+        for k in ("images", "statistics", "blend"):
+            if k in by and h in by[k]:
+                row[f"RMSE {k}"] = by[k][h]["rmse"]
+        for k in ("images", "statistics", "blend"):
+            if k in by and h in by[k]:
+                row[f"Pearson {k}"] = by[k][h]["pearson"]
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
@@ -102,6 +125,15 @@ def forecast_report_section(archive: str, site: str, instrument: str, evaluation
             "persistence (section 7.3.4) as the reference; skill = 1 - RMSE / "
             "RMSE_persistence." + (f" Forecast and evaluation took {seconds:.0f} s." if seconds
                                    else ""))
+    tables = [metrics_table(evaluation)]
+    comp = components_table(evaluation)
+    if comp is not None:
+        tables.append(comp)
+        text += (" The second table sets the image forecast (the ray trace) beside the "
+                 "statistics-only predictor it falls back to (persistence relaxed toward the "
+                 "two-hour mean by the measured autocorrelation, `kt_statistics`) and their "
+                 "blend (`kt_blend`, weights fitted on the forecasts already verified at each "
+                 "issue), clear-sky index RMSE and Pearson correlation (eq. 7.2) per horizon.")
     return {"title": "Forecast (chapters 6-7)", "text": text,
-            "tables": [metrics_table(evaluation)], "figures": figs,
+            "tables": tables, "figures": figs,
             "notes": "\n".join(notes)}

@@ -18,6 +18,12 @@ Pure pieces of ``skycast forecast-folder`` (the orchestration is
    point is widened to a disc on the ground whose radius grows with the horizon,
    ``0.1 H + 0.15 |V| h``, covering the advection's uncertainty; the forecast is the
    class-fraction-weighted clear-sky index of that disc (section 6.2), not a binary state.
+   **The class clear-sky indices** (:func:`learned_transmissivities`): the disc's clear,
+   thin and thick fractions are weighted by clear-sky indices fitted on the issuer's own
+   earlier forecasts that are already verified (ridge least squares, shrunk toward the kt
+   modes of the last two hours of measurements, section 6.4), so the images' classes mean
+   what this camera's record says they mean (a detector that calls thick cumulus thin; a
+   5-min GHI series whose two hours hold too few samples for a kt density).
 3. **Blend with the measurements** (:func:`blend_weights`): the image forecast ``x_img``, the
    smart-persistence index ``k_sp`` and the mean index of the last two hours ``k_2h`` are
    combined as ``k = k_sp + a_2h (k_2h - k_sp) + a_img (x_img - k_sp)`` with weights fitted at
@@ -54,7 +60,7 @@ from skycast.camera.model import CameraModel
 from skycast.forecast.targets import ForecastTargets, build_targets
 
 __all__ = ["fit_sun_geometry", "fit_rotation", "footprint_targets", "footprint_radius_m",
-           "blend_weights", "blend", "ASSUMED_HEIGHT_M"]
+           "blend_weights", "blend", "learned_transmissivities", "ASSUMED_HEIGHT_M"]
 
 ASSUMED_HEIGHT_M = 1500.0
 """Cloud height of folder mode when none is given [m] (it cancels at the camera)."""
@@ -287,3 +293,77 @@ def blend(components: np.ndarray, weights: np.ndarray) -> np.ndarray:
     d2h = np.where(np.isfinite(c[..., 1]), c[..., 1] - ksp, 0.0)
     dim = np.where(np.isfinite(c[..., 2]), c[..., 2] - ksp, 0.0)
     return ksp + weights[..., 0] * d2h + weights[..., 1] * dim
+
+
+def learned_transmissivities(fractions: np.ndarray, fill_kt: np.ndarray, observed: np.ndarray,
+                             issue_ns: np.ndarray, known_ns: np.ndarray, prior: np.ndarray,
+                             weight: np.ndarray, *, window_s: float = 10800.0,
+                             min_pairs: int = 12, ridge: float = 0.005,
+                             min_known: float = 0.25, kt_max: float = 1.15) -> np.ndarray:
+    """Clear, thin and thick clear-sky indices (p, q, 3) learned from the images' own verified
+    forecasts (module docstring, step 2b).
+
+    The fraction-weighted clear-sky index of section 6.2, ``kt = f_clear kt_clear + f_thin
+    kt_thin + f_thick kt_thick + f_unknown kt_fill``, is linear in the three characteristic
+    indices. The seed takes them from the modes of the measured kt density (section 6.4,
+    figure 6.9); here they are also fitted, per issue and horizon, by ridge least squares on the
+    issuer's own earlier forecasts whose outcome is already measured (``known_ns <=`` the
+    issue, within ``window_s``): ``y - f_unknown kt_fill = F a`` with the pairs' class
+    fractions ``F`` (rows with at least ``min_known`` of the disc seen), weighted by
+    ``weight`` (the clear-sky GHI squared: GHI errors), shrunk toward ``prior`` (the kt modes)
+    by ``ridge`` times the number of pairs. So a camera whose detector calls thick cumulus
+    "thin" (the real images of docs/DETECT.md), a clear sky whose circumsolar glare is read as
+    cloud, or a horizon at which the advected classes are only loosely related to the outcome
+    gets the indices its own record supports; with fewer than ``min_pairs`` verified pairs the
+    prior. The result is clipped to ``[0, kt_max]`` and ordered ``thick <= thin <= clear``.
+
+    Parameters
+    ----------
+    fractions : ndarray (p, q, 4)
+        Clear, thin, thick, unknown fractions of each issue's footprint at each horizon.
+    fill_kt : ndarray (p, q)
+        Clear-sky index of the unknown share [-].
+    observed : ndarray (p, q)
+        Measured clear-sky index at the valid times (NaN: not measured).
+    issue_ns : ndarray (p,)
+        Issue times [ns], increasing.
+    known_ns : ndarray (p, q)
+        When each observation was measured [ns] (it may be used from then on).
+    prior : ndarray (p, 3)
+        The kt modes' (clear, thin, thick) per issue.
+    weight : ndarray (p, q)
+        Sample weights.
+    """
+    f = np.asarray(fractions, float)
+    p, q, _ = f.shape
+    pri = np.broadcast_to(np.asarray(prior, float).reshape(p, 1, 3), (p, q, 3))
+    out = pri.copy()
+    fill = np.asarray(fill_kt, float)
+    y = np.asarray(observed, float) - f[..., 3] * np.where(np.isfinite(fill), fill, 0.0)
+    wt = np.asarray(weight, float)
+    good = (np.isfinite(y) & np.isfinite(fill) & np.isfinite(wt) & (wt > 0)
+            & np.isfinite(f).all(axis=-1) & (f[..., :3].sum(axis=-1) >= min_known))
+    win = int(window_s * 1e9)
+    known = np.asarray(known_ns, np.int64)
+    for k in range(q):
+        for i in range(p):
+            t = issue_ns[i]
+            sel = good[:, k] & (known[:, k] <= t) & (issue_ns >= t - win)
+            n = int(sel.sum())
+            if n < min_pairs:
+                continue
+            X = f[sel, k, :3]
+            w = wt[sel, k]
+            W = w / w.mean()
+            lam = ridge * n
+            A = (X * W[:, None]).T @ X + lam * np.eye(3)
+            b = (X * W[:, None]).T @ y[sel, k] + lam * pri[i, k]
+            try:
+                a = np.linalg.solve(A, b)
+            except np.linalg.LinAlgError:
+                continue
+            a = np.clip(a, 0.0, kt_max)
+            clear = a[0]
+            thick = min(a[2], clear)
+            out[i, k] = (clear, float(np.clip(a[1], thick, clear)), thick)
+    return out

@@ -79,6 +79,7 @@ class FolderForecast:
     weights: np.ndarray  # (p, q, 2): [a_2h, a_img]
     fallbacks: dict[str, int] = field(default_factory=dict)
     issues_without_kt_history: int = 0
+    transmissivities: np.ndarray | None = None  # (p, q, 3): clear, thin, thick kt used
 
 
 def _issue_times(meas_ns: np.ndarray, t0_ns: int, t1_ns: int, every_min: float) -> np.ndarray:
@@ -115,7 +116,8 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
                            height_m: float, horizons_min, issue_every_min: float = 1.0,
                            max_image_age_s: float = 120.0,
                            meas_cadence_s: float = float("nan"),
-                           source: str = "measurements") -> FolderForecast:
+                           source: str = "measurements",
+                           learn_transmissivities: bool = True) -> FolderForecast:
     """The folder forecast (module docstring).
 
     Parameters
@@ -140,6 +142,10 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
         Cadence of the measurements [s] (NaN: 60 s).
     source : str
         Names the measurements in errors.
+    learn_transmissivities : bool
+        Fit the clear / thin / thick clear-sky indices on the issuer's own verified forecasts
+        (:func:`skycast.forecast.folder.learned_transmissivities`), else the kt modes alone
+        (section 6.4).
     """
     from skycast.camera.solar import sun_position
     from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
@@ -150,6 +156,7 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
         blend_weights,
         footprint_radius_m,
         footprint_targets,
+        learned_transmissivities,
     )
     from skycast.forecast.irradiance import kt_from_fractions, transmissivities
     from skycast.forecast.kt_modes import kt_modes_at
@@ -183,7 +190,7 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
                            longitude, altitude_m)
     vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
     ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
-    x_img = np.full((issues.size, q), np.nan)
+    fr_all = np.full((issues.size, q, 4), np.nan)
     r_fill = lag_autocorrelation(m_t, kt_m, issues, hs)
     ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
     fill_h = unknown_fill_kt("blend", ksp2[:, None], k_2h[:, None], r_fill)  # (p, q, 1)
@@ -210,18 +217,26 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
         obs = CloudObservation(pd.Timestamp(int(ok_t[j] * 1e9), tz="UTC"), rec.cloud_map, grid,
                                height_m, np.array([u, v]), rec.cloud_fraction)
         sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
-        fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
-        x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
-                                     fill_h[i])[:, 0]
-    # observed kt at the valid times (exact series times; nearest within half a cadence)
+        fr_all[i] = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
+    # observed kt at the valid times (exact series times; nearest within half a cadence), and
+    # when each was measured: a forecast counts as verified from then on
     pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
     pos2 = np.clip(pos - 1, 0, m_t.size - 1)
     near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
     close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
     obs_kt = np.where(close, kt_m[near], np.nan)
+    known_ns = np.where(close, m_t[near], np.iinfo(np.int64).max)
+    prior_tr = np.array([tuple(transmissivities(m)) for m in modes], float).reshape(-1, 3)
+    if learn_transmissivities:
+        trans = learned_transmissivities(fr_all, fill_h[..., 0], obs_kt, issues, known_ns,
+                                         prior_tr, ghi_clr_v ** 2)
+    else:
+        trans = np.broadcast_to(prior_tr[:, None, :], (issues.size, q, 3)).copy()
+    x_img = kt_from_fractions(fr_all[:, :, None, :], trans, fill_h)[..., 0]
     comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
                       np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=blend_prior(r_fill))
+    w = blend_weights(comps, obs_kt, issues, known_ns, ghi_clr_v ** 2,
+                      prior=blend_prior(r_fill))
     last_ghi = np.interp(issues, m_t, m_ghi)  # only used below 20 W m-2 of clear sky
     low = ghi_clr_v < LOW_CLEAR_SKY_WM2
 
@@ -235,7 +250,7 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
     ghi_stats, _ = to_ghi(fill_h[..., 0])
     return FolderForecast(issues, hs, valid, ghi, x_img * ghi_clr_v, ghi_stats,
                           ksp2[:, None] * ghi_clr_v, k_2h[:, None] * ghi_clr_v, ghi_clr_v, vz, w,
-                          fallback, int(no_kt.any(axis=1).sum()))
+                          fallback, int(no_kt.any(axis=1).sum()), trans)
 
 
 def score_folder_forecast(fc: FolderForecast, meas_time_ns, meas_ghi_wm2, *,

@@ -347,6 +347,32 @@ for _name in BASELINE_METHODS:
     METHODS.add(_name, _baseline(_name))
 
 
+@METHODS.register("statistics")
+def forecast_statistics(inputs: ForecastInputs, targets: ForecastTargets, horizons_s, *,
+                        clear_sky: ClearSky, kt_window_s: float = 7200.0,
+                        persistence_window_s: float = 60.0, **_ignored) -> KtForecast:
+    """The statistics-only predictor the ray trace falls back to (:mod:`skycast.forecast.fill`):
+    persistence (the last ``persistence_window_s`` of measured kt) relaxed toward the mean of
+    the last ``kt_window_s`` by the measured series' autocorrelation at the horizon,
+    ``kt_mean + r(h) (kt_now - kt_mean)``; the ray trace's fill of unknown sky, here for every
+    share of the sky (no image). Only measurements at or before each issue."""
+    from skycast.forecast.fill import lag_autocorrelation, unknown_fill_kt
+
+    _check_targets(inputs, targets)
+    h = _horizons(horizons_s)
+    now = _pooled(_carried("persistence", inputs, window_s=persistence_window_s))
+    mean = _pooled(_carried("window_mean_kt", inputs, window_s=kt_window_s))
+    cols = np.isfinite(inputs.kt).any(axis=0)
+    lo = np.searchsorted(inputs.times, inputs.issue_times[0] - kt_window_s * 1e9, side="left")
+    hi = np.searchsorted(inputs.times, inputs.issue_times[-1], side="right")
+    r = lag_autocorrelation(inputs.times[lo:hi], inputs.kt[lo:hi][:, cols],
+                            inputs.issue_times, h, window_s=kt_window_s)
+    kt = np.array(unknown_fill_kt("blend", now, mean, r))
+    return KtForecast("statistics", kt, now, np.zeros(inputs.n_issues, np.int64),
+                      options={"kt_window_s": kt_window_s,
+                               "persistence_window_s": persistence_window_s})
+
+
 def get_method(name: str) -> Callable[..., KtForecast]:
     """The forecast method registered under ``name`` (unknown names list the valid ones)."""
     return METHODS.get(name)

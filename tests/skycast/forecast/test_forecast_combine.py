@@ -1,0 +1,90 @@
+"""The images' place in the forecast: class clear-sky indices learned from the images' own
+verified forecasts (skycast.forecast.folder.learned_transmissivities), the statistics-only
+predictor of the archive forecast and the archive blend (skycast.forecast.combine), seed
+sections 6.2-6.4."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from skycast.forecast.combine import blend_archive_kt, verified_outcomes
+from skycast.forecast.folder import learned_transmissivities
+
+T0 = 1_415_000_000 * 10**9
+
+
+def _pairs(seed: int, p: int = 120, q: int = 2, thin_true: float = 0.35):
+    """Issues 60 s apart, footprint fractions, and outcomes made with known indices
+    (clear 1.0, 'thin' thin_true, thick 0.3) plus a little noise."""
+    rng = np.random.default_rng(seed)
+    issue = T0 + np.arange(p, dtype=np.int64) * 60 * 10**9
+    hz = np.array([300.0, 600.0])[:q]
+    valid = issue[:, None] + (hz * 1e9).astype(np.int64)[None]
+    f = rng.dirichlet([1.0, 1.0, 1.0, 0.3], size=(p, q))
+    fill = rng.uniform(0.5, 0.9, (p, q))
+    obs = f[..., 0] * 1.0 + f[..., 1] * thin_true + f[..., 2] * 0.3 + f[..., 3] * fill \
+        + rng.normal(0, 0.01, (p, q))
+    return f, fill, obs, issue, valid
+
+
+def test_learned_indices_recover_a_mislabelled_class():
+    """A detector that calls thick cloud 'thin' (the real images): the modes' thin index
+    (the midpoint 0.725) is replaced by what the verified forecasts support (0.35)."""
+    f, fill, obs, issue, valid = _pairs(1)
+    prior = np.tile([1.0, 0.725, 0.45], (issue.size, 1))
+    tr = learned_transmissivities(f, fill, obs, issue, valid, prior, np.ones(obs.shape))
+    late = tr[-20:]
+    assert late[..., 1] == pytest.approx(0.35, abs=0.04)
+    assert late[..., 2] == pytest.approx(0.30, abs=0.04)
+    assert late[..., 0] == pytest.approx(1.00, abs=0.04)
+    # too few verified forecasts at the first issues: the prior
+    np.testing.assert_array_equal(tr[0], prior[:1].repeat(2, axis=0))
+    assert (tr[..., 2] <= tr[..., 1]).all() and (tr[..., 1] <= tr[..., 0]).all()
+
+
+def test_learned_indices_use_only_verified_forecasts():
+    f, fill, obs, issue, valid = _pairs(2)
+    prior = np.tile([1.0, 0.725, 0.45], (issue.size, 1))
+    cut = int(issue[70])
+    obs2 = np.where(valid > cut, 5.0, obs)
+    a = learned_transmissivities(f, fill, obs, issue, valid, prior, np.ones(obs.shape))
+    b = learned_transmissivities(f, fill, obs2, issue, valid, prior, np.ones(obs.shape))
+    early = issue <= cut
+    np.testing.assert_array_equal(a[early], b[early])
+    assert not np.array_equal(a[~early], b[~early])
+
+
+def test_verified_outcomes_are_the_measurement_at_the_valid_issue():
+    it = T0 + np.arange(10, dtype=np.int64) * 30 * 10**9
+    k = np.arange(10, dtype=float)[:, None] * np.array([[1.0, 2.0]])
+    obs, known = verified_outcomes(k, it, [0.0, 60.0, 600.0])
+    assert obs[3, 1, 1] == 2.0 * 5 and known[3, 1] == it[5]
+    assert np.isnan(obs[3, 2]).all() and known[3, 2] == np.iinfo(np.int64).max
+    np.testing.assert_array_equal(obs[:, 0], k)
+
+
+def test_archive_blend_leans_on_what_verifies():
+    """Two targets, images that verify (the outcome) and images that do not (noise): the
+    image weight is high in the first case and falls toward zero in the second, and the
+    blend reads nothing after its issue."""
+    rng = np.random.default_rng(3)
+    p, hz = 200, np.array([0.0, 60.0, 300.0])
+    it = T0 + np.arange(p, dtype=np.int64) * 30 * 10**9
+    truth = np.clip(0.7 + np.cumsum(rng.normal(0, 0.05, (p + 20, 2)), axis=0), 0.2, 1.1)
+    at_issue = truth[:p]
+    steps = (hz / 30).astype(int)
+    future = np.stack([truth[np.arange(p) + s] for s in steps], axis=1)  # (p, q, T)
+    kp = np.broadcast_to(at_issue[:, None, :], future.shape).copy()
+    km = np.full(future.shape, float(truth.mean()))
+    gc = np.full((p, hz.size), 800.0)
+    good, wg = blend_archive_kt(future, kp, km, at_issue, it, hz, gc)
+    bad, wb = blend_archive_kt(rng.uniform(0.2, 1.1, future.shape), kp, km, at_issue, it, hz,
+                               gc)
+    assert wg[-50:, 2, 1].mean() > 0.8
+    assert wb[-50:, 2, 1].mean() < 0.3
+    assert good.shape == future.shape
+    cut = int(it[120])
+    at2 = np.where((it > cut)[:, None], 0.0, at_issue)
+    b2, _ = blend_archive_kt(future, kp, km, at2, it, hz, gc)
+    np.testing.assert_array_equal(good[it <= cut], b2[it <= cut])
