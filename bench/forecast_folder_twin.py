@@ -25,8 +25,10 @@ import pandas as pd
 
 
 def export_day(archive: str, site: str, instrument: str, station: str, day: str,
-               out: Path, *, network: str = "twin") -> dict:
-    """Write ``out/images/*.jpg``, ``out/ghi.csv`` and ``out/site.yaml`` of one twin day."""
+               out: Path, *, network: str = "twin", measurement_every_s: float = 0.0) -> dict:
+    """Write ``out/images/*.jpg``, ``out/ghi.csv`` and ``out/site.yaml`` of one twin day
+    (``measurement_every_s``: keep only the GHI samples at whole multiples of it, e.g. 300
+    for the 5-min series of a real site)."""
     import cv2
     import yaml
 
@@ -53,6 +55,9 @@ def export_day(archive: str, site: str, instrument: str, station: str, day: str,
         cv2.imwrite(str(img_dir / name), rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
     sens = arc.sensors(site, network)
     g = sens["ghi"].sel(station=station).sel(time=slice(d0, d1)).load()
+    if measurement_every_s:
+        ts = np.asarray(g["time"].values, "datetime64[ns]").astype(np.int64)
+        g = g.isel(time=np.flatnonzero(ts % int(measurement_every_s * 1e9) == 0))
     tt = pd.DatetimeIndex(g["time"].values).strftime("%Y-%m-%dT%H:%M:%SZ")
     pd.DataFrame({"time_utc": tt, "ghi": np.round(g.values, 2)}).to_csv(out / "ghi.csv",
                                                                       index=False)
@@ -72,6 +77,12 @@ def main() -> None:
     ap.add_argument("--horizons", default="5,10,15")
     ap.add_argument("--days", default=None, help="comma-separated UTC days (default: all)")
     ap.add_argument("--out", default=None, help="keep the exported folders here")
+    ap.add_argument("--measurement-every-s", type=float, default=0.0,
+                    help="keep only the GHI samples at multiples of this [s] (300: the 5-min "
+                    "series of a real site)")
+    ap.add_argument("--class-kt", default="learned", choices=("learned", "modes"))
+    ap.add_argument("--export-only", action="store_true",
+                    help="write the folders, GHI CSV and site YAML; forecast nothing")
     a = ap.parse_args()
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_folder import run_forecast_folder
@@ -85,13 +96,21 @@ def main() -> None:
     for day in days:
         d = base / f"{a.instrument}-{day}"
         t0 = time.perf_counter()
-        ex = export_day(a.archive, a.site, a.instrument, a.station, day, d)
+        ex = export_day(a.archive, a.site, a.instrument, a.station, day, d,
+                        measurement_every_s=a.measurement_every_s)
+        if a.export_only:
+            per_day.append({"day": day, "folder": str(d), **ex})
+            continue
         res = run_forecast_folder(str(d / "images"), "%Y-%m-%d_%H-%M-%S.jpg",
-                                  str(d / "site.yaml"), str(d / "ghi.csv"), hz)
+                                  str(d / "site.yaml"), str(d / "ghi.csv"), hz,
+                                  class_kt=a.class_kt)
         per_day.append({"day": day, **ex, "seconds": round(time.perf_counter() - t0, 1),
                         "fallbacks": res["fallbacks"], "camera": res["camera_geometry"],
                         "blend_weight_images": res["blend_weight_images"],
                         "verification": res["verification"]["horizons"]})
+    if a.export_only:
+        print(json.dumps({"bench": "forecast-folder-twin", "exported": per_day}))
+        return
     # pooled over the days: weighted by n
     pooled = []
     for k, h in enumerate(hz):

@@ -95,8 +95,13 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                    step_s: float = 30.0, transposition: str = "haydavies",
                    shadow_maps: bool = False, snapshot_every: int = 0,
                    linke_turbidity: float | None = None,
-                   method_options: dict | None = None) -> dict:
+                   method_options: dict | None = None, steer_lag_s: float = 180.0) -> dict:
     """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``.
+
+    ``steer_lag_s``: with the motion product's resolved layers, each issue advects with the
+    pooled or a layer's motion, whichever carries the thick cloud of the image this long before
+    onto the issue's image best (:func:`skycast.forecast.steering.choose_velocity`; 0: the
+    pooled motion always).
 
     ``method_options`` are passed to the ray-trace method (for example ``unknown_fill``,
     ``nowcast_anchor``: :func:`skycast.forecast.interface.forecast_raytrace`)."""
@@ -110,6 +115,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         cloud_map_from_classes,
         horizons_grid,
     )
+    from skycast.forecast.steering import choose_velocity
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
     from skycast.storage.cameras import camera_for
     from skycast.tasks import forecast_inputs as fi
@@ -155,6 +161,9 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                          at=pd.Timestamp(int(issues[0]), tz="UTC"))
         model, cam_assisted = cam.model, cam.truth_assisted
         ms = fi.MotionSource(arc, site, instrument, truth=bool(cam_assisted))
+        maps_cache: dict[tuple[int, float], np.ndarray] = {}
+        ftimes = fi.frame_times(arc, site, instrument, classes) if steer_lag_s else None
+        steered = 0
         notes["camera"] = cam.source
         cam_attrs = {"camera_note": cam.note, "calibration_id": cam.calibration_id}
         mj = model.to_json()
@@ -172,10 +181,28 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                                     f"{cls.shape} for a camera model of "
                                     f"{model.image_size[::-1]}")
             cmap = cloud_map_from_classes(cls, proj)
+            key = round(float(hh - pos[2]), 0)
+            maps_cache[(int(t), key)] = cmap
+            vel = ms.at(int(t), hh - pos[2])
+            if steer_lag_s:
+                cands = ms.candidates_at(int(t), hh - pos[2])
+                j = np.searchsorted(ftimes, int(t) - int(steer_lag_s * 1e9), side="right") - 1
+                if len(cands) > 1 and j >= 0 and int(t) - ftimes[j] >= 30e9:
+                    te = int(ftimes[j])
+                    if (te, key) not in maps_cache:
+                        maps_cache[(te, key)] = cloud_map_from_classes(
+                            fi.class_raster(arc, site, instrument, te, classes), proj)
+                    k_best, _ = choose_velocity(maps_cache[(te, key)], cmap, (t - te) / 1e9,
+                                                cands, spacing_m=proj.grid.spacing_m)
+                    vel = cands[k_best]
+                    steered += int(k_best > 0)
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
-                                              float(hh), ms.at(int(t), hh - pos[2]),
-                                              cloud_fraction(cls)["total"])
+                                              float(hh), vel, cloud_fraction(cls)["total"])
         notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
+        if steer_lag_s:
+            notes["motion"] += (f"; per issue the pooled or a layer's motion, whichever carried "
+                                f"the thick cloud of the image {steer_lag_s:g} s before best "
+                                f"(a layer's at {steered} of {issues.size} issues)")
     assisted = sorted(set(truth_assisted(camera=camera, classes=classes, height=height))
                       | set(cam_assisted))
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
@@ -301,7 +328,7 @@ def scratch_for(archive: str) -> str:
 
 _BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
                "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
-               "snapshot_every", "linke_turbidity", "method_options")
+               "snapshot_every", "linke_turbidity", "method_options", "steer_lag_s")
 
 
 def forecast_kwargs(**kw) -> dict:

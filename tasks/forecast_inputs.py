@@ -269,6 +269,23 @@ class MotionSource:
         self.method = str(ds.attrs.get("method", ""))
         self.name = name
         self.max_age_ns = int(max_age_s * 1e9)
+        self.layer_uv = (np.stack([np.asarray(ds["layer_u"].values, float)[o],
+                                   np.asarray(ds["layer_v"].values, float)[o]], axis=-1)
+                         if "layer_u" in ds and "layer_v" in ds else None)
+
+    def candidates_at(self, time_ns: int, height_m: float) -> list[np.ndarray]:
+        """The pooled motion and each resolved layer's apparent motion at the latest pair at
+        or before ``time_ns`` [m s-1], at the layer height ``height_m`` (the first is
+        :meth:`at`; :func:`skycast.forecast.steering.choose_velocity` picks among them)."""
+        out = [self.at(time_ns, height_m)]
+        i = np.searchsorted(self.t, int(time_ns), side="right") - 1
+        if self.layer_uv is None or i < 0 or int(time_ns) - self.t[i] > self.max_age_ns:
+            return out
+        s = float(height_m) / self.map_height_m[i]
+        for uv in self.layer_uv[i]:
+            if np.isfinite(uv).all():
+                out.append(uv * s)
+        return out
 
     def at(self, time_ns: int, height_m: float) -> np.ndarray:
         """(u, v) [m s-1] at the layer height ``height_m``; NaN when there is none."""

@@ -69,6 +69,12 @@ def test_forecast_folder_json_contract(folder):
     assert set(res["fallbacks"]) >= {"no_image", "no_motion", "night_or_low_sun"}
     assert res["camera_geometry"]["method"] in ("calibration", "rotation", "assumed")
     assert len(res["verification"]["horizons"]) == 3
+    # the class clear-sky indices the image forecast used (learned by default), per horizon
+    assert res["class_kt"] == "learned" and set(res["class_kt_mean"]) == {"clear", "thin",
+                                                                          "thick"}
+    ck = res["class_kt_mean"]
+    assert all(len(v) == 3 for v in ck.values())
+    assert all(ck["thick"][k] <= ck["thin"][k] <= ck["clear"][k] for k in range(3))
 
 
 def test_forecast_folder_errors(folder, tmp_path):
@@ -79,6 +85,9 @@ def test_forecast_folder_errors(folder, tmp_path):
     code, out, err = _invoke(base + ["--measurements", str(folder / "ghi.csv"), "--horizons",
                                      "5,x"])
     assert code == 2 and out == "" and "--horizons" in err
+    code, out, err = _invoke(base + ["--measurements", str(folder / "ghi.csv"), "--class-kt",
+                                     "bogus"])
+    assert code == 2 and out == "" and "--class-kt" in err
     dup = tmp_path / "dup.csv"
     dup.write_text("time_utc,ghi\n2024-05-01T18:00:00Z,500\n2024-05-01T18:00:00Z,510\n")
     code, out, err = _invoke(base + ["--measurements", str(dup)])

@@ -39,6 +39,20 @@ def test_forecast_and_evaluate(twin, tmp_path):
     assert np.isfinite(ds["ghi"].values).mean() > 0.95
     assert (ds["flags"].values & 1).sum() == 0  # every issue had its cloud map
     assert ds["cloud_height"].values == pytest.approx(1500, abs=60)  # the ceilometer
+    # per issue: the image forecast (kt), the statistics-only predictor and their blend
+    for v in ("kt_statistics", "kt_blend", "ghi_blend"):
+        assert ds[v].dims == ("issue_time", "horizon", "target"), v
+    assert ds["blend_weight_images"].dims == ("issue_time", "horizon")
+    w = ds["blend_weight_images"].values
+    assert ((w >= 0) & (w <= 1)).all()
+    kb, ks, kp = (ds[v].values for v in ("kt_blend", "kt_statistics", "kt_persistence"))
+    day = np.isfinite(kp)
+    assert np.isfinite(kb[day]).all() and np.isfinite(ks[day]).all()
+    # the blend lies within the hull of its parts (weights in [0, 1], a_2h + a_img <= 1)
+    parts = np.stack([ds[v].values for v in ("kt", "kt_persistence", "kt_window_mean_kt")])
+    assert (kb[day] >= np.nanmin(parts, axis=0)[day] - 1e-5).all()
+    assert (kb[day] <= np.nanmax(parts, axis=0)[day] + 1e-5).all()
+    assert np.isnan(ds["ghi_blend"].sel(target="plant").values).all()  # power basis
     ev = evaluate_forecast(url, "tiny", "cam", variable="kt", block=10,
                            product="forecast/cam_truth")
     assert ev["truth_assisted"] == ["camera", "classes"]
@@ -47,6 +61,10 @@ def test_forecast_and_evaluate(twin, tmp_path):
     assert rec[0]["n"] > 0 and np.isfinite(rec[0]["mae"]) and rec[0]["mae"] < 0.3
     assert ev["written"] == "forecast_verification/cam_truth"
     assert ev["clear_fraction"] is not None
+    comp = ev["components"]
+    assert set(comp) == {"statistics", "blend"}
+    assert [r["horizon_s"] for r in comp["blend"]] == [0, 60, 120, 300]
+    assert all(np.isfinite(r["rmse"]) for r in comp["statistics"])
     print({h: (r["mae"], r["reference_mae"]) for h, r in rec.items()})
     gh = evaluate_forecast(url, "tiny", "cam", variable="ghi", block=10, write=False,
                            product="forecast/cam_truth")
