@@ -115,7 +115,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         cloud_map_from_classes,
         horizons_grid,
     )
-    from skycast.forecast.steering import choose_velocity
+    from skycast.forecast.steering import VelocityChooser, ordered_candidates
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
     from skycast.storage.cameras import camera_for
     from skycast.tasks import forecast_inputs as fi
@@ -150,6 +150,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     clouds: dict[int, CloudObservation] = {}
     notes: dict[str, str] = {}
     heights = np.full(issues.size, np.nan)
+    motion_choice = np.zeros(issues.size, np.int64)
     no_height: list[int] = []
     cam_attrs: dict[str, str] = {}
     cam_assisted: tuple[str, ...] = ()
@@ -163,7 +164,17 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         ms = fi.MotionSource(arc, site, instrument, truth=bool(cam_assisted))
         maps_cache: dict[tuple[int, float], np.ndarray] = {}
         ftimes = fi.frame_times(arc, site, instrument, classes) if steer_lag_s else None
-        steered = 0
+        chooser = VelocityChooser()
+        # the measured point targets: the checks of the candidate motions
+        pt_rows = np.array([k for k, kind in enumerate(targets.kinds)
+                            if kind == "point" and np.isfinite(kt[:, k]).any()], np.int64)
+        pt_pos = np.stack([targets.points_enu_m[targets.index == k][0] for k in pt_rows]) \
+            if pt_rows.size else np.zeros((0, 3))
+        from skycast.forecast.baselines import carried_kt
+        from skycast.forecast.interface import sun_at
+
+        kt_issue = carried_kt("persistence", t_hist, kt, issues)
+        z_is, a_is = sun_at(issues, cs)
         notes["camera"] = cam.source
         cam_attrs = {"camera_note": cam.note, "calibration_id": cam.calibration_id}
         mj = model.to_json()
@@ -184,25 +195,30 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             key = round(float(hh - pos[2]), 0)
             maps_cache[(int(t), key)] = cmap
             vel = ms.at(int(t), hh - pos[2])
-            if steer_lag_s:
-                cands = ms.candidates_at(int(t), hh - pos[2])
+            if steer_lag_s and pt_rows.size:
+                cands = ordered_candidates(vel, ms.candidates_at(int(t), hh - pos[2])[1:])
                 j = np.searchsorted(ftimes, int(t) - int(steer_lag_s * 1e9), side="right") - 1
-                if len(cands) > 1 and j >= 0 and int(t) - ftimes[j] >= 30e9:
+                if j >= 0 and int(t) - ftimes[j] >= 30e9 and np.isfinite(cands[2]).all():
                     te = int(ftimes[j])
                     if (te, key) not in maps_cache:
                         maps_cache[(te, key)] = cloud_map_from_classes(
                             fi.class_raster(arc, site, instrument, te, classes), proj)
-                    k_best, _ = choose_velocity(maps_cache[(te, key)], cmap, (t - te) / 1e9,
-                                                cands, spacing_m=proj.grid.spacing_m)
+                    chooser.update(maps_cache[(te, key)], (t - te) / 1e9, cands,
+                                   grid=proj.grid, layer_height_m=float(hh),
+                                   points_enu_m=pt_pos, sun_zenith_deg=float(z_is[i]),
+                                   sun_azimuth_deg=float(a_is[i]),
+                                   kt_measured=kt_issue[i, pt_rows])
+                k_best = chooser.choose()
+                if k_best > 0 and np.isfinite(cands[k_best]).all():
                     vel = cands[k_best]
-                    steered += int(k_best > 0)
+                    motion_choice[i] = k_best
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
                                               float(hh), vel, cloud_fraction(cls)["total"])
         notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
         if steer_lag_s:
-            notes["motion"] += (f"; per issue the pooled or a layer's motion, whichever carried "
-                                f"the thick cloud of the image {steer_lag_s:g} s before best "
-                                f"(a layer's at {steered} of {issues.size} issues)")
+            notes["motion"] += ("; per issue the pooled motion or a resolved layer's, whichever "
+                                f"verified best (the image {steer_lag_s:g} s before advected to "
+                                "the issue, against the clear-sky index measured then)")
     assisted = sorted(set(truth_assisted(camera=camera, classes=classes, height=height))
                       | set(cam_assisted))
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
@@ -221,6 +237,9 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                                  **{f"{k}_source": v for k, v in notes.items()},
                                  **cam_attrs,
                                  **truth_attrs(assisted)})
+    ds["motion_choice"] = ("issue_time", motion_choice,
+                           {"units": "1", "long_name": "motion advected: 0 pooled, 1 the slower "
+                            "resolved layer, 2 the faster (skycast.forecast.steering)"})
     # measured clear-sky index at issue (persistence's own input), for the evaluation
     ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
                                   {"units": "1", "long_name": "measured clear-sky index of the "

@@ -46,3 +46,30 @@ def test_thick_jaccard_counts_only_cells_known_in_both():
     b = np.array([[2, 0, 0, 2]], np.uint8)
     assert thick_jaccard(a, b) == (0.5, 2)
     assert np.isnan(thick_jaccard(np.zeros((2, 2), np.uint8), np.zeros((2, 2), np.uint8))[0])
+
+
+def test_the_chooser_takes_the_motion_whose_checks_verify():
+    """Each issue: the image 180 s before, advected by each candidate, traced to six ground
+    points and compared with their measured clear-sky index (thick cloud 0.45, clear 1.0 under
+    the true motion). After enough issues the true (faster) layer wins; before, the pooled."""
+    from skycast.forecast.shadow import shadow_classes
+    from skycast.forecast.steering import VelocityChooser, ordered_candidates
+    from skycast.motion.cloudmap import CloudMapGrid
+
+    grid = CloudMapGrid.covering(1400.0, max_zenith_deg=70.0, n=128)
+    true = np.array([6.0, 3.0])
+    cands = ordered_candidates(np.array([4.2, 1.6]), [true, np.array([2.8, 0.8])])
+    assert [tuple(c) for c in cands[1:]] == [(2.8, 0.8), (6.0, 3.0)]
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(-800, 800, (6, 2)), np.zeros(6)])
+    ch = VelocityChooser()
+    picks = []
+    for k in range(12):
+        early = _field(10 + k)
+        now = advect_many(early, true, [180.0], spacing_m=grid.spacing_m)[0]
+        cls = shadow_classes(now, grid, 1400.0, pts, 30.0, 120.0)
+        kt = np.where(cls == 2, 0.45, np.where(cls == 0, 1.0, np.nan))
+        ch.update(early, 180.0, cands, grid=grid, layer_height_m=1400.0, points_enu_m=pts,
+                  sun_zenith_deg=30.0, sun_azimuth_deg=120.0, kt_measured=kt)
+        picks.append(ch.choose())
+    assert picks[:4] == [0, 0, 0, 0] and picks[-1] == 2
