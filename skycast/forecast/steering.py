@@ -8,15 +8,16 @@ cirrus above cumulus the pooled motion is a mix of both: on the demo twin day (c
 (2.8, 0.8)) the filtered pooled motion was (4.2, 1.6) m s-1, a third too slow for the cumulus,
 so after 10 minutes the traced cumulus shadows lay 1.3 km behind the real ones, beyond the size
 of a cloud cell, and the forecast's correlation with the measured clear-sky index fell to
--0.05..0.07 at 10-15 min (docs/FORECAST.md).
+0.07 at 10 min and -0.05 at 15 min (docs/FORECAST.md).
 
-What shades a ground point is thick cloud (seed section 6.2). :func:`choose_velocity` therefore
-picks, among the candidate velocities (the pooled motion and each layer's), the one that best
-carries the thick cloud of an earlier image onto the thick cloud of the issue's image: the
-earlier map is advected by each candidate over the images' time difference
-(:func:`skycast.motion.advect.advect_many`) and scored by the Jaccard index of thick cloud over
-the cells known in both maps. Only images at or before the issue are used. With no candidate
-scoring (no earlier image, no thick cloud) the pooled motion is kept.
+:class:`VelocityChooser` picks, per issue, among the pooled motion and the layers' (ordered by
+speed, :func:`ordered_candidates`) the one whose checks verified best on the issues before:
+the class map of the image ``lag`` before the issue advected by each candidate to the issue
+time, ray traced along the sun's line of sight of the measured point targets (eq. 6.2) and
+compared with the clear-sky index measured at the issue. What shades a ground point is what
+the rule scores, whatever the detector calls it: a first rule that scored the agreement of the
+thick class between the advected earlier map and the issue's map chose the cirrus on the demo
+day (its detector calls much of the thin cirrus thick) and was dropped.
 
 References
 ----------
@@ -29,67 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["choose_velocity", "thick_jaccard", "ordered_candidates", "VelocityChooser"]
-
-THICK = 2
-
-
-def thick_jaccard(a: np.ndarray, b: np.ndarray) -> tuple[float, int]:
-    """Jaccard index of thick cloud (class 2) of two class maps over the cells known in both
-    (neither 255), and the number of cells thick in either (0: NaN)."""
-    a = np.asarray(a)
-    b = np.asarray(b)
-    known = (a != 255) & (b != 255)
-    ta = (a == THICK) & known
-    tb = (b == THICK) & known
-    union = int((ta | tb).sum())
-    if union == 0:
-        return float("nan"), 0
-    return float((ta & tb).sum()) / union, union
-
-
-def choose_velocity(earlier_map: np.ndarray | None, issue_map: np.ndarray, dt_s: float,
-                    candidates, *, spacing_m: float, min_union_cells: int = 50
-                    ) -> tuple[int, list[float]]:
-    """Index of the candidate velocity that best carries ``earlier_map`` onto ``issue_map``
-    (module docstring), and every candidate's score (NaN: not scored).
-
-    Parameters
-    ----------
-    earlier_map, issue_map : ndarray (rows, cols) uint8
-        Class maps (0 clear, 1 thin, 2 thick, 255 unknown) of an earlier image and of the
-        issue's image on the same grid.
-    dt_s : float
-        Time from the earlier image to the issue's image [s] (> 0).
-    candidates : sequence of (u, v)
-        Candidate velocities [m s-1]; the first is the default (the pooled motion). NaN
-        candidates are not scored.
-    spacing_m : float
-        Map grid spacing [m].
-    min_union_cells : int
-        Fewer cells thick in either map: not scored.
-    """
-    from skycast.motion.advect import advect_many
-
-    cands = [np.asarray(c, float) for c in candidates]
-    scores = [float("nan")] * len(cands)
-    if earlier_map is None or not dt_s > 0:
-        return 0, scores
-    for k, c in enumerate(cands):
-        if c.shape != (2,) or not np.isfinite(c).all():
-            continue
-        adv = advect_many(earlier_map, c, [float(dt_s)], spacing_m=spacing_m)[0]
-        s, n = thick_jaccard(adv, issue_map)
-        if n >= min_union_cells:
-            scores[k] = s
-    fin = [(s, -k) for k, s in enumerate(scores) if np.isfinite(s)]
-    if not fin:
-        return 0, scores
-    best = max(fin)
-    # the pooled motion unless another candidate carries the thick cloud better
-    if np.isfinite(scores[0]) and best[0] <= scores[0]:
-        return 0, scores
-    return -best[1], scores
+__all__ = ["ordered_candidates", "VelocityChooser"]
 
 
 def ordered_candidates(pooled, layers) -> list[np.ndarray]:
@@ -104,8 +45,8 @@ def ordered_candidates(pooled, layers) -> list[np.ndarray]:
 
 
 class VelocityChooser:
-    """Which candidate velocity the forecast advects with, from how each verified
-    (:func:`verified_velocity` of the module docstring, second rule).
+    """Which candidate velocity the forecast advects with, from how each verified (module
+    docstring).
 
     At every issue, the class map of an earlier image (``lag`` before) is advected by each
     candidate to the issue time and ray traced along the sun's line of sight of the measured

@@ -1,12 +1,10 @@
 """The velocity the ray trace advects with (skycast.forecast.steering): the pooled motion or a
-resolved layer's, whichever carries the thick cloud of an earlier image onto the issue's image
-(seed sections 4.3 and 6.2)."""
+resolved layer's, whichever verified best on the issues before (seed sections 4.3 and 6.2)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from skycast.forecast.steering import choose_velocity, thick_jaccard
 from skycast.motion.advect import advect_many
 
 
@@ -19,33 +17,6 @@ def _field(seed: int, n: int = 128) -> np.ndarray:
     m = np.where(f > np.quantile(f, 0.65), 2, 0).astype(np.uint8)
     m[:4] = 255
     return m
-
-
-def test_the_layer_that_carries_the_thick_cloud_is_chosen():
-    """Cumulus moving at (6, 3) m s-1 on a 40-m grid: an earlier image advected by the true
-    motion matches the issue's image; a pooled motion a third too slow (a mix with a slower
-    cirrus layer, as on the demo day) does not, and is replaced."""
-    early = _field(1)
-    true = np.array([6.0, 3.0])
-    now = advect_many(early, true, [180.0], spacing_m=40.0)[0]
-    k, scores = choose_velocity(early, now, 180.0, [np.array([4.2, 1.6]), np.array([2.8, 0.8]),
-                                                    true], spacing_m=40.0)
-    assert k == 2 and scores[2] > 0.95 and scores[0] < 0.8
-    # the pooled motion is kept when it is the right one, or when nothing can be scored
-    k, _ = choose_velocity(early, now, 180.0, [true, np.array([2.8, 0.8])], spacing_m=40.0)
-    assert k == 0
-    assert choose_velocity(None, now, 180.0, [true, true], spacing_m=40.0)[0] == 0
-    clear = np.zeros_like(now)
-    k, scores = choose_velocity(clear, clear, 180.0, [true, np.array([1.0, 0.0])],
-                                spacing_m=40.0)
-    assert k == 0 and all(np.isnan(scores))
-
-
-def test_thick_jaccard_counts_only_cells_known_in_both():
-    a = np.array([[2, 2, 0, 255]], np.uint8)
-    b = np.array([[2, 0, 0, 2]], np.uint8)
-    assert thick_jaccard(a, b) == (0.5, 2)
-    assert np.isnan(thick_jaccard(np.zeros((2, 2), np.uint8), np.zeros((2, 2), np.uint8))[0])
 
 
 def test_the_chooser_takes_the_motion_whose_checks_verify():
