@@ -113,12 +113,17 @@ def forecast_report_section(archive: str, site: str, instrument: str, evaluation
             if k in fc.attrs:
                 notes.append(f"- {k.split('_')[0]}: {fc.attrs[k]}")
         fl = fc["flags"].values if "flags" in fc else np.zeros(0)
+        if "motion_choice" in fc:
+            mc = np.bincount(np.asarray(fc["motion_choice"].values, int), minlength=3)
+            notes.append(f"- motion advected: pooled at {mc[0]} issues, the slower layer at "
+                         f"{mc[1]}, the faster layer at {mc[2]}")
         notes.append(f"- issues {fl.size}: {int(((fl & 1) > 0).sum())} without an image, "
                      f"{int(((fl & 2) > 0).sum())} without motion, "
                      f"{int(((fl & 4) > 0).sum())} with a sun too low to trace")
     text = (f"Ray-trace forecast (seed chapter 6) of `{site}/{instrument}` for "
             f"{', '.join(evaluation['targets'])}: the cloud classes mapped onto the cloud "
-            "height (eq. 6.1), advected with the filtered motion at 30 s steps to 15 min, the "
+            "height (eq. 6.1), advected at 30 s steps to 15 min with the filtered motion or a "
+            "resolved layer's, whichever verified best on the issues before, the "
             "sun ray of every target point traced to the advected map (eq. 6.2), the class "
             "fractions weighted by the clear-sky index modes of the last two hours (section "
             "6.4). Verified against the targets' measured clear-sky index (30 s means) with "
