@@ -1,7 +1,8 @@
 # Twin scene 'forecast-broken': a held-out day for the folder forecast (docs/FORECAST.md).
-# Broken, fast-evolving cumulus (mean cover about 0.55, life cycles of 10 min) under a thin
+# Broken, fast-evolving cumulus (cover 0.5, evolution time scale 10 min) under a thin
 # veil, one USI-like camera at 60 s (the cadence of a real 1-min JPEG camera) and one
-# pyranometer at the camera, four hours. Not used to tune anything: the folder forecast's
+# pyranometer at the camera, two and a half hours (160-px images: small enough to render on a
+# loaded 2-core machine). Not used to tune anything: the folder forecast's
 # choices were made on the demo day; this scene only scores them.
 id: forecast-broken
 description: broken fast-evolving cumulus over one camera and one pyranometer (folder forecast check)
@@ -13,14 +14,14 @@ site:
   altitude_m: 120
 cadence_s: 60
 start_hour_utc: 17.0      # 09:00 PST
-hours: 4.0
+hours: 2.5
 min_sun_elevation_deg: 10
 seed: 20141103
 cameras:
   - id: usi1
     kind: usi
     position_enu_m: [0.0, 0.0, 0.0]
-    image_size: [256, 256]
+    image_size: [160, 160]
     projection: equisolid
     rotation_deg: 2.0
     tilt_deg: 0.6

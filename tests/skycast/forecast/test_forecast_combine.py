@@ -88,3 +88,28 @@ def test_archive_blend_leans_on_what_verifies():
     at2 = np.where((it > cut)[:, None], 0.0, at_issue)
     b2, _ = blend_archive_kt(future, kp, km, at2, it, hz, gc)
     np.testing.assert_array_equal(good[it <= cut], b2[it <= cut])
+
+
+def test_statistics_method_lies_between_persistence_and_the_two_hour_mean():
+    """The archive forecast's statistics-only predictor (registry ``statistics``): persistence
+    relaxed toward the two-hour mean by the measured autocorrelation (fill of section 6.2)."""
+    from skycast.forecast.baselines import ClearSky
+    from skycast.forecast.interface import ForecastInputs, get_method
+    from skycast.forecast.targets import point_targets
+
+    rng = np.random.default_rng(4)
+    t = T0 + np.arange(0, 3 * 3600, 10, dtype=np.int64) * 10**9
+    kt = np.clip(0.7 + np.cumsum(rng.normal(0, 0.02, (t.size, 2)), axis=0), 0.1, 1.2)
+    it = t[-200::20]
+    inp = ForecastInputs(it, t, kt, {})
+    tg = point_targets(["a", "b"], np.array([[0.0, 0.0, 0.0], [200.0, 0.0, 0.0]]))
+    cs = ClearSky(32.88, -117.23, 120.0)
+    h = np.array([0.0, 300.0, 900.0])
+    st = get_method("statistics")(inp, tg, h, clear_sky=cs).kt
+    pe = get_method("persistence")(inp, tg, h, clear_sky=cs).kt
+    mn = get_method("window_mean_kt")(inp, tg, h, clear_sky=cs).kt
+    assert st.shape == (it.size, 3, 2)
+    assert (st >= np.minimum(pe, mn) - 1e-12).all() and (st <= np.maximum(pe, mn) + 1e-12).all()
+    # relaxation grows with the horizon: farther from persistence at 15 min than at 5
+    d5, d15 = np.abs(st[:, 1] - pe[:, 1]), np.abs(st[:, 2] - pe[:, 2])
+    assert (d15 >= d5 - 1e-12).all() and d15.mean() > d5.mean()

@@ -173,7 +173,7 @@ def test_cube_units_against_pvlib(twin):
     np.testing.assert_allclose(ds["ghi_persistence"].sel(target="p00").values,
                                ref["ghi"].values, rtol=1e-9)
     assert set(method_names()) == {"raytrace", "persistence", "smart_persistence",
-                                   "window_mean_kt"}
+                                   "window_mean_kt", "statistics"}
 
 
 def test_inputs_refuse_duplicates_and_bad_shapes():
