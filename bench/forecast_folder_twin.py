@@ -80,7 +80,7 @@ def main() -> None:
     ap.add_argument("--measurement-every-s", type=float, default=0.0,
                     help="keep only the GHI samples at multiples of this [s] (300: the 5-min "
                     "series of a real site)")
-    ap.add_argument("--class-kt", default="learned", choices=("learned", "modes"))
+    ap.add_argument("--class-kt", default="modes", choices=("modes", "learned"))
     ap.add_argument("--export-only", action="store_true",
                     help="write the folders, GHI CSV and site YAML; forecast nothing")
     a = ap.parse_args()

@@ -241,9 +241,9 @@ def forecast_folder_cmd(
         "the sun with the rotation, else not mirrored]")] = None,
     class_kt: Annotated[str, typer.Option(
         "--class-kt", help="Clear-sky index of clear, thin and thick sky in the image "
-        "forecast: learned (fitted on the issuer's own verified forecasts, shrunk toward the "
-        "kt modes) or modes (the kt modes of the last two hours, seed section 6.4)")]
-    = "learned",
+        "forecast: modes (the kt modes of the last two hours, seed section 6.4) or learned "
+        "(fitted on the issuer's own verified forecasts, shrunk toward the kt modes)")]
+    = "modes",
     csv_out: Annotated[str | None, typer.Option(
         "--csv", help="Write OUT.csv: one row per issue and horizon, columns time_utc (valid "
         "time), horizon_s, forecast, observed (empty when not measured), reference (smart "

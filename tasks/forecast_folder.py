@@ -107,7 +107,7 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         max_image_age_s: float | None = None,
                         motion_method: str | None = None, timezone: str | None = None,
                         projection: str = "equisolid", rotation_deg: float | None = None,
-                        mirrored: bool | None = None, class_kt: str = "learned",
+                        mirrored: bool | None = None, class_kt: str = "modes",
                         table: bool = False, on_progress=None) -> dict:
     """The folder forecast (module docstring); returns the CLI's JSON mapping.
 

@@ -152,7 +152,7 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
                            max_image_age_s: float = 120.0,
                            meas_cadence_s: float = float("nan"),
                            source: str = "measurements",
-                           learn_transmissivities: bool = True) -> FolderForecast:
+                           learn_transmissivities: bool = False) -> FolderForecast:
     """The folder forecast (module docstring).
 
     Parameters
@@ -179,8 +179,8 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
         Names the measurements in errors.
     learn_transmissivities : bool
         Fit the clear / thin / thick clear-sky indices on the issuer's own verified forecasts
-        (:func:`skycast.forecast.folder.learned_transmissivities`), else the kt modes alone
-        (section 6.4).
+        (:func:`skycast.forecast.folder.learned_transmissivities`); default the kt modes alone
+        (section 6.4), which scored better on the held-out twin day (docs/FORECAST.md).
     """
     from skycast.camera.solar import sun_position
     from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index

@@ -69,9 +69,10 @@ def test_forecast_folder_json_contract(folder):
     assert set(res["fallbacks"]) >= {"no_image", "no_motion", "night_or_low_sun"}
     assert res["camera_geometry"]["method"] in ("calibration", "rotation", "assumed")
     assert len(res["verification"]["horizons"]) == 3
-    # the class clear-sky indices the image forecast used (learned by default), per horizon
-    assert res["class_kt"] == "learned" and set(res["class_kt_mean"]) == {"clear", "thin",
-                                                                          "thick"}
+    # the class clear-sky indices the image forecast used (the kt modes by default), per
+    # horizon
+    assert res["class_kt"] == "modes" and set(res["class_kt_mean"]) == {"clear", "thin",
+                                                                        "thick"}
     ck = res["class_kt_mean"]
     assert all(len(v) == 3 for v in ck.values())
     assert all(ck["thick"][k] <= ck["thin"][k] <= ck["clear"][k] for k in range(3))

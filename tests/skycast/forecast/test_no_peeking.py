@@ -214,14 +214,14 @@ def test_folder_forecast_reads_nothing_after_the_issue(seed, pick):
     frames, grid, m_t, ghi = _folder_inputs(seed)
     kw = dict(latitude=32.8801, longitude=-117.234, altitude_m=120.0, grid=grid,
               height_m=1500.0, horizons_min=[1.0, 5.0, 10.0], max_image_age_s=120.0,
-              meas_cadence_s=10.0)
+              meas_cadence_s=10.0, learn_transmissivities=True)  # the fuller path
     a = forecast_folder_series(frames, m_t, ghi, **kw)
     cut = int(a.issue_ns[pick % a.issue_ns.size])
     ghi2 = np.where(m_t > cut, np.random.default_rng(seed).uniform(0, 1000, m_t.size), ghi)
     b = forecast_folder_series(frames, m_t, ghi2, **kw)
     early = a.issue_ns <= cut
     np.testing.assert_array_equal(a.issue_ns, b.issue_ns)
-    for name in ("ghi", "ghi_images", "ghi_statistics", "weights"):
+    for name in ("ghi", "ghi_images", "ghi_statistics", "weights", "transmissivities"):
         np.testing.assert_array_equal(getattr(a, name)[early], getattr(b, name)[early],
                                       err_msg=name)
     assert np.isfinite(a.ghi_images).mean() > 0.5  # the images took part
