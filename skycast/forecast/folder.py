@@ -18,12 +18,13 @@ Pure pieces of ``skycast forecast-folder`` (the orchestration is
    point is widened to a disc on the ground whose radius grows with the horizon,
    ``0.1 H + 0.15 |V| h``, covering the advection's uncertainty; the forecast is the
    class-fraction-weighted clear-sky index of that disc (section 6.2), not a binary state.
-   **The class clear-sky indices** (:func:`learned_transmissivities`): the disc's clear,
-   thin and thick fractions are weighted by clear-sky indices fitted on the issuer's own
-   earlier forecasts that are already verified (ridge least squares, shrunk toward the kt
-   modes of the last two hours of measurements, section 6.4), so the images' classes mean
-   what this camera's record says they mean (a detector that calls thick cumulus thin; a
-   5-min GHI series whose two hours hold too few samples for a kt density).
+   **The class clear-sky indices**: the kt modes of the last two hours (section 6.4) by
+   default; optionally (:func:`learned_transmissivities`) fitted on the issuer's own earlier
+   forecasts that are already verified (ridge least squares, shrunk toward the kt modes), so
+   the images' classes mean what this camera's record says they mean (a detector that calls
+   thick cumulus thin; a 5-min GHI series whose two hours hold too few samples for a kt
+   density). On the held-out twin day of docs/FORECAST.md the learned indices scored below
+   the modes at 5 and 15 min, hence the default.
 3. **Blend with the measurements** (:func:`blend_weights`): the image forecast ``x_img``, the
    smart-persistence index ``k_sp`` and the mean index of the last two hours ``k_2h`` are
    combined as ``k = k_sp + a_2h (k_2h - k_sp) + a_img (x_img - k_sp)`` with weights fitted at
