@@ -13,8 +13,10 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    camera; with fewer than ``min_images`` images the fixed ``default`` stands.
 2. **the image's threshold** (:func:`image_threshold`): Otsu's threshold of the image's own
    ratio histogram where the histogram is bimodal (Otsu's separability
-   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability`` and a valley at the
-   threshold, :func:`histogram_dip` at most ``max_dip``), bounded to the camera's
+   ``eta = sigma_between^2 / sigma^2`` at least ``min_separability``, optionally a valley at
+   the threshold, :func:`histogram_dip` at most ``max_dip``, at least ``min_class_fraction``
+   of the pixels on each side and the two sides' means at least ``min_mode_gap`` apart: sky
+   and cloud, not two shades of one cloud), bounded to the camera's
    threshold ``+- max_image_shift``; a unimodal image (all clear, all overcast, or a smooth
    clear-sky gradient) keeps the camera's threshold. This is the hybrid thresholding idea of
    Li et al. (2011) with Otsu's separability as the bimodality test in place of a spread limit
@@ -26,8 +28,13 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    fewer than ``min_clear_fraction`` of the pixels are clear): thin cloud is the bluish veil
    just below the threshold, thick the grey and white cloud far below it. Scaling by the span
    keeps the rule for cameras whose colours are compressed (a desaturated camera brings clear
-   sky and cloud ratios closer together). Chosen on SWIMCAT's categories and the twin
-   (docs/DETECT.md).
+   sky and cloud ratios closer together). With ``dark_ratio`` > 0 a cloud pixel darker than
+   ``dark_ratio`` times the clear sky's brightness (mean of R, G, B; the median of the
+   image's clear pixels, else the camera's, :attr:`CameraReference.clear_brightness`) is
+   thick too: thin cloud adds scattered light to the sky behind it, only optically thick
+   cloud (the diffuse-transmission regime, optical depth above a few) can be darker than the
+   clear sky (a grey cumulus base whose ratio a desaturated camera leaves near the clear
+   sky's). Chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
 4. **the sun**: pixels of ``sun_mask`` (the sun disc and its saturated glare found by
    :func:`skycast.detect.sky_region.find_sun_mask`) are classified ``sun_class`` (default clear:
    a sun the detector sees as a disc is not behind thick cloud, and its glare hides what is
@@ -63,19 +70,31 @@ from skycast.detect.thresholds import min_cross_entropy_threshold
 
 __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
            "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio",
-           "histogram_dip", "thick_threshold"]
+           "histogram_dip", "thick_threshold", "dark_threshold", "split_stats", "is_bimodal"]
 
 ADAPTIVE_DEFAULTS = {
-    "default": 0.20,            # fixed cloud threshold on (B - R) / (B + R) without a camera
-    "max_camera_shift": 0.20,   # the camera's threshold within default +- this
+    "default": 0.18,            # fixed cloud threshold on (B - R) / (B + R) without a camera
+    "max_camera_shift": 0.20,   # the camera's threshold within default +- this (0: default)
     "min_images": 3,            # images needed for a camera threshold
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
-    "max_dip": 0.5,             # and its histogram's valley below this fraction of the peaks
+    "max_dip": 1.0,             # and its histogram's valley below this fraction of the peaks
+    "min_class_fraction": 0.05,  # and each side of its split at least this share of the pixels
+    "min_mode_gap": 0.20,       # and the two sides' means at least this far apart [1]
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
+    "dark_ratio": 1.0,          # or darker than this fraction of the clear sky (0: off)
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
 }
-"""Tuning of :func:`detect_adaptive` (chosen on held-out sources, docs/DETECT.md)."""
+"""Tuning of :func:`detect_adaptive`: the choice of ``python docs/detect_transfer.py`` on all
+three sources (twin, SWIMSEG, SWIMCAT; the thin / thick pair on the twin and SWIMCAT, the
+sources that label thickness); each source's held-out choice and score are in
+docs/DETECT.md ("Across cameras"). ``max_dip`` 1: the valley test did not help on any
+source. ``max_camera_shift`` is 0.20, not the grid's 0: the labelled sources share one
+colour rendering (clear sky near 0.3) and the twin source mixes 40 camera responses in one
+"folder", so none of them rewards the folder's pooled threshold, while the real WAHRSIS
+frames (clear sky at 0.05-0.14) are 96 % cloud under the fixed 0.18 and need it
+(``tests/flows/test_detect_folder.py::test_wahrsis_folder``); ``min_class_fraction`` is a
+guard, not tuned."""
 
 _RANGE = (-0.3, 0.6)
 """Histogram range of the normalised ratio [1] (clear sky about 0.1-0.45, cloud -0.1-0.15)."""
@@ -95,12 +114,15 @@ class CameraReference:
         The pooled minimum-cross-entropy threshold before bounding.
     clear_level : float or None
         Median ratio of the pooled pixels above the threshold (the camera's clear sky) [1].
+    clear_brightness : float or None
+        Median brightness (mean of R, G, B) of those pixels, where the samples carry it.
     """
 
     threshold: float
     images: int = 0
     pooled_threshold: float | None = None
     clear_level: float | None = None
+    clear_brightness: float | None = None
 
 
 def otsu_threshold(values: np.ndarray, *, bins: int = 256,
@@ -157,18 +179,50 @@ def histogram_dip(values: np.ndarray, threshold: float, *, bins: int = 64,
     return float(hs[a:b + 1].min() / peak)
 
 
+def split_stats(values: np.ndarray, threshold: float) -> tuple[float, float]:
+    """(share of the smaller side, gap between the two sides' means) of a split of
+    ``values`` at ``threshold`` (0, 0 when one side is empty)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    lo = v < threshold
+    n_lo = int(np.count_nonzero(lo))
+    if n_lo == 0 or n_lo == v.size:
+        return 0.0, 0.0
+    return (min(n_lo, v.size - n_lo) / v.size,
+            float(v[~lo].mean() - v[lo].mean()))
+
+
+def is_bimodal(eta: float, dip: float, side: float, gap: float, *,
+               min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
+               max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
+               min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+               min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"]) -> bool:
+    """The bimodality test of :func:`image_threshold` on an image's Otsu statistics:
+    separability ``eta``, valley depth ``dip`` (:func:`histogram_dip`), smaller side's share
+    ``side`` and mean gap ``gap`` (:func:`split_stats`)."""
+    return bool(eta >= min_separability and (max_dip >= 1.0 or dip <= max_dip)
+                and side >= min_class_fraction and gap >= min_mode_gap)
+
+
 def image_threshold(values: np.ndarray, camera_threshold: float, *,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
-                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"]
+                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"]
                     ) -> tuple[float, float, bool]:
     """The threshold of one image (module docstring, step 2): Otsu's where the histogram is
-    bimodal (separability ``eta >= min_separability`` and a valley at the threshold no
-    higher than ``max_dip`` of the lower peak, :func:`histogram_dip`), else the camera's.
+    bimodal (:func:`is_bimodal`: separability ``eta >= min_separability``, a valley at the
+    threshold no higher than ``max_dip`` of the lower peak, :func:`histogram_dip`, at least
+    ``min_class_fraction`` of the values on each side and the two sides' means at least
+    ``min_mode_gap`` apart), else the camera's.
 
     Otsu's separability alone does not tell two modes from one wide one (a flat histogram,
     such as a clear sky's smooth zenith-to-horizon gradient, has eta = 0.75; a Gaussian 0.64),
-    hence the valley test.
+    hence the valley test; nor a real second mode from a small outlying cluster (the blue
+    fringe of a lens rim, 2 % of the circle of the over-exposed WAHRSIS frame, split off
+    from the whole sky and cloud: cloud fraction 0.96), hence the class-size test; nor sky and
+    cloud from two shades of one cloud (a patch of one SWIMCAT category), hence the gap.
 
     Returns
     -------
@@ -177,7 +231,11 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
     t, eta = otsu_threshold(values)
     if not np.isfinite(t) or eta < min_separability:
         return float(camera_threshold), eta, False
-    if max_dip < 1.0 and histogram_dip(values, t) > max_dip:
+    dip = histogram_dip(values, t) if max_dip < 1.0 else 0.0
+    side, gap = split_stats(values, t)
+    if not is_bimodal(eta, dip, side, gap, min_separability=min_separability,
+                      max_dip=max_dip, min_class_fraction=min_class_fraction,
+                      min_mode_gap=min_mode_gap):
         return float(camera_threshold), eta, False
     return float(np.clip(t, camera_threshold - max_image_shift,
                          camera_threshold + max_image_shift)), eta, True
@@ -185,15 +243,25 @@ def image_threshold(values: np.ndarray, camera_threshold: float, *,
 
 def reference_sample(image: np.ndarray, sky: np.ndarray | None = None, *,
                      encoding: Encoding = "display", n: int = 20_000,
-                     seed: int = 0) -> np.ndarray:
+                     seed: int = 0, with_brightness: bool = False) -> np.ndarray:
     """Up to ``n`` sky values of (B - R) / (B + R) of one image, for :func:`camera_reference`
-    (a fixed-seed random subset, so the reference does not depend on the call order)."""
+    (a fixed-seed random subset, so the reference does not depend on the call order); with
+    ``with_brightness`` an (m, 2) array of the ratio and the brightness (mean of R, G, B)."""
     lam = nrbr(image, encoding=encoding)
     ok = np.isfinite(lam) if sky is None else (np.asarray(sky, bool) & np.isfinite(lam))
-    v = lam[ok]
-    if v.size > n:
-        v = np.random.default_rng(seed).choice(v, size=n, replace=False)
-    return v.astype(np.float32)
+    idx = np.flatnonzero(ok.ravel())
+    if idx.size > n:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, size=n, replace=False))
+    v = lam.ravel()[idx].astype(np.float32)
+    if not with_brightness:
+        return v
+    b = _brightness(image).ravel()[idx]
+    return np.column_stack([v, b]).astype(np.float32)
+
+
+def _brightness(image: np.ndarray) -> np.ndarray:
+    """Mean of R, G, B [image units], (h, w) float32."""
+    return np.asarray(image)[..., :3].astype(np.float32).mean(axis=2)
 
 
 def camera_reference(samples: Iterable[np.ndarray], *,
@@ -213,21 +281,27 @@ def camera_reference(samples: Iterable[np.ndarray], *,
     min_images : int
         Images needed.
     """
-    arrs = [np.asarray(s, np.float64).ravel() for s in samples]
-    arrs = [a[np.isfinite(a)] for a in arrs]
-    arrs = [a for a in arrs if a.size >= 10]
+    arrs = [np.asarray(s, np.float64) for s in samples]
+    arrs = [a.reshape(-1, 2) if a.ndim == 2 else a.reshape(-1, 1) for a in arrs]
+    arrs = [a[np.isfinite(a).all(axis=1)] for a in arrs]
+    arrs = [a for a in arrs if a.shape[0] >= 10]
     if len(arrs) < min_images:
         return CameraReference(float(default), len(arrs), None)
-    k = min(a.size for a in arrs)
-    pooled = np.concatenate([a[:: max(1, a.size // k)][:k] for a in arrs])
+    k = min(a.shape[0] for a in arrs)
+    both = all(a.shape[1] == 2 for a in arrs)
+    rows = np.concatenate([a[:: max(1, a.shape[0] // k)][:k, : (2 if both else 1)]
+                           for a in arrs])
+    pooled = rows[:, 0]
     try:
         t = min_cross_entropy_threshold(np.clip(pooled, *_RANGE))
     except ValueError:
         return CameraReference(float(default), len(arrs), None)
     tb = float(np.clip(t, default - max_camera_shift, default + max_camera_shift))
-    above = pooled[pooled >= tb]
+    up = pooled >= tb
+    enough = int(up.sum()) >= 10
     return CameraReference(tb, len(arrs), float(t),
-                           float(np.median(above)) if above.size >= 10 else None)
+                           float(np.median(pooled[up])) if enough else None,
+                           float(np.median(rows[up, 1])) if enough and both else None)
 
 
 def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
@@ -237,7 +311,10 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                     max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                     max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                     thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
+                    dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
                     min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
                     return_info: bool = False):
@@ -253,9 +330,9 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         The camera's threshold (:func:`camera_reference`); default ``default``.
     sun_mask : ndarray (h, w) bool, optional
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
-    min_separability, max_dip, max_image_shift : float
+    min_separability, max_dip, max_image_shift, min_class_fraction, min_mode_gap : float
         Bimodality tests and bound of the image threshold (:func:`image_threshold`).
-    thick_depth, min_clear_fraction : float
+    thick_depth, dark_ratio, min_clear_fraction : float
         The thin / thick rule (module docstring, step 3).
     return_info : bool
         Also return ``{"threshold", "camera_threshold", "eta", "bimodal"}``.
@@ -271,10 +348,16 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         ok &= np.asarray(sky, bool)
     t_cam = (default if reference is None else
              reference.threshold if isinstance(reference, CameraReference) else float(reference))
-    clear_level = reference.clear_level if isinstance(reference, CameraReference) else None
+    is_ref = isinstance(reference, CameraReference)
+    clear_level = reference.clear_level if is_ref else None
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
+                               brightness=_brightness(image) if dark_ratio > 0 else None,
+                               dark_ratio=dark_ratio,
+                               clear_brightness=reference.clear_brightness if is_ref else None,
                                min_separability=min_separability, max_dip=max_dip,
-                               max_image_shift=max_image_shift, thick_depth=thick_depth,
+                               max_image_shift=max_image_shift,
+                               min_class_fraction=min_class_fraction,
+                               min_mode_gap=min_mode_gap, thick_depth=thick_depth,
                                min_clear_fraction=min_clear_fraction,
                                clear_level=clear_level)
     return (out, info) if return_info else out
@@ -285,24 +368,60 @@ def classify_ratio(lam: np.ndarray, ok: np.ndarray, sun_mask: np.ndarray | None,
                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
+                   min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
+                   min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
-                   clear_level: float | None = None) -> tuple[np.ndarray, dict]:
-    """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``):
-    (classes, {"threshold", "camera_threshold", "eta", "bimodal", "thick_threshold"})."""
+                   clear_level: float | None = None, brightness: np.ndarray | None = None,
+                   dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
+                   clear_brightness: float | None = None) -> tuple[np.ndarray, dict]:
+    """Steps 2-4 of the module docstring on a ratio image ``lam`` (sky pixels ``ok``;
+    ``brightness`` the image's mean of R, G, B for the ``dark_ratio`` rule):
+    (classes, {"threshold", "camera_threshold", "eta", "bimodal", "thick_threshold",
+    "dark_threshold"})."""
     sun = np.zeros(lam.shape, bool) if sun_mask is None else (np.asarray(sun_mask, bool) & ok)
     vals = lam[ok & ~sun]
     t, eta, bimodal = image_threshold(vals[:: max(1, vals.size // 200_000)], camera_threshold,
                                       min_separability=min_separability, max_dip=max_dip,
-                                      max_image_shift=max_image_shift)
+                                      max_image_shift=max_image_shift,
+                                      min_class_fraction=min_class_fraction,
+                                      min_mode_gap=min_mode_gap)
     t_thick = thick_threshold(vals, t, thick_depth=thick_depth,
                               min_clear_fraction=min_clear_fraction, clear_level=clear_level)
     out = np.full(lam.shape, NOT_SKY, np.uint8)
     v = lam[ok]
-    out[ok] = np.where(v < t_thick, THICK, np.where(v < t, THIN, CLEAR)).astype(np.uint8)
+    thick = v < t_thick
+    b_dark = None
+    if dark_ratio > 0 and brightness is not None:
+        b_dark = dark_threshold(brightness[ok & ~sun], vals, t, dark_ratio=dark_ratio,
+                                min_clear_fraction=min_clear_fraction,
+                                clear_brightness=clear_brightness)
+        if b_dark is not None:
+            thick |= brightness[ok] < b_dark
+    out[ok] = np.where(v < t, np.where(thick, THICK, THIN), CLEAR).astype(np.uint8)
     out[sun] = sun_class
     return out, {"threshold": t, "camera_threshold": float(camera_threshold), "eta": eta,
-                 "bimodal": bimodal, "thick_threshold": t_thick}
+                 "bimodal": bimodal, "thick_threshold": t_thick, "dark_threshold": b_dark}
+
+
+def dark_threshold(brightness: np.ndarray, values: np.ndarray, threshold: float, *,
+                   dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
+                   min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
+                   clear_brightness: float | None = None) -> float | None:
+    """The brightness below which cloud is thick (module docstring, step 3): ``dark_ratio``
+    times the median brightness of the clear values (ratio at least ``threshold``) where
+    they are at least ``min_clear_fraction`` of ``values``, else ``dark_ratio *
+    clear_brightness``, else None (no rule). ``brightness`` and ``values`` are the same
+    pixels."""
+    b = np.asarray(brightness)
+    v = np.asarray(values)
+    clear = v >= threshold
+    n = int(np.count_nonzero(clear))
+    if v.size and n >= max(10, min_clear_fraction * v.size):
+        return float(dark_ratio * np.median(b[clear]))
+    if clear_brightness is not None:
+        return float(dark_ratio * clear_brightness)
+    return None
 
 
 def thick_threshold(values: np.ndarray, threshold: float, *,
