@@ -39,7 +39,7 @@ __all__ = ["plan_forecast", "forecast_block", "finish_forecast", "product_name",
            "forecast_kwargs", "forecast_provenance", "run_forecast_local",
            "plan_forecast_run"]
 
-DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt")
+DEFAULT_BASELINES = ("persistence", "smart_persistence", "window_mean_kt", "statistics")
 MAX_ZENITH_DEG = 75.0
 
 
@@ -96,8 +96,13 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                    step_s: float = 30.0, transposition: str = "haydavies",
                    shadow_maps: bool = False, snapshot_every: int = 0,
                    linke_turbidity: float | None = None,
-                   method_options: dict | None = None) -> dict:
+                   method_options: dict | None = None, steer_lag_s: float = 180.0) -> dict:
     """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``.
+
+    ``steer_lag_s``: with the motion product's resolved layers, each issue advects with the
+    pooled or a layer's motion, whichever carries the thick cloud of the image this long before
+    onto the issue's image best (:func:`skycast.forecast.steering.choose_velocity`; 0: the
+    pooled motion always).
 
     ``method_options`` are passed to the ray-trace method (for example ``unknown_fill``,
     ``nowcast_anchor``: :func:`skycast.forecast.interface.forecast_raytrace`)."""
@@ -111,6 +116,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         cloud_map_from_classes,
         horizons_grid,
     )
+    from skycast.forecast.steering import VelocityChooser, ordered_candidates
     from skycast.forecast.targets import grid_from_domain, targets_from_domain
     from skycast.storage.cameras import camera_for
     from skycast.tasks import forecast_inputs as fi
@@ -138,6 +144,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     clouds: dict[int, CloudObservation] = {}
     notes: dict[str, str] = {}
     heights = np.full(issues.size, np.nan)
+    motion_choice = np.zeros(issues.size, np.int64)
     no_height: list[int] = []
     cam_attrs: dict[str, str] = {}
     cam_assisted: tuple[str, ...] = ()
@@ -149,6 +156,19 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                          at=pd.Timestamp(int(issues[0]), tz="UTC"))
         model, cam_assisted = cam.model, cam.truth_assisted
         ms = fi.MotionSource(arc, site, instrument, truth=bool(cam_assisted))
+        maps_cache: dict[tuple[int, float], np.ndarray] = {}
+        ftimes = fi.frame_times(arc, site, instrument, classes) if steer_lag_s else None
+        chooser = VelocityChooser()
+        # the measured point targets: the checks of the candidate motions
+        pt_rows = np.array([k for k, kind in enumerate(targets.kinds)
+                            if kind == "point" and np.isfinite(kt[:, k]).any()], np.int64)
+        pt_pos = np.stack([targets.points_enu_m[targets.index == k][0] for k in pt_rows]) \
+            if pt_rows.size else np.zeros((0, 3))
+        from skycast.forecast.baselines import carried_kt
+        from skycast.forecast.interface import sun_at
+
+        kt_issue = carried_kt("persistence", t_hist, kt, issues)
+        z_is, a_is = sun_at(issues, cs)
         notes["camera"] = cam.source
         cam_attrs = {"camera_note": cam.note, "calibration_id": cam.calibration_id}
         mj = model.to_json()
@@ -166,10 +186,33 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                                     f"{cls.shape} for a camera model of "
                                     f"{model.image_size[::-1]}")
             cmap = cloud_map_from_classes(cls, proj)
+            key = round(float(hh - pos[2]), 0)
+            maps_cache[(int(t), key)] = cmap
+            vel = ms.at(int(t), hh - pos[2])
+            if steer_lag_s and pt_rows.size:
+                cands = ordered_candidates(vel, ms.candidates_at(int(t), hh - pos[2])[1:])
+                j = np.searchsorted(ftimes, int(t) - int(steer_lag_s * 1e9), side="right") - 1
+                if j >= 0 and int(t) - ftimes[j] >= 30e9 and np.isfinite(cands[2]).all():
+                    te = int(ftimes[j])
+                    if (te, key) not in maps_cache:
+                        maps_cache[(te, key)] = cloud_map_from_classes(
+                            fi.class_raster(arc, site, instrument, te, classes), proj)
+                    chooser.update(maps_cache[(te, key)], (t - te) / 1e9, cands,
+                                   grid=proj.grid, layer_height_m=float(hh),
+                                   points_enu_m=pt_pos, sun_zenith_deg=float(z_is[i]),
+                                   sun_azimuth_deg=float(a_is[i]),
+                                   kt_measured=kt_issue[i, pt_rows])
+                k_best = chooser.choose()
+                if k_best > 0 and np.isfinite(cands[k_best]).all():
+                    vel = cands[k_best]
+                    motion_choice[i] = k_best
             clouds[int(t)] = CloudObservation(pd.Timestamp(int(t), tz="UTC"), cmap, proj.grid,
-                                              float(hh), ms.at(int(t), hh - pos[2]),
-                                              cloud_fraction(cls)["total"])
+                                              float(hh), vel, cloud_fraction(cls)["total"])
         notes["motion"] = f"{ms.name} ({ms.method}, mapped at {ms.height_m:g} m)"
+        if steer_lag_s:
+            notes["motion"] += ("; per issue the pooled motion or a resolved layer's, whichever "
+                                f"verified best (the image {steer_lag_s:g} s before advected to "
+                                "the issue, against the clear-sky index measured then)")
     assisted = sorted(set(truth_assisted(camera=camera, classes=classes, height=height))
                       | set(cam_assisted))
     inputs = ForecastInputs(issues, t_hist, kt, clouds)
@@ -188,6 +231,9 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                                  **{f"{k}_source": v for k, v in notes.items()},
                                  **cam_attrs,
                                  **truth_attrs(assisted)})
+    ds["motion_choice"] = ("issue_time", motion_choice,
+                           {"units": "1", "long_name": "motion advected: 0 pooled, 1 the slower "
+                            "resolved layer, 2 the faster (skycast.forecast.steering)"})
     # measured clear-sky index at issue (persistence's own input), for the evaluation
     ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
                                   {"units": "1", "long_name": "measured clear-sky index of the "
@@ -223,6 +269,7 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
         raise BadInputError(f"{archive}:{site}/{instrument}", "duplicate issue times across "
                             "forecast blocks")
     ds["issue_time"].attrs["timezone"] = "UTC"
+    ds = add_blend(ds)
     arc = Archive(archive, "a")
     assisted = sorted({k for b in blocks for k in b.get("truth_assisted", [])})
     name = product_name(instrument, assisted)
@@ -247,6 +294,41 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
             **({"truth_assisted": assisted} if assisted else {})}
 
 
+def add_blend(ds):
+    """``kt_blend``, ``ghi_blend`` and the blend weights of the image forecast with the
+    statistics-only predictors (:func:`skycast.forecast.combine.blend_archive_kt`), where the
+    cube holds the image forecast, persistence and the two-hour mean."""
+    from skycast.forecast.combine import blend_archive_kt
+
+    need = ("kt", "kt_persistence", "kt_window_mean_kt", "kt_measured_at_issue", "ghi_clear")
+    if not all(v in ds for v in need) or ds.attrs.get("method") != "raytrace":
+        return ds
+    dims3 = ("issue_time", "horizon", "target")
+    dt = ds["kt"].dtype
+    kb, w = blend_archive_kt(
+        ds["kt"].transpose(*dims3).values, ds["kt_persistence"].transpose(*dims3).values,
+        ds["kt_window_mean_kt"].transpose(*dims3).values,
+        ds["kt_measured_at_issue"].transpose("issue_time", "target").values,
+        ds["issue_time"].values.astype("datetime64[ns]").astype(np.int64),
+        ds["horizon_s"].values, ds["ghi_clear"].transpose("issue_time", "horizon").values)
+    gc = ds["ghi_clear"].transpose("issue_time", "horizon").values[..., None]
+    if "kt_basis" in ds.coords:  # a plant measured by its power: its kt is not GHI's
+        gc = np.where(np.asarray(ds["kt_basis"].values) == "ghi", gc, np.nan)
+    note = ("blend of the image forecast (kt) with persistence and the two-hour mean kt, "
+            "weights fitted on the earlier forecasts verified by each issue "
+            "(skycast.forecast.combine)")
+    return ds.assign(
+        kt_blend=(dims3, kb.astype(dt), {"units": "1", "long_name": note}),
+        ghi_blend=(dims3, (kb * gc).astype(dt), {"units": "W m-2", "long_name": "GHI of the "
+                   "blend (kt_blend times the clear-sky GHI; GHI targets only)",
+                   "standard_name": "surface_downwelling_shortwave_flux_in_air"}),
+        blend_weight_images=(("issue_time", "horizon"), w[..., 1].astype(dt),
+                             {"units": "1", "long_name": "blend weight of the image forecast"}),
+        blend_weight_2h_mean=(("issue_time", "horizon"), w[..., 0].astype(dt),
+                              {"units": "1", "long_name": "blend weight of the two-hour mean "
+                               "kt"}))
+
+
 def scratch_for(archive: str) -> str:
     """A scratch folder for block stores: beside a local archive, else the system temp dir."""
     p = Path(archive)
@@ -259,7 +341,7 @@ def scratch_for(archive: str) -> str:
 
 _BLOCK_KEYS = ("method", "baselines", "classes", "camera", "height", "height_m", "network",
                "horizons_s", "map_px", "step_s", "transposition", "shadow_maps",
-               "snapshot_every", "linke_turbidity", "method_options")
+               "snapshot_every", "linke_turbidity", "method_options", "steer_lag_s")
 
 
 def forecast_kwargs(**kw) -> dict:
