@@ -279,6 +279,10 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
                        schedule={"cron": "15 4 * * *", "timezone": "Asia/Singapore"})
     seen = {}
     monkeypatch.setattr(Flow, "serve", lambda self, **kw: seen.update(kw, flow=self.name))
+    # a server that answers (the refusal without one: tests/flows/test_cli_environment.py)
+    import skycast.flows.cli_nightly as cli_nightly
+
+    monkeypatch.setattr(cli_nightly, "_require_server", lambda: None)
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", str(tmp_path / "a.zarr"),
                                  "--config", cfg, "--sites", SITE])
     assert r.exit_code == 0, r.output
@@ -288,4 +292,4 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
     assert seen["parameters"]["sites"] == [SITE] and seen["parameters"]["config"] == cfg
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", "a.zarr", "--config",
                                  str(tmp_path / "missing.yaml")])
-    assert r.exit_code == 1 and "not found" in r.output
+    assert r.exit_code == 2 and "no such file" in r.output, r.output  # usage: a missing file

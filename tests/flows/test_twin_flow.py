@@ -95,7 +95,7 @@ def test_cli_generate_and_errors(scene_file, tmp_path):
     assert json.loads(r.stdout)["images_written"] == 14  # stdout holds only the JSON object
     r = runner.invoke(app, ["twin", "generate", str(tmp_path / "missing.yaml"), "--start",
                             "2024-05-01", "--out", url, "--engine", "local"])
-    assert r.exit_code == 2 and "missing.yaml" in r.output and "does not exist" in r.output
+    assert r.exit_code == 2 and "missing.yaml" in r.output and "no such file" in r.output
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**TINY, "colour": 1}))
     r = runner.invoke(app, ["twin", "generate", str(bad), "--start", "2024-05-01",
