@@ -277,11 +277,12 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
 
     cfg = write_config(tmp_path, stages=["report"],
                        schedule={"cron": "15 4 * * *", "timezone": "Asia/Singapore"})
-    import skycast.flows.cli_nightly as cn
-
     seen = {}
     monkeypatch.setattr(Flow, "serve", lambda self, **kw: seen.update(kw, flow=self.name))
-    monkeypatch.setattr(cn, "_require_server", lambda: None)  # no Prefect server in the tests
+    # a server that answers (the refusal without one: tests/flows/test_cli_environment.py)
+    import skycast.flows.cli_nightly as cli_nightly
+
+    monkeypatch.setattr(cli_nightly, "_require_server", lambda: None)
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", str(tmp_path / "a.zarr"),
                                  "--config", cfg, "--sites", SITE])
     assert r.exit_code == 0, r.output
@@ -291,4 +292,4 @@ def test_nightly_serve_makes_a_deployment_on_the_config_schedule(tmp_path, monke
     assert seen["parameters"]["sites"] == [SITE] and seen["parameters"]["config"] == cfg
     r = CliRunner().invoke(app, ["nightly", "serve", "--archive", "a.zarr", "--config",
                                  str(tmp_path / "missing.yaml")])
-    assert r.exit_code == 2 and "no such file" in r.output  # a missing path: usage
+    assert r.exit_code == 2 and "no such file" in r.output, r.output  # usage: a missing file

@@ -331,7 +331,7 @@ def _(e):
 
 
 @vcase("forecast-missing-domain", "forecast", "a domain file that does not exist", "usage",
-       "no such file", "nodomain.yaml")
+       "no such file, and no shipped domains config", "nodomain.yaml")
 def _(e):
     args = _fc(e)
     args[args.index("--domain") + 1] = str(e.tmp / "nodomain.yaml")
