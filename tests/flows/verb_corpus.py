@@ -1258,7 +1258,7 @@ def _(e):
 def _kept_mine(e: Env, out: Outcome) -> None:
     assert (e.tmp / "dest" / "sites" / "wahrsis-ntu.yaml").read_text() == "mine", \
         "an edited config was overwritten"
-    assert "files already there kept" in out.stdout, out.stdout
+    assert "files already there kept" in " ".join(out.stdout.split()), out.stdout  # wrapped
 
 
 @vcase("examples-copy-existing", "examples", "examples copy over an edited file without "
