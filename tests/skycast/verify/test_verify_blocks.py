@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+import xarray as xr
 from scipy import stats
 
 from skycast.errors import BadInputError
@@ -182,3 +183,99 @@ def test_bad_input_names_the_field():
         vb.bootstrap(st, reference="X")
     with pytest.raises(BadInputError, match="merge"):
         vb.merge(st, vb.init(["A", "P"], block_s=1800))
+
+
+# -- skycast.verify.compare: the comparison over forecast and observation tables ---------------
+
+def _tables(n_issues=240, horizons_s=(0, 300, 600), seed=4):
+    """Two instruments' forecast cubes (issue_time, horizon, target) and an observation table."""
+    rng = np.random.default_rng(seed)
+    t_obs = T0 + np.arange(n_issues + 40) * np.timedelta64(30, "s")
+    kt = np.clip(0.7 + 0.3 * np.sin(np.arange(t_obs.size) / 15.0)
+                 + rng.normal(0, 0.05, t_obs.size), 0.05, 1.2)
+    obs = xr.DataArray(kt[:, None], dims=("time", "target"),
+                       coords={"time": t_obs, "target": ["plant"]})
+    issue = t_obs[:n_issues]
+    hz = np.asarray(horizons_s) * np.timedelta64(1, "s")
+    k = np.asarray(horizons_s) // 30
+    truth = np.stack([kt[k_ + np.arange(n_issues)] for k_ in k], axis=1)  # (issue, horizon)
+    pers = np.repeat(kt[:n_issues, None], len(k), axis=1)
+    fcs = {}
+    for name, noise in (("USI", 0.04), ("TSI", 0.08)):
+        f = truth + rng.normal(0, noise, truth.shape)
+        fcs[name] = xr.Dataset({"kt": (("issue_time", "horizon", "target"), f[..., None]),
+                                "kt_persistence": (("issue_time", "horizon", "target"),
+                                                   pers[..., None])},
+                               coords={"issue_time": issue, "horizon": hz,
+                                       "target": ["plant"]})
+    return fcs, obs, truth, pers
+
+
+def test_compare_instruments_pairs_samples_and_matches_the_block_sums():
+    from skycast.verify.compare import compare_instruments
+
+    fcs, obs, truth, pers = _tables()
+    fcs["TSI"]["kt"][5, 1, 0] = np.nan  # one missing TSI sample: left out for the USI too
+    fcs["TSI"] = fcs["TSI"].isel(issue_time=slice(2, None))  # two issues only the USI has
+    cmp, counts = compare_instruments(fcs, obs, observed_average_s=None, n_resamples=200,
+                                      table_horizons_s=(300, 600))
+    assert counts["n_issue_times"] == 238
+    assert counts["n_issue_times_dropped"] == {"USI": 2, "TSI": 0}
+    assert counts["reference_max_abs_difference"] == 0.0
+    cur = cmp.curves.set_index(["forecast", "horizon_s"])
+    # exact time matching: the observed value at issue + h is the truth used above
+    keep = np.ones((240, 3), bool)
+    keep[:2] = False
+    keep[5, 1] = False
+    for name in ("USI", "TSI"):
+        for j, h in enumerate((0, 300, 600)):
+            sel = keep[:, j]
+            ff = (fcs["USI"]["kt"].values[sel, j, 0] if name == "USI" else
+                  np.concatenate([[np.nan, np.nan], fcs["TSI"]["kt"].values[:, j, 0]])[sel])
+            o, p = truth[sel, j], pers[sel, j]
+            assert cur.loc[(name, h), "n"] == sel.sum()
+            assert cur.loc[(name, h), "rmse"] == pytest.approx(np.sqrt(np.mean((ff - o) ** 2)),
+                                                               rel=1e-10)
+            if h:
+                assert cur.loc[(name, h), "skill"] == pytest.approx(
+                    1 - np.sqrt(np.mean((ff - o) ** 2) / np.mean((p - o) ** 2)), rel=1e-10)
+    iv = cmp.intervals.set_index(["metric", "forecast", "horizon_s"])
+    d = iv.loc[("skill", "USI - TSI", 300)]
+    assert d["lo"] <= d["estimate"] <= d["hi"]
+    assert d["estimate"] == pytest.approx(cur.loc[("USI", 300), "skill"]
+                                          - cur.loc[("TSI", 300), "skill"], abs=1e-12)
+    assert list(cmp.table_6_3["day"]) == ["2014-11-03", "all days"]
+    assert cmp.table_6_3.loc[1, "USI SI 5 min"] == pytest.approx(cur.loc[("USI", 300), "nmae"])
+
+
+def test_compare_day_by_day_equals_one_shot():
+    from skycast.verify.compare import (
+        compare_accumulate,
+        compare_compute,
+        compare_init,
+        compare_instruments,
+    )
+
+    fcs, obs, _, _ = _tables(n_issues=300)
+    one, _ = compare_instruments(fcs, obs, n_resamples=100)
+    parts = []
+    for a, b in ((0, 70), (70, 190), (190, 300)):  # cut inside hours
+        st = compare_init(["USI", "TSI"])
+        compare_accumulate(st, {k: v.isel(issue_time=slice(a, b)) for k, v in fcs.items()},
+                           obs)
+        parts.append(st)
+    from skycast.verify.compare import compare_merge
+
+    st = compare_merge(compare_merge(parts[2], parts[0]), parts[1])
+    two = compare_compute(st, n_resamples=100)
+    pd.testing.assert_frame_equal(one.intervals, two.intervals, rtol=1e-10, atol=1e-12)
+    pd.testing.assert_frame_equal(one.table_6_3, two.table_6_3, rtol=1e-10, atol=1e-12)
+
+
+def test_compare_refuses_different_horizons():
+    from skycast.verify.compare import compare_instruments
+
+    fcs, obs, _, _ = _tables()
+    fcs["TSI"] = fcs["TSI"].isel(horizon=[0, 1])
+    with pytest.raises(BadInputError, match="forecast TSI"):
+        compare_instruments(fcs, obs)
