@@ -251,6 +251,15 @@ def compare_cmd(
         _print_records(f"{k}", [r for r in v["horizons"] if r["horizon_s"] % 300 == 0],
                        ("horizon_s", "n", "pearson", "reference_pearson", "nmae",
                         "reference_nmae", "skill"))
+    st = res["intervals"]
+    if res.get("truth_assisted"):
+        typer.echo(f"truth_assisted: {res['truth_assisted']} (an upper bound, not blind)")
+    typer.echo(f"{int(100 * st['confidence'])} % block-bootstrap intervals ({st['n_blocks']} "
+               f"blocks of {st['block_s']:g} s, {st['n_resamples']} resamples, seed "
+               f"{st['seed']}):")
+    for r in res["intervals_at_table_horizons"]:
+        typer.echo(f"  {r['horizon_s'] / 60:>4g} min  {r['metric']:<7} {r['forecast']:<14} "
+                   f"{r['estimate']:7.3f}  [{r['lo']:7.3f}, {r['hi']:7.3f}]  n={r['n']}")
 
 
 def register(app: typer.Typer) -> None:

@@ -101,8 +101,8 @@ def motion_cmd(
     check_archive_url(archive)
     check_safe_id(site, "--site")
     check_safe_id(instrument, "--instrument")
-    if camera not in ("calibration", "truth"):
-        raise usage_error("--camera", f"{camera!r}: use calibration or truth")
+    if camera not in ("calibration", "nominal", "truth"):
+        raise usage_error("--camera", f"{camera!r}: use calibration, nominal or truth")
     if height_m is not None and not height_m > 0:
         raise usage_error("--height-m", f"{height_m}: must be > 0")
     method = _method(method)

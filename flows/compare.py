@@ -2,11 +2,16 @@
 verification, and the report (seed chapter 7).
 
 :func:`run_comparison` reads the experiment (:class:`skycast.forecast.experiment.CompareExperiment`),
-runs the stages it asks for where their product is missing (detection, motion), makes each
-instrument's forecast over the window (:func:`skycast.flows.forecast.run_forecast`, a Prefect
-flow on Dask or in this process), verifies it over all days and per day
-(:func:`skycast.tasks.forecast_eval.evaluate_forecast`) and writes tables, figures and the
-self-contained HTML report (:func:`skycast.tasks.compare.comparison_report`) to ``out_dir``.
+runs the stages it asks for where their product is missing (detection, motion; each
+instrument through the geometry its ``camera`` names: ``calibration``, ``nominal`` or, only when
+named, the twin's ``truth``), makes each instrument's forecast over the window
+(:func:`skycast.flows.forecast.run_forecast`, a Prefect flow on Dask or in this process),
+compares the instruments day by day with the pure comparison
+(:mod:`skycast.verify.compare`: paired samples, per-hour blocks, bootstrap intervals, table
+6.3), verifies each instrument over all days (:func:`skycast.tasks.forecast_eval.evaluate_forecast`:
+the stored verification product, Spearman, dispersion, sky conditions) and writes tables,
+figures and the self-contained HTML report (:func:`skycast.tasks.compare.comparison_report`)
+to ``out_dir``.
 """
 
 from __future__ import annotations
@@ -16,9 +21,15 @@ import time
 from pathlib import Path
 
 from skycast.errors import BadInputError
-from skycast.tasks.compare import clean_json, comparison_report, load_experiment, scatter_samples
+from skycast.tasks.compare import (
+    clean_json,
+    comparison_report,
+    comparison_tables,
+    load_experiment,
+    scatter_samples,
+)
 
-__all__ = ["run_comparison", "forecast_instrument", "prepare_instrument"]
+__all__ = ["run_comparison", "forecast_instrument", "prepare_instrument", "compare_days"]
 
 
 def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | None = None) -> dict:
@@ -35,13 +46,14 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
 
         if engine == "local":
             done["detect"] = run_detect_local(arc_url, site, inst.instrument, start, end,
-                                              method=inst.detect_method)
+                                              method=inst.detect_method, camera=inst.camera)
         else:
             done["detect"] = run_detect(arc_url, site, inst.instrument, start, end,
-                                        method=inst.detect_method, dask_address=dask_address)
+                                        method=inst.detect_method, dask_address=dask_address,
+                                        camera=inst.camera)
     if "motion" in exp.prepare and \
             open_product(Archive(arc_url, "r"), site, f"motion/{inst.instrument}") is None:
-        camera = inst.camera if inst.camera in ("calibration", "truth") else "truth"
+        camera = inst.camera  # each instrument through its own geometry, never another's
         if engine == "local":
             from skycast.motion.interface import DEFAULT_METHOD
             from skycast.tasks.motion import (
@@ -87,6 +99,31 @@ def forecast_instrument(exp, inst, *, engine: str = "local",
                         method_options=dict(inst.method_options) or None)
 
 
+def compare_days(exp) -> tuple:
+    """The pure comparison (:mod:`skycast.verify.compare`) accumulated day by day over the
+    stored forecasts and merged; returns ``(Comparison, {day: counts or reason})``."""
+    from skycast.verify.compare import compare_accumulate, compare_compute, compare_init
+
+    state = compare_init([i.label for i in exp.instruments], block_s=exp.block_s)
+    counts: dict = {}
+    for d in exp.days:
+        tables = comparison_tables(exp, d, d)
+        if tables is None:
+            counts[d] = "no issue of every instrument on this day"
+            continue
+        fcs, obs, zsite = tables
+        counts[d] = compare_accumulate(state, fcs, obs, variable=exp.variable,
+                                       reference=f"{exp.variable}_{exp.reference}",
+                                       zenith_site=zsite,
+                                       observed_average_s=exp.observed_average_s)
+    if not state.sums:
+        raise BadInputError(exp.id, f"no paired samples of {[i.label for i in exp.instruments]}"
+                            f" on {exp.days[0]}..{exp.days[-1]} (forecast first)")
+    return compare_compute(state, table_horizons_s=exp.table_horizons_s,
+                           n_resamples=exp.bootstrap_resamples, confidence=exp.confidence,
+                           seed=exp.bootstrap_seed), counts
+
+
 def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
                    dask_address: str | None = None) -> dict:
     """Run a comparison (module docstring); returns a JSON-safe summary."""
@@ -108,26 +145,25 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
               "targets": list(exp.targets) if exp.targets else None,
               "observed_average_s": exp.observed_average_s}
         r["all"] = evaluate_forecast(arc, site, inst.instrument, start, end, **ev)
-        r["days"] = {}
-        for d in exp.days:
-            try:
-                r["days"][d] = evaluate_forecast(arc, site, inst.instrument, d, d, write=False,
-                                                 by_sky_condition=False, **ev)
-            except BadInputError as exc:  # a day without issues: named in the summary
-                r.setdefault("skipped_days", {})[d] = str(exc)
         r["scatter"] = scatter_samples(arc, site, inst.instrument, start, end, exp.targets,
                                        exp.variable, exp.scatter_horizons_s,
                                        exp.observed_average_s)
         results[inst.label] = r
-    rep, curves, t63 = comparison_report(exp, results, out)
+    comparison, day_counts = compare_days(exp)
+    rep, curves, t63 = comparison_report(exp, results, comparison, out)
     files = write_report(rep, str(out), name="report")
     summary = {"experiment": exp.id, "out": str(out), "report": files["html"],
                "csv": sorted(str(p) for p in out.glob("*.csv")),
                "png": sorted(str(p) for p in out.glob("*.png")),
+               "truth_assisted": exp.truth_assisted,
                "table_6_3": json.loads(t63.to_json(orient="records")),
+               "intervals": comparison.settings,
+               "intervals_at_table_horizons": json.loads(comparison.intervals[
+                   comparison.intervals.horizon_s.isin(exp.table_horizons_s)].to_json(
+                   orient="records")),
+               "days": day_counts,
                "instruments": {k: {"horizons": v["all"]["horizons"],
                                    "clear_fraction": v["all"].get("clear_fraction"),
-                                   "skipped_days": v.get("skipped_days", {}),
                                    "forecast": {kk: vv for kk, vv in v.get("forecast", {}).items()
                                                 if kk != "notes"}}
                                for k, v in results.items()},

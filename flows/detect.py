@@ -34,8 +34,9 @@ def _parse_days(csl_days: str | None) -> tuple[str, str] | None:
 def run_detect_local(archive: str, site: str, instrument: str, start: str | None = None,
                      end: str | None = None, *, method: str = "auto",
                      csl_days: str | None = None, overwrite: bool = False,
-                     on_block=None) -> dict:
-    """The detect flow's work in this process (no Prefect, no Dask)."""
+                     on_block=None, camera: str | None = None) -> dict:
+    """The detect flow's work in this process (no Prefect, no Dask); ``camera`` names the
+    geometry's source (:func:`skycast.tasks.detect.camera_geometry`)."""
     from skycast.tasks.detect import build_csl, detect_slots, finish_detect, plan_detect
 
     t0 = time.perf_counter()
@@ -44,13 +45,14 @@ def run_detect_local(archive: str, site: str, instrument: str, start: str | None
     if days:
         csl = build_csl(archive, site, instrument, *days)
     plan = plan_detect(archive, site, instrument, start, end, method=method,
-                       overwrite=overwrite)
+                       overwrite=overwrite, camera=camera)
     n = 0
     for i, b in enumerate(plan["blocks"]):
-        n += detect_slots(archive, site, instrument, b, method=plan["method"])["written"]
+        n += detect_slots(archive, site, instrument, b, method=plan["method"],
+                          camera=camera)["written"]
         if on_block is not None:
             on_block(i + 1, len(plan["blocks"]))
-    fin = finish_detect(archive, site, instrument, method=plan["method"])
+    fin = finish_detect(archive, site, instrument, method=plan["method"], camera=camera)
     sec = time.perf_counter() - t0
     return {"site": site, "instrument": instrument, "method": plan["method"], "written": n,
             "csl": csl, **{k: fin[k] for k in ("csl_version", "calibration_id")},
@@ -70,18 +72,21 @@ def _flow():
     @flow(name="detect", log_prints=False)
     def detect_flow(archive: str, site: str, instrument: str, start: str | None = None,
                     end: str | None = None, method: str = "auto",
-                    csl_days: str | None = None, overwrite: bool = False) -> dict:
+                    csl_days: str | None = None, overwrite: bool = False,
+                    camera: str | None = None) -> dict:
         t0 = time.perf_counter()
         csl = None
         days = _parse_days(csl_days)
         if days:
             csl = build_csl_task(archive, site, instrument, *days)
         plan = plan_detect_task(archive, site, instrument, start, end, method=method,
-                                overwrite=overwrite)
-        futs = [detect_slots_task.submit(archive, site, instrument, b, method=plan["method"])
+                                overwrite=overwrite, camera=camera)
+        futs = [detect_slots_task.submit(archive, site, instrument, b, method=plan["method"],
+                                         camera=camera)
                 for b in plan["blocks"]]
         n = sum(f.result()["written"] for f in futs)
-        fin = finish_detect_task(archive, site, instrument, method=plan["method"])
+        fin = finish_detect_task(archive, site, instrument, method=plan["method"],
+                                 camera=camera)
         sec = time.perf_counter() - t0
         return {"site": site, "instrument": instrument, "method": plan["method"],
                 "written": n, "csl": csl,
@@ -100,12 +105,12 @@ def detect_flow(*args, **kwargs):  # pragma: no cover - thin accessor
 def run_detect(archive: str, site: str, instrument: str, start: str | None = None,
                end: str | None = None, *, method: str = "auto", csl_days: str | None = None,
                overwrite: bool = False, dask_address: str | None = None,
-               workers: int | None = None) -> dict:
+               workers: int | None = None, camera: str | None = None) -> dict:
     """Run the flow on a Dask task runner (local cluster unless ``dask_address``)."""
     configure_prefect()
     fl = _flow().with_options(task_runner=dask_task_runner(dask_address, n_workers=workers))
     return fl(archive, site, instrument, start, end, method=method, csl_days=csl_days,
-              overwrite=overwrite)
+              overwrite=overwrite, camera=camera)
 
 
 def demo_detect(archive: str, site: str, instrument: str, start: str | None = None,

@@ -49,11 +49,24 @@ def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
     return "display" if method == "single-8bit" else "linear"
 
 
-def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
+def camera_geometry(arc: Archive, site: str, instrument: str, at=None, *,
+                    camera: str | None = None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
-    else the twin's true camera (id ``twin-truth``), else (None, None)."""
+    else the twin's true camera (id ``twin-truth``), else (None, None).
+
+    ``camera`` names the source instead (``calibration``, ``nominal``: the instrument
+    config's geometry, id ``nominal``; ``truth``: id ``twin-truth``), as a comparison
+    experiment does; then a missing source is an error, never another source."""
     from skycast.camera.model import CameraModel
     from skycast.storage.calibrations import list_calibrations, load_calibration
+
+    if camera is not None:
+        from skycast.tasks.forecast_inputs import camera_model
+
+        at_ns = None if at is None else pd.Timestamp(at).value
+        model, desc = camera_model(arc, site, instrument, camera, at_ns)
+        return model, {"nominal": "nominal", "truth": "twin-truth"}.get(
+            camera, desc.removeprefix("calibration "))
 
     try:
         if list_calibrations(arc, site, instrument):
@@ -298,7 +311,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
 
 def plan_detect(archive: str, site: str, instrument: str, start: str | None = None,
                 end: str | None = None, *, method: str = "auto", overwrite: bool = False,
-                block_size: int = 10) -> dict:
+                block_size: int = 10, camera: str | None = None) -> dict:
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
@@ -313,12 +326,12 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
         raise BadInputError(f"{archive}:{site}", f"no images of {instrument!r} (have "
                             f"{arc.instruments(site)})")
     if method == "auto":
-        model, _ = camera_geometry(arc, site, instrument)
+        model, _ = camera_geometry(arc, site, instrument, camera=camera)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
             DEFAULT_METHOD
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
-        if camera_geometry(arc, site, instrument)[0] is None:
+        if camera_geometry(arc, site, instrument, camera=camera)[0] is None:
             raise BadInputError(f"{archive}:{site}/{instrument}", f"method {method} needs a "
                                 "calibration (solar geometry); none is stored")
         if method == "csl" and load_csl(archive, site, instrument) is None:
@@ -378,7 +391,8 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
 
 
 def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
-                 method: str, options: dict | None = None) -> dict:
+                 method: str, options: dict | None = None,
+                 camera: str | None = None) -> dict:
     """Detect clouds in the archived images at ``slots`` and write each image's region of the
     cloud class product (chunk-aligned: a rerun rewrites exactly these chunks), all in one
     commit.
@@ -396,7 +410,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots])
     cfg = arc.site_config(site)
     model, cal_id = camera_geometry(arc, site, instrument, at=times[0].tz_localize("UTC")
-                                    if len(times) else None)
+                                    if len(times) else None, camera=camera)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
     zen = az = None
@@ -479,18 +493,24 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
     return part
 
 
-def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> dict:
+def finish_detect(archive: str, site: str, instrument: str, *, method: str,
+                  camera: str | None = None) -> dict:
     """Record provenance on the product (method, library version, calibration id)."""
     from skycast import __version__
 
     arc = Archive(archive, "a")
     lib = load_csl(archive, site, instrument) if method == "csl" else None
-    _, cal_id = camera_geometry(arc, site, instrument)
+    _, cal_id = camera_geometry(arc, site, instrument, camera=camera)
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
+    if camera is not None:
+        prov["camera_source"] = camera
+        if camera == "truth":
+            prov["truth_assisted"] = ["camera"]
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
-        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True)})
+        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True),
+        **({"camera_source": camera} if camera is not None else {})})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 

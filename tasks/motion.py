@@ -44,7 +44,8 @@ def product_name(instrument: str) -> str:
 
 
 def camera_model_for(arc: Archive, site: str, instrument: str, camera: str):
-    """The camera model to map with: the stored calibration, or the twin's truth."""
+    """The camera model to map with: the stored calibration, the nominal geometry of the
+    instrument config (``nominal``), or the twin's truth (only when asked: ``truth``)."""
     from skycast.camera.model import CameraModel
     from skycast.storage.calibrations import load_calibration
 
@@ -55,8 +56,12 @@ def camera_model_for(arc: Archive, site: str, instrument: str, camera: str):
             raise BadInputError(arc.url, f"no truth_camera/{instrument}: --camera truth needs "
                                 "a twin archive") from None
         return CameraModel.from_dict(json.loads(attrs["camera_model"]))
+    if camera == "nominal":
+        from skycast.tasks.forecast_inputs import camera_model
+
+        return camera_model(arc, site, instrument, "nominal")[0]
     if camera != "calibration":
-        raise BadInputError("--camera", f"{camera!r}: use calibration or truth")
+        raise BadInputError("--camera", f"{camera!r}: use calibration, nominal or truth")
     return load_calibration(arc, site, instrument)[0]
 
 

@@ -1,3 +1,5 @@
+# TRUTH-ASSISTED (the USI through the twin's true camera model); figures in FORECAST.md from the
+# earlier archive.
 # usi-vs-tsi-twin.yaml with the ray trace's nowcast anchor (docs/FORECAST.md, method step 4).
 # The seed's chapter 7 comparison on the twin: a USI-like HDR fisheye and a TSI-like camera with
 # shadowband side by side in a 48 MW plant (configs/twin/compare-usi-tsi.yaml), seven partly

@@ -11,6 +11,8 @@ Pure functions: verification records in (the per-horizon mappings of
   the CSV beside it holds fractions);
 - :func:`curves_frame`: Pearson, Spearman, MAD / RMSD about the 1:1 line, MAE, RMSE and skill
   against horizon for every instrument and its persistence (figures 7.4, 7.5, 7.8);
+- :func:`interval_figure`: skill and correlation against horizon with their block-bootstrap
+  intervals for each instrument and for the difference (:mod:`skycast.verify.compare`);
 - :func:`correlation_figure`, :func:`dispersion_figure`, :func:`scatter_figure`: figures 7.4/7.8
   (a, c: forecast vs measured kt with persistence dashed; b, d: clear fraction vs measured kt),
   7.5 and 7.6 (measured vs forecast clear-sky index at the nowcast and at 10 min).
@@ -29,7 +31,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 __all__ = ["table_6_3", "curves_frame", "correlation_figure", "dispersion_figure",
-           "scatter_figure", "skill_figure"]
+           "scatter_figure", "skill_figure", "interval_figure"]
 
 
 def _by_h(records: Sequence[Mapping]) -> dict[int, Mapping]:
@@ -189,6 +191,40 @@ def scatter_figure(samples: Mapping[str, Mapping[int, tuple[np.ndarray, np.ndarr
                    ylabel="forecast kt [-]",
                    title=f"{inst}, {'nowcast' if h == 0 else f'{h / 60:g} min'}")
             ax.set_aspect("equal")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def interval_figure(intervals: pd.DataFrame, *, title: str = "",
+                    reference: str = "persistence") -> Figure:
+    """Skill (left) and Pearson correlation (right) against horizon, each instrument (top) and
+    each difference ``A - B`` (bottom), with the bootstrap interval shaded (the
+    ``intervals`` table of :class:`skycast.verify.compare.Comparison`)."""
+    fig = Figure(figsize=(10.5, 7.0), dpi=100)
+    axes = fig.subplots(2, 2, sharex=True)
+    names = [n for n in intervals["forecast"].unique() if " - " not in n]
+    diffs = [n for n in intervals["forecast"].unique() if " - " in n]
+    for col, metric in enumerate(("skill", "pearson")):
+        for row, group in enumerate((names, diffs)):
+            ax = axes[row, col]
+            for k, name in enumerate(group):
+                d = intervals[(intervals.forecast == name) & (intervals.metric == metric)]
+                if d.empty:
+                    continue
+                d = d.sort_values("horizon_s")
+                x = d.horizon_s / 60.0
+                c = "0.4" if name == reference else _COLORS[k % len(_COLORS)]
+                ax.plot(x, d.estimate, "--" if name == reference else "-o", ms=3, color=c,
+                        label=name)
+                ax.fill_between(x, d.lo, d.hi, color=c, alpha=0.2, lw=0)
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+            what = "skill vs persistence" if metric == "skill" else "Pearson correlation"
+            ax.set(ylabel=f"{what}{' difference' if row else ''} [-]",
+                   xlabel="forecast horizon [min]" if row else "")
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -13,7 +13,7 @@ index of chosen targets, as the seed's chapter 7) and how the forecasts are made
     end: 2014-11-09
     targets: [plant]
     instruments:
-      - {label: USI, instrument: usi, camera: truth}
+      - {label: USI, instrument: usi, camera: calibration}
       - {label: TSI, instrument: tsi, camera: nominal}
 
 Relative paths (archive, domain) are taken relative to the working directory; a domain given
@@ -94,6 +94,18 @@ class CompareExperiment(_Model):
                                "forecast products)")
     prepare: tuple[Literal["detect", "motion"], ...] = Field(
         (), description="Stages run first where their product is missing")
+    block_s: float = Field(3600.0, gt=0, description="Block length [s] of issue time of the "
+                           "bootstrap intervals (skycast.verify.blocks)")
+    bootstrap_resamples: int = Field(2000, ge=100, le=100000)
+    confidence: float = Field(0.9, gt=0, lt=1, description="Central coverage of the intervals")
+    bootstrap_seed: int = Field(20141103, ge=0)
+
+    @property
+    def truth_assisted(self) -> list[str]:
+        """What of the twin's truth the instruments read (``<label> camera``, ``<label>
+        classes``); empty for a blind experiment."""
+        return [f"{i.label} {what}" for i in self.instruments
+                for what, v in (("camera", i.camera), ("classes", i.classes)) if v == "truth"]
 
     @model_validator(mode="after")
     def _check(self) -> CompareExperiment:

@@ -126,7 +126,18 @@ def test_compare_report_in_chromium(forecast_twin, tmp_path):
     res = json.loads(out)
     names = {Path(f).name for f in res["csv"] + res["png"]}
     assert {"curves.csv", "metrics.csv", "table_6_3_fractions.csv", "correlation.png",
-            "scatter.png", "dispersion.png", "skill.png"} <= names
+            "scatter.png", "dispersion.png", "skill.png", "intervals.csv",
+            "intervals.png"} <= names
+    # the experiment names the twin's truth: the answer says so
+    assert res["truth_assisted"] == ["USI camera", "USI classes", "TSI classes"]
+    iv = pd.read_csv(tmp_path / "out" / "intervals.csv")
+    assert set(iv["forecast"]) == {"USI", "TSI", "persistence", "USI - TSI"}
+    at5 = iv[(iv.horizon_s == 300) & (iv.metric == "skill")].set_index("forecast")
+    assert (at5["lo"] <= at5["estimate"] + 1e-12).all()
+    assert (at5["estimate"] <= at5["hi"] + 1e-12).all()
+    # the difference's estimate is the difference of the instruments' (same samples)
+    assert at5.loc["USI - TSI", "estimate"] == pytest.approx(
+        at5.loc["USI", "estimate"] - at5.loc["TSI", "estimate"], abs=1e-12)
     curves = pd.read_csv(tmp_path / "out" / "curves.csv")
     assert set(curves["instrument"]) == {"USI", "TSI"}
     assert set(curves["forecast"]) == {"sky imager", "persistence"}
@@ -140,7 +151,7 @@ def test_compare_report_in_chromium(forecast_twin, tmp_path):
     got = report_browser.rendered(res["report"])
     assert got["title"] == "Instrument comparison tiny-compare"
     assert got["resources"] == []  # self-contained: the browser fetched nothing
-    assert len(got["images"]) == 4
+    assert len(got["images"]) == 5
     for img in got["images"]:
         assert img["png_data_uri"] and img["complete"] and img["natural_w"] > 0, img
     assert any(t["body_rows"] == 2 for t in got["tables"])  # table 6.3: one day + all days

@@ -77,6 +77,29 @@ def test_missing_height_and_camera(twin, tmp_path):
         assert h == pytest.approx(1500, abs=60) and "ceilometer" in src
 
 
+def test_named_camera_sources_never_fall_back_to_another(twin):
+    """A comparison names each instrument's geometry: ``nominal`` is the instrument config's
+    (for motion and for detection alike), ``calibration`` without one is an error naming
+    ``skycast calibrate``, and the twin's truth is used only when named."""
+    from skycast.tasks.detect import camera_geometry
+    from skycast.tasks.forecast_inputs import camera_model
+    from skycast.tasks.motion import camera_model_for
+
+    arc = Archive(twin, "r")
+    nominal, desc = camera_model(arc, "tiny", "cam", "nominal")
+    assert desc.startswith("nominal")
+    assert camera_model_for(arc, "tiny", "cam", "nominal").to_dict() == nominal.to_dict()
+    model, cid = camera_geometry(arc, "tiny", "cam", camera="nominal")
+    assert cid == "nominal" and model.to_dict() == nominal.to_dict()
+    with pytest.raises(BadInputError, match="skycast calibrate"):
+        camera_geometry(arc, "tiny", "cam", camera="calibration")
+    truth, cid = camera_geometry(arc, "tiny", "cam", camera="truth")
+    assert cid == "twin-truth"
+    assert truth.to_dict() == camera_model_for(arc, "tiny", "cam", "truth").to_dict()
+    with pytest.raises(BadInputError, match="nominal"):
+        camera_model_for(arc, "tiny", "cam", "sideways")
+
+
 def test_a_window_replaces_its_own_span_and_keeps_the_others(tmp_path):
     """Reprocessing day by day (the nightly run, ``skycast reprocess``): each window's run
     writes its span of ``motion/<instrument>`` and leaves the other rows as stored, with the
