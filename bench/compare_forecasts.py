@@ -9,6 +9,10 @@ seconds); fails nothing it can report.
 
     python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin.yaml USI &
     python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin.yaml TSI &
+
+``--archive``, ``--start`` and ``--end`` override the experiment's: the days of a comparison can
+be processed in copies of the archive, one process per (copy, instrument), and compared
+together by ``docs/compare_merge.py`` with the same ``--part`` values.
 """
 
 from __future__ import annotations
@@ -24,6 +28,9 @@ def main() -> None:
     ap.add_argument("label", help="instrument label of the experiment")
     ap.add_argument("--issue-every-s", type=float, default=None,
                     help="override the experiment's issue_every_s")
+    ap.add_argument("--archive", default=None, help="override the experiment's archive")
+    ap.add_argument("--start", default=None, help="override the first day (YYYY-MM-DD)")
+    ap.add_argument("--end", default=None, help="override the last day (YYYY-MM-DD)")
     a = ap.parse_args()
     from skycast.flows.compare import forecast_instrument, prepare_instrument
     from skycast.tasks.compare import clean_json, load_experiment
@@ -31,6 +38,10 @@ def main() -> None:
     exp = load_experiment(a.experiment)
     if a.issue_every_s is not None:
         exp = exp.model_copy(update={"issue_every_s": a.issue_every_s})
+    over = {k: v for k, v in (("archive", a.archive), ("start", a.start), ("end", a.end))
+            if v is not None}
+    if over:  # validated as the experiment file would be
+        exp = type(exp).model_validate({**exp.model_dump(), **over})
     inst = {i.label: i for i in exp.instruments}.get(a.label)
     if inst is None:
         raise SystemExit(f"no instrument labelled {a.label!r} in {a.experiment}")

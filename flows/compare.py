@@ -29,7 +29,8 @@ from skycast.tasks.compare import (
     scatter_samples,
 )
 
-__all__ = ["run_comparison", "forecast_instrument", "prepare_instrument", "compare_days"]
+__all__ = ["run_comparison", "forecast_instrument", "prepare_instrument", "compare_state",
+           "compare_days", "merge_comparisons"]
 
 
 def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | None = None) -> dict:
@@ -99,10 +100,10 @@ def forecast_instrument(exp, inst, *, engine: str = "local",
                         method_options=dict(inst.method_options) or None)
 
 
-def compare_days(exp) -> tuple:
-    """The pure comparison (:mod:`skycast.verify.compare`) accumulated day by day over the
-    stored forecasts and merged; returns ``(Comparison, {day: counts or reason})``."""
-    from skycast.verify.compare import compare_accumulate, compare_compute, compare_init
+def compare_state(exp) -> tuple:
+    """The comparison state (:mod:`skycast.verify.compare`) of an experiment's stored
+    forecasts, accumulated day by day; returns ``(state, {day: counts or reason})``."""
+    from skycast.verify.compare import compare_accumulate, compare_init
 
     state = compare_init([i.label for i in exp.instruments], block_s=exp.block_s)
     counts: dict = {}
@@ -119,9 +120,71 @@ def compare_days(exp) -> tuple:
     if not state.sums:
         raise BadInputError(exp.id, f"no paired samples of {[i.label for i in exp.instruments]}"
                             f" on {exp.days[0]}..{exp.days[-1]} (forecast first)")
+    return state, counts
+
+
+def compare_days(exp) -> tuple:
+    """:func:`compare_state` and :func:`skycast.verify.compare.compare_compute`; returns
+    ``(Comparison, {day: counts or reason})``."""
+    from skycast.verify.compare import compare_compute
+
+    state, counts = compare_state(exp)
     return compare_compute(state, table_horizons_s=exp.table_horizons_s,
                            n_resamples=exp.bootstrap_resamples, confidence=exp.confidence,
                            seed=exp.bootstrap_seed), counts
+
+
+def merge_comparisons(experiments: list, out_dir: str) -> dict:
+    """Compare the stored forecasts of several experiments (e.g. the days of one comparison
+    processed in separate archives) as one: their states merged
+    (:func:`skycast.verify.compare.compare_merge`), the intervals computed once. The
+    experiments must have the same instrument labels, block length and bootstrap settings.
+    Writes ``intervals.csv``, ``curves_paired.csv``, ``table_6_3_fractions.csv``,
+    ``intervals.png`` and ``summary.json`` to ``out_dir``; returns the summary."""
+    from skycast.forecast.compare import interval_figure
+    from skycast.verify.compare import compare_compute, compare_merge
+
+    exps = [load_experiment(e) if isinstance(e, str | Path) else e for e in experiments]
+    first = exps[0]
+    keys = ("block_s", "bootstrap_resamples", "confidence", "bootstrap_seed",
+            "table_horizons_s", "variable", "reference")
+    for e in exps[1:]:
+        diff = [k for k in keys if getattr(e, k) != getattr(first, k)]
+        if diff or [i.label for i in e.instruments] != [i.label for i in first.instruments]:
+            raise BadInputError(e.id, f"differs from {first.id} in {diff or ['instruments']}")
+    seen: dict = {}
+    for e in exps:  # a day counted twice would be double counting
+        for d in e.days:
+            if d in seen:
+                raise BadInputError(e.id, f"day {d} is also in {seen[d]}: each day once")
+            seen[d] = e.id
+    state, counts = None, {}
+    for e in exps:
+        st, c = compare_state(e)
+        counts[e.id] = c
+        state = st if state is None else compare_merge(state, st)
+    cmp = compare_compute(state, table_horizons_s=first.table_horizons_s,
+                          n_resamples=first.bootstrap_resamples, confidence=first.confidence,
+                          seed=first.bootstrap_seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cmp.intervals.to_csv(out / "intervals.csv", index=False)
+    cmp.curves.to_csv(out / "curves_paired.csv", index=False)
+    t63 = cmp.table_6_3.copy()
+    t63.columns = ["day", *[f"{c} [1]" for c in t63.columns[1:]]]
+    t63.to_csv(out / "table_6_3_fractions.csv", index=False)
+    truth = sorted({t for e in exps for t in e.truth_assisted})
+    fig = interval_figure(cmp.intervals, title=(
+        f"{' + '.join(e.id for e in exps)}: {int(100 * first.confidence)} % block-bootstrap "
+        "intervals" + (f" (truth-assisted: {', '.join(truth)})" if truth else " (blind)")))
+    fig.savefig(out / "intervals.png")
+    summary = {"experiment": " + ".join(e.id for e in exps), "out": str(out),
+               "truth_assisted": truth, "intervals": cmp.settings, "days": counts,
+               "intervals_at_table_horizons": json.loads(cmp.intervals[
+                   cmp.intervals.horizon_s.isin(first.table_horizons_s)].to_json(
+                   orient="records"))}
+    (out / "summary.json").write_text(json.dumps(clean_json(summary), indent=1))
+    return summary
 
 
 def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
