@@ -25,6 +25,7 @@ from skycast.tasks.compare import (
     clean_json,
     comparison_report,
     comparison_tables,
+    forecast_product,
     load_experiment,
     scatter_samples,
 )
@@ -37,6 +38,7 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
     """Run the stages ``exp.prepare`` names where the instrument's product is missing."""
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_inputs import open_product
+    from skycast.tasks.motion import product_name as motion_product
 
     arc_url, site = exp.archive_of(inst), exp.site_of(inst)
     done: dict = {}
@@ -45,16 +47,20 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
             open_product(Archive(arc_url, "r"), site, f"cloud_class/{inst.instrument}") is None:
         from skycast.flows.detect import run_detect, run_detect_local
 
+        # the class product is blind: a truth-camera run detects through the instrument's own
+        # geometry (auto: its calibration, else its nominal camera) and uses the true camera
+        # in motion and forecast only
+        det_camera = "auto" if inst.camera == "truth" else inst.camera
         if engine == "local":
             done["detect"] = run_detect_local(arc_url, site, inst.instrument, start, end,
-                                              method=inst.detect_method, camera=inst.camera)
+                                              method=inst.detect_method, camera=det_camera)
         else:
             done["detect"] = run_detect(arc_url, site, inst.instrument, start, end,
                                         method=inst.detect_method, dask_address=dask_address,
-                                        camera=inst.camera)
-    if "motion" in exp.prepare and \
-            open_product(Archive(arc_url, "r"), site, f"motion/{inst.instrument}") is None:
-        camera = inst.camera  # each instrument through its own geometry, never another's
+                                        camera=det_camera)
+    if "motion" in exp.prepare and open_product(Archive(arc_url, "r"), site, motion_product(
+            inst.instrument, inst.camera)) is None:
+        camera = inst.camera  # each instrument through its own geometry; truth only when named
         if engine == "local":
             from skycast.motion.interface import DEFAULT_METHOD
             from skycast.tasks.motion import (
@@ -207,10 +213,11 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
         ev = {"variable": exp.variable, "reference": exp.reference,
               "targets": list(exp.targets) if exp.targets else None,
               "observed_average_s": exp.observed_average_s}
+        ev["product"] = forecast_product(inst)  # forecast/<id>, or <id>_truth
         r["all"] = evaluate_forecast(arc, site, inst.instrument, start, end, **ev)
         r["scatter"] = scatter_samples(arc, site, inst.instrument, start, end, exp.targets,
                                        exp.variable, exp.scatter_horizons_s,
-                                       exp.observed_average_s)
+                                       exp.observed_average_s, product=ev["product"])
         results[inst.label] = r
     comparison, day_counts = compare_days(exp)
     rep, curves, t63 = comparison_report(exp, results, comparison, out)

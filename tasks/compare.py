@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from skycast.jsonable import clean_json
+
 __all__ = ["load_experiment", "comparison_report", "scatter_samples", "clean_json",
-           "comparison_tables"]
+           "comparison_tables", "forecast_product"]
 
 
 def load_experiment(path: str):
@@ -26,8 +28,20 @@ def load_experiment(path: str):
     return load_config(path, CompareExperiment)
 
 
+def forecast_product(inst) -> str:
+    """The forecast product an instrument of an experiment writes and is verified from:
+    ``forecast/<id>``, with ``_truth`` when its camera, classes or height come from the twin's
+    truth (:func:`skycast.truth.truth_product_name`)."""
+    from skycast.tasks.forecast import product_name
+    from skycast.truth import truth_assisted
+
+    return product_name(inst.instrument, truth_assisted(
+        camera=inst.camera, classes=inst.classes, height=inst.height))
+
+
 def comparison_tables(exp, start: str, end: str) -> tuple[dict, object, tuple] | None:
-    """The forecast tables of every instrument issued in ``[start, end]`` (UTC days), the
+    """The forecast tables (each instrument's :func:`forecast_product`) of every instrument
+    issued in ``[start, end]`` (UTC days), the
     observation table of the experiment's variable and targets, and the site's
     ``(latitude, longitude, altitude)``: the inputs of
     :func:`skycast.verify.compare.compare_accumulate`. None where an instrument has no issue
@@ -42,7 +56,8 @@ def comparison_tables(exp, start: str, end: str) -> tuple[dict, object, tuple] |
         arc = Archive(exp.archive_of(inst), "r")
         site = exp.site_of(inst)
         try:
-            fc = forecast_window(arc, site, inst.instrument, start, end)
+            fc = forecast_window(arc, site, inst.instrument, start, end,
+                                 forecast_product(inst))
         except BadInputError:
             return None
         if exp.targets:
@@ -68,14 +83,16 @@ def comparison_tables(exp, start: str, end: str) -> tuple[dict, object, tuple] |
 
 
 def scatter_samples(archive: str, site: str, instrument: str, start: str, end: str,
-                    targets, variable: str, horizons_s, observed_average_s) -> dict:
-    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons."""
+                    targets, variable: str, horizons_s, observed_average_s, *,
+                    product: str | None = None) -> dict:
+    """``{horizon_s: (forecast, measured)}`` sample arrays of the chosen horizons
+    (``product``: the forecast product, default ``forecast/<instrument>``)."""
     from skycast.storage.archive import Archive
     from skycast.tasks.forecast_eval import forecast_window, observations_for
     from skycast.verify.cube import chunk_samples
 
     arc = Archive(archive, "r")
-    fc = forecast_window(arc, site, instrument, start, end)
+    fc = forecast_window(arc, site, instrument, start, end, product)
     hs = np.asarray(fc["horizon_s"].values, float)
     keep = [int(np.argmin(np.abs(hs - h))) for h in horizons_s]
     obs, have = observations_for(arc, site, fc, variable)
@@ -200,19 +217,3 @@ def comparison_report(exp, results: dict, comparison, out_dir: Path):
         rep.add_section("How the forecasts were made", text="\n".join(notes))
     return rep, curves, t63
 
-
-def clean_json(obj):
-    """JSON-safe copy: NaN/inf -> None, numpy scalars -> Python, other objects -> str."""
-    import math
-
-    if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [clean_json(v) for v in obj]
-    if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, bool | int | float | str) or obj is None:
-        return obj
-    return str(obj)

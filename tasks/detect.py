@@ -25,14 +25,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import xarray as xr
-from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.image_cube import decode_radiance
+from skycast.tasks.lazy_tasks import lazy_tasks
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
-           "load_csl", "detect_folder", "plan_detect_task", "detect_slots_task",
-           "build_csl_task"]
+           "load_csl", "detect_folder"]
 
 CLASS_PRODUCT = "cloud_class"
 CSL_PRODUCT = "csl"
@@ -41,56 +41,56 @@ CSL_PRODUCT = "csl"
 # -- geometry and encoding of an archived camera -----------------------------------------------
 
 def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
-    prov = arc.root[f"{site}/images/{instrument}/provenance"][slot]
-    try:
-        method = json.loads(str(prov) or "{}").get("method", "")
-    except json.JSONDecodeError:
-        method = ""
-    return "display" if method == "single-8bit" else "linear"
+    return arc.image_encoding(site, instrument, slot=slot)
 
 
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None, *,
                     camera: str | None = None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
-    else the twin's true camera (id ``twin-truth``), else (None, None).
+    else the nominal camera of its instrument config (id ``nominal``), else (None, None).
+    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`).
 
-    ``camera`` names the source instead (``calibration``, ``nominal``: the instrument
-    config's geometry, id ``nominal``; ``truth``: id ``twin-truth``), as a comparison
-    experiment does; then a missing source is an error, never another source."""
-    from skycast.camera.model import CameraModel
-    from skycast.storage.calibrations import list_calibrations, load_calibration
+    ``camera`` names the source instead (``calibration`` or ``nominal``, as a comparison
+    experiment does; :func:`~skycast.storage.cameras.camera_for`); then a missing source is an
+    error, never another source. ``truth`` is refused: the class product has no truth-named
+    variant, so a detection through the twin's true camera would be stored under the blind
+    name."""
+    from skycast.storage.cameras import camera_for
 
-    if camera is not None:
-        from skycast.tasks.forecast_inputs import camera_model
-
-        at_ns = None if at is None else pd.Timestamp(at).value
-        model, desc = camera_model(arc, site, instrument, camera, at_ns)
-        return model, {"nominal": "nominal", "truth": "twin-truth"}.get(
-            camera, desc.removeprefix("calibration "))
-
+    if camera is not None and camera != "auto":
+        if camera == "truth":
+            raise BadInputError(f"{arc.url}:{site}/{instrument}", "detection through the twin's "
+                                "true camera is not stored (the class product is blind): use "
+                                "camera calibration, nominal or auto")
+        cam = camera_for(arc, site, instrument, camera, at=at)
+        return cam.model, cam.calibration_id
     try:
-        if list_calibrations(arc, site, instrument):
-            model, entry = load_calibration(arc, site, instrument, at=at)
-            return model, entry.get("id")
-    except (KeyError, BadInputError):
-        pass
-    try:
-        attrs = arc.product(site, f"truth_camera/{instrument}").attrs
-        return CameraModel.from_dict(json.loads(attrs["camera_model"])), "twin-truth"
-    except KeyError:
+        cam = camera_for(arc, site, instrument, "auto", at=at)
+    except BadInputError:
         return None, None
+    return cam.model, cam.calibration_id
+
+
+def camera_source_of(calibration_id: str | None) -> str:
+    """``calibration``, ``nominal`` or ``none``: the ``camera_source`` a product states."""
+    if not calibration_id:
+        return "none"
+    return "nominal" if calibration_id == "nominal" else "calibration"
 
 
 @lru_cache(maxsize=8)
 def _view(model_json: str, h: int, w: int):
+    """(zenith, azimuth) [deg] of every pixel, NaN beyond 90 deg, and their
+    :class:`~skycast.geometry.rays.ViewVectors` (cached per camera model: read-only)."""
     from skycast.camera.model import CameraModel
+    from skycast.geometry.rays import ViewVectors
 
     m = CameraModel.from_dict(json.loads(model_json))
     zen, az = m.view_directions(h, w)
     zen = np.where(np.isfinite(zen) & (zen < 90), zen, np.nan).astype(np.float32)
     az = np.where(np.isfinite(zen), az, np.nan).astype(np.float32)
     zen.flags.writeable = az.flags.writeable = False  # cached: shared by every caller
-    return zen, az
+    return zen, az, ViewVectors(zen, az)
 
 
 def _site_latlon(arc: Archive, site: str):
@@ -140,31 +140,34 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
     from skycast.detect.obstruction import ObstructionAccumulator
     from skycast.detect.sky_region import shadowband_mask
-    from skycast.geometry.rays import scattering_angle_deg
+    from skycast.geometry.rays import ViewVectors
 
+    vv = ViewVectors(zen, az)
     acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
     if len(slots) == 0:
         return acc.mask()
     pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
     for k in pick:
         i = int(slots[k])
-        img = np.asarray(ds["image"].isel(time=i).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=i).values)
-        valid = scattering_angle_deg(zen, az, zs[k], azs[k]) > 10.0  # sun and its glare
+        img = decode_radiance(ds["image"].isel(time=i).values,
+                              ds["scale_factor"].isel(time=i).values)
+        valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
         acc.add(img, valid=valid)
     return acc.mask()
 
 
-def method_options(method: str) -> dict:
-    """Keyword options a method needs from storage: the shipped learned models for
-    ``learned`` and ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`)."""
+def method_options(method: str, *, model: str | None = None) -> dict:
+    """Keyword options a method needs from storage: the learned models for ``learned`` and
+    ``learned_hdr`` (:func:`skycast.storage.models.load_learned_model`): the model file
+    ``model`` when given (e.g. one trained by ``skycast detect-train --sources ...``), else
+    the shipped one."""
     if method in ("learned", "learned_hdr"):
         from skycast.storage.models import SHIPPED_HDR_MODEL, SHIPPED_MODEL, load_learned_model
 
         return {"model": load_learned_model(
-            name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
+            model, name=SHIPPED_HDR_MODEL if method == "learned_hdr" else SHIPPED_MODEL)}
     return {}
 
 
@@ -187,12 +190,15 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
     from skycast.detect.csl import clear_times_from_sensors
+    from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        kt = (ds["ghi"] / ds["ghi_clear"]).median("station").load()
+        g = ds["ghi"].load()
+        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+                    ).median("station")
         clear = clear_times_from_sensors(kt.values)
         st = pd.DatetimeIndex(kt["time"].values)
         idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",
@@ -218,7 +224,6 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
-    from skycast.geometry.rays import scattering_angle_deg
 
     arc = Archive(archive, "r")
     ds = arc.images(site, instrument)
@@ -234,7 +239,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
     h, w = ds.sizes["y"], ds.sizes["x"]
-    zen, az = _view(model.to_json(), h, w)
+    zen, az, vv = _view(model.to_json(), h, w)
     sky_static = _static_sky(arc, site, instrument, (h, w))
     sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
@@ -264,18 +269,18 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
-        img = np.asarray(ds["image"].isel(time=int(i)).values, dtype=np.float32)
-        img = img * np.float32(ds["scale_factor"].isel(time=int(i)).values)
+        img = decode_radiance(ds["image"].isel(time=int(i)).values,
+                              ds["scale_factor"].isel(time=int(i)).values)
         sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
         if not np.isfinite(clear[k]):
-            chi = scattering_angle_deg(zen, az, zs[k], azs[k])
+            chi = vv.scattering_deg(zs[k], azs[k])
             if not is_clear_image(img, sky=sky, scattering_deg=chi, zenith_deg=zen,
                                   encoding=enc):
                 continue
         lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
-                      day=t_all[i].strftime("%Y-%m-%d"))
+                      day=t_all[i].strftime("%Y-%m-%d"), view=vv)
         added += 1
     if added == 0 and old is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"no clear images in {start}.."
@@ -315,11 +320,11 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
-    geometry, the default method (``hyta``) otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
+    geometry, ``adaptive`` otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
     """
     import dask.array as dsa
 
-    from skycast.detect.interface import DEFAULT_METHOD, get_method, needs_geometry
+    from skycast.detect.interface import get_method, needs_geometry
 
     arc = Archive(archive, "a")
     if instrument not in arc.instruments(site):
@@ -328,7 +333,7 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     if method == "auto":
         model, _ = camera_geometry(arc, site, instrument, camera=camera)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
-            DEFAULT_METHOD
+            "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
         if camera_geometry(arc, site, instrument, camera=camera)[0] is None:
@@ -413,9 +418,9 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                                     if len(times) else None, camera=camera)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
-    zen = az = None
+    zen = az = vv = None
     if model is not None:
-        zen, az = _view(model.to_json(), h, w)
+        zen, az, vv = _view(model.to_json(), h, w)
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
@@ -440,7 +445,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                 run = []
             run.append((slot, _detect_one(g, slot, method, options, lib,
                                           enc=_encoding(arc, site, instrument, slot), zen=zen,
-                                          az=az, zs=float(zs[k]), azs=float(azs[k]),
+                                          az=az, vv=vv, zs=float(zs[k]), azs=float(azs[k]),
                                           cal_id=cal_id, sky_base=sky_base, inst=inst)))
         if run:
             written += _write_run(arc, site, name, run)
@@ -456,38 +461,27 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
 
 
 def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
-                zs: float, azs: float, cal_id, sky_base, inst) -> xr.Dataset:
-    """Detect one archived image: its row of the class product."""
-    from skycast.detect.interface import SolarGeometry, cloud_fraction, detect
+                zs: float, azs: float, cal_id, sky_base, inst, vv=None) -> xr.Dataset:
+    """Detect one archived image: its row of the class product (the per-image step,
+    :func:`skycast.detect.frame.detect_frame`)."""
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import SolarGeometry
 
-    codes = np.asarray(g["image"][slot])
-    img = codes.astype(np.float32)
-    if enc == "linear":
-        img *= np.float32(g["scale_factor"][slot])
-        img[codes == 65535] = np.nan
+    img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
     geometry = None
-    sky = sky_base
     if zen is not None and np.isfinite(zs):
-        geometry = SolarGeometry(zen, az, zs, azs, cal_id)
-        if inst is not None and inst.kind == "tsi":
-            from skycast.detect.sky_region import shadowband_mask
-
-            band = shadowband_mask(zen, az, azs)
-            sky = ~band if sky is None else sky & ~band
-    if sky is None:  # no calibration: find the sky from the image itself
-        from skycast.detect.sky_region import find_sky_region
-
-        sky = find_sky_region(img, encoding=enc).sky
+        geometry = SolarGeometry(zen, az, zs, azs, cal_id, view=vv)
     kw = {**method_options(method), **(options or {})}
     if method == "csl":
         kw["library"] = lib
-    cls = detect(img, method, sky=sky, encoding=enc, geometry=geometry, **kw)
-    cf = cloud_fraction(cls)
+    fr = detect_frame(img, encoding=enc, sky=sky_base, geometry=geometry, method=method,
+                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi")
+    cls = fr.classes
     part = xr.Dataset({
         "cloud_class": (("time", "y", "x"), cls[None]),
-        "cloud_fraction": ("time", np.array([cf["total"]], np.float32)),
-        "thin_fraction": ("time", np.array([cf["thin"]], np.float32)),
-        "thick_fraction": ("time", np.array([cf["thick"]], np.float32)),
+        "cloud_fraction": ("time", np.array([fr.cloud_fraction["total"]], np.float32)),
+        "thin_fraction": ("time", np.array([fr.cloud_fraction["thin"]], np.float32)),
+        "thick_fraction": ("time", np.array([fr.cloud_fraction["thick"]], np.float32)),
         "csl_version": ("time", np.array([lib.version if lib is not None else -1], np.int32)),
     })
     return part
@@ -503,24 +497,120 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str,
     _, cal_id = camera_geometry(arc, site, instrument, camera=camera)
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
-    if camera is not None:
-        prov["camera_source"] = camera
-        if camera == "truth":
-            prov["truth_assisted"] = ["camera"]
+    prov["camera_source"] = camera_source_of(cal_id)
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
-        "calibration_id": cal_id or "", "provenance": json.dumps(prov, sort_keys=True),
-        **({"camera_source": camera} if camera is not None else {})})
+        "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
+        "provenance": json.dumps(prov, sort_keys=True)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 
 
 # -- folder mode -------------------------------------------------------------------------------
 
+FOLDER_DEFAULT_METHOD = "auto"
+"""The method of ``skycast detect-folder`` when none is named (docs/DETECT.md)."""
+
+_REF_PX = 400
+"""Longest side of the copy each image's camera-reference sample is drawn from [px]."""
+
+
+def _folder_sky(rgb, alpha, fixed_sky, f):
+    """(sky, sun, kind) of one folder image: the given mask, else the image circle (no rim
+    shrink) less obstructions, with the sun's disc and glare as their own pixels."""
+    from skycast.detect.sky_region import find_sky_region
+
+    if fixed_sky is not None:
+        if fixed_sky.shape != rgb.shape[:2]:
+            raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
+                                f"not match the sky mask {fixed_sky.shape[1]}x"
+                                f"{fixed_sky.shape[0]} px")
+        sky, kind = fixed_sky, "mask"
+        sun = np.zeros(sky.shape, bool)
+    else:
+        reg = find_sky_region(rgb, shrink=0.0)
+        sky, sun, kind = reg.sky | reg.sun_mask, reg.sun_mask, reg.kind
+    if alpha is not None:
+        sky = sky & alpha
+    return sky, sun, kind
+
+
+def _folder_references(files, method: str, fixed_sky) -> dict:
+    """Per-file options from the whole folder (the camera reference of ``adaptive`` /
+    ``auto``, one per image size), from small copies of the images; {} for other methods."""
+    import cv2
+
+    from skycast.detect.interface import folder_options
+    from skycast.storage.folder_images import read_rgb8
+
+    if method not in ("adaptive", "auto"):
+        return {}
+    smalls, skies, sizes, names = [], [], [], []
+    for f in files:
+        try:
+            rgb, alpha = read_rgb8(f)
+            if fixed_sky is not None and fixed_sky.shape != rgb.shape[:2]:
+                continue  # reported (or skipped) by the classification pass
+            h, w = rgb.shape[:2]
+            s = max(h, w) / _REF_PX
+            fs = fixed_sky
+            if s > 1:
+                size = (max(1, round(w / s)), max(1, round(h / s)))
+
+                def small(a, size=size):
+                    return cv2.resize(a.astype(np.uint8), size,
+                                      interpolation=cv2.INTER_NEAREST).astype(bool)
+
+                rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+                alpha = None if alpha is None else small(alpha)
+                fs = None if fs is None else small(fs)
+            sky, sun, _ = _folder_sky(rgb, alpha, fs, f)
+        except BadInputError:
+            continue  # reported (or skipped) by the classification pass
+        smalls.append(rgb)
+        skies.append(sky & ~sun)
+        sizes.append((h, w))
+        names.append(str(f))
+    # group by the full-resolution size: one camera per image size
+    groups: dict = {}
+    for k, hw in enumerate(sizes):
+        groups.setdefault(hw, []).append(k)
+    out = {}
+    for idx in groups.values():
+        opts = folder_options(method, [smalls[k] for k in idx], [skies[k] for k in idx])
+        static = _static_obstructions([smalls[k] for k in idx], [skies[k] for k in idx])
+        for k, o in zip(idx, opts, strict=True):
+            out[names[k]] = {**o, **({"_static": static} if static is not None else {})}
+    return out
+
+
+def _static_obstructions(smalls, skies):
+    """A camera's static obstructions (:class:`skycast.detect.obstruction.ObstructionAccumulator`)
+    from the small copies of at least 20 of its images, or None (too few images, no rule
+    applied beyond the per-image dark rule, or nothing found)."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+
+    if len(smalls) < 20:
+        return None
+    fov = np.logical_or.reduce(skies)
+    acc = ObstructionAccumulator(smalls[0].shape[:2], fov)
+    for im, sk in zip(smalls, skies, strict=True):
+        acc.add(im, valid=sk)
+    m = acc.mask()
+    if "static" not in m.rules or not m.obstructed.any():
+        return None
+    return m.obstructed
+
+
 def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
                   sky_mask: str | None = None, skip_bad: bool = False,
-                  on_image=None) -> dict:
-    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks.
+                  on_image=None, on_start=None, preview_dir: str | None = None,
+                  model: str | None = None) -> dict:
+    """Classify every JPEG / PNG image of a folder and write ``OUT/<stem>.png`` class masks
+    (palette PNGs: the pixel values are the class codes 0/1/2/255, the palette colours them;
+    ``skycast.storage.folder_images.write_class_png``) and, with ``preview_dir``,
+    ``PREVIEW/<stem>.jpg`` overlays. ``on_start(n_files)`` is called once before the first
+    image, ``on_image(record)`` after each (None for a skipped one; progress bars).
 
     Each image is an 8-bit RGB sky image from any camera; whether it is a whole fisheye frame
     or a sky patch, its sky circle, sun and obstructions are found from the image
@@ -535,56 +625,60 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
     BadInputError
         Duplicate stems; a bad image when not ``skip_bad``; a method that needs geometry.
     """
-    from skycast.detect.interface import (
-        DEFAULT_METHOD,
-        GeometryRequiredError,
-        cloud_fraction,
-        detect,
-        needs_geometry,
-    )
-    from skycast.detect.sky_region import find_sky_region
+    from skycast.detect import CLEAR
+    from skycast.detect.frame import detect_frame
+    from skycast.detect.interface import GeometryRequiredError, cloud_fraction, needs_geometry
     from skycast.storage.folder_images import (
         list_folder_images,
         read_rgb8,
         read_sky_mask,
         write_class_png,
+        write_preview,
     )
 
-    method = method or DEFAULT_METHOD
+    method = method or FOLDER_DEFAULT_METHOD
     if needs_geometry(method):
         raise GeometryRequiredError(f"--method {method}", "needs a calibration and solar "
                                     "geometry, which a plain folder of images does not have; "
-                                    "use a method without geometry (learned, hyta, rbr, nrbr, "
-                                    "saturation)")
+                                    "use a method without geometry (auto, adaptive, learned, "
+                                    "hyta, rbr, nrbr, saturation)")
     files = list_folder_images(images_dir)
-    opts = method_options(method)
+    opts = method_options(method, model=model)
     fixed_sky = read_sky_mask(sky_mask) if sky_mask else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = _time.perf_counter()
     images, skipped = [], []
+    refs = _folder_references(files, method, fixed_sky)
+    if on_start is not None:
+        on_start(len(files))
     for f in files:
         t1 = _time.perf_counter()
         try:
             rgb, alpha = read_rgb8(f)
-            if fixed_sky is not None:
-                if fixed_sky.shape != rgb.shape[:2]:
-                    raise BadInputError(str(f), f"image {rgb.shape[1]}x{rgb.shape[0]} px does "
-                                        f"not match the sky mask {fixed_sky.shape[1]}x"
-                                        f"{fixed_sky.shape[0]} px")
-                sky, kind = fixed_sky, "mask"
-            else:
-                reg = find_sky_region(rgb)
-                sky, kind = reg.sky, reg.kind
-            if alpha is not None:
-                sky = sky & alpha
-            cls = detect(rgb, method, sky=sky, encoding="display", **opts)
+            sky, sun, kind = _folder_sky(rgb, alpha, fixed_sky, f)
+            ref = dict(refs.get(str(f), {}))
+            static = ref.pop("_static", None)
+            if static is not None and fixed_sky is None:
+                import cv2
+
+                full = cv2.resize(static.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                                  interpolation=cv2.INTER_NEAREST).astype(bool)
+                sky = sky & ~full
+                sun = sun & ~full
+            cls = detect_frame(rgb, encoding="display", sky=sky, method=method,
+                               method_options={**opts, **ref}).classes
+            cls[sun & sky] = CLEAR  # the sun's pixels get a class, not 255 (docs/DETECT.md)
         except BadInputError as exc:
             if not skip_bad:
                 raise
             skipped.append({"file": str(f), "reason": exc.reason})
+            if on_image is not None:
+                on_image(None)
             continue
         write_class_png(out / f"{f.stem}.png", cls)
+        if preview_dir is not None:
+            write_preview(Path(preview_dir) / f"{f.stem}.jpg", rgb, cls)
         cf = cloud_fraction(cls)
         rec = {"file": str(f), "out": str(out / f"{f.stem}.png"), "kind": kind,
                "width": int(rgb.shape[1]), "height": int(rgb.shape[0]),
@@ -602,9 +696,13 @@ def detect_folder(images_dir: str, out_dir: str, *, method: str | None = None,
 
 # --- Prefect tasks ----------------------------------------------------------------------------
 
-plan_detect_task = task(plan_detect, name="detect-plan", retries=1)
-detect_slots_task = task(detect_slots, name="detect-images", retries=1, retry_delay_seconds=2)
-build_csl_task = task(build_csl, name="detect-build-csl", retries=1)
-finish_detect_task = task(finish_detect, name="detect-finish")
+__getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks.lazy_tasks)
+    globals(),
+    plan_detect_task=(plan_detect, {"name": "detect-plan", "retries": 1}),
+    detect_slots_task=(detect_slots, {"name": "detect-images", "retries": 1,
+                                      "retry_delay_seconds": 2}),
+    build_csl_task=(build_csl, {"name": "detect-build-csl", "retries": 1}),
+    finish_detect_task=(finish_detect, {"name": "detect-finish"}),
+)
 
-__all__ += ["finish_detect", "finish_detect_task", "camera_geometry", "method_options"]
+__all__ += ["finish_detect", "camera_geometry", "camera_source_of", "method_options"]

@@ -2,7 +2,8 @@
 measured GHI series, with only past data at each issue (science in
 :mod:`skycast.forecast.folder`).
 
-1. The images (``skycast.storage.image_folder``: whole-name strptime pattern, UTC) are decoded
+1. The images (``skycast.storage.image_folder``: whole-name strptime pattern, read in
+   ``timezone``: ``--timezone``, else the site's ``camera_timezone``, else UTC) are decoded
    at a reduced size; the sky circle and rim obstructions come from a median of daytime images
    (``skycast.motion.folder.estimate_geometry``).
 2. The sun is found in up to 300 daytime images spread over the folder
@@ -33,14 +34,26 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
+from skycast.times import iso_z
 
-__all__ = ["run_forecast_folder", "score_folder_forecast"]
+__all__ = ["run_forecast_folder", "TABLE_COLUMNS"]
+
+TABLE_COLUMNS = ("time_utc", "horizon_s", "forecast", "observed", "reference", "issue_time_utc",
+                 "forecast_images", "forecast_statistics", "sun_zenith_deg")
+"""Columns of the folder forecast's table (one row per issue and horizon, ``--csv``): the
+valid time, the horizon [s], the forecast GHI, the measured GHI at the valid time (empty when
+not measured), smart persistence (the reference), the issue time, the image-only forecast, the
+statistics-only predictor (smart persistence relaxed toward the two-hour mean kt by the
+measured autocorrelation) [all W m-2] and the sun zenith at the valid time [deg]. The first five
+are the ``skycast evaluate-table`` contract; it ignores the others."""
 
 _GEOM = None
 _PROJ = None
@@ -55,6 +68,7 @@ def _init(geom, proj) -> None:
 
 
 def _sun_chunk(paths: list[str], max_side_px: int):
+    from skycast.detect.frame import is_night
     from skycast.detect.sky_region import find_sun_mask
 
     out = []
@@ -63,8 +77,7 @@ def _sun_chunk(paths: list[str], max_side_px: int):
         if rgb is None or rgb.shape[:2] != _GEOM.shape:
             out.append(None)
             continue
-        grey = rgb.mean(axis=2)
-        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+        if is_night(rgb, _GEOM.sky):
             out.append(None)
             continue
         c, _ = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
@@ -75,8 +88,7 @@ def _sun_chunk(paths: list[str], max_side_px: int):
 def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method: str,
                  max_pair_dt_s: float):
     """Class maps of a run of frames and the motion of each consecutive pair within it."""
-    from skycast.detect.interface import DEFAULT_METHOD, detect
-    from skycast.detect.sky_region import find_sun_mask
+    from skycast.detect.frame import detect_frame
     from skycast.motion.interface import get_method
 
     fn = get_method(motion_method)
@@ -91,22 +103,17 @@ def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method
             out.append(rec)
             prev = None
             continue
-        grey = rgb.mean(axis=2)
-        if float(np.median(grey[_GEOM.sky])) < 0.08 * 255:
+        fr = detect_frame(rgb, encoding="display", sky=_GEOM.sky,
+                          sun_px_per_deg=_GEOM.circle[2] / 90.0, night_level=NIGHT_LEVEL,
+                          projector=_PROJ)
+        if fr.night:
             rec["state"] = "night"
             out.append(rec)
             prev = None
             continue
-        _, sun = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
-        sky = _GEOM.sky & ~sun
-        cls = detect(rgb, DEFAULT_METHOD, sky=sky, encoding="display")
-        n = int((cls != 255).sum())
-        rec["cf"] = float(((cls == 1) | (cls == 2)).sum() / n) if n else np.nan
-        rec["map"] = _PROJ.to_map(cls, nearest=True)
-        f = rgb.astype(np.float32)
-        rbr = f[..., 0] / np.maximum(f[..., 2], 1.0)
-        rbr[~sky] = np.nan
-        fmap = _PROJ.to_map(rbr)
+        rec["cf"] = fr.total_cloud_fraction
+        rec["map"] = fr.cloud_map
+        fmap = fr.ratio_map
         if prev is not None and 0 < t - prev[0] <= max_pair_dt_s:
             est = fn(prev[1], fmap, t - prev[0], spacing_m=_PROJ.grid.spacing_m)
             rec.update(u=float(est.u_ms), v=float(est.v_ms), n=int(est.n_vectors),
@@ -121,26 +128,28 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         cloud_height_m: float | None = None, workers: int | None = None,
                         max_side_px: int = 640, map_px: int = 256,
                         max_image_age_s: float | None = None,
-                        motion_method: str | None = None) -> dict:
-    """The folder forecast (module docstring); returns the CLI's JSON mapping."""
+                        motion_method: str | None = None, timezone: str | None = None,
+                        projection: str = "equisolid", rotation_deg: float | None = None,
+                        mirrored: bool | None = None, table: bool = False,
+                        on_progress=None) -> dict:
+    """The folder forecast (module docstring); returns the CLI's JSON mapping.
+
+    ``timezone`` (an IANA name or ``UTC+08:00``) is the zone of the file-name times; None: the
+    site's ``camera_timezone`` (default UTC). ``projection``, ``rotation_deg`` and ``mirrored``
+    set the lens model (:func:`skycast.forecast.folder.fit_sun_geometry`). With ``table`` the
+    mapping also holds ``"table"``: a DataFrame of :data:`TABLE_COLUMNS` (not JSON; the CLI
+    writes it with ``--csv``). ``on_progress(stage, done, total)`` follows the image work.
+    """
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
-    from skycast.forecast.baselines import ClearSky, carried_kt, clear_sky_index
-    from skycast.forecast.fill import lag_autocorrelation, unknown_fill_kt
-    from skycast.forecast.folder import (
-        ASSUMED_HEIGHT_M,
-        blend,
-        blend_prior,
-        blend_weights,
-        fit_sun_geometry,
-        footprint_radius_m,
-        footprint_targets,
+    from skycast.forecast.folder import ASSUMED_HEIGHT_M, fit_sun_geometry
+    from skycast.forecast.folder_run import (
+        LOW_CLEAR_SKY_WM2,
+        FolderFrame,
+        forecast_folder_series,
+        score_folder_forecast,
     )
-    from skycast.forecast.irradiance import kt_from_fractions, transmissivities
-    from skycast.forecast.kt_modes import kt_modes_at
-    from skycast.forecast.raytrace import CloudObservation, raytrace_fractions
     from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
-    from skycast.motion.filter import CMVFilter
     from skycast.motion.folder import estimate_geometry
     from skycast.motion.interface import DEFAULT_METHOD, get_method
     from skycast.storage.configs import load_config
@@ -159,12 +168,17 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
-    cs = ClearSky(cfg.latitude, cfg.longitude, cfg.altitude_m)
+    tz = timezone or cfg.camera_timezone or "UTC"
+    tz_src = ("--timezone" if timezone else "the site's camera_timezone"
+              if cfg.camera_timezone and cfg.camera_timezone != "UTC" else "the default, UTC")
     meas = read_ghi_csv(measurements)
-    listing = list_timed_images(folder, pattern)
+    listing = list_timed_images(folder, pattern, timezone=tz)
     imgs = listing.images
     paths = [im.path for im in imgs]
     t_img = np.array([im.time_s for im in imgs])
+    inside = (meas.time_ns >= int(t_img[0] * 1e9)) & (meas.time_ns <= int(t_img[-1] * 1e9))
+    if not inside.any():  # before any image work
+        raise _no_overlap(measurements, imgs, meas.time_ns, tz, tz_src)
     cadence = float(np.median(np.diff(t_img))) if len(t_img) > 1 else 60.0
     max_age = float(max_image_age_s) if max_image_age_s else max(2.0 * cadence, 120.0)
     assumptions: list[str] = []
@@ -182,11 +196,15 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     pick = np.unique(np.linspace(0, len(paths) - 1, min(len(paths), 300)).round().astype(int))
     sun_paths = [paths[i] for i in pick]
     step = max(1, int(np.ceil(len(sun_paths) / (4 * n_workers))))
+    suns = []
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
                              initargs=(geom0, None)) as pool:
-        suns = [s for part in pool.map(_sun_chunk, [sun_paths[i: i + step] for i in
-                                                    range(0, len(sun_paths), step)],
-                                       [max_side_px] * len(sun_paths)) for s in part]
+        for part in pool.map(_sun_chunk, [sun_paths[i: i + step] for i in
+                                          range(0, len(sun_paths), step)],
+                             [max_side_px] * len(sun_paths)):
+            suns += part
+            if on_progress is not None:
+                on_progress("finding the sun", len(suns), len(sun_paths))
     have = [(i, s) for i, s in zip(pick, suns, strict=True) if s is not None]
     if have:
         st = pd.DatetimeIndex((t_img[[i for i, _ in have]] * 1e9).astype("int64")
@@ -196,7 +214,9 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     else:
         zen = az = np.zeros(0)
         xy = np.zeros((0, 2))
-    model, cal = fit_sun_geometry(geom0.circle, geom0.shape, xy, zen, az)
+    model, cal = fit_sun_geometry(geom0.circle, geom0.shape, xy, zen, az,
+                                  projection=projection, rotation_deg=rotation_deg,
+                                  mirrored=mirrored)
     assumptions += geom0.notes[:2] + [cal["note"]]
     height = float(cloud_height_m) if cloud_height_m else ASSUMED_HEIGHT_M
     h_src = "--cloud-height-m" if cloud_height_m else (
@@ -211,8 +231,13 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     runs = [items[max(0, i - 1): i + chunk] for i in range(0, len(items), chunk)]
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init,
                              initargs=(geom0, proj)) as pool:
-        parts = list(pool.map(_frame_chunk, runs, [max_side_px] * len(runs),
-                              [motion_method] * len(runs), [1.5 * cadence] * len(runs)))
+        parts, n_done = [], 0
+        for part in pool.map(_frame_chunk, runs, [max_side_px] * len(runs),
+                             [motion_method] * len(runs), [1.5 * cadence] * len(runs)):
+            parts.append(part)
+            n_done += len(part) - (1 if parts[:-1] else 0)
+            if on_progress is not None:
+                on_progress("classifying images", n_done, len(items))
     frames: dict[float, dict] = {}
     for k, part in enumerate(parts):
         for j, rec in enumerate(part):
@@ -222,100 +247,24 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     recs = [frames[t] for t in sorted(frames)]
     skips["unreadable_images"] = sum(r["state"] == "unreadable" for r in recs)
     skips["night_images"] = sum(r["state"] == "night" for r in recs)
-    # eq. 4.2 filter in time order (past only)
-    filt = CMVFilter()
-    vel = {}
-    for r in recs:
-        if r["state"] != "ok":
-            continue
-        if np.isfinite(r["u"]):
-            uf, vf, _ = filt.update(r["time_s"], r["u"], r["v"], n_raw=max(r["n"], 4),
-                                    cloud_fraction=np.nan_to_num(r["cf"]))
-        else:
-            uf = vf = np.nan
-        vel[r["time_s"]] = (uf, vf)
-    ok_t = np.array([r["time_s"] for r in recs if r["state"] == "ok"])
-    # 4. issues
-    m_t = meas.time_ns
-    t0_ns, t1_ns = int(t_img[0] * 1e9), int(t_img[-1] * 1e9)
-    cand = m_t[(m_t >= t0_ns) & (m_t <= t1_ns)]
-    issues, last = [], None
-    for x in cand:
-        if last is None or x - last >= issue_every_min * 60e9 - 1:
-            issues.append(int(x))
-            last = x
-    if not issues:
-        raise BadInputError(measurements, "no measurement time inside the image sequence "
-                            f"({pd.Timestamp(t0_ns, tz='UTC').isoformat()} to "
-                            f"{pd.Timestamp(t1_ns, tz='UTC').isoformat()})")
-    issues = np.asarray(issues, np.int64)
-    hs = np.asarray(hz) * 60.0
-    q = hs.size
-    valid = issues[:, None] + np.rint(hs * 1e9).astype(np.int64)[None, :]
-    ghi_clr_m = cs.ghi(m_t.astype("datetime64[ns]"))
-    kt_m = clear_sky_index(meas.ghi, ghi_clr_m)
+    # 4. the forecast itself (pure: skycast.forecast.folder_run)
+    fc = forecast_folder_series(
+        [FolderFrame(r["time_s"], r["state"], r["map"], r["cf"], r["u"], r["v"], r["n"])
+         for r in recs], meas.time_ns, meas.ghi, latitude=cfg.latitude,
+        longitude=cfg.longitude, altitude_m=cfg.altitude_m, grid=grid, height_m=height,
+        horizons_min=hz, issue_every_min=issue_every_min, max_image_age_s=max_age,
+        meas_cadence_s=meas.cadence_s, source=measurements)
+    issues, ghi, w, q = fc.issue_ns, fc.ghi, fc.weights, len(hz)
+    fallback = fc.fallbacks
     mcad = meas.cadence_s if np.isfinite(meas.cadence_s) else 60.0
-    k_sp = carried_kt("smart_persistence", m_t, kt_m, issues, max_age_s=max(60.0, 2.0 * mcad))
-    k_2h = carried_kt("window_mean_kt", m_t, kt_m, issues)
-    modes = kt_modes_at(m_t.astype("datetime64[ns]"), kt_m, issues.astype("datetime64[ns]"))
-    vz, vaz = sun_position(pd.DatetimeIndex(valid.ravel()).tz_localize("UTC"), cfg.latitude,
-                           cfg.longitude, cfg.altitude_m)
-    vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
-    ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)
-    x_img = np.full((issues.size, q), np.nan)
-    r_fill = lag_autocorrelation(m_t, kt_m, issues, hs)
-    ksp2 = np.where(np.isfinite(k_sp), k_sp, k_2h)
-    fill_h = unknown_fill_kt("blend", ksp2[:, None], k_2h[:, None], r_fill)  # unseen sky
-    fallback = {"night_or_low_sun": 0, "no_image": 0, "no_motion": 0,
-                "no_measurement_history": 0}
-    for i, t in enumerate(issues):
-        ts = t / 1e9
-        j = np.searchsorted(ok_t, ts, side="right") - 1
-        if not np.isfinite(k_sp[i]):
-            fallback["no_measurement_history"] += 1
-        if (vz[i] >= 85.0).all():
-            fallback["night_or_low_sun"] += 1
-            continue
-        if j < 0 or ts - ok_t[j] > max_age:
-            fallback["no_image"] += 1
-            continue
-        rec = frames[ok_t[j]]
-        u, v = vel.get(ok_t[j], (np.nan, np.nan))
-        if not np.isfinite(u):
-            fallback["no_motion"] += 1
-        lag = ts - ok_t[j]
-        speed = float(np.hypot(u, v)) if np.isfinite(u) else 0.0
-        tg = footprint_targets(footprint_radius_m(hs + lag, speed, height))
-        obs = CloudObservation(pd.Timestamp(int(ok_t[j] * 1e9), tz="UTC"), rec["map"], grid,
-                               height, np.array([u, v]), rec["cf"])
-        sh = raytrace_fractions(obs, tg, hs + lag, vz[i], vaz[i])
-        fr = sh.fractions[np.arange(q), np.arange(q)]  # horizon k on its own disc
-        x_img[i] = kt_from_fractions(fr[:, None, :], transmissivities(modes[i]),
-                                     fill_h[i])[:, 0]
-    # observed kt at the valid times (exact series times; nearest within half a cadence)
-    pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
-    pos2 = np.clip(pos - 1, 0, m_t.size - 1)
-    near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
-    close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
-    obs_kt = np.where(close, kt_m[near], np.nan)
-    comps = np.stack([np.broadcast_to(ksp2[:, None], (issues.size, q)),
-                      np.broadcast_to(k_2h[:, None], (issues.size, q)), x_img], axis=-1)
-    w = blend_weights(comps, obs_kt, issues, valid, ghi_clr_v ** 2, prior=blend_prior(r_fill))
-    kt = blend(comps, w)
-    last_ghi = np.interp(issues, m_t, meas.ghi)  # only used below 20 W m-2 of clear sky
-    ghi = np.where(np.isfinite(kt), kt * ghi_clr_v, np.nan)
-    low = ghi_clr_v < 20.0
-    ghi = np.where(low, np.minimum(np.maximum(last_ghi[:, None], 0.0), ghi_clr_v), ghi)
-    no_kt = ~np.isfinite(ghi)
-    ghi = np.where(no_kt, ghi_clr_v, ghi)  # nothing measured for two hours: clear sky
-    skips["issues_without_any_kt_history"] = int(no_kt.any(axis=1).sum())
+    skips["issues_without_any_kt_history"] = fc.issues_without_kt_history
     forecasts = []
     for i, t in enumerate(issues):
-        iso = pd.Timestamp(int(t), tz="UTC").strftime("%Y-%m-%dT%H:%M:%SZ")
+        iso = iso_z(int(t))
         for k in range(q):
             forecasts.append({"issue_time": iso, "horizon_min": hz[k],
                               "ghi": round(float(ghi[i, k]), 2)})
-    day = ~low
+    day = ~(fc.ghi_clear < LOW_CLEAR_SKY_WM2)
     w_img = np.where(day, w[..., 1], np.nan)
     w_2h = np.where(day, w[..., 0], np.nan)
     out = {
@@ -338,46 +287,47 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "work_image_px": [int(geom0.shape[1]), int(geom0.shape[0])],
         "motion_method": motion_method,
         "image_cadence_s": cadence, "measurement_cadence_s": mcad,
+        "file_name_timezone": tz,
         "assumptions": assumptions,
         "seconds": round(time.perf_counter() - t_start, 1),
     }
-    out["verification"] = score_folder_forecast(issues, hs, ghi, x_img * ghi_clr_v,
-                                                ksp2[:, None] * ghi_clr_v,
-                                                k_2h[:, None] * ghi_clr_v, meas, valid, vz)
+    if table:
+        m_t, valid = meas.time_ns, fc.valid_ns
+        pos = np.clip(np.searchsorted(m_t, valid), 0, m_t.size - 1)
+        pos2 = np.clip(pos - 1, 0, m_t.size - 1)
+        near = np.where(np.abs(m_t[pos] - valid) <= np.abs(m_t[pos2] - valid), pos, pos2)
+        close = np.abs(m_t[near] - valid) <= max(1e9, 0.5 * mcad * 1e9)
+        out["table"] = pd.DataFrame({
+            "time_utc": [iso_z(int(x)) for x in valid.ravel()],
+            "horizon_s": np.broadcast_to(np.rint(fc.horizons_s).astype(np.int64),
+                                         valid.shape).ravel(),
+            "forecast": ghi.ravel(),
+            "observed": np.where(close, meas.ghi[near], np.nan).ravel(),
+            "reference": fc.ghi_smart_persistence.ravel(),
+            "issue_time_utc": np.repeat([iso_z(int(x)) for x in issues], q),
+            "forecast_images": fc.ghi_images.ravel(),
+            "forecast_statistics": fc.ghi_statistics.ravel(),
+            "sun_zenith_deg": fc.sun_zenith_deg.ravel(),
+        }, columns=list(TABLE_COLUMNS))
+    out["verification"] = score_folder_forecast(fc, meas.time_ns, meas.ghi)
     return out
+
+
+def _no_overlap(measurements: str, imgs, m_t: np.ndarray, tz: str, tz_src: str
+                ) -> BadInputError:
+    """The error of a folder whose image times hold no measurement time, saying how the
+    file-name times were read."""
+    t0, t1 = (pd.Timestamp(int(imgs[k].time_s * 1e9), tz="UTC").isoformat() for k in (0, -1))
+    span = (f"{pd.Timestamp(int(m_t[0]), tz='UTC').isoformat()} to "
+            f"{pd.Timestamp(int(m_t[-1]), tz='UTC').isoformat()}" if m_t.size else "no rows")
+    return BadInputError(measurements, f"no measurement time inside the image sequence ({t0} "
+                         f"to {t1}); the file-name times were read in {tz} ({tz_src}): "
+                         f"{Path(imgs[0].path).name} is {t0}; the measurements run {span}; "
+                         "give the camera clock's zone with --timezone (e.g. Asia/Singapore or "
+                         "UTC+08:00)")
 
 
 def _nanmean(a) -> float:
     a = np.asarray(a, float)
     a = a[np.isfinite(a)]
     return float(a.mean()) if a.size else float("nan")
-
-
-def score_folder_forecast(issues, horizons_s, ghi, ghi_images, ghi_sp, ghi_2h, meas,
-                          valid, sun_zenith) -> dict:
-    """In-sample scores against the given series (valid times that are series times, sun
-    below 80 deg zenith): RMSE and MAE [W m-2] of the forecast, the images alone, smart
-    persistence and the two-hour mean kt; skill = 1 - RMSE / RMSE_baseline."""
-    pos = np.clip(np.searchsorted(meas.time_ns, valid), 0, meas.time_ns.size - 1)
-    exact = meas.time_ns[pos] == valid
-    obs = np.where(exact, meas.ghi[pos], np.nan)
-    rows = []
-    for k, h in enumerate(horizons_s):
-        sel = np.isfinite(obs[:, k]) & (sun_zenith[:, k] < 80.0) & np.isfinite(ghi[:, k])
-        sel &= np.isfinite(ghi_sp[:, k]) & np.isfinite(ghi_2h[:, k])
-        o = obs[sel, k]
-        row = {"horizon_min": float(h) / 60.0, "n": int(sel.sum())}
-        for name, f in (("forecast", ghi), ("images_only", np.where(np.isfinite(ghi_images),
-                                                                      ghi_images, ghi_sp)),
-                        ("smart_persistence", ghi_sp), ("mean_kt_2h", ghi_2h)):
-            e = f[sel, k] - o
-            row[f"rmse_{name}"] = float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
-            row[f"mae_{name}"] = float(np.mean(np.abs(e))) if e.size else float("nan")
-        for b in ("smart_persistence", "mean_kt_2h"):
-            for name in ("forecast", "images_only"):
-                r = row[f"rmse_{b}"]
-                row[f"skill_{name}_vs_{b}"] = float(1 - row[f"rmse_{name}"] / r) if r > 0 \
-                    else float("nan")
-        rows.append(row)
-    return {"note": "in-sample: against the measurement file given (every forecast whose "
-                    "valid time is one of its times, sun zenith < 80 deg)", "horizons": rows}

@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 
@@ -63,7 +64,7 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
             continue
         h, w = rgb.shape[:2]
         centre = rgb[h // 3: 2 * h // 3, w // 3: 2 * w // 3]
-        if float(np.median(centre)) < 0.08 * 255:
+        if float(np.median(centre)) < NIGHT_LEVEL * 255:
             continue  # night
         if shape is None:
             shape = rgb.shape
@@ -73,12 +74,19 @@ def _sample_daytime(paths: list[str], max_side_px: int, n: int = 15) -> list[np.
     return picked[::step][:n]
 
 
+def _is_grey(rgb: np.ndarray) -> bool:
+    """Whether an RGB image has equal channels everywhere (a greyscale image in RGB)."""
+    return bool(np.array_equal(rgb[..., 0], rgb[..., 1])
+                and np.array_equal(rgb[..., 1], rgb[..., 2]))
+
+
 def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
                       method: str | None = None, workers: int | None = None,
                       max_side_px: int = 640, map_px: int = 256,
-                      detect_method: str | None = None) -> dict:
-    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping."""
-    from skycast.motion.folder import estimate_geometry
+                      detect_method: str | None = None, on_progress=None) -> dict:
+    """The folder check (``skycast.motion.folder``); returns the CLI's JSON mapping.
+    ``on_progress(stage, done, total)`` follows the image work (progress bars)."""
+    from skycast.motion.folder import FORECAST_NOTE, SCORED_ON, estimate_geometry, score_sequence
     from skycast.motion.interface import DEFAULT_METHOD, get_method
 
     t0 = time.perf_counter()
@@ -92,7 +100,13 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     paths = [im.path for im in imgs]
     times = np.array([im.time_s for im in imgs])
     cadence = float(np.median(np.diff(times))) if len(times) > 1 else np.nan
+    if len(imgs) < 2:
+        raise BadInputError(folder, f"{len(imgs)} image(s) match --time-pattern {pattern!r}: "
+                            "motion needs a sequence of at least 2 timed images")
     sample = _sample_daytime(paths, max_side_px)
+    if sample and all(_is_grey(s) for s in sample):
+        raise BadInputError(paths[0], "greyscale images: cloud detection and motion need "
+                            "colour (RGB) sky images")
     geom = estimate_geometry(sample, map_px=map_px)
     _ = geom.projector.pixel_coords, geom.projector.image_cells  # computed once, then shipped
     n_workers = max(1, int(workers or min(2, os.cpu_count() or 1)))
@@ -103,44 +117,56 @@ def run_motion_folder(folder: str, pattern: str, horizons_min: list[float], *,
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(geom,)) as pool:
-        frames = [f for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
-                                         [detect_method] * len(parts)) for f in part]
+        frames = []
+        for part in pool.map(_prepare_chunk, parts, [max_side_px] * len(parts),
+                             [detect_method] * len(parts)):
+            frames += part
+            if on_progress is not None:
+                on_progress("classifying images", len(frames), len(paths))
         n_unreadable = sum(f is None for f in frames)
         n_night = sum(f is not None and f.night for f in frames)
         ok = np.array([f is not None and not f.night for f in frames])
         gaps = int((np.diff(times) > 1.5 * cadence).sum()) if len(times) > 1 else 0
-        items = []
+        items, issue_t, target_t = [], [], []
         for i in range(1, len(frames)):
             dt = times[i] - times[i - 1]
             if not (ok[i] and ok[i - 1] and dt <= 1.5 * cadence):
                 continue
-            tg = []
+            tg, tt = [], []
             for h in horizons_s:
                 j = int(np.argmin(np.abs(times - (times[i] + h))))
-                tg.append(frames[j] if abs(times[j] - times[i] - h) <= 0.5 * cadence
-                          and ok[j] else None)
+                hit = abs(times[j] - times[i] - h) <= 0.5 * cadence and ok[j]
+                tg.append(frames[j] if hit else None)
+                tt.append(times[j] if hit else np.nan)
             items.append((frames[i - 1], frames[i], tg, float(dt)))
+            issue_t.append(times[i])
+            target_t.append(tt)
         step = max(1, int(np.ceil(len(items) / (4 * n_workers))))
         chunks = [items[i: i + step] for i in range(0, len(items), step)]
-        results = [r for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
-                                          [method] * len(chunks)) for r in part]
-    adv = np.array([r.advected for r in results], float).reshape(-1, len(hz))
-    per = np.array([r.persistence for r in results], float).reshape(-1, len(hz))
-    n_pairs = np.isfinite(adv).sum(axis=0)
-    with np.errstate(invalid="ignore"):
-        adv_m = np.where(n_pairs > 0, np.nanmean(np.where(np.isfinite(adv), adv, 0), axis=0)
-                         * len(adv) / np.maximum(n_pairs, 1), np.nan)
-        per_m = np.where(n_pairs > 0, np.nanmean(np.where(np.isfinite(per), per, 0), axis=0)
-                         * len(per) / np.maximum(n_pairs, 1), np.nan)
+        results = []
+        for part in pool.map(_evaluate_chunk, chunks, [horizons_s] * len(chunks),
+                             [method] * len(chunks)):
+            results += part
+            if on_progress is not None:
+                on_progress("motion and advection", len(results), len(items))
+    sc = score_sequence(results, np.array(issue_t, float),
+                        np.array(target_t, float).reshape(-1, len(hz)),
+                        [items[k][1].cloud_fraction for k in range(len(items))])
     cfs = [f.cloud_fraction for f in frames if f is not None and not f.night]
     speeds = [np.hypot(r.u_cells_s, r.v_cells_s) * 60.0 for r in results
               if np.isfinite(r.u_cells_s)]
     return {
         "horizons_min": hz,
-        "advected_agreement": [float(x) for x in adv_m],
-        "persistence_agreement": [float(x) for x in per_m],
-        "n_pairs": [int(x) for x in n_pairs],
+        "advected_agreement": sc["advected"],
+        "persistence_agreement": sc["persistence"],
+        "n_pairs": sc["n_pairs"],
         "mean_cloud_fraction": float(np.nanmean(cfs)) if cfs else float("nan"),
+        "advection_only_agreement": sc["advection_only"],
+        "blend_weight_mean": sc["weight_mean"],
+        "share_issues_advected": sc["share_advected"],
+        "n_qc_screened": sc["n_screened"],
+        "forecast": FORECAST_NOTE,
+        "scored_on": SCORED_ON,
         "method": method,
         "n_images": len(imgs),
         "n_unreadable": int(n_unreadable),
