@@ -71,8 +71,10 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
             )
 
             arc = Archive(arc_url, "r")
-            h, src = layer_height_for(arc, site, None, None, None)
-            recs = [r for b in plan_motion(arc_url, site, inst.instrument, block_size=60)
+            last = f"{end}T23:59:59Z"  # the experiment's days only (not a calibration day)
+            h, src = layer_height_for(arc, site, start, last, None)
+            recs = [r for b in plan_motion(arc_url, site, inst.instrument, start, last,
+                                           block_size=60)
                     for r in estimate_block(arc_url, site, inst.instrument, b,
                                             method=DEFAULT_METHOD, height_m=h, camera=camera)]
             done["motion"] = finish_motion(arc_url, site, inst.instrument, recs,
@@ -81,7 +83,8 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
         else:
             from skycast.flows.motion import run_motion
 
-            done["motion"] = run_motion(arc_url, site, inst.instrument, camera=camera,
+            done["motion"] = run_motion(arc_url, site, inst.instrument, start=start,
+                                        end=f"{end}T23:59:59Z", camera=camera,
                                         dask_address=dask_address)
     return done
 

@@ -1,14 +1,14 @@
 # configs/experiments/usi-vs-tsi-twin.yaml with run_forecast: false: verify and compare the
 # forecasts stored by
 #   python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin.yaml USI &
-#   sleep 40; python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin.yaml TSI &
+#   python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin.yaml TSI &
 #   wait
 # with: skycast compare configs/experiments/usi-vs-tsi-twin-eval.yaml --out out/compare-usi-tsi
 id: usi-vs-tsi-twin-eval
 description: >-
   Blind: USI-like HDR fisheye against a TSI-like camera with shadowband on simulated partly
   cloudy days; forecasts of the plant's clear-sky index of power (eq. 7.1a), 0-15 min at 30 s,
-  issued at every image (the same issue times for both). The USI through its calibration
+  issued every 120 s (the same issue times for both). The USI through its calibration
   fitted by `skycast calibrate` to the sun in its own images of a clear day; the TSI through
   the nominal geometry of its instrument config (its shadowband hides the sun, so it cannot
   be calibrated that way) with its shadowband masked from that geometry; detection by each
@@ -18,10 +18,12 @@ archive: archive/compare.zarr
 site: twin-plant
 domain: twin-plant
 start: 2014-11-03
-end: 2014-11-04
+end: 2014-11-09
 targets: [plant]
 variable: kt
 reference: persistence
+issue_every_s: 120   # every second image of the reduced 60-s scene (machine time)
+step_s: 60           # horizons 0-15 min every minute (machine time; the seed: 30 s)
 prepare: []
 run_forecast: false
 instruments:

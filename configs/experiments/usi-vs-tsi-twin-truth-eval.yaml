@@ -1,27 +1,30 @@
-# TRUTH-ASSISTED UPPER BOUND of configs/experiments/usi-vs-tsi-twin.yaml: the same days,
-# instruments, detection, heights and issue times, but both cameras map through the twin's
-# TRUE camera model (camera: truth; detection, motion and forecast), so the calibration error
-# that the seed names as a main error source is absent. Its figures bound what the blind run
-# could reach; they are not a measurement of the instruments. Run it on a copy of the archive
-# made before any product is written (it writes the same product names):
-#   cp -r archive/compare.zarr archive/compare-truth.zarr
-#   python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin-truth.yaml USI (and TSI),
-#   then: skycast compare configs/experiments/usi-vs-tsi-twin-truth-eval.yaml --out out/compare-usi-tsi-truth
-# (this file: run_forecast false, verify the stored forecasts)
+# TRUTH-ASSISTED UPPER BOUND of configs/experiments/usi-vs-tsi-twin.yaml: the same archive,
+# days, instruments, detection (the blind class product: the class product is never computed
+# from truth), heights and issue times, but both cameras' motion and forecast map through the
+# twin's TRUE camera model (camera: truth), so the calibration error that the seed names as a
+# main error source is absent from the mapping. Its figures bound what the blind run could
+# reach; they are not a measurement of the instruments. What it computes is stored under
+# truth-named products (motion/<id>_truth, forecast/<id>_truth), so it shares the blind
+# run's archive and its cloud classes:
+#   python bench/compare_forecasts.py configs/experiments/usi-vs-tsi-twin-truth.yaml USI (and TSI)
+# then: skycast compare configs/experiments/usi-vs-tsi-twin-truth-eval.yaml \
+#     --out out/compare-usi-tsi-truth   (this file: run_forecast false, verify the stored forecasts)
 id: usi-vs-tsi-twin-truth-eval
 description: >-
   TRUTH-ASSISTED upper bound (truth_assisted: camera of both instruments): USI-like HDR fisheye
-  against a TSI-like camera with shadowband, each through the twin's true camera model;
-  otherwise as usi-vs-tsi-twin (learned_hdr / rbr detection, ceilometer height, every image
-  issued).
-archive: archive/compare-truth.zarr
+  against a TSI-like camera with shadowband, each mapped in motion and forecast through the
+  twin's true camera model; otherwise as usi-vs-tsi-twin (its blind learned_hdr / rbr cloud
+  classes, ceilometer height, the same issue times every 120 s).
+archive: archive/compare.zarr
 site: twin-plant
 domain: twin-plant
 start: 2014-11-03
-end: 2014-11-04
+end: 2014-11-09
 targets: [plant]
 variable: kt
 reference: persistence
+issue_every_s: 120   # every second image of the reduced 60-s scene (machine time)
+step_s: 60           # horizons 0-15 min every minute (machine time; the seed: 30 s)
 prepare: []
 run_forecast: false
 instruments:
