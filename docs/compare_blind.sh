@@ -34,7 +34,8 @@ if [ "$from" = render ]; then
       --start 2014-11-02 --end 2014-11-02 --json > out/logs/compare-calibrate.json
   # evaluation only (reads truth_camera): each geometry against the twin's true camera
   run "$PY" docs/compare_geometry_error.py "$ARC" --site twin-plant --height-m 1600 \
-      --camera usi=calibration --camera tsi=nominal > out/logs/compare-geometry.json
+      --camera usi=calibration --camera tsi=nominal --camera usi=nominal \
+      > out/logs/compare-geometry.json
   # one copy per part (each holds the calibration), the comparison days rendered into it (the
   # reduced scene: 60-s images, 17:30-19:30 UTC)
   for p in "${PARTS[@]}"; do
@@ -50,12 +51,11 @@ fi
 
 if [ "$from" = forecast ]; then
   # per part, one process after the other: each instrument blind (detection, motion,
-  # forecast), then its truth-assisted motion and forecast (truth-named products, the blind
-  # cloud classes)
+  # forecast), then the USI's truth-assisted motion and forecast (truth-named products, the
+  # blind cloud classes; the TSI's nominal geometry is its true camera in this scene)
   for p in "${PARTS[@]}"; do
     IFS=: read -r k s e <<< "$p"
-    ( for x in usi-vs-tsi-twin:USI usi-vs-tsi-twin:TSI usi-vs-tsi-twin-truth:USI \
-               usi-vs-tsi-twin-truth:TSI; do
+    ( for x in usi-vs-tsi-twin:USI usi-vs-tsi-twin:TSI usi-vs-tsi-twin-truth:USI; do
         run "$PY" bench/compare_forecasts.py "configs/experiments/${x%%:*}.yaml" "${x##*:}" \
             --archive "archive/compare-$k.zarr" --start "$s" --end "$e" \
             > "out/logs/compare-$k-${x%%:*}-${x##*:}.json"
