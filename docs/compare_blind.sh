@@ -50,16 +50,24 @@ if [ "$from" = render ]; then
 fi
 
 if [ "$from" = forecast ]; then
-  # per part, one process after the other: each instrument blind (detection, motion,
-  # forecast), then the USI's truth-assisted motion and forecast (truth-named products, the
-  # blind cloud classes; the TSI's nominal geometry is its true camera in this scene)
+  # per part: the USI blind (detection, motion, forecast) then its truth-assisted motion and
+  # forecast (truth-named products, the blind cloud classes; the TSI's nominal geometry is its
+  # true camera in this scene), beside the TSI blind. Two writers on one archive: a run that
+  # the other writer's commit stopped ("changed by another writer ... run again") is run again.
+  one() {  # experiment label part start end
+    local log="out/logs/compare-$3-$1-$2"
+    for try in 1 2 3; do
+      if run "$PY" bench/compare_forecasts.py "configs/experiments/$1.yaml" "$2" \
+          --archive "archive/compare-$3.zarr" --start "$4" --end "$5" > "$log.json" \
+          2> "$log.err"; then return 0; fi
+      sleep 15
+    done
+    return 1
+  }
   for p in "${PARTS[@]}"; do
     IFS=: read -r k s e <<< "$p"
-    ( for x in usi-vs-tsi-twin:USI usi-vs-tsi-twin:TSI usi-vs-tsi-twin-truth:USI; do
-        run "$PY" bench/compare_forecasts.py "configs/experiments/${x%%:*}.yaml" "${x##*:}" \
-            --archive "archive/compare-$k.zarr" --start "$s" --end "$e" \
-            > "out/logs/compare-$k-${x%%:*}-${x##*:}.json"
-      done ) &
+    ( one usi-vs-tsi-twin USI "$k" "$s" "$e" && one usi-vs-tsi-twin-truth USI "$k" "$s" "$e" ) &
+    ( sleep 30; one usi-vs-tsi-twin TSI "$k" "$s" "$e" ) &
   done
   wait
   from=eval
