@@ -86,8 +86,8 @@ def _print_records(title: str, records: list[dict], keys: tuple[str, ...]) -> No
     from skycast.flows.cli_common import clean_json
 
     tab = Table(title=title)
-    for k in keys:
-        tab.add_column(k, justify="right")
+    for k in keys:  # words in the headers, so that a narrow table wraps them, not cuts them
+        tab.add_column(k.replace("_", " "), justify="right", overflow="fold")
     for r in clean_json(records):
         tab.add_row(*["-" if r.get(k) is None else (f"{r[k]:.4g}" if isinstance(r[k], float)
                                                       else str(r[k])) for k in keys])
@@ -239,6 +239,11 @@ def forecast_folder_cmd(
     mirrored: Annotated[bool | None, typer.Option(
         "--mirrored/--not-mirrored", help="Mirror image (a dome mirror) [default: fitted to "
         "the sun with the rotation, else not mirrored]")] = None,
+    class_kt: Annotated[str, typer.Option(
+        "--class-kt", help="Clear-sky index of clear, thin and thick sky in the image "
+        "forecast: modes (the kt modes of the last two hours, seed section 6.4) or learned "
+        "(fitted on the issuer's own verified forecasts, shrunk toward the kt modes)")]
+    = "modes",
     csv_out: Annotated[str | None, typer.Option(
         "--csv", help="Write OUT.csv: one row per issue and horizon, columns time_utc (valid "
         "time), horizon_s, forecast, observed (empty when not measured), reference (smart "
@@ -270,6 +275,8 @@ def forecast_folder_cmd(
     lenses = [p for p in PROJECTIONS if p != "perspective"]
     if projection not in lenses:
         raise usage_error("--projection", f"{projection!r}: use one of {', '.join(lenses)}")
+    if class_kt not in ("learned", "modes"):
+        raise usage_error("--class-kt", f"{class_kt!r}: use learned or modes")
     if not Path(measurements).is_file():
         raise usage_error("--measurements", f"{measurements}: no such file")
     if not Path(images_dir).is_dir():
@@ -292,7 +299,8 @@ def forecast_folder_cmd(
                                   cloud_height_m=cloud_height_m, workers=workers,
                                   timezone=timezone, projection=projection,
                                   rotation_deg=rotation_deg, mirrored=mirrored,
-                                  table=csv_out is not None, on_progress=on_progress)
+                                  class_kt=class_kt, table=csv_out is not None,
+                                  on_progress=on_progress)
     table = out.pop("table", None)
     if csv_out is not None:
         from skycast.storage.evaluation_tables import write_evaluation_table
@@ -301,8 +309,11 @@ def forecast_folder_cmd(
     if as_json:
         emit_json(out)
         return
-    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images; fallbacks "
-               f"{out['fallbacks']}; skipped {out['skipped']}")
+    typer.echo(f"{out['n_issues']} issues from {out['n_images']} images")
+    for what, counts in (("issues forecast from the measurements only (fallbacks)",
+                          out["fallbacks"]), ("skipped", out["skipped"])):
+        said = ", ".join(f"{n} {k.replace('_', ' ')}" for k, n in counts.items() if n)
+        typer.echo(f"{what}: {said or 'none'}")
     if csv_out is not None:
         typer.echo(f"wrote {out['csv']['rows']} rows to {csv_out} (skycast evaluate-table "
                    f"{csv_out})")

@@ -64,22 +64,23 @@ def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | Non
         if engine == "local":
             from skycast.motion.interface import DEFAULT_METHOD
             from skycast.tasks.motion import (
+                block_heights,
                 estimate_block,
                 finish_motion,
-                layer_height_for,
+                heights_source,
                 plan_motion,
             )
 
             arc = Archive(arc_url, "r")
             last = f"{end}T23:59:59Z"  # the experiment's days only (not a calibration day)
-            h, src = layer_height_for(arc, site, start, last, None)
-            recs = [r for b in plan_motion(arc_url, site, inst.instrument, start, last,
-                                           block_size=60)
+            blocks = plan_motion(arc_url, site, inst.instrument, start, last, block_size=60)
+            hs = block_heights(arc, site, blocks, None)
+            recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
                     for r in estimate_block(arc_url, site, inst.instrument, b,
                                             method=DEFAULT_METHOD, height_m=h, camera=camera)]
             done["motion"] = finish_motion(arc_url, site, inst.instrument, recs,
-                                           method=DEFAULT_METHOD, height_m=h,
-                                           height_source=src, camera=camera)
+                                           method=DEFAULT_METHOD, height_m=hs[0][0],
+                                           height_source=heights_source(hs), camera=camera)
         else:
             from skycast.flows.motion import run_motion
 
@@ -237,6 +238,8 @@ def run_comparison(experiment: str, out_dir: str, *, engine: str = "local",
                "days": day_counts,
                "instruments": {k: {"horizons": v["all"]["horizons"],
                                    "clear_fraction": v["all"].get("clear_fraction"),
+                                   "skipped_days": v.get("skipped_days", {}),
+                                   "truth_assisted": v["all"].get("truth_assisted") or [],
                                    "forecast": {kk: vv for kk, vv in v.get("forecast", {}).items()
                                                 if kk != "notes"}}
                                for k, v in results.items()},

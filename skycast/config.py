@@ -17,7 +17,7 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from typing import Annotated, Any, Literal, TypeVar
+from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import yaml
 from pydantic import (
@@ -38,6 +38,7 @@ from skycast.times import resolve_timezone
 __all__ = [
     "SiteConfig",
     "InstrumentConfig",
+    "QuantisationConfig",
     "StationConfig",
     "SensorNetworkConfig",
     "TargetPolygon",
@@ -110,6 +111,21 @@ class SiteConfig(_Model):
         return v
 
 
+class QuantisationConfig(_Model):
+    """Noise-bounded storage of a USI's HDR images (:mod:`skycast.imaging.quantise`).
+
+    Every stored code is rounded to a power-of-two step of at most ``noise_fraction`` times the
+    pixel's predicted noise (seed eq. 2.7, from the sensor figures below), so the stored error
+    is at most ``noise_fraction / 2`` of the noise in every pixel. Absent (the default): images
+    are stored losslessly.
+    """
+
+    noise_fraction: float = Field(1.0, gt=0, le=2, description="Step bound / pixel noise")
+    gain_counts_per_e: float = Field(0.174, gt=0, description="Sensor gain [counts per e-]")
+    read_noise_counts: float = Field(3.6, ge=0, description="Read noise [counts]")
+    bias_counts: float = Field(40.0, ge=0, description="Dark bias of the raw frames [counts]")
+
+
 class InstrumentConfig(_Model):
     """A sky camera (seed chapter 2).
 
@@ -165,7 +181,11 @@ class InstrumentConfig(_Model):
     exposure_labels: tuple[str, ...] = Field(
         (), description="Bracket member labels matched by exposure_regex, in exposure_times_s order"
     )
+    quantisation: QuantisationConfig | None = Field(
+        None, description="Noise-bounded storage of HDR images (usi); None: lossless")
     description: str | None = None
+
+    _hash_omit_if_none: ClassVar[tuple[str, ...]] = ("quantisation",)
 
     @model_validator(mode="before")
     @classmethod
@@ -325,11 +345,21 @@ class ForecastDomainConfig(_Model):
                               "skycast.forecast.targets.ShadowGrid)")
     targets: tuple[TargetPolygon, ...] = ()
     points: tuple[TargetPoint, ...] = ()
+    targets_geojson: str | None = Field(None, description=(
+        "GeoJSON file of target outlines (Polygon, MultiPolygon) and points (Point) in WGS 84 "
+        "longitude/latitude (RFC 7946), relative to this file; converted once to the site's "
+        "ENU frame (origin: the site's latitude, longitude and altitude_m)"))
+    dem: str | None = Field(None, description=(
+        "GeoTIFF digital elevation model [m, the site altitude's vertical datum], relative to "
+        "this file: the ground height of every grid cell and of GeoJSON targets without a "
+        "height (needs the optional extra 'geo': pip install 'skycast[geo]')"))
 
     @model_validator(mode="after")
     def _targets(self) -> ForecastDomainConfig:
-        if self.kind == "targets" and not (self.targets or self.points):
-            raise ValueError("kind 'targets' needs at least one entry in targets or points")
+        if self.kind == "targets" and not (self.targets or self.points
+                                           or self.targets_geojson):
+            raise ValueError("kind 'targets' needs at least one entry in targets or points, "
+                             "or a targets_geojson file")
         ids = [t.id for t in self.targets] + [p.id for p in self.points]
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:
@@ -392,7 +422,26 @@ def parse_config(data: str | Mapping[str, Any], model: type[M], *, source: str =
         raise ConfigError(_format_validation(exc, source)) from None
 
 
+def _hash_dump(cfg: BaseModel) -> dict:
+    """``model_dump(mode="json")`` without the unset ``_hash_omit_if_none`` fields, in nested
+    models too."""
+    d = cfg.model_dump(mode="json")
+    for name in type(cfg).model_fields:
+        v = getattr(cfg, name)
+        if isinstance(v, BaseModel):
+            d[name] = _hash_dump(v)
+        elif isinstance(v, list | tuple) and v and all(isinstance(x, BaseModel) for x in v):
+            d[name] = [_hash_dump(x) for x in v]
+    for k in getattr(cfg, "_hash_omit_if_none", ()):
+        if d.get(k) is None:
+            d.pop(k, None)
+    return d
+
+
 def config_hash(cfg: BaseModel) -> str:
-    """A stable short hash (sha256, 16 hex digits) of a config, for provenance attributes."""
-    blob = json.dumps(cfg.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    """A stable short hash (sha256, 16 hex digits) of a config, for provenance attributes.
+
+    Optional fields added after configs were first hashed (a model's ``_hash_omit_if_none``)
+    are left out while unset, so that existing configs keep their hash."""
+    blob = json.dumps(_hash_dump(cfg), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -157,11 +157,13 @@ def comparison_report(exp, results: dict, comparison, out_dir: Path):
                  intro=(exp.description or "") + f"\n\nDays {exp.start} to {exp.end}; "
                  f"compared: the {exp.variable} of {', '.join(exp.targets or ['every measured target'])}; "
                  f"reference: {exp.reference}.")
-    if truth:
-        rep.add_section("Truth-assisted", text=(
-            f"truth_assisted: {truth}. This experiment reads the twin's ground truth ("
-            f"{', '.join(truth)}): its figures are an upper bound of what the instruments "
-            "do on their own, not a measurement of them."))
+    assisted = {k: results[k]["all"].get("truth_assisted") or [] for k in labels}
+    if any(assisted.values()):
+        from skycast.truth import truth_sentence
+
+        rep.add_section("Inputs from the twin's truth (TRUTH-ASSISTED)", text="\n\n".join(
+            f"{k}: truth_assisted: {a}. {truth_sentence(a)}" if a else
+            f"{k}: blind (nothing from the twin's truth)" for k, a in assisted.items()))
     iv = comparison.intervals
     st = comparison.settings
     irows = []

@@ -189,22 +189,18 @@ def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.
     """Clear image times from a sensor network with ``ghi`` and ``ghi_clear`` (median over
     stations, nearest sample within 60 s): float array, 1 clear, 0 not, NaN where no sample is
     near; None when the site has no such network."""
-    from skycast.detect.csl import clear_times_from_sensors
+    from skycast.detect.csl import clear_images_from_sensors
     from skycast.forecast.baselines import clear_sky_index
 
     for net in arc.networks(site):
         ds = arc.sensors(site, net)
         if "ghi" not in ds or "ghi_clear" not in ds:
             continue
-        g = ds["ghi"].load()
-        kt = g.copy(data=clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
-                    ).median("station")
-        clear = clear_times_from_sensors(kt.values)
-        st = pd.DatetimeIndex(kt["time"].values)
-        idx = st.get_indexer(pd.DatetimeIndex(times), method="nearest",
-                             tolerance=pd.Timedelta(seconds=60))
-        known = (idx >= 0) & np.isfinite(kt.values[np.maximum(idx, 0)])
-        return np.where(known, clear[np.maximum(idx, 0)].astype(float), np.nan)
+        g = ds["ghi"].transpose("time", "station").load()
+        kt = clear_sky_index(g.values, ds["ghi_clear"].transpose(*g.dims).values)
+        return clear_images_from_sensors(
+            np.asarray(g["time"].values, "datetime64[ns]").astype(np.int64), kt,
+            np.asarray(times, "datetime64[ns]").astype(np.int64))
     return None
 
 
@@ -491,17 +487,27 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str,
                   camera: str | None = None) -> dict:
     """Record provenance on the product (method, library version, calibration id)."""
     from skycast import __version__
+    from skycast.storage.cameras import camera_for
+    from skycast.truth import truth_attrs
 
     arc = Archive(archive, "a")
     lib = load_csl(archive, site, instrument) if method == "csl" else None
-    _, cal_id = camera_geometry(arc, site, instrument, camera=camera)
+    try:  # the camera the sky mask came from (camera_geometry's choice)
+        cam = camera_for(arc, site, instrument, "auto" if camera in (None, "auto") else camera)
+        cal_id, assisted = cam.calibration_id, sorted(cam.truth_assisted)
+    except BadInputError:
+        if camera not in (None, "auto"):
+            raise
+        cal_id, assisted = None, []
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
     prov["camera_source"] = camera_source_of(cal_id)
+    if assisted:  # a calibration seeded from the twin's true camera (bench --seed-calibration)
+        prov["truth_assisted"] = assisted
     arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
         "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
-        "provenance": json.dumps(prov, sort_keys=True)})
+        "provenance": json.dumps(prov, sort_keys=True), **truth_attrs(assisted)})
     done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
     return {**prov, "images_done": done}
 

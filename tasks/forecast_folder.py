@@ -39,7 +39,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from skycast.detect.frame import NIGHT_LEVEL
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
 from skycast.times import iso_z
@@ -60,65 +59,43 @@ _PROJ = None
 
 
 def _init(geom, proj) -> None:
-    import cv2
+    from skycast.tasks.threads import single_threaded
 
     global _GEOM, _PROJ
-    cv2.setNumThreads(1)
+    single_threaded()
     _GEOM, _PROJ = geom, proj
 
 
+def _read(path: str, max_side_px: int) -> np.ndarray | None:
+    """One image at the work size, None when unreadable or of another size."""
+    rgb = read_rgb(path, max_side_px=max_side_px)
+    return None if rgb is None or rgb.shape[:2] != _GEOM.shape else rgb
+
+
 def _sun_chunk(paths: list[str], max_side_px: int):
-    from skycast.detect.frame import is_night
-    from skycast.detect.sky_region import find_sun_mask
+    from skycast.forecast.folder import sun_in_frame
 
     out = []
     for p in paths:
-        rgb = read_rgb(p, max_side_px=max_side_px)
-        if rgb is None or rgb.shape[:2] != _GEOM.shape:
-            out.append(None)
-            continue
-        if is_night(rgb, _GEOM.sky):
-            out.append(None)
-            continue
-        c, _ = find_sun_mask(rgb, _GEOM.sky, px_per_deg=_GEOM.circle[2] / 90.0)
-        out.append(None if c is None else (float(c[0]), float(c[1])))
+        rgb = _read(p, max_side_px)
+        out.append(None if rgb is None else sun_in_frame(rgb, _GEOM.sky,
+                                                         px_per_deg=_GEOM.circle[2] / 90.0))
     return out
 
 
 def _frame_chunk(items: list[tuple[str, float]], max_side_px: int, motion_method: str,
                  max_pair_dt_s: float):
-    """Class maps of a run of frames and the motion of each consecutive pair within it."""
-    from skycast.detect.frame import detect_frame
+    """The records of a run of frames (:func:`skycast.forecast.folder_run.folder_frame`)."""
+    from skycast.forecast.folder_run import folder_frame
     from skycast.motion.interface import get_method
 
     fn = get_method(motion_method)
     out = []
     prev = None
     for path, t in items:
-        rgb = read_rgb(path, max_side_px=max_side_px)
-        rec = {"time_s": t, "state": "ok", "map": None, "cf": np.nan, "u": np.nan,
-               "v": np.nan, "n": 0, "dt": np.nan}
-        if rgb is None or rgb.shape[:2] != _GEOM.shape:
-            rec["state"] = "unreadable"
-            out.append(rec)
-            prev = None
-            continue
-        fr = detect_frame(rgb, encoding="display", sky=_GEOM.sky,
-                          sun_px_per_deg=_GEOM.circle[2] / 90.0, night_level=NIGHT_LEVEL,
-                          projector=_PROJ)
-        if fr.night:
-            rec["state"] = "night"
-            out.append(rec)
-            prev = None
-            continue
-        rec["cf"] = fr.total_cloud_fraction
-        rec["map"] = fr.cloud_map
-        fmap = fr.ratio_map
-        if prev is not None and 0 < t - prev[0] <= max_pair_dt_s:
-            est = fn(prev[1], fmap, t - prev[0], spacing_m=_PROJ.grid.spacing_m)
-            rec.update(u=float(est.u_ms), v=float(est.v_ms), n=int(est.n_vectors),
-                       dt=float(t - prev[0]))
-        prev = (t, fmap)
+        rec, prev = folder_frame(_read(path, max_side_px), t, sky=_GEOM.sky,
+                                 sun_px_per_deg=_GEOM.circle[2] / 90.0, projector=_PROJ,
+                                 previous=prev, motion_fn=fn, max_pair_dt_s=max_pair_dt_s)
         out.append(rec)
     return out
 
@@ -130,8 +107,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                         max_image_age_s: float | None = None,
                         motion_method: str | None = None, timezone: str | None = None,
                         projection: str = "equisolid", rotation_deg: float | None = None,
-                        mirrored: bool | None = None, table: bool = False,
-                        on_progress=None) -> dict:
+                        mirrored: bool | None = None, class_kt: str = "modes",
+                        table: bool = False, on_progress=None) -> dict:
     """The folder forecast (module docstring); returns the CLI's JSON mapping.
 
     ``timezone`` (an IANA name or ``UTC+08:00``) is the zone of the file-name times; None: the
@@ -139,6 +116,9 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
     set the lens model (:func:`skycast.forecast.folder.fit_sun_geometry`). With ``table`` the
     mapping also holds ``"table"``: a DataFrame of :data:`TABLE_COLUMNS` (not JSON; the CLI
     writes it with ``--csv``). ``on_progress(stage, done, total)`` follows the image work.
+    ``class_kt``: ``learned`` (the class clear-sky indices fitted on the issuer's verified
+    forecasts, :func:`skycast.forecast.folder.learned_transmissivities`) or ``modes`` (the kt
+    modes alone, section 6.4).
     """
     from skycast.camera.solar import sun_position
     from skycast.config import SiteConfig
@@ -165,6 +145,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                             f"{horizons_min}")
     if not issue_every_min > 0:
         raise BadInputError("--issue-every-min", f"{issue_every_min}: must be > 0")
+    if class_kt not in ("learned", "modes"):
+        raise BadInputError("--class-kt", f"{class_kt!r}: use learned or modes")
     if cloud_height_m is not None and not cloud_height_m > 0:
         raise BadInputError("--cloud-height-m", f"{cloud_height_m}: must be > 0")
     cfg = load_config(site, SiteConfig)
@@ -238,22 +220,22 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
             n_done += len(part) - (1 if parts[:-1] else 0)
             if on_progress is not None:
                 on_progress("classifying images", n_done, len(items))
-    frames: dict[float, dict] = {}
+    frames: dict[float, FolderFrame] = {}
     for k, part in enumerate(parts):
         for j, rec in enumerate(part):
             if k > 0 and j == 0:
                 continue  # the overlap frame: its own record is in the previous run
-            frames[rec["time_s"]] = rec
+            frames[rec.time_s] = rec
     recs = [frames[t] for t in sorted(frames)]
-    skips["unreadable_images"] = sum(r["state"] == "unreadable" for r in recs)
-    skips["night_images"] = sum(r["state"] == "night" for r in recs)
+    skips["unreadable_images"] = sum(r.state == "unreadable" for r in recs)
+    skips["night_images"] = sum(r.state == "night" for r in recs)
     # 4. the forecast itself (pure: skycast.forecast.folder_run)
     fc = forecast_folder_series(
-        [FolderFrame(r["time_s"], r["state"], r["map"], r["cf"], r["u"], r["v"], r["n"])
-         for r in recs], meas.time_ns, meas.ghi, latitude=cfg.latitude,
+        recs, meas.time_ns, meas.ghi, latitude=cfg.latitude,
         longitude=cfg.longitude, altitude_m=cfg.altitude_m, grid=grid, height_m=height,
         horizons_min=hz, issue_every_min=issue_every_min, max_image_age_s=max_age,
-        meas_cadence_s=meas.cadence_s, source=measurements)
+        meas_cadence_s=meas.cadence_s, source=measurements,
+        learn_transmissivities=class_kt == "learned")
     issues, ghi, w, q = fc.issue_ns, fc.ghi, fc.weights, len(hz)
     fallback = fc.fallbacks
     mcad = meas.cadence_s if np.isfinite(meas.cadence_s) else 60.0
@@ -286,6 +268,11 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
         "sky_circle_px": [float(c) for c in geom0.circle],
         "work_image_px": [int(geom0.shape[1]), int(geom0.shape[0])],
         "motion_method": motion_method,
+        "class_kt": class_kt,
+        "class_kt_mean": ({k: [_nanmean(np.where(day[:, j], fc.transmissivities[:, j, c],
+                                                 np.nan)) for j in range(q)]
+                           for c, k in enumerate(("clear", "thin", "thick"))}
+                          if fc.transmissivities is not None else None),
         "image_cadence_s": cadence, "measurement_cadence_s": mcad,
         "file_name_timezone": tz,
         "assumptions": assumptions,

@@ -46,7 +46,7 @@ import xarray as xr
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
-__all__ = ["open_product", "product_names", "load_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
+__all__ = ["open_product", "product_names", "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
            "MotionSource", "measured_kt"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
@@ -66,7 +66,38 @@ def load_domain(domain: str):
     if not p.is_file():
         raise BadInputError(str(domain), "no such domain file (a configs/domains/*.yaml path or "
                             "the id of a shipped domain)")
-    return load_config(p, ForecastDomainConfig)
+    cfg = load_config(p, ForecastDomainConfig)
+    upd = {}
+    for key in ("targets_geojson", "dem"):  # files named relative to the domain file
+        v = getattr(cfg, key)
+        if v is not None and not Path(v).is_absolute():
+            upd[key] = str((p.parent / v).resolve())
+    return cfg.model_copy(update=upd) if upd else cfg
+
+
+def resolve_geo_domain(dom, site_cfg):
+    """The domain in the site's ENU frame and its per-cell ground heights (None: one height).
+
+    ``targets_geojson`` is read (:func:`skycast.storage.geo.read_geojson_features`) and the
+    ``dem`` opened (:func:`skycast.storage.geo.open_dem`), then converted once by
+    :func:`skycast.forecast.geo_domain.domain_in_enu` with the site's latitude, longitude and
+    ``altitude_m`` as the origin (the reference camera). A domain without either is returned
+    as it is.
+    """
+    if dom.targets_geojson is None and dom.dem is None:
+        return dom, None
+    from skycast.forecast.geo_domain import domain_in_enu
+    from skycast.storage.geo import open_dem, read_geojson_features
+
+    if site_cfg is None:
+        raise BadInputError(f"domain {dom.id}", "latitude/longitude targets or a DEM need the "
+                            "site's position (a site configuration)")
+    feats = read_geojson_features(dom.targets_geojson) if dom.targets_geojson else None
+    dem = open_dem(dom.dem) if dom.dem else None
+    origin = (float(site_cfg.latitude), float(site_cfg.longitude), float(site_cfg.altitude_m))
+    return domain_in_enu(dom, origin=origin, features=feats,
+                         elevation_at=dem.elevation_at if dem is not None else None,
+                         source_geojson=str(dom.targets_geojson), source_dem=str(dom.dem))
 
 
 def open_product(arc: Archive, site: str, name: str) -> xr.Dataset | None:
@@ -269,6 +300,23 @@ class MotionSource:
         self.method = str(ds.attrs.get("method", ""))
         self.name = name
         self.max_age_ns = int(max_age_s * 1e9)
+        self.layer_uv = (np.stack([np.asarray(ds["layer_u"].values, float)[o],
+                                   np.asarray(ds["layer_v"].values, float)[o]], axis=-1)
+                         if "layer_u" in ds and "layer_v" in ds else None)
+
+    def candidates_at(self, time_ns: int, height_m: float) -> list[np.ndarray]:
+        """The pooled motion and each resolved layer's apparent motion at the latest pair at
+        or before ``time_ns`` [m s-1], at the layer height ``height_m`` (the first is
+        :meth:`at`; :func:`skycast.forecast.steering.choose_velocity` picks among them)."""
+        out = [self.at(time_ns, height_m)]
+        i = np.searchsorted(self.t, int(time_ns), side="right") - 1
+        if self.layer_uv is None or i < 0 or int(time_ns) - self.t[i] > self.max_age_ns:
+            return out
+        s = float(height_m) / self.map_height_m[i]
+        for uv in self.layer_uv[i]:
+            if np.isfinite(uv).all():
+                out.append(uv * s)
+        return out
 
     def at(self, time_ns: int, height_m: float) -> np.ndarray:
         """(u, v) [m s-1] at the layer height ``height_m``; NaN when there is none."""
@@ -294,7 +342,7 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
     sources : dict
         Target id -> ``network/station variable``.
     """
-    from skycast.forecast.baselines import clear_sky_index
+    from skycast.forecast.baselines import clear_sky_index, power_clear_sky_index
     from skycast.forecast.cube import irradiance_from_kt
     from skycast.forecast.interface import sun_at
 
@@ -345,9 +393,7 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
         if b == "ghi":
             kt[pos, j] = clear_sky_index(vals, cs[pos])
         else:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                ref = p_clr[pos, j]
-                kt[pos, j] = np.where(ref > 0.02 * np.nanmax(ref), vals / ref, np.nan)
+            kt[pos, j] = power_clear_sky_index(vals, p_clr[pos, j])
         basis[j] = b
         sources[targets.ids[j]] = label
     return times, kt, basis, sources

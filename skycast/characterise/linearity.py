@@ -43,7 +43,8 @@ import numpy as np
 
 from skycast.errors import BadInputError
 
-__all__ = ["ResponseFit", "fit_response", "ratio_curve", "exposure_pairs", "window_from_h"]
+__all__ = ["ResponseFit", "fit_response", "ratio_curve", "exposure_pairs", "window_from_h",
+           "contiguous_run"]
 
 
 @dataclass
@@ -129,6 +130,19 @@ def _rows(xi, xj, nodes_u):
     return idx, coef
 
 
+def contiguous_run(ok: np.ndarray, centre: int) -> tuple[int, int] | None:
+    """First and last index of the run of True in ``ok`` that holds ``centre`` (None when
+    ``ok[centre]`` is False): the widest interval of nodes around the middle that pass a test,
+    as the linear windows take it."""
+    ok = np.asarray(ok, bool)
+    if not ok[centre]:
+        return None
+    bad = np.flatnonzero(~ok)
+    before, after = bad[bad < centre], bad[bad > centre]
+    return (int(before[-1]) + 1 if before.size else 0,
+            int(after[0]) - 1 if after.size else len(ok) - 1)
+
+
 def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
                   centre: float, supported: np.ndarray | None = None) -> tuple[float, float]:
     """Net-signal interval around ``centre`` where ``|expm1(h)| <= tolerance`` (interpolated).
@@ -149,14 +163,10 @@ def window_from_h(nodes_counts: np.ndarray, h: np.ndarray, tolerance: float,
     ok = d <= tolerance
     u = np.log(x)
     c = int(np.argmin(np.abs(u - np.log(centre))))
-    if not ok[c]:
+    run = contiguous_run(ok, c)
+    if run is None:
         return float("nan"), float("nan")
-    lo = c
-    while lo > 0 and ok[lo - 1]:
-        lo -= 1
-    hi = c
-    while hi < len(u) - 1 and ok[hi + 1]:
-        hi += 1
+    lo, hi = run
 
     def cross(a, b):  # node a inside, node b outside (or the end)
         if b < 0 or b >= len(u):
@@ -463,7 +473,8 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
 
     ``dark`` is a :class:`~skycast.characterise.dark.DarkResult` (a_ij(t) removed per pixel,
     hot pixels left out of the sample) or a scalar bias [counts]; the window's low end is
-    sensitive to it, so give the dark series. Signal that does not scale with integration time
+    sensitive to it, so give the dark series (or 0-ms bias frames in the series: without a
+    dark their per-pixel mean is the bias). Signal that does not scale with integration time
     (the smear of an interline CCD, a wrong dark level) reads as nonlinearity at the low end:
     record the series at integration times long against the smear (``rows x transfer time``).
     """
@@ -473,6 +484,7 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
     times, vals, vars_, reps = [], [], [], []
     idx = ch = None
     offset = 0.0
+    bias_sample = None  # the 0-ms bias frames' per-pixel mean at the sample (no dark given)
     for level in levels:
         st = level_stats(level, shape=shape, full_scale=full_scale)
         shape = st.mean.shape
@@ -482,7 +494,17 @@ def series_samples(levels, *, full_scale: float, pattern: str | None = None, dar
                 idx = idx[~dark.hot.ravel()[idx]]
             ch = channel_index(shape, pattern).ravel()[idx]
         mean = st.mean.ravel()[idx]
-        if isinstance(dark, DarkResult):
+        if st.exposure_s == 0:  # bias frames: the bias when no dark is given, never a pair
+            if times:
+                raise BadInputError(st.sources[0], "bias frames (0 ms) must come before the "
+                                    "lit levels")
+            if dark is None:
+                bias_sample = mean.astype(np.float64)
+                offset = float(np.mean(st.mean))
+            continue
+        if bias_sample is not None:
+            ref = bias_sample
+        elif isinstance(dark, DarkResult):
             ref = dark.reference([st.exposure_s])[0].ravel()[idx]
             offset = float(np.mean(dark.bias))
         else:
