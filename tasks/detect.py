@@ -44,12 +44,26 @@ def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
     return arc.image_encoding(site, instrument, slot=slot)
 
 
-def camera_geometry(arc: Archive, site: str, instrument: str, at=None):
+def camera_geometry(arc: Archive, site: str, instrument: str, at=None, *,
+                    camera: str | None = None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
     else the nominal camera of its instrument config (id ``nominal``), else (None, None).
-    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`)."""
+    Never the twin's true camera (:func:`skycast.storage.cameras.camera_for`).
+
+    ``camera`` names the source instead (``calibration`` or ``nominal``, as a comparison
+    experiment does; :func:`~skycast.storage.cameras.camera_for`); then a missing source is an
+    error, never another source. ``truth`` is refused: the class product has no truth-named
+    variant, so a detection through the twin's true camera would be stored under the blind
+    name."""
     from skycast.storage.cameras import camera_for
 
+    if camera is not None and camera != "auto":
+        if camera == "truth":
+            raise BadInputError(f"{arc.url}:{site}/{instrument}", "detection through the twin's "
+                                "true camera is not stored (the class product is blind): use "
+                                "camera calibration, nominal or auto")
+        cam = camera_for(arc, site, instrument, camera, at=at)
+        return cam.model, cam.calibration_id
     try:
         cam = camera_for(arc, site, instrument, "auto", at=at)
     except BadInputError:
@@ -298,7 +312,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
 
 def plan_detect(archive: str, site: str, instrument: str, start: str | None = None,
                 end: str | None = None, *, method: str = "auto", overwrite: bool = False,
-                block_size: int = 10) -> dict:
+                block_size: int = 10, camera: str | None = None) -> dict:
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
@@ -313,12 +327,12 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
         raise BadInputError(f"{archive}:{site}", f"no images of {instrument!r} (have "
                             f"{arc.instruments(site)})")
     if method == "auto":
-        model, _ = camera_geometry(arc, site, instrument)
+        model, _ = camera_geometry(arc, site, instrument, camera=camera)
         method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
             "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
-        if camera_geometry(arc, site, instrument)[0] is None:
+        if camera_geometry(arc, site, instrument, camera=camera)[0] is None:
             raise BadInputError(f"{archive}:{site}/{instrument}", f"method {method} needs a "
                                 "calibration (solar geometry); none is stored")
         if method == "csl" and load_csl(archive, site, instrument) is None:
@@ -378,7 +392,8 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
 
 
 def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
-                 method: str, options: dict | None = None) -> dict:
+                 method: str, options: dict | None = None,
+                 camera: str | None = None) -> dict:
     """Detect clouds in the archived images at ``slots`` and write each image's region of the
     cloud class product (chunk-aligned: a rerun rewrites exactly these chunks), all in one
     commit.
@@ -396,7 +411,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots])
     cfg = arc.site_config(site)
     model, cal_id = camera_geometry(arc, site, instrument, at=times[0].tz_localize("UTC")
-                                    if len(times) else None)
+                                    if len(times) else None, camera=camera)
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     geo_needed = needs_geometry(method)
     zen = az = vv = None
@@ -468,7 +483,8 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
     return part
 
 
-def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> dict:
+def finish_detect(archive: str, site: str, instrument: str, *, method: str,
+                  camera: str | None = None) -> dict:
     """Record provenance on the product (method, library version, calibration id)."""
     from skycast import __version__
     from skycast.storage.cameras import camera_for
@@ -477,9 +493,11 @@ def finish_detect(archive: str, site: str, instrument: str, *, method: str) -> d
     arc = Archive(archive, "a")
     lib = load_csl(archive, site, instrument) if method == "csl" else None
     try:  # the camera the sky mask came from (camera_geometry's choice)
-        cam = camera_for(arc, site, instrument, "auto")
+        cam = camera_for(arc, site, instrument, "auto" if camera in (None, "auto") else camera)
         cal_id, assisted = cam.calibration_id, sorted(cam.truth_assisted)
     except BadInputError:
+        if camera not in (None, "auto"):
+            raise
         cal_id, assisted = None, []
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
