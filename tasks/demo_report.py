@@ -552,7 +552,8 @@ def build_demo_report(archive: str, stages: dict, seconds: float, *,
     real, _ = _real_and_twin(ctx)
     rep = Report("skycast demo report", intro=(
         f"Archive `{archive}`. Every stage that exists, on the embedded defaults: "
-        + ("the synthetic twin with its ground truth, calibration against it"
+        + ("the synthetic twin (its ground truth used only to score the stages that say so; "
+           "the cameras calibrated blind from their own images)"
            if "twin" in stages else "no twin")
         + (", and the real recorded data found." if real else
            "; no real recorded data was found.")))
