@@ -197,6 +197,21 @@ def progress():
 
 
 @contextmanager
+def stage_progress():
+    """A :func:`progress` bar with one row per named stage; yields ``on_progress(stage, done,
+    total)``, the callback of the folder verbs' long work."""
+    with progress() as bar:
+        jobs: dict[str, int] = {}
+
+        def on_progress(stage: str, done: int, total: int) -> None:
+            if stage not in jobs:
+                jobs[stage] = bar.add_task(stage, total=total)
+            bar.update(jobs[stage], completed=done, total=total)
+
+        yield on_progress
+
+
+@contextmanager
 def flow_failures(what: str, hint: str):
     """Turn a failure of the orchestrator (Prefect's server not starting, a Dask worker killed)
     into a one-line :class:`~skycast.errors.SkycastError`; skycast's own errors pass through."""

@@ -290,17 +290,10 @@ def forecast_folder_cmd(
         raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
     if csv_out is not None and Path(csv_out).is_dir():
         raise usage_error("--csv", f"{csv_out}: is a folder; give a file name")
-    from skycast.flows.cli_common import progress
+    from skycast.flows.cli_common import stage_progress
     from skycast.tasks.forecast_folder import run_forecast_folder
 
-    with progress() as bar:
-        jobs: dict[str, int] = {}
-
-        def on_progress(stage: str, done: int, total: int) -> None:
-            if stage not in jobs:
-                jobs[stage] = bar.add_task(stage, total=total)
-            bar.update(jobs[stage], completed=done, total=total)
-
+    with stage_progress() as on_progress:
         out = run_forecast_folder(images_dir, time_pattern, site, measurements, hz,
                                   issue_every_min=issue_every_min,
                                   cloud_height_m=cloud_height_m, workers=workers,

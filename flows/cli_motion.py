@@ -69,16 +69,9 @@ def motion_folder(
         raise usage_error("IMAGES_DIR", f"{images_dir}: not a folder")
     if workers is not None and workers < 1:
         raise usage_error("--workers", f"{workers}: at least 1")
-    from skycast.flows.cli_common import progress
+    from skycast.flows.cli_common import stage_progress
 
-    with progress() as bar:
-        jobs: dict[str, int] = {}
-
-        def on_progress(stage: str, done: int, total: int) -> None:
-            if stage not in jobs:
-                jobs[stage] = bar.add_task(stage, total=total)
-            bar.update(jobs[stage], completed=done, total=total)
-
+    with stage_progress() as on_progress:
         out = run_motion_folder(images_dir, time_pattern, hz, method=_method(method),
                                 workers=workers, on_progress=on_progress)
     if as_json:
