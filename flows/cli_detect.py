@@ -176,7 +176,7 @@ def detect_folder_cmd(
     1 thin, 2 thick, 255 not sky, coloured blue / pale / white / black in a viewer."""
     from skycast.errors import UsagePathError
     from skycast.flows.cli_common import progress as progress_bar
-    from skycast.tasks.detect import detect_folder
+    from skycast.tasks.detect_folder import detect_folder
 
     method = _check_method(method)
     if not images.is_dir():
