@@ -4,7 +4,9 @@ Each function raises a one-line error naming the option, file or key and what wo
 a usage error (exit 2) for an option value the archive or the files contradict (a site, an
 instrument, a domain of another site, an output path of the wrong kind), a data error (exit 1,
 :class:`~skycast.errors.BadInputError`) for a file whose contents do not fit (an experiment
-naming an instrument its archive lacks). ``skycast compare`` calls :func:`validate_comparison`
+naming an instrument its archive lacks) and for a well-formed window in which the archive holds
+no data for the verb (:func:`require_images_in`; a reversed window is a usage error,
+:func:`skycast.flows.cli_common.check_window`). ``skycast compare`` calls :func:`validate_comparison`
 before its first forecast.
 """
 
@@ -17,6 +19,7 @@ from skycast.errors import BadInputError, UsagePathError
 from skycast.flows.cli_common import usage_error
 
 __all__ = ["existing_archive", "require_site", "require_instrument", "require_images_in",
+           "empty_window",
            "check_domain_site", "check_out_folder", "check_out_file", "validate_comparison"]
 
 
@@ -49,7 +52,9 @@ def require_instrument(arc: Any, site: str, instrument: str,
 def require_images_in(arc: Any, site: str, instrument: str, start: str | None,
                       end: str | None, *, days: bool) -> int:
     """The number of ``instrument``'s images in the window, which must be at least one; else a
-    usage error naming ``--start``/``--end`` and the time range the archive holds.
+    data error (exit 1, :class:`~skycast.errors.BadInputError`) naming the archive,
+    ``--start``/``--end`` and the time range the archive holds: the window itself is valid (a
+    reversed one was refused as a usage error before), the archive has nothing in it.
 
     ``days``: the window is UTC days ``[start, end + 1 day)`` (``detect``, ``calibrate``), else
     the times ``[start, end]`` inclusive (``motion``, ``forecast``).
@@ -78,11 +83,17 @@ def require_images_in(arc: Any, site: str, instrument: str, start: str | None,
     if n == 0:
         held = (f"{t.min():%Y-%m-%dT%H:%M:%S}Z to {t.max():%Y-%m-%dT%H:%M:%S}Z" if len(t)
                 else "none")
-        opt = "--start" if start is not None else "--end"
-        raise usage_error(opt, f"no images of {site}/{instrument} in {start or '...'}.."
-                          f"{end or '...'} (the archive holds {held}); give a window with "
-                          "images")
+        raise empty_window(arc.url, f"no images of {site}/{instrument} in {start or '...'}.."
+                           f"{end or '...'} (the archive holds {held}); give a window with "
+                           "images")
     return n
+
+
+def empty_window(where: str, what: str, options: str = "--start/--end") -> BadInputError:
+    """The data error of a valid window in which ``where`` (an archive, a product, a pair)
+    holds nothing the verb can use: ``where: options: what`` (exit 1, every verb with a window:
+    README "Exit codes")."""
+    return BadInputError(where, f"{options}: {what}")
 
 
 def check_domain_site(domain: str, site: str, option: str = "--domain"):
@@ -123,7 +134,8 @@ def validate_comparison(exp: Any, out_dir: str | Path | None, source: str = "exp
 
     Every instrument's archive exists and has the site and the instrument; the domain is of
     that site; the named targets are in the domain and each has measurements of the
-    experiment's variable at the site; ``out_dir`` is not a file. ``source`` (the experiment
+    experiment's variable at the site; every instrument has images in the experiment's days
+    (else a data error naming the file); ``out_dir`` is not a file. ``source`` (the experiment
     file) is named in data errors.
     """
     from skycast.storage.archive import Archive
@@ -154,6 +166,12 @@ def validate_comparison(exp: Any, out_dir: str | Path | None, source: str = "exp
         if dom.site != site:
             raise BadInputError(source, f"domain: {exp.domain} is of site {dom.site!r}, not "
                                 f"{site!r} ({where})")
+        try:  # the experiment's days must hold images of the instrument
+            require_images_in(arc, site, inst.instrument, exp.start.isoformat(),
+                              exp.end.isoformat(), days=True)
+        except BadInputError as exc:
+            raise BadInputError(source, f"{where}: start/end: {exc.reason.split(': ', 1)[-1]}"
+                                ) from None
         if exp.targets:
             missing = _unmeasured(arc, site, dom, list(exp.targets), exp.variable)
             if missing:

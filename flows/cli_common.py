@@ -10,7 +10,9 @@
 - Exit codes, one convention for every verb (README, "Exit codes"): **0** the run produced
   everything it was asked for; **2** usage: a bad option value, a reversed window, a path that
   does not exist or is of the wrong kind (:class:`~skycast.errors.UsagePathError`); **1** data:
-  bad file contents, configurations, an unusable or damaged archive; **3** partial: the run
+  bad file contents, configurations, an unusable or damaged archive, a valid window in which
+  the archive holds no data for the verb (:func:`skycast.flows.checks.empty_window`); **3**
+  partial: the run
   finished but could not produce all it was asked for (a stage, camera or day skipped); its
   result lists each gap under ``partial`` (:func:`exit_partial`). A command that exits 1 or 2
   (or fails with a bug) leaves every archive it wrote as it was before

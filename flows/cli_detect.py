@@ -113,7 +113,7 @@ def detect_cmd(
         def _has(inst: str) -> bool:
             try:
                 return require_images_in(arc, site, inst, start, end, days=True) > 0
-            except typer.BadParameter:
+            except (BadInputError, typer.BadParameter):  # no images (in the window)
                 return False
 
         with_images = [i for i in insts if _has(i)]

@@ -138,8 +138,65 @@ def reprocess(
     if end < start:
         raise usage_error("--end", f"reversed window: --end {end} is before --start {start}; "
                           "give --start <= --end")
+    _require_data_in(archive, config, start, end, _sites(sites), _stages(stages), configs)
     _run(archive, config, start, end, _sites(sites), _stages(stages), engine, dask_address,
          workers, configs, as_json)
+
+
+def _require_data_in(archive: str, config: str, start: str, end: str, sites, stages,
+                     configs: str | None) -> None:
+    """Without an ``ingest`` stage, the archive must hold images or sensor rows of at least one
+    of the run's sites in the solar days ``start``..``end``; else a data error (exit 1) naming
+    ``--start/--end`` before anything is written, as every verb with a window (README "Exit
+    codes"). A day without data among days with data is a gap of that day (exit 3)."""
+    import numpy as np
+    import pandas as pd
+
+    from skycast.errors import SkycastError, UsagePathError
+    from skycast.flows.checks import empty_window
+    from skycast.nightly_config import NightlyConfig, solar_day_window
+    from skycast.storage.archive import Archive
+    from skycast.storage.configs import load_config
+    from skycast.tasks.nightly_stages import site_longitude
+
+    try:
+        cfg = load_config(config, NightlyConfig)
+        arc = Archive(archive, "r")
+    except (SkycastError, UsagePathError):
+        return  # the run names the config or the archive itself
+    if "ingest" in (stages or cfg.stages):
+        return  # the sources bring the days' data
+    chosen = [s for s in cfg.sites if not sites or s.id in sites]
+    held = []
+    for site in chosen:
+        if site.id not in arc.sites():
+            return  # the run names the site (and creates it from its site_config)
+        try:
+            lon = site_longitude(archive, site, configs)
+        except SkycastError:
+            return
+        t0 = solar_day_window(start, lon)[0].tz_localize(None).to_datetime64()
+        t1 = solar_day_window(end, lon)[1].tz_localize(None).to_datetime64()
+        times = [np.asarray(arc.image_times(site.id, i), "datetime64[ns]")
+                 for i in arc.instruments(site.id)]
+        for net in arc.networks(site.id):
+            try:
+                times.append(np.asarray(arc.sensors(site.id, net)["time"].values,
+                                        "datetime64[ns]"))
+            except Exception:  # noqa: BLE001 - an unreadable table holds no usable rows
+                continue
+        for t in times:
+            if ((t >= t0) & (t < t1)).any():
+                return
+        allt = np.concatenate(times) if times else np.array([], "datetime64[ns]")
+        held.append(f"{site.id}: " + (f"{pd.Timestamp(allt.min()):%Y-%m-%d} to "
+                                      f"{pd.Timestamp(allt.max()):%Y-%m-%d}" if allt.size
+                                      else "nothing"))
+    if chosen:
+        ids = ", ".join(s.id for s in chosen)
+        raise empty_window(arc.url, f"no data of site {ids} in {start}..{end} (the archive "
+                           f"holds {'; '.join(held)}); give days with images or sensor rows, "
+                           "or run the ingest stage")
 
 
 nightly_app = typer.Typer(help="The nightly run: serve it on a schedule, or run it once.",

@@ -138,6 +138,7 @@ def stereo_days(
     if end < start:
         raise usage_error("--end", f"reversed window: --end {end} is before --start {start}; "
                           "give --start <= --end")
+    _require_pairs_in(str(_pair(pair)), start, end, archive, data, configs)
     from skycast.flows.height import run_stereo_flow
     from skycast.storage import rollback
 
@@ -165,6 +166,25 @@ def stereo_days(
     for f in res["failed"]:
         stdout_console().print(f"  failed {f['time']}: {f['reason']}", highlight=False)
     exit_partial(gaps)
+
+
+def _require_pairs_in(pair: str, start: str, end: str, archive: str, data, configs) -> None:
+    """At least one simultaneous image pair in the window, else a data error (exit 1) naming
+    ``--start/--end``, the cameras and the times they hold (a window without data is never a
+    run of 0 pairs that exits 0: README "Exit codes")."""
+    from skycast.flows.checks import empty_window
+    from skycast.height.pair_config import parse_pair
+    from skycast.storage.configs import read_text
+    from skycast.tasks.height import pair_times_in
+
+    cfg = parse_pair(read_text(pair), source=pair)
+    kw = dict(data_dir=_data_dir(data), configs_dir=str(configs) if configs else None,
+              archive=cfg.archive or archive)
+    if pair_times_in(pair, start, end, **kw):
+        return
+    cams = " and ".join(c.id for c in cfg.cameras)
+    raise empty_window(pair, f"no simultaneous images of {cams} in {start}..{end} (within "
+                       f"{cfg.time_tolerance_s:g} s); give days with images of both cameras")
 
 
 def register(app: typer.Typer) -> None:

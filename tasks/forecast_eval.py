@@ -71,7 +71,11 @@ def forecast_window(arc: Archive, site: str, instrument: str, start: str | None,
         sel &= it <= np.datetime64(e.tz_localize(None), "ns")
     fc = fc.isel(issue_time=np.flatnonzero(sel))
     if fc.sizes["issue_time"] == 0:
-        raise BadInputError(src, f"product {name} has no issue times in {start}..{end}")
+        have = (f"{pd.Timestamp(it.min()):%Y-%m-%dT%H:%M:%S}Z to "
+                f"{pd.Timestamp(it.max()):%Y-%m-%dT%H:%M:%S}Z" if it.size else "none")
+        raise BadInputError(src, f"--start/--end: product {name} has no issue times in "
+                            f"{start or '...'}..{end or '...'} (it holds {have}); give a "
+                            "window with issues")
     return fc
 
 

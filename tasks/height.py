@@ -25,7 +25,7 @@ from skycast.config import config_hash
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json
 
-__all__ = ["run_stereo", "stereo_once", "pair_times", "stereo_day", "write_heights_records",
+__all__ = ["run_stereo", "stereo_once", "pair_times", "pair_times_in", "stereo_day", "write_heights_records",
            "compare_with_ceilometer", "prefect_tasks", "clean_json"]
 
 
@@ -116,6 +116,14 @@ def pair_times(pair_path: str, day: str, *, data_dir: str | None = None,
                configs_dir: str | None = None, archive: str | None = None) -> list[str]:
     """UTC times (ISO) in one UTC day at which both cameras have an image within the pair's
     time tolerance (the reference camera's times)."""
+    return pair_times_in(pair_path, day, day, data_dir=data_dir, configs_dir=configs_dir,
+                         archive=archive)
+
+
+def pair_times_in(pair_path: str, start: str, end: str, *, data_dir: str | None = None,
+                  configs_dir: str | None = None, archive: str | None = None) -> list[str]:
+    """UTC times (ISO) in the UTC days ``start`` to ``end`` (inclusive) at which both cameras
+    have an image within the pair's time tolerance (the reference camera's times)."""
     from skycast.storage.stereo import capture_times, instrument_config, load_pair
 
     pair, site, cdir = load_pair(pair_path, configs_dir=configs_dir, archive=archive)
@@ -124,10 +132,13 @@ def pair_times(pair_path: str, day: str, *, data_dir: str | None = None,
     for cam in pair.cameras:
         inst, _ = instrument_config(pair, cam, site, cdir)
         tt.append(capture_times(pair, cam, site, inst, data)[0])
-    d0 = pd.Timestamp(day).tz_localize("UTC") if pd.Timestamp(day).tz is None else \
-        pd.Timestamp(day).tz_convert("UTC")
-    d0 = d0.normalize()
-    t1 = tt[0][(tt[0] >= d0) & (tt[0] < d0 + pd.Timedelta(days=1))]
+
+    def day0(d: str) -> pd.Timestamp:
+        t = pd.Timestamp(d)
+        return (t.tz_localize("UTC") if t.tz is None else t.tz_convert("UTC")).normalize()
+
+    d0, d1 = day0(start), day0(end) + pd.Timedelta(days=1)
+    t1 = tt[0][(tt[0] >= d0) & (tt[0] < d1)]
     t2 = tt[1].sort_values()
     out = []
     for t in t1:

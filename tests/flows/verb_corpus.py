@@ -877,8 +877,8 @@ def _(e):
 
 
 @vcase("detect-empty-window", "detect", "a window with no images (2024-06-01): nothing to "
-       "detect is not success", "usage", "no images of tiny/cam in 2024-06-01..2024-06-01",
-       "--start")
+       "detect is not success; a valid window without data is a data error", "error",
+       "no images of tiny/cam in 2024-06-01..2024-06-01", "--start/--end")
 def _(e):
     return ["detect", *A, e.url, "--site", SITE, "--instrument", "cam", "--start",
             "2024-06-01", "--end", "2024-06-01", "--method", "hyta"]
@@ -894,8 +894,8 @@ def _(e):
     return ["motion", *A, e.url, "--site", SITE, "--instrument", "cam", "--method", "optical"]
 
 
-@vcase("motion-empty-window", "motion", "a window with no images", "usage",
-       "no images of tiny/cam in", "--start")
+@vcase("motion-empty-window", "motion", "a window with no images (a data error)", "error",
+       "no images of tiny/cam in", "--start/--end")
 def _(e):
     return ["motion", *A, e.url, "--site", SITE, "--instrument", "cam", "--start",
             "2024-06-01T18:00:00Z", "--end", "2024-06-01T18:10:00Z", "--height-m", "1500"]
@@ -925,8 +925,8 @@ def _(e):
     return _fc(e, "--issue-every-s", "0")
 
 
-@vcase("forecast-empty-window", "forecast", "a window with no images", "usage",
-       "no images of tiny/tsi in", "--start")
+@vcase("forecast-empty-window", "forecast", "a window with no images (a data error)", "error",
+       "no images of tiny/tsi in", "--start/--end")
 def _(e):
     return _fc(e, "--start", "2024-06-01T18:00:00Z", "--end", "2024-06-01T18:10:00Z")
 
@@ -1299,7 +1299,8 @@ def _(e):
 
 
 @vcase("evaluate-empty-window", "evaluate", "a window with no forecast issues", "error",
-       "has no issue times in 2024-06-01..2024-06-01", "forecast/tsi_truth", forecast=True)
+       "forecast/tsi_truth has no issue times in 2024-06-01..2024-06-01", "--start/--end",
+       forecast=True)
 def _(e):
     return ["evaluate", *A, e.url, "--site", SITE, "--instrument", "tsi", "--truth", "--start",
             "2024-06-01", "--end", "2024-06-01", "--engine", "local"]
@@ -1310,6 +1311,58 @@ def _(e):
 def _(e):
     return ["evaluate", *A, e.url, "--site", SITE, "--instrument", "tsi", "--truth", "--variable",
             "power", "--targets", "s1", "--engine", "local"]
+
+
+# -- windows: reversed is a usage error (2), valid but without data a data error (1) ---------
+
+def _pair_tiny(e: Env) -> str:
+    """A pair of the stored archive's two cameras (site ``tiny``; images, site and instrument
+    configs from the archive)."""
+    return _yaml(e.tmp / "pair.yaml", {
+        "id": "tiny-pair", "site": SITE, "archive": e.url, "time_tolerance_s": 1,
+        "cloud_mask": {"source": "rbr", "threshold": 0.8},
+        "cameras": [{"id": "cam", "position_enu_m": [0.0, 0.0, 0.0],
+                     "calibration": {"source": "archive"}},
+                    {"id": "tsi", "position_enu_m": [30.0, -20.0, 0.0],
+                     "calibration": {"source": "archive"}}]})
+
+
+@vcase("stereo-days-empty-window", "stereo", "stereo-days over a day without images (a data "
+       "error, not 0 pairs and exit 0)", "error", "no simultaneous images of cam and tsi in "
+       "2024-06-01..2024-06-01", "--start/--end")
+def _(e):
+    return ["stereo-days", "--pair", _pair_tiny(e), "--start", "2024-06-01", "--end",
+            "2024-06-01", *A, e.url]
+
+
+@vcase("calibrate-empty-window", "calibrate", "a window with no images (a data error)",
+       "error", "no images of tiny/cam in 2024-06-01..2024-06-02", "--start/--end")
+def _(e):
+    return ["calibrate", *A, e.url, "--site", SITE, "--start", "2024-06-01", "--end",
+            "2024-06-02", "--instrument", "cam"]
+
+
+@vcase("compare-empty-window", "compare", "an experiment whose days hold no images (a data "
+       "error naming the experiment, before any forecast is stored)", "error",
+       "no images of tiny/cam in 2024-06-01..2024-06-01", "exp.yaml")
+def _(e):
+    return _exp_over(e, start="2024-06-01", end="2024-06-01")
+
+
+@vcase("reprocess-empty-window", "reprocess", "stages detect,report over days the archive holds "
+       "nothing of (a data error, no version)", "error",
+       "no data of site tiny in 2024-06-01..2024-06-02", "--start/--end")
+def _(e):
+    return ["reprocess", *A, e.url, "--config", _nightly(e, stages=["detect", "report"]),
+            "--start", "2024-06-01", "--end", "2024-06-02"]
+
+
+@vcase("motion-window-without-data", "motion", "a window on a day with images but outside "
+       "their hours (a data error naming the held range)", "error",
+       "the archive holds 2024-05-01T", "--start/--end")
+def _(e):
+    return ["motion", *A, e.url, "--site", SITE, "--instrument", "cam", "--start",
+            "2024-05-01T03:00:00Z", "--end", "2024-05-01T03:10:00Z", "--height-m", "1500"]
 
 
 # -- running a case ------------------------------------------------------------------------------
