@@ -136,6 +136,13 @@ def ingest_sensors(
         "--network-config", help="Sensor network YAML, or the id of a shipped one "
         "(hope-melpitz, midc, ...)", callback=config_callback("sensors", "--network-config"))]
     = None,
+    site_config: Annotated[Path | None, typer.Option(
+        "--site-config", help="Site YAML, or the id of a shipped site: creates the site if "
+        "the archive lacks it (as ingest images does)",
+        callback=config_callback("sites", "--site-config"))] = None,
+    new_site: Annotated[bool, typer.Option(
+        "--new-site", help="Create the site by its id alone if the archive lacks it (a site "
+        "of sensors only, without a site config)")] = False,
     skip_bad: Annotated[bool, typer.Option(
         "--skip-bad", help="Mask bad values / drop bad rows, quarantine them, go on")] = False,
     window: Annotated[str | None, typer.Option(help="pv-plant window a..e (default all)")]
@@ -158,6 +165,7 @@ def ingest_sensors(
     if site_id is None or net_id is None:
         raise typer.BadParameter("give --site and --network, or --network-config",
                                  param_hint="'--site' / '--network'")
+    site_json = _site_to_create(archive, site_id, site_config, new_site)
     fmt = format.value
     if engine is Engine.prefect:
         from skycast.flows.ingest import run_ingest_sensors
@@ -166,7 +174,8 @@ def ingest_sensors(
             results = run_ingest_sensors(archive, [str(f) for f in files], site_id, net_id,
                                          format=fmt, skip_bad=skip_bad,
                                          network_config=str(network_config)
-                                         if network_config else None, options=options)
+                                         if network_config else None, options=options,
+                                         site_json=site_json)
     else:
         from skycast.tasks.ingest import ingest_sensor_files
 
@@ -175,7 +184,7 @@ def ingest_sensors(
             results = ingest_sensor_files(
                 archive, site_id, net_id, [str(f) for f in files], format=fmt,
                 skip_bad=skip_bad, network_json=net.model_dump_json() if net else None,
-                options=options, on_file=lambda _r: prog.advance(tid))
+                options=options, site_json=site_json, on_file=lambda _r: prog.advance(tid))
     if as_json:
         emit_json({"archive": archive, "site": site_id, "network": net_id, "files": results})
         return
@@ -184,6 +193,41 @@ def ingest_sensors(
         q = f", {r['quarantined']} quarantine notes" if r["quarantined"] else ""
         console.print(f"{Path(r['path']).name}: {r['n_time']} times x {r['n_station']} stations"
                       f" ({', '.join(r['variables'])}) -> {site_id}/{net_id}{q}")
+
+
+def _site_to_create(archive: str, site_id: str, site_config: Path | None,
+                    new_site: bool) -> str | None:
+    """What ``ingest sensors`` may create of the site, checked before anything is written.
+
+    A site the archive has is used as it is. A site it lacks (or an archive that does not exist
+    yet) is created only when asked: ``--site-config`` (returned as JSON, stored with the site
+    in the ingest's transaction) or ``--new-site`` (the id alone, a site of sensors only);
+    otherwise a usage error naming ``--site`` and both ways. A ``--site-config`` of another id
+    is a usage error.
+    """
+    from skycast.errors import UsagePathError
+    from skycast.flows.cli_common import usage_error
+    from skycast.storage.archive import Archive
+    from skycast.storage.configs import load_config
+
+    cfg = load_config(site_config, "site") if site_config else None
+    if cfg is not None and cfg.id != site_id:
+        raise usage_error("--site-config", f"{site_config} is site {cfg.id!r}, not {site_id!r}; "
+                          f"give the config of site {site_id!r}")
+    try:
+        sites = Archive(archive, "r").sites()
+    except UsagePathError:
+        if "://" not in archive and Path(archive).is_file():
+            raise
+        sites = []  # no archive yet: ingest creates it
+    if site_id in sites or new_site:
+        return cfg.model_dump_json() if cfg is not None else None
+    if cfg is not None:
+        return cfg.model_dump_json()
+    raise usage_error("--site", f"the archive {archive} has no site {site_id!r} (sites: "
+                      f"{', '.join(sites) or 'none'}); create it with --site-config SITE.yaml "
+                      "(its site config, or a shipped site id) or --new-site (a site of "
+                      "sensors only), or check the id")
 
 
 def _fmt(v) -> str:

@@ -75,6 +75,7 @@ def ingest_sensors_flow(
     skip_bad: bool = False,
     network_config: str | None = None,
     options: dict | None = None,
+    site_json: str | None = None,
 ) -> list[dict]:
     """Ingest sensor files one after another into ``/<site>/sensors/<network>``.
 
@@ -90,7 +91,8 @@ def ingest_sensors_flow(
     for p in paths:
         fut = ingest_sensor_file_task.submit(archive, site, network, p, format=format,
                                              skip_bad=skip_bad, network_json=net_json,
-                                             options=options, fork=fork)
+                                             options=options, fork=fork,
+                                             site_json=site_json)
         res = fut.result()
         fork = res.pop("fork")
         out.append(res)

@@ -268,6 +268,7 @@ def ingest_sensor_file(
     network_json: str | None = None,
     options: dict[str, Any] | None = None,
     fork: ArchiveFork | None = None,
+    site_json: str | None = None,
 ) -> dict:
     """Read one sensor file and merge it into ``/<site>/sensors/<network>``.
 
@@ -284,6 +285,8 @@ def ingest_sensor_file(
     ds = read_sensor_file(path, format=format, skip_bad=skip_bad, network=net, **(options or {}))
     n_q = len(ds.attrs.get("quarantine", []))
     arc = Archive(archive_url, "a", fork=fork)
+    if site_json:  # the site's config, given to create (or add to) the site
+        arc.ensure_site(SiteConfig.model_validate_json(site_json))
     arc.write_sensors(site_id, network_id, ds, provenance={
         "source_files": [str(path)], "format": ds.attrs.get("source_format"),
         **({"network_config_hash": config_hash(net)} if net else {})})

@@ -153,7 +153,7 @@ def _bracket(src: Path, t: str, labels=("low", "med", "high"), seed: int = 0) ->
 def _sensors_cmd(tmp: Path, f: Path, *extra: str, site: str = "syn",
                  network: str = "net") -> list[str]:
     return ["ingest", "sensors", str(f), "-a", str(tmp / ARCHIVE), "--site", site,
-            "--network", network, *extra]
+            "--network", network, "--new-site", *extra]
 
 
 def _csv(tmp: Path, text: str, name: str = "pyr.csv", encoding: str = "utf-8") -> Path:

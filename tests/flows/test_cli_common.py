@@ -47,7 +47,7 @@ def test_help_lists_the_choices(verb, choices):
 def test_json_only_on_stdout_and_nan_as_null(tmp_path):
     url = str(tmp_path / "a.zarr")
     r = CliRunner().invoke(app, ["ingest", "sensors", str(_csv(tmp_path)), "-a", url, "--site",
-                                 "s", "--network", "n", "--skip-bad", "--json"])
+                                 "s", "--network", "n", "--new-site", "--skip-bad", "--json"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.stdout)  # the whole of stdout is one object
     assert out["files"][0]["quarantined"] == 1 and out["files"][0]["n_time"] == 2
@@ -74,7 +74,7 @@ def test_quiet_hides_progress_verbose_adds_traceback(tmp_path, monkeypatch):
         monkeypatch.delenv(key, raising=False)  # -q/-v set them; restored after the test
     url = str(tmp_path / "a.zarr")
     r = CliRunner().invoke(app, ["-q", "ingest", "sensors", str(_csv(tmp_path)), "-a", url,
-                                 "--site", "s", "--network", "n", "--skip-bad"])
+                                 "--site", "s", "--network", "n", "--new-site", "--skip-bad"])
     assert r.exit_code == 0 and r.stderr == "" and "2 times x 2 stations" in r.stdout
     bad = _csv(tmp_path, "2020-06-01T12:00:00Z,1\n")
     r = CliRunner().invoke(app, ["ingest", "sensors", str(bad), "-a", url, "--site", "s",

@@ -49,15 +49,16 @@ def test_cli_sensors_and_info(tmp_path, shared_data):
     url = str(tmp_path / "s.zarr")
     irr = shared_data / "irradiance"
     r = runner.invoke(app, ["ingest", "sensors", str(irr / "hope-melpitz" / "hope_melpitz_1s.h5"),
-                            "-a", url, "--network-config",
+                            "-a", url, "--new-site", "--network-config",
                             str(ROOT / "configs" / "sensors" / "hope-melpitz.yaml")])
     assert r.exit_code == 0, r.output
     assert "3601 times x 50 stations (ghi) -> melpitz/hope-melpitz" in r.output
     r = runner.invoke(app, ["ingest", "sensors", str(irr / "pv-plant" / "sample_plant_1.h5"),
-                            "-a", url, "--site", "plant", "--network", "pv"])
+                            "-a", url, "--site", "plant", "--network", "pv", "--new-site"])
     assert r.exit_code == 1 and "NaN value in 'current'" in r.output
     r = runner.invoke(app, ["ingest", "sensors", str(irr / "pv-plant" / "sample_plant_1.h5"),
-                            "-a", url, "--site", "plant", "--network", "pv", "--skip-bad"])
+                            "-a", url, "--site", "plant", "--network", "pv", "--new-site",
+                            "--skip-bad"])
     assert r.exit_code == 0, r.output
     r = runner.invoke(app, ["info", url], env={"COLUMNS": "200"})  # one line per cell
     assert r.exit_code == 0, r.output
@@ -92,3 +93,30 @@ def test_prefect_flow_on_local_dask(tmp_path):
     ds = Archive(url, "r").images("syn", "cam")
     assert ds.sizes["time"] == 6
     np.testing.assert_array_equal(ds.image.isel(time=5).values, arrays[5])
+
+
+def test_ingest_sensors_creates_only_the_site_it_is_asked_for(tmp_path):
+    """Issue 25, item 1 ("a verb never creates what it was not asked to create"): ``ingest
+    sensors --site S`` of a site the archive lacks is a usage error naming ``--site`` and the
+    two ways to create it, and leaves no archive behind; ``--site-config`` creates the site with
+    its config in the ingest's one commit, and the site is then used as it is."""
+    (tmp_path / "site.yaml").write_text(SITE_YAML)
+    csv = tmp_path / "pyr.csv"
+    csv.write_text("time,st1\n2024-06-01T12:00:00Z,500\n2024-06-01T12:01:00Z,510\n")
+    url = str(tmp_path / "a.zarr")
+    base = ["ingest", "sensors", str(csv), "-a", url, "--network", "net", "--site", "syn"]
+    r = CliRunner().invoke(app, base)
+    assert r.exit_code == 2, r.output
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("error: ")]
+    assert len(err) == 1 and "--site" in err[0] and "has no site 'syn'" in err[0], err
+    assert "--site-config" in err[0] and "--new-site" in err[0]
+    assert not Path(url).exists()
+    r = CliRunner().invoke(app, [*base, "--site-config", str(tmp_path / "site.yaml")])
+    assert r.exit_code == 0, r.output
+    arc = Archive(url, "r")
+    assert arc.sites() == ["syn"] and arc.site_config("syn").latitude == pytest.approx(32.9)
+    msgs = [s.message for s in arc.repo.ancestry(branch="main")]
+    assert msgs == ["ingest sensors syn/net", "create skycast archive",
+                    "Repository initialized"], msgs  # the site is in the ingest's one commit
+    r = CliRunner().invoke(app, base)  # the site exists now: no option needed
+    assert r.exit_code == 0, r.output

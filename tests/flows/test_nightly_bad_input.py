@@ -38,7 +38,7 @@ def _as_nightly(case: Case, tmp: Path) -> list[str] | None:
         k = rest[i]
         if k in ("-a", "--archive", "--site-config", "--instrument-config", "--reduce"):
             opts[k], i = rest[i + 1], i + 2
-        elif k == "--skip-bad":
+        elif k in ("--skip-bad", "--new-site"):  # the nightly config creates its sites
             opts[k], i = True, i + 1
         else:
             return None

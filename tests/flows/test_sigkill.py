@@ -62,7 +62,7 @@ def _images_cmd(tmp: Path, src: Path, url: str) -> list[str]:
 def _sensors_cmd(files: list[Path], url: str) -> list[str]:
     return [sys.executable, "-m", "skycast.flows.cli", "ingest", "sensors",
             *map(str, files), "--archive", url, "--format", "csv", "--site", "syn",
-            "--network", "net"]
+            "--network", "net", "--new-site"]
 
 
 def _run(cmd) -> float:

@@ -1365,6 +1365,54 @@ def _(e):
             "2024-05-01T03:00:00Z", "--end", "2024-05-01T03:10:00Z", "--height-m", "1500"]
 
 
+# -- ingest sensors: a site is created only when asked ---------------------------------------
+
+def _pyr(e: Env) -> str:
+    (e.tmp / "pyr.csv").write_text("time,st1\n2024-05-01T18:00:00Z,500\n"
+                                   "2024-05-01T18:01:00Z,510\n")
+    return str(e.tmp / "pyr.csv")
+
+
+def _sites_are(*want: str):
+    def check(e: Env, out: Outcome) -> None:
+        from skycast.storage.archive import Archive
+
+        assert Archive(e.url, "r").sites() == sorted(want), Archive(e.url, "r").sites()
+    return check
+
+
+@vcase("ingest-sensors-unknown-site", "ingest", "ingest sensors --site a site the archive lacks "
+       "(a mistyped id is never created)", "usage", "has no site 'tinny' (sites: tiny); "
+       "create it with --site-config", "--site", check=_sites_are(SITE))
+def _(e):
+    return ["ingest", "sensors", _pyr(e), *A, e.url, "--site", "tinny", "--network", "net2"]
+
+
+@vcase("ingest-sensors-new-archive-unknown-site", "ingest", "ingest sensors into a path with no "
+       "archive, without --new-site or --site-config (no archive is created)", "usage",
+       "has no site 'syn' (sites: none)", "--site", check=_not_created("new.zarr"))
+def _(e):
+    return ["ingest", "sensors", _pyr(e), *A, str(e.tmp / "new.zarr"), "--site", "syn",
+            "--network", "net2"]
+
+
+@vcase("ingest-sensors-site-config-other-id", "ingest", "ingest sensors --site-config of "
+       "another site than --site", "usage", "is site 'tiny', not 'plant2'", "--site-config",
+       check=_sites_are(SITE))
+def _(e):
+    site = _yaml(e.tmp / "site.yaml", {"id": SITE, "latitude": 32.88, "longitude": -117.23,
+                                       "altitude": 120})
+    return ["ingest", "sensors", _pyr(e), *A, e.url, "--site", "plant2", "--network", "net2",
+            "--site-config", site]
+
+
+@vcase("ingest-sensors-new-site", "ingest", "ingest sensors --new-site: the site asked for is "
+       "created with the table, in one commit", "ok", "", None, check=_sites_are(SITE, "plant2"))
+def _(e):
+    return ["ingest", "sensors", _pyr(e), *A, e.url, "--site", "plant2", "--network", "net2",
+            "--new-site"]
+
+
 # -- running a case ------------------------------------------------------------------------------
 
 OBJECT_FOLDERS = ("snapshots", "manifests", "chunks", "transactions")
