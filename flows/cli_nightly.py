@@ -157,7 +157,6 @@ def _require_data_in(archive: str, config: str, start: str, end: str, sites, sta
     from skycast.nightly_config import NightlyConfig, solar_day_window
     from skycast.storage.archive import Archive
     from skycast.storage.configs import load_config
-    from skycast.tasks.nightly_stages import site_longitude
 
     try:
         cfg = load_config(config, NightlyConfig)
@@ -166,6 +165,7 @@ def _require_data_in(archive: str, config: str, start: str, end: str, sites, sta
         return  # the run names the config or the archive itself
     if "ingest" in (stages or cfg.stages):
         return  # the sources bring the days' data
+    from skycast.tasks.nightly_stages import site_longitude
     chosen = [s for s in cfg.sites if not sites or s.id in sites]
     held = []
     for site in chosen:

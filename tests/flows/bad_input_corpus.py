@@ -26,6 +26,7 @@ import io
 import os
 import re
 import shutil
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1734,12 +1735,39 @@ class Outcome:
     quarantine: list[dict] = field(default_factory=list)
 
 
+class _Stderr:
+    """Writes to whatever ``sys.stderr`` is at the time (the current case's captured stream)."""
+
+    def write(self, text: str) -> int:
+        return sys.stderr.write(text)
+
+    def flush(self) -> None:
+        sys.stderr.flush()
+
+
+def _rebind_log_streams() -> None:
+    """Point log handlers that an earlier in-process case bound to its captured stderr (Prefect
+    configures its console handler at import) at the current one; a command run from a shell
+    has one stderr for its whole life, so this is the harness's concern only."""
+    import logging
+
+    loggers = [logging.getLogger()] + [lg for lg in logging.root.manager.loggerDict.values()
+                                       if isinstance(lg, logging.Logger)]
+    for lg in loggers:
+        for h in lg.handlers:
+            if isinstance(h, logging.StreamHandler) and getattr(h.stream, "closed", False):
+                h.stream = _Stderr()  # not setStream: it flushes the closed one
+                if hasattr(h, "console"):  # Prefect's handler writes through a rich Console
+                    h.console.file = h.stream
+
+
 def run_case(c: Case, tmp: Path) -> Outcome:
     """Build the case's files in ``tmp`` and run its command in-process."""
     from typer.testing import CliRunner
 
     from skycast.flows.cli import app
 
+    _rebind_log_streams()
     args = c.build(tmp)
     cwd = os.getcwd()
     os.chdir(tmp)  # relative outputs (and Prefect's home) land in the case folder

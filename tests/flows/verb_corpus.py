@@ -34,7 +34,13 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from bad_input_corpus import Case, Outcome, assert_outcome, run_case  # noqa: E402
+from bad_input_corpus import (  # noqa: E402
+    Case,
+    Outcome,
+    _rebind_log_streams,
+    assert_outcome,
+    run_case,
+)
 
 DAY = "2024-05-01"
 SITE = "tiny"
@@ -1495,32 +1501,6 @@ def make_env(base_url: str, domain: str, tmp: Path, *, forecast: bool = False) -
     shutil.copytree(forecasted(base_url, domain) if forecast else base_url, url)
     (tmp / "case").mkdir()
     return Env(tmp / "case", str(url), domain, Path(domain).parent)
-
-
-class _Stderr:
-    """Writes to whatever ``sys.stderr`` is at the time (the current case's captured stream)."""
-
-    def write(self, text: str) -> int:
-        return sys.stderr.write(text)
-
-    def flush(self) -> None:
-        sys.stderr.flush()
-
-
-def _rebind_log_streams() -> None:
-    """Point log handlers that an earlier in-process case bound to its captured stderr (Prefect
-    configures its console handler at import) at the current one; a command run from a shell
-    has one stderr for its whole life, so this is the harness's concern only."""
-    import logging
-
-    loggers = [logging.getLogger()] + [lg for lg in logging.root.manager.loggerDict.values()
-                                       if isinstance(lg, logging.Logger)]
-    for lg in loggers:
-        for h in lg.handlers:
-            if isinstance(h, logging.StreamHandler) and getattr(h.stream, "closed", False):
-                h.stream = _Stderr()  # not setStream: it flushes the closed one
-                if hasattr(h, "console"):  # Prefect's handler writes through a rich Console
-                    h.console.file = h.stream
 
 
 def run_verb_case(c: VerbCase, env: Env) -> tuple[Outcome, bool]:
