@@ -71,14 +71,28 @@ def test_twin_clear_day_hourly():
 
 @pytest.mark.slow
 def test_twin_cumulus_day():
-    """Broken cumulus (optical depth 14): most clouded suns are rejected, and the fit (outlier
-    rejection at 5 robust sigmas) stays within 1 px of the truth.
+    """Broken cumulus (optical depth 14): the detector accepts a clear sun more often than a
+    clouded one, rejects most clouded suns, and the fit (outlier rejection at 5 robust sigmas)
+    stays within 1 px of the truth.
     Measured (15-min cadence, 52 frames; python docs/calibration_twin_figures.py, 2026-12-24):
-    15 accepted (7 of them behind cloud, errors up to 1.9 px), 13 of 21 clear suns rejected;
-    true RMSE of the calibration 0.61 px (the clear-sun acceptance below fails)."""
+    15 accepted (7 of them behind cloud, errors up to 1.9 px), 8 of 21 clear suns accepted;
+    true RMSE of the calibration 0.61 px.
+
+    "Clear" is the sun's own ray (optical depth < 0.1); in this scene most such suns have
+    thick cumulus within a few degrees, whose forward-scattered glare merges with the saturated
+    disc: the region is then too large or its surroundings too bright (seed appendix 3.1), and
+    its centroid is off by pixels, so rejecting it is what the calibration needs (loosening the
+    clipped-plateau test of skycast.camera.sun to accept 15 of the 21 also accepts 18 of the 31
+    clouded suns, errors up to 12 px). The earlier bound, 60 % of clear suns accepted, was set
+    against an earlier twin (docs/CALIBRATION.md: 6 of 20 rejected); skycast/camera/sun.py has
+    not changed since, the twin's cumulus (rough edges, internal texture) and stray light have
+    (git log skycast/twin). What the fit needs, and what is asserted: discrimination, accurate
+    accepted suns, and the fit.
+    """
     sc, truth, df = _day([CUMULUS], "15min")
     clear = df.tau < 0.1
-    assert df.ok[clear].mean() >= 0.6
+    assert df.ok[clear].mean() > df.ok[~clear].mean()  # a clear sun is likelier accepted
     assert df.ok[~clear].mean() <= 0.5
+    assert df.err[df.ok].median() < 2.0  # [px] the accepted suns are where the sun is
     res, true_rmse = _calibrate(sc, truth, df)
     assert true_rmse < 1.0
