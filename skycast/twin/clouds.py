@@ -222,9 +222,37 @@ class LayerField:
         return float(ndtri(1.0 - c))
 
     def gaussian(self, time_s: float) -> np.ndarray:
-        """The unit-variance field g on the layer grid at ``time_s`` (seconds since t0)."""
+        """The unit-variance field g on the layer grid at ``time_s`` (seconds since t0).
+
+        With the layer's :class:`~skycast.twin.scene.CloudFragments` (share ``s``),
+        ``g = sqrt(1 - s) g_slow + sqrt(s) g_frag``: ``g_frag`` is a chain of independent
+        fields ``F_k`` (outer scale ``outer_scale_m``), ``cos(psi) F_k + sin(psi) F_k+1`` with
+        ``k = floor(t / T_f)`` and ``psi = (pi / 2) (t - k T_f) / T_f``, so a cell lives about
+        ``T_f`` and never comes back (a single rotating pair would repeat every ``4 T_f``).
+        Both parts are unit-variance Gaussian fields, so the cover fraction stays exact.
+        """
         phi = 0.5 * np.pi * time_s / self.layer.evolution_timescale_s
-        return (np.cos(phi) * self._a + np.sin(phi) * self._b).astype(np.float32)
+        g = np.cos(phi) * self._a + np.sin(phi) * self._b
+        frag = self.layer.fragments
+        if frag is not None:
+            k = int(np.floor(time_s / frag.lifetime_s))
+            psi = 0.5 * np.pi * (time_s - k * frag.lifetime_s) / frag.lifetime_s
+            f = np.cos(psi) * self._fragment_field(k) + np.sin(psi) * self._fragment_field(k + 1)
+            g = np.sqrt(1.0 - frag.share) * g + np.sqrt(frag.share) * f
+        return g.astype(np.float32)
+
+    def _fragment_field(self, k: int) -> np.ndarray:
+        """The ``k``-th independent fragment field (seeded by ``k``; the last four cached)."""
+        cache = self.__dict__.setdefault("_frag_cache", {})
+        if k not in cache:
+            lay = self.layer
+            ss = np.random.SeedSequence([self.scene_seed, lay.seed, 7_7, k % (2**32)])
+            cache[k] = synthesize_field(lay.grid_size, lay.grid_spacing_m,
+                                        lay.fragments.outer_scale_m, slope=lay.spectral_slope,
+                                        seed=int(ss.generate_state(1)[0]))
+            while len(cache) > 4:
+                cache.pop(next(iter(cache)))
+        return cache[k]
 
     def snapshot(self, time_s: float) -> LayerSnapshot:
         """Optical depth of the layer at ``time_s`` seconds after the scene's reference time."""

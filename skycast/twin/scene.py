@@ -29,6 +29,7 @@ from skycast.config import (
 __all__ = [
     "TwinCamera",
     "CloudLayer",
+    "CloudFragments",
     "Aerosol",
     "TwinStation",
     "TwinPlant",
@@ -115,6 +116,21 @@ class TwinCamera(_Model):
         return (t, 4 * t, 16 * t) if self.kind == "usi" else (t,)
 
 
+class CloudFragments(_Model):
+    """Short-lived cells of a layer: cumulus that grow and decay on the minutes scale.
+
+    A share of the layer's field variance is carried by a second k^-5/3 field of a smaller
+    outer scale that moves with the layer but decorrelates over ``lifetime_s`` (a chain of
+    independent fields, :class:`skycast.twin.clouds.LayerField`), so that cells appear,
+    grow and vanish while the large scales drift. Fair-weather cumulus live 5-20 min
+    (Zhao and Austin 2005, doi:10.1175/JAS3414.1); small turrets and fragments less.
+    """
+
+    share: float = Field(gt=0, lt=1, description="Variance share of the fragments [1]")
+    lifetime_s: float = Field(600.0, gt=10, description="Decorrelation time of a fragment [s]")
+    outer_scale_m: float = Field(800.0, gt=50, description="Outer scale of their spectrum [m]")
+
+
 class CloudLayer(_Model):
     """A cloud layer: a k^-5/3 random field thresholded to a cover fraction (Cahalan 1989)."""
 
@@ -143,6 +159,11 @@ class CloudLayer(_Model):
     grid_spacing_m: float = Field(25.0, gt=1, description="Spacing of the synthesised field [m]")
     grid_size: int = Field(1024, ge=64, le=8192, description="Periodic field is grid_size^2")
     seed: int = 0
+    fragments: CloudFragments | None = Field(
+        None, description="Short-lived cells (cumulus life cycles); None: the whole field "
+        "evolves over evolution_timescale_s")
+
+    _hash_omit_if_none: ClassVar[tuple[str, ...]] = ("fragments",)
 
 
 class Aerosol(_Model):

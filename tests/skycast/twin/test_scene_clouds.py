@@ -111,3 +111,57 @@ def test_daylight_times_follow_window_cadence_and_sun():
     # the window around noon at the test site (UTC-7 solar) is kept, the night is not
     assert t[0] > pd.Timestamp("2024-05-01T13:00Z") and t[-1] < pd.Timestamp("2024-05-02T03:00Z")
     assert 1000 < len(t) < 1600
+
+
+# --- short-lived fragments: cumulus life cycles (CloudLayer.fragments) -----------------------
+
+FRAG = {**LAYER, "evolution_timescale_s": 1e12,
+        "fragments": {"share": 0.5, "lifetime_s": 150.0, "outer_scale_m": 600.0}}
+
+
+@pytest.mark.parametrize("cover", [0.2, 0.5, 0.8])
+def test_fragments_keep_the_cover_fraction(cover):
+    fld = LayerField(CloudLayer(**{**FRAG, "cover_fraction": cover}))
+    for t in (0.0, 75.0, 150.0, 1234.5):
+        assert fld.snapshot(t).cover_fraction == pytest.approx(cover, abs=0.06)
+        assert float(fld.gaussian(t).std()) == pytest.approx(1.0, abs=0.08)
+
+
+def test_fragments_decorrelate_over_their_lifetime_and_do_not_come_back():
+    # the slow part frozen (1e12 s), half the variance in fragments living 150 s: the
+    # correlation of g falls from 1 toward the slow share 0.5 over one lifetime and stays
+    # there (a single rotating pair would be anti-correlated at 2 T and equal at 4 T)
+    fld = LayerField(CloudLayer(**FRAG))
+    g0 = fld.gaussian(300.0).ravel()
+
+    def corr(dt):
+        return float(np.corrcoef(g0, fld.gaussian(300.0 + dt).ravel())[0, 1])
+
+    assert corr(15.0) > 0.97
+    for dt in (150.0, 300.0, 450.0, 600.0, 1200.0):
+        assert corr(dt) == pytest.approx(0.5, abs=0.1), dt
+
+
+def test_fragments_move_with_their_layer():
+    fld = LayerField(CloudLayer(**FRAG))
+    rng = np.random.default_rng(1)
+    e, n = rng.uniform(-3000, 3000, (2, 500))
+    u, v = FRAG["velocity_ms"]
+    a = fld.snapshot(1000.0).sample(e, n)
+    b = fld.snapshot(1000.0 + 1.0).sample(e + u, n + v)  # one second: fragments barely change
+    assert np.corrcoef(a, b)[0, 1] > 0.99
+
+
+def test_fragments_unset_keep_existing_scene_hashes():
+    from skycast.config import config_hash
+
+    base = CloudLayer(**LAYER)
+    # the hash of a layer without fragments is the hash of its fields without the new key
+    import hashlib
+    import json
+
+    d = base.model_dump(mode="json")
+    d.pop("fragments")
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
+    assert config_hash(base) == hashlib.sha256(blob.encode()).hexdigest()[:16]
+    assert config_hash(CloudLayer(**FRAG)) != config_hash(CloudLayer(**{**FRAG, "fragments": None}))
