@@ -22,7 +22,9 @@ fisheye, 240 px, 70 images, detector masks as in folder mode):
   its memory by 5 min, the deck and the band hold the plateau).
 
 ``--twin-dir DIR`` adds the demo twin day's usi1 previews (as in bench/motion_skill.py; the
-archive ``DIR/demo.zarr`` is generated when missing).
+archive ``DIR/demo.zarr`` is generated when missing); ``--twin-scenes demo,motion-calibrated``
+names the archive-twin scenes so run (``configs/twin/<id>.yaml``; ``motion-calibrated`` is the
+archive twin's hard scene: short-lived cumulus under a slow deck).
 
     python bench/motion_curves.py [--cases rigid,evolving] [--twin-dir DIR] [--keep DIR]
 
@@ -143,7 +145,7 @@ def synthetic_case(name: str, n_frames: int, seed: int, keep: str | None = None)
             **_curves(r)}
 
 
-def twin_case(twin_dir: Path) -> dict:
+def twin_case(twin_dir: Path, scene: str = "demo") -> dict:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import cv2
     import pandas as pd
@@ -152,7 +154,7 @@ def twin_case(twin_dir: Path) -> dict:
     from skycast.storage.archive import Archive
     from skycast.tasks.motion_folder import run_motion_folder
 
-    arc = Archive(_archive(twin_dir, "demo"), "r")
+    arc = Archive(_archive(twin_dir, scene), "r")
     ds = arc.previews(SITE, "usi1")
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(ds.sizes["time"]):
@@ -167,6 +169,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--twin-dir", default=None)
+    ap.add_argument("--twin-scenes", default="demo",
+                    help="Archive-twin scenes (configs/twin/<id>.yaml) run with --twin-dir")
     ap.add_argument("--frames", type=int, default=70)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--keep", default=None, help="Keep the cases' JPEGs under this folder")
@@ -177,7 +181,8 @@ def main() -> None:
         out["cases"][c] = synthetic_case(c, args.frames, args.seed, args.keep)
         print(json.dumps({c: out["cases"][c]}), file=sys.stderr, flush=True)
     if args.twin_dir:
-        out["cases"]["twin-demo"] = twin_case(Path(args.twin_dir))
+        for scene in [s for s in args.twin_scenes.split(",") if s]:
+            out["cases"][f"twin-{scene}"] = twin_case(Path(args.twin_dir), scene)
     print(json.dumps(out))
 
 

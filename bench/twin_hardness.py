@@ -20,6 +20,8 @@ quantity: read the two as an order of magnitude).
 
     python bench/twin_hardness.py [--scenes motion-calibrated,motion-cumulus,demo] [--size 160]
 
+A scene may also be given as a path to its YAML file.
+
 Prints one JSON object; fails nothing.
 """
 
@@ -58,7 +60,8 @@ def curves(scene_id: str, *, size_px: int, step_s: float, minutes: float) -> dic
     from skycast.twin.scene import parse_scene
     from skycast.twin.world import TwinWorld
 
-    path = ROOT / "configs" / "twin" / f"{scene_id}.yaml"
+    path = (Path(scene_id) if scene_id.endswith((".yaml", ".yml"))
+            else ROOT / "configs" / "twin" / f"{scene_id}.yaml")
     scene = parse_scene(path.read_text(), source=str(path))
     cam = scene.cameras[0].model_copy(update={"image_size": (size_px, size_px)})
     view = prepare_camera(cam)
