@@ -1,11 +1,13 @@
 # Broken cumulus that grow and decay on the minutes scale under a slow deck: the twin's hard
 # motion scene (issue "real skies", docs/MOTION.md "A twin as hard as real skies"). Cumulus at
-# 1500 m moving at (5, 2) m/s live 15 min, a fifth of their variance in fragments that live
-# 2.5 min (cumulus life cycles; CloudLayer.fragments), under a nearly still deck at 4000 m that
-# lives two hours: the parameters of the folder case `calibrated` of bench/motion_curves.py,
-# whose detector masks lose agreement under persistence like the held-out real day
-# (0.864 / 0.822 / 0.769 / 0.739 at 1 / 2 / 5 / 10 min). One hour and 10 minutes at 30 s; same
-# site and camera as motion-cumulus.yaml. `python bench/twin_hardness.py` prints its curves.
+# 1500 m moving at (5, 2) m/s live 15 min, 30 % of their variance in cells that live 5 min
+# (cumulus life cycles; CloudLayer.fragments), under a nearly still deck at 4000 m (cover 0.45)
+# that lives two hours. Started from the folder case `calibrated` of bench/motion_curves.py;
+# the fragment share and life and the deck's cover were then set (three tries, on the truth
+# persistence only, never on any method's score) so that the truth masks lose agreement under
+# persistence like the held-out real day's masks (0.864 / 0.822 / 0.769 / 0.739 at
+# 1 / 2 / 5 / 10 min). One hour and 10 minutes at 30 s; same site and camera as
+# motion-cumulus.yaml. `python bench/twin_hardness.py` prints its curves.
 id: motion-calibrated
 description: short-lived cumulus under a slow deck (cumulus life cycles; the hard motion scene)
 site:
@@ -39,13 +41,13 @@ layers:
     inner_scale_m: 200
     velocity_ms: [5.0, 2.0]
     evolution_timescale_s: 900
-    fragments: {share: 0.2, lifetime_s: 150, outer_scale_m: 800}
+    fragments: {share: 0.3, lifetime_s: 300, outer_scale_m: 800}
     grid_spacing_m: 25
     grid_size: 1024
     seed: 21
   - id: deck
     base_height_m: 4000
-    cover_fraction: 0.55
+    cover_fraction: 0.45
     optical_depth: 8
     texture_scale_m: 2800
     inner_scale_m: 200
