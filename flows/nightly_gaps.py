@@ -8,7 +8,8 @@ any gap is *partial*: it publishes no version (``current`` keeps the last comple
 result lists the gaps under ``partial`` and the command exits 3 (README, "Exit codes").
 
 A stage the configuration does not set up (no forecast domain, no stereo pair: reasons ``no ...
-configured``) was not asked for, and is no gap.
+configured``) was not asked for, and is no gap; nor is what an instrument cannot have by its
+kind (``not applicable``: a shadowband camera's sun calibration, its sun never in view).
 """
 
 from __future__ import annotations

@@ -274,9 +274,10 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
         arc = Archive(ctx.archive, "r")
         icfg = arc.instrument_config(ctx.site.id, inst)
         kind = _sun_kind(arc, ctx.site.id, inst, opt.kind)
-        if kind == "tsi":
-            return {"status": "skipped", "reason": "shadowband camera: the sun is never "
-                    "in view, so there is no sun track to fit"}
+        if kind == "tsi":  # nothing the stage could produce: not a gap of the day
+            return {"status": "not applicable", "reason": "shadowband camera: the sun is "
+                    "never in view, so there is no sun track to fit (its nominal camera "
+                    "maps its images)"}
         if site_cfg is None or icfg is None:
             return {"status": "skipped", "reason": "no site or instrument config stored"}
         recs = [r for r in detect_sun_window_fn(ctx.archive, ctx.site.id, inst, d0, d1,

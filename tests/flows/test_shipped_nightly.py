@@ -1,0 +1,132 @@
+"""A configuration that shipped with the project never produces a partial day on its own scenes
+(issue 25, item 3).
+
+Every shipped nightly config whose site has a twin source (``configs/nightly/*.yaml``; today
+``example.yaml``, the demo twin ``configs/twin/demo.yaml``) runs through ``skycast reprocess``
+as a real process, with every stage and option of the config as shipped: the stereo pair, the
+forecast domain, the calibration refresh and the clear-sky library. The one change, stated: the
+scene is rendered smaller and sparser than shipped, so that a day fits a 2-core machine:
+``SIZE`` px instead of 320 px (centres and pixel sizes scaled with it) and one image every
+``CADENCE_S`` s over ``HOURS`` h centred on the solar noon (the shipped scene: 30 s over 1.5 h;
+the calibration stage fits a camera from the sun's arc over the day, seed chapter 3, which a
+1.5 h window does not hold, so the window is the daylight one of the benchmark day,
+BENCHMARKS.md "Nightly run"). The run must exit 0 (not 3, partial) with every stage of the day
+``done`` and no gap in its result.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIGS = ROOT / "configs"
+DAY = "2014-05-13"  # the day of docs/NIGHTLY.md's reprocess example
+SIZE = int(os.environ.get("SKYCAST_SHIPPED_SIZE", "128"))
+HOURS = float(os.environ.get("SKYCAST_SHIPPED_HOURS", "10"))
+CADENCE_S = float(os.environ.get("SKYCAST_SHIPPED_CADENCE_S", "300"))
+
+
+def _twin_configs() -> list[Path]:
+    """The shipped nightly configs with a twin source."""
+    out = []
+    for p in sorted((CONFIGS / "nightly").glob("*.yaml")):
+        cfg = yaml.safe_load(p.read_text())
+        if any(src.get("kind") == "twin" for s in cfg.get("sites", [])
+               for src in s.get("sources", [])):
+            out.append(p)
+    return out
+
+
+def reduced_scene(scene: Path, folder: Path) -> Path:
+    """The scene at ``SIZE`` px, ``CADENCE_S`` s over ``HOURS`` h centred on 20:00 UTC (the
+    demo site's solar noon is about 19:50 UTC); everything else as shipped."""
+    sc = yaml.safe_load(scene.read_text())
+    sc["hours"], sc["cadence_s"] = HOURS, CADENCE_S
+    sc["start_hour_utc"] = 20.0 - HOURS / 2
+    for cam in sc["cameras"]:
+        w, h = cam["image_size"]
+        scale = SIZE / max(w, h)
+        cam["image_size"] = [round(w * scale), round(h * scale)]
+        if "center_xy_px" in cam:
+            cam["center_xy_px"] = [c * scale for c in cam["center_xy_px"]]
+    p = folder / f"reduced-{scene.name}"
+    p.write_text(yaml.safe_dump(sc))
+    return p
+
+
+def reduced_config(config: Path, folder: Path) -> Path:
+    """The shipped config with each twin source's scene replaced by its :func:`reduced_scene`
+    (other paths made absolute against the configs folder, as the command resolves them)."""
+    cfg = yaml.safe_load(config.read_text())
+    for site in cfg["sites"]:
+        for src in site.get("sources", []):
+            if src.get("kind") == "twin":
+                src["scene"] = str(reduced_scene(CONFIGS / src["scene"], folder))
+        pairs = site.get("options", {}).get("height", {}).get("pairs")
+        if pairs:
+            site["options"]["height"]["pairs"] = [str(CONFIGS / p) for p in pairs]
+    p = folder / config.name
+    p.write_text(yaml.safe_dump(cfg))
+    return p
+
+
+def run_shipped(config: Path, folder: Path) -> tuple[int, dict, str]:
+    """``skycast reprocess`` of the reduced config over ``DAY``: exit code, JSON, stderr."""
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg = reduced_config(config, folder)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-m", "skycast.flows.cli", "reprocess", "--archive",
+                           str(folder / "a.zarr"), "--config", str(cfg), "--start", DAY,
+                           "--end", DAY, "--engine", "local", "--json"], cwd=folder, env=env,
+                          capture_output=True, text=True, timeout=3600)
+    try:
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        out = {}
+    return proc.returncode, out, proc.stderr
+
+
+def test_what_an_instrument_cannot_have_is_no_gap():
+    """The gaps of a site-day (flows.nightly_gaps): a skipped instrument is one, a stage the
+    config did not set up is none, and neither is what an instrument cannot have by its kind
+    (``not applicable``: the calibrate stage's record of a shadowband camera, whose sun is
+    never in view; recorded as ``skipped`` it made every day of the shipped config partial,
+    which the slow test below runs)."""
+    from skycast.flows.nightly_gaps import site_day_gaps
+
+    res = [{"site": "s", "day": "2014-05-13", "stages": {
+        "calibrate": {"status": "done", "result": {
+            "usi1": {"status": "fitted"},
+            "tsi1": {"status": "not applicable", "reason": "shadowband camera: the sun is "
+                     "never in view, so there is no sun track to fit"}}},
+        "height": {"status": "skipped", "reason": "no stereo pair configured"},
+        "forecast": {"status": "done", "result": {
+            "usi1": {"status": "skipped", "reason": "no cloud_class/usi1 product"}}}}}]
+    assert site_day_gaps(res) == [{"stage": "forecast", "site": "s", "day": "2014-05-13",
+                                   "instrument": "usi1",
+                                   "reason": "no cloud_class/usi1 product"}]
+
+
+def test_the_shipped_twin_configs_are_found():
+    """The slow test below has something to run (a shipped config with a twin scene)."""
+    found = _twin_configs()
+    assert CONFIGS / "nightly" / "example.yaml" in found
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)
+@pytest.mark.parametrize("config", _twin_configs(), ids=lambda p: p.stem)
+def test_a_shipped_config_never_produces_a_partial_day_on_its_scene(config, tmp_path):
+    rc, out, err = run_shipped(config, tmp_path)
+    assert rc == 0, f"exit {rc} (3: partial): {out.get('partial')}\n{err[-3000:]}"
+    assert out.get("partial") in (None, []), out.get("partial")
+    assert out["failed"] == [], out["failed"]
+    for sd in out["site_days"]:
+        assert all(v == "done" for v in sd["stages"].values()), sd
