@@ -11,7 +11,8 @@ scene is rendered smaller and sparser than shipped, so that a day fits a 2-core 
 the calibration stage fits a camera from the sun's arc over the day, seed chapter 3, which a
 1.5 h window does not hold, so the window is the daylight one of the benchmark day,
 BENCHMARKS.md "Nightly run"). The run must exit 0 (not 3, partial) with every stage of the day
-``done`` and no gap in its result.
+``done`` and no gap in its result. ``python tests/flows/test_shipped_nightly.py`` runs the same
+and prints one line per config (docs/NIGHTLY.md quotes it).
 """
 
 from __future__ import annotations
@@ -130,3 +131,18 @@ def test_a_shipped_config_never_produces_a_partial_day_on_its_scene(config, tmp_
     assert out["failed"] == [], out["failed"]
     for sd in out["site_days"]:
         assert all(v == "done" for v in sd["stages"].values()), sd
+
+
+if __name__ == "__main__":  # pragma: no cover - the figures of docs/NIGHTLY.md
+    import tempfile
+    import time
+
+    import skycast  # noqa: F401 - the installed package before tests/ (its skycast/)
+
+    for cfg in _twin_configs():
+        t0 = time.perf_counter()
+        rc, out, err = run_shipped(cfg, Path(tempfile.mkdtemp(prefix="shipped-nightly-")))
+        stages = {k: v for sd in out.get("site_days", []) for k, v in sd["stages"].items()}
+        print(f"{cfg.name} on its scene ({SIZE} px, {CADENCE_S:g} s over {HOURS:g} h, {DAY}): "
+              f"exit {rc}, {time.perf_counter() - t0:.0f} s, stages {stages}, partial "
+              f"{out.get('partial') or []}, version {out.get('version')}", flush=True)
