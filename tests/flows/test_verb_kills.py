@@ -10,8 +10,8 @@ it 0-50 ms later, inside icechunk's commit or just after it. The killed archive 
 and the rerun must finish with the reference's exit status and leave content equal to the
 reference's, bit for bit except wall-clock fields (:func:`skycast.storage.nightly_state.
 content_digest`). A random-moment kill whose delay fell after the run's end reached nothing: it is
-drawn again, shorter, up to three times, so that every kill is a real SIGKILL of a running
-process (``tries`` in its record).
+drawn again within the duration of the run it just made, up to three times, so that every
+kill is a real SIGKILL of a running process (``tries`` in its record).
 
 Long runs (``LONG_VERBS``): ``stereo`` (``stereo-days`` of a small twin pair archive,
 ``tests/stereo_pair_files.py``, into a new height archive), ``twin`` (``twin generate`` of the
@@ -140,7 +140,10 @@ def _run(args: list[str], env: dict | None = None, timeout: float = 600) -> tupl
     return out.returncode, time.perf_counter() - t0
 
 
-def _kill(args: list[str], *, delay_s: float | None, env: dict) -> int:
+def _kill(args: list[str], *, delay_s: float | None, env: dict) -> tuple[int, float]:
+    """Run ``args``, SIGKILL it after ``delay_s`` (None: let it end); exit status (negative:
+    the signal) and how long it ran."""
+    t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "skycast.flows.cli", *args], cwd=ROOT,
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -148,7 +151,7 @@ def _kill(args: list[str], *, delay_s: float | None, env: dict) -> int:
     except subprocess.TimeoutExpired:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=60)
-    return proc.returncode
+    return proc.returncode, time.perf_counter() - t0
 
 
 def _commits(url: str) -> int:
@@ -199,10 +202,11 @@ def kill_sweep(verb: str, base_url: str, dom: str, folder: Path, *, n: int, seed
     folder.mkdir(parents=True, exist_ok=True)
     ref = str(folder / "ref.zarr")
     _prepare(verb, base_url, dom, ref)
-    c0 = _commits(ref) if Path(ref).exists() else 1  # a new one: icechunk's first snapshot
+    commits = (lambda u: 0) if verb in NO_COMMIT_VERBS else _commits
+    c0 = commits(ref) if Path(ref).exists() else 1  # a new one: icechunk's first snapshot
     (folder / "ref").mkdir()
     rc_ref, duration = _run(command(verb, ref, dom, folder / "ref"))
-    n_commits = max(1, _commits(ref) - c0)
+    n_commits = max(1, commits(ref) - c0)
     want = _digest(ref, verb, site)
     rng = np.random.default_rng(seed)
     out = []
@@ -218,14 +222,14 @@ def kill_sweep(verb: str, base_url: str, dom: str, folder: Path, *, n: int, seed
             at = int(rng.integers(1, n_commits + 1))
             delay = rng.uniform(0.0, 0.05)
             env["SKYCAST_FAULT_COMMIT_ALARM"] = f"{at}:{delay:.4f}"
-            rc = _kill(command(verb, url, dom, work), delay_s=None, env=env)
+            rc, _ = _kill(command(verb, url, dom, work), delay_s=None, env=env)
             if rc >= 0:  # it ended before the timer: again, the signal inside the commit
                 shutil.rmtree(url, ignore_errors=True)
                 shutil.rmtree(work, ignore_errors=True)
                 _prepare(verb, base_url, dom, url)
                 work.mkdir()
                 env["SKYCAST_FAULT_COMMIT_ALARM"] = f"{at}:0.000001"
-                rc = _kill(command(verb, url, dom, work), delay_s=None, env=env)
+                rc, _ = _kill(command(verb, url, dom, work), delay_s=None, env=env)
             rec.update(commit=at, of=n_commits, signal=-rc if rc < 0 else None)
         else:  # a real SIGKILL of the running process: a delay past its end is drawn again
             delay = float(rng.uniform(0.1, 0.9) * duration)
@@ -236,10 +240,10 @@ def kill_sweep(verb: str, base_url: str, dom: str, folder: Path, *, n: int, seed
                 shutil.rmtree(work, ignore_errors=True)
                 _prepare(verb, base_url, dom, url)
                 work.mkdir()
-                rc = _kill(command(verb, url, dom, work), delay_s=delay, env=dict(ENV))
+                rc, ran = _kill(command(verb, url, dom, work), delay_s=delay, env=dict(ENV))
                 if rc < 0:
                     break
-                delay *= 0.6
+                delay = float(rng.uniform(0.1, 0.9) * ran)  # within the run it just made
             rec.update(delay_s=round(delay, 2), tries=tries, signal=-rc if rc < 0 else None)
         rc2, _ = _run(command(verb, url, dom, work))
         got = _digest(url, verb, site)
