@@ -46,7 +46,7 @@ KILL_VERBS = ("detect", "forecast", "evaluate", "compare", "reprocess")
 LONG_VERBS = ("stereo", "twin", "siting")
 """Verbs of long runs, each with its own input (:func:`long_base`)."""
 NO_COMMIT_VERBS = {"siting"}  # writes files, no archive: killed at random moments only
-VOLATILE_KEYS = ("seconds", "elapsed_s", "written", "created", "finished")
+VOLATILE_KEYS = ("seconds", "elapsed_s", "timings_s", "written", "created", "finished")
 
 
 def _forecast_args(url: str, dom: str, inst: str = "tsi") -> list[str]:
