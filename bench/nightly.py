@@ -19,7 +19,12 @@ a source archive (timed, not counted; ``--work-dir`` keeps it for the next run),
    (efficiency = t1 / (2 t2)).
 
 ``--seed-calibration`` stores the twin's true cameras as calibrations first, for windows too
-short for the calibration stage to fit one (a full day fits its own).
+short for the calibration stage to fit one (a full day fits its own). Those calibrations are
+truth (``truth_assisted: [calibration]``), so everything the run computes through them is
+written under ``_truth`` names (``cloud_class/<id>_truth``, ``csl/<id>_truth``,
+``motion/<id>_truth``, ``height/<pair>_truth``, ``forecast/<id>_truth``,
+``forecast_verification/<id>_truth``) and marked ``truth_assisted`` in its attributes and the
+stages' answers; the TSI (never seeded, nominal geometry) keeps the blind names.
 Prints one JSON object, fails nothing. ``--quick``: 10 minutes at 60 s, 96 px (CI smoke run).
 The full day of the closing note: ``--hours 12 --cadence-s 30 --size 1000`` (1,440 images per
 camera).
@@ -96,7 +101,9 @@ def _domain(tmp: Path, site: str) -> Path:
 
 def _seed_calibrations(url: str, site: str, day: str) -> list[str]:
     """Store each HDR camera's true model as its calibration (valid from the day's start), for
-    windows too short for a sun-track fit (seed chapter 3 wants most of a day's arc)."""
+    windows too short for a sun-track fit (seed chapter 3 wants most of a day's arc). Stored
+    with ``truth_assisted=["calibration"]``: what is mapped with it is named ``*_truth``
+    (:mod:`skycast.truth`). Returns the instruments seeded."""
     import json as _json
 
     import pandas as pd
@@ -241,7 +248,8 @@ def main(argv: list[str] | None = None) -> None:
                                                                           a.day)
                 res["truth_assisted"] = ["calibration"]  # the products mapped with it too
                 res["truth_note"] = ("TRUTH-ASSISTED: calibrations seeded from the twin's true "
-                                     "cameras; the forecasts are named *_truth")
+                                     "cameras; every product mapped with them is named "
+                                     "*_truth")
             cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages), a.threads)
             out_path = str(tmp / "nightly-child.json")
             p = mp.get_context("spawn").Process(target=_nightly_child,

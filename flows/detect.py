@@ -52,10 +52,12 @@ def run_detect_local(archive: str, site: str, instrument: str, start: str | None
                           camera=camera)["written"]
         if on_block is not None:
             on_block(i + 1, len(plan["blocks"]))
-    fin = finish_detect(archive, site, instrument, method=plan["method"], camera=camera)
+    fin = finish_detect(archive, site, instrument, method=plan["method"], camera=camera,
+                        start=start)
     sec = time.perf_counter() - t0
     return {"site": site, "instrument": instrument, "method": plan["method"], "written": n,
-            "csl": csl, **{k: fin[k] for k in ("csl_version", "calibration_id")},
+            "csl": csl, **{k: fin[k] for k in ("csl_version", "calibration_id", "product",
+                                           "truth_assisted") if k in fin},
             "seconds": round(sec, 1), "images_per_s": round(n / sec, 2) if sec > 0 else None}
 
 
@@ -86,11 +88,12 @@ def _flow():
                 for b in plan["blocks"]]
         n = sum(f.result()["written"] for f in futs)
         fin = finish_detect_task(archive, site, instrument, method=plan["method"],
-                                 camera=camera)
+                                 camera=camera, start=start)
         sec = time.perf_counter() - t0
         return {"site": site, "instrument": instrument, "method": plan["method"],
                 "written": n, "csl": csl,
-                **{k: fin[k] for k in ("csl_version", "calibration_id")},
+                **{k: fin[k] for k in ("csl_version", "calibration_id", "product",
+                                           "truth_assisted") if k in fin},
                 "seconds": round(sec, 1), "images_per_s": round(n / sec, 2) if sec else None}
 
     return detect_flow

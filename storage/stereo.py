@@ -51,6 +51,10 @@ class CameraInputs:
     sources: list[str] = field(default_factory=list)
     calibration_id: str = ""
     instrument: InstrumentConfig | None = None
+    truth_assisted: tuple[str, ...] = ()
+    """``("calibration",)`` when the camera's archived calibration was seeded from the twin's
+    truth (its entry's ``truth_assisted``, :mod:`skycast.truth`); the mask is then the
+    ``_truth`` form of the mask product where detection wrote one."""
 
 
 def load_pair(path: str | Path, *, configs_dir: str | Path | None = None,
@@ -116,8 +120,10 @@ def _archive(url: str | None, pair: PairConfig, what: str):
 
 
 def _calibration(cam: PairCamera, inst: InstrumentConfig, inst_path, pair: PairConfig,
-                 site_id: str, cdir: Path, t: pd.Timestamp) -> tuple[CameraModel, str, str]:
-    """(model, calibration id, source named in errors)."""
+                 site_id: str, cdir: Path, t: pd.Timestamp
+                 ) -> tuple[CameraModel, str, str] | tuple[CameraModel, str, str, tuple]:
+    """(model, calibration id, source named in errors), and for an archived calibration what
+    of it came from the twin's truth."""
     spec = cam.calibration
     if spec.source == "circle":
         if inst.circle_center_xy_px is None or inst.circle_radius_px is None:
@@ -157,7 +163,9 @@ def _calibration(cam: PairCamera, inst: InstrumentConfig, inst_path, pair: PairC
         from skycast.storage.calibrations import load_calibration
 
         model, entry = load_calibration(arc, site, spec.instrument or cam.id, at=t)
-        return model, str(entry["id"]), f"{arc.url}:{site}/calibrations/{spec.instrument or cam.id}"
+        return (model, str(entry["id"]),
+                f"{arc.url}:{site}/calibrations/{spec.instrument or cam.id}",
+                tuple(sorted(entry.get("truth_assisted") or ())))
     name = spec.name.format(camera=cam.id)
     src = f"{arc.url}:{site}/products/{name}"
     try:
@@ -244,7 +252,9 @@ def _read_image(pair: PairConfig, cam: PairCamera, inst: InstrumentConfig, site:
 
 
 def _cloud(pair: PairConfig, cam: PairCamera, site: SiteConfig, image: np.ndarray,
-           t_img: pd.Timestamp) -> np.ndarray | None:
+           t_img: pd.Timestamp, *, truth: bool = False) -> np.ndarray | None:
+    """The camera's cloud mask; ``truth`` (mapped through a calibration seeded from truth):
+    the ``_truth`` form of the mask product where there is one."""
     spec = pair.cloud_mask
     if spec.source == "none":
         return None
@@ -252,6 +262,8 @@ def _cloud(pair: PairConfig, cam: PairCamera, site: SiteConfig, image: np.ndarra
         return rbr_cloud_mask(image, threshold=spec.threshold)
     arc = _archive(None, pair, "a cloud-mask product")
     name = spec.name.format(camera=cam.id)
+    if truth and arc._has(f"{site.id}/products/{name}_truth"):
+        name = f"{name}_truth"
     src = f"{arc.url}:{site.id}/products/{name}"
     try:
         ds = arc.product(site.id, name)
@@ -293,12 +305,14 @@ def load_camera_inputs(pair: PairConfig, site: SiteConfig, cdir: Path, index: in
                             f"{pair.time_tolerance_s:g} s of {t.isoformat()} (nearest "
                             f"{times[i].isoformat()}, {dt:.0f} s away)")
     image, srcs = _read_image(pair, cam, inst, site, handles[i], times[i])
-    model, cal_id, cal_src = _calibration(cam, inst, inst_path, pair, site.id, cdir, times[i])
+    model, cal_id, cal_src, *seeded = _calibration(cam, inst, inst_path, pair, site.id, cdir,
+                                                   times[i])
+    assisted = tuple(seeded[0]) if seeded else ()
     model = rescale_model(model, image.shape[1], image.shape[0], source=cal_src)
     pos = cam.position_enu_m if cam.position_enu_m is not None else inst.position_enu_m
-    cloud = _cloud(pair, cam, site, image, times[i])
+    cloud = _cloud(pair, cam, site, image, times[i], truth=bool(assisted))
     return CameraInputs(StereoCamera(model, tuple(float(v) for v in pos), cam.id), image,
-                        times[i], cloud, srcs, cal_id, inst)
+                        times[i], cloud, srcs, cal_id, inst, assisted)
 
 
 def load_pair_inputs(path: str | Path, time, *, data_dir: str | Path | None = None,

@@ -43,6 +43,24 @@ def _encoding(arc: Archive, site: str, instrument: str, slot: int) -> str:
     return arc.image_encoding(site, instrument, slot=slot)
 
 
+def detection_camera(arc: Archive, site: str, instrument: str, at=None, *,
+                     camera: str | None = None):
+    """The :class:`~skycast.storage.cameras.ArchiveCamera` detection maps ``instrument`` with
+    (:func:`camera_geometry`'s choice), or None where there is none (``auto`` only)."""
+    from skycast.storage.cameras import camera_for
+
+    if camera is not None and camera != "auto":
+        if camera == "truth":
+            raise BadInputError(f"{arc.url}:{site}/{instrument}", "detection through the twin's "
+                                "true camera is not stored (the class product is blind): use "
+                                "camera calibration, nominal or auto")
+        return camera_for(arc, site, instrument, camera, at=at)
+    try:
+        return camera_for(arc, site, instrument, "auto", at=at)
+    except BadInputError:
+        return None
+
+
 def camera_geometry(arc: Archive, site: str, instrument: str, at=None, *,
                     camera: str | None = None):
     """(CameraModel, calibration id) of an instrument: the stored calibration valid at ``at``,
@@ -51,23 +69,30 @@ def camera_geometry(arc: Archive, site: str, instrument: str, at=None, *,
 
     ``camera`` names the source instead (``calibration`` or ``nominal``, as a comparison
     experiment does; :func:`~skycast.storage.cameras.camera_for`); then a missing source is an
-    error, never another source. ``truth`` is refused: the class product has no truth-named
-    variant, so a detection through the twin's true camera would be stored under the blind
-    name."""
-    from skycast.storage.cameras import camera_for
+    error, never another source. ``truth`` is refused: detection names no truth camera (a
+    stored calibration seeded from truth is another matter: :func:`class_product_name`)."""
+    cam = detection_camera(arc, site, instrument, at, camera=camera)
+    return (None, None) if cam is None else (cam.model, cam.calibration_id)
 
-    if camera is not None and camera != "auto":
-        if camera == "truth":
-            raise BadInputError(f"{arc.url}:{site}/{instrument}", "detection through the twin's "
-                                "true camera is not stored (the class product is blind): use "
-                                "camera calibration, nominal or auto")
-        cam = camera_for(arc, site, instrument, camera, at=at)
-        return cam.model, cam.calibration_id
-    try:
-        cam = camera_for(arc, site, instrument, "auto", at=at)
-    except BadInputError:
-        return None, None
-    return cam.model, cam.calibration_id
+
+def class_product_name(instrument: str, assisted=()) -> str:
+    """``cloud_class/<instrument>``; ``cloud_class/<instrument>_truth`` when the sky mask came
+    from a calibration seeded from the twin's truth (``assisted``, :mod:`skycast.truth`)."""
+    from skycast.truth import truth_product_name
+
+    return truth_product_name(f"{CLASS_PRODUCT}/{instrument}", assisted)
+
+
+def csl_product_name(instrument: str, assisted=()) -> str:
+    """``csl/<instrument>``, with ``_truth`` like :func:`class_product_name` (the clear-sky
+    library holds pixel zenith and scattering angles of the camera model)."""
+    from skycast.truth import truth_product_name
+
+    return truth_product_name(f"{CSL_PRODUCT}/{instrument}", assisted)
+
+
+def _assisted(cam) -> list[str]:
+    return sorted(cam.truth_assisted) if cam is not None else []
 
 
 def camera_source_of(calibration_id: str | None) -> str:
@@ -101,10 +126,11 @@ def _site_latlon(arc: Archive, site: str):
 
 
 def _static_sky(arc: Archive, site: str, instrument: str, shape, *,
-                found: bool = True) -> np.ndarray | None:
+                found: bool = True, csl: str | None = None) -> np.ndarray | None:
     """The static sky mask of an instrument, if any: not in the instrument config's
     obstruction mask (non-zero = obstructed) and, with ``found``, not in the obstruction mask
-    found from its images and stored with its clear-sky library (``static_obstruction``)."""
+    found from its images and stored with its clear-sky library (``static_obstruction``; the
+    product ``csl``, default ``csl/<instrument>``)."""
     inst = arc.instrument_config(site, instrument)
     sky = None
     if inst is not None and inst.obstruction_mask:
@@ -116,16 +142,18 @@ def _static_sky(arc: Archive, site: str, instrument: str, shape, *,
                                 f"does not match the images {tuple(shape)}")
         sky = ~obstructed
     if found:
-        stored = _stored_obstruction(arc, site, instrument)
+        stored = _stored_obstruction(arc, site, instrument, csl)
         if stored is not None and stored.shape == tuple(shape):
             sky = ~stored if sky is None else (sky & ~stored)
     return sky
 
 
-def _stored_obstruction(arc: Archive, site: str, instrument: str) -> np.ndarray | None:
-    """The obstruction mask stored with the instrument's clear-sky library, or None."""
+def _stored_obstruction(arc: Archive, site: str, instrument: str,
+                        csl: str | None = None) -> np.ndarray | None:
+    """The obstruction mask stored with the instrument's clear-sky library (product ``csl``,
+    default ``csl/<instrument>``), or None."""
     try:
-        ds = arc.product(site, f"{CSL_PRODUCT}/{instrument}")
+        ds = arc.product(site, csl or csl_product_name(instrument))
     except KeyError:
         return None
     if "static_obstruction" not in ds:
@@ -172,13 +200,14 @@ def method_options(method: str, *, model: str | None = None) -> dict:
 
 # -- the clear-sky library ---------------------------------------------------------------------
 
-def load_csl(archive: str, site: str, instrument: str):
-    """The stored clear-sky library of an instrument, or None."""
+def load_csl(archive: str, site: str, instrument: str, name: str | None = None):
+    """The stored clear-sky library of an instrument (product ``name``, default
+    ``csl/<instrument>``), or None."""
     from skycast.detect.csl import ClearSkyLibrary
 
     arc = Archive(archive, "r")
     try:
-        ds = arc.product(site, f"{CSL_PRODUCT}/{instrument}").load()
+        ds = arc.product(site, name or csl_product_name(instrument)).load()
     except KeyError:
         return None
     return ClearSkyLibrary.from_dataset(ds)
@@ -215,7 +244,10 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     the same days, clear or not, and stored with the library (variable ``static_obstruction
     (y, x)``, 1 = obstructed); the detection then leaves those pixels out (255). With too few
     images or a sky that hardly varied the stored mask is kept.
-    Returns ``{"version", "source_days", "images_added", "clear_source", "obstruction"}``.
+    Through a calibration seeded from the twin's truth the library is ``csl/<instrument>_truth``
+    (:func:`csl_product_name`) and marked ``truth_assisted``.
+    Returns ``{"product", "version", "source_days", "images_added", "clear_source",
+    "obstruction"}`` (and ``truth_assisted``).
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
@@ -226,16 +258,18 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     t0 = pd.Timestamp(start)
     t1 = pd.Timestamp(end) + pd.Timedelta(days=1)
     sel = np.flatnonzero((t_all >= t0) & (t_all < t1))
-    old = load_csl(archive, site, instrument)
-    days_done = set(old.source_days) if old is not None else set()
-    sel = [i for i in sel if t_all[i].strftime("%Y-%m-%d") not in days_done]
-    model, cal_id = camera_geometry(arc, site, instrument, at=t0.tz_localize("UTC"))
-    if model is None:
+    cam = detection_camera(arc, site, instrument, at=t0.tz_localize("UTC"))
+    if cam is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
+    model, cal_id, assisted = cam.model, cam.calibration_id, _assisted(cam)
+    csl_name = csl_product_name(instrument, assisted)
+    old = load_csl(archive, site, instrument, csl_name)
+    days_done = set(old.source_days) if old is not None else set()
+    sel = [i for i in sel if t_all[i].strftime("%Y-%m-%d") not in days_done]
     h, w = ds.sizes["y"], ds.sizes["x"]
     zen, az, vv = _view(model.to_json(), h, w)
-    sky_static = _static_sky(arc, site, instrument, (h, w))
+    sky_static = _static_sky(arc, site, instrument, (h, w), csl=csl_name)
     sky_config = _static_sky(arc, site, instrument, (h, w), found=False)
     cfg = _site_latlon(arc, site)
     times = t_all[sel]
@@ -288,20 +322,22 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
         fov &= sky_config
     obst = _find_obstructions(ds, sel, zen, az, zs, azs, encoding=enc, is_tsi=is_tsi,
                               fov=fov, max_images=obstruction_images)
-    stored = _stored_obstruction(arc, site, instrument)
+    stored = _stored_obstruction(arc, site, instrument, csl_name)
     mask = obst.obstructed if "static" in obst.rules or stored is None else stored
     if new is not old:
         out = new.to_dataset()
         out["static_obstruction"] = (("y", "x"), mask.astype(np.uint8), {
             "units": "1", "long_name": "static obstruction found from the images (1)",
             "images": int(obst.n_images), "rules": ",".join(obst.rules)})
-        Archive(archive, "a").write_product(site, f"{CSL_PRODUCT}/{instrument}",
-                                            out, provenance={
-                                                "source": f"clear images {start}..{end}",
-                                                "clear_source": source,
-                                                "calibration_id": cal_id})
-    return {"version": new.version, "source_days": new.source_days, "images_added": added,
-            "clear_source": source,
+        from skycast.truth import truth_attrs
+
+        out.attrs.update(truth_attrs(assisted))
+        Archive(archive, "a").write_product(site, csl_name, out, provenance={
+            "source": f"clear images {start}..{end}", "clear_source": source,
+            "calibration_id": cal_id, **({"truth_assisted": assisted} if assisted else {})})
+    return {"product": csl_name, "version": new.version, "source_days": new.source_days,
+            "images_added": added, "clear_source": source,
+            **({"truth_assisted": assisted} if assisted else {}),
             "obstruction": {"fraction": float(mask.sum() / max(int(fov.sum()), 1)),
                             "images": obst.n_images, "rules": list(obst.rules),
                             "notes": obst.notes}}
@@ -315,7 +351,10 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     """Create (or extend) the cloud class product and return the blocks of slots to detect.
 
     ``method="auto"`` is ``csl`` where the instrument has a stored clear-sky library and a
-    geometry, ``adaptive`` otherwise. Returns ``{"method", "slots" (blocks), "n", "shape"}``.
+    geometry, ``adaptive`` otherwise. The product is ``cloud_class/<instrument>``, or
+    ``cloud_class/<instrument>_truth`` when the camera valid at ``start`` (the latest without
+    one) is a calibration seeded from the twin's truth (:func:`class_product_name`).
+    Returns ``{"method", "product", "blocks", "n", "shape"}`` (and ``truth_assisted``).
     """
     import dask.array as dsa
 
@@ -325,22 +364,24 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     if instrument not in arc.instruments(site):
         raise BadInputError(f"{archive}:{site}", f"no images of {instrument!r} (have "
                             f"{arc.instruments(site)})")
+    cam = detection_camera(arc, site, instrument, at=_utc_or_none(start), camera=camera)
+    assisted = _assisted(cam)
+    csl_name = csl_product_name(instrument, assisted)
     if method == "auto":
-        model, _ = camera_geometry(arc, site, instrument, camera=camera)
-        method = "csl" if (model is not None and load_csl(archive, site, instrument)) else \
-            "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
+        method = "csl" if (cam is not None and load_csl(archive, site, instrument, csl_name)) \
+            else "adaptive"  # skycast.detect.interface.auto_method's rule for an archive
     get_method(method)  # unknown names fail here, listing the valid ones
     if needs_geometry(method):
-        if camera_geometry(arc, site, instrument, camera=camera)[0] is None:
+        if cam is None:
             raise BadInputError(f"{archive}:{site}/{instrument}", f"method {method} needs a "
                                 "calibration (solar geometry); none is stored")
-        if method == "csl" and load_csl(archive, site, instrument) is None:
+        if method == "csl" and load_csl(archive, site, instrument, csl_name) is None:
             raise BadInputError(f"{archive}:{site}/{instrument}", "method csl needs a "
                                 "clear-sky library: build it with --csl-days START..END")
     cube_t = arc.image_times(site, instrument)
     img = arc.root[f"{site}/images/{instrument}/image"]
     h, w = int(img.shape[1]), int(img.shape[2])
-    name = f"{CLASS_PRODUCT}/{instrument}"
+    name = class_product_name(instrument, assisted)
     path = f"{site}/products/{name}"
     nt = len(cube_t)
     if not arc._has(path):
@@ -387,7 +428,15 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
         ok &= ~done_prod
     slots = [int(i) for i in np.flatnonzero(ok)]
     blocks = [slots[i:i + block_size] for i in range(0, len(slots), block_size)]
-    return {"method": method, "blocks": blocks, "n": len(slots), "shape": [h, w]}
+    return {"method": method, "product": name, "blocks": blocks, "n": len(slots),
+            "shape": [h, w], **({"truth_assisted": assisted} if assisted else {})}
+
+
+def _utc_or_none(t):
+    """``t`` as a UTC timestamp (naive = UTC), None for None."""
+    from skycast.times import to_utc_timestamp
+
+    return None if t is None else to_utc_timestamp(t, source="start", timezone="UTC")
 
 
 def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
@@ -397,21 +446,33 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     cloud class product (chunk-aligned: a rerun rewrites exactly these chunks), all in one
     commit.
 
-    Returns ``{"written", "seconds", "method"}``.
+    The product is the one :func:`plan_detect` made for the camera valid at the first slot
+    (``cloud_class/<instrument>_truth`` through a calibration seeded from truth); a block whose
+    camera would name another product than the plan's is refused.
+    Returns ``{"written", "seconds", "method", "calibration_id", "product"}``.
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.interface import needs_geometry
 
     t0 = _time.perf_counter()
     arc = Archive(archive, "a")
-    name = f"{CLASS_PRODUCT}/{instrument}"
     g = arc.root[f"{site}/images/{instrument}"]
     h, w = int(g["image"].shape[1]), int(g["image"].shape[2])
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots])
     cfg = arc.site_config(site)
-    model, cal_id = camera_geometry(arc, site, instrument, at=times[0].tz_localize("UTC")
-                                    if len(times) else None, camera=camera)
-    lib = load_csl(archive, site, instrument) if method == "csl" else None
+    cam = detection_camera(arc, site, instrument, at=times[0].tz_localize("UTC")
+                           if len(times) else None, camera=camera)
+    model, cal_id = (None, None) if cam is None else (cam.model, cam.calibration_id)
+    assisted = _assisted(cam)
+    name, csl_name = class_product_name(instrument, assisted), csl_product_name(instrument,
+                                                                                assisted)
+    if not arc._has(f"{site}/products/{name}"):
+        raise BadInputError(f"{archive}:{site}/{instrument}", f"no {name} product for slots "
+                            f"{slots[:1]}..{slots[-1:]}: their camera ({cal_id}) is not the one "
+                            "the detection was planned with (a calibration seeded from the "
+                            "twin's truth and a blind one in one window?): plan the windows "
+                            "apart")
+    lib = load_csl(archive, site, instrument, csl_name) if method == "csl" else None
     geo_needed = needs_geometry(method)
     zen = az = vv = None
     if model is not None:
@@ -419,7 +480,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
-    sky_static = _static_sky(arc, site, instrument, (h, w))
+    sky_static = _static_sky(arc, site, instrument, (h, w), csl=csl_name)
     if zen is not None:
         sky_base = np.isfinite(zen) if sky_static is None else np.isfinite(zen) & sky_static
     else:
@@ -445,7 +506,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
         if run:
             written += _write_run(arc, site, name, run)
     return {"written": written, "seconds": round(_time.perf_counter() - t0, 2),
-            "method": method, "calibration_id": cal_id}
+            "method": method, "calibration_id": cal_id, "product": name}
 
 
 def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Dataset]]) -> int:
@@ -483,32 +544,30 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
 
 
 def finish_detect(archive: str, site: str, instrument: str, *, method: str,
-                  camera: str | None = None) -> dict:
-    """Record provenance on the product (method, library version, calibration id)."""
+                  camera: str | None = None, start: str | None = None) -> dict:
+    """Record provenance on the product (method, library version, calibration id): the
+    product :func:`plan_detect` made for the same ``camera`` and ``start``."""
     from skycast import __version__
-    from skycast.storage.cameras import camera_for
     from skycast.truth import truth_attrs
 
     arc = Archive(archive, "a")
-    lib = load_csl(archive, site, instrument) if method == "csl" else None
-    try:  # the camera the sky mask came from (camera_geometry's choice)
-        cam = camera_for(arc, site, instrument, "auto" if camera in (None, "auto") else camera)
-        cal_id, assisted = cam.calibration_id, sorted(cam.truth_assisted)
-    except BadInputError:
-        if camera not in (None, "auto"):
-            raise
-        cal_id, assisted = None, []
+    # the camera the sky mask came from (camera_geometry's choice)
+    cam = detection_camera(arc, site, instrument, at=_utc_or_none(start), camera=camera)
+    cal_id, assisted = (None, []) if cam is None else (cam.calibration_id, _assisted(cam))
+    name = class_product_name(instrument, assisted)
+    lib = load_csl(archive, site, instrument, csl_product_name(instrument, assisted)) \
+        if method == "csl" else None
     prov = {"method": method, "csl_version": lib.version if lib is not None else None,
             "calibration_id": cal_id, "code_version": __version__}
     prov["camera_source"] = camera_source_of(cal_id)
     if assisted:  # a calibration seeded from the twin's true camera (bench --seed-calibration)
         prov["truth_assisted"] = assisted
-    arc.update_attrs(f"{site}/products/{CLASS_PRODUCT}/{instrument}", {
+    arc.update_attrs(f"{site}/products/{name}", {
         "method": method, "csl_version": prov["csl_version"] or -1,
         "calibration_id": cal_id or "", "camera_source": prov["camera_source"],
         "provenance": json.dumps(prov, sort_keys=True), **truth_attrs(assisted)})
-    done = int(arc.product_ledger(site, f"{CLASS_PRODUCT}/{instrument}").done_mask().sum())
-    return {**prov, "images_done": done}
+    done = int(arc.product_ledger(site, name).done_mask().sum())
+    return {**prov, "product": name, "images_done": done}
 
 
 # --- Prefect tasks ----------------------------------------------------------------------------
@@ -522,4 +581,5 @@ __getattr__ = lazy_tasks(  # the Prefect tasks, made on first use (skycast.tasks
     finish_detect_task=(finish_detect, {"name": "detect-finish"}),
 )
 
-__all__ += ["finish_detect", "camera_geometry", "camera_source_of", "method_options"]
+__all__ += ["finish_detect", "camera_geometry", "camera_source_of", "method_options",
+            "detection_camera", "class_product_name", "csl_product_name"]

@@ -61,14 +61,23 @@ def _window_ns(start: str | None, end: str | None) -> tuple[int | None, int | No
 
 def plan_forecast(archive: str, site: str, instrument: str, start: str | None = None,
                   end: str | None = None, *, classes: str = "product",
-                  issue_every_s: float | None = None, block_size: int = 60) -> list[list[str]]:
+                  issue_every_s: float | None = None, block_size: int = 60,
+                  camera: str = "auto") -> list[list[str]]:
     """Blocks of ISO issue times: the images of ``[start, end]``, at most one per
-    ``issue_every_s`` (None: every image)."""
+    ``issue_every_s`` (None: every image); those of ``cloud_class/<instrument>_truth`` where
+    ``camera`` (at ``start``) is mapped with truth and detection wrote one
+    (:func:`skycast.tasks.forecast_inputs.class_product`)."""
+    from skycast.storage.cameras import camera_for
     from skycast.tasks.forecast_inputs import frame_times
 
     arc = Archive(archive, "r")
-    t = frame_times(arc, site, instrument, classes)
     a, b = _window_ns(start, end)
+    try:
+        tr = bool(camera_for(arc, site, instrument, camera,
+                             at=None if a is None else pd.Timestamp(a, tz="UTC")).truth_assisted)
+    except BadInputError:  # no camera: the forecast itself says so
+        tr = False
+    t = frame_times(arc, site, instrument, classes, truth=tr)
     if a is not None:
         t = t[t >= a]
     if b is not None:
@@ -151,13 +160,22 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     if method == "raytrace":
         inst = arc.instrument_config(site, instrument)
         pos = tuple(float(x) for x in (inst.position_enu_m if inst is not None else (0, 0, 0)))
-        hs = fi.HeightSource(arc, site, height, height_m=height_m)
         cam = camera_for(arc, site, instrument, camera,
                          at=pd.Timestamp(int(issues[0]), tz="UTC"))
         model, cam_assisted = cam.model, cam.truth_assisted
-        ms = fi.MotionSource(arc, site, instrument, truth=bool(cam_assisted))
+        # mapped with truth (a true camera, a calibration seeded from truth): the inputs made
+        # through truth (*_truth products) are taken where there are any, and say so
+        tr = bool(cam_assisted)
+        hs = fi.HeightSource(arc, site, height, height_m=height_m, truth=tr)
+        ms = fi.MotionSource(arc, site, instrument, truth=tr)
+        cls_name = fi.class_product(arc, site, instrument, classes, truth=tr)
+        cam_assisted = tuple(sorted(set(cam_assisted) | set(hs.truth_assisted)
+                                    | set(ms.truth_assisted)
+                                    | set(fi.product_truth_assisted(arc, site, cls_name)
+                                          if classes == "product" else ())))
         maps_cache: dict[tuple[int, float], np.ndarray] = {}
-        ftimes = fi.frame_times(arc, site, instrument, classes) if steer_lag_s else None
+        ftimes = fi.frame_times(arc, site, instrument, classes, truth=tr) \
+            if steer_lag_s else None
         chooser = VelocityChooser()
         # the measured point targets: the checks of the candidate motions
         pt_rows = np.array([k for k, kind in enumerate(targets.kinds)
@@ -180,7 +198,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                 no_height.append(i)  # no cloud map: flags no_image and no_height
                 continue
             proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
-            cls = fi.class_raster(arc, site, instrument, int(t), classes)
+            cls = fi.class_raster(arc, site, instrument, int(t), classes, truth=tr)
             if cls.shape != (model.image_size[1], model.image_size[0]):
                 raise BadInputError(f"{archive}:{site}/{instrument}", f"classes of shape "
                                     f"{cls.shape} for a camera model of "
@@ -196,7 +214,8 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                     te = int(ftimes[j])
                     if (te, key) not in maps_cache:
                         maps_cache[(te, key)] = cloud_map_from_classes(
-                            fi.class_raster(arc, site, instrument, te, classes), proj)
+                            fi.class_raster(arc, site, instrument, te, classes, truth=tr),
+                            proj)
                     chooser.update(maps_cache[(te, key)], (t - te) / 1e9, cands,
                                    grid=proj.grid, layer_height_m=float(hh),
                                    points_enu_m=pt_pos, sun_zenith_deg=float(z_is[i]),
@@ -362,7 +381,7 @@ def plan_forecast_run(archive: str, site: str, instrument: str, start: str | Non
     opts.setdefault("baselines", DEFAULT_BASELINES)
     return plan_forecast(archive, site, instrument, start, end,
                          classes=opts.get("classes", "product"), issue_every_s=issue_every_s,
-                         block_size=block_size)
+                         block_size=block_size, camera=opts.get("camera", "auto"))
 
 
 def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,

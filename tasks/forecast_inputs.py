@@ -46,7 +46,7 @@ import xarray as xr
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
-__all__ = ["open_product", "product_names", "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
+__all__ = ["open_product", "product_names", "class_product", "product_truth_assisted", "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
            "MotionSource", "measured_kt"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
@@ -135,8 +135,33 @@ def _times_of(ds: xr.Dataset, dim: str) -> np.ndarray:
     return np.asarray(t, dtype="datetime64[ns]").astype(np.int64)
 
 
-def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.ndarray:
-    """UTC ns of the images a forecast can be issued at (sorted, finished only)."""
+def class_product(arc: Archive, site: str, instrument: str, classes: str = "product", *,
+                  truth: bool = False) -> str:
+    """The product the cloud classes ``classes`` are read from: ``truth_cloud_class/<id>``
+    for ``truth``; else ``cloud_class/<id>``, or, for a forecast mapped with truth
+    (``truth``), ``cloud_class/<id>_truth`` where detection wrote one (through a calibration
+    seeded from the twin's truth, :func:`skycast.tasks.detect.class_product_name`)."""
+    if classes == "truth":
+        return f"truth_cloud_class/{instrument}"
+    name = f"cloud_class/{instrument}"
+    if truth and arc._has(f"{site}/products/{name}_truth"):
+        return f"{name}_truth"
+    return name
+
+
+def product_truth_assisted(arc: Archive, site: str, name: str) -> list[str]:
+    """The ``truth_assisted`` list a stored product states (``[]`` when none)."""
+    ds = open_product(arc, site, name)
+    raw = None if ds is None else ds.attrs.get("truth_assisted")
+    if not raw:
+        return []
+    return sorted(json.loads(raw) if isinstance(raw, str) else raw)
+
+
+def frame_times(arc: Archive, site: str, instrument: str, classes: str, *,
+                truth: bool = False) -> np.ndarray:
+    """UTC ns of the images a forecast can be issued at (sorted, finished only); ``truth``:
+    :func:`class_product`."""
     if classes not in CLASS_SOURCES:
         raise BadInputError("classes", f"{classes!r}: use one of {', '.join(CLASS_SOURCES)}")
     src = f"{arc.url}:{site}/{instrument}"
@@ -145,8 +170,7 @@ def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.nd
             raise BadInputError(src, "no image cube for this instrument")
         return np.sort(np.asarray(arc.images(site, instrument)["time"].values,
                                   dtype="datetime64[ns]").astype(np.int64))
-    name = f"cloud_class/{instrument}" if classes == "product" else \
-        f"truth_cloud_class/{instrument}"
+    name = class_product(arc, site, instrument, classes, truth=truth)
     try:
         ds, dim = _per_image(arc, site, name)
     except KeyError:
@@ -165,8 +189,9 @@ def frame_times(arc: Archive, site: str, instrument: str, classes: str) -> np.nd
 
 
 def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes: str, *,
-                 sky: np.ndarray | None = None) -> np.ndarray:
-    """Cloud classes (h, w) uint8 of one image (module docstring)."""
+                 sky: np.ndarray | None = None, truth: bool = False) -> np.ndarray:
+    """Cloud classes (h, w) uint8 of one image (module docstring; ``truth``:
+    :func:`class_product`)."""
     if classes == "detect":  # the per-image step, default method, on the given sky
         from skycast.detect.frame import detect_frame
 
@@ -175,8 +200,7 @@ def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes
         ok = np.ones(rgb.shape[:2], bool) if sky is None else np.asarray(sky, bool)
         return detect_frame(rgb, encoding=arc.image_encoding(site, instrument, time=t),
                             sky=ok).classes
-    name = f"cloud_class/{instrument}" if classes == "product" else \
-        f"truth_cloud_class/{instrument}"
+    name = class_product(arc, site, instrument, classes, truth=truth)
     ds, dim = _per_image(arc, site, name)
     t = _times_of(ds, dim)
     hit = np.flatnonzero(t == int(time_ns))
@@ -203,11 +227,14 @@ HEIGHT_MODES = ("auto", "product", "ceilometer", "truth")
 class HeightSource:
     """Cloud height per issue time, from past data only: reads the sources of the ladder and
     calls :func:`skycast.height.ladder.height_at` (module docstring). ``height="truth"``
-    takes the twin's ``truth_ceilometer`` in the ceilometer's place (truth-assisted)."""
+    takes the twin's ``truth_ceilometer`` in the ceilometer's place (truth-assisted).
+    ``truth`` (a forecast mapped with truth): a truth-assisted ``height/<pair>_truth`` is
+    taken before the blind ones; ``truth_assisted`` lists what the product read came from."""
 
     def __init__(self, arc: Archive, site: str, height: str | float = "auto", *,
                  height_m: float | None = None, product: str | None = None,
-                 max_age_s: float = 1800.0, stale_age_s: float = 10800.0):
+                 max_age_s: float = 1800.0, stale_age_s: float = 10800.0,
+                 truth: bool = False):
         from skycast.height.ladder import height_series
 
         self.src = f"{arc.url}:{site}"
@@ -217,6 +244,7 @@ class HeightSource:
         self.mode = height
         self._prod = None
         self._ceil = None
+        self.truth_assisted: list[str] = []
         if isinstance(height, int | float) and not isinstance(height, bool):
             if not (np.isfinite(height) and height > 0):
                 raise BadInputError("cloud height", f"{height!r} m must be positive")
@@ -227,11 +255,17 @@ class HeightSource:
             raise BadInputError("cloud height", f"{height!r}: use {', '.join(HEIGHT_MODES)} "
                                 "or a height in metres")
         if height in ("auto", "product"):
-            # truth-assisted heights (height/<pair>_truth) only ever feed a named truth run
-            names = [n for n in product_names(arc, site, "height") if "truth" not in n]
+            # truth-assisted heights (height/<pair>_truth) only ever feed a run mapped with
+            # truth, and come first there
+            every = product_names(arc, site, "height")
+            names = [n for n in every if "truth" not in n]
+            if truth:
+                names = [n for n in every if n.endswith("_truth")] + names
             if product is not None:
-                names = [p for p in names if p == product or p == f"height/{product}"]
+                names = [p for p in names if p.removesuffix("_truth") in
+                         (product, f"height/{product}")]
             if names:
+                self.truth_assisted = product_truth_assisted(arc, site, names[0])
                 ds = arc.product(site, names[0]).load()
                 var = "layer_height_m" if "layer_height_m" in ds else "height_p50_m"
                 v = ds[var]
@@ -285,6 +319,7 @@ class MotionSource:
             ds = open_product(arc, site, f"{name}_truth")
             name = f"{name}_truth" if ds is not None else name
         ds = ds if ds is not None else open_product(arc, site, name)
+        self.truth_assisted = product_truth_assisted(arc, site, name) if ds is not None else []
         if ds is None:
             raise BadInputError(f"{arc.url}:{site}", f"no product {name}: run `skycast motion "
                                 f"--site {site} --instrument {instrument}` first")

@@ -79,6 +79,9 @@ def run_stereo(pair_path: str, time: str, *, data_dir: str | None = None,
         "images": {a.camera.id: a.sources, b.camera.id: b.sources},
         "calibrations": {a.camera.id: a.calibration_id, b.camera.id: b.calibration_id},
     }
+    seeded = sorted(set(a.truth_assisted) | set(b.truth_assisted))
+    if seeded:  # an archived calibration seeded from the twin's truth (skycast.truth)
+        rec["truth_assisted"] = seeded
     # provenance that two runs on copies of one archive share: the pair config without the
     # archive it was pointed at, image sources of that archive without its URL
     rec["provenance"] = {"pair_config_hash": _pair_hash(pair), "method": name,
@@ -164,52 +167,82 @@ def stereo_day(pair_path: str, day: str, *, data_dir: str | None = None,
 def write_heights_records(archive: str, pair_path: str, records: list[dict], *,
                           configs_dir: str | None = None, method: str | None = None,
                           images_archive: str | None = None) -> dict:
-    """Merge records into the archive's ``height/<pair>`` product of the pair's site."""
+    """Merge records into the archive's ``height/<pair>`` product of the pair's site.
+
+    Heights of a truth-assisted pair (:func:`skycast.height.pair_config.pair_truth_assisted`),
+    and records mapped through an archived calibration seeded from the twin's truth (their
+    ``truth_assisted``, or a calibration id whose entry says so), go to ``height/<pair>_truth``
+    (:func:`skycast.truth.truth_product_name`) with ``truth_assisted`` on it and in the answer.
+    With records of both kinds, the answer is the truth-assisted product's with the blind
+    one's under ``blind``."""
     from skycast.height.pair_config import pair_truth_assisted
     from skycast.storage.archive import Archive
-    from skycast.storage.heights import product_name, write_heights
     from skycast.storage.stereo import load_pair
-    from skycast.truth import truth_attrs, truth_product_name
 
     pair, site, _ = load_pair(pair_path, configs_dir=configs_dir, archive=images_archive)
-    assisted = pair_truth_assisted(pair)  # a truth camera or mask: height/<pair>_truth
-    pid = truth_product_name(pair.id, assisted)
-    # a stored calibration seeded from the twin's true camera (bench/nightly.py
-    # --seed-calibration) keeps the product's name but is marked on it and in the answer
-    assisted = sorted(set(assisted) | set(_seeded_calibration(pair, site.id, records)))
-    mark = {"truth_assisted": assisted} if assisted else {}
+    base = pair_truth_assisted(pair)  # a truth camera or mask: height/<pair>_truth
+    seeded = _seeded_calibrations(pair, site.id)
+    groups: dict[tuple[str, ...], list[dict]] = {}
+    for r in records:
+        key = tuple(sorted(set(base) | set(_record_assisted(r, seeded))))
+        groups.setdefault(key, []).append(r)
     arc = Archive(archive, "a")
     if site.id not in arc.sites():
         arc.ensure_site(site)
+    if not groups:
+        groups[tuple(base)] = []
+    out = {key: _write_group(arc, site.id, pair, list(key), recs, method)
+           for key, recs in sorted(groups.items(), key=lambda kv: len(kv[0]))}
+    if len(out) == 1:
+        return next(iter(out.values()))
+    blind = out.pop((), None)
+    res = next(iter(out.values()))
+    return {**res, **({"blind": blind} if blind is not None else {})}
+
+
+def _write_group(arc, site_id: str, pair, assisted: list[str], records: list[dict],
+                 method: str | None) -> dict:
+    from skycast.storage.heights import product_name, write_heights
+    from skycast.truth import truth_attrs, truth_product_name
+
+    pid = truth_product_name(pair.id, assisted)
+    mark = {"truth_assisted": assisted} if assisted else {}
     if not records:
-        return {"written": 0, "product": product_name(pid), "site": site.id, **mark}
-    ds = write_heights(arc, site.id, pid, records, method=method or pair.method,
+        return {"written": 0, "product": product_name(pid), "site": site_id, **mark}
+    ds = write_heights(arc, site_id, pid, records, method=method or pair.method,
                        provenance={"pair": pair.id, "pair_config_hash": _pair_hash(pair),
                                    "code_version": __version__, **mark})
     if assisted:
-        arc.update_attrs(f"{site.id}/products/{product_name(pid)}", truth_attrs(assisted))
+        arc.update_attrs(f"{site_id}/products/{product_name(pid)}", truth_attrs(assisted))
     return {"written": len(records), "rows": int(ds.sizes["time"]),
-            "product": product_name(pid), "site": site.id, **mark}
+            "product": product_name(pid), "site": site_id, **mark}
 
 
-def _seeded_calibration(pair, site_id: str, records: list[dict]) -> list[str]:
-    """``["calibration"]`` when a record used an archived calibration stored as seeded from
-    the twin's truth (its entry's ``truth_assisted``), else ``[]``."""
+def _seeded_calibrations(pair, site_id: str) -> set[tuple[str, str]]:
+    """``(camera, calibration id)`` of the pair's archived calibrations stored as seeded from
+    the twin's truth (their entry's ``truth_assisted``)."""
     from skycast.storage.archive import Archive
     from skycast.storage.calibrations import list_calibrations
 
-    used = {(cam, str(cid)) for r in records for cam, cid in (r.get("calibrations") or {}).items()}
+    out: set[tuple[str, str]] = set()
     for cam in pair.cameras:
         spec = cam.calibration
         url = spec.archive or pair.archive
         if spec.source != "archive" or not url:
             continue
-        seeded = {str(e.get("id")) for e in list_calibrations(
+        out |= {(cam.id, str(e.get("id"))) for e in list_calibrations(
             Archive(url, "r"), spec.site or site_id, spec.instrument or cam.id)
             if e.get("truth_assisted")}
-        if any((cam.id, c) in used for c in seeded):
-            return ["calibration"]
-    return []
+    return out
+
+
+def _record_assisted(rec: dict, seeded: set[tuple[str, str]]) -> list[str]:
+    """What of a height record came from the twin's truth: its ``truth_assisted``, or
+    ``calibration`` when a calibration it used is in ``seeded``."""
+    out = set(rec.get("truth_assisted") or ())
+    if any((cam, str(cid)) in seeded for cam, cid in (rec.get("calibrations") or {}).items()):
+        out.add("calibration")
+    return sorted(out)
 
 
 def compare_with_ceilometer(archive: str, site: str, pair_id: str, *,

@@ -285,10 +285,14 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                                     site_cfg.longitude)[0] == ctx.day]
         cals = list_calibrations(arc, ctx.site.id, inst)
         model = ref = None
+        # a calibration seeded from the twin's truth that the decision rests on marks it
+        seeded = sorted(cals[-1].get("truth_assisted") or ()) if cals else []
         if cals and opt.drift_check and len(recs) >= MIN_TRACK_POINTS:
             last = pd.Timestamp(max(r["time_utc"] for r in recs))
             model, entry = load_calibration(arc, ctx.site.id, inst, at=last)
             ref = entry["metrics"].get("rmse_px")
+            seeded = sorted(set(seeded) | set(entry.get("truth_assisted") or ()))
+        mark = {"truth_assisted": seeded} if seeded else {}
         due = recalibration_due(
             ctx.day, ctx.start, newest_valid_from=cals[-1]["valid_from"] if cals else None,
             refresh_days=opt.refresh_days, drift_check=opt.drift_check, model=model,
@@ -297,7 +301,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
             latitude=site_cfg.latitude, longitude=site_cfg.longitude,
             altitude_m=site_cfg.altitude_m, image_size=icfg.image_size)
         if due is None:
-            return {"status": "current", "calibration_id": cals[-1].get("id")}
+            return {"status": "current", "calibration_id": cals[-1].get("id"), **mark}
         try:
             circle = image_circle_fn(ctx.archive, ctx.site.id, inst, d0, d1)
             res = fit_and_store_fn(ctx.archive, ctx.site.id, inst, recs,
@@ -310,9 +314,11 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
         except BadInputError as exc:  # a cloudy day: too few sun detections
             ctx.log.warning("site %s day %s %s: calibration due (%s) but not possible: %s",
                             ctx.site.id, ctx.day, inst, due, exc)
-            return {"status": "due, not possible", "due": due, "reason": str(exc)}
+            return {"status": "due, not possible", "due": due, "reason": str(exc), **mark}
+        # the refit is the day's sun detections alone (a blind calibration); the answer is
+        # marked where the decision to refit (``due``) compared them with a seeded model
         return {"status": "refitted", "due": due, "calibration_id": res["calibration_id"],
-                "rmse_px": res["rmse_px"], "n_points": res["n_points"]}
+                "rmse_px": res["rmse_px"], "n_points": res["n_points"], **mark}
 
     return _per_instrument(ctx, ctx.instruments(), one, groups=("calibrations",))
 
@@ -336,11 +342,12 @@ def _stage_detect(ctx: _Ctx) -> dict:
                            method=opt.method, block_size=opt.block_size)
         n = sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=plan["method"])
                 ["written"] for b in plan["blocks"])
-        fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"])
+        fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"],
+                            start=ctx.start_iso)
         r.update({"method": plan["method"], "written": n, "csl_version": fin["csl_version"],
-                  "calibration_id": fin["calibration_id"]})
-        if fin.get("truth_assisted"):  # sky mask from a calibration seeded from truth
-            r["truth_assisted"] = fin["truth_assisted"]
+                  "calibration_id": fin["calibration_id"], "product": fin["product"]})
+        if fin.get("truth_assisted"):  # sky mask from a calibration seeded from truth:
+            r["truth_assisted"] = fin["truth_assisted"]  # cloud_class/<inst>_truth
         return r
 
     return _per_instrument(ctx, ctx.instruments(), one,
@@ -417,9 +424,11 @@ def _stage_height(ctx: _Ctx) -> dict:
             from skycast.height.pair_config import pair_truth_assisted
             from skycast.truth import truth_product_name
 
-            done = {pd.Timestamp(t) for t in stored_times(
-                Archive(ctx.archive, "r"), site.id,
-                truth_product_name(pair.id, pair_truth_assisted(pair)))}
+            arc = Archive(ctx.archive, "r")
+            name = truth_product_name(pair.id, pair_truth_assisted(pair))
+            # and the heights mapped through a calibration seeded from truth (<pair>_truth)
+            done = {pd.Timestamp(t) for n in sorted({name, truth_product_name(pair.id, ["calibration"])})
+                    for t in stored_times(arc, site.id, n)}
         except (KeyError, SkycastError):
             done = set()
         times: list[pd.Timestamp] = []
@@ -471,7 +480,7 @@ def _stage_forecast(ctx: _Ctx) -> dict:
     """Shadow ray-tracing forecasts (seed chapter 6) of every issue time in the solar day, per
     camera, into ``forecast/<instrument>``."""
     from skycast.tasks.forecast import run_forecast_local
-    from skycast.tasks.forecast_inputs import open_product
+    from skycast.tasks.forecast_inputs import class_product, open_product
 
     opt = ctx.site.options.forecast
     if opt.domain is None:
@@ -481,7 +490,9 @@ def _stage_forecast(ctx: _Ctx) -> dict:
 
     def one(inst: str) -> dict:
         arc = Archive(ctx.archive, "r")
-        if open_product(arc, ctx.site.id, f"cloud_class/{inst}") is None:
+        # cloud_class/<inst>, or its _truth form (detected through a seeded calibration)
+        if open_product(arc, ctx.site.id, class_product(arc, ctx.site.id, inst,
+                                                        truth=True)) is None:
             return _skipped(ctx, "forecast", inst, f"no cloud_class/{inst} product")
         camera = _camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:

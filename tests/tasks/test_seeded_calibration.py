@@ -1,8 +1,10 @@
 """A calibration stored as seeded from the twin's true camera (``bench/nightly.py
---seed-calibration``, issue 21) marks what is made with it: the detection product (its sky mask)
-and the stereo heights carry ``truth_assisted: ["calibration"]`` and say so in words, the motion
-product is written under a ``_truth`` name; the same steps with a blind calibration carry no
-mark."""
+--seed-calibration``, issue 21) marks what is made with it: the detection product (its sky
+mask), the stereo heights and the motion are written under ``_truth`` names
+(``cloud_class/<id>_truth``, ``height/<pair>_truth``, ``motion/<id>_truth``) and carry
+``truth_assisted: ["calibration"]`` and say so in words; the same steps with a blind calibration
+write the ordinary names and carry no mark. (The whole nightly chain on a tiny twin:
+tests/flows/test_nightly_seeded.py.)"""
 
 from __future__ import annotations
 
@@ -47,12 +49,15 @@ def test_detection_and_heights_carry_a_seeded_calibration(archive, seeded):
     for b in plan["blocks"]:
         detect_slots(url, site, "cam1", b, method="rbr")
     fin = finish_detect(url, site, "cam1", method="rbr")
-    attrs = Archive(url, "r").product(site, "cloud_class/cam1").attrs
+    cls_name = "cloud_class/cam1_truth" if seeded else "cloud_class/cam1"
+    assert plan["product"] == fin["product"] == cls_name
+    attrs = Archive(url, "r").product(site, cls_name).attrs
     assert fin["camera_source"] == attrs["camera_source"] == "calibration"
     rec = stereo_once(archive["pair_path"], archive["times"][0], archive=url)
     res = write_heights_records(url, archive["pair_path"], [rec], images_archive=url)
     hattrs = Archive(url, "r").product(site, res["product"]).attrs
-    assert res["product"] == "height/twin-archive"
+    assert res["product"] == ("height/twin-archive_truth" if seeded else "height/twin-archive")
+    assert ("truth_assisted" in rec) == seeded
     from skycast.tasks.motion import estimate_block, finish_motion, plan_motion
 
     recs = [r for b in plan_motion(url, site, "cam1", block_size=2)
