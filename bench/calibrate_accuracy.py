@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from skycast.times import to_utc
+
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
@@ -43,7 +45,7 @@ def stanford(figures: Path | None) -> dict:
     d = DATA / "sun-tracks"
     c = np.load(d / "csl_sun_center.npy")
     t = pd.DatetimeIndex(np.load(d / "csl_times.npy", allow_pickle=True))
-    tu = t.tz_localize("America/Los_Angeles").tz_convert("UTC")
+    tu = to_utc(t, source="csl_times.npy", timezone="America/Los_Angeles")
     days = np.array([str(v)[:10] for v in t])
     x, y = c[:, 1].astype(float), c[:, 0].astype(float)  # stored as (row, col)
     zen, az = sun_position(tu, *STANFORD)

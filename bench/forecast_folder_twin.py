@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from skycast.times import to_datetime64
+
 
 def export_day(archive: str, site: str, instrument: str, station: str, day: str,
                out: Path, *, network: str = "twin", measurement_every_s: float = 0.0) -> dict:
@@ -36,7 +38,7 @@ def export_day(archive: str, site: str, instrument: str, station: str, day: str,
 
     arc = Archive(archive, "r")
     inst = arc.instrument_config(site, instrument)
-    d0 = np.datetime64(pd.Timestamp(day).tz_localize(None), "ns")
+    d0 = to_datetime64(day, source="day", timezone="UTC")[0]
     d1 = d0 + np.timedelta64(1, "D")
     img_dir = out / "images"
     img_dir.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from skycast.storage.configs import default_configs_dir
+from skycast.times import to_utc
 
 DATA = Path(os.environ.get("SKYCAST_SHARED_DATA",
                            Path(__file__).resolve().parents[1].parent / "shared" / "data"))
@@ -78,14 +79,13 @@ def hope_melpitz() -> dict | None:
     path = DATA / "irradiance" / "hope-melpitz" / "hope_melpitz_1s.h5"
     if not path.is_file():
         return None
-    import pandas as pd
     import pvlib
 
     from skycast.storage.readers import read_sensor_file
 
     ds = read_sensor_file(path, format="hope-melpitz")
     ghi = ds["ghi"].transpose("time", "station").values
-    t = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    t = to_utc(ds["time"].values, source=str(path), timezone="UTC")
     loc = pvlib.location.Location(float(ds["latitude"].mean()), float(ds["longitude"].mean()))
     cs = loc.get_clearsky(t, model="ineichen")["ghi"].to_numpy()
     return {"stations": int(ghi.shape[1]), "autocorrelation": memory(ghi, 1.0),

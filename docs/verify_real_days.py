@@ -28,7 +28,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+
+from skycast.times import to_utc
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests" / "skycast" / "verify"), str(ROOT / "tests" / "flows")]
@@ -63,7 +64,7 @@ def one_day(name: str) -> dict:
     label, lat, lon, alt = DAYS[name]
     ghi = read_sensor_file(DATA / name, skip_bad=True).isel(station=0)["ghi"]
     t = ghi["time"].values
-    zen, _ = sun_position(pd.DatetimeIndex(t).tz_localize("UTC"), lat, lon, alt)
+    zen, _ = sun_position(to_utc(t, source=name, timezone="UTC"), lat, lon, alt)
     issue = t[zen < 80][::3]
     h = np.arange(60, 901, 60)
     cs = ClearSky(lat, lon, alt)

@@ -15,6 +15,7 @@ from typing import Any
 
 from skycast.errors import BadInputError, UsagePathError
 from skycast.flows.cli_common import usage_error
+from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["existing_archive", "require_site", "require_instrument", "require_images_in",
            "check_domain_site", "check_out_folder", "check_out_file", "validate_comparison"]
@@ -67,8 +68,7 @@ def require_images_in(arc: Any, site: str, instrument: str, start: str | None,
     ok = np.ones(len(t), bool)
 
     def ts(v: str) -> pd.Timestamp:
-        x = pd.Timestamp(v)
-        return x.tz_convert("UTC").tz_localize(None) if x.tzinfo is not None else x
+        return to_naive_utc_timestamp(v, source="time", timezone="UTC")
 
     if start is not None:
         ok &= t >= ts(start)

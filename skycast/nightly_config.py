@@ -17,6 +17,7 @@ import pandas as pd
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from skycast.config import check_id
+from skycast.times import to_utc_timestamp
 
 __all__ = ["STAGES", "NightlyConfig", "NightlySite", "TwinSource", "ImageFolderSource",
            "SensorFileSource", "StageOptions", "solar_day_window", "solar_days"]
@@ -252,7 +253,8 @@ def solar_day_window(day: str, longitude: float) -> tuple[pd.Timestamp, pd.Times
     d = pd.Timestamp(day)
     if d.tzinfo is not None or d != d.normalize():
         raise ValueError(f"{day!r}: a solar day is a date YYYY-MM-DD")
-    start = (d - pd.to_timedelta(float(longitude) / 15.0, unit="h")).tz_localize("UTC")
+    start = to_utc_timestamp(d - pd.to_timedelta(float(longitude) / 15.0, unit="h"),
+                             source="solar day start", timezone="UTC")
     return start, start + pd.Timedelta(days=1)
 
 

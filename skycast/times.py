@@ -8,7 +8,11 @@ daylight-saving change) are bad input. Everything else in skycast converts throu
 - :func:`to_utc` -> tz-aware UTC ``DatetimeIndex`` (what science functions take),
 - :func:`to_ns` / :func:`from_ns` -> int64 nanoseconds since 1970 UTC and back (storage),
 - :func:`to_datetime64` -> naive ``datetime64[ns]`` *that means UTC* (xarray coordinates, whose
-  ``attrs["timezone"] = "UTC"`` says so).
+  ``attrs["timezone"] = "UTC"`` says so),
+- :func:`to_naive_utc` / :func:`to_naive_utc_timestamp` -> the same as a naive pandas index or
+  timestamp (the archive's windows and time lookups).
+
+No other module calls pandas ``tz_localize`` / ``tz_convert`` (tests/test_one_utc_helper.py).
 """
 
 from __future__ import annotations
@@ -21,8 +25,8 @@ import pandas as pd
 
 from skycast.errors import BadInputError
 
-__all__ = ["to_utc", "to_utc_timestamp", "to_ns", "from_ns", "to_datetime64", "resolve_timezone",
-           "iso_z", "first_unordered"]
+__all__ = ["to_utc", "to_utc_timestamp", "to_naive_utc", "to_naive_utc_timestamp", "to_ns",
+           "from_ns", "to_datetime64", "resolve_timezone", "iso_z", "first_unordered"]
 
 
 def resolve_timezone(name: str) -> _dt.tzinfo:
@@ -116,6 +120,19 @@ def to_utc_timestamp(time: Any, *, source: str = "time", timezone: str | None = 
                      ) -> pd.Timestamp:
     """One tz-aware UTC ``Timestamp`` (same rule as :func:`to_utc`)."""
     return to_utc(time, source=source, timezone=timezone)[0]
+
+
+def to_naive_utc(times: Any, *, source: str = "times", timezone: str | None = None
+                 ) -> pd.DatetimeIndex:
+    """A naive ``DatetimeIndex`` *that means UTC* (the archive's coordinates and windows); same
+    rule as :func:`to_utc`."""
+    return to_utc(times, source=source, timezone=timezone).tz_localize(None)
+
+
+def to_naive_utc_timestamp(time: Any, *, source: str = "time", timezone: str | None = None
+                           ) -> pd.Timestamp:
+    """One naive ``Timestamp`` that means UTC (same rule as :func:`to_utc`)."""
+    return to_naive_utc(time, source=source, timezone=timezone)[0]
 
 
 def iso_z(time: Any, *, source: str = "time", timezone: str | None = None) -> str:

@@ -26,7 +26,7 @@ from skycast.camera.model import CameraModel
 from skycast.camera.track import MIN_TRACK_POINTS
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json as _jsonable
-from skycast.times import iso_z, to_utc, to_utc_timestamp
+from skycast.times import iso_z, to_datetime64, to_utc, to_utc_timestamp
 
 __all__ = [
     "read_sun_track",
@@ -151,7 +151,7 @@ def write_sun_track(path: str | Path, times, x_px, y_px) -> None:
     idx = pd.DatetimeIndex(pd.to_datetime(times))
     if idx.tz is None:
         raise BadInputError(str(path), "sun-track times must be timezone-aware")
-    df = pd.DataFrame({"time_utc": idx.tz_convert("UTC").strftime("%Y-%m-%dT%H:%M:%SZ"),
+    df = pd.DataFrame({"time_utc": to_utc(idx, source=str(path)).strftime("%Y-%m-%dT%H:%M:%SZ"),
                        "x_px": np.asarray(x_px, float), "y_px": np.asarray(y_px, float)})
     df.to_csv(path, index=False)
 
@@ -215,8 +215,8 @@ def store_calibration(archive, site: str, instrument: str, model: CameraModel, *
              "source": str(source)}
     entries = [e for e in list_calibrations(arc, site, instrument) if e["id"] != cid] + [entry]
     entries.sort(key=lambda e: e["valid_from"])
-    t = pd.DatetimeIndex([pd.Timestamp(e["valid_from"]) for e in entries]).tz_convert("UTC")
-    coords = {"valid_from": ("valid_from", t.tz_localize(None).to_numpy("datetime64[ns]"),
+    t = to_datetime64([e["valid_from"] for e in entries], source="valid_from")
+    coords = {"valid_from": ("valid_from", t,
                              {"long_name": "start of validity", "timezone": "UTC"})}
     data = {}
     for key, long in (("rmse_px", "root mean square sun-position error (eq. 3.25a)"),

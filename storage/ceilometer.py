@@ -38,11 +38,10 @@ import re
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import xarray as xr
 
 from skycast.errors import BadInputError
-from skycast.times import to_datetime64
+from skycast.times import to_datetime64, to_utc
 
 __all__ = ["ceilometer_dataset", "read_arm_ceilometer", "read_cl31", "read_ceilometer",
            "twin_ceilometer", "store_ceilometer", "archive_ceilometer"]
@@ -87,7 +86,7 @@ def read_arm_ceilometer(path: str | Path) -> xr.Dataset:
             names = [v for v in ("first_cbh", "second_cbh", "third_cbh") if v in ds]
             if not names:
                 raise BadInputError(str(p), "no first_cbh variable: not an ARM ceil file")
-            t = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+            t = to_utc(ds["time"].values, source=str(p), timezone="UTC")
             bases = np.stack([np.asarray(ds[v].values, float) for v in names], axis=1)
             status = np.asarray(ds["detection_status"].values, float) \
                 if "detection_status" in ds else None
@@ -185,7 +184,7 @@ def twin_ceilometer(archive, site: str, *, station: str | None = None) -> xr.Dat
         raise BadInputError(src, "no truth_ceilometer product (not a twin archive?)") from None
     st = station or str(ds["station"].values[0])
     h = ds["cloud_base_height"].sel(station=st).values
-    t = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    t = to_utc(ds["time"].values, source=src, timezone="UTC")
     return ceilometer_dataset(t, h[:, None], np.where(np.isfinite(h), 1, 0), source=src,
                               attrs={"format": "twin", "station": st})
 
@@ -225,6 +224,6 @@ def archive_ceilometer(archive, site: str, network: str, station: str | None = N
     h = np.stack([tab[v].sel(station=st).values for v in names], axis=1)
     status = tab["detection_status"].sel(station=st).values if "detection_status" in tab \
         else None
-    t = pd.DatetimeIndex(tab["time"].values).tz_localize("UTC")
+    t = to_utc(tab["time"].values, source=src, timezone="UTC")
     return ceilometer_dataset(t, h, None if status is None else np.nan_to_num(status, nan=-1),
                               source=src, attrs={"format": "archive", "station": st})

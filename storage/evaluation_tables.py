@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from skycast.errors import BadInputError
-from skycast.times import to_utc
+from skycast.times import to_ns, to_utc
 
 __all__ = ["COLUMNS", "EvaluationTable", "read_evaluation_table", "write_evaluation_table"]
 
@@ -150,7 +150,7 @@ def read_evaluation_table(path: str | Path) -> EvaluationTable:
                     raise BadInputError(src, f"line {line[i]}, column time_utc: "
                                              f"{exc.reason}") from None
             raise
-        t_ns[tk] = idx.tz_localize(None).as_unit("ns").asi8
+        t_ns[tk] = to_ns(idx, source=src)
     keyed = np.flatnonzero(tk & hk)
     if keyed.size:
         key = pd.DataFrame({"t": t_ns[keyed], "h": np.rint(h[keyed]).astype("int64")})

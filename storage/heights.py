@@ -27,7 +27,7 @@ import pandas as pd
 import xarray as xr
 
 from skycast import __version__
-from skycast.times import to_datetime64
+from skycast.times import to_datetime64, to_utc
 
 __all__ = ["MAX_LAYERS", "product_name", "heights_dataset", "write_heights", "read_heights",
            "stored_times"]
@@ -119,7 +119,7 @@ def stored_times(archive, site: str, pair_id: str) -> pd.DatetimeIndex:
     ds = read_heights(archive, site, pair_id)
     if ds is None or ds.sizes.get("time", 0) == 0:
         return pd.DatetimeIndex([], tz="UTC")
-    return pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    return to_utc(ds["time"].values, source=pair_id, timezone="UTC")
 
 
 def write_heights(archive, site: str, pair_id: str, records: Sequence[dict], *, method: str,

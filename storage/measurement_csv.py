@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from skycast.errors import BadInputError
-from skycast.times import to_utc
+from skycast.times import to_ns, to_utc
 
 __all__ = ["MeasurementSeries", "read_ghi_csv"]
 
@@ -101,7 +101,7 @@ def read_ghi_csv(path: str | Path) -> MeasurementSeries:
                 raise BadInputError(src, f"line {line[i]}, column time_utc: {exc.reason}"
                                     ) from None
         raise
-    t = idx.tz_localize(None).as_unit("ns").asi8
+    t = to_ns(idx, source=src)
     d = np.diff(t)
     if (d == 0).any():
         i = int(np.flatnonzero(d == 0)[0])

@@ -27,7 +27,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json as _jsonable
-from skycast.times import iso_z, to_utc_timestamp
+from skycast.times import iso_z, to_datetime64, to_utc_timestamp
 
 __all__ = ["REFERENCE_KINDS", "reference_name", "reference_id", "store_reference",
            "list_references", "load_reference"]
@@ -106,7 +106,7 @@ def store_reference(archive, site: str, instrument: str, kind: str,
         variables[k] = (("valid_from", *dims), np.asarray(arr)[None],
                         dict(spec[2]) if len(spec) > 2 else {})
     new = xr.Dataset(variables)
-    t_new = vf.tz_localize(None).to_datetime64().astype("datetime64[ns]")
+    t_new = to_datetime64(vf, source="valid_from")[0]
     new = new.assign_coords(valid_from=("valid_from", [t_new]))
     old = _stored(arc, site, name)
     entries = [entry]
@@ -115,8 +115,8 @@ def store_reference(archive, site: str, instrument: str, kind: str,
         if set(old.data_vars) != set(new.data_vars):
             raise BadInputError(rid, f"variables {sorted(new.data_vars)} differ from the stored "
                                 f"versions' {sorted(old.data_vars)}")
-        keep = old.sel(valid_from=[np.datetime64(pd.Timestamp(e["valid_from"]).tz_convert("UTC")
-                                                 .tz_localize(None)) for e in old_entries])
+        keep = old.sel(valid_from=list(to_datetime64([e["valid_from"] for e in old_entries],
+                                                      source="valid_from")))
         keep = keep.load()
         keep.attrs = {}
         for v in new.data_vars:
@@ -162,7 +162,7 @@ def load_reference(archive, site: str, instrument: str, kind: str, at=None
             raise BadInputError(url, f"no {kind} reference of {site}/{instrument} valid at "
                                 f"{t.isoformat()} (the first starts {entries[0]['valid_from']})")
         entry = valid[-1]
-    tv = np.datetime64(pd.Timestamp(entry["valid_from"]).tz_convert("UTC").tz_localize(None))
+    tv = to_datetime64(entry["valid_from"], source="valid_from")[0]
     one = ds.sel(valid_from=tv).load()
     one.attrs = {k: v for k, v in ds.attrs.items() if k != "references"}
     return one, entry

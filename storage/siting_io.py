@@ -27,6 +27,7 @@ import xarray as xr
 from skycast.errors import BadInputError, ConfigError, SkycastError
 from skycast.siting.config import SitingConfig
 from skycast.storage.configs import parse_config, read_text
+from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["load_siting_config", "read_sensors", "write_study_outputs", "write_front_csv"]
 
@@ -117,8 +118,7 @@ def _read_archive(src) -> xr.DataArray:
         def _t(s):
             if s is None:
                 return None
-            ts = pd.Timestamp(s)
-            return ts.tz_convert("UTC").tz_localize(None) if ts.tz is not None else ts
+            return to_naive_utc_timestamp(s, source="window", timezone="UTC")
         ds = ds.sel(time=slice(_t(src.start), _t(src.end)))
     return _pick_variable(ds, src.variable_name, where)
 

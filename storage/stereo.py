@@ -34,7 +34,7 @@ from skycast.height.pair_config import (
     savoy_to_enu,
 )
 from skycast.storage.configs import default_configs_dir, load_config, read_text
-from skycast.times import to_utc_timestamp
+from skycast.times import to_naive_utc_timestamp, to_utc, to_utc_timestamp
 
 __all__ = ["CameraInputs", "load_pair", "load_camera_inputs", "load_pair_inputs",
            "rescale_model", "capture_times", "instrument_config"]
@@ -220,7 +220,7 @@ def capture_times(pair: PairConfig, cam: PairCamera, site: SiteConfig, inst: Ins
         return pd.DatetimeIndex([c.time for c in caps]), caps
     arc = _archive(cam.images.archive, pair, f"images of {cam.id}")
     ds = arc.images(cam.images.site or site.id, cam.images.instrument or cam.id)
-    t = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    t = to_utc(ds["time"].values, source=f"images of {cam.id}", timezone="UTC")
     return t, [arc] * len(t)
 
 
@@ -247,7 +247,7 @@ def _read_image(pair: PairConfig, cam: PairCamera, inst: InstrumentConfig, site:
                                 "(skycast ingest images), not directly by the stereo stage")
         return np.asarray(img, np.float32), srcs
     sid, iid = cam.images.site or site.id, cam.images.instrument or cam.id
-    img = handle.radiance(sid, iid, t_img.tz_localize(None))
+    img = handle.radiance(sid, iid, to_naive_utc_timestamp(t_img, source="image time"))
     return img, [f"{handle.url}:{sid}/images/{iid}@{t_img.isoformat()}"]
 
 
@@ -270,7 +270,7 @@ def _cloud(pair: PairConfig, cam: PairCamera, site: SiteConfig, image: np.ndarra
     except KeyError:
         raise BadInputError(src, f"no cloud-mask product for camera {cam.id}") from None
     var = "cloud_class" if "cloud_class" in ds else next(iter(ds.data_vars))
-    tt = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    tt = to_utc(ds["time"].values, source=src, timezone="UTC")
     hit = np.flatnonzero(tt == t_img)
     if hit.size == 0:
         raise BadInputError(src, f"no cloud mask at {t_img.isoformat()}")

@@ -6,6 +6,8 @@ from functools import lru_cache
 
 from prefect import task
 
+from skycast.times import to_utc
+
 
 @lru_cache(maxsize=4)
 def _truth_and_arc(image_w: int, image_h: int, date: str, step_s: float):
@@ -50,7 +52,7 @@ def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, e
     ds = arc.images(site, instrument)
     t0 = pd.Timestamp(start, tz="UTC")
     t1 = pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
-    tt = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    tt = to_utc(ds["time"].values, source="image times", timezone="UTC")
     sel = np.flatnonzero((tt >= t0) & (tt < t1))
     var = next(iter(ds.data_vars))
     out = []
@@ -80,7 +82,7 @@ def image_circle_fn(archive: str, site: str, instrument: str, start: str, end: s
     ds = Archive(archive, mode="r").images(site, instrument)
     if ds.sizes.get("time", 0) == 0:
         return None
-    tt = pd.DatetimeIndex(ds["time"].values).tz_localize("UTC")
+    tt = to_utc(ds["time"].values, source="image times", timezone="UTC")
     mid = pd.Timestamp(start, tz="UTC") + (pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
                                            - pd.Timestamp(start, tz="UTC")) / 2
     i = int(np.argmin(np.abs((tt - mid).total_seconds())))

@@ -22,7 +22,7 @@ from skycast.tasks.characterise import (
     store_references,
     updated_instrument,
 )
-from skycast.times import to_utc_timestamp
+from skycast.times import to_naive_utc_timestamp, to_utc_timestamp
 
 __all__ = ["compare_ingest", "demo_characterisation", "DEMO_REDUCTION"]
 
@@ -81,12 +81,12 @@ def compare_ingest(lab_dir: str | Path, run: CharacterisationRun, archive_withou
     acc = {"without": [], "with": []}
     for cap in plan0.captures:
         t = pd.Timestamp(cap["time"])
-        stamp = t.tz_convert("UTC").strftime("%Y-%m-%dT%H-%M-%S")
+        stamp = to_utc_timestamp(t, source="capture time").strftime("%Y-%m-%dT%H-%M-%S")
         truth = np.load(root / "truth" / "sky_radiance" / f"{stamp}.npy")
         row = {"time": t.isoformat()}
         smooth = circle & smooth_mask(truth)
         for key, url in (("without", archive_without), ("with", archive_with)):
-            rad = Archive(url, "r").radiance(site.id, inst0.id, t.tz_localize(None))
+            rad = Archive(url, "r").radiance(site.id, inst0.id, to_naive_utc_timestamp(t))
             row[key] = radiometric_error(rad, truth, mask=circle)
             row[key]["smooth"] = radiometric_error(rad, truth, mask=smooth)
             acc[key].append(row[key])

@@ -30,6 +30,7 @@ from skycast.report import Report, ReportFigure, Table, image_png, time_series_f
 from skycast.report.content import slugify
 from skycast.report.figures import column_unit, long_table_figure
 from skycast.tasks.report import write_report
+from skycast.times import to_datetime64
 
 __all__ = ["DEMO_SECTIONS", "DemoContext", "build_demo_report", "write_demo_report"]
 
@@ -408,7 +409,7 @@ LONG_TABLE_ROWS = 40
 
 def _naive_utc(idx: pd.DatetimeIndex) -> np.ndarray:
     """datetime64 UTC values of an index, aware or naive (naive: UTC already)."""
-    return (idx.tz_convert(None) if idx.tz is not None else idx).to_numpy()
+    return to_datetime64(idx, source="times", timezone="UTC")
 
 
 def _long_table(rep: Report, df: pd.DataFrame, name: str, title: str) -> ReportFigure | None:

@@ -29,6 +29,7 @@ from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 from skycast.storage.image_cube import decode_radiance
 from skycast.tasks.lazy_tasks import lazy_tasks
+from skycast.times import to_utc, to_utc_timestamp
 
 __all__ = ["CLASS_PRODUCT", "CSL_PRODUCT", "plan_detect", "detect_slots", "build_csl",
            "load_csl"]
@@ -258,7 +259,8 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     t0 = pd.Timestamp(start)
     t1 = pd.Timestamp(end) + pd.Timedelta(days=1)
     sel = np.flatnonzero((t_all >= t0) & (t_all < t1))
-    cam = detection_camera(arc, site, instrument, at=t0.tz_localize("UTC"))
+    cam = detection_camera(arc, site, instrument,
+                           at=to_utc_timestamp(t0, source="start", timezone="UTC"))
     if cam is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", "no calibration: the clear-sky "
                             "library needs pixel zenith and azimuth (run skycast calibrate)")
@@ -290,8 +292,8 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     from skycast.detect.sky_region import shadowband_mask
 
     lib = empty_library(instrument, enc, calibration_id=cal_id)
-    zs, azs = sun_position(times.tz_localize("UTC"), cfg.latitude, cfg.longitude,
-                           cfg.altitude_m) if len(sel) else (np.array([]), np.array([]))
+    zs, azs = sun_position(to_utc(times, source="image times", timezone="UTC"), cfg.latitude,
+                           cfg.longitude, cfg.altitude_m) if len(sel) else (np.array([]), np.array([]))
     added = 0
     for k, i in enumerate(sel):
         if added >= max_images:
@@ -460,8 +462,8 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     h, w = int(g["image"].shape[1]), int(g["image"].shape[2])
     times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots])
     cfg = arc.site_config(site)
-    cam = detection_camera(arc, site, instrument, at=times[0].tz_localize("UTC")
-                           if len(times) else None, camera=camera)
+    cam = detection_camera(arc, site, instrument, at=to_utc_timestamp(
+        times[0], source="image time", timezone="UTC") if len(times) else None, camera=camera)
     model, cal_id = (None, None) if cam is None else (cam.model, cam.calibration_id)
     assisted = _assisted(cam)
     name, csl_name = class_product_name(instrument, assisted), csl_product_name(instrument,
@@ -486,8 +488,8 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     else:
         sky_base = sky_static
     if cfg is not None and len(times):
-        zs, azs = sun_position(times.tz_localize("UTC"), cfg.latitude, cfg.longitude,
-                               cfg.altitude_m)
+        zs, azs = sun_position(to_utc(times, source="image times", timezone="UTC"),
+                               cfg.latitude, cfg.longitude, cfg.altitude_m)
     else:
         zs = azs = np.full(len(times), np.nan)
     inst = arc.instrument_config(site, instrument)

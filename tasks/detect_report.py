@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 
 from skycast.report import ReportFigure
+from skycast.times import to_utc
 
 __all__ = ["detect_report", "method_table", "CLASS_COLOURS"]
 
@@ -69,7 +70,8 @@ def method_table(archive: str, site: str, instrument: str, *, max_images: int = 
     model, cal_id = camera_geometry(arc, site, instrument)
     zen, az, vv = _view(model.to_json(), h, w)
     cfg = arc.site_config(site)
-    times = pd.DatetimeIndex(arc.image_times(site, instrument)[slots]).tz_localize("UTC")
+    times = to_utc(arc.image_times(site, instrument)[slots], source="image times",
+                   timezone="UTC")
     zs, azs = sun_position(times, cfg.latitude, cfg.longitude, cfg.altitude_m)
     lib = load_csl(archive, site, instrument)
     names = methods or [m for m in METHODS.names() if m != "csl" or lib is not None]

@@ -30,6 +30,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.times import to_datetime64
 
 __all__ = ["evaluate_forecast", "observations_for", "forecast_window"]
 
@@ -63,12 +64,12 @@ def forecast_window(arc: Archive, site: str, instrument: str, start: str | None,
     it = np.asarray(fc["issue_time"].values, "datetime64[ns]")
     sel = np.ones(it.size, bool)
     if start:
-        sel &= it >= np.datetime64(pd.Timestamp(start, tz="UTC").tz_localize(None), "ns")
+        sel &= it >= to_datetime64(start, source="start", timezone="UTC")[0]
     if end:
         e = pd.Timestamp(end, tz="UTC")
         if len(str(end)) <= 10:  # a day: the whole day
             e = e + pd.Timedelta(days=1) - pd.Timedelta(1, "ns")
-        sel &= it <= np.datetime64(e.tz_localize(None), "ns")
+        sel &= it <= to_datetime64(e, source="end")[0]
     fc = fc.isel(issue_time=np.flatnonzero(sel))
     if fc.sizes["issue_time"] == 0:
         raise BadInputError(src, f"product {name} has no issue times in {start}..{end}")

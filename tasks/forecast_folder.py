@@ -41,7 +41,7 @@ import pandas as pd
 
 from skycast.errors import BadInputError
 from skycast.storage.image_folder import list_timed_images, read_rgb
-from skycast.times import iso_z
+from skycast.times import from_ns, iso_z, to_utc
 
 __all__ = ["run_forecast_folder", "TABLE_COLUMNS"]
 
@@ -189,8 +189,8 @@ def run_forecast_folder(folder: str, pattern: str, site: str, measurements: str,
                 on_progress("finding the sun", len(suns), len(sun_paths))
     have = [(i, s) for i, s in zip(pick, suns, strict=True) if s is not None]
     if have:
-        st = pd.DatetimeIndex((t_img[[i for i, _ in have]] * 1e9).astype("int64")
-                              ).tz_localize("UTC")
+        st = to_utc(from_ns((t_img[[i for i, _ in have]] * 1e9).astype("int64")),
+                    source="image times", timezone="UTC")
         zen, az = sun_position(st, cfg.latitude, cfg.longitude, cfg.altitude_m)
         xy = np.array([s for _, s in have])
     else:

@@ -24,6 +24,7 @@ from skycast import __version__
 from skycast.config import config_hash
 from skycast.errors import BadInputError
 from skycast.jsonable import clean_json
+from skycast.times import to_utc, to_utc_timestamp
 
 __all__ = ["run_stereo", "stereo_once", "pair_times", "stereo_day", "write_heights_records",
            "compare_with_ceilometer", "prefect_tasks", "clean_json"]
@@ -127,9 +128,7 @@ def pair_times(pair_path: str, day: str, *, data_dir: str | None = None,
     for cam in pair.cameras:
         inst, _ = instrument_config(pair, cam, site, cdir)
         tt.append(capture_times(pair, cam, site, inst, data)[0])
-    d0 = pd.Timestamp(day).tz_localize("UTC") if pd.Timestamp(day).tz is None else \
-        pd.Timestamp(day).tz_convert("UTC")
-    d0 = d0.normalize()
+    d0 = to_utc_timestamp(day, source="day", timezone="UTC").normalize()
     t1 = tt[0][(tt[0] >= d0) & (tt[0] < d0 + pd.Timedelta(days=1))]
     t2 = tt[1].sort_values()
     out = []
@@ -274,7 +273,7 @@ def compare_with_ceilometer(archive: str, site: str, pair_id: str, *,
         ceil = twin_ceilometer(arc, site, station=station)
     imager = pd.DataFrame({k: ds[k].values for k in ("height_p20_m", "height_p50_m",
                                                      "height_p80_m")},
-                          index=pd.DatetimeIndex(ds["time"].values).tz_localize("UTC"))
+                          index=to_utc(ds["time"].values, source=pair_id, timezone="UTC"))
     tab = comparison_table(imager, ceil, window_s=window_s, height_offset_m=height_offset_m)
     rows = [{"time": t.isoformat(), **{k: v for k, v in r.items()}}
             for t, r in tab.iterrows()]

@@ -22,6 +22,7 @@ import pandas as pd
 
 from skycast.report import ReportFigure
 from skycast.storage.configs import default_configs_dir
+from skycast.times import to_utc
 
 __all__ = ["DemoHeights", "demo_heights", "height_report_section", "pair_figure",
            "PUBLISHED_WAHRSIS"]
@@ -51,13 +52,14 @@ def _truth_at(archive: str, site: str, camera: str, t: pd.Timestamp, res, inputs
     out = {}
     try:
         lay = arc.product(site, "truth_layers").load()
-        i = int(np.argmin(np.abs(pd.DatetimeIndex(lay["time"].values).tz_localize("UTC") - t)))
+        i = int(np.argmin(np.abs(to_utc(lay["time"].values, source="truth_layers",
+                                        timezone="UTC") - t)))
         out["layers_m"] = sorted(float(v) for v in lay["cloud_base_height"].values[i])
     except KeyError:
         out["layers_m"] = []
     try:
         base = arc.product(site, f"truth_cloud_base/{camera}")
-        tt = pd.DatetimeIndex(base["time"].values).tz_localize("UTC")
+        tt = to_utc(base["time"].values, source="truth_cloud_base", timezone="UTC")
         hit = np.flatnonzero(tt == t)
         if hit.size and res.rectified is not None and res.rows.size:
             da = base["cloud_base_height"]  # aligned with the image cube: along its slots

@@ -38,6 +38,7 @@ from skycast.storage.images import Capture, discover, read_capture, read_referen
 from skycast.storage.readers import read_sensor_file
 from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.retries import transient_io_error
+from skycast.times import to_utc_timestamp
 
 __all__ = [
     "ImagePlan",
@@ -161,8 +162,7 @@ def resolve_references(spec: str | None, kind: str, archive_url: str, site_id: s
     ref_kind, _, url = body.partition("@")
     ref_kind = ref_kind.strip() or kind
     url = url.strip() or archive_url
-    t = pd.Timestamp(time)
-    t = t.tz_localize("UTC") if t.tzinfo is None else t.tz_convert("UTC")
+    t = to_utc_timestamp(time, source="time", timezone="UTC")
     starts = [v for v in _reference_entries(url, site_id, inst.id, ref_kind)
               if pd.Timestamp(v) <= t]
     if not starts:

@@ -32,7 +32,7 @@ from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.threads import single_threaded_in_dask_worker
-from skycast.times import to_utc
+from skycast.times import to_datetime64, to_naive_utc_timestamp, to_utc
 
 __all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for", "block_heights",
            "heights_source", "layer_height_for", "product_name"]
@@ -128,9 +128,9 @@ def plan_motion(archive: str, site: str, instrument: str, start: str | None = No
     t = pd.DatetimeIndex(ds["time"].values)  # naive, meaning UTC
     sel = np.ones(t.size, bool)
     if start:
-        sel &= t >= to_utc(start, source="start", timezone="UTC")[0].tz_localize(None)
+        sel &= t >= to_naive_utc_timestamp(start, source="start", timezone="UTC")
     if end:
-        sel &= t <= to_utc(end, source="end", timezone="UTC")[0].tz_localize(None)
+        sel &= t <= to_naive_utc_timestamp(end, source="end", timezone="UTC")
     iso = [x.isoformat() for x in t[sel]]
     if len(iso) < 2:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"{len(iso)} image(s) in the "
@@ -178,7 +178,7 @@ def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, ba
         from skycast.detect.interface import SolarGeometry
 
         zen, az, lat, lon, alt = band
-        zs, azs = sun_position(pd.DatetimeIndex([pd.Timestamp(t)]).tz_localize("UTC"), lat,
+        zs, azs = sun_position(to_utc(t, source="image time", timezone="UTC"), lat,
                                lon, alt)
         geometry = SolarGeometry(zen, az, float(zs[0]), float(azs[0]))
     fr = detect_frame(rgb, encoding=arc.image_encoding(site, instrument, time=t), sky=sky,
@@ -318,7 +318,7 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                              {"units": "m", "long_name": "height of the cloud map the motion "
                               "was measured on (speeds scale with it)"}),
         },
-        coords={"time": ("time", t.tz_localize(None).to_numpy("datetime64[ns]"),
+        coords={"time": ("time", to_datetime64(t, source="motion records", timezone="UTC"),
                          {"timezone": "UTC"}),
                 "layer": ("layer", np.array(["layer1", "layer2"], dtype=object))},
         attrs={"method": method, "cloud_base_height_m": float(np.median(hmap)),

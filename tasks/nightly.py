@@ -40,6 +40,7 @@ from skycast.tasks.nightly_stages import (
     site_longitude,
     stage_available,
 )
+from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["run_site_day", "stage_available", "UNAVAILABLE_MODULES", "site_longitude",
            "resolve_path", "STAGE_FUNCS", "CONFLICT_RETRIES"]
@@ -129,7 +130,7 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     want = [s for s in STAGES if s in (stages or cfg.stages)]
     lon = site_longitude(archive, scfg, configs_dir)
     start, end = solar_day_window(day, lon)
-    ctx = _Ctx(archive, cfg, scfg, day, start.tz_localize(None), end.tz_localize(None),
+    ctx = _Ctx(archive, cfg, scfg, day, to_naive_utc_timestamp(start), to_naive_utc_timestamp(end),
                configs_dir, log)
     owner = owner or state.new_owner()
     arc = Archive(archive, "a")

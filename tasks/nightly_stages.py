@@ -30,6 +30,7 @@ from skycast.nightly_config import (
     TwinSource,
 )
 from skycast.storage.archive import Archive
+from skycast.times import to_naive_utc_timestamp, to_utc_timestamp
 
 __all__ = ["STAGE_FUNCS", "UNAVAILABLE_MODULES", "stage_available", "resolve_path",
            "site_longitude", "report_markdown"]
@@ -77,6 +78,14 @@ class _Ctx:
     configs_dir: str | None
     log: logging.Logger | logging.LoggerAdapter
     results: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def start_utc(self) -> pd.Timestamp:  # tz-aware
+        return to_utc_timestamp(self.start, source="day start", timezone="UTC")
+
+    @property
+    def end_utc(self) -> pd.Timestamp:
+        return to_utc_timestamp(self.end, source="day end", timezone="UTC")
 
     @property
     def start_iso(self) -> str:
@@ -308,7 +317,7 @@ def _stage_calibrate(ctx: _Ctx) -> dict:
                                    projection=icfg.projection, image_size=icfg.image_size,
                                    mirrored=icfg.mirrored, latitude=site_cfg.latitude,
                                    longitude=site_cfg.longitude, altitude=site_cfg.altitude_m,
-                                   valid_from=ctx.start.tz_localize("UTC").isoformat(),
+                                   valid_from=ctx.start_utc.isoformat(),
                                    source=f"nightly sun detections of solar day {ctx.day}",
                                    circle=circle)
         except BadInputError as exc:  # a cloudy day: too few sun detections
@@ -416,7 +425,7 @@ def _stage_height(ctx: _Ctx) -> dict:
                         "(options.height.pairs)", ctx.site.id, ctx.day)
         return {"status": "skipped", "reason": "no stereo pair configured"}
     out: dict[str, Any] = {}
-    t0, t1 = ctx.start.tz_localize("UTC"), ctx.end.tz_localize("UTC")
+    t0, t1 = ctx.start_utc, ctx.end_utc
     for rel in opt.pairs:
         pair_path = resolve_path(rel, ctx.configs_dir)
         pair, site, _ = load_pair(pair_path, configs_dir=ctx.configs_dir, archive=ctx.archive)
@@ -445,7 +454,7 @@ def _stage_height(ctx: _Ctx) -> dict:
             times = keep
         recs, failed = [], []
         for t in times:
-            if t in done or t.tz_convert(None) in done:
+            if t in done or to_naive_utc_timestamp(t) in done:
                 continue
             try:
                 recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,

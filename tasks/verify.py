@@ -16,6 +16,8 @@ from typing import Any
 
 from prefect import task
 
+from skycast.times import to_datetime64
+
 
 def verify_forecast_fn(archive: str, site: str, start: str, end: str, *,
                        product: str = "forecast", variable: str = "ghi",
@@ -56,7 +58,6 @@ def verify_forecast_fn(archive: str, site: str, start: str, end: str, *,
         "written"}``; NaN for undefined metrics.
     """
     import numpy as np
-    import pandas as pd
 
     from skycast.errors import BadInputError
     from skycast.storage.archive import Archive
@@ -69,9 +70,8 @@ def verify_forecast_fn(archive: str, site: str, start: str, end: str, *,
         raise BadInputError(src, f"no forecast product {product!r} (products: "
                                  f"{arc.products(site)})")
     fc = arc.product(site, product)
-    t0 = np.datetime64(pd.Timestamp(start, tz="UTC").tz_localize(None), "ns")
-    t1 = np.datetime64((pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)).tz_localize(None),
-                       "ns")
+    t0 = to_datetime64(start, source="start", timezone="UTC")[0]
+    t1 = to_datetime64(end, source="end", timezone="UTC")[0] + np.timedelta64(1, "D")
     it = fc["issue_time"].values
     fc = fc.isel(issue_time=np.flatnonzero((it >= t0) & (it < t1)))
     if fc.sizes["issue_time"] == 0:

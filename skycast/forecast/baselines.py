@@ -40,12 +40,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.forecast.interface import BASELINES, get_baseline
 from skycast.forecast.series import times_ns, window_mean
+from skycast.times import from_ns, to_utc
 
 __all__ = ["ClearSky", "clear_sky_ghi", "clear_sky_index", "persistence", "smart_persistence",
            "window_mean_kt", "BASELINES", "get_baseline", "carried_kt", "latest_kt",
@@ -111,7 +111,7 @@ def clear_sky_ghi(times, *, latitude_deg: float, longitude_deg: float, altitude_
 
     ns = times_ns(times)
     uniq, inv = np.unique(ns, return_inverse=True)
-    idx = pd.DatetimeIndex(uniq.astype("datetime64[ns]")).tz_localize("UTC")
+    idx = to_utc(from_ns(uniq), source="times", timezone="UTC")
     loc = Location(latitude_deg, longitude_deg, altitude=altitude_m)
     kw = {"perez_enhancement": bool(perez_enhancement)}
     if linke_turbidity is not None:

@@ -40,6 +40,7 @@ import pandas as pd
 
 from skycast.errors import BadInputError
 from skycast.forecast.baselines import MIN_CLEAR_SKY_WM2
+from skycast.times import to_utc
 
 __all__ = ["FolderFrame", "FolderForecast", "folder_frame", "forecast_folder_series",
            "score_folder_forecast", "LOW_CLEAR_SKY_WM2"]
@@ -221,7 +222,7 @@ def forecast_folder_series(frames: list[FolderFrame], meas_time_ns, meas_ghi_wm2
     k_sp = carried_kt("smart_persistence", m_t, kt_m, issues, max_age_s=max(60.0, 2.0 * mcad))
     k_2h = carried_kt("window_mean_kt", m_t, kt_m, issues)
     modes = kt_modes_at(m_t.astype("datetime64[ns]"), kt_m, issues.astype("datetime64[ns]"))
-    vz, vaz = sun_position(pd.DatetimeIndex(valid.ravel()).tz_localize("UTC"), latitude,
+    vz, vaz = sun_position(to_utc(valid.ravel(), source="valid times", timezone="UTC"), latitude,
                            longitude, altitude_m)
     vz, vaz = vz.reshape(valid.shape), vaz.reshape(valid.shape)
     ghi_clr_v = cs.ghi(valid.ravel().astype("datetime64[ns]")).reshape(valid.shape)

@@ -68,7 +68,7 @@ from skycast.forecast.raytrace import (
 from skycast.forecast.shadow import MAX_SUN_ZENITH_DEG
 from skycast.forecast.targets import ForecastTargets, ShadowGrid
 from skycast.registry import Registry
-from skycast.times import first_unordered
+from skycast.times import first_unordered, from_ns, to_utc
 
 if TYPE_CHECKING:  # baselines imports this module (its registry): no import cycle at run time
     from skycast.forecast.baselines import ClearSky
@@ -185,7 +185,7 @@ def sun_at(valid_ns: np.ndarray, clear_sky: ClearSky) -> tuple[np.ndarray, np.nd
 
     v = np.asarray(valid_ns, np.int64)
     uniq, inv = np.unique(v.ravel(), return_inverse=True)
-    idx = pd.DatetimeIndex(uniq.astype("datetime64[ns]")).tz_localize("UTC")
+    idx = to_utc(from_ns(uniq), source="valid times", timezone="UTC")
     zen, az = sun_position(idx, clear_sky.latitude_deg, clear_sky.longitude_deg,
                            clear_sky.altitude_m)
     return zen[inv].reshape(v.shape), az[inv].reshape(v.shape)

@@ -48,7 +48,7 @@ def ceilometer_window_stats(ceil: xr.Dataset, times, *, window_s: float = 600.0,
     DataFrame indexed by time: ``ceil_mean_m``, ``ceil_p20_m``, ``ceil_p80_m``, ``ceil_n``.
     """
     idx = to_utc(times, source="image times", timezone="UTC")
-    ct = pd.DatetimeIndex(ceil["time"].values).tz_localize("UTC")
+    ct = to_utc(ceil["time"].values, source="ceilometer times", timezone="UTC")
     h = np.asarray(ceil["cloud_base_height"].values, float)
     if h.ndim == 1:
         h = h[:, None]

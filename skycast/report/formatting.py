@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from skycast.times import to_naive_utc_timestamp
+
 __all__ = ["MISSING", "format_value", "header", "is_numeric", "is_time"]
 
 MISSING = "–"
@@ -49,7 +51,7 @@ def _format_float(x: float, digits: int) -> str:
 
 def _format_time(t: pd.Timestamp) -> str:
     if t.tzinfo is not None:
-        t = t.tz_convert("UTC").tz_localize(None)
+        t = to_naive_utc_timestamp(t, source="report time")
     text = t.strftime("%Y-%m-%d %H:%M:%S")
     if t.microsecond or t.nanosecond:
         text += f".{t.microsecond // 1000:03d}"

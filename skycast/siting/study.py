@@ -28,6 +28,7 @@ from skycast.siting.optimize import (
 )
 from skycast.siting.power import pvform_power, transpose_to_poa
 from skycast.siting.ramps import AggregateRamps, ramp_rates
+from skycast.times import to_utc
 
 __all__ = [
     "site_power",
@@ -88,7 +89,7 @@ def site_power(sensors: xr.DataArray, cfg: SitingConfig) -> xr.DataArray:
     else:
         if pw.transposition is not None and variable == "ghi":
             t = pw.transposition
-            times = pd.DatetimeIndex(x["time"].values).tz_localize("UTC")
+            times = to_utc(x["time"].values, source="power times", timezone="UTC")
             poa = transpose_to_poa(np.asarray(x.values), times, latitude=t.latitude,
                                    longitude=t.longitude, altitude=t.altitude_m,
                                    tilt_deg=t.tilt_deg, azimuth_deg=t.azimuth_deg,

@@ -45,6 +45,7 @@ from scipy.signal import lfilter
 from scipy.special import expit, ndtri
 
 from skycast.errors import BadInputError
+from skycast.times import to_datetime64
 
 __all__ = ["DEFAULT_SITES", "synthetic_ghi", "synthetic_day"]
 
@@ -196,7 +197,7 @@ def synthetic_ghi(
         {"ghi": (("time", "station"), data, {
             "units": "W m-2", "long_name": "synthetic global horizontal irradiance",
             "standard_name": "surface_downwelling_shortwave_flux_in_air"})},
-        coords={"time": times.tz_convert(None).values.astype("datetime64[ns]"), "station": ids,
+        coords={"time": to_datetime64(times, source="synthetic times"), "station": ids,
                 "east_m": ("station", [sites[s][0] for s in ids], {"units": "m"}),
                 "north_m": ("station", [sites[s][1] for s in ids], {"units": "m"})},
         attrs={"source": "skycast.siting.synthetic", "seed": seed},

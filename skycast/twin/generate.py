@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import xarray as xr
 
+from skycast.times import to_datetime64
 from skycast.twin import irradiance as irr
 from skycast.twin.render import CameraView, Trace, shadowband_mask, to_image, trace_radiance
 from skycast.twin.scene import TwinScene
@@ -206,7 +207,7 @@ def sensor_records(world: TwinWorld, times) -> xr.Dataset:
         enu[len(st_ids) + j] = (c[0], c[1], p.altitude_m)
     for j, c in enumerate(sc.ceilometers):
         enu[len(st_ids) + len(pl_ids) + j] = c.position_enu_m
-    time = idx.tz_convert("UTC").tz_localize(None).to_numpy(dtype="datetime64[ns]")
+    time = to_datetime64(idx, source="scene times")
     ds = xr.Dataset(
         {
             "ghi": (("time", "station"), ghi, {

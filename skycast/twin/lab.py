@@ -31,6 +31,7 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field
 
 from skycast.config import SiteConfig, parse_config
+from skycast.times import to_utc_timestamp
 from skycast.twin.scene import Aerosol, CloudLayer, TwinCamera, TwinScene
 from skycast.twin.sensor import SensorModel, SensorSpec
 from skycast.twin.stray_light import StrayLightSpec, scattering_angle_deg
@@ -256,7 +257,7 @@ def lab_frames(ctx: LabContext) -> Iterator[LabFrameItem]:
             rgb = _sky_radiance(ctx, tu, sc.sky.layers, sc.sky.aerosol)
             rate = m.photo_rate(rgb)
             smear = m.smear_e(rate)
-            stamp = pd.Timestamp(tu).tz_convert("UTC").strftime("%Y-%m-%dT%H-%M-%S")
+            stamp = to_utc_timestamp(tu, source="sky time").strftime("%Y-%m-%dT%H-%M-%S")
             for k, t in enumerate(sc.camera.exposure_times_s):
                 ms = t * 1e3
                 yield LabFrameItem("sky", ms, 0, m.expose(rate, t, rng=_rng(sc, 8, i, k),
@@ -356,7 +357,7 @@ def lab_truth(ctx: LabContext, *, tolerance: float = 0.01) -> tuple[dict, dict[s
         figs["stray_spot_positions"] = list(sc.stray_light.spot_positions)
     if sc.sky is not None:
         for tu in sc.sky.times_utc:
-            stamp = pd.Timestamp(tu).tz_convert("UTC").strftime("%Y-%m-%dT%H-%M-%S")
+            stamp = to_utc_timestamp(tu, source="sky time").strftime("%Y-%m-%dT%H-%M-%S")
             maps[f"sky_radiance/{stamp}"] = _sky_radiance(ctx, tu, sc.sky.layers, sc.sky.aerosol)
         figs["sky_sensitivity_e_per_radiance_s"] = sp.sensitivity_e_per_radiance_s
     return figs, maps

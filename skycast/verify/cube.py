@@ -30,7 +30,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.forecast.series import times_ns, window_mean
-from skycast.times import first_unordered
+from skycast.times import first_unordered, to_utc
 from skycast.verify import accumulate as acc
 from skycast.verify.sky import sky_condition_from_cloud_fraction
 
@@ -212,8 +212,8 @@ def chunk_samples(forecast: xr.Dataset, observations: xr.DataArray, *, variable:
         from skycast.camera.solar import sun_position
 
         uniq, inv = np.unique(valid.ravel(), return_inverse=True)
-        zen, _ = sun_position(pd.DatetimeIndex(uniq.astype("datetime64[ns]")).tz_localize(
-            "UTC"), *zenith_site)
+        zen, _ = sun_position(to_utc(uniq.astype("datetime64[ns]"), source="valid times",
+                                     timezone="UTC"), *zenith_site)
         cols["zenith_deg"] = per_issue_horizon(zen[inv].reshape(valid.shape))
     if cf is not None:
         codes = sky_condition_from_cloud_fraction(cf)[perm]
