@@ -28,18 +28,18 @@ from skycast.errors import SkycastError
 from skycast.nightly_config import STAGES, NightlyConfig, StageOptions, solar_day_window
 from skycast.storage import nightly_state as state
 from skycast.storage.archive import Archive
-from skycast.tasks.nightly_stages import (
-    STAGE_FUNCS,
+from skycast.tasks.nightly_context import (
     UNAVAILABLE_MODULES,
-    _Ctx,
-    _ingest_inputs,
-    _options_of,
-    _sha,
-    report_markdown,
+    StageContext,
+    options_of,
     resolve_path,
+    sha,
     site_longitude,
     stage_available,
 )
+from skycast.tasks.nightly_ingest import ingest_inputs
+from skycast.tasks.nightly_report import report_markdown
+from skycast.tasks.nightly_stages import STAGE_FUNCS
 from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["run_site_day", "stage_available", "UNAVAILABLE_MODULES", "site_longitude",
@@ -51,7 +51,7 @@ CONFLICT_RETRIES = 3
 """Times a stage is run again after its commit conflicted with another site-day's commit."""
 
 
-def _run_stage(stage: str, ctx: _Ctx) -> dict:
+def _run_stage(stage: str, ctx: StageContext) -> dict:
     """Run a stage; when its commit conflicted with a concurrent one (e.g. two twin sites
     both recording their scene in the root attributes) nothing was stored, so run it again."""
     for attempt in range(CONFLICT_RETRIES + 1):
@@ -130,7 +130,7 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     want = [s for s in STAGES if s in (stages or cfg.stages)]
     lon = site_longitude(archive, scfg, configs_dir)
     start, end = solar_day_window(day, lon)
-    ctx = _Ctx(archive, cfg, scfg, day, to_naive_utc_timestamp(start), to_naive_utc_timestamp(end),
+    ctx = StageContext(archive, cfg, scfg, day, to_naive_utc_timestamp(start), to_naive_utc_timestamp(end),
                configs_dir, log)
     owner = owner or state.new_owner()
     arc = Archive(archive, "a")
@@ -160,7 +160,7 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
             "stages": ctx.results, "report": report, "lock_takeover": takeover}
 
 
-def _run_stages(ctx: _Ctx, want: list[str], scfg, chash: str, owner: dict,
+def _run_stages(ctx: StageContext, want: list[str], scfg, chash: str, owner: dict,
                 beat: _Heartbeat) -> None:
     archive, site, day, log = ctx.archive, ctx.site.id, ctx.day, ctx.log
     prev_key = ""
@@ -173,10 +173,10 @@ def _run_stages(ctx: _Ctx, want: list[str], scfg, chash: str, owner: dict,
             log.warning("site %s day %s: %s", site, day, msg)
             ctx.results[stage] = {"status": "not available", "reason": msg}
             continue
-        inputs = {"upstream": prev_key, "options": _options_of(scfg, stage)}
+        inputs = {"upstream": prev_key, "options": options_of(scfg, stage)}
         if stage == "ingest":
-            inputs.update(_ingest_inputs(ctx))
-        key = _sha({"stage": stage, "site": site, "day": day, "inputs": inputs,
+            inputs.update(ingest_inputs(ctx))
+        key = sha({"stage": stage, "site": site, "day": day, "inputs": inputs,
                     "code_version": __version__, "config_hash": chash})
         done = state.checkpoints(Archive(archive, "r"), site, day).get(stage)
         if done and done.get("key") == key:

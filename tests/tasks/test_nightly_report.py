@@ -1,6 +1,6 @@
 """The site-day report says when a stage's result was computed with the twin's truth."""
 
-from skycast.tasks.nightly_stages import report_markdown
+from skycast.tasks.nightly_report import report_markdown
 from skycast.truth import truth_attrs, truth_product_name
 
 

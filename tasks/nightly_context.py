@@ -1,0 +1,186 @@
+"""What every stage of the nightly run shares (``skycast.tasks.nightly``): the site-day
+context, paths of the config, the stage-availability check, hashes of the inputs, and running a
+stage's instruments on the config's threads. No stage is here (:mod:`skycast.tasks.nightly_stages`
+names them)."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from skycast.errors import BadInputError, SkycastError
+from skycast.nightly_config import NightlyConfig, NightlySite, TwinSource
+from skycast.storage.archive import Archive
+from skycast.times import to_utc_timestamp
+
+__all__ = ["UNAVAILABLE_MODULES", "stage_available", "resolve_path", "sha", "file_digest",
+           "StageContext", "site_longitude", "skipped", "per_instrument", "camera_source",
+           "options_of"]
+
+UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.tasks.forecast",
+                       "verify": "skycast.tasks.verify"}
+"""Stages whose package may not be part of this skycast yet: module that must exist."""
+
+
+def stage_available(stage: str) -> bool:
+    """Whether this skycast has the stage (its task module is importable)."""
+    mod = UNAVAILABLE_MODULES.get(stage)
+    return mod is None or importlib.util.find_spec(mod) is not None
+
+
+def resolve_path(path: str, configs_dir: str | None) -> str:
+    """An absolute path, a URL, or a path relative to the configs folder."""
+    from skycast.storage.configs import default_configs_dir
+
+    if "://" in path or Path(path).is_absolute():
+        return path
+    return str(Path(configs_dir or default_configs_dir()) / path)
+
+
+def sha(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def file_digest(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()[:16]
+
+
+@dataclass
+class StageContext:
+    """One site and solar day of the nightly run, as every stage function receives it: the
+    archive URL, the config and the site's entry, the day's UTC window, the logger, and the
+    results of the stages run so far (``results``)."""
+
+    archive: str
+    cfg: NightlyConfig
+    site: NightlySite
+    day: str
+    start: pd.Timestamp  # UTC, naive (the archive's convention), inclusive
+    end: pd.Timestamp  # exclusive
+    configs_dir: str | None
+    log: logging.Logger | logging.LoggerAdapter
+    results: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def start_utc(self) -> pd.Timestamp:  # tz-aware
+        return to_utc_timestamp(self.start, source="day start", timezone="UTC")
+
+    @property
+    def end_utc(self) -> pd.Timestamp:
+        return to_utc_timestamp(self.end, source="day end", timezone="UTC")
+
+    @property
+    def start_iso(self) -> str:
+        return self.start.isoformat()
+
+    @property
+    def last_iso(self) -> str:  # inclusive end for stages that take an inclusive window
+        return (self.end - pd.Timedelta(microseconds=1)).isoformat()
+
+    def utc_dates(self) -> tuple[str, str]:
+        return (self.start.strftime("%Y-%m-%d"),
+                (self.end - pd.Timedelta(microseconds=1)).strftime("%Y-%m-%d"))
+
+    def instruments(self) -> list[str]:
+        arc = Archive(self.archive, "r")
+        if self.site.id not in arc.sites():
+            return []
+        have = arc.instruments(self.site.id)
+        if self.site.instruments is None:
+            return have
+        missing = sorted(set(self.site.instruments) - set(have))
+        if missing:
+            self.log.warning("site %s: configured instruments %s have no images in the "
+                             "archive", self.site.id, missing)
+        return [i for i in self.site.instruments if i in have]
+
+
+def site_longitude(archive: str, site: NightlySite, configs_dir: str | None) -> float:
+    """The site's longitude [deg east]: its site config, the archive's, or its twin scene's."""
+    from skycast.storage.configs import load_config
+
+    if site.site_config:
+        return float(load_config(resolve_path(site.site_config, configs_dir), "site").longitude)
+    for src in site.sources:
+        if isinstance(src, TwinSource):
+            from skycast.tasks.twin import load_scene
+
+            sc = load_scene(resolve_path(src.scene, configs_dir))
+            if sc.site.id != site.id:
+                raise BadInputError(resolve_path(src.scene, configs_dir),
+                                    f"twin scene is of site {sc.site.id!r}, not {site.id!r}")
+            return float(sc.site.longitude)
+    try:
+        arc = Archive(archive, "r")
+        cfg = arc.site_config(site.id) if site.id in arc.sites() else None
+    except SkycastError:
+        cfg = None
+    if cfg is None:
+        raise BadInputError(f"nightly config: site {site.id}", "no site_config, no twin source "
+                            "and no site config stored in the archive: its solar day is unknown")
+    return float(cfg.longitude)
+
+
+def skipped(ctx: StageContext, stage: str, inst: str, reason: str) -> dict:
+    """Log that ``stage`` skipped instrument ``inst`` and why; the stage's record of it."""
+    ctx.log.warning("site %s day %s %s: %s skipped: %s", ctx.site.id, ctx.day, inst, stage,
+                    reason)
+    return {"status": "skipped", "reason": reason}
+
+
+def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[[str], dict], *,
+                    groups: tuple[str, ...] = ()) -> dict:
+    """``{instrument: fn(instrument)}`` in the given order, on up to ``threads`` threads of the
+    nightly config (each instrument writes its own products in its own commits; the first
+    exception is raised once all have finished). ``groups`` (below the site) are created
+    first, so that the instruments' first commits do not all create them and conflict."""
+    n = min(ctx.cfg.threads, len(instruments))
+    if n <= 1:
+        return {inst: fn(inst) for inst in instruments}
+    arc = Archive(ctx.archive, "a")
+    arc._ensure_site_id(ctx.site.id)
+    paths = [f"{ctx.site.id}/{g}" for g in groups]
+    arc.ensure_groups(paths)
+    try:
+        return _on_threads(instruments, fn, n)
+    finally:  # groups nothing was written below (also one left by an interrupted run) go, so
+        # the archive holds what a run on one thread leaves
+        if paths:
+            Archive(ctx.archive, "a").remove_empty_groups(paths)
+
+
+def _on_threads(instruments: list[str], fn: Callable[[str], dict], n: int) -> dict:
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="skycast-stage") as ex:
+        futs = {inst: ex.submit(fn, inst) for inst in instruments}
+        return {inst: f.result() for inst, f in futs.items()}
+
+
+def camera_source(arc: Archive, site: str, inst: str, camera: str = "auto") -> str | None:
+    """The camera source a stage maps images with (:func:`skycast.storage.cameras.camera_for`):
+    the stored calibration, else the instrument config's nominal camera (``auto``), or what
+    the config names; None when there is none (never the twin's truth unless named)."""
+    from skycast.storage.cameras import camera_for
+
+    try:
+        return camera_for(arc, site, inst, camera).source
+    except BadInputError:
+        return None
+
+
+def options_of(site: NightlySite, stage: str) -> dict:
+    opts = site.options.model_dump(mode="json")
+    return opts.get(stage, {})
