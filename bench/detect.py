@@ -57,6 +57,23 @@ def _camera(size: int):
         np.float32)
 
 
+def _timed(fn, repeats: int, *, ms: bool = False) -> dict:
+    """Wall and CPU time per call of ``fn`` over ``repeats`` calls after one warm-up call
+    (compiling, caches): the median and minimum wall time and the median CPU time, in
+    milliseconds to 0.1 (``ms``) or seconds to 0.001."""
+    fn()
+    ts, cs = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        ts.append(time.perf_counter() - t0)
+        cs.append(time.process_time() - c0)
+    u, k, nd = ("ms", 1e3, 1) if ms else ("s", 1.0, 3)
+    return {f"{u}_per_image_median": round(k * float(np.median(ts)), nd),
+            f"{u}_per_image_min": round(k * float(np.min(ts)), nd),
+            f"cpu_{u}_per_image_median": round(k * float(np.median(cs)), nd)}
+
+
 def bench_csl(size: int, repeats: int) -> dict:
     from skycast.detect._kernels import HAVE_NUMBA
     from skycast.detect.csl import CslClassifier, empty_library
@@ -78,17 +95,8 @@ def bench_csl(size: int, repeats: int) -> dict:
         t0 = time.perf_counter()
         clf = CslClassifier(lib, zen, az, use_numba=use)
         prep = time.perf_counter() - t0
-        clf(img, 30.0, 150.0)  # compile / warm up
-        ts, cs = [], []
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            clf(img, 30.0, 150.0)
-            ts.append(time.perf_counter() - t0)
-            cs.append(time.process_time() - c0)
-        out["numba" if use else "numpy"] = {
-            "ms_per_image_median": round(1e3 * float(np.median(ts)), 1),
-            "ms_per_image_min": round(1e3 * float(np.min(ts)), 1),
-            "cpu_ms_per_image_median": round(1e3 * float(np.median(cs)), 1),
+        out["numba" if use else "numpy"] = {  # the warm-up call compiles
+            **_timed(lambda clf=clf: clf(img, 30.0, 150.0), repeats, ms=True),
             "geometry_precompute_s": round(prep, 2)}
     return {"image_px": [size, size], "sky_pixels": int(np.isfinite(zen).sum()), **out}
 
@@ -105,16 +113,7 @@ def bench_learned(repeats: int) -> dict:
     res = {"run_px": m.run_px}
     for name, (h, w) in {"fisheye_1748": (1748, 1748), "patch_600": (600, 600)}.items():
         img = np.clip(rng.normal((90, 130, 200), 30, (h, w, 3)), 0, 255).astype(np.uint8)
-        detect_learned(img, model=m)
-        ts, cs = [], []
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            detect_learned(img, model=m)
-            ts.append(time.perf_counter() - t0)
-            cs.append(time.process_time() - c0)
-        res[name] = {"s_per_image_median": round(float(np.median(ts)), 3),
-                     "s_per_image_min": round(float(np.min(ts)), 3),
-                     "cpu_s_per_image_median": round(float(np.median(cs)), 3)}
+        res[name] = _timed(lambda img=img: detect_learned(img, model=m), repeats)
     return res
 
 
@@ -138,16 +137,7 @@ def bench_learned_hdr(repeats: int) -> dict:
         def run(im=im, ze=ze, azi=azi):
             return detect_learned_hdr(im, model=m, zenith_deg=ze, azimuth_deg=azi,
                                       sun_zenith_deg=sz, sun_azimuth_deg=saz)
-        run()
-        ts, cs = [], []
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            run()
-            ts.append(time.perf_counter() - t0)
-            cs.append(time.process_time() - c0)
-        res[name] = {"s_per_image_median": round(float(np.median(ts)), 3),
-                     "s_per_image_min": round(float(np.min(ts)), 3),
-                     "cpu_s_per_image_median": round(float(np.median(cs)), 3),
+        res[name] = {**_timed(run, repeats),
                      "sky_pixels_at_run_size": int(np.isfinite(zen).sum())}
     return res
 
@@ -189,16 +179,7 @@ def bench_adaptive(repeats: int, data: str) -> dict:
     for name, fn in {"method": lambda: detect(img, "adaptive", sky=reg.sky, sun_mask=reg.sun),
                      "with_region": lambda: detect(img, "adaptive", sky=folder_region(img).sky)
                      }.items():
-        fn()
-        ts, cs = [], []
-        for _ in range(repeats):
-            t0, c0 = time.perf_counter(), time.process_time()
-            fn()
-            ts.append(time.perf_counter() - t0)
-            cs.append(time.process_time() - c0)
-        res[name] = {"s_per_image_median": round(float(np.median(ts)), 3),
-                     "s_per_image_min": round(float(np.min(ts)), 3),
-                     "cpu_s_per_image_median": round(float(np.median(cs)), 3)}
+        res[name] = _timed(fn, repeats)
     return res
 
 

@@ -18,6 +18,7 @@ from skycast.flows.cli_common import usage_error
 from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["existing_archive", "require_site", "require_instrument", "require_images_in",
+           "require_instruments",
            "check_domain_site", "check_out_folder", "check_out_file", "validate_comparison"]
 
 
@@ -83,6 +84,46 @@ def require_images_in(arc: Any, site: str, instrument: str, start: str | None,
                           f"{end or '...'} (the archive holds {held}); give a window with "
                           "images")
     return n
+
+
+def require_instruments(archive: str, site: str, instruments=(), start: str | None = None,
+                        end: str | None = None, *, days: bool = True, every: bool = True):
+    """The archive (read-only) and the instruments a verb works on, checked before it writes
+    anything: ``site`` is in the archive, each named instrument has images, in the window
+    ``start``..``end`` where one is given (:func:`require_images_in`, ``days`` as there). With
+    none named: ``every`` takes the site's instruments with images in the window (at least
+    one, else the error of the first; none at all is a data error naming ``skycast ingest
+    images``), else ``[]`` (the verb picks its instruments itself).
+
+    Returns ``(archive, instruments)``."""
+    import typer
+
+    arc = existing_archive(archive)
+    require_site(arc, site)
+    named = list(instruments or [])
+    for inst in named:
+        require_instrument(arc, site, inst)
+    if named:
+        for inst in named:
+            require_images_in(arc, site, inst, start, end, days=days)
+        return arc, named
+    if not every:
+        return arc, []
+    insts = arc.instruments(site)
+    if not insts:
+        raise BadInputError(f"{archive}:{site}", "no images of any instrument: ingest images "
+                            "first (skycast ingest images)")
+
+    def has(inst: str) -> bool:
+        try:
+            return require_images_in(arc, site, inst, start, end, days=days) > 0
+        except typer.BadParameter:
+            return False
+
+    with_images = [i for i in insts if has(i)]
+    if not with_images:
+        require_images_in(arc, site, insts[0], start, end, days=days)  # raises, naming it
+    return arc, with_images
 
 
 def check_domain_site(domain: str, site: str, option: str = "--domain"):

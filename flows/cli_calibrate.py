@@ -156,18 +156,11 @@ def calibrate_cmd(
 ) -> None:
     """Detect the sun in archived images, fit the camera model and store the calibration."""
     check_window(start, end)
-    from skycast.flows.checks import (
-        existing_archive,
-        require_images_in,
-        require_instrument,
-        require_site,
-    )
+    from skycast.flows.checks import require_instruments
 
-    arc = existing_archive(archive)
-    require_site(arc, site)
-    if instrument is not None:
-        require_instrument(arc, site, instrument)
-        require_images_in(arc, site, instrument, start, end, days=True)
+    # the site, and the named instrument's images in the window (else the flow takes all)
+    require_instruments(archive, site, [instrument] if instrument else [], start, end,
+                        days=True, every=False)
     from skycast.flows.calibrate import calibrate_site_flow
 
     with flow_failures("calibration flow", "nothing was stored"):

@@ -75,7 +75,6 @@ def detect_cmd(
     as_json: JsonOption = False,
 ) -> None:
     """Detect clouds in archived images (product cloud_class/<instrument>)."""
-    from skycast.errors import BadInputError
     from skycast.flows.runtime import configure_prefect
 
     check_archive_url(archive)
@@ -89,37 +88,11 @@ def detect_cmd(
     if engine == "local" and (dask_address or workers):
         raise usage_error("--engine", "--dask-address and --workers need --engine prefect")
     configure_prefect()
-    from skycast.flows.checks import (
-        existing_archive,
-        require_images_in,
-        require_instrument,
-        require_site,
-    )
+    from skycast.flows.checks import require_instruments
 
-    arc = existing_archive(archive)
-    require_site(arc, site)
-    for inst in instrument or []:
-        require_instrument(arc, site, inst)
-    insts = list(instrument) if instrument else arc.instruments(site)
-    if not insts:
-        raise BadInputError(f"{archive}:{site}", "no images of any instrument: ingest images "
-                            "first (skycast ingest images)")
     # a window without images is refused before anything is written (every named instrument;
     # of all the site's, those with images in it, at least one)
-    if instrument:
-        for inst in insts:
-            require_images_in(arc, site, inst, start, end, days=True)
-    else:
-        def _has(inst: str) -> bool:
-            try:
-                return require_images_in(arc, site, inst, start, end, days=True) > 0
-            except typer.BadParameter:
-                return False
-
-        with_images = [i for i in insts if _has(i)]
-        if not with_images:
-            require_images_in(arc, site, insts[0], start, end, days=True)  # raises, naming it
-        insts = with_images
+    _, insts = require_instruments(archive, site, instrument, start, end, days=True)
     results = []
     for inst in insts:
         if engine == "prefect":

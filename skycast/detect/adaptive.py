@@ -68,7 +68,7 @@ from skycast.detect import CLEAR, NOT_SKY, THICK, THIN
 from skycast.detect.features import Encoding, nrbr
 from skycast.detect.thresholds import min_cross_entropy_threshold
 
-__all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_threshold",
+__all__ = ["ADAPTIVE_DEFAULTS", "IMAGE_RULE", "CameraReference", "otsu_threshold", "image_threshold",
            "reference_sample", "camera_reference", "detect_adaptive", "classify_ratio",
            "histogram_dip", "thick_threshold", "dark_threshold", "split_stats", "is_bimodal"]
 
@@ -304,20 +304,18 @@ def camera_reference(samples: Iterable[np.ndarray], *,
                            float(np.median(rows[up, 1])) if enough and both else None)
 
 
+IMAGE_RULE = ("min_separability", "max_dip", "max_image_shift", "min_class_fraction",
+              "min_mode_gap", "thick_depth", "dark_ratio", "min_clear_fraction")
+"""The keywords of the per-image rule (:func:`classify_ratio`; defaults in
+:data:`ADAPTIVE_DEFAULTS`) that :func:`detect_adaptive` passes on."""
+
+
 def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
                     encoding: Encoding = "display",
                     reference: CameraReference | float | None = None,
                     sun_mask: np.ndarray | None = None, sun_class: int = CLEAR,
-                    min_separability: float = ADAPTIVE_DEFAULTS["min_separability"],
-                    max_dip: float = ADAPTIVE_DEFAULTS["max_dip"],
-                    max_image_shift: float = ADAPTIVE_DEFAULTS["max_image_shift"],
-                    min_class_fraction: float = ADAPTIVE_DEFAULTS["min_class_fraction"],
-                    min_mode_gap: float = ADAPTIVE_DEFAULTS["min_mode_gap"],
-                    thick_depth: float = ADAPTIVE_DEFAULTS["thick_depth"],
-                    dark_ratio: float = ADAPTIVE_DEFAULTS["dark_ratio"],
-                    min_clear_fraction: float = ADAPTIVE_DEFAULTS["min_clear_fraction"],
                     default: float = ADAPTIVE_DEFAULTS["default"],
-                    return_info: bool = False):
+                    return_info: bool = False, **rule: float):
     """Per-camera and per-image thresholds on (B - R) / (B + R) (module docstring).
 
     Parameters
@@ -330,10 +328,14 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
         The camera's threshold (:func:`camera_reference`); default ``default``.
     sun_mask : ndarray (h, w) bool, optional
         Sun disc and glare: classified ``sun_class`` (where inside ``sky``), not thresholded.
-    min_separability, max_dip, max_image_shift, min_class_fraction, min_mode_gap : float
-        Bimodality tests and bound of the image threshold (:func:`image_threshold`).
-    thick_depth, dark_ratio, min_clear_fraction : float
-        The thin / thick rule (module docstring, step 3).
+    default : float
+        The threshold without a camera reference [1].
+    **rule : float
+        The per-image rule, any of :data:`IMAGE_RULE` (default :data:`ADAPTIVE_DEFAULTS`):
+        ``min_separability, max_dip, max_image_shift, min_class_fraction, min_mode_gap``, the
+        bimodality tests and bound of the image threshold (:func:`image_threshold`);
+        ``thick_depth, dark_ratio, min_clear_fraction``, the thin / thick rule (module
+        docstring, step 3). Another keyword is a ``TypeError``.
     return_info : bool
         Also return ``{"threshold", "camera_threshold", "eta", "bimodal"}``.
 
@@ -342,6 +344,11 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
     ndarray (h, w) uint8
         0 clear, 1 thin, 2 thick, 255 not sky (and the info dict when ``return_info``).
     """
+    unknown = sorted(set(rule) - set(IMAGE_RULE))
+    if unknown:
+        raise TypeError(f"detect_adaptive() got unexpected keyword arguments {unknown} (the "
+                        f"rule takes {', '.join(IMAGE_RULE)})")
+    dark_ratio = rule.get("dark_ratio", ADAPTIVE_DEFAULTS["dark_ratio"])
     lam = nrbr(image, encoding=encoding)
     ok = np.isfinite(lam)
     if sky is not None:
@@ -352,14 +359,8 @@ def detect_adaptive(image: np.ndarray, *, sky: np.ndarray | None = None,
     clear_level = reference.clear_level if is_ref else None
     out, info = classify_ratio(lam, ok, sun_mask, t_cam, sun_class=sun_class,
                                brightness=_brightness(image) if dark_ratio > 0 else None,
-                               dark_ratio=dark_ratio,
                                clear_brightness=reference.clear_brightness if is_ref else None,
-                               min_separability=min_separability, max_dip=max_dip,
-                               max_image_shift=max_image_shift,
-                               min_class_fraction=min_class_fraction,
-                               min_mode_gap=min_mode_gap, thick_depth=thick_depth,
-                               min_clear_fraction=min_clear_fraction,
-                               clear_level=clear_level)
+                               clear_level=clear_level, **rule)
     return (out, info) if return_info else out
 
 

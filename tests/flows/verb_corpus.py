@@ -297,45 +297,46 @@ def _(e):
 
 # -- forecast ------------------------------------------------------------------------------------
 
+def _with(args: list[str], *pairs) -> list[str]:
+    """``args`` with each ``option, value`` of ``pairs`` set: the value after the option
+    replaced where ``args`` has it, else both added."""
+    out = list(args)
+    for opt, val in zip(pairs[::2], pairs[1::2], strict=True):
+        if opt in out:
+            out[out.index(opt) + 1] = val
+        else:
+            out += [opt, val]
+    return out
+
+
+def _option_cases(verb: str, build: Callable[[Env], list[str]], rows: list[tuple]) -> None:
+    """One ``usage`` case per row ``(id, what, match, names, option, value, ...)``: the
+    arguments of ``build(e)`` with those options set (:func:`_with`; a value may be a function
+    of the case's folder), in the order of the rows."""
+    for cid, what, match, names, *pairs in rows:
+        def make(e, pairs=tuple(pairs)):
+            return _with(build(e), *(v(e) if callable(v) else v for v in pairs))
+        vcase(cid, verb, what, "usage", match, names)(make)
+
+
 def _fc(e, *extra):
     return ["forecast", *A, e.url, "--site", SITE, "--instrument", "tsi", "--domain",
             e.domain, "--camera", "nominal", "--classes", "truth", "--engine", "local", *extra]
 
 
-@vcase("forecast-domain-other-site", "forecast", "a domain whose site: is another site",
-       "usage", "is of site 'elsewhere', not 'tiny'", "--domain")
-def _(e):
-    args = _fc(e)
-    args[args.index("--domain") + 1] = _other_domain(e)
-    return args
-
-
-@vcase("forecast-horizon-1e12", "forecast", "--horizons-min 1e12", "usage",
-       "outside the valid range 0 to 360 min", "--horizons-min")
-def _(e):
-    return _fc(e, "--horizons-min", "1e12")
-
-
-@vcase("forecast-unknown-site", "forecast", "a site the archive does not have (not 'run "
-       "skycast detect first')", "usage", "has no site 'nowhere'", "--site")
-def _(e):
-    args = _fc(e)
-    args[args.index("--site") + 1] = "nowhere"
-    return args
-
-
-@vcase("forecast-reversed-window", "forecast", "--end before --start", "usage",
-       "reversed window", "--end")
-def _(e):
-    return _fc(e, "--start", "2024-05-01T18:10:00Z", "--end", "2024-05-01T18:00:00Z")
-
-
-@vcase("forecast-missing-domain", "forecast", "a domain file that does not exist", "usage",
-       "no such file, and no shipped domains config", "nodomain.yaml")
-def _(e):
-    args = _fc(e)
-    args[args.index("--domain") + 1] = str(e.tmp / "nodomain.yaml")
-    return args
+_option_cases("forecast", _fc, [
+    ("forecast-domain-other-site", "a domain whose site: is another site",
+     "is of site 'elsewhere', not 'tiny'", "--domain", "--domain", _other_domain),
+    ("forecast-horizon-1e12", "--horizons-min 1e12", "outside the valid range 0 to 360 min",
+     "--horizons-min", "--horizons-min", "1e12"),
+    ("forecast-unknown-site", "a site the archive does not have (not 'run skycast detect "
+     "first')", "has no site 'nowhere'", "--site", "--site", "nowhere"),
+    ("forecast-reversed-window", "--end before --start", "reversed window", "--end",
+     "--start", "2024-05-01T18:10:00Z", "--end", "2024-05-01T18:00:00Z"),
+    ("forecast-missing-domain", "a domain file that does not exist",
+     "no such file, and no shipped domains config", "nodomain.yaml",
+     "--domain", lambda e: str(e.tmp / "nodomain.yaml")),
+])
 
 
 @vcase("forecast-archive-is-file", "forecast", "--archive a regular file", "usage",
@@ -901,55 +902,20 @@ def _(e):
             "2024-06-01T18:00:00Z", "--end", "2024-06-01T18:10:00Z", "--height-m", "1500"]
 
 
-@vcase("forecast-negative-horizon", "forecast", "--horizons-min -5", "usage",
-       "'-5' must be a finite number >= 0", "--horizons-min")
-def _(e):
-    return _fc(e, "--horizons-min", "0,-5")
-
-
-@vcase("forecast-bad-camera", "forecast", "--camera fisheye", "usage", "'fisheye'", "--camera")
-def _(e):
-    args = _fc(e)
-    args[args.index("--camera") + 1] = "fisheye"
-    return args
-
-
-@vcase("forecast-negative-height", "forecast", "--height -100", "usage", "-100", "--height")
-def _(e):
-    return _fc(e, "--height", "-100")
-
-
-@vcase("forecast-zero-issue-every", "forecast", "--issue-every-s 0", "usage",
-       "--issue-every-s", "--issue-every-s")
-def _(e):
-    return _fc(e, "--issue-every-s", "0")
-
-
-@vcase("forecast-empty-window", "forecast", "a window with no images", "usage",
-       "no images of tiny/tsi in", "--start")
-def _(e):
-    return _fc(e, "--start", "2024-06-01T18:00:00Z", "--end", "2024-06-01T18:10:00Z")
-
-
-@vcase("forecast-bad-method", "forecast", "--method magic", "usage", "'magic'", "--method")
-def _(e):
-    return _fc(e, "--method", "magic")
-
-
-@vcase("forecast-unknown-classes", "forecast", "--classes best", "usage", "'best'",
-       "--classes")
-def _(e):
-    args = _fc(e)
-    args[args.index("--classes") + 1] = "best"
-    return args
-
-
-@vcase("forecast-shipped-domain-other-site", "forecast", "a shipped domain id of another site",
-       "usage", "not 'tiny'", "--domain")
-def _(e):
-    args = _fc(e)
-    args[args.index("--domain") + 1] = "twin-plant"
-    return args
+_option_cases("forecast", _fc, [
+    ("forecast-negative-horizon", "--horizons-min -5", "'-5' must be a finite number >= 0",
+     "--horizons-min", "--horizons-min", "0,-5"),
+    ("forecast-bad-camera", "--camera fisheye", "'fisheye'", "--camera", "--camera", "fisheye"),
+    ("forecast-negative-height", "--height -100", "-100", "--height", "--height", "-100"),
+    ("forecast-zero-issue-every", "--issue-every-s 0", "--issue-every-s", "--issue-every-s",
+     "--issue-every-s", "0"),
+    ("forecast-empty-window", "a window with no images", "no images of tiny/tsi in", "--start",
+     "--start", "2024-06-01T18:00:00Z", "--end", "2024-06-01T18:10:00Z"),
+    ("forecast-bad-method", "--method magic", "'magic'", "--method", "--method", "magic"),
+    ("forecast-unknown-classes", "--classes best", "'best'", "--classes", "--classes", "best"),
+    ("forecast-shipped-domain-other-site", "a shipped domain id of another site", "not 'tiny'",
+     "--domain", "--domain", "twin-plant"),
+])
 
 
 @vcase("evaluate-bad-variable", "evaluate", "--variable dni", "usage", "'dni'", "--variable")
@@ -1085,24 +1051,14 @@ def _(e):
     return args
 
 
-@vcase("forecast-folder-unknown-site-id", "forecast-folder", "--site an id nothing ships",
-       "usage", "no such file", "--site")
-def _(e):
-    args = _ff(e)
-    args[args.index("--site") + 1] = "atlantis"
-    return args
-
-
-@vcase("forecast-folder-zero-issue-every", "forecast-folder", "--issue-every-min 0", "usage",
-       "--issue-every-min", "--issue-every-min")
-def _(e):
-    return _ff(e, "--issue-every-min", "0")
-
-
-@vcase("forecast-folder-negative-height", "forecast-folder", "--cloud-height-m -1", "usage",
-       "--cloud-height-m", "--cloud-height-m")
-def _(e):
-    return _ff(e, "--cloud-height-m", "-1")
+_option_cases("forecast-folder", _ff, [
+    ("forecast-folder-unknown-site-id", "--site an id nothing ships", "no such file", "--site",
+     "--site", "atlantis"),
+    ("forecast-folder-zero-issue-every", "--issue-every-min 0", "--issue-every-min",
+     "--issue-every-min", "--issue-every-min", "0"),
+    ("forecast-folder-negative-height", "--cloud-height-m -1", "--cloud-height-m",
+     "--cloud-height-m", "--cloud-height-m", "-1"),
+])
 
 
 @vcase("reprocess-unknown-site", "reprocess", "--sites nowhere", "usage",

@@ -136,6 +136,24 @@ def test_dark_cloud_is_thick():
     assert (on[:, :30] == CLEAR).all()
 
 
+def test_rule_keywords_reach_the_rule_and_others_are_refused():
+    """detect_adaptive passes its per-image rule (IMAGE_RULE) to classify_ratio unchanged: the
+    same classes as classify_ratio on the same ratio image; a keyword outside the rule (a
+    folder option, a typo) is a TypeError naming it."""
+    from skycast.detect.adaptive import IMAGE_RULE, classify_ratio
+    from skycast.detect.features import nrbr
+
+    img, inside, _, _, sun = _frame()
+    rule = {"min_separability": 9.0, "thick_depth": 0.5, "dark_ratio": 0.0}
+    assert set(rule) <= set(IMAGE_RULE)
+    got = detect_adaptive(img, sky=inside, sun_mask=sun, reference=0.2, **rule)
+    lam = nrbr(img, encoding="display")
+    want, _ = classify_ratio(lam, np.isfinite(lam) & inside, sun, 0.2, **rule)
+    assert np.array_equal(got, want)
+    with pytest.raises(TypeError, match="thick_dept"):
+        detect_adaptive(img, thick_dept=1.0)
+
+
 def test_folder_options_pass_through_classify_folder():
     """The camera reference's own options (max_camera_shift, min_images) reach the folder
     pass and are not handed to the per-image classifier."""
