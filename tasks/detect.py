@@ -292,8 +292,9 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     from skycast.detect.sky_region import shadowband_mask
 
     lib = empty_library(instrument, enc, calibration_id=cal_id)
-    zs, azs = sun_position(to_utc(times, source="image times", timezone="UTC"), cfg.latitude,
-                           cfg.longitude, cfg.altitude_m) if len(sel) else (np.array([]), np.array([]))
+    zs, azs = (sun_position(to_utc(times, source="image times", timezone="UTC"), cfg.latitude,
+                            cfg.longitude, cfg.altitude_m) if len(sel)
+               else (np.array([]), np.array([])))
     added = 0
     for k, i in enumerate(sel):
         if added >= max_images:

@@ -46,8 +46,9 @@ import xarray as xr
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
 
-__all__ = ["open_product", "product_names", "class_product", "product_truth_assisted", "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster", "HeightSource",
-           "MotionSource", "measured_kt"]
+__all__ = ["open_product", "product_names", "class_product", "product_truth_assisted",
+           "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster",
+           "HeightSource", "MotionSource", "measured_kt"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
 CAMERA_SOURCES = ("auto", "calibration", "nominal", "truth")

@@ -130,8 +130,8 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
     want = [s for s in STAGES if s in (stages or cfg.stages)]
     lon = site_longitude(archive, scfg, configs_dir)
     start, end = solar_day_window(day, lon)
-    ctx = StageContext(archive, cfg, scfg, day, to_naive_utc_timestamp(start), to_naive_utc_timestamp(end),
-               configs_dir, log)
+    ctx = StageContext(archive, cfg, scfg, day, to_naive_utc_timestamp(start),
+                       to_naive_utc_timestamp(end), configs_dir, log)
     owner = owner or state.new_owner()
     arc = Archive(archive, "a")
     arc._ensure_site_id(site)

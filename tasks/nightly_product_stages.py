@@ -45,8 +45,8 @@ def stage_height(ctx: StageContext) -> dict:
             arc = Archive(ctx.archive, "r")
             name = truth_product_name(pair.id, pair_truth_assisted(pair))
             # and the heights mapped through a calibration seeded from truth (<pair>_truth)
-            done = {pd.Timestamp(t) for n in sorted({name, truth_product_name(pair.id, ["calibration"])})
-                    for t in stored_times(arc, site.id, n)}
+            names = sorted({name, truth_product_name(pair.id, ["calibration"])})
+            done = {pd.Timestamp(t) for n in names for t in stored_times(arc, site.id, n)}
         except (KeyError, SkycastError):
             done = set()
         times: list[pd.Timestamp] = []
