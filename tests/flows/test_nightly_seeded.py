@@ -9,8 +9,10 @@ truth."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
+import yaml
 
 from bench import truth_removal_tiny as tiny
 from skycast.storage.archive import Archive
@@ -26,6 +28,9 @@ def seeded_run(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("seeded-nightly")
     f = tiny.write_files(root / "configs")
+    scene = yaml.safe_load(Path(f["scene"]).read_text())
+    scene["hours"] = 0.1  # 6 images a camera: enough for motion, a height and forecasts
+    Path(f["scene"]).write_text(yaml.safe_dump(scene))
     url = str(root / "seeded.zarr")
     run_twin_generate_local(f["scene"], url, tiny.DAY, 1)
     seeded = _seed_calibrations(url, tiny.SITE, tiny.DAY)
