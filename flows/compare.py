@@ -37,14 +37,16 @@ __all__ = ["run_comparison", "forecast_instrument", "prepare_instrument", "compa
 def prepare_instrument(exp, inst, engine: str = "local", dask_address: str | None = None) -> dict:
     """Run the stages ``exp.prepare`` names where the instrument's product is missing."""
     from skycast.storage.archive import Archive
-    from skycast.tasks.forecast_inputs import open_product
+    from skycast.tasks.forecast_inputs import class_product, open_product
     from skycast.tasks.motion import product_name as motion_product
 
     arc_url, site = exp.archive_of(inst), exp.site_of(inst)
     done: dict = {}
     start, end = exp.start.isoformat(), exp.end.isoformat()
-    if "detect" in exp.prepare and inst.classes == "product" and \
-            open_product(Archive(arc_url, "r"), site, f"cloud_class/{inst.instrument}") is None:
+    arc = Archive(arc_url, "r")
+    # cloud_class/<id>, or its _truth form where a calibration seeded from truth made it
+    if "detect" in exp.prepare and inst.classes == "product" and open_product(
+            arc, site, class_product(arc, site, inst.instrument, truth=True)) is None:
         from skycast.flows.detect import run_detect, run_detect_local
 
         # the class product is blind: a truth-camera run detects through the instrument's own

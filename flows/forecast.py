@@ -142,15 +142,20 @@ def demo_forecast_stage(archive: str, dask_address: str | None = None, *,
     from skycast.storage.archive import Archive
     from skycast.storage.cameras import camera_for
     from skycast.tasks.forecast_eval import evaluate_forecast
-    from skycast.tasks.forecast_inputs import open_product
+    from skycast.tasks.forecast_inputs import class_product, open_product
 
     t0 = time.perf_counter()
     arc = Archive(archive, "r")
-    camera = camera_for(arc, site, instrument, "auto").source  # calibration or nominal
-    classes = "product" if open_product(arc, site, f"cloud_class/{instrument}") is not None \
+    cam = camera_for(arc, site, instrument, "auto")
+    camera = cam.source  # calibration or nominal
+    # a calibration seeded from truth: its products are the *_truth ones (skycast.truth)
+    tr = bool(cam.truth_assisted)
+    classes = "product" if open_product(arc, site, class_product(arc, site, instrument,
+                                                                 truth=tr)) is not None \
         else "detect"
     stages = {}
-    if open_product(arc, site, f"motion/{instrument}") is None:
+    if open_product(arc, site, f"motion/{instrument}") is None and not (
+            tr and open_product(arc, site, f"motion/{instrument}_truth") is not None):
         from skycast.flows.motion import demo_motion_stage
 
         stages["motion"] = demo_motion_stage(archive, dask_address, site=site,
