@@ -4,7 +4,7 @@ Usage::
 
     python docs/detect_transfer.py [--data ../shared/data] [--twin-frames 40]
         [--out docs/figures/detect_transfer.json] [--methods ...] [--learned-multi]
-        [--limit N] [--summary JSON]
+        [--limit N] [--no-wahrsis] [--diagnostics] [--summary JSON]
 
 Sources (truth codes of :mod:`skycast.detect.transfer`):
 
@@ -24,13 +24,25 @@ k-th pixel of each image (k = ceil(longest side / 150): 3 for the twin's 320 px 
 SWIMSEG's 600 px patches, 1 for SWIMCAT); the method rows on the full images.
 
 Tuning, held out: the parameters of ``adaptive`` (fixed threshold, bimodality test with its
-separability, valley and mode-gap limits, camera reference on / off) and the threshold of the fixed baseline ``fixed_nrbr`` are chosen on two
-sources and scored on the third; within SWIMSEG also on one date fold and scored on the other.
+separability and mode-gap limits, camera reference on / off) and the threshold of the fixed
+baseline ``fixed_nrbr`` are chosen on two sources and scored on the third; within SWIMSEG
+also on one date fold and scored on the other. A source counts in the choice as the mean of
+its whole images and of its 3 x 3 tiles (:data:`TILES`: small views, many of one class, as
+in a source of category patches), so a per-image split that only pays on scenes holding sky
+and cloud together is not chosen; the row ``adaptive (held-out tuned, whole images)`` is the
+former choice on whole images only, and ``<source>:tiles`` rows score the tiles.
 The thin / thick rule (``thick_depth``, ``dark_ratio``: :data:`THICK_GRID`) is chosen on the
 thin / thick accuracy of the sources with thickness labels other than the held-out one. The
 all-sources choice (every source for the parameters, twin and SWIMCAT for thin / thick) is
-scored as its own row (not held out). The last line printed is the JSON written to
-``--out``; ``--summary JSON`` prints a finished run's tables again.
+scored as its own row (not held out). Also printed: the shares of clear / thin / thick of
+each SWIMCAT category (B-pattern included) per method; the held-out accuracy of one fixed
+threshold after a white-balance normalisation per folder (grey world, or the threshold
+anchored on the folder's clearest sky: :func:`normalisation_scores`); and the cloud
+fraction and thin share of the cloud of the real WAHRSIS frames (unlabelled; ``auto`` and
+``hyta``). The last line printed is the JSON written to ``--out``; ``--summary JSON``
+prints a finished run's tables again; ``--diagnostics`` prints only the per-image checks
+behind the choices (:func:`diagnostics`: bimodality tests, camera thresholds, SWIMCAT
+brightness) and the WAHRSIS frames, without the grid.
 
 SWIMSEG / SWIMCAT: Dev, Lee and Winkler (2015, 2017), CC BY-NC 4.0 (read in place, never
 copied; no model trained on them is written here unless ``--learned-multi``, which keeps it
@@ -76,13 +88,37 @@ from skycast.detect.transfer import (  # noqa: E402
 SOURCES = ("twin", "swimseg", "swimcat")
 GRID = {"default": (0.15, 0.18, 0.21, 0.24),
         "min_separability": (0.6, 0.7, 0.8, 9.0),  # 9: never bimodal (camera threshold only)
-        "max_dip": (0.5, 1.0),  # 1: no valley test
+        "max_dip": (1.0,),  # 1: no valley test (0.5 was never chosen on any source)
         "max_camera_shift": (0.0, 0.10, 0.20),  # 0: no camera reference
         "min_mode_gap": (0.0, 0.10, 0.15, 0.20)}
 THICK_GRID = tuple(itertools.product((0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0),
-                                     (0.0, 0.7, 0.85, 1.0)))
+                                     (0.0, 0.7, 0.85, 1.0, 1.15, 1.3, 1.5)))
 """(thick_depth, dark_ratio) pairs of the thin / thick rule (dark_ratio 0: brightness off)."""
 FIXED_GRID = tuple(np.round(np.arange(0.04, 0.32, 0.02), 2))
+TILES = 3
+"""Each tuning image is also cut into TILES x TILES tiles (those at least 90 % sky): a choice
+is scored on a source as the mean of its whole images' and its tiles' accuracy, so it must
+also be right for small views of one class (all sky or all cloud), which whole scenes seldom
+are."""
+
+
+def tiles(items, regs, lams, bris, n: int = TILES, min_sky: float = 0.9):
+    """The n x n tiles (at least ``min_sky`` sky) of the subsampled items, as the four lists
+    of :func:`_cache` (views of the arrays)."""
+    out = ([], [], [], [])
+    for it, r, lam, bri in zip(items, regs, lams, bris, strict=True):
+        h, w = lam.shape
+        hs, ws = h // n, w // n
+        for a, b in itertools.product(range(n), range(n)):
+            sl = (slice(a * hs, (a + 1) * hs), slice(b * ws, (b + 1) * ws))
+            if hs < 8 or ws < 8 or r.sky[sl].mean() < min_sky:
+                continue
+            out[0].append(Item(it.source, f"{it.name}:t{a}{b}", it.image[sl], it.truth[sl],
+                               it.group, it.label))
+            out[1].append(type(r)(r.sky[sl], r.sun[sl], r.kind))
+            out[2].append(lam[sl])
+            out[3].append(bri[sl])
+    return out
 
 
 def load(data: Path, twin_frames: int) -> dict[str, list[Item]]:
@@ -194,7 +230,7 @@ def tune(parts: dict, cache: dict) -> dict:
     from all the source's images: it uses no labels) and summed over each part's images."""
     grid = [dict(zip(GRID, v, strict=True)) for v in itertools.product(*GRID.values())]
     per = {}
-    for src in SOURCES:
+    for src in [*SOURCES, *(f"{s}:tiles" for s in SOURCES)]:
         c = cache[src]
         a = np.stack([_adaptive_conf(c["items"], c["regs"], c["lams"], c["bris"], p,
                                      (1.0, 0.0), per_item=True) for p in grid])
@@ -207,7 +243,7 @@ def tune(parts: dict, cache: dict) -> dict:
         print(f"tuned grid on {src}", flush=True)
     res = {"adaptive": {}, "fixed": {}, "thick": {}}
     for name, idx in parts.items():
-        a, f, k = per[name.split(":")[0]]
+        a, f, k = per[name if name.endswith(":tiles") else name.split(":")[0]]
         res["adaptive"][name] = [summary(x[idx].sum(axis=0))["pixel_accuracy"] for x in a]
         res["fixed"][name] = [summary(x[idx].sum(axis=0))["pixel_accuracy"] for x in f]
         res["thick"][name] = [summary(x[idx].sum(axis=0)).get("thin_thick_accuracy")
@@ -217,7 +253,10 @@ def tune(parts: dict, cache: dict) -> dict:
 
 
 def choose(scores: dict, train: list[str], grid):
-    m = np.mean([scores[n] for n in train], axis=0)
+    """The grid point of the best mean score over ``train``, each source counted as the mean
+    of its whole images and its tiles (:data:`TILES`) where the tiles were scored."""
+    m = np.mean([np.mean([scores[n], scores[f"{n}:tiles"]], axis=0)
+                 if f"{n}:tiles" in scores else scores[n] for n in train], axis=0)
     return grid[int(np.argmax(m))], float(np.max(m))
 
 
@@ -228,13 +267,222 @@ def choose_thick(scores: dict, train: list[str]) -> float:
     return THICK_GRID[int(np.argmax(np.mean(np.asarray(rows, float), axis=0)))]
 
 
-def run_method(method, items, regs, options=None):
+def run_method(method, items, regs, options=None, shares=None):
+    """Confusion and seconds per image of ``method`` on full images; with a dict ``shares``,
+    also the shares of clear / thin / thick / 255 among the sky pixels of each patch category
+    (``Item.label``: SWIMCAT's categories, B-pattern included) under ``shares[method]``."""
     c = np.zeros((4, 4), np.int64)
     t0 = time.perf_counter()
     cls = classify_folder([it.image for it in items], method, regions=regs, options=options)
-    for it, k in zip(items, cls, strict=True):
+    secs = (time.perf_counter() - t0) / max(1, len(items))
+    counts: dict = {}
+    for it, k, r in zip(items, cls, regs, strict=True):
         c += confusion4(it.truth, k)
-    return c, (time.perf_counter() - t0) / max(1, len(items))
+        if it.label is not None:
+            v = k[r.sky]
+            counts.setdefault(it.label, np.zeros(4, np.int64))
+            counts[it.label] += [np.count_nonzero(v == x) for x in (0, 1, 2, NOT_SKY)]
+    if shares is not None and counts:
+        shares[method] = {lab: [round(float(x), 3) for x in n / max(1, n.sum())]
+                          for lab, n in sorted(counts.items())}
+    return c, secs
+
+
+NORMALISATIONS = ("none", "grey_world_folder", "clear_anchor_folder")
+NORM_GRID = tuple(np.round(np.arange(-0.30, 0.31, 0.02), 2))
+
+
+def normalisation_scores(cache) -> dict:
+    """Held-out pixel accuracy of one fixed threshold after each white-balance normalisation
+    (:data:`NORMALISATIONS`; thresholds :data:`NORM_GRID`, chosen on the other two sources):
+    ``none`` (B - R) / (B + R) as it is; ``grey_world_folder`` B scaled by mean R / mean B over
+    the sky pixels of the source's images (grey world per camera, so R and B balance over
+    the folder); ``clear_anchor_folder`` the threshold set relative to the folder's clear sky
+    (the 95th percentile of its pooled ratio). Subsampled pixels as in the grid search."""
+    acc = {}
+    for src in SOURCES:
+        c = cache[src]
+        sky = [r.sky for r in c["regs"]]
+        red = np.concatenate([it.image[..., 0][k].ravel() for it, k in zip(c["items"], sky,
+                                                                           strict=True)])
+        blue = np.concatenate([it.image[..., 2][k].ravel() for it, k in zip(c["items"], sky,
+                                                                            strict=True)])
+        gain = float(red.astype(np.float64).mean() / max(1.0, blue.astype(np.float64).mean()))
+        q95 = float(np.percentile(np.concatenate([lam[k] for lam, k in zip(c["lams"], sky,
+                                                                           strict=True)]), 95))
+        for norm in NORMALISATIONS:
+            lams = c["lams"]
+            if norm == "grey_world_folder":
+                lams = []
+                for it in c["items"]:
+                    x = it.image[..., :3].astype(np.float32)
+                    r, b = x[..., 0] + 1.0, x[..., 2] * gain + 1.0
+                    lams.append((b - r) / (b + r))
+            off = q95 if norm == "clear_anchor_folder" else 0.0
+            acc[(src, norm)] = np.array([summary(_fixed_conf(c["items"], c["regs"], lams,
+                                                             t + off))["pixel_accuracy"]
+                                         for t in NORM_GRID])
+    out = {}
+    for norm in NORMALISATIONS:
+        for held in SOURCES:
+            train = [s for s in SOURCES if s != held]
+            k = int(np.argmax(np.mean([acc[(s, norm)] for s in train], axis=0)))
+            out.setdefault(norm, {})[held] = {"threshold": float(NORM_GRID[k]),
+                                              "held_out": float(acc[(held, norm)][k]),
+                                              "best_on_it": float(acc[(held, norm)].max())}
+            print(f"white balance {norm:20s} {held:8s} threshold {NORM_GRID[k]:+.2f}  held out "
+                  f"{acc[(held, norm)][k]:.3f}  (best on it {acc[(held, norm)].max():.3f})",
+                  flush=True)
+    return out
+
+
+def gmm2_ashman_d(values, threshold, *, iters: int = 60) -> float:
+    """Ashman's D of a two-Gaussian fit (EM on a 256-bin histogram, started from the split at
+    ``threshold``): ``sqrt(2) |m1 - m2| / sqrt(s1^2 + s2^2)``; D > 2 is the usual limit for two
+    separated modes (Ashman, Bird and Zepf 1994, AJ 108, 2348)."""
+    h, e = np.histogram(np.clip(values, -0.3, 0.6), bins=256, range=(-0.3, 0.6))
+    c = 0.5 * (e[1:] + e[:-1])
+    p = h / max(1, h.sum())
+    lo = c < threshold
+    w = np.array([p[lo].sum(), p[~lo].sum()])
+    if w.min() <= 0:
+        return 0.0
+    m = np.array([(p[lo] * c[lo]).sum() / w[0], (p[~lo] * c[~lo]).sum() / w[1]])
+    sd = np.sqrt(np.array([(p[lo] * (c[lo] - m[0]) ** 2).sum() / w[0],
+                           (p[~lo] * (c[~lo] - m[1]) ** 2).sum() / w[1]]))
+    sd = np.maximum(sd, (e[1] - e[0]) / 2)
+    for _ in range(iters):
+        g = w[:, None] / sd[:, None] * np.exp(-0.5 * ((c[None] - m[:, None]) / sd[:, None]) ** 2)
+        rp = g / np.maximum(g.sum(0), 1e-300) * p
+        w = rp.sum(1)
+        if w.min() < 1e-6:
+            break
+        m = (rp * c).sum(1) / w
+        sd = np.maximum(np.sqrt((rp * (c - m[:, None]) ** 2).sum(1) / w), (e[1] - e[0]) / 2)
+    return float(np.sqrt(2) * abs(m[1] - m[0]) / np.sqrt(sd[0] ** 2 + sd[1] ** 2))
+
+
+BIMODALITY_TESTS = {
+    "never (fixed 0.18)": lambda st: False,
+    "always (Otsu on every image)": lambda st: st["finite"],
+    "separability >= 0.7": lambda st: st["eta"] >= 0.7 and st["side"] >= 0.05,
+    "Ashman D >= 2": lambda st: st["D"] >= 2 and st["side"] >= 0.05,
+    "separability >= 0.7, gap >= 0.10": lambda st: (st["eta"] >= 0.7 and st["side"] >= 0.05
+                                                    and st["gap"] >= 0.10),
+    "separability >= 0.7, gap >= 0.15": lambda st: (st["eta"] >= 0.7 and st["side"] >= 0.05
+                                                    and st["gap"] >= 0.15),
+    "separability >= 0.7, gap >= 0.20": lambda st: (st["eta"] >= 0.7 and st["side"] >= 0.05
+                                                    and st["gap"] >= 0.20),
+}
+"""Tests of whether an image is split at its own Otsu threshold (else the fixed 0.18)."""
+
+
+def diagnostics(cache) -> dict:
+    """Per-image checks behind the choices (subsampled pixels, no grid): for each source and
+    bimodality test of :data:`BIMODALITY_TESTS`, the share of images split at their own Otsu
+    threshold and the pixel accuracy (split images at Otsu's, the others at 0.18), with the
+    largest per-image gain of a split; Ashman's D per SWIMCAT category; the camera threshold
+    of each source under the clear-level rule and the former pooled rule; and the brightness
+    of SWIMCAT's cloud categories over the camera's clear sky."""
+    from skycast.detect.adaptive import reference_sample
+
+    out: dict = {}
+    for src in SOURCES:
+        c = cache[src]
+        stats = []
+        for it, r, lam in zip(c["items"], c["regs"], c["lams"], strict=True):
+            ok = r.sky & np.isfinite(lam)
+            vals = lam[ok & ~r.sun]
+            t, eta = otsu_threshold(vals)
+            fin = bool(np.isfinite(t))
+            side, gap = split_stats(vals, t) if fin else (0.0, 0.0)
+            confs = {}
+            for name, th in (("fixed", 0.18), ("otsu", t if fin else 0.18)):
+                cls = np.full(lam.shape, NOT_SKY, np.uint8)
+                cls[ok] = np.where(lam[ok] < th, 2, 0)
+                cls[r.sun & ok] = 0
+                confs[name] = confusion4(it.truth, cls)
+            stats.append({"finite": fin, "eta": eta, "side": side, "gap": gap,
+                          "D": gmm2_ashman_d(vals, t) if fin else 0.0, "label": it.label,
+                          **confs})
+        for name, test in BIMODALITY_TESTS.items():
+            split = [bool(test(st)) for st in stats]
+            conf = sum(st["otsu"] if s else st["fixed"] for st, s in zip(stats, split,
+                                                                          strict=True))
+            gains = [summary(st["otsu"])["pixel_accuracy"] - summary(st["fixed"])["pixel_accuracy"]
+                     for st, s in zip(stats, split, strict=True)
+                     if s and st["fixed"].sum() > 0]  # B-pattern patches: nothing labelled
+            row = {"split_share": round(float(np.mean(split)), 3),
+                   "pixel_accuracy": round(summary(conf)["pixel_accuracy"], 3),
+                   "largest_gain": round(float(max(gains)), 3) if gains else None}
+            out.setdefault("bimodality", {}).setdefault(src, {})[name] = row
+            print(f"bimodality {src:8s} {name:34s} split {row['split_share']:.3f}  acc "
+                  f"{row['pixel_accuracy']:.3f}  largest gain {row['largest_gain']}", flush=True)
+        smp = [reference_sample(it.image, r.sky & ~r.sun, n=5000, with_brightness=True)
+               for it, r in zip(c["items"], c["regs"], strict=True)]
+        now, former = camera_reference(smp), camera_reference(smp, clear_fraction=0.0)
+        out.setdefault("camera_threshold", {})[src] = {
+            "now": round(now.threshold, 3), "former": round(former.threshold, 3),
+            "pooled_split": round(float(now.pooled_threshold), 3),
+            "clear_level": round(float(now.clear_level), 3)}
+        print(f"camera threshold {src:8s} now {now.threshold:.3f}  former {former.threshold:.3f}"
+              f"  pooled split {now.pooled_threshold:.3f}  clear level {now.clear_level:.3f}",
+              flush=True)
+        if src == "swimcat":
+            for lab in sorted({st["label"] for st in stats}):
+                d = [st["D"] for st in stats if st["label"] == lab]
+                q = np.percentile(d, [10, 50, 90]).round(2).tolist()
+                out.setdefault("ashman_d", {})[lab] = q
+                print(f"Ashman D swimcat {lab:14s} p10/p50/p90 {q}", flush=True)
+            for lab in ("A-sky", "B-pattern", "C-thick-dark", "D-thick-white", "E-veil"):
+                b = [float(np.median(bri[r.sky])) / now.clear_brightness
+                     for it, r, bri in zip(c["items"], c["regs"], c["bris"], strict=True)
+                     if it.label == lab]
+                q = np.percentile(b, [10, 50, 90]).round(2).tolist()
+                out.setdefault("brightness_over_clear", {})[lab] = q
+                print(f"brightness / camera clear sky swimcat {lab:14s} p10/p50/p90 {q}",
+                      flush=True)
+    return out
+
+
+FORMER = {"clear_fraction": 0.0, "dark_ratio": 1.0}
+"""The options that give ``adaptive`` its former shipped rule (the camera threshold the
+bounded pooled split, cloud thick where darker than the clear sky)."""
+WAHRSIS_METHODS = (("auto", "auto", {}), ("adaptive_former", "adaptive", FORMER),
+                   ("hyta", "hyta", {}))
+
+
+def wahrsis(data: Path, methods=WAHRSIS_METHODS) -> list[dict]:
+    """Cloud fraction and thin share of the cloud of the real WAHRSIS frames (unlabelled), each
+    camera's three exposures one folder, classified as ``detect-folder`` does."""
+    from skycast.detect.interface import cloud_fraction, folder_options
+    from skycast.storage.folder_images import read_rgb8
+
+    out = []
+    for cam in ("wahrsis3", "wahrsis4"):
+        paths = sorted((data / "wahrsis-stereo" / cam).glob("*.jpg"))
+        if not paths:
+            continue
+        ims = [read_rgb8(p)[0] for p in paths]
+        regs = [folder_region(im) for im in ims]
+        for label, opts in (("now", {}), ("former", FORMER)):
+            ref = folder_options("adaptive", ims, [r.sky & ~r.sun for r in regs],
+                                 **opts)[0]["reference"]
+            out.append({"camera": cam, "camera_threshold": label,
+                        "threshold": round(ref.threshold, 3)})
+            print(f"wahrsis {cam} camera threshold {label:6s} {ref.threshold:.3f}", flush=True)
+        for m, method, opts in methods:
+            for p, cls in zip(paths, classify_folder(ims, method, regions=regs, options=opts),
+                              strict=True):
+                f = cloud_fraction(cls)
+                row = {"camera": cam, "frame": p.stem.rsplit("-", 1)[-1], "method": m,
+                       "cloud_fraction": round(float(f["total"]), 3),
+                       "thin_share": round(float(f["thin"] / f["total"]), 3)
+                       if f["total"] > 0 else None}
+                out.append(row)
+                print(f"wahrsis {cam} {row['frame']:5s} {m:10s} cloud {row['cloud_fraction']:.3f}"
+                      f"  thin share of cloud {row['thin_share']}", flush=True)
+    return out
 
 
 def train_held_out_models(cache) -> dict:
@@ -274,6 +522,21 @@ def print_summary(path: str) -> None:
     k = grid.index(r["all_sources_choice"])
     for name, scores in r["grid_scores"]["adaptive"].items():
         print(f"{name:14s} {'adaptive (all-sources choice, grid)':32s} {scores[k]:6.3f}")
+    for name, per in r.get("category_shares", {}).items():
+        for m, d in per.items():
+            for lab, v in d.items():
+                print(f"{name:14s} {m:32s} {lab:14s} clear/thin/thick/255 {v}")
+    for norm, per in r.get("white_balance", {}).items():
+        for held, v in per.items():
+            print(f"white balance {norm:20s} {held:8s} threshold {v['threshold']:+.2f}  held out "
+                  f"{v['held_out']:.3f}  (best on it {v['best_on_it']:.3f})")
+    for w in r.get("wahrsis", []):
+        if "camera_threshold" in w:
+            print(f"wahrsis {w['camera']} camera threshold {w['camera_threshold']:6s} "
+                  f"{w['threshold']:.3f}")
+            continue
+        print(f"wahrsis {w['camera']} {w['frame']:5s} {w['method']:10s} cloud "
+              f"{w['cloud_fraction']:.3f}  thin share of cloud {w['thin_share']}")
     print(json.dumps({"all_sources_choice": r["all_sources_choice"],
                       "all_sources_thick": r.get("all_sources_thick"),
                       "held_out_choices": r["held_out_choices"]}))
@@ -290,6 +553,11 @@ def main(argv=None) -> int:
     ap.add_argument("--learned-multi", action="store_true",
                     help="also train the multi-source model on two sources and score it on "
                     "the third (in memory only)")
+    ap.add_argument("--no-wahrsis", dest="wahrsis", action="store_false",
+                    help="leave out the WAHRSIS frames' cloud fraction and thin share")
+    ap.add_argument("--diagnostics", action="store_true",
+                    help="only the per-image checks behind the choices (bimodality tests, "
+                    "camera thresholds, SWIMCAT brightness) and the WAHRSIS frames; no grid")
     ap.add_argument("--summary", metavar="JSON",
                     help="print the figures of a finished run's JSON and stop")
     a = ap.parse_args(argv)
@@ -308,9 +576,19 @@ def main(argv=None) -> int:
         regs, s_items, s_regs, s_lams, s_bris = _cache(items)
         cache[s] = {"items": s_items, "regs": s_regs, "lams": s_lams, "bris": s_bris,
                     "full_items": items, "full_regs": regs}
+        t_items, t_regs, t_lams, t_bris = tiles(s_items, s_regs, s_lams, s_bris)
+        cache[f"{s}:tiles"] = {"items": t_items, "regs": t_regs, "lams": t_lams,
+                               "bris": t_bris}
+    if a.diagnostics:
+        diag = diagnostics(cache)
+        diag["wahrsis"] = wahrsis(Path(a.data)) if a.wahrsis else []
+        print(json.dumps(diag, default=float))
+        return 0
     days = sorted({it.group for it in data["swimseg"]})
     fold = {d: k % 2 for k, d in enumerate(days)}
     parts = {s: list(range(len(data[s]))) for s in SOURCES}
+    parts.update({f"{s}:tiles": list(range(len(cache[f"{s}:tiles"]["items"])))
+                  for s in SOURCES})
     for f in (0, 1):
         parts[f"swimseg:fold{f}"] = [i for i, it in enumerate(data["swimseg"])
                                      if fold[it.group] == f]
@@ -318,23 +596,31 @@ def main(argv=None) -> int:
     grid = sc["grid"]
     # held-out choices
     held = {}
+    whole = {k: {n: v for n, v in d.items() if not n.endswith(":tiles")}
+             for k, d in sc.items() if k != "grid"}
     for s in SOURCES:
         train = [t for t in SOURCES if t != s]
         p, _ = choose(sc["adaptive"], train, grid)
+        pw, _ = choose(whole["adaptive"], train, grid)
         ft, _ = choose(sc["fixed"], train, list(FIXED_GRID))
         thick = choose_thick(sc["thick"], [t for t in train if t != "swimseg"])
-        held[s] = {"adaptive_params": p, "thick": thick, "fixed_threshold": float(ft)}
+        held[s] = {"adaptive_params": p, "adaptive_params_whole": pw, "thick": thick,
+                   "fixed_threshold": float(ft)}
+        held[f"{s}:tiles"] = held[s]
     for f in (0, 1):
         tr, te = f"swimseg:fold{1 - f}", f"swimseg:fold{f}"
         p, _ = choose(sc["adaptive"], [tr], grid)
         ft, _ = choose(sc["fixed"], [tr], list(FIXED_GRID))
-        held[te] = {"adaptive_params": p, "thick": (1.0, 0.0), "fixed_threshold": float(ft)}
+        held[te] = {"adaptive_params": p, "adaptive_params_whole": p, "thick": (1.0, 0.0),
+                    "fixed_threshold": float(ft)}
     allp, _ = choose(sc["adaptive"], list(SOURCES), grid)
     all_thick = choose_thick(sc["thick"], [t for t in SOURCES if t != "swimseg"])
     multi = train_held_out_models(cache) if a.learned_multi else {}
     table = []
+    category_shares: dict = {}
     for name, idx in parts.items():
-        src = name.split(":")[0]
+        tiled = name.endswith(":tiles")
+        src = name if tiled else name.split(":")[0]
         items = [cache[src]["items"][i] for i in idx]
         regs = [cache[src]["regs"][i] for i in idx]
         lams = [cache[src]["lams"][i] for i in idx]
@@ -342,16 +628,24 @@ def main(argv=None) -> int:
         h = held[name]
         rows = {"fixed_nrbr (held-out tuned)": _fixed_conf(items, regs, lams,
                                                           h["fixed_threshold"]),
+                "adaptive (held-out tuned, whole images)": _adaptive_conf(
+                    items, regs, lams, bris, h["adaptive_params_whole"], h["thick"]),
                 "adaptive (held-out tuned)": _adaptive_conf(items, regs, lams, bris,
                                                             h["adaptive_params"],
                                                             h["thick"]),
                 "adaptive (all-sources choice)": _adaptive_conf(items, regs, lams, bris, allp,
                                                                 all_thick)}
         secs = {}
-        f_items = [cache[src]["full_items"][i] for i in idx]
-        f_regs = [cache[src]["full_regs"][i] for i in idx]
-        for m in a.methods.split(","):
-            rows[m], secs[m] = run_method(m, f_items, f_regs, method_options(m))
+        if not tiled:
+            f_items = [cache[src]["full_items"][i] for i in idx]
+            f_regs = [cache[src]["full_regs"][i] for i in idx]
+            shares = category_shares.setdefault(name, {})
+            for m in filter(None, a.methods.split(",")):
+                rows[m], secs[m] = run_method(m, f_items, f_regs, method_options(m),
+                                              shares=shares)
+            if "adaptive" in a.methods.split(","):
+                m = "adaptive_former"
+                rows[m], secs[m] = run_method("adaptive", f_items, f_regs, FORMER)
         if a.learned_multi and name in multi:
             rows["learned_multi (held-out source)"], secs["learned_multi (held-out source)"] = \
                 run_method("learned", f_items, f_regs, {"model": multi[name]})
@@ -364,8 +658,16 @@ def main(argv=None) -> int:
                   f"  thin->thick {r.get('thin_called_thick', float('nan')):.2f}"
                   f"  thick->thin {r.get('thick_called_thin', float('nan')):.2f}"
                   f"  cloud->thin {r.get('cloud_called_thin', float('nan')):.2f}", flush=True)
+    for name, per in category_shares.items():
+        for m, d in per.items():
+            for lab, v in d.items():
+                print(f"{name:14s} {m:28s} {lab:14s} clear/thin/thick/255 {v}", flush=True)
+    norm = normalisation_scores(cache)
+    wah = wahrsis(Path(a.data)) if a.wahrsis else []
     res = {"held_out_choices": held, "all_sources_choice": allp,
            "all_sources_thick": all_thick, "table": table,
+           "category_shares": category_shares, "wahrsis": wah, "tiles": TILES,
+           "white_balance": norm,
            "grid_scores": {k: v for k, v in sc.items() if k != "grid"}, "grid": grid,
            "thick_grid": list(THICK_GRID), "fixed_grid": [float(x) for x in FIXED_GRID],
            "twin_frames": a.twin_frames, "seconds": round(time.perf_counter() - t_start, 1)}

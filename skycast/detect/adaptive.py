@@ -5,12 +5,21 @@ A fixed red/blue threshold is right for one camera's colour response and wrong f
 scores 0.93); a threshold chosen anew on every image (``hyta``) follows every histogram, also
 the unimodal ones where the split falls inside the clear sky. ``adaptive`` does both in turn:
 
-1. **the camera's threshold** (:func:`camera_reference`): the minimum-cross-entropy threshold
-   (Li and Lee 1993) of the normalised ratio ``(B - R) / (B + R)`` pooled over the sky pixels
-   of every image of the camera (a folder's images of one size), bounded to
-   ``default +- max_camera_shift``. The pooled histogram of many skies is bimodal even where
-   single images are not, so this is the unsupervised counterpart of a threshold tuned on the
-   camera; with fewer than ``min_images`` images the fixed ``default`` stands.
+1. **the camera's threshold** (:func:`camera_reference`), anchored on the camera's clear sky:
+   the minimum-cross-entropy threshold (Li and Lee 1993) of the normalised ratio
+   ``(B - R) / (B + R)`` pooled over the sky pixels of every image of the camera (a folder's
+   images of one size) splits the pooled pixels into cloud and sky (the pooled histogram of
+   many skies is bimodal even where single images are not); the median ratio of the sky side
+   is the camera's clear level ``c``, and the camera's threshold is ``min(default,
+   clear_fraction * c)``, at least ``default - max_camera_shift``. Grey cloud has a ratio
+   near 0 on every camera while the clear sky's ratio scales with the camera's colour
+   saturation, so a desaturated camera (clear sky at 0.08-0.10, the WAHRSIS frames) gets a
+   threshold at the same fraction of its clear level as the default is of a saturated
+   camera's (0.18 of 0.30: ``clear_fraction`` 0.6), and a camera whose clear sky is at least
+   as blue keeps the fixed default (the pooled split itself moves with the folder's mix of
+   clear and cloudy images: 0.21 on SWIMSEG's patches, 0.15 on SWIMCAT's, one camera).
+   ``clear_fraction`` 0 uses the bounded pooled threshold itself (the former rule). With
+   fewer than ``min_images`` images the fixed ``default`` stands.
 2. **the image's threshold** (:func:`image_threshold`): Otsu's threshold of the image's own
    ratio histogram where the histogram is bimodal (Otsu's separability
    ``eta = sigma_between^2 / sigma^2`` at least ``min_separability``, optionally a valley at
@@ -34,7 +43,9 @@ the unimodal ones where the split falls inside the clear sky. ``adaptive`` does 
    thick too: thin cloud adds scattered light to the sky behind it, only optically thick
    cloud (the diffuse-transmission regime, optical depth above a few) can be darker than the
    clear sky (a grey cumulus base whose ratio a desaturated camera leaves near the clear
-   sky's). Chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
+   sky's). ``dark_ratio`` 1.15 (thick unless clearly brighter than the clear sky: SWIMCAT's
+   veil patches are 1.38-1.78 times as bright as its clear sky, its thick-dark ones
+   0.35-1.07 times, p10-p90) was chosen on SWIMCAT's categories and the twin (docs/DETECT.md).
 4. **the sun**: pixels of ``sun_mask`` (the sun disc and its saturated glare found by
    :func:`skycast.detect.sky_region.find_sun_mask`) are classified ``sun_class`` (default clear:
    a sun the detector sees as a disc is not behind thick cloud, and its glare hides what is
@@ -75,6 +86,7 @@ __all__ = ["ADAPTIVE_DEFAULTS", "CameraReference", "otsu_threshold", "image_thre
 ADAPTIVE_DEFAULTS = {
     "default": 0.18,            # fixed cloud threshold on (B - R) / (B + R) without a camera
     "max_camera_shift": 0.20,   # the camera's threshold within default +- this (0: default)
+    "clear_fraction": 0.6,      # camera threshold min(default, this x its clear level) [2]
     "min_images": 3,            # images needed for a camera threshold
     "min_separability": 0.70,   # Otsu's eta for an image to count as bimodal
     "max_dip": 1.0,             # and its histogram's valley below this fraction of the peaks
@@ -82,19 +94,22 @@ ADAPTIVE_DEFAULTS = {
     "min_mode_gap": 0.20,       # and the two sides' means at least this far apart [1]
     "max_image_shift": 1.0,     # the image's threshold within the camera's +- this
     "thick_depth": 1.0,         # thick this many clear-to-threshold spans below the threshold
-    "dark_ratio": 1.0,          # or darker than this fraction of the clear sky (0: off)
+    "dark_ratio": 1.15,         # or darker than this multiple of the clear sky (0: off)
     "min_clear_fraction": 0.05,  # clear pixels an image needs to set its own span
 }
 """Tuning of :func:`detect_adaptive`: the choice of ``python docs/detect_transfer.py`` on all
-three sources (twin, SWIMSEG, SWIMCAT; the thin / thick pair on the twin and SWIMCAT, the
-sources that label thickness); each source's held-out choice and score are in
-docs/DETECT.md ("Across cameras"). ``max_dip`` 1: the valley test did not help on any
+three sources (twin, SWIMSEG, SWIMCAT; each scored as the mean of its whole images and of
+3 x 3 tiles cut from them, so that the choice also holds for small views of one class; the
+thin / thick pair on the twin and SWIMCAT, the sources that label thickness); each source's
+held-out choice and score are in docs/DETECT.md ("Across cameras"). ``max_dip`` 1: the valley test did not help on any
 source. ``max_camera_shift`` is 0.20, not the grid's 0: the labelled sources share one
 colour rendering (clear sky near 0.3) and the twin source mixes 40 camera responses in one
 "folder", so none of them rewards the folder's pooled threshold, while the real WAHRSIS
 frames (clear sky at 0.05-0.14) are 96 % cloud under the fixed 0.18 and need it
 (``tests/flows/test_detect_folder.py::test_wahrsis_folder``); ``min_class_fraction`` is a
-guard, not tuned."""
+guard, not tuned. [2] ``clear_fraction`` is not tuned either: it is the default's share of
+the clear level of the camera the default was set on (0.18 / 0.30, SWIMCAT's and SWIMSEG's
+camera), so that the camera reference only lowers the threshold of paler cameras."""
 
 _RANGE = (-0.3, 0.6)
 """Histogram range of the normalised ratio [1] (clear sky about 0.1-0.45, cloud -0.1-0.15)."""
@@ -111,7 +126,7 @@ class CameraReference:
     images : int
         Images it was built from (0: the fixed default).
     pooled_threshold : float or None
-        The pooled minimum-cross-entropy threshold before bounding.
+        The pooled minimum-cross-entropy threshold (before the clear-level rule and bounds).
     clear_level : float or None
         Median ratio of the pooled pixels above the threshold (the camera's clear sky) [1].
     clear_brightness : float or None
@@ -267,7 +282,9 @@ def _brightness(image: np.ndarray) -> np.ndarray:
 def camera_reference(samples: Iterable[np.ndarray], *,
                      default: float = ADAPTIVE_DEFAULTS["default"],
                      max_camera_shift: float = ADAPTIVE_DEFAULTS["max_camera_shift"],
-                     min_images: int = ADAPTIVE_DEFAULTS["min_images"]) -> CameraReference:
+                     min_images: int = ADAPTIVE_DEFAULTS["min_images"],
+                     clear_fraction: float = ADAPTIVE_DEFAULTS["clear_fraction"]
+                     ) -> CameraReference:
     """The camera's threshold from the samples of its images (module docstring, step 1).
 
     Parameters
@@ -280,6 +297,10 @@ def camera_reference(samples: Iterable[np.ndarray], *,
         Bound of the camera threshold around ``default`` [1].
     min_images : int
         Images needed.
+    clear_fraction : float
+        The threshold is ``min(default, clear_fraction * c)``, ``c`` the median of the pooled
+        values above the pooled threshold (module docstring, step 1); 0: the pooled
+        threshold itself, bounded.
     """
     arrs = [np.asarray(s, np.float64) for s in samples]
     arrs = [a.reshape(-1, 2) if a.ndim == 2 else a.reshape(-1, 1) for a in arrs]
@@ -296,10 +317,16 @@ def camera_reference(samples: Iterable[np.ndarray], *,
         t = min_cross_entropy_threshold(np.clip(pooled, *_RANGE))
     except ValueError:
         return CameraReference(float(default), len(arrs), None)
+    t_pool = float(t)
+    if clear_fraction > 0 and max_camera_shift > 0:
+        sky_side = pooled >= t_pool
+        if int(sky_side.sum()) < 10:
+            return CameraReference(float(default), len(arrs), t_pool)
+        t = min(float(default), clear_fraction * float(np.median(pooled[sky_side])))
     tb = float(np.clip(t, default - max_camera_shift, default + max_camera_shift))
     up = pooled >= tb
     enough = int(up.sum()) >= 10
-    return CameraReference(tb, len(arrs), float(t),
+    return CameraReference(tb, len(arrs), t_pool,
                            float(np.median(pooled[up])) if enough else None,
                            float(np.median(rows[up, 1])) if enough and both else None)
 

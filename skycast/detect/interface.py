@@ -212,7 +212,7 @@ def _adaptive(image, *, sky=None, encoding="display", geometry=None, reference=N
     return detect_adaptive(image, sky=sky, encoding=encoding, reference=reference, **options)
 
 
-_FOLDER_KEYS = ("max_camera_shift", "min_images")
+_FOLDER_KEYS = ("max_camera_shift", "min_images", "clear_fraction")
 """Options of ``adaptive`` that shape the camera reference (:func:`folder_options`)."""
 
 
@@ -253,7 +253,8 @@ def folder_options(method: str, images, skies, *, encoding: str = "display",
         return [{} for _ in images]
     from skycast.detect.adaptive import ADAPTIVE_DEFAULTS, camera_reference, reference_sample
 
-    kw = {k: options[k] for k in ("default", "max_camera_shift", "min_images") if k in options}
+    kw = {k: options[k] for k in ("default", "max_camera_shift", "min_images", "clear_fraction")
+          if k in options}
     if encoding == "linear":
         kw.setdefault("default", ADAPTIVE_LINEAR_DEFAULT)
     kw.setdefault("default", ADAPTIVE_DEFAULTS["default"])

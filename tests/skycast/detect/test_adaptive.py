@@ -197,3 +197,50 @@ def test_swimseg_adaptive_beats_fixed_and_hyta(shared_data):
         acc[m] = summary(c)["pixel_accuracy"]
     assert acc["adaptive"] >= acc["hyta"] - 0.005 and acc["adaptive"] > acc["rbr"], acc
     assert acc["adaptive"] > 0.88, acc
+
+
+@pytest.mark.data
+def test_swimcat_patches_of_one_category_are_not_split(shared_data):
+    """SWIMCAT (Dev, Lee and Winkler 2015, CC BY-NC 4.0, read in place): 125 px patches, each
+    of one category, most with a unimodal ratio histogram. The shipped adaptive rule must not
+    split them at their own threshold (the held-out failure of a per-image split: 0.58 where
+    one fixed threshold scores 0.99, docs/DETECT.md "Across cameras"): binary accuracy within
+    0.005 of the fixed 0.18 on the scored categories, the image's own threshold used on at
+    most 2 % of the clear and thick-dark patches; and thickness follows the categories (veil
+    mostly thin, thick-dark nearly all thick, thick-white mostly thick: measured thin shares
+    of the cloud 0.63 / 0.00 / 0.20, asserted within 0.05-0.1 of them)."""
+    from skycast.detect.features import nrbr
+    from skycast.detect.transfer import classify_folder, folder_region
+    from skycast.storage.labels import read_swimcat
+
+    items = read_swimcat(shared_data / "cloud-labels" / "swimcat")
+    imgs = [it.image for it in items]
+    regs = [folder_region(im) for im in imgs]
+    cls = classify_folder(imgs, "adaptive", regions=regs)
+    conf = {"adaptive": np.zeros((4, 4), np.int64), "fixed": np.zeros((4, 4), np.int64)}
+    shares: dict[str, np.ndarray] = {}
+    for it, r, k in zip(items, regs, cls, strict=True):
+        truth = swimcat_truth(it.label, it.image.shape[:2])
+        fixed = np.where(r.sky, np.where(nrbr(it.image) < 0.18, THICK, CLEAR), NOT_SKY)
+        fixed[r.sun & r.sky] = CLEAR
+        conf["adaptive"] += confusion4(truth, k)
+        conf["fixed"] += confusion4(truth, fixed.astype(np.uint8))
+        v = k[r.sky]
+        shares.setdefault(it.label, np.zeros(3))
+        shares[it.label] += [np.count_nonzero(v == c) for c in (CLEAR, THIN, THICK)]
+    acc = {m: summary(c)["pixel_accuracy"] for m, c in conf.items()}
+    assert acc["adaptive"] >= acc["fixed"] - 0.005, acc
+    split = []
+    ref = folder_options("adaptive", imgs, [r.sky & ~r.sun for r in regs])
+    for it, r, o in zip(items, regs, ref, strict=True):
+        if it.label in ("A-sky", "C-thick-dark"):
+            _, info = detect_adaptive(it.image, sky=r.sky, sun_mask=r.sun, return_info=True,
+                                      **o)
+            split.append(info["bimodal"])
+    assert np.mean(split) <= 0.02, np.mean(split)
+    frac = {lab: s / s.sum() for lab, s in shares.items()}
+    cloud = {lab: f[1:].sum() for lab, f in frac.items()}
+    thin_of_cloud = {lab: frac[lab][1] / max(cloud[lab], 1e-9) for lab in frac}
+    assert thin_of_cloud["E-veil"] > 0.55, thin_of_cloud
+    assert thin_of_cloud["C-thick-dark"] < 0.05, thin_of_cloud
+    assert thin_of_cloud["D-thick-white"] < 0.3, thin_of_cloud
