@@ -445,6 +445,75 @@ def diagnostics(cache) -> dict:
     return out
 
 
+def twin_camera_folders(n_cameras: int = 8, per_camera: int = 6, *, seed: int = 78,
+                        size_px: int = 320) -> list[list[Item]]:
+    """Folders of one twin camera each: ``n_cameras`` camera responses
+    (:func:`skycast.twin.tone.random_tone`, one JPEG quality each), ``per_camera`` random
+    scenes and times through each (whole fisheye frames, three-class truth). Unlike the
+    ``twin`` source (every frame its own camera) a folder here is what ``detect-folder``
+    assumes: many images of one camera."""
+    from skycast.detect.training import random_daytime, random_twin_scene, render_display_frame
+    from skycast.twin.tone import random_tone
+
+    rng = np.random.default_rng([seed, 11])
+    folders = []
+    for cam in range(n_cameras):
+        tone, q = random_tone(rng), int(rng.integers(60, 96))
+        items: list[Item] = []
+        while len(items) < per_camera:
+            sc = random_twin_scene(rng, size_px=size_px)
+            t, _ = random_daytime(rng, 2021)
+            if t is None:
+                continue
+            img, cls = render_display_frame(sc, t, rng, tone=tone, jpeg_quality=q)
+            if (cls != NOT_SKY).sum() >= 100:
+                items.append(Item("twin_cameras", f"cam{cam}-{len(items)}", img, cls,
+                                  f"cam{cam}"))
+        folders.append(items)
+    return folders
+
+
+TWIN_CAMERA_ROWS = (("adaptive (shipped)", "adaptive", {}),
+                    ("adaptive, no camera reference", "adaptive", {"max_camera_shift": 0.0}),
+                    ("adaptive_former", "adaptive", None),
+                    ("hyta", "hyta", {}), ("rbr", "rbr", {}))
+
+
+def twin_cameras(folders) -> dict:
+    """Pixel accuracy and thin / thick of the rows of :data:`TWIN_CAMERA_ROWS` and of fixed
+    (B-R)/(B+R) thresholds 0.18 / 0.20 on :func:`twin_camera_folders`, each folder
+    classified on its own (its own camera reference), and per camera the camera threshold."""
+    out = {}
+    flat = [it for f in folders for it in f]
+    regs = {id(it): folder_region(it.image) for it in flat}
+    for label, method, opts in TWIN_CAMERA_ROWS:
+        opts = FORMER if opts is None else opts
+        c = np.zeros((4, 4), np.int64)
+        for f in folders:
+            cls = classify_folder([it.image for it in f], method,
+                                  regions=[regs[id(it)] for it in f], options=opts)
+            for it, k in zip(f, cls, strict=True):
+                c += confusion4(it.truth, k)
+        out[label] = summary(c)
+    for t in (0.18, 0.20):
+        lams = [nrbr(it.image) for it in flat]
+        out[f"fixed_nrbr {t:.2f}"] = summary(_fixed_conf(flat, [regs[id(it)] for it in flat],
+                                                         lams, t))
+    for label, r in out.items():
+        print(f"twin cameras {label:32s} acc {r['pixel_accuracy']:.3f}  thin/thick "
+              f"{r.get('thin_thick_accuracy', float('nan')):.3f}", flush=True)
+    from skycast.detect.interface import folder_options
+
+    th = []
+    for f in folders:
+        ref = folder_options("adaptive", [it.image for it in f],
+                             [regs[id(it)].sky & ~regs[id(it)].sun for it in f])[0]["reference"]
+        th.append(round(ref.threshold, 3))
+    out["camera_thresholds"] = th
+    print(f"twin cameras camera thresholds {th}", flush=True)
+    return out
+
+
 FORMER = {"clear_fraction": 0.0, "dark_ratio": 1.0}
 """The options that give ``adaptive`` its former shipped rule (the camera threshold the
 bounded pooled split, cloud thick where darker than the clear sky)."""
@@ -581,6 +650,7 @@ def main(argv=None) -> int:
                                "bris": t_bris}
     if a.diagnostics:
         diag = diagnostics(cache)
+        diag["twin_cameras"] = twin_cameras(twin_camera_folders())
         diag["wahrsis"] = wahrsis(Path(a.data)) if a.wahrsis else []
         print(json.dumps(diag, default=float))
         return 0

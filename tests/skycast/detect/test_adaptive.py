@@ -244,3 +244,53 @@ def test_swimcat_patches_of_one_category_are_not_split(shared_data):
     assert thin_of_cloud["E-veil"] > 0.55, thin_of_cloud
     assert thin_of_cloud["C-thick-dark"] < 0.05, thin_of_cloud
     assert thin_of_cloud["D-thick-white"] < 0.3, thin_of_cloud
+
+
+def test_camera_threshold_follows_the_clear_level_not_the_folder_mix():
+    """The camera threshold is min(default, 0.6 x the camera's clear level) (adaptive module
+    docstring, step 1): a camera as blue as the default's keeps the default whether its folder
+    is mostly clear or mostly cloudy (the former rule, the pooled split itself, gave 0.21 on
+    SWIMSEG and 0.15 on SWIMCAT, one camera), a paler one gets 0.6 of its clear level."""
+    rng = np.random.default_rng(7)
+
+    def folder(clear, cloud, fractions):
+        return [np.concatenate([rng.normal(clear, 0.03, int(4000 * f)),
+                                rng.normal(cloud, 0.03, int(4000 * (1 - f)))])
+                for f in fractions]
+
+    mostly_clear = folder(0.33, 0.0, (1.0, 0.9, 0.8, 0.7, 0.5))
+    mostly_cloud = folder(0.33, 0.0, (0.4, 0.2, 0.1, 0.0, 0.0, 0.3))
+    a, b = camera_reference(mostly_clear), camera_reference(mostly_cloud)
+    assert a.threshold == pytest.approx(0.18) and b.threshold == pytest.approx(0.18)
+    # the former rule (the pooled split itself) moves even this camera off the default
+    for f in (mostly_clear, mostly_cloud):
+        assert camera_reference(f, clear_fraction=0.0).threshold < 0.15
+    pale = camera_reference(folder(0.09, -0.01, (0.9, 0.6, 0.4, 0.2)))
+    assert pale.threshold == pytest.approx(0.6 * 0.09, abs=0.01)
+    assert pale.clear_level == pytest.approx(0.09, abs=0.01)
+
+
+@pytest.mark.data
+def test_camera_threshold_on_real_cameras(shared_data):
+    """Real folders (SWIMSEG / SWIMCAT patches, Dev, Lee and Winkler, CC BY-NC 4.0; the WAHRSIS
+    brackets, Savoy et al., BSD-3-Clause; read in place): SWIMSEG's and SWIMCAT's patches come
+    from one camera and get one threshold, the fixed 0.18 (measured 0.180 / 0.179, the former
+    pooled rule 0.214 / 0.148); the paler WAHRSIS cameras get a lower one (measured 0.058 /
+    0.047 at full resolution; here every 4th pixel)."""
+    from skycast.detect.transfer import folder_region
+    from skycast.storage.folder_images import read_rgb8
+    from skycast.storage.labels import read_swimcat, read_swimseg
+
+    def ref(images):
+        regs = [folder_region(im) for im in images]
+        return folder_options("adaptive", images, [r.sky & ~r.sun for r in regs])[0][
+            "reference"].threshold
+
+    seg = [it.image[::4, ::4] for it in read_swimseg(shared_data / "cloud-labels" / "swimseg")]
+    cat = [it.image for it in read_swimcat(shared_data / "cloud-labels" / "swimcat")]
+    assert ref(seg) == pytest.approx(0.18, abs=0.005)
+    assert ref(cat) == pytest.approx(0.18, abs=0.005)
+    for cam, lo, hi in (("wahrsis3", 0.04, 0.08), ("wahrsis4", 0.03, 0.07)):
+        paths = sorted((shared_data / "wahrsis-stereo" / cam).glob("*.jpg"))
+        assert ref([read_rgb8(p)[0][::4, ::4] for p in paths]) == pytest.approx(
+            (lo + hi) / 2, abs=(hi - lo) / 2)
