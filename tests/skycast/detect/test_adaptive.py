@@ -265,6 +265,11 @@ def test_camera_threshold_follows_the_clear_level_not_the_folder_mix():
     # the former rule (the pooled split itself) moves even this camera off the default
     for f in (mostly_clear, mostly_cloud):
         assert camera_reference(f, clear_fraction=0.0).threshold < 0.15
+    # a folder of clear days only: the pooled split falls inside the clear sky; the former
+    # rule raises the threshold into it, the clear-level rule never raises it
+    clear_days = [rng.normal(0.25, 0.06, 4000) + 0.1 * rng.random(4000) for _ in range(5)]
+    assert camera_reference(clear_days).threshold == pytest.approx(0.18)
+    assert camera_reference(clear_days, clear_fraction=0.0).threshold > 0.2
     pale = camera_reference(folder(0.09, -0.01, (0.9, 0.6, 0.4, 0.2)))
     assert pale.threshold == pytest.approx(0.6 * 0.09, abs=0.01)
     assert pale.clear_level == pytest.approx(0.09, abs=0.01)
