@@ -247,9 +247,48 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             "truth_assisted": assisted}
 
 
+def merge_stored_issues(arc: Archive, site: str, name: str, ds):
+    """``ds`` with the stored product's issue times outside ``ds``'s span (the other days of a
+    nightly run), in time order: a day's forecast replaces its own span only. Returns ``(ds,
+    number of stored issues kept)``; a stored cube of other horizons, targets or variables
+    (made with other options) cannot be merged and is replaced (``None`` kept)."""
+    import xarray as xr
+
+    try:
+        old = arc.product(site, name)
+    except KeyError:
+        return ds, 0
+    it = old["issue_time"].values
+    keep = (it < ds["issue_time"].values[0]) | (it > ds["issue_time"].values[-1])
+    if not keep.any():
+        return ds, 0
+    same = (set(old.data_vars) == set(ds.data_vars) and set(old.dims) == set(ds.dims)
+            and "snapshot" not in ds.dims
+            and np.array_equal(old["horizon"].values, ds["horizon"].values)
+            and [str(t) for t in old["target"].values] == [str(t) for t in ds["target"].values])
+    if not same:
+        return ds, None
+    old = old.isel(issue_time=np.flatnonzero(keep)).load()
+    new = ds.load()
+    out = xr.concat([old, new], dim="issue_time", data_vars="minimal", coords="minimal",
+                    compat="override", join="override", combine_attrs="override")
+    out = out.isel(issue_time=np.argsort(out["issue_time"].values, kind="stable"))
+    out.attrs = dict(new.attrs)
+    for v in new.variables:
+        out[v].attrs = dict(new[v].attrs)
+        if new[v].dtype != out[v].dtype and v not in new.dims:
+            out[v] = out[v].astype(new[v].dtype)
+    return out, int(keep.sum())
+
+
 def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict], *,
-                    provenance: dict, remove_scratch: bool = True) -> dict:
-    """Concatenate the blocks in time order, write ``forecast/<instrument>``, summarise."""
+                    provenance: dict, remove_scratch: bool = True,
+                    keep_other_issues: bool = False) -> dict:
+    """Concatenate the blocks in time order, write ``forecast/<instrument>``, summarise.
+
+    ``keep_other_issues`` (the nightly run's days): the stored product's issue times outside
+    this run's span stay in it (:func:`merge_stored_issues`); otherwise the product is this
+    run's cube only."""
     import xarray as xr
 
     if not blocks:
@@ -273,6 +312,10 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
     arc = Archive(archive, "a")
     assisted = sorted({k for b in blocks for k in b.get("truth_assisted", [])})
     name = product_name(instrument, assisted)
+    n_day = int(ds.sizes["issue_time"])
+    kept = 0
+    if keep_other_issues:
+        ds, kept = merge_stored_issues(arc, site, name, ds)
     arc.write_product(site, name, ds, provenance={
         **provenance, "instrument": instrument,
         **({"truth_assisted": assisted} if assisted else {})})
@@ -285,7 +328,8 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
         for p in paths:
             shutil.rmtree(p, ignore_errors=True)
 
-    return {"product": name, "n_issues": int(ds.sizes["issue_time"]),
+    return {"product": name, "n_issues": n_day,
+            **({"stored_issues_kept": kept} if keep_other_issues else {}),
             "n_horizons": int(ds.sizes["horizon"]), "n_targets": int(ds.sizes["target"]),
             "first_issue": pd.Timestamp(it[0]).isoformat() + "Z",
             "last_issue": pd.Timestamp(it[-1]).isoformat() + "Z",
@@ -368,9 +412,10 @@ def plan_forecast_run(archive: str, site: str, instrument: str, start: str | Non
 def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
                        start: str | None = None, end: str | None = None,
                        issue_every_s: float | None = None, block_size: int = 60,
-                       **options) -> dict:
+                       keep_other_issues: bool = False, **options) -> dict:
     """Every block of the forecast in this process (no Prefect, no cluster), then the product
-    written once (:func:`finish_forecast`)."""
+    written once (:func:`finish_forecast`; ``keep_other_issues``: the stored issue times
+    outside ``start``..``end`` stay)."""
     opts = forecast_kwargs(**options)
     blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
                                issue_every_s=issue_every_s, block_size=block_size)
@@ -379,7 +424,7 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
                               **opts) for b in blocks]
         return finish_forecast(archive, site, instrument, res, provenance=forecast_provenance(
-            site, instrument, domain, start, end, opts))
+            site, instrument, domain, start, end, opts), keep_other_issues=keep_other_issues)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
 

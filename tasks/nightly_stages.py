@@ -495,6 +495,7 @@ def _stage_forecast(ctx: _Ctx) -> dict:
                                       start=ctx.start_iso, end=ctx.last_iso,
                                       issue_every_s=opt.issue_every_s, camera=camera,
                                       classes=opt.classes, height=opt.height,
+                                      keep_other_issues=True,  # the other days stay
                                       **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             return _skipped(ctx, "forecast", inst, str(exc))
