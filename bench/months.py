@@ -207,13 +207,19 @@ class Cluster:
     def worker_nannies(self) -> list[subprocess.Popen]:
         return self.procs[1:]
 
-    def idle(self, timeout_s: float = 900.0) -> float:
-        """Wait until no task runs or waits on the scheduler; returns the seconds waited."""
+    def idle(self, timeout_s: float = 1800.0) -> float:
+        """Wait until no worker runs a task; returns the seconds waited. The workers are
+        asked, not the scheduler: a task whose client has gone is forgotten by the scheduler
+        but runs to its end on its worker."""
         t0 = time.time()
         with self.client() as c:
             while time.time() - t0 < timeout_s:
-                if not any(c.processing().values()):
-                    break
+                try:
+                    if not any(c.run(lambda dask_worker: len(dask_worker.state.executing)
+                                     ).values()):
+                        break
+                except Exception:  # noqa: BLE001 - a worker being restarted
+                    pass
                 time.sleep(1.0)
         return round(time.time() - t0, 1)
 
@@ -330,8 +336,10 @@ def _watch_for_checkpoint(archive: str, day: str, env: dict, stage: str,
 
 
 def kill_busy_worker(cluster: Cluster) -> dict:
-    """SIGKILL the worker process (not its nanny) that is running a task."""
+    """SIGKILL the worker process (not its nanny) that is running a task; wait for its nanny
+    to start a new one."""
     with cluster.client() as c:
+        busy: list = []
         for _ in range(600):
             busy = [w for w, ts in c.processing().items() if ts]
             if busy:
@@ -342,13 +350,16 @@ def kill_busy_worker(cluster: Cluster) -> dict:
         pid = pids[addr]
         os.kill(pid, signal.SIGKILL)
         t0 = time.time()
+        now: dict = {}
         while time.time() - t0 < 300:
-            now = c.run(os.getpid)
+            time.sleep(0.5)
+            try:  # a broadcast to the dead worker fails until the scheduler has removed it
+                now = c.run(os.getpid)
+            except Exception:  # noqa: BLE001
+                continue
             if len(now) >= cluster.n_workers and pid not in now.values():
                 break
-            time.sleep(0.5)
-        return {"killed_pid": pid, "was_busy": bool(busy),
-                "workers_after": len(c.run(os.getpid)),
+        return {"killed_pid": pid, "was_busy": bool(busy), "workers_after": len(now),
                 "restart_s": round(time.time() - t0, 1)}
 
 

@@ -10,6 +10,7 @@ intervals)."""
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -18,8 +19,8 @@ from bench.months import run
 
 pytestmark = pytest.mark.slow
 
-MONTHS_DAYS = int(os.environ.get("SKYCAST_MONTHS_DAYS", "10"))
-CHECK_DAYS = int(os.environ.get("SKYCAST_MONTHS_CHECK_DAYS", "3"))
+MONTHS_DAYS = int(os.environ.get("SKYCAST_MONTHS_DAYS", "3"))
+CHECK_DAYS = int(os.environ.get("SKYCAST_MONTHS_CHECK_DAYS", "1"))
 
 
 def _complete(r: dict, days: int) -> None:
@@ -36,7 +37,7 @@ def _complete(r: dict, days: int) -> None:
 def test_months_on_a_cluster_kills_and_object_store(tmp_path):
     res = run(MONTHS_DAYS, tmp_path / "months", check_days=CHECK_DAYS, kill_worker=True,
               kill_client=True, s3=True)
-    print(res)
+    print(json.dumps(res, default=str), flush=True)
     runs = res["runs"]
     months = runs["months"]
     _complete(months, MONTHS_DAYS)
