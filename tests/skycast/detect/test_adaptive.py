@@ -136,6 +136,24 @@ def test_dark_cloud_is_thick():
     assert (on[:, :30] == CLEAR).all()
 
 
+def test_rule_keywords_reach_the_rule_and_others_are_refused():
+    """detect_adaptive passes its per-image rule (IMAGE_RULE) to classify_ratio unchanged: the
+    same classes as classify_ratio on the same ratio image; a keyword outside the rule (a
+    folder option, a typo) is a TypeError naming it."""
+    from skycast.detect.adaptive import IMAGE_RULE, classify_ratio
+    from skycast.detect.features import nrbr
+
+    img, inside, _, _, sun = _frame()
+    rule = {"min_separability": 9.0, "thick_depth": 0.5, "dark_ratio": 0.0}
+    assert set(rule) <= set(IMAGE_RULE)
+    got = detect_adaptive(img, sky=inside, sun_mask=sun, reference=0.2, **rule)
+    lam = nrbr(img, encoding="display")
+    want, _ = classify_ratio(lam, np.isfinite(lam) & inside, sun, 0.2, **rule)
+    assert np.array_equal(got, want)
+    with pytest.raises(TypeError, match="thick_dept"):
+        detect_adaptive(img, thick_dept=1.0)
+
+
 def test_folder_options_pass_through_classify_folder():
     """The camera reference's own options (max_camera_shift, min_images) reach the folder
     pass and are not handed to the per-image classifier."""
@@ -197,3 +215,105 @@ def test_swimseg_adaptive_beats_fixed_and_hyta(shared_data):
         acc[m] = summary(c)["pixel_accuracy"]
     assert acc["adaptive"] >= acc["hyta"] - 0.005 and acc["adaptive"] > acc["rbr"], acc
     assert acc["adaptive"] > 0.88, acc
+
+
+@pytest.mark.data
+def test_swimcat_patches_of_one_category_are_not_split(shared_data):
+    """SWIMCAT (Dev, Lee and Winkler 2015, CC BY-NC 4.0, read in place): 125 px patches, each
+    of one category, most with a unimodal ratio histogram. The shipped adaptive rule must not
+    split them at their own threshold (the held-out failure of a per-image split: 0.58 where
+    one fixed threshold scores 0.99, docs/DETECT.md "Across cameras"): binary accuracy within
+    0.005 of the fixed 0.18 on the scored categories, the image's own threshold used on at
+    most 2 % of the clear and thick-dark patches; and thickness follows the categories (veil
+    mostly thin, thick-dark nearly all thick, thick-white mostly thick: measured thin shares
+    of the cloud 0.63 / 0.00 / 0.20, asserted within 0.05-0.1 of them)."""
+    from skycast.detect.features import nrbr
+    from skycast.detect.transfer import classify_folder, folder_region
+    from skycast.storage.labels import read_swimcat
+
+    items = read_swimcat(shared_data / "cloud-labels" / "swimcat")
+    imgs = [it.image for it in items]
+    regs = [folder_region(im) for im in imgs]
+    cls = classify_folder(imgs, "adaptive", regions=regs)
+    conf = {"adaptive": np.zeros((4, 4), np.int64), "fixed": np.zeros((4, 4), np.int64)}
+    shares: dict[str, np.ndarray] = {}
+    for it, r, k in zip(items, regs, cls, strict=True):
+        truth = swimcat_truth(it.label, it.image.shape[:2])
+        fixed = np.where(r.sky, np.where(nrbr(it.image) < 0.18, THICK, CLEAR), NOT_SKY)
+        fixed[r.sun & r.sky] = CLEAR
+        conf["adaptive"] += confusion4(truth, k)
+        conf["fixed"] += confusion4(truth, fixed.astype(np.uint8))
+        v = k[r.sky]
+        shares.setdefault(it.label, np.zeros(3))
+        shares[it.label] += [np.count_nonzero(v == c) for c in (CLEAR, THIN, THICK)]
+    acc = {m: summary(c)["pixel_accuracy"] for m, c in conf.items()}
+    assert acc["adaptive"] >= acc["fixed"] - 0.005, acc
+    split = []
+    ref = folder_options("adaptive", imgs, [r.sky & ~r.sun for r in regs])
+    for it, r, o in zip(items, regs, ref, strict=True):
+        if it.label in ("A-sky", "C-thick-dark"):
+            _, info = detect_adaptive(it.image, sky=r.sky, sun_mask=r.sun, return_info=True,
+                                      **o)
+            split.append(info["bimodal"])
+    assert np.mean(split) <= 0.02, np.mean(split)
+    frac = {lab: s / s.sum() for lab, s in shares.items()}
+    cloud = {lab: f[1:].sum() for lab, f in frac.items()}
+    thin_of_cloud = {lab: frac[lab][1] / max(cloud[lab], 1e-9) for lab in frac}
+    assert thin_of_cloud["E-veil"] > 0.55, thin_of_cloud
+    assert thin_of_cloud["C-thick-dark"] < 0.05, thin_of_cloud
+    assert thin_of_cloud["D-thick-white"] < 0.3, thin_of_cloud
+
+
+def test_camera_threshold_follows_the_clear_level_not_the_folder_mix():
+    """The camera threshold is min(default, 0.6 x the camera's clear level) (adaptive module
+    docstring, step 1): a camera as blue as the default's keeps the default whether its folder
+    is mostly clear or mostly cloudy (the former rule, the pooled split itself, gave 0.21 on
+    SWIMSEG and 0.15 on SWIMCAT, one camera), a paler one gets 0.6 of its clear level."""
+    rng = np.random.default_rng(7)
+
+    def folder(clear, cloud, fractions):
+        return [np.concatenate([rng.normal(clear, 0.03, int(4000 * f)),
+                                rng.normal(cloud, 0.03, int(4000 * (1 - f)))])
+                for f in fractions]
+
+    mostly_clear = folder(0.33, 0.0, (1.0, 0.9, 0.8, 0.7, 0.5))
+    mostly_cloud = folder(0.33, 0.0, (0.4, 0.2, 0.1, 0.0, 0.0, 0.3))
+    a, b = camera_reference(mostly_clear), camera_reference(mostly_cloud)
+    assert a.threshold == pytest.approx(0.18) and b.threshold == pytest.approx(0.18)
+    # the former rule (the pooled split itself) moves even this camera off the default
+    for f in (mostly_clear, mostly_cloud):
+        assert camera_reference(f, clear_fraction=0.0).threshold < 0.15
+    # a folder of clear days only: the pooled split falls inside the clear sky; the former
+    # rule raises the threshold into it, the clear-level rule never raises it
+    clear_days = [rng.normal(0.25, 0.06, 4000) + 0.1 * rng.random(4000) for _ in range(5)]
+    assert camera_reference(clear_days).threshold == pytest.approx(0.18)
+    assert camera_reference(clear_days, clear_fraction=0.0).threshold > 0.2
+    pale = camera_reference(folder(0.09, -0.01, (0.9, 0.6, 0.4, 0.2)))
+    assert pale.threshold == pytest.approx(0.6 * 0.09, abs=0.01)
+    assert pale.clear_level == pytest.approx(0.09, abs=0.01)
+
+
+@pytest.mark.data
+def test_camera_threshold_on_real_cameras(shared_data):
+    """Real folders (SWIMSEG / SWIMCAT patches, Dev, Lee and Winkler, CC BY-NC 4.0; the WAHRSIS
+    brackets, Savoy et al., BSD-3-Clause; read in place): SWIMSEG's and SWIMCAT's patches come
+    from one camera and get one threshold, the fixed 0.18 (measured 0.180 / 0.179, the former
+    pooled rule 0.214 / 0.148); the paler WAHRSIS cameras get a lower one (measured 0.058 /
+    0.047 at full resolution; here every 4th pixel)."""
+    from skycast.detect.transfer import folder_region
+    from skycast.storage.folder_images import read_rgb8
+    from skycast.storage.labels import read_swimcat, read_swimseg
+
+    def ref(images):
+        regs = [folder_region(im) for im in images]
+        return folder_options("adaptive", images, [r.sky & ~r.sun for r in regs])[0][
+            "reference"].threshold
+
+    seg = [it.image[::4, ::4] for it in read_swimseg(shared_data / "cloud-labels" / "swimseg")]
+    cat = [it.image for it in read_swimcat(shared_data / "cloud-labels" / "swimcat")]
+    assert ref(seg) == pytest.approx(0.18, abs=0.005)
+    assert ref(cat) == pytest.approx(0.18, abs=0.005)
+    for cam, lo, hi in (("wahrsis3", 0.04, 0.08), ("wahrsis4", 0.03, 0.07)):
+        paths = sorted((shared_data / "wahrsis-stereo" / cam).glob("*.jpg"))
+        assert ref([read_rgb8(p)[0][::4, ::4] for p in paths]) == pytest.approx(
+            (lo + hi) / 2, abs=(hi - lo) / 2)
