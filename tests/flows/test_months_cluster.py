@@ -6,7 +6,9 @@ persistence). Reduced for the slow suite (stated in docs/NIGHTLY.md, "Months on 
 ``MONTHS_DAYS`` days of the months scene, and ``CHECK_DAYS`` days for each of the SIGKILL of a
 worker, the SIGKILL of the client and the run on a local moto S3, each compared with an
 uninterrupted run of those days (every product array and attribute bit for bit, and the merged
-intervals)."""
+intervals). Measured once (2026-12-24, 2 cores at load average 35-50 from other jobs): 2,230 s
+wall, over the 30-minute aim; on a quieter machine it is several times shorter.
+``SKYCAST_MONTHS_DAYS`` / ``SKYCAST_MONTHS_CHECK_DAYS`` make it longer."""
 
 from __future__ import annotations
 
