@@ -124,6 +124,7 @@ def stage_forecast(ctx: StageContext) -> dict:
                                       start=ctx.start_iso, end=ctx.last_iso,
                                       issue_every_s=opt.issue_every_s, camera=camera,
                                       classes=opt.classes, height=opt.height,
+                                      keep_other_issues=True,  # the other days stay
                                       **({"method": opt.method} if opt.method else {}))
         except BadInputError as exc:
             return skipped(ctx, "forecast", inst, str(exc))
