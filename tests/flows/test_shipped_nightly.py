@@ -5,12 +5,12 @@ Every shipped nightly config whose site has a twin source (``configs/nightly/*.y
 ``example.yaml``, the demo twin ``configs/twin/demo.yaml``) runs through ``skycast reprocess``
 as a real process, with every stage and option of the config as shipped: the stereo pair, the
 forecast domain, the calibration refresh and the clear-sky library. The one change, stated: the
-scene is rendered smaller and sparser than shipped, so that a day fits a 2-core machine:
-``SIZE`` px instead of 320 px (centres and pixel sizes scaled with it) and one image every
-``CADENCE_S`` s over ``HOURS`` h centred on the solar noon (the shipped scene: 30 s over 1.5 h;
-the calibration stage fits a camera from the sun's arc over the day, seed chapter 3, which a
-1.5 h window does not hold, so the window is the daylight one of the benchmark day,
-BENCHMARKS.md "Nightly run"). The run must exit 0 (not 3, partial) with every stage of the day
+scene is rendered at no more than ``SIZE`` px (the demo's 320 px scaled, centres with it),
+and for a config with the calibrate stage one image every ``CADENCE_S`` s over ``HOURS`` h
+centred on the solar noon (the demo scene: 30 s over 1.5 h; the calibration stage fits a
+camera from the sun's arc over the day, seed chapter 3, which a 1.5 h window does not hold, so
+the window is the daylight one of the benchmark day, BENCHMARKS.md "Nightly run"); a config
+without it (``twin-months.yaml``, its scene already reduced) keeps its scene's window. The run must exit 0 (not 3, partial) with every stage of the day
 ``done`` and no gap in its result. ``python tests/flows/test_shipped_nightly.py`` runs the same
 and prints one line per config (docs/NIGHTLY.md quotes it).
 """
@@ -45,15 +45,19 @@ def _twin_configs() -> list[Path]:
     return out
 
 
-def reduced_scene(scene: Path, folder: Path) -> Path:
-    """The scene at ``SIZE`` px, ``CADENCE_S`` s over ``HOURS`` h centred on 20:00 UTC (the
-    demo site's solar noon is about 19:50 UTC); everything else as shipped."""
+def reduced_scene(scene: Path, folder: Path, *, calibrate: bool = True) -> Path:
+    """The scene at no more than ``SIZE`` px; with the calibrate stage (``calibrate``), one
+    image every ``CADENCE_S`` s over ``HOURS`` h centred on 20:00 UTC (the arc the fit needs),
+    else the scene's own window and cadence; everything else as shipped."""
     sc = yaml.safe_load(scene.read_text())
-    sc["hours"], sc["cadence_s"] = HOURS, CADENCE_S
-    sc["start_hour_utc"] = 20.0 - HOURS / 2
+    if calibrate:
+        sc["hours"], sc["cadence_s"] = HOURS, CADENCE_S
+        # centred on 20:00 UTC: the demo site's solar noon is about 19:50 UTC (the one shipped
+        # config with the calibrate stage; the window docs/NIGHTLY.md's measured run had)
+        sc["start_hour_utc"] = 20.0 - HOURS / 2
     for cam in sc["cameras"]:
         w, h = cam["image_size"]
-        scale = SIZE / max(w, h)
+        scale = min(1.0, SIZE / max(w, h))
         cam["image_size"] = [round(w * scale), round(h * scale)]
         if "center_xy_px" in cam:
             cam["center_xy_px"] = [c * scale for c in cam["center_xy_px"]]
@@ -66,10 +70,12 @@ def reduced_config(config: Path, folder: Path) -> Path:
     """The shipped config with each twin source's scene replaced by its :func:`reduced_scene`
     (other paths made absolute against the configs folder, as the command resolves them)."""
     cfg = yaml.safe_load(config.read_text())
+    calibrate = "calibrate" in cfg.get("stages", ["calibrate"])
     for site in cfg["sites"]:
         for src in site.get("sources", []):
             if src.get("kind") == "twin":
-                src["scene"] = str(reduced_scene(CONFIGS / src["scene"], folder))
+                src["scene"] = str(reduced_scene(CONFIGS / src["scene"], folder,
+                                                 calibrate=calibrate))
         pairs = site.get("options", {}).get("height", {}).get("pairs")
         if pairs:
             site["options"]["height"]["pairs"] = [str(CONFIGS / p) for p in pairs]
