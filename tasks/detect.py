@@ -357,7 +357,8 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
     geometry, ``adaptive`` otherwise. The product is ``cloud_class/<instrument>``, or
     ``cloud_class/<instrument>_truth`` when the camera valid at ``start`` (the latest without
     one) is a calibration seeded from the twin's truth (:func:`class_product_name`).
-    Returns ``{"method", "product", "blocks", "n", "shape"}`` (and ``truth_assisted``).
+    Returns ``{"method", "product", "blocks", "n", "n_images", "shape"}`` (and
+    ``truth_assisted``): ``n`` slots still to detect, ``n_images`` stored images in the window.
     """
     import dask.array as dsa
 
@@ -427,12 +428,14 @@ def plan_detect(archive: str, site: str, instrument: str, start: str | None = No
         ok &= tt >= pd.Timestamp(start)
     if end:
         ok &= tt < pd.Timestamp(end) + pd.Timedelta(days=1)
+    n_images = int(ok.sum())  # stored images in the window, detected before or not
     if not overwrite:
         ok &= ~done_prod
     slots = [int(i) for i in np.flatnonzero(ok)]
     blocks = [slots[i:i + block_size] for i in range(0, len(slots), block_size)]
     return {"method": method, "product": name, "blocks": blocks, "n": len(slots),
-            "shape": [h, w], **({"truth_assisted": assisted} if assisted else {})}
+            "n_images": n_images, "shape": [h, w],
+            **({"truth_assisted": assisted} if assisted else {})}
 
 
 def _utc_or_none(t):
