@@ -166,6 +166,7 @@ def _require_data_in(archive: str, config: str, start: str, end: str, sites, sta
     if "ingest" in (stages or cfg.stages):
         return  # the sources bring the days' data
     from skycast.tasks.nightly_context import site_longitude
+    from skycast.times import to_naive_utc_timestamp
     chosen = [s for s in cfg.sites if not sites or s.id in sites]
     held = []
     for site in chosen:
@@ -175,8 +176,8 @@ def _require_data_in(archive: str, config: str, start: str, end: str, sites, sta
             lon = site_longitude(archive, site, configs)
         except SkycastError:
             return
-        t0 = solar_day_window(start, lon)[0].tz_localize(None).to_datetime64()
-        t1 = solar_day_window(end, lon)[1].tz_localize(None).to_datetime64()
+        t0 = to_naive_utc_timestamp(solar_day_window(start, lon)[0]).to_datetime64()
+        t1 = to_naive_utc_timestamp(solar_day_window(end, lon)[1]).to_datetime64()
         times = [np.asarray(arc.image_times(site.id, i), "datetime64[ns]")
                  for i in arc.instruments(site.id)]
         for net in arc.networks(site.id):
