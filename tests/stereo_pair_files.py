@@ -14,6 +14,7 @@ import numpy as np
 import yaml
 
 from skycast.height.twin_pairs import layer, render_pair, stereo_scene
+from skycast.times import to_naive_utc, to_utc
 
 SIZE = 200
 TIME = "2024-05-01T18:30:00Z"
@@ -67,7 +68,6 @@ def write_twin_archive(url: str, *, times=("2024-05-01T18:30:00Z", "2024-05-01T1
     """A small archive like the twin's: image cubes of cam1/cam2 (HDR codes), their instrument
     configs, calibrations (the true models), truth class products; returns the pair file
     mapping (site by id, instruments from the archive) and the truth height."""
-    import pandas as pd
     import xarray as xr
 
     from skycast.imaging.encode import to_uint16
@@ -80,25 +80,26 @@ def write_twin_archive(url: str, *, times=("2024-05-01T18:30:00Z", "2024-05-01T1
     with arc.transaction("stereo test archive"):
         arc.ensure_site(scene.site)
         site = scene.site.id
-        tt = pd.DatetimeIndex([pd.Timestamp(t) for t in times])
+        tt = to_utc(times, source="stereo test times")
+        naive = to_naive_utc(tt)  # the archive's coordinates: naive, meaning UTC
         classes = {c.id: [] for c in scene.cameras}
         frames = {}
         for t in tt:
             f1, f2 = render_pair(scene, time=t.isoformat())
             frames[t] = (f1, f2)
         for k, cam in enumerate(scene.cameras):
-            arc.ensure_image_cube(site, instrument_config(scene, cam), tt.tz_localize(None),
+            arc.ensure_image_cube(site, instrument_config(scene, cam), naive,
                                   height=SIZE, width=SIZE)
-            for t in tt:
+            for t, t_naive in zip(tt, naive, strict=True):
                 fr = frames[t][k]
                 codes, scale = to_uint16(np.nan_to_num(fr.radiance))
-                arc.write_image(site, cam.id, t.tz_localize(None), codes, scale_factor=scale)
+                arc.write_image(site, cam.id, t_naive, codes, scale_factor=scale)
                 classes[cam.id].append(fr.cloud_class)
             model = frames[tt[0]][k].camera.model
             store_calibration(arc, site, cam.id, model, valid_from=tt[0].normalize(),
                               metrics={"rmse_px": 0.0}, source="true model")
             ds = xr.Dataset({"cloud_class": (("time", "y", "x"), np.stack(classes[cam.id]))},
-                            coords={"time": ("time", tt.tz_localize(None).to_numpy("datetime64[ns]"),
+                            coords={"time": ("time", naive.to_numpy("datetime64[ns]"),
                                              {"timezone": "UTC"})})
             arc.write_product(site, f"truth_cloud_class/{cam.id}", ds)
     pair = {"id": "twin-archive", "site": site, "archive": url, "height_range_m": [300, 8000],

@@ -19,6 +19,7 @@ FOLDERS = ("skycast", "storage", "tasks", "flows", "bench", "docs")
 CALLS = ("tz_localize", "tz_convert")
 ALLOWED: dict[str, str] = {
     "skycast/times.py": "the one UTC helper itself",
+    "tests/storage/data/v1_writer.py": "a frozen copy of the old-layout writer (migration tests)",
 }
 """Files that may call them, each with the reason."""
 
@@ -34,6 +35,10 @@ def _files() -> list[Path]:
     out = [p for p in ROOT.glob("*.py")]
     for folder in FOLDERS:
         out += sorted((ROOT / folder).rglob("*.py"))
+    # the shared helpers under tests/ (archive builders, corpora) are project code too; the
+    # test modules themselves may build their expected values with pandas directly
+    out += sorted(p for p in (ROOT / "tests").rglob("*.py")
+                  if not p.name.startswith(("test_", "conftest")))
     return [p for p in out if ".venv" not in p.parts]
 
 
