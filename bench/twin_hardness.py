@@ -44,15 +44,14 @@ HORIZONS_MIN = [1, 2, 5, 10]
 REAL_DAY_PERSISTENCE = [0.864, 0.822, 0.769, 0.739]
 
 
-def _moved(state, dt_s: float):
-    """``state`` with every layer's field moved on by ``dt_s`` along its own wind (frozen)."""
+def _moved_layers(state, dt_s: float):
+    """``state``'s layer snapshots moved on by ``dt_s`` along each layer's wind (frozen)."""
     from skycast.twin.clouds import LayerSnapshot
 
-    layers = tuple(LayerSnapshot(s.layer, s.time_s, s.tau,
-                                 (s.offset_m[0] + s.layer.velocity_ms[0] * dt_s,
-                                  s.offset_m[1] + s.layer.velocity_ms[1] * dt_s))
-                   for s in state.layers)
-    return dataclasses.replace(state, layers=layers)
+    return tuple(LayerSnapshot(s.layer, s.time_s, s.tau,
+                               (s.offset_m[0] + s.layer.velocity_ms[0] * dt_s,
+                                s.offset_m[1] + s.layer.velocity_ms[1] * dt_s))
+                 for s in state.layers)
 
 
 def curves(scene_id: str, *, size_px: int, step_s: float, minutes: float) -> dict:
@@ -85,7 +84,7 @@ def curves(scene_id: str, *, size_px: int, step_s: float, minutes: float) -> dic
             sh = world.state(t + pd.Timedelta(minutes=h))
             mh = mask(sh)
             pers[h].append(float(np.mean(m0 == mh)))
-            moved = dataclasses.replace(sh, layers=_moved(s0, 60.0 * h).layers)
+            moved = dataclasses.replace(sh, layers=_moved_layers(s0, 60.0 * h))
             adv[h].append(float(np.mean(mask(moved) == mh)))
     return {"scene": scene_id, "layers": [lay.id for lay in scene.layers],
             "issues": len(issues), "step_s": step_s, "size_px": size_px,

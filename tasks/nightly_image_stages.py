@@ -106,7 +106,7 @@ def stage_detect(ctx: StageContext) -> dict:
                 r["csl"] = {"status": "not refreshed", "reason": str(exc)}
         plan = plan_detect(ctx.archive, ctx.site.id, inst, ctx.start_iso, end_day,
                            method=opt.method, block_size=opt.block_size)
-        if plan.get("n_images", 1) == 0:  # nothing to detect is a gap, not a success
+        if plan["n_images"] == 0:  # nothing to detect is a gap, not a success
             return {**r, **skipped(ctx, "detect", inst, "no images of this instrument in "
                                    f"the window {ctx.start_iso} .. {end_day}")}
         n = sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=plan["method"])

@@ -188,6 +188,7 @@ class LayerField:
     _b: np.ndarray = field(init=False, repr=False)
     _ha: np.ndarray = field(init=False, repr=False)
     _hb: np.ndarray = field(init=False, repr=False)
+    _frag_cache: dict[int, np.ndarray] = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         lay = self.layer
@@ -243,7 +244,7 @@ class LayerField:
 
     def _fragment_field(self, k: int) -> np.ndarray:
         """The ``k``-th independent fragment field (seeded by ``k``; the last four cached)."""
-        cache = self.__dict__.setdefault("_frag_cache", {})
+        cache = self._frag_cache
         if k not in cache:
             lay = self.layer
             ss = np.random.SeedSequence([self.scene_seed, lay.seed, 7_7, k % (2**32)])
