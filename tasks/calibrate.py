@@ -55,9 +55,13 @@ def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, e
     tt = to_utc(ds["time"].values, source="image times", timezone="UTC")
     sel = np.flatnonzero((tt >= t0) & (tt < t1))
     var = next(iter(ds.data_vars))
+    # the stored codes of each slot straight from its chunk (no lazy-array graph per image);
+    # the detector takes the uint16 codes as they are (it is scale-free, seed appendix 3.1)
+    arr = arc.root[f"{site}/images/{instrument}/{var}"]
+    slots = ds["slot"].values
     out = []
     for i in sel:
-        img = np.asarray(ds[var].isel(time=int(i)).values, dtype=float)
+        img = np.asarray(arr[int(slots[i])])
         det = detect_sun(img, kind=kind)
         if det.ok and det.confidence >= min_confidence:
             out.append({"time_utc": tt[i].isoformat(), "x_px": float(det.x_px),

@@ -34,7 +34,7 @@ from skycast.storage.configs import read_text
 from skycast.tasks.retries import transient_io_error
 from skycast.times import to_datetime64, to_ns, to_utc_timestamp
 from skycast.twin.generate import render_frame, sensor_records
-from skycast.twin.render import fixed_pattern, prepare_camera
+from skycast.twin.render import camera_model, fixed_pattern, prepare_camera
 from skycast.twin.scene import TwinScene, instrument_config, parse_scene
 from skycast.twin.truth import layer_table
 from skycast.twin.world import TwinWorld, daylight_times
@@ -68,11 +68,17 @@ def _world(scene_path: str, scene_hash: str) -> TwinWorld:
 
 @functools.lru_cache(maxsize=16)
 def _camera(scene_path: str, scene_hash: str, camera_id: str):
+    """The camera's per-pixel view (what rendering needs) and fixed pattern."""
+    view = prepare_camera(_world(scene_path, scene_hash).scene.camera(camera_id))
+    return view, _fixed(scene_path, scene_hash, camera_id)
+
+
+@functools.lru_cache(maxsize=16)
+def _fixed(scene_path: str, scene_hash: str, camera_id: str):
+    """The camera's fixed pattern (dark, flat) or None for a TSI."""
     scene = _world(scene_path, scene_hash).scene
     cam = scene.camera(camera_id)
-    view = prepare_camera(cam)
-    fixed = fixed_pattern(cam, seed=scene.seed) if cam.kind == "usi" else None
-    return view, fixed
+    return fixed_pattern(cam, seed=scene.seed) if cam.kind == "usi" else None
 
 
 def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
@@ -122,9 +128,10 @@ def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
         arc.ensure_image_cube(site, inst, times, height=h, width=w,
                               preview_size=_preview_shape(h, w))
         _ensure_truth_templates(arc, site, scene, cam, shash)
-        view, fixed = _camera(scene_path, shash, cam.id)
+        # the model and fixed pattern only: the per-pixel view is made when a block renders
+        fixed = _fixed(scene_path, shash, cam.id)
         arc.write_product(site, f"truth_camera/{cam.id}", xr.Dataset(attrs={
-            "camera_model": view.model.to_json(), "camera": cam.id,
+            "camera_model": camera_model(cam).to_json(), "camera": cam.id,
             "scene_config_hash": shash}))
         if fixed is not None:
             arc.write_product(site, f"truth_dark/{cam.id}", xr.Dataset({"dark": (
@@ -276,9 +283,10 @@ def write_twin_sensors(archive_url: str, scene_path: str, start: str, days: int,
         arc.write_sensors(site, SENSOR_NETWORK, ds, provenance={
             "source": "twin", "scene": scene.id, "scene_config_hash": shash})
         n += len(tday)
-        tabs = [layer_table(world.state(t)) for t in tday[:: max(1, len(tday) // 200)]]
+        tt = tday[:: max(1, len(tday) // 200)]
+        sol = world.solar_and_clearsky(tt)  # one call for the day, not one per time
+        tabs = [layer_table(world.state(t, solar=sol.loc[t])) for t in tt]
         if tabs:
-            tt = tday[:: max(1, len(tday) // 200)]
             parts_layers.append(xr.concat(tabs, dim="time").assign_coords(
                 time=("time", to_datetime64(tt, source="twin sensor times"),
                       {"timezone": "UTC"})))
@@ -308,6 +316,19 @@ def scene_path_checked(path: str) -> str:
     return str(path)
 
 
+def _finished_times(archive_url: str, scene_path: str, fork: ArchiveFork) -> set[int]:
+    """Times (ns since the epoch, UTC) whose images every camera of the scene has finished
+    (the image ledgers, read once)."""
+    scene = load_scene(scene_path)
+    arc = Archive(archive_url, "a", fork=fork)
+    out: set[int] | None = None
+    for cam in scene.cameras:
+        t = arc.image_times(scene.site.id, cam.id).astype("int64")
+        ok = set(t[arc.image_ledger(scene.site.id, cam.id).done_mask()[: len(t)]].tolist())
+        out = ok if out is None else out & ok
+    return out or set()
+
+
 def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days: int = 1, *,
                             overwrite: bool = False, block_size: int = 20,
                             on_block=None) -> dict:
@@ -322,9 +343,14 @@ def run_twin_generate_local(scene_path: str, archive_url: str, start: str, days:
     run = plan["run"]
     fork = run.fork()  # one process: one share of the run serves every block
     n = 0
+    # blocks whose images are all finished (a rerun, the nightly ingest of a rendered day)
+    # are skipped here: the ledgers are read once, not once per block
+    done = None if overwrite else _finished_times(archive_url, scene_path, fork)
     for i, b in enumerate(plan["blocks"]):
-        n += render_block(archive_url, scene_path, b["times"], fork=fork,
-                          overwrite=overwrite)["written"]
+        if done is None or not done.issuperset(
+                to_ns(pd.DatetimeIndex(b["times"]), source="twin block times").tolist()):
+            n += render_block(archive_url, scene_path, b["times"], fork=fork,
+                              overwrite=overwrite)["written"]
         if on_block is not None:
             on_block(i + 1, len(plan["blocks"]))
     sens = write_twin_sensors(archive_url, scene_path, start, days, fork=fork)

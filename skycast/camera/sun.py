@@ -71,6 +71,26 @@ def _ramp(v: float, lo: float, hi: float) -> float:
     return float(np.clip((v - lo) / (hi - lo), 0.0, 1.0))
 
 
+def _open_component(comp: np.ndarray, kernel: np.ndarray, r_open: int) -> np.ndarray:
+    """Morphological opening of the one-component mask ``comp`` with ``kernel`` (radius
+    ``r_open``), computed on the component's bounding box grown by ``r_open + 2`` px: the
+    eroded set lies inside the component and its dilation within ``r_open`` of it, and the
+    margin keeps OpenCV's border rule (outside counts as set for the erosion) away from it, so
+    the result equals the opening of the whole window."""
+    import cv2
+
+    ys, xs = np.nonzero(comp)
+    if ys.size == 0:
+        return comp.copy()
+    m = r_open + 2
+    y0, y1 = max(0, int(ys.min()) - m), min(comp.shape[0], int(ys.max()) + m + 1)
+    x0, x1 = max(0, int(xs.min()) - m), min(comp.shape[1], int(xs.max()) + m + 1)
+    out = np.zeros(comp.shape, dtype=bool)
+    out[y0:y1, x0:x1] = cv2.morphologyEx(comp[y0:y1, x0:x1].astype(np.uint8), cv2.MORPH_OPEN,
+                                         kernel).astype(bool)
+    return out
+
+
 def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None = None,
                expected_xy: tuple[float, float] | None = None,
                search_radius_px: float | None = None, saturation: float | None = None,
@@ -118,7 +138,12 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
         img = cv2.transform(np.ascontiguousarray(img[:, :, :3]),
                             np.full((1, 3), 1.0 / 3.0, np.float32)).astype(np.float32)
     elif img.ndim == 3:
-        img = img.astype(np.float32).mean(axis=2, dtype=np.float32)
+        # the channel mean in float32, channel by channel (the same sums as
+        # ``mean(axis=2, dtype=float32)`` without its strided reduction)
+        acc = img[:, :, 0].astype(np.float32)
+        for c in range(1, img.shape[2]):
+            acc += img[:, :, c].astype(np.float32)
+        img = acc / np.float32(img.shape[2])
     else:
         img = img.astype(np.float32)
     if img.ndim != 2 or min(img.shape) < 8:
@@ -127,6 +152,10 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     H, W = img.shape
     valid = np.isfinite(img) if np.issubdtype(np.asarray(image).dtype, np.floating) else \
         np.ones(img.shape, bool)
+    # integer codes, no mask and no search disc: every pixel is valid, and the full-image
+    # passes below skip their masking (the same values)
+    all_valid = not np.issubdtype(np.asarray(image).dtype, np.floating) and mask is None and \
+        (expected_xy is None or search_radius_px is None)
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != (H, W):
@@ -138,10 +167,11 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
         valid &= (xx - expected_xy[0]) ** 2 + (yy - expected_xy[1]) ** 2 <= search_radius_px**2
     if not valid.any():
         return SunDetection(math.nan, math.nan, 0.0, False, "no sky pixels to search")
-    L = np.where(valid, img, np.float32(0.0))
+    L = img if all_valid else np.where(valid, img, np.float32(0.0))
     nan = math.nan
     smooth = cv2.GaussianBlur(L, (0, 0), 1.0)
-    smooth[~valid] = -np.inf
+    if not all_valid:
+        smooth[~valid] = -np.inf
     iy, ix = np.unravel_index(int(np.argmax(smooth)), smooth.shape)
     peak = float(smooth[iy, ix])
     if not np.isfinite(peak) or peak <= 0:
@@ -151,13 +181,14 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     if kind == "hdr":
         # HDR composites of brackets in which the sun saturates even the shortest exposure
         # carry a flat plateau at the largest radiance: treat them like a saturated sun
-        vmax = float(np.max(np.where(valid, L, -np.inf)))
+        vmax = float(np.max(L if all_valid else np.where(valid, L, -np.inf)))
         # (the plateau carries the flat-field and demosaicing noise of a few per cent)
         top = L[L >= 0.9 * vmax]
         clipped = top.size >= 6 and float(np.median(top)) >= 0.97 * vmax
         level = 0.9 * vmax if clipped else 0.5 * peak
         if clipped:
-            iy, ix = np.unravel_index(int(np.argmax(np.where(valid, L, -np.inf))), L.shape)
+            iy, ix = np.unravel_index(int(np.argmax(L if all_valid else
+                                                    np.where(valid, L, -np.inf))), L.shape)
     else:
         if saturation is None:
             saturation = 0.98 * 255.0
@@ -166,7 +197,8 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
                                 "no saturated sun region: the sun is occluded (cloud or "
                                 "shadowband) or outside the search area")
         level = saturation
-        iy, ix = np.unravel_index(int(np.argmax(np.where(valid, L, -np.inf))), L.shape)
+        iy, ix = np.unravel_index(int(np.argmax(L if all_valid else
+                                                np.where(valid, L, -np.inf))), L.shape)
     # work in a window around the seed (grown while the sun region touches its border)
     half = max(16, int(0.08 * min(H, W)))
     while True:
@@ -201,7 +233,7 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     r_open = int(max(1, round(0.35 * r_eq)))
     if r_eq >= 3:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r_open + 1, 2 * r_open + 1))
-        opened = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
+        opened = _open_component(comp, k, r_open)
         if opened.any():
             n2, lab2 = cv2.connectedComponents(opened.astype(np.uint8), connectivity=8)
             if n2 > 2:  # keep the largest piece
@@ -227,12 +259,15 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     else:
         axis_ratio = 1.0
     roundness = _ramp(axis_ratio, 0.4, 0.8)
-    yy, xx = np.ogrid[0:H, 0:W]
-    rr2 = (xx - cx) ** 2 + (yy - cy) ** 2
     r_in, r_out = max(3.0 * r_eq, 3.0), max(6.0 * r_eq, 6.0)
-    ann = valid & (rr2 >= r_in**2) & (rr2 <= r_out**2)
+    # the annulus lies in the box of its outer circle: test only that box (the same pixels)
+    ay0, ay1 = max(0, int(math.floor(cy - r_out)) - 1), min(H, int(math.ceil(cy + r_out)) + 2)
+    ax0, ax1 = max(0, int(math.floor(cx - r_out)) - 1), min(W, int(math.ceil(cx + r_out)) + 2)
+    yy, xx = np.ogrid[ay0:ay1, ax0:ax1]
+    rr2 = (xx - cx) ** 2 + (yy - cy) ** 2
+    ann = valid[ay0:ay1, ax0:ax1] & (rr2 >= r_in**2) & (rr2 <= r_out**2)
     if ann.sum() >= 8:
-        ann_level = float(np.median(L[ann]))
+        ann_level = float(np.median(L[ay0:ay1, ax0:ax1][ann]))
         ratio = ann_level / level
         # 8-bit: the clear sky beside a saturated sun stays well below saturation; HDR: the
         # clear circumsolar sky is orders of magnitude darker than the sun disc, a veiling

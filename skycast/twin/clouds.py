@@ -39,6 +39,7 @@ __all__ = [
     "synthesize_field",
     "LayerField",
     "LayerSnapshot",
+    "PointSnapshot",
     "cloud_transmissivity",
 ]
 
@@ -232,13 +233,22 @@ class LayerField:
         ``T_f`` and never comes back (a single rotating pair would repeat every ``4 T_f``).
         Both parts are unit-variance Gaussian fields, so the cover fraction stays exact.
         """
+        return self._gaussian_at(time_s, None)
+
+    def _gaussian_at(self, time_s: float, nodes: np.ndarray | None) -> np.ndarray:
+        """:meth:`gaussian` on the whole grid (``nodes`` None) or at the flat grid indices
+        ``nodes`` only (the same arithmetic element by element, so the same values)."""
+        def at(a: np.ndarray) -> np.ndarray:
+            return a if nodes is None else a.ravel()[nodes]
+
         phi = 0.5 * np.pi * time_s / self.layer.evolution_timescale_s
-        g = np.cos(phi) * self._a + np.sin(phi) * self._b
+        g = np.cos(phi) * at(self._a) + np.sin(phi) * at(self._b)
         frag = self.layer.fragments
         if frag is not None:
             k = int(np.floor(time_s / frag.lifetime_s))
             psi = 0.5 * np.pi * (time_s - k * frag.lifetime_s) / frag.lifetime_s
-            f = np.cos(psi) * self._fragment_field(k) + np.sin(psi) * self._fragment_field(k + 1)
+            f = (np.cos(psi) * at(self._fragment_field(k))
+                 + np.sin(psi) * at(self._fragment_field(k + 1)))
             g = np.sqrt(1.0 - frag.share) * g + np.sqrt(frag.share) * f
         return g.astype(np.float32)
 
@@ -257,22 +267,89 @@ class LayerField:
 
     def snapshot(self, time_s: float) -> LayerSnapshot:
         """Optical depth of the layer at ``time_s`` seconds after the scene's reference time."""
+        u, v = self.layer.velocity_ms
+        return LayerSnapshot(self.layer, float(time_s), self._tau_at(time_s, None),
+                             (u * time_s, v * time_s))
+
+    def point_snapshot(self, time_s: float) -> PointSnapshot:
+        """The snapshot at ``time_s`` evaluated only where it is sampled: the same values as
+        :meth:`snapshot` at a few ground points (stations, plants, ceilometers) without the
+        whole grid (:class:`PointSnapshot`)."""
+        return PointSnapshot(self, float(time_s))
+
+    def _tau_at(self, time_s: float, nodes: np.ndarray | None) -> np.ndarray:
+        """Optical depth on the whole grid (``nodes`` None, shape (n, n)) or at the flat grid
+        indices ``nodes``; float32."""
         lay = self.layer
         thr = self.threshold
+        shape = self._a.shape if nodes is None else np.shape(nodes)
         if np.isinf(thr) and thr > 0:
-            tau = np.zeros_like(self._a)
-        elif np.isinf(thr):
-            tau = np.full_like(self._a, lay.optical_depth)
-        else:
-            g = self.gaussian(time_s)
-            x = np.maximum(g - thr, 0.0) / lay.edge_width
-            tau = lay.optical_depth * -np.expm1(-x)
-            if lay.optical_depth_spread > 0:
-                # the orthogonal combination of A and B: independent of g, same spectrum
-                phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
-                hh = -np.sin(phi) * self._ha + np.cos(phi) * self._hb
-                s = lay.optical_depth_spread
-                tau = tau * np.exp(s * hh - 0.5 * s * s)
-            tau = tau.astype(np.float32)
-        u, v = lay.velocity_ms
-        return LayerSnapshot(lay, float(time_s), tau, (u * time_s, v * time_s))
+            return np.zeros(shape, dtype=self._a.dtype)
+        if np.isinf(thr):
+            return np.full(shape, lay.optical_depth, dtype=self._a.dtype)
+        g = self._gaussian_at(time_s, nodes)
+        x = np.maximum(g - thr, 0.0) / lay.edge_width
+        tau = lay.optical_depth * -np.expm1(-x)
+        if lay.optical_depth_spread > 0:
+            # the orthogonal combination of A and B: independent of g, same spectrum
+            phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
+            ha, hb = (self._ha, self._hb) if nodes is None else (
+                self._ha.ravel()[nodes], self._hb.ravel()[nodes])
+            hh = -np.sin(phi) * ha + np.cos(phi) * hb
+            s = lay.optical_depth_spread
+            tau = tau * np.exp(s * hh - 0.5 * s * s)
+        return tau.astype(np.float32)
+
+
+class PointSnapshot:
+    """A :class:`LayerSnapshot` computed lazily: :meth:`sample` of point positions evaluates
+    the optical depth only at the grid nodes around them (bilinear, periodic, as
+    :meth:`LayerSnapshot.sample`), so a station's record costs a few nodes instead of the
+    whole grid; anything else (``tau``, ``cover_fraction``, footprint sampling) computes the
+    full :class:`LayerSnapshot` once."""
+
+    def __init__(self, layer_field: LayerField, time_s: float) -> None:
+        self.field = layer_field
+        self.layer = layer_field.layer
+        self.time_s = float(time_s)
+        u, v = self.layer.velocity_ms
+        self.offset_m = (u * time_s, v * time_s)
+
+    @cached_property
+    def full(self) -> LayerSnapshot:
+        return self.field.snapshot(self.time_s)
+
+    @property
+    def tau(self) -> np.ndarray:
+        return self.full.tau
+
+    @property
+    def cover_fraction(self) -> float:
+        return self.full.cover_fraction
+
+    @property
+    def pyramid(self) -> list[np.ndarray]:
+        return self.full.pyramid
+
+    def sample(self, east_m: np.ndarray, north_m: np.ndarray, *,
+               footprint_m: np.ndarray | None = None) -> np.ndarray:
+        """Optical depth at ground-frame positions (bilinear, periodic) [1]; see
+        :meth:`LayerSnapshot.sample` (with ``footprint_m`` it is that method)."""
+        if footprint_m is not None:
+            return self.full.sample(east_m, north_m, footprint_m=footprint_m)
+        d = self.layer.grid_spacing_m
+        e = np.asarray(east_m, dtype=np.float64)
+        nn = np.asarray(north_m, dtype=np.float64)
+        col = ((e - self.offset_m[0]) / d).ravel()
+        row = ((nn - self.offset_m[1]) / d).ravel()
+        ny, nx = self.field._a.shape
+        r0, c0 = np.floor(row), np.floor(col)
+        fr, fc = row - r0, col - c0
+        r0 = r0.astype(np.int64) % ny
+        c0 = c0.astype(np.int64) % nx
+        r1, c1 = (r0 + 1) % ny, (c0 + 1) % nx
+        corners = np.stack([r0 * nx + c0, r0 * nx + c1, r1 * nx + c0, r1 * nx + c1])
+        t = self.field._tau_at(self.time_s, corners).astype(np.float64)
+        out = ((1.0 - fr) * ((1.0 - fc) * t[0] + fc * t[1])
+               + fr * ((1.0 - fc) * t[2] + fc * t[3]))
+        return out.astype(np.float32).reshape(e.shape)

@@ -180,11 +180,11 @@ def sensor_records(world: TwinWorld, times) -> xr.Dataset:
     pts = np.array([s.position_enu_m for s in sc.stations], dtype=float).reshape(-1, 3)
     samples = [irr.polygon_samples(p.vertices_enu_m, p.sample_spacing_m) for p in sc.plants]
     for i, t in enumerate(idx):
-        state = world.state(t, solar=sol.loc[t])
+        state = world.state(t, solar=sol.loc[t], points=True)  # a few points: no full grid
         if len(pts):
-            g = irr.ground_irradiance(pts, state)
-            ghi_true[i, : len(st_ids)] = g["ghi"].to_numpy()
-            kt[i, : len(st_ids)] = g["kt"].to_numpy()
+            g = irr.ground_irradiance_arrays(pts, state)
+            ghi_true[i, : len(st_ids)] = g["ghi"]
+            kt[i, : len(st_ids)] = g["kt"]
             ghi_clear[i, : len(st_ids)] = state.ghi
         for j, p in enumerate(sc.plants):
             power[i, len(st_ids) + j] = irr.plant_power_w(p, state, samples=samples[j])

@@ -38,6 +38,7 @@ __all__ = [
     "sun_ray_optical_depth",
     "clear_sky_index",
     "ground_irradiance",
+    "ground_irradiance_arrays",
     "polygon_samples",
     "plant_power_w",
     "ceilometer_base_m",
@@ -133,11 +134,17 @@ def ground_irradiance(ground_enu_m, state: SkyState, *, enhancement: float = 0.2
     -------
     DataFrame with columns ghi, dni, dhi, kt, tau_sun (one row per point).
     """
+    return pd.DataFrame(ground_irradiance_arrays(ground_enu_m, state, enhancement=enhancement))
+
+
+def ground_irradiance_arrays(ground_enu_m, state: SkyState, *, enhancement: float = 0.25
+                             ) -> dict[str, np.ndarray]:
+    """:func:`ground_irradiance` as a dict of arrays (the same columns, no DataFrame: the
+    twin's sensor records call it at every time)."""
     g = np.atleast_2d(np.asarray(ground_enu_m, dtype=np.float64))
     if not state.sun_up or state.ghi <= 0:
         z = np.zeros(len(g))
-        return pd.DataFrame({"ghi": z, "dni": z, "dhi": z, "kt": np.full(len(g), np.nan),
-                             "tau_sun": z})
+        return {"ghi": z, "dni": z, "dhi": z, "kt": np.full(len(g), np.nan), "tau_sun": z}
     tau = sun_ray_optical_depth(g, state.layers, state.sun_zenith_deg, state.sun_azimuth_deg)
     sz, sa = state.sun_zenith_deg, state.sun_azimuth_deg
     c3 = _ring_cloud_fraction(g, state.layers, sz, sa, EDGE_RING_DEG)
@@ -149,7 +156,7 @@ def ground_irradiance(ground_enu_m, state: SkyState, *, enhancement: float = 0.2
     ghi = kt * state.ghi
     dni = state.dni * np.exp(-tau / mu0)
     dhi = np.maximum(ghi - dni * mu0, 0.0)
-    return pd.DataFrame({"ghi": ghi, "dni": dni, "dhi": dhi, "kt": kt, "tau_sun": tau})
+    return {"ghi": ghi, "dni": dni, "dhi": dhi, "kt": kt, "tau_sun": tau}
 
 
 def polygon_samples(vertices_enu_m, spacing_m: float) -> np.ndarray:
@@ -189,10 +196,10 @@ def plant_power_w(plant: TwinPlant, state: SkyState, *, samples: np.ndarray | No
     pts = polygon_samples(plant.vertices_enu_m, plant.sample_spacing_m) if samples is None \
         else samples
     g = np.column_stack([pts, np.full(len(pts), plant.altitude_m)])
-    irr = ground_irradiance(g, state, enhancement=enhancement)
+    irr = ground_irradiance_arrays(g, state, enhancement=enhancement)
     poa = pvlib.irradiance.get_total_irradiance(
         plant.tilt_deg, plant.azimuth_deg, state.sun_zenith_deg, state.sun_azimuth_deg,
-        irr["dni"].to_numpy(), irr["ghi"].to_numpy(), irr["dhi"].to_numpy(),
+        irr["dni"], irr["ghi"], irr["dhi"],
         albedo=0.2, model="isotropic",
     )["poa_global"]
     p = plant.capacity_w * float(np.mean(poa)) / 1000.0 * plant.derate

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from skycast.times import to_utc
-from skycast.twin.clouds import LayerField, LayerSnapshot
+from skycast.twin.clouds import LayerField, LayerSnapshot, PointSnapshot
 from skycast.twin.scene import TwinScene
 
 __all__ = ["CLOUD_EPOCH", "SkyState", "TwinWorld", "daylight_times"]
@@ -44,7 +44,7 @@ class SkyState:
     ghi: float
     dni: float
     dhi: float
-    layers: tuple[LayerSnapshot, ...]
+    layers: tuple[LayerSnapshot | PointSnapshot, ...]
 
     @property
     def sun_up(self) -> bool:
@@ -87,12 +87,19 @@ class TwinWorld:
         )
         return out.join(cs[["ghi", "dni", "dhi"]])
 
-    def layer_snapshots(self, time) -> tuple[LayerSnapshot, ...]:
+    def layer_snapshots(self, time, *, points: bool = False
+                        ) -> tuple[LayerSnapshot | PointSnapshot, ...]:
+        """The layers at one time; ``points``: as :class:`~skycast.twin.clouds.PointSnapshot`
+        (the same values, evaluated only where sampled: records at a few ground points)."""
         t_s = (pd.Timestamp(time) - CLOUD_EPOCH).total_seconds()
+        if points:
+            return tuple(f.point_snapshot(t_s) for f in self.fields)
         return tuple(f.snapshot(t_s) for f in self.fields)
 
-    def state(self, time, *, solar: pd.Series | None = None) -> SkyState:
-        """The :class:`SkyState` at one UTC time (``solar``: a precomputed row, optional)."""
+    def state(self, time, *, solar: pd.Series | None = None, points: bool = False
+              ) -> SkyState:
+        """The :class:`SkyState` at one UTC time (``solar``: a precomputed row, optional;
+        ``points``: layers as point snapshots, :meth:`layer_snapshots`)."""
         t = to_utc(time)[0]
         row = self.solar_and_clearsky([t]).iloc[0] if solar is None else solar
         return SkyState(
@@ -102,7 +109,7 @@ class TwinWorld:
             ghi=float(row["ghi"]),
             dni=float(row["dni"]),
             dhi=float(row["dhi"]),
-            layers=self.layer_snapshots(t),
+            layers=self.layer_snapshots(t, points=points),
         )
 
     def daylight_times(self, day) -> pd.DatetimeIndex:

@@ -167,3 +167,33 @@ def test_wahrsis4_hdr_composite(shared_data):
     b = detect_sun(small[0], kind="jpeg")
     assert a.ok and b.ok
     assert abs(a.x_px - b.x_px) < 0.3 and abs(a.y_px - b.y_px) < 0.3
+
+
+def test_stored_codes_and_their_float_copy_give_the_same_detection():
+    # the calibration stage passes the archive's uint16 codes as they are (no float copy):
+    # the detector is scale-free and every code is exact in float32, so the same result
+    rgb = np.stack([_sky(r_sun=9.0) * k for k in (0.9, 1.0, 1.2)], axis=2)
+    codes = np.round(rgb / rgb.max() * 60000).astype(np.uint16)
+    a, b = detect_sun(codes, kind="hdr"), detect_sun(codes.astype(float), kind="hdr")
+    assert a.ok and b.ok
+    assert (a.x_px, a.y_px, a.confidence, a.radius_px) == (b.x_px, b.y_px, b.confidence,
+                                                          b.radius_px)
+    assert abs(a.x_px - SUN[0]) < 0.2 and abs(a.y_px - SUN[1]) < 0.2
+
+
+def test_opening_on_the_component_box_equals_the_whole_window():
+    import cv2
+
+    from skycast.camera.sun import _open_component
+
+    rng = np.random.default_rng(3)
+    for r_open, shape in ((1, (60, 80)), (4, (120, 120)), (9, (200, 150))):
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r_open + 1, 2 * r_open + 1))
+        for _ in range(20):
+            # a blob with spikes, sometimes touching the window's edge
+            cy, cx = rng.uniform(0, shape[0]), rng.uniform(0, shape[1])
+            yy, xx = np.mgrid[0:shape[0], 0:shape[1]]
+            comp = np.hypot(yy - cy, xx - cx) < rng.uniform(2, 4 * r_open + 3)
+            comp[int(cy) % shape[0], :] |= rng.random(shape[1]) < 0.5
+            full = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
+            np.testing.assert_array_equal(_open_component(comp, k, r_open), full)

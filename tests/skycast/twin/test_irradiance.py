@@ -113,3 +113,27 @@ def test_sensor_records_layout():
     assert np.isfinite(ds["power"].sel(station="pl")).all()
     noise = (ds["ghi"] - ds["ghi_true"]).sel(station=["s1", "s2"])
     assert 0 < float(np.abs(noise).mean()) < 30
+
+
+def test_sensor_records_from_point_snapshots_equal_the_full_grid(monkeypatch):
+    # the records evaluate the layers only at the stations' and plant's sample points
+    # (PointSnapshot); the full grids give the same records
+    sc = make_scene([LAYER, {**LAYER, "id": "ci", "base_height_m": 7000.0, "seed": 9,
+                             "cover_fraction": 0.6, "optical_depth": 2.0}],
+                    stations=[{"id": "s1", "position_enu_m": [0, 0, 0]},
+                              {"id": "s2", "position_enu_m": [1500, -700, 20]}],
+                    plants=[{"id": "pl", "vertices_enu_m": [[0, 0], [400, 0], [400, 300]],
+                             "capacity_w": 5e5}],
+                    ceilometers=[{"id": "c1"}])
+    world = TwinWorld(sc)
+    times = pd.date_range("2024-05-01T18:00Z", periods=40, freq="90s")
+    fast = sensor_records(world, times)
+    state = TwinWorld.state
+    monkeypatch.setattr(TwinWorld, "state", lambda self, t, solar=None, points=False:
+                        state(self, t, solar=solar, points=False))
+    full = sensor_records(world, times)
+    for v in full.data_vars:
+        np.testing.assert_allclose(fast[v].values, full[v].values, rtol=1e-6, atol=1e-6,
+                                   err_msg=v)
+    kt = full["kt_true"].sel(station=["s1", "s2"]).values
+    assert kt.min() < 0.7 < 0.97 < kt.max()  # shaded and sunny times both present

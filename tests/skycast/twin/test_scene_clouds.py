@@ -165,3 +165,30 @@ def test_fragments_unset_keep_existing_scene_hashes():
     blob = json.dumps(d, sort_keys=True, separators=(",", ":"))
     assert config_hash(base) == hashlib.sha256(blob.encode()).hexdigest()[:16]
     assert config_hash(CloudLayer(**FRAG)) != config_hash(CloudLayer(**{**FRAG, "fragments": None}))
+
+
+# --- point snapshots: the same optical depth at a few points without the whole grid ----------
+
+@pytest.mark.parametrize("layer", [
+    LAYER, FRAG, {**LAYER, "optical_depth_spread": 0.5, "inner_scale_m": 60.0,
+                  "small_scale_fraction": 0.3},
+    {**LAYER, "cover_fraction": 0.0}, {**LAYER, "cover_fraction": 1.0}])
+def test_point_snapshot_samples_equal_the_full_snapshot(layer):
+    fld = LayerField(CloudLayer(**layer))
+    rng = np.random.default_rng(4)
+    # points far outside the periodic grid too (wrapped), and exactly on grid nodes
+    e = np.concatenate([rng.uniform(-40000, 40000, 300), np.arange(-3, 4) * 25.0])
+    n = np.concatenate([rng.uniform(-40000, 40000, 300), np.arange(-3, 4) * 25.0])
+    for t in (0.0, 777.7, 5000.0):
+        full, pts = fld.snapshot(t), fld.point_snapshot(t)
+        a, b = full.sample(e, n), pts.sample(e, n)
+        assert b.dtype == np.float32 and b.shape == e.shape
+        # bilinear from the same node values: equal to float32 rounding
+        np.testing.assert_allclose(b, a, rtol=2e-6, atol=1e-6)
+        assert np.array_equal(b > 0, a > 0)
+        assert pts.cover_fraction == full.cover_fraction
+        fp = np.full(e.shape, 200.0)  # footprint sampling is the full snapshot's
+        np.testing.assert_array_equal(pts.sample(e, n, footprint_m=fp),
+                                      full.sample(e, n, footprint_m=fp))
+    if 0 < layer["cover_fraction"] < 1:
+        assert (a > 0).mean() > 0.05  # not trivially empty
