@@ -537,7 +537,8 @@ def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: st
     if method == "csl":
         kw["library"] = lib
     fr = detect_frame(img, encoding=enc, sky=sky_base, geometry=geometry, method=method,
-                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi")
+                      method_options=kw, shadowband=inst is not None and inst.kind == "tsi",
+                      ratio=False)  # the product stores the classes and fractions only
     cls = fr.classes
     part = xr.Dataset({
         "cloud_class": (("time", "y", "x"), cls[None]),

@@ -474,8 +474,13 @@ class CslClassifier:
         self._edges: tuple | None = None
 
     def __call__(self, image: np.ndarray, sun_zenith_deg: float, sun_azimuth_deg: float, *,
-                 haze_correction: bool = True) -> np.ndarray:
-        """Classes (h, w) uint8 of one image (module docstring, steps 1-4)."""
+                 haze_correction: bool = True, sky: np.ndarray | None = None) -> np.ndarray:
+        """Classes (h, w) uint8 of one image (module docstring, steps 1-4).
+
+        ``sky`` (h, w) bool, optional: this image's own sky pixels within the classifier's
+        (its missing pixels, a TSI's shadowband strip at this image's sun azimuth). The
+        result equals that of a classifier built with this mask (the haze factor is taken
+        over the same pixels, in the same order), without building one per image."""
         img = np.asarray(image)
         if img.shape[:2] != self.shape:
             raise ValueError(f"image {img.shape[:2]} does not match the camera {self.shape}")
@@ -498,9 +503,14 @@ class CslClassifier:
             chi = np.degrees(np.arccos(self._cos))
             cb = np.minimum((chi / step).astype(np.int64), table.shape[1] - 1)
             self._csl[:] = table[self.zbin, cb]
+        keep = None
+        if sky is not None:
+            keep = np.asarray(sky, bool).ravel()[self.index]
+            if keep.all():
+                keep = None
         hcf = 1.0
         if haze_correction:
-            hcf = self.haze_factor()
+            hcf = self.haze_factor(keep)
         out = np.full(self.shape[0] * self.shape[1], NOT_SKY, np.uint8)
         if self.use_numba:
             from skycast.detect._kernels import csl_pass2
@@ -516,6 +526,8 @@ class CslClassifier:
             cls[~np.isfinite(r) | (self._cos > np.float32(np.cos(np.radians(self.sun_mask_deg))))] \
                 = NOT_SKY
             out[self.index] = cls
+        if keep is not None:
+            out[self.index[~keep]] = NOT_SKY
         self.last = {"haze_correction_factor": float(hcf)}
         return out.reshape(self.shape)
 
@@ -532,10 +544,13 @@ class CslClassifier:
             self._edges = ((step_deg, n_bins), edges, lut)
         return self._edges[1], self._edges[2]
 
-    def haze_factor(self) -> float:
-        """The haze correction factor of the image last passed (module docstring, step 2)."""
-        step = max(1, self._rbr.size // 100_000)
-        r, c, cs = self._rbr[::step], self._csl[::step], self._cos[::step]
+    def haze_factor(self, keep: np.ndarray | None = None) -> float:
+        """The haze correction factor of the image last passed (module docstring, step 2);
+        ``keep``: the classifier's pixels that are sky in that image (default all)."""
+        rbr, csl, cos = (self._rbr, self._csl, self._cos) if keep is None else (
+            self._rbr[keep], self._csl[keep], self._cos[keep])
+        step = max(1, rbr.size // 100_000)
+        r, c, cs = rbr[::step], csl[::step], cos[::step]
         ok = np.isfinite(r) & (cs < np.cos(np.radians(self.circumsolar_deg))) & \
             (r - c <= self.thick)
         if ok.sum() < 100:
@@ -553,24 +568,24 @@ def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
     """Classes (h, w) uint8 of one image with the clear-sky library (module docstring).
 
     ``geometry`` is a :class:`skycast.detect.interface.SolarGeometry`. The per-camera
-    precomputation (:class:`CslClassifier`) is cached for the last few geometry arrays seen.
+    precomputation (:class:`CslClassifier`, over every pixel with a view direction) is cached
+    for the last few geometry arrays seen; ``sky`` (which may change from image to image: its
+    missing pixels, a TSI's shadowband) selects this image's pixels at the call.
     """
     if encoding is not None and encoding != library.encoding:
         raise ValueError(f"image encoding {encoding!r} differs from the library's "
                          f"{library.encoding!r} (build one library per encoding)")
-    key = (id(geometry.zenith_deg), id(library), library.version,
-           None if sky is None else id(sky), tuple(sorted(options.items())))
+    key = (id(geometry.zenith_deg), id(geometry.azimuth_deg), id(library), library.version,
+           tuple(sorted(options.items())))
     hit = _CLASSIFIERS.get(key)
     # the entry holds the arrays it was built for, so their ids cannot be reused by new
-    # arrays while it is cached; a hit is the same zenith and the same sky mask object (a
-    # TSI frame's sky mask, without its own shadowband strip, is new for every image: a
-    # classifier of another image's mask would classify with the wrong strip)
-    if hit is not None and hit[0] is geometry.zenith_deg and hit[1] is sky:
+    # arrays while it is cached; a hit is the same zenith, azimuth and library objects
+    if hit is not None and hit[0] is geometry.zenith_deg and hit[1] is library:
         clf = hit[2]
     else:
         if len(_CLASSIFIERS) > 4:
             _CLASSIFIERS.clear()
-        clf = CslClassifier(library, geometry.zenith_deg, geometry.azimuth_deg, sky, **options)
-        _CLASSIFIERS[key] = (geometry.zenith_deg, sky, clf)
+        clf = CslClassifier(library, geometry.zenith_deg, geometry.azimuth_deg, None, **options)
+        _CLASSIFIERS[key] = (geometry.zenith_deg, library, clf)
     return clf(image, geometry.sun_zenith_deg, geometry.sun_azimuth_deg,
-               haze_correction=haze_correction)
+               haze_correction=haze_correction, sky=sky)

@@ -113,8 +113,9 @@ class FrameResult:
         0 clear, 1 thin, 2 thick, 255 not sky / not classified.
     sky_mask : ndarray (h, w) bool
         The pixels handed to the method (step 2).
-    ratio : ndarray (h, w) float32
-        Red-blue ratio of the classified pixels, NaN elsewhere (step 4).
+    ratio : ndarray (h, w) float32 or None
+        Red-blue ratio of the classified pixels, NaN elsewhere (step 4; None when not asked
+        for).
     cloud_fraction : dict
         ``total``, ``thin``, ``thick``, ``clear`` [1] of the classified pixels (NaN: none).
     sun_xy_px : tuple or None
@@ -127,7 +128,7 @@ class FrameResult:
     night: bool
     classes: np.ndarray
     sky_mask: np.ndarray
-    ratio: np.ndarray
+    ratio: np.ndarray | None
     cloud_fraction: dict[str, float]
     sun_xy_px: tuple[float, float] | None = None
     cloud_map: np.ndarray | None = None
@@ -144,7 +145,8 @@ def detect_frame(radiance: np.ndarray, *, encoding: str = "display",
                  sky: np.ndarray | None = None, geometry: SolarGeometry | None = None,
                  method: str = DEFAULT_METHOD, method_options: dict[str, Any] | None = None,
                  shadowband: bool = False, sun_px_per_deg: float | None = None,
-                 night_level: float | None = None, projector=None) -> FrameResult:
+                 night_level: float | None = None, projector=None,
+                 ratio: bool = True) -> FrameResult:
     """Classify one image (module docstring, steps 1-6).
 
     Parameters
@@ -173,6 +175,9 @@ def detect_frame(radiance: np.ndarray, *, encoding: str = "display",
         Night threshold (step 1) as a fraction of full scale (display images); None: no test.
     projector : skycast.motion.cloudmap.CloudMapProjector, optional
         Maps the classes and ratio onto the cloud layer.
+    ratio : bool
+        Compute the red-blue ratio field (step 4); False (the archive detection, which stores
+        the classes only) leaves :attr:`FrameResult.ratio` None.
 
     Returns
     -------
@@ -190,8 +195,9 @@ def detect_frame(radiance: np.ndarray, *, encoding: str = "display",
         return FrameResult(True, np.full((h, w), NOT_SKY, np.uint8), np.zeros((h, w), bool),
                            np.full((h, w), np.nan, np.float32), cloud_fraction(
                                np.full((h, w), NOT_SKY, np.uint8)))
-    if np.issubdtype(rgb.dtype, np.floating):
-        ok = ok & np.isfinite(rgb).all(axis=2)
+    if np.issubdtype(rgb.dtype, np.floating):  # band by band (no strided reduction)
+        for b in range(rgb.shape[2]):
+            ok = ok & np.isfinite(rgb[..., b])
     sun_xy = None
     if geometry is not None:
         if shadowband:
@@ -203,10 +209,13 @@ def detect_frame(radiance: np.ndarray, *, encoding: str = "display",
         ok = ok & ~sun
     cls = detect(rgb, method, sky=ok, encoding=encoding, geometry=geometry,
                  **(method_options or {}))
-    ratio = red_blue_ratio(rgb, encoding=encoding)
-    ratio = np.where(ok & (cls != NOT_SKY), ratio, np.nan).astype(np.float32)
+    rfield = None
+    if ratio or projector is not None:
+        rfield = red_blue_ratio(rgb, encoding=encoding)
+        rfield = np.where(ok & (cls != NOT_SKY), rfield, np.nan).astype(np.float32)
     cmap = rmap = None
     if projector is not None:
         cmap = projector.to_map(cls, nearest=True)
-        rmap = projector.to_map(ratio)
-    return FrameResult(False, cls, ok, ratio, cloud_fraction(cls), sun_xy, cmap, rmap)
+        rmap = projector.to_map(rfield)
+    return FrameResult(False, cls, ok, rfield if ratio else None, cloud_fraction(cls), sun_xy,
+                       cmap, rmap)

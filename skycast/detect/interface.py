@@ -105,6 +105,29 @@ class SolarGeometry:
         return scattering_angle_deg(self.zenith_deg, self.azimuth_deg, self.sun_zenith_deg,
                                     self.sun_azimuth_deg).astype(np.float32)
 
+    def near_sun(self, max_deg: float) -> np.ndarray:
+        """(h, w) bool: ``scattering_deg() < max_deg``. With :attr:`view` the angle is computed
+        only for the pixels whose vertical component is close enough to the sun's to be
+        within ``max_deg`` (the chord ``|v - s|`` is at least ``|v_z - s_z|``), so the same
+        pixels at a fraction of the cost."""
+        if self.view is None:
+            with np.errstate(invalid="ignore"):
+                return self.scattering_deg() < max_deg
+        from skycast.geometry.rays import directions
+
+        vz = self.view.components[2]
+        sz = float(directions(float(self.sun_zenith_deg), float(self.sun_azimuth_deg))[2])
+        chord = 2.0 * np.sin(np.radians(min(float(max_deg), 180.0)) / 2.0) * 1.01 + 1e-6
+        with np.errstate(invalid="ignore"):
+            cand = np.flatnonzero(np.abs(vz.ravel() - sz) <= chord)
+        out = np.zeros(self.view.shape, bool)
+        if cand.size:
+            chi = self.view.scattering_deg(self.sun_zenith_deg, self.sun_azimuth_deg,
+                                           index=cand)
+            with np.errstate(invalid="ignore"):
+                out.ravel()[cand[chi.astype(np.float32) < max_deg]] = True
+        return out
+
 
 _BOTH = ("display", "linear")
 
@@ -296,8 +319,7 @@ def detect(image: np.ndarray, method: str = DEFAULT_METHOD, *, sky: np.ndarray |
                             f"image {img.shape[:2]}")
     out = fn(img, sky=sky, encoding=encoding, geometry=geometry, **options)
     if geometry is not None and sun_mask_deg:
-        with np.errstate(invalid="ignore"):
-            out[geometry.scattering_deg() < sun_mask_deg] = NOT_SKY
+        out[geometry.near_sun(sun_mask_deg)] = NOT_SKY
     return out
 
 

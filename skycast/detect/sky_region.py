@@ -325,9 +325,52 @@ def shadowband_mask(zenith_deg: np.ndarray, azimuth_deg: np.ndarray, sun_azimuth
     with ``sin d = sin Z |sin(phi - phi_s)|``); 14 deg hides about 14 % of the sky below 80 deg
     (seed section 2.2.2).
     """
-    z = np.radians(np.asarray(zenith_deg, dtype=np.float64))
-    da = np.radians(np.asarray(azimuth_deg, dtype=np.float64) - sun_azimuth_deg)
+    zen = np.asarray(zenith_deg, dtype=np.float64)
+    az = np.asarray(azimuth_deg, dtype=np.float64)
+    shape = np.broadcast_shapes(zen.shape, az.shape)
+    if zen.shape != shape or az.shape != shape or zen.size < 4096:
+        return _band(zen, az, sun_azimuth_deg, half_width_deg)
+    # the band's candidates from a float32 pass with a margin far above its rounding, then
+    # the float64 rule on them only: the same pixels as the rule on the whole image
+    z32, sinz32, az32 = _band_prefilter_arrays(zenith_deg, azimuth_deg)
+    hw = np.radians(half_width_deg)
+    da32 = np.radians(az32 - np.float32(sun_azimuth_deg))
+    m = np.float32(1e-3)
+    with np.errstate(invalid="ignore"):
+        cand = (sinz32 * np.abs(np.sin(da32)) < np.float32(np.sin(hw)) + m) & (
+            (np.cos(da32) > -m) | (z32 < np.float32(hw) + m))
+    idx = np.flatnonzero(cand.ravel())
+    out = np.zeros(shape, bool)
+    out.ravel()[idx] = _band(zen.ravel()[idx], az.ravel()[idx], sun_azimuth_deg,
+                             half_width_deg)
+    return out
+
+
+def _band(zen: np.ndarray, az: np.ndarray, sun_azimuth_deg: float, half_width_deg: float
+          ) -> np.ndarray:
+    """The band rule of :func:`shadowband_mask` on arrays of pixels (float64)."""
+    z = np.radians(zen)
+    da = np.radians(az - sun_azimuth_deg)
     with np.errstate(invalid="ignore"):
         near = np.sin(z) * np.abs(np.sin(da)) < np.sin(np.radians(half_width_deg))
         side = (np.cos(da) > 0) | (z < np.radians(half_width_deg))
     return np.isfinite(z) & near & side
+
+
+_BAND_CACHE: dict[tuple[int, int], tuple] = {}
+
+
+def _band_prefilter_arrays(zen, az) -> tuple:
+    """float32 zenith [rad], its sine and azimuth [deg] of a camera's pixels, kept for the last
+    few view arrays seen (a TSI's are the same for every image of the camera)."""
+    key = (id(zen), id(az))
+    hit = _BAND_CACHE.get(key)
+    # the entry holds the arrays, so their ids cannot be reused while it is cached
+    if hit is not None and hit[0] is zen and hit[1] is az:
+        return hit[2]
+    z32 = np.radians(np.asarray(zen, dtype=np.float64)).astype(np.float32)
+    val = (z32, np.sin(z32), np.asarray(az, dtype=np.float64).astype(np.float32))
+    if len(_BAND_CACHE) > 4:
+        _BAND_CACHE.clear()
+    _BAND_CACHE[key] = (zen, az, val)
+    return val

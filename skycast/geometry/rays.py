@@ -60,10 +60,13 @@ class ViewVectors:
         for c in self.components:
             c.flags.writeable = False
 
-    def scattering_deg(self, sun_zenith_deg: float, sun_azimuth_deg: float) -> np.ndarray:
+    def scattering_deg(self, sun_zenith_deg: float, sun_azimuth_deg: float, *,
+                       index: np.ndarray | None = None) -> np.ndarray:
         """Angle [deg] between every view direction and the sun, shape :attr:`shape` (NaN where
-        the view is undefined)."""
-        vx, vy, vz = self.components
+        the view is undefined); ``index``: only the pixels at these flat indices (the same
+        values, shape of ``index``)."""
+        vx, vy, vz = self.components if index is None else tuple(
+            c.ravel()[index] for c in self.components)
         sx, sy, sz = directions(float(sun_zenith_deg), float(sun_azimuth_deg))
         a = vx - sx
         a *= a

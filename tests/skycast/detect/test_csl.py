@@ -174,3 +174,20 @@ def test_detect_csl_never_reuses_a_classifier_built_for_another_sky_mask(library
             img, st.sun_zenith_deg, st.sun_azimuth_deg)
         assert np.array_equal(got, want), f"image {k}: classes of another sky mask"
         del m, got
+
+
+def test_shadowband_mask_from_its_prefilter_equals_the_rule_on_every_pixel():
+    """The band is found from a float32 prefilter and the float64 rule on its candidates
+    (seed section 2.2.2); it equals the rule on the whole image, for any sun azimuth."""
+    from skycast.detect.sky_region import _band, shadowband_mask
+
+    yy, xx = np.mgrid[0:300, 0:320]
+    r = np.hypot(xx - 160.3, yy - 149.7) / 145 * 95
+    zen = np.where(r < 95, r, np.nan)
+    az = np.degrees(np.arctan2(xx - 160.3, yy - 149.7)) % 360
+    for saz in (0.0, 37.5, 90.0, 179.99, 271.0, 359.999):
+        for z, a in ((zen, az), (zen.astype(np.float32), az.astype(np.float32))):
+            want = _band(np.asarray(z, np.float64), np.asarray(a, np.float64), saz, 14.0)
+            got = shadowband_mask(z, a, saz)
+            assert np.array_equal(got, want), saz
+            assert 0.05 < want[np.isfinite(zen)].mean() < 0.3  # a band, not all or nothing

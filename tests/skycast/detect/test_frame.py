@@ -115,3 +115,35 @@ def test_night_and_the_folder_sun():
     assert fs.sun_xy_px is not None
     assert fs.sun_xy_px == pytest.approx((60.0, 110.0), abs=2.0)
     assert not fs.sky_mask[disc].any()
+
+
+def test_near_sun_from_the_view_vectors_equals_the_scattering_angle_rule():
+    from skycast.geometry.rays import ViewVectors
+
+    model = _camera()
+    zen, az = model.view_directions(N, N)
+    vv = ViewVectors(zen, az)
+    for sz, saz in ((20.0, 130.0), (0.3, 10.0), (75.0, 250.0), (89.0, 0.0)):
+        geo = SolarGeometry(zen, az, sz, saz, None, view=vv)
+        for deg in (2.5, 10.0, 45.0):
+            with np.errstate(invalid="ignore"):
+                want = geo.scattering_deg() < deg
+            got = geo.near_sun(deg)
+            assert np.array_equal(got, want), (sz, saz, deg)
+        assert want.sum() > 10  # the 45 deg disc holds pixels
+        plain = SolarGeometry(zen, az, sz, saz, None)  # no view vectors: the same rule
+        assert np.array_equal(plain.near_sun(45.0), plain.scattering_deg() < 45.0)
+
+
+def test_frame_without_the_ratio_field_has_the_same_classes():
+    model = _camera()
+    zen, az = model.view_directions(N, N)
+    sky = np.isfinite(zen) & (zen < 80)
+    img = _sky_image().astype(np.float32)
+    img[5:9, 70:90] = np.nan  # missing pixels: left out of the sky either way
+    a = detect_frame(img, encoding="display", sky=sky)
+    b = detect_frame(img, encoding="display", sky=sky, ratio=False)
+    assert b.ratio is None and a.ratio is not None
+    assert np.array_equal(a.classes, b.classes) and np.array_equal(a.sky_mask, b.sky_mask)
+    assert a.cloud_fraction == b.cloud_fraction and 0 < a.total_cloud_fraction < 1
+    assert not a.sky_mask[5:9, 70:90].any()
