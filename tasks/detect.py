@@ -162,10 +162,11 @@ def _stored_obstruction(arc: Archive, site: str, instrument: str,
     return np.asarray(ds["static_obstruction"].values) > 0
 
 
-def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bool,
+def _find_obstructions(read, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bool,
                        fov: np.ndarray, max_images: int):
     """The static obstruction mask (:mod:`skycast.detect.obstruction`) from up to
-    ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary)."""
+    ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary);
+    ``read(i)`` gives the radiance of image ``i`` (:func:`_reader`)."""
     from skycast.detect.obstruction import ObstructionAccumulator
     from skycast.detect.sky_region import shadowband_mask
     from skycast.geometry.rays import ViewVectors
@@ -177,13 +178,26 @@ def _find_obstructions(ds, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bo
     pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
     for k in pick:
         i = int(slots[k])
-        img = decode_radiance(ds["image"].isel(time=i).values,
-                              ds["scale_factor"].isel(time=i).values)
+        img = read(i)
         valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
         if is_tsi:
             valid &= ~shadowband_mask(zen, az, float(azs[k]))
         acc.add(img, valid=valid)
     return acc.mask()
+
+
+def _reader(arc: Archive, site: str, instrument: str, ds: xr.Dataset):
+    """``read(i)``: radiance of the ``i``-th image of the time-sorted view ``ds``
+    (:meth:`Archive.images`), its chunk read straight from the cube at the view's ``slot``
+    (the same values as ``ds["image"].isel(time=i)``, without a lazy-array graph per image)."""
+    g = arc.root[f"{site}/images/{instrument}"]
+    slots = ds["slot"].values
+
+    def read(i: int) -> np.ndarray:
+        s = int(slots[i])
+        return decode_radiance(g["image"][s], g["scale_factor"][s])
+
+    return read
 
 
 def method_options(method: str, *, model: str | None = None) -> dict:
@@ -292,6 +306,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     from skycast.detect.sky_region import shadowband_mask
 
     lib = empty_library(instrument, enc, calibration_id=cal_id)
+    read = _reader(arc, site, instrument, ds)
     zs, azs = (sun_position(to_utc(times, source="image times", timezone="UTC"), cfg.latitude,
                             cfg.longitude, cfg.altitude_m) if len(sel)
                else (np.array([]), np.array([])))
@@ -301,8 +316,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
-        img = decode_radiance(ds["image"].isel(time=int(i)).values,
-                              ds["scale_factor"].isel(time=int(i)).values)
+        img = read(int(i))
         sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
@@ -323,7 +337,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     fov = np.isfinite(zen) & (zen < 90.0)
     if sky_config is not None:
         fov &= sky_config
-    obst = _find_obstructions(ds, sel, zen, az, zs, azs, encoding=enc, is_tsi=is_tsi,
+    obst = _find_obstructions(read, sel, zen, az, zs, azs, encoding=enc, is_tsi=is_tsi,
                               fov=fov, max_images=obstruction_images)
     stored = _stored_obstruction(arc, site, instrument, csl_name)
     mask = obst.obstructed if "static" in obst.rules or stored is None else stored

@@ -169,6 +169,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         hs = fi.HeightSource(arc, site, height, height_m=height_m, truth=tr)
         ms = fi.MotionSource(arc, site, instrument, truth=tr)
         cls_name = fi.class_product(arc, site, instrument, classes, truth=tr)
+        rasters = fi.ClassRasters(arc, site, instrument, classes, truth=tr)  # opened once
         cam_assisted = tuple(sorted(set(cam_assisted) | set(hs.truth_assisted)
                                     | set(ms.truth_assisted)
                                     | set(fi.product_truth_assisted(arc, site, cls_name)
@@ -198,7 +199,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                 no_height.append(i)  # no cloud map: flags no_image and no_height
                 continue
             proj = fi.projector(mj, round(float(hh - pos[2]), 0), pos, map_px, MAX_ZENITH_DEG)
-            cls = fi.class_raster(arc, site, instrument, int(t), classes, truth=tr)
+            cls = rasters.at(int(t))
             if cls.shape != (model.image_size[1], model.image_size[0]):
                 raise BadInputError(f"{archive}:{site}/{instrument}", f"classes of shape "
                                     f"{cls.shape} for a camera model of "
@@ -213,9 +214,7 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                 if j >= 0 and int(t) - ftimes[j] >= 30e9 and np.isfinite(cands[2]).all():
                     te = int(ftimes[j])
                     if (te, key) not in maps_cache:
-                        maps_cache[(te, key)] = cloud_map_from_classes(
-                            fi.class_raster(arc, site, instrument, te, classes, truth=tr),
-                            proj)
+                        maps_cache[(te, key)] = cloud_map_from_classes(rasters.at(te), proj)
                     chooser.update(maps_cache[(te, key)], (t - te) / 1e9, cands,
                                    grid=proj.grid, layer_height_m=float(hh),
                                    points_enu_m=pt_pos, sun_zenith_deg=float(z_is[i]),

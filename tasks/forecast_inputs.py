@@ -48,7 +48,7 @@ from skycast.storage.archive import Archive
 
 __all__ = ["open_product", "product_names", "class_product", "product_truth_assisted",
            "load_domain", "resolve_geo_domain", "camera_model", "frame_times", "class_raster",
-           "HeightSource", "MotionSource", "measured_kt"]
+           "ClassRasters", "HeightSource", "MotionSource", "measured_kt"]
 
 CLASS_SOURCES = ("product", "detect", "truth")
 CAMERA_SOURCES = ("auto", "calibration", "nominal", "truth")
@@ -209,6 +209,36 @@ def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes
         raise BadInputError(f"{arc.url}:{site}/{name}", f"no classes at "
                             f"{pd.Timestamp(int(time_ns), tz='UTC').isoformat()}")
     return np.asarray(ds["cloud_class"].isel({dim: int(hit[-1])}).values, dtype=np.uint8)
+
+
+class ClassRasters:
+    """:func:`class_raster` of many images of one instrument: the class product opened once
+    and each raster read from its own chunk (a forecast block reads one per issue)."""
+
+    def __init__(self, arc: Archive, site: str, instrument: str, classes: str, *,
+                 truth: bool = False) -> None:
+        self.arc, self.site, self.instrument = arc, site, instrument
+        self.classes, self.truth = classes, truth
+        self._open: tuple | None = None
+
+    def at(self, time_ns: int, *, sky: np.ndarray | None = None) -> np.ndarray:
+        """The classes (h, w) uint8 of the image at ``time_ns`` (as :func:`class_raster`)."""
+        if self.classes == "detect":
+            return class_raster(self.arc, self.site, self.instrument, time_ns, self.classes,
+                                sky=sky, truth=self.truth)
+        if self._open is None:
+            name = class_product(self.arc, self.site, self.instrument, self.classes,
+                                 truth=self.truth)
+            ds, dim = _per_image(self.arc, self.site, name)
+            # the same variable without a dask graph per read (lazy, one chunk per row)
+            var = self.arc._open_xr(f"{self.site}/products/{name}", chunks=None)["cloud_class"]
+            self._open = (name, dim, _times_of(ds, dim), var)
+        name, dim, t, var = self._open
+        hit = np.flatnonzero(t == int(time_ns))
+        if hit.size == 0:
+            raise BadInputError(f"{self.arc.url}:{self.site}/{name}", f"no classes at "
+                                f"{pd.Timestamp(int(time_ns), tz='UTC').isoformat()}")
+        return np.asarray(var.isel({dim: int(hit[-1])}).values, dtype=np.uint8)
 
 
 def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):

@@ -100,17 +100,26 @@ class ObstructionAccumulator:
         img = np.asarray(image, dtype=np.float32)
         if img.shape[:2] != self.shape or img.ndim != 3:
             raise ValueError(f"image {img.shape} does not match the camera {self.shape}")
-        ok = self.fov & np.isfinite(img).all(axis=-1)
+        ok = self.fov.copy()
+        for b in range(img.shape[2]):  # band by band (no strided reduction)
+            ok &= np.isfinite(img[..., b])
         if valid is not None:
             ok &= np.asarray(valid, bool)
         if not ok.any():
             return
         q = (img[..., 0] + self.eps) / (img[..., 2] + self.eps)
-        bright = img.mean(axis=-1)
+        # the band mean in float32 (the sums of ``img.mean(axis=-1)``, band by band)
+        bright = img[..., 0].copy()
+        for b in range(1, img.shape[2]):
+            bright += img[..., b]
+        bright /= np.float32(img.shape[2])
         med = float(np.median(bright[ok]))
         self.n += ok
-        self.s1 += np.where(ok, q, 0.0)
-        self.s2 += np.where(ok, q.astype(np.float64) ** 2, 0.0)
+        # the sums over this image's pixels only (adding 0 elsewhere changes nothing)
+        np.add(self.s1, q, out=self.s1, where=ok)
+        q2 = q.astype(np.float64)
+        np.multiply(q2, q2, out=q2)
+        np.add(self.s2, q2, out=self.s2, where=ok)
         self.n_dark += ok & (bright < self.dark_ratio * med)
         self.n_images += 1
 

@@ -56,3 +56,32 @@ def test_few_images_only_the_dark_rule(planted):
     assert (res.obstructed & wall).sum() / wall.sum() < 0.1
     with pytest.raises(ValueError, match="does not match"):
         acc.add(np.zeros((10, 10, 3), np.float32))
+
+
+def test_accumulated_statistics_equal_the_plain_per_pixel_sums():
+    """The accumulator's sums (computed in place, band by band) equal the per-pixel formulas
+    of the module docstring over each image's valid pixels."""
+    from skycast.detect.obstruction import ObstructionAccumulator
+
+    rng = np.random.default_rng(0)
+    fov = rng.random((60, 50)) > 0.1
+    acc = ObstructionAccumulator(fov.shape, fov, encoding="linear")
+    n = np.zeros(fov.shape, int)
+    s1 = np.zeros(fov.shape)
+    s2 = np.zeros(fov.shape)
+    dark = np.zeros(fov.shape, int)
+    for _ in range(12):
+        img = (rng.random((60, 50, 3)) * 3.7).astype(np.float32)
+        img[rng.random((60, 50)) < 0.05, rng.integers(0, 3)] = np.nan
+        valid = rng.random((60, 50)) > 0.05
+        acc.add(img, valid=valid)
+        ok = fov & np.isfinite(img).all(axis=-1) & valid
+        q = (img[..., 0] + np.float32(1e-3)) / (img[..., 2] + np.float32(1e-3))
+        bright = img.mean(axis=-1)
+        n += ok
+        s1 += np.where(ok, q, 0.0)
+        s2 += np.where(ok, q.astype(np.float64) ** 2, 0.0)
+        dark += ok & (bright < 0.3 * float(np.median(bright[ok])))
+    assert np.array_equal(acc.n, n) and np.array_equal(acc.n_dark, dark)
+    assert np.array_equal(acc.s1, s1) and np.array_equal(acc.s2, s2)
+    assert dark.sum() > 0 and acc.n_images == 12
