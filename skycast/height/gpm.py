@@ -39,16 +39,21 @@ from skycast.height.pair import (
     matching_image,
 )
 
-__all__ = ["saturation", "GpmGrid", "gpm_grid", "gpm_error", "gpm_search", "height_gpm",
-           "dominant_height"]
+__all__ = ["saturation", "GpmGrid", "gpm_grid", "grid_geometry", "gpm_error", "gpm_search",
+           "height_gpm", "dominant_height"]
 
 
 def saturation(image: np.ndarray) -> np.ndarray:
     """HSV saturation ``1 - min / max`` of an RGB image (H, W, 3) -> (H, W) float32; NaN where
     max <= 0 or the input is NaN."""
     img = np.asarray(image, dtype=np.float32)
-    mx = img.max(axis=-1)
-    mn = img.min(axis=-1)
+    if img.ndim == 3 and img.shape[-1] == 3:  # channel by channel: no strided reduction
+        r, g, b = img[..., 0], img[..., 1], img[..., 2]
+        mx = np.maximum(np.maximum(r, g), b)
+        mn = np.minimum(np.minimum(r, g), b)
+    else:
+        mx = img.max(axis=-1)
+        mn = img.min(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(mx > 0, 1.0 - mn / mx, np.nan).astype(np.float32)
 
@@ -59,12 +64,13 @@ class GpmGrid:
     def __init__(self, u: np.ndarray, v: np.ndarray, g1: np.ndarray, ok1: np.ndarray,
                  cloud1: np.ndarray, image2: np.ndarray, ok_img2: np.ndarray,
                  cloud_img2: np.ndarray, camera1: StereoCamera, camera2: StereoCamera,
-                 zero_mean: bool):
+                 zero_mean: bool, maps2: dict | None = None):
         self.u, self.v = u, v
         self.g1, self.ok1, self.cloud1 = g1, ok1, cloud1
         self.image2, self.ok_img2, self.cloud_img2 = image2, ok_img2, cloud_img2
         self.camera1, self.camera2 = camera1, camera2
         self.zero_mean = zero_mean
+        self.maps2 = maps2 if maps2 is not None else {}
 
     def points(self, height_m: float) -> np.ndarray:
         """ENU points (G, G, 3) of the grid on the plane ``up = height_m``."""
@@ -73,10 +79,13 @@ class GpmGrid:
         return np.stack([c1[0] + dh * self.u, c1[1] + dh * self.v,
                          np.full_like(self.u, height_m)], axis=-1)
 
-    def sample2(self, height_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Camera 2's matching image, validity and cloud at the grid's points at a height."""
-        import cv2
-
+    def map2(self, height_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Camera 2's pixels (x, y float32, -10 outside) of the grid's points at a height and
+        where they exist (bool); from ``maps2`` when the height is there (image-independent:
+        the cameras and the grid only)."""
+        hit = self.maps2.get(float(height_m))
+        if hit is not None:
+            return hit
         p = self.points(height_m)
         zen, az = layer_to_angles(self.camera2.position, p[..., 0], p[..., 1], height_m)
         ok = zen < 89.0
@@ -84,6 +93,13 @@ class GpmGrid:
         ok &= np.isfinite(x) & np.isfinite(y)
         mx = np.where(ok, x, -10).astype(np.float32)
         my = np.where(ok, y, -10).astype(np.float32)
+        return mx, my, ok
+
+    def sample2(self, height_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Camera 2's matching image, validity and cloud at the grid's points at a height."""
+        import cv2
+
+        mx, my, ok = self.map2(height_m)
         g = cv2.remap(self.image2, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                       borderValue=0)
         v = cv2.remap(self.ok_img2, mx, my, cv2.INTER_NEAREST,
@@ -95,11 +111,14 @@ class GpmGrid:
 
 def gpm_grid(image1: np.ndarray, image2: np.ndarray, camera1: StereoCamera,
              camera2: StereoCamera, *, cloud1=None, cloud2=None, grid_px: int = 256,
-             max_zenith_deg: float = 70.0, channel: str = "auto") -> GpmGrid:
+             max_zenith_deg: float = 70.0, channel: str = "auto",
+             geometry: tuple | None = None) -> GpmGrid:
     """Sample camera 1 on the grid and prepare camera 2 (module docstring).
 
     ``channel``: ``"saturation"`` (HSV saturation, Nguyen and Kleissl), ``"log"`` (the log grey
     matching image, zero-mean errors) or ``"auto"`` (saturation for colour images).
+    ``geometry``: :func:`grid_geometry` of the same cameras, grid and zenith limit (its camera
+    2 maps then serve the trials at its levels).
     """
     import cv2
 
@@ -115,6 +134,20 @@ def gpm_grid(image1: np.ndarray, image2: np.ndarray, camera1: StereoCamera,
         ok = um & np.isfinite(g)
         imgs.append((np.where(ok, g, 0.0).astype(np.float32), ok.astype(np.uint8),
                      (cm & ok).astype(np.uint8)))
+    u, v, mx, my, inside = (geometry or _grid_map1(camera1, grid_px, max_zenith_deg))[:5]
+    (a1, o1, c1), (a2, o2, c2) = imgs
+    g1 = cv2.remap(a1, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    ok1 = inside & (cv2.remap(o1, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                              borderValue=0) > 0)
+    cl1 = cv2.remap(c1, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=0) > 0
+    return GpmGrid(u, v, g1, ok1, cl1 & ok1, a2, o2, c2, camera1, camera2, channel == "log",
+                   None if geometry is None else geometry[5])
+
+
+def _grid_map1(camera1: StereoCamera, grid_px: int, max_zenith_deg: float) -> tuple:
+    """The horizontal-plane grid (u, v) and camera 1's pixels of it (x, y float32, -10
+    outside; inside bool)."""
     t = np.tan(np.radians(max_zenith_deg))
     ax = np.linspace(-t, t, grid_px)
     u, v = np.meshgrid(ax, -ax)  # columns east, rows north at the top
@@ -125,13 +158,30 @@ def gpm_grid(image1: np.ndarray, image2: np.ndarray, camera1: StereoCamera,
     inside &= np.isfinite(x) & np.isfinite(y)
     mx = np.where(inside, x, -10).astype(np.float32)
     my = np.where(inside, y, -10).astype(np.float32)
-    (a1, o1, c1), (a2, o2, c2) = imgs
-    g1 = cv2.remap(a1, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    ok1 = inside & (cv2.remap(o1, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                              borderValue=0) > 0)
-    cl1 = cv2.remap(c1, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                    borderValue=0) > 0
-    return GpmGrid(u, v, g1, ok1, cl1 & ok1, a2, o2, c2, camera1, camera2, channel == "log")
+    return u, v, mx, my, inside
+
+
+def grid_geometry(camera1: StereoCamera, camera2: StereoCamera, grid_px: int,
+                  max_zenith_deg: float, levels_m) -> tuple:
+    """The image-independent part of :func:`gpm_grid` and of the trials at ``levels_m``:
+    ``(u, v, x1, y1, inside1, {level: camera 2's map})``, through
+    :data:`skycast.height.pair.GEOMETRY_CACHE` (the same cameras, grid and levels give the
+    same maps, so a day of pairs of one camera pair computes them once)."""
+    from skycast.height.pair import GEOMETRY_CACHE, _camera_key
+
+    levels = tuple(float(h) for h in levels_m)
+
+    def make() -> tuple:
+        u, v, mx, my, inside = _grid_map1(camera1, grid_px, max_zenith_deg)
+        probe = GpmGrid(u, v, None, None, None, None, None, None, camera1, camera2, False)
+        maps2 = {h: probe.map2(h) for h in levels}
+        for a in (u, v, mx, my, inside, *(x for m in maps2.values() for x in m)):
+            a.setflags(write=False)
+        return u, v, mx, my, inside, maps2
+
+    key = ("gpm", _camera_key(camera1), _camera_key(camera2), int(grid_px),
+           float(max_zenith_deg), levels)
+    return GEOMETRY_CACHE.get(key, make)
 
 
 def gpm_error(grid: GpmGrid, height_m: float, *, min_pixels: int = 100) -> float:
@@ -207,11 +257,13 @@ def dominant_height(image1: np.ndarray, image2: np.ndarray, camera1: StereoCamer
     """The GPM level (log-spaced by ``ratio``) that best aligns the two images [m], None when
     no level has enough common pixels. A coarse, fast version of :func:`gpm_search` used to
     point the pseudo-cameras (:func:`skycast.height.pair.prepare_rectified`)."""
-    grid = gpm_grid(image1, image2, camera1, camera2, cloud1=cloud1, cloud2=cloud2,
-                    grid_px=grid_px, max_zenith_deg=max_zenith_deg)
     lo, hi = (float(v) for v in height_range_m)
     levels = lo * ratio ** np.arange(int(np.ceil(np.log(hi / lo) / np.log(ratio))) + 1)
-    errs = np.array([gpm_error(grid, h) for h in np.minimum(levels, hi)])
+    trials = np.minimum(levels, hi)
+    geo = grid_geometry(camera1, camera2, grid_px, max_zenith_deg, trials)
+    grid = gpm_grid(image1, image2, camera1, camera2, cloud1=cloud1, cloud2=cloud2,
+                    grid_px=grid_px, max_zenith_deg=max_zenith_deg, geometry=geo)
+    errs = np.array([gpm_error(grid, h) for h in trials])
     if not np.isfinite(errs).any():
         return None
     return float(min(levels[int(np.argmin(errs))], hi))

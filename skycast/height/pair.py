@@ -6,6 +6,10 @@
   255 not sky) or a boolean array.
 - :func:`prepare_rectified`: pseudo-cameras (automatic views unless given), rectification and
   the rectified pseudo-images, validity and cloud masks of both cameras, and the disparity band.
+- :func:`rectified_geometry`: what of that depends on the cameras and views only (the
+  rectified pair, both sampling maps, the disparity band), kept in a small cache
+  (:data:`GEOMETRY_CACHE`) so that a day of pairs of one calibrated camera pair computes it
+  once per pseudo-view, not once per image pair.
 - :class:`HeightResult`: dense heights on the rectified grid of camera 1 plus the point list,
   percentiles (table 5.1) and layers.
 """
@@ -23,10 +27,12 @@ from skycast.height.layers import Layer, height_percentiles
 from skycast.height.pseudo_camera import PseudoView, auto_views, pseudo_camera
 from skycast.height.rectify import (
     RectifiedPair,
+    SamplingMap,
     disparity_band,
     pixel_directions,
     pseudo_image,
     rectify_pair,
+    sampling_map,
 )
 
 __all__ = [
@@ -36,6 +42,10 @@ __all__ = [
     "cloud_mask",
     "RectifiedImages",
     "prepare_rectified",
+    "RectifiedGeometry",
+    "rectified_geometry",
+    "GeometryCache",
+    "GEOMETRY_CACHE",
     "HeightResult",
     "fisheye_pixels",
 ]
@@ -123,6 +133,91 @@ class RectifiedImages:
     nominal_height_m: float | None = None
 
 
+@dataclass(frozen=True)
+class RectifiedGeometry:
+    """The image-independent part of :func:`prepare_rectified` (Algorithms 2-4): the rectified
+    pair, each camera's sampling map (:func:`skycast.height.rectify.sampling_map`) and the
+    disparity band (:func:`skycast.height.rectify.disparity_band`). Its arrays are read-only:
+    one geometry serves every image pair of the same cameras and views."""
+
+    pair: RectifiedPair
+    map1: SamplingMap
+    map2: SamplingMap
+    k_lo: np.ndarray
+    k_hi: np.ndarray
+    k_mid: np.ndarray
+
+
+class GeometryCache:
+    """A small least-recently-used cache of image-independent stereo geometry keyed by the
+    camera models, positions, views and search range (all hashable and immutable). Only
+    values computed from the key are stored, so a hit returns what a fresh computation would
+    (bit for bit); ``size`` entries at most (about 9 MB each at 512 px pseudo-images)."""
+
+    def __init__(self, size: int = 8):
+        from collections import OrderedDict
+
+        self.size = int(size)
+        self._d: OrderedDict = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, key, make):
+        if key in self._d:
+            self._d.move_to_end(key)
+            self.hits += 1
+            return self._d[key]
+        self.misses += 1
+        value = make()
+        if self.size > 0:
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        self._d.clear()
+        self.hits = self.misses = 0
+
+
+GEOMETRY_CACHE = GeometryCache(8)
+"""The process's cache of :func:`rectified_geometry` (``GEOMETRY_CACHE.size = 0`` turns it
+off)."""
+
+
+def _camera_key(camera: StereoCamera) -> tuple:
+    return (camera.model, tuple(float(v) for v in camera.position))
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def rectified_geometry(camera1: StereoCamera, camera2: StereoCamera, views: tuple[PseudoView,
+                       PseudoView], height_range_m: tuple[float, float], *,
+                       cache: GeometryCache | None = GEOMETRY_CACHE) -> RectifiedGeometry:
+    """Rectification (Algorithms 2-3), both cameras' sampling maps (Algorithm 4) and the
+    disparity band of a pair of pseudo-views; through ``cache`` (None: computed afresh)."""
+    v1, v2 = views
+    hr = tuple(float(v) for v in height_range_m)
+
+    def make() -> RectifiedGeometry:
+        pair = rectify_pair(pseudo_camera(v1, camera1.position),
+                            pseudo_camera(v2, camera2.position),
+                            probe_height_m=float(np.sqrt(np.prod(hr))))
+        m1 = sampling_map(camera1.model, pair, 1)
+        m2 = sampling_map(camera2.model, pair, 2)
+        k_lo, k_hi, k_mid = disparity_band(pair, hr)
+        _readonly(m1.x, m1.y, m1.ok, m2.x, m2.y, m2.ok, k_lo, k_hi, k_mid)
+        return RectifiedGeometry(pair, m1, m2, k_lo, k_hi, k_mid)
+
+    if cache is None:
+        return make()
+    return cache.get(("rectified", _camera_key(camera1), _camera_key(camera2), v1, v2, hr),
+                     make)
+
+
 def _pixel_angle_deg(model: CameraModel, zenith_deg: float, azimuth_deg: float) -> float:
     """Radial angular size of a fisheye pixel at a direction [deg]."""
     z = np.array([zenith_deg, zenith_deg + 0.2])
@@ -196,20 +291,22 @@ def prepare_rectified(image1: np.ndarray, image2: np.ndarray, camera1: StereoCam
                                 nominal_height_m)
     else:
         v1, v2 = views
-    pair = rectify_pair(pseudo_camera(v1, camera1.position), pseudo_camera(v2, camera2.position),
-                        probe_height_m=float(np.sqrt(np.prod(height_range_m))))
+    geo = rectified_geometry(camera1, camera2, (v1, v2), height_range_m)
+    pair = geo.pair
     out = []
-    for which, img, cam, cm, um in ((1, image1, camera1, c1m, u1), (2, image2, camera2, c2m, u2)):
+    for which, img, cam, cm, um, smap in ((1, image1, camera1, c1m, u1, geo.map1),
+                                          (2, image2, camera2, c2m, u2, geo.map2)):
         g = matching_image(img)
         usable = um & np.isfinite(g)
-        gi, ok = pseudo_image(g, cam.model, pair, which, valid=usable)
-        cl, okc = pseudo_image(cm.astype(np.uint8), cam.model, pair, which, nearest=True)
+        gi, ok = pseudo_image(g, cam.model, pair, which, valid=usable, sampling=smap)
+        cl, okc = pseudo_image(cm.astype(np.uint8), cam.model, pair, which, nearest=True,
+                               sampling=smap)
         rgb = None
         if keep_rgb and img.ndim == 3:
             rgb, _ = pseudo_image(np.asarray(img, np.float32), cam.model, pair, which,
-                                  valid=usable)
+                                  valid=usable, sampling=smap)
         out.append((gi, ok, ok & okc & (cl > 0), rgb))
-    k_lo, k_hi, k_mid = disparity_band(pair, height_range_m)
+    k_lo, k_hi, k_mid = geo.k_lo, geo.k_hi, geo.k_mid
     (g1, ok1, cl1, rgb1), (g2, ok2, cl2, rgb2) = out
     if not (ok1.any() and ok2.any()):
         raise BadInputError(f"pair {camera1.id}/{camera2.id}",

@@ -49,6 +49,8 @@ __all__ = [
     "RectifiedPair",
     "rectify_pair",
     "pixel_directions",
+    "SamplingMap",
+    "sampling_map",
     "pseudo_image",
     "disparity_band",
 ]
@@ -262,9 +264,39 @@ def pixel_directions(pair: RectifiedPair, which: int, x_px, y_px) -> np.ndarray:
     return _directions(cam, H, x_px, y_px)
 
 
+@dataclass(frozen=True)
+class SamplingMap:
+    """Where the pixels of a rectified pseudo-image sample a fisheye image (Algorithm 4 steps
+    2-3): ``x``, ``y`` (M, N) float32 fisheye pixel coordinates for ``cv2.remap`` (-10 outside)
+    and ``ok`` (M, N) bool, the rays below ``max_zenith_deg`` that the camera model maps. It
+    depends on the rectified pair and the camera model only, never on the image, so one map
+    serves the image, its cloud raster and every later image of the same geometry."""
+
+    x: np.ndarray
+    y: np.ndarray
+    ok: np.ndarray
+    image_size: tuple[int, int]
+
+
+def sampling_map(model: CameraModel, pair: RectifiedPair, which: int, *,
+                 max_zenith_deg: float = 89.0) -> SamplingMap:
+    """The :class:`SamplingMap` of camera ``which`` (1 or 2) of ``pair`` through ``model``."""
+    m, n = pair.shape
+    yy, xx = np.mgrid[0:m, 0:n].astype(float)
+    d = pixel_directions(pair, which, xx, yy)
+    zen, az = angles_from_directions(d)
+    ok_dir = np.isfinite(zen) & (zen < max_zenith_deg)
+    mx, my = model.project(np.where(ok_dir, zen, 0.0), np.where(ok_dir, az, 0.0))
+    ok_dir &= np.isfinite(mx) & np.isfinite(my)
+    mx = np.where(ok_dir, mx, -10.0).astype(np.float32)
+    my = np.where(ok_dir, my, -10.0).astype(np.float32)
+    return SamplingMap(mx, my, ok_dir, tuple(int(v) for v in model.image_size))
+
+
 def pseudo_image(image: np.ndarray, model: CameraModel, pair: RectifiedPair, which: int, *,
                  valid: np.ndarray | None = None, nearest: bool = False,
-                 max_zenith_deg: float = 89.0) -> tuple[np.ndarray, np.ndarray]:
+                 max_zenith_deg: float = 89.0, sampling: SamplingMap | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 4: the rectified pseudo-image of a fisheye image.
 
     Parameters
@@ -280,6 +312,9 @@ def pseudo_image(image: np.ndarray, model: CameraModel, pair: RectifiedPair, whi
         Nearest-neighbour instead of bilinear sampling (for class rasters).
     max_zenith_deg : float
         Rays at larger zenith angles are invalid (below the horizon at 90).
+    sampling : SamplingMap, optional
+        The map of :func:`sampling_map` for this pair, camera and ``max_zenith_deg``, computed
+        once and reused (default: computed here).
 
     Returns
     -------
@@ -293,15 +328,12 @@ def pseudo_image(image: np.ndarray, model: CameraModel, pair: RectifiedPair, whi
     if model.image_size != (w, h):
         raise BadInputError("pseudo-image", f"image {w}x{h} px does not match the camera model's "
                             f"image_size {model.image_size[0]}x{model.image_size[1]}")
-    m, n = pair.shape
-    yy, xx = np.mgrid[0:m, 0:n].astype(float)
-    d = pixel_directions(pair, which, xx, yy)
-    zen, az = angles_from_directions(d)
-    ok_dir = np.isfinite(zen) & (zen < max_zenith_deg)
-    mx, my = model.project(np.where(ok_dir, zen, 0.0), np.where(ok_dir, az, 0.0))
-    ok_dir &= np.isfinite(mx) & np.isfinite(my)
-    mx = np.where(ok_dir, mx, -10.0).astype(np.float32)
-    my = np.where(ok_dir, my, -10.0).astype(np.float32)
+    if sampling is None:
+        sampling = sampling_map(model, pair, which, max_zenith_deg=max_zenith_deg)
+    elif sampling.image_size != (w, h) or sampling.x.shape != pair.shape:
+        raise BadInputError("pseudo-image", "the sampling map was made for another image size "
+                            "or pseudo-image")
+    mx, my, ok_dir = sampling.x, sampling.y, sampling.ok
     if valid is None:
         if np.issubdtype(image.dtype, np.floating):
             fin = np.isfinite(image)
