@@ -107,6 +107,19 @@ class HeightOptions(_Strict):
     method: str | None = None
     every_s: float | None = Field(300.0, gt=0, description="at most one height per this many "
                                   "seconds (None: every simultaneous pair)")
+    working_size_px: int | None = Field(
+        256, ge=32, le=4096, description="longest side [px] of the rectified pseudo-images the "
+        "dp and sgbm methods match (seed chapter 5: section 5.3.5, Algorithm 4; their own "
+        "default, 512, when None); a pair file's own options.<method>.max_size_px wins")
+    """The stereo working resolution of the nightly run (seed chapter 5, section 5.3.5:
+    the pseudo-images' size N x M of eq. 5.8, here their longest side). The seed samples the
+    pseudo-images at about the fisheye's resolution at the window centre, capped at 512 px;
+    the nightly run matches at 256 px with the seed's 41 x 41 NCC window (section 5.4.1), a
+    quarter of the pixels and half the disparity band, so the NCC volume and Algorithm 5 cost
+    about an eighth. Measured on the 1000 px demo twin (``bench/stereo_nightly.py``,
+    BENCHMARKS.md "Stereo cloud height"): median absolute height error against the twin's
+    truth 0.19 % at 256 px against 0.13 % at 512 px, within the 2 % of the full-scale
+    issue."""
 
 
 class ForecastOptions(_Strict):

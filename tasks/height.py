@@ -26,7 +26,7 @@ from skycast.errors import BadInputError
 from skycast.jsonable import clean_json
 from skycast.times import to_utc, to_utc_timestamp
 
-__all__ = ["run_stereo", "stereo_once", "pair_times", "pair_times_in", "stereo_day",
+__all__ = ["run_stereo", "stereo_once", "working_size_defaults", "pair_times", "pair_times_in", "stereo_day",
            "write_heights_records", "compare_with_ceilometer", "prefect_tasks", "clean_json"]
 
 
@@ -41,12 +41,15 @@ def _with_reduce(pair, reduce: int | None = None):
 def run_stereo(pair_path: str, time: str, *, data_dir: str | None = None,
                configs_dir: str | None = None, method: str | None = None,
                options: dict | None = None, archive: str | None = None,
-               keep_rectified: bool = False, reduce: int | None = None):
+               keep_rectified: bool = False, reduce: int | None = None,
+               defaults: dict | None = None):
     """Read the pair's inputs at ``time`` and run the height method.
 
     Returns ``(record, result, (inputs1, inputs2))``; ``record`` is the JSON-safe contract
     object, ``result`` the :class:`skycast.height.pair.HeightResult`. ``reduce`` overrides the
-    pair file's down-scaling of image files.
+    pair file's down-scaling of image files. Method options: ``defaults`` (e.g. the nightly
+    run's working size), then the pair file's ``options.<method>``, then ``options``, each
+    overriding the one before.
     """
     from skycast.height.interface import get_method
     from skycast.storage.stereo import load_camera_inputs, load_pair
@@ -57,7 +60,7 @@ def run_stereo(pair_path: str, time: str, *, data_dir: str | None = None,
     b = load_camera_inputs(pair, site, cdir, 1, a.time, data_dir=data_dir)
     name = method or pair.method
     fn = get_method(name)
-    opts = {**pair.options.get(name, {}), **(options or {})}
+    opts = {**(defaults or {}), **pair.options.get(name, {}), **(options or {})}
     if name in ("dp", "sgbm"):
         opts.setdefault("keep_rectified", keep_rectified)
         opts.setdefault("keep_rgb", keep_rectified)
@@ -110,10 +113,20 @@ def _in_archive(source: str, archive: str | None) -> str:
 
 def stereo_once(pair_path: str, time: str, *, data_dir: str | None = None,
                 configs_dir: str | None = None, method: str | None = None,
-                archive: str | None = None) -> dict:
-    """The ``skycast stereo`` record of one pair at one time."""
+                archive: str | None = None, defaults: dict | None = None) -> dict:
+    """The ``skycast stereo`` record of one pair at one time (``defaults``: method options
+    under the pair file's, see :func:`run_stereo`)."""
     return run_stereo(pair_path, time, data_dir=data_dir, configs_dir=configs_dir,
-                      method=method, archive=archive)[0]
+                      method=method, archive=archive, defaults=defaults)[0]
+
+
+def working_size_defaults(method: str, working_size_px: int | None) -> dict:
+    """The method options of a stereo working size (the nightly ``height.working_size_px``,
+    seed section 5.3.5): ``max_size_px`` for the methods matching rectified pseudo-images
+    (dp, sgbm), nothing for the others or when None."""
+    if working_size_px is None or method not in ("dp", "sgbm"):
+        return {}
+    return {"max_size_px": int(working_size_px)}
 
 
 def pair_times(pair_path: str, day: str, *, data_dir: str | None = None,

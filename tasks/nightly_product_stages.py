@@ -26,7 +26,12 @@ def stage_height(ctx: StageContext) -> dict:
     """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day."""
     from skycast.storage.heights import stored_times
     from skycast.storage.stereo import load_pair
-    from skycast.tasks.height import pair_times, stereo_once, write_heights_records
+    from skycast.tasks.height import (
+        pair_times,
+        stereo_once,
+        working_size_defaults,
+        write_heights_records,
+    )
 
     opt = ctx.site.options.height
     if not opt.pairs:
@@ -62,12 +67,14 @@ def stage_height(ctx: StageContext) -> dict:
                     last = t
             times = keep
         recs, failed = [], []
+        defaults = working_size_defaults(opt.method or pair.method, opt.working_size_px)
         for t in times:
             if t in done or to_naive_utc_timestamp(t) in done:
                 continue
             try:
                 recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
-                                        configs_dir=ctx.configs_dir, method=opt.method))
+                                        configs_dir=ctx.configs_dir, method=opt.method,
+                                        defaults=defaults))
             except SkycastError as exc:
                 failed.append({"time": t.isoformat(), "reason": str(exc)})
         if failed:
