@@ -39,6 +39,8 @@ for _v in _THREAD_VARS:
     os.environ.setdefault(_v, "1")
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import importlib  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -195,8 +197,14 @@ def main(argv: list[str] | None = None) -> None:
             last = ts
     times = times[:a.max_pairs] if a.max_pairs else times
     out["pair_times"] = len(times)
-    out["sizes"] = [run_size(pair_path, a.archive, times, None if s == 512 else s, a.profile)
-                    for s in a.sizes]
+    session = getattr(importlib.import_module("skycast.storage.stereo"), "reading_session",
+                      None)
+    out["reading_session"] = session is not None
+    out["sizes"] = []
+    for s in a.sizes:  # the archive read as the nightly stage reads it (one session a pair)
+        with session() if session is not None else contextlib.nullcontext():
+            out["sizes"].append(run_size(pair_path, a.archive, times,
+                                         None if s == 512 else s, a.profile))
     out["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
     print(json.dumps(_clean(out), indent=1))
 

@@ -15,6 +15,8 @@ times.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +39,34 @@ from skycast.storage.configs import default_configs_dir, load_config, read_text
 from skycast.times import to_naive_utc_timestamp, to_utc, to_utc_timestamp
 
 __all__ = ["CameraInputs", "load_pair", "load_camera_inputs", "load_pair_inputs",
-           "rescale_model", "capture_times", "instrument_config"]
+           "rescale_model", "capture_times", "instrument_config", "reading_session"]
+
+_SESSION: contextvars.ContextVar[dict | None] = contextvars.ContextVar(
+    "skycast_stereo_reading_session", default=None)
+
+
+@contextlib.contextmanager
+def reading_session():
+    """Within the block, the archives the pair files point to are opened once (read-only) and
+    their image times, mask products and calibration products listed once, however many pair
+    times are loaded: a day of heights (the nightly height stage) reads one snapshot of the
+    archive. Nothing written to the archive inside the block is seen by the reads of the
+    block; outside it every call opens the archive afresh."""
+    token = _SESSION.set({})
+    try:
+        yield
+    finally:
+        _SESSION.reset(token)
+
+
+def _memo(key: tuple, make):
+    """``make()``, once per key within a :func:`reading_session` (every time outside one)."""
+    memo = _SESSION.get()
+    if memo is None:
+        return make()
+    if key not in memo:
+        memo[key] = make()
+    return memo[key]
 
 
 @dataclass
@@ -73,7 +102,8 @@ def load_pair(path: str | Path, *, configs_dir: str | Path | None = None,
     else:
         arc = _archive(None, pair, f"site {pair.site!r}")
         try:
-            site = arc.site_config(pair.site)
+            site = _memo(("site", str(arc.url), pair.site),
+                         lambda: arc.site_config(pair.site))
         except KeyError:
             site = None
         if site is None:
@@ -114,9 +144,14 @@ def _archive(url: str | None, pair: PairConfig, what: str):
     if not url:
         raise ConfigError(f"pair {pair.id}: {what} needs an archive (set 'archive')")
     try:
-        return Archive(url, mode="r")
+        return _memo(("archive", str(url)), lambda: Archive(url, mode="r"))
     except Exception as exc:  # noqa: BLE001 - any failure to open names the archive
         raise BadInputError(url, f"cannot open the archive: {exc}") from None
+
+
+def _product(arc, site: str, name: str):
+    """``arc.product(site, name)`` (KeyError when missing), once per reading session."""
+    return _memo(("product", str(arc.url), site, name), lambda: arc.product(site, name))
 
 
 def _calibration(cam: PairCamera, inst: InstrumentConfig, inst_path, pair: PairConfig,
@@ -169,7 +204,7 @@ def _calibration(cam: PairCamera, inst: InstrumentConfig, inst_path, pair: PairC
     name = spec.name.format(camera=cam.id)
     src = f"{arc.url}:{site}/products/{name}"
     try:
-        attrs = arc.product(site, name).attrs
+        attrs = _product(arc, site, name).attrs
     except KeyError:
         raise BadInputError(src, f"no calibration product for camera {cam.id}") from None
     if "camera_model" not in attrs:
@@ -193,7 +228,8 @@ def instrument_config(pair: PairConfig, cam: PairCamera, site: SiteConfig, cdir:
     if cam.instrument is None:
         arc = _archive(cam.images.archive, pair, f"the instrument config of {cam.id}")
         iid = cam.images.instrument or cam.id
-        inst = arc.instrument_config(cam.images.site or site.id, iid)
+        inst = _memo(("instrument", str(arc.url), cam.images.site or site.id, iid),
+                     lambda: arc.instrument_config(cam.images.site or site.id, iid))
         src = f"{arc.url}:{cam.images.site or site.id}/images/{iid}"
         if inst is None:
             raise BadInputError(src, f"no instrument config of camera {cam.id} in the archive")
@@ -219,8 +255,13 @@ def capture_times(pair: PairConfig, cam: PairCamera, site: SiteConfig, inst: Ins
         caps = disc.captures
         return pd.DatetimeIndex([c.time for c in caps]), caps
     arc = _archive(cam.images.archive, pair, f"images of {cam.id}")
-    ds = arc.images(cam.images.site or site.id, cam.images.instrument or cam.id)
-    t = to_utc(ds["time"].values, source=f"images of {cam.id}", timezone="UTC")
+    sid, iid = cam.images.site or site.id, cam.images.instrument or cam.id
+
+    def times() -> pd.DatetimeIndex:
+        return to_utc(arc.images(sid, iid)["time"].values, source=f"images of {cam.id}",
+                      timezone="UTC")
+
+    t = _memo(("image times", str(arc.url), sid, iid), times)
     return t, [arc] * len(t)
 
 
@@ -266,11 +307,12 @@ def _cloud(pair: PairConfig, cam: PairCamera, site: SiteConfig, image: np.ndarra
         name = f"{name}_truth"
     src = f"{arc.url}:{site.id}/products/{name}"
     try:
-        ds = arc.product(site.id, name)
+        ds = _product(arc, site.id, name)
     except KeyError:
         raise BadInputError(src, f"no cloud-mask product for camera {cam.id}") from None
     var = "cloud_class" if "cloud_class" in ds else next(iter(ds.data_vars))
-    tt = to_utc(ds["time"].values, source=src, timezone="UTC")
+    tt = _memo(("product times", str(arc.url), site.id, name),
+               lambda: to_utc(ds["time"].values, source=src, timezone="UTC"))
     hit = np.flatnonzero(tt == t_img)
     if hit.size == 0:
         raise BadInputError(src, f"no cloud mask at {t_img.isoformat()}")

@@ -25,7 +25,7 @@ __all__ = ["stage_height", "stage_forecast", "stage_verify"]
 def stage_height(ctx: StageContext) -> dict:
     """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day."""
     from skycast.storage.heights import stored_times
-    from skycast.storage.stereo import load_pair
+    from skycast.storage.stereo import load_pair, reading_session
     from skycast.tasks.height import (
         pair_times,
         stereo_once,
@@ -68,15 +68,16 @@ def stage_height(ctx: StageContext) -> dict:
             times = keep
         recs, failed = [], []
         defaults = working_size_defaults(opt.method or pair.method, opt.working_size_px)
-        for t in times:
-            if t in done or to_naive_utc_timestamp(t) in done:
-                continue
-            try:
-                recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
-                                        configs_dir=ctx.configs_dir, method=opt.method,
-                                        defaults=defaults))
-            except SkycastError as exc:
-                failed.append({"time": t.isoformat(), "reason": str(exc)})
+        with reading_session():  # the archive opened once for the pair's times
+            for t in times:
+                if t in done or to_naive_utc_timestamp(t) in done:
+                    continue
+                try:
+                    recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
+                                            configs_dir=ctx.configs_dir, method=opt.method,
+                                            defaults=defaults))
+                except SkycastError as exc:
+                    failed.append({"time": t.isoformat(), "reason": str(exc)})
         if failed:
             ctx.log.warning("site %s day %s pair %s: %d of %d heights failed; first: %s",
                             ctx.site.id, ctx.day, pair.id, len(failed), len(times),
