@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from numba import njit
 
 from skycast.errors import BadInputError
 from skycast.geometry.rays import layer_to_angles
@@ -47,15 +48,32 @@ def saturation(image: np.ndarray) -> np.ndarray:
     """HSV saturation ``1 - min / max`` of an RGB image (H, W, 3) -> (H, W) float32; NaN where
     max <= 0 or the input is NaN."""
     img = np.asarray(image, dtype=np.float32)
-    if img.ndim == 3 and img.shape[-1] == 3:  # channel by channel: no strided reduction
-        r, g, b = img[..., 0], img[..., 1], img[..., 2]
-        mx = np.maximum(np.maximum(r, g), b)
-        mn = np.minimum(np.minimum(r, g), b)
-    else:
-        mx = img.max(axis=-1)
-        mn = img.min(axis=-1)
+    if img.ndim == 3 and img.shape[-1] == 3:  # one compiled pass, the same float32 values
+        out = np.empty(img.shape[:2], np.float32)
+        _saturation3(np.ascontiguousarray(img), out)
+        return out
+    mx = img.max(axis=-1)
+    mn = img.min(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(mx > 0, 1.0 - mn / mx, np.nan).astype(np.float32)
+
+
+@njit(cache=True)
+def _saturation3(img, out):  # pragma: no cover - compiled
+    """:func:`saturation` of a float32 (H, W, 3) image into ``out``: float32 ``min / max``
+    (correctly rounded, as numpy's), NaN where a channel is NaN or ``max <= 0``."""
+    h, w, _ = img.shape
+    for i in range(h):
+        for j in range(w):
+            r = img[i, j, 0]
+            g = img[i, j, 1]
+            b = img[i, j, 2]
+            if r != r or g != g or b != b:
+                out[i, j] = np.nan
+                continue
+            mx = max(r, g, b)
+            mn = min(r, g, b)
+            out[i, j] = np.float32(1.0) - mn / mx if mx > 0 else np.nan
 
 
 class GpmGrid:

@@ -79,7 +79,10 @@ def matching_image(image: np.ndarray) -> np.ndarray:
     """Matching image (H, W) float32: the natural log of the mean of R, G, B (or of a grey
     image); NaN where the input is NaN or not positive."""
     img = np.asarray(image, dtype=np.float32)
-    g = img.mean(axis=-1) if img.ndim == 3 else img
+    if img.ndim == 3 and img.shape[-1] == 3:  # the float32 mean, without a strided reduction
+        g = (img[..., 0] + img[..., 1] + img[..., 2]) / np.float32(3.0)
+    else:
+        g = img.mean(axis=-1) if img.ndim == 3 else img
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(g > 0, np.log(np.maximum(g, 1e-30)), np.nan).astype(np.float32)
 

@@ -53,3 +53,44 @@ def test_defaults_sit_under_the_pair_files_options(files, tmp_path):
     rec, _, _ = run_stereo(str(bare), TIME, defaults={"max_size_px": 64},
                            options={"max_size_px": 96}, **kw)
     assert rec["provenance"]["options"]["max_size_px"] == 96
+
+
+@pytest.fixture(scope="module")
+def archive_pair(tmp_path_factory):
+    from stereo_pair_files import write_twin_archive
+
+    root = tmp_path_factory.mktemp("arc")
+    info = write_twin_archive(str(root / "twin.zarr"))
+    p = root / "pair.yaml"
+    p.write_text(yaml.safe_dump(info["pair"]))
+    return {**info, "pair_path": p}
+
+
+def test_a_reading_session_opens_the_archive_once_with_the_same_records(archive_pair,
+                                                                         monkeypatch):
+    import skycast.storage.archive as archive_mod
+    from skycast.storage.stereo import reading_session
+    from skycast.tasks.height import stereo_once
+
+    opened = []
+    real = archive_mod.Archive
+
+    class Counting(real):
+        def __init__(self, *a, **k):
+            opened.append(a[0] if a else k.get("url"))
+            super().__init__(*a, **k)
+
+    monkeypatch.setattr(archive_mod, "Archive", Counting)
+    pair, times = str(archive_pair["pair_path"]), archive_pair["times"]
+    plain = [stereo_once(pair, t) for t in times]
+    n_plain = len(opened)
+    opened.clear()
+    with reading_session():
+        held = [stereo_once(pair, t) for t in times]
+    assert len(opened) == 1 < n_plain / len(times)  # once for both times, not per read
+    for a, b in zip(plain, held, strict=True):
+        assert {k: v for k, v in a.items() if k != "seconds"} == \
+            {k: v for k, v in b.items() if k != "seconds"}
+    opened.clear()
+    stereo_once(pair, times[0])  # outside the block: opened afresh again
+    assert len(opened) == n_plain / len(times)

@@ -101,3 +101,16 @@ def test_saturation_channel_by_channel_equals_the_reduction():
     with np.errstate(invalid="ignore", divide="ignore"):
         ref = np.where(mx > 0, 1.0 - mn / mx, np.nan).astype(np.float32)
     np.testing.assert_array_equal(saturation(img), ref)
+
+
+def test_matching_image_of_rgb_equals_the_mean_of_the_channels():
+    from skycast.height.pair import matching_image
+
+    rng = np.random.default_rng(1)
+    img = rng.uniform(0, 5, (40, 50, 3)).astype(np.float32)
+    img[0, 0, 1] = np.nan
+    img[2, 3] = 0.0
+    g = img.mean(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ref = np.where(g > 0, np.log(np.maximum(g, 1e-30)), np.nan).astype(np.float32)
+    np.testing.assert_array_equal(matching_image(img), ref)
