@@ -158,29 +158,34 @@ class GeometryCache:
     (bit for bit); ``size`` entries at most (about 9 MB each at 512 px pseudo-images)."""
 
     def __init__(self, size: int = 8):
+        import threading
         from collections import OrderedDict
 
         self.size = int(size)
         self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()  # threads of one process share the cache
         self.hits = 0
         self.misses = 0
 
     def get(self, key, make):
-        if key in self._d:
-            self._d.move_to_end(key)
-            self.hits += 1
-            return self._d[key]
-        self.misses += 1
-        value = make()
-        if self.size > 0:
-            self._d[key] = value
-            while len(self._d) > self.size:
-                self._d.popitem(last=False)
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                self.hits += 1
+                return self._d[key]
+            self.misses += 1
+        value = make()  # outside the lock: two threads may both compute a new key
+        with self._lock:
+            if self.size > 0:
+                self._d[key] = value
+                while len(self._d) > self.size:
+                    self._d.popitem(last=False)
         return value
 
     def clear(self) -> None:
-        self._d.clear()
-        self.hits = self.misses = 0
+        with self._lock:
+            self._d.clear()
+            self.hits = self.misses = 0
 
 
 GEOMETRY_CACHE = GeometryCache(8)
