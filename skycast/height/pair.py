@@ -155,7 +155,8 @@ class GeometryCache:
     """A small least-recently-used cache of image-independent stereo geometry keyed by the
     camera models, positions, views and search range (all hashable and immutable). Only
     values computed from the key are stored, so a hit returns what a fresh computation would
-    (bit for bit); ``size`` entries at most (about 9 MB each at 512 px pseudo-images)."""
+    (bit for bit); ``size`` entries at most (about 9 MB for a rectified geometry at 512 px
+    pseudo-images, 11 MB for the dominant-height maps of a camera pair)."""
 
     def __init__(self, size: int = 8):
         import threading
