@@ -109,8 +109,8 @@ class HeightOptions(_Strict):
                                   "seconds (None: every simultaneous pair)")
     working_size_px: int | None = Field(
         256, ge=32, le=4096, description="longest side [px] of the rectified pseudo-images the "
-        "dp and sgbm methods match (seed chapter 5: section 5.3.5, Algorithm 4; their own "
-        "default, 512, when None); a pair file's own options.<method>.max_size_px wins")
+        "dp method matches (seed chapter 5: section 5.3.5, Algorithm 4; its own default, 512, "
+        "when None; other methods keep theirs); a pair file's options.dp.max_size_px wins")
     """The stereo working resolution of the nightly run (seed chapter 5, section 5.3.5:
     the pseudo-images' size N x M of eq. 5.8, here their longest side). The seed samples the
     pseudo-images at about the fisheye's resolution at the window centre, capped at 512 px;

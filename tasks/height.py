@@ -122,9 +122,10 @@ def stereo_once(pair_path: str, time: str, *, data_dir: str | None = None,
 
 def working_size_defaults(method: str, working_size_px: int | None) -> dict:
     """The method options of a stereo working size (the nightly ``height.working_size_px``,
-    seed section 5.3.5): ``max_size_px`` for the methods matching rectified pseudo-images
-    (dp, sgbm), nothing for the others or when None."""
-    if working_size_px is None or method not in ("dp", "sgbm"):
+    seed section 5.3.5): ``max_size_px`` for the dp method, whose error at the working size
+    was measured (``bench/stereo_nightly.py``); nothing for the others (sgbm keeps its own
+    size, gpm has no pseudo-images) or when None."""
+    if working_size_px is None or method != "dp":
         return {}
     return {"max_size_px": int(working_size_px)}
 

@@ -25,9 +25,9 @@ def test_working_size_option_is_strict_with_the_measured_default():
             HeightOptions(**bad)
 
 
-def test_working_size_defaults_only_for_the_rectifying_methods():
+def test_working_size_defaults_only_for_the_measured_method():
     assert working_size_defaults("dp", 256) == {"max_size_px": 256}
-    assert working_size_defaults("sgbm", 200) == {"max_size_px": 200}
+    assert working_size_defaults("sgbm", 200) == {}  # its error there is not measured
     assert working_size_defaults("gpm", 256) == {}  # no pseudo-images
     assert working_size_defaults("dp", None) == {}
 
