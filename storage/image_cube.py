@@ -32,9 +32,30 @@ IMAGE_COMPRESSORS = (BloscCodec(cname="lz4", clevel=5, shuffle="bitshuffle"),)
 noisy 1748x1748x3 uint16 HDR image it wrote in about 52 ms to 11.5 MB, against 84 ms and
 16.0 MB for zarr's default Zstd level 0 (2-core machine, see docs/ARCHIVE.md)."""
 NOISE_BOUNDED_COMPRESSORS = (BloscCodec(cname="zstd", clevel=5, shuffle="bitshuffle"),)
-"""Codec of the images of an instrument with ``quantisation`` (noise-bounded codes,
-:mod:`skycast.imaging.quantise`): their zero low bit planes and short noise words compress
-further under Zstd than under LZ4 (``python bench/storage_cost.py --noise-bounded``)."""
+"""Codec of the images of an instrument with ``quantisation`` in cubes created before
+:func:`noise_bounded_serializer` (Blosc Zstd 5 bit shuffle on the codes); such cubes keep it
+and read as before."""
+
+
+def noise_bounded_serializer(instrument_cfg):
+    """Array-to-bytes codec of a new image cube of an instrument with ``quantisation``
+    (noise-bounded codes, :mod:`skycast.imaging.quantise`): the predictive lossless codec
+    :class:`skycast.storage.hdr_codec.PredictiveHDRCodec` with the instrument's Bayer pattern
+    (about 3.2 MB per 1748 px image at ``noise_fraction`` 1 against 6.5 MB under
+    :data:`NOISE_BOUNDED_COMPRESSORS`; ``python bench/storage_noise_bounded.py``)."""
+    from skycast.storage.hdr_codec import PredictiveHDRCodec
+
+    return PredictiveHDRCodec(bayer_pattern=getattr(instrument_cfg, "bayer_pattern", None))
+
+
+def image_codecs(instrument_cfg) -> tuple[tuple, Any]:
+    """``(compressors, serializer)`` of a new image cube of ``instrument_cfg``: Blosc LZ4 bit
+    shuffle for lossless images (the default), :func:`noise_bounded_serializer` alone for an
+    instrument with ``quantisation``. An existing cube keeps the codecs it was created with
+    (they are in its Zarr metadata), so cubes written before a change read as before."""
+    if getattr(instrument_cfg, "quantisation", None) is not None:
+        return (), noise_bounded_serializer(instrument_cfg)
+    return IMAGE_COMPRESSORS, "auto"
 TIME_CHUNK = 4096
 """Chunk length of ``time(slot)``: written by the one process that plans a run's slots (the
 per-slot arrays that parallel workers write are chunked by 1)."""
@@ -212,10 +233,9 @@ class ImageCubeMixin:
         })
         with self._write(f"image cube {path}") as root:
             if not self._has(path):
+                compressors, serializer = image_codecs(instrument_cfg)
                 self._create_cube(root, site, inst, attrs, (height, width, bands), preview_size,
-                                  compressors=(NOISE_BOUNDED_COMPRESSORS
-                                               if getattr(instrument_cfg, "quantisation", None)
-                                               else IMAGE_COMPRESSORS))
+                                  compressors=compressors, serializer=serializer)
             g = root[path]
             shp = g["image"].shape
             if shp[1:] != (height, width, bands):
@@ -243,14 +263,14 @@ class ImageCubeMixin:
 
     def _create_cube(self, root, site: str, inst: str, attrs: dict, shape: tuple,
                      preview_size: tuple[int, int], *,
-                     compressors: tuple = IMAGE_COMPRESSORS) -> None:
+                     compressors: tuple = IMAGE_COMPRESSORS, serializer="auto") -> None:
         height, width, bands = shape
         names = list(BAND_NAMES[:bands]) if bands == 3 else [str(b) for b in range(bands)]
         g = root.require_group(self._img_path(site, inst))
         g.attrs.update(attrs)
         g.create_array("image", shape=(0, height, width, bands),
                        chunks=(1, height, width, bands), dtype="uint16", fill_value=IMAGE_FILL,
-                       compressors=compressors,
+                       compressors=compressors, serializer=serializer,
                        dimension_names=["slot", "y", "x", "band"]).attrs.update({
             "long_name": "sky image (HDR radiance = image * scale_factor, relative units)",
             "units": "1", "_FillValue": IMAGE_FILL, "coordinates": "time",

@@ -5,6 +5,7 @@ error bound of the quantised codes."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from skycast.config import InstrumentConfig, QuantisationConfig, config_hash
@@ -135,18 +136,36 @@ def test_capture_with_quantisation_is_marked_and_bounded():
     assert config_hash(noisy) != config_hash(lossless)
 
 
-def test_archive_stores_noise_bounded_cubes_with_zstd_and_reads_them_back(tmp_path):
-    """An instrument with ``quantisation`` gets a Zstd bit-shuffled image cube; its codes come
-    back exactly and smaller than the lossless codes of the same image."""
+def _store(tmp_path, name, inst, raw, t):
     import icechunk
-    import pandas as pd
     import zarr
-    from numcodecs import Blosc
 
     from skycast.config import SiteConfig
     from skycast.storage.archive import Archive
 
     site = SiteConfig(id="site", latitude=32.88, longitude=-117.23, altitude_m=100)
+    codes, scale, prev, method = pipeline.process_capture(
+        list(raw), TIMES, inst, image_shape=raw.shape[1:], preview_shape=(48, 48))
+    url = str(tmp_path / f"{name}.zarr")
+    a = Archive(url, "w")
+    a.ensure_site(site)
+    with a.transaction("images"):
+        a.ensure_image_cube("site", inst, t, height=raw.shape[1], width=raw.shape[2],
+                            preview_size=(48, 48))
+        a.write_image("site", inst.id, t[0], codes, scale_factor=scale, preview=prev,
+                      provenance={"method": method})
+    store = icechunk.Repository.open(icechunk.local_filesystem_storage(url)
+                                     ).readonly_session("main").store
+    return codes, scale, zarr.open_group(store, mode="r")[f"site/images/{inst.id}/image"], url
+
+
+def test_archive_stores_noise_bounded_cubes_with_the_predictive_codec(tmp_path):
+    """An instrument with ``quantisation`` gets an image cube coded by the predictive codec
+    (skycast.storage.hdr_codec); its codes come back exactly and the chunk is smaller than
+    the lossless cube's (LZ4 bit shuffle) and than the previous Zstd bit shuffle of the same
+    noise-bounded codes."""
+    from numcodecs import Blosc
+
     rng = np.random.default_rng(7)
     raw = _bracket(6000.0, rng, (96, 96))
     t = pd.date_range("2024-06-01 18:00", periods=1, freq="30s", tz="UTC")
@@ -155,24 +174,52 @@ def test_archive_stores_noise_bounded_cubes_with_zstd_and_reads_them_back(tmp_pa
         inst = InstrumentConfig(id=f"cam-{name}", site="site", kind="usi", image_size=(96, 96),
                                 bit_depth=12, bayer_pattern="RGGB", exposure_times_s=TIMES,
                                 quantisation=q)
-        codes, scale, prev, method = pipeline.process_capture(
-            list(raw), TIMES, inst, image_shape=(96, 96), preview_shape=(48, 48))
-        url = str(tmp_path / f"{name}.zarr")
-        a = Archive(url, "w")
-        a.ensure_site(site)
-        with a.transaction("images"):
-            a.ensure_image_cube("site", inst, t, height=96, width=96, preview_size=(48, 48))
-            a.write_image("site", inst.id, t[0], codes, scale_factor=scale, preview=prev,
-                          provenance={"method": method})
-        store = icechunk.Repository.open(icechunk.local_filesystem_storage(url)
-                                         ).readonly_session("main").store
-        arr = zarr.open_group(store, mode="r")[f"site/images/{inst.id}/image"]
-        cname = arr.metadata.codecs[-1].to_dict()["configuration"]["cname"]
-        assert cname == ("zstd" if q else "lz4")
+        codes, _, arr, _ = _store(tmp_path, name, inst, raw, t)
+        names = [c.to_dict()["name"] for c in arr.metadata.codecs]
+        assert names == (["skycast.hdr_predictive"] if q else ["bytes", "blosc"])
         assert np.array_equal(arr[0], codes)
-        sizes[name] = len(Blosc(cname="zstd", clevel=5, shuffle=Blosc.BITSHUFFLE).encode(
-            np.ascontiguousarray(codes)))
-    assert sizes["bounded"] < 0.9 * sizes["lossless"]
+        sizes[name] = arr.nbytes_stored()
+        if q:
+            sizes["zstd"] = len(Blosc(cname="zstd", clevel=5, shuffle=Blosc.BITSHUFFLE)
+                                .encode(np.ascontiguousarray(codes)))
+    assert sizes["bounded"] < 0.9 * sizes["zstd"] < 0.9 * sizes["lossless"]
+
+
+def test_noise_bounded_cube_of_the_previous_encoding_still_reads_and_appends(tmp_path,
+                                                                              monkeypatch):
+    """A cube created before the predictive codec (Blosc Zstd 5 bit shuffle on the codes,
+    NOISE_BOUNDED_COMPRESSORS) reads back exactly with the current code, and images appended
+    to it keep its codec."""
+    from skycast.storage import image_cube
+    from skycast.storage.archive import Archive
+
+    rng = np.random.default_rng(8)
+    raw = _bracket(6000.0, rng, (64, 64))
+    t = pd.date_range("2024-06-01 18:00", periods=2, freq="30s", tz="UTC")
+    inst = InstrumentConfig(id="old", site="site", kind="usi", image_size=(64, 64),
+                            bit_depth=12, bayer_pattern="RGGB", exposure_times_s=TIMES,
+                            quantisation=QuantisationConfig())
+    with monkeypatch.context() as m:  # the writer as it was
+        m.setattr(image_cube, "image_codecs",
+                  lambda cfg: (image_cube.NOISE_BOUNDED_COMPRESSORS, "auto"))
+        codes, scale, arr, url = _store(tmp_path, "old", inst, raw, t[:1])
+    assert [c.to_dict()["name"] for c in arr.metadata.codecs] == ["bytes", "blosc"]
+    a = Archive(url, "a")
+    with a.transaction("images"):
+        a.ensure_image_cube("site", inst, t, height=64, width=64, preview_size=(48, 48))
+        a.write_image("site", inst.id, t[1], codes, scale_factor=scale,
+                      preview=np.zeros((48, 48, 3), np.uint8), provenance={"method": "x"})
+    img = Archive(url, "r").images("site", inst.id)
+    assert img.sizes["time"] == 2
+    for k in range(2):
+        assert np.array_equal(np.asarray(img["image"][k]), codes)
+    import icechunk
+    import zarr
+
+    store = icechunk.Repository.open(icechunk.local_filesystem_storage(url)
+                                     ).readonly_session("main").store
+    arr = zarr.open_group(store, mode="r")[f"site/images/{inst.id}/image"]
+    assert [c.to_dict()["name"] for c in arr.metadata.codecs] == ["bytes", "blosc"]
 
 
 def test_twin_camera_passes_its_quantisation_to_the_stored_instrument():
