@@ -94,29 +94,39 @@ def _left_decode(r: np.ndarray) -> np.ndarray:
     return np.cumsum(r, axis=1)
 
 
-def _interpolated(band: np.ndarray, measured: np.ndarray) -> np.ndarray:
-    """Integer mean (rounded half up) of the valid measured codes in each pixel's 3 x 3
-    neighbourhood [codes]; 0 where there are none. (H, W) int64."""
-    h, w = band.shape
+def _padded_measured(band: np.ndarray, sites: list[tuple[int, int]]) -> tuple:
+    """The band's valid measured codes (int64, 0 elsewhere) and their mask, padded by one."""
+    measured = np.zeros(band.shape, bool)
+    for y, x in sites:
+        measured[y::2, x::2] = True
     ok = measured & (band != MISSING)
-    v = np.pad(np.where(ok, band.astype(np.int64), 0), 1)
-    m = np.pad(ok.astype(np.int64), 1)
-    s = np.zeros((h, w), np.int64)
-    n = np.zeros((h, w), np.int64)
+    return np.pad(np.where(ok, band, 0).astype(np.int64), 1), np.pad(ok, 1)
+
+
+def _interpolated(padded: tuple, sites: list[tuple[int, int]], y: int, x: int,
+                  shape: tuple[int, int]) -> np.ndarray:
+    """Integer mean (rounded half up) of the valid measured codes in the 3 x 3 neighbourhood
+    of every pixel of site ``(y, x)`` [codes]; 0 where there are none. (ph, pw) int64."""
+    v, m = padded
+    ph, pw = shape
+    s = np.zeros(shape, np.int64)
+    n = np.zeros(shape, np.int64)
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
-            if dy or dx:
-                s += v[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
-                n += m[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
+            if (dy or dx) and ((y + dy) % 2, (x + dx) % 2) in sites:
+                s += v[1 + y + dy::2, 1 + x + dx::2][:ph, :pw]
+                n += m[1 + y + dy::2, 1 + x + dx::2][:ph, :pw]
     return np.where(n > 0, (2 * s + n) // np.maximum(2 * n, 1), 0)
 
 
 def _nearest(palette: np.ndarray, value: np.ndarray) -> np.ndarray:
-    """Index of the palette entry nearest to each value (the lower one on a tie)."""
+    """Index of the palette entry nearest to each value in 0..65535 (the lower on a tie)."""
     p = palette.astype(np.int64)
-    hi = np.clip(np.searchsorted(p, value), 0, p.size - 1)
+    v = np.arange(65536)
+    hi = np.clip(np.searchsorted(p, v), 0, p.size - 1)
     lo = np.clip(hi - 1, 0, None)
-    return np.where(np.abs(p[lo] - value) <= np.abs(p[hi] - value), lo, hi)
+    table = np.where(np.abs(p[lo] - v) <= np.abs(p[hi] - v), lo, hi)
+    return table[value]
 
 
 def _order(sites: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -145,10 +155,7 @@ def encode_images(codes, bayer_pattern: str | None = None, *, clevel: int = 5) -
             band = img[:, :, b]
             out.append(np.array([len(sites[b]), *(v for s in sites[b] for v in s)],
                                 "<u4").tobytes())
-            mask = np.zeros((h, w), bool)
-            for y, x in sites[b]:
-                mask[y::2, x::2] = True
-            pred = None
+            padded = None
             for y, x in _order(sites[b]):
                 p = band[y::2, x::2]
                 if p.size == 0:
@@ -160,9 +167,9 @@ def encode_images(codes, bayer_pattern: str | None = None, *, clevel: int = 5) -
                 if (y, x) in sites[b]:
                     res = _left_residual(idx)
                 else:
-                    if pred is None:
-                        pred = _interpolated(band, mask)
-                    res = idx - _nearest(pal, pred[y::2, x::2])
+                    if padded is None:
+                        padded = _padded_measured(band, sites[b])
+                    res = idx - _nearest(pal, _interpolated(padded, sites[b], y, x, p.shape))
                 item, blob = _compress(_zigzag(res), clevel)
                 out += [np.array([pal.size, item, len(blob)], "<u4").tobytes(), pal.tobytes(),
                         blob]
@@ -192,10 +199,7 @@ def _decode_band(buf: memoryview, pos: int, band: np.ndarray, blosc: Blosc, h: i
     sites = [tuple(int(v) for v in np.frombuffer(buf[pos + 8 * i:pos + 8 * i + 8], "<u4"))
              for i in range(n_meas)]
     pos += 8 * n_meas
-    mask = np.zeros((h, w), bool)
-    for y, x in sites:
-        mask[y::2, x::2] = True
-    pred = None
+    padded = None
     for y, x in _order(sites):
         npal, item, nbytes = (int(v) for v in np.frombuffer(buf[pos:pos + 12], "<u4"))
         pos += 12
@@ -210,9 +214,9 @@ def _decode_band(buf: memoryview, pos: int, band: np.ndarray, blosc: Blosc, h: i
         if (y, x) in sites:
             idx = _left_decode(res)
         else:
-            if pred is None:
-                pred = _interpolated(band, mask)
-            idx = res + _nearest(pal, pred[y::2, x::2])
+            if padded is None:
+                padded = _padded_measured(band, sites)
+            idx = res + _nearest(pal, _interpolated(padded, sites, y, x, (ph, pw)))
         band[y::2, x::2] = pal[idx]
     return pos
 
