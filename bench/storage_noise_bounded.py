@@ -10,9 +10,12 @@ twin sensor's shot, read and fixed-pattern noise, seed chapter 2) of ``configs/t
 - noise-bounded (:func:`skycast.imaging.pipeline.noise_bounded_codes`) at each
   ``--fractions`` (the step bound as a fraction of each pixel's predicted noise, eq. 2.7).
 
-It prints, per variant: MB per image under the archive's lossless codec (Blosc LZ4 bit shuffle)
-and under the noise-bounded cubes' codec (Blosc Zstd 5 bit shuffle); the largest and RMS error
-as a fraction of the predicted pixel noise; MB per camera-month (43,200 images: 30 days x 12
+It prints, per variant: MB per image under the archive's lossless codec (Blosc LZ4 bit shuffle),
+under the previous noise-bounded cubes' codec (Blosc Zstd 5 bit shuffle) and under the
+predictive codec that noise-bounded cubes are now written with
+(``skycast.storage.hdr_codec``, checked to decode bit for bit, with its encode and decode CPU
+milliseconds per image); the largest and RMS error
+as a fraction of the predicted pixel noise; GB per camera-month (43,200 images: 30 days x 12
 daylight hours at 30 s); the share of sky pixels whose class (the detection default method,
 sun disc left out) differs from the lossless image's; the cloud-fraction difference; and the
 difference of the motion vectors (the motion default method on the red-blue ratio images of
@@ -63,6 +66,7 @@ def main() -> None:
     from skycast.imaging.quantise import pixel_noise_counts
     from skycast.motion.interface import DEFAULT_METHOD as MOTION_DEFAULT
     from skycast.motion.interface import get_method
+    from skycast.storage.hdr_codec import decode_images, encode_images
     from skycast.twin.generate import render_frame
     from skycast.twin.render import fixed_pattern, prepare_camera
     from skycast.twin.scene import parse_scene
@@ -133,7 +137,23 @@ def main() -> None:
             ok = c0 != encode.FILL_VALUE
             rel.append((np.abs(c.astype(float) - c0)[ok] * s) / nz[ok])
         rel = np.concatenate(rel)
-        row = {"mb_per_image_lz4": round(mb_lz4, 3), "mb_per_image_zstd5": round(mb_zstd, 3),
+        sizes, t_enc, t_dec = [], [], []
+        for c, _ in items:
+            t0 = time.process_time()
+            blob = encode_images(c[None], cam.bayer_pattern)
+            t1 = time.process_time()
+            back = decode_images(blob, (1, *c.shape))
+            t_dec.append(time.process_time() - t1)
+            t_enc.append(t1 - t0)
+            if not np.array_equal(back[0], c):
+                raise SystemExit(f"{key}: the predictive codec did not round-trip")
+            sizes.append(len(blob) / 1e6)
+        mb_pred = float(np.mean(sizes))
+        row = {"mb_per_image_predictive": round(mb_pred, 3),
+               "gb_per_camera_month_predictive": round(mb_pred * MONTH_IMAGES / 1e3, 1),
+               "predictive_encode_cpu_ms": round(1e3 * float(np.mean(t_enc)), 1),
+               "predictive_decode_cpu_ms": round(1e3 * float(np.mean(t_dec)), 1),
+               "mb_per_image_lz4": round(mb_lz4, 3), "mb_per_image_zstd5": round(mb_zstd, 3),
                "gb_per_camera_month_zstd5": round(mb_zstd * MONTH_IMAGES / 1e3, 1),
                "gb_per_camera_month_lz4": round(mb_lz4 * MONTH_IMAGES / 1e3, 1),
                "max_error_over_noise": round(float(rel.max()), 4),
