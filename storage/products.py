@@ -36,6 +36,24 @@ def _cf_dataset(ds: xr.Dataset, provenance: dict | None) -> xr.Dataset:
     return ds
 
 
+def concat_rows(old: xr.Dataset, new: xr.Dataset, dim: str, *, join: str = "override",
+                data_vars: str = "minimal") -> xr.Dataset:
+    """Stored rows ``old`` and a run's rows ``new`` of a product as one dataset on ``dim``, in
+    ``dim`` order (stable: on equal keys ``old`` first), with ``new``'s attributes and the dtypes
+    of its non-dimension variables: the merge of a run into what is stored (the rows of ``old``
+    are the ones the run does not replace). ``join`` (``"override"``: the other dimensions are
+    the same; ``"outer"``: their union) and ``data_vars`` are those of :func:`xarray.concat`."""
+    out = xr.concat([old, new], dim=dim, data_vars=data_vars, coords="minimal",
+                    compat="override", join=join, combine_attrs="override")
+    out = out.isel({dim: np.argsort(out[dim].values, kind="stable")})
+    out.attrs = dict(new.attrs)
+    for v in new.variables:
+        out[v].attrs = dict(new[v].attrs)
+        if v not in new.dims and new[v].dtype != out[v].dtype:
+            out[v] = out[v].astype(new[v].dtype)
+    return out
+
+
 class ProductsMixin:
     """Product and calibration methods of :class:`skycast.storage.archive.Archive`."""
 

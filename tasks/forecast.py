@@ -31,6 +31,7 @@ from prefect import task
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.products import concat_rows
 from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_utc
 
@@ -271,8 +272,6 @@ def merge_stored_issues(arc: Archive, site: str, name: str, ds):
     nightly run), in time order: a day's forecast replaces its own span only. Returns ``(ds,
     number of stored issues kept)``; a stored cube of other horizons, targets or variables
     (made with other options) cannot be merged and is replaced (``None`` kept)."""
-    import xarray as xr
-
     try:
         old = arc.product(site, name)
     except KeyError:
@@ -289,15 +288,7 @@ def merge_stored_issues(arc: Archive, site: str, name: str, ds):
         return ds, None
     old = old.isel(issue_time=np.flatnonzero(keep)).load()
     new = ds.load()
-    out = xr.concat([old, new], dim="issue_time", data_vars="minimal", coords="minimal",
-                    compat="override", join="override", combine_attrs="override")
-    out = out.isel(issue_time=np.argsort(out["issue_time"].values, kind="stable"))
-    out.attrs = dict(new.attrs)
-    for v in new.variables:
-        out[v].attrs = dict(new[v].attrs)
-        if new[v].dtype != out[v].dtype and v not in new.dims:
-            out[v] = out[v].astype(new[v].dtype)
-    return out, int(keep.sum())
+    return concat_rows(old, new, "issue_time"), int(keep.sum())
 
 
 def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict], *,

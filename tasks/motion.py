@@ -30,6 +30,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
+from skycast.storage.products import concat_rows
 from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_datetime64, to_naive_utc_timestamp, to_utc
@@ -241,14 +242,7 @@ def _merge_stored(arc: Archive, site: str, name: str, ds: xr.Dataset) -> xr.Data
                                                float(old.attrs["cloud_base_height_m"])),
                                ds["map_height_m"].attrs)
     old = old[list(ds.data_vars)]
-    out = xr.concat([old, ds], dim="time", combine_attrs="override", data_vars="all",
-                    coords="minimal", compat="override", join="outer")
-    out = out.isel(time=np.argsort(out["time"].values, kind="stable"))
-    out.attrs = dict(ds.attrs)
-    for v in ds.data_vars:
-        out[v].attrs = dict(ds[v].attrs)
-        out[v] = out[v].astype(ds[v].dtype)
-    return out
+    return concat_rows(old, ds, "time", join="outer", data_vars="all")
 
 
 def finish_motion(archive: str, site: str, instrument: str, records: list[dict], *,
