@@ -24,6 +24,7 @@ from skycast import __version__
 from skycast.config import InstrumentConfig, config_hash
 from skycast.errors import BadInputError
 from skycast.storage.cf import NAT, TIME_ATTRS, cf_attrs, from_json_text, json_text
+from skycast.storage.hdr_codec import PredictiveHDRCodec  # registers the codec for readers
 from skycast.storage.ledger import ChunkLedger
 from skycast.times import from_ns, to_ns
 
@@ -43,8 +44,6 @@ def noise_bounded_serializer(instrument_cfg):
     :class:`skycast.storage.hdr_codec.PredictiveHDRCodec` with the instrument's Bayer pattern
     (about 3.2 MB per 1748 px image at ``noise_fraction`` 1 against 6.5 MB under
     :data:`NOISE_BOUNDED_COMPRESSORS`; ``python bench/storage_noise_bounded.py``)."""
-    from skycast.storage.hdr_codec import PredictiveHDRCodec
-
     return PredictiveHDRCodec(bayer_pattern=getattr(instrument_cfg, "bayer_pattern", None))
 
 
