@@ -116,11 +116,11 @@ class HeightOptions(_Strict):
     pseudo-images at about the fisheye's resolution at the window centre, capped at 512 px;
     the nightly run matches at 256 px with the seed's 41 x 41 NCC window (section 5.4.1), a
     quarter of the pixels and half the disparity band, so the NCC volume and Algorithm 5 cost
-    about an eighth. Measured on 16 pairs of the 1000 px demo twin (``python
-    bench/stereo_nightly.py``, BENCHMARKS.md "Stereo cloud height"): median absolute height
-    error against the twin's truth 0.125 % (2.0 m) at 256 px against 0.093 % (1.7 m) at
-    512 px, worst pair 0.25 %: within the 2 % of the full-scale issue; 0.19 s of CPU per pair
-    against 0.70 s."""
+    about an eighth. Measured on the 25 pairs of the nightly bench's 2-hour 1000 px twin
+    window (``python bench/stereo_nightly.py``, BENCHMARKS.md "Stereo cloud height"): median
+    absolute height error against the twin's truth 0.248 % (3.8 m) at 256 px against 0.146 %
+    (3.7 m) at 512 px, worst pair 0.41 %: within the 2 % of the full-scale issue; 0.235 s of
+    CPU per pair against 0.90 s."""
 
 
 class ForecastOptions(_Strict):
