@@ -34,21 +34,33 @@ def _dp(pair, **kw):
                      cloud2=f2.cloud_class, **kw)
 
 
-def test_reduced_working_size_keeps_the_median_height_error_within_2_percent(pair500):
-    full = _dp(pair500)
-    red = _dp(pair500, max_size_px=256)  # the nightly default working size
+@pytest.fixture(scope="module")
+def cirrus500():
+    """The nightly demo scene's high layer: cirrus at 7 km over the same cameras."""
+    return render_pair(stereo_scene(1000.0, [layer(7000.0, "cirrus")], size_px=500))
+
+
+@pytest.mark.parametrize("which,height_m,measured", [
+    # median errors measured at 256 / 512 px: 0.10 % / 0.13 % (1.4 m / 2.0 m) under cumulus,
+    # 0.17 % / 0.18 % (11.8 m / 12.4 m) under cirrus
+    ("pair500", HEIGHT_M, 0.005), ("cirrus500", 7000.0, 0.005)])
+def test_reduced_working_size_keeps_the_median_height_error_within_2_percent(
+        which, height_m, measured, request):
+    pair = request.getfixturevalue(which)
+    full = _dp(pair)
+    red = _dp(pair, max_size_px=256)  # the nightly default working size
     assert max(full.info["pseudo_image_px"]) == 512
     assert max(red.info["pseudo_image_px"]) == 256
-    e_full = np.abs(full.heights_m - HEIGHT_M)
-    e_red = np.abs(red.heights_m - HEIGHT_M)
+    e_full = np.abs(full.heights_m - height_m)
+    e_red = np.abs(red.heights_m - height_m)
     assert red.heights_m.size > 5000, "too few triangulated points at the working size"
     med_red, med_full = float(np.median(e_red)), float(np.median(e_full))
-    # the issue's rule: within 2 % (30 m at 1.5 km) ...
-    assert med_red <= 0.02 * HEIGHT_M, f"median error {med_red:.1f} m"
-    # ... and what was measured (0.10 % reduced, 0.13 % full: 1.4 m and 2.0 m)
-    assert med_red <= 0.005 * HEIGHT_M and med_full <= 0.005 * HEIGHT_M
+    # the issue's rule: within 2 % (30 m at 1.5 km, 140 m at 7 km) ...
+    assert med_red <= 0.02 * height_m, f"median error {med_red:.1f} m"
+    # ... and what was measured, with room for the platform (0.5 %: 7.5 m, 35 m)
+    assert med_red <= measured * height_m and med_full <= measured * height_m
     assert abs(red.summary()["height_p50_m"] - full.summary()["height_p50_m"]) <= \
-        0.02 * HEIGHT_M
+        0.02 * height_m
 
 
 def test_cached_geometry_gives_the_same_heights_bit_for_bit(pair500):
