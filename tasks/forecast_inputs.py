@@ -424,7 +424,8 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
     for net in nets:
         ds = arc.sensors(site, net)
         stations = [str(s) for s in ds["station"].values]
-        sub = ds.sel(time=slice(t0, t1))
+        # the window read once (one read per network, not one per target and variable)
+        sub = ds.sel(time=slice(t0, t1)).load()
         for j, tid in enumerate(targets.ids):
             if j in cols or tid not in stations:
                 continue
