@@ -139,39 +139,69 @@ def plan_motion(archive: str, site: str, instrument: str, start: str | None = No
 
 
 @lru_cache(maxsize=4)
-def _projector(archive: str, site: str, instrument: str, camera: str, height_m: float,
-               map_px: int):
-    from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
-
+def _camera_view(archive: str, site: str, instrument: str, camera: str):
+    """The camera model of ``camera`` and what of it does not depend on the map height: each
+    pixel's view direction, the sky within ``MAX_ZENITH_DEG``, the instrument kind and
+    position, and the shadowband geometry of a TSI (the per-pixel view directions of a
+    1000 px image are the costly part; one set serves every block and height)."""
     arc = Archive(archive, "r")
     model = camera_model_for(arc, site, instrument, camera)
     inst = arc.instrument_config(site, instrument)
     pos = tuple(inst.position_enu_m) if inst is not None else (0.0, 0.0, 0.0)
-    grid = CloudMapGrid.covering(height_m, max_zenith_deg=MAX_ZENITH_DEG, n=map_px,
-                                 center_enu_m=pos[:2])
-    proj = CloudMapProjector(model, height_m, grid, camera_enu_m=pos,
-                             max_zenith_deg=MAX_ZENITH_DEG)
     w, h = model.image_size
     zen, az = model.view_directions(h, w)
     with np.errstate(invalid="ignore"):
         sky = np.isfinite(zen) & (zen <= MAX_ZENITH_DEG)
     kind = inst.kind if inst is not None else "usi"
-    _ = proj.pixel_coords
     band = None
     if kind == "tsi":  # the shadowband turns with the sun: a moving dark strip, not cloud
         cfg = arc.site_config(site)
         if cfg is not None:
             band = (zen, az, cfg.latitude, cfg.longitude, cfg.altitude_m)
+    return model, pos, sky, kind, band
+
+
+@lru_cache(maxsize=8)
+def _projector(archive: str, site: str, instrument: str, camera: str, height_m: float,
+               map_px: int):
+    from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
+
+    model, pos, sky, kind, band = _camera_view(archive, site, instrument, camera)
+    grid = CloudMapGrid.covering(height_m, max_zenith_deg=MAX_ZENITH_DEG, n=map_px,
+                                 center_enu_m=pos[:2])
+    proj = CloudMapProjector(model, height_m, grid, camera_enu_m=pos,
+                             max_zenith_deg=MAX_ZENITH_DEG)
+    _ = proj.pixel_coords
     return proj, sky, kind, band
 
 
-def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, band=None):
+def _finished_slots(arc: Archive, site: str, instrument: str, times) -> list[int]:
+    """The image slot of each of ``times`` (one look-up of the cube's times and ledger for
+    all of them); KeyError naming the first time without a finished image."""
+    t_ns = np.asarray(arc.image_times(site, instrument), "datetime64[ns]").astype(np.int64)
+    slot_of = {int(v): i for i, v in enumerate(t_ns)}
+    done = set(int(i) for i in arc.finished_slots(site, instrument))
+    out = []
+    for t in times:
+        i = slot_of.get(pd.Timestamp(t).value)
+        if i is None or i not in done:
+            raise KeyError(f"{arc.url}: no finished image at {pd.Timestamp(t).isoformat()}Z "
+                           f"of {site}/{instrument}")
+        out.append(i)
+    return out
+
+
+def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, band=None,
+           slot: int | None = None):
     """Ratio map and cloud fraction of one image: the per-image step
     (:func:`skycast.detect.frame.detect_frame`, the default method) on the camera's sky, with
-    the TSI's shadowband left out (it turns with the sun: a moving dark strip, not cloud)."""
+    the TSI's shadowband left out (it turns with the sun: a moving dark strip, not cloud).
+    ``slot``: the image's slot when already looked up (:func:`_finished_slots`)."""
     from skycast.detect.frame import detect_frame
 
-    rgb = arc.radiance(site, instrument, t)[..., :3]
+    if slot is None:
+        slot = _finished_slots(arc, site, instrument, [t])[0]
+    rgb = arc.radiance_slot(site, instrument, slot)[..., :3]
     geometry = None
     if band is not None:
         from skycast.camera.solar import sun_position
@@ -181,7 +211,7 @@ def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, ba
         zs, azs = sun_position(to_utc(t, source="image time", timezone="UTC"), lat,
                                lon, alt)
         geometry = SolarGeometry(zen, az, float(zs[0]), float(azs[0]))
-    fr = detect_frame(rgb, encoding=arc.image_encoding(site, instrument, time=t), sky=sky,
+    fr = detect_frame(rgb, encoding=arc.image_encoding(site, instrument, slot=slot), sky=sky,
                       geometry=geometry, shadowband=geometry is not None, projector=proj)
     return fr.ratio_map, fr.total_cloud_fraction
 
@@ -202,15 +232,20 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     dx = proj.grid.spacing_m
     out = []
     prev = None
-    for iso in times:
+    slots = _finished_slots(arc, site, instrument, times)
+    for iso, slot in zip(times, slots, strict=True):
+        # each image is read and mapped once: it is the later map of one pair and the earlier
+        # of the next (and so is its smoothed map, for the NCC vectors)
         t = pd.Timestamp(iso)
-        cur = (t, *_frame(arc, site, instrument, t, proj, sky, kind, band))
+        cur = [t, *_frame(arc, site, instrument, t, proj, sky, kind, band, slot=slot), None]
         if prev is not None:
             dt = (cur[0] - prev[0]).total_seconds()
             est = fn(prev[1], cur[1], dt, spacing_m=dx)
+            if est.vectors is None:
+                prev[3] = smooth_map(prev[1], 1.0) if prev[3] is None else prev[3]
+                cur[3] = smooth_map(cur[1], 1.0)
             vec = est.vectors if est.vectors is not None else ncc_vectors(
-                smooth_map(prev[1], 1.0), smooth_map(cur[1], 1.0), dt, spacing_m=dx,
-                step_px=8)
+                prev[3], cur[3], dt, spacing_m=dx, step_px=8)
             out.append({"time": cur[0].isoformat(), "dt_s": dt, "u_raw": est.u_ms,
                         "v_raw": est.v_ms, "n_vectors": est.n_vectors,
                         "n_raw": len(vec) if est.vectors is not None else est.n_vectors,

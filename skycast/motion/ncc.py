@@ -80,35 +80,30 @@ def _subcell(c_m: float, c_0: float, c_p: float) -> float:
     return min(max(float(0.5 * (c_m - c_p) / den), -0.5), 0.5)
 
 
-def _fill(a: np.ndarray) -> tuple[np.ndarray, float]:
-    """NaN cells replaced by the mean of the finite ones; returns the finite fraction."""
+def _fill_known(a: np.ndarray) -> np.ndarray:
+    """``a`` (known to hold NaN cells) with them replaced by the mean of the finite ones (all
+    zeros if none is finite)."""
     ok = np.isfinite(a)
-    frac = float(ok.mean())
-    if frac == 1.0:
-        return a, frac
-    if frac == 0.0:
-        return np.zeros_like(a), frac
+    if not ok.any():
+        return np.zeros_like(a)
     out = a.copy()
     out[~ok] = a[ok].mean()
-    return out, frac
-
-
-def _integrals(a: np.ndarray):
-    """Summed-area tables (float64, a zero first row and column) of the finite-cell count, the
-    finite values and their squares."""
-    ok = np.isfinite(a)
-    v = np.where(ok, a, 0.0).astype(np.float64)
-    out = []
-    for x in (ok.astype(np.float64), v, v * v):
-        s = np.zeros((a.shape[0] + 1, a.shape[1] + 1))
-        np.cumsum(np.cumsum(x, axis=0), axis=1, out=s[1:, 1:])
-        out.append(s)
     return out
 
 
-def _box(s: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
-    """Sum over rows r0..r1-1, columns c0..c1-1 from a summed-area table."""
-    return float(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0])
+def _integral(x: np.ndarray, square: bool = False):
+    """Summed-area table(s) (float64, a zero first row and column) of ``x``, and of its
+    square when ``square``."""
+    import cv2
+
+    if square:
+        return cv2.integral2(x, sdepth=cv2.CV_64F, sqdepth=cv2.CV_64F)
+    return cv2.integral(x, sdepth=cv2.CV_64F)
+
+
+def _boxes(s: np.ndarray, r0, c0, r1, c1) -> np.ndarray:
+    """Sums over rows r0..r1-1, columns c0..c1-1 (index arrays) from a summed-area table."""
+    return s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0]
 
 
 def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: float,
@@ -141,6 +136,14 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
     Returns
     -------
     TileVectors
+
+    Notes
+    -----
+    Every tile is screened at once from summed-area tables (exact finite-cell counts of the
+    tile and its window, and the NaN-filled tile's standard deviation to within rounding);
+    only tiles near the texture bound are decided by the direct computation, so the result is
+    that of testing each tile in turn. Then each remaining tile is correlated with its window
+    (the one per-tile step).
     """
     import cv2
 
@@ -155,67 +158,72 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
     if t < 4 or step < 1:
         raise ConfigError(f"ncc: tile_px >= 4 and step_px >= 1, got {tile_px}, {step_px}")
     r = max(2, int(np.ceil(max_speed_ms * dt_s / spacing_m)))
-    finite = a[np.isfinite(a)]
+    ok_a = np.isfinite(a)
+    finite = a[ok_a]
     if finite.size < t * t:
         return _empty(0, dt_s, spacing_m)
     p5, p95 = np.percentile(finite, [5, 95])
     std_min = max(float(min_texture) * float(p95 - p5), 1e-6)
     ny, nx = a.shape
+    r0, c0 = np.meshgrid(np.arange(0, ny - t + 1, step), np.arange(0, nx - t + 1, step),
+                         indexing="ij")
+    r0, c0 = r0.ravel(), c0.ravel()  # the tiles in row-major order
+    n_tiles = int(r0.size)
+    if n_tiles == 0:
+        return _empty(0, dt_s, spacing_m)
+    ia = _integral(ok_a.astype(np.uint8))
+    sa, qa = _integral(np.where(ok_a, a, 0.0).astype(np.float64), square=True)
+    ib = _integral(np.isfinite(b).astype(np.uint8))
+    nf = _boxes(ia, r0, c0, r0 + t, c0 + t)
+    s1, s2 = _boxes(sa, r0, c0, r0 + t, c0 + t), _boxes(qa, r0, c0, r0 + t, c0 + t)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sd = np.sqrt(np.maximum(s2 - s1 * s1 / nf, 0.0) / (t * t))
+    wr0, wc0 = np.maximum(0, r0 - r), np.maximum(0, c0 - r)
+    wr1, wc1 = np.minimum(ny, r0 + t + r), np.minimum(nx, c0 + t + r)
+    nw = _boxes(ib, wr0, wc0, wr1, wc1)
+    wsize = (wr1 - wr0) * (wc1 - wc0)
+    cand = ~(nf / (t * t) < min_valid_fraction)
+    cand &= ~(sd < 0.999 * std_min - 1e-6)
+    cand &= ~(nw / wsize < min_valid_fraction) & (wr1 - wr0 >= t + 2) & (wc1 - wc0 >= t + 2)
+    near_bound = sd <= 1.001 * std_min + 1e-6
     out = {k: [] for k in ("row", "col", "dr", "dc", "corr", "flag")}
-    n_tiles = 0
-    # box sums (summed-area tables) screen the tiles cheaply: exact finite-cell counts, and the
-    # filled tile's standard deviation to within rounding; only tiles near the texture bound
-    # are decided by the direct computation below, so the result is that of testing each tile
-    ia, sa, qa = _integrals(a)
-    ib, _, _ = _integrals(b)
-    for r0 in range(0, ny - t + 1, step):
-        for c0 in range(0, nx - t + 1, step):
-            n_tiles += 1
-            nf = _box(ia, r0, c0, r0 + t, c0 + t)
-            if nf / (t * t) < min_valid_fraction:
-                continue
-            s1, s2 = _box(sa, r0, c0, r0 + t, c0 + t), _box(qa, r0, c0, r0 + t, c0 + t)
-            sd = np.sqrt(max(s2 - s1 * s1 / nf, 0.0) / (t * t))
-            if sd < 0.999 * std_min - 1e-6:
-                continue
-            wr0, wc0 = max(0, r0 - r), max(0, c0 - r)
-            wr1, wc1 = min(ny, r0 + t + r), min(nx, c0 + t + r)
-            win = b[wr0:wr1, wc0:wc1]
-            nw = _box(ib, wr0, wc0, wr1, wc1)
-            if nw / win.size < min_valid_fraction or win.shape[0] < t + 2 \
-                    or win.shape[1] < t + 2:
-                continue
-            tile = a[r0:r0 + t, c0:c0 + t]
-            if nf < t * t:
-                tile, _ = _fill(tile)
-            if sd <= 1.001 * std_min + 1e-6 and float(tile.std()) < std_min:
-                continue
-            if nw < win.size:
-                win, _ = _fill(win)
-            res = cv2.matchTemplate(win, tile, cv2.TM_CCOEFF_NORMED)
+    full = t * t
+    for k in np.flatnonzero(cand):
+        y0, x0 = int(r0[k]), int(c0[k])
+        tile = a[y0:y0 + t, x0:x0 + t]
+        if nf[k] < full:
+            tile = _fill_known(tile)
+        if near_bound[k] and float(tile.std()) < std_min:
+            continue
+        y1, x1 = int(wr0[k]), int(wc0[k])
+        win = b[y1:int(wr1[k]), x1:int(wc1[k])]
+        if nw[k] < wsize[k]:
+            win = _fill_known(win)
+        res = cv2.matchTemplate(win, tile, cv2.TM_CCOEFF_NORMED)
+        if not np.isfinite(res).all():
             res = np.nan_to_num(res, nan=-1.0)
-            pr, pc = np.unravel_index(int(np.argmax(res)), res.shape)
-            c0v = float(res[pr, pc])
-            flag = 0
-            # rim of the physically bounded window (not of a window clipped by the map edge)
-            dr_i, dc_i = wr0 + pr - r0, wc0 + pc - c0
-            if abs(dr_i) >= r or abs(dc_i) >= r:
-                flag |= FLAG_SEARCH_EDGE
-            fr = fc = 0.0
-            if 0 < pr < res.shape[0] - 1:
-                fr = _subcell(res[pr - 1, pc], c0v, res[pr + 1, pc])
-            else:
-                flag |= FLAG_SEARCH_EDGE
-            if 0 < pc < res.shape[1] - 1:
-                fc = _subcell(res[pr, pc - 1], c0v, res[pr, pc + 1])
-            else:
-                flag |= FLAG_SEARCH_EDGE
-            out["row"].append(r0 + (t - 1) / 2.0)
-            out["col"].append(c0 + (t - 1) / 2.0)
-            out["dr"].append(dr_i + fr)
-            out["dc"].append(dc_i + fc)
-            out["corr"].append(c0v)
-            out["flag"].append(flag)
+        pr, pc = divmod(int(np.argmax(res)), res.shape[1])
+        c0v = float(res[pr, pc])
+        flag = 0
+        # rim of the physically bounded window (not of a window clipped by the map edge)
+        dr_i, dc_i = y1 + pr - y0, x1 + pc - x0
+        if abs(dr_i) >= r or abs(dc_i) >= r:
+            flag |= FLAG_SEARCH_EDGE
+        fr = fc = 0.0
+        if 0 < pr < res.shape[0] - 1:
+            fr = _subcell(res[pr - 1, pc], c0v, res[pr + 1, pc])
+        else:
+            flag |= FLAG_SEARCH_EDGE
+        if 0 < pc < res.shape[1] - 1:
+            fc = _subcell(res[pr, pc - 1], c0v, res[pr, pc + 1])
+        else:
+            flag |= FLAG_SEARCH_EDGE
+        out["row"].append(y0 + (t - 1) / 2.0)
+        out["col"].append(x0 + (t - 1) / 2.0)
+        out["dr"].append(dr_i + fr)
+        out["dc"].append(dc_i + fc)
+        out["corr"].append(c0v)
+        out["flag"].append(flag)
     if not out["row"]:
         return _empty(n_tiles, dt_s, spacing_m)
     dr = np.asarray(out["dr"], float)
