@@ -60,8 +60,7 @@ def _kmeans2(x: np.ndarray, n_iter: int = 30) -> np.ndarray:
     # isolated wrong match): at least 5 % of the vectors within the bulk's robust spread
     sub = x if len(x) <= 1000 else x[:: int(np.ceil(len(x) / 1000))]
     radius = max(_spread(x), 0.3)
-    nb = (np.hypot(x[:, None, 0] - sub[None, :, 0], x[:, None, 1] - sub[None, :, 1])
-          < radius).sum(axis=1) * (len(x) / len(sub))
+    nb = _neighbours(x, sub, radius) * (len(x) / len(sub))
     d[nb < max(3.0, 0.05 * len(x))] = -1.0
     far = x[int(np.argmax(d))]
     c = np.stack([med, far])
@@ -76,6 +75,24 @@ def _kmeans2(x: np.ndarray, n_iter: int = 30) -> np.ndarray:
             if (lab == k).any():
                 c[k] = np.median(x[lab == k], axis=0)
     return lab
+
+
+def _neighbours(x: np.ndarray, sub: np.ndarray, radius: float) -> np.ndarray:
+    """For each row of ``x``, how many rows of ``sub`` lie closer than ``radius``
+    (``hypot`` of the component differences ``< radius``).
+
+    Counted by a k-d tree (:class:`scipy.spatial.cKDTree`) within radii just inside and just
+    outside ``radius``; a row whose two counts differ (a point within rounding of the radius)
+    is counted by ``hypot`` itself, so the counts are those of the direct comparison."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(sub)
+    lo = tree.query_ball_point(x, radius * (1 - 1e-9), return_length=True)
+    hi = tree.query_ball_point(x, radius * (1 + 1e-9), return_length=True)
+    out = np.asarray(lo, dtype=np.int64)
+    for i in np.flatnonzero(np.asarray(hi) != out):
+        out[i] = int((np.hypot(x[i, 0] - sub[:, 0], x[i, 1] - sub[:, 1]) < radius).sum())
+    return out
 
 
 def _spread(x: np.ndarray) -> float:
