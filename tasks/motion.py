@@ -197,11 +197,17 @@ def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, ba
     (:func:`skycast.detect.frame.detect_frame`, the default method) on the camera's sky, with
     the TSI's shadowband left out (it turns with the sun: a moving dark strip, not cloud).
     ``slot``: the image's slot when already looked up (:func:`_finished_slots`)."""
-    from skycast.detect.frame import detect_frame
-
     if slot is None:
         slot = _finished_slots(arc, site, instrument, [t])[0]
     rgb = arc.radiance_slot(site, instrument, slot)[..., :3]
+    return _frame_of(rgb, arc.image_encoding(site, instrument, slot=slot), t, proj, sky, band)
+
+
+def _frame_of(rgb, encoding: str, t, proj, sky, band=None):
+    """:func:`_frame` on an image already read (``encoding``: the archive's, display or
+    linear)."""
+    from skycast.detect.frame import detect_frame
+
     geometry = None
     if band is not None:
         from skycast.camera.solar import sun_position
@@ -211,8 +217,8 @@ def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, ba
         zs, azs = sun_position(to_utc(t, source="image time", timezone="UTC"), lat,
                                lon, alt)
         geometry = SolarGeometry(zen, az, float(zs[0]), float(azs[0]))
-    fr = detect_frame(rgb, encoding=arc.image_encoding(site, instrument, slot=slot), sky=sky,
-                      geometry=geometry, shadowband=geometry is not None, projector=proj)
+    fr = detect_frame(rgb, encoding=encoding, sky=sky, geometry=geometry,
+                      shadowband=geometry is not None, projector=proj)
     return fr.ratio_map, fr.total_cloud_fraction
 
 
@@ -229,6 +235,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     proj, sky, kind, band = _projector(archive, site, instrument, camera, float(height_m),
                                        map_px)
     fn = get_method(method)
+    prepare = getattr(fn, "prepare", None)  # a dense method's per-map step
     dx = proj.grid.spacing_m
     out = []
     prev = None
@@ -238,9 +245,11 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
         # of the next (and so is its smoothed map, for the NCC vectors)
         t = pd.Timestamp(iso)
         cur = [t, *_frame(arc, site, instrument, t, proj, sky, kind, band, slot=slot), None]
+        cur.append(prepare(cur[1]) if prepare is not None else None)
         if prev is not None:
             dt = (cur[0] - prev[0]).total_seconds()
-            est = fn(prev[1], cur[1], dt, spacing_m=dx)
+            est = fn(prev[1], cur[1], dt, spacing_m=dx, **(
+                {"prepared": (prev[4], cur[4])} if prepare is not None else {}))
             if est.vectors is None:
                 prev[3] = smooth_map(prev[1], 1.0) if prev[3] is None else prev[3]
                 cur[3] = smooth_map(cur[1], 1.0)

@@ -98,14 +98,25 @@ def motion_ncc(map0, map1, dt_s: float, *, spacing_m: float, tile_px: int = 16,
 
 
 def _dense(name: str, fn: Callable[..., np.ndarray]):
-    def method(map0, map1, dt_s: float, *, spacing_m: float, smooth_cells: float = 1.0,
-               highpass_cells: float = 16.0, **options) -> MotionEstimate:
-        a = np.asarray(map0, dtype=np.float32)
-        b = np.asarray(map1, dtype=np.float32)
+    def prepare(cloud_map, *, smooth_cells: float = 1.0,
+                highpass_cells: float = 16.0) -> np.ndarray:
+        """The map as the flow sees it: smoothed by ``smooth_cells``, high-passed by
+        subtracting a ``highpass_cells`` Gaussian background."""
+        x = np.asarray(cloud_map, dtype=np.float32)
         if smooth_cells > 0:
-            a, b = smooth_map(a, smooth_cells), smooth_map(b, smooth_cells)
+            x = smooth_map(x, smooth_cells)
         if highpass_cells > 0:  # the clear-sky gradient does not move with the clouds
-            a, b = a - smooth_map(a, highpass_cells), b - smooth_map(b, highpass_cells)
+            x = x - smooth_map(x, highpass_cells)
+        return x
+
+    def method(map0, map1, dt_s: float, *, spacing_m: float, smooth_cells: float = 1.0,
+               highpass_cells: float = 16.0, prepared: tuple | None = None,
+               **options) -> MotionEstimate:
+        if prepared is not None:  # both maps through ``prepare`` with these cells already
+            a, b = prepared
+        else:
+            a = prepare(map0, smooth_cells=smooth_cells, highpass_cells=highpass_cells)
+            b = prepare(map1, smooth_cells=smooth_cells, highpass_cells=highpass_cells)
         disp = fn(a, b, **options)
         vel = _flow.field_to_velocity(disp, dt_s, spacing_m)
         u, v, n = _flow.representative_velocity(vel, np.asarray(map0, dtype=np.float32))
@@ -115,7 +126,10 @@ def _dense(name: str, fn: Callable[..., np.ndarray]):
     method.__name__ = f"motion_{name.replace('-', '_')}"
     method.__doc__ = (f"Dense {name} flow on maps smoothed by ``smooth_cells`` and high-passed "
                       "by subtracting a ``highpass_cells`` Gaussian background; the pair's "
-                      "vector is the median over textured cells away from the view's rim.")
+                      "vector is the median over textured cells away from the view's rim. "
+                      "``prepared``: the two maps already through ``method.prepare`` (a "
+                      "sequence maps each image once, not once per pair).")
+    method.prepare = prepare
     return method
 
 
