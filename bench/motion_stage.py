@@ -97,7 +97,7 @@ def _parts(url: str, site: str, inst: str, method: str, n_images: int) -> dict:
     times = M.plan_motion(url, site, inst, block_size=n_images - 1)[0]
     h = M.block_heights(arc, site, [times], None)[0][0]
     M._camera_view.cache_clear()
-    M._projector.cache_clear()
+    M._projector_for.cache_clear()
     c = time.process_time()
     proj, sky, kind, band = M._projector(url, site, inst, camera, float(h), 256)
     setup = time.process_time() - c

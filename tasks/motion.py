@@ -138,14 +138,24 @@ def plan_motion(archive: str, site: str, instrument: str, start: str | None = No
     return [iso[i: i + block_size + 1] for i in range(0, len(iso) - 1, block_size)]
 
 
-@lru_cache(maxsize=4)
-def _camera_view(archive: str, site: str, instrument: str, camera: str):
-    """The camera model of ``camera`` and what of it does not depend on the map height: each
-    pixel's view direction, the sky within ``MAX_ZENITH_DEG``, the instrument kind and
-    position, and the shadowband geometry of a TSI (the per-pixel view directions of a
-    1000 px image are the costly part; one set serves every block and height)."""
-    arc = Archive(archive, "r")
+def _model_key(arc: Archive, site: str, instrument: str, camera: str) -> str:
+    """The camera model of ``camera`` as a cache key (its JSON): a calibration stored later
+    (the next day's refit in a reprocessing) gets its own cached view, never a stale one."""
     model = camera_model_for(arc, site, instrument, camera)
+    return json.dumps(model.to_dict(), sort_keys=True, default=str)
+
+
+@lru_cache(maxsize=4)
+def _camera_view(archive: str, site: str, instrument: str, model_key: str):
+    """The camera model of ``model_key`` (:func:`_model_key`) and what of it does not depend
+    on the map height: each pixel's view direction, the sky within ``MAX_ZENITH_DEG``, the
+    instrument kind and position, and the shadowband geometry of a TSI (the per-pixel view
+    directions of a 1000 px image are the costly part; one set serves every block and
+    height)."""
+    from skycast.camera.model import CameraModel
+
+    arc = Archive(archive, "r")
+    model = CameraModel.from_dict(json.loads(model_key))
     inst = arc.instrument_config(site, instrument)
     pos = tuple(inst.position_enu_m) if inst is not None else (0.0, 0.0, 0.0)
     w, h = model.image_size
@@ -162,17 +172,25 @@ def _camera_view(archive: str, site: str, instrument: str, camera: str):
 
 
 @lru_cache(maxsize=8)
-def _projector(archive: str, site: str, instrument: str, camera: str, height_m: float,
-               map_px: int):
+def _projector_for(archive: str, site: str, instrument: str, model_key: str, height_m: float,
+                   map_px: int):
     from skycast.motion.cloudmap import CloudMapGrid, CloudMapProjector
 
-    model, pos, sky, kind, band = _camera_view(archive, site, instrument, camera)
+    model, pos, sky, kind, band = _camera_view(archive, site, instrument, model_key)
     grid = CloudMapGrid.covering(height_m, max_zenith_deg=MAX_ZENITH_DEG, n=map_px,
                                  center_enu_m=pos[:2])
     proj = CloudMapProjector(model, height_m, grid, camera_enu_m=pos,
                              max_zenith_deg=MAX_ZENITH_DEG)
     _ = proj.pixel_coords
     return proj, sky, kind, band
+
+
+def _projector(archive: str, site: str, instrument: str, camera: str, height_m: float,
+               map_px: int):
+    """``(projector, sky, kind, band)`` of ``camera``'s current model at ``height_m``
+    (cached per model and height; the view directions per model)."""
+    key = _model_key(Archive(archive, "r"), site, instrument, camera)
+    return _projector_for(archive, site, instrument, key, float(height_m), int(map_px))
 
 
 def _finished_slots(arc: Archive, site: str, instrument: str, times) -> list[int]:

@@ -186,3 +186,32 @@ def test_tsi_motion_sees_the_clouds_not_its_shadowband(tmp_path):
     # truth (7, -4) m/s at 1500 m; the TSI's 240 px mirror image resolves it coarsely
     assert np.hypot(u, v) == pytest.approx(np.hypot(7, -4), rel=0.25), (u, v)
     assert np.degrees(np.arctan2(u, v)) == pytest.approx(np.degrees(np.arctan2(7, -4)), abs=15)
+
+
+def test_cached_camera_views_follow_a_newer_calibration(twin, tmp_path):
+    """The per-camera view directions are cached across blocks and heights (one 1000 px set
+    is the costly part of a block), keyed by the camera model: a calibration stored later in
+    the same process (the next day's refit in a reprocessing) maps with its own model."""
+    import shutil
+
+    import pandas as pd
+
+    from skycast.camera.model import CameraModel
+    from skycast.storage.calibrations import store_calibration
+    from skycast.tasks import motion as M
+
+    url = str(tmp_path / "a.zarr")
+    shutil.copytree(twin, url)
+    arc = Archive(url, "a")
+    truth = M.camera_model_for(arc, "tiny", "cam", "truth")
+    store_calibration(arc, "tiny", "cam", truth, valid_from=pd.Timestamp("2024-05-01", tz="UTC"))
+    first = M._projector(url, "tiny", "cam", "calibration", 1500.0, 64)[0]
+    assert M._projector(url, "tiny", "cam", "calibration", 1500.0, 64)[0] is first  # cached
+    d = truth.to_dict()
+    d["x0_px"] = float(d["x0_px"]) + 3.0  # a refit moves the optical centre
+    store_calibration(arc, "tiny", "cam", CameraModel.from_dict(d),
+                      valid_from=pd.Timestamp("2024-05-02", tz="UTC"))
+    second = M._projector(url, "tiny", "cam", "calibration", 1500.0, 64)[0]
+    assert second is not first
+    assert second.model.to_dict()["x0_px"] == d["x0_px"]
+    assert not np.array_equal(second.pixel_coords[0], first.pixel_coords[0])
