@@ -49,6 +49,12 @@ def _archive(twin_dir: Path, scene: str) -> str:
     return str(path)
 
 
+def _on_time(da):
+    """A truth product aligned with the image cube (dim ``slot``, coordinate ``time``) on
+    ``time``, as the images are."""
+    return da.swap_dims(slot="time") if "slot" in da.dims else da
+
+
 def _maps(archive: str, n_pairs: int, height_m: float | None = None):
     from skycast.camera.model import CameraModel
     from skycast.detect.frame import red_blue_ratio
@@ -63,14 +69,14 @@ def _maps(archive: str, n_pairs: int, height_m: float | None = None):
     H = float(height_m or lay["cloud_base_height"].values[0, 0])
     proj = CloudMapProjector(model, H, CloudMapGrid.covering(H, max_zenith_deg=75, n=256))
     ds = arc.images(SITE, "usi1")
-    cls = arc.product(SITE, "truth_cloud_class/usi1")["cloud_class"]
+    cls = _on_time(arc.product(SITE, "truth_cloud_class/usi1")["cloud_class"])
     n = min(ds.sizes["time"], n_pairs + 1)
     maps = []
     for i in range(n):
         img = decode_radiance(ds["image"].isel(time=i).values,
                               ds["scale_factor"].isel(time=i).values)
         rbr = red_blue_ratio(img, encoding="linear")
-        rbr[cls.isel(time=i).values == 255] = np.nan
+        rbr[cls.sel(time=ds["time"].values[i]).values == 255] = np.nan
         maps.append(proj.to_map(rbr))
     t = (ds["time"].values[:n] - ds["time"].values[0]) / np.timedelta64(1, "s")
     return maps, t.astype(float), proj.grid.spacing_m, H, lay
@@ -202,7 +208,7 @@ def _mask_accuracy(folder: str, arc, ds, n: int) -> dict:
 
     paths = [im.path for im in list_timed_images(folder, "%Y-%m-%d_%H_%M_%S.jpg").images]
     geom = estimate_geometry([read_rgb(p) for p in paths[:: max(1, len(paths) // 15)]])
-    cls = arc.product(SITE, "truth_cloud_class/usi1")["cloud_class"]
+    cls = _on_time(arc.product(SITE, "truth_cloud_class/usi1")["cloud_class"]).sortby("time")
     acc, cf_det, cf_true = [], [], []
     for i in range(0, n, max(1, n // 20)):
         fr = prepare_frame(read_rgb(paths[i]), geom)
