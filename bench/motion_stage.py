@@ -10,12 +10,19 @@ survives a shared machine) per pair, per instrument, and, with ``--parts``, the 
 each step on the first block (read and decode, ``detect_frame`` and the cloud-map remap, the
 method, the NCC vectors, the layer split).
 
+``--against REV`` measures the same blocks, in this process and alternated (``--rounds``
+times, the least CPU of each kept, caches warm: the steady state of a long day), through the
+motion code of git revision ``REV`` (its ``tasks/motion.py``, ``skycast/motion/ncc.py`` and
+``skycast/motion/layers.py``) and through the current code, and says whether their per-pair
+records are identical.
+
 The archive is copied into a temporary folder first (the stage writes ``motion/<instrument>``)
 unless ``--in-place``; ``--seed-calibration`` stores the twin's true cameras as calibrations
 there first (as ``bench/nightly.py --seed-calibration``; products then carry ``_truth`` names).
 
     python bench/motion_stage.py --archive /work/nday/day-2h-30s-1000-src.zarr \\
         --seed-calibration --parts
+    python bench/motion_stage.py --archive A --seed-calibration --against 892aa66
 
 Prints one JSON object; fails nothing.
 """
@@ -30,6 +37,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -144,6 +153,79 @@ def _parts(url: str, site: str, inst: str, method: str, n_images: int) -> dict:
     return out
 
 
+def _module_at(rev: str, path: str, name: str):
+    """The file ``path`` of git revision ``rev`` loaded as module ``name``."""
+    import importlib.util
+    import subprocess
+
+    src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
+                         capture_output=True, text=True).stdout
+    tmp = Path(tempfile.mkdtemp(prefix="skycast-bench-rev-")) / f"{name}.py"
+    tmp.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, tmp)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: str,
+             rounds: int) -> dict:
+    """Steady-state CPU per pair of REV's motion path and the current one (module docstring)."""
+    import skycast.motion.layers as lay_now
+    import skycast.motion.ncc as ncc_now
+    from skycast.storage.archive import Archive
+    from skycast.tasks import motion as now
+    from skycast.tasks.nightly_context import camera_source
+
+    old = {"motion": _module_at(rev, "tasks/motion.py", "motion_at_rev"),
+           "ncc": _module_at(rev, "skycast/motion/ncc.py", "ncc_at_rev"),
+           "layers": _module_at(rev, "skycast/motion/layers.py", "layers_at_rev")}
+    keep = (ncc_now.ncc_vectors, lay_now.resolve_layers)
+    arc = Archive(url, "r")
+    camera = camera_source(arc, site, inst, "auto")
+    blocks = now.plan_motion(url, site, inst, block_size=block_size)
+    hs = now.block_heights(arc, site, blocks, None)
+
+    def run(mod, at_rev: bool):
+        # the functions the task modules import at call time: REV's or the current ones
+        ncc_now.ncc_vectors = old["ncc"].ncc_vectors if at_rev else keep[0]
+        lay_now.resolve_layers = old["layers"].resolve_layers if at_rev else keep[1]
+        c0 = time.process_time()
+        recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
+                for r in mod.estimate_block(url, site, inst, b, method=method, height_m=h,
+                                            camera=camera)]
+        c1 = time.process_time()
+        mod.finish_motion(url, site, inst, recs, method=method, height_m=hs[0][0],
+                          height_source=now.heights_source(hs), camera=camera)
+        c2 = time.process_time()
+        return c1 - c0, c2 - c1, recs
+
+    try:
+        setup = {}
+        for name, mod in (("rev", old["motion"]), ("current", now)):
+            c = time.process_time()
+            mod._projector(url, site, inst, camera, float(hs[0][0]), 256)
+            setup[name] = round((time.process_time() - c) * 1e3, 1)
+        best = {"rev": [np.inf, np.inf], "current": [np.inf, np.inf]}
+        same = True
+        for _ in range(rounds):
+            got = {}
+            for name, mod in (("rev", old["motion"]), ("current", now)):
+                e, f, got[name] = run(mod, name == "rev")
+                best[name] = [min(best[name][0], e), min(best[name][1], f)]
+            same = same and got["rev"] == got["current"]
+    finally:
+        ncc_now.ncc_vectors, lay_now.resolve_layers = keep
+    n = sum(len(b) - 1 for b in blocks)
+    return {"rev": rev, "pairs": n, "camera": camera, "camera_setup_cpu_ms_once": setup,
+            **{f"{k}_cpu_ms_per_pair": {name: round(v[i] / n * 1e3, 1)
+                                        for name, v in best.items()}
+               for i, k in enumerate(("estimate", "finish"))},
+            "total_cpu_ms_per_pair": {name: round(sum(v) / n * 1e3, 1)
+                                      for name, v in best.items()},
+            "records_identical": bool(same)}
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--archive", required=True, help="an archive holding images (copied first)")
@@ -158,6 +240,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--day", default="2014-05-13", help="valid-from day of seeded calibrations")
     ap.add_argument("--parts", action="store_true", help="also the per-step CPU of a block")
     ap.add_argument("--parts-images", type=int, default=21)
+    ap.add_argument("--against", default=None, metavar="REV",
+                    help="also REV's motion code on the same blocks, alternated in-process")
+    ap.add_argument("--rounds", type=int, default=2, help="alternations of --against")
     ap.add_argument("--in-place", action="store_true",
                     help="run on --archive itself (it gets motion products)")
     a = ap.parse_args(argv)
@@ -189,6 +274,9 @@ def main(argv: list[str] | None = None) -> None:
             try:
                 res["instruments"][inst] = _stage(url, a.site, inst, method, a.block_size,
                                                   a.max_pairs)
+                if a.against:
+                    res["instruments"][inst]["against"] = _against(
+                        url, a.site, inst, method, a.block_size, a.against, a.rounds)
                 if a.parts:
                     res["instruments"][inst]["parts"] = _parts(url, a.site, inst, method,
                                                                a.parts_images)
