@@ -164,6 +164,7 @@ def _module_at(rev: str, path: str, name: str):
     tmp.write_text(src)
     spec = importlib.util.spec_from_file_location(name, tmp)
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
 
@@ -202,6 +203,8 @@ def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: 
 
     try:
         setup = {}
+        now._camera_view.cache_clear()  # both cold: the per-process camera setup
+        now._projector_for.cache_clear()
         for name, mod in (("rev", old["motion"]), ("current", now)):
             c = time.process_time()
             mod._projector(url, site, inst, camera, float(hs[0][0]), 256)
