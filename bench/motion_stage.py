@@ -47,6 +47,17 @@ if str(ROOT / "bench") not in sys.path:
     sys.path.insert(0, str(ROOT / "bench"))
 
 
+def _blocks(url: str, site: str, inst: str, block_size: int, max_pairs: int | None):
+    """:func:`skycast.tasks.motion.plan_motion`'s blocks, cut to the first ``max_pairs``."""
+    from skycast.tasks.motion import plan_motion
+
+    blocks = plan_motion(url, site, inst, block_size=block_size)
+    if max_pairs:
+        flat = [t for b in blocks for t in (b if b is blocks[0] else b[1:])][: max_pairs + 1]
+        blocks = [flat[i: i + block_size + 1] for i in range(0, len(flat) - 1, block_size)]
+    return blocks
+
+
 def _stage(url: str, site: str, inst: str, method: str, block_size: int,
            max_pairs: int | None) -> dict:
     from skycast.storage.archive import Archive
@@ -55,7 +66,6 @@ def _stage(url: str, site: str, inst: str, method: str, block_size: int,
         estimate_block,
         finish_motion,
         heights_source,
-        plan_motion,
     )
     from skycast.tasks.nightly_context import camera_source
 
@@ -64,10 +74,7 @@ def _stage(url: str, site: str, inst: str, method: str, block_size: int,
     if camera is None:
         return {"status": "skipped", "reason": "no calibration and no nominal camera"}
     c0 = time.process_time()
-    blocks = plan_motion(url, site, inst, block_size=block_size)
-    if max_pairs:
-        flat = [t for b in blocks for t in (b if b is blocks[0] else b[1:])][: max_pairs + 1]
-        blocks = [flat[i: i + block_size + 1] for i in range(0, len(flat) - 1, block_size)]
+    blocks = _blocks(url, site, inst, block_size, max_pairs)
     hs = block_heights(arc, site, blocks, None)
     c1 = time.process_time()
     recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
@@ -170,7 +177,7 @@ def _module_at(rev: str, path: str, name: str):
 
 
 def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: str,
-             rounds: int) -> dict:
+             rounds: int, max_pairs: int | None = None) -> dict:
     """Steady-state CPU per pair of REV's motion path and the current one (module docstring)."""
     import skycast.motion.layers as lay_now
     import skycast.motion.ncc as ncc_now
@@ -184,7 +191,7 @@ def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: 
     keep = (ncc_now.ncc_vectors, lay_now.resolve_layers)
     arc = Archive(url, "r")
     camera = camera_source(arc, site, inst, "auto")
-    blocks = now.plan_motion(url, site, inst, block_size=block_size)
+    blocks = _blocks(url, site, inst, block_size, max_pairs)
     hs = now.block_heights(arc, site, blocks, None)
 
     def run(mod, at_rev: bool):
@@ -279,7 +286,8 @@ def main(argv: list[str] | None = None) -> None:
                                                   a.max_pairs)
                 if a.against:
                     res["instruments"][inst]["against"] = _against(
-                        url, a.site, inst, method, a.block_size, a.against, a.rounds)
+                        url, a.site, inst, method, a.block_size, a.against, a.rounds,
+                        a.max_pairs)
                 if a.parts:
                     res["instruments"][inst]["parts"] = _parts(url, a.site, inst, method,
                                                                a.parts_images)
