@@ -30,6 +30,7 @@ Prints one JSON object; fails nothing.
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import shutil
@@ -167,7 +168,9 @@ def _module_at(rev: str, path: str, name: str):
 
     src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
                          capture_output=True, text=True).stdout
-    tmp = Path(tempfile.mkdtemp(prefix="skycast-bench-rev-")) / f"{name}.py"
+    folder = Path(tempfile.mkdtemp(prefix="skycast-bench-rev-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    tmp = folder / f"{name}.py"
     tmp.write_text(src)
     spec = importlib.util.spec_from_file_location(name, tmp)
     mod = importlib.util.module_from_spec(spec)
