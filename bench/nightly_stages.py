@@ -108,12 +108,12 @@ def main(argv: list[str] | None = None) -> None:
             pr.dump_stats(str(work_dir / f"{group}.prof"))
             with open(work_dir / f"{group}.txt", "w") as f:
                 pstats.Stats(pr, stream=f).sort_stats("cumulative").print_stats(80)
-        st = out["site_days"][0]["stages"]
+        st = out["site_days"][0]["stages"]  # stage -> status
         res["stages"][group] = {
             "cpu_s": round(time.process_time() - c0, 2),
             "wall_s": round(time.perf_counter() - w0, 2),
             "load_average_1min": round(os.getloadavg()[0], 2),
-            "results": {s: st.get(s, {}).get("result") for s in group.split("+")}}
+            "status": {s: st.get(s) for s in group.split("+")}}
         print(group, res["stages"][group]["cpu_s"], file=sys.stderr, flush=True)
     res["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
     print(json.dumps(res, indent=1, default=str))
