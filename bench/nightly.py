@@ -7,13 +7,24 @@ a source archive (timed, not counted; ``--work-dir`` keeps it for the next run),
 1. ``decode_write_bound``: every stored image is read (decoded) from the source archive and
    written (encoded) into a fresh Zarr array with the archive's codec and chunks: the cost no
    ingest of those images can go below;
-2. ``nightly``: ``run_nightly_local`` over a copy of the source archive in a fresh process (the
+2. ``nightly``: ``run_nightly_local`` in a fresh process over a branch of the source archive
+   (``<tag>-src.zarr#branch=bench-...``, made at the source's tip: it shares the images, nothing
+   is copied, and the source's ``main`` branch is never written; a rerun deletes the old branch
+   and its unreferenced chunks first and starts from a fresh one; ``work_branch`` in the JSON
+   checks the source's snapshot before and after) (the
    ingest stage finds the images finished and only rewrites the sensors), every stage
    (``ingest, calibrate, detect, motion, height, forecast, verify, report``; forecasts of every
    image of both HDR cameras over the demo domain, heights every 5 minutes, the height stage's
    default), the config's ``threads`` set by ``--threads``: wall-clock per stage, per image and
    in total, and each stage's result summary;
 3. ``memory_peak_MB``: the peak resident size of that process (the local engine runs in it);
+   ``cpu``: the CPU seconds (user + system, all threads) of that process in total and per stage,
+   and beside the wall clock of ``nightly_s`` the fixed per-day costs the code can isolate:
+   process start, imports, numba compilation (what the run compiled or loaded from the cache,
+   and the same kernels compiled in fresh processes with an empty and then a filled cache),
+   the clear-sky library builds and the calibration drift check (the loaded machine makes
+   wall-clock times vary; CPU seconds compare contended runs);
+   ``disk_MB``: the source archive and what the run added to it (its branch's chunks);
 4. ``--scaling``: two sites of ``--scaling-hours`` each (rendered beforehand, calibrations
    seeded from the twin's truth) on the Prefect engine with 1 and then 2 local Dask workers
    (efficiency = t1 / (2 t2)).
@@ -141,12 +152,13 @@ def _decode_write(url: str, site: str) -> dict:
             dst = zarr.create_array(str(tmp / f"{inst}.zarr"), shape=src.shape,
                                     chunks=src.chunks, dtype=src.dtype, fill_value=65535,
                                     compressors=IMAGE_COMPRESSORS, zarr_format=3)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for i in range(src.shape[0]):
                 dst[i] = src[i]
             sec = time.perf_counter() - t0
             out[inst] = {"images": int(src.shape[0]), "seconds": round(sec, 2),
-                         "ms_per_image": round(sec / max(1, src.shape[0]) * 1e3, 1)}
+                         "ms_per_image": round(sec / max(1, src.shape[0]) * 1e3, 1),
+                         "cpu_s": round(time.process_time() - c0, 2)}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out
@@ -166,16 +178,325 @@ def _render(scenes: dict[str, Path], url: str, day: str, workers: int) -> int:
     return n
 
 
-def _nightly_child(work: str, cfg: str, day: str, out_path: str) -> None:
-    """The measured run, in a fresh process: its own memory peak is the run's."""
+def _cpu_now() -> tuple[float, float]:
+    """(user, system) CPU seconds of this process so far, all threads."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime, ru.ru_stime
+
+
+class _Timed:
+    """Wall and CPU seconds of the calls of one function (a probe of the measured run: the
+    function is the stage code's own, called exactly as before).
+
+    ``wall_s`` and ``cpu_s`` cover the time during which at least one call ran (calls on two
+    threads at once count once); ``cpu_s`` is the whole process's CPU then (every thread: the
+    stage's Dask reads and numba's pool too, and whatever else ran beside it, an upper bound
+    where calls overlap other work); ``thread_cpu_s`` is the calling threads' own CPU (a lower
+    bound where the function hands work to other threads).
+    """
+
+    def __init__(self, fn):
+        import threading
+
+        self.fn = fn
+        self.calls, self.wall_s, self.cpu_s, self.user_s, self.sys_s = 0, 0.0, 0.0, 0.0, 0.0
+        self.thread_cpu_s = 0.0
+        self._lock = threading.Lock()
+        self._active = 0
+        self._t0 = self._u0 = self._s0 = 0.0
+
+    def __call__(self, *args, **kw):
+        with self._lock:
+            if self._active == 0:
+                self._t0 = time.perf_counter()
+                self._u0, self._s0 = _cpu_now()
+            self._active += 1
+        c0 = time.thread_time()
+        try:
+            return self.fn(*args, **kw)
+        finally:
+            dc = time.thread_time() - c0
+            with self._lock:
+                self.calls += 1
+                self.thread_cpu_s += dc
+                self._active -= 1
+                if self._active == 0:
+                    u1, s1 = _cpu_now()
+                    self.wall_s += time.perf_counter() - self._t0
+                    self.user_s += u1 - self._u0
+                    self.sys_s += s1 - self._s0
+                    self.cpu_s += (u1 - self._u0) + (s1 - self._s0)
+
+    def summary(self) -> dict:
+        return {"calls": self.calls, "wall_s": round(self.wall_s, 2),
+                "cpu_s": round(self.cpu_s, 2), "user_s": round(self.user_s, 2),
+                "sys_s": round(self.sys_s, 2), "thread_cpu_s": round(self.thread_cpu_s, 2)}
+
+
+class _CompileTimer:
+    """Wall and thread CPU seconds of numba's compilations in this process (its
+    ``numba:compile`` events, the outermost of nested ones; loads from the cache are not
+    compilations), registered the moment numba is first imported, so the run imports numba
+    where it did before."""
+
+    def __init__(self):
+        import threading
+
+        self.n, self.wall_s, self.cpu_s = 0, 0.0, 0.0
+        self._local = threading.local()
+        self.installed = False
+
+    def on_start(self, event):
+        d = getattr(self._local, "depth", 0)
+        if d == 0:
+            self._local.t0, self._local.c0 = time.perf_counter(), time.thread_time()
+        self._local.depth = d + 1
+
+    def on_end(self, event):
+        self._local.depth -= 1
+        if self._local.depth == 0:
+            self.n += 1
+            self.wall_s += time.perf_counter() - self._local.t0
+            self.cpu_s += time.thread_time() - self._local.c0
+
+    def register(self, _module=None) -> None:
+        from numba.core import event as ev
+
+        class _L(ev.Listener):
+            def on_start(_, event):  # noqa: N805
+                self.on_start(event)
+
+            def on_end(_, event):  # noqa: N805
+                self.on_end(event)
+
+        ev.register("numba:compile", _L())
+        self.installed = True
+
+    def install(self) -> None:
+        if "numba" in sys.modules:
+            self.register()
+            return
+        sys.meta_path.insert(0, _AfterImport("numba", self.register))
+
+
+class _AfterImport:
+    """A meta path finder calling ``callback(module)`` right after ``name`` is first imported
+    (and then leaving ``sys.meta_path``)."""
+
+    def __init__(self, name: str, callback):
+        self.name, self.callback = name, callback
+
+    def find_spec(self, fullname, path=None, target=None):
+        import importlib.util
+
+        if fullname != self.name:
+            return None
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(fullname)
+        if spec is None or spec.loader is None:
+            return spec
+        run = spec.loader.exec_module
+        callback = self.callback
+
+        def exec_module(module):
+            run(module)
+            callback(module)
+
+        spec.loader.exec_module = exec_module
+        return spec
+
+
+# the fixed per-day costs timed inside the run: (module, function) as the stages look them up
+# at each call (function-level imports), so the probe sees every call
+_FIXED_PROBES = {
+    "clear_sky_library_build": ("skycast.tasks.detect", "build_csl"),
+    "drift_check_sun_detection": ("skycast.tasks.calibrate", "detect_sun_window_fn"),
+    "drift_check_decision": ("skycast.camera.refresh", "recalibration_due"),
+}
+
+
+def _install_probes() -> tuple[dict, dict, list[str]]:
+    import importlib
+
+    from skycast.tasks.nightly_stages import STAGE_FUNCS
+
+    stages = {}
+    for name, fn in list(STAGE_FUNCS.items()):
+        stages[name] = STAGE_FUNCS[name] = _Timed(fn)
+    fixed, missing = {}, []
+    for key, (mod, attr) in _FIXED_PROBES.items():
+        try:
+            m = importlib.import_module(mod)
+            fn = getattr(m, attr)
+        except (ImportError, AttributeError):
+            missing.append(f"{mod}.{attr}")
+            continue
+        fixed[key] = _Timed(fn)
+        setattr(m, attr, fixed[key])
+    return stages, fixed, missing
+
+
+def _numba_kernels() -> list[tuple[str, str, bytes, int, int]]:
+    """The numba kernels of skycast modules this process used: (module, name, pickled
+    signatures, loads from the cache, compilations)."""
+    if "numba" not in sys.modules:
+        return []
+    import pickle
+
+    from numba.core.dispatcher import Dispatcher
+
+    out = []
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("skycast") or mod is None:
+            continue
+        for attr, obj in list(vars(mod).items()):
+            if not isinstance(obj, Dispatcher) or not obj.signatures or \
+                    getattr(obj.py_func, "__module__", None) != name:
+                continue
+            out.append((name, attr, pickle.dumps(list(obj.signatures)),
+                        int(sum(obj._cache_hits.values())),
+                        int(sum(obj._cache_misses.values()))))
+    return out
+
+
+def _nightly_child(work: str, cfg: str, day: str, out_path: str,
+                   spawned_at: float | None = None) -> None:
+    """The measured run, in a fresh process: its own memory peak and CPU are the run's."""
+    entered = time.time()
+    u_entry, s_entry = _cpu_now()
+    t_imp = time.perf_counter()
     from skycast.flows.nightly import run_nightly_local
 
+    stages, fixed, missing = _install_probes()
+    compiles = _CompileTimer()
+    compiles.install()
+    import_s = time.perf_counter() - t_imp
+    u_imp, s_imp = _cpu_now()
+    before = set(sys.modules)
     t0 = time.perf_counter()
     out = run_nightly_local(work, cfg, day, day)
     sec = time.perf_counter() - t0
+    u_end, s_end = _cpu_now()
+    kernels = _numba_kernels()
+    Path(out_path + ".numba").write_bytes(__import__("pickle").dumps(kernels))
     Path(out_path).write_text(json.dumps({
         "seconds": sec, "stages": out["site_days"][0]["stages"],
-        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)}))
+        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+        "cpu": {
+            "process_start": {"wall_s": None if spawned_at is None else
+                              round(entered - spawned_at, 2),
+                              "cpu_s": round(u_entry + s_entry, 2)},
+            "imports": {"wall_s": round(import_s, 2),
+                        "cpu_s": round(u_imp + s_imp - u_entry - s_entry, 2)},
+            "nightly": {"cpu_s": round(u_end + s_end - u_imp - s_imp, 2),
+                        "user_s": round(u_end - u_imp, 2), "sys_s": round(s_end - s_imp, 2)},
+            "stages": {k: v.summary() for k, v in stages.items() if v.calls},
+            "fixed": {k: v.summary() for k, v in fixed.items()},
+            "fixed_not_found": missing,
+            "numba_in_run": {
+                "kernels": len(kernels), "signatures_loaded_from_cache":
+                sum(k[3] for k in kernels), "signatures_compiled": sum(k[4] for k in kernels),
+                "compilations": compiles.n, "compile_wall_s": round(compiles.wall_s, 2),
+                "compile_thread_cpu_s": round(compiles.cpu_s, 2)},
+            "modules_imported_during_run": sorted(m for m in set(sys.modules) - before
+                                                  if m.startswith("skycast.")),
+        }}))
+
+
+def _numba_probe(kernels_path: str, out_path: str) -> None:
+    """Compile the run's numba kernels for the signatures it used (a fresh process: with an
+    empty cache this is the first night's compilation, with a filled one the cache load)."""
+    import importlib
+    import pickle
+
+    t_imp = time.perf_counter()
+    import numba  # noqa: F401
+
+    import_s = time.perf_counter() - t_imp
+    kernels = pickle.loads(Path(kernels_path).read_bytes())
+    wall = cpu = 0.0
+    n = 0
+    for mod, attr, sigs, *_ in kernels:
+        disp = getattr(importlib.import_module(mod), attr)
+        for sig in pickle.loads(sigs):
+            t0, c0 = time.perf_counter(), time.process_time()
+            disp.compile(sig)
+            wall += time.perf_counter() - t0
+            cpu += time.process_time() - c0
+            n += 1
+    Path(out_path).write_text(json.dumps({"signatures": n, "wall_s": round(wall, 2),
+                                          "cpu_s": round(cpu, 2),
+                                          "numba_import_s": round(import_s, 2)}))
+
+
+def _numba_cold_and_cached(kernels_path: str, tmp: Path) -> dict:
+    """The run's kernels compiled in a fresh process with an empty cache, then loaded in
+    another from the cache the first one filled."""
+    import multiprocessing as mp
+
+    cache = Path(tempfile.mkdtemp(prefix="numba-cache-", dir=tmp))
+    old = os.environ.get("NUMBA_CACHE_DIR")
+    os.environ["NUMBA_CACHE_DIR"] = str(cache)
+    out = {}
+    try:
+        for what in ("cold_cache", "filled_cache"):
+            res = tmp / f"numba-{what}.json"
+            p = mp.get_context("spawn").Process(target=_numba_probe,
+                                                args=(kernels_path, str(res)))
+            p.start()
+            p.join()
+            out[what] = json.loads(res.read_text()) if p.exitcode == 0 else {
+                "error": f"probe exited {p.exitcode}"}
+    finally:
+        if old is None:
+            os.environ.pop("NUMBA_CACHE_DIR", None)
+        else:
+            os.environ["NUMBA_CACHE_DIR"] = old
+        shutil.rmtree(cache, ignore_errors=True)
+    return out
+
+
+def _du_mb(path: str | Path) -> float:
+    total = 0
+    for root, _, files in os.walk(path):
+        for f in files:
+            try:
+                total += os.lstat(os.path.join(root, f)).st_blocks * 512
+            except OSError:
+                pass
+    return round(total / 2**20, 1)
+
+
+def _fresh_branch(src: str, name: str) -> tuple[str, dict]:
+    """A new branch ``name`` at the tip of the source's ``main`` (an old one of that name, its
+    versions and the chunks only it referenced are deleted first); returns its URL and
+    ``{source_snapshot, old_branch_deleted_MB}``."""
+    import datetime as dt
+
+    from skycast.storage.archive import Archive
+
+    arc = Archive(src, "a")
+    freed = 0.0
+    if name in arc.branches():
+        arc.delete_branch(name)
+        # only objects no branch or tag references go (the source's own are all referenced);
+        # nothing else may write this repository meanwhile (the bench's work dir is its own)
+        summ = arc.repo.garbage_collect(dt.datetime.now(dt.UTC))
+        freed = round(int(summ.bytes_deleted) / 2**20, 1)
+    url = arc.create_branch(name)
+    return url, {"source_snapshot": arc.repo.lookup_branch("main"),
+                 "old_branch_deleted_MB": freed}
+
+
+def _drop_branch(src: str, name: str) -> None:
+    import datetime as dt
+
+    from skycast.storage.archive import Archive
+
+    arc = Archive(src, "a")
+    if name in arc.branches():
+        arc.delete_branch(name)
+        arc.repo.garbage_collect(dt.datetime.now(dt.UTC))
 
 
 def _threads(cfg: Path, threads: int) -> Path:
@@ -206,6 +527,9 @@ def main(argv: list[str] | None = None) -> None:
                     "short for the calibration stage to fit one)")
     ap.add_argument("--render-workers", type=int, default=1,
                     help="Dask workers rendering the input day (not counted)")
+    ap.add_argument("--no-numba-probe", action="store_true",
+                    help="skip compiling the run's numba kernels in fresh processes (empty "
+                    "and filled cache)")
     ap.add_argument("--work-dir", default=None,
                     help="keep the rendered input here and reuse it on the next run")
     a = ap.parse_args(argv)
@@ -240,9 +564,11 @@ def main(argv: list[str] | None = None) -> None:
             res["images_per_camera"] = n
         if not a.skip_day and not a.render_only:
             res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
-            work = str(tmp / f"{tag}-work.zarr")
-            shutil.rmtree(work, ignore_errors=True)
-            shutil.copytree(src, work)
+            bound_s = sum(v["seconds"] for v in res["decode_write_bound"].values())
+            src_mb = _du_mb(src)
+            branch = f"bench-nightly-t{a.threads}" + ("-seeded" if a.seed_calibration else "")
+            work, wb = _fresh_branch(src, branch)
+            res["work_branch"] = {"url": work, **wb}
             if a.seed_calibration:
                 res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd",
                                                                           a.day)
@@ -252,13 +578,46 @@ def main(argv: list[str] | None = None) -> None:
                                      "*_truth")
             cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages), a.threads)
             out_path = str(tmp / "nightly-child.json")
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t_spawn = time.time()
             p = mp.get_context("spawn").Process(target=_nightly_child,
-                                                args=(work, str(cfg), a.day, out_path))
+                                                args=(work, str(cfg), a.day, out_path, t_spawn))
             p.start()
             p.join()
+            process_s = time.time() - t_spawn
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             child = json.loads(Path(out_path).read_text())
             res["nightly_s"] = round(child["seconds"], 1)
+            res["nightly_over_bound"] = round(child["seconds"] / bound_s, 2) if bound_s else None
             res["memory_peak_MB"] = child["memory_peak_MB"]
+            cpu = child["cpu"]
+            cpu_total = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+            bound_cpu = sum(v["cpu_s"] for v in res["decode_write_bound"].values())
+            res["cpu"] = {
+                "note": "CPU seconds (user + system, every thread) of the nightly process; "
+                        "stages: the process's CPU while the stage function ran; fixed: the "
+                        "process's CPU while a call of the probed function ran (cpu_s, an "
+                        "upper bound where it overlapped other work) and the calling "
+                        "threads' own (thread_cpu_s, a lower bound), part of their stage's; "
+                        "numba_in_run: compilations during the run (part of their stages); "
+                        "numba_fresh_process: the run's kernels compiled in a fresh process "
+                        "with an empty cache and then loaded from it in another",
+                "cpu_s": round(cpu_total, 1),
+                "process_s": round(process_s, 1),
+                "nightly_cpu_s": cpu["nightly"]["cpu_s"],
+                "nightly_cpu_over_bound_cpu": round(cpu["nightly"]["cpu_s"] / bound_cpu, 2)
+                if bound_cpu else None,
+                "process_start": cpu["process_start"], "imports": cpu["imports"],
+                "stages": cpu["stages"], "fixed": cpu["fixed"],
+                "numba_in_run": cpu["numba_in_run"]}
+            if cpu["fixed_not_found"]:
+                res["cpu"]["fixed_not_found"] = cpu["fixed_not_found"]
+            if not a.no_numba_probe and cpu["numba_in_run"]["kernels"]:
+                res["cpu"]["numba_fresh_process"] = _numba_cold_and_cached(
+                    out_path + ".numba", tmp)
+            res["cpu"]["modules_imported_during_run"] = len(cpu["modules_imported_during_run"])
+            res["disk_MB"] = {"source": src_mb, "source_and_run": _du_mb(src)}
+            res["disk_MB"]["run_added"] = round(res["disk_MB"]["source_and_run"] - src_mb, 1)
             cps = state.checkpoints(Archive(work, "r"), "twin-ucsd", a.day)
             res["stages"] = {s: {"status": child["stages"].get(s),
                                  "seconds": cps.get(s, {}).get("seconds"),
@@ -267,8 +626,10 @@ def main(argv: list[str] | None = None) -> None:
                              for s in stages}
             res["results"] = {s: cps.get(s, {}).get("result") for s in
                               ("calibrate", "detect", "height", "forecast", "verify")}
+            res["work_branch"]["source_unchanged"] = (
+                Archive(src, "r").snapshot_id == res["work_branch"]["source_snapshot"])
             if not keep:
-                shutil.rmtree(work, ignore_errors=True)
+                _drop_branch(src, branch)
         if a.scaling:
             from skycast.flows.nightly import run_nightly
 
@@ -290,9 +651,7 @@ def main(argv: list[str] | None = None) -> None:
             times: dict[int, float] = {}
             spans: dict[int, dict] = {}
             for w in (1, 2):
-                url = str(tmp / f"{tag}-w{w}.zarr")
-                shutil.rmtree(url, ignore_errors=True)
-                shutil.copytree(src, url)
+                url, _ = _fresh_branch(src, f"bench-scaling-w{w}")
                 for sid in scenes:
                     _seed_calibrations(url, sid, a.day)
                 t0 = time.perf_counter()
@@ -307,7 +666,7 @@ def main(argv: list[str] | None = None) -> None:
                     spans[w][sid] = {"start": t_start.isoformat(),
                                      "end": fin[-1][0].isoformat(),
                                      "stage_seconds": round(sum(x for _, x in fin), 1)}
-                shutil.rmtree(url, ignore_errors=True)
+                _drop_branch(src, f"bench-scaling-w{w}")
             res["scaling"] = {"hours_per_site": h, "sites": 2,
                               "seconds_1_worker": round(times[1], 1),
                               "seconds_2_workers": round(times[2], 1),

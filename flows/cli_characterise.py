@@ -99,8 +99,9 @@ def _check_reference_home(url: str, site: str, instrument: str) -> None:
     from pathlib import Path
 
     from skycast.flows.checks import existing_archive, require_instrument
+    from skycast.storage.repository import location
 
-    if "://" not in url and not Path(url).exists():
+    if "://" not in url and not Path(location(url)).exists():
         return
     arc = existing_archive(url)
     refs = f"{site}/products/references/{instrument}"

@@ -17,6 +17,11 @@ Every write is a transaction: it happens in an icechunk session and becomes visi
 what is stored exactly as it was. Image slots and sensor rows are kept in arrival order (late
 data is appended, never moved); the read methods return them sorted by time.
 
+An archive object reads and commits on one branch of the repository: ``main``, or the one its
+URL names (``archive.zarr#branch=bench-1``) or its ``branch`` argument names. Everything above
+(transactions, runs, forks, the nightly locks and checkpoints, rollback) works the same on any
+branch; :meth:`Archive.create_branch` makes a branch at another's tip, sharing its chunks.
+
 This module holds the core (opening, sessions, transactions, forks for parallel writers, sites);
 one module per kind of group adds its methods: :mod:`~skycast.storage.image_cube`,
 :mod:`~skycast.storage.sensor_tables`, :mod:`~skycast.storage.products`,
@@ -46,7 +51,17 @@ from skycast.storage.damage import check_readable, fault_alarm, note_url
 from skycast.storage.image_cube import IMAGE_COMPRESSORS, TIME_CHUNK, ImageCubeMixin
 from skycast.storage.products import ProductsMixin
 from skycast.storage.quarantine import QuarantineMixin
-from skycast.storage.repository import BRANCH, _local_path, _scheme, open_repository
+from skycast.storage.repository import (
+    BRANCH,
+    BRANCH_MARK,
+    _local_path,
+    _scheme,
+    check_branch_name,
+    location,
+    open_repository,
+    split_branch,
+    with_branch,
+)
 from skycast.storage.sensor_tables import SensorTablesMixin
 from skycast.storage.summary import SummaryMixin
 
@@ -95,7 +110,7 @@ class ArchiveRun:
         self.storage_options = archive.storage_options
         self.message = message
         self._repo = archive.repo
-        self._base = self._repo.writable_session(BRANCH)
+        self._base = self._repo.writable_session(archive.branch)
         # icechunk sessions of in-memory repositories cannot be copied (a copy would point at a
         # new, empty store): there, one process writes and every fork is the run itself
         self._in_memory = self.url.startswith("memory://")
@@ -132,7 +147,8 @@ class ArchiveRun:
 
 @contextmanager
 def _local_commit_lock(url: str) -> Iterator[None]:
-    """Serialise commits of processes on one host into a local archive (an ``flock``).
+    """Serialise commits of processes on one host into a local archive (an ``flock``; one for
+    the repository, whichever branch a commit goes to).
 
     icechunk's local storage has no atomic conditional write, so two commits at the same moment
     could both move the branch; holding this lock while committing makes the rebase-then-write
@@ -173,7 +189,8 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     ----------
     url : str
         Local path, ``memory://name`` (this process only), ``s3://bucket/prefix`` or
-        ``gs://bucket/prefix``.
+        ``gs://bucket/prefix``; a ``#branch=<name>`` suffix names the branch (default
+        ``main``).
     mode : {"a", "r", "w"}
         ``a`` read/write, creating the archive if absent; ``r`` read only, at the snapshot that
         was newest when it was opened; ``w`` create, deleting an existing archive.
@@ -182,6 +199,10 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     fork : ArchiveFork, optional
         Write into a run's fork instead of committing (a parallel worker of an
         :class:`ArchiveRun`).
+    branch : str, optional
+        The branch read and committed to (default: the one the URL names, else ``main``); it
+        must exist (:meth:`create_branch`). :attr:`url` then names it, so that whatever the
+        URL is handed to (stages, workers) opens the same branch.
 
     Notes
     -----
@@ -193,10 +214,19 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     """
 
     def __init__(self, url: str, mode: str = "a", *, storage_options: dict | None = None,
-                 fork: ArchiveFork | None = None):
+                 fork: ArchiveFork | None = None, branch: str | None = None):
         if mode not in ("a", "r", "w"):
             raise ValueError(f"mode must be 'a', 'r' or 'w', not {mode!r}")
-        self.url = str(url)
+        loc, named = split_branch(str(url))
+        if branch is not None and BRANCH_MARK in str(url) and check_branch_name(
+                branch, loc) != named:
+            raise SkycastError(f"{url}: the URL names branch {named!r}, the branch argument "
+                               f"{branch!r}")
+        self.branch = check_branch_name(branch, loc) if branch is not None else named
+        if mode == "w" and self.branch != BRANCH:
+            raise SkycastError(f"{url}: mode 'w' replaces the whole repository (every branch); "
+                               f"open branch {self.branch!r} with mode 'a' or 'r'")
+        self.url = with_branch(loc, self.branch)
         self.mode = mode
         self.storage_options = dict(storage_options or {})
         self._wsession: Any = None  # session writes go to (transaction, run head or fork)
@@ -210,16 +240,19 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
             self.repo = None
             self._bind(fork.session)
             return
-        note_url(self.url)
+        note_url(loc)
         if mode != "r":
             rollback.note_open(self.url, self.storage_options)
         self.repo = open_repository(self.url, mode, self.storage_options)
         if mode != "r":
             rollback.note_repository(self.url, self.repo)
+        if self.branch != BRANCH and self.branch not in self.repo.list_branches():
+            raise SkycastError(f"{self.url}: no branch {self.branch!r} in the archive at {loc} "
+                               "(make it with Archive.create_branch)")
         try:
             has_layout = "layout_version" in self._read_root().attrs
         except zarr.errors.GroupNotFoundError:  # a new repository, or a damaged one
-            check_readable(self.url, self.repo)
+            check_readable(self.url, self.repo, self.branch)
             if mode == "r":
                 raise SkycastError(f"{self.url}: no skycast archive here (empty repository)"
                                    ) from None
@@ -240,11 +273,17 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     def __repr__(self) -> str:
         return f"Archive({self.url!r}, mode={self.mode!r})"
 
+    @property
+    def location(self) -> str:
+        """The repository's URL (:attr:`url` without its branch)."""
+        return location(self.url)
+
     @classmethod
     def _bound(cls, other: Archive, session: Any) -> Archive:
         """An archive object sharing ``other``'s repository whose writes go to ``session``."""
         new = cls.__new__(cls)
         new.url, new.mode, new.storage_options = other.url, "a", other.storage_options
+        new.branch = other.branch
         new.repo = other.repo
         new._rsession = new._rroot = None
         new._cache = {}
@@ -284,9 +323,9 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         if self._wroot is not None:  # inside a transaction: read what it wrote
             return self._wroot
         if self.mode != "r" or self._rsession is None:
-            tip = self.repo.lookup_branch(BRANCH)
+            tip = self.repo.lookup_branch(self.branch)
             if self._rsession is None or self._rsession.snapshot_id != tip:
-                session = self.repo.readonly_session(branch=BRANCH)
+                session = self.repo.readonly_session(branch=self.branch)
                 self._rroot = zarr.open_group(session.store, mode="r", zarr_format=3)
                 self._rsession = session
                 self._cache = {}
@@ -325,7 +364,7 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         if self._wsession is not None:
             yield self
             return
-        session = self.repo.writable_session(BRANCH)
+        session = self.repo.writable_session(self.branch)
         self._bind(session)
         try:
             yield self
@@ -351,12 +390,64 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
     def history(self, n: int = 20) -> list[dict]:
         """The newest ``n`` commits: ``id``, ``written`` (UTC), ``message``."""
         out = []
-        for info in self.repo.ancestry(branch=BRANCH):
+        for info in self.repo.ancestry(branch=self.branch):
             out.append({"id": info.id, "written": pd.Timestamp(info.written_at),
                         "message": info.message})
             if len(out) >= n:
                 break
         return out
+
+    # -- branches --------------------------------------------------------------------------
+
+    def _repository(self) -> icechunk.Repository:
+        if self.repo is None:
+            raise SkycastError(f"{self.url}: branches need the archive itself, not a fork")
+        return self.repo
+
+    def branches(self) -> list[str]:
+        """The repository's branches (``main``, ``current`` once a version is published, and
+        those made by :meth:`create_branch`)."""
+        return sorted(self._repository().list_branches())
+
+    def create_branch(self, name: str, *, replace: bool = False) -> str:
+        """Make branch ``name`` at this archive's newest committed snapshot; returns its URL.
+
+        The new branch shares every chunk stored so far (nothing is copied); commits on it
+        change neither this archive's branch nor any other. ``replace`` first deletes a branch
+        of that name (its commits stay stored, referenced by nothing, until ``skycast gc``);
+        without it an existing branch is an error.
+        """
+        self._writable()
+        repo = self._repository()
+        check_branch_name(name, self.location)
+        if name in (BRANCH, self.branch):
+            raise SkycastError(f"{self.url}: branch {name!r} is the one this archive uses; "
+                               "name a new one")
+        if name in repo.list_branches():
+            if not replace:
+                raise SkycastError(f"{self.location}: branch {name!r} exists already "
+                                   "(replace=True deletes it first)")
+            repo.delete_branch(name)
+        repo.create_branch(name, repo.lookup_branch(self.branch))
+        return with_branch(self.location, name)
+
+    def delete_branch(self, name: str) -> None:
+        """Delete branch ``name`` (not ``main``, nor the one this archive uses) and the versions
+        published on it (its ``<name>.current`` branch and ``<name>.version-*`` tags,
+        :mod:`~skycast.storage.versions`); its commits stay stored, referenced by nothing,
+        until ``skycast gc`` (or icechunk's ``garbage_collect``) removes them."""
+        self._writable()
+        repo = self._repository()
+        if name in (BRANCH, self.branch):
+            raise SkycastError(f"{self.url}: branch {name!r} cannot be deleted through itself")
+        if name not in repo.list_branches():
+            raise SkycastError(f"{self.location}: no branch {name!r}")
+        repo.delete_branch(name)
+        if f"{name}.current" in repo.list_branches():
+            repo.delete_branch(f"{name}.current")
+        for tag in repo.list_tags():
+            if tag.startswith(f"{name}.version-"):
+                repo.delete_tag(tag)
 
     # -- groups ----------------------------------------------------------------------------
 

@@ -52,27 +52,29 @@ def describe_storage_error(exc: Exception) -> str:
 
 
 def _snapshot_file(url: str, snap: str) -> str:
-    from skycast.storage.repository import _local_path, _scheme
+    from skycast.storage.repository import _local_path, _scheme, location
 
     if _scheme(url) == "file":
         return str(_local_path(url) / "snapshots" / snap)
-    return f"{url.rstrip('/')}/snapshots/{snap}"
+    return f"{location(url).rstrip('/')}/snapshots/{snap}"
 
 
-def check_readable(url: str, repo: Any) -> None:
+def check_readable(url: str, repo: Any, branch: str | None = None) -> None:
     """Raise :class:`~skycast.errors.BadInputError` naming the file when ``repo`` has commits
-    but its root group cannot be read; return when it is a new, empty repository."""
+    on ``branch`` (default ``main``) but its root group cannot be read; return when it is a
+    new, empty repository."""
     import icechunk
 
-    from skycast.storage.repository import BRANCH
+    from skycast.storage.repository import BRANCH, location
 
+    branch = branch or BRANCH
     try:
-        tip = repo.lookup_branch(BRANCH)
+        tip = repo.lookup_branch(branch)
     except icechunk.IcechunkError as exc:
-        raise BadInputError(f"{url}/refs/branch.{BRANCH}", "damaged archive: cannot read the "
-                            f"branch reference ({str(exc).splitlines()[0]})") from None
+        raise BadInputError(f"{location(url)}/refs/branch.{branch}", "damaged archive: cannot "
+                            f"read the branch reference ({str(exc).splitlines()[0]})") from None
     try:
-        n = sum(1 for _ in repo.ancestry(branch=BRANCH))
+        n = sum(1 for _ in repo.ancestry(branch=branch))
     except icechunk.IcechunkError as exc:
         raise BadInputError(_snapshot_file(url, tip), "damaged archive: cannot read its latest "
                             f"snapshot ({_first_line(exc)}); nothing was written") from None

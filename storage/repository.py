@@ -9,11 +9,19 @@ Object-store options come as fsspec-style ``storage_options`` so that URLs and o
 the archive's earlier (plain Zarr) layout keep working: ``endpoint_url`` (or
 ``client_kwargs={"endpoint_url": ...}``), ``key``/``secret``/``token``, ``region``, ``anon``.
 Without keys the credentials come from the environment (``AWS_ACCESS_KEY_ID``, ...).
+
+A URL may name a branch of the repository other than ``main`` with a ``#branch=<name>`` suffix
+(``archive.zarr#branch=bench-1``, ``s3://bucket/a#branch=test``): everything that opens the
+archive by URL then reads and commits on that branch (:func:`split_branch`); without it, on
+``main``. A branch is made from another one's tip with :meth:`Archive.create_branch
+<skycast.storage.archive.Archive.create_branch>`: it shares every stored chunk with it, and
+commits on one never change the other.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -22,10 +30,48 @@ import icechunk
 
 from skycast.errors import SkycastError, UsagePathError
 
-__all__ = ["BRANCH", "open_repository", "v1_layout_at", "delete_repository"]
+__all__ = ["BRANCH", "BRANCH_MARK", "open_repository", "v1_layout_at", "delete_repository",
+           "split_branch", "with_branch", "location", "check_branch_name"]
 
 BRANCH = "main"
-"""The branch every skycast write commits to (readers follow its tip)."""
+"""The branch skycast writes commit to and readers follow, unless the URL names another."""
+
+BRANCH_MARK = "#branch="
+"""What separates an archive URL from the branch it names (``archive.zarr#branch=bench-1``)."""
+
+_BRANCH_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def check_branch_name(name: str, url: str = "") -> str:
+    """``name`` if it can name a branch (letters, digits, ``.``, ``_``, ``-``), else an error."""
+    if not isinstance(name, str) or not _BRANCH_NAME.fullmatch(name):
+        where = f"{url}: " if url else ""
+        raise SkycastError(f"{where}branch name {name!r}: use letters, digits, '.', '_' and "
+                           "'-' (starting with a letter or digit)")
+    return name
+
+
+def split_branch(url: str) -> tuple[str, str]:
+    """``(location, branch)`` of an archive URL: the repository's own URL and the branch named
+    by a ``#branch=<name>`` suffix (:data:`BRANCH` without one)."""
+    url = str(url)
+    loc, mark, name = url.rpartition(BRANCH_MARK)
+    if not mark:
+        return url, BRANCH
+    return loc, check_branch_name(name, url)
+
+
+def location(url: str) -> str:
+    """The repository's URL without a branch suffix."""
+    return split_branch(url)[0]
+
+
+def with_branch(url: str, branch: str | None) -> str:
+    """The URL naming ``branch`` of the repository at ``url`` (plain for :data:`BRANCH`)."""
+    loc = location(url)
+    if branch is None or branch == BRANCH:
+        return loc
+    return f"{loc}{BRANCH_MARK}{check_branch_name(branch, loc)}"
 
 _MEMORY: dict[str, icechunk.Storage] = {}
 """In-memory repositories of this process by URL, so that ``Archive("memory://x")`` opened twice
@@ -39,11 +85,11 @@ def _scheme(url: str) -> str:
 
 
 def _local_path(url: str) -> Path:
-    return Path(url.removeprefix("file://")).expanduser()
+    return Path(location(url).removeprefix("file://")).expanduser()
 
 
 def _bucket_prefix(url: str) -> tuple[str, str]:
-    rest = url.split("://", 1)[1]
+    rest = location(url).split("://", 1)[1]
     bucket, _, prefix = rest.partition("/")
     if not bucket:
         raise SkycastError(f"{url}: no bucket in the archive URL")
@@ -51,6 +97,7 @@ def _bucket_prefix(url: str) -> tuple[str, str]:
 
 
 def _storage(url: str, options: dict[str, Any]) -> icechunk.Storage:
+    url = location(url)
     scheme = _scheme(url)
     if scheme == "file":
         return icechunk.local_filesystem_storage(str(_local_path(url).resolve()))
@@ -87,6 +134,7 @@ def v1_layout_at(url: str, storage_options: dict[str, Any] | None = None) -> boo
     """Whether ``url`` holds an archive of layout version 1 (a plain Zarr v3 group)."""
     import json
 
+    url = location(url)
     scheme = _scheme(url)
     try:
         if scheme == "file":
@@ -137,7 +185,9 @@ def _check_root_metadata(url: str, p: Path) -> None:
 
 
 def delete_repository(url: str, storage_options: dict[str, Any] | None = None) -> None:
-    """Remove whatever is stored at ``url`` (``Archive(url, "w")``)."""
+    """Remove whatever is stored at ``url`` (``Archive(url, "w")``): the whole repository,
+    every branch."""
+    url = location(url)
     scheme = _scheme(url)
     if scheme == "file":
         p = _local_path(url)
@@ -161,7 +211,8 @@ def delete_repository(url: str, storage_options: dict[str, Any] | None = None) -
 
 def open_repository(url: str, mode: str, storage_options: dict[str, Any] | None = None
                     ) -> icechunk.Repository:
-    """The icechunk repository of an archive URL.
+    """The icechunk repository of an archive URL (a ``#branch=`` suffix is left aside: the
+    repository holds every branch).
 
     Parameters
     ----------
@@ -177,6 +228,7 @@ def open_repository(url: str, mode: str, storage_options: dict[str, Any] | None 
         No archive at ``url`` (mode ``r``), an archive of layout version 1 (plain Zarr: migrate
         it with ``skycast migrate``), a path that is a file or a folder holding something else.
     """
+    url = location(url)
     opts = dict(storage_options or {})
     if mode == "w":
         delete_repository(url, opts)

@@ -8,7 +8,8 @@ id that every commit of this process and of its Dask workers carries in its meta
 (``skycast_run``; workers inherit it through ``SKYCAST_RUN_ID``); every archive the command opens
 for writing records its branches, tags and whether it existed at all, the first time it is
 opened (:func:`note_open`). When the command fails, :func:`rollback` returns each branch to the
-snapshot it pointed at before the command, deletes the tags the command made and removes a local
+snapshot it pointed at before the command (a branch it deleted is made again there, one it made
+is deleted), deletes the tags the command made and removes a local
 archive the command itself created; it does so only where every commit since then carries this
 command's run id (another writer's commits are never undone: then the archive is left as it is
 and the message says so). The chunk files of the undone commits stay on disk, referenced by no
@@ -78,8 +79,17 @@ def _local(url: str) -> str | None:
     return str(_local_path(url)) if _scheme(url) == "file" else None
 
 
+def _key(url: str) -> str:
+    """Records are per repository: a URL naming one of its branches shares the record."""
+    from skycast.storage.repository import location
+
+    return location(url)
+
+
 def note_open(url: str, storage_options: dict | None) -> None:
-    """Before an archive is opened for writing: whether it exists (once per URL and command)."""
+    """Before an archive is opened for writing: whether it exists (once per repository and
+    command, whichever branch the URL names: the record holds every branch)."""
+    url = _key(url)
     if not _STATE["active"] or url in _STATE["opened"]:
         return
     p = _local(url)
@@ -89,7 +99,7 @@ def note_open(url: str, storage_options: dict | None) -> None:
 
 def note_repository(url: str, repo: Any) -> None:
     """After the repository opened: its branches and tags as they were before any write."""
-    rec = _STATE["opened"].get(url) if _STATE["active"] else None
+    rec = _STATE["opened"].get(_key(url)) if _STATE["active"] else None
     if rec is None or rec.branches or rec.tags:
         return
     try:
@@ -135,7 +145,10 @@ def rollback() -> list[str]:
             for tag in set(repo.list_tags()) - rec.tags:
                 if _made_by(repo, repo.lookup_tag(tag), rec.branches, rid):
                     repo.delete_tag(tag)
-            for branch in repo.list_branches():
+            now = repo.list_branches()
+            for branch in sorted(set(rec.branches) - now):  # deleted by the command
+                repo.create_branch(branch, rec.branches[branch])
+            for branch in now:
                 tip = repo.lookup_branch(branch)
                 start = rec.branches.get(branch)
                 if start == tip:

@@ -9,6 +9,10 @@ complete version, and the previous one until the new one is complete. :func:`gc`
 version tags (never the one ``current`` points at), expires the snapshots older than a cut-off
 and removes the chunks no kept snapshot references (icechunk ``expire_snapshots`` and
 ``garbage_collect``), so reprocessing a camera-month does not double the archive.
+
+An archive opened on another branch (``archive.zarr#branch=bench-1``) has versions of its own:
+tags ``<branch>.version-...`` and a ``<branch>.current`` branch, so a run on it never moves the
+``current`` that readers of ``main`` see.
 """
 
 from __future__ import annotations
@@ -34,22 +38,36 @@ def _repo(arc):
     return arc.repo
 
 
+def _branch(arc) -> str:
+    from skycast.storage.repository import BRANCH
+
+    return getattr(arc, "branch", BRANCH)
+
+
+def _names(arc) -> tuple[str, str]:
+    """The version tag prefix and the ``current`` branch of ``arc``'s branch."""
+    from skycast.storage.repository import BRANCH
+
+    b = _branch(arc)
+    return (_PREFIX, CURRENT) if b == BRANCH else (f"{b}.{_PREFIX}", f"{b}.{CURRENT}")
+
+
 def publish_version(arc, *, label: str | None = None) -> dict[str, str]:
-    """Tag the archive's newest snapshot as a version and point ``current`` at it.
+    """Tag the newest snapshot of the archive's branch as a version and point ``current`` (of
+    that branch, module docstring) at it.
 
     Returns ``{"version", "snapshot_id"}``.
     """
-    from skycast.storage.repository import BRANCH
-
     repo = _repo(arc)
-    snap = repo.lookup_branch(BRANCH)
+    prefix, current = _names(arc)
+    snap = repo.lookup_branch(_branch(arc))
     stamp = pd.Timestamp.now("UTC").strftime("%Y%m%dT%H%M%S%fZ")
-    name = _PREFIX + re.sub(r"[^A-Za-z0-9._-]", "_", label or __version__) + "-" + stamp
+    name = prefix + re.sub(r"[^A-Za-z0-9._-]", "_", label or __version__) + "-" + stamp
     repo.create_tag(name, snap)
-    if CURRENT in repo.list_branches():
-        repo.reset_branch(CURRENT, snap)
+    if current in repo.list_branches():
+        repo.reset_branch(current, snap)
     else:
-        repo.create_branch(CURRENT, snap)
+        repo.create_branch(current, snap)
     return {"version": name, "snapshot_id": snap}
 
 
@@ -57,10 +75,11 @@ def list_versions(arc) -> list[dict[str, Any]]:
     """Version tags, oldest first: ``version``, ``snapshot_id``, ``written`` (UTC),
     ``current`` (whether ``current`` points at it)."""
     repo = _repo(arc)
-    cur = repo.lookup_branch(CURRENT) if CURRENT in repo.list_branches() else None
+    prefix, current = _names(arc)
+    cur = repo.lookup_branch(current) if current in repo.list_branches() else None
     out = []
     for tag in repo.list_tags():
-        if not tag.startswith(_PREFIX):
+        if not tag.startswith(prefix):
             continue
         snap = repo.lookup_tag(tag)
         info = next(iter(repo.ancestry(snapshot_id=snap)))
@@ -73,9 +92,10 @@ def list_versions(arc) -> list[dict[str, Any]]:
 def open_current(arc):
     """A read-only Zarr store of the ``current`` version (``xr.open_zarr(store, group=...)``)."""
     repo = _repo(arc)
-    if CURRENT not in repo.list_branches():
-        raise SkycastError(f"{arc.url}: no complete version yet (no '{CURRENT}' branch)")
-    return repo.readonly_session(branch=CURRENT).store
+    current = _names(arc)[1]
+    if current not in repo.list_branches():
+        raise SkycastError(f"{arc.url}: no complete version yet (no '{current}' branch)")
+    return repo.readonly_session(branch=current).store
 
 
 def gc(arc, *, keep: int = 2, older_than_days: float = 7.0, dry_run: bool = False
