@@ -310,7 +310,8 @@ class _AfterImport:
 # at each call (function-level imports), so the probe sees every call
 _FIXED_PROBES = {
     "clear_sky_library_build": ("skycast.tasks.detect", "build_csl"),
-    "drift_check_sun_detection": ("skycast.tasks.calibrate", "detect_sun_window_fn"),
+    # the calibrate stage's sun detection: the drift check's input (and a refit's)
+    "calibrate_sun_detection": ("skycast.tasks.calibrate", "detect_sun_window_fn"),
     "drift_check_decision": ("skycast.camera.refresh", "recalibration_due"),
 }
 
@@ -467,6 +468,28 @@ def _du_mb(path: str | Path) -> float:
     return round(total / 2**20, 1)
 
 
+def _stored_mb(url: str, site: str) -> dict:
+    """Stored MB of the site's groups as the archive's snapshot lists them (icechunk's
+    manifest sizes: chunks, metadata and inline values; nothing is read), with each image
+    and preview cube per instrument."""
+    from zarr.core.sync import sync
+
+    from skycast.storage.archive import Archive
+
+    arc = Archive(url, "r")
+    store = arc.store
+
+    def mb(path: str) -> float:
+        return round(sync(store.getsize_prefix(path)) / 2**20, 2)
+
+    out: dict = {}
+    for name, g in arc.root[site].groups():
+        out[name] = mb(f"{site}/{name}")
+        if name in ("images", "previews"):
+            out[f"{name}_per_instrument"] = {i: mb(f"{site}/{name}/{i}") for i, _ in g.groups()}
+    return out
+
+
 def _fresh_branch(src: str, name: str) -> tuple[str, dict]:
     """A new branch ``name`` at the tip of the source's ``main`` (an old one of that name, its
     versions and the chunks only it referenced are deleted first); returns its URL and
@@ -616,8 +639,11 @@ def main(argv: list[str] | None = None) -> None:
                 res["cpu"]["numba_fresh_process"] = _numba_cold_and_cached(
                     out_path + ".numba", tmp)
             res["cpu"]["modules_imported_during_run"] = len(cpu["modules_imported_during_run"])
-            res["disk_MB"] = {"source": src_mb, "source_and_run": _du_mb(src)}
-            res["disk_MB"]["run_added"] = round(res["disk_MB"]["source_and_run"] - src_mb, 1)
+            res["disk_MB"] = {"source_folder": src_mb, "folder_after_run": _du_mb(src)}
+            res["disk_MB"]["run_added_to_folder"] = round(
+                res["disk_MB"]["folder_after_run"] - src_mb, 1)
+            res["disk_MB"]["stored_source_main"] = _stored_mb(src, "twin-ucsd")
+            res["disk_MB"]["stored_work_branch"] = _stored_mb(work, "twin-ucsd")
             cps = state.checkpoints(Archive(work, "r"), "twin-ucsd", a.day)
             res["stages"] = {s: {"status": child["stages"].get(s),
                                  "seconds": cps.get(s, {}).get("seconds"),
