@@ -58,3 +58,38 @@ def test_the_site_day_lock_on_a_branch_is_the_branchs(tmp_path):
     assert state.read_state(Archive(src, "r"), SITE, DAY)["lock"] is None
     assert tn.run_site_day(src, cj, SITE, DAY)["stages"]["report"]["status"] == "done"
     assert state.read_state(Archive(work, "r"), SITE, DAY)["lock"]["owner"] == "otherhost:1:abcd"
+
+
+def test_the_bench_reruns_on_a_fresh_branch_and_times_overlapping_calls(tmp_path):
+    import threading
+    import time
+
+    import numpy as np
+
+    from bench.nightly import _fresh_branch, _stored_mb, _Timed
+
+    src = str(tmp_path / "src.zarr")
+    a = Archive(src, "a")
+    a.ensure_site(SITE)
+    a.update_attrs(SITE, {"x": 0})
+    snap = Archive(src, "r").snapshot_id
+    work, info = _fresh_branch(src, "bench-x")
+    assert info == {"source_snapshot": snap, "old_branch_deleted_MB": 0.0}
+    with Archive(work, "a").transaction("a product") as w:  # chunks only the branch holds
+        w._wroot.require_group(f"{SITE}/products").create_array(
+            "p", data=np.random.default_rng(0).random((256, 256)), chunks=(256, 256))
+    assert _stored_mb(work, SITE)["products"] > 0.4 and "products" not in _stored_mb(src, SITE)
+    work2, info2 = _fresh_branch(src, "bench-x")  # the rerun: the old branch and its chunks go
+    assert work2 == work and info2["old_branch_deleted_MB"] > 0.4
+    assert not Archive(work2, "r")._has(f"{SITE}/products")
+    assert Archive(src, "r").snapshot_id == snap
+
+    t = _Timed(lambda s: time.sleep(s))
+    th = [threading.Thread(target=t, args=(0.5,)) for _ in range(2)]
+    for x in th:
+        x.start()
+    for x in th:
+        x.join()
+    s = t.summary()
+    assert s["calls"] == 2 and 0.5 <= s["wall_s"] < 0.9  # overlapping: counted once
+    assert s["thread_cpu_s"] < 0.1  # sleeping costs no CPU
