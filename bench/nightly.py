@@ -588,9 +588,9 @@ def main(argv: list[str] | None = None) -> None:
         if not a.skip_day and not a.render_only:
             res["decode_write_bound"] = _decode_write(src, "twin-ucsd")
             bound_s = sum(v["seconds"] for v in res["decode_write_bound"].values())
-            src_mb = _du_mb(src)
             branch = f"bench-nightly-t{a.threads}" + ("-seeded" if a.seed_calibration else "")
             work, wb = _fresh_branch(src, branch)
+            src_mb = _du_mb(src)  # after an earlier run's branch and its chunks went
             res["work_branch"] = {"url": work, **wb}
             if a.seed_calibration:
                 res["calibration_seeded_from_truth"] = _seed_calibrations(work, "twin-ucsd",
