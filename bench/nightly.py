@@ -8,11 +8,11 @@ a source archive (timed, not counted; ``--work-dir`` keeps it for the next run),
    written (encoded) into a fresh Zarr array with the archive's codec and chunks: the cost no
    ingest of those images can go below;
 2. ``nightly``: ``run_nightly_local`` in a fresh process over a branch of the source archive
-   (``<tag>-src.zarr#branch=bench-...``, made at the source's tip: it shares the images, nothing
-   is copied, and the source's ``main`` branch is never written; a rerun deletes the old branch
-   and its unreferenced chunks first and starts from a fresh one; ``work_branch`` in the JSON
-   checks the source's snapshot before and after) (the
-   ingest stage finds the images finished and only rewrites the sensors), every stage
+   (``<tag>-src.zarr#branch=bench-nightly-t<threads>[-seeded]``, made at the source's tip: it
+   shares the images, nothing is copied, and the source's ``main`` branch is never written; a
+   rerun deletes the old branch and the chunks only it held, then starts from a fresh one;
+   ``work_branch`` in the JSON checks the source's snapshot before and after; the ingest stage
+   finds the images finished and only rewrites the sensors), every stage
    (``ingest, calibrate, detect, motion, height, forecast, verify, report``; forecasts of every
    image of both HDR cameras over the demo domain, heights every 5 minutes, the height stage's
    default), the config's ``threads`` set by ``--threads``: wall-clock per stage, per image and
@@ -24,7 +24,8 @@ a source archive (timed, not counted; ``--work-dir`` keeps it for the next run),
    and the same kernels compiled in fresh processes with an empty and then a filled cache),
    the clear-sky library builds and the calibration drift check (the loaded machine makes
    wall-clock times vary; CPU seconds compare contended runs);
-   ``disk_MB``: the source archive and what the run added to it (its branch's chunks);
+   ``disk_MB``: the source folder before and after the run, and what the snapshots of ``main``
+   and of the run's branch store per group and instrument;
 4. ``--scaling``: two sites of ``--scaling-hours`` each (rendered beforehand, calibrations
    seeded from the twin's truth) on the Prefect engine with 1 and then 2 local Dask workers
    (efficiency = t1 / (2 t2)).
