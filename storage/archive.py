@@ -423,6 +423,9 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         if name in (BRANCH, self.branch):
             raise SkycastError(f"{self.url}: branch {name!r} is the one this archive uses; "
                                "name a new one")
+        if name == "current" or name.endswith(".current") or ".version-" in name:
+            raise SkycastError(f"{self.location}: branch name {name!r} is kept for versions "
+                               "(skycast.storage.versions); name another")
         if name in repo.list_branches():
             if not replace:
                 raise SkycastError(f"{self.location}: branch {name!r} exists already "

@@ -78,6 +78,8 @@ def test_urls_name_branches_and_the_default_is_main(tmp_path):
         a.create_branch("x")
     with pytest.raises(SkycastError, match="is the one this archive uses"):
         a.create_branch("main")
+    with pytest.raises(SkycastError, match="kept for versions"):
+        a.create_branch("current")
     with pytest.raises(SkycastError, match="cannot be deleted"):
         a.delete_branch("main")
     with pytest.raises(SkycastError, match="archive opened read-only"):
