@@ -106,8 +106,15 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                    step_s: float = 30.0, transposition: str = "haydavies",
                    shadow_maps: bool = False, snapshot_every: int = 0,
                    linke_turbidity: float | None = None,
-                   method_options: dict | None = None, steer_lag_s: float = 180.0) -> dict:
+                   method_options: dict | None = None, steer_lag_s: float = 180.0,
+                   shared: dict | None = None) -> dict:
     """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``.
+
+    ``shared``: a dict kept across the blocks of one run in one process
+    (:func:`run_forecast_local`): what does not depend on the block's issue times (the domain,
+    the height, motion and class sources, the image times) is read into it once, and the
+    sensor window of the whole run (``shared["sensors"]``, :func:`load_sensor_span`) is sliced
+    to each block's own window; each issue sees the same data as without it.
 
     ``steer_lag_s``: with the motion product's resolved layers, each issue advects with the
     pooled or a layer's motion, whichever carries the thick cloud of the image this long before
@@ -133,23 +140,30 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     from skycast.truth import truth_assisted, truth_attrs
 
     single_threaded_in_dask_worker()
-    arc = Archive(archive, "r")
-    cfg_site = arc.site_config(site)
-    if cfg_site is None:
-        raise BadInputError(f"{archive}:{site}", "the site has no configuration (position): "
-                            "the sun and the clear sky need it")
-    dom, ground_m = fi.resolve_geo_domain(fi.load_domain(domain), cfg_site)
-    grid = grid_from_domain(dom, altitude_m=ground_m)
-    targets = targets_from_domain(dom, grid)
-    cs = ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude_m,
-                  linke_turbidity=linke_turbidity)
+    memo = _Memo(shared)
+    arc = memo("archive", lambda: Archive(archive, "r"))
+
+    def _site_domain():
+        cfg_site = arc.site_config(site)
+        if cfg_site is None:
+            raise BadInputError(f"{archive}:{site}", "the site has no configuration "
+                                "(position): the sun and the clear sky need it")
+        dom, ground_m = fi.resolve_geo_domain(fi.load_domain(domain), cfg_site)
+        grid = grid_from_domain(dom, altitude_m=ground_m)
+        return cfg_site, grid, targets_from_domain(dom, grid)
+
+    cfg_site, grid, targets = memo(("domain", domain), _site_domain)
+    cs = memo(("clear_sky", linke_turbidity),
+              lambda: ClearSky(cfg_site.latitude, cfg_site.longitude, cfg_site.altitude_m,
+                               linke_turbidity=linke_turbidity))
     h = np.asarray(horizons_s if horizons_s is not None else horizons_grid(), float)
     issues = np.array([int(pd.Timestamp(x).value) for x in times], np.int64)
     kt_window = 7200.0
     t_hist, kt, basis, sources = fi.measured_kt(arc, site, targets, cs,
                                                 int(issues[0] - kt_window * 1e9),
                                                 int(issues[-1]), network=network,
-                                                transposition=transposition)
+                                                transposition=transposition,
+                                                sensors=(shared or {}).get("sensors"))
     fn = get_method(method)
     clouds: dict[int, CloudObservation] = {}
     notes: dict[str, str] = {}
@@ -167,16 +181,22 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
         # mapped with truth (a true camera, a calibration seeded from truth): the inputs made
         # through truth (*_truth products) are taken where there are any, and say so
         tr = bool(cam_assisted)
-        hs = fi.HeightSource(arc, site, height, height_m=height_m, truth=tr)
-        ms = fi.MotionSource(arc, site, instrument, truth=tr)
-        cls_name = fi.class_product(arc, site, instrument, classes, truth=tr)
-        rasters = fi.ClassRasters(arc, site, instrument, classes, truth=tr)  # opened once
+        hs = memo(("height", height, height_m, tr),
+                  lambda: fi.HeightSource(arc, site, height, height_m=height_m, truth=tr))
+        ms = memo(("motion", instrument, tr),
+                  lambda: fi.MotionSource(arc, site, instrument, truth=tr))
+        cls_name = memo(("class_product", instrument, classes, tr),
+                        lambda: fi.class_product(arc, site, instrument, classes, truth=tr))
+        rasters = memo(("rasters", instrument, classes, tr),  # opened once
+                       lambda: fi.ClassRasters(arc, site, instrument, classes, truth=tr))
+        cls_assisted = memo(("class_assisted", cls_name),
+                            lambda: fi.product_truth_assisted(arc, site, cls_name)) \
+            if classes == "product" else ()
         cam_assisted = tuple(sorted(set(cam_assisted) | set(hs.truth_assisted)
-                                    | set(ms.truth_assisted)
-                                    | set(fi.product_truth_assisted(arc, site, cls_name)
-                                          if classes == "product" else ())))
+                                    | set(ms.truth_assisted) | set(cls_assisted)))
         maps_cache: dict[tuple[int, float], np.ndarray] = {}
-        ftimes = fi.frame_times(arc, site, instrument, classes, truth=tr) \
+        ftimes = memo(("frame_times", instrument, classes, tr),
+                      lambda: fi.frame_times(arc, site, instrument, classes, truth=tr)) \
             if steer_lag_s else None
         chooser = VelocityChooser()
         # the measured point targets: the checks of the candidate motions
@@ -264,6 +284,35 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
             "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in ISSUE_FLAGS},
             "notes": notes,
             "truth_assisted": assisted}
+
+
+class _Memo:
+    """``memo(key, make)``: ``shared[key]``, made once (no ``shared``: made every call)."""
+
+    def __init__(self, shared: dict | None) -> None:
+        self.shared = shared
+
+    def __call__(self, key, make):
+        if self.shared is None:
+            return make()
+        if key not in self.shared:
+            self.shared[key] = make()
+        return self.shared[key]
+
+
+def load_sensor_span(archive: str, site: str, blocks: list[list[str]], *,
+                     network: str | None = None, kt_window_s: float = 7200.0) -> dict:
+    """The sensor networks' records over every block's measurement window (``kt_window_s``
+    before a block's first issue to its last), read once, in memory, for
+    :func:`skycast.tasks.forecast_inputs.measured_kt` to slice per block."""
+    arc = Archive(archive, "r")
+    first = int(pd.Timestamp(blocks[0][0]).value) - int(kt_window_s * 1e9)
+    last = int(pd.Timestamp(blocks[-1][-1]).value)
+    nets = arc.networks(site)
+    if network is not None:
+        nets = [n for n in nets if n == network]
+    t0, t1 = np.datetime64(first, "ns"), np.datetime64(last, "ns")
+    return {net: arc.sensors(site, net).sel(time=slice(t0, t1)).load() for net in nets}
 
 
 def merge_stored_issues(arc: Archive, site: str, name: str, ds):
@@ -429,9 +478,13 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
     blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
                                issue_every_s=issue_every_s, block_size=block_size)
     scratch = scratch_for(archive)
+    # read once for all blocks: the sensor window, the domain, the height, motion and class
+    # sources (each block still sees only its own window: forecast_block)
+    shared = {"sensors": load_sensor_span(archive, site, blocks,
+                                          network=opts.get("network"))}
     try:
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
-                              **opts) for b in blocks]
+                              shared=shared, **opts) for b in blocks]
         return finish_forecast(archive, site, instrument, res, provenance=forecast_provenance(
             site, instrument, domain, start, end, opts), keep_other_issues=keep_other_issues)
     finally:

@@ -394,9 +394,13 @@ class MotionSource:
 
 
 def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_ns: int, *,
-                network: str | None = None, transposition: str = "haydavies"
+                network: str | None = None, transposition: str = "haydavies",
+                sensors: dict[str, xr.Dataset] | None = None
                 ) -> tuple[np.ndarray, np.ndarray, list[str], dict[str, str]]:
     """Measured clear-sky index of each target over ``[start, end]``.
+
+    ``sensors``: the networks' records already read over a span holding ``[start, end]``
+    (:func:`skycast.tasks.forecast.load_sensor_span`), sliced here instead of read again.
 
     Returns
     -------
@@ -422,7 +426,7 @@ def measured_kt(arc: Archive, site: str, targets, clear_sky, start_ns: int, end_
     t1 = np.datetime64(int(end_ns), "ns")
     cols: dict[int, tuple[np.ndarray, np.ndarray, str, str]] = {}
     for net in nets:
-        ds = arc.sensors(site, net)
+        ds = sensors[net] if sensors is not None and net in sensors else arc.sensors(site, net)
         stations = [str(s) for s in ds["station"].values]
         # the window read once (one read per network, not one per target and variable)
         sub = ds.sel(time=slice(t0, t1)).load()

@@ -109,7 +109,7 @@ def blend_archive_kt(kt_images: np.ndarray, kt_persistence: np.ndarray, kt_mean:
         prior = np.zeros((p * cols.size, q, 2))
         prior[..., 1] = 1.0
         w = blend_weights(comps, o, rows_it, kn, wt, window_s=window_s, min_pairs=min_pairs,
-                          prior=prior)
+                          prior=prior, rows=np.arange(p) * cols.size)
         weights = w.reshape(p, cols.size, q, 2)[:, 0]
     full = np.stack([kp, km, xi], axis=-1)
     out = blend(full, np.broadcast_to(weights[:, :, None, :], (p, q, n_t, 2)))

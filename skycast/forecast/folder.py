@@ -243,7 +243,8 @@ def blend_prior(r_fill: np.ndarray) -> np.ndarray:
 def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.ndarray,
                   valid_ns: np.ndarray, weight: np.ndarray, *, window_s: float = 10800.0,
                   min_pairs: int = 20, ridge: float = 0.1,
-                  prior: np.ndarray | None = None) -> np.ndarray:
+                  prior: np.ndarray | None = None,
+                  rows: np.ndarray | None = None) -> np.ndarray:
     """Blend weights (p, q, 2) of ``[k_2h, x_img]`` against ``k_sp`` (module docstring, step 3).
 
     Parameters
@@ -266,6 +267,11 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
     prior : ndarray (p, q, 2), optional
         Prior weights ``[a_2h, a_img]`` (module docstring, step 3); default 0 (smart
         persistence).
+    rows : ndarray of int, optional
+        Only these rows (issues) are fitted, the others keep the prior; every row still
+        trains the fitted ones. The archive forecast's rows of one issue (one per target)
+        share their training set, so it fits one row per issue
+        (:func:`skycast.forecast.combine.blend_archive_kt`).
     """
     c = np.asarray(components, float)
     p, q, _ = c.shape
@@ -279,9 +285,10 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
         np.broadcast_to(np.asarray(prior, float), (p, q, 2)))
     out = pri.copy()
     win = int(window_s * 1e9)
+    fit = range(p) if rows is None else [int(i) for i in np.asarray(rows).ravel()]
     for k in range(q):
         vk = valid_ns[:, k]
-        for i in range(p):
+        for i in fit:
             t = issue_ns[i]
             sel = good[:, k] & (vk <= t) & (issue_ns >= t - win)
             if sel.sum() < min_pairs:

@@ -198,3 +198,28 @@ def test_latlon_domain_forecasts_as_its_enu_domain(twin, tmp_path):
     a, b = ds[0]["ghi"].values, ds[1]["ghi"].values
     assert np.isfinite(a).mean() > 0.9 and np.isfinite(b).mean() > 0.9
     np.testing.assert_allclose(b, a, rtol=0.02, atol=5.0)  # W m-2
+
+
+def test_blocks_sharing_their_inputs_equal_blocks_reading_their_own(twin, tmp_path):
+    """Blocks of one run reading the sensors, heights, motion and classes once (``shared``)
+    give the very cubes of blocks that read them each (each block slices its own window)."""
+    import xarray as xr
+
+    from skycast.tasks.forecast import forecast_block, load_sensor_span, plan_forecast
+
+    url, dom = twin
+    blocks = plan_forecast(url, "tiny", "cam", classes="truth", block_size=5)[:3]
+    assert len(blocks) == 3
+    kw = {"classes": "truth", "camera": "truth", "horizons_s": [0.0, 120.0]}
+    shared = {"sensors": load_sensor_span(url, "tiny", blocks)}
+    for k, b in enumerate(blocks):
+        own = forecast_block(url, "tiny", "cam", b, domain=dom,
+                             scratch_dir=str(tmp_path / f"own{k}"), **kw)
+        sh = forecast_block(url, "tiny", "cam", b, domain=dom,
+                            scratch_dir=str(tmp_path / f"sh{k}"), shared=shared, **kw)
+        a, c = (xr.open_zarr(r["path"], consolidated=False).load() for r in (own, sh))
+        assert set(a.data_vars) == set(c.data_vars) and a.attrs == c.attrs
+        for v in a.data_vars:
+            np.testing.assert_array_equal(c[v].values, a[v].values, err_msg=v)
+        assert own["flags"] == sh["flags"]
+    assert ("motion", "cam", True) in shared  # read once for the three blocks

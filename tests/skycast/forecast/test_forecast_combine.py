@@ -113,3 +113,26 @@ def test_statistics_method_lies_between_persistence_and_the_two_hour_mean():
     # relaxation grows with the horizon: farther from persistence at 15 min than at 5
     d5, d15 = np.abs(st[:, 1] - pe[:, 1]), np.abs(st[:, 2] - pe[:, 2])
     assert (d15 >= d5 - 1e-12).all() and d15.mean() > d5.mean()
+
+
+def test_blend_weights_of_chosen_rows_equal_the_full_fit():
+    """Fitting only some rows (one per issue in the archive blend) gives those rows the very
+    weights of the full fit, trained on every row, and leaves the others at the prior."""
+    from skycast.forecast.folder import blend_weights
+
+    rng = np.random.default_rng(3)
+    p, q = 90, 3
+    issue = T0 + np.arange(p, dtype=np.int64) * 30 * 10**9
+    valid = issue[:, None] + (np.array([60.0, 300.0, 600.0]) * 1e9).astype(np.int64)[None]
+    comps = rng.uniform(0.3, 1.0, (p, q, 3))
+    obs = 0.4 * comps[..., 2] + 0.6 * comps[..., 0] + rng.normal(0, 0.02, (p, q))
+    wt = rng.uniform(0.5, 1.0, (p, q))
+    prior = np.zeros((p, q, 2))
+    prior[..., 1] = 1.0
+    full = blend_weights(comps, obs, issue, valid, wt, min_pairs=10, prior=prior)
+    rows = np.arange(0, p, 4)
+    part = blend_weights(comps, obs, issue, valid, wt, min_pairs=10, prior=prior, rows=rows)
+    np.testing.assert_array_equal(part[rows], full[rows])
+    rest = np.setdiff1d(np.arange(p), rows)
+    np.testing.assert_array_equal(part[rest], prior[rest])
+    assert not np.array_equal(full[rows], prior[rows])  # the late rows were fitted
