@@ -63,11 +63,12 @@ def _window_ns(start: str | None, end: str | None) -> tuple[int | None, int | No
 def plan_forecast(archive: str, site: str, instrument: str, start: str | None = None,
                   end: str | None = None, *, classes: str = "product",
                   issue_every_s: float | None = None, block_size: int = 60,
-                  camera: str = "auto") -> list[list[str]]:
+                  camera: str = "auto", shared: dict | None = None) -> list[list[str]]:
     """Blocks of ISO issue times: the images of ``[start, end]``, at most one per
     ``issue_every_s`` (None: every image); those of ``cloud_class/<instrument>_truth`` where
     ``camera`` (at ``start``) is mapped with truth and detection wrote one
-    (:func:`skycast.tasks.forecast_inputs.class_product`)."""
+    (:func:`skycast.tasks.forecast_inputs.class_product`). ``shared``: the image times are
+    kept there for the run's blocks (:func:`forecast_block`)."""
     from skycast.storage.cameras import camera_for
     from skycast.tasks.forecast_inputs import frame_times
 
@@ -78,7 +79,8 @@ def plan_forecast(archive: str, site: str, instrument: str, start: str | None = 
                              at=None if a is None else pd.Timestamp(a, tz="UTC")).truth_assisted)
     except BadInputError:  # no camera: the forecast itself says so
         tr = False
-    t = frame_times(arc, site, instrument, classes, truth=tr)
+    t = _Memo(shared)(("frame_times", instrument, classes, tr),
+                      lambda: frame_times(arc, site, instrument, classes, truth=tr))
     if a is not None:
         t = t[t >= a]
     if b is not None:
@@ -458,13 +460,14 @@ def forecast_provenance(site, instrument, domain, start, end, opts) -> dict:
 
 def plan_forecast_run(archive: str, site: str, instrument: str, start: str | None,
                       end: str | None, opts: dict, *, issue_every_s: float | None = None,
-                      block_size: int = 60) -> list:
+                      block_size: int = 60, shared: dict | None = None) -> list:
     """The blocks of a forecast run (:func:`plan_forecast`); ``opts`` (the block options) get
     the default baselines where none are named."""
     opts.setdefault("baselines", DEFAULT_BASELINES)
     return plan_forecast(archive, site, instrument, start, end,
                          classes=opts.get("classes", "product"), issue_every_s=issue_every_s,
-                         block_size=block_size, camera=opts.get("camera", "auto"))
+                         block_size=block_size, camera=opts.get("camera", "auto"),
+                         shared=shared)
 
 
 def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
@@ -475,13 +478,14 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
     written once (:func:`finish_forecast`; ``keep_other_issues``: the stored issue times
     outside ``start``..``end`` stay)."""
     opts = forecast_kwargs(**options)
+    # read once for all blocks: the image times, the sensor window, the domain, the height,
+    # motion and class sources (each block still sees only its own window: forecast_block)
+    shared: dict = {}
     blocks = plan_forecast_run(archive, site, instrument, start, end, opts,
-                               issue_every_s=issue_every_s, block_size=block_size)
+                               issue_every_s=issue_every_s, block_size=block_size,
+                               shared=shared)
     scratch = scratch_for(archive)
-    # read once for all blocks: the sensor window, the domain, the height, motion and class
-    # sources (each block still sees only its own window: forecast_block)
-    shared = {"sensors": load_sensor_span(archive, site, blocks,
-                                          network=opts.get("network"))}
+    shared["sensors"] = load_sensor_span(archive, site, blocks, network=opts.get("network"))
     try:
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
                               shared=shared, **opts) for b in blocks]
