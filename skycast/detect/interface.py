@@ -105,14 +105,37 @@ class SolarGeometry:
         return scattering_angle_deg(self.zenith_deg, self.azimuth_deg, self.sun_zenith_deg,
                                     self.sun_azimuth_deg).astype(np.float32)
 
+    def _near_sun_by_zenith(self, max_deg: float) -> np.ndarray:
+        """:meth:`near_sun` without view vectors (its docstring)."""
+        from skycast.geometry.rays import scattering_angle_deg
+
+        zen = np.asarray(self.zenith_deg)
+        az = np.asarray(self.azimuth_deg)
+        if zen.shape != az.shape or zen.size < 4096:
+            with np.errstate(invalid="ignore"):
+                return self.scattering_deg() < max_deg
+        sz = float(self.sun_zenith_deg)
+        with np.errstate(invalid="ignore"):
+            cand = np.flatnonzero(np.abs(zen.ravel() - sz) <= max_deg + 1e-3)
+        out = np.zeros(zen.shape, bool)
+        if cand.size:
+            chi = scattering_angle_deg(zen.ravel()[cand], az.ravel()[cand], sz,
+                                       self.sun_azimuth_deg).astype(np.float32)
+            with np.errstate(invalid="ignore"):
+                out.ravel()[cand[chi < max_deg]] = True
+        return out
+
     def near_sun(self, max_deg: float) -> np.ndarray:
         """(h, w) bool: ``scattering_deg() < max_deg``. With :attr:`view` the angle is computed
         only for the pixels whose vertical component is close enough to the sun's to be
         within ``max_deg`` (the chord ``|v - s|`` is at least ``|v_z - s_z|``), so the same
-        pixels at a fraction of the cost."""
+        pixels at a fraction of the cost. Without :attr:`view` the angle takes the haversine
+        form of :meth:`scattering_deg` only on the pixels whose zenith angle is within
+        ``max_deg`` (and a margin) of the sun's (the angle between two directions is at least
+        the difference of their zenith angles): the same formula on the same values, so the
+        same pixels as the whole image's angles."""
         if self.view is None:
-            with np.errstate(invalid="ignore"):
-                return self.scattering_deg() < max_deg
+            return self._near_sun_by_zenith(float(max_deg))
         from skycast.geometry.rays import directions
 
         vz = self.view.components[2]
