@@ -135,6 +135,22 @@ def test_near_sun_from_the_view_vectors_equals_the_scattering_angle_rule():
         assert np.array_equal(plain.near_sun(45.0), plain.scattering_deg() < 45.0)
 
 
+def test_near_sun_without_view_vectors_equals_the_whole_image_rule():
+    """The zenith-band shortcut of near_sun (images of 4096 pixels and more) marks exactly
+    the pixels of the scattering angle over the whole image, float32 and float64 views."""
+    model = _camera()
+    zen, az = model.view_directions(N, N)  # 161 x 161 >= 4096 pixels
+    for dt in (np.float64, np.float32):
+        z, a = zen.astype(dt), az.astype(dt)
+        for sz, saz in ((20.0, 130.0), (0.3, 10.0), (75.0, 250.0), (89.0, 0.0)):
+            geo = SolarGeometry(z, a, sz, saz, None)
+            for deg in (2.5, 10.0, 45.0):
+                with np.errstate(invalid="ignore"):
+                    want = geo.scattering_deg() < deg
+                assert np.array_equal(geo.near_sun(deg), want), (dt, sz, saz, deg)
+            assert want.sum() > 100  # the 45 deg disc holds pixels
+
+
 def test_frame_without_the_ratio_field_has_the_same_classes():
     model = _camera()
     zen, az = model.view_directions(N, N)
