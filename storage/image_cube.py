@@ -86,6 +86,33 @@ def encoding_of(provenance: str) -> str:
     return "display" if method == "single-8bit" else "linear"
 
 
+class SlotReader:
+    """The images of a block of slots of one cube (:meth:`ImageCubeMixin.slot_reader`)."""
+
+    def __init__(self, image, scale: dict[int, Any], encodings: dict[int, str]):
+        self._image, self._scale, self._enc = image, scale, encodings
+
+    def radiance(self, slot: int) -> np.ndarray:
+        """The slot's image decoded like :meth:`ImageCubeMixin.radiance_slot`."""
+        return decode_radiance(self._image[int(slot)], self._scale[int(slot)])
+
+    def encoding(self, slot: int) -> str:
+        """The slot's encoding like :meth:`ImageCubeMixin.image_encoding`."""
+        return self._enc[int(slot)]
+
+
+def read_slots(g, slots) -> SlotReader:
+    """:meth:`ImageCubeMixin.slot_reader` on an open image cube group ``g``."""
+    idx = np.asarray([int(s) for s in slots], dtype=np.int64)
+    if idx.size:
+        scale = np.asarray(g["scale_factor"].oindex[idx])
+        prov = np.asarray(g["provenance"].oindex[idx])
+    else:
+        scale = prov = np.zeros(0)
+    return SlotReader(g["image"], {int(s): scale[k] for k, s in enumerate(idx)},
+                      {int(s): encoding_of(prov[k]) for k, s in enumerate(idx)})
+
+
 def _times_ns(times: Any, source: str) -> np.ndarray:
     """UTC ns of archive times (``skycast.times`` rule).
 
@@ -508,6 +535,14 @@ class ImageCubeMixin:
         """The image of a slot decoded like :meth:`radiance` (:func:`decode_radiance`)."""
         g = self._group(self._img_path(site, instrument))
         return decode_radiance(g["image"][int(slot)], g["scale_factor"][int(slot)])
+
+    def slot_reader(self, site: str, instrument: str, slots) -> SlotReader:
+        """A reader of the images of ``slots`` (a block): the cube's arrays opened once and
+        every slot's ``scale_factor`` and provenance read in one selection each (one-element
+        chunks: read one image at a time, they cost as much again as the image's own read).
+        Its :meth:`SlotReader.radiance` and :meth:`SlotReader.encoding` give what
+        :meth:`radiance_slot` and :meth:`image_encoding` give."""
+        return read_slots(self._group(self._img_path(site, instrument)), slots)
 
     def image_encoding(self, site: str, instrument: str, slot: int | None = None,
                        time: Any = None) -> str:

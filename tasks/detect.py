@@ -27,7 +27,7 @@ import xarray as xr
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
-from skycast.storage.image_cube import decode_radiance
+from skycast.storage.image_cube import read_slots
 from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.times import to_utc, to_utc_timestamp
 
@@ -342,6 +342,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
         zs = azs = np.full(len(times), np.nan)
     inst = arc.instrument_config(site, instrument)
     written = 0
+    reader = read_slots(g, slots)  # the block's scale factors and encodings in one read each
     # one commit for the block: its images' rows and ledger marks appear together or not at all
     with arc.transaction(f"detect {site}/{instrument} slots {slots[:1]}..{slots[-1:]}"):
         run: list[tuple[int, xr.Dataset]] = []  # consecutive slots, written as one region
@@ -349,8 +350,8 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
             if run and slot != run[-1][0] + 1:
                 written += _write_run(arc, site, name, run)
                 run = []
-            run.append((slot, _detect_one(g, slot, method, options, lib,
-                                          enc=_encoding(arc, site, instrument, slot), zen=zen,
+            run.append((slot, _detect_one(reader, slot, method, options, lib,
+                                          enc=reader.encoding(slot), zen=zen,
                                           az=az, vv=vv, zs=float(zs[k]), azs=float(azs[k]),
                                           cal_id=cal_id, sky_base=sky_base, inst=inst)))
         if run:
@@ -366,14 +367,14 @@ def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Datas
     return len(run)
 
 
-def _detect_one(g, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
+def _detect_one(reader, slot: int, method: str, options: dict | None, lib, *, enc: str, zen, az,
                 zs: float, azs: float, cal_id, sky_base, inst, vv=None) -> xr.Dataset:
     """Detect one archived image: its row of the class product (the per-image step,
     :func:`skycast.detect.frame.detect_frame`)."""
     from skycast.detect.frame import detect_frame
     from skycast.detect.interface import SolarGeometry
 
-    img = decode_radiance(g["image"][slot], g["scale_factor"][slot])
+    img = reader.radiance(slot)
     geometry = None
     if zen is not None and np.isfinite(zs):
         geometry = SolarGeometry(zen, az, zs, azs, cal_id, view=vv)

@@ -21,11 +21,12 @@ def _reader(arc: Archive, site: str, instrument: str, ds):
     (:meth:`Archive.images`), its chunk read straight from the cube at the view's ``slot``
     (the same values as ``ds["image"].isel(time=i)``, without a lazy-array graph per image)."""
     g = arc.root[f"{site}/images/{instrument}"]
+    image, scale = g["image"], g["scale_factor"]  # opened once: each costs a metadata read
     slots = ds["slot"].values
 
     def read(i: int) -> np.ndarray:
         s = int(slots[i])
-        return decode_radiance(g["image"][s], g["scale_factor"][s])
+        return decode_radiance(image[s], scale[s])
 
     return read
 
@@ -148,13 +149,15 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
                             cfg.longitude, cfg.altitude_m) if len(sel)
                else (np.array([]), np.array([])))
     added = 0
+    sky_base = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
+    sky_base.flags.writeable = False  # shared by the images' masks (never written in place)
     for k, i in enumerate(sel):
         if added >= max_images:
             break
         if np.isfinite(clear[k]) and not clear[k]:
             continue
         img = read(int(i))
-        sky = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
+        sky = sky_base
         if is_tsi:
             sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
         if not np.isfinite(clear[k]):

@@ -211,13 +211,17 @@ def _finished_slots(arc: Archive, site: str, instrument: str, times) -> list[int
 
 
 def _frame(arc: Archive, site: str, instrument: str, t, proj, sky, kind: str, band=None,
-           slot: int | None = None):
+           slot: int | None = None, reader=None):
     """Ratio map and cloud fraction of one image: the per-image step
     (:func:`skycast.detect.frame.detect_frame`, the default method) on the camera's sky, with
     the TSI's shadowband left out (it turns with the sun: a moving dark strip, not cloud).
-    ``slot``: the image's slot when already looked up (:func:`_finished_slots`)."""
+    ``slot``: the image's slot when already looked up (:func:`_finished_slots`); ``reader``:
+    the block's :meth:`~skycast.storage.image_cube.ImageCubeMixin.slot_reader` holding it."""
     if slot is None:
         slot = _finished_slots(arc, site, instrument, [t])[0]
+    if reader is not None:
+        return _frame_of(reader.radiance(slot)[..., :3], reader.encoding(slot), t, proj, sky,
+                         band)
     rgb = arc.radiance_slot(site, instrument, slot)[..., :3]
     return _frame_of(rgb, arc.image_encoding(site, instrument, slot=slot), t, proj, sky, band)
 
@@ -259,11 +263,13 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     out = []
     prev = None
     slots = _finished_slots(arc, site, instrument, times)
+    reader = arc.slot_reader(site, instrument, slots)  # scale factors, encodings: one read
     for iso, slot in zip(times, slots, strict=True):
         # each image is read and mapped once: it is the later map of one pair and the earlier
         # of the next (and so is its smoothed map, for the NCC vectors)
         t = pd.Timestamp(iso)
-        cur = [t, *_frame(arc, site, instrument, t, proj, sky, kind, band, slot=slot), None]
+        cur = [t, *_frame(arc, site, instrument, t, proj, sky, kind, band, slot=slot,
+                          reader=reader), None]
         cur.append(prepare(cur[1]) if prepare is not None else None)
         if prev is not None:
             dt = (cur[0] - prev[0]).total_seconds()
