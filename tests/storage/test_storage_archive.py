@@ -92,6 +92,29 @@ def test_write_read_idempotent_and_ledger(url):
         a.radiance(SITE.id, "cam1", T[0])
 
 
+def test_slot_reader_gives_each_slot_s_image_and_encoding(url):
+    """A block's reader (scale factors and provenance read in one selection each) decodes
+    every slot as radiance_slot does and names its encoding as image_encoding does."""
+    a = Archive(url, "w")
+    a.ensure_site(SITE)
+    a.ensure_image_cube(SITE.id, INST, T, height=8, width=10, preview_size=(4, 5))
+    a.write_image(SITE.id, "cam1", T[0], _img(7), scale_factor=0.5,
+                  provenance={"method": "single-8bit"})
+    a.write_image(SITE.id, "cam1", T[2], _img(9), scale_factor=0.125,
+                  provenance={"method": "raw-hdr"})
+    a.write_image(SITE.id, "cam1", T[3], _img(3), scale_factor=2.0)
+    r = a.slot_reader(SITE.id, "cam1", [3, 0, 2])
+    for s in (0, 2, 3):
+        want = a.radiance_slot(SITE.id, "cam1", s)
+        got = r.radiance(s)
+        assert got.dtype == want.dtype and np.array_equal(got, want, equal_nan=True)
+        assert r.encoding(s) == a.image_encoding(SITE.id, "cam1", slot=s)
+    assert [r.encoding(s) for s in (0, 2, 3)] == ["display", "linear", "linear"]
+    assert r.radiance(2)[0, 0, 0] == 9 * 0.125 and r.radiance(3)[0, 0, 0] == 6.0
+    with pytest.raises(KeyError):
+        r.radiance(1)  # not in the block
+
+
 def test_late_images_appended_without_touching_stored_chunks(url):
     a = Archive(url, "w")
     a.ensure_site(SITE)
