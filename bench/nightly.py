@@ -83,17 +83,20 @@ def _scene(tmp: Path, hours: float, cadence_s: float, size: int, site: str = "tw
     return p
 
 
-def _config(tmp: Path, scenes: dict[str, Path], stages: list[str]) -> Path:
+def _config(tmp: Path, scenes: dict[str, Path], stages: list[str],
+            height_working_size: int | None = None) -> Path:
     from skycast.storage.configs import default_configs_dir
 
     pair = yaml.safe_load((default_configs_dir() / "pairs" / "twin-demo.yaml").read_text())
     sites = []
+    height_size = ({} if height_working_size is None else
+                   {"working_size_px": height_working_size if height_working_size > 0 else None})
     for sid, scene in scenes.items():
         pp = tmp / f"pair-{sid}.yaml"
         pair["site"] = sid
         pp.write_text(yaml.safe_dump(pair))
         sites.append({"id": sid, "sources": [{"kind": "twin", "scene": str(scene)}],
-                      "options": {"height": {"pairs": [str(pp)]},
+                      "options": {"height": {"pairs": [str(pp)], **height_size},
                                   "forecast": {"domain": str(_domain(tmp, sid))}}})
     p = tmp / "nightly.yaml"
     p.write_text(yaml.safe_dump({"sites": sites, "stages": stages}))
@@ -554,6 +557,9 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-numba-probe", action="store_true",
                     help="skip compiling the run's numba kernels in fresh processes (empty "
                     "and filled cache)")
+    ap.add_argument("--height-working-size", type=int, default=None,
+                    help="the nightly height stage's working_size_px (0: the dp method's own "
+                    "512 px; default: the nightly config's default)")
     ap.add_argument("--work-dir", default=None,
                     help="keep the rendered input here and reuse it on the next run")
     a = ap.parse_args(argv)
@@ -600,7 +606,8 @@ def main(argv: list[str] | None = None) -> None:
                 res["truth_note"] = ("TRUTH-ASSISTED: calibrations seeded from the twin's true "
                                      "cameras; every product mapped with them is named "
                                      "*_truth")
-            cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages), a.threads)
+            cfg = _threads(_config(tmp, {"twin-ucsd": scene}, stages, a.height_working_size),
+                           a.threads)
             out_path = str(tmp / "nightly-child.json")
             ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t_spawn = time.time()

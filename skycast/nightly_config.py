@@ -108,19 +108,22 @@ class HeightOptions(_Strict):
     every_s: float | None = Field(300.0, gt=0, description="at most one height per this many "
                                   "seconds (None: every simultaneous pair)")
     working_size_px: int | None = Field(
-        256, ge=32, le=4096, description="longest side [px] of the rectified pseudo-images the "
+        384, ge=32, le=4096, description="longest side [px] of the rectified pseudo-images the "
         "dp method matches (seed chapter 5: section 5.3.5, Algorithm 4; its own default, 512, "
         "when None; other methods keep theirs); a pair file's options.dp.max_size_px wins")
     """The stereo working resolution of the nightly run (seed chapter 5, section 5.3.5:
     the pseudo-images' size N x M of eq. 5.8, here their longest side). The seed samples the
     pseudo-images at about the fisheye's resolution at the window centre, capped at 512 px;
-    the nightly run matches at 256 px with the seed's 41 x 41 NCC window (section 5.4.1), a
-    quarter of the pixels and half the disparity band, so the NCC volume and Algorithm 5 cost
-    about an eighth. Measured on the 25 pairs of the nightly bench's 2-hour 1000 px twin
-    window (``python bench/stereo_nightly.py``, BENCHMARKS.md "Stereo cloud height"): median
-    absolute height error against the twin's truth 0.248 % (3.8 m) at 256 px against 0.146 %
-    (3.7 m) at 512 px, worst pair 0.41 %: within the 2 % of the full-scale issue; 0.235 s of
-    CPU per pair against 0.90 s."""
+    the nightly run matches at 384 px with the seed's 41 x 41 NCC window (section 5.4.1), a
+    little over half the pixels and three quarters of the disparity band. Measured on the 25
+    pairs of the nightly bench's 2-hour 1000 px twin window (``python bench/stereo_nightly.py
+    --sizes 256 384 512``, BENCHMARKS.md "Stereo cloud height"): median absolute height error
+    against the twin's truth 0.161 % (3.7 m) at 384 px, 0.248 % (3.8 m) at 256 px, 0.146 %
+    (3.7 m) at 512 px, all within the 2 % of the full-scale issue; 0.28 / 0.17 / 0.59 s of CPU
+    per pair. 384 px rather than 256 px because of the forecasts: through the whole nightly run
+    (``bench/nightly.py --hours 2 ... --height-working-size``) the RMSE skill at 5 / 10 / 15 min
+    moved by at most 0.003 at 384 px from 512 px, by up to 0.011 at 256 px (the full-scale
+    issue allows 0.01)."""
 
 
 class ForecastOptions(_Strict):

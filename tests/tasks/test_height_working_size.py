@@ -18,7 +18,7 @@ from stereo_pair_files import TIME, write_twin_pair  # noqa: E402
 
 
 def test_working_size_option_is_strict_with_the_measured_default():
-    assert HeightOptions().working_size_px == 256
+    assert HeightOptions().working_size_px == 384
     assert HeightOptions(working_size_px=None).working_size_px is None
     for bad in ({"working_size_px": 8}, {"working_size_px": 300.5}, {"working_size": 256}):
         with pytest.raises(ValidationError):

@@ -1,6 +1,6 @@
 """The nightly stereo working size and the cached stereo geometry (seed chapter 5).
 
-The nightly run matches pseudo-images of 256 px on the longest side (``height.working_size_px``,
+The nightly run matches pseudo-images of 384 px on the longest side (``height.working_size_px``,
 seed section 5.3.5) instead of the dp method's 512; the full-scale issue allows a reduced
 resolution while the median height error on the twin stays within 2 %. The image-independent
 geometry (rectification, Algorithms 2-3; the sampling maps of Algorithm 4; the disparity band;
@@ -40,17 +40,24 @@ def cirrus500():
     return render_pair(stereo_scene(1000.0, [layer(7000.0, "cirrus")], size_px=500))
 
 
+def test_nightly_default_working_size_is_tested():
+    from skycast.nightly_config import HeightOptions
+
+    assert HeightOptions().working_size_px == 384
+
+
+@pytest.mark.parametrize("size_px", [256, 384])  # 384: the nightly default (HeightOptions)
 @pytest.mark.parametrize("which,height_m,measured", [
     # median errors measured at 256 / 512 px: 0.10 % / 0.13 % (1.4 m / 2.0 m) under cumulus,
     # 0.17 % / 0.18 % (11.8 m / 12.4 m) under cirrus
     ("pair500", HEIGHT_M, 0.005), ("cirrus500", 7000.0, 0.005)])
 def test_reduced_working_size_keeps_the_median_height_error_within_2_percent(
-        which, height_m, measured, request):
+        which, height_m, measured, size_px, request):
     pair = request.getfixturevalue(which)
     full = _dp(pair)
-    red = _dp(pair, max_size_px=256)  # the nightly default working size
+    red = _dp(pair, max_size_px=size_px)
     assert max(full.info["pseudo_image_px"]) == 512
-    assert max(red.info["pseudo_image_px"]) == 256
+    assert max(red.info["pseudo_image_px"]) == size_px
     e_full = np.abs(full.heights_m - height_m)
     e_red = np.abs(red.heights_m - height_m)
     assert red.heights_m.size > 5000, "too few triangulated points at the working size"
