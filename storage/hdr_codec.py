@@ -270,6 +270,10 @@ class PredictiveHDRCodec(ArrayBytesCodec):
         return self._encode_sync(chunk_array, chunk_spec)
 
     def compute_encoded_size(self, input_byte_length: int, _chunk_spec: ArraySpec) -> int:
+        """Not a stub: zarr's ``ArrayBytesCodec`` contract for a codec whose output size depends
+        on the data (``zarr.abc.codec``: "Raises a NotImplementedError for codecs with
+        variable-sized outputs (e.g. compressors)"), as zarr's own Blosc and Zstd codecs do; zarr
+        calls it only for sharding's fixed-size index, which this codec never encodes."""
         raise NotImplementedError(f"{CODEC_NAME} chunks have a data-dependent size")
 
 
