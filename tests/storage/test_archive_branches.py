@@ -6,7 +6,6 @@ stored key."""
 from __future__ import annotations
 
 import pickle
-import uuid
 
 import numpy as np
 import pandas as pd
@@ -24,13 +23,6 @@ SITE = SiteConfig(id="testsite", latitude=32.88, longitude=-117.23, altitude_m=1
                   camera_timezone="America/Los_Angeles")
 INST = InstrumentConfig(id="cam1", site="testsite", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=4, freq="30s", tz="UTC")
-
-
-@pytest.fixture(params=["local", "memory"])
-def url(request, tmp_path):
-    if request.param == "local":
-        return str(tmp_path / "a.zarr")
-    return f"memory://{uuid.uuid4().hex}.zarr"
 
 
 def _img(v):

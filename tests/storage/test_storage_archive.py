@@ -16,18 +16,13 @@ from skycast.config import InstrumentConfig, SiteConfig
 from skycast.errors import BadInputError, SkycastError
 from skycast.storage.archive import LAYOUT_VERSION, TIME_CHUNK, Archive
 from skycast.storage.integrity import changed_keys, stored_digests
+from skycast.times import to_datetime64, to_naive_utc
 
 SITE = SiteConfig(id="testsite", latitude=32.88, longitude=-117.23, altitude_m=100,
                   camera_timezone="America/Los_Angeles")
 INST = InstrumentConfig(id="cam1", site="testsite", image_size=(10, 8))
 T = pd.date_range("2024-06-01 18:00", periods=4, freq="30s", tz="UTC")
-
-
-@pytest.fixture(params=["local", "memory"])
-def url(request, tmp_path):
-    if request.param == "local":
-        return str(tmp_path / "a.zarr")
-    return f"memory://{uuid.uuid4().hex}.zarr"
+TN = to_naive_utc(T)  # the same times as the archive's naive-UTC coordinates
 
 
 def _img(v):
@@ -70,11 +65,13 @@ def test_write_read_idempotent_and_ledger(url):
     a.write_image(SITE.id, "cam1", T[1], _img(7), scale_factor=0.5,
                   preview=np.ones((4, 5, 3), np.uint8), provenance={"source_files": ["f1"]})
     a.write_image(SITE.id, "cam1", T[1], _img(9), scale_factor=0.25)  # rerun overwrites
-    a.write_image(SITE.id, "cam1", T[3].tz_convert("Asia/Singapore"), _img(3))  # any zone
+    sgt = pd.Timestamp("2024-06-02T02:01:30+08:00")  # T[3] in Singapore time: any zone
+    assert sgt == T[3]
+    a.write_image(SITE.id, "cam1", sgt, _img(3))
     assert a.has_image(SITE.id, "cam1", T[1]) and not a.has_image(SITE.id, "cam1", T[0])
     ds = a.images(SITE.id, "cam1")
     assert ds.sizes["time"] == 2  # only finished slots
-    np.testing.assert_array_equal(ds.time.values, T[[1, 3]].tz_convert(None).to_numpy())
+    np.testing.assert_array_equal(ds.time.values, TN[[1, 3]].to_numpy())
     assert int(ds.image.isel(time=0).max()) == 9
     assert float(ds.scale_factor[0]) == 0.25
     prov = json.loads(str(ds.provenance.values[0]))
@@ -133,7 +130,7 @@ def test_late_images_appended_without_touching_stored_chunks(url):
     assert changed_keys(before, after) == {"removed": [], "changed": [],
                                            "added": sorted(set(after) - set(before))}
     ds = a.images(SITE.id, "cam1")
-    np.testing.assert_array_equal(ds.time.values, T.tz_localize(None).values)
+    np.testing.assert_array_equal(ds.time.values, TN.values)
     np.testing.assert_array_equal(ds.image.values[:, 0, 0, 0], [0, 1, 2, 3])
     np.testing.assert_array_equal(ds.slot.values, [2, 3, 0, 1])
     with pytest.raises(BadInputError, match="does not match the cube"):
@@ -195,12 +192,12 @@ def test_write_image_checks(url):
         a.write_image(SITE.id, "cam1", T[2], _img(1))
     with pytest.raises(BadInputError, match="timezone-aware"):
         a.write_image(SITE.id, "cam1", "2024-06-01 18:00", _img(1))  # naive text is refused
-    assert a.has_image(SITE.id, "cam1", T[0].tz_localize(None).to_datetime64()) is False
+    assert a.has_image(SITE.id, "cam1", TN[0].to_datetime64()) is False
 
 
 def _sensors(times, stations, vals):
     ds = xr.Dataset({"ghi": (("time", "station"), np.asarray(vals, float))},
-                    coords={"time": pd.DatetimeIndex(times).tz_convert(None).to_numpy("datetime64[ns]"),
+                    coords={"time": to_datetime64(times),
                             "station": np.asarray(stations, dtype=object)})
     ds.ghi.attrs.update(units="W m-2", long_name="global horizontal irradiance",
                         standard_name="surface_downwelling_shortwave_flux_in_air")
@@ -221,9 +218,9 @@ def test_sensors_merge_idempotent(url):
     a.write_sensors("s2", "net", d2)
     got = a.sensors("s2", "net").load()
     assert got.sizes == {"time": 4, "station": 3}
-    assert float(got.ghi.sel(station="b", time=T[2].tz_localize(None))) == 60  # newer file wins
-    assert float(got.ghi.sel(station="a", time=T[0].tz_localize(None))) == 1
-    assert np.isnan(float(got.ghi.sel(station="c", time=T[0].tz_localize(None))))
+    assert float(got.ghi.sel(station="b", time=TN[2])) == 60  # newer file wins
+    assert float(got.ghi.sel(station="a", time=TN[0])) == 1
+    assert np.isnan(float(got.ghi.sel(station="c", time=TN[0])))
     assert a.quarantined("s2")[0]["reason"] == "NaN value in 'ghi'"
     d3 = d2.rename({"ghi": "dni"})  # a file with another variable only
     d3.dni.attrs.update(units="W m-2", long_name="direct normal irradiance")
@@ -266,7 +263,7 @@ def test_products_regions_and_summary(url):
     a.quarantine(SITE.id, "bad.jpg", "truncated")  # no duplicate
     rows = {(r["kind"], r["name"]): r for r in a.summary()}
     img = rows[("images", "cam1")]
-    assert img["count"] == 5 and img["gaps"] == 1 and img["start"] == T[0].tz_localize(None)
+    assert img["count"] == 5 and img["gaps"] == 1 and img["start"] == TN[0]
     assert rows[("quarantine", "")]["count"] == 1
     prod = rows[("products", "cloud_fraction")]
     assert prod["count"] == 6 and prod["start"] == pd.Timestamp("2024-06-01")
