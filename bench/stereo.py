@@ -38,15 +38,10 @@ sys.path.insert(0, str(ROOT))
 
 
 def _clean(v):
-    """JSON-safe (:func:`skycast.jsonable.clean_json`), floats to 5 decimals."""
+    """JSON-safe, floats to 5 decimals."""
     from skycast.jsonable import clean_json
 
-    v = clean_json(v)
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_clean(x) for x in v]
-    return round(v, 5) if isinstance(v, float) else v
+    return clean_json(v, digits=5)
 
 
 def speed(size: int) -> dict:

@@ -154,14 +154,10 @@ def run_size(pair_path: Path, archive: str, times: list[str], size: int | None,
 
 
 def _clean(v):
+    """JSON-safe, floats to 5 decimals."""
     from skycast.jsonable import clean_json
 
-    v = clean_json(v)
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_clean(x) for x in v]
-    return round(v, 5) if isinstance(v, float) else v
+    return clean_json(v, digits=5)
 
 
 def main(argv: list[str] | None = None) -> None:

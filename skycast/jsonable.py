@@ -14,19 +14,22 @@ from typing import Any
 __all__ = ["clean_json"]
 
 
-def clean_json(obj: Any) -> Any:
+def clean_json(obj: Any, *, digits: int | None = None) -> Any:
     """JSON-safe copy: NaN/inf -> None, numpy scalars and arrays -> Python, keys -> str,
-    datetimes -> ISO text, other objects (paths) -> str."""
+    datetimes -> ISO text, other objects (paths) -> str; ``digits``: floats rounded to that
+    many decimals (benchmark output), None keeps them whole."""
     if isinstance(obj, dict):
-        return {str(k): clean_json(v) for k, v in obj.items()}
+        return {str(k): clean_json(v, digits=digits) for k, v in obj.items()}
     if isinstance(obj, list | tuple | set):
-        return [clean_json(v) for v in obj]
+        return [clean_json(v, digits=digits) for v in obj]
     if hasattr(obj, "tolist") and not isinstance(obj, str):
-        return clean_json(obj.tolist())
+        return clean_json(obj.tolist(), digits=digits)
     if hasattr(obj, "item") and not isinstance(obj, str):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
+    if isinstance(obj, float) and digits is not None:
+        return round(obj, digits)
     if isinstance(obj, bool | int | float | str) or obj is None:
         return obj
     if hasattr(obj, "isoformat"):

@@ -21,3 +21,13 @@ def test_nan_numpy_keys_dates_and_paths():
                    "s": [4], "n": None, "nested": [[None, "x"]]}
     assert type(out["i"]) is int and type(out["b"]) is bool
     json.dumps(out, allow_nan=False)  # strict JSON
+
+
+def test_digits_rounds_floats_everywhere_and_leaves_the_rest():
+    obj = {"x": 0.123456789, "arr": np.array([1.234567891, np.nan]), "i": np.int64(7),
+           "nested": [{"y": np.float32(2.25)}], "b": True}
+    out = clean_json(obj, digits=5)
+    assert out == {"x": 0.12346, "arr": [1.23457, None], "i": 7, "nested": [{"y": 2.25}],
+                   "b": True}
+    assert type(out["i"]) is int and type(out["b"]) is bool
+    assert clean_json(0.123456789) == 0.123456789  # whole without digits
