@@ -36,6 +36,7 @@ __all__ = [
     "TwinCeilometer",
     "TwinScene",
     "parse_scene",
+    "rescale_cameras",
     "instrument_config",
 ]
 
@@ -250,6 +251,29 @@ def parse_scene(data: str | Mapping[str, Any], *, source: str = "<scene>") -> Tw
         Naming ``source`` and every offending field.
     """
     return parse_config(data, TwinScene, source=source)
+
+
+def rescale_cameras(data: dict[str, Any], longest_px: int, *, enlarge: bool = True
+                    ) -> dict[str, Any]:
+    """Scale every camera of a scene mapping (as read from its YAML) so that its image's
+    longest side is ``longest_px``, in place; returns ``data``.
+
+    The pixel geometry scales with the image: ``image_size`` (rounded), ``center_xy_px`` and
+    ``radius_px`` where given (both otherwise derive from the image size). ``enlarge=False``
+    only ever reduces (a camera already smaller keeps its size).
+    """
+    for cam in data.get("cameras", []):
+        w, h = cam.get("image_size", TwinCamera.model_fields["image_size"].default)
+        scale = longest_px / max(w, h)
+        if not enlarge:
+            scale = min(1.0, scale)
+        cam["image_size"] = [round(w * scale), round(h * scale)]
+        for key in ("center_xy_px", "center_px"):
+            if cam.get(key) is not None:
+                cam[key] = [c * scale for c in cam[key]]
+        if cam.get("radius_px") is not None:
+            cam["radius_px"] = cam["radius_px"] * scale
+    return data
 
 
 def instrument_config(scene: TwinScene, camera: TwinCamera) -> InstrumentConfig:

@@ -26,6 +26,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from skycast.twin.scene import rescale_cameras
+
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = ROOT / "configs"
 DAY = "2014-05-13"  # the day of docs/NIGHTLY.md's reprocess example
@@ -55,12 +57,7 @@ def reduced_scene(scene: Path, folder: Path, *, calibrate: bool = True) -> Path:
         # centred on 20:00 UTC: the demo site's solar noon is about 19:50 UTC (the one shipped
         # config with the calibrate stage; the window docs/NIGHTLY.md's measured run had)
         sc["start_hour_utc"] = 20.0 - HOURS / 2
-    for cam in sc["cameras"]:
-        w, h = cam["image_size"]
-        scale = min(1.0, SIZE / max(w, h))
-        cam["image_size"] = [round(w * scale), round(h * scale)]
-        if "center_xy_px" in cam:
-            cam["center_xy_px"] = [c * scale for c in cam["center_xy_px"]]
+    rescale_cameras(sc, SIZE, enlarge=False)
     p = folder / f"reduced-{scene.name}"
     p.write_text(yaml.safe_dump(sc))
     return p
