@@ -66,7 +66,8 @@ def test_the_bench_reruns_on_a_fresh_branch_and_times_overlapping_calls(tmp_path
 
     import numpy as np
 
-    from bench.nightly import _fresh_branch, _stored_mb, _Timed
+    from bench.nightly import _fresh_branch, _stored_mb
+    from bench.nightly_cpu import _Timed
 
     src = str(tmp_path / "src.zarr")
     a = Archive(src, "a")
