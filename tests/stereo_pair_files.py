@@ -64,10 +64,12 @@ def write_twin_pair(root: Path, *, baseline_m: float = 900.0, height_m: float = 
 
 
 def write_twin_archive(url: str, *, times=("2024-05-01T18:30:00Z", "2024-05-01T18:31:00Z"),
-                       baseline_m: float = 900.0, height_m: float = 1800.0) -> dict:
+                       baseline_m: float = 900.0, height_m: float = 1800.0,
+                       pair_yaml: str | Path | None = None) -> dict:
     """A small archive like the twin's: image cubes of cam1/cam2 (HDR codes), their instrument
     configs, calibrations (the true models), truth class products; returns the pair file
-    mapping (site by id, instruments from the archive) and the truth height."""
+    mapping (site by id, instruments from the archive) and the truth height. ``pair_yaml``:
+    also write that mapping there as the pair file (its path returned as ``pair_path``)."""
     import xarray as xr
 
     from skycast.imaging.encode import to_uint16
@@ -108,5 +110,9 @@ def write_twin_archive(url: str, *, times=("2024-05-01T18:30:00Z", "2024-05-01T1
             "cameras": [{"id": c.id, "calibration": {"source": "archive"}}
                         for c in scene.cameras],
             "options": {"dp": {"max_size_px": 256}}}
-    return {"pair": pair, "height_m": height_m, "times": [t.isoformat() for t in tt],
-            "site": site}
+    out = {"pair": pair, "height_m": height_m, "times": [t.isoformat() for t in tt],
+           "site": site}
+    if pair_yaml is not None:
+        Path(pair_yaml).write_text(yaml.safe_dump(pair))
+        out["pair_path"] = Path(pair_yaml)
+    return out

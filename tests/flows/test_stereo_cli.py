@@ -111,10 +111,8 @@ def twin_archive(tmp_path_factory):
     from stereo_pair_files import write_twin_archive
 
     root = tmp_path_factory.mktemp("arc")
-    info = write_twin_archive(str(root / "twin.zarr"))
-    p = root / "pair.yaml"
-    p.write_text(yaml.safe_dump(info["pair"]))
-    return {**info, "pair_path": p, "root": root}
+    return {**write_twin_archive(str(root / "twin.zarr"), pair_yaml=root / "pair.yaml"),
+            "root": root}
 
 
 def test_stereo_from_an_archive(twin_archive):

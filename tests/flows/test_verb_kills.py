@@ -106,10 +106,9 @@ def long_base(verb: str, folder: Path, forecast_base: Path | None = None,
         from stereo_pair_files import write_twin_archive
 
         info = write_twin_archive(str(folder / "pair-images.zarr"),
-                                  times=tuple(f"{DAY}T18:{m:02d}:00Z" for m in range(30, 34)))
-        p = folder / "pair.yaml"
-        p.write_text(yaml.safe_dump(info["pair"]))
-        return str(folder / "pair-images.zarr"), str(p), info["site"]
+                                  times=tuple(f"{DAY}T18:{m:02d}:00Z" for m in range(30, 34)),
+                                  pair_yaml=folder / "pair.yaml")
+        return str(folder / "pair-images.zarr"), str(info["pair_path"]), info["site"]
     if verb == "twin":
         return "", str(Path(forecast_base) / "scene.yaml"), SITE
     if verb == "siting":

@@ -60,10 +60,7 @@ def archive_pair(tmp_path_factory):
     from stereo_pair_files import write_twin_archive
 
     root = tmp_path_factory.mktemp("arc")
-    info = write_twin_archive(str(root / "twin.zarr"))
-    p = root / "pair.yaml"
-    p.write_text(yaml.safe_dump(info["pair"]))
-    return {**info, "pair_path": p}
+    return write_twin_archive(str(root / "twin.zarr"), pair_yaml=root / "pair.yaml")
 
 
 def test_a_reading_session_opens_the_archive_once_with_the_same_records(archive_pair,
