@@ -63,11 +63,14 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.nightly_cpu import (  # noqa: E402
+    PROBE_DIR_ENV,
     _CompileTimer,
     _cpu_now,
     _install_probes,
     _numba_cold_and_cached,
     _numba_kernels,
+    merged_worker_kernels,
+    merged_worker_probes,
 )
 
 
@@ -193,7 +196,13 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
     u_entry, s_entry = _cpu_now()
     t_imp = time.perf_counter()
     from skycast.flows.nightly import run_nightly_local
+    from skycast.tasks.instrument_workers import WORKER_HOOK_ENV, worker_usage
 
+    probe_dir = Path(out_path).with_suffix(".probes")
+    shutil.rmtree(probe_dir, ignore_errors=True)
+    probe_dir.mkdir()
+    os.environ[WORKER_HOOK_ENV] = "bench.nightly_cpu:worker_probes"  # instrument workers
+    os.environ[PROBE_DIR_ENV] = str(probe_dir)
     stages, fixed, missing = _install_probes()
     compiles = _CompileTimer()
     compiles.install()
@@ -204,11 +213,17 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
     out = run_nightly_local(work, cfg, day, day)
     sec = time.perf_counter() - t0
     u_end, s_end = _cpu_now()
-    kernels = _numba_kernels()
+    kernels = merged_worker_kernels(_numba_kernels(), probe_dir)
     Path(out_path + ".numba").write_bytes(__import__("pickle").dumps(kernels))
     Path(out_path).write_text(json.dumps({
         "seconds": sec, "stages": out["site_days"][0]["stages"],
-        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024),
+        # the site-day's process and its instrument workers, each at its own peak (an upper
+        # bound of the memory in use at once)
+        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        + sum(worker_usage()["peak_MB"].values()),
+        "memory_peak_MB_parts": {"site_day_process": round(resource.getrusage(
+            resource.RUSAGE_SELF).ru_maxrss / 1024), "instrument_workers": sorted(
+            worker_usage()["peak_MB"].values())},
         "cpu": {
             "process_start": {"wall_s": None if spawned_at is None else
                               round(entered - spawned_at, 2),
@@ -218,7 +233,9 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
             "nightly": {"cpu_s": round(u_end + s_end - u_imp - s_imp, 2),
                         "user_s": round(u_end - u_imp, 2), "sys_s": round(s_end - s_imp, 2)},
             "stages": {k: v.summary() for k, v in stages.items() if v.calls},
-            "fixed": {k: v.summary() for k, v in fixed.items()},
+            "fixed": merged_worker_probes({k: v.summary() for k, v in fixed.items()},
+                                          probe_dir),
+            "instrument_workers": {k: v for k, v in worker_usage().items() if k != "peak_MB"},
             "fixed_not_found": missing,
             "numba_in_run": {
                 "kernels": len(kernels), "signatures_loaded_from_cache":
@@ -390,18 +407,24 @@ def main(argv: list[str] | None = None) -> None:
             res["nightly_s"] = round(child["seconds"], 1)
             res["nightly_over_bound"] = round(child["seconds"] / bound_s, 2) if bound_s else None
             res["memory_peak_MB"] = child["memory_peak_MB"]
+            res["memory_peak_MB_parts"] = child["memory_peak_MB_parts"]
             cpu = child["cpu"]
             cpu_total = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
             bound_cpu = sum(v["cpu_s"] for v in res["decode_write_bound"].values())
             res["cpu"] = {
-                "note": "CPU seconds (user + system, every thread) of the nightly process; "
+                "note": "CPU seconds (user + system, every thread) of the nightly process and "
+                        "of its instrument worker processes' calls (config parallel: "
+                        "processes; instrument_workers); "
                         "stages: the process's CPU while the stage function ran; fixed: the "
                         "process's CPU while a call of the probed function ran (cpu_s, an "
                         "upper bound where it overlapped other work) and the calling "
                         "threads' own (thread_cpu_s, a lower bound), part of their stage's; "
                         "numba_in_run: compilations during the run (part of their stages); "
                         "numba_fresh_process: the run's kernels compiled in a fresh process "
-                        "with an empty cache and then loaded from it in another",
+                        "with an empty cache and then loaded from it in another; fixed and "
+                        "numba_in_run sum the nightly process's and its workers' (wall_s "
+                        "then sums process-seconds), fixed.numba_compilations being the "
+                        "workers' compilations",
                 "cpu_s": round(cpu_total, 1),
                 "process_s": round(process_s, 1),
                 "nightly_cpu_s": cpu["nightly"]["cpu_s"],
@@ -409,6 +432,7 @@ def main(argv: list[str] | None = None) -> None:
                 if bound_cpu else None,
                 "process_start": cpu["process_start"], "imports": cpu["imports"],
                 "stages": cpu["stages"], "fixed": cpu["fixed"],
+                "instrument_workers": cpu["instrument_workers"],
                 "numba_in_run": cpu["numba_in_run"]}
             if cpu["fixed_not_found"]:
                 res["cpu"]["fixed_not_found"] = cpu["fixed_not_found"]

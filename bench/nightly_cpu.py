@@ -18,9 +18,65 @@ from pathlib import Path
 
 
 def _cpu_now() -> tuple[float, float]:
-    """(user, system) CPU seconds of this process so far, all threads."""
+    """(user, system) CPU seconds of this process so far, all threads, and of the calls its
+    instrument worker processes returned (``parallel: processes``)."""
+    from skycast.tasks.instrument_workers import worker_usage
+
     ru = resource.getrusage(resource.RUSAGE_SELF)
-    return ru.ru_utime, ru.ru_stime
+    w = worker_usage()
+    return ru.ru_utime + w["user_s"], ru.ru_stime + w["sys_s"]
+
+
+PROBE_DIR_ENV = "SKYCAST_BENCH_PROBE_DIR"
+
+
+def worker_probes() -> None:
+    """The fixed-cost probes in an instrument worker process (its start hook,
+    :data:`skycast.tasks.instrument_workers.WORKER_HOOK_ENV`); their summaries are written to
+    ``$SKYCAST_BENCH_PROBE_DIR/fixed-<pid>.json`` when the worker exits."""
+    import pickle
+    from multiprocessing.util import Finalize
+
+    _, fixed, _ = _install_probes(stages=False)
+    compiles = _CompileTimer()
+    compiles.install()
+    out = Path(os.environ[PROBE_DIR_ENV]) / f"fixed-{os.getpid()}.json"
+
+    def write() -> None:
+        out.with_suffix(".numba").write_bytes(pickle.dumps(_numba_kernels()))
+        out.write_text(json.dumps({
+            **{k: v.summary() for k, v in fixed.items()},
+            "numba_compilations": {"calls": compiles.n, "wall_s": round(compiles.wall_s, 2),
+                                   "cpu_s": round(compiles.cpu_s, 2)}}))
+
+    Finalize(None, write, exitpriority=100)
+
+
+def merged_worker_kernels(kernels: list, probe_dir: Path) -> list:
+    """The site-day process's numba kernels (:func:`_numba_kernels`) and those its worker
+    processes used, each (module, name) once (the first seen; signatures counted there)."""
+    import pickle
+
+    seen = {(k[0], k[1]) for k in kernels}
+    out = list(kernels)
+    for f in sorted(probe_dir.glob("fixed-*.numba")):
+        for k in pickle.loads(f.read_bytes()):
+            if (k[0], k[1]) not in seen:
+                seen.add((k[0], k[1]))
+                out.append(k)
+    return out
+
+
+def merged_worker_probes(fixed: dict[str, dict], probe_dir: Path) -> dict[str, dict]:
+    """The site-day process's fixed-cost summaries plus those its worker processes wrote
+    (seconds summed over processes: ``wall_s`` is then process-seconds, not elapsed time)."""
+    out = {k: dict(v) for k, v in fixed.items()}
+    for f in sorted(probe_dir.glob("fixed-*.json")):  # numba_compilations: the workers' own
+        for k, v in json.loads(f.read_text()).items():
+            acc = out.setdefault(k, {key: 0 for key in v})
+            for key, val in v.items():
+                acc[key] = round(acc.get(key, 0) + val, 2)
+    return out
 
 
 class _Timed:
@@ -38,6 +94,7 @@ class _Timed:
         import threading
 
         self.fn = fn
+        self.ref: tuple[str, str] | None = None  # (module, attribute) it replaces
         self.calls, self.wall_s, self.cpu_s, self.user_s, self.sys_s = 0, 0.0, 0.0, 0.0, 0.0
         self.thread_cpu_s = 0.0
         self._lock = threading.Lock()
@@ -66,10 +123,23 @@ class _Timed:
                     self.sys_s += s1 - self._s0
                     self.cpu_s += (u1 - self._u0) + (s1 - self._s0)
 
+    def __reduce__(self):
+        # sent to an instrument worker inside a stage's closure: the worker's own function of
+        # that name (its own probe where its start hook installed one)
+        if self.ref is None:
+            raise TypeError(f"probe of {self.fn!r} has no module reference")
+        return _resolve, self.ref
+
     def summary(self) -> dict:
         return {"calls": self.calls, "wall_s": round(self.wall_s, 2),
                 "cpu_s": round(self.cpu_s, 2), "user_s": round(self.user_s, 2),
                 "sys_s": round(self.sys_s, 2), "thread_cpu_s": round(self.thread_cpu_s, 2)}
+
+
+def _resolve(mod: str, attr: str):
+    import importlib
+
+    return getattr(importlib.import_module(mod), attr)
 
 
 class _CompileTimer:
@@ -155,14 +225,15 @@ _FIXED_PROBES = {
 }
 
 
-def _install_probes() -> tuple[dict, dict, list[str]]:
+def _install_probes(stages: bool = True) -> tuple[dict, dict, list[str]]:
     import importlib
 
-    from skycast.tasks.nightly_stages import STAGE_FUNCS
+    probes = {}
+    if stages:
+        from skycast.tasks.nightly_stages import STAGE_FUNCS
 
-    stages = {}
-    for name, fn in list(STAGE_FUNCS.items()):
-        stages[name] = STAGE_FUNCS[name] = _Timed(fn)
+        for name, fn in list(STAGE_FUNCS.items()):
+            probes[name] = STAGE_FUNCS[name] = _Timed(fn)
     fixed, missing = {}, []
     for key, (mod, attr) in _FIXED_PROBES.items():
         try:
@@ -172,8 +243,9 @@ def _install_probes() -> tuple[dict, dict, list[str]]:
             missing.append(f"{mod}.{attr}")
             continue
         fixed[key] = _Timed(fn)
+        fixed[key].ref = (mod, attr)
         setattr(m, attr, fixed[key])
-    return stages, fixed, missing
+    return probes, fixed, missing
 
 
 def _numba_kernels() -> list[tuple[str, str, bytes, int, int]]:

@@ -237,6 +237,11 @@ class NightlyConfig(_Strict):
     threads: int = Field(1, ge=1, le=64, description="instruments of a site-day processed at "
                          "once within a stage (calibrate, detect, motion, forecast); the "
                          "products do not depend on it")
+    parallel: Literal["processes", "threads"] = Field(
+        "processes", description="how the instruments of a stage run at once when threads > 1: "
+        "a worker process each (the site-day's own pool, or the tasks of the Dask cluster "
+        "when the site-day runs on a Dask worker), or threads of the site-day's process "
+        "(which share Python's interpreter lock)")
 
     @model_validator(mode="after")
     def _unique(self) -> NightlyConfig:

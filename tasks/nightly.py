@@ -150,6 +150,7 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
         with beat, dask.config.set(scheduler="threads"):
             _run_stages(ctx, want, scfg, chash, owner, beat)
     finally:
+        ctx.close()
         try:
             state.release_lock(Archive(archive, "a"), site, day, owner)
         except SkycastError as exc:  # never hide the stage's own error behind this one

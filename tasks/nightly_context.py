@@ -72,6 +72,28 @@ class StageContext:
     configs_dir: str | None
     log: logging.Logger | logging.LoggerAdapter
     results: dict[str, dict] = field(default_factory=dict)
+    _pool: Any = field(default=None, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        # sent to an instrument's worker process: no pool, and a logger whose records the
+        # worker returns to this one (:mod:`skycast.tasks.instrument_workers`)
+        from skycast.tasks.instrument_workers import CHILD_LOGGER
+
+        return {**self.__dict__, "_pool": None, "log": logging.getLogger(CHILD_LOGGER)}
+
+    def instrument_pool(self) -> Any:
+        """The site-day's worker processes (started at the first use, ``threads`` of them)."""
+        if self._pool is None:
+            from skycast.tasks.instrument_workers import InstrumentPool
+
+            self._pool = InstrumentPool(self.cfg.threads, self.log)
+        return self._pool
+
+    def close(self) -> None:
+        """Stop the site-day's worker processes, if any were started."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
 
     @property
     def start_utc(self) -> pd.Timestamp:  # tz-aware
@@ -142,9 +164,11 @@ def skipped(ctx: StageContext, stage: str, inst: str, reason: str) -> dict:
 
 def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[[str], dict], *,
                     groups: tuple[str, ...] = ()) -> dict:
-    """``{instrument: fn(instrument)}`` in the given order, on up to ``threads`` threads of the
-    nightly config (each instrument writes its own products in its own commits; the first
-    exception is raised once all have finished). ``groups`` (below the site) are created
+    """``{instrument: fn(instrument)}`` in the given order, up to ``threads`` of the nightly
+    config at once: in the site-day's worker processes (config ``parallel: processes``,
+    :mod:`skycast.tasks.instrument_workers`) or on threads of this process (each instrument
+    writes its own products in its own commits; the first exception is raised once all have
+    finished). ``groups`` (below the site) are created
     first, so that the instruments' first commits do not all create them and conflict."""
     n = min(ctx.cfg.threads, len(instruments))
     if n <= 1:
@@ -154,6 +178,8 @@ def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[[str]
     paths = [f"{ctx.site.id}/{g}" for g in groups]
     arc.ensure_groups(paths)
     try:
+        if ctx.cfg.parallel == "processes":
+            return ctx.instrument_pool().map(instruments, fn)
         return _on_threads(instruments, fn, n)
     finally:  # groups nothing was written below (also one left by an interrupted run) go, so
         # the archive holds what a run on one thread leaves

@@ -8,8 +8,10 @@ verify the forecasts against the station's record against persistence.
 
 from __future__ import annotations
 
+import logging
 import math
 
+import pytest
 import yaml
 
 from skycast.flows.nightly import run_nightly_local
@@ -69,27 +71,90 @@ def test_forecast_and_verify_stages_through_the_nightly_run(tmp_path, caplog):
     assert state.content_digest(Archive(url, "r"), SITE) == ref
 
 
-def test_threads_give_the_products_of_one_thread(tmp_path):
-    """``threads: 2`` runs a stage's instruments at once; the products are those of a run on
-    one thread, bit for bit."""
+def test_threads_give_the_products_of_one_thread(tmp_path, caplog):
+    """``threads: 2`` runs a stage's instruments at once, in worker processes (``parallel:
+    processes``, the default) or on threads; the products are those of a run on one thread,
+    bit for bit, and the workers' warnings reach the site-day's log."""
     scene = dict(TINY, cameras=[{"id": "u1", "kind": "usi", "image_size": [64, 64]},
                                 {"id": "u2", "kind": "usi", "image_size": [64, 64],
                                  "position_enu_m": [300.0, 0.0, 0.0]}])
     (tmp_path / "two.yaml").write_text(yaml.safe_dump(scene))
     digests = []
-    for threads in (1, 2):
+    for threads, parallel in ((1, "threads"), (2, "processes")):
         cfg = {"sites": [{"id": SITE, "sources": [{"kind": "twin",
                                                    "scene": str(tmp_path / "two.yaml")}]}],
                "stages": ["ingest", "calibrate", "detect", "motion", "report"],
-               "threads": threads}
-        p = tmp_path / f"n{threads}.yaml"
+               "threads": threads, "parallel": parallel}
+        p = tmp_path / f"n{threads}{parallel}.yaml"
         p.write_text(yaml.safe_dump(cfg))
-        url = str(tmp_path / f"t{threads}.zarr")
-        out = run_nightly_local(url, str(p), DAY, DAY)
+        url = str(tmp_path / f"t{threads}{parallel}.zarr")
+        caplog.clear()
+        with caplog.at_level(logging.WARNING):
+            out = run_nightly_local(url, str(p), DAY, DAY)
         st = out["site_days"][0]["stages"]
         assert all(v == "done" for v in st.values()), st
         res = state.read_state(Archive(url, "r"), SITE, DAY)["checkpoints"]
         assert set(res["motion"]["result"]) == {"u1", "u2"}
         digests.append(state.content_digest(Archive(url, "r"), SITE))
+        if parallel == "processes":  # the tiny day is too short to calibrate: each camera's
+            # worker warns, and the warning is the site-day's
+            assert "u1: calibration due" in caplog.text and "u2: calibration due" in caplog.text
     assert any("motion/u2" in k for k in digests[0])
     assert digests[0] == digests[1]
+
+
+def _context(url: str, parallel: str):
+    import pandas as pd
+
+    from skycast.nightly_config import NightlyConfig
+    from skycast.tasks.nightly_context import StageContext
+
+    Archive(url, "a")
+    cfg = NightlyConfig.model_validate({"sites": [{"id": SITE, "sources": []}], "threads": 2,
+                                        "parallel": parallel})
+    return StageContext(url, cfg, cfg.sites[0], DAY, pd.Timestamp(DAY), pd.Timestamp(DAY),
+                        None, logging.getLogger("t"))
+
+
+def _instruments_in_order(url: str, parallel: str) -> None:
+    """Results by instrument, the first exception raised as itself, on ``parallel``."""
+    from skycast.tasks.nightly_context import per_instrument
+
+    ctx = _context(url, parallel)
+
+    def one(inst: str) -> dict:
+        if inst == "b":
+            raise ValueError(f"instrument {inst} failed")
+        ctx.log.warning("instrument %s ran", inst)
+        return {"inst": inst, "site": ctx.site.id}
+
+    try:
+        assert per_instrument(ctx, ["a"], one) == {"a": {"inst": "a", "site": SITE}}
+        out = per_instrument(ctx, ["c", "a"], one)
+        assert list(out) == ["c", "a"]
+        assert out == {"a": {"inst": "a", "site": SITE}, "c": {"inst": "c", "site": SITE}}
+        with pytest.raises(ValueError, match="instrument b failed"):
+            per_instrument(ctx, ["a", "b", "c"], one)
+    finally:
+        ctx.close()
+
+
+@pytest.mark.parametrize("parallel", ["threads", "processes"])
+def test_instruments_run_at_once_in_order(tmp_path, parallel, caplog):
+    with caplog.at_level(logging.WARNING, logger="t"):
+        _instruments_in_order(str(tmp_path / "a.zarr"), parallel)
+    assert "instrument c ran" in caplog.text  # from the worker process, too
+
+
+def test_instruments_on_a_dask_worker_go_to_the_cluster(tmp_path):
+    """Inside a Dask worker (which may not start processes) ``parallel: processes`` submits
+    the instruments to the cluster."""
+    from distributed import Client
+
+    from skycast.tasks import instrument_workers
+
+    with Client(processes=False, n_workers=1, threads_per_worker=2,
+                dashboard_address=None) as client:
+        assert client.submit(instrument_workers.in_dask_worker).result()
+        client.submit(_instruments_in_order, str(tmp_path / "d.zarr"), "processes",
+                      pure=False).result()
