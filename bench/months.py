@@ -51,6 +51,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -537,7 +538,16 @@ def main() -> None:
                     help="only the checks (their reference run of --check-days days)")
     ap.add_argument("--memory-limit", default="2GB", help="per dask worker")
     ap.add_argument("--work", default="out/months")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="the nightly config's threads (instruments of a site-day at once: "
+                    "with parallel: processes, tasks of the cluster); default: the config's")
     a = ap.parse_args()
+    if a.threads is not None:  # the shipped config with its threads set, its paths unchanged
+        global NIGHTLY
+        cfg = yaml.safe_load(NIGHTLY.read_text())
+        cfg["threads"] = a.threads
+        NIGHTLY = Path(tempfile.mkdtemp(prefix="months-config-")) / NIGHTLY.name
+        NIGHTLY.write_text(yaml.safe_dump(cfg, sort_keys=False))
     try:
         res = run(a.days, a.work, check_days=a.check_days, kill_worker=a.kill_worker,
                   kill_client=a.kill_client, s3=a.s3, memory_limit=a.memory_limit,
