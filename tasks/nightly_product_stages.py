@@ -23,7 +23,9 @@ from skycast.times import to_naive_utc_timestamp
 __all__ = ["stage_height", "stage_forecast", "stage_verify"]
 
 def stage_height(ctx: StageContext) -> dict:
-    """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day."""
+    """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day (its
+    times in ``threads`` contiguous parts at once, :func:`per_instrument`; the records are
+    joined in time order, so the product does not depend on the parts)."""
     from skycast.storage.heights import stored_times
     from skycast.storage.stereo import load_pair, reading_session
     from skycast.tasks.height import (
@@ -66,18 +68,28 @@ def stage_height(ctx: StageContext) -> dict:
                     keep.append(t)
                     last = t
             times = keep
-        recs, failed = [], []
         defaults = working_size_defaults(opt.method or pair.method, opt.working_size_px)
-        with reading_session():  # the archive opened once for the pair's times
-            for t in times:
-                if t in done or to_naive_utc_timestamp(t) in done:
-                    continue
-                try:
-                    recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
-                                            configs_dir=ctx.configs_dir, method=opt.method,
-                                            defaults=defaults))
-                except SkycastError as exc:
-                    failed.append({"time": t.isoformat(), "reason": str(exc)})
+        todo = [t for t in times if t not in done and to_naive_utc_timestamp(t) not in done]
+        # the pair's times in contiguous parts, one per worker (``threads``), joined in order
+        n = max(1, min(ctx.cfg.threads, len(todo)))
+        parts = {str(k): todo[k * len(todo) // n:(k + 1) * len(todo) // n] for k in range(n)}
+
+        def part(key: str, pair_path: str = pair_path, parts: dict = parts,
+                 defaults: dict = defaults) -> dict:
+            recs, failed = [], []
+            with reading_session():  # the archive opened once for the part's times
+                for t in parts[key]:
+                    try:
+                        recs.append(stereo_once(pair_path, t.isoformat(), archive=ctx.archive,
+                                                configs_dir=ctx.configs_dir, method=opt.method,
+                                                defaults=defaults))
+                    except SkycastError as exc:
+                        failed.append({"time": t.isoformat(), "reason": str(exc)})
+            return {"recs": recs, "failed": failed}
+
+        done_parts = per_instrument(ctx, list(parts), part)
+        recs = [r for k in parts for r in done_parts[k]["recs"]]
+        failed = [f for k in parts for f in done_parts[k]["failed"]]
         if failed:
             ctx.log.warning("site %s day %s pair %s: %d of %d heights failed; first: %s",
                             ctx.site.id, ctx.day, pair.id, len(failed), len(times),

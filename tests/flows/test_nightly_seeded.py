@@ -99,3 +99,41 @@ def test_stage_answers_say_truth_assisted(seeded_run):
     md = cps["report"]["result"]["markdown"]
     for stage in ("detect", "motion", "height", "forecast", "verify"):
         assert f"## {stage} (TRUTH-ASSISTED)" in md, stage
+
+
+def test_worker_processes_give_the_products_of_one_thread(seeded_run, tmp_path):
+    """The same site-day with ``threads: 2`` (each stage's instruments, and the height stage's
+    times in two parts, in worker processes) stores every product bit for bit as the run on
+    one thread: cloud classes, motion, heights, forecasts and their verification."""
+    from bench.nightly import _seed_calibrations
+    from skycast.flows.nightly import run_nightly_local
+    from skycast.flows.twin import run_twin_generate_local
+    from skycast.storage import nightly_state as state
+
+    f = tiny.write_files(tmp_path / "configs")
+    scene = yaml.safe_load(Path(f["scene"]).read_text())
+    scene["hours"] = 0.1
+    Path(f["scene"]).write_text(yaml.safe_dump(scene))
+    cfg = yaml.safe_load(Path(f["config"]).read_text())
+    cfg.update(threads=2, parallel="processes")
+    Path(f["config"]).write_text(yaml.safe_dump(cfg))
+    url = str(tmp_path / "two.zarr")
+    run_twin_generate_local(f["scene"], url, tiny.DAY, 1)
+    _seed_calibrations(url, tiny.SITE, tiny.DAY)
+    res = run_nightly_local(url, f["config"], tiny.DAY, tiny.DAY, stages=STAGES)
+    assert res["site_days"][0]["stages"]["height"] == "done"
+    cps = state.checkpoints(Archive(url, "r"), tiny.SITE, tiny.DAY)
+    assert cps["height"]["result"]["tiny-pair"]["times"] >= 2  # both parts hold a time
+    one = state.content_digest(Archive(seeded_run["url"], "r"), tiny.SITE)
+    two = state.content_digest(Archive(url, "r"), tiny.SITE)
+    assert any("/products/height/" in k for k in one), sorted(one)
+    differ = sorted(k for k in set(one) | set(two) if one.get(k) != two.get(k))
+    # attributes may differ only by the folder their run's configs were written to
+    root1, root2 = str(Path(seeded_run["url"]).parent), str(tmp_path)
+    for k in [k for k in differ if k.endswith("/.attrs")]:
+        g = k[:-len("/.attrs")]
+        a = json.dumps(dict(Archive(seeded_run["url"], "r").root[g].attrs), sort_keys=True)
+        b = json.dumps(dict(Archive(url, "r").root[g].attrs), sort_keys=True)
+        if a.replace(root1, "ROOT") == b.replace(root2, "ROOT"):
+            differ.remove(k)
+    assert not differ, differ
