@@ -6,7 +6,7 @@ instrument, a domain of another site, an output path of the wrong kind), a data 
 :class:`~skycast.errors.BadInputError`) for a file whose contents do not fit (an experiment
 naming an instrument its archive lacks) and for a well-formed window in which the archive holds
 no data for the verb (:func:`require_images_in`; a reversed window is a usage error,
-:func:`skycast.flows.cli_common.check_window`). ``skycast compare`` calls :func:`validate_comparison`
+:func:`skycast.flows.cli_options.check_window`). ``skycast compare`` calls :func:`validate_comparison`
 before its first forecast.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from skycast.errors import BadInputError, UsagePathError
-from skycast.flows.cli_common import usage_error
+from skycast.flows.cli_options import usage_error
 from skycast.times import to_naive_utc_timestamp
 
 __all__ = ["existing_archive", "require_site", "require_instrument", "require_images_in",

@@ -1,7 +1,8 @@
 """The ``skycast`` command line (typer + rich).
 
-Sub-commands are registered below; each lives in its own ``flows/cli_*.py`` module. Errors,
-verbosity and JSON output are handled once, in :mod:`skycast.flows.cli_common`.
+Sub-commands are registered below; each lives in its own ``flows/cli_*.py`` module. Errors and
+exit codes are handled once, in :mod:`skycast.flows.cli_common`; verbosity and JSON output in
+:mod:`skycast.flows.cli_output`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ from typing import Annotated
 import typer
 
 from skycast import __version__
-from skycast.flows.cli_common import SkycastGroup, set_verbosity
+from skycast.flows.cli_common import SkycastGroup
+from skycast.flows.cli_output import set_verbosity
 
 app = typer.Typer(
     name="skycast",

@@ -20,7 +20,7 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import JsonOption, check_archive_url, config_callback
+from skycast.flows.cli_options import JsonOption, check_archive_url, config_callback
 
 
 class FlatMethod(StrEnum):
@@ -72,7 +72,7 @@ def register(root: typer.Typer) -> None:
 
 
 def _emit(out: dict, as_json: bool, keys: tuple[str, ...]) -> None:
-    from skycast.flows.cli_common import clean_json, emit_json, stdout_console
+    from skycast.flows.cli_output import clean_json, emit_json, stdout_console
 
     if as_json:
         emit_json(out)
@@ -130,7 +130,7 @@ def _run(folders: dict | None, lab_dir: Path | None, *, as_json: bool, keys: tup
          flat_method: str = "uniform", tolerance: float = 0.01, archive=None, site=None,
          instrument=None, valid_from=None, report=None, export=None, instrument_config=None,
          write_config=None, **kw) -> None:
-    from skycast.flows.cli_common import usage_error
+    from skycast.flows.cli_options import usage_error
     from skycast.imaging._checks import BAYER_PATTERNS
     from skycast.tasks.characterise import LabOptions, characterise_lab, finish_run
 

@@ -1,12 +1,12 @@
-"""What every ``skycast`` verb shares: error handling, verbosity, JSON output, option checks.
+"""How a ``skycast`` command ends: the root command's error handling and the exit codes.
 
 - :class:`SkycastGroup` is the root command's class. Its ``main`` is the one place where errors
   become exit codes: a usage error (an unknown option, a value that is not one of the choices,
-  a malformed date, an unsafe id) prints one line and exits 2; a data error
-  (:class:`~skycast.errors.SkycastError`: bad input, a bad configuration, an unusable archive,
-  an unreadable file) prints one line naming the file and exits 1. Neither prints a traceback
-  (``-v`` adds the traceback of data errors, for a bug report). Anything else is a bug and
-  keeps its traceback.
+  a malformed date, an unsafe id: :mod:`skycast.flows.cli_options`) prints one line and exits
+  2; a data error (:class:`~skycast.errors.SkycastError`: bad input, a bad configuration, an
+  unusable archive, an unreadable file) prints one line naming the file and exits 1. Neither
+  prints a traceback (``-v`` adds the traceback of data errors, for a bug report). Anything
+  else is a bug and keeps its traceback.
 - Exit codes, one convention for every verb (README, "Exit codes"): **0** the run produced
   everything it was asked for; **2** usage: a bad option value, a reversed window, a path that
   does not exist or is of the wrong kind (:class:`~skycast.errors.UsagePathError`); **1** data:
@@ -17,30 +17,58 @@
   result lists each gap under ``partial`` (:func:`exit_partial`). A command that exits 1 or 2
   (or fails with a bug) leaves every archive it wrote as it was before
   (:mod:`skycast.storage.rollback`).
-- ``-v`` / ``-q`` (root options, before the verb) set the log level: default warnings, ``-v``
-  info, ``-vv`` debug, ``-q`` errors only and no progress bars.
-- ``--json`` (per verb): stdout holds exactly one JSON object (NaN and infinities as null);
-  progress bars, logs and errors go to stderr.
+- :func:`flow_failures` turns a failure of the orchestrator into such a one-line data error.
+
+What else every verb shares lives beside it and is re-exported here, so that
+``from skycast.flows.cli_common import ...`` keeps working for every name it ever held:
+verbosity (``-v`` / ``-q``), ``--json`` output, consoles and progress bars in
+:mod:`skycast.flows.cli_output`; the shared options and the checks of option values in
+:mod:`skycast.flows.cli_options`.
 """
 
 from __future__ import annotations
 
-import json
-import logging
-import math
-import os
 import re
 import sys
 import traceback
 from contextlib import contextmanager
-from enum import StrEnum
-from typing import Annotated, Any
+from typing import Any
 
 import typer
 from typer.core import TyperGroup
 
 from skycast.errors import SkycastError
-from skycast.jsonable import clean_json  # re-exported: the one rule of every JSON answer
+
+# re-exported: the names verbs and users import from here (see the module docstring)
+from skycast.flows.cli_options import (
+    HORIZON_MAX_S,
+    Engine,
+    EngineOption,
+    JsonOption,
+    check_archive_url,
+    check_date,
+    check_day_range,
+    check_horizons,
+    check_safe_id,
+    check_timezone,
+    check_window,
+    config_callback,
+    config_path,
+    parse_floats,
+    usage_error,
+)
+from skycast.flows.cli_output import (
+    clean_json,
+    emit_json,
+    json_text,
+    progress,
+    quiet,
+    set_verbosity,
+    stage_progress,
+    stderr_console,
+    stdout_console,
+    verbosity,
+)
 
 try:  # typer >= 0.16 vendors click
     from typer._click import exceptions as _click_exc
@@ -59,6 +87,7 @@ __all__ = [
     "emit_json",
     "clean_json",
     "progress",
+    "stage_progress",
     "flow_failures",
     "stdout_console",
     "stderr_console",
@@ -83,134 +112,8 @@ EXIT_DATA_ERROR = 1
 EXIT_USAGE_ERROR = 2
 EXIT_PARTIAL = 3
 
-_STATE = {"verbosity": 0}
 
-
-class Engine(StrEnum):
-    """Where a verb runs: ``local`` (this process) or ``prefect`` (a Prefect flow, parallel
-    work on Dask)."""
-
-    local = "local"
-    prefect = "prefect"
-
-
-EngineOption = Annotated[Engine, typer.Option(
-    "--engine", case_sensitive=False,
-    help="local: this process; prefect: a Prefect flow with its parallel work on Dask")]
-JsonOption = Annotated[bool, typer.Option(
-    "--json", help="Print only one JSON object on stdout (NaN and infinities as null)")]
-
-
-# -- verbosity -----------------------------------------------------------------------------------
-
-
-class _StderrHandler(logging.StreamHandler):
-    """A log handler writing to whatever ``sys.stderr`` is when a record is emitted, so that a
-    command run in-process after another (tests, embedding) never logs to a closed stream."""
-
-    @property
-    def stream(self):  # noqa: D102 - logging.StreamHandler's attribute
-        return sys.stderr
-
-    @stream.setter
-    def stream(self, value) -> None:  # set by StreamHandler.__init__; the property wins
-        pass
-
-
-def set_verbosity(level: int) -> None:
-    """-1 quiet (errors only, no progress bars), 0 warnings, 1 info, 2 debug; logs on stderr."""
-    _STATE["verbosity"] = level
-    py_level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(
-        level, logging.DEBUG if level > 1 else logging.ERROR)
-    root = logging.getLogger()
-    if not root.handlers:  # as logging.basicConfig, but on the stderr of each record's time
-        handler = _StderrHandler()
-        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-        root.addHandler(handler)
-    logging.getLogger().setLevel(py_level)
-    logging.getLogger("skycast").setLevel(py_level)
-    name = logging.getLevelName(py_level)
-    if level != 0:  # an explicit -v/-q wins over the defaults of flows.runtime
-        os.environ["PREFECT_LOGGING_LEVEL"] = name
-    # Prefect logs a failed run's traceback at ERROR; the command prints the one-line error
-    # itself, so the run loggers only speak with -v.
-    run_level = name if level >= 1 else "CRITICAL"
-    for key in ("PREFECT_LOGGING_LOGGERS_PREFECT_FLOW_RUNS_LEVEL",
-                "PREFECT_LOGGING_LOGGERS_PREFECT_TASK_RUNS_LEVEL"):
-        if level != 0 or key not in os.environ:
-            os.environ[key] = run_level
-
-
-def verbosity() -> int:
-    """The level :func:`set_verbosity` set (0 when the root callback did not run)."""
-    return int(_STATE["verbosity"])
-
-
-def quiet() -> bool:
-    return verbosity() < 0
-
-
-# -- output --------------------------------------------------------------------------------------
-
-
-def json_text(obj: Any) -> str:
-    """One line of strict JSON (``allow_nan=False``: NaN and infinities became null)."""
-    return json.dumps(clean_json(obj), allow_nan=False)
-
-
-def emit_json(obj: Any) -> None:
-    """Write ``obj`` as the only line of stdout."""
-    sys.stdout.write(json_text(obj) + "\n")
-    sys.stdout.flush()
-
-
-def stdout_console():
-    """A rich console on stdout for human-readable results: the terminal's width, else
-    ``$COLUMNS``, else 80 columns (tables wrap their cells to fit)."""
-    import os
-
-    from rich.console import Console
-
-    probe = Console()
-    return Console(width=None if probe.is_terminal or os.environ.get("COLUMNS") else 80)
-
-
-def stderr_console():
-    """A rich console on stderr for progress, notes and warnings."""
-    from rich.console import Console
-
-    return Console(stderr=True, soft_wrap=True)
-
-
-def progress():
-    """A rich progress bar on stderr, disabled by ``-q``."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),
-                    console=stderr_console(), transient=False, disable=quiet())
-
-
-@contextmanager
-def stage_progress():
-    """A :func:`progress` bar with one row per named stage; yields ``on_progress(stage, done,
-    total)``, the callback of the folder verbs' long work."""
-    with progress() as bar:
-        jobs: dict[str, int] = {}
-
-        def on_progress(stage: str, done: int, total: int) -> None:
-            if stage not in jobs:
-                jobs[stage] = bar.add_task(stage, total=total)
-            bar.update(jobs[stage], completed=done, total=total)
-
-        yield on_progress
+# -- orchestrator failures (exit 1) --------------------------------------------------------------
 
 
 @contextmanager
@@ -227,165 +130,6 @@ def flow_failures(what: str, hint: str):
             traceback.print_exc(file=sys.stderr)
         raise SkycastError(f"{what} failed ({type(exc).__name__}: {_one_line(exc)}); {hint}"
                            ) from None
-
-
-# -- option checks (usage errors, exit 2) --------------------------------------------------------
-
-
-def usage_error(option: str, message: str) -> typer.BadParameter:
-    """A usage error naming ``option`` (raise it: exit 2, one line)."""
-    return typer.BadParameter(message, param_hint=f"'{option}'")
-
-
-def check_safe_id(value: str | None, option: str) -> str | None:
-    """``value`` if it is a safe id (:func:`skycast.config.check_id`), else a usage error."""
-    from skycast.config import check_id
-
-    if value is None:
-        return None
-    try:
-        return check_id(value, "value")
-    except ValueError as exc:
-        raise usage_error(option, str(exc)) from None
-
-
-def check_date(value: str | None, option: str) -> str | None:
-    """A calendar date ``YYYY-MM-DD`` (returned unchanged), else a usage error."""
-    import datetime as dt
-
-    if value is None:
-        return None
-    try:
-        dt.date.fromisoformat(value.strip())
-    except ValueError:
-        raise usage_error(option, f"{value!r} is not a date YYYY-MM-DD (e.g. 2015-10-29)"
-                          ) from None
-    return value.strip()
-
-
-def check_timezone(value: str | None, option: str) -> str | None:
-    """An IANA zone name or ``UTC+08:00`` (returned unchanged), else a usage error."""
-    from skycast.times import resolve_timezone
-
-    if value is None:
-        return None
-    try:
-        resolve_timezone(value)
-    except ValueError as exc:
-        raise usage_error(option, f"{exc} (use an IANA name such as Europe/Berlin, or "
-                          "UTC+08:00)") from None
-    return value
-
-
-def check_archive_url(value: str | None, option: str = "--archive") -> str | None:
-    """An archive path or URL whose fsspec protocol is installed, else a usage error naming
-    the extra to install (``s3://`` -> ``pip install 'skycast[s3]'``)."""
-    from skycast.errors import ConfigError
-    from skycast.storage.protocols import check_protocol
-
-    if value is None:
-        return None
-    try:
-        check_protocol(value)
-    except ConfigError as exc:
-        raise usage_error(option, str(exc)) from None
-    return value
-
-
-def config_path(value: str | None, folder: str, option: str) -> str | None:
-    """The file a config option names: an existing path, else the id of a shipped config in
-    ``skycast.configs/<folder>`` (:func:`skycast.storage.configs.resolve_config`); else a usage
-    error (exit 2) listing the shipped ids."""
-    from skycast.errors import ConfigError
-    from skycast.storage.configs import resolve_config
-
-    if value is None:
-        return None
-    try:
-        return resolve_config(str(value), folder)
-    except ConfigError as exc:
-        raise usage_error(option, str(exc)) from None
-
-
-def config_callback(folder: str, option: str):
-    """A typer ``callback=`` resolving a config option with :func:`config_path` (a path is
-    returned as a :class:`~pathlib.Path`, a URL as it is)."""
-    from pathlib import Path
-
-    def _cb(value):
-        out = config_path(value, folder, option)
-        if out is None or "://" in out:
-            return out
-        return Path(out)
-
-    return _cb
-
-
-def parse_floats(value: str, option: str, *, minimum: float | None = None) -> list[float]:
-    """Comma-separated numbers (``0.75,5.2,10``), else a usage error naming the bad item."""
-    out = []
-    for item in value.split(","):
-        if not item.strip():
-            continue
-        try:
-            v = float(item)
-        except ValueError:
-            raise usage_error(option, f"{item.strip()!r} in {value!r} is not a number (give "
-                              "comma-separated numbers such as 0.75,5.2,10)") from None
-        if not math.isfinite(v) or (minimum is not None and v < minimum):
-            raise usage_error(option, f"{item.strip()!r} must be a finite number"
-                              + (f" >= {minimum:g}" if minimum is not None else ""))
-        out.append(v)
-    if not out:
-        raise usage_error(option, "give at least one number")
-    return out
-
-
-def check_window(start: str | None, end: str | None, start_opt: str = "--start",
-                 end_opt: str = "--end") -> None:
-    """A usage error when ``end`` is before ``start`` (dates or ISO times)."""
-    import pandas as pd
-
-    if start is None or end is None:
-        return
-    try:
-        t0, t1 = pd.Timestamp(start), pd.Timestamp(end)
-    except ValueError:
-        return  # each value's own check names it
-    if t1 < t0:
-        raise usage_error(end_opt, f"reversed window: {end_opt} {end} is before {start_opt} "
-                          f"{start}; give {start_opt} <= {end_opt}")
-
-
-def check_day_range(value: str | None, option: str) -> tuple[str, str] | None:
-    """``START..END`` (or one day ``D``) of dates, in order; else a usage error."""
-    if not value:
-        return None
-    a, sep, b = value.strip().partition("..")
-    b = b if sep else a
-    check_date(a, option)
-    check_date(b, option)
-    if b.strip() < a.strip():
-        raise usage_error(option, f"reversed range {value!r}: {b.strip()} is before "
-                          f"{a.strip()}; give START..END with START <= END")
-    return a.strip(), b.strip()
-
-
-HORIZON_MAX_S = 6 * 3600.0
-"""The longest forecast horizon any verb accepts [s] (the seed's forecasts reach 15 min; a
-horizon is a shadow's advection time, meaningless beyond hours)."""
-
-
-def check_horizons(values_s: list[float], option: str = "--horizons", *,
-                   unit_s: float = 1.0) -> list[float]:
-    """Horizons [s] in 0 <= h <= :data:`HORIZON_MAX_S`, else a usage error naming the value
-    in the option's unit (``unit_s`` seconds: 60 for an option in minutes)."""
-    unit = {1.0: "s", 60.0: "min"}.get(unit_s, f"x {unit_s:g} s")
-    for v in values_s:
-        if not (0.0 <= v <= HORIZON_MAX_S):
-            raise usage_error(option, f"horizon {v / unit_s:g} {unit} is outside the valid "
-                              f"range 0 to {HORIZON_MAX_S / unit_s:g} {unit}")
-    return values_s
 
 
 # -- partial runs (exit 3) -----------------------------------------------------------------------

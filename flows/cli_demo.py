@@ -9,15 +9,9 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
-    JsonOption,
-    check_archive_url,
-    emit_json,
-    flow_failures,
-    stderr_console,
-    stdout_console,
-    usage_error,
-)
+from skycast.flows.cli_common import flow_failures
+from skycast.flows.cli_options import JsonOption, check_archive_url, usage_error
+from skycast.flows.cli_output import emit_json, stderr_console, stdout_console
 
 
 def demo(

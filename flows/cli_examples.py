@@ -15,7 +15,8 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import JsonOption, emit_json, stdout_console, usage_error
+from skycast.flows.cli_options import JsonOption, usage_error
+from skycast.flows.cli_output import emit_json, stdout_console
 
 app = typer.Typer(help="The configurations shipped with skycast: list them or copy them out.",
                   no_args_is_help=True)

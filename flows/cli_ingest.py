@@ -14,7 +14,8 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
+from skycast.flows.cli_common import flow_failures
+from skycast.flows.cli_options import (
     Engine,
     EngineOption,
     JsonOption,
@@ -22,11 +23,8 @@ from skycast.flows.cli_common import (
     check_safe_id,
     check_timezone,
     config_callback,
-    emit_json,
-    flow_failures,
-    progress,
-    stdout_console,
 )
+from skycast.flows.cli_output import emit_json, progress, stdout_console
 
 ingest_app = typer.Typer(help="Ingest sky images and ground-sensor files into an archive.",
                          no_args_is_help=True)
@@ -206,7 +204,7 @@ def _site_to_create(archive: str, site_id: str, site_config: Path | None,
     is a usage error.
     """
     from skycast.errors import UsagePathError
-    from skycast.flows.cli_common import usage_error
+    from skycast.flows.cli_options import usage_error
     from skycast.storage.archive import Archive
     from skycast.storage.configs import load_config
 

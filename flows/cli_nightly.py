@@ -14,7 +14,8 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
+from skycast.flows.cli_common import exit_partial, flow_failures
+from skycast.flows.cli_options import (
     Engine,
     EngineOption,
     JsonOption,
@@ -22,12 +23,9 @@ from skycast.flows.cli_common import (
     check_date,
     check_safe_id,
     config_path,
-    emit_json,
-    exit_partial,
-    flow_failures,
-    stdout_console,
     usage_error,
 )
+from skycast.flows.cli_output import emit_json, stdout_console
 
 ArchiveOpt = Annotated[str, typer.Option("--archive", help="Archive path or URL (s3://, gs://)")]
 ConfigOpt = Annotated[str, typer.Option(

@@ -14,15 +14,9 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
-    Engine,
-    EngineOption,
-    JsonOption,
-    config_callback,
-    emit_json,
-    flow_failures,
-    stdout_console,
-)
+from skycast.flows.cli_common import flow_failures
+from skycast.flows.cli_options import Engine, EngineOption, JsonOption, config_callback
+from skycast.flows.cli_output import emit_json, stdout_console
 
 
 def siting(
@@ -46,7 +40,7 @@ def siting(
 ) -> None:
     """Energy-versus-ramp Pareto fronts of PV allocations over candidate sites."""
     if data is not None and not data.is_dir():
-        from skycast.flows.cli_common import usage_error
+        from skycast.flows.cli_options import usage_error
 
         raise usage_error("--data", f"{data}: no such folder")
     data_dir = None if data is None else str(data)

@@ -21,16 +21,15 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
+from skycast.flows.cli_common import flow_failures
+from skycast.flows.cli_options import (
     JsonOption,
     check_archive_url,
     check_date,
     config_callback,
-    emit_json,
-    flow_failures,
-    stdout_console,
     usage_error,
 )
+from skycast.flows.cli_output import emit_json, stdout_console
 
 
 class Method(StrEnum):

@@ -7,19 +7,16 @@ from typing import Annotated
 
 import typer
 
-from skycast.flows.cli_common import (
+from skycast.flows.cli_common import flow_failures
+from skycast.flows.cli_options import (
     Engine,
     EngineOption,
     JsonOption,
     check_archive_url,
     check_date,
     config_callback,
-    emit_json,
-    flow_failures,
-    quiet,
-    stderr_console,
-    stdout_console,
 )
+from skycast.flows.cli_output import emit_json, quiet, stderr_console, stdout_console
 
 app = typer.Typer(help="Synthetic sky twin with ground truth (docs/TWIN.md).",
                   no_args_is_help=True)
