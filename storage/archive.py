@@ -22,15 +22,16 @@ URL names (``archive.zarr#branch=bench-1``) or its ``branch`` argument names. Ev
 (transactions, runs, forks, the nightly locks and checkpoints, rollback) works the same on any
 branch; :meth:`Archive.create_branch` makes a branch at another's tip, sharing its chunks.
 
-This module holds the core (opening, sessions, transactions, forks for parallel writers, sites);
-one module per kind of group adds its methods: :mod:`~skycast.storage.image_cube`,
+This module holds the core (opening, sessions, transactions, groups, sites). Beside it:
+:mod:`~skycast.storage.transactions` (commits under the local lock; :class:`ArchiveRun` and
+:class:`ArchiveFork` for parallel writers, re-exported here), :mod:`~skycast.storage.branches`
+and one module per kind of group: :mod:`~skycast.storage.image_cube`,
 :mod:`~skycast.storage.sensor_tables`, :mod:`~skycast.storage.products`,
 :mod:`~skycast.storage.quarantine`, :mod:`~skycast.storage.summary`.
 """
 
 from __future__ import annotations
 
-import pickle
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -45,6 +46,7 @@ from skycast import __version__
 from skycast.config import SiteConfig, config_hash
 from skycast.errors import SkycastError
 from skycast.storage import rollback
+from skycast.storage.branches import BranchesMixin
 from skycast.storage.cf import cf_attrs, from_json_text, json_text
 from skycast.storage.chunk_files import ChunkFileReleaser, releaser_for
 from skycast.storage.damage import check_readable, fault_alarm, note_url
@@ -64,6 +66,7 @@ from skycast.storage.repository import (
 )
 from skycast.storage.sensor_tables import SensorTablesMixin
 from skycast.storage.summary import SummaryMixin
+from skycast.storage.transactions import ArchiveFork, ArchiveRun, locked_commit
 
 __all__ = ["Archive", "ArchiveFork", "ArchiveRun", "LAYOUT_VERSION", "IMAGE_COMPRESSORS",
            "TIME_CHUNK", "open_archive"]
@@ -78,111 +81,8 @@ def _json(obj: Any) -> Any:
     return obj
 
 
-class ArchiveFork:
-    """A picklable share of an open :class:`ArchiveRun` for one parallel worker.
-
-    A worker opens ``Archive(url, "a", fork=fork)``, writes, and hands the fork back (a task's
-    return value); the run merges every fork and commits once. A fork holds no data itself, only
-    the icechunk session's record of the chunks it wrote.
-    """
-
-    def __init__(self, url: str, storage_options: dict, session: icechunk.ForkSession):
-        self.url = url
-        self.storage_options = storage_options
-        self.session = session
-
-    def __repr__(self) -> str:
-        return f"ArchiveFork({self.url!r})"
-
-
-class ArchiveRun:
-    """One transaction over many writes and workers: nothing is visible until :meth:`commit`.
-
-    Made by :meth:`Archive.begin`. ``run.archive`` is an :class:`Archive` that writes into the
-    run (the plan: new slots, templates, quarantine records); :meth:`fork` hands workers their
-    share; :meth:`merge` takes their shares back; :meth:`commit` makes everything visible at
-    once; dropping the run (or :meth:`abort`) leaves the archive as it was.
-    """
-
-    def __init__(self, archive: Archive, message: str):
-        archive._writable()
-        self.url = archive.url
-        self.storage_options = archive.storage_options
-        self.message = message
-        self._repo = archive.repo
-        self._base = self._repo.writable_session(archive.branch)
-        # icechunk sessions of in-memory repositories cannot be copied (a copy would point at a
-        # new, empty store): there, one process writes and every fork is the run itself
-        self._in_memory = self.url.startswith("memory://")
-        self._head = self._base if self._in_memory else self._base.fork()
-        self.archive = Archive._bound(archive, self._head)
-        self.snapshot_id: str | None = None
-
-    def fork(self) -> ArchiveFork:
-        """A copy of the run's current state for one worker (pickled to Dask workers)."""
-        if self._in_memory:
-            return ArchiveFork(self.url, self.storage_options, self._head)
-        return ArchiveFork(self.url, self.storage_options, pickle.loads(pickle.dumps(self._head)))
-
-    def merge(self, forks: list[ArchiveFork | None]) -> None:
-        """Take the workers' writes into the run (forks of failed workers are left out)."""
-        sessions = [f.session for f in forks if f is not None and f.session is not self._head]
-        if sessions:
-            self._head.merge(*sessions)
-
-    def commit(self, message: str | None = None) -> str | None:
-        """Commit everything written into the run; returns the snapshot id (None if nothing)."""
-        if not self._in_memory:
-            self._base.merge(self._head)
-        if not self._base.has_uncommitted_changes:
-            return None
-        self.snapshot_id = _commit(self._base, message or self.message, self.url)
-        return self.snapshot_id
-
-    def abort(self) -> None:
-        """Drop the run: nothing it wrote becomes visible."""
-        self._head = None
-        self._base = None
-
-
-@contextmanager
-def _local_commit_lock(url: str) -> Iterator[None]:
-    """Serialise commits of processes on one host into a local archive (an ``flock``; one for
-    the repository, whichever branch a commit goes to).
-
-    icechunk's local storage has no atomic conditional write, so two commits at the same moment
-    could both move the branch; holding this lock while committing makes the rebase-then-write
-    of each commit atomic against the others (object stores have conditional writes).
-    """
-    if _scheme(url) != "file":
-        yield
-        return
-    import fcntl
-
-    path = _local_path(url)
-    if not path.is_dir():
-        yield
-        return
-    with open(path / ".skycast-commit.lock", "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def _commit(session: icechunk.Session, message: str, url: str) -> str:
-    """Commit a session, rebasing over commits made meanwhile that touch other chunks."""
-    try:
-        with _local_commit_lock(url):
-            return Archive._commit_session(session, message)
-    except (icechunk.ConflictError, icechunk.RebaseFailedError) as exc:
-        raise SkycastError(f"{url}: the archive was changed by another writer in a conflicting "
-                           f"way while this one ran ({str(exc).splitlines()[0]}); nothing was "
-                           "stored, run again") from None
-
-
-class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin, SummaryMixin):
+class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin, SummaryMixin,
+              BranchesMixin):
     """A multi-site skycast archive (an icechunk repository of Zarr v3 groups).
 
     Parameters
@@ -369,7 +269,7 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         try:
             yield self
             if session.has_uncommitted_changes:
-                _commit(session, message, self.url)
+                locked_commit(session, message, self.url, self._commit_session)
         finally:
             self._wsession = self._wroot = None
             self._cache = {}
@@ -386,71 +286,6 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
         if self.repo is None and self._wsession is not None:
             return ArchiveFork(self.url, self.storage_options, self._wsession)
         return None
-
-    def history(self, n: int = 20) -> list[dict]:
-        """The newest ``n`` commits: ``id``, ``written`` (UTC), ``message``."""
-        out = []
-        for info in self.repo.ancestry(branch=self.branch):
-            out.append({"id": info.id, "written": pd.Timestamp(info.written_at),
-                        "message": info.message})
-            if len(out) >= n:
-                break
-        return out
-
-    # -- branches --------------------------------------------------------------------------
-
-    def _repository(self) -> icechunk.Repository:
-        if self.repo is None:
-            raise SkycastError(f"{self.url}: branches need the archive itself, not a fork")
-        return self.repo
-
-    def branches(self) -> list[str]:
-        """The repository's branches (``main``, ``current`` once a version is published, and
-        those made by :meth:`create_branch`)."""
-        return sorted(self._repository().list_branches())
-
-    def create_branch(self, name: str, *, replace: bool = False) -> str:
-        """Make branch ``name`` at this archive's newest committed snapshot; returns its URL.
-
-        The new branch shares every chunk stored so far (nothing is copied); commits on it
-        change neither this archive's branch nor any other. ``replace`` first deletes a branch
-        of that name (its commits stay stored, referenced by nothing, until ``skycast gc``);
-        without it an existing branch is an error.
-        """
-        self._writable()
-        repo = self._repository()
-        check_branch_name(name, self.location)
-        if name in (BRANCH, self.branch):
-            raise SkycastError(f"{self.url}: branch {name!r} is the one this archive uses; "
-                               "name a new one")
-        if name == "current" or name.endswith(".current") or ".version-" in name:
-            raise SkycastError(f"{self.location}: branch name {name!r} is kept for versions "
-                               "(skycast.storage.versions); name another")
-        if name in repo.list_branches():
-            if not replace:
-                raise SkycastError(f"{self.location}: branch {name!r} exists already "
-                                   "(replace=True deletes it first)")
-            repo.delete_branch(name)
-        repo.create_branch(name, repo.lookup_branch(self.branch))
-        return with_branch(self.location, name)
-
-    def delete_branch(self, name: str) -> None:
-        """Delete branch ``name`` (not ``main``, nor the one this archive uses) and the versions
-        published on it (its ``<name>.current`` branch and ``<name>.version-*`` tags,
-        :mod:`~skycast.storage.versions`); its commits stay stored, referenced by nothing,
-        until ``skycast gc`` (or icechunk's ``garbage_collect``) removes them."""
-        self._writable()
-        repo = self._repository()
-        if name in (BRANCH, self.branch):
-            raise SkycastError(f"{self.url}: branch {name!r} cannot be deleted through itself")
-        if name not in repo.list_branches():
-            raise SkycastError(f"{self.location}: no branch {name!r}")
-        repo.delete_branch(name)
-        if f"{name}.current" in repo.list_branches():
-            repo.delete_branch(f"{name}.current")
-        for tag in repo.list_tags():
-            if tag.startswith(f"{name}.version-"):
-                repo.delete_tag(tag)
 
     # -- groups ----------------------------------------------------------------------------
 
@@ -563,4 +398,3 @@ class Archive(ImageCubeMixin, SensorTablesMixin, ProductsMixin, QuarantineMixin,
 def open_archive(url: str, mode: str = "r", **kw: Any) -> Archive:
     """Shorthand for :class:`Archive`."""
     return Archive(url, mode, **kw)
-

@@ -33,9 +33,10 @@ import pandas as pd
 
 from skycast.config import InstrumentConfig, SensorNetworkConfig, SiteConfig, config_hash
 from skycast.errors import BadInputError
-from skycast.storage.archive import Archive, ArchiveFork, ArchiveRun
+from skycast.storage.archive import Archive
 from skycast.storage.images import Capture, discover, read_capture, read_reference, stored_shape
 from skycast.storage.readers import read_sensor_file
+from skycast.storage.transactions import ArchiveFork, ArchiveRun
 from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.retries import transient_io_error
 from skycast.times import to_utc_timestamp

@@ -29,8 +29,9 @@ from prefect import task
 
 from skycast.config import config_hash
 from skycast.errors import ConfigError, SkycastError
-from skycast.storage.archive import Archive, ArchiveFork
+from skycast.storage.archive import Archive
 from skycast.storage.configs import read_text
+from skycast.storage.transactions import ArchiveFork
 from skycast.tasks.retries import transient_io_error
 from skycast.times import to_datetime64, to_ns, to_utc_timestamp
 from skycast.twin.generate import render_frame, sensor_records
