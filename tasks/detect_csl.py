@@ -16,43 +16,40 @@ from skycast.times import to_utc, to_utc_timestamp
 __all__ = ["build_csl"]
 
 
-def _reader(arc: Archive, site: str, instrument: str, ds):
+def _reader(arc: Archive, site: str, instrument: str, ds, positions=None):
     """``read(i)``: radiance of the ``i``-th image of the time-sorted view ``ds``
     (:meth:`Archive.images`), its chunk read straight from the cube at the view's ``slot``
-    (the same values as ``ds["image"].isel(time=i)``, without a lazy-array graph per image)."""
+    (the same values as ``ds["image"].isel(time=i)``, without a lazy-array graph per image).
+    ``positions``: the ``i`` that will be read, whose scale factors are then read in one go
+    (each a metadata and chunk read otherwise)."""
     g = arc.root[f"{site}/images/{instrument}"]
     image, scale = g["image"], g["scale_factor"]  # opened once: each costs a metadata read
     slots = ds["slot"].values
+    known: dict[int, np.ndarray] = {}
+    if positions is not None and len(positions):
+        want = np.unique(np.asarray(slots)[np.asarray(positions, np.int64)].astype(np.int64))
+        known = dict(zip(want.tolist(), np.asarray(scale.oindex[want]), strict=True))
 
     def read(i: int) -> np.ndarray:
         s = int(slots[i])
-        return decode_radiance(image[s], scale[s])
+        return decode_radiance(image[s], known[s] if s in known else scale[s])
 
     return read
 
 
-def _find_obstructions(read, slots, zen, az, zs, azs, *, encoding: str, is_tsi: bool,
-                       fov: np.ndarray, max_images: int):
-    """The static obstruction mask (:mod:`skycast.detect.obstruction`) from up to
-    ``max_images`` images spread over ``slots`` (clear or not: the sky has to vary);
-    ``read(i)`` gives the radiance of image ``i`` (:func:`_reader`)."""
+def _obstruction_accumulator(n_slots: int, fov: np.ndarray, *, encoding: str,
+                             max_images: int):
+    """An empty :class:`~skycast.detect.obstruction.ObstructionAccumulator` of the static
+    obstruction mask and the positions (into the ``n_slots`` images of the days, sorted) of the
+    up to ``max_images`` images spread over them that it is found from (clear or not: the sky
+    has to vary)."""
     from skycast.detect.obstruction import ObstructionAccumulator
-    from skycast.detect.sky_region import shadowband_mask
-    from skycast.geometry.rays import ViewVectors
 
-    vv = ViewVectors(zen, az)
     acc = ObstructionAccumulator(fov.shape, fov, encoding=encoding)
-    if len(slots) == 0:
-        return acc.mask()
-    pick = np.unique(np.linspace(0, len(slots) - 1, min(max_images, len(slots))).astype(int))
-    for k in pick:
-        i = int(slots[k])
-        img = read(i)
-        valid = vv.scattering_deg(zs[k], azs[k]) > 10.0  # sun and its glare
-        if is_tsi:
-            valid &= ~shadowband_mask(zen, az, float(azs[k]))
-        acc.add(img, valid=valid)
-    return acc.mask()
+    if n_slots == 0:
+        return acc, frozenset()
+    pick = np.unique(np.linspace(0, n_slots - 1, min(max_images, n_slots)).astype(int))
+    return acc, frozenset(int(k) for k in pick)
 
 
 def _clear_slots_from_sensors(arc: Archive, site: str, times: np.ndarray) -> np.ndarray | None:
@@ -93,6 +90,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     """
     from skycast.camera.solar import sun_position
     from skycast.detect.csl import empty_library, is_clear_image
+    from skycast.detect.sky_region import shadowband_mask
     from skycast.tasks.detect import (
         _assisted,
         _encoding,
@@ -133,52 +131,58 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
     n_sens = int(np.isfinite(clear).sum())
     source = ("sensors" if n_sens == len(sel) else "images" if n_sens == 0 else
               "sensors+images")
-    cube_t = arc.image_times(site, instrument)
-    if sel:
-        enc = _encoding(arc, site, instrument,
-                        int(np.searchsorted(cube_t, t_all[sel[0]].to_datetime64())))
+    if sel:  # the cube slot of the first image (the view is time-sorted, the cube need not be)
+        enc = _encoding(arc, site, instrument, int(ds["slot"].values[sel[0]]))
     else:
         enc = old.encoding if old is not None else "linear"
     inst_cfg = arc.instrument_config(site, instrument)
     is_tsi = inst_cfg is not None and inst_cfg.kind == "tsi"
-    from skycast.detect.sky_region import shadowband_mask
-
     lib = empty_library(instrument, enc, calibration_id=cal_id)
-    read = _reader(arc, site, instrument, ds)
+    read = _reader(arc, site, instrument, ds, positions=sel)
     zs, azs = (sun_position(to_utc(times, source="image times", timezone="UTC"), cfg.latitude,
                             cfg.longitude, cfg.altitude_m) if len(sel)
                else (np.array([]), np.array([])))
-    added = 0
     sky_base = np.isfinite(zen) if sky_static is None else (np.isfinite(zen) & sky_static)
     sky_base.flags.writeable = False  # shared by the images' masks (never written in place)
+    fov = np.isfinite(zen) & (zen < 90.0)
+    if sky_config is not None:
+        fov &= sky_config
+    acc, pick = _obstruction_accumulator(len(sel), fov, encoding=enc,
+                                         max_images=obstruction_images)
+    # one pass over the days' images, each decoded once: the library's clear images (in time
+    # order, up to max_images) and the obstruction mask's spread images (in time order), the
+    # same images added to each in the same order as two separate passes would
+    added, last_pick = 0, max(pick, default=-1)
     for k, i in enumerate(sel):
-        if added >= max_images:
-            break
-        if np.isfinite(clear[k]) and not clear[k]:
+        want_lib = added < max_images and not (np.isfinite(clear[k]) and not clear[k])
+        want_obs = k in pick
+        if not (want_lib or want_obs):
+            if added >= max_images and k > last_pick:
+                break
             continue
         img = read(int(i))
-        sky = sky_base
-        if is_tsi:
-            sky = sky & ~shadowband_mask(zen, az, float(azs[k]))
-        if not np.isfinite(clear[k]):
-            chi = vv.scattering_deg(zs[k], azs[k])
-            if not is_clear_image(img, sky=sky, scattering_deg=chi, zenith_deg=zen,
-                                  encoding=enc):
-                continue
-        lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
-                      day=t_all[i].strftime("%Y-%m-%d"), view=vv)
-        added += 1
+        band = shadowband_mask(zen, az, float(azs[k])) if is_tsi else None
+        chi = vv.scattering_deg(zs[k], azs[k])
+        if want_lib:
+            sky = sky_base if band is None else sky_base & ~band
+            if np.isfinite(clear[k]) or is_clear_image(img, sky=sky, scattering_deg=chi,
+                                                       zenith_deg=zen, encoding=enc):
+                lib.add_image(img, zen, az, float(zs[k]), float(azs[k]), sky=sky,
+                              day=t_all[i].strftime("%Y-%m-%d"), view=vv,
+                              scattering_deg=chi)
+                added += 1
+        if want_obs:
+            valid = chi > 10.0  # sun and its glare
+            if band is not None:
+                valid &= ~band
+            acc.add(img, valid=valid)
     if added == 0 and old is None:
         raise BadInputError(f"{archive}:{site}/{instrument}", f"no clear images in {start}.."
                             f"{end} ({source}): the clear-sky library needs clear periods")
     new = lib if old is None else (old.merge(lib) if added else old)
     if old is None:
         new.version = 1
-    fov = np.isfinite(zen) & (zen < 90.0)
-    if sky_config is not None:
-        fov &= sky_config
-    obst = _find_obstructions(read, sel, zen, az, zs, azs, encoding=enc, is_tsi=is_tsi,
-                              fov=fov, max_images=obstruction_images)
+    obst = acc.mask()
     stored = _stored_obstruction(arc, site, instrument, csl_name)
     mask = obst.obstructed if "static" in obst.rules or stored is None else stored
     if new is not old:

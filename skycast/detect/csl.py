@@ -208,16 +208,25 @@ class ClearSkyLibrary:
     def add_image(self, image: np.ndarray, zenith_deg: np.ndarray, azimuth_deg: np.ndarray,
                   sun_zenith_deg: float, sun_azimuth_deg: float, *,
                   sky: np.ndarray | None = None, day: str | None = None,
-                  min_scattering_deg: float = 2.5, view=None) -> ClearSkyLibrary:
+                  min_scattering_deg: float = 2.5, view=None,
+                  scattering_deg: np.ndarray | None = None) -> ClearSkyLibrary:
         """Accumulate the sky pixels of one clear image (in place); returns ``self``.
 
         Pixels within ``min_scattering_deg`` of the sun (the disc) are left out. ``view``: the
         camera's :class:`skycast.geometry.rays.ViewVectors` of the same directions, shared by
-        its images (the scattering angle without recomputing them).
+        its images (the scattering angle without recomputing them). ``scattering_deg``: that
+        angle already computed for this image (``view.scattering_deg(sun_zenith_deg,
+        sun_azimuth_deg)``, read only), e.g. by a caller that also tested the image for
+        clouds with it.
         """
         r = rbr_feature(image, encoding=self.encoding)
-        chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg) \
-            if view is None else view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
+        if scattering_deg is not None:
+            chi = np.asarray(scattering_deg)
+        elif view is None:
+            chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg,
+                                       sun_azimuth_deg)
+        else:
+            chi = view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
         ok = np.isfinite(r) & np.isfinite(zenith_deg) & np.isfinite(chi) & (zenith_deg < 90)
         ok &= chi >= min_scattering_deg
         if sky is not None:
@@ -234,11 +243,13 @@ class ClearSkyLibrary:
         self.rbr_sum[sb] += np.bincount(flat, v, minlength=nzc).reshape(self.shape[1:])
         self.rbr_sumsq[sb] += np.bincount(flat, v * v, minlength=nzc).reshape(self.shape[1:])
         self.__dict__.pop("_cache", None)
-        # the clear-image percentile of RBR / background, for the haze correction
-        bg = self.lookup(zenith_deg[ok], chi[ok], sun_zenith_deg)
+        # the clear-image percentile of RBR / background, for the haze correction: the
+        # background of the pixels far from the sun (:meth:`lookup` at the bins above: the
+        # same values, the pixels here all finite)
         far = chi[ok] > 35.0
         if far.sum() > 50:
-            self.q_sum += float(np.percentile(v[far] / bg[far], 10))
+            bg = self.table(sun_zenith_deg)[zb[far], cb[far]]
+            self.q_sum += float(np.percentile(v[far] / bg, 10))
             self.q_n += 1
         if day is not None and day not in self.source_days:
             self.source_days = sorted([*self.source_days, day])
