@@ -10,6 +10,11 @@ stage's answer) with ``threads: 1``, so each group's ``time.process_time()`` is 
 of a single-threaded stage (comparable across loads, unlike wall time). ``--profile`` also
 writes a cProfile (CPU-time clock) of each group into the work dir.
 
+``--archive PATH``: start from a copy of this archive instead of the rendered source (e.g. one
+that a run of ``--stages ingest,calibrate`` left, to time ``--stages detect`` alone on the same
+inputs before and after a change; its calibrations are kept, ``--seed-calibration`` seeds them
+again).
+
 ``--sensor-day HOURS``: instead, the twin's sensor records and layer truth of a ``HOURS``-long
 day of the demo scene at ``--cadence-s`` (what the ingest stage of a twin source computes),
 CPU-timed, with nothing written to an archive.
@@ -70,6 +75,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--sensor-day", type=float, default=None, metavar="HOURS")
     ap.add_argument("--cadence-s", type=float, default=30.0)
+    ap.add_argument("--archive", default=None, metavar="PATH")
     a = ap.parse_args(argv)
     work_dir = Path(a.work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
@@ -85,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
 
     from skycast.flows.nightly import run_nightly_local
 
-    src = Path(a.src_dir) / f"{a.tag}-src.zarr"
+    src = Path(a.archive) if a.archive else Path(a.src_dir) / f"{a.tag}-src.zarr"
     work = work_dir / f"{a.tag}-work.zarr"
     shutil.rmtree(work, ignore_errors=True)
     shutil.copytree(src, work)

@@ -58,3 +58,37 @@ if HAVE_NUMBA:
                 out[p] = 1
             else:
                 out[p] = 0
+
+    @numba.njit(cache=True, nogil=True)
+    def obstruction_sums(img, fov, valid, eps, n, s1, s2, bright):  # pragma: no cover
+        """One image into the obstruction sums (:meth:`skycast.detect.obstruction.
+        ObstructionAccumulator.add`), per pixel p of ``img`` (n_pixels, bands) float32: usable
+        where ``fov`` and ``valid`` hold and every band is finite; there ``n`` += 1, ``s1`` +=
+        R / B and ``s2`` += (R / B)^2 (float64 of the float32 ratio ``(R + eps) / (B + eps)``);
+        ``bright`` (every pixel) the float32 band mean, summed band by band. Returns ``ok``
+        (bool, the usable pixels) and their number."""
+        npx, nb = img.shape
+        used = 0
+        ok = np.zeros(npx, np.bool_)
+        for p in range(npx):
+            b = img[p, 0]
+            fin = b == b and abs(b) != np.inf
+            for j in range(1, nb):
+                x = img[p, j]
+                b += x
+                if not (x == x and abs(x) != np.inf):
+                    fin = False
+            bright[p] = b / np.float32(nb)
+            if fov[p] and valid[p] and fin:
+                ok[p] = True
+                used += 1
+        if used == 0:
+            return ok, used
+        for p in range(npx):
+            if ok[p]:
+                q = (img[p, 0] + eps) / (img[p, 2] + eps)
+                n[p] += 1
+                q64 = np.float64(q)
+                s1[p] += q64
+                s2[p] += q64 * q64
+        return ok, used

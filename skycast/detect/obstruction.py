@@ -80,7 +80,11 @@ class ObstructionAccumulator:
     """
 
     def __init__(self, shape: tuple[int, int], field_of_view: np.ndarray | None = None, *,
-                 encoding: str = "display", dark_ratio: float = 0.3):
+                 encoding: str = "display", dark_ratio: float = 0.3,
+                 use_numba: bool | None = None):
+        from skycast.detect._kernels import HAVE_NUMBA
+
+        self.use_numba = HAVE_NUMBA if use_numba is None else (use_numba and HAVE_NUMBA)
         self.shape = tuple(int(s) for s in shape)
         self.fov = (np.ones(self.shape, bool) if field_of_view is None
                     else np.asarray(field_of_view, bool).copy())
@@ -100,6 +104,9 @@ class ObstructionAccumulator:
         img = np.asarray(image, dtype=np.float32)
         if img.shape[:2] != self.shape or img.ndim != 3:
             raise ValueError(f"image {img.shape} does not match the camera {self.shape}")
+        if self.use_numba and img.shape[2] >= 3:
+            self._add_numba(img, valid)
+            return
         ok = self.fov.copy()
         for b in range(img.shape[2]):  # band by band (no strided reduction)
             ok &= np.isfinite(img[..., b])
@@ -121,6 +128,27 @@ class ObstructionAccumulator:
         np.multiply(q2, q2, out=q2)
         np.add(self.s2, q2, out=self.s2, where=ok)
         self.n_dark += ok & (bright < self.dark_ratio * med)
+        self.n_images += 1
+
+    def _add_numba(self, img: np.ndarray, valid: np.ndarray | None) -> None:
+        """:meth:`add` with the sums in one compiled pass (:func:`skycast.detect._kernels.
+        obstruction_sums`): the same float32 ratio and band mean and the same float64 sums,
+        so the same statistics bit for bit (tests/skycast/detect/test_obstruction.py)."""
+        from skycast.detect._kernels import obstruction_sums
+
+        nb = img.shape[2]
+        flat = np.ascontiguousarray(img).reshape(-1, nb)
+        fov = self.fov.ravel()
+        val = fov if valid is None else np.ascontiguousarray(np.asarray(valid, bool)).ravel()
+        if val.size != fov.size:
+            raise ValueError(f"valid mask {np.shape(valid)} does not match {self.shape}")
+        bright = np.empty(fov.size, np.float32)
+        ok, used = obstruction_sums(flat, fov, val, np.float32(self.eps), self.n.ravel(),
+                                    self.s1.ravel(), self.s2.ravel(), bright)
+        if used == 0:
+            return
+        med = float(np.median(bright[ok]))
+        self.n_dark += (ok & (bright < self.dark_ratio * med)).reshape(self.shape)
         self.n_images += 1
 
     def rbr_std(self) -> np.ndarray:

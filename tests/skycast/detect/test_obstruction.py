@@ -58,14 +58,15 @@ def test_few_images_only_the_dark_rule(planted):
         acc.add(np.zeros((10, 10, 3), np.float32))
 
 
-def test_accumulated_statistics_equal_the_plain_per_pixel_sums():
-    """The accumulator's sums (computed in place, band by band) equal the per-pixel formulas
-    of the module docstring over each image's valid pixels."""
+@pytest.mark.parametrize("use_numba", [False, True])
+def test_accumulated_statistics_equal_the_plain_per_pixel_sums(use_numba):
+    """The accumulator's sums (computed in place, band by band, or in one compiled pass)
+    equal the per-pixel formulas of the module docstring over each image's valid pixels."""
     from skycast.detect.obstruction import ObstructionAccumulator
 
     rng = np.random.default_rng(0)
     fov = rng.random((60, 50)) > 0.1
-    acc = ObstructionAccumulator(fov.shape, fov, encoding="linear")
+    acc = ObstructionAccumulator(fov.shape, fov, encoding="linear", use_numba=use_numba)
     n = np.zeros(fov.shape, int)
     s1 = np.zeros(fov.shape)
     s2 = np.zeros(fov.shape)
@@ -85,3 +86,38 @@ def test_accumulated_statistics_equal_the_plain_per_pixel_sums():
     assert np.array_equal(acc.n, n) and np.array_equal(acc.n_dark, dark)
     assert np.array_equal(acc.s1, s1) and np.array_equal(acc.s2, s2)
     assert dark.sum() > 0 and acc.n_images == 12
+
+
+@pytest.mark.parametrize("encoding", ["linear", "display"])
+def test_compiled_pass_equals_the_numpy_reference_bit_for_bit(encoding):
+    """The compiled accumulation (the default where numba is installed) gives the numpy
+    reference's sums, counts and mask exactly: NaN and infinite bands, per-image masks, an
+    image with no usable pixel (not counted) and a sky that varies (rule 2 applies)."""
+    from skycast.detect._kernels import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(4)
+    h, w = 70, 64
+    yy, xx = np.mgrid[:h, :w]
+    fov = (yy - h / 2) ** 2 + (xx - w / 2) ** 2 < (0.48 * w) ** 2
+    accs = [ObstructionAccumulator((h, w), fov, encoding=encoding, use_numba=u)
+            for u in (False, True)]
+    scale = 255.0 if encoding == "display" else 2.0
+    for k in range(25):
+        img = (rng.random((h, w, 3)) * scale).astype(np.float32)
+        img[:, :6] = np.float32(0.2 * scale)  # a static wall on the rim
+        img[rng.random((h, w)) < 0.03, rng.integers(0, 3)] = np.nan
+        img[rng.random((h, w)) < 0.01, 1] = np.inf
+        valid = None if k % 3 == 0 else rng.random((h, w)) > 0.1
+        if k == 7:
+            valid = np.zeros((h, w), bool)  # nothing usable: the image is not counted
+        for acc in accs:
+            acc.add(img, valid=valid)
+    ref, fast = accs
+    assert ref.n_images == fast.n_images == 24
+    for v in ("n", "s1", "s2", "n_dark"):
+        assert np.array_equal(getattr(ref, v), getattr(fast, v)), v
+    m_ref, m_fast = ref.mask(), fast.mask()
+    assert np.array_equal(m_ref.obstructed, m_fast.obstructed) and m_ref.rules == m_fast.rules
+    assert "static" in m_ref.rules and m_ref.obstructed.any()  # the comparison compared a mask
