@@ -573,6 +573,19 @@ class CslClassifier:
 _CLASSIFIERS: dict[tuple, tuple[Any, Any, CslClassifier]] = {}
 
 
+def _library_fingerprint(library: ClearSkyLibrary) -> tuple:
+    """What a :class:`CslClassifier` reads of a library (its statistics, bins, encoding and
+    clear-image percentile): libraries with equal fingerprints classify alike."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (library.count, library.rbr_sum):
+        h.update(np.ascontiguousarray(a, np.float64).tobytes())
+    return (library.encoding, library.shape, library.zenith_step_deg,
+            library.scattering_step_deg, library.sun_zenith_step_deg, float(library.q_sum),
+            int(library.q_n), h.hexdigest())
+
+
 def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
                sky: np.ndarray | None = None, encoding: str | None = None,
                haze_correction: bool = True, **options: Any) -> np.ndarray:
@@ -580,23 +593,29 @@ def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
 
     ``geometry`` is a :class:`skycast.detect.interface.SolarGeometry`. The per-camera
     precomputation (:class:`CslClassifier`, over every pixel with a view direction) is cached
-    for the last few geometry arrays seen; ``sky`` (which may change from image to image: its
-    missing pixels, a TSI's shadowband) selects this image's pixels at the call.
+    for the last few geometry arrays and library contents seen (a library read again from
+    storage for each block of images reuses it while its statistics are unchanged); ``sky``
+    (which may change from image to image: its missing pixels, a TSI's shadowband) selects
+    this image's pixels at the call.
     """
     if encoding is not None and encoding != library.encoding:
         raise ValueError(f"image encoding {encoding!r} differs from the library's "
                          f"{library.encoding!r} (build one library per encoding)")
-    key = (id(geometry.zenith_deg), id(geometry.azimuth_deg), id(library), library.version,
+    fp = _library_fingerprint(library)
+    key = (id(geometry.zenith_deg), id(geometry.azimuth_deg), fp,
            tuple(sorted(options.items())))
     hit = _CLASSIFIERS.get(key)
     # the entry holds the arrays it was built for, so their ids cannot be reused by new
-    # arrays while it is cached; a hit is the same zenith, azimuth and library objects
-    if hit is not None and hit[0] is geometry.zenith_deg and hit[1] is library:
+    # arrays while it is cached; a hit is the same zenith and azimuth objects and a library
+    # whose statistics are those of the one the classifier holds (checked again: that one may
+    # have been changed in place since)
+    if (hit is not None and hit[0] is geometry.zenith_deg and hit[1] is geometry.azimuth_deg
+            and (hit[2].library is library or _library_fingerprint(hit[2].library) == fp)):
         clf = hit[2]
     else:
         if len(_CLASSIFIERS) > 4:
             _CLASSIFIERS.clear()
         clf = CslClassifier(library, geometry.zenith_deg, geometry.azimuth_deg, None, **options)
-        _CLASSIFIERS[key] = (geometry.zenith_deg, library, clf)
+        _CLASSIFIERS[key] = (geometry.zenith_deg, geometry.azimuth_deg, clf)
     return clf(image, geometry.sun_zenith_deg, geometry.sun_azimuth_deg,
                haze_correction=haze_correction, sky=sky)

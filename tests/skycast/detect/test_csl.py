@@ -191,3 +191,40 @@ def test_shadowband_mask_from_its_prefilter_equals_the_rule_on_every_pixel():
             got = shadowband_mask(z, a, saz)
             assert np.array_equal(got, want), saz
             assert 0.05 < want[np.isfinite(zen)].mean() < 0.3  # a band, not all or nothing
+
+
+def test_detect_csl_reuses_its_classifier_for_an_equal_library_only(library):
+    """The archive detection reads the library again for every block of images: a library
+    equal in its statistics (here through the stored form, seed sections 4.2.2-4.2.4) reuses
+    the cached classifier and gives the classes a fresh one gives; a library changed since
+    (in place, the cached one) or another one never does."""
+    from skycast.detect import csl as csl_mod
+    from skycast.detect.csl import detect_csl
+
+    st, img, truth, v = render(scene([CU]), [pd.Timestamp("2024-05-02 19:30", tz="UTC")])[0]
+    geo = SolarGeometry(v.zenith_deg, v.azimuth_deg, st.sun_zenith_deg, st.sun_azimuth_deg,
+                        None)
+    sky = truth != 255
+    csl_mod._CLASSIFIERS.clear()
+
+    def fresh(lib):
+        return CslClassifier(lib, v.zenith_deg, v.azimuth_deg, None)(
+            img, st.sun_zenith_deg, st.sun_azimuth_deg, sky=sky)
+
+    lib_a = ClearSkyLibrary.from_dataset(library.to_dataset())
+    first = detect_csl(img, lib_a, geo, sky=sky)
+    assert np.array_equal(first, fresh(lib_a))
+    lib_b = ClearSkyLibrary.from_dataset(library.to_dataset())  # read again: equal, not same
+    clf_a = next(iter(csl_mod._CLASSIFIERS.values()))[2]
+    assert np.array_equal(detect_csl(img, lib_b, geo, sky=sky), first)
+    assert len(csl_mod._CLASSIFIERS) == 1 and clf_a.library is lib_a  # reused
+    # the cached library changed in place: an equal copy of its old self must not reuse it
+    lib_c = ClearSkyLibrary.from_dataset(library.to_dataset())
+    lib_a.rbr_sum *= 1.2
+    lib_a.__dict__.pop("_cache", None)
+    assert np.array_equal(detect_csl(img, lib_c, geo, sky=sky), fresh(lib_c))
+    # another library: its own classes
+    lib_d = ClearSkyLibrary.from_dataset(library.to_dataset())
+    lib_d.rbr_sum *= 0.8
+    got = detect_csl(img, lib_d, geo, sky=sky)
+    assert np.array_equal(got, fresh(lib_d)) and not np.array_equal(got, first)
