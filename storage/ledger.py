@@ -70,6 +70,18 @@ class ChunkLedger:
         """Record chunk ``i`` as finished (now, or at ``when_ns``)."""
         self.array[int(i)] = np.int64(when_ns if when_ns is not None else _time.time_ns())
 
+    def mark_range(self, chunks: range, when_ns: int | None = None) -> None:
+        """Record the consecutive chunks ``chunks`` as finished (now, or at ``when_ns``) in
+        one write (one per chunk with :meth:`mark`)."""
+        if len(chunks) == 0:
+            return
+        if chunks.step != 1:
+            for i in chunks:
+                self.mark(i, when_ns)
+            return
+        t = np.int64(when_ns if when_ns is not None else _time.time_ns())
+        self.array[chunks.start:chunks.stop] = np.full(len(chunks), t, np.int64)
+
     def clear(self, i: int) -> None:
         """Record chunk ``i`` as not written (before overwriting it)."""
         self.array[int(i)] = np.int64(0)

@@ -154,9 +154,7 @@ class ProductsMixin:
                 marks = self._region_chunks(g, region, n)
             self._write_ds(path, ds, region, provenance, f"product {path}")
             if marks:
-                led = ChunkLedger(self._wroot[path])
-                for i in marks:
-                    led.mark(i)
+                ChunkLedger(self._wroot[path]).mark_range(marks)
 
     def product_ledger(self, site: str, name: str) -> ChunkLedger:
         """The finished-chunk ledger of a product made from a template."""

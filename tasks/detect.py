@@ -362,7 +362,12 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
 
 def _write_run(arc: Archive, site: str, name: str, run: list[tuple[int, xr.Dataset]]) -> int:
     """Write the rows of consecutive slots as one region (the caller's transaction)."""
-    part = xr.concat([p for _, p in run], dim="time") if len(run) > 1 else run[0][1]
+    if len(run) > 1:  # the rows stacked (what xr.concat along time gives, without its cost)
+        first = run[0][1]
+        part = xr.Dataset({v: (first[v].dims, np.concatenate([p[v].values for _, p in run]))
+                           for v in first.data_vars})
+    else:
+        part = run[0][1]
     arc.write_product(site, name, part, region={"time": slice(run[0][0], run[-1][0] + 1)})
     return len(run)
 

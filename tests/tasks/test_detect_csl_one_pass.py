@@ -146,3 +146,43 @@ def test_one_pass_build_equals_two_passes(source, tmp_path, monkeypatch, inst, c
     assert stored.attrs["q_sum"] == ref_lib.q_sum and stored.attrs["q_n"] == ref_lib.q_n
     np.testing.assert_array_equal(stored["static_obstruction"].values > 0, ref_mask.obstructed)
     assert ref_added > 0 and ref_lib.count.sum() > 0  # the comparison compared something
+
+
+def test_a_run_of_rows_is_written_as_their_concatenation():
+    """The detection writes the rows of consecutive slots as one region: the stacked rows are
+    the dataset ``xr.concat`` along time gives (the same variables, dims, dtypes, values)."""
+    import xarray as xr
+
+    from skycast.tasks.detect import _write_run
+
+    rng = np.random.default_rng(1)
+    rows = []
+    for s in range(5, 9):
+        rows.append((s, xr.Dataset({
+            "cloud_class": (("time", "y", "x"), rng.integers(0, 3, (1, 6, 5)).astype(np.uint8)),
+            "cloud_fraction": ("time", np.array([rng.random()], np.float32)),
+            "thin_fraction": ("time", np.array([np.nan], np.float32)),
+            "csl_version": ("time", np.array([3], np.int32))})))
+    got = {}
+
+    class Arc:
+        def write_product(self, site, name, ds, region=None):
+            got.update(ds=ds, region=region)
+
+    assert _write_run(Arc(), "s", "cloud_class/u1", rows) == 4
+    xr.testing.assert_identical(got["ds"], xr.concat([p for _, p in rows], dim="time"))
+    assert got["ds"]["cloud_class"].dtype == np.uint8 and got["region"] == {"time": slice(5, 9)}
+
+
+def test_ledger_marks_a_range_in_one_write(tmp_path):
+    import zarr
+
+    from skycast.storage.ledger import ChunkLedger
+
+    led = ChunkLedger.create(zarr.open_group(str(tmp_path / "g.zarr"), mode="w"), 10)
+    led.mark_range(range(2, 6), when_ns=123)
+    led.mark_range(range(0))
+    led.mark_range(range(7, 10, 2))
+    assert led.done_mask().tolist() == [False, False, True, True, True, True, False, True,
+                                        False, True]
+    assert np.asarray(led.array[2:6]).tolist() == [123] * 4
