@@ -72,23 +72,26 @@ class TileVectors:
                            self.n_tiles, self.dt_s, self.spacing_m)
 
 
-def _subcell(c_m: float, c_0: float, c_p: float) -> float:
-    """Offset of a parabola's vertex through (-1, c_m), (0, c_0), (1, c_p), in [-0.5, 0.5]."""
-    den = c_m - 2.0 * c_0 + c_p
-    if not math.isfinite(den) or den >= 0:
-        return 0.0
-    return min(max(float(0.5 * (c_m - c_p) / den), -0.5), 0.5)
-
-
-def _fill_known(a: np.ndarray) -> np.ndarray:
-    """``a`` (known to hold NaN cells) with them replaced by the mean of the finite ones (all
-    zeros if none is finite)."""
-    ok = np.isfinite(a)
+def _fill_with(a: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``a`` with its missing cells (``ok = isfinite(a)``, false somewhere) replaced by the
+    mean of the finite ones (all zeros if none is finite)."""
     if not ok.any():
         return np.zeros_like(a)
     out = a.copy()
     out[~ok] = a[ok].mean()
     return out
+
+
+def _subcells(c_m: np.ndarray, c_0: np.ndarray, c_p: np.ndarray) -> np.ndarray:
+    """Offsets of the parabolas' vertices through (-1, c_m), (0, c_0), (1, c_p), in
+    [-0.5, 0.5], element by element (float32, as the correlation surface: the arithmetic of
+    the per-tile reference, bit for bit); 0 where the parabola opens upward or a neighbour
+    is NaN (a peak on the surface's rim)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        den = c_m - np.float32(2.0) * c_0 + c_p
+        off = np.float32(0.5) * (c_m - c_p) / den
+    off = np.clip(off.astype(float), -0.5, 0.5)
+    return np.where(np.isfinite(den) & (den < 0), off, 0.0)
 
 
 def _integral(x: np.ndarray, square: bool = False):
@@ -186,52 +189,63 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
     cand &= ~(sd < 0.999 * std_min - 1e-6)
     cand &= ~(nw / wsize < min_valid_fraction) & (wr1 - wr0 >= t + 2) & (wc1 - wc0 >= t + 2)
     near_bound = sd <= 1.001 * std_min + 1e-6
-    out = {k: [] for k in ("row", "col", "dr", "dc", "corr", "flag")}
+    ok_b = np.isfinite(b)
     full = t * t
-    for k in np.flatnonzero(cand):
-        y0, x0 = int(r0[k]), int(c0[k])
+    ks = np.flatnonzero(cand)
+    # per tile: the correlation peak (row, col), its value, and its four neighbours (NaN where
+    # the peak is on the rim of the correlation surface); the sub-cell step is vectorised below
+    peak = np.empty((ks.size, 2), np.int64)
+    vals = np.full((ks.size, 5), np.nan, np.float32)  # peak, row -1 / +1, col -1 / +1
+    keep = np.zeros(ks.size, bool)
+    match, normed = cv2.matchTemplate, cv2.TM_CCOEFF_NORMED
+    y0s, x0s = r0[ks].tolist(), c0[ks].tolist()
+    y1s, x1s = wr0[ks].tolist(), wc0[ks].tolist()
+    y2s, x2s = wr1[ks].tolist(), wc1[ks].tolist()
+    tile_part = (nf[ks] < full).tolist()
+    win_part = (nw[ks] < wsize[ks]).tolist()
+    near = near_bound[ks].tolist()
+    for j in range(ks.size):
+        y0, x0 = y0s[j], x0s[j]
         tile = a[y0:y0 + t, x0:x0 + t]
-        if nf[k] < full:
-            tile = _fill_known(tile)
-        if near_bound[k] and float(tile.std()) < std_min:
+        if tile_part[j]:
+            tile = _fill_with(tile, ok_a[y0:y0 + t, x0:x0 + t])
+        if near[j] and float(tile.std()) < std_min:
             continue
-        y1, x1 = int(wr0[k]), int(wc0[k])
-        win = b[y1:int(wr1[k]), x1:int(wc1[k])]
-        if nw[k] < wsize[k]:
-            win = _fill_known(win)
-        res = cv2.matchTemplate(win, tile, cv2.TM_CCOEFF_NORMED)
-        if not np.isfinite(res).all():
+        y1, x1, y2, x2 = y1s[j], x1s[j], y2s[j], x2s[j]
+        win = b[y1:y2, x1:x2]
+        if win_part[j]:
+            win = _fill_with(win, ok_b[y1:y2, x1:x2])
+        res = match(win, tile, normed)
+        i = int(res.argmax())  # the first NaN if any: then the surface is not finite
+        if not (math.isfinite(res.flat[i]) and math.isfinite(res.min())):
             res = np.nan_to_num(res, nan=-1.0)
-        pr, pc = divmod(int(np.argmax(res)), res.shape[1])
-        c0v = float(res[pr, pc])
-        flag = 0
-        # rim of the physically bounded window (not of a window clipped by the map edge)
-        dr_i, dc_i = y1 + pr - y0, x1 + pc - x0
-        if abs(dr_i) >= r or abs(dc_i) >= r:
-            flag |= FLAG_SEARCH_EDGE
-        fr = fc = 0.0
-        if 0 < pr < res.shape[0] - 1:
-            fr = _subcell(res[pr - 1, pc], c0v, res[pr + 1, pc])
-        else:
-            flag |= FLAG_SEARCH_EDGE
-        if 0 < pc < res.shape[1] - 1:
-            fc = _subcell(res[pr, pc - 1], c0v, res[pr, pc + 1])
-        else:
-            flag |= FLAG_SEARCH_EDGE
-        out["row"].append(y0 + (t - 1) / 2.0)
-        out["col"].append(x0 + (t - 1) / 2.0)
-        out["dr"].append(dr_i + fr)
-        out["dc"].append(dc_i + fc)
-        out["corr"].append(c0v)
-        out["flag"].append(flag)
-    if not out["row"]:
+            i = int(res.argmax())
+        nr, nc = res.shape
+        pr, pc = divmod(i, nc)
+        keep[j] = True
+        peak[j] = pr, pc
+        v = vals[j]
+        v[0] = res[pr, pc]
+        if 0 < pr < nr - 1:
+            v[1], v[2] = res[pr - 1, pc], res[pr + 1, pc]
+        if 0 < pc < nc - 1:
+            v[3], v[4] = res[pr, pc - 1], res[pr, pc + 1]
+    if not keep.any():
         return _empty(n_tiles, dt_s, spacing_m)
-    dr = np.asarray(out["dr"], float)
-    dc = np.asarray(out["dc"], float)
-    return TileVectors(np.asarray(out["row"], float), np.asarray(out["col"], float), dr, dc,
-                       dc * spacing_m / dt_s, dr * spacing_m / dt_s,
-                       np.asarray(out["corr"], float), np.asarray(out["flag"], np.uint8),
-                       n_tiles, float(dt_s), float(spacing_m))
+    ks, peak, vals = ks[keep], peak[keep], vals[keep]
+    y0, x0 = r0[ks], c0[ks]
+    dr_i = wr0[ks] + peak[:, 0] - y0
+    dc_i = wc0[ks] + peak[:, 1] - x0
+    # rim of the physically bounded window (not of a window clipped by the map edge), or of
+    # the correlation surface (no sub-cell step there)
+    flag = np.where((np.abs(dr_i) >= r) | (np.abs(dc_i) >= r), FLAG_SEARCH_EDGE, 0)
+    flag |= np.where(np.isnan(vals[:, 1]) | np.isnan(vals[:, 3]), FLAG_SEARCH_EDGE, 0)
+    dr = dr_i + _subcells(vals[:, 1], vals[:, 0], vals[:, 2])
+    dc = dc_i + _subcells(vals[:, 3], vals[:, 0], vals[:, 4])
+    corr = vals[:, 0].astype(float)
+    return TileVectors(y0 + (t - 1) / 2.0, x0 + (t - 1) / 2.0, dr, dc,
+                       dc * spacing_m / dt_s, dr * spacing_m / dt_s, corr,
+                       flag.astype(np.uint8), n_tiles, float(dt_s), float(spacing_m))
 
 
 def _empty(n_tiles: int, dt_s: float, spacing_m: float) -> TileVectors:

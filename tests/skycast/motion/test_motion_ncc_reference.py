@@ -103,3 +103,21 @@ def test_ncc_vectors_equal_the_tile_by_tile_reference(seed, kw):
     ref = np.array(rows)
     got = np.stack([vec.row, vec.col, vec.d_row, vec.d_col, vec.corr, vec.flags], axis=1)
     np.testing.assert_array_equal(got, ref)
+
+
+def test_vectorised_subcell_equals_the_scalar_parabola():
+    """The sub-cell peak offsets of all tiles at once (float32 arithmetic of the correlation
+    surface) equal the per-tile parabola of the reference above, bit for bit, including flat
+    (den = 0), upward-opening (den > 0) and rim (NaN neighbour) cases."""
+    from skycast.motion.ncc import _subcells
+
+    rng = np.random.default_rng(7)
+    c0 = rng.uniform(-1, 1, 4000).astype(np.float32)
+    cm = (c0 - rng.uniform(-0.3, 0.5, c0.size)).astype(np.float32)
+    cp = (c0 - rng.uniform(-0.3, 0.5, c0.size)).astype(np.float32)
+    cm[:50] = cp[:50] = c0[:50]  # den = 0
+    cm[50:60] = np.nan  # a peak on the surface's rim: no step
+    got = _subcells(cm, c0, cp)
+    ref = [0.0 if np.isnan(m) else _subcell(m, float(z), p) for m, z, p in zip(cm, c0, cp)]
+    assert (got != 0).sum() > 1000 and (got == 0).sum() >= 60  # both branches are exercised
+    np.testing.assert_array_equal(got, np.array(ref))
