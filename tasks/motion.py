@@ -240,9 +240,11 @@ def _frame_of(rgb, encoding: str, t, proj, sky, band=None):
         zs, azs = sun_position(to_utc(t, source="image time", timezone="UTC"), lat,
                                lon, alt)
         geometry = SolarGeometry(zen, az, float(zs[0]), float(azs[0]))
+    # the ratio field alone goes onto the map (detect_frame's projector would remap the
+    # classes too, which motion does not use): the same ratio map, one remap less
     fr = detect_frame(rgb, encoding=encoding, sky=sky, geometry=geometry,
-                      shadowband=geometry is not None, projector=proj)
-    return fr.ratio_map, fr.total_cloud_fraction
+                      shadowband=geometry is not None, ratio=True)
+    return proj.to_map(fr.ratio), fr.total_cloud_fraction
 
 
 def estimate_block(archive: str, site: str, instrument: str, times: list[str], *,

@@ -215,3 +215,26 @@ def test_cached_camera_views_follow_a_newer_calibration(twin, tmp_path):
     assert second is not first
     assert second.model.to_dict()["x0_px"] == d["x0_px"]
     assert not np.array_equal(second.pixel_coords[0], first.pixel_coords[0])
+
+
+def test_frame_ratio_map_equals_detect_frame_with_the_projector(twin):
+    """The motion task remaps only the red-blue ratio (seed eq. 6.1) onto the cloud map, not the
+    classes it does not use; its map and cloud fraction are those of ``detect_frame`` given the
+    projector (the reference path), bit for bit, on every image of the twin."""
+    import pandas as pd
+
+    from skycast.detect.frame import detect_frame
+    from skycast.tasks import motion as M
+
+    arc = Archive(twin, "r")
+    times = M.plan_motion(twin, "tiny", "cam", block_size=30)[0]
+    proj, sky, kind, band = M._projector(twin, "tiny", "cam", "truth", 1500.0, 64)
+    slots = M._finished_slots(arc, "tiny", "cam", times)
+    reader = arc.slot_reader("tiny", "cam", slots)
+    for t, s in zip(times, slots, strict=True):
+        rgb = reader.radiance(s)[..., :3]
+        got, cf = M._frame_of(rgb, reader.encoding(s), pd.Timestamp(t), proj, sky, band)
+        ref = detect_frame(rgb, encoding=reader.encoding(s), sky=sky, projector=proj)
+        assert np.isfinite(got).sum() > 100  # the map holds sky
+        np.testing.assert_array_equal(got, ref.ratio_map)
+        assert cf == ref.total_cloud_fraction

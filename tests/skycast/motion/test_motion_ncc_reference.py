@@ -118,6 +118,7 @@ def test_vectorised_subcell_equals_the_scalar_parabola():
     cm[:50] = cp[:50] = c0[:50]  # den = 0
     cm[50:60] = np.nan  # a peak on the surface's rim: no step
     got = _subcells(cm, c0, cp)
-    ref = [0.0 if np.isnan(m) else _subcell(m, float(z), p) for m, z, p in zip(cm, c0, cp)]
+    ref = [0.0 if np.isnan(m) else _subcell(m, float(z), p)
+           for m, z, p in zip(cm, c0, cp, strict=True)]
     assert (got != 0).sum() > 1000 and (got == 0).sum() >= 60  # both branches are exercised
     np.testing.assert_array_equal(got, np.array(ref))
