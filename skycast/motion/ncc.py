@@ -75,11 +75,13 @@ class TileVectors:
 def _fill_with(a: np.ndarray, ok: np.ndarray) -> np.ndarray:
     """``a`` with its missing cells (``ok = isfinite(a)``, false somewhere) replaced by the
     mean of the finite ones (all zeros if none is finite)."""
-    if not ok.any():
+    known = a[ok]
+    if not known.size:
         return np.zeros_like(a)
-    out = a.copy()
-    out[~ok] = a[ok].mean()
-    return out
+    # ndarray.mean's own arithmetic (a float32 pairwise sum, divided in float64 by the
+    # count, rounded to float32) without its Python wrapper
+    fill = np.float32(float(np.add.reduce(known)) / known.size)
+    return np.where(ok, a, fill)
 
 
 def _subcells(c_m: np.ndarray, c_0: np.ndarray, c_p: np.ndarray) -> np.ndarray:
@@ -197,7 +199,7 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
     peak = np.empty((ks.size, 2), np.int64)
     vals = np.full((ks.size, 5), np.nan, np.float32)  # peak, row -1 / +1, col -1 / +1
     keep = np.zeros(ks.size, bool)
-    match, normed = cv2.matchTemplate, cv2.TM_CCOEFF_NORMED
+    match, normed, minimum = cv2.matchTemplate, cv2.TM_CCOEFF_NORMED, np.minimum.reduce
     y0s, x0s = r0[ks].tolist(), c0[ks].tolist()
     y1s, x1s = wr0[ks].tolist(), wc0[ks].tolist()
     y2s, x2s = wr1[ks].tolist(), wc1[ks].tolist()
@@ -217,7 +219,7 @@ def ncc_vectors(map0: np.ndarray, map1: np.ndarray, dt_s: float, *, spacing_m: f
             win = _fill_with(win, ok_b[y1:y2, x1:x2])
         res = match(win, tile, normed)
         i = int(res.argmax())  # the first NaN if any: then the surface is not finite
-        if not (math.isfinite(res.flat[i]) and math.isfinite(res.min())):
+        if not (math.isfinite(res.flat[i]) and math.isfinite(minimum(res, axis=None))):
             res = np.nan_to_num(res, nan=-1.0)
             i = int(res.argmax())
         nr, nc = res.shape
