@@ -56,9 +56,11 @@ def to_uint8_pair(map0: np.ndarray, map1: np.ndarray) -> tuple[np.ndarray, np.nd
     lo, med, hi = np.percentile(fin, [1, 50, 99])
     scale = 255.0 / (hi - lo) if hi > lo else 1.0
 
-    def conv(x):
-        x = np.where(np.isfinite(x), x, med)
-        return np.clip((x - lo) * scale, 0, 255).astype(np.uint8)
+    def conv(x):  # (x - lo) * scale clipped, in float64, in place
+        y = np.where(np.isfinite(x), x, med)
+        np.subtract(y, lo, out=y)
+        np.multiply(y, scale, out=y)
+        return np.clip(y, 0, 255, out=y).astype(np.uint8)
 
     return conv(a), conv(b)
 
@@ -167,7 +169,8 @@ def textured_cells(map0: np.ndarray, *, erode_px: int | None = None, quantile: f
     if erode_px is None:
         erode_px = max(3, min(a.shape) // 8)
     inner = cv2.erode(ok.astype(np.uint8), np.ones((2 * erode_px + 1,) * 2, np.uint8)) > 0
-    f = np.where(ok, a, np.float32(np.nanmedian(a)))
+    # the median of the non-NaN cells (np.nanmedian's value, without its copy and mask)
+    f = np.where(ok, a, np.float32(np.median(a[~np.isnan(a)])))
     f = cv2.GaussianBlur(f, (0, 0), 1.0)
     g = np.hypot(cv2.Sobel(f, cv2.CV_32F, 1, 0), cv2.Sobel(f, cv2.CV_32F, 0, 1))
     if not inner.any():
