@@ -12,9 +12,10 @@ method, the NCC vectors, the layer split).
 
 ``--against REV`` measures the same blocks, in this process and alternated (``--rounds``
 times, the least CPU of each kept, caches warm: the steady state of a long day), through the
-motion code of git revision ``REV`` (its ``tasks/motion.py``, ``skycast/motion/ncc.py`` and
-``skycast/motion/layers.py``) and through the current code, and says whether their per-pair
-records are identical.
+motion code of git revision ``REV`` (its ``tasks/motion.py``, the NCC vectors of
+``skycast/motion/ncc.py``, the layer split of ``skycast/motion/layers.py`` and the dense
+methods' scaling and textured cells of ``skycast/motion/flow.py``) and through the current
+code, and says whether their per-pair records are identical.
 
 The archive is copied into a temporary folder first (the stage writes ``motion/<instrument>``)
 unless ``--in-place``; ``--seed-calibration`` stores the twin's true cameras as calibrations
@@ -182,6 +183,7 @@ def _module_at(rev: str, path: str, name: str):
 def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: str,
              rounds: int, max_pairs: int | None = None) -> dict:
     """Steady-state CPU per pair of REV's motion path and the current one (module docstring)."""
+    import skycast.motion.flow as flow_now
     import skycast.motion.layers as lay_now
     import skycast.motion.ncc as ncc_now
     from skycast.storage.archive import Archive
@@ -190,17 +192,21 @@ def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: 
 
     old = {"motion": _module_at(rev, "tasks/motion.py", "motion_at_rev"),
            "ncc": _module_at(rev, "skycast/motion/ncc.py", "ncc_at_rev"),
-           "layers": _module_at(rev, "skycast/motion/layers.py", "layers_at_rev")}
-    keep = (ncc_now.ncc_vectors, lay_now.resolve_layers)
+           "layers": _module_at(rev, "skycast/motion/layers.py", "layers_at_rev"),
+           "flow": _module_at(rev, "skycast/motion/flow.py", "flow_at_rev")}
+    # the functions the task and method modules look up at call time: REV's or the current
+    swap = [(ncc_now, "ncc", "ncc_vectors"), (lay_now, "layers", "resolve_layers"),
+            *((flow_now, "flow", f) for f in ("to_uint8_pair", "textured_cells",
+                                              "representative_velocity"))]
+    keep = [getattr(mod, f) for mod, _, f in swap]
     arc = Archive(url, "r")
     camera = camera_source(arc, site, inst, "auto")
     blocks = _blocks(url, site, inst, block_size, max_pairs)
     hs = now.block_heights(arc, site, blocks, None)
 
     def run(mod, at_rev: bool):
-        # the functions the task modules import at call time: REV's or the current ones
-        ncc_now.ncc_vectors = old["ncc"].ncc_vectors if at_rev else keep[0]
-        lay_now.resolve_layers = old["layers"].resolve_layers if at_rev else keep[1]
+        for (m, name, f), now_f in zip(swap, keep, strict=True):  # (REV may lack one)
+            setattr(m, f, getattr(old[name], f, now_f) if at_rev else now_f)
         c0 = time.process_time()
         recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
                 for r in mod.estimate_block(url, site, inst, b, method=method, height_m=h,
@@ -228,7 +234,8 @@ def _against(url: str, site: str, inst: str, method: str, block_size: int, rev: 
                 best[name] = [min(best[name][0], e), min(best[name][1], f)]
             same = same and got["rev"] == got["current"]
     finally:
-        ncc_now.ncc_vectors, lay_now.resolve_layers = keep
+        for (m, _, f), now_f in zip(swap, keep, strict=True):
+            setattr(m, f, now_f)
     n = sum(len(b) - 1 for b in blocks)
     return {"rev": rev, "pairs": n, "camera": camera, "camera_setup_cpu_ms_once": setup,
             **{f"{k}_cpu_ms_per_pair": {name: round(v[i] / n * 1e3, 1)
