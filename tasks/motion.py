@@ -247,6 +247,14 @@ def _frame_of(rgb, encoding: str, t, proj, sky, band=None):
     return proj.to_map(fr.ratio), fr.total_cloud_fraction
 
 
+def _default_of(fn, name: str):
+    """The default of keyword ``name`` of ``fn`` (None when it has none)."""
+    import inspect
+
+    p = inspect.signature(fn).parameters.get(name)
+    return None if p is None or p.default is inspect.Parameter.empty else p.default
+
+
 def estimate_block(archive: str, site: str, instrument: str, times: list[str], *,
                    method: str, height_m: float, camera: str = "auto",
                    map_px: int = 256) -> list[dict]:
@@ -261,6 +269,10 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
                                        map_px)
     fn = get_method(method)
     prepare = getattr(fn, "prepare", None)  # a dense method's per-map step
+    # a dense method's prepare smooths by one cell first, as the NCC vectors' maps are: the
+    # smoothed map is made once and handed to it (prepare(smoothed, smooth_cells=0) is
+    # prepare(map) with its default smooth_cells=1)
+    shared = prepare is not None and _default_of(prepare, "smooth_cells") == 1.0
     dx = proj.grid.spacing_m
     out = []
     prev = None
@@ -272,14 +284,18 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
         t = pd.Timestamp(iso)
         cur = [t, *_frame(arc, site, instrument, t, proj, sky, kind, band, slot=slot,
                           reader=reader), None]
-        cur.append(prepare(cur[1]) if prepare is not None else None)
+        if shared:
+            cur[3] = smooth_map(cur[1], 1.0)
+            cur.append(prepare(cur[3], smooth_cells=0.0))
+        else:
+            cur.append(prepare(cur[1]) if prepare is not None else None)
         if prev is not None:
             dt = (cur[0] - prev[0]).total_seconds()
             est = fn(prev[1], cur[1], dt, spacing_m=dx, **(
                 {"prepared": (prev[4], cur[4])} if prepare is not None else {}))
             if est.vectors is None:
                 prev[3] = smooth_map(prev[1], 1.0) if prev[3] is None else prev[3]
-                cur[3] = smooth_map(cur[1], 1.0)
+                cur[3] = smooth_map(cur[1], 1.0) if cur[3] is None else cur[3]
             vec = est.vectors if est.vectors is not None else ncc_vectors(
                 prev[3], cur[3], dt, spacing_m=dx, step_px=8)
             out.append({"time": cur[0].isoformat(), "dt_s": dt, "u_raw": est.u_ms,

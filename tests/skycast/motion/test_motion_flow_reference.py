@@ -56,3 +56,19 @@ def test_uint8_pair_and_textured_cells_equal_their_plain_formulations(seed):
     sel = textured_cells(a)
     assert 100 < sel.sum() < sel.size // 2
     np.testing.assert_array_equal(sel, reference_textured(a))
+
+
+@pytest.mark.parametrize("method", ["dis", "farneback"])
+def test_prepare_of_the_smoothed_map_equals_prepare_of_the_map(method):
+    """The motion task smooths each map by one cell once, for the NCC vectors and for a dense
+    method's ``prepare`` (called with ``smooth_cells=0``): the same prepared map, bit for bit,
+    as ``prepare`` of the raw map with its default one-cell smoothing."""
+    from skycast.motion.interface import get_method
+    from skycast.tasks.motion import _default_of
+
+    prepare = get_method(method).prepare
+    assert _default_of(prepare, "smooth_cells") == 1.0
+    a, _ = _maps(seed=7)
+    got = prepare(smooth_map(a, 1.0), smooth_cells=0.0)
+    assert np.isfinite(got).sum() > a.size // 2
+    np.testing.assert_array_equal(got, prepare(a))
