@@ -208,16 +208,25 @@ class ClearSkyLibrary:
     def add_image(self, image: np.ndarray, zenith_deg: np.ndarray, azimuth_deg: np.ndarray,
                   sun_zenith_deg: float, sun_azimuth_deg: float, *,
                   sky: np.ndarray | None = None, day: str | None = None,
-                  min_scattering_deg: float = 2.5, view=None) -> ClearSkyLibrary:
+                  min_scattering_deg: float = 2.5, view=None,
+                  scattering_deg: np.ndarray | None = None) -> ClearSkyLibrary:
         """Accumulate the sky pixels of one clear image (in place); returns ``self``.
 
         Pixels within ``min_scattering_deg`` of the sun (the disc) are left out. ``view``: the
         camera's :class:`skycast.geometry.rays.ViewVectors` of the same directions, shared by
-        its images (the scattering angle without recomputing them).
+        its images (the scattering angle without recomputing them). ``scattering_deg``: that
+        angle already computed for this image (``view.scattering_deg(sun_zenith_deg,
+        sun_azimuth_deg)``, read only), e.g. by a caller that also tested the image for
+        clouds with it.
         """
         r = rbr_feature(image, encoding=self.encoding)
-        chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg, sun_azimuth_deg) \
-            if view is None else view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
+        if scattering_deg is not None:
+            chi = np.asarray(scattering_deg)
+        elif view is None:
+            chi = scattering_angle_deg(zenith_deg, azimuth_deg, sun_zenith_deg,
+                                       sun_azimuth_deg)
+        else:
+            chi = view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
         ok = np.isfinite(r) & np.isfinite(zenith_deg) & np.isfinite(chi) & (zenith_deg < 90)
         ok &= chi >= min_scattering_deg
         if sky is not None:
@@ -234,11 +243,13 @@ class ClearSkyLibrary:
         self.rbr_sum[sb] += np.bincount(flat, v, minlength=nzc).reshape(self.shape[1:])
         self.rbr_sumsq[sb] += np.bincount(flat, v * v, minlength=nzc).reshape(self.shape[1:])
         self.__dict__.pop("_cache", None)
-        # the clear-image percentile of RBR / background, for the haze correction
-        bg = self.lookup(zenith_deg[ok], chi[ok], sun_zenith_deg)
+        # the clear-image percentile of RBR / background, for the haze correction: the
+        # background of the pixels far from the sun (:meth:`lookup` at the bins above: the
+        # same values, the pixels here all finite)
         far = chi[ok] > 35.0
         if far.sum() > 50:
-            self.q_sum += float(np.percentile(v[far] / bg[far], 10))
+            bg = self.table(sun_zenith_deg)[zb[far], cb[far]]
+            self.q_sum += float(np.percentile(v[far] / bg, 10))
             self.q_n += 1
         if day is not None and day not in self.source_days:
             self.source_days = sorted([*self.source_days, day])
@@ -562,6 +573,19 @@ class CslClassifier:
 _CLASSIFIERS: dict[tuple, tuple[Any, Any, CslClassifier]] = {}
 
 
+def _library_fingerprint(library: ClearSkyLibrary) -> tuple:
+    """What a :class:`CslClassifier` reads of a library (its statistics, bins, encoding and
+    clear-image percentile): libraries with equal fingerprints classify alike."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (library.count, library.rbr_sum):
+        h.update(np.ascontiguousarray(a, np.float64).tobytes())
+    return (library.encoding, library.shape, library.zenith_step_deg,
+            library.scattering_step_deg, library.sun_zenith_step_deg, float(library.q_sum),
+            int(library.q_n), h.hexdigest())
+
+
 def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
                sky: np.ndarray | None = None, encoding: str | None = None,
                haze_correction: bool = True, **options: Any) -> np.ndarray:
@@ -569,23 +593,29 @@ def detect_csl(image: np.ndarray, library: ClearSkyLibrary, geometry: Any, *,
 
     ``geometry`` is a :class:`skycast.detect.interface.SolarGeometry`. The per-camera
     precomputation (:class:`CslClassifier`, over every pixel with a view direction) is cached
-    for the last few geometry arrays seen; ``sky`` (which may change from image to image: its
-    missing pixels, a TSI's shadowband) selects this image's pixels at the call.
+    for the last few geometry arrays and library contents seen (a library read again from
+    storage for each block of images reuses it while its statistics are unchanged); ``sky``
+    (which may change from image to image: its missing pixels, a TSI's shadowband) selects
+    this image's pixels at the call.
     """
     if encoding is not None and encoding != library.encoding:
         raise ValueError(f"image encoding {encoding!r} differs from the library's "
                          f"{library.encoding!r} (build one library per encoding)")
-    key = (id(geometry.zenith_deg), id(geometry.azimuth_deg), id(library), library.version,
+    fp = _library_fingerprint(library)
+    key = (id(geometry.zenith_deg), id(geometry.azimuth_deg), fp,
            tuple(sorted(options.items())))
     hit = _CLASSIFIERS.get(key)
     # the entry holds the arrays it was built for, so their ids cannot be reused by new
-    # arrays while it is cached; a hit is the same zenith, azimuth and library objects
-    if hit is not None and hit[0] is geometry.zenith_deg and hit[1] is library:
+    # arrays while it is cached; a hit is the same zenith and azimuth objects and a library
+    # whose statistics are those of the one the classifier holds (checked again: that one may
+    # have been changed in place since)
+    if (hit is not None and hit[0] is geometry.zenith_deg and hit[1] is geometry.azimuth_deg
+            and (hit[2].library is library or _library_fingerprint(hit[2].library) == fp)):
         clf = hit[2]
     else:
         if len(_CLASSIFIERS) > 4:
             _CLASSIFIERS.clear()
         clf = CslClassifier(library, geometry.zenith_deg, geometry.azimuth_deg, None, **options)
-        _CLASSIFIERS[key] = (geometry.zenith_deg, library, clf)
+        _CLASSIFIERS[key] = (geometry.zenith_deg, geometry.azimuth_deg, clf)
     return clf(image, geometry.sun_zenith_deg, geometry.sun_azimuth_deg,
                haze_correction=haze_correction, sky=sky)
