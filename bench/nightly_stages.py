@@ -14,6 +14,12 @@ writes a cProfile (CPU-time clock) of each group into the work dir.
 day of the demo scene at ``--cadence-s`` (what the ingest stage of a twin source computes),
 CPU-timed, with nothing written to an archive.
 
+``--sun-window``: instead, the calibrate stage's sun detection
+(:func:`skycast.tasks.calibrate.detect_sun_window_fn`) over every image of each HDR camera of
+the source archive, opened read-only (nothing copied or written), CPU-timed per camera, with
+the number of detections and a SHA-256 of their records (equal digests: the same detections
+to the bit).
+
 Prints one JSON object.
 """
 
@@ -59,6 +65,29 @@ def _sensor_day(work: Path, hours: float, cadence_s: float, day: str) -> dict:
             "layer_truth_times": len(tabs), "layer_truth_cpu_s": round(c2 - c1, 2)}
 
 
+def _sun_window(src: Path, site: str, day: str) -> dict:
+    import hashlib
+
+    from skycast.storage.archive import Archive
+    from skycast.tasks.calibrate import detect_sun_window_fn
+
+    arc = Archive(str(src), mode="r")
+    out = {}
+    for inst in arc.instruments(site):
+        cfg = arc.instrument_config(site, inst)
+        if cfg is None or cfg.kind == "tsi":
+            continue
+        n_img = int(arc.images(site, inst).sizes.get("time", 0))
+        c0 = time.process_time()
+        recs = detect_sun_window_fn(str(src), site, inst, day, day)
+        cpu = time.process_time() - c0
+        out[inst] = {"images": n_img, "detections": len(recs), "cpu_s": round(cpu, 2),
+                     "ms_per_image": round(1000 * cpu / max(n_img, 1), 1),
+                     "records_sha256": hashlib.sha256(json.dumps(recs).encode()).hexdigest()}
+        print(inst, out[inst]["cpu_s"], file=sys.stderr, flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src-dir", default="/work/nday")
@@ -68,6 +97,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--day", default="2014-05-13")
     ap.add_argument("--seed-calibration", action="store_true")
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--sun-window", action="store_true")
     ap.add_argument("--sensor-day", type=float, default=None, metavar="HOURS")
     ap.add_argument("--cadence-s", type=float, default=30.0)
     a = ap.parse_args(argv)
@@ -75,6 +105,11 @@ def main(argv: list[str] | None = None) -> None:
     work_dir.mkdir(parents=True, exist_ok=True)
     res: dict = {"bench": "nightly_stages", "load_average_1min_at_start":
                  round(os.getloadavg()[0], 2)}
+    if a.sun_window:
+        res["sun_window"] = _sun_window(Path(a.src_dir) / f"{a.tag}-src.zarr", "twin-ucsd", a.day)
+        res["load_average_1min_at_end"] = round(os.getloadavg()[0], 2)
+        print(json.dumps(res, indent=1))
+        return
     if a.sensor_day is not None:
         res["sensor_day"] = {"hours": a.sensor_day, "cadence_s": a.cadence_s,
                              **_sensor_day(work_dir, a.sensor_day, a.cadence_s, a.day)}

@@ -71,24 +71,95 @@ def _ramp(v: float, lo: float, hi: float) -> float:
     return float(np.clip((v - lo) / (hi - lo), 0.0, 1.0))
 
 
-def _open_component(comp: np.ndarray, kernel: np.ndarray, r_open: int) -> np.ndarray:
+def _row_runs(kernel: np.ndarray) -> list[tuple[int, int]] | None:
+    """(row offset, half width) of each non-empty row of a structuring element whose rows are
+    runs centred on its anchor column (OpenCV's ellipses and rectangles); None otherwise."""
+    kh, kw = kernel.shape
+    ay, ax = kh // 2, kw // 2
+    runs = []
+    for r in range(kh):
+        nz = np.flatnonzero(kernel[r])
+        if nz.size == 0:
+            continue
+        w = ax - int(nz[0])
+        if int(nz[-1]) != ax + w or nz.size != 2 * w + 1 or w < 0:
+            return None
+        runs.append((r - ay, w))
+    return runs
+
+
+def _morph_rows(box: np.ndarray, runs: list[tuple[int, int]], r: int, erode: bool
+                ) -> np.ndarray:
+    """Binary erosion (``erode``; outside counts as set, OpenCV's default border) or dilation
+    (outside unset) of the 0/1 ``box`` with the kernel given by its row ``runs``: per kernel row
+    a horizontal run (a one-row rectangle, which OpenCV filters in one pass) shifted by the row
+    offset, combined with AND (erosion) or OR (dilation). The same set as the 2-D kernel."""
+    import cv2
+
+    h, w = box.shape
+    pad = np.full((h + 2 * r, w + 2 * r), 1 if erode else 0, np.uint8)
+    pad[r:r + h, r:r + w] = box
+    op = cv2.erode if erode else cv2.dilate
+    flat: dict[int, np.ndarray] = {}
+    out = None
+    for dy, hw in runs:
+        f = flat.get(hw)
+        if f is None:
+            f = pad if hw == 0 else op(pad, np.ones((1, 2 * hw + 1), np.uint8),
+                                       borderType=cv2.BORDER_CONSTANT,
+                                       borderValue=1 if erode else 0)
+            flat[hw] = f
+        part = f[r + dy:r + dy + h, r:r + w]
+        out = part.copy() if out is None else (np.minimum(out, part, out=out) if erode else
+                                               np.maximum(out, part, out=out))
+    return out
+
+
+def _open_component(comp: np.ndarray, kernel: np.ndarray, r_open: int,
+                    bbox: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Morphological opening of the one-component mask ``comp`` with ``kernel`` (radius
     ``r_open``), computed on the component's bounding box grown by ``r_open + 2`` px: the
     eroded set lies inside the component and its dilation within ``r_open`` of it, and the
     margin keeps OpenCV's border rule (outside counts as set for the erosion) away from it, so
-    the result equals the opening of the whole window."""
+    the result equals the opening of the whole window. A kernel of centred row runs (the
+    ellipse) is applied row by row (:func:`_morph_rows`, the same sets; a disc of radius 18
+    costs a 2-D kernel of about 1,000 points per pixel). ``bbox``: the component's bounding
+    box (y0, y1, x0, x1), when known."""
     import cv2
 
-    ys, xs = np.nonzero(comp)
-    if ys.size == 0:
-        return comp.copy()
+    if bbox is None:
+        ys, xs = np.nonzero(comp)
+        if ys.size == 0:
+            return comp.copy()
+        bbox = (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
     m = r_open + 2
-    y0, y1 = max(0, int(ys.min()) - m), min(comp.shape[0], int(ys.max()) + m + 1)
-    x0, x1 = max(0, int(xs.min()) - m), min(comp.shape[1], int(xs.max()) + m + 1)
+    y0, y1 = max(0, bbox[0] - m), min(comp.shape[0], bbox[1] + m)
+    x0, x1 = max(0, bbox[2] - m), min(comp.shape[1], bbox[3] + m)
     out = np.zeros(comp.shape, dtype=bool)
-    out[y0:y1, x0:x1] = cv2.morphologyEx(comp[y0:y1, x0:x1].astype(np.uint8), cv2.MORPH_OPEN,
-                                         kernel).astype(bool)
+    box = comp[y0:y1, x0:x1].astype(np.uint8)
+    runs = _row_runs(kernel)
+    r = max(kernel.shape) // 2
+    if runs is None or kernel.shape[0] != kernel.shape[1] or kernel.shape[0] % 2 == 0:
+        out[y0:y1, x0:x1] = cv2.morphologyEx(box, cv2.MORPH_OPEN, kernel).astype(bool)
+    else:
+        out[y0:y1, x0:x1] = _morph_rows(_morph_rows(box, runs, r, True), runs, r,
+                                        False).astype(bool)
     return out
+
+
+def _seed_component(binary: np.ndarray, iy: int, ix: int
+                    ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+    """The 8-connected component of the 0/1 uint8 ``binary`` holding pixel (iy, ix) (which must
+    be 1), as a boolean mask, and its bounding box (y0, y1, x0, x1): a flood fill from the
+    seed, whose cost is the component's, not the window's (the same set as
+    ``lab == lab[iy, ix]`` of ``cv2.connectedComponents(binary, connectivity=8)``)."""
+    import cv2
+
+    h, w = binary.shape
+    fill = np.zeros((h + 2, w + 2), np.uint8)
+    _, _, _, (bx, by, bw, bh) = cv2.floodFill(binary, fill, (int(ix), int(iy)), 1, 0, 0,
+                                              8 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+    return fill[1:-1, 1:-1].view(bool), (by, by + bh, bx, bx + bw)
 
 
 def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None = None,
@@ -137,6 +208,12 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
         # channel mean of 8-bit colour images, fast and rounded to counts
         img = cv2.transform(np.ascontiguousarray(img[:, :, :3]),
                             np.full((1, 3), 1.0 / 3.0, np.float32)).astype(np.float32)
+    elif img.ndim == 3 and img.dtype.kind in "ui" and img.dtype.itemsize <= 2 and \
+            2 <= img.shape[2] <= 4:
+        # integer codes: the channel sum is an integer below 2**24, exact in float32 in any
+        # order, so one OpenCV pass gives the same sum as the loop below, then the same division
+        s = cv2.transform(img.astype(np.float32), np.ones((1, img.shape[2]), np.float32))
+        img = np.divide(s, np.float32(img.shape[2]), out=s)
     elif img.ndim == 3:
         # the channel mean in float32, channel by channel (the same sums as
         # ``mean(axis=2, dtype=float32)`` without its strided reduction)
@@ -204,12 +281,13 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     while True:
         y0, y1 = max(0, iy - half), min(H, iy + half + 1)
         x0, x1 = max(0, ix - half), min(W, ix + half + 1)
-        sub = ((L[y0:y1, x0:x1] >= level) & valid[y0:y1, x0:x1]).astype(np.uint8)
+        sub = (L[y0:y1, x0:x1] >= level) if all_valid else \
+            (L[y0:y1, x0:x1] >= level) & valid[y0:y1, x0:x1]
+        sub = sub.view(np.uint8)
         sub[iy - y0, ix - x0] = 1
-        _, lab = cv2.connectedComponents(sub, connectivity=8)
-        c = lab == lab[iy - y0, ix - x0]
-        touches = (c[0].any() and y0 > 0) or (c[-1].any() and y1 < H) or \
-            (c[:, 0].any() and x0 > 0) or (c[:, -1].any() and x1 < W)
+        c, (cy0, cy1, cx0, cx1) = _seed_component(sub, iy - y0, ix - x0)
+        touches = (cy0 == 0 and y0 > 0) or (cy1 == y1 - y0 and y1 < H) or \
+            (cx0 == 0 and x0 > 0) or (cx1 == x1 - x0 and x1 < W)
         if not touches or half >= max(H, W):
             break
         half *= 2
@@ -222,27 +300,31 @@ def detect_sun(image: np.ndarray, *, kind: str = "hdr", mask: np.ndarray | None 
     iy, ix = iy - y0, ix - x0
     H_img, W_img = H, W
     H, W = L.shape
-    binary = ((L >= level) & valid).astype(np.uint8)
+    binary = ((L >= level) if all_valid else (L >= level) & valid).view(np.uint8)
     if not binary[iy, ix]:
         binary[iy, ix] = 1
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
-    comp = lab == lab[iy, ix]
-    area = float(comp.sum())
+    comp, (by0, by1, bx0, bx1) = _seed_component(binary, iy, ix)
+    area = float(np.count_nonzero(comp[by0:by1, bx0:bx1]))
     r_eq = math.sqrt(area / math.pi)
     # opening with a disc removes thin spikes and smear columns
     r_open = int(max(1, round(0.35 * r_eq)))
     if r_eq >= 3:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r_open + 1, 2 * r_open + 1))
-        opened = _open_component(comp, k, r_open)
-        if opened.any():
-            n2, lab2 = cv2.connectedComponents(opened.astype(np.uint8), connectivity=8)
+        opened = _open_component(comp, k, r_open, (by0, by1, bx0, bx1))
+        # the opening lies inside the component's box: label only that box (the same
+        # pieces in the same raster order, so the same largest piece)
+        ob = opened[by0:by1, bx0:bx1]
+        if ob.any():
+            n2, lab2 = cv2.connectedComponents(ob.view(np.uint8), connectivity=8)
             if n2 > 2:  # keep the largest piece
                 sizes = np.bincount(lab2.ravel())[1:]
-                opened = lab2 == (1 + int(np.argmax(sizes)))
-            comp = opened
-            area = float(comp.sum())
+                ob = lab2 == (1 + int(np.argmax(sizes)))
+            comp = np.zeros(comp.shape, bool)
+            comp[by0:by1, bx0:bx1] = ob
+            area = float(np.count_nonzero(ob))
             r_eq = math.sqrt(area / math.pi)
-    ys, xs = np.nonzero(comp)
+    ys, xs = np.nonzero(comp[by0:by1, bx0:bx1])
+    ys, xs = ys + by0, xs + bx0
     if not clipped:
         w = L[ys, xs] - level
         w = np.where(w > 0, w, 0.0) + 1e-12

@@ -187,7 +187,7 @@ def test_opening_on_the_component_box_equals_the_whole_window():
     from skycast.camera.sun import _open_component
 
     rng = np.random.default_rng(3)
-    for r_open, shape in ((1, (60, 80)), (4, (120, 120)), (9, (200, 150))):
+    for r_open, shape in ((1, (60, 80)), (4, (120, 120)), (9, (200, 150)), (18, (260, 240))):
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r_open + 1, 2 * r_open + 1))
         for _ in range(20):
             # a blob with spikes, sometimes touching the window's edge
@@ -197,3 +197,64 @@ def test_opening_on_the_component_box_equals_the_whole_window():
             comp[int(cy) % shape[0], :] |= rng.random(shape[1]) < 0.5
             full = cv2.morphologyEx(comp.astype(np.uint8), cv2.MORPH_OPEN, k).astype(bool)
             np.testing.assert_array_equal(_open_component(comp, k, r_open), full)
+            ys, xs = np.nonzero(comp)  # the box passed in, as the detector does
+            bb = (int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1)
+            np.testing.assert_array_equal(_open_component(comp, k, r_open, bb), full)
+
+
+def test_row_by_row_morphology_equals_opencvs_2d_kernel():
+    # the opening's erosion and dilation kernel row by row (OpenCV's ellipses and
+    # rectangles are rows of runs centred on the anchor) against cv2's 2-D kernel, border
+    # rules included (erosion: outside set; dilation: outside unset)
+    import cv2
+
+    from skycast.camera.sun import _morph_rows, _row_runs
+
+    rng = np.random.default_rng(7)
+    for shape_kind in (cv2.MORPH_ELLIPSE, cv2.MORPH_RECT, cv2.MORPH_CROSS):
+        for r in (1, 2, 5, 12, 18):
+            k = cv2.getStructuringElement(shape_kind, (2 * r + 1, 2 * r + 1))
+            runs = _row_runs(k)
+            if shape_kind == cv2.MORPH_CROSS and r > 0:
+                assert runs is not None  # a cross's rows are centred runs too
+            box = (rng.random((3 * r + 20, 2 * r + 31)) < 0.7).astype(np.uint8)
+            np.testing.assert_array_equal(_morph_rows(box, runs, r, True), cv2.erode(box, k))
+            np.testing.assert_array_equal(_morph_rows(box, runs, r, False), cv2.dilate(box, k))
+    off = np.zeros((5, 5), np.uint8)
+    off[2, 3:] = 1  # a run not centred on the anchor: not row runs
+    assert _row_runs(off) is None
+
+
+def test_seed_flood_fill_equals_the_seeds_connected_component():
+    import cv2
+
+    from skycast.camera.sun import _seed_component
+
+    rng = np.random.default_rng(11)
+    for p in (0.3, 0.5, 0.6):
+        b = (rng.random((90, 70)) < p).astype(np.uint8)
+        _, lab = cv2.connectedComponents(b, connectivity=8)
+        for iy, ix in zip(*np.nonzero(b)[:2], strict=True):
+            if rng.random() > 0.05:
+                continue
+            comp, (y0, y1, x0, x1) = _seed_component(b, iy, ix)
+            ref = lab == lab[iy, ix]
+            np.testing.assert_array_equal(comp, ref)
+            ys, xs = np.nonzero(ref)
+            assert (y0, y1, x0, x1) == (ys.min(), ys.max() + 1, xs.min(), xs.max() + 1)
+
+
+def test_large_glare_and_spiked_suns_give_the_same_detection_from_codes_and_floats():
+    # the window grows (a glare region of 60 px radius in a 400 px image) and the opening
+    # cuts the spikes off a large disc: the uint16 path (one OpenCV channel sum, no masking)
+    # and the float path (channel loop, masked passes) agree field by field
+    for r_sun, veil in ((60.0, 0.0), (25.0, 0.0), (12.0, 3.0)):
+        rgb = np.stack([_sky(r_sun=r_sun, veil=veil) * k for k in (0.9, 1.0, 1.2)], axis=2)
+        c, r = int(round(SUN[0])), int(round(SUN[1]))
+        rgb[r, c - 90:c + 91] += 3000.0
+        rgb[r - 90:r + 91, c] += 3000.0
+        codes = np.round(rgb / rgb.max() * 60000).astype(np.uint16)
+        a, b = detect_sun(codes, kind="hdr"), detect_sun(codes.astype(float), kind="hdr")
+        assert (a.x_px, a.y_px, a.confidence, a.ok, a.reason, a.radius_px) == \
+            (b.x_px, b.y_px, b.confidence, b.ok, b.reason, b.radius_px)
+        assert a.scores == b.scores
