@@ -10,6 +10,11 @@ stage's answer) with ``threads: 1``, so each group's ``time.process_time()`` is 
 of a single-threaded stage (comparable across loads, unlike wall time). ``--profile`` also
 writes a cProfile (CPU-time clock) of each group into the work dir.
 
+``--scene-hours H`` (with ``--cadence-s`` and ``--size``): the stages run with the demo scene
+of that window (``bench/nightly.py``'s scene, written into ``--work-dir``) rather than the
+``twin-ucsd.yaml`` beside the source, which ``bench/nightly.py`` rewrites for every window it
+renders (a scene of another window makes the ingest render the missing times).
+
 ``--sensor-day HOURS``: instead, the twin's sensor records and layer truth of a ``HOURS``-long
 day of the demo scene at ``--cadence-s`` (what the ingest stage of a twin source computes),
 CPU-timed, with nothing written to an archive.
@@ -44,6 +49,7 @@ if str(ROOT) not in sys.path:
 
 def _sensor_day(work: Path, hours: float, cadence_s: float, day: str) -> dict:
     import nightly as nb
+    import xarray as xr
 
     from skycast.config import config_hash
     from skycast.tasks.twin import _world, load_scene, scene_times
@@ -59,10 +65,15 @@ def _sensor_day(work: Path, hours: float, cadence_s: float, day: str) -> dict:
     c1 = time.process_time()
     tt = times[:: max(1, len(times) // 200)]  # the layer truth's times (write_twin_sensors)
     sol = world.solar_and_clearsky(tt)
-    tabs = [layer_table(world.state(t, solar=sol.loc[t])) for t in tt]
+    states = [world.state(t, solar=sol.loc[t], points=True) for t in tt]
+    try:  # one dataset for all times (this tree's layer truth)
+        from skycast.twin.truth import layer_tables
+        tabs = layer_tables(states)
+    except ImportError:  # a tree without it: the per-time tables
+        tabs = xr.concat([layer_table(s) for s in states], dim="time")
     c2 = time.process_time()
     return {"times": len(times), "sensor_records_cpu_s": round(c1 - c0, 2),
-            "layer_truth_times": len(tabs), "layer_truth_cpu_s": round(c2 - c1, 2)}
+            "layer_truth_times": int(tabs.sizes["time"]), "layer_truth_cpu_s": round(c2 - c1, 2)}
 
 
 def _sun_window(src: Path, site: str, day: str) -> dict:
@@ -98,6 +109,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed-calibration", action="store_true")
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--sun-window", action="store_true")
+    ap.add_argument("--scene-hours", type=float, default=None)
+    ap.add_argument("--size", type=int, default=1000)
     ap.add_argument("--sensor-day", type=float, default=None, metavar="HOURS")
     ap.add_argument("--cadence-s", type=float, default=30.0)
     a = ap.parse_args(argv)
@@ -129,8 +142,10 @@ def main(argv: list[str] | None = None) -> None:
                                                                      a.day)
     every = ["ingest", "calibrate", "detect", "motion", "height", "forecast", "verify",
              "report"]
-    cfg = nb._threads(nb._config(work_dir, {"twin-ucsd": Path(a.src_dir) / "twin-ucsd.yaml"},
-                                 every), 1)
+    scene = (Path(a.src_dir) / "twin-ucsd.yaml" if a.scene_hours is None else
+             nb._scene(work_dir, a.scene_hours, a.cadence_s, a.size))
+    res["scene"] = str(scene)
+    cfg = nb._threads(nb._config(work_dir, {"twin-ucsd": scene}, every), 1)
     res["stages"] = {}
     for group in a.stages.split(","):
         pr = cProfile.Profile(time.process_time)

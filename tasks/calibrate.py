@@ -34,6 +34,15 @@ def monte_carlo_chunk_fn(sigma_px: float, seed: int, first: int, n_trials: int, 
 monte_carlo_chunk = task(monte_carlo_chunk_fn, name="calibration-monte-carlo-chunk")
 
 
+def _finished(arc, site: str, instrument: str):
+    """The finished slots of an image cube in time order and their times (UTC): what
+    ``arc.images(site, instrument)`` carries as ``slot`` and ``time``, without opening the cube
+    as a dataset."""
+    slots = arc.finished_slots(site, instrument)
+    return slots, to_utc(arc.image_times(site, instrument)[slots], source="image times",
+                         timezone="UTC")
+
+
 def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, end: str, *,
                          kind: str = "hdr", min_confidence: float = 0.5
                          ) -> list[dict[str, float | str]]:
@@ -49,16 +58,13 @@ def detect_sun_window_fn(archive: str, site: str, instrument: str, start: str, e
     from skycast.storage.archive import Archive
 
     arc = Archive(archive, mode="r")
-    ds = arc.images(site, instrument)
     t0 = pd.Timestamp(start, tz="UTC")
     t1 = pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
-    tt = to_utc(ds["time"].values, source="image times", timezone="UTC")
+    slots, tt = _finished(arc, site, instrument)
     sel = np.flatnonzero((tt >= t0) & (tt < t1))
-    var = next(iter(ds.data_vars))
     # the stored codes of each slot straight from its chunk (no lazy-array graph per image);
     # the detector takes the uint16 codes as they are (it is scale-free, seed appendix 3.1)
-    arr = arc.root[f"{site}/images/{instrument}/{var}"]
-    slots = ds["slot"].values
+    arr = arc.root[f"{site}/images/{instrument}/image"]
     out = []
     for i in sel:
         img = np.asarray(arr[int(slots[i])])
@@ -83,14 +89,14 @@ def image_circle_fn(archive: str, site: str, instrument: str, start: str, end: s
     from skycast.errors import BadInputError
     from skycast.storage.archive import Archive
 
-    ds = Archive(archive, mode="r").images(site, instrument)
-    if ds.sizes.get("time", 0) == 0:
+    arc = Archive(archive, mode="r")
+    slots, tt = _finished(arc, site, instrument)
+    if slots.size == 0:
         return None
-    tt = to_utc(ds["time"].values, source="image times", timezone="UTC")
     mid = pd.Timestamp(start, tz="UTC") + (pd.Timestamp(end, tz="UTC") + pd.Timedelta(days=1)
                                            - pd.Timestamp(start, tz="UTC")) / 2
     i = int(np.argmin(np.abs((tt - mid).total_seconds())))
-    img = np.asarray(ds["image"].isel(time=i).values, dtype=float)
+    img = np.asarray(arc.root[f"{site}/images/{instrument}/image"][int(slots[i])], dtype=float)
     try:
         return hough_image_circle(img)
     except BadInputError:

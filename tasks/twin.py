@@ -36,7 +36,7 @@ from skycast.times import to_datetime64, to_ns, to_utc_timestamp
 from skycast.twin.generate import render_frame, sensor_records
 from skycast.twin.render import camera_model, fixed_pattern, prepare_camera
 from skycast.twin.scene import TwinScene, instrument_config, parse_scene
-from skycast.twin.truth import layer_table
+from skycast.twin.truth import layer_tables
 from skycast.twin.world import TwinWorld, daylight_times
 
 __all__ = [
@@ -91,6 +91,13 @@ def scene_times(scene: TwinScene, start: str, days: int) -> pd.DatetimeIndex:
     return pd.DatetimeIndex(idx).unique().sort_values()
 
 
+@functools.lru_cache(maxsize=8)
+def _scene_times(scene_path: str, scene_hash: str, start: str, days: int) -> pd.DatetimeIndex:
+    """:func:`scene_times` of a scene file, computed once per process (the plan and the
+    sensor records of one run need the same times; each call is a day of sun positions)."""
+    return scene_times(load_scene(scene_path), start, days)
+
+
 def _single_threaded_in_workers() -> None:
     """Inside a Dask worker (one per core), keep OpenCV and numba to one thread each."""
     from skycast.tasks.threads import single_threaded_in_dask_worker
@@ -116,8 +123,8 @@ def plan_twin(archive_url: str, scene_path: str, start: str, days: int, *,
         that the caller commits).
     """
     scene = load_scene(scene_path)
-    times = scene_times(scene, start, days)
     shash = config_hash(scene)
+    times = _scene_times(scene_path, shash, start, days)
     run = Archive(archive_url, "a").begin(f"twin {scene.id} from {start}, {days} day(s)")
     arc = run.archive
     arc.ensure_site(scene.site)
@@ -270,7 +277,7 @@ def write_twin_sensors(archive_url: str, scene_path: str, start: str, days: int,
     scene = load_scene(scene_path)
     shash = config_hash(scene)
     world = _world(scene_path, shash)
-    times = scene_times(scene, start, days)
+    times = _scene_times(scene_path, shash, start, days)
     site = scene.site.id
     arc = Archive(archive_url, "a", fork=fork)
     n = 0
@@ -285,9 +292,11 @@ def write_twin_sensors(archive_url: str, scene_path: str, start: str, days: int,
         n += len(tday)
         tt = tday[:: max(1, len(tday) // 200)]
         sol = world.solar_and_clearsky(tt)  # one call for the day, not one per time
-        tabs = [layer_table(world.state(t, solar=sol.loc[t])) for t in tt]
-        if tabs:
-            parts_layers.append(xr.concat(tabs, dim="time").assign_coords(
+        # the layers as point snapshots: the table takes each layer's cover share, which they
+        # give without the grid's optical depth (LayerField.cover_fraction_at, the same values)
+        states = [world.state(t, solar=sol.loc[t], points=True) for t in tt]
+        if states:
+            parts_layers.append(layer_tables(states).assign_coords(
                 time=("time", to_datetime64(tt, source="twin sensor times"),
                       {"timezone": "UTC"})))
     if parts_layers and scene.layers:

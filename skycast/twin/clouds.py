@@ -277,6 +277,35 @@ class LayerField:
         whole grid (:class:`PointSnapshot`)."""
         return PointSnapshot(self, float(time_s))
 
+    def cover_fraction_at(self, time_s: float) -> float:
+        """``snapshot(time_s).cover_fraction`` (the share of the grid with tau > 0) without
+        the optical depth's transcendentals where they cannot decide it: tau is a product of
+        factors each non-decreasing in the thresholded excess ``x`` and the spread field
+        ``hh`` (rounding is monotone too), so where tau is clearly positive at the smallest
+        positive ``x`` and the smallest ``hh``, tau > 0 exactly where ``x > 0``; otherwise (no
+        cover, full cover, zero optical depth, or a product near underflow) the grid's tau
+        itself. The same value to the bit (the layer truth of the twin's sensors)."""
+        lay = self.layer
+        thr = self.threshold
+        if np.isinf(thr) or not lay.optical_depth > 0:
+            return float(np.mean(self._tau_at(time_s, None) > 0))
+        g = self._gaussian_at(time_s, None)
+        x = np.maximum(g - thr, 0.0) / lay.edge_width  # as _tau_at
+        pos = x > 0
+        if not pos.any():
+            return float(np.mean(pos))
+        t = lay.optical_depth * -np.expm1(-np.array([np.min(x, where=pos, initial=np.inf)],
+                                                     x.dtype))
+        if lay.optical_depth_spread > 0:
+            phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
+            hh = -np.sin(phi) * self._ha + np.cos(phi) * self._hb
+            sp = lay.optical_depth_spread
+            t = t * np.exp(sp * np.array([np.min(hh, where=pos, initial=np.inf)], hh.dtype)
+                           - 0.5 * sp * sp)
+        if not float(t.astype(np.float32)[0]) > 1e-30:
+            return float(np.mean(self._tau_at(time_s, None) > 0))
+        return float(np.mean(pos))
+
     def _tau_at(self, time_s: float, nodes: np.ndarray | None) -> np.ndarray:
         """Optical depth on the whole grid (``nodes`` None, shape (n, n)) or at the flat grid
         indices ``nodes``; float32."""
@@ -325,7 +354,9 @@ class PointSnapshot:
 
     @property
     def cover_fraction(self) -> float:
-        return self.full.cover_fraction
+        if "full" in self.__dict__:  # the grid is there: its own share
+            return self.full.cover_fraction
+        return self.field.cover_fraction_at(self.time_s)
 
     @property
     def pyramid(self) -> list[np.ndarray]:

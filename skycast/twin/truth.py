@@ -47,7 +47,8 @@ from skycast.twin.render import CLOUD_MIN_OPTICAL_DEPTH, CameraView, Trace, to_i
 from skycast.twin.world import SkyState
 
 __all__ = ["CLEAR", "THIN", "THICK", "NOT_SKY", "VISIBLE_CONTRAST", "classify_tau",
-           "cloud_contrast", "class_raster", "layer_table", "cloud_base_raster"]
+           "cloud_contrast", "class_raster", "layer_table", "layer_tables",
+           "cloud_base_raster"]
 
 CLEAR, THIN, THICK, NOT_SKY = 0, 1, 2, 255
 
@@ -137,6 +138,31 @@ def cloud_base_raster(view: CameraView, trace: Trace,
         _, (iy, ix) = distance_transform_edt(~have, return_indices=True)
         base[miss] = base[iy[miss], ix[miss]]
     return base
+
+
+def layer_tables(states: list[SkyState]) -> xr.Dataset:
+    """:func:`layer_table` of each state, stacked along a new ``time`` dimension (no time
+    coordinate): the same dataset as ``xr.concat([layer_table(s) for s in states], "time")``
+    of states with the same layers, built in one go (one table per time costs about 5 ms of
+    xarray bookkeeping, more than the values)."""
+    if not states:
+        raise ValueError("layer_tables: no states")
+    one = layer_table(states[0])
+    ids = [s.layer.id for s in states[0].layers]
+    for st in states:
+        if [s.layer.id for s in st.layers] != ids:
+            return xr.concat([layer_table(x) for x in states], dim="time")
+    cols = {
+        "cloud_base_height": [[s.layer.base_height_m for s in st.layers] for st in states],
+        "u": [[s.layer.velocity_ms[0] for s in st.layers] for st in states],
+        "v": [[s.layer.velocity_ms[1] for s in st.layers] for st in states],
+        "cloud_fraction": [[s.cover_fraction for s in st.layers] for st in states],
+        "optical_depth": [[s.layer.optical_depth for s in st.layers] for st in states],
+    }
+    return xr.Dataset(
+        {k: (("time", "layer"), np.array(v, dtype=one[k].dtype).reshape(len(states), len(ids)),
+             one[k].attrs) for k, v in cols.items()},
+        coords={"layer": one["layer"].values})
 
 
 def layer_table(state: SkyState) -> xr.Dataset:

@@ -91,3 +91,29 @@ def test_monte_carlo_chunks_are_split_invariant():
     a = monte_carlo_chunk_fn(5.2, 7, 0, 4)
     b = monte_carlo_chunk_fn(5.2, 7, 2, 2)
     assert a["true_rmse_px"][2:] == b["true_rmse_px"]
+
+
+def test_sun_window_and_circle_read_the_cubes_finished_images_in_time_order(archive):
+    # the tasks read the finished slots and their times without the lazy dataset: the same
+    # images, in the same order, as ``Archive.images`` (the reference they replaced)
+    from skycast.camera.initial import hough_image_circle
+    from skycast.camera.sun import detect_sun
+
+    url, _ = archive
+    ds = Archive(url, "r").images("sgp", "cam")
+    tt = pd.DatetimeIndex(ds["time"].values, tz="UTC")
+    sel = (tt >= pd.Timestamp("2013-05-13", tz="UTC")) & (tt < pd.Timestamp("2013-05-15",
+                                                                               tz="UTC"))
+    ref = []
+    for i in np.flatnonzero(sel):
+        d = detect_sun(ds["image"].isel(time=int(i)).values)
+        if d.ok and d.confidence >= 0.5:
+            ref.append({"time_utc": tt[i].isoformat(), "x_px": float(d.x_px),
+                        "y_px": float(d.y_px), "confidence": float(d.confidence)})
+    assert len(ref) > 30
+    assert detect_sun_window_fn(url, "sgp", "cam", "2013-05-13", "2013-05-14") == ref
+    mid = pd.Timestamp("2013-05-13 12:00", tz="UTC")  # the window's middle
+    i = int(np.argmin(np.abs((tt - mid).total_seconds())))
+    img = np.asarray(ds["image"].isel(time=i).values, dtype=float)
+    assert image_circle_fn(url, "sgp", "cam", "2013-05-13", "2013-05-13") == \
+        hough_image_circle(img)

@@ -192,3 +192,34 @@ def test_point_snapshot_samples_equal_the_full_snapshot(layer):
                                       full.sample(e, n, footprint_m=fp))
     if 0 < layer["cover_fraction"] < 1:
         assert (a > 0).mean() > 0.05  # not trivially empty
+
+
+@pytest.mark.parametrize("layer", [
+    LAYER, FRAG, {**LAYER, "optical_depth_spread": 0.8}, {**LAYER, "cover_fraction": 0.0},
+    {**LAYER, "cover_fraction": 1.0}, {**LAYER, "cover_fraction": 0.5},
+    # a vanishing optical depth: the product underflows, so the grid's tau decides
+    {**LAYER, "optical_depth": 1e-44}])
+def test_cover_fraction_without_the_optical_depth_equals_the_grids(layer):
+    fld = LayerField(CloudLayer(**layer))
+    for t in (0.0, 31.0, 777.7, 5000.0, 86400.0):
+        assert fld.cover_fraction_at(t) == float(np.mean(fld.snapshot(t).tau > 0))
+
+
+def test_layer_tables_equal_the_stacked_per_time_tables():
+    # the twin's layer truth (tasks/twin.py): one dataset for all times, point snapshots
+    # (cover without the grid's optical depth) against the per-time tables of full snapshots
+    import pandas as pd
+    import xarray as xr
+
+    from skycast.twin.truth import layer_table, layer_tables
+    from skycast.twin.world import TwinWorld
+
+    world = TwinWorld(make_scene([LAYER, {**FRAG, "id": "frag", "base_height_m": 3000.0}]))
+    tt = pd.date_range("2014-05-13 18:00", periods=4, freq="7min", tz="UTC")
+    sol = world.solar_and_clearsky(tt)
+    ref = xr.concat([layer_table(world.state(t, solar=sol.loc[t])) for t in tt], dim="time")
+    new = layer_tables([world.state(t, solar=sol.loc[t], points=True) for t in tt])
+    xr.testing.assert_identical(new, ref)
+    for k in ref.variables:
+        assert new[k].dtype == ref[k].dtype and new[k].dims == ref[k].dims
+    assert 0 < float(ref["cloud_fraction"].min()) < 1
