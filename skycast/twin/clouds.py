@@ -297,14 +297,26 @@ class LayerField:
         t = lay.optical_depth * -np.expm1(-np.array([np.min(x, where=pos, initial=np.inf)],
                                                      x.dtype))
         if lay.optical_depth_spread > 0:
-            phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
-            hh = -np.sin(phi) * self._ha + np.cos(phi) * self._hb
+            # hh = -sin(phi) ha + cos(phi) hb >= -(max|ha| + max|hb|) at any time (a margin
+            # for rounding): the factor's lower bound without the field; the field's own
+            # minimum where that bound is too weak
             sp = lay.optical_depth_spread
-            t = t * np.exp(sp * np.array([np.min(hh, where=pos, initial=np.inf)], hh.dtype)
-                           - 0.5 * sp * sp)
+            low = np.array([-self._spread_bound], np.float64)
+            if not float((t * np.exp(sp * low - 0.5 * sp * sp)).astype(np.float32)[0]) > 1e-30:
+                phi = 0.5 * np.pi * time_s / lay.evolution_timescale_s
+                hh = -np.sin(phi) * self._ha + np.cos(phi) * self._hb
+                low = np.array([np.min(hh, where=pos, initial=np.inf)], hh.dtype)
+            t = t * np.exp(sp * low - 0.5 * sp * sp)
         if not float(t.astype(np.float32)[0]) > 1e-30:
             return float(np.mean(self._tau_at(time_s, None) > 0))
         return float(np.mean(pos))
+
+    @cached_property
+    def _spread_bound(self) -> float:
+        """An upper bound of ``|hh|`` of :meth:`_tau_at` at any time: ``max|ha| + max|hb|``
+        with a margin for the float64 rounding of the combination."""
+        m = float(np.max(np.abs(self._ha))) + float(np.max(np.abs(self._hb)))
+        return m * (1.0 + 1e-6) + 1e-6
 
     def _tau_at(self, time_s: float, nodes: np.ndarray | None) -> np.ndarray:
         """Optical depth on the whole grid (``nodes`` None, shape (n, n)) or at the flat grid
