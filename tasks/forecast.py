@@ -109,8 +109,12 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
                    shadow_maps: bool = False, snapshot_every: int = 0,
                    linke_turbidity: float | None = None,
                    method_options: dict | None = None, steer_lag_s: float = 180.0,
-                   shared: dict | None = None) -> dict:
+                   shared: dict | None = None, in_memory: bool = False) -> dict:
     """Forecast one block of issue times; returns ``{"path", "n_issues", "flags", ...}``.
+
+    ``in_memory``: the block's dataset is returned as ``"dataset"`` (``"path"`` None) instead
+    of written to a scratch store (:func:`run_forecast_local`: one process holds every block;
+    a cluster's blocks travel as stores).
 
     ``shared``: a dict kept across the blocks of one run in one process
     (:func:`run_forecast_local`): what does not depend on the block's issue times (the domain,
@@ -279,10 +283,13 @@ def forecast_block(archive: str, site: str, instrument: str, times: list[str], *
     ds["kt_measured_at_issue"] = (("issue_time", "target"), fc.fill_kt.astype(np.float32),
                                   {"units": "1", "long_name": "measured clear-sky index of the "
                                    "last 60 s before issue (pooled where unmeasured)"})
-    Path(scratch_dir).mkdir(parents=True, exist_ok=True)
-    path = str(Path(scratch_dir) / f"block-{issues[0]}.zarr")
-    ds.to_zarr(path, mode="w", zarr_format=3, consolidated=False)
-    return {"path": path, "n_issues": int(issues.size),
+    if in_memory:
+        path = None
+    else:
+        Path(scratch_dir).mkdir(parents=True, exist_ok=True)
+        path = str(Path(scratch_dir) / f"block-{issues[0]}.zarr")
+        ds.to_zarr(path, mode="w", zarr_format=3, consolidated=False)
+    return {"path": path, **({"dataset": ds} if in_memory else {}), "n_issues": int(issues.size),
             "flags": {str(k): int(((fc.flags & k) > 0).sum()) for k in ISSUE_FLAGS},
             "notes": notes,
             "truth_assisted": assisted}
@@ -353,8 +360,11 @@ def finish_forecast(archive: str, site: str, instrument: str, blocks: list[dict]
 
     if not blocks:
         raise BadInputError(f"{archive}:{site}/{instrument}", "no forecast blocks to write")
-    paths = sorted({b["path"] for b in blocks})
-    parts = [xr.open_zarr(p, consolidated=False) for p in paths]
+    paths = sorted({b["path"] for b in blocks if b.get("path")})
+    # blocks held in memory (run_forecast_local) and blocks in scratch stores, in time order
+    parts = sorted([b["dataset"] for b in blocks if b.get("dataset") is not None]
+                   + [xr.open_zarr(p, consolidated=False) for p in paths],
+                   key=lambda d: d["issue_time"].values[0])
     ds = xr.concat(parts, dim="issue_time", data_vars="minimal", coords="minimal",
                    compat="override", join="override",
                    combine_attrs="drop_conflicts") if len(parts) > 1 else parts[0]
@@ -488,7 +498,7 @@ def run_forecast_local(archive: str, site: str, instrument: str, domain: str, *,
     shared["sensors"] = load_sensor_span(archive, site, blocks, network=opts.get("network"))
     try:
         res = [forecast_block(archive, site, instrument, b, domain=domain, scratch_dir=scratch,
-                              shared=shared, **opts) for b in blocks]
+                              shared=shared, in_memory=True, **opts) for b in blocks]
         return finish_forecast(archive, site, instrument, res, provenance=forecast_provenance(
             site, instrument, domain, start, end, opts), keep_other_issues=keep_other_issues)
     finally:

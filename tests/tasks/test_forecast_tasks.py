@@ -223,3 +223,43 @@ def test_blocks_sharing_their_inputs_equal_blocks_reading_their_own(twin, tmp_pa
             np.testing.assert_array_equal(c[v].values, a[v].values, err_msg=v)
         assert own["flags"] == sh["flags"]
     assert ("motion", "cam", True) in shared  # read once for the three blocks
+
+
+@pytest.mark.slow
+def test_blocks_held_in_memory_write_the_product_of_blocks_in_scratch_stores(twin, tmp_path):
+    """``run_forecast_local`` keeps its blocks in memory (no scratch store written and read
+    back per block): the product equals the one written from the blocks' stores, every
+    variable, coordinate and attribute (bench/compare_archives.py's comparison)."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    from skycast.tasks.forecast import (
+        finish_forecast,
+        forecast_block,
+        forecast_provenance,
+        plan_forecast_run,
+        run_forecast_local,
+    )
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    from compare_archives import compare_products
+
+    url, dom = twin
+    a, b = str(tmp_path / "a.zarr"), str(tmp_path / "b.zarr")
+    shutil.copytree(url, a)
+    shutil.copytree(url, b)
+    kw = {"classes": "truth", "camera": "truth", "horizons_s": [0.0, 120.0, 300.0]}
+    mem = run_forecast_local(a, "tiny", "cam", dom, block_size=7, **kw)
+    opts = {**kw}
+    blocks = plan_forecast_run(b, "tiny", "cam", None, None, opts, block_size=7)
+    assert len(blocks) >= 2
+    res = [forecast_block(b, "tiny", "cam", blk, domain=dom,
+                          scratch_dir=str(tmp_path / "scratch"), **opts) for blk in blocks]
+    assert all(Path(r["path"]).is_dir() for r in res)
+    disk = finish_forecast(b, "tiny", "cam", res, provenance=forecast_provenance(
+        "tiny", "cam", dom, None, None, opts))
+    assert mem == disk
+    name = mem["product"]
+    assert compare_products(Archive(a, "r").product("tiny", name).load(),
+                            Archive(b, "r").product("tiny", name).load()) == []
