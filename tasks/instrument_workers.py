@@ -127,6 +127,15 @@ def _call(blob: bytes, inst: str) -> tuple[Any, list[tuple[int, str]], dict]:
                             "peak_MB": round(r1.ru_maxrss / 1024)}
 
 
+def _warm(modules: tuple[str, ...]) -> None:
+    import importlib
+    import time
+
+    for m in modules:
+        importlib.import_module(m)
+    time.sleep(0.2)  # held briefly, so that the other start-up tasks go to the other workers
+
+
 def _call_in_dask(blob: bytes, inst: str) -> tuple[Any, list[tuple[int, str]], dict]:
     from skycast.tasks.threads import single_threaded_in_dask_worker
 
@@ -188,6 +197,16 @@ class InstrumentPool:
         if first is not None:
             raise first
         return results
+
+    def start(self, modules: tuple[str, ...] = ()) -> None:
+        """Start the worker processes now, each importing ``modules`` in the background (so that
+        their start overlaps work of the site-day's own process: the ingest stage); nothing
+        inside a Dask worker, whose cluster is already running."""
+        if in_dask_worker() or self._ex is not None:
+            return
+        ex = self._executor()
+        for _ in range(self.n):  # as many tasks as workers: the pool starts all of them
+            ex.submit(_warm, modules)
 
     def _executor(self) -> Any:
         if self._ex is None:

@@ -103,6 +103,14 @@ class _Heartbeat:
                                  "%.0f s", self.site, self.day, exc, self.every_s)
 
 
+PARALLEL_STAGES = {"calibrate", "detect", "motion", "height", "forecast"}
+"""Stages whose instruments (or, for height, parts of the day) run at once (``threads``)."""
+
+WORKER_MODULES = ("skycast.tasks.calibrate", "skycast.tasks.detect", "skycast.tasks.motion",
+                  "skycast.tasks.height", "skycast.tasks.forecast")
+"""What an instrument worker process imports as it starts."""
+
+
 def run_site_day(archive: str, config_json: str, site: str, day: str, *,
                  stages: list[str] | None = None, configs_dir: str | None = None,
                  logger: logging.Logger | logging.LoggerAdapter | None = None,
@@ -148,6 +156,9 @@ def run_site_day(archive: str, config_json: str, site: str, day: str, *,
         # the cluster: each read would become cluster tasks, and the task would secede from
         # the worker's thread slot, letting another site-day run beside it on the same slot)
         with beat, dask.config.set(scheduler="threads"):
+            if cfg.threads > 1 and cfg.parallel == "processes" and set(want) & PARALLEL_STAGES:
+                # the workers start (and import the stages' modules) while ingest runs here
+                ctx.instrument_pool().start(WORKER_MODULES)
             _run_stages(ctx, want, scfg, chash, owner, beat)
     finally:
         ctx.close()
