@@ -99,9 +99,11 @@ def _init_worker() -> None:
         getattr(importlib.import_module(mod), name)()
 
 
-def _call(blob: bytes, inst: str) -> tuple[Any, list[tuple[int, str]], dict]:
-    """Run a pickled stage function for one instrument in this worker; its result, its log
-    records and its usage (CPU seconds, this process's memory peak)."""
+def _call(blob: bytes, inst: str, payload: Any = None, with_payload: bool = False
+          ) -> tuple[Any, list[tuple[int, str]], dict]:
+    """Run a pickled stage function for one instrument (``fn(inst)``, or ``fn(inst, payload)``)
+    in this worker; its result, its log records and its usage (CPU seconds, this process's
+    memory peak)."""
     import os
     import resource
 
@@ -118,7 +120,7 @@ def _call(blob: bytes, inst: str) -> tuple[Any, list[tuple[int, str]], dict]:
     log.propagate = False
     try:
         with dask.config.set(scheduler="threads"):
-            res = fn(inst)
+            res = fn(inst, payload) if with_payload else fn(inst)
     finally:
         log.removeHandler(h)
     r1 = resource.getrusage(resource.RUSAGE_SELF)
@@ -136,11 +138,12 @@ def _warm(modules: tuple[str, ...]) -> None:
     time.sleep(0.2)  # held briefly, so that the other start-up tasks go to the other workers
 
 
-def _call_in_dask(blob: bytes, inst: str) -> tuple[Any, list[tuple[int, str]], dict]:
+def _call_in_dask(blob: bytes, inst: str, payload: Any = None, with_payload: bool = False
+                  ) -> tuple[Any, list[tuple[int, str]], dict]:
     from skycast.tasks.threads import single_threaded_in_dask_worker
 
     single_threaded_in_dask_worker()
-    return _call(blob, inst)
+    return _call(blob, inst, payload, with_payload)
 
 
 class InstrumentPool:
@@ -159,10 +162,12 @@ class InstrumentPool:
         self.log = log
         self._ex: Any = None
 
-    def map(self, instruments: list[str], fn: Callable[[str], dict]) -> dict:
-        """``{instrument: fn(instrument)}``, each in a worker process (or a Dask task inside a
-        Dask worker); the first exception, in the instruments' order, is raised once all have
-        finished."""
+    def map(self, instruments: list[str], fn: Callable[..., Any],
+            payloads: dict[str, Any] | None = None) -> dict:
+        """``{instrument: fn(instrument)}`` (``fn(instrument, payloads[instrument])`` where
+        ``payloads`` is given: each task is sent only its own), each in a worker process (or a
+        Dask task inside a Dask worker); the first exception, in the instruments' order, is
+        raised once all have finished."""
         import cloudpickle
 
         blob = cloudpickle.dumps(fn)
@@ -170,13 +175,15 @@ class InstrumentPool:
             from distributed import worker_client
 
             with worker_client() as client:
-                futs = [client.submit(_call_in_dask, blob, inst, pure=False,
+                futs = [client.submit(_call_in_dask, blob, inst, *_payload(payloads, inst),
+                                      pure=False,
                                       key=f"nightly-instrument-{inst}-{id(blob)}")
                         for inst in instruments]
                 done = [_result(f) for f in futs]
         else:
             ex = self._executor()
-            futs = [ex.submit(_call, blob, inst) for inst in instruments]
+            futs = [ex.submit(_call, blob, inst, *_payload(payloads, inst))
+                    for inst in instruments]
             done = [_result(f) for f in futs]
         results: dict = {}
         first: BaseException | None = None
@@ -222,6 +229,10 @@ class InstrumentPool:
         if self._ex is not None:
             self._ex.shutdown(wait=True, cancel_futures=True)
             self._ex = None
+
+
+def _payload(payloads: dict[str, Any] | None, inst: str) -> tuple[Any, bool]:
+    return (None, False) if payloads is None else (payloads[inst], True)
 
 
 def _result(fut: Any) -> tuple[bool, Any]:

@@ -162,25 +162,28 @@ def skipped(ctx: StageContext, stage: str, inst: str, reason: str) -> dict:
     return {"status": "skipped", "reason": reason}
 
 
-def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[[str], dict], *,
-                    groups: tuple[str, ...] = ()) -> dict:
+def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[..., Any], *,
+                    groups: tuple[str, ...] = (), payloads: dict[str, Any] | None = None
+                    ) -> dict:
     """``{instrument: fn(instrument)}`` in the given order, up to ``threads`` of the nightly
     config at once: in the site-day's worker processes (config ``parallel: processes``,
     :mod:`skycast.tasks.instrument_workers`) or on threads of this process (each instrument
     writes its own products in its own commits; the first exception is raised once all have
-    finished). ``groups`` (below the site) are created
+    finished). With ``payloads``, ``fn(instrument, payloads[instrument])``: a worker process
+    is sent its own payload only, not the others'. ``groups`` (below the site) are created
     first, so that the instruments' first commits do not all create them and conflict."""
     n = min(ctx.cfg.threads, len(instruments))
+    call = fn if payloads is None else (lambda inst: fn(inst, payloads[inst]))
     if n <= 1:
-        return {inst: fn(inst) for inst in instruments}
+        return {inst: call(inst) for inst in instruments}
     arc = Archive(ctx.archive, "a")
     arc._ensure_site_id(ctx.site.id)
     paths = [f"{ctx.site.id}/{g}" for g in groups]
     arc.ensure_groups(paths)
     try:
         if ctx.cfg.parallel == "processes":
-            return ctx.instrument_pool().map(instruments, fn)
-        return _on_threads(instruments, fn, n)
+            return ctx.instrument_pool().map(instruments, fn, payloads)
+        return _on_threads(instruments, call, n)
     finally:  # groups nothing was written below (also one left by an interrupted run) go, so
         # the archive holds what a run on one thread leaves
         if paths:

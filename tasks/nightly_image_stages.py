@@ -124,6 +124,11 @@ def stage_detect(ctx: StageContext) -> dict:
 
 
 def stage_motion(ctx: StageContext) -> dict:
+    """Cloud motion (seed section 4.3) of each instrument: its blocks of image pairs estimated
+    in ``threads`` contiguous parts at once (the three cameras' parts share the workers, so a
+    smaller camera leaves no worker idle), then each instrument's records filtered, split into
+    layers and written (:func:`skycast.tasks.motion.finish_motion`) as one product. The records
+    are joined in time order, so the product does not depend on the parts."""
     from skycast.motion.interface import DEFAULT_METHOD
     from skycast.tasks.motion import (
         block_heights,
@@ -135,26 +140,51 @@ def stage_motion(ctx: StageContext) -> dict:
 
     opt = ctx.site.options.motion
     method = opt.method or DEFAULT_METHOD
-
-    def one(inst: str) -> dict:
-        arc = Archive(ctx.archive, "r")
+    arc = Archive(ctx.archive, "r")
+    plans: dict[str, dict] = {}
+    out: dict[str, dict] = {}
+    instruments = ctx.instruments()
+    for inst in instruments:
         camera = camera_source(arc, ctx.site.id, inst, opt.camera)
         if camera is None:
-            return skipped(ctx, "motion", inst, "no calibration and no nominal camera (motion "
-                            "maps the image onto the cloud plane with the camera model): run "
-                            "`skycast calibrate`")
+            out[inst] = skipped(ctx, "motion", inst, "no calibration and no nominal camera "
+                                "(motion maps the image onto the cloud plane with the camera "
+                                "model): run `skycast calibrate`")
+            continue
         try:
             blocks = plan_motion(ctx.archive, ctx.site.id, inst, ctx.start_iso, ctx.last_iso,
                                  block_size=opt.block_size)
             hs = block_heights(arc, ctx.site.id, blocks, opt.height_m)
         except BadInputError as exc:
-            return skipped(ctx, "motion", inst, str(exc))
-        recs = [r for b, (h, _) in zip(blocks, hs, strict=True)
-                for r in estimate_block(ctx.archive, ctx.site.id, inst, b, method=method,
-                                        height_m=h, camera=camera)]
-        return {**finish_motion(ctx.archive, ctx.site.id, inst, recs, method=method,
-                                height_m=hs[0][0], height_source=heights_source(hs),
-                                camera=camera),
-                "camera": camera}
+            out[inst] = skipped(ctx, "motion", inst, str(exc))
+            continue
+        n = max(1, min(ctx.cfg.threads, len(blocks)))
+        plans[inst] = {"camera": camera, "blocks": blocks, "hs": hs,
+                       "parts": [list(range(k * len(blocks) // n, (k + 1) * len(blocks) // n))
+                                 for k in range(n)]}
+    keys = [f"{inst}#{k}" for inst, p in plans.items() for k in range(len(p["parts"]))]
 
-    return per_instrument(ctx, ctx.instruments(), one, groups=("products", "products/motion"))
+    def estimate(key: str) -> list[dict]:
+        inst, k = key.rsplit("#", 1)
+        p = plans[inst]
+        return [r for b in p["parts"][int(k)]
+                for r in estimate_block(ctx.archive, ctx.site.id, inst, p["blocks"][b],
+                                        method=method, height_m=p["hs"][b][0],
+                                        camera=p["camera"])]
+
+    recs = per_instrument(ctx, keys, estimate)
+
+    def finish(inst: str, mine: list[dict]) -> dict:
+        p = plans[inst]
+        return {**finish_motion(ctx.archive, ctx.site.id, inst, mine, method=method,
+                                height_m=p["hs"][0][0], height_source=heights_source(p["hs"]),
+                                camera=p["camera"]),
+                "camera": p["camera"]}
+
+    mine = {inst: [r for k in range(len(p["parts"])) for r in recs[f"{inst}#{k}"]]
+            for inst, p in plans.items()}
+    del recs
+    done = per_instrument(ctx, list(plans), finish, groups=("products", "products/motion"),
+                          payloads=mine)
+    return {inst: out[inst] if inst in out else done[inst] for inst in instruments
+            if inst in out or inst in done}
