@@ -90,12 +90,18 @@ def stage_calibrate(ctx: StageContext) -> dict:
 
 
 def stage_detect(ctx: StageContext) -> dict:
+    """Cloud detection (seed section 4.2) of each instrument: its clear-sky library refreshed
+    and its product planned, then its blocks of images detected in ``threads`` contiguous parts
+    at once (the cameras' parts share the workers; each block is its own commit, as on a
+    cluster, :func:`skycast.tasks.detect.detect_slots`), then each product finished."""
     from skycast.tasks.detect import build_csl, detect_slots, finish_detect, plan_detect
 
     opt = ctx.site.options.detect
     end_day = (ctx.end - pd.Timedelta(days=1)).isoformat()  # plan_detect adds one day
+    groups = ("products", "products/cloud_class", "products/csl")
+    instruments = ctx.instruments()
 
-    def one(inst: str) -> dict:
+    def prepare(inst: str) -> dict:
         r: dict[str, Any] = {}
         if opt.csl_refresh:
             try:
@@ -107,20 +113,44 @@ def stage_detect(ctx: StageContext) -> dict:
         plan = plan_detect(ctx.archive, ctx.site.id, inst, ctx.start_iso, end_day,
                            method=opt.method, block_size=opt.block_size)
         if plan["n_images"] == 0:  # nothing to detect is a gap, not a success
-            return {**r, **skipped(ctx, "detect", inst, "no images of this instrument in "
-                                   f"the window {ctx.start_iso} .. {end_day}")}
-        n = sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=plan["method"])
-                ["written"] for b in plan["blocks"])
-        fin = finish_detect(ctx.archive, ctx.site.id, inst, method=plan["method"],
+            return {"result": {**r, **skipped(ctx, "detect", inst, "no images of this "
+                                              f"instrument in the window {ctx.start_iso} .. "
+                                              f"{end_day}")}}
+        return {"result": r, "method": plan["method"], "blocks": plan["blocks"]}
+
+    preps = per_instrument(ctx, instruments, prepare, groups=groups)
+    todo = {inst: p for inst, p in preps.items() if "blocks" in p}
+    parts: dict[str, tuple[str, list]] = {}
+    for inst, p in todo.items():
+        n = max(1, min(ctx.cfg.threads, len(p["blocks"])))
+        for k in range(n):
+            parts[f"{inst}#{k}"] = (p["method"], p["blocks"][k * len(p["blocks"]) // n:
+                                                         (k + 1) * len(p["blocks"]) // n])
+
+    def detect_part(key: str, part: tuple[str, list]) -> int:
+        inst = key.rsplit("#", 1)[0]
+        method, blocks = part
+        return sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=method)["written"]
+                   for b in blocks)
+
+    written = per_instrument(ctx, list(parts), detect_part, groups=groups, payloads=parts)
+
+    def finish(inst: str) -> dict:
+        p = todo[inst]
+        fin = finish_detect(ctx.archive, ctx.site.id, inst, method=p["method"],
                             start=ctx.start_iso)
-        r.update({"method": plan["method"], "written": n, "csl_version": fin["csl_version"],
-                  "calibration_id": fin["calibration_id"], "product": fin["product"]})
+        r = dict(p["result"])
+        r.update({"method": p["method"],
+                  "written": sum(v for k, v in written.items() if k.rsplit("#", 1)[0] == inst),
+                  "csl_version": fin["csl_version"], "calibration_id": fin["calibration_id"],
+                  "product": fin["product"]})
         if fin.get("truth_assisted"):  # sky mask from a calibration seeded from truth:
             r["truth_assisted"] = fin["truth_assisted"]  # cloud_class/<inst>_truth
         return r
 
-    return per_instrument(ctx, ctx.instruments(), one,
-                           groups=("products", "products/cloud_class", "products/csl"))
+    done = per_instrument(ctx, list(todo), finish, groups=groups)
+    return {inst: done[inst] if inst in done else preps[inst]["result"]
+            for inst in instruments}
 
 
 def stage_motion(ctx: StageContext) -> dict:
