@@ -22,8 +22,8 @@ from skycast.storage.archive import Archive
 from skycast.times import to_utc_timestamp
 
 __all__ = ["UNAVAILABLE_MODULES", "stage_available", "resolve_path", "sha", "file_digest",
-           "StageContext", "site_longitude", "skipped", "per_instrument", "camera_source",
-           "options_of"]
+           "StageContext", "site_longitude", "skipped", "per_instrument", "contiguous_parts",
+           "camera_source", "options_of"]
 
 UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.tasks.forecast",
                        "verify": "skycast.tasks.verify"}
@@ -188,6 +188,13 @@ def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[..., 
         # the archive holds what a run on one thread leaves
         if paths:
             Archive(ctx.archive, "a").remove_empty_groups(paths)
+
+
+def contiguous_parts(items: list, n: int) -> list[list]:
+    """``items`` in ``min(n, len(items))`` contiguous parts of nearly equal length (at least
+    one part, possibly empty), in order: joined, they are ``items``."""
+    n = max(1, min(n, len(items)))
+    return [items[k * len(items) // n:(k + 1) * len(items) // n] for k in range(n)]
 
 
 def _on_threads(instruments: list[str], fn: Callable[[str], dict], n: int) -> dict:

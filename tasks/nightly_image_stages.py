@@ -10,7 +10,13 @@ import pandas as pd
 
 from skycast.errors import BadInputError
 from skycast.storage.archive import Archive
-from skycast.tasks.nightly_context import StageContext, camera_source, per_instrument, skipped
+from skycast.tasks.nightly_context import (
+    StageContext,
+    camera_source,
+    contiguous_parts,
+    per_instrument,
+    skipped,
+)
 
 __all__ = ["stage_calibrate", "stage_detect", "stage_motion"]
 
@@ -122,10 +128,8 @@ def stage_detect(ctx: StageContext) -> dict:
     todo = {inst: p for inst, p in preps.items() if "blocks" in p}
     parts: dict[str, tuple[str, list]] = {}
     for inst, p in todo.items():
-        n = max(1, min(ctx.cfg.threads, len(p["blocks"])))
-        for k in range(n):
-            parts[f"{inst}#{k}"] = (p["method"], p["blocks"][k * len(p["blocks"]) // n:
-                                                         (k + 1) * len(p["blocks"]) // n])
+        for k, blocks in enumerate(contiguous_parts(p["blocks"], ctx.cfg.threads)):
+            parts[f"{inst}#{k}"] = (p["method"], blocks)
 
     def detect_part(key: str, part: tuple[str, list]) -> int:
         inst = key.rsplit("#", 1)[0]
@@ -188,10 +192,8 @@ def stage_motion(ctx: StageContext) -> dict:
         except BadInputError as exc:
             out[inst] = skipped(ctx, "motion", inst, str(exc))
             continue
-        n = max(1, min(ctx.cfg.threads, len(blocks)))
         plans[inst] = {"camera": camera, "blocks": blocks, "hs": hs,
-                       "parts": [list(range(k * len(blocks) // n, (k + 1) * len(blocks) // n))
-                                 for k in range(n)]}
+                       "parts": contiguous_parts(list(range(len(blocks))), ctx.cfg.threads)}
     keys = [f"{inst}#{k}" for inst, p in plans.items() for k in range(len(p["parts"]))]
 
     def estimate(key: str) -> list[dict]:

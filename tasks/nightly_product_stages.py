@@ -13,6 +13,7 @@ from skycast.storage.archive import Archive
 from skycast.tasks.nightly_context import (
     StageContext,
     camera_source,
+    contiguous_parts,
     per_instrument,
     resolve_path,
     skipped,
@@ -71,8 +72,7 @@ def stage_height(ctx: StageContext) -> dict:
         defaults = working_size_defaults(opt.method or pair.method, opt.working_size_px)
         todo = [t for t in times if t not in done and to_naive_utc_timestamp(t) not in done]
         # the pair's times in contiguous parts, one per worker (``threads``), joined in order
-        n = max(1, min(ctx.cfg.threads, len(todo)))
-        parts = {str(k): todo[k * len(todo) // n:(k + 1) * len(todo) // n] for k in range(n)}
+        parts = {str(k): p for k, p in enumerate(contiguous_parts(todo, ctx.cfg.threads))}
 
         def part(key: str, pair_path: str = pair_path, parts: dict = parts,
                  defaults: dict = defaults) -> dict:

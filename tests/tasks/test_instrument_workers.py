@@ -63,3 +63,16 @@ def _alive(pid: int) -> bool:
             return fh.read().split(")")[-1].split()[0] != "Z"
     except FileNotFoundError:
         return False
+
+
+@pytest.mark.parametrize("n_items", [0, 1, 2, 5, 7, 240])
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_contiguous_parts_join_to_the_items(n_items, n):
+    from skycast.tasks.nightly_context import contiguous_parts
+
+    items = list(range(n_items))
+    parts = contiguous_parts(items, n)
+    assert len(parts) == max(1, min(n, n_items))
+    assert [x for p in parts for x in p] == items
+    sizes = [len(p) for p in parts]
+    assert max(sizes) - min(sizes) <= 1
