@@ -191,19 +191,83 @@ class InstrumentPool:
             if not ok:
                 first = first or value
                 continue
-            res, records, usage = value
-            for level, msg in records:
-                self.log.log(level, "%s", msg)
-            with _USAGE_LOCK:
-                _USAGE["calls"] += 1
-                _USAGE["user_s"] += usage["user_s"]
-                _USAGE["sys_s"] += usage["sys_s"]
-                _USAGE["peak_MB"][usage["pid"]] = max(usage["peak_MB"],
-                                                      _USAGE["peak_MB"].get(usage["pid"], 0))
-            results[inst] = res
+            results[inst] = self._take(value)
         if first is not None:
             raise first
         return results
+
+    def map_then(self, instruments: list[str], prepare: Callable[[str], Any],
+                 split: Callable[[str, Any], dict[str, Any]],
+                 run_part: Callable[[str, Any], Any]) -> tuple[dict, dict]:
+        """``prepare(instrument)`` for each instrument in the workers; as each one's result
+        arrives, ``split(instrument, result)`` (here) names its parts ``{key: payload}`` and
+        ``run_part(key, payload)`` runs each in the workers, beside the other instruments'
+        preparations and parts (no worker waits for the slowest preparation). Returns
+        ``({instrument: prepared}, {key: part result})`` in the order of the instruments and
+        their parts; the first exception (preparations first) is raised once all have
+        finished."""
+        import cloudpickle
+
+        blobs = (cloudpickle.dumps(prepare), cloudpickle.dumps(run_part))
+        if in_dask_worker():
+            from distributed import as_completed, worker_client
+
+            with worker_client() as client:
+                return self._then(instruments, split, blobs, lambda blob, key, *pl: client.submit(
+                    _call_in_dask, blob, key, *pl, pure=False,
+                    key=f"nightly-instrument-{key}-{id(blob)}"), as_completed)
+        ex = self._executor()
+
+        def completed(futs):
+            from concurrent.futures import as_completed
+
+            return as_completed(futs)
+
+        return self._then(instruments, split, blobs,
+                          lambda blob, key, *pl: ex.submit(_call, blob, key, *pl), completed)
+
+    def _then(self, instruments, split, blobs, submit, completed) -> tuple[dict, dict]:
+        pending = {submit(blobs[0], inst): inst for inst in instruments}
+        prepared: dict = {}
+        parts: dict[str, dict] = {}
+        part_out: dict = {}
+        errors: dict = {}
+        order: dict[str, list[str]] = {}
+        while pending:
+            fut = next(iter(completed(list(pending))))
+            what = pending.pop(fut)
+            ok, value = _result(fut)
+            if not ok:
+                errors[what] = value
+                continue
+            if isinstance(what, tuple):  # a part
+                part_out[what[1]] = self._take(value)
+                continue
+            prepared[what] = self._take(value)
+            parts[what] = split(what, prepared[what])
+            order[what] = list(parts[what])
+            for key, payload in parts[what].items():
+                pending[submit(blobs[1], key, payload, True)] = (what, key)
+        first = next((errors[i] for i in instruments if i in errors), None) or next(
+            (errors[(i, k)] for i in instruments for k in order.get(i, ())
+             if (i, k) in errors), None)
+        if first is not None:
+            raise first
+        return ({i: prepared[i] for i in instruments},
+                {k: part_out[k] for i in instruments for k in order[i]})
+
+    def _take(self, value: tuple[Any, list[tuple[int, str]], dict]) -> Any:
+        """A worker call's result; its log records re-emitted, its usage counted."""
+        res, records, usage = value
+        for level, msg in records:
+            self.log.log(level, "%s", msg)
+        with _USAGE_LOCK:
+            _USAGE["calls"] += 1
+            _USAGE["user_s"] += usage["user_s"]
+            _USAGE["sys_s"] += usage["sys_s"]
+            _USAGE["peak_MB"][usage["pid"]] = max(usage["peak_MB"],
+                                                  _USAGE["peak_MB"].get(usage["pid"], 0))
+        return res
 
     def start(self, modules: tuple[str, ...] = ()) -> None:
         """Start the worker processes now, each importing ``modules`` in the background (so that

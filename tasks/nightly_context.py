@@ -22,7 +22,8 @@ from skycast.storage.archive import Archive
 from skycast.times import to_utc_timestamp
 
 __all__ = ["UNAVAILABLE_MODULES", "stage_available", "resolve_path", "sha", "file_digest",
-           "StageContext", "site_longitude", "skipped", "per_instrument", "contiguous_parts",
+           "StageContext", "site_longitude", "skipped", "per_instrument", "per_instrument_then",
+           "contiguous_parts",
            "camera_source", "options_of"]
 
 UNAVAILABLE_MODULES = {"height": "skycast.tasks.height", "forecast": "skycast.tasks.forecast",
@@ -188,6 +189,36 @@ def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[..., 
         # the archive holds what a run on one thread leaves
         if paths:
             Archive(ctx.archive, "a").remove_empty_groups(paths)
+
+
+def per_instrument_then(ctx: StageContext, instruments: list[str], prepare: Callable[[str], Any],
+                        split: Callable[[str, Any], dict[str, Any]],
+                        run_part: Callable[[str, Any], Any], *,
+                        groups: tuple[str, ...] = ()) -> tuple[dict, dict]:
+    """``prepare(instrument)`` for each instrument, then ``run_part(key, payload)`` for each of
+    the parts ``split(instrument, prepared)`` names (``{key: payload}``, computed here);
+    returns ``({instrument: prepared}, {key: part result})``.
+
+    In worker processes (``parallel: processes``) an instrument's parts start as soon as its
+    own preparation is done, beside the others' (:meth:`~skycast.tasks.instrument_workers.
+    InstrumentPool.map_then`); otherwise all preparations run first, then all parts
+    (:func:`per_instrument`). The results do not depend on which.
+    """
+    n = min(ctx.cfg.threads, len(instruments))
+    if n > 1 and ctx.cfg.parallel == "processes":
+        arc = Archive(ctx.archive, "a")
+        arc._ensure_site_id(ctx.site.id)
+        paths = [f"{ctx.site.id}/{g}" for g in groups]
+        arc.ensure_groups(paths)
+        try:
+            return ctx.instrument_pool().map_then(instruments, prepare, split, run_part)
+        finally:
+            if paths:
+                Archive(ctx.archive, "a").remove_empty_groups(paths)
+    prepared = per_instrument(ctx, instruments, prepare, groups=groups)
+    payloads = {k: v for inst in instruments for k, v in split(inst, prepared[inst]).items()}
+    return prepared, per_instrument(ctx, list(payloads), run_part, groups=groups,
+                                    payloads=payloads)
 
 
 def contiguous_parts(items: list, n: int) -> list[list]:

@@ -15,6 +15,7 @@ from skycast.tasks.nightly_context import (
     camera_source,
     contiguous_parts,
     per_instrument,
+    per_instrument_then,
     skipped,
 )
 
@@ -124,12 +125,11 @@ def stage_detect(ctx: StageContext) -> dict:
                                               f"{end_day}")}}
         return {"result": r, "method": plan["method"], "blocks": plan["blocks"]}
 
-    preps = per_instrument(ctx, instruments, prepare, groups=groups)
-    todo = {inst: p for inst, p in preps.items() if "blocks" in p}
-    parts: dict[str, tuple[str, list]] = {}
-    for inst, p in todo.items():
-        for k, blocks in enumerate(contiguous_parts(p["blocks"], ctx.cfg.threads)):
-            parts[f"{inst}#{k}"] = (p["method"], blocks)
+    def split(inst: str, p: dict) -> dict[str, tuple[str, list]]:
+        if "blocks" not in p:
+            return {}
+        return {f"{inst}#{k}": (p["method"], blocks)
+                for k, blocks in enumerate(contiguous_parts(p["blocks"], ctx.cfg.threads))}
 
     def detect_part(key: str, part: tuple[str, list]) -> int:
         inst = key.rsplit("#", 1)[0]
@@ -137,7 +137,10 @@ def stage_detect(ctx: StageContext) -> dict:
         return sum(detect_slots(ctx.archive, ctx.site.id, inst, b, method=method)["written"]
                    for b in blocks)
 
-    written = per_instrument(ctx, list(parts), detect_part, groups=groups, payloads=parts)
+    # each camera's parts start once its own library and plan are done
+    preps, written = per_instrument_then(ctx, instruments, prepare, split, detect_part,
+                                         groups=groups)
+    todo = {inst: p for inst, p in preps.items() if "blocks" in p}
 
     def finish(inst: str) -> dict:
         p = todo[inst]

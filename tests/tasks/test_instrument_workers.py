@@ -76,3 +76,62 @@ def test_contiguous_parts_join_to_the_items(n_items, n):
     assert [x for p in parts for x in p] == items
     sizes = [len(p) for p in parts]
     assert max(sizes) - min(sizes) <= 1
+
+
+def _then_in_order(url: str, parallel: str) -> None:
+    """Preparations and their parts by key, in order; a failing part or preparation raised as
+    itself (preparations first)."""
+    import logging
+
+    import pandas as pd
+
+    from skycast.nightly_config import NightlyConfig
+    from skycast.storage.archive import Archive
+    from skycast.tasks.nightly_context import StageContext, per_instrument_then
+
+    Archive(url, "a")
+    cfg = NightlyConfig.model_validate({"sites": [{"id": "s", "sources": []}], "threads": 2,
+                                        "parallel": parallel})
+    ctx = StageContext(url, cfg, cfg.sites[0], "2024-05-01", pd.Timestamp("2024-05-01"),
+                       pd.Timestamp("2024-05-01"), None, logging.getLogger("t"))
+
+    def prepare(inst: str) -> dict:
+        if inst == "bad":
+            raise ValueError("preparation of bad failed")
+        time.sleep(0.3 if inst == "slow" else 0.0)
+        return {"n": {"slow": 1, "fast": 3, "none": 0, "badpart": 2}[inst]}
+
+    def split(inst: str, p: dict) -> dict:
+        return {f"{inst}#{k}": (inst, k) for k in range(p["n"])}
+
+    def run_part(key: str, payload: tuple) -> str:
+        if payload == ("badpart", 1):
+            raise RuntimeError(f"part {key} failed")
+        return f"{payload[0]}:{payload[1]}"
+
+    try:
+        prepared, parts = per_instrument_then(ctx, ["slow", "fast", "none"], prepare, split,
+                                              run_part)
+        assert prepared == {"slow": {"n": 1}, "fast": {"n": 3}, "none": {"n": 0}}
+        assert list(parts.items()) == [("slow#0", "slow:0"), ("fast#0", "fast:0"),
+                                       ("fast#1", "fast:1"), ("fast#2", "fast:2")]
+        with pytest.raises(RuntimeError, match="part badpart#1 failed"):
+            per_instrument_then(ctx, ["fast", "badpart"], prepare, split, run_part)
+        with pytest.raises(ValueError, match="preparation of bad failed"):
+            per_instrument_then(ctx, ["badpart", "bad"], prepare, split, run_part)
+    finally:
+        ctx.close()
+
+
+@pytest.mark.parametrize("parallel", ["threads", "processes"])
+def test_parts_follow_their_own_preparation(tmp_path, parallel):
+    _then_in_order(str(tmp_path / "a.zarr"), parallel)
+
+
+def test_parts_on_a_dask_worker_go_to_the_cluster(tmp_path):
+    from distributed import Client
+
+    with Client(processes=False, n_workers=1, threads_per_worker=2,
+                dashboard_address=None) as client:
+        client.submit(_then_in_order, str(tmp_path / "d.zarr"), "processes",
+                      pure=False).result()
