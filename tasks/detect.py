@@ -12,7 +12,7 @@ Products written (``docs/DETECT.md``):
   float32 [1] (NaN where not detected); attributes ``method``, ``csl_version``,
   ``calibration_id``, ``encoding``; a ledger marks finished images.
 - ``/<site>/products/csl/<instrument>``: the clear-sky library
-  (:meth:`skycast.detect.csl.ClearSkyLibrary.to_dataset`) with ``version`` and ``source_days``.
+  (:meth:`skycast.detect.csl_library.ClearSkyLibrary.to_dataset`) with ``version`` and ``source_days``.
 """
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def build_csl(archive: str, site: str, instrument: str, start: str, end: str, *,
 
     Clear images are found from the site's clear-sky index where a sensor network has ``ghi``
     and ``ghi_clear`` near the image time, otherwise from the images
-    (:func:`skycast.detect.csl.is_clear_image`). The static obstruction mask
+    (:func:`skycast.detect.csl_library.is_clear_image`). The static obstruction mask
     (:mod:`skycast.detect.obstruction`) is found from up to ``obstruction_images`` images of
     the same days, clear or not, and stored with the library (variable ``static_obstruction
     (y, x)``, 1 = obstructed); the detection then leaves those pixels out (255). With too few
