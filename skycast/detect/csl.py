@@ -2,18 +2,9 @@
 library itself and the clear periods it is built from are :mod:`skycast.detect.csl_library`
 (re-exported here).
 
-**Library** (section 4.2.2, fig. 4.4; three-dimensional as in 4.2.4, fig. 4.7): the mean and
-standard deviation of the clear-sky red-blue ratio (RBR) as a function of pixel zenith angle,
-scattering (sun-pixel) angle and solar zenith angle, for one instrument. It is accumulated as
-sums (count, sum, sum of squares per bin), so libraries of different days merge exactly and a
-nightly run can add new clear days to the stored one (:meth:`ClearSkyLibrary.merge`). Bins
-without data take the value of the nearest bin with data (first within the same solar zenith,
-then from the nearest solar zenith).
-
-**Clear periods** from which it is built: :func:`clear_times_from_sensors` (clear-sky index
-near 1 and steady, where a site has pyranometers) or :func:`is_clear_image` (images with
-almost no pixel above the fixed RBR cloud threshold outside the circumsolar region, where it
-has none).
+**Library** (section 4.2.2, fig. 4.4; 4.2.4, fig. 4.7): the clear-sky red-blue ratio (RBR) by
+pixel zenith, scattering and solar zenith angle, accumulated as mergeable sums, and the clear
+periods it is built from (:mod:`skycast.detect.csl_library`).
 
 **Detection** (sections 4.2.3-4.2.4, Ghonima et al. 2012): for each image the clear-sky
 background RBR_csl is looked up for every pixel at the image's solar zenith (fig. 4.5c);
