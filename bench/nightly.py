@@ -214,16 +214,16 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
     sec = time.perf_counter() - t0
     u_end, s_end = _cpu_now()
     kernels = merged_worker_kernels(_numba_kernels(), probe_dir)
+    own_mb = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+    workers = worker_usage()
     Path(out_path + ".numba").write_bytes(__import__("pickle").dumps(kernels))
     Path(out_path).write_text(json.dumps({
         "seconds": sec, "stages": out["site_days"][0]["stages"],
         # the site-day's process and its instrument workers, each at its own peak (an upper
         # bound of the memory in use at once)
-        "memory_peak_MB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
-        + sum(worker_usage()["peak_MB"].values()),
-        "memory_peak_MB_parts": {"site_day_process": round(resource.getrusage(
-            resource.RUSAGE_SELF).ru_maxrss / 1024), "instrument_workers": sorted(
-            worker_usage()["peak_MB"].values())},
+        "memory_peak_MB": own_mb + sum(workers["peak_MB"].values()),
+        "memory_peak_MB_parts": {"site_day_process": own_mb,
+                                 "instrument_workers": sorted(workers["peak_MB"].values())},
         "cpu": {
             "process_start": {"wall_s": None if spawned_at is None else
                               round(entered - spawned_at, 2),
@@ -235,7 +235,7 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
             "stages": {k: v.summary() for k, v in stages.items() if v.calls},
             "fixed": merged_worker_probes({k: v.summary() for k, v in fixed.items()},
                                           probe_dir),
-            "instrument_workers": {k: v for k, v in worker_usage().items() if k != "peak_MB"},
+            "instrument_workers": {k: v for k, v in workers.items() if k != "peak_MB"},
             "fixed_not_found": missing,
             "numba_in_run": {
                 "kernels": len(kernels), "signatures_loaded_from_cache":

@@ -9,7 +9,8 @@ import hashlib
 import importlib.util
 import json
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -177,16 +178,24 @@ def per_instrument(ctx: StageContext, instruments: list[str], fn: Callable[..., 
     call = fn if payloads is None else (lambda inst: fn(inst, payloads[inst]))
     if n <= 1:
         return {inst: call(inst) for inst in instruments}
+    with _groups_first(ctx, groups):
+        if ctx.cfg.parallel == "processes":
+            return ctx.instrument_pool().map(instruments, fn, payloads)
+        return _on_threads(instruments, call, n)
+
+
+@contextmanager
+def _groups_first(ctx: StageContext, groups: tuple[str, ...]) -> Iterator[None]:
+    """``groups`` (below the site) created before instruments write at once; those nothing was
+    written below (also one left by an interrupted run) removed after, so the archive holds
+    what a run on one thread leaves."""
     arc = Archive(ctx.archive, "a")
     arc._ensure_site_id(ctx.site.id)
     paths = [f"{ctx.site.id}/{g}" for g in groups]
     arc.ensure_groups(paths)
     try:
-        if ctx.cfg.parallel == "processes":
-            return ctx.instrument_pool().map(instruments, fn, payloads)
-        return _on_threads(instruments, call, n)
-    finally:  # groups nothing was written below (also one left by an interrupted run) go, so
-        # the archive holds what a run on one thread leaves
+        yield
+    finally:
         if paths:
             Archive(ctx.archive, "a").remove_empty_groups(paths)
 
@@ -206,15 +215,8 @@ def per_instrument_then(ctx: StageContext, instruments: list[str], prepare: Call
     """
     n = min(ctx.cfg.threads, len(instruments))
     if n > 1 and ctx.cfg.parallel == "processes":
-        arc = Archive(ctx.archive, "a")
-        arc._ensure_site_id(ctx.site.id)
-        paths = [f"{ctx.site.id}/{g}" for g in groups]
-        arc.ensure_groups(paths)
-        try:
+        with _groups_first(ctx, groups):
             return ctx.instrument_pool().map_then(instruments, prepare, split, run_part)
-        finally:
-            if paths:
-                Archive(ctx.archive, "a").remove_empty_groups(paths)
     prepared = per_instrument(ctx, instruments, prepare, groups=groups)
     payloads = {k: v for inst in instruments for k, v in split(inst, prepared[inst]).items()}
     return prepared, per_instrument(ctx, list(payloads), run_part, groups=groups,

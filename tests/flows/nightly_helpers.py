@@ -30,3 +30,21 @@ def write_config(tmp_path, stages=STAGES, **extra) -> str:
     p = tmp_path / "nightly.yaml"
     p.write_text(yaml.safe_dump(cfg))
     return str(p)
+
+
+def stage_context(url: str, parallel: str, *, threads: int = 2):
+    """A :class:`~skycast.tasks.nightly_context.StageContext` of :data:`SITE` and :data:`DAY` on a
+    new archive at ``url``, the config's ``threads`` and ``parallel`` as given (no sources)."""
+    import logging
+
+    import pandas as pd
+
+    from skycast.nightly_config import NightlyConfig
+    from skycast.storage.archive import Archive
+    from skycast.tasks.nightly_context import StageContext
+
+    Archive(url, "a")
+    cfg = NightlyConfig.model_validate({"sites": [{"id": SITE, "sources": []}],
+                                        "threads": threads, "parallel": parallel})
+    return StageContext(url, cfg, cfg.sites[0], DAY, pd.Timestamp(DAY), pd.Timestamp(DAY),
+                        None, logging.getLogger("t"))

@@ -18,7 +18,7 @@ from skycast.flows.nightly import run_nightly_local
 from skycast.storage import nightly_state as state
 from skycast.storage.archive import Archive
 from skycast.tasks.forecast_inputs import open_product
-from tests.flows.nightly_helpers import DAY, SITE, TINY
+from tests.flows.nightly_helpers import DAY, SITE, TINY, stage_context
 
 
 def _config(tmp_path, stages):
@@ -103,24 +103,11 @@ def test_threads_give_the_products_of_one_thread(tmp_path, caplog):
     assert digests[0] == digests[1]
 
 
-def _context(url: str, parallel: str):
-    import pandas as pd
-
-    from skycast.nightly_config import NightlyConfig
-    from skycast.tasks.nightly_context import StageContext
-
-    Archive(url, "a")
-    cfg = NightlyConfig.model_validate({"sites": [{"id": SITE, "sources": []}], "threads": 2,
-                                        "parallel": parallel})
-    return StageContext(url, cfg, cfg.sites[0], DAY, pd.Timestamp(DAY), pd.Timestamp(DAY),
-                        None, logging.getLogger("t"))
-
-
 def _instruments_in_order(url: str, parallel: str) -> None:
     """Results by instrument, the first exception raised as itself, on ``parallel``."""
     from skycast.tasks.nightly_context import per_instrument
 
-    ctx = _context(url, parallel)
+    ctx = stage_context(url, parallel)
 
     def one(inst: str) -> dict:
         if inst == "b":

@@ -81,19 +81,10 @@ def test_contiguous_parts_join_to_the_items(n_items, n):
 def _then_in_order(url: str, parallel: str) -> None:
     """Preparations and their parts by key, in order; a failing part or preparation raised as
     itself (preparations first)."""
-    import logging
+    from skycast.tasks.nightly_context import per_instrument_then
+    from tests.flows.nightly_helpers import stage_context
 
-    import pandas as pd
-
-    from skycast.nightly_config import NightlyConfig
-    from skycast.storage.archive import Archive
-    from skycast.tasks.nightly_context import StageContext, per_instrument_then
-
-    Archive(url, "a")
-    cfg = NightlyConfig.model_validate({"sites": [{"id": "s", "sources": []}], "threads": 2,
-                                        "parallel": parallel})
-    ctx = StageContext(url, cfg, cfg.sites[0], "2024-05-01", pd.Timestamp("2024-05-01"),
-                       pd.Timestamp("2024-05-01"), None, logging.getLogger("t"))
+    ctx = stage_context(url, parallel)
 
     def prepare(inst: str) -> dict:
         if inst == "bad":
