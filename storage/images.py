@@ -18,7 +18,8 @@ import numpy as np
 
 from skycast.config import InstrumentConfig
 from skycast.errors import BadInputError
-from skycast.storage.image_discovery import (
+from skycast.storage import image_discovery
+from skycast.storage.image_discovery import (  # noqa: F401 - re-exported (image_discovery.__all__)
     IMAGE_SUFFIXES,
     Capture,
     Discovery,
@@ -31,24 +32,8 @@ from skycast.storage.image_discovery import (
     parse_filename_time,
 )
 
-__all__ = [
-    "IMAGE_SUFFIXES",
-    "ImageFile",
-    "Capture",
-    "Rejected",
-    "Discovery",
-    "parse_filename_time",
-    "exif_time",
-    "file_time",
-    "exposure_label",
-    "discover",
-    "read_image",
-    "read_capture",
-    "exif_exposure_s",
-    "check_exposures",
-    "stored_shape",
-    "read_reference",
-]
+__all__ = [*image_discovery.__all__, "read_image", "read_capture", "exif_exposure_s",
+           "check_exposures", "stored_shape", "read_reference"]
 
 
 def _pil_read(path: Path, reduce: int) -> tuple[np.ndarray, tuple[int, int]]:
