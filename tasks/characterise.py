@@ -1,8 +1,10 @@
-"""Characterisation tasks: lab folders in, figures, references and reports out (seed 2.5).
+"""Characterisation runs: a lab root analysed stack by stack, then what it measured written.
 
-The plain functions take folder paths, archive URLs and ids (never arrays across a task
-boundary) and call one ``skycast.characterise`` function each; the command line
-(``skycast characterise ...``) and the Prefect task below call them.
+:func:`characterise_lab` runs the per-folder analyses of :mod:`skycast.tasks.characterise_folders`
+(seed 2.5) over a lab root; :func:`finish_run` stores, exports and reports the run with
+:mod:`skycast.tasks.characterise_outputs`. This module re-exports both modules' names. The
+functions take folder paths, archive URLs and ids (never arrays across a task boundary); the
+command line (``skycast characterise ...``) and the Prefect task below call them.
 
 A *lab root* holds one sub-folder per stack (any subset): ``dark/``, ``flat/``, ``linearity/``,
 ``hdr/``, ``stray/shaded`` + ``stray/unshaded``, ``colour/`` (with ``patches.csv``), each in
@@ -21,55 +23,35 @@ from typing import Any
 
 import numpy as np
 
-from skycast.characterise.colour import fit_colour_matrix, patch_means
-from skycast.characterise.dark import DarkResult, characterise_dark
-from skycast.characterise.flats import FlatResult, characterise_flats
-from skycast.characterise.hdr_noise import hdr_noise
-from skycast.characterise.linearity import fit_response, ratio_curve, series_samples
-from skycast.characterise.stray_light import stray_light
-from skycast.config import InstrumentConfig
 from skycast.errors import BadInputError
-from skycast.storage.lab_frames import LabSeries, open_lab_series, read_patch_table
+from skycast.tasks import characterise_folders, characterise_outputs
+from skycast.tasks.characterise_folders import (  # noqa: F401 - re-exported (its __all__)
+    LabOptions,
+    bracket_rgb,
+    colour_from_dir,
+    dark_from_dir,
+    flats_from_dir,
+    hdr_noise_from_dir,
+    linearity_from_dir,
+    open_series,
+    stray_from_dirs,
+)
+from skycast.tasks.characterise_outputs import (  # noqa: F401 - re-exported (its __all__)
+    export_references,
+    store_references,
+    updated_instrument,
+    write_outputs,
+)
 from skycast.tasks.lazy_tasks import lazy_tasks
 
-__all__ = ["LabOptions", "CharacterisationRun", "open_series", "dark_from_dir",
-           "flats_from_dir", "linearity_from_dir", "bracket_rgb", "hdr_noise_from_dir",
-           "stray_from_dirs", "colour_from_dir", "characterise_lab", "lab_folders",
-           "LAB_FOLDERS", "finish_run", "store_references",
-           "export_references", "updated_instrument", "write_outputs",
-           "TOP_KEYS"]
+__all__ = ["CharacterisationRun", "characterise_lab", "lab_folders", "LAB_FOLDERS", "finish_run",
+           "TOP_KEYS", *characterise_folders.__all__, *characterise_outputs.__all__]
 
 TOP_KEYS = ("gain_e_per_count", "read_noise_counts", "dark_current_counts_per_s", "hot_pixels",
             "bias_counts", "prnu_percent", "linear_window_counts", "full_well_e",
             "dynamic_range_db", "stray_light_mean_fraction", "color_correction_matrix",
             "warnings")
 """The figures ``--json`` prints at the top level, as far as the stacks allow."""
-
-
-@dataclass
-class LabOptions:
-    """How lab frames are read and analysed.
-
-    Attributes
-    ----------
-    shift : right shift of MSB-aligned data [bits]
-    bit_depth : bits of the counts after the shift
-    bayer : Bayer pattern of raw frames (per-channel results) or None (greyscale)
-    ad_halves : the sensor has two A/D halves to balance before the PRNU surface fit
-    flat_method : 'uniform' (a uniformly lit flat) or 'surface' (a smooth source)
-    tolerance : |deviation| bound of the linear window [1]
-    """
-
-    shift: int = 0
-    bit_depth: int = 12
-    bayer: str | None = None
-    ad_halves: bool = False
-    flat_method: str = "uniform"
-    tolerance: float = 0.01
-
-    @property
-    def full_scale(self) -> int:
-        return (1 << self.bit_depth) - 1
 
 
 @dataclass
@@ -97,111 +79,6 @@ class CharacterisationRun:
             return None
         return (max(0.0, float(lo) / full_scale), min(1.0, float(hi) / full_scale))
 
-
-def open_series(folder: str | Path, opts: LabOptions) -> LabSeries:
-    """The validated lab folder (names, sizes, bit depth checked from the headers)."""
-    return open_lab_series(folder, shift=opts.shift, bit_depth=opts.bit_depth)
-
-
-def dark_from_dir(folder: str | Path, opts: LabOptions) -> DarkResult:
-    """Dark response of a dark series folder (seed 2.5.2)."""
-    s = open_series(folder, opts)
-    return characterise_dark(s.levels(), full_scale=opts.full_scale, shape=s.shape)
-
-
-def flats_from_dir(folder: str | Path, opts: LabOptions, dark=None) -> FlatResult:
-    """Photon transfer, PRNU, flat reference and the flats' linearity (seed 2.5.1-2.5.4)."""
-    s = open_series(folder, opts)
-    return characterise_flats(s.levels(), full_scale=opts.full_scale, shape=s.shape,
-                              pattern=opts.bayer, dark=dark, flat_method=opts.flat_method,
-                              ad_halves=opts.ad_halves, tolerance=opts.tolerance)
-
-
-def linearity_from_dir(folder: str | Path, opts: LabOptions, dark=None):
-    """Response fit, linear window and the fig. 2.8 curve of a steady-scene series (2.5.4).
-
-    Returns (ResponseFit, ratio-curve dict, SeriesSamples).
-    """
-    from skycast.characterise.stack import channel_names
-
-    s = open_series(folder, opts)
-    smp = series_samples(s.levels(), full_scale=opts.full_scale, pattern=opts.bayer, dark=dark,
-                         shape=s.shape)
-    if len(smp.times_s) < 3:
-        raise BadInputError(str(folder), "the linearity needs a steady scene at three or more "
-                            "integration times")
-    single = bool(np.any(smp.n_repeats < 2))
-    # saturated: within 2 % of the largest mean signal of the series
-    ceiling = 0.98 * float(np.nanmax(smp.samples))
-    resp = fit_response(smp.times_s, smp.samples, channels=smp.channels,
-                        channel_names=channel_names(opts.bayer),
-                        variances=None if single else smp.variances, n_repeats=smp.n_repeats,
-                        ceiling_counts=ceiling, offset_counts=smp.offset_counts,
-                        tolerance=opts.tolerance,
-                        gauge_counts=(0.25 * opts.full_scale, 0.6 * opts.full_scale))
-    ratio = ratio_curve(smp.times_s, smp.samples, channels=smp.channels,
-                        offset_counts=smp.offset_counts, ceiling_counts=ceiling)
-    return resp, ratio, smp
-
-
-def _dark_at(dark, times) -> np.ndarray | float | None:
-    if isinstance(dark, DarkResult):
-        return dark.reference(times)
-    return dark
-
-
-def bracket_rgb(folder: str | Path, opts: LabOptions, *, dark=None, flat=None,
-                window=(0.1, 0.9), exposure_times_s=None) -> tuple[np.ndarray, int]:
-    """Mean HDR RGB of the repeated brackets of a folder (the ingest's raw chain), and the
-    number of brackets. Needs ``opts.bayer``."""
-    from skycast.imaging.pipeline import process_raw_bracket
-
-    if opts.bayer is None:
-        raise BadInputError(str(folder), "colour analyses need the Bayer pattern (--bayer)")
-    s = open_series(folder, opts)
-    times = list(exposure_times_s) if exposure_times_s is not None else s.exposures_s
-    d = _dark_at(dark, times)
-    acc = None
-    n = 0
-    for _src, frames in s.brackets(times):
-        rgb = process_raw_bracket(frames, times, bayer_pattern=opts.bayer,
-                                  full_scale=opts.full_scale, window=window, dark=d, flat=flat)
-        acc = rgb.astype(np.float64) if acc is None else acc + rgb
-        n += 1
-    return (acc / n).astype(np.float32), n
-
-
-def hdr_noise_from_dir(folder: str | Path, opts: LabOptions, *, gain_counts_per_e: float,
-                       read_noise_counts: float, dark=None, flat=None, window=(0.1, 0.9)):
-    """Noise of the repeated HDR composites of a folder against eq. 2.7 (2.5.6)."""
-    s = open_series(folder, opts)
-    times = s.exposures_s
-    d = _dark_at(dark, times)
-    bias = float(np.mean(dark.bias)) if isinstance(dark, DarkResult) else None
-    return hdr_noise(s.brackets(times), times, full_scale=opts.full_scale,
-                     gain_counts_per_e=gain_counts_per_e, read_noise_counts=read_noise_counts,
-                     window=window, dark=d, flat=flat, bias_counts=bias)
-
-
-def stray_from_dirs(shaded: str | Path, unshaded: str | Path, opts: LabOptions, *, dark=None,
-                    flat=None, window=(0.1, 0.9), sun_xy_px=None, center_xy_px=None):
-    """Stray light of a shaded/unshaded pair of bracket folders (2.5.7)."""
-    i1, _ = bracket_rgb(shaded, opts, dark=dark, flat=flat, window=window)
-    i2, _ = bracket_rgb(unshaded, opts, dark=dark, flat=flat, window=window)
-    return stray_light(i1, i2, sun_xy_px=sun_xy_px, center_xy_px=center_xy_px)
-
-
-def colour_from_dir(folder: str | Path, opts: LabOptions, *, patches=None, dark=None, flat=None,
-                    window=(0.1, 0.9), preserve_white: bool = True):
-    """Colour-correction matrix from a chart's brackets and its patch table (2.5.8)."""
-    table = Path(patches) if patches else Path(folder) / "patches.csv"
-    boxes, ref, names = read_patch_table(table)
-    rgb, _ = bracket_rgb(folder, opts, dark=dark, flat=flat, window=window)
-    meas = patch_means(rgb, boxes)
-    white = next((i for i, n in enumerate(names) if n.strip().lower() == "white"), None)
-    if white is None:
-        white = int(np.argmax(ref.sum(axis=1)))
-    return fit_colour_matrix(meas, ref, white_index=white, preserve_white=preserve_white)
 
 
 def _timed(run: CharacterisationRun, name: str, fn, *args, **kw):
@@ -380,139 +257,6 @@ def finish_run(run: CharacterisationRun, opts: LabOptions, *, archive: str | Non
     if report_dir is not None:
         out["report"] = write_outputs(run, report_dir, title=title)
     return out
-
-
-# -- references in the archive, exported files, instrument config ------------------------------
-
-
-def _reference_data(run: CharacterisationRun) -> dict[str, tuple[dict, dict]]:
-    """{kind: (data variables, metrics)} of what a run measured."""
-    out: dict[str, tuple[dict, dict]] = {}
-    o = run.objects
-    if "dark" in o:
-        d: DarkResult = o["dark"]
-        out["dark"] = ({
-            "coef": (("term", "y", "x"), d.coef, {
-                "long_name": "dark model a(t) = coef[0] + coef[1] t + coef[2] t^2 (seed eq. 2.3)",
-                "units": "counts, counts s-1, counts s-2"}),
-            "hot": (("y", "x"), d.hot.astype(np.uint8), {"long_name": "hot pixel", "units": "1"}),
-        }, run.results["dark"])
-    if "flat" in o:
-        f: FlatResult = o["flat"]
-        out["flat"] = ({
-            "flat": (("y", "x"), f.flat, {"long_name": f"flat reference ({f.flat_method}), mean "
-                                          "1 per channel", "units": "1"}),
-            "prnu": (("y", "x"), f.prnu_map, {"long_name": "PRNU gains b_ij", "units": "1"}),
-        }, run.results["flat"])
-        mu, var, n = f.bins.curve(None, min_pixels=20)
-        out["ptc"] = ({"mean_counts": (("bin",), mu, {"units": "counts"}),
-                       "variance_counts2": (("bin",), var, {"units": "counts2"}),
-                       "pixels": (("bin",), n, {"units": "1"})},
-                      {k: run.results["flat"][k] for k in (
-                          "gain_e_per_count", "read_noise_counts", "full_well_e",
-                          "dynamic_range_db") if k in run.results["flat"]})
-    if "linearity" in o:
-        lr = o["linearity"]
-        out["linearity"] = ({
-            "nodes_counts": (("node",), lr.nodes_counts, {"units": "counts above the dark level"}),
-            "h": (("channel", "node"), lr.h, {"long_name": "ln(1 + deviation)", "units": "1"}),
-            "h_pooled": (("node",), lr.h_pooled, {"units": "1"}),
-            "window_counts": (("end",), np.asarray(lr.window_counts), {"units": "counts"}),
-        }, run.results["linearity"])
-    if "hdr_noise" in o:
-        h = o["hdr_noise"]
-        out["hdr_noise"] = ({"mean_counts": (("bin",), h.mean_counts, {"units": "counts"}),
-                             "std_counts": (("bin",), h.std_counts, {"units": "counts"}),
-                             "limit_counts": (("bin",), h.limit_counts, {"units": "counts"})},
-                            run.results["hdr_noise"])
-    if "stray_light" in o:
-        s = o["stray_light"]
-        out["stray_light"] = ({
-            "fraction": (("y", "x"), s.fraction, {"long_name": "(I2 - I1) / I1", "units": "1"}),
-            "rbr_shift": (("y", "x"), s.rbr_shift, {"long_name": "RBR2 - RBR1", "units": "1"}),
-        }, run.results["stray_light"])
-    if "colour" in o:
-        c = o["colour"]
-        out["colour"] = ({"ccm": (("out", "in"), c.ccm, {
-            "long_name": "colour-correction matrix, rows = output R, G, B", "units": "1"})},
-            run.results["colour"])
-    return out
-
-
-def store_references(run: CharacterisationRun, archive_url: str, site: str, instrument: str,
-                     valid_from) -> dict[str, str]:
-    """Store every reference of a run in the archive, valid from ``valid_from``; returns the
-    ids by kind (:mod:`skycast.storage.references`)."""
-    from skycast.storage.archive import Archive
-    from skycast.storage.references import store_reference
-    from skycast.times import to_utc_timestamp
-
-    vf = to_utc_timestamp(valid_from, source="--valid-from")
-    arc = Archive(archive_url, "a")
-    arc.ensure_site(site)
-    ids = {}
-    for kind, (data, metrics) in _reference_data(run).items():
-        ids[kind] = store_reference(arc, site, instrument, kind, data, valid_from=vf,
-                                    metrics=metrics, source=run.sources.get(kind, ""))
-    return ids
-
-
-def updated_instrument(inst: InstrumentConfig, run: CharacterisationRun, *,
-                       dark_reference: str | None = None,
-                       flat_reference: str | None = None) -> InstrumentConfig:
-    """The instrument config with what the run measured: linear window, colour matrix and the
-    dark and flat references (a path, or ``archive:dark`` / ``archive:flat``)."""
-    upd: dict[str, Any] = {}
-    win = run.window_fraction(inst.full_scale)
-    if win is not None:
-        upd["linear_window"] = (round(win[0], 5), round(win[1], 5))
-    if "colour" in run.objects:
-        upd["color_correction_matrix"] = tuple(tuple(round(float(v), 6) for v in row)
-                                               for row in run.objects["colour"].ccm)
-    if dark_reference is not None and "dark" in run.objects:
-        upd["dark_reference"] = dark_reference
-    if flat_reference is not None and "flat" in run.objects:
-        upd["flat_reference"] = flat_reference
-    return InstrumentConfig.model_validate({**inst.model_dump(), **upd})
-
-
-def export_references(run: CharacterisationRun, out_dir: str | Path, *,
-                      exposure_times_s) -> dict[str, str]:
-    """Write ``dark.npy`` ((n, H, W) a_ij(t) at the bracket's times) and ``flat.npy`` ((H, W))
-    into ``out_dir`` for instrument configs that name reference files; returns the paths."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    if "dark" in run.objects:
-        p = out / "dark.npy"
-        np.save(p, run.objects["dark"].reference(exposure_times_s))
-        paths["dark"] = str(p)
-    if "flat" in run.objects:
-        p = out / "flat.npy"
-        np.save(p, run.objects["flat"].flat)
-        paths["flat"] = str(p)
-    return paths
-
-
-def write_outputs(run: CharacterisationRun, report_dir: str | Path, *, title: str) -> dict:
-    """Figures (PNG) and the standalone HTML report of a run; returns their paths."""
-    from skycast.characterise.figures import run_figures
-    from skycast.characterise.report import characterisation_section, html_page
-
-    out = Path(report_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    figs = run_figures(run.objects)
-    paths = {}
-    for name, fig in figs.items():
-        p = out / f"{name}.png"
-        fig.savefig(p, dpi=90)
-        paths[name] = str(p)
-    sec = characterisation_section(run.results, {k: Path(v).name for k, v in paths.items()},
-                                   title=title)
-    html = out / "characterisation.html"
-    html.write_text(html_page(title, [sec]))
-    return {"html": str(html), "figures": paths}
-
 
 __getattr__ = lazy_tasks(  # the Prefect task, made on first use (skycast.tasks.lazy_tasks)
     globals(), characterise_lab_task=(characterise_lab, {"name": "characterise-lab"}))
