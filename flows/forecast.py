@@ -23,15 +23,14 @@ configure_prefect()
 
 from prefect import flow, unmapped  # noqa: E402
 
-from skycast.tasks.forecast import (  # noqa: E402
-    finish_forecast_task,
-    forecast_block_task,
+from skycast.tasks.forecast import finish_forecast_task, forecast_block_task  # noqa: E402
+from skycast.tasks.forecast_run import (  # noqa: E402
     forecast_kwargs,
     plan_forecast_run,
     run_forecast_local,
     scratch_for,
 )
-from skycast.tasks.forecast import forecast_provenance as _provenance  # noqa: E402
+from skycast.tasks.forecast_run import forecast_provenance as _provenance  # noqa: E402
 
 __all__ = ["forecast_flow", "evaluate_flow", "run_forecast", "run_evaluate", "forecast_kwargs",
            "demo_forecast_stage", "demo_forecast", "demo_forecast_section"]

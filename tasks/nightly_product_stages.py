@@ -117,8 +117,8 @@ def _forecast_instruments(ctx: StageContext) -> list[str]:
 def stage_forecast(ctx: StageContext) -> dict:
     """Shadow ray-tracing forecasts (seed chapter 6) of every issue time in the solar day, per
     camera, into ``forecast/<instrument>``."""
-    from skycast.tasks.forecast import run_forecast_local
     from skycast.tasks.forecast_inputs import class_product, open_product
+    from skycast.tasks.forecast_run import run_forecast_local
 
     opt = ctx.site.options.forecast
     if opt.domain is None:

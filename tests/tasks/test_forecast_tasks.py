@@ -234,9 +234,8 @@ def test_blocks_held_in_memory_write_the_product_of_blocks_in_scratch_stores(twi
     import sys
     from pathlib import Path
 
-    from skycast.tasks.forecast import (
-        finish_forecast,
-        forecast_block,
+    from skycast.tasks.forecast import finish_forecast, forecast_block
+    from skycast.tasks.forecast_run import (
         forecast_provenance,
         plan_forecast_run,
         run_forecast_local,
