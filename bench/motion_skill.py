@@ -4,7 +4,9 @@
    and the two-layer demo scene: cloud maps of the HDR red-blue ratio at the true layer height
    through the true camera model; median |speed error| [%] and |direction error| [deg] of each
    method's per-pair vector over the day; the NCC vectors' two-layer split (pooled over five
-   pairs) on the demo scene against both truth layers.
+   pairs) on the demo scene against both truth layers, with tiles every 8 cells and every
+   ``skycast.motion.layers.LAYER_VECTOR_STEP_PX`` (``layers_by_step_px``; ``layers`` is the
+   latter, the motion stage's).
 2. **Filter** (eq. 4.2): standard deviation of raw and filtered u, v over the steady part of
    the cumulus day, and the time the filtered series takes to cover 63 % of a 3 m/s step
    (synthetic step added to the measured raw series).
@@ -134,17 +136,25 @@ def velocity_skill(twin_dir: Path, methods: list[str], n_pairs: int) -> dict:
         out[scene] = {"truth": SCENES[scene], "map_height_m": H, "spacing_m": round(dx, 1),
                       "methods": res}
         if scene == "demo":
-            out[scene]["layers"] = _layer_split(maps, t, dx, H, lay)
+            from skycast.motion.layers import LAYER_VECTOR_STEP_PX
+
+            by_step = {str(s): _layer_split(maps, t, dx, H, lay, step_px=s)
+                       for s in sorted({8, LAYER_VECTOR_STEP_PX})}
+            out[scene]["layers"] = by_step[str(LAYER_VECTOR_STEP_PX)]
+            out[scene]["layers_by_step_px"] = by_step
     return out
 
 
-def _layer_split(maps, t, dx, H, lay) -> dict:
+def _layer_split(maps, t, dx, H, lay, *, step_px: int) -> dict:
+    """The two-layer split of NCC vectors (tiles every ``step_px`` cells) pooled over five
+    pairs, against both truth layers."""
     from skycast.motion.cloudmap import smooth_map
     from skycast.motion.layers import resolve_layers
     from skycast.motion.ncc import TileVectors, ncc_vectors
 
     vecs = [ncc_vectors(smooth_map(maps[i], 1.0), smooth_map(maps[i + 1], 1.0),
-                        t[i + 1] - t[i], spacing_m=dx, step_px=8) for i in range(len(maps) - 1)]
+                        t[i + 1] - t[i], spacing_m=dx, step_px=step_px)
+            for i in range(len(maps) - 1)]
     hs = lay["cloud_base_height"].values[0]
     truth = [(lay["u"].values[0, k] * H / hs[k], lay["v"].values[0, k] * H / hs[k])
              for k in range(len(hs))]

@@ -104,7 +104,7 @@ def _parts(url: str, site: str, inst: str, method: str, n_images: int) -> dict:
 
     from skycast.motion.cloudmap import smooth_map
     from skycast.motion.interface import get_method
-    from skycast.motion.layers import resolve_layers
+    from skycast.motion.layers import LAYER_VECTOR_STEP_PX, resolve_layers
     from skycast.motion.ncc import TileVectors, ncc_vectors
     from skycast.storage.archive import Archive
     from skycast.tasks import motion as M
@@ -140,7 +140,8 @@ def _parts(url: str, site: str, inst: str, method: str, n_images: int) -> dict:
         c = time.process_time()
         sm[i - 1] = smooth_map(maps[i - 1], 1.0) if sm[i - 1] is None else sm[i - 1]
         sm[i] = smooth_map(maps[i], 1.0)
-        vecs.append(ncc_vectors(sm[i - 1], sm[i], 30.0, spacing_m=dx, step_px=8))
+        vecs.append(ncc_vectors(sm[i - 1], sm[i], 30.0, spacing_m=dx,
+                                step_px=LAYER_VECTOR_STEP_PX))
         tm["ncc_vectors"] += time.process_time() - c
     for i in range(len(vecs)):
         win = vecs[max(0, i - 4): i + 1]

@@ -8,6 +8,8 @@ task boundary) and are what the Prefect tasks below wrap.
   (eq. 6.1, :class:`skycast.motion.cloudmap.CloudMapProjector`) of the red-blue ratio, the
   cloud mask of the detection stage's default method (its cloud fraction feeds the level-2
   screening), the pair's motion by the chosen method and the raw NCC vectors (for the layers);
+- :func:`attach_layers`: the layers of each pair of consecutive records, where the pairs before
+  it are at hand (a worker's part), so that :func:`finish_motion` has only the rest to split;
 - :func:`finish_motion`: level-2 screening and the eq. 4.2 filter over the whole window in time
   order, two-layer resolution on the NCC vectors pooled over five pairs, and the product
   ``/<site>/products/motion/<instrument>`` (dims ``time`` and ``layer``).
@@ -35,7 +37,7 @@ from skycast.tasks.lazy_tasks import lazy_tasks
 from skycast.tasks.threads import single_threaded_in_dask_worker
 from skycast.times import to_datetime64, to_naive_utc_timestamp, to_utc
 
-__all__ = ["plan_motion", "estimate_block", "finish_motion", "camera_model_for", "block_heights",
+__all__ = ["plan_motion", "estimate_block", "attach_layers", "finish_motion", "camera_model_for", "block_heights",
            "heights_source", "layer_height_for", "product_name"]
 
 MAX_ZENITH_DEG = 75.0
@@ -261,6 +263,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     """Per-pair motion records of consecutive ``times`` (module docstring)."""
     from skycast.motion.cloudmap import smooth_map
     from skycast.motion.interface import get_method
+    from skycast.motion.layers import LAYER_VECTOR_STEP_PX
     from skycast.motion.ncc import ncc_vectors
 
     single_threaded_in_dask_worker()
@@ -297,7 +300,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
                 prev[3] = smooth_map(prev[1], 1.0) if prev[3] is None else prev[3]
                 cur[3] = smooth_map(cur[1], 1.0) if cur[3] is None else cur[3]
             vec = est.vectors if est.vectors is not None else ncc_vectors(
-                prev[3], cur[3], dt, spacing_m=dx, step_px=8)
+                prev[3], cur[3], dt, spacing_m=dx, step_px=LAYER_VECTOR_STEP_PX)
             out.append({"time": cur[0].isoformat(), "dt_s": dt, "u_raw": est.u_ms,
                         "v_raw": est.v_ms, "n_vectors": est.n_vectors,
                         "n_raw": len(vec) if est.vectors is not None else est.n_vectors,
@@ -331,6 +334,55 @@ def _merge_stored(arc: Archive, site: str, name: str, ds: xr.Dataset) -> xr.Data
     return concat_rows(old, ds, "time", join="outer", data_vars="all")
 
 
+LAYER_PAIRS = 5
+"""The layers at a pair are split from the NCC vectors of that pair and the four before it."""
+
+
+def _layers_of(window: list[dict]) -> list[list[float]]:
+    """``[[u, v, n], [u, v, n]]`` of up to two layers (:func:`skycast.motion.layers.
+    resolve_layers`) from the pooled NCC vectors of ``window`` (consecutive records, the pair
+    last); NaN for a layer not found."""
+    from skycast.motion.layers import resolve_layers
+    from skycast.motion.ncc import TileVectors
+
+    for r in window:
+        if "vec_u" not in r:
+            raise ValueError(f"motion record at {r['time']} has no vectors left: its layers "
+                             "must be attached where its vectors were")
+    cat = {k: np.concatenate([np.asarray(r[k], float) for r in window]) for k in
+           ("vec_u", "vec_v", "vec_corr", "vec_flags")}
+    z = np.zeros(cat["vec_u"].size)
+    vec = TileVectors(z, z, z, z, cat["vec_u"], cat["vec_v"], cat["vec_corr"],
+                      cat["vec_flags"].astype(np.uint8), z.size, 30.0, 1.0)
+    out = [[np.nan] * 3, [np.nan] * 3]
+    for k, L in enumerate(resolve_layers(vec)[:2]):
+        out[k] = [float(L.u_ms), float(L.v_ms), float(L.n_vectors)]
+    return out
+
+
+_VEC_KEYS = ("vec_u", "vec_v", "vec_corr", "vec_flags", "vec_row", "vec_col")
+
+
+def attach_layers(records: list[dict], *, first: bool) -> list[dict]:
+    """``records`` (consecutive pairs of :func:`estimate_block`, in time order, e.g. the blocks
+    of one worker's part) with each pair's layers (``"layers"``, as :func:`finish_motion`
+    computes them) wherever the pairs before it are in ``records`` too: every pair when
+    ``first`` (nothing comes before them), else all but the first ``LAYER_PAIRS - 1``.
+    The raw vectors are then dropped from every record but the first and last
+    ``LAYER_PAIRS - 1`` (the ones :func:`finish_motion` still needs, for the pairs left
+    without layers here and the next part's first pairs), so that less crosses between
+    processes; the product does not change."""
+    m = LAYER_PAIRS - 1
+    out = []
+    for i, r in enumerate(records):
+        if first or i >= m:
+            r = {**r, "layers": _layers_of(records[max(0, i - m): i + 1])}
+        out.append(r)
+    for i in range(m, len(out) - m):
+        out[i] = {k: v for k, v in out[i].items() if k not in _VEC_KEYS}
+    return out
+
+
 def finish_motion(archive: str, site: str, instrument: str, records: list[dict], *,
                   method: str, height_m: float, height_source: str,
                   camera: str = "auto") -> dict:
@@ -341,8 +393,6 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
     the four before it (nothing later). The records' time span replaces the same span of a
     stored product; its other rows stay."""
     from skycast.motion.filter import filter_series
-    from skycast.motion.layers import resolve_layers
-    from skycast.motion.ncc import TileVectors
     from skycast.motion.qc import FLAGS
     from skycast.storage.cameras import camera_for
     from skycast.truth import truth_assisted, truth_attrs, truth_product_name
@@ -361,15 +411,9 @@ def finish_motion(archive: str, site: str, instrument: str, records: list[dict],
                                cloud_fraction=np.nan_to_num(g["cloud_fraction"]))
     fl = fl | g["flags"].astype(int)
     lay = np.full((len(recs), 2, 3), np.nan)
-    for i in range(len(recs)):
-        win = recs[max(0, i - 4): i + 1]  # this pair and earlier ones only
-        cat = {k: np.concatenate([np.asarray(r[k], float) for r in win]) for k in
-               ("vec_u", "vec_v", "vec_corr", "vec_flags")}
-        z = np.zeros(cat["vec_u"].size)
-        vec = TileVectors(z, z, z, z, cat["vec_u"], cat["vec_v"], cat["vec_corr"],
-                          cat["vec_flags"].astype(np.uint8), z.size, 30.0, 1.0)
-        for k, L in enumerate(resolve_layers(vec)[:2]):
-            lay[i, k] = L.u_ms, L.v_ms, L.n_vectors
+    for i, r in enumerate(recs):
+        lay[i] = r["layers"] if "layers" in r else _layers_of(recs[max(0, i - LAYER_PAIRS + 1):
+                                                                    i + 1])
     hmap = np.array([float(r.get("map_height_m", height_m)) for r in recs])
     ms = {"units": "m s-1"}
     ds = xr.Dataset(

@@ -168,6 +168,7 @@ def stage_motion(ctx: StageContext) -> dict:
     are joined in time order, so the product does not depend on the parts."""
     from skycast.motion.interface import DEFAULT_METHOD
     from skycast.tasks.motion import (
+        attach_layers,
         block_heights,
         estimate_block,
         finish_motion,
@@ -202,10 +203,11 @@ def stage_motion(ctx: StageContext) -> dict:
     def estimate(key: str) -> list[dict]:
         inst, k = key.rsplit("#", 1)
         p = plans[inst]
-        return [r for b in p["parts"][int(k)]
+        recs = [r for b in p["parts"][int(k)]
                 for r in estimate_block(ctx.archive, ctx.site.id, inst, p["blocks"][b],
                                         method=method, height_m=p["hs"][b][0],
                                         camera=p["camera"])]
+        return attach_layers(recs, first=int(k) == 0)
 
     recs = per_instrument(ctx, keys, estimate)
 

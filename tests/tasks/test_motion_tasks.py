@@ -238,3 +238,44 @@ def test_frame_ratio_map_equals_detect_frame_with_the_projector(twin):
         assert np.isfinite(got).sum() > 100  # the map holds sky
         np.testing.assert_array_equal(got, ref.ratio_map)
         assert cf == ref.total_cloud_fraction
+
+
+def test_layers_attached_in_parts_give_the_same_product(twin, tmp_path):
+    """Layers split in a worker's part (``attach_layers``) and the rest in ``finish_motion``
+    give the product that ``finish_motion`` alone writes, bit for bit; a record whose vectors
+    were dropped is refused where its layers would be needed."""
+    import shutil
+
+    from skycast.tasks.motion import attach_layers, estimate_block, finish_motion, plan_motion
+
+    blocks = plan_motion(twin, "tiny", "cam", block_size=2)
+    import pandas as pd
+
+    real = [r for b in blocks for r in estimate_block(twin, "tiny", "cam", b, method="dis",
+                                                      height_m=1500.0, camera="truth")]
+    # the day's pairs three times over, each copy three minutes later: 18 consecutive pairs
+    span = pd.Timedelta(seconds=30 * len(real))
+    recs = [{**r, "time": (pd.Timestamp(r["time"]) + c * span).isoformat()}
+            for c in range(3) for r in real]
+    assert len(recs) >= 16
+    k = len(recs) // 2
+    parts = attach_layers(recs[:k], first=True) + attach_layers(recs[k:], first=False)
+    assert sum("layers" in r for r in parts) == len(recs) - 4  # the 2nd part's first four
+    assert sum("vec_u" in r for r in parts) < len(recs)  # the middles' vectors dropped
+    out = {}
+    for tag, rr in (("alone", recs), ("parts", parts)):
+        url = str(tmp_path / f"{tag}.zarr")
+        shutil.copytree(twin, url)
+        finish_motion(url, "tiny", "cam", rr, method="dis", height_m=1500.0,
+                      height_source="configured", camera="truth")
+        out[tag] = Archive(url, "r").product("tiny", "motion/cam_truth").load()
+    assert np.isfinite(out["alone"]["layer_u"].values).any()
+    assert out["alone"].identical(out["parts"])
+    late = attach_layers(recs[k:], first=False)
+    late[5] = {k2: v for k2, v in late[5].items() if k2 != "layers"}
+    late = [r if i != 4 else {k2: v for k2, v in r.items() if not k2.startswith("vec_")}
+            for i, r in enumerate(late)]
+    with pytest.raises(ValueError, match="no vectors left"):
+        finish_motion(str(tmp_path / "alone.zarr"), "tiny", "cam", recs[:k] + late,
+                      method="dis", height_m=1500.0, height_source="configured",
+                      camera="truth")
