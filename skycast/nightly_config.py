@@ -237,6 +237,11 @@ class NightlyConfig(_Strict):
     threads: int = Field(1, ge=1, le=64, description="instruments of a site-day processed at "
                          "once within a stage (calibrate, detect, motion, forecast); the "
                          "products do not depend on it")
+    parts_per_thread: int = Field(
+        4, ge=1, le=64, description="with threads > 1, the contiguous parts each instrument's "
+        "images (detect, motion) and each stereo pair's times (height) are cut into, per "
+        "thread: the workers take the next part as they finish one, so that few wait at the "
+        "end of a stage; the products do not depend on it")
     parallel: Literal["processes", "threads"] = Field(
         "processes", description="how the instruments of a stage run at once when threads > 1: "
         "a worker process each (the site-day's own pool, or the tasks of the Dask cluster "

@@ -223,6 +223,14 @@ def per_instrument_then(ctx: StageContext, instruments: list[str], prepare: Call
                                     payloads=payloads)
 
 
+def part_count(ctx: StageContext) -> int:
+    """How many contiguous parts a stage cuts an instrument's work into: one with
+    ``threads: 1``, else ``threads * parts_per_thread`` of the nightly config (the workers take
+    the parts in turn, so that a cheaper instrument or a quicker part leaves none idle long)."""
+    t = ctx.cfg.threads
+    return 1 if t <= 1 else t * ctx.cfg.parts_per_thread
+
+
 def contiguous_parts(items: list, n: int) -> list[list]:
     """``items`` in ``min(n, len(items))`` contiguous parts of nearly equal length (at least
     one part, possibly empty), in order: joined, they are ``items``."""

@@ -14,6 +14,7 @@ from skycast.tasks.nightly_context import (
     StageContext,
     camera_source,
     contiguous_parts,
+    part_count,
     per_instrument,
     per_instrument_then,
     skipped,
@@ -98,8 +99,9 @@ def stage_calibrate(ctx: StageContext) -> dict:
 
 def stage_detect(ctx: StageContext) -> dict:
     """Cloud detection (seed section 4.2) of each instrument: its clear-sky library refreshed
-    and its product planned, then its blocks of images detected in ``threads`` contiguous parts
-    at once (the cameras' parts share the workers; each block is its own commit, as on a
+    and its product planned, then its blocks of images detected in contiguous parts
+    (:func:`~skycast.tasks.nightly_context.part_count`), ``threads`` at once (the cameras'
+    parts share the workers; each block is its own commit, as on a
     cluster, :func:`skycast.tasks.detect.detect_slots`), then each product finished."""
     from skycast.tasks.detect import build_csl, detect_slots, finish_detect, plan_detect
 
@@ -129,7 +131,7 @@ def stage_detect(ctx: StageContext) -> dict:
         if "blocks" not in p:
             return {}
         return {f"{inst}#{k}": (p["method"], blocks)
-                for k, blocks in enumerate(contiguous_parts(p["blocks"], ctx.cfg.threads))}
+                for k, blocks in enumerate(contiguous_parts(p["blocks"], part_count(ctx)))}
 
     def detect_part(key: str, part: tuple[str, list]) -> int:
         inst = key.rsplit("#", 1)[0]
@@ -162,8 +164,10 @@ def stage_detect(ctx: StageContext) -> dict:
 
 def stage_motion(ctx: StageContext) -> dict:
     """Cloud motion (seed section 4.3) of each instrument: its blocks of image pairs estimated
-    in ``threads`` contiguous parts at once (the three cameras' parts share the workers, so a
-    smaller camera leaves no worker idle), then each instrument's records filtered, split into
+    in contiguous parts (:func:`~skycast.tasks.nightly_context.part_count`), ``threads`` at
+    once (the three cameras' parts share the workers, so a smaller camera leaves no worker
+    idle; each part splits the layers of its pairs, :func:`skycast.tasks.motion.
+    attach_layers`), then each instrument's records filtered, split into
     layers and written (:func:`skycast.tasks.motion.finish_motion`) as one product. The records
     are joined in time order, so the product does not depend on the parts."""
     from skycast.motion.interface import DEFAULT_METHOD
@@ -197,7 +201,7 @@ def stage_motion(ctx: StageContext) -> dict:
             out[inst] = skipped(ctx, "motion", inst, str(exc))
             continue
         plans[inst] = {"camera": camera, "blocks": blocks, "hs": hs,
-                       "parts": contiguous_parts(list(range(len(blocks))), ctx.cfg.threads)}
+                       "parts": contiguous_parts(list(range(len(blocks))), part_count(ctx))}
     keys = [f"{inst}#{k}" for inst, p in plans.items() for k in range(len(p["parts"]))]
 
     def estimate(key: str) -> list[dict]:

@@ -14,6 +14,7 @@ from skycast.tasks.nightly_context import (
     StageContext,
     camera_source,
     contiguous_parts,
+    part_count,
     per_instrument,
     resolve_path,
     skipped,
@@ -25,7 +26,7 @@ __all__ = ["stage_height", "stage_forecast", "stage_verify"]
 
 def stage_height(ctx: StageContext) -> dict:
     """Stereo cloud heights (seed chapter 5) of each configured pair in the solar day (its
-    times in ``threads`` contiguous parts at once, :func:`per_instrument`; the records are
+    times in contiguous parts, ``threads`` at once, :func:`per_instrument`; the records are
     joined in time order, so the product does not depend on the parts)."""
     from skycast.storage.heights import stored_times
     from skycast.storage.stereo import load_pair, reading_session
@@ -71,8 +72,8 @@ def stage_height(ctx: StageContext) -> dict:
             times = keep
         defaults = working_size_defaults(opt.method or pair.method, opt.working_size_px)
         todo = [t for t in times if t not in done and to_naive_utc_timestamp(t) not in done]
-        # the pair's times in contiguous parts, one per worker (``threads``), joined in order
-        parts = {str(k): p for k, p in enumerate(contiguous_parts(todo, ctx.cfg.threads))}
+        # the pair's times in contiguous parts (part_count), joined in order
+        parts = {str(k): p for k, p in enumerate(contiguous_parts(todo, part_count(ctx)))}
 
         def part(key: str, pair_path: str = pair_path, parts: dict = parts,
                  defaults: dict = defaults) -> dict:
