@@ -56,12 +56,17 @@ import tempfile
 import time
 from pathlib import Path
 
-import yaml
-
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench.nightly_archive import (  # noqa: E402, F401 (re-exported: bench/nightly_stages.py)
+    _decode_write,
+    _drop_branch,
+    _du_mb,
+    _fresh_branch,
+    _stored_mb,
+)
 from bench.nightly_cpu import (  # noqa: E402
     PROBE_DIR_ENV,
     _CompileTimer,
@@ -72,121 +77,14 @@ from bench.nightly_cpu import (  # noqa: E402
     merged_worker_kernels,
     merged_worker_probes,
 )
-
-
-def _scene(tmp: Path, hours: float, cadence_s: float, size: int, site: str = "twin-ucsd"
-           ) -> Path:
-    from skycast.storage.configs import default_configs_dir
-    from skycast.twin.scene import rescale_cameras
-
-    sc = yaml.safe_load((default_configs_dir() / "twin" / "demo.yaml").read_text())
-    sc["hours"], sc["cadence_s"] = hours, cadence_s
-    sc["start_hour_utc"] = 20.0 - hours / 2  # centred on the solar noon (about 19:50 UTC)
-    sc["site"]["id"] = site
-    sc["id"] = f"bench-{site}"
-    rescale_cameras(sc, size)
-    p = tmp / f"{site}.yaml"
-    p.write_text(yaml.safe_dump(sc))
-    return p
-
-
-def _config(tmp: Path, scenes: dict[str, Path], stages: list[str],
-            height_working_size: int | None = None) -> Path:
-    from skycast.storage.configs import default_configs_dir
-
-    pair = yaml.safe_load((default_configs_dir() / "pairs" / "twin-demo.yaml").read_text())
-    sites = []
-    height_size = ({} if height_working_size is None else
-                   {"working_size_px": height_working_size if height_working_size > 0 else None})
-    for sid, scene in scenes.items():
-        pp = tmp / f"pair-{sid}.yaml"
-        pair["site"] = sid
-        pp.write_text(yaml.safe_dump(pair))
-        sites.append({"id": sid, "sources": [{"kind": "twin", "scene": str(scene)}],
-                      "options": {"height": {"pairs": [str(pp)], **height_size},
-                                  "forecast": {"domain": str(_domain(tmp, sid))}}})
-    p = tmp / "nightly.yaml"
-    p.write_text(yaml.safe_dump({"sites": sites, "stages": stages}))
-    return p
-
-
-def _domain(tmp: Path, site: str) -> Path:
-    """The demo site's forecast domain (configs/domains/twin-ucsd-demo.yaml) for ``site``."""
-    from skycast.storage.configs import default_configs_dir
-
-    d = yaml.safe_load((default_configs_dir() / "domains" / "twin-ucsd-demo.yaml").read_text())
-    d["site"], d["id"] = site, f"{site}-domain"
-    p = tmp / f"domain-{site}.yaml"
-    p.write_text(yaml.safe_dump(d))
-    return p
-
-
-def _seed_calibrations(url: str, site: str, day: str) -> list[str]:
-    """Store each HDR camera's true model as its calibration (valid from the day's start), for
-    windows too short for a sun-track fit (seed chapter 3 wants most of a day's arc). Stored
-    with ``truth_assisted=["calibration"]``: what is mapped with it is named ``*_truth``
-    (:mod:`skycast.truth`). Returns the instruments seeded."""
-    import json as _json
-
-    import pandas as pd
-
-    from skycast.camera.model import CameraModel
-    from skycast.storage.archive import Archive
-    from skycast.storage.calibrations import store_calibration
-
-    arc = Archive(url, "a")
-    out = []
-    for inst in arc.instruments(site):
-        cfg = arc.instrument_config(site, inst)
-        if cfg is None or cfg.kind == "tsi":
-            continue
-        ds = arc.product(site, f"truth_camera/{inst}")
-        model = CameraModel.from_dict(_json.loads(ds.attrs["camera_model"]))
-        store_calibration(arc, site, inst, model, valid_from=pd.Timestamp(day, tz="UTC"),
-                          metrics={"rmse_px": 0.3}, source="twin truth (benchmark seed)",
-                          truth_assisted=["calibration"])
-        out.append(inst)
-    return out
-
-
-def _decode_write(url: str, site: str) -> dict:
-    import zarr
-
-    from skycast.storage.archive import IMAGE_COMPRESSORS, Archive
-
-    arc = Archive(url, "r")
-    out = {}
-    tmp = Path(tempfile.mkdtemp(prefix="skycast-bench-dw-"))
-    try:
-        for inst in arc.instruments(site):
-            src = arc.root[f"{site}/images/{inst}/image"]
-            dst = zarr.create_array(str(tmp / f"{inst}.zarr"), shape=src.shape,
-                                    chunks=src.chunks, dtype=src.dtype, fill_value=65535,
-                                    compressors=IMAGE_COMPRESSORS, zarr_format=3)
-            t0, c0 = time.perf_counter(), time.process_time()
-            for i in range(src.shape[0]):
-                dst[i] = src[i]
-            sec = time.perf_counter() - t0
-            out[inst] = {"images": int(src.shape[0]), "seconds": round(sec, 2),
-                         "ms_per_image": round(sec / max(1, src.shape[0]) * 1e3, 1),
-                         "cpu_s": round(time.process_time() - c0, 2)}
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return out
-
-
-def _render(scenes: dict[str, Path], url: str, day: str, workers: int) -> int:
-    """Render the twin scenes into one archive (not counted); returns images per camera."""
-    from skycast.flows.twin import run_twin_generate, run_twin_generate_local
-
-    n = 0
-    for scene in scenes.values():
-        if workers > 1:
-            r = run_twin_generate(str(scene), url, day, 1, workers=workers)
-        else:
-            r = run_twin_generate_local(str(scene), url, day, 1)
-        n = r["times"]
-    return n
+from bench.nightly_inputs import (  # noqa: E402, F401 (re-exported: bench/nightly_stages.py)
+    _config,
+    _domain,
+    _render,
+    _scene,
+    _seed_calibrations,
+    _threads,
+)
 
 
 def _nightly_child(work: str, cfg: str, day: str, out_path: str,
@@ -247,76 +145,12 @@ def _nightly_child(work: str, cfg: str, day: str, out_path: str,
         }}))
 
 
-def _du_mb(path: str | Path) -> float:
-    total = 0
-    for root, _, files in os.walk(path):
-        for f in files:
-            try:
-                total += os.lstat(os.path.join(root, f)).st_blocks * 512
-            except OSError:
-                pass
-    return round(total / 2**20, 1)
 
 
-def _stored_mb(url: str, site: str) -> dict:
-    """Stored MB of the site's groups as the archive's snapshot lists them (icechunk's
-    manifest sizes: chunks, metadata and inline values; nothing is read), with each image
-    and preview cube per instrument."""
-    from zarr.core.sync import sync
-
-    from skycast.storage.archive import Archive
-
-    arc = Archive(url, "r")
-    store = arc.store
-
-    def mb(path: str) -> float:
-        return round(sync(store.getsize_prefix(path)) / 2**20, 2)
-
-    out: dict = {}
-    for name, g in arc.root[site].groups():
-        out[name] = mb(f"{site}/{name}")
-        if name in ("images", "previews"):
-            out[f"{name}_per_instrument"] = {i: mb(f"{site}/{name}/{i}") for i, _ in g.groups()}
-    return out
 
 
-def _fresh_branch(src: str, name: str) -> tuple[str, dict]:
-    """A new branch ``name`` at the tip of the source's ``main`` (an old one of that name, its
-    versions and the chunks only it referenced are deleted first); returns its URL and
-    ``{source_snapshot, old_branch_deleted_MB}``."""
-    import datetime as dt
-
-    from skycast.storage.archive import Archive
-
-    arc = Archive(src, "a")
-    freed = 0.0
-    if name in arc.branches():
-        arc.delete_branch(name)
-        # only objects no branch or tag references go (the source's own are all referenced);
-        # nothing else may write this repository meanwhile (the bench's work dir is its own)
-        summ = arc.repo.garbage_collect(dt.datetime.now(dt.UTC))
-        freed = round(int(summ.bytes_deleted) / 2**20, 1)
-    url = arc.create_branch(name)
-    return url, {"source_snapshot": arc.repo.lookup_branch("main"),
-                 "old_branch_deleted_MB": freed}
 
 
-def _drop_branch(src: str, name: str) -> None:
-    import datetime as dt
-
-    from skycast.storage.archive import Archive
-
-    arc = Archive(src, "a")
-    if name in arc.branches():
-        arc.delete_branch(name)
-        arc.repo.garbage_collect(dt.datetime.now(dt.UTC))
-
-
-def _threads(cfg: Path, threads: int) -> Path:
-    c = yaml.safe_load(cfg.read_text())
-    c["threads"] = threads
-    cfg.write_text(yaml.safe_dump(c))
-    return cfg
 
 
 def main(argv: list[str] | None = None) -> None:
