@@ -89,7 +89,8 @@ def measurement_error(x_px, y_px, hour_angle_deg, day_labels, *, order: int = 9
 
 def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float = 2.0,
                   order: int = 9, ransac_order: int = 3, n_iter: int = 300,
-                  seed: int = 0) -> np.ndarray:
+                  seed: int = 0, noise_sigmas: float | None = 3.0,
+                  min_threshold_px: float = 1.0) -> np.ndarray:
     """Sun detections that lie on a smooth daily track (rejects false suns before a fit).
 
     The sun's image moves smoothly with the hour angle, which the seed exploits for the
@@ -99,6 +100,15 @@ def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float
     polynomials of ``ransac_order`` in hour angle fitted to random minimal subsets finds the
     largest set within ``threshold_px``; that set is refitted with up to ``order`` (9, as in
     eq. 3.19) and the inliers recomputed over all the day's points, twice.
+
+    ``threshold_px`` is a cap: a sun veiled by thin cloud still passes the detector's tests,
+    but its glare region pulls the centroid a few pixels off the sun, so the kept points are
+    then narrowed to ``noise_sigmas`` times the noise of the day's kept points (estimated as
+    their median distance from the track / 1.1774, the median distance of a 2-D Gaussian of
+    unit standard deviation per axis), no tighter than ``min_threshold_px``, and refitted
+    twice more. On the twin's 1748 px window (``bench/nightly.py --hours 4 --size 1748``,
+    against the true sun pixel) the 7 px cap alone kept 62 of 99 detections of usi1 at 2.72 px
+    RMS error; docs/CALIBRATION.md gives the figures with the narrowing.
 
     Parameters
     ----------
@@ -114,6 +124,10 @@ def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float
         RANSAC hypotheses per day.
     seed : int
         Random seed (the result is deterministic for a given input).
+    noise_sigmas : float or None
+        Inliers are narrowed to this many noise standard deviations (None: the cap only).
+    min_threshold_px : float [px]
+        The narrowed threshold's floor.
 
     Returns
     -------
@@ -151,17 +165,35 @@ def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float
             inl = np.hypot(V @ cx - xd, V @ cy - yd) <= threshold_px
             if inl.sum() > best.sum():
                 best = inl
-        for _ in range(2):
-            m = int(best.sum())
-            deg = min(order, m - 3)
-            if deg < 1:
-                break
-            Vd = np.polynomial.chebyshev.chebvander(u, deg)
-            cx, *_ = np.linalg.lstsq(Vd[best], xd[best], rcond=None)
-            cy, *_ = np.linalg.lstsq(Vd[best], yd[best], rcond=None)
-            best = np.hypot(Vd @ cx - xd, Vd @ cy - yd) <= threshold_px
+        best, dist = _refit(u, xd, yd, best, threshold_px, order)
+        if noise_sigmas is not None and dist is not None and best.sum() >= ransac_order + 3:
+            sigma = float(np.median(dist[best])) / 1.1774
+            thr = min(float(threshold_px), max(float(min_threshold_px), noise_sigmas * sigma))
+            if thr < threshold_px:
+                narrowed, _ = _refit(u, xd, yd, dist <= thr, thr, order)
+                if narrowed.sum() >= ransac_order + 3:
+                    best = narrowed
         keep[idx] = best
     return keep
+
+
+def _refit(u: np.ndarray, xd: np.ndarray, yd: np.ndarray, best: np.ndarray, threshold_px: float,
+           order: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Twice: the track refitted (Chebyshev, up to ``order``) to the points in ``best`` and the
+    inliers recomputed over all points; returns them and every point's distance from the last
+    fit (None when there were too few points to fit)."""
+    dist = None
+    for _ in range(2):
+        m = int(best.sum())
+        deg = min(order, m - 3)
+        if deg < 1:
+            break
+        Vd = np.polynomial.chebyshev.chebvander(u, deg)
+        cx, *_ = np.linalg.lstsq(Vd[best], xd[best], rcond=None)
+        cy, *_ = np.linalg.lstsq(Vd[best], yd[best], rcond=None)
+        dist = np.hypot(Vd @ cx - xd, Vd @ cy - yd)
+        best = dist <= threshold_px
+    return best, dist
 
 
 def daily_track_inliers(x_px, y_px, times, longitude: float, image_size: tuple[int, int], *,

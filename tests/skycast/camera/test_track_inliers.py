@@ -65,3 +65,28 @@ def test_hour_angle_continuous_across_utc_midnight():
     h = solar_hour_angle(t, LON)
     assert np.all(np.diff(h) > 7.4) and np.all(np.diff(h) < 7.6)  # 15 deg/h
     assert len(set(solar_day_labels(t, LON))) == 1
+
+
+def test_veiled_suns_within_the_cap_are_narrowed_out():
+    """Detections a few px off (a veiled sun's glare centroid) pass a loose 7 px cap (the cap of a
+    1748 px image) but not the narrowing to 3 noise sigmas of the kept points."""
+    t, x, y = _track()
+    rng = np.random.default_rng(5)
+    xm = x + rng.normal(0, 0.4, x.size)
+    ym = y + rng.normal(0, 0.4, y.size)
+    veiled = rng.random(x.size) < 0.2
+    off = rng.uniform(2.5, 6.0, veiled.sum()) * np.exp(1j * rng.uniform(0, 2 * np.pi,
+                                                                         veiled.sum()))
+    xm[veiled] += off.real
+    ym[veiled] += off.imag
+    ha, days = solar_hour_angle(t, LON), solar_day_labels(t, LON)
+    cap_only = track_inliers(xm, ym, ha, days, threshold_px=7.0, noise_sigmas=None)
+    keep = track_inliers(xm, ym, ha, days, threshold_px=7.0)
+    assert cap_only[veiled].mean() > 0.9  # the cap alone keeps them
+    assert keep[veiled].mean() < 0.1 and keep[~veiled].mean() > 0.95
+    err = np.hypot(xm - x, ym - y)
+    rms = {k: float(np.sqrt(np.mean(err[m] ** 2))) for k, m in
+           (("cap", cap_only), ("narrowed", keep))}
+    assert rms["narrowed"] < 0.7 < 1.5 < rms["cap"]  # px against the true track
+    # the floor: a noiseless track is not narrowed below min_threshold_px
+    assert track_inliers(x, y, ha, days, threshold_px=7.0).all()
