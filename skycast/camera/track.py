@@ -108,7 +108,7 @@ def track_inliers(x_px, y_px, hour_angle_deg, day_labels, *, threshold_px: float
     unit standard deviation per axis), no tighter than ``min_threshold_px``, and refitted
     twice more. On the twin's 1748 px window (``bench/nightly.py --hours 4 --size 1748``,
     against the true sun pixel) the 7 px cap alone kept 62 of 99 detections of usi1 at 2.72 px
-    RMS error; docs/CALIBRATION.md gives the figures with the narrowing.
+    RMS error, narrowed 49 at 1.39 px (docs/CALIBRATION.md, "Track screening").
 
     Parameters
     ----------
