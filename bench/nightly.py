@@ -6,7 +6,8 @@ a source archive (timed, not counted; ``--work-dir`` keeps it for the next run),
 
 1. ``decode_write_bound``: every stored image is read (decoded) from the source archive and
    written (encoded) into a fresh Zarr array with the archive's codec and chunks: the cost no
-   ingest of those images can go below;
+   ingest of those images can go below (measured before the run, so it reads what the page
+   cache does not hold from disk; ``--bound-after`` measures it again after the run);
 2. ``nightly``: ``run_nightly_local`` in a fresh process over a branch of the source archive
    (``<tag>-src.zarr#branch=bench-nightly-t<threads>[-seeded]``, made at the source's tip: it
    shares the images, nothing is copied, and the source's ``main`` branch is never written; a
@@ -162,6 +163,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--threads", type=int, default=2,
                     help="the nightly config's threads (instruments of a stage at once)")
     ap.add_argument("--scaling", action="store_true", help="also 1 -> 2 Dask workers")
+    ap.add_argument("--bound-after", action="store_true",
+                    help="measure the decode-and-write bound again after the run "
+                    "(decode_write_bound_after, nightly_over_bound_after): the bound is first "
+                    "measured before the run, with whatever of the source the page cache held")
     ap.add_argument("--scaling-hours", type=float, default=1.0,
                     help="daylight hours of each of the two sites of the scaling run")
     ap.add_argument("--quick", action="store_true")
@@ -289,6 +294,11 @@ def main(argv: list[str] | None = None) -> None:
                               ("calibrate", "detect", "height", "forecast", "verify")}
             res["work_branch"]["source_unchanged"] = (
                 Archive(src, "r").snapshot_id == res["work_branch"]["source_snapshot"])
+            if a.bound_after:  # the same pass again, with the page cache as the run left it
+                res["decode_write_bound_after"] = _decode_write(src, "twin-ucsd")
+                after_s = sum(v["seconds"] for v in res["decode_write_bound_after"].values())
+                res["nightly_over_bound_after"] = (round(child["seconds"] / after_s, 2)
+                                                   if after_s else None)
             if not keep:
                 _drop_branch(src, branch)
         if a.scaling:
