@@ -34,13 +34,13 @@ from skycast.motion.qc import MIN_CORRELATION, level1
 
 __all__ = ["LayerMotion", "resolve_layers", "rescale", "LAYER_VECTOR_STEP_PX"]
 
-LAYER_VECTOR_STEP_PX = 16
+LAYER_VECTOR_STEP_PX = 12
 """Tile step [cells] of the NCC vectors (16-cell tiles, :func:`skycast.motion.ncc.ncc_vectors`)
 that the layers are split from when the motion method is a dense one and gives no vectors of
-its own (the nightly default, ``dis``): tiles side by side, a quarter of the tiles (and of the
-correlation cost) of the half-overlapping ``ncc`` method's; pooled over five pairs that is
-still a few hundred vectors per split. The products it changes are measured in
-docs/MOTION.md ("Layer vectors")."""
+its own (the nightly default, ``dis``): tiles overlapping by a quarter, 46 % of the tiles (and
+of the correlation cost) of the half-overlapping ``ncc`` method's (step 8). Side-by-side tiles
+(16) cost 27 % but lowered the demo day's image forecast by up to 0.02 in skill and correlation
+(fewer issues steered by the cumulus layer); measured in docs/MOTION.md ("Layer vectors")."""
 
 
 @dataclass(frozen=True)
