@@ -53,3 +53,16 @@ def test_reference_errors(tmp_path):
         store_reference(arc, "s", "cam", "gains", _flat(1.0), valid_from=t)
     with pytest.raises(BadInputError, match="timezone-aware"):
         store_reference(arc, "s", "cam", "flat", _flat(1.0), valid_from="2024-01-01")
+
+
+def test_replacing_the_only_version(tmp_path):
+    """Storing a reference again with the one stored version's validity start replaces it (a
+    rerun of the demo's characterisation on its own archive did this, and failed)."""
+    arc = Archive(str(tmp_path / "a.zarr"), "a")
+    t1 = pd.Timestamp("2014-05-12", tz="UTC")
+    store_reference(arc, "s", "cam", "flat", _flat(1.0), valid_from=t1)
+    rid = store_reference(arc, "s", "cam", "flat", _flat(4.0), valid_from=t1)
+    es = list_references(arc, "s", "cam", "flat")
+    assert [e["id"] for e in es] == [rid]
+    ds, _ = load_reference(arc, "s", "cam", "flat")
+    assert float(ds["flat"].mean()) == 4.0 and ds.sizes == {"y": 4, "x": 5}
