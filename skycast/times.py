@@ -92,6 +92,8 @@ def to_utc(times: Any, *, source: str = "times", timezone: str | None = None) ->
                             ) from None
     if idx.tz is not None:
         return idx.tz_convert("UTC").as_unit("ns")
+    if len(idx) == 0:  # no times: nothing to be naive about
+        return pd.DatetimeIndex([], tz="UTC").as_unit("ns")
     if timezone is None:
         raise BadInputError(source, "times must be timezone-aware UTC (got naive times and no "
                                     "time zone)")

@@ -116,9 +116,8 @@ def store_reference(archive, site: str, instrument: str, kind: str,
             raise BadInputError(rid, f"variables {sorted(new.data_vars)} differ from the stored "
                                 f"versions' {sorted(old.data_vars)}")
         # the other versions (none when this one replaces the only stored version)
-        keep = old.isel(valid_from=slice(0, 0)) if not old_entries else old.sel(
-            valid_from=list(to_datetime64([e["valid_from"] for e in old_entries],
-                                          source="valid_from")))
+        keep = old.sel(valid_from=to_datetime64([e["valid_from"] for e in old_entries],
+                                                source="valid_from"))
         keep = keep.load()
         keep.attrs = {}
         for v in new.data_vars:

@@ -71,3 +71,13 @@ def test_first_unordered_names_the_first_duplicate_or_step_back():
                  "datetime64[ns]")
     assert first_unordered(t) == (2, "decreasing")
     assert first_unordered(np.array([0, 60, 60], "timedelta64[s]")) == (2, "duplicate")
+
+
+def test_no_times_give_an_empty_utc_array():
+    """An empty list has nothing to be naive about: an empty array, not a refusal."""
+    assert to_datetime64([]).dtype == np.dtype("datetime64[ns]")
+    assert to_datetime64([]).shape == (0,)
+    assert to_ns([]).dtype == np.dtype("int64") and to_ns([]).size == 0
+    assert str(to_utc([]).tz) == "UTC"
+    with pytest.raises(BadInputError, match="naive"):
+        to_utc(["2014-05-12T17:30:00"])  # one naive time is still refused
