@@ -349,11 +349,16 @@ def _layers_of(window: list[dict]) -> list[list[float]]:
         if "vec_u" not in r:
             raise ValueError(f"motion record at {r['time']} has no vectors left: its layers "
                              "must be attached where its vectors were")
-    cat = {k: np.concatenate([np.asarray(r[k], float) for r in window]) for k in
-           ("vec_u", "vec_v", "vec_corr", "vec_flags")}
-    z = np.zeros(cat["vec_u"].size)
-    vec = TileVectors(z, z, z, z, cat["vec_u"], cat["vec_v"], cat["vec_corr"],
-                      cat["vec_flags"].astype(np.uint8), z.size, 30.0, 1.0)
+    cat = {k: np.concatenate([np.asarray(r[k], float) for r in window]) for k in _VEC_KEYS}
+    # each vector's displacement over its own pair's step [cells]; the pooled set carries the
+    # pair's (last record's) step and spacing
+    scale = np.concatenate([np.full(len(r["vec_u"]), r["dt_s"] / r["spacing_m"])
+                            for r in window])
+    pair = window[-1]
+    vec = TileVectors(cat["vec_row"], cat["vec_col"], cat["vec_v"] * scale,
+                      cat["vec_u"] * scale, cat["vec_u"], cat["vec_v"], cat["vec_corr"],
+                      cat["vec_flags"].astype(np.uint8), int(cat["vec_u"].size),
+                      float(pair["dt_s"]), float(pair["spacing_m"]))
     out = [[np.nan] * 3, [np.nan] * 3]
     for k, L in enumerate(resolve_layers(vec)[:2]):
         out[k] = [float(L.u_ms), float(L.v_ms), float(L.n_vectors)]
