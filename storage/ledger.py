@@ -94,6 +94,18 @@ class ChunkLedger:
         """Boolean array, one element per chunk: finished or not."""
         return np.asarray(self.array[:]) > 0
 
+    def done_at(self, chunks) -> np.ndarray:
+        """Whether each of ``chunks`` (indices, shape (n,)) was finished: reads only the span
+        they cover (one stored element per chunk, so a block's look-up does not read the
+        whole day's ledger). Indices outside the ledger are not finished."""
+        idx = np.asarray(chunks, dtype=np.int64).ravel()
+        out = np.zeros(idx.size, bool)
+        inside = (idx >= 0) & (idx < len(self))
+        if inside.any():
+            lo, hi = int(idx[inside].min()), int(idx[inside].max()) + 1
+            out[inside] = np.asarray(self.array[lo:hi])[idx[inside] - lo] > 0
+        return out
+
     def count(self) -> int:
         """Number of finished chunks."""
         return int(self.done_mask().sum())

@@ -201,14 +201,13 @@ def _finished_slots(arc: Archive, site: str, instrument: str, times) -> list[int
     all of them); KeyError naming the first time without a finished image."""
     t_ns = np.asarray(arc.image_times(site, instrument), "datetime64[ns]").astype(np.int64)
     slot_of = {int(v): i for i, v in enumerate(t_ns)}
-    done = set(int(i) for i in arc.finished_slots(site, instrument))
-    out = []
-    for t in times:
-        i = slot_of.get(pd.Timestamp(t).value)
-        if i is None or i not in done:
+    out = [slot_of.get(pd.Timestamp(t).value, -1) for t in times]
+    # the ledger entries of these slots only (a day's ledger is one stored element per slot)
+    done = arc.image_ledger(site, instrument).done_at(out) if out else np.zeros(0, bool)
+    for t, i, ok in zip(times, out, done, strict=True):
+        if i < 0 or not ok:
             raise KeyError(f"{arc.url}: no finished image at {pd.Timestamp(t).isoformat()}Z "
                            f"of {site}/{instrument}")
-        out.append(i)
     return out
 
 
