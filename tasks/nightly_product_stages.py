@@ -178,23 +178,25 @@ def stage_verify(ctx: StageContext) -> dict:
     cubes = [i for i in ctx.instruments()
              if open_product(arc, ctx.site.id, product_of(i)) is not None]
     if cubes and opt.product == "forecast":
-        out: dict[str, Any] = {}
-        for inst in cubes:
+        def one(inst: str, product: str) -> dict:
             try:
                 ev = evaluate_forecast(ctx.archive, ctx.site.id, inst, ctx.start_iso,
-                                       ctx.last_iso, variable="kt",
-                                       product=product_of(inst))
-                out[inst] = {"n_issue_times": ev.get("n_issue_times"),
-                             **({"truth_assisted": ev["truth_assisted"]}
-                                if ev.get("truth_assisted") else {}),
-                             "skill_rmse": {str(r["horizon_s"]): r.get("skill")
-                                            for r in ev.get("horizons", [])
-                                            if r.get("horizon_s") in (300, 600, 900)}}
+                                       ctx.last_iso, variable="kt", product=product)
             except BadInputError as exc:
                 ctx.log.warning("site %s day %s %s: verify skipped: %s", ctx.site.id,
                                 ctx.day, inst, exc)
-                out[inst] = {"status": "skipped", "reason": str(exc)}
-        return out
+                return {"status": "skipped", "reason": str(exc)}
+            return {"n_issue_times": ev.get("n_issue_times"),
+                    **({"truth_assisted": ev["truth_assisted"]}
+                       if ev.get("truth_assisted") else {}),
+                    "skill_rmse": {str(r["horizon_s"]): r.get("skill")
+                                   for r in ev.get("horizons", [])
+                                   if r.get("horizon_s") in (300, 600, 900)}}
+
+        # each camera's verification is its own product and commit: the cameras at once
+        return per_instrument(ctx, cubes, one, groups=("products",
+                                                       "products/forecast_verification"),
+                              payloads={inst: product_of(inst) for inst in cubes})
     if not arc._has(f"{ctx.site.id}/products/{opt.product}"):
         msg = (f"no forecast product {opt.product!r} to verify (the forecast stage is "
                f"{'available' if stage_available('forecast') else 'NOT AVAILABLE'})")

@@ -145,3 +145,32 @@ def test_instruments_on_a_dask_worker_go_to_the_cluster(tmp_path):
         assert client.submit(instrument_workers.in_dask_worker).result()
         client.submit(_instruments_in_order, str(tmp_path / "d.zarr"), "processes",
                       pure=False).result()
+
+
+def test_two_cameras_verified_at_once_give_the_one_thread_results(tmp_path):
+    """The verify stage runs the cameras' verifications at once (each its own product and
+    commit): with ``threads: 2`` in worker processes the stage's answer and the verification
+    products equal a run on one thread's."""
+    cfg = yaml.safe_load(open(_config(tmp_path, ["ingest", "calibrate", "detect", "motion",
+                                                 "forecast", "verify"])))
+    scene = yaml.safe_load((tmp_path / "tiny.yaml").read_text())
+    scene["cameras"] = [{"id": "u1", "kind": "usi", "image_size": [64, 64]},
+                        {"id": "u2", "kind": "usi", "image_size": [64, 64],
+                         "position_enu_m": [300.0, 0.0, 0.0]}]
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(scene))
+    answers, digests = [], []
+    for threads, parallel in ((1, "threads"), (2, "processes")):
+        p = tmp_path / f"v{threads}.yaml"
+        p.write_text(yaml.safe_dump({**cfg, "threads": threads, "parallel": parallel}))
+        url = str(tmp_path / f"v{threads}.zarr")
+        out = run_nightly_local(url, str(p), DAY, DAY)
+        assert all(v == "done" for v in out["site_days"][0]["stages"].values())
+        res = state.read_state(Archive(url, "r"), SITE, DAY)["checkpoints"]
+        answers.append(res["verify"]["result"])
+        digests.append({k: v for k, v in state.content_digest(Archive(url, "r"), SITE).items()
+                        if "forecast_verification" in k})
+    assert set(answers[0]) == {"u1", "u2"}
+    assert all(a["n_issue_times"] >= 15 for a in answers[0].values()), answers[0]
+    assert answers[0] == answers[1]
+    assert any("forecast_verification/u2" in k for k in digests[0]), list(digests[0])
+    assert digests[0] == digests[1]
