@@ -285,28 +285,73 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
         np.broadcast_to(np.asarray(prior, float), (p, q, 2)))
     out = pri.copy()
     win = int(window_s * 1e9)
-    fit = range(p) if rows is None else [int(i) for i in np.asarray(rows).ravel()]
+    fit = np.arange(p) if rows is None else np.asarray(rows, np.int64).ravel()
+    it = np.asarray(issue_ns, np.int64)
+    vn = np.asarray(valid_ns, np.int64)
     for k in range(q):
-        vk = valid_ns[:, k]
-        for i in fit:
-            t = issue_ns[i]
-            sel = good[:, k] & (vk <= t) & (issue_ns >= t - win)
-            if sel.sum() < min_pairs:
-                continue
-            X = np.column_stack([d2h[sel, k], dim[sel, k]])
-            w = wt[sel, k]
-            W = w / w.mean()
-            lam = ridge * sel.sum() * max(1e-6, float(np.mean(X * X)))
-            A = (X * W[:, None]).T @ X + lam * np.eye(2)
-            b = (X * W[:, None]).T @ y[sel, k] + lam * pri[i, k]
-            try:
-                a = np.linalg.solve(A, b)
-            except np.linalg.LinAlgError:
-                continue
-            a = np.clip(a, 0.0, 1.0)
-            s = a.sum()
-            out[i, k] = a / s if s > 1.0 else a
+        g = np.flatnonzero(good[:, k])
+        if np.all(np.diff(it[g]) >= 0) and np.all(np.diff(vn[g, k]) >= 0):
+            _fit_windows(out, k, g, fit, it, vn[:, k], d2h[:, k], dim[:, k], y[:, k],
+                         wt[:, k], pri, win=win, min_pairs=min_pairs, ridge=ridge)
+        else:  # times out of order: each issue's training set selected row by row
+            _fit_rows(out, k, good[:, k], fit, it, vn[:, k], d2h[:, k], dim[:, k], y[:, k],
+                      wt[:, k], pri, win=win, min_pairs=min_pairs, ridge=ridge)
     return out
+
+
+def _fit_windows(out, k, g, fit, it, vk, x1, x2, y, w, pri, *, win, min_pairs, ridge) -> None:
+    """:func:`blend_weights` at horizon ``k`` for the rows ``fit`` when the usable rows ``g``
+    are in time order (issues and outcome times non-decreasing): each issue's training set
+    (usable rows with outcome time <= the issue and issue time >= issue - window) is then one
+    run of ``g``, and its weighted sums are differences of running sums (linear in the rows,
+    not quadratic); the same normal equations as :func:`_fit_rows`, solved in closed form."""
+    x1, x2, y, w = x1[g], x2[g], y[g], w[g]
+    terms = np.stack([np.ones_like(w), w, w * x1 * x1, w * x1 * x2, w * x2 * x2, w * x1 * y,
+                      w * x2 * y, x1 * x1, x2 * x2])
+    cum = np.concatenate([np.zeros((terms.shape[0], 1)), np.cumsum(terms, axis=1)], axis=1)
+    t = it[fit]
+    hi = np.searchsorted(vk[g], t, side="right")
+    lo = np.searchsorted(it[g], t - win, side="left")
+    hi = np.maximum(hi, lo)
+    n, sw, sxx, sxz, szz, sxy, szy, sx2, sz2 = cum[:, hi] - cum[:, lo]
+    ok = n >= max(min_pairs, 1)
+    if not ok.any():
+        return
+    f, n, mw = fit[ok], n[ok], sw[ok] / n[ok]
+    lam = ridge * n * np.maximum(1e-6, (sx2[ok] + sz2[ok]) / (2.0 * n))
+    a11, a12, a22 = sxx[ok] / mw + lam, sxz[ok] / mw, szz[ok] / mw + lam
+    b1 = sxy[ok] / mw + lam * pri[f, k, 0]
+    b2 = szy[ok] / mw + lam * pri[f, k, 1]
+    det = a11 * a22 - a12 * a12
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)
+    solved = np.isfinite(a).all(axis=1) & (det != 0)  # a singular system keeps the prior
+    a = np.clip(a[solved], 0.0, 1.0)
+    s = a.sum(axis=1, keepdims=True)
+    out[f[solved], k] = np.where(s > 1.0, a / np.where(s > 1.0, s, 1.0), a)
+
+
+def _fit_rows(out, k, good, fit, it, vk, x1, x2, y, w, pri, *, win, min_pairs, ridge) -> None:
+    """:func:`blend_weights` at horizon ``k``, each fitted row's training set selected from
+    every row (any time order)."""
+    for i in fit:
+        t = it[i]
+        sel = good & (vk <= t) & (it >= t - win)
+        if sel.sum() < min_pairs:
+            continue
+        X = np.column_stack([x1[sel], x2[sel]])
+        ws = w[sel]
+        W = ws / ws.mean()
+        lam = ridge * sel.sum() * max(1e-6, float(np.mean(X * X)))
+        A = (X * W[:, None]).T @ X + lam * np.eye(2)
+        b = (X * W[:, None]).T @ y[sel] + lam * pri[i, k]
+        try:
+            a = np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:
+            continue
+        a = np.clip(a, 0.0, 1.0)
+        s = a.sum()
+        out[i, k] = a / s if s > 1.0 else a
 
 
 def blend(components: np.ndarray, weights: np.ndarray) -> np.ndarray:

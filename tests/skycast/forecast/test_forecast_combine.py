@@ -136,3 +136,67 @@ def test_blend_weights_of_chosen_rows_equal_the_full_fit():
     rest = np.setdiff1d(np.arange(p), rows)
     np.testing.assert_array_equal(part[rest], prior[rest])
     assert not np.array_equal(full[rows], prior[rows])  # the late rows were fitted
+
+
+def _blend_weights_row_by_row(comps, obs, issue, valid, wt, **kw):
+    """The training sets selected row by row (:func:`skycast.forecast.folder._fit_rows`, the
+    path of times out of order) at every horizon: the reference of the running-sum path."""
+    from skycast.forecast import folder
+
+    c = np.asarray(comps, float)
+    p, q, _ = c.shape
+    ksp = c[..., 0]
+    d2h = c[..., 1] - ksp
+    dim = np.where(np.isfinite(c[..., 2]), c[..., 2] - ksp, 0.0)
+    y = obs - ksp
+    good = np.isfinite(y) & np.isfinite(d2h) & np.isfinite(wt) & (wt > 0)
+    prior = kw.pop("prior")
+    rows = kw.pop("rows", None)
+    out = prior.copy()
+    fit = np.arange(p) if rows is None else rows
+    for k in range(q):
+        folder._fit_rows(out, k, good[:, k], fit, issue, valid[:, k], d2h[:, k], dim[:, k],
+                         y[:, k], wt[:, k], prior, win=int(kw["window_s"] * 1e9),
+                         min_pairs=kw["min_pairs"], ridge=0.1)
+    return out
+
+
+def test_blend_weights_from_running_sums_equal_the_row_by_row_fit():
+    """The training window's sums taken as differences of running sums (rows in time order:
+    linear in the rows) give the weights of the row-by-row selection and solve, to 1e-9,
+    with several rows per issue (targets), gaps in the measurements, unknown outcomes (int64
+    max) and a subset of rows fitted; times out of order take the row-by-row path."""
+    from skycast.forecast.folder import blend_weights
+
+    rng = np.random.default_rng(11)
+    n_issue, n_t, q = 400, 3, 4
+    issue = np.repeat(T0 + np.arange(n_issue, dtype=np.int64) * 30 * 10**9, n_t)
+    p = issue.size
+    h = (np.array([0.0, 300.0, 600.0, 900.0]) * 1e9).astype(np.int64)
+    valid = issue[:, None] + h[None]
+    comps = rng.uniform(0.2, 1.1, (p, q, 3))
+    comps[rng.random((p, q)) < 0.1, 2] = np.nan  # no image forecast: counts as k_sp
+    obs = 0.5 * comps[..., 2] + 0.5 * comps[..., 1] + rng.normal(0, 0.05, (p, q))
+    obs[np.isnan(comps[..., 2])] = comps[np.isnan(comps[..., 2]), 0]
+    gap = rng.random((p, q)) < 0.15
+    obs[gap] = np.nan
+    valid[gap] = np.iinfo(np.int64).max  # an outcome never measured is never known
+    wt = rng.uniform(1e4, 1e6, (p, q))
+    prior = np.zeros((p, q, 2))
+    prior[..., 1] = 1.0
+    kw = dict(window_s=3600.0, min_pairs=20)
+    for rows in (None, np.arange(0, p, n_t)):
+        fast = blend_weights(comps, obs, issue, valid, wt, prior=prior, rows=rows, **kw)
+        ref = _blend_weights_row_by_row(comps, obs, issue, valid, wt, prior=prior, rows=rows,
+                                        **kw)
+        np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
+        fitted = np.arange(p) if rows is None else rows
+        assert (np.abs(fast[fitted] - prior[fitted]) > 1e-3).any(axis=-1).mean() > 0.5
+    # out of order (one outcome time stepping back): the row-by-row path, the same answer
+    valid2 = valid.copy()
+    first = np.flatnonzero(~gap[:, 1])[10]
+    valid2[first, 1] = valid2[first, 1] + 7200 * 10**9
+    fast = blend_weights(comps, obs, issue, valid2, wt, prior=prior, **kw)
+    ref = _blend_weights_row_by_row(comps, obs, issue, valid2, wt, prior=prior, **kw)
+    np.testing.assert_array_equal(fast[:, 1], ref[:, 1])  # that horizon row by row
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
