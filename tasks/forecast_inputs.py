@@ -213,13 +213,20 @@ def class_raster(arc: Archive, site: str, instrument: str, time_ns: int, classes
 
 class ClassRasters:
     """:func:`class_raster` of many images of one instrument: the class product opened once
-    and each raster read from its own chunk (a forecast block reads one per issue)."""
+    and each raster read from its own chunk (a forecast block reads one per issue). The last
+    :attr:`KEEP` rasters read are kept: the motion steering maps the image a few minutes
+    before each issue again whenever the cloud height changed, and reads nothing anew then."""
+
+    KEEP = 16
 
     def __init__(self, arc: Archive, site: str, instrument: str, classes: str, *,
                  truth: bool = False) -> None:
+        from collections import OrderedDict
+
         self.arc, self.site, self.instrument = arc, site, instrument
         self.classes, self.truth = classes, truth
         self._open: tuple | None = None
+        self._kept: OrderedDict[int, np.ndarray] = OrderedDict()
 
     def at(self, time_ns: int, *, sky: np.ndarray | None = None) -> np.ndarray:
         """The classes (h, w) uint8 of the image at ``time_ns`` (as :func:`class_raster`)."""
@@ -233,12 +240,20 @@ class ClassRasters:
             # the same variable without a dask graph per read (lazy, one chunk per row)
             var = self.arc._open_xr(f"{self.site}/products/{name}", chunks=None)["cloud_class"]
             self._open = (name, dim, _times_of(ds, dim), var)
+        if int(time_ns) in self._kept:
+            self._kept.move_to_end(int(time_ns))
+            return self._kept[int(time_ns)]
         name, dim, t, var = self._open
         hit = np.flatnonzero(t == int(time_ns))
         if hit.size == 0:
             raise BadInputError(f"{self.arc.url}:{self.site}/{name}", f"no classes at "
                                 f"{pd.Timestamp(int(time_ns), tz='UTC').isoformat()}")
-        return np.asarray(var.isel({dim: int(hit[-1])}).values, dtype=np.uint8)
+        out = np.asarray(var.isel({dim: int(hit[-1])}).values, dtype=np.uint8)
+        out.flags.writeable = False  # kept and handed out again: nobody may change it
+        self._kept[int(time_ns)] = out
+        if len(self._kept) > self.KEEP:
+            self._kept.popitem(last=False)
+        return out
 
 
 def camera_model(arc: Archive, site: str, instrument: str, camera: str, at_ns: int | None = None):

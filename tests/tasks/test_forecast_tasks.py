@@ -262,3 +262,37 @@ def test_blocks_held_in_memory_write_the_product_of_blocks_in_scratch_stores(twi
     name = mem["product"]
     assert compare_products(Archive(a, "r").product("tiny", name).load(),
                             Archive(b, "r").product("tiny", name).load()) == []
+
+
+def test_class_rasters_keep_the_last_rasters_read(twin):
+    """:class:`ClassRasters` hands a kept raster out again without reading its chunk (the
+    steering re-maps the image a few minutes before an issue when the height changed), equal
+    to a fresh read and read-only; the oldest is dropped beyond ``KEEP``."""
+    from skycast.tasks import forecast_inputs as fi
+
+    url, _ = twin
+    arc = Archive(url, "r")
+    site = arc.sites()[0]
+    inst = "cam"
+    r = fi.ClassRasters(arc, site, inst, "truth", truth=True)
+    fresh = fi.ClassRasters(arc, site, inst, "truth", truth=True)
+    times = fi.frame_times(arc, site, inst, "truth", truth=True)
+    a = r.at(int(times[0]))
+    reads = []
+    name, dim, t, var = r._open
+
+    class Counting:  # the product variable, counting its reads
+        def isel(self, *args, **kw):
+            reads.append(1)
+            return var.isel(*args, **kw)
+
+    r._open = (name, dim, t, Counting())
+    assert r.at(int(times[0])) is a and not reads
+    np.testing.assert_array_equal(a, fresh.at(int(times[0])))
+    with pytest.raises(ValueError):
+        a[0, 0] = 7  # kept rasters are read-only
+    for x in times[1: r.KEEP + 1]:
+        r.at(int(x))
+    assert len(reads) == r.KEEP and int(times[0]) not in r._kept
+    r.at(int(times[0]))
+    assert len(reads) == r.KEEP + 1
