@@ -160,3 +160,45 @@ def test_no_motion_is_unknown_after_the_nowcast():
     np.testing.assert_allclose(sh.fractions[:, 0], [[1, 0, 0, 0], [0, 0, 0, 1]])
     none = raytrace_fractions(None, t, [0.0, 60.0], [40.0, 40.0], [180.0, 180.0])
     assert none.flags == 1 and (none.fractions[..., 3] == 1).all()
+
+
+def _shadow_classes_from_rays(cloud_map, grid, height_m, points, zen, az):
+    """The reference: eq. 6.2 through :func:`skycast.geometry.rays.sun_ray_layer_points` and
+    the grid's cells, point by point arrays (what :func:`shadow_classes` computed before it
+    took the sun's trigonometry once per call)."""
+    from skycast.geometry.rays import sun_ray_layer_points
+    from skycast.motion.cloudmap import NOT_SKY
+
+    e, n = sun_ray_layer_points(np.asarray(points, float), height_m, zen, az,
+                                max_zenith_deg=85.0)
+    col, row = grid.cell_of(e, n)
+    with np.errstate(invalid="ignore"):
+        ci, ri = np.rint(col), np.rint(row)
+        ok = np.isfinite(ci) & np.isfinite(ri) & (ci >= 0) & (ri >= 0) & \
+            (ci < grid.n_east) & (ri < grid.n_north)
+    out = np.full(ok.shape, NOT_SKY, np.uint8)
+    out[ok] = cloud_map[ri[ok].astype(np.int64), ci[ok].astype(np.int64)]
+    return out
+
+
+def test_shadow_classes_equal_the_ray_crossings_point_by_point():
+    """Random layers, maps, suns and ground points (some above the layer, some off the map,
+    suns down to the horizon, (N, 2) points on the ground): :func:`shadow_classes` gives the
+    reference's classes exactly."""
+    from skycast.forecast.shadow import shadow_classes
+    from skycast.motion.cloudmap import CloudMapGrid
+
+    rng = np.random.default_rng(5)
+    for _ in range(400):
+        h = float(rng.choice([200.0, 1500.0, 7000.0]) + rng.uniform(-20, 20))
+        grid = CloudMapGrid.covering(h, max_zenith_deg=80.0, n=int(rng.choice([64, 256])),
+                                     center_enu_m=(rng.uniform(-90, 90), rng.uniform(-90, 90)))
+        m = rng.integers(0, 3, grid.shape).astype(np.uint8)
+        pts = rng.uniform(-12000, 12000, (800, 3)) * [1.0, 1.0, 0.05 * h / 12000 * 40]
+        zen, az = float(rng.uniform(0, 90)), float(rng.uniform(0, 360))
+        got = shadow_classes(m, grid, h, pts, zen, az)
+        np.testing.assert_array_equal(got, _shadow_classes_from_rays(m, grid, h, pts, zen, az))
+        flat = shadow_classes(m, grid, h, pts[:, :2], zen, az)
+        ground = np.concatenate([pts[:, :2], np.zeros((800, 1))], axis=1)
+        np.testing.assert_array_equal(flat, _shadow_classes_from_rays(m, grid, h, ground, zen,
+                                                                      az))
