@@ -19,7 +19,6 @@ FOLDERS = ("skycast", "storage", "tasks", "flows", "bench", "docs")
 CALLS = ("tz_localize", "tz_convert")
 ALLOWED: dict[str, str] = {
     "skycast/times.py": "the one UTC helper itself",
-    "tests/storage/data/v1_writer.py": "a frozen copy of the old-layout writer (migration tests)",
 }
 """Files that may call them, each with the reason."""
 

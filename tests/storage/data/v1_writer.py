@@ -69,10 +69,9 @@ def to_ns(times: Any) -> np.ndarray:
 
     Timezone-aware inputs are converted to UTC; naive inputs are taken as UTC.
     """
-    idx = pd.DatetimeIndex(np.atleast_1d(pd.to_datetime(times)))
-    if idx.tz is not None:
-        idx = idx.tz_convert("UTC").tz_localize(None)
-    return idx.as_unit("ns").asi8.astype("int64")
+    from skycast.times import to_ns as utc_ns
+
+    return utc_ns(times, timezone="UTC", source="times")  # the old rule: naive means UTC
 
 
 def from_ns(ns: Any) -> np.ndarray:
