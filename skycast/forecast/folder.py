@@ -273,6 +273,15 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
         share their training set, so it fits one row per issue
         (:func:`skycast.forecast.combine.blend_archive_kt`).
     """
+    return _blend_weights(components, observed, issue_ns, valid_ns, weight,
+                          window_s=window_s, min_pairs=min_pairs, ridge=ridge, prior=prior,
+                          rows=rows, running_sums=True)
+
+
+def _blend_weights(components, observed, issue_ns, valid_ns, weight, *, window_s, min_pairs,
+                   ridge, prior, rows, running_sums: bool) -> np.ndarray:
+    """:func:`blend_weights`; ``running_sums=False`` selects every training set row by row
+    (:func:`_fit_rows`, the reference of the running sums; ``bench/forecast_kernels.py``)."""
     c = np.asarray(components, float)
     p, q, _ = c.shape
     ksp = c[..., 0]
@@ -290,7 +299,7 @@ def blend_weights(components: np.ndarray, observed: np.ndarray, issue_ns: np.nda
     vn = np.asarray(valid_ns, np.int64)
     for k in range(q):
         g = np.flatnonzero(good[:, k])
-        if np.all(np.diff(it[g]) >= 0) and np.all(np.diff(vn[g, k]) >= 0):
+        if running_sums and np.all(np.diff(it[g]) >= 0) and np.all(np.diff(vn[g, k]) >= 0):
             _fit_windows(out, k, g, fit, it, vn[:, k], d2h[:, k], dim[:, k], y[:, k],
                          wt[:, k], pri, win=win, min_pairs=min_pairs, ridge=ridge)
         else:  # times out of order: each issue's training set selected row by row
@@ -327,8 +336,7 @@ def _fit_windows(out, k, g, fit, it, vk, x1, x2, y, w, pri, *, win, min_pairs, r
         a = np.stack([(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det], axis=-1)
     solved = np.isfinite(a).all(axis=1) & (det != 0)  # a singular system keeps the prior
     a = np.clip(a[solved], 0.0, 1.0)
-    s = a.sum(axis=1, keepdims=True)
-    out[f[solved], k] = np.where(s > 1.0, a / np.where(s > 1.0, s, 1.0), a)
+    out[f[solved], k] = a / np.maximum(a.sum(axis=1, keepdims=True), 1.0)
 
 
 def _fit_rows(out, k, good, fit, it, vk, x1, x2, y, w, pri, *, win, min_pairs, ridge) -> None:

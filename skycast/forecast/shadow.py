@@ -88,22 +88,13 @@ def shadow_classes(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: fl
         lies above the layer.
     """
     m = _check_map(cloud_map, grid)
-    g = np.asarray(ground_enu_m, float)
-    if g.ndim != 2 or g.shape[1] not in (2, 3):
-        raise BadInputError("ground points", f"expected shape (N, 3) or (N, 2), got {g.shape}")
-    zen, az = float(sun_zenith_deg), float(sun_azimuth_deg)
-    if not (zen < max_zenith_deg and zen < 90.0):  # the sun too low: no crossing
-        return np.full(g.shape[0], NOT_SKY, dtype=np.uint8)
-    # eq. 6.2 as :func:`skycast.geometry.rays.sun_ray_layer_points` computes it (the same
-    # operations in the same order, so the same crossings to the bit), with the sun's
-    # tangent, sine and cosine taken once instead of once per point
-    tan_z = np.tan(np.radians(np.array([zen])))[0]
-    a = np.radians(az)
-    dh = float(layer_height_m) - (g[:, 2] if g.shape[1] == 3 else 0.0)
+    e, n = sun_ray_layer_points(np.asarray(ground_enu_m, float), float(layer_height_m),
+                                float(sun_zenith_deg), float(sun_azimuth_deg),
+                                max_zenith_deg=max_zenith_deg)
+    col, row = grid.cell_of(e, n)
     with np.errstate(invalid="ignore"):
-        d = np.where(dh >= 0.0, dh * tan_z, np.nan)
-        ci = np.rint((g[:, 0] + d * np.sin(a) - grid.east_m[0]) / grid.spacing_m)
-        ri = np.rint((g[:, 1] + d * np.cos(a) - grid.north_m[0]) / grid.spacing_m)
+        ci = np.rint(col)
+        ri = np.rint(row)
         ok = (ci >= 0) & (ri >= 0) & (ci < grid.n_east) & (ri < grid.n_north)  # NaN: False
     # one unknown cell past the map's last: every point off the map reads it
     flat = np.where(ok, ri * (grid.n_east + 1) + ci, grid.n_north * (grid.n_east + 1))

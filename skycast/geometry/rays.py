@@ -123,8 +123,15 @@ def layer_intersection(origin_enu_m, zenith_deg, azimuth_deg, height_m, *,
     az = np.radians(np.asarray(azimuth_deg, dtype=float))
     dh = np.asarray(height_m, dtype=float) - o[..., 2]
     with np.errstate(invalid="ignore"):
-        ok = (zen < max_zenith_deg) & (zen < 90.0) & (dh >= 0.0)
-        d = np.where(ok, dh * np.tan(np.radians(np.where(ok, zen, 0.0))), np.nan)
+        if zen.ndim == 0:  # one direction for every origin (the sun): its tangent once
+            if zen < max_zenith_deg and zen < 90.0:
+                tan_z = np.tan(np.radians(zen[None]))[0]  # as an array's element would be
+                d = np.where(dh >= 0.0, dh * tan_z, np.nan)
+            else:
+                d = np.full(dh.shape, np.nan)
+        else:
+            ok = (zen < max_zenith_deg) & (zen < 90.0) & (dh >= 0.0)
+            d = np.where(ok, dh * np.tan(np.radians(np.where(ok, zen, 0.0))), np.nan)
     return o[..., 0] + d * np.sin(az), o[..., 1] + d * np.cos(az)
 
 

@@ -138,27 +138,13 @@ def test_blend_weights_of_chosen_rows_equal_the_full_fit():
     assert not np.array_equal(full[rows], prior[rows])  # the late rows were fitted
 
 
-def _blend_weights_row_by_row(comps, obs, issue, valid, wt, **kw):
-    """The training sets selected row by row (:func:`skycast.forecast.folder._fit_rows`, the
-    path of times out of order) at every horizon: the reference of the running-sum path."""
-    from skycast.forecast import folder
+def _blend_weights_row_by_row(comps, obs, issue, valid, wt, *, prior, rows=None, **kw):
+    """Every training set selected row by row (the path of times out of order) at every
+    horizon: the reference of the running sums."""
+    from skycast.forecast.folder import _blend_weights
 
-    c = np.asarray(comps, float)
-    p, q, _ = c.shape
-    ksp = c[..., 0]
-    d2h = c[..., 1] - ksp
-    dim = np.where(np.isfinite(c[..., 2]), c[..., 2] - ksp, 0.0)
-    y = obs - ksp
-    good = np.isfinite(y) & np.isfinite(d2h) & np.isfinite(wt) & (wt > 0)
-    prior = kw.pop("prior")
-    rows = kw.pop("rows", None)
-    out = prior.copy()
-    fit = np.arange(p) if rows is None else rows
-    for k in range(q):
-        folder._fit_rows(out, k, good[:, k], fit, issue, valid[:, k], d2h[:, k], dim[:, k],
-                         y[:, k], wt[:, k], prior, win=int(kw["window_s"] * 1e9),
-                         min_pairs=kw["min_pairs"], ridge=0.1)
-    return out
+    return _blend_weights(comps, obs, issue, valid, wt, prior=prior, rows=rows, ridge=0.1,
+                          running_sums=False, **kw)
 
 
 def test_blend_weights_from_running_sums_equal_the_row_by_row_fit():

@@ -105,3 +105,21 @@ def test_scattering_angle_of_a_camera_array_equals_the_haversine_form():
     zen.flags.writeable = az.flags.writeable = False
     np.testing.assert_array_equal(scattering_angle_deg(zen, az, 40.0, 130.0),
                                   scattering_angle_deg(zen.copy(), az.copy(), 40.0, 130.0))
+
+
+def test_one_direction_for_all_origins_gives_the_per_origin_crossings_to_the_bit():
+    """``layer_intersection`` takes the tangent once when the direction is one scalar (the sun
+    for every ground point of a forecast); the crossings equal those of the same direction
+    given once per origin, exactly, including origins above the layer and suns at or below
+    ``max_zenith_deg`` / the horizon."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n = 500
+        o = rng.uniform(-5000, 5000, (n, 3)) * [1.0, 1.0, 0.4]
+        h = float(rng.uniform(100, 3000))
+        zen = float(rng.choice([rng.uniform(0, 90), 85.0, 90.0, 95.0]))
+        az = float(rng.uniform(0, 360))
+        e1, n1 = layer_intersection(o, zen, az, h, max_zenith_deg=85.0)
+        e2, n2 = layer_intersection(o, np.full(n, zen), np.full(n, az), h, max_zenith_deg=85.0)
+        np.testing.assert_array_equal(e1, e2)
+        np.testing.assert_array_equal(n1, n2)
