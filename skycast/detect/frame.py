@@ -211,8 +211,8 @@ def detect_frame(radiance: np.ndarray, *, encoding: str = "display",
                  **(method_options or {}))
     rfield = None
     if ratio or projector is not None:
-        rfield = red_blue_ratio(rgb, encoding=encoding)
-        rfield = np.where(ok & (cls != NOT_SKY), rfield, np.nan).astype(np.float32)
+        rfield = red_blue_ratio(rgb, encoding=encoding).astype(np.float32, copy=False)
+        np.putmask(rfield, ~ok | (cls == NOT_SKY), np.float32(np.nan))  # a new array: in place
     cmap = rmap = None
     if projector is not None:
         cmap = projector.to_map(cls, nearest=True)

@@ -75,13 +75,14 @@ def classify_two_thresholds(value: np.ndarray, thin: float, thick: float, *, ris
     """
     v = np.asarray(value, dtype=np.float32)
     sky = _sky(v.shape, sky) & np.isfinite(v)
-    out = np.full(v.shape, NOT_SKY, np.uint8)
     with np.errstate(invalid="ignore"):
         cloud = v > thin if rises else v < thin
         thick_m = v > thick if rises else v < thick
-    out[sky] = CLEAR
-    out[sky & cloud] = THIN
-    out[sky & thick_m] = THICK
+    # thick wins over thin, thin over clear; the pixels off the sky last (whole-array passes,
+    # the same raster as assigning the three classes through the masks in turn)
+    out = cloud.view(np.uint8) * np.uint8(THIN - CLEAR) + np.uint8(CLEAR)
+    np.putmask(out, thick_m, THICK)
+    np.putmask(out, ~sky, NOT_SKY)
     return out
 
 
@@ -116,6 +117,13 @@ def detect_saturation(image: np.ndarray, *, sky: np.ndarray | None = None,
     return _fixed("saturation", saturation(image, encoding=encoding), encoding, thin, thick, sky)
 
 
+def _finite(values) -> np.ndarray:
+    """The finite values of a sample as a flat float64 array (no copy when all are finite)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    ok = np.isfinite(v)
+    return v if ok.all() else v[ok]
+
+
 def min_cross_entropy_threshold(values: np.ndarray, *, bins: int = 256,
                                 max_iter: int = 100) -> float:
     """Minimum-cross-entropy threshold of a sample (Li and Lee 1993, iterative form).
@@ -134,11 +142,10 @@ def min_cross_entropy_threshold(values: np.ndarray, *, bins: int = 256,
     float
         The threshold, in the units of ``values``.
     """
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
-    if v.size < 2 or np.ptp(v) == 0:
+    v = _finite(values)
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 0.0)
+    if v.size < 2 or hi == lo:
         raise ValueError("min_cross_entropy_threshold needs at least two distinct values")
-    lo, hi = float(v.min()), float(v.max())
     hist, edges = np.histogram(v, bins=bins, range=(lo, hi))
     centres = 0.5 * (edges[:-1] + edges[1:]) - lo + (hi - lo) / bins  # > 0
     h = hist.astype(np.float64)
@@ -186,8 +193,7 @@ def hyta_threshold(values: np.ndarray, *, unimodal_std: float = 0.03,
     """The hybrid threshold of Li et al. (2011) on sky values of (B - R) / (B + R), and their
     standard deviation: ``fixed`` when the standard deviation is at most ``unimodal_std``,
     else the minimum-cross-entropy threshold."""
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
+    v = _finite(values)
     sd = float(np.std(v)) if v.size else 0.0
     if v.size < 2 or sd <= unimodal_std or np.ptp(v) == 0:
         return float(fixed), sd

@@ -95,3 +95,32 @@ def test_registry_contract_and_helpers():
     assert cf["total"] == pytest.approx(0.5) and cf["thick"] == pytest.approx(0.5)
     assert np.isnan(cloud_fraction(np.full((3, 3), NOT_SKY, np.uint8))["total"])
     assert get_method("hyta") is get_method("HYTA ")
+
+
+def test_two_thresholds_give_the_classes_assigned_mask_by_mask():
+    """:func:`classify_two_thresholds` against the three classes assigned through their masks
+    in turn (clear on the sky, thin where past ``thin``, thick where past ``thick``): noisy
+    values with NaN, a sky mask, both directions, and a thick threshold on either side of the
+    thin one."""
+    from skycast.detect.thresholds import classify_two_thresholds
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(0.15, 0.12, (120, 170)).astype(np.float32)
+    v[rng.random(v.shape) < 0.05] = np.nan
+    sky = rng.random(v.shape) < 0.7
+    for thin, thick in ((0.1, -0.04), (0.1, 0.25), (0.2, 0.2)):
+        for rises in (False, True):
+            with np.errstate(invalid="ignore"):
+                cloud = v > thin if rises else v < thin
+                dense = v > thick if rises else v < thick
+            ok = sky & np.isfinite(v)
+            want = np.full(v.shape, NOT_SKY, np.uint8)
+            want[ok] = CLEAR
+            want[ok & cloud] = THIN
+            want[ok & dense] = THICK
+            got = classify_two_thresholds(v, thin, thick, rises=rises, sky=sky)
+            assert got.dtype == np.uint8
+            np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(classify_two_thresholds(v, 0.1, 0.0, rises=False),
+                                  classify_two_thresholds(v, 0.1, 0.0, rises=False,
+                                                          sky=np.ones(v.shape, bool)))
