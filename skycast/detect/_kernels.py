@@ -1,7 +1,8 @@
-"""numba kernels of the clear-sky-library classifier (one fused pass per step).
+"""numba kernels of the clear-sky library, its build and its classifier (one fused pass per step).
 
-Each has a numpy reference in :mod:`skycast.detect.csl` (``use_numba=False``); the tests check
-that both agree. ``HAVE_NUMBA`` is False where numba is missing and the references are used.
+Each has a numpy reference in :mod:`skycast.detect.csl` (``use_numba=False``) or
+:mod:`skycast.detect.csl_library` (``ClearSkyLibrary.add_image(use_numba=False)``); the tests
+check that both agree. ``HAVE_NUMBA`` is False where numba is missing and the references are used.
 """
 
 from __future__ import annotations
@@ -92,3 +93,40 @@ if HAVE_NUMBA:
                 s1[p] += q64
                 s2[p] += q64 * q64
         return ok, used
+
+    @numba.njit(cache=True, nogil=True)
+    def csl_accumulate(r, zen, chi, sky, min_chi, zstep, cstep, far_chi, count, rsum, rsumsq,
+                       zb_far, cb_far, v_far):  # pragma: no cover - compiled
+        """One clear image into per-bin sums (:meth:`skycast.detect.csl_library.
+        ClearSkyLibrary.add_image`), pixel by pixel in order as ``np.bincount`` adds them:
+        usable where the RBR ``r``, the zenith and the scattering angle are finite, the zenith
+        below 90 deg, the angle at least ``min_chi`` and ``sky`` holds; bin (zenith / zstep,
+        chi / cstep) truncated and clipped to ``count``'s (n_zenith, n_scattering); ``count``
+        += 1, ``rsum`` += float64(r), ``rsumsq`` += its square. The usable pixels farther than
+        ``far_chi`` from the sun leave their bins and RBR in ``zb_far``, ``cb_far``,
+        ``v_far``. Returns (usable pixels, far pixels)."""
+        nz, nc = count.shape
+        n_ok = 0
+        n_far = 0
+        for p in range(r.shape[0]):
+            x = r[p]
+            z = zen[p]
+            c = chi[p]
+            if not (sky[p] and x == x and abs(x) != np.inf and z == z and abs(z) != np.inf
+                    and c == c and abs(c) != np.inf and z < 90 and c >= min_chi):
+                continue
+            n_ok += 1
+            zb = int(z / zstep)
+            zb = 0 if zb < 0 else (nz - 1 if zb > nz - 1 else zb)
+            cb = int(c / cstep)
+            cb = 0 if cb < 0 else (nc - 1 if cb > nc - 1 else cb)
+            v = np.float64(x)
+            count[zb, cb] += 1
+            rsum[zb, cb] += v
+            rsumsq[zb, cb] += v * v
+            if c > far_chi:
+                zb_far[n_far] = zb
+                cb_far[n_far] = cb
+                v_far[n_far] = v
+                n_far += 1
+        return n_ok, n_far

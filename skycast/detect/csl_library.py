@@ -47,6 +47,11 @@ __all__ = [
 LIBRARY_FORMAT = 1
 """Version of the stored library layout (attribute ``format``)."""
 
+_FAR_DEG = 35.0
+"""Pixels farther than this from the sun [deg] give a clear image's RBR / background
+percentile (the haze correction's reference)."""
+
+
 @dataclass
 class ClearSkyLibrary:
     """Clear-sky RBR statistics per (solar zenith, pixel zenith, scattering angle) bin.
@@ -111,41 +116,61 @@ class ClearSkyLibrary:
 
     def filled_mean(self) -> np.ndarray:
         """:meth:`mean` with empty bins filled from the nearest bin with data (docstring)."""
-        from scipy.ndimage import distance_transform_edt
-
         m = self.mean()
         have = np.isfinite(m)
         if not have.any():
             raise ValueError(f"clear-sky library of {self.instrument} holds no clear pixels")
-        out = m.copy()
         slice_ok = have.any(axis=(1, 2))
-        for i in np.flatnonzero(slice_ok):
-            if not have[i].all():
-                _, idx = distance_transform_edt(~have[i], return_indices=True)
-                out[i] = m[i][idx[0], idx[1]]
-        ok_i = np.flatnonzero(slice_ok)
-        for i in np.flatnonzero(~slice_ok):
-            out[i] = out[ok_i[np.argmin(np.abs(ok_i - i))]]
-        return out
+        return np.stack([_fill_slice(m, have, slice_ok, i) for i in range(m.shape[0])])
 
     def table(self, sun_zenith_deg: float) -> np.ndarray:
         """(n_zenith, n_scattering) float32 background RBR at a solar zenith, linearly
         interpolated between the solar-zenith bin centres of :meth:`filled_mean`."""
-        fm = self._filled()
-        ns = fm.shape[0]
+        ns = self.shape[0]
         x = float(sun_zenith_deg) / self.sun_zenith_step_deg - 0.5
         i0 = int(np.clip(np.floor(x), 0, ns - 1))
         i1 = min(i0 + 1, ns - 1)
         w = float(np.clip(x - i0, 0.0, 1.0)) if i1 > i0 else 0.0
-        return ((1 - w) * fm[i0] + w * fm[i1]).astype(np.float32)
+        return ((1 - w) * self._filled(i0) + w * self._filled(i1)).astype(np.float32)
 
-    def _filled(self) -> np.ndarray:
-        key = (self.version, int(self.count.sum()))
+    def _key(self) -> tuple:
+        return (self.version, int(self.count.sum()))
+
+    def _filled(self, i: int) -> np.ndarray:
+        """Solar-zenith slice ``i`` of :meth:`filled_mean` (read only), each slice filled once
+        while the library is unchanged; a library changed in place by :meth:`add_image` fills
+        again only the slice the image went to (a slice is filled from its own bins, or copies
+        the nearest slice with data)."""
         cache = self.__dict__.setdefault("_cache", {})
-        if cache.get("key") != key:
-            cache["key"] = key
-            cache["filled"] = self.filled_mean()
-        return cache["filled"]
+        if cache.get("key") != self._key():
+            m = self.mean()
+            have = np.isfinite(m)
+            if not have.any():
+                raise ValueError(f"clear-sky library of {self.instrument} holds no clear "
+                                 "pixels")
+            cache.clear()
+            cache.update(key=self._key(), mean=m, have=have, slices={})
+        slice_ok = cache["have"].any(axis=(1, 2))
+        if not slice_ok[i]:  # an empty slice is its nearest filled one's copy
+            ok_i = np.flatnonzero(slice_ok)
+            i = int(ok_i[np.argmin(np.abs(ok_i - i))])
+        if i not in cache["slices"]:
+            cache["slices"][i] = _fill_slice(cache["mean"], cache["have"], slice_ok, i)
+        return cache["slices"][i]
+
+    def _slice_changed(self, sb: int, key_before: tuple) -> None:
+        """After slice ``sb``'s sums changed in place: refresh its mean and drop its filled
+        slice if the cache was current before (``key_before``), else drop the cache."""
+        cache = self.__dict__.get("_cache")
+        if not cache or cache.get("key") != key_before:
+            self.__dict__.pop("_cache", None)
+            return
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cache["mean"][sb] = np.where(self.count[sb] > 0, self.rbr_sum[sb] / self.count[sb],
+                                         np.nan)
+        cache["have"][sb] = np.isfinite(cache["mean"][sb])
+        cache["slices"].pop(sb, None)
+        cache["key"] = self._key()
 
     def lookup(self, zenith_deg: np.ndarray, scattering_deg: np.ndarray,
                sun_zenith_deg: float) -> np.ndarray:
@@ -168,7 +193,8 @@ class ClearSkyLibrary:
                   sun_zenith_deg: float, sun_azimuth_deg: float, *,
                   sky: np.ndarray | None = None, day: str | None = None,
                   min_scattering_deg: float = 2.5, view=None,
-                  scattering_deg: np.ndarray | None = None) -> ClearSkyLibrary:
+                  scattering_deg: np.ndarray | None = None,
+                  use_numba: bool | None = None) -> ClearSkyLibrary:
         """Accumulate the sky pixels of one clear image (in place); returns ``self``.
 
         Pixels within ``min_scattering_deg`` of the sun (the disc) are left out. ``view``: the
@@ -176,8 +202,12 @@ class ClearSkyLibrary:
         its images (the scattering angle without recomputing them). ``scattering_deg``: that
         angle already computed for this image (``view.scattering_deg(sun_zenith_deg,
         sun_azimuth_deg)``, read only), e.g. by a caller that also tested the image for
-        clouds with it.
+        clouds with it. ``use_numba``: the sums in one compiled pass
+        (:func:`skycast.detect._kernels.csl_accumulate`, default where numba is installed) or
+        through ``np.bincount`` (the reference): the same library.
         """
+        from skycast.detect._kernels import HAVE_NUMBA
+
         r = rbr_feature(image, encoding=self.encoding)
         if scattering_deg is not None:
             chi = np.asarray(scattering_deg)
@@ -186,6 +216,9 @@ class ClearSkyLibrary:
                                        sun_azimuth_deg)
         else:
             chi = view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
+        if HAVE_NUMBA if use_numba is None else (use_numba and HAVE_NUMBA):
+            return self._add_compiled(r, np.asarray(zenith_deg), chi, sky, sun_zenith_deg,
+                                      day, min_scattering_deg)
         ok = np.isfinite(r) & np.isfinite(zenith_deg) & np.isfinite(chi) & (zenith_deg < 90)
         ok &= chi >= min_scattering_deg
         if sky is not None:
@@ -198,17 +231,57 @@ class ClearSkyLibrary:
         v = r[ok].astype(np.float64)
         flat = zb * self.shape[2] + cb
         nzc = self.shape[1] * self.shape[2]
+        key_before = self._key()
         self.count[sb] += np.bincount(flat, minlength=nzc).reshape(self.shape[1:])
         self.rbr_sum[sb] += np.bincount(flat, v, minlength=nzc).reshape(self.shape[1:])
         self.rbr_sumsq[sb] += np.bincount(flat, v * v, minlength=nzc).reshape(self.shape[1:])
-        self.__dict__.pop("_cache", None)
+        self._slice_changed(sb, key_before)
         # the clear-image percentile of RBR / background, for the haze correction: the
         # background of the pixels far from the sun (:meth:`lookup` at the bins above: the
         # same values, the pixels here all finite)
-        far = chi[ok] > 35.0
+        far = chi[ok] > _FAR_DEG
         if far.sum() > 50:
             bg = self.table(sun_zenith_deg)[zb[far], cb[far]]
             self.q_sum += float(np.percentile(v[far] / bg, 10))
+            self.q_n += 1
+        if day is not None and day not in self.source_days:
+            self.source_days = sorted([*self.source_days, day])
+        return self
+
+    def _add_compiled(self, r, zen, chi, sky, sun_zenith_deg: float, day, min_chi: float
+                      ) -> ClearSkyLibrary:
+        """:meth:`add_image` after its RBR and scattering angle, the sums in one compiled
+        pass: each bin's sums start from zero for the image and are then added, as the
+        reference's ``np.bincount`` sums are; the steps divide in the arrays' own precision,
+        as numpy does with a Python float."""
+        from skycast.detect._kernels import csl_accumulate
+
+        n = r.size
+        sk = np.ones(n, bool) if sky is None else np.ascontiguousarray(sky, bool).reshape(-1)
+        zen = np.ascontiguousarray(zen).reshape(-1)
+        chi = np.ascontiguousarray(chi).reshape(-1)
+        nz, nc = self.shape[1], self.shape[2]
+        count = np.zeros((nz, nc), np.int64)
+        rsum = np.zeros((nz, nc))
+        rsumsq = np.zeros((nz, nc))
+        zb_far = np.empty(n, np.int64)
+        cb_far = np.empty(n, np.int64)
+        v_far = np.empty(n)
+        n_ok, n_far = csl_accumulate(
+            np.ascontiguousarray(r).reshape(-1), zen, chi, sk, chi.dtype.type(min_chi),
+            zen.dtype.type(self.zenith_step_deg), chi.dtype.type(self.scattering_step_deg),
+            chi.dtype.type(_FAR_DEG), count, rsum, rsumsq, zb_far, cb_far, v_far)
+        if n_ok == 0:
+            return self
+        sb = int(np.clip(sun_zenith_deg / self.sun_zenith_step_deg, 0, self.shape[0] - 1))
+        key_before = self._key()
+        self.count[sb] += count
+        self.rbr_sum[sb] += rsum
+        self.rbr_sumsq[sb] += rsumsq
+        self._slice_changed(sb, key_before)
+        if n_far > 50:
+            bg = self.table(sun_zenith_deg)[zb_far[:n_far], cb_far[:n_far]]
+            self.q_sum += float(np.percentile(v_far[:n_far] / bg, 10))
             self.q_n += 1
         if day is not None and day not in self.source_days:
             self.source_days = sorted([*self.source_days, day])
@@ -286,6 +359,21 @@ class ClearSkyLibrary:
             version=int(a.get("version", 0)),
             source_days=[str(d) for d in (days if isinstance(days, list | tuple) else [days])],
             calibration_id=a.get("calibration_id") or None)
+
+
+def _fill_slice(m: np.ndarray, have: np.ndarray, slice_ok: np.ndarray, i: int) -> np.ndarray:
+    """Slice ``i`` of the mean ``m`` (n_sun, n_zenith, n_scattering) with its empty bins
+    (``~have``) filled from the nearest bin with data (``scipy.ndimage.distance_transform_edt``);
+    a slice without data is the nearest slice with data (``slice_ok``), filled."""
+    from scipy.ndimage import distance_transform_edt
+
+    if not slice_ok[i]:
+        ok_i = np.flatnonzero(slice_ok)
+        i = int(ok_i[np.argmin(np.abs(ok_i - i))])
+    if have[i].all():
+        return m[i].copy()
+    _, idx = distance_transform_edt(~have[i], return_indices=True)
+    return m[i][idx[0], idx[1]]
 
 
 def empty_library(instrument: str, encoding: str = "linear", *, zenith_step_deg: float = 2.0,

@@ -228,3 +228,81 @@ def test_detect_csl_reuses_its_classifier_for_an_equal_library_only(library):
     lib_d.rbr_sum *= 0.8
     got = detect_csl(img, lib_d, geo, sky=sky)
     assert np.array_equal(got, fresh(lib_d)) and not np.array_equal(got, first)
+
+
+def test_compiled_library_sums_equal_the_bincount_sums():
+    """:meth:`ClearSkyLibrary.add_image` through the compiled pass against the ``np.bincount``
+    reference, to the bit: counts, sums, sums of squares, the haze percentile and the days,
+    over images with missing pixels, zeniths and scattering angles exactly on bin edges and at
+    the sun-disc limit, float32 and float64 angles, with and without a sky mask, and an image
+    with no usable pixel."""
+    from skycast.detect._kernels import HAVE_NUMBA
+    from skycast.detect.csl import empty_library
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba is not installed: only the reference runs")
+    rng = np.random.default_rng(6)
+    h = w = 96
+    # bins of 1.7 / 2.3 deg: steps that do not divide exactly (the division's precision shows)
+    libs = [empty_library("cam", "linear", zenith_step_deg=1.7, scattering_step_deg=2.3)
+            for _ in range(2)]
+    step_z, step_c = libs[0].zenith_step_deg, libs[0].scattering_step_deg
+    for k in range(14):
+        img = rng.uniform(0.02, 0.3, (h, w, 3)).astype(np.float32)
+        img[rng.random((h, w)) < 0.03, 0] = np.nan
+        zen = rng.uniform(0, 95, (h, w)).astype(np.float32)
+        edges = (np.arange(w) % 50 * np.float32(step_z)).astype(np.float32)
+        zen[:2] = edges  # on the bin edges, and just below them (float32 division decides)
+        zen[2:4] = np.nextafter(edges, np.float32(0))
+        zen[4, :5] = np.nan
+        chi = rng.uniform(0, 180, (h, w))
+        chi[5] = np.arange(w) % 75 * step_c
+        chi[9] = np.nextafter(np.arange(w) % 75 * step_c, 0)
+        chi[6, :10] = 2.5  # the sun-disc limit, kept
+        chi[6, 10:12] = np.inf
+        chi[7, :10] = 35.0  # the far limit, not far
+        chi[8, :3] = np.nan
+        if k % 2:
+            chi = chi.astype(np.float32)
+        sky = None if k % 3 == 0 else rng.random((h, w)) < 0.8
+        if k == 13:
+            sky = np.zeros((h, w), bool)  # nothing usable: the library is left as it was
+        sz, saz = float(rng.uniform(10, 80)), float(rng.uniform(0, 360))
+        for lib, numba_on in zip(libs, (True, False), strict=True):
+            lib.add_image(img, zen, None, sz, saz, sky=sky, day=f"2014-05-{10 + k % 4}",
+                          scattering_deg=chi, use_numba=numba_on)
+    a, b = libs
+    for name in ("count", "rbr_sum", "rbr_sumsq"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_equal((a.q_sum, a.q_n, a.source_days), (b.q_sum, b.q_n, b.source_days))
+    assert a.q_n > 5 and a.count.sum() > 50_000 and np.isfinite(a.q_sum)
+
+
+def test_library_table_after_each_image_equals_the_table_of_the_filled_mean():
+    """The background table read while a library is built (each filled slice kept, the one
+    an image goes to filled again) against the table interpolated from a fresh
+    :meth:`ClearSkyLibrary.filled_mean` after every image, to the bit: suns that move between
+    solar-zenith slices, slices still empty (copies of their nearest filled one), and a
+    library changed in place behind its back."""
+    from skycast.detect.csl import empty_library
+
+    def fresh_table(lib, sz):
+        fm = lib.filled_mean()
+        x = sz / lib.sun_zenith_step_deg - 0.5
+        i0 = int(np.clip(np.floor(x), 0, fm.shape[0] - 1))
+        i1 = min(i0 + 1, fm.shape[0] - 1)
+        w = float(np.clip(x - i0, 0.0, 1.0)) if i1 > i0 else 0.0
+        return ((1 - w) * fm[i0] + w * fm[i1]).astype(np.float32)
+
+    rng = np.random.default_rng(9)
+    lib = empty_library("cam", "linear")
+    zen = rng.uniform(0, 89, (64, 64)).astype(np.float32)
+    for k in range(24):
+        img = rng.uniform(0.02, 0.3, (64, 64, 3)).astype(np.float32)
+        sz = float([20.0, 21.0, 33.0, 47.5, 62.0, 20.5][k % 6] + rng.uniform(-1, 1))
+        lib.add_image(img, zen, None, sz, 0.0, scattering_deg=rng.uniform(0, 180, (64, 64)))
+        for probe in (sz, 5.0, 40.0, 88.0):
+            np.testing.assert_array_equal(lib.table(probe), fresh_table(lib, probe))
+    lib.rbr_sum[4] *= 1.5  # in place, not through add_image, count unchanged
+    lib.count[4, 0, 0] += 1  # the cache key sees the count
+    np.testing.assert_array_equal(lib.table(22.0), fresh_table(lib, 22.0))
