@@ -4,8 +4,10 @@
   30 s, 7 targets (one fitted row per issue, as the archive forecast fits) and 31 horizons,
   from running sums (the default) and row by row (the reference it replaced), with the largest
   difference of their weights.
-- ``shadow``: :func:`skycast.forecast.shadow.shadow_classes` per call (and as it was before
-  3e0ebc2, a copy here) on the ground points of
+- ``shadow``: :func:`skycast.forecast.shadow.shadow_classes` per call on the ground points
+  factored into their distinct (east, up) and (north, up) pairs (what the forecast passes,
+  :class:`skycast.forecast.targets.FactoredPoints`), point by point (and as it was before
+  3e0ebc2, a copy here), on the ground points of
   the nightly bench's forecast domain (``configs/domains/twin-ucsd-demo.yaml``: a plant
   polygon and six stations), and the ray crossings
   (:func:`skycast.geometry.rays.layer_intersection`) with the sun's zenith given once for all
@@ -73,7 +75,7 @@ def bench_shadow(calls: int) -> dict:
 
     from skycast.config import ForecastDomainConfig
     from skycast.forecast.shadow import shadow_classes
-    from skycast.forecast.targets import grid_from_domain, targets_from_domain
+    from skycast.forecast.targets import FactoredPoints, grid_from_domain, targets_from_domain
     from skycast.geometry.rays import sun_ray_layer_points
     from skycast.motion.cloudmap import CloudMapGrid
     from skycast.storage.configs import default_configs_dir
@@ -114,6 +116,8 @@ def bench_shadow(calls: int) -> dict:
                 out.append(e_n)
         return out
 
+    fp = FactoredPoints.of(pts)
+    fac_s, _ = _cpu(lambda: classes(lambda z, a: shadow_classes(m, grid, 1500.0, fp, z, a)))
     cls_s, _ = _cpu(lambda: classes(lambda z, a: shadow_classes(m, grid, 1500.0, pts, z, a)))
     old_s, _ = _cpu(lambda: classes(before))
     once_s, _ = _cpu(lambda: crossings(False))
@@ -121,9 +125,15 @@ def bench_shadow(calls: int) -> dict:
     suns = suns[:50]  # the comparison on a tenth (kept in memory)
     same_cls = all(np.array_equal(before(z, a), shadow_classes(m, grid, 1500.0, pts, z, a))
                    for z, a in suns)
+    same_fac = all(np.array_equal(shadow_classes(m, grid, 1500.0, fp, z, a),
+                                  shadow_classes(m, grid, 1500.0, pts, z, a)) for z, a in suns)
     same = all(np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
                for a, b in zip(crossings(False, True), crossings(True, True), strict=True))
     return {"ground_points": int(n), "calls": calls,
+            "distinct_east_up_north_up_pairs": [int(fp.east_up.shape[0]),
+                                                int(fp.north_up.shape[0])],
+            "factored_points_cpu_ms_per_call": round(fac_s / calls * 1e3, 3),
+            "factored_equal_to_the_bit": bool(same_fac),
             "shadow_classes_cpu_ms_per_call": round(cls_s / calls * 1e3, 3),
             "shadow_classes_before_cpu_ms_per_call": round(old_s / calls * 1e3, 3),
             "classes_equal_to_the_bit": bool(same_cls),

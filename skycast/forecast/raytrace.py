@@ -201,8 +201,9 @@ def raytrace_fractions(obs: CloudObservation | None, targets: ForecastTargets, h
                 cls[~on_grid] = shadow_classes(maps[k], obs.grid, obs.layer_height_m, off_pts,
                                                zen[k], az[k], max_zenith_deg=max_sun_zenith_deg)
         else:
-            cls = shadow_classes(maps[k], obs.grid, obs.layer_height_m, targets.points_enu_m,
-                                 zen[k], az[k], max_zenith_deg=max_sun_zenith_deg)
+            cls = shadow_classes(maps[k], obs.grid, obs.layer_height_m,
+                                 targets.factored_points, zen[k], az[k],
+                                 max_zenith_deg=max_sun_zenith_deg)
         fr[k] = class_fractions(cls, targets)
     return IssueShadows(fr, smaps, flags)
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from skycast.errors import BadInputError
-from skycast.forecast.targets import ForecastTargets, ShadowGrid
+from skycast.forecast.targets import FactoredPoints, ForecastTargets, ShadowGrid
 from skycast.geometry.rays import sun_ray_layer_points
 from skycast.motion.cloudmap import NOT_SKY, CloudMapGrid
 
@@ -76,8 +76,10 @@ def shadow_classes(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: fl
     grid : skycast.motion.cloudmap.CloudMapGrid
     layer_height_m : float
         Layer height on the ground points' vertical datum (above the reference camera) [m].
-    ground_enu_m : array_like (N, 3)
-        Ground points (east, north, up) [m].
+    ground_enu_m : array_like (N, 3) or FactoredPoints
+        Ground points (east, north, up) [m]; as :class:`~skycast.forecast.targets.
+        FactoredPoints` (the same classes) the crossings are computed for their distinct
+        (east, up) and (north, up) pairs only.
     sun_zenith_deg, sun_azimuth_deg : float
         Sun position at the valid time [deg].
 
@@ -88,6 +90,9 @@ def shadow_classes(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: fl
         lies above the layer.
     """
     m = _check_map(cloud_map, grid)
+    if isinstance(ground_enu_m, FactoredPoints):
+        return _factored_classes(m, grid, layer_height_m, ground_enu_m, sun_zenith_deg,
+                                 sun_azimuth_deg, max_zenith_deg)
     e, n = sun_ray_layer_points(np.asarray(ground_enu_m, float), float(layer_height_m),
                                 float(sun_zenith_deg), float(sun_azimuth_deg),
                                 max_zenith_deg=max_zenith_deg)
@@ -101,6 +106,31 @@ def shadow_classes(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: fl
     pad = np.full((grid.n_north + 1, grid.n_east + 1), NOT_SKY, dtype=np.uint8)
     pad[:-1, :-1] = m
     return np.take(pad.reshape(-1), flat.astype(np.int64))
+
+
+def _factored_classes(m: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
+                      fp: FactoredPoints, sun_zenith_deg: float, sun_azimuth_deg: float,
+                      max_zenith_deg: float) -> np.ndarray:
+    """:func:`shadow_classes` of factored points: the crossings' columns from the distinct
+    (east, up) pairs, their rows from the (north, up) pairs (the same numbers as per point),
+    an index off the map replaced by the padding's (a point whose row or column is off the
+    map reads the unknown padding, as when both are tested per point)."""
+    args = (float(layer_height_m), float(sun_zenith_deg), float(sun_azimuth_deg))
+    e, _ = sun_ray_layer_points(fp.east_up, *args,
+                                max_zenith_deg=max_zenith_deg)
+    _, n = sun_ray_layer_points(fp.north_up, *args,
+                                max_zenith_deg=max_zenith_deg)
+    col, _ = grid.cell_of(e, 0.0)
+    _, row = grid.cell_of(0.0, n)
+    with np.errstate(invalid="ignore"):
+        ci = np.rint(col)
+        ri = np.rint(row)
+        ci = np.where((ci >= 0) & (ci < grid.n_east), ci, grid.n_east).astype(np.int64)
+        ri = np.where((ri >= 0) & (ri < grid.n_north), ri, grid.n_north).astype(np.int64)
+    pad = np.full((grid.n_north + 1, grid.n_east + 1), NOT_SKY, dtype=np.uint8)
+    pad[:-1, :-1] = m
+    flat = ri[fp.north_of] * (grid.n_east + 1) + ci[fp.east_of]
+    return np.take(pad.reshape(-1), flat)
 
 
 def shadow_map(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: float,

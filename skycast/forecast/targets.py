@@ -27,7 +27,7 @@ import numpy as np
 
 from skycast.errors import BadInputError, ConfigError
 
-__all__ = ["ShadowGrid", "ForecastTargets", "build_targets", "point_targets", "polygon_targets",
+__all__ = ["ShadowGrid", "ForecastTargets", "FactoredPoints", "build_targets", "point_targets", "polygon_targets",
            "targets_from_domain", "grid_from_domain", "concat_targets", "points_in_polygon"]
 
 
@@ -90,6 +90,54 @@ class ShadowGrid:
         r = np.floor((np.asarray(north_m, float) - self.origin_enu_m[1]) / self.spacing_m)
         ok = (c >= 0) & (c < self.shape[1]) & (r >= 0) & (r < self.shape[0])
         return np.where(ok, r, -1).astype(np.int64), np.where(ok, c, -1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class FactoredPoints:
+    """Ground points as their distinct (east, up) and (north, up) pairs.
+
+    Where a point's sun ray crosses a layer (eq. 6.2, ``x_s = x_g + (H - h_g) tan(theta_s)
+    (sin phi_s, cos phi_s)``), the east coordinate depends on the point's east and height
+    only, the north on its north and height: the crossings of N points are those of the
+    distinct pairs, gathered (a plant rasterised on a grid has about as many distinct pairs as
+    grid columns and rows, against columns times rows of points).
+
+    Attributes
+    ----------
+    points_enu_m : ndarray (N, 3)
+        The points (east, north, up) [m].
+    east_up, north_up : ndarray (Ne, 3), (Nn, 3)
+        Origins holding the distinct (east, up), (north, up) pairs (the other coordinate 0).
+    east_of, north_of : ndarray (N,) int64
+        Each point's row of ``east_up`` and of ``north_up``.
+    """
+
+    points_enu_m: np.ndarray
+    east_up: np.ndarray
+    north_up: np.ndarray
+    east_of: np.ndarray
+    north_of: np.ndarray
+
+    @classmethod
+    def of(cls, points_enu_m) -> FactoredPoints:
+        """Factor ground points (N, 3) [m] (or (N, 2), up = 0)."""
+        p = np.asarray(points_enu_m, float)
+        if p.ndim != 2 or p.shape[1] not in (2, 3):
+            raise BadInputError("ground points", f"(N, 3) or (N, 2) expected, got {p.shape}")
+        if p.shape[1] == 2:
+            p = np.concatenate([p, np.zeros((p.shape[0], 1))], axis=1)
+        eu, e_of = np.unique(p[:, [0, 2]], axis=0, return_inverse=True)
+        nu, n_of = np.unique(p[:, [1, 2]], axis=0, return_inverse=True)
+        east_up = np.zeros((eu.shape[0], 3))
+        east_up[:, [0, 2]] = eu
+        north_up = np.zeros((nu.shape[0], 3))
+        north_up[:, [1, 2]] = nu
+        return cls(p, east_up, north_up, e_of.reshape(-1).astype(np.int64),
+                   n_of.reshape(-1).astype(np.int64))
+
+    @property
+    def n_points(self) -> int:
+        return int(self.points_enu_m.shape[0])
 
 
 @dataclass(frozen=True)
@@ -171,6 +219,15 @@ class ForecastTargets:
     def code_base(self) -> np.ndarray:
         """``4 * index`` (N,): the first bin of each point's target in class counts."""
         return self._code_base
+
+    @property
+    def factored_points(self) -> FactoredPoints:
+        """:attr:`points_enu_m` factored for the ray trace (:class:`FactoredPoints`, made once)."""
+        f = self.__dict__.get("_factored")
+        if f is None:
+            f = FactoredPoints.of(self.points_enu_m)
+            object.__setattr__(self, "_factored", f)
+        return f
 
 
 def build_targets(parts) -> ForecastTargets:

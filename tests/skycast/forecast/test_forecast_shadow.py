@@ -22,6 +22,7 @@ from skycast.forecast.shadow import (
     unit_height_offset,
 )
 from skycast.forecast.targets import (
+    FactoredPoints,
     ShadowGrid,
     point_targets,
     points_in_polygon,
@@ -198,6 +199,15 @@ def test_shadow_classes_equal_the_ray_crossings_point_by_point():
         zen, az = float(rng.uniform(0, 90)), float(rng.uniform(0, 360))
         got = shadow_classes(m, grid, h, pts, zen, az)
         np.testing.assert_array_equal(got, _shadow_classes_from_rays(m, grid, h, pts, zen, az))
+        # factored: the points on a grid of a few heights (shared east / north / up values)
+        # and the random ones, repeated
+        gx, gy = np.meshgrid(np.arange(-40, 40) * 37.5, np.arange(-30, 30) * 37.5)
+        grid_pts = np.stack([gx.ravel(), gy.ravel(),
+                             rng.choice([0.0, 3.0, 0.05 * h], gx.size)], axis=1)
+        both = np.concatenate([grid_pts, pts, pts[:50]])
+        np.testing.assert_array_equal(
+            shadow_classes(m, grid, h, FactoredPoints.of(both), zen, az),
+            _shadow_classes_from_rays(m, grid, h, both, zen, az))
         flat = shadow_classes(m, grid, h, pts[:, :2], zen, az)
         ground = np.concatenate([pts[:, :2], np.zeros((800, 1))], axis=1)
         np.testing.assert_array_equal(flat, _shadow_classes_from_rays(m, grid, h, ground, zen,
