@@ -188,11 +188,32 @@ def _projector_for(archive: str, site: str, instrument: str, model_key: str, hei
     return proj, sky, kind, band
 
 
+_MODEL_KEYS: dict[tuple, str] = {}
+""":func:`_model_key` per (archive, snapshot, site, instrument, camera): a committed snapshot
+never changes, so its camera is looked up once (a look-up reads the calibrations, about 70 ms,
+and every block of images asked for it)."""
+
+
+def _snapshot_model_key(arc: Archive, site: str, instrument: str, camera: str) -> str:
+    """:func:`_model_key` of what ``arc`` reads, looked up once per committed snapshot."""
+    snap = arc.snapshot_id
+    if snap is None:  # inside a transaction: what it wrote so far
+        return _model_key(arc, site, instrument, camera)
+    k = (arc.url, snap, site, instrument, camera)
+    if k not in _MODEL_KEYS:
+        if len(_MODEL_KEYS) > 64:
+            _MODEL_KEYS.clear()
+        _MODEL_KEYS[k] = _model_key(arc, site, instrument, camera)
+    return _MODEL_KEYS[k]
+
+
 def _projector(archive: str, site: str, instrument: str, camera: str, height_m: float,
-               map_px: int):
+               map_px: int, *, arc: Archive | None = None):
     """``(projector, sky, kind, band)`` of ``camera``'s current model at ``height_m``
-    (cached per model and height; the view directions per model)."""
-    key = _model_key(Archive(archive, "r"), site, instrument, camera)
+    (cached per model and height; the view directions per model; the model per committed
+    snapshot of the archive). ``arc``: the archive as already opened (read only)."""
+    arc = Archive(archive, "r") if arc is None else arc
+    key = _snapshot_model_key(arc, site, instrument, camera)
     return _projector_for(archive, site, instrument, key, float(height_m), int(map_px))
 
 
@@ -268,7 +289,7 @@ def estimate_block(archive: str, site: str, instrument: str, times: list[str], *
     single_threaded_in_dask_worker()
     arc = Archive(archive, "r")
     proj, sky, kind, band = _projector(archive, site, instrument, camera, float(height_m),
-                                       map_px)
+                                       map_px, arc=arc)
     fn = get_method(method)
     prepare = getattr(fn, "prepare", None)  # a dense method's per-map step
     # a dense method's prepare smooths by one cell first, as the NCC vectors' maps are: the

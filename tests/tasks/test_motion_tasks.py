@@ -217,6 +217,41 @@ def test_cached_camera_views_follow_a_newer_calibration(twin, tmp_path):
     assert not np.array_equal(second.pixel_coords[0], first.pixel_coords[0])
 
 
+def test_the_camera_is_looked_up_once_per_snapshot(twin, tmp_path, monkeypatch):
+    """Blocks read from one committed snapshot look the camera up once; a commit (a new
+    calibration) is a new snapshot and its camera is looked up again, and used."""
+    import shutil
+
+    import pandas as pd
+
+    from skycast.camera.model import CameraModel
+    from skycast.storage.calibrations import store_calibration
+    from skycast.tasks import motion as M
+
+    url = str(tmp_path / "a.zarr")
+    shutil.copytree(twin, url)
+    arc = Archive(url, "a")
+    truth = M.camera_model_for(arc, "tiny", "cam", "truth")
+    store_calibration(arc, "tiny", "cam", truth, valid_from=pd.Timestamp("2024-05-01", tz="UTC"))
+    calls = []
+    real = M._model_key
+    monkeypatch.setattr(M, "_model_key", lambda *a: calls.append(a[1:]) or real(*a))
+    times = M.plan_motion(url, "tiny", "cam", block_size=4)[:3]
+    first = [M.estimate_block(url, "tiny", "cam", b, method="dis", height_m=1500.0,
+                              camera="calibration") for b in times]
+    assert len(calls) == 1
+    d = truth.to_dict()
+    d["x0_px"] = float(d["x0_px"]) + 3.0
+    store_calibration(arc, "tiny", "cam", CameraModel.from_dict(d),
+                      valid_from=pd.Timestamp("2024-05-02", tz="UTC"))
+    again = M.estimate_block(url, "tiny", "cam", times[0], method="dis", height_m=1500.0,
+                             camera="calibration")
+    assert len(calls) == 2
+    proj = M._projector(url, "tiny", "cam", "calibration", 1500.0, 256)[0]
+    assert proj.model.to_dict()["x0_px"] == d["x0_px"]
+    assert len(first[0]) == len(again)
+
+
 def test_frame_ratio_map_equals_detect_frame_with_the_projector(twin):
     """The motion task remaps only the red-blue ratio (seed eq. 6.1) onto the cloud map, not the
     classes it does not use; its map and cloud fraction are those of ``detect_frame`` given the
