@@ -92,7 +92,16 @@ class ChunkLedger:
 
     def done_mask(self) -> np.ndarray:
         """Boolean array, one element per chunk: finished or not."""
-        return np.asarray(self.array[:]) > 0
+        return self._values(0, len(self)) > 0
+
+    def _values(self, lo: int, hi: int) -> np.ndarray:
+        """The ledger's elements ``lo:hi`` (int64): ``self.array[lo:hi]``, the chunks fetched
+        from the store in one batch where the array is the ledger's own layout (one int64
+        element per chunk, bytes and optionally zstd codecs). Zarr reads one chunk at a time,
+        about 0.3 ms each: 0.4 s for a 12-hour day's 1,411 slots, read by every stage."""
+        fast = _batch_reader(self.array) if hi - lo >= 16 else None
+        got = fast(lo, hi) if fast is not None else None
+        return np.asarray(self.array[lo:hi], np.int64) if got is None else got
 
     def done_at(self, chunks) -> np.ndarray:
         """Whether each of ``chunks`` (indices, shape (n,)) was finished: reads only the span
@@ -103,9 +112,57 @@ class ChunkLedger:
         inside = (idx >= 0) & (idx < len(self))
         if inside.any():
             lo, hi = int(idx[inside].min()), int(idx[inside].max()) + 1
-            out[inside] = np.asarray(self.array[lo:hi])[idx[inside] - lo] > 0
+            out[inside] = self._values(lo, hi)[idx[inside] - lo] > 0
         return out
 
     def count(self) -> int:
         """Number of finished chunks."""
         return int(self.done_mask().sum())
+
+
+def _batch_reader(array: zarr.Array):
+    """``read(lo, hi) -> int64 array`` of a ledger array's elements fetched in one
+    ``get_partial_values`` call of its store and decoded here (None when a chunk in the span
+    was never written and the store cannot say so: Zarr reads those), or None where the
+    array is not
+    laid out as a ledger (one little-endian int64 element per chunk, codecs ``bytes`` and
+    optionally ``zstd``, no sharding) or its store is not an icechunk store (the archive's):
+    the caller then reads through Zarr.
+    A chunk never written is the fill value, as Zarr reads it."""
+    from zarr.codecs import BytesCodec, ZstdCodec
+    from zarr.core.buffer import default_buffer_prototype
+    from zarr.core.sync import sync
+
+    meta = array.metadata
+    codecs = tuple(getattr(meta, "codecs", ()))
+    if (getattr(meta, "zarr_format", None) != 3 or array.ndim != 1 or array.chunks != (1,)
+            or array.dtype != np.dtype("int64") or not codecs
+            or not isinstance(codecs[0], BytesCodec)
+            or (codecs[0].endian is not None and codecs[0].endian.value != "little")
+            or not all(isinstance(c, ZstdCodec) for c in codecs[1:]) or len(codecs) > 2):
+        return None
+    store, prefix = array.store_path.store, array.store_path.path
+    if not type(store).__module__.startswith("icechunk"):  # its batch reads give None for a
+        return None  # missing chunk (a local Zarr store's raise)
+    zstd = None
+    if len(codecs) == 2:
+        from numcodecs import Zstd
+
+        zstd = Zstd()
+    fill = np.int64(meta.fill_value if meta.fill_value is not None else 0)
+
+    def read(lo: int, hi: int) -> np.ndarray | None:
+        keys = [(f"{prefix}/{meta.encode_chunk_key((i,))}" if prefix
+                 else meta.encode_chunk_key((i,)), None) for i in range(lo, hi)]
+        try:
+            bufs = sync(store.get_partial_values(default_buffer_prototype(), keys))
+        except TypeError:  # icechunk 1.1's batch read fails on a chunk never written (None)
+            return None
+        out = np.full(hi - lo, fill, np.int64)
+        for k, b in enumerate(bufs):
+            if b is not None:
+                raw = b.to_bytes()
+                out[k] = np.frombuffer(zstd.decode(raw) if zstd is not None else raw, "<i8")[0]
+        return out
+
+    return read

@@ -127,11 +127,12 @@ def _site_latlon(arc: Archive, site: str):
 
 
 def _static_sky(arc: Archive, site: str, instrument: str, shape, *,
-                found: bool = True, csl: str | None = None) -> np.ndarray | None:
+                found: bool = True, csl: str | None = None,
+                csl_ds: xr.Dataset | None = None) -> np.ndarray | None:
     """The static sky mask of an instrument, if any: not in the instrument config's
     obstruction mask (non-zero = obstructed) and, with ``found``, not in the obstruction mask
     found from its images and stored with its clear-sky library (``static_obstruction``; the
-    product ``csl``, default ``csl/<instrument>``)."""
+    product ``csl``, default ``csl/<instrument>``; ``csl_ds``: that product already read)."""
     inst = arc.instrument_config(site, instrument)
     sky = None
     if inst is not None and inst.obstruction_mask:
@@ -143,20 +144,22 @@ def _static_sky(arc: Archive, site: str, instrument: str, shape, *,
                                 f"does not match the images {tuple(shape)}")
         sky = ~obstructed
     if found:
-        stored = _stored_obstruction(arc, site, instrument, csl)
+        stored = _stored_obstruction(arc, site, instrument, csl, ds=csl_ds)
         if stored is not None and stored.shape == tuple(shape):
             sky = ~stored if sky is None else (sky & ~stored)
     return sky
 
 
 def _stored_obstruction(arc: Archive, site: str, instrument: str,
-                        csl: str | None = None) -> np.ndarray | None:
+                        csl: str | None = None, *, ds: xr.Dataset | None = None
+                        ) -> np.ndarray | None:
     """The obstruction mask stored with the instrument's clear-sky library (product ``csl``,
-    default ``csl/<instrument>``), or None."""
-    try:
-        ds = arc.product(site, csl or csl_product_name(instrument))
-    except KeyError:
-        return None
+    default ``csl/<instrument>``; ``ds``: that product already read), or None."""
+    if ds is None:
+        try:
+            ds = arc.product(site, csl or csl_product_name(instrument))
+        except KeyError:
+            return None
     if "static_obstruction" not in ds:
         return None
     return np.asarray(ds["static_obstruction"].values) > 0
@@ -322,7 +325,16 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                             "the detection was planned with (a calibration seeded from the "
                             "twin's truth and a blind one in one window?): plan the windows "
                             "apart")
-    lib = load_csl(archive, site, instrument, csl_name) if method == "csl" else None
+    # the library's product read once: the library and the obstruction mask stored with it
+    try:
+        csl_ds = arc.product(site, csl_name).load()
+    except KeyError:
+        csl_ds = None
+    lib = None
+    if method == "csl" and csl_ds is not None:
+        from skycast.detect.csl import ClearSkyLibrary
+
+        lib = ClearSkyLibrary.from_dataset(csl_ds)
     geo_needed = needs_geometry(method)
     zen = az = vv = None
     if model is not None:
@@ -330,7 +342,7 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
     if geo_needed and (zen is None or cfg is None):
         raise BadInputError(f"{archive}:{site}/{instrument}",
                             f"method {method} needs a calibration and the site position")
-    sky_static = _static_sky(arc, site, instrument, (h, w), csl=csl_name)
+    sky_static = _static_sky(arc, site, instrument, (h, w), csl=csl_name, csl_ds=csl_ds)
     if zen is not None:
         sky_base = np.isfinite(zen) if sky_static is None else np.isfinite(zen) & sky_static
     else:
