@@ -151,9 +151,7 @@ class ClearSkyLibrary:
             cache.clear()
             cache.update(key=self._key(), mean=m, have=have, slices={})
         slice_ok = cache["have"].any(axis=(1, 2))
-        if not slice_ok[i]:  # an empty slice is its nearest filled one's copy
-            ok_i = np.flatnonzero(slice_ok)
-            i = int(ok_i[np.argmin(np.abs(ok_i - i))])
+        i = _nearest_slice_with_data(slice_ok, i)  # an empty slice is that one's copy
         if i not in cache["slices"]:
             cache["slices"][i] = _fill_slice(cache["mean"], cache["have"], slice_ok, i)
         return cache["slices"][i]
@@ -216,44 +214,54 @@ class ClearSkyLibrary:
                                        sun_azimuth_deg)
         else:
             chi = view.scattering_deg(sun_zenith_deg, sun_azimuth_deg)
-        if HAVE_NUMBA if use_numba is None else (use_numba and HAVE_NUMBA):
-            return self._add_compiled(r, np.asarray(zenith_deg), chi, sky, sun_zenith_deg,
-                                      day, min_scattering_deg)
-        ok = np.isfinite(r) & np.isfinite(zenith_deg) & np.isfinite(chi) & (zenith_deg < 90)
-        ok &= chi >= min_scattering_deg
-        if sky is not None:
-            ok &= np.asarray(sky, bool)
-        if not ok.any():
+        compiled = HAVE_NUMBA if use_numba is None else (use_numba and HAVE_NUMBA)
+        sums = (self._image_sums_compiled if compiled else self._image_sums)(
+            r, np.asarray(zenith_deg), chi, sky, min_scattering_deg)
+        if sums is None:  # no usable pixel
             return self
-        zb = self._zbin(zenith_deg[ok])
-        cb = np.clip((chi[ok] / self.scattering_step_deg).astype(int), 0, self.shape[2] - 1)
+        count, rsum, rsumsq, zb_far, cb_far, v_far = sums
         sb = int(np.clip(sun_zenith_deg / self.sun_zenith_step_deg, 0, self.shape[0] - 1))
-        v = r[ok].astype(np.float64)
-        flat = zb * self.shape[2] + cb
-        nzc = self.shape[1] * self.shape[2]
         key_before = self._key()
-        self.count[sb] += np.bincount(flat, minlength=nzc).reshape(self.shape[1:])
-        self.rbr_sum[sb] += np.bincount(flat, v, minlength=nzc).reshape(self.shape[1:])
-        self.rbr_sumsq[sb] += np.bincount(flat, v * v, minlength=nzc).reshape(self.shape[1:])
+        self.count[sb] += count
+        self.rbr_sum[sb] += rsum
+        self.rbr_sumsq[sb] += rsumsq
         self._slice_changed(sb, key_before)
         # the clear-image percentile of RBR / background, for the haze correction: the
         # background of the pixels far from the sun (:meth:`lookup` at the bins above: the
         # same values, the pixels here all finite)
-        far = chi[ok] > _FAR_DEG
-        if far.sum() > 50:
-            bg = self.table(sun_zenith_deg)[zb[far], cb[far]]
-            self.q_sum += float(np.percentile(v[far] / bg, 10))
+        if v_far.size > 50:
+            bg = self.table(sun_zenith_deg)[zb_far, cb_far]
+            self.q_sum += float(np.percentile(v_far / bg, 10))
             self.q_n += 1
         if day is not None and day not in self.source_days:
             self.source_days = sorted([*self.source_days, day])
         return self
 
-    def _add_compiled(self, r, zen, chi, sky, sun_zenith_deg: float, day, min_chi: float
-                      ) -> ClearSkyLibrary:
-        """:meth:`add_image` after its RBR and scattering angle, the sums in one compiled
-        pass: each bin's sums start from zero for the image and are then added, as the
-        reference's ``np.bincount`` sums are; the steps divide in the arrays' own precision,
-        as numpy does with a Python float."""
+    def _image_sums(self, r, zen, chi, sky, min_chi: float):
+        """One image's per-bin (count, RBR sum, RBR sum of squares), each (n_zenith,
+        n_scattering), and the zenith bin, scattering bin and RBR of its usable pixels far
+        from the sun, through ``np.bincount`` (the reference); None without a usable pixel."""
+        ok = np.isfinite(r) & np.isfinite(zen) & np.isfinite(chi) & (zen < 90)
+        ok &= chi >= min_chi
+        if sky is not None:
+            ok &= np.asarray(sky, bool)
+        if not ok.any():
+            return None
+        zb = self._zbin(zen[ok])
+        cb = np.clip((chi[ok] / self.scattering_step_deg).astype(int), 0, self.shape[2] - 1)
+        v = r[ok].astype(np.float64)
+        flat = zb * self.shape[2] + cb
+        nzc = self.shape[1] * self.shape[2]
+        far = chi[ok] > _FAR_DEG
+        return (np.bincount(flat, minlength=nzc).reshape(self.shape[1:]),
+                np.bincount(flat, v, minlength=nzc).reshape(self.shape[1:]),
+                np.bincount(flat, v * v, minlength=nzc).reshape(self.shape[1:]),
+                zb[far], cb[far], v[far])
+
+    def _image_sums_compiled(self, r, zen, chi, sky, min_chi: float):
+        """:meth:`_image_sums` in one compiled pass (:func:`skycast.detect._kernels.
+        csl_accumulate`): the pixels in the same order, so the same sums; the steps divide in
+        the arrays' own precision, as numpy does with a Python float."""
         from skycast.detect._kernels import csl_accumulate
 
         n = r.size
@@ -272,20 +280,8 @@ class ClearSkyLibrary:
             zen.dtype.type(self.zenith_step_deg), chi.dtype.type(self.scattering_step_deg),
             chi.dtype.type(_FAR_DEG), count, rsum, rsumsq, zb_far, cb_far, v_far)
         if n_ok == 0:
-            return self
-        sb = int(np.clip(sun_zenith_deg / self.sun_zenith_step_deg, 0, self.shape[0] - 1))
-        key_before = self._key()
-        self.count[sb] += count
-        self.rbr_sum[sb] += rsum
-        self.rbr_sumsq[sb] += rsumsq
-        self._slice_changed(sb, key_before)
-        if n_far > 50:
-            bg = self.table(sun_zenith_deg)[zb_far[:n_far], cb_far[:n_far]]
-            self.q_sum += float(np.percentile(v_far[:n_far] / bg, 10))
-            self.q_n += 1
-        if day is not None and day not in self.source_days:
-            self.source_days = sorted([*self.source_days, day])
-        return self
+            return None
+        return count, rsum, rsumsq, zb_far[:n_far], cb_far[:n_far], v_far[:n_far]
 
     def merge(self, other: ClearSkyLibrary) -> ClearSkyLibrary:
         """A new library with the statistics of both (days of ``other`` already in ``self``
@@ -361,15 +357,22 @@ class ClearSkyLibrary:
             calibration_id=a.get("calibration_id") or None)
 
 
+def _nearest_slice_with_data(slice_ok: np.ndarray, i: int) -> int:
+    """``i`` if solar-zenith slice ``i`` holds data, else the nearest slice that does (the
+    lower one of two as near)."""
+    if slice_ok[i]:
+        return int(i)
+    ok_i = np.flatnonzero(slice_ok)
+    return int(ok_i[np.argmin(np.abs(ok_i - i))])
+
+
 def _fill_slice(m: np.ndarray, have: np.ndarray, slice_ok: np.ndarray, i: int) -> np.ndarray:
     """Slice ``i`` of the mean ``m`` (n_sun, n_zenith, n_scattering) with its empty bins
     (``~have``) filled from the nearest bin with data (``scipy.ndimage.distance_transform_edt``);
     a slice without data is the nearest slice with data (``slice_ok``), filled."""
     from scipy.ndimage import distance_transform_edt
 
-    if not slice_ok[i]:
-        ok_i = np.flatnonzero(slice_ok)
-        i = int(ok_i[np.argmin(np.abs(ok_i - i))])
+    i = _nearest_slice_with_data(slice_ok, i)
     if have[i].all():
         return m[i].copy()
     _, idx = distance_transform_edt(~have[i], return_indices=True)
