@@ -107,8 +107,11 @@ PARALLEL_STAGES = {"calibrate", "detect", "motion", "height", "forecast"}
 """Stages whose instruments (or, for height, parts of the day) run at once (``threads``)."""
 
 WORKER_MODULES = ("skycast.tasks.calibrate", "skycast.tasks.detect", "skycast.tasks.motion",
-                  "skycast.tasks.height", "skycast.tasks.forecast")
-"""What an instrument worker process imports as it starts."""
+                  "skycast.tasks.height", "skycast.tasks.forecast", "skycast.detect.csl",
+                  "skycast.detect.frame", "skycast.motion.ncc", "skycast.camera.solar",
+                  "pvlib", "scipy.stats")
+"""What an instrument worker process imports as it starts, beside the ingest stage: the stage
+modules and what their functions import on first use (pvlib and scipy.stats, about 0.7 s)."""
 
 
 def run_site_day(archive: str, config_json: str, site: str, day: str, *,
