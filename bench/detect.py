@@ -6,6 +6,9 @@ Usage::
 
 - ``csl``: one 1748 x 1748 USI-size image with the per-camera geometry precomputed
   (:class:`skycast.detect.csl.CslClassifier`), one thread; ms per image (numba and numpy).
+- ``csl_build``: the clear-sky library build's per-image step (``add_image``) on 40 synthetic
+  clear 1000 x 1000 images, with the compiled sums and with ``np.bincount``, and the whole
+  filled table once (:func:`bench_csl_build`); CPU ms per image.
 - ``learned``: the shipped model on a 1748 x 1748 image (runs at 400 px longest side) and on a
   600 x 600 patch, one thread (LightGBM ``num_threads=1``); s per image.
 - ``learned_hdr``: the shipped HDR model on a twin HDR frame of 320 x 320 (its run size) and
@@ -101,6 +104,46 @@ def bench_csl(size: int, repeats: int) -> dict:
     return {"image_px": [size, size], "sky_pixels": int(np.isfinite(zen).sum()), **out}
 
 
+def bench_csl_build(size: int, n_images: int) -> dict:
+    """The clear-sky library build's per-image step (:meth:`skycast.detect.csl.
+    ClearSkyLibrary.add_image`): ``n_images`` synthetic clear images of ``size`` px, the sun
+    moving through the solar-zenith bins, added with the compiled sums and with
+    ``np.bincount`` (the same library, checked), and the whole filled table once
+    (:meth:`filled_mean`, what every image paid before 7da02d2; now only the slice an image
+    goes to is filled again)."""
+    from skycast.detect._kernels import HAVE_NUMBA
+    from skycast.detect.csl import empty_library
+    from skycast.geometry.rays import scattering_angle_deg
+
+    zen, az = _camera(size)
+    rng = np.random.default_rng(3)
+    suns = [(20.0 + 40.0 * k / max(n_images - 1, 1), 90.0 + 3.0 * k) for k in range(n_images)]
+    chis = [scattering_angle_deg(zen, az, z, a) for z, a in suns]
+    imgs = [rng.uniform(0.05, 0.3, (size, size, 3)).astype(np.float32) for _ in suns]
+    out, libs = {}, {}
+    for use in ([True, False] if HAVE_NUMBA else [False]):
+        warm = empty_library("bench", "linear")
+        warm.add_image(imgs[0], zen, az, *suns[0], scattering_deg=chis[0], use_numba=use)
+        lib = empty_library("bench", "linear")
+        c0 = time.process_time()
+        for img, chi, (z, a) in zip(imgs, chis, suns, strict=True):
+            lib.add_image(img, zen, az, z, a, scattering_deg=chi, use_numba=use)
+        out["compiled" if use else "bincount"] = {
+            "cpu_ms_per_image": round((time.process_time() - c0) / n_images * 1e3, 1)}
+        libs[use] = lib
+    lib = libs[False]
+    c0 = time.process_time()
+    for _ in range(5):
+        lib.filled_mean()
+    out["filled_mean_cpu_ms_per_call"] = round((time.process_time() - c0) / 5 * 1e3, 1)
+    if len(libs) == 2:
+        a, b = libs[True], libs[False]
+        out["same_library"] = bool(
+            all(np.array_equal(getattr(a, k), getattr(b, k))
+                for k in ("count", "rbr_sum", "rbr_sumsq")) and a.q_sum == b.q_sum)
+    return {"image_px": [size, size], "images": n_images, **out}
+
+
 def bench_learned(repeats: int) -> dict:
     import cv2
 
@@ -193,7 +236,7 @@ def main(argv=None) -> int:
     ap.add_argument("--engine", default="prefect", choices=["prefect", "local"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--skip-speed", action="store_true", help="only the flow")
-    ap.add_argument("--only", default="csl,learned,learned_hdr,adaptive",
+    ap.add_argument("--only", default="csl,csl_build,learned,learned_hdr,adaptive",
                     help="comma-separated parts to time")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
     a = ap.parse_args(argv)
@@ -204,9 +247,11 @@ def main(argv=None) -> int:
             out["adaptive"] = bench_adaptive(2 if a.quick else 7, a.data)
         except Exception as exc:  # noqa: BLE001 - a benchmark reports, never fails
             out["adaptive"] = {"error": str(exc)}
-    if not a.skip_speed and only & {"csl", "learned", "learned_hdr"}:
+    if not a.skip_speed and only & {"csl", "csl_build", "learned", "learned_hdr"}:
         for part, fn in (("csl", lambda: bench_csl(256 if a.quick else 1748,
                                                     2 if a.quick else 7)),
+                         ("csl_build", lambda: bench_csl_build(256 if a.quick else 1000,
+                                                               4 if a.quick else 40)),
                          ("learned", lambda: bench_learned(1 if a.quick else 3)),
                          ("learned_hdr", lambda: bench_learned_hdr(1 if a.quick else 3))):
             if part not in only:

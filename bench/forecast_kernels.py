@@ -13,9 +13,10 @@
   (:func:`skycast.geometry.rays.layer_intersection`) with the sun's zenith given once for all
   points (its tangent taken once, the default) and once per point (its tangent per point, as
   the crossings were computed before), equal to the bit or not.
-- ``ledger`` (with ``--archive``, opened read-only): an image cube's whole ledger read
-  (``ChunkLedger.done_mask``, what the motion stage's block look-up did) against one block's
-  span (``ChunkLedger.done_at``, 31 slots), per look-up.
+- ``ledger`` (with ``--archive``, opened read-only): an image cube's whole ledger read in one
+  batch (``ChunkLedger.done_mask``) and chunk by chunk through Zarr (what it did before
+  6796515), against one block's span (``ChunkLedger.done_at``, 31 slots: what the motion
+  stage's block look-up reads since 88f06a0, where it read the whole ledger), per look-up.
 
     python bench/forecast_kernels.py
     python bench/forecast_kernels.py --archive /work/nday/day-12h-30s-1000-src.zarr
@@ -154,9 +155,12 @@ def bench_ledger(archive: str, repeat: int) -> dict:
         block = np.arange(mid, min(mid + 31, len(led)))
         whole_s, mask = _cpu(led.done_mask, repeat)
         span_s, part = _cpu(lambda led=led, block=block: led.done_at(block), repeat)
+        zarr_s, by_zarr = _cpu(lambda led=led: np.asarray(led.array[:]) > 0, repeat)
         out[inst] = {"slots": len(led), "whole_ledger_ms": round(whole_s * 1e3, 1),
+                     "whole_ledger_chunk_by_chunk_ms": round(zarr_s * 1e3, 1),
                      "block_span_ms": round(span_s * 1e3, 2),
-                     "same_answer": bool(np.array_equal(mask[block], part))}
+                     "same_answer": bool(np.array_equal(mask[block], part)
+                                         and np.array_equal(mask, by_zarr))}
     return {"archive": archive, "instruments": out}
 
 
