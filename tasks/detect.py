@@ -183,14 +183,25 @@ def method_options(method: str, *, model: str | None = None) -> dict:
 def load_csl(archive: str, site: str, instrument: str, name: str | None = None):
     """The stored clear-sky library of an instrument (product ``name``, default
     ``csl/<instrument>``), or None."""
-    from skycast.detect.csl import ClearSkyLibrary
+    return _library_of(_csl_dataset(Archive(archive, "r"), site,
+                                    name or csl_product_name(instrument)))
 
-    arc = Archive(archive, "r")
+
+def _csl_dataset(arc: Archive, site: str, name: str) -> xr.Dataset | None:
+    """The clear-sky library product ``name`` read into memory (the library and the
+    obstruction mask stored with it), or None."""
     try:
-        ds = arc.product(site, name or csl_product_name(instrument)).load()
+        return arc.product(site, name).load()
     except KeyError:
         return None
-    return ClearSkyLibrary.from_dataset(ds)
+
+
+def _library_of(ds: xr.Dataset | None):
+    """The :class:`~skycast.detect.csl.ClearSkyLibrary` of a product read by
+    :func:`_csl_dataset` (None for None)."""
+    from skycast.detect.csl import ClearSkyLibrary
+
+    return None if ds is None else ClearSkyLibrary.from_dataset(ds)
 
 
 # -- archive detection -------------------------------------------------------------------------
@@ -326,15 +337,8 @@ def detect_slots(archive: str, site: str, instrument: str, slots: list[int], *,
                             "twin's truth and a blind one in one window?): plan the windows "
                             "apart")
     # the library's product read once: the library and the obstruction mask stored with it
-    try:
-        csl_ds = arc.product(site, csl_name).load()
-    except KeyError:
-        csl_ds = None
-    lib = None
-    if method == "csl" and csl_ds is not None:
-        from skycast.detect.csl import ClearSkyLibrary
-
-        lib = ClearSkyLibrary.from_dataset(csl_ds)
+    csl_ds = _csl_dataset(arc, site, csl_name)
+    lib = _library_of(csl_ds) if method == "csl" else None
     geo_needed = needs_geometry(method)
     zen = az = vv = None
     if model is not None:

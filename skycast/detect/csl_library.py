@@ -116,12 +116,17 @@ class ClearSkyLibrary:
 
     def filled_mean(self) -> np.ndarray:
         """:meth:`mean` with empty bins filled from the nearest bin with data (docstring)."""
+        m, have, slice_ok = self._mean_have()
+        return np.stack([_fill_slice(m, have, slice_ok, i) for i in range(m.shape[0])])
+
+    def _mean_have(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`mean`, its bins with data and its solar-zenith slices with data; ValueError
+        for a library without data."""
         m = self.mean()
         have = np.isfinite(m)
         if not have.any():
             raise ValueError(f"clear-sky library of {self.instrument} holds no clear pixels")
-        slice_ok = have.any(axis=(1, 2))
-        return np.stack([_fill_slice(m, have, slice_ok, i) for i in range(m.shape[0])])
+        return m, have, have.any(axis=(1, 2))
 
     def table(self, sun_zenith_deg: float) -> np.ndarray:
         """(n_zenith, n_scattering) float32 background RBR at a solar zenith, linearly
@@ -143,17 +148,12 @@ class ClearSkyLibrary:
         the nearest slice with data)."""
         cache = self.__dict__.setdefault("_cache", {})
         if cache.get("key") != self._key():
-            m = self.mean()
-            have = np.isfinite(m)
-            if not have.any():
-                raise ValueError(f"clear-sky library of {self.instrument} holds no clear "
-                                 "pixels")
+            m, have, slice_ok = self._mean_have()
             cache.clear()
-            cache.update(key=self._key(), mean=m, have=have, slices={})
-        slice_ok = cache["have"].any(axis=(1, 2))
-        i = _nearest_slice_with_data(slice_ok, i)  # an empty slice is that one's copy
+            cache.update(key=self._key(), mean=m, have=have, slice_ok=slice_ok, slices={})
+        i = _nearest_slice_with_data(cache["slice_ok"], i)  # an empty slice: that one's copy
         if i not in cache["slices"]:
-            cache["slices"][i] = _fill_slice(cache["mean"], cache["have"], slice_ok, i)
+            cache["slices"][i] = _fill_slice(cache["mean"], cache["have"], cache["slice_ok"], i)
         return cache["slices"][i]
 
     def _slice_changed(self, sb: int, key_before: tuple) -> None:
@@ -167,6 +167,7 @@ class ClearSkyLibrary:
             cache["mean"][sb] = np.where(self.count[sb] > 0, self.rbr_sum[sb] / self.count[sb],
                                          np.nan)
         cache["have"][sb] = np.isfinite(cache["mean"][sb])
+        cache["slice_ok"][sb] = cache["have"][sb].any()
         cache["slices"].pop(sb, None)
         cache["key"] = self._key()
 

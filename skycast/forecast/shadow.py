@@ -103,9 +103,15 @@ def shadow_classes(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: fl
         ok = (ci >= 0) & (ri >= 0) & (ci < grid.n_east) & (ri < grid.n_north)  # NaN: False
     # one unknown cell past the map's last: every point off the map reads it
     flat = np.where(ok, ri * (grid.n_east + 1) + ci, grid.n_north * (grid.n_east + 1))
+    return np.take(_padded(m, grid).reshape(-1), flat.astype(np.int64))
+
+
+def _padded(m: np.ndarray, grid: CloudMapGrid) -> np.ndarray:
+    """The map with one more row and column of unknown cells (255), where every index off
+    the map is sent."""
     pad = np.full((grid.n_north + 1, grid.n_east + 1), NOT_SKY, dtype=np.uint8)
     pad[:-1, :-1] = m
-    return np.take(pad.reshape(-1), flat.astype(np.int64))
+    return pad
 
 
 def _factored_classes(m: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
@@ -116,10 +122,8 @@ def _factored_classes(m: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
     an index off the map replaced by the padding's (a point whose row or column is off the
     map reads the unknown padding, as when both are tested per point)."""
     args = (float(layer_height_m), float(sun_zenith_deg), float(sun_azimuth_deg))
-    e, _ = sun_ray_layer_points(fp.east_up, *args,
-                                max_zenith_deg=max_zenith_deg)
-    _, n = sun_ray_layer_points(fp.north_up, *args,
-                                max_zenith_deg=max_zenith_deg)
+    e, _ = sun_ray_layer_points(fp.east_up, *args, max_zenith_deg=max_zenith_deg)
+    _, n = sun_ray_layer_points(fp.north_up, *args, max_zenith_deg=max_zenith_deg)
     col, _ = grid.cell_of(e, 0.0)
     _, row = grid.cell_of(0.0, n)
     with np.errstate(invalid="ignore"):
@@ -127,10 +131,8 @@ def _factored_classes(m: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
         ri = np.rint(row)
         ci = np.where((ci >= 0) & (ci < grid.n_east), ci, grid.n_east).astype(np.int64)
         ri = np.where((ri >= 0) & (ri < grid.n_north), ri, grid.n_north).astype(np.int64)
-    pad = np.full((grid.n_north + 1, grid.n_east + 1), NOT_SKY, dtype=np.uint8)
-    pad[:-1, :-1] = m
     flat = ri[fp.north_of] * (grid.n_east + 1) + ci[fp.east_of]
-    return np.take(pad.reshape(-1), flat)
+    return np.take(_padded(m, grid).reshape(-1), flat)
 
 
 def shadow_map(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
@@ -148,9 +150,7 @@ def shadow_map(cloud_map: np.ndarray, grid: CloudMapGrid, layer_height_m: float,
     ny, nx = shadow_grid.shape
     if not (np.isfinite(de) and np.isfinite(dn)):
         return np.full((ny, nx), NOT_SKY, dtype=np.uint8)
-    # pad the map with one unknown cell so that every index off the map lands on it
-    pad = np.full((grid.n_north + 1, grid.n_east + 1), NOT_SKY, dtype=np.uint8)
-    pad[:-1, :-1] = m
+    pad = _padded(m, grid)  # every index off the map lands on the unknown padding
     e0, n0 = grid.east_m[0], grid.north_m[0]
     s = grid.spacing_m
     ge, gn = shadow_grid.east_m, shadow_grid.north_m

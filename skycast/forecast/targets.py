@@ -104,15 +104,12 @@ class FactoredPoints:
 
     Attributes
     ----------
-    points_enu_m : ndarray (N, 3)
-        The points (east, north, up) [m].
     east_up, north_up : ndarray (Ne, 3), (Nn, 3)
         Origins holding the distinct (east, up), (north, up) pairs (the other coordinate 0).
     east_of, north_of : ndarray (N,) int64
         Each point's row of ``east_up`` and of ``north_up``.
     """
 
-    points_enu_m: np.ndarray
     east_up: np.ndarray
     north_up: np.ndarray
     east_of: np.ndarray
@@ -132,12 +129,8 @@ class FactoredPoints:
         east_up[:, [0, 2]] = eu
         north_up = np.zeros((nu.shape[0], 3))
         north_up[:, [1, 2]] = nu
-        return cls(p, east_up, north_up, e_of.reshape(-1).astype(np.int64),
+        return cls(east_up, north_up, e_of.reshape(-1).astype(np.int64),
                    n_of.reshape(-1).astype(np.int64))
-
-    @property
-    def n_points(self) -> int:
-        return int(self.points_enu_m.shape[0])
 
 
 @dataclass(frozen=True)
